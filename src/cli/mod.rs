@@ -1,0 +1,21 @@
+//! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
+
+mod task;
+
+use crate::{Cli, Command, Exit};
+
+/// Run the subcommand the user asked for.
+pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
+    match &cli.command {
+        Some(Command::Tasks { json }) => task::tasks(*json),
+        None => task::tasks(false),
+    }
+}
+
+/// Print a serialisable value as one pretty JSON document on stdout.
+pub fn print_json<T: serde::Serialize>(v: &T) -> Result<(), Exit> {
+    let s = serde_json::to_string_pretty(v)
+        .map_err(|e| Exit::failed(format!("cannot serialise output: {e}")))?;
+    println!("{s}");
+    Ok(())
+}

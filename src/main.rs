@@ -1,0 +1,99 @@
+//! The `fitbench` command line: a thin front over the library. This is the only place that
+//! uses anyhow and decides process exit codes (0 done, 1 an assertion or success criterion
+//! failed, 2 bad input).
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// fitbench: learn contact-rich robotic assembly from CAD.
+///
+/// A geometric motion plan computed from the CAD guides iLQG policy search in a contact-rich
+/// physics simulation of the robot cell. With no subcommand it opens the workbench on the
+/// default task (peg).
+#[derive(Parser, Debug)]
+#[command(name = "fitbench", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// Where sessions are stored (default: the platform data directory; env FITBENCH_SESSIONS).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub sessions: Option<std::path::PathBuf>,
+    /// Worker threads for parallel rollouts (default: all cores). Results do not depend on it.
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
+    /// No progress output on stderr.
+    #[arg(long, global = true)]
+    pub quiet: bool,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// List the built-in tasks and any tasks/*/task.toml under the current directory.
+    Tasks {
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// An error that carries its exit code.
+#[derive(Debug)]
+pub struct Exit {
+    /// The process exit code.
+    pub code: u8,
+    /// The message for stderr (empty: nothing to print).
+    pub message: String,
+}
+
+impl Exit {
+    /// Bad input: exit code 2.
+    pub fn bad_input(e: impl std::fmt::Display) -> Exit {
+        Exit {
+            code: 2,
+            message: e.to_string(),
+        }
+    }
+    /// A failed assertion or success criterion: exit code 1.
+    pub fn failed(e: impl std::fmt::Display) -> Exit {
+        Exit {
+            code: 1,
+            message: e.to_string(),
+        }
+    }
+}
+
+impl From<anyhow::Error> for Exit {
+    fn from(e: anyhow::Error) -> Exit {
+        Exit {
+            code: 2,
+            message: format!("{e:#}"),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            eprintln!("error: --threads must be at least 1");
+            return ExitCode::from(2);
+        }
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global();
+    }
+    match cli::dispatch(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if !e.message.is_empty() {
+                eprintln!("error: {}", e.message);
+            }
+            ExitCode::from(e.code)
+        }
+    }
+}
