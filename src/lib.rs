@@ -28,5 +28,6 @@
 
 pub mod cad;
 pub mod robot;
+pub mod scene;
 pub mod seed;
 pub mod task;

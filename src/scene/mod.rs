@@ -1,0 +1,6 @@
+//! The scene: the cell as the planner sees it (collision world) and what is true against what
+//! is estimated in each trial (estimation noise).
+
+mod estimate;
+
+pub use estimate::*;
