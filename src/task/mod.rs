@@ -371,6 +371,22 @@ impl LoadedTask {
                 return Err(self.invalid("starts", s.starts.keys().cloned().collect::<Vec<_>>().join(", "), &format!("a task needs at least the starts `easy` and `hard`; add [starts.{required}]")));
             }
         }
+        let a = s.goal.axis;
+        let an = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        if !(an.is_finite() && an > 1e-9) {
+            return Err(self.invalid(
+                "goal.axis",
+                format!("{a:?}"),
+                "give a non-zero direction, e.g. [0, 0, 1]",
+            ));
+        }
+        if !(s.goal.depth.is_finite() && s.goal.depth > 0.0 && s.goal.depth < 1.0) {
+            return Err(self.invalid(
+                "goal.depth",
+                s.goal.depth,
+                "the insertion depth is in metres, in (0, 1)",
+            ));
+        }
         let h = &s.horizon;
         if !(1..=2000).contains(&h.t_traj) {
             return Err(self.invalid("horizon.t_traj", h.t_traj, "must be 1 to 2000 steps"));

@@ -249,6 +249,18 @@ impl GraspedPartSpec {
 pub struct GoalSpec {
     /// Pose of the grasped part's mesh frame relative to the fixed part's mesh frame when assembled.
     pub pose: PoseSpec,
+    /// Direction in which the assembled part comes out, in the fixed part's frame (unit after
+    /// normalisation). Default +z. The planner tries it first when it searches for a disassembly
+    /// motion, and the insertion depth is measured along it.
+    #[serde(default = "default_axis")]
+    pub axis: [f64; 3],
+    /// Full insertion depth along `axis` (m): how far the part travels from first engagement to
+    /// the goal. Reported depth is this minus the part's remaining distance along the axis.
+    pub depth: f64,
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
 }
 
 /// A named start.
