@@ -31,3 +31,4 @@ pub mod robot;
 pub mod scene;
 pub mod seed;
 pub mod task;
+pub mod tui;
