@@ -32,3 +32,4 @@ pub mod scene;
 pub mod seed;
 pub mod task;
 pub mod tui;
+pub mod workbench;

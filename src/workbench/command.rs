@@ -1,0 +1,516 @@
+//! The command language: one [`Action`] per line, shared by the TUI prompt and scripts.
+//!
+//! ```text
+//! # a comment; blank lines are ignored, and so is everything after `#`
+//! task peg                       # built-in name, or a path to a task.toml
+//! start hard
+//! set kp 60
+//! assert new == 60               # fields of the latest outcome: ==, !=, <, <=, >, >=
+//! assert success                 # a boolean field that must be true
+//! save
+//! help
+//! ```
+//!
+//! Command names and parameter names are case-insensitive. Errors name the line, the token,
+//! and what was expected there.
+
+use super::{Action, AssertExpr, CmpOp, Literal, PARAMS, ParamKind, WorkbenchError, param_info};
+use crate::task::BUILTIN_TASKS;
+
+/// One command of the language.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandInfo {
+    /// The command word.
+    pub name: &'static str,
+    /// The usage line (`set PARAM VALUE`).
+    pub usage: &'static str,
+    /// What it does.
+    pub doc: &'static str,
+}
+
+/// Every command, in the order `help` lists them.
+pub const COMMANDS: &[CommandInfo] = &[
+    CommandInfo {
+        name: "task",
+        usage: "task NAME|PATH",
+        doc: "load and validate a task: a built-in name (peg, gear, u_shape) or a path to a task.toml; kp, kd, horizon and noise come from it",
+    },
+    CommandInfo {
+        name: "start",
+        usage: "start NAME",
+        doc: "choose one of the task's named starts (easy, hard, ...)",
+    },
+    CommandInfo {
+        name: "set",
+        usage: "set PARAM VALUE",
+        doc: "change a parameter (see the parameter table; the value is checked against its range)",
+    },
+    CommandInfo {
+        name: "assert",
+        usage: "assert FIELD [==|!=|<|<=|>|>= VALUE]",
+        doc: "check a numeric or boolean field of the latest outcome; a bare FIELD must be true; a failure makes `fitbench run` exit 1",
+    },
+    CommandInfo {
+        name: "save",
+        usage: "save [NAME]",
+        doc: "write the current task and parameters as an artifact of the session (artifacts/NAME.json)",
+    },
+    CommandInfo {
+        name: "help",
+        usage: "help",
+        doc: "list the commands and the parameters",
+    },
+];
+
+/// One parsed line of a script.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptLine {
+    /// 1-based line number.
+    pub line: usize,
+    /// The line's text without its comment, trimmed.
+    pub text: String,
+    /// The action.
+    pub action: Action,
+}
+
+fn err(line: usize, token: &str, expected: impl Into<String>) -> WorkbenchError {
+    WorkbenchError::Parse {
+        line,
+        token: token.to_string(),
+        expected: expected.into(),
+    }
+}
+
+fn command_names() -> String {
+    COMMANDS
+        .iter()
+        .map(|c| c.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The line without its comment, trimmed.
+fn strip(text: &str) -> &str {
+    match text.find('#') {
+        Some(i) => text[..i].trim(),
+        None => text.trim(),
+    }
+}
+
+/// Parse one line (number `line`, 1-based). `Ok(None)` for a blank or comment line.
+pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchError> {
+    let body = strip(text);
+    if body.is_empty() {
+        return Ok(None);
+    }
+    let (word, rest) = match body.split_once(char::is_whitespace) {
+        Some((w, r)) => (w, r.trim()),
+        None => (body, ""),
+    };
+    let args: Vec<&str> = rest.split_whitespace().collect();
+    let cmd = word.to_ascii_lowercase();
+    let usage = |name: &str| {
+        COMMANDS
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| c.usage)
+            .unwrap_or("")
+    };
+    let action = match cmd.as_str() {
+        "task" => {
+            if rest.is_empty() {
+                return Err(err(
+                    line,
+                    body,
+                    format!(
+                        "a task after `task`: a built-in name ({}) or a path to a task.toml",
+                        BUILTIN_TASKS.join(", ")
+                    ),
+                ));
+            }
+            // The rest of the line, so paths with spaces work.
+            Action::LoadTask {
+                task: rest.to_string(),
+            }
+        }
+        "start" => match args.as_slice() {
+            [name] => Action::SetStart {
+                start: name.to_string(),
+            },
+            [] => {
+                return Err(err(
+                    line,
+                    body,
+                    "a start name: `start NAME` (easy, hard, ...)",
+                ));
+            }
+            [_, extra, ..] => {
+                return Err(err(
+                    line,
+                    extra,
+                    "the end of the line: `start NAME` takes one name",
+                ));
+            }
+        },
+        "set" => match args.as_slice() {
+            [name, value] => {
+                let info = param_info(name).map_err(|_| {
+                    err(
+                        line,
+                        name,
+                        format!(
+                            "a parameter name: {}",
+                            PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", ")
+                        ),
+                    )
+                })?;
+                let v = info.parse_value(value).map_err(|e| {
+                    err(
+                        line,
+                        value,
+                        format!(
+                            "a value of `{}` in {} ({}): {e}",
+                            info.name,
+                            info.range(),
+                            info.unit
+                        ),
+                    )
+                })?;
+                Action::SetParam {
+                    name: info.name.to_string(),
+                    value: v,
+                }
+            }
+            [_, _, extra, ..] => {
+                return Err(err(line, extra, "the end of the line: `set PARAM VALUE`"));
+            }
+            _ => return Err(err(line, body, format!("`{}`", usage("set")))),
+        },
+        "assert" => Action::Assert {
+            expr: parse_assert(line, rest)?,
+        },
+        "save" => match args.as_slice() {
+            [] => Action::SaveArtifact { name: None },
+            [name] => {
+                let ok = name.len() <= 64
+                    && name
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+                if !ok {
+                    return Err(err(
+                        line,
+                        name,
+                        "an artifact name of 1 to 64 letters, digits, `-` or `_`",
+                    ));
+                }
+                Action::SaveArtifact {
+                    name: Some(name.to_string()),
+                }
+            }
+            [_, extra, ..] => {
+                return Err(err(line, extra, "the end of the line: `save [NAME]`"));
+            }
+        },
+        "help" => match args.as_slice() {
+            [] => Action::Help,
+            [extra, ..] => return Err(err(line, extra, "the end of the line: `help`")),
+        },
+        _ => {
+            return Err(err(
+                line,
+                word,
+                format!("a command: {} (`help` lists them)", command_names()),
+            ));
+        }
+    };
+    Ok(Some(action))
+}
+
+fn is_field_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '[' | ']')
+}
+
+/// Parse the expression of `assert EXPR`.
+pub fn parse_assert(line: usize, rest: &str) -> Result<AssertExpr, WorkbenchError> {
+    let rest = rest.trim();
+    if rest.is_empty() {
+        return Err(err(
+            line,
+            "assert",
+            "an expression: `assert FIELD` or `assert FIELD OP VALUE` (OP one of ==, !=, <, <=, >, >=)",
+        ));
+    }
+    let op_at = rest.find(['=', '!', '<', '>']);
+    let (field, cmp) = match op_at {
+        None => (rest, None),
+        Some(i) => {
+            let tail = &rest[i..];
+            let Some(op) = CmpOp::ALL
+                .into_iter()
+                .find(|op| tail.starts_with(op.symbol()))
+            else {
+                let tok = tail.split_whitespace().next().unwrap_or(tail);
+                return Err(err(line, tok, "a comparison: ==, !=, <, <=, >, >="));
+            };
+            let value_text = tail[op.symbol().len()..].trim();
+            let value = match value_text {
+                "" => {
+                    return Err(err(
+                        line,
+                        rest,
+                        format!("a value after `{}`: a number, true or false", op.symbol()),
+                    ));
+                }
+                "true" => Literal::Bool(true),
+                "false" => Literal::Bool(false),
+                t => match t.parse::<f64>() {
+                    Ok(x) if x.is_finite() => Literal::Number(x),
+                    _ => return Err(err(line, t, "a finite number, true or false")),
+                },
+            };
+            (rest[..i].trim(), Some((op, value)))
+        }
+    };
+    if field.is_empty() {
+        return Err(err(line, rest, "a field name before the comparison"));
+    }
+    if let Some(bad) = field.split_whitespace().nth(1) {
+        return Err(err(
+            line,
+            bad,
+            "a comparison (==, !=, <, <=, >, >=) or the end of the line after the field",
+        ));
+    }
+    if !field.chars().all(is_field_char) {
+        return Err(err(
+            line,
+            field,
+            "a field name (letters, digits, `_`, dotted paths like params.kp)",
+        ));
+    }
+    Ok(AssertExpr {
+        field: field.to_string(),
+        cmp,
+    })
+}
+
+/// Parse a whole script; stops at the first bad line.
+pub fn parse_script(text: &str) -> Result<Vec<ScriptLine>, WorkbenchError> {
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        if let Some(action) = parse_line(i + 1, raw)? {
+            out.push(ScriptLine {
+                line: i + 1,
+                text: strip(raw).to_string(),
+                action,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Completions of a partly typed prompt line, as whole lines, sorted (for the TUI's Tab).
+pub fn complete(prefix: &str) -> Vec<String> {
+    let lead = prefix.trim_start();
+    let mut out: Vec<String> = Vec::new();
+    match lead.split_once(char::is_whitespace) {
+        None => {
+            let w = lead.to_ascii_lowercase();
+            for c in COMMANDS {
+                if c.name.starts_with(&w) {
+                    out.push(if c.name == "help" || c.name == "save" {
+                        c.name.to_string()
+                    } else {
+                        format!("{} ", c.name)
+                    });
+                }
+            }
+        }
+        Some((cmd, rest)) => {
+            let cmd = cmd.to_ascii_lowercase();
+            let rest = rest.trim_start();
+            match cmd.as_str() {
+                "task" => {
+                    for t in BUILTIN_TASKS {
+                        if t.starts_with(rest) {
+                            out.push(format!("task {t}"));
+                        }
+                    }
+                }
+                "set" => match rest.split_once(char::is_whitespace) {
+                    None => {
+                        let w = rest.to_ascii_lowercase();
+                        for p in PARAMS {
+                            if p.name.starts_with(&w) {
+                                out.push(format!("set {} ", p.name));
+                            }
+                        }
+                    }
+                    Some((name, value)) => {
+                        if let Ok(info) = param_info(name)
+                            && let ParamKind::Choice { choices, .. } = info.kind
+                        {
+                            let value = value.trim_start();
+                            for c in choices {
+                                if c.starts_with(value) {
+                                    out.push(format!("set {} {c}", info.name));
+                                }
+                            }
+                        }
+                    }
+                },
+                _ => {}
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::workbench::ParamValue;
+
+    #[test]
+    fn parses_every_command() {
+        assert_eq!(
+            parse_line(1, "  task peg  # the default").unwrap(),
+            Some(Action::LoadTask { task: "peg".into() })
+        );
+        assert_eq!(
+            parse_line(1, "task my tasks/x.toml").unwrap(),
+            Some(Action::LoadTask {
+                task: "my tasks/x.toml".into()
+            })
+        );
+        assert_eq!(
+            parse_line(1, "start hard").unwrap(),
+            Some(Action::SetStart {
+                start: "hard".into()
+            })
+        );
+        assert_eq!(
+            parse_line(1, "SET Kp 60").unwrap(),
+            Some(Action::SetParam {
+                name: "kp".into(),
+                value: ParamValue::Real(60.0)
+            })
+        );
+        assert_eq!(
+            parse_line(1, "set samples 7").unwrap(),
+            Some(Action::SetParam {
+                name: "samples".into(),
+                value: ParamValue::Integer(7)
+            })
+        );
+        assert_eq!(
+            parse_line(1, "save").unwrap(),
+            Some(Action::SaveArtifact { name: None })
+        );
+        assert_eq!(parse_line(1, "help").unwrap(), Some(Action::Help));
+        assert_eq!(parse_line(3, "   # only a comment").unwrap(), None);
+        assert_eq!(parse_line(3, "").unwrap(), None);
+    }
+
+    #[test]
+    fn parses_assertions() {
+        let a = parse_assert(1, "final_distance_mm < 2").unwrap();
+        assert_eq!(a.field, "final_distance_mm");
+        assert_eq!(a.cmp, Some((CmpOp::Lt, Literal::Number(2.0))));
+        let a = parse_assert(1, "rollouts<=30").unwrap();
+        assert_eq!(a.cmp, Some((CmpOp::Le, Literal::Number(30.0))));
+        assert_eq!(
+            parse_assert(1, "x >= -1.5").unwrap().cmp,
+            Some((CmpOp::Ge, Literal::Number(-1.5)))
+        );
+        assert_eq!(
+            parse_assert(1, "x > 1e-3").unwrap().cmp,
+            Some((CmpOp::Gt, Literal::Number(1e-3)))
+        );
+        assert_eq!(
+            parse_assert(1, "x != 4").unwrap().cmp,
+            Some((CmpOp::Ne, Literal::Number(4.0)))
+        );
+        assert_eq!(
+            parse_assert(1, "ok == false").unwrap().cmp,
+            Some((CmpOp::Eq, Literal::Bool(false)))
+        );
+        assert_eq!(parse_assert(1, "success").unwrap().cmp, None);
+        assert_eq!(
+            parse_assert(1, "params.kp == 50").unwrap().field,
+            "params.kp"
+        );
+        // The Display form parses back to the same expression.
+        for text in ["a.b == 3", "success", "x < -0.25", "f != true"] {
+            let e = parse_assert(1, text).unwrap();
+            assert_eq!(parse_assert(1, &e.to_string()).unwrap(), e);
+        }
+    }
+
+    #[test]
+    fn errors_name_line_token_and_expectation() {
+        let e = parse_line(4, "sett kp 5").unwrap_err().to_string();
+        assert!(
+            e.starts_with("line 4: `sett`") && e.contains("task, start, set"),
+            "{e}"
+        );
+        let e = parse_line(2, "set kp fast").unwrap_err().to_string();
+        assert!(
+            e.contains("line 2") && e.contains("`fast`") && e.contains("[0, 10000]"),
+            "{e}"
+        );
+        let e = parse_line(2, "set kp -5").unwrap_err().to_string();
+        assert!(e.contains("`-5`") && e.contains("kp"), "{e}");
+        let e = parse_line(2, "set gain 5").unwrap_err().to_string();
+        assert!(e.contains("`gain`") && e.contains("kl_step"), "{e}");
+        let e = parse_line(9, "assert x < ").unwrap_err().to_string();
+        assert!(
+            e.contains("line 9") && e.contains("a value after `<`"),
+            "{e}"
+        );
+        let e = parse_line(9, "assert x => 3").unwrap_err().to_string();
+        assert!(e.contains("`=>`"), "{e}");
+        let e = parse_line(9, "assert x y < 3").unwrap_err().to_string();
+        assert!(e.contains("`y`"), "{e}");
+        let e = parse_line(9, "assert x < nan").unwrap_err().to_string();
+        assert!(e.contains("`nan`"), "{e}");
+        let e = parse_line(1, "start").unwrap_err().to_string();
+        assert!(e.contains("start NAME"), "{e}");
+        let e = parse_line(1, "save ../x").unwrap_err().to_string();
+        assert!(e.contains("`../x`"), "{e}");
+        let e = parse_line(1, "help me").unwrap_err().to_string();
+        assert!(e.contains("`me`"), "{e}");
+        let e = parse_script("task peg\n\nstart easy\nbogus\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("line 4: `bogus`"), "{e}");
+    }
+
+    #[test]
+    fn display_round_trips_through_the_parser() {
+        let script = "task peg\nstart hard\nset kp 60.5\nset samples 3\nset method mp-pd\nassert new == 3\nsave\nsave mine\nhelp\n";
+        for l in parse_script(script).unwrap() {
+            assert_eq!(
+                parse_line(1, &l.action.to_string()).unwrap(),
+                Some(l.action.clone())
+            );
+        }
+    }
+
+    #[test]
+    fn completes_commands_params_and_choices() {
+        assert_eq!(complete("s"), vec!["save", "set ", "start "]);
+        assert_eq!(
+            complete("set k"),
+            vec!["set kd ", "set kl_step ", "set kp "]
+        );
+        assert_eq!(
+            complete("set method mp"),
+            vec!["set method mp-ilqg", "set method mp-pd"]
+        );
+        assert_eq!(complete("task p"), vec!["task peg"]);
+        assert!(complete("zzz").is_empty());
+        assert_eq!(complete("").len(), COMMANDS.len());
+    }
+}

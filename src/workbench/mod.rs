@@ -1,0 +1,1141 @@
+//! The workbench: the state of one working session and the one path by which it changes.
+//!
+//! Every change of state is an [`Action`] (a serde enum); [`Workbench::apply`] runs one and
+//! returns its [`Outcome`] (a serde enum holding the figures that matter and references to
+//! artifacts). The TUI, the script runner, replay and the CLI subcommands are fronts over this
+//! one path, so they behave identically.
+//!
+//! ## Jobs
+//!
+//! Long actions run as jobs: [`Workbench::spawn`] runs the action on a worker thread against a
+//! snapshot of the state and returns a [`JobHandle`] that yields [`Progress`] events and, at the
+//! end, a [`FinishedJob`]; [`Workbench::finish`] then commits it. The workbench is never
+//! borrowed while a job runs, so a TUI can keep rendering its state. The blocking path
+//! ([`Workbench::apply`], [`Workbench::apply_with_progress`]) runs the very same function on the
+//! caller's thread, so the Outcome is the same bits whichever path ran it. Cancellation is an
+//! `Arc<AtomicBool>` the stage checks between units of work ([`JobCtx::check_cancel`]).
+//!
+//! ## Adding a capability
+//!
+//! A later stage plugs in as one [`Action`] variant, one arm of the private `execute` function
+//! (with its [`Outcome`] variant) and one line of the command language ([`command`]).
+//!
+//! The workbench does no terminal I/O and writes no files: artifacts are byte buffers that the
+//! session store ([`crate::session`]) writes ([`Workbench::take_artifacts`]).
+
+pub mod command;
+mod params;
+
+pub use params::*;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::seed::SeedTree;
+use crate::task::{LoadedTask, TaskError};
+
+/// Errors of the workbench. Each names what was asked, the value, and what would fix it.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkbenchError {
+    /// A command line could not be parsed.
+    #[error("line {line}: `{token}`: expected {expected}")]
+    Parse {
+        /// 1-based line number (1 for a single TUI prompt line).
+        line: usize,
+        /// The offending token (or the whole line).
+        token: String,
+        /// What would have been accepted there.
+        expected: String,
+    },
+    /// `set NAME ...` with a name that is not a parameter.
+    #[error("no parameter `{name}`; the parameters are: {known}")]
+    UnknownParam {
+        /// What was typed.
+        name: String,
+        /// The parameter names.
+        known: String,
+    },
+    /// A parameter value of the wrong kind or out of range.
+    #[error("parameter `{name}` = {value}: {reason}; allowed: {allowed} ({unit})")]
+    BadParamValue {
+        /// The parameter.
+        name: String,
+        /// The value as given.
+        value: String,
+        /// What is wrong with it.
+        reason: String,
+        /// The allowed range or choices.
+        allowed: String,
+        /// The parameter's unit.
+        unit: String,
+    },
+    /// The task could not be loaded.
+    #[error("{0}")]
+    Task(#[from] TaskError),
+    /// An action that needs a task ran before `task NAME`.
+    #[error("`{action}` needs a task: load one first with `task NAME|PATH`")]
+    NoTask {
+        /// The action, as a command.
+        action: String,
+    },
+    /// `assert` before any action had an outcome to assert on.
+    #[error(
+        "`assert {expr}`: there is no outcome to check yet; assert after an action such as `task` or `set`"
+    )]
+    NoOutcome {
+        /// The expression.
+        expr: String,
+    },
+    /// `assert FIELD ...` where the latest outcome has no such numeric or boolean field.
+    #[error(
+        "`assert {expr}`: the latest outcome ({kind}) has no numeric or boolean field `{field}`; it has: {fields}"
+    )]
+    NoSuchField {
+        /// The expression.
+        expr: String,
+        /// The field asked for.
+        field: String,
+        /// The kind of the latest outcome.
+        kind: String,
+        /// The fields it has.
+        fields: String,
+    },
+    /// `assert` comparing a boolean with a number, or a bare number as a condition.
+    #[error("`assert {expr}`: field `{field}` is {actual}, which cannot be {wanted}")]
+    TypeMismatch {
+        /// The expression.
+        expr: String,
+        /// The field.
+        field: String,
+        /// Its value.
+        actual: String,
+        /// What the expression wanted of it.
+        wanted: String,
+    },
+    /// `save NAME` with a name that is not a plain file name.
+    #[error("artifact name `{name}`: use 1 to 64 letters, digits, `-` or `_`")]
+    BadArtifactName {
+        /// The name given.
+        name: String,
+    },
+    /// The job was cancelled before it finished; the state is unchanged.
+    #[error("`{action}` was cancelled; nothing changed")]
+    Cancelled {
+        /// The action, as a command.
+        action: String,
+    },
+    /// A finished job was started from a state that has changed since (another action ran).
+    #[error(
+        "`{action}` finished on an outdated state (another action ran meanwhile); run it again"
+    )]
+    StaleJob {
+        /// The action, as a command.
+        action: String,
+    },
+    /// The worker thread of a job died without an outcome (a bug, reported rather than hidden).
+    #[error("the job `{action}` failed without an outcome: {reason}")]
+    JobFailed {
+        /// The action, as a command.
+        action: String,
+        /// What is known.
+        reason: String,
+    },
+    /// An outcome or artifact could not be serialised (a bug).
+    #[error("cannot serialise {what}: {reason}")]
+    Serialize {
+        /// What was being serialised.
+        what: String,
+        /// The serialiser's message.
+        reason: String,
+    },
+}
+
+impl WorkbenchError {
+    /// True when the error is the user's input (exit code 2); false for cancellations and bugs.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(
+            self,
+            WorkbenchError::Cancelled { .. }
+                | WorkbenchError::StaleJob { .. }
+                | WorkbenchError::JobFailed { .. }
+                | WorkbenchError::Serialize { .. }
+        )
+    }
+}
+
+/// A comparison operator of `assert FIELD OP VALUE`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CmpOp {
+    /// `==`
+    #[serde(rename = "==")]
+    Eq,
+    /// `!=`
+    #[serde(rename = "!=")]
+    Ne,
+    /// `<`
+    #[serde(rename = "<")]
+    Lt,
+    /// `<=`
+    #[serde(rename = "<=")]
+    Le,
+    /// `>`
+    #[serde(rename = ">")]
+    Gt,
+    /// `>=`
+    #[serde(rename = ">=")]
+    Ge,
+}
+
+impl CmpOp {
+    /// The operator's symbol.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            CmpOp::Eq => "==",
+            CmpOp::Ne => "!=",
+            CmpOp::Lt => "<",
+            CmpOp::Le => "<=",
+            CmpOp::Gt => ">",
+            CmpOp::Ge => ">=",
+        }
+    }
+
+    /// Every operator, two-character ones first (the order the parser tries them).
+    pub const ALL: [CmpOp; 6] = [
+        CmpOp::Eq,
+        CmpOp::Ne,
+        CmpOp::Le,
+        CmpOp::Ge,
+        CmpOp::Lt,
+        CmpOp::Gt,
+    ];
+}
+
+/// A literal on the right of an `assert` comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Literal {
+    /// `true` or `false`.
+    Bool(bool),
+    /// A number.
+    Number(f64),
+}
+
+impl std::fmt::Display for Literal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Literal::Bool(b) => write!(f, "{b}"),
+            Literal::Number(x) => write!(f, "{x}"),
+        }
+    }
+}
+
+/// `assert FIELD` (a boolean field that must be true) or `assert FIELD OP VALUE`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AssertExpr {
+    /// Dotted path of a field of the latest outcome (`final_distance_mm`, `params.kp`).
+    pub field: String,
+    /// The comparison; `None` means the field is a boolean that must be true.
+    pub cmp: Option<(CmpOp, Literal)>,
+}
+
+impl std::fmt::Display for AssertExpr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.cmp {
+            None => f.write_str(&self.field),
+            Some((op, v)) => write!(f, "{} {} {}", self.field, op.symbol(), v),
+        }
+    }
+}
+
+/// Every change of workbench state, and every query whose answer belongs in the session log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "action", rename_all = "snake_case")]
+pub enum Action {
+    /// `task NAME|PATH`: load and validate a task (built-in name or path to a task.toml).
+    /// Resets the start, and sets kp, kd, t_traj, t_final and the noise from the task file.
+    LoadTask {
+        /// Built-in name or path.
+        task: String,
+    },
+    /// `start NAME`: choose one of the task's named starts.
+    SetStart {
+        /// The start's name.
+        start: String,
+    },
+    /// `set PARAM VALUE`: change a parameter.
+    SetParam {
+        /// Parameter name (see [`PARAMS`]).
+        name: String,
+        /// The new value.
+        value: ParamValue,
+    },
+    /// `assert EXPR`: check a field of the latest outcome.
+    Assert {
+        /// The expression.
+        expr: AssertExpr,
+    },
+    /// `save [NAME]`: write the current parameters and task as an artifact.
+    SaveArtifact {
+        /// Artifact name without extension (default `save-NNN`).
+        name: Option<String>,
+    },
+    /// `help`: the commands and parameters.
+    Help,
+}
+
+impl std::fmt::Display for Action {
+    /// The action as a line of the command language.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Action::LoadTask { task } => write!(f, "task {task}"),
+            Action::SetStart { start } => write!(f, "start {start}"),
+            Action::SetParam { name, value } => write!(f, "set {name} {value}"),
+            Action::Assert { expr } => write!(f, "assert {expr}"),
+            Action::SaveArtifact { name: None } => f.write_str("save"),
+            Action::SaveArtifact { name: Some(n) } => write!(f, "save {n}"),
+            Action::Help => f.write_str("help"),
+        }
+    }
+}
+
+/// What `task` reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskLoaded {
+    /// The task's name (from the file).
+    pub name: String,
+    /// Where it came from (`tasks/peg/task.toml (built in)` or the path).
+    pub origin: String,
+    /// Content hash of the task file and every file it names (16 hex digits).
+    pub content_hash: String,
+    /// The task's named starts.
+    pub starts: Vec<String>,
+    /// Horizon T = t_traj + t_final (control steps).
+    pub horizon: u64,
+    /// Control period (s).
+    pub dt: f64,
+    /// Success threshold (mm).
+    pub success_mm: f64,
+    /// The parameters after loading (kp, kd, horizon and noise come from the task).
+    pub params: Params,
+}
+
+/// What `start` reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartSet {
+    /// The start's name.
+    pub name: String,
+    /// Its description.
+    pub description: String,
+    /// Grasped part position at t = 0 (m).
+    pub xyz: [f64; 3],
+    /// Grasped part roll, pitch, yaw at t = 0 (rad).
+    pub rpy: [f64; 3],
+}
+
+/// What `set` reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamSet {
+    /// The parameter.
+    pub name: String,
+    /// Its unit.
+    pub unit: String,
+    /// The value before.
+    pub old: ParamValue,
+    /// The value now.
+    pub new: ParamValue,
+}
+
+/// What `assert` reports (a failed assertion is an outcome, not an error).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AssertionOutcome {
+    /// The expression as a command.
+    pub expr: String,
+    /// The kind of outcome it looked at.
+    pub of: String,
+    /// The field's value.
+    pub actual: serde_json::Value,
+    /// Whether it held.
+    pub passed: bool,
+}
+
+/// What `save` reports: a reference to the artifact the session store writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Saved {
+    /// File name under the session's `artifacts/`.
+    pub artifact: String,
+    /// Its size (bytes).
+    pub bytes: u64,
+    /// FNV-1a 64 hash of its bytes (16 hex digits).
+    pub hash: String,
+}
+
+/// One command of the language, for `help`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandHelp {
+    /// `set PARAM VALUE`.
+    pub usage: String,
+    /// What it does.
+    pub doc: String,
+}
+
+/// One parameter, for `help`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamHelp {
+    /// Name.
+    pub name: String,
+    /// Unit.
+    pub unit: String,
+    /// Allowed range or choices.
+    pub range: String,
+    /// Default.
+    pub default: ParamValue,
+    /// Current value.
+    pub value: ParamValue,
+    /// Meaning.
+    pub doc: String,
+}
+
+/// What `help` reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HelpOutcome {
+    /// The commands.
+    pub commands: Vec<CommandHelp>,
+    /// The parameters with their current values.
+    pub params: Vec<ParamHelp>,
+}
+
+/// The result of an action: the figures that matter and references to artifacts. No
+/// wall-clock figures live here (timings are recorded next to it), so outcomes of a replay
+/// compare bit for bit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Outcome {
+    /// `task`.
+    TaskLoaded(TaskLoaded),
+    /// `start`.
+    StartSet(StartSet),
+    /// `set`.
+    ParamSet(ParamSet),
+    /// `assert`.
+    Assertion(AssertionOutcome),
+    /// `save`.
+    Saved(Saved),
+    /// `help`.
+    Help(HelpOutcome),
+}
+
+impl Outcome {
+    /// The kind's name as it appears in JSON (`task_loaded`).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Outcome::TaskLoaded(_) => "task_loaded",
+            Outcome::StartSet(_) => "start_set",
+            Outcome::ParamSet(_) => "param_set",
+            Outcome::Assertion(_) => "assertion",
+            Outcome::Saved(_) => "saved",
+            Outcome::Help(_) => "help",
+        }
+    }
+
+    /// True for outcomes later `assert`s look at (everything except `assert` and `help`).
+    pub fn is_subject(&self) -> bool {
+        !matches!(self, Outcome::Assertion(_) | Outcome::Help(_))
+    }
+
+    /// A failed assertion?
+    pub fn is_failed_assertion(&self) -> bool {
+        matches!(self, Outcome::Assertion(a) if !a.passed)
+    }
+
+    /// The numeric and boolean fields by dotted path (`params.kp`, `starts[0]` is skipped as
+    /// a string), in order; what `assert` can check.
+    pub fn scalar_fields(&self) -> Vec<(String, serde_json::Value)> {
+        let mut out = Vec::new();
+        if let Ok(v) = serde_json::to_value(self) {
+            collect_scalars("", &v, &mut out);
+        }
+        out
+    }
+
+    /// One line for reports (`kp: 50 -> 60`).
+    pub fn summary(&self) -> String {
+        match self {
+            Outcome::TaskLoaded(t) => format!(
+                "task {} ({}), hash {}, starts {}, T = {} steps",
+                t.name,
+                t.origin,
+                t.content_hash,
+                t.starts.join("/"),
+                t.horizon
+            ),
+            Outcome::StartSet(s) => format!(
+                "start {} at [{:.4}, {:.4}, {:.4}] m",
+                s.name, s.xyz[0], s.xyz[1], s.xyz[2]
+            ),
+            Outcome::ParamSet(p) => format!("{}: {} -> {} {}", p.name, p.old, p.new, p.unit),
+            Outcome::Assertion(a) => format!(
+                "{} ({} = {})",
+                if a.passed { "passed" } else { "FAILED" },
+                a.expr,
+                a.actual
+            ),
+            Outcome::Saved(s) => format!("saved artifacts/{} ({} bytes)", s.artifact, s.bytes),
+            Outcome::Help(h) => format!(
+                "{} commands, {} parameters",
+                h.commands.len(),
+                h.params.len()
+            ),
+        }
+    }
+}
+
+fn collect_scalars(
+    prefix: &str,
+    v: &serde_json::Value,
+    out: &mut Vec<(String, serde_json::Value)>,
+) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                if prefix.is_empty() && k == "kind" {
+                    continue;
+                }
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                collect_scalars(&p, x, out);
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                collect_scalars(&format!("{prefix}[{i}]"), x, out);
+            }
+        }
+        serde_json::Value::Number(_) | serde_json::Value::Bool(_) => {
+            out.push((prefix.to_string(), v.clone()))
+        }
+        _ => {}
+    }
+}
+
+/// A progress event of a running action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// What is being done (`load`, `hash`, later `rollouts`, `iteration`).
+    pub phase: String,
+    /// Units done.
+    pub done: u64,
+    /// Units in all.
+    pub total: u64,
+    /// A line for people.
+    pub message: String,
+}
+
+/// What a stage gets from the job running it: a progress sink and the cancellation token.
+pub struct JobCtx<'a> {
+    progress: &'a mut dyn FnMut(&Progress),
+    cancel: &'a AtomicBool,
+    action: String,
+}
+
+impl JobCtx<'_> {
+    /// Report progress.
+    pub fn report(&mut self, phase: &str, done: u64, total: u64, message: impl Into<String>) {
+        let p = Progress {
+            phase: phase.to_string(),
+            done,
+            total,
+            message: message.into(),
+        };
+        (self.progress)(&p);
+    }
+
+    /// `Err(Cancelled)` once cancellation was asked for; stages call it between units of work.
+    pub fn check_cancel(&self) -> Result<(), WorkbenchError> {
+        if self.cancel.load(Ordering::Relaxed) {
+            Err(WorkbenchError::Cancelled {
+                action: self.action.clone(),
+            })
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// A file an action produced, for the session store to write under `artifacts/`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Artifact {
+    /// File name (no directories).
+    pub name: String,
+    /// Contents.
+    pub bytes: Vec<u8>,
+}
+
+/// A loaded task and its content hash, shared by every snapshot of the state.
+#[derive(Debug)]
+pub struct TaskState {
+    /// The task.
+    pub task: LoadedTask,
+    /// Its content hash.
+    pub content_hash: String,
+}
+
+/// The state of a working session. Cheap to clone (heavy parts are behind `Arc`), so a job
+/// can run on a snapshot while the front keeps showing the current state.
+#[derive(Debug, Clone)]
+pub struct State {
+    /// The loaded task, if any.
+    pub task: Option<Arc<TaskState>>,
+    /// The chosen start, if any.
+    pub start: Option<String>,
+    /// The parameters.
+    pub params: Params,
+    /// The latest outcome an `assert` looks at (not an assertion or help).
+    pub latest: Option<Outcome>,
+    /// How many `save`s have run (names the default artifact).
+    pub saves: u64,
+}
+
+/// One entry of the workbench's history.
+#[derive(Debug, Clone)]
+pub struct HistoryEntry {
+    /// The action.
+    pub action: Action,
+    /// Its outcome, or the error's message.
+    pub result: Result<Outcome, String>,
+}
+
+/// What running an action produced, before it is committed.
+#[derive(Debug)]
+struct Done {
+    state: State,
+    outcome: Outcome,
+    artifacts: Vec<Artifact>,
+}
+
+/// A job that has finished (successfully or not), waiting to be committed with
+/// [`Workbench::finish`].
+#[derive(Debug)]
+pub struct FinishedJob {
+    action: Action,
+    generation: u64,
+    result: Result<Done, WorkbenchError>,
+}
+
+impl FinishedJob {
+    /// The action the job ran.
+    pub fn action(&self) -> &Action {
+        &self.action
+    }
+}
+
+/// An event from a running job.
+#[derive(Debug)]
+pub enum JobEvent {
+    /// Progress.
+    Progress(Progress),
+    /// The job is over; commit it with [`Workbench::finish`].
+    Finished(Box<FinishedJob>),
+}
+
+/// A job running on a worker thread.
+pub struct JobHandle {
+    rx: mpsc::Receiver<JobEvent>,
+    cancel: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    action: Action,
+    generation: u64,
+    over: bool,
+}
+
+impl JobHandle {
+    /// Ask the job to stop; it stops at the stage's next check and finishes with `Cancelled`.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// The cancellation token (for a key handler that outlives a borrow of the handle).
+    pub fn cancel_token(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.cancel)
+    }
+
+    /// The action being run.
+    pub fn action(&self) -> &Action {
+        &self.action
+    }
+
+    /// The next event if one is waiting (never blocks; for a render loop). After the
+    /// `Finished` event it returns `None`.
+    pub fn try_next(&mut self) -> Option<JobEvent> {
+        if self.over {
+            return None;
+        }
+        match self.rx.try_recv() {
+            Ok(e) => {
+                if matches!(e, JobEvent::Finished(_)) {
+                    self.over = true;
+                }
+                Some(e)
+            }
+            Err(mpsc::TryRecvError::Empty) => None,
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.over = true;
+                Some(JobEvent::Finished(Box::new(self.died())))
+            }
+        }
+    }
+
+    /// Block until the job is over, passing progress events to `on_progress`.
+    pub fn wait(mut self, on_progress: &mut dyn FnMut(&Progress)) -> FinishedJob {
+        loop {
+            match self.rx.recv() {
+                Ok(JobEvent::Progress(p)) => on_progress(&p),
+                Ok(JobEvent::Finished(f)) => {
+                    self.over = true;
+                    if let Some(t) = self.thread.take() {
+                        let _ = t.join();
+                    }
+                    return *f;
+                }
+                Err(_) => {
+                    self.over = true;
+                    return self.died();
+                }
+            }
+        }
+    }
+
+    fn died(&mut self) -> FinishedJob {
+        let reason = match self.thread.take().map(|t| t.join()) {
+            Some(Err(p)) => p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the worker thread panicked".into()),
+            _ => "the worker thread ended without reporting".into(),
+        };
+        FinishedJob {
+            action: self.action.clone(),
+            generation: self.generation,
+            result: Err(WorkbenchError::JobFailed {
+                action: self.action.to_string(),
+                reason,
+            }),
+        }
+    }
+}
+
+/// The state of one working session and its history; see the module documentation.
+#[derive(Debug)]
+pub struct Workbench {
+    state: State,
+    history: Vec<HistoryEntry>,
+    generation: u64,
+    artifacts: Vec<Artifact>,
+}
+
+impl Workbench {
+    /// A fresh workbench: no task, default parameters, seed `seed`.
+    pub fn new(seed: u64) -> Workbench {
+        Workbench {
+            state: State {
+                task: None,
+                start: None,
+                params: Params {
+                    seed,
+                    ..Params::default()
+                },
+                latest: None,
+                saves: 0,
+            },
+            history: Vec::new(),
+            generation: 0,
+            artifacts: Vec::new(),
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The current parameters.
+    pub fn params(&self) -> &Params {
+        &self.state.params
+    }
+
+    /// The seed tree of the current `seed` parameter.
+    pub fn seed_tree(&self) -> SeedTree {
+        SeedTree::new(self.state.params.seed)
+    }
+
+    /// Every action applied so far with its outcome or error, oldest first.
+    pub fn history(&self) -> &[HistoryEntry] {
+        &self.history
+    }
+
+    /// The artifacts produced since the last call, for the session store to write.
+    pub fn take_artifacts(&mut self) -> Vec<Artifact> {
+        std::mem::take(&mut self.artifacts)
+    }
+
+    /// Run `action` on this thread (the path of scripts and replay).
+    pub fn apply(&mut self, action: Action) -> Result<Outcome, WorkbenchError> {
+        self.apply_with_progress(action, &mut |_| {})
+    }
+
+    /// Run `action` on this thread, passing progress events to `on_progress`.
+    pub fn apply_with_progress(
+        &mut self,
+        action: Action,
+        on_progress: &mut dyn FnMut(&Progress),
+    ) -> Result<Outcome, WorkbenchError> {
+        let cancel = AtomicBool::new(false);
+        let mut ctx = JobCtx {
+            progress: on_progress,
+            cancel: &cancel,
+            action: action.to_string(),
+        };
+        let result = execute(self.state.clone(), &action, &mut ctx);
+        self.commit(FinishedJob {
+            action,
+            generation: self.generation,
+            result,
+        })
+    }
+
+    /// Run `action` as a job on a worker thread, against a snapshot of the current state.
+    /// Commit its [`FinishedJob`] with [`Workbench::finish`].
+    pub fn spawn(&self, action: Action) -> JobHandle {
+        let (tx, rx) = mpsc::channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let state = self.state.clone();
+        let generation = self.generation;
+        let job_action = action.clone();
+        let token = Arc::clone(&cancel);
+        let thread = std::thread::Builder::new()
+            .name("fitbench-job".into())
+            .spawn(move || {
+                let progress_tx = tx.clone();
+                let mut send = move |p: &Progress| {
+                    let _ = progress_tx.send(JobEvent::Progress(p.clone()));
+                };
+                let mut ctx = JobCtx {
+                    progress: &mut send,
+                    cancel: &token,
+                    action: job_action.to_string(),
+                };
+                let result = execute(state, &job_action, &mut ctx);
+                let _ = tx.send(JobEvent::Finished(Box::new(FinishedJob {
+                    action: job_action,
+                    generation,
+                    result,
+                })));
+            });
+        match thread {
+            Ok(t) => JobHandle {
+                rx,
+                cancel,
+                thread: Some(t),
+                action,
+                generation,
+                over: false,
+            },
+            Err(e) => {
+                // No thread: report the failure through the handle like any other end.
+                let (tx, rx) = mpsc::channel();
+                let _ = tx.send(JobEvent::Finished(Box::new(FinishedJob {
+                    action: action.clone(),
+                    generation,
+                    result: Err(WorkbenchError::JobFailed {
+                        action: action.to_string(),
+                        reason: format!("cannot start a worker thread: {e}"),
+                    }),
+                })));
+                JobHandle {
+                    rx,
+                    cancel,
+                    thread: None,
+                    action,
+                    generation,
+                    over: false,
+                }
+            }
+        }
+    }
+
+    /// Commit a finished job: update the state with its outcome and append it to the history.
+    /// A job started before another action changed the state is refused (`StaleJob`).
+    pub fn finish(&mut self, job: FinishedJob) -> Result<Outcome, WorkbenchError> {
+        if job.generation != self.generation {
+            let e = WorkbenchError::StaleJob {
+                action: job.action.to_string(),
+            };
+            self.history.push(HistoryEntry {
+                action: job.action,
+                result: Err(e.to_string()),
+            });
+            return Err(e);
+        }
+        self.commit(job)
+    }
+
+    fn commit(&mut self, job: FinishedJob) -> Result<Outcome, WorkbenchError> {
+        match job.result {
+            Ok(done) => {
+                self.state = done.state;
+                self.artifacts.extend(done.artifacts);
+                self.generation += 1;
+                self.history.push(HistoryEntry {
+                    action: job.action,
+                    result: Ok(done.outcome.clone()),
+                });
+                Ok(done.outcome)
+            }
+            Err(e) => {
+                self.history.push(HistoryEntry {
+                    action: job.action,
+                    result: Err(e.to_string()),
+                });
+                Err(e)
+            }
+        }
+    }
+}
+
+/// Run one action against a snapshot of the state. The single implementation behind both the
+/// blocking path and jobs.
+fn execute(
+    mut state: State,
+    action: &Action,
+    ctx: &mut JobCtx<'_>,
+) -> Result<Done, WorkbenchError> {
+    let mut artifacts = Vec::new();
+    let outcome = match action {
+        Action::LoadTask { task } => {
+            ctx.report("load", 0, 3, format!("reading {task}"));
+            let loaded = LoadedTask::load(task)?;
+            ctx.check_cancel()?;
+            ctx.report("hash", 1, 3, format!("hashing {}", loaded.display()));
+            let content_hash = loaded.content_hash()?;
+            ctx.check_cancel()?;
+            let s = &loaded.spec;
+            let p = &mut state.params;
+            p.kp = s.controller.kp;
+            p.kd = s.controller.kd;
+            p.t_traj = s.horizon.t_traj as u64;
+            p.t_final = s.horizon.t_final as u64;
+            p.fixed_pos_mm = s.noise.fixed_pos_mm;
+            p.fixed_rot_deg = s.noise.fixed_rot_deg;
+            p.grasp_pos_mm = s.noise.grasp_pos_mm;
+            p.grasp_rot_deg = s.noise.grasp_rot_deg;
+            let out = TaskLoaded {
+                name: s.name.clone(),
+                origin: loaded.display(),
+                content_hash: content_hash.clone(),
+                starts: s.starts.keys().cloned().collect(),
+                horizon: s.horizon.steps() as u64,
+                dt: s.horizon.dt,
+                success_mm: s.success_mm,
+                params: state.params.clone(),
+            };
+            state.task = Some(Arc::new(TaskState {
+                task: loaded,
+                content_hash,
+            }));
+            state.start = None;
+            ctx.report("done", 3, 3, format!("loaded {}", out.name));
+            Outcome::TaskLoaded(out)
+        }
+        Action::SetStart { start } => {
+            let Some(ts) = &state.task else {
+                return Err(WorkbenchError::NoTask {
+                    action: action.to_string(),
+                });
+            };
+            let spec = ts.task.start(start)?;
+            let out = StartSet {
+                name: start.clone(),
+                description: spec.description.clone(),
+                xyz: spec.pose.xyz,
+                rpy: spec.pose.rpy,
+            };
+            state.start = Some(start.clone());
+            Outcome::StartSet(out)
+        }
+        Action::SetParam { name, value } => {
+            let info = param_info(name)?;
+            let old = state.params.set(info.name, value)?;
+            Outcome::ParamSet(ParamSet {
+                name: info.name.to_string(),
+                unit: info.unit.to_string(),
+                old,
+                new: state.params.get(info.name)?,
+            })
+        }
+        Action::Assert { expr } => Outcome::Assertion(check_assert(state.latest.as_ref(), expr)?),
+        Action::SaveArtifact { name } => {
+            let Some(ts) = &state.task else {
+                return Err(WorkbenchError::NoTask {
+                    action: action.to_string(),
+                });
+            };
+            let base = match name {
+                Some(n) => {
+                    let ok = !n.is_empty()
+                        && n.len() <= 64
+                        && n.chars()
+                            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+                    if !ok {
+                        return Err(WorkbenchError::BadArtifactName { name: n.clone() });
+                    }
+                    n.clone()
+                }
+                None => format!("save-{:03}", state.saves + 1),
+            };
+            #[derive(Serialize)]
+            struct SaveFile<'a> {
+                format_version: u32,
+                task: &'a str,
+                task_origin: String,
+                task_hash: &'a str,
+                task_text: &'a str,
+                start: Option<&'a str>,
+                params: &'a Params,
+            }
+            let file = SaveFile {
+                format_version: 1,
+                task: &ts.task.spec.name,
+                task_origin: ts.task.display(),
+                task_hash: &ts.content_hash,
+                task_text: &ts.task.text,
+                start: state.start.as_deref(),
+                params: &state.params,
+            };
+            let mut bytes =
+                serde_json::to_vec_pretty(&file).map_err(|e| WorkbenchError::Serialize {
+                    what: "the saved parameters".into(),
+                    reason: e.to_string(),
+                })?;
+            bytes.push(b'\n');
+            let artifact = format!("{base}.json");
+            let out = Saved {
+                artifact: artifact.clone(),
+                bytes: bytes.len() as u64,
+                hash: format!(
+                    "{:016x}",
+                    crate::task::fnv1a64(&bytes, crate::task::FNV_OFFSET)
+                ),
+            };
+            artifacts.push(Artifact {
+                name: artifact,
+                bytes,
+            });
+            state.saves += 1;
+            Outcome::Saved(out)
+        }
+        Action::Help => Outcome::Help(HelpOutcome {
+            commands: command::COMMANDS
+                .iter()
+                .map(|c| CommandHelp {
+                    usage: c.usage.to_string(),
+                    doc: c.doc.to_string(),
+                })
+                .collect(),
+            params: PARAMS
+                .iter()
+                .map(|p| ParamHelp {
+                    name: p.name.to_string(),
+                    unit: p.unit.to_string(),
+                    range: p.range(),
+                    default: p.default_value(),
+                    value: state
+                        .params
+                        .get(p.name)
+                        .unwrap_or_else(|_| p.default_value()),
+                    doc: p.doc.to_string(),
+                })
+                .collect(),
+        }),
+    };
+    if outcome.is_subject() {
+        state.latest = Some(outcome.clone());
+    }
+    Ok(Done {
+        state,
+        outcome,
+        artifacts,
+    })
+}
+
+/// Evaluate `expr` against `latest`.
+fn check_assert(
+    latest: Option<&Outcome>,
+    expr: &AssertExpr,
+) -> Result<AssertionOutcome, WorkbenchError> {
+    let text = expr.to_string();
+    let Some(latest) = latest else {
+        return Err(WorkbenchError::NoOutcome { expr: text });
+    };
+    let fields = latest.scalar_fields();
+    let Some((_, actual)) = fields.iter().find(|(k, _)| *k == expr.field) else {
+        return Err(WorkbenchError::NoSuchField {
+            expr: text,
+            field: expr.field.clone(),
+            kind: latest.kind().to_string(),
+            fields: if fields.is_empty() {
+                "(none)".to_string()
+            } else {
+                fields
+                    .iter()
+                    .map(|(k, _)| k.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            },
+        });
+    };
+    let mismatch = |wanted: &str| WorkbenchError::TypeMismatch {
+        expr: text.clone(),
+        field: expr.field.clone(),
+        actual: actual.to_string(),
+        wanted: wanted.to_string(),
+    };
+    let passed = match (&expr.cmp, actual) {
+        (None, serde_json::Value::Bool(b)) => *b,
+        (None, _) => return Err(mismatch("true or false (compare numbers: FIELD < VALUE)")),
+        (Some((op, Literal::Bool(want))), serde_json::Value::Bool(b)) => match op {
+            CmpOp::Eq => b == want,
+            CmpOp::Ne => b != want,
+            _ => return Err(mismatch("ordered (use == or != with true/false)")),
+        },
+        (Some((op, Literal::Number(want))), serde_json::Value::Number(n)) => {
+            let Some(x) = n.as_f64() else {
+                return Err(mismatch("read as a number"));
+            };
+            match op {
+                CmpOp::Eq => x == *want,
+                CmpOp::Ne => x != *want,
+                CmpOp::Lt => x < *want,
+                CmpOp::Le => x <= *want,
+                CmpOp::Gt => x > *want,
+                CmpOp::Ge => x >= *want,
+            }
+        }
+        (Some((_, Literal::Bool(_))), _) => return Err(mismatch("compared with true/false")),
+        (Some((_, Literal::Number(_))), _) => return Err(mismatch("compared with a number")),
+    };
+    Ok(AssertionOutcome {
+        expr: text,
+        of: latest.kind().to_string(),
+        actual: actual.clone(),
+        passed,
+    })
+}
+
+#[cfg(test)]
+mod tests;

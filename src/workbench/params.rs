@@ -1,0 +1,530 @@
+//! The workbench's tunable parameters: one struct ([`Params`]) and one table ([`PARAMS`]) of
+//! name, unit, range, default and meaning that `help`, validation, completion and the TUI share.
+
+use serde::{Deserialize, Serialize};
+
+use super::WorkbenchError;
+
+/// The policy-search method the later stages run (`set method mp-ilqg`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    /// iLQG guided by the motion plan (the paper's method). Default.
+    #[serde(rename = "mp-ilqg")]
+    MpIlqg,
+    /// iLQG with the standard distance-to-goal cost.
+    #[serde(rename = "ilqg")]
+    Ilqg,
+    /// The PD controller tracking the motion plan, without learning.
+    #[serde(rename = "mp-pd")]
+    MpPd,
+}
+
+impl Method {
+    /// Every method's name, default first.
+    pub const NAMES: &'static [&'static str] = &["mp-ilqg", "ilqg", "mp-pd"];
+
+    /// The name used in the command language and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::MpIlqg => "mp-ilqg",
+            Method::Ilqg => "ilqg",
+            Method::MpPd => "mp-pd",
+        }
+    }
+
+    /// Parse a method name (`mp-ilqg`, `ilqg`, `mp-pd`).
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "mp-ilqg" => Some(Method::MpIlqg),
+            "ilqg" => Some(Method::Ilqg),
+            "mp-pd" => Some(Method::MpPd),
+            _ => None,
+        }
+    }
+}
+
+/// A parameter's value as the command language and the session log carry it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ParamValue {
+    /// A whole number (step counts, sample counts, the seed).
+    Integer(u64),
+    /// A real number.
+    Real(f64),
+    /// One of a fixed set of names (the method).
+    Choice(String),
+}
+
+impl std::fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ParamValue::Integer(v) => write!(f, "{v}"),
+            ParamValue::Real(v) => write!(f, "{v}"),
+            ParamValue::Choice(s) => f.write_str(s),
+        }
+    }
+}
+
+/// What kind of value a parameter takes, its range and its default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamKind {
+    /// A real number in `[min, max]`.
+    Real {
+        /// Smallest allowed value.
+        min: f64,
+        /// Largest allowed value.
+        max: f64,
+        /// The default.
+        default: f64,
+    },
+    /// A whole number in `[min, max]`.
+    Integer {
+        /// Smallest allowed value.
+        min: u64,
+        /// Largest allowed value.
+        max: u64,
+        /// The default.
+        default: u64,
+    },
+    /// One of `choices`.
+    Choice {
+        /// The allowed names.
+        choices: &'static [&'static str],
+        /// The default.
+        default: &'static str,
+    },
+}
+
+/// One row of the parameter table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamInfo {
+    /// The name in the command language (`kp`).
+    pub name: &'static str,
+    /// The unit (`1/s^2`, `steps`, `mm`, or `-` for none).
+    pub unit: &'static str,
+    /// Kind, range and default.
+    pub kind: ParamKind,
+    /// What it means, in one line.
+    pub doc: &'static str,
+}
+
+impl ParamInfo {
+    /// The default value.
+    pub fn default_value(&self) -> ParamValue {
+        match self.kind {
+            ParamKind::Real { default, .. } => ParamValue::Real(default),
+            ParamKind::Integer { default, .. } => ParamValue::Integer(default),
+            ParamKind::Choice { default, .. } => ParamValue::Choice(default.to_string()),
+        }
+    }
+
+    /// The allowed range or choices, for messages and `help` (`[0, 10000]`, `mp-ilqg|ilqg|mp-pd`).
+    pub fn range(&self) -> String {
+        match self.kind {
+            ParamKind::Real { min, max, .. } => format!("[{min}, {max}]"),
+            ParamKind::Integer { min, max, .. } => format!("{min}..={max} (whole number)"),
+            ParamKind::Choice { choices, .. } => choices.join("|"),
+        }
+    }
+
+    /// Parse the text of a value (`set NAME TEXT`) and check its range.
+    pub fn parse_value(&self, text: &str) -> Result<ParamValue, WorkbenchError> {
+        let v = match self.kind {
+            ParamKind::Real { .. } => match text.parse::<f64>() {
+                Ok(v) => ParamValue::Real(v),
+                Err(_) => return Err(self.bad(text, "it is not a number")),
+            },
+            ParamKind::Integer { .. } => match text.parse::<u64>() {
+                Ok(v) => ParamValue::Integer(v),
+                Err(_) => return Err(self.bad(text, "it is not a whole number")),
+            },
+            ParamKind::Choice { .. } => ParamValue::Choice(text.to_string()),
+        };
+        self.check(&v)?;
+        Ok(v)
+    }
+
+    /// Check a value's kind and range (values from JSON or replay come through here too).
+    pub fn check(&self, v: &ParamValue) -> Result<(), WorkbenchError> {
+        match (self.kind, v) {
+            (ParamKind::Real { min, max, .. }, ParamValue::Real(x)) => {
+                if x.is_finite() && *x >= min && *x <= max {
+                    Ok(())
+                } else {
+                    Err(self.bad(&x.to_string(), "it is out of range"))
+                }
+            }
+            // A whole number where a real is expected is fine (JSON writes 50.0 as 50 sometimes).
+            (ParamKind::Real { min, max, .. }, ParamValue::Integer(i)) => {
+                let x = *i as f64;
+                if x >= min && x <= max {
+                    Ok(())
+                } else {
+                    Err(self.bad(&i.to_string(), "it is out of range"))
+                }
+            }
+            (ParamKind::Integer { min, max, .. }, ParamValue::Integer(i)) => {
+                if *i >= min && *i <= max {
+                    Ok(())
+                } else {
+                    Err(self.bad(&i.to_string(), "it is out of range"))
+                }
+            }
+            (ParamKind::Choice { choices, .. }, ParamValue::Choice(s)) => {
+                if choices.contains(&s.as_str()) {
+                    Ok(())
+                } else {
+                    Err(self.bad(s, "it is not one of the choices"))
+                }
+            }
+            (_, other) => Err(self.bad(&other.to_string(), "it is the wrong kind of value")),
+        }
+    }
+
+    fn bad(&self, value: &str, why: &str) -> WorkbenchError {
+        WorkbenchError::BadParamValue {
+            name: self.name.to_string(),
+            value: value.to_string(),
+            reason: why.to_string(),
+            allowed: self.range(),
+            unit: self.unit.to_string(),
+        }
+    }
+}
+
+/// The parameter table, in the order `help` and the TUI list it.
+pub const PARAMS: &[ParamInfo] = &[
+    ParamInfo {
+        name: "kp",
+        unit: "1/s^2",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 10000.0,
+            default: 50.0,
+        },
+        doc: "proportional gain Kp of the PD warm start u = G[Kp(q*-q) + Kd(qd*-qd)]; a task load sets it from controller.kp",
+    },
+    ParamInfo {
+        name: "kd",
+        unit: "1/s",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 1000.0,
+            default: 9.0,
+        },
+        doc: "derivative gain Kd of the PD warm start; a task load sets it from controller.kd",
+    },
+    ParamInfo {
+        name: "t_traj",
+        unit: "steps",
+        kind: ParamKind::Integer {
+            min: 1,
+            max: 2000,
+            default: 80,
+        },
+        doc: "reference points along the motion plan (T = t_traj + t_final); a task load sets it from horizon.t_traj",
+    },
+    ParamInfo {
+        name: "t_final",
+        unit: "steps",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: 2000,
+            default: 20,
+        },
+        doc: "reference points on the goal after the plan; a task load sets it from horizon.t_final",
+    },
+    ParamInfo {
+        name: "samples",
+        unit: "rollouts",
+        kind: ParamKind::Integer {
+            min: 1,
+            max: 100,
+            default: 5,
+        },
+        doc: "rollouts per iLQG iteration (N)",
+    },
+    ParamInfo {
+        name: "kl_step",
+        unit: "nats/step",
+        kind: ParamKind::Real {
+            min: 0.001,
+            max: 10.0,
+            default: 0.2,
+        },
+        doc: "KL step of the trajectory optimisation per time step (times T)",
+    },
+    ParamInfo {
+        name: "alpha",
+        unit: "m^2",
+        kind: ParamKind::Real {
+            min: 1e-12,
+            max: 1.0,
+            default: 1e-5,
+        },
+        doc: "alpha of the cost l(d) = |d|^2 + log(alpha + |d|^2)",
+    },
+    ParamInfo {
+        name: "fixed_pos_mm",
+        unit: "mm",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 50.0,
+            default: 2.0,
+        },
+        doc: "std. dev. of the fixed part's estimated position, per axis; a task load sets it from noise.fixed_pos_mm",
+    },
+    ParamInfo {
+        name: "fixed_rot_deg",
+        unit: "deg",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 30.0,
+            default: 1.0,
+        },
+        doc: "std. dev. of the fixed part's estimated orientation, per axis; a task load sets it from noise.fixed_rot_deg",
+    },
+    ParamInfo {
+        name: "grasp_pos_mm",
+        unit: "mm",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 50.0,
+            default: 0.5,
+        },
+        doc: "std. dev. of the true grasp position against nominal, per axis; a task load sets it from noise.grasp_pos_mm",
+    },
+    ParamInfo {
+        name: "grasp_rot_deg",
+        unit: "deg",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 30.0,
+            default: 1.0,
+        },
+        doc: "std. dev. of the true grasp orientation against nominal, per axis; a task load sets it from noise.grasp_rot_deg",
+    },
+    ParamInfo {
+        name: "seed",
+        unit: "-",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: u64::MAX,
+            default: 0,
+        },
+        doc: "root of every random stream of the later stages (the seed tree)",
+    },
+    ParamInfo {
+        name: "method",
+        unit: "-",
+        kind: ParamKind::Choice {
+            choices: Method::NAMES,
+            default: "mp-ilqg",
+        },
+        doc: "policy search method: mp-ilqg (plan-guided, the paper's), ilqg (distance cost), mp-pd (PD on the plan)",
+    },
+];
+
+/// The row of parameter `name` (case-insensitive), or an error listing the names there are.
+pub fn param_info(name: &str) -> Result<&'static ParamInfo, WorkbenchError> {
+    let lower = name.to_ascii_lowercase();
+    PARAMS
+        .iter()
+        .find(|p| p.name == lower)
+        .ok_or_else(|| WorkbenchError::UnknownParam {
+            name: name.to_string(),
+            known: PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+        })
+}
+
+/// Every parameter of a working session, in SI units except where the name says otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    /// Proportional gain of the PD warm start (1/s^2).
+    pub kp: f64,
+    /// Derivative gain of the PD warm start (1/s).
+    pub kd: f64,
+    /// Reference points along the plan (steps).
+    pub t_traj: u64,
+    /// Reference points on the goal after the plan (steps).
+    pub t_final: u64,
+    /// Rollouts per iLQG iteration.
+    pub samples: u64,
+    /// KL step per time step (nats).
+    pub kl_step: f64,
+    /// Cost alpha (m^2).
+    pub alpha: f64,
+    /// Fixed-part position estimate std. dev. (mm).
+    pub fixed_pos_mm: f64,
+    /// Fixed-part orientation estimate std. dev. (deg).
+    pub fixed_rot_deg: f64,
+    /// Grasp position std. dev. (mm).
+    pub grasp_pos_mm: f64,
+    /// Grasp orientation std. dev. (deg).
+    pub grasp_rot_deg: f64,
+    /// Root seed of the seed tree.
+    pub seed: u64,
+    /// Policy-search method.
+    pub method: Method,
+}
+
+impl Default for Params {
+    /// The table's defaults.
+    fn default() -> Self {
+        Params {
+            kp: 50.0,
+            kd: 9.0,
+            t_traj: 80,
+            t_final: 20,
+            samples: 5,
+            kl_step: 0.2,
+            alpha: 1e-5,
+            fixed_pos_mm: 2.0,
+            fixed_rot_deg: 1.0,
+            grasp_pos_mm: 0.5,
+            grasp_rot_deg: 1.0,
+            seed: 0,
+            method: Method::MpIlqg,
+        }
+    }
+}
+
+impl Params {
+    /// The current value of parameter `name` (a name from [`PARAMS`]).
+    pub fn get(&self, name: &str) -> Result<ParamValue, WorkbenchError> {
+        let info = param_info(name)?;
+        Ok(match info.name {
+            "kp" => ParamValue::Real(self.kp),
+            "kd" => ParamValue::Real(self.kd),
+            "t_traj" => ParamValue::Integer(self.t_traj),
+            "t_final" => ParamValue::Integer(self.t_final),
+            "samples" => ParamValue::Integer(self.samples),
+            "kl_step" => ParamValue::Real(self.kl_step),
+            "alpha" => ParamValue::Real(self.alpha),
+            "fixed_pos_mm" => ParamValue::Real(self.fixed_pos_mm),
+            "fixed_rot_deg" => ParamValue::Real(self.fixed_rot_deg),
+            "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
+            "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
+            "seed" => ParamValue::Integer(self.seed),
+            _ => ParamValue::Choice(self.method.name().to_string()),
+        })
+    }
+
+    /// Set parameter `name` to `value` after checking it against the table; returns the
+    /// value it had before. On error nothing changes.
+    pub fn set(&mut self, name: &str, value: &ParamValue) -> Result<ParamValue, WorkbenchError> {
+        let info = param_info(name)?;
+        info.check(value)?;
+        let old = self.get(info.name)?;
+        let real = match value {
+            ParamValue::Real(x) => *x,
+            ParamValue::Integer(i) => *i as f64,
+            ParamValue::Choice(_) => f64::NAN,
+        };
+        let int = match value {
+            ParamValue::Integer(i) => *i,
+            _ => 0,
+        };
+        match info.name {
+            "kp" => self.kp = real,
+            "kd" => self.kd = real,
+            "t_traj" => self.t_traj = int,
+            "t_final" => self.t_final = int,
+            "samples" => self.samples = int,
+            "kl_step" => self.kl_step = real,
+            "alpha" => self.alpha = real,
+            "fixed_pos_mm" => self.fixed_pos_mm = real,
+            "fixed_rot_deg" => self.fixed_rot_deg = real,
+            "grasp_pos_mm" => self.grasp_pos_mm = real,
+            "grasp_rot_deg" => self.grasp_rot_deg = real,
+            "seed" => self.seed = int,
+            _ => {
+                if let ParamValue::Choice(s) = value {
+                    // check() accepted it, so it is one of Method::NAMES.
+                    if let Some(m) = Method::parse(s) {
+                        self.method = m;
+                    }
+                }
+            }
+        }
+        Ok(old)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_defaults_match_struct_defaults_and_ranges() {
+        let p = Params::default();
+        for info in PARAMS {
+            assert_eq!(
+                p.get(info.name).unwrap(),
+                info.default_value(),
+                "{}",
+                info.name
+            );
+            info.check(&info.default_value()).unwrap();
+        }
+        // Every field of Params is in the table (the struct has 13 fields).
+        let v = serde_json::to_value(&p).unwrap();
+        assert_eq!(v.as_object().unwrap().len(), PARAMS.len());
+        for info in PARAMS {
+            assert!(
+                v.get(info.name).is_some(),
+                "{} missing from Params",
+                info.name
+            );
+        }
+    }
+
+    #[test]
+    fn set_validates_and_returns_old() {
+        let mut p = Params::default();
+        let old = p.set("Kp", &ParamValue::Real(60.0)).unwrap();
+        assert_eq!(old, ParamValue::Real(50.0));
+        assert_eq!(p.kp, 60.0);
+        let e = p
+            .set("kp", &ParamValue::Real(-1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("kp") && e.contains("-1") && e.contains("[0, 10000]"),
+            "{e}"
+        );
+        assert_eq!(p.kp, 60.0, "a rejected value changes nothing");
+        assert!(p.set("kp", &ParamValue::Real(f64::NAN)).is_err());
+        assert!(p.set("samples", &ParamValue::Real(2.5)).is_err());
+        assert!(p.set("samples", &ParamValue::Integer(0)).is_err());
+        p.set("method", &ParamValue::Choice("mp-pd".into()))
+            .unwrap();
+        assert_eq!(p.method, Method::MpPd);
+        let e = p
+            .set("method", &ParamValue::Choice("sgd".into()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("mp-ilqg|ilqg|mp-pd"), "{e}");
+        let e = p
+            .set("gain", &ParamValue::Real(1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gain") && e.contains("kl_step"), "{e}");
+        let seed = u64::MAX;
+        p.set("seed", &ParamValue::Integer(seed)).unwrap();
+        assert_eq!(p.seed, seed);
+    }
+
+    #[test]
+    fn parse_value_checks_text() {
+        let kp = param_info("kp").unwrap();
+        assert_eq!(kp.parse_value("75.5").unwrap(), ParamValue::Real(75.5));
+        assert!(kp.parse_value("fast").is_err());
+        assert!(kp.parse_value("1e5").is_err());
+        let s = param_info("samples").unwrap();
+        assert_eq!(s.parse_value("7").unwrap(), ParamValue::Integer(7));
+        assert!(s.parse_value("7.0").is_err());
+        assert!(s.parse_value("101").is_err());
+    }
+}

@@ -1,0 +1,355 @@
+use super::*;
+
+/// The fixture task of `sessions/fixture`, copied into a temporary directory.
+fn fixture() -> (tempfile::TempDir, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sessions/fixture");
+    for f in ["task.toml", "block.stl", "peg.stl", "robot.urdf"] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    let p = dir.path().join("task.toml").display().to_string();
+    (dir, p)
+}
+
+fn set(name: &str, value: ParamValue) -> Action {
+    Action::SetParam {
+        name: name.into(),
+        value,
+    }
+}
+
+fn assert_action(text: &str) -> Action {
+    Action::Assert {
+        expr: command::parse_assert(1, text).unwrap(),
+    }
+}
+
+#[test]
+fn load_task_reports_the_file_and_takes_its_parameters() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(3);
+    let Outcome::TaskLoaded(t) = wb.apply(Action::LoadTask { task: path.clone() }).unwrap() else {
+        panic!("wrong outcome kind")
+    };
+    assert_eq!(t.name, "fixture");
+    assert_eq!(t.origin, path);
+    assert_eq!(t.starts, vec!["easy", "hard"]);
+    assert_eq!(t.horizon, 50, "t_traj 40 + t_final 10");
+    assert_eq!(t.params.kp, 40.0);
+    assert_eq!(wb.params().kd, 8.0);
+    assert_eq!(wb.params().seed, 3, "loading a task keeps the seed");
+    // The content hash covers the named files: change a mesh byte and it changes.
+    let h1 = t.content_hash.clone();
+    let mesh = std::path::Path::new(&path).with_file_name("peg.stl");
+    let mut bytes = std::fs::read(&mesh).unwrap();
+    bytes.push(b'\n');
+    std::fs::write(&mesh, bytes).unwrap();
+    let Outcome::TaskLoaded(t2) = wb.apply(Action::LoadTask { task: path }).unwrap() else {
+        panic!()
+    };
+    assert_ne!(h1, t2.content_hash);
+    assert_eq!(h1.len(), 16);
+}
+
+#[test]
+fn missing_task_and_missing_start_are_bad_input_and_change_nothing() {
+    let mut wb = Workbench::new(0);
+    let e = wb
+        .apply(Action::LoadTask {
+            task: "/no/such/task.toml".into(),
+        })
+        .unwrap_err();
+    assert!(e.is_bad_input());
+    assert!(e.to_string().contains("/no/such/task.toml"), "{e}");
+    let e = wb
+        .apply(Action::SetStart {
+            start: "easy".into(),
+        })
+        .unwrap_err();
+    assert!(matches!(e, WorkbenchError::NoTask { .. }), "{e}");
+    let (_d, path) = fixture();
+    wb.apply(Action::LoadTask { task: path }).unwrap();
+    let e = wb
+        .apply(Action::SetStart {
+            start: "medium".into(),
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("medium") && e.contains("easy, hard"), "{e}");
+    assert_eq!(wb.state().start, None);
+    let Outcome::StartSet(s) = wb
+        .apply(Action::SetStart {
+            start: "hard".into(),
+        })
+        .unwrap()
+    else {
+        panic!()
+    };
+    assert_eq!(s.xyz, [0.55, 0.1, 0.12]);
+    assert_eq!(s.rpy, [0.0, 0.0, 0.5]);
+    assert_eq!(wb.history().len(), 5, "errors are in the history too");
+    assert!(wb.history()[0].result.is_err());
+}
+
+#[test]
+fn set_reports_old_and_new_and_rejects_out_of_range() {
+    let mut wb = Workbench::new(0);
+    let Outcome::ParamSet(p) = wb.apply(set("kp", ParamValue::Real(60.0))).unwrap() else {
+        panic!()
+    };
+    assert_eq!(
+        (p.old, p.new),
+        (ParamValue::Real(50.0), ParamValue::Real(60.0))
+    );
+    assert_eq!(p.unit, "1/s^2");
+    let e = wb.apply(set("t_traj", ParamValue::Integer(0))).unwrap_err();
+    assert!(e.is_bad_input());
+    let msg = e.to_string();
+    assert!(
+        msg.contains("t_traj") && msg.contains('0') && msg.contains("1..=2000"),
+        "{msg}"
+    );
+    assert_eq!(wb.params().t_traj, 80);
+}
+
+#[test]
+fn assertions_check_the_latest_subject_outcome() {
+    let mut wb = Workbench::new(0);
+    let e = wb.apply(assert_action("new == 1")).unwrap_err();
+    assert!(matches!(e, WorkbenchError::NoOutcome { .. }), "{e}");
+    wb.apply(set("samples", ParamValue::Integer(12))).unwrap();
+    let pass = |o: Outcome| match o {
+        Outcome::Assertion(a) => a.passed,
+        _ => panic!("not an assertion"),
+    };
+    assert!(pass(wb.apply(assert_action("new == 12")).unwrap()));
+    // The assertion itself did not become the subject: old is still there.
+    assert!(pass(wb.apply(assert_action("old == 5")).unwrap()));
+    assert!(pass(wb.apply(assert_action("new <= 12")).unwrap()));
+    assert!(pass(wb.apply(assert_action("new >= 12")).unwrap()));
+    assert!(pass(wb.apply(assert_action("new != 11")).unwrap()));
+    assert!(pass(wb.apply(assert_action("new > 11.5")).unwrap()));
+    assert!(!pass(wb.apply(assert_action("new < 12")).unwrap()));
+    let o = wb.apply(assert_action("new > 12")).unwrap();
+    assert!(o.is_failed_assertion());
+    let e = wb
+        .apply(assert_action("final_distance_mm < 2"))
+        .unwrap_err();
+    let msg = e.to_string();
+    assert!(e.is_bad_input());
+    assert!(
+        msg.contains("final_distance_mm") && msg.contains("param_set") && msg.contains("new, old"),
+        "{msg}"
+    );
+    let e = wb.apply(assert_action("new")).unwrap_err();
+    assert!(matches!(e, WorkbenchError::TypeMismatch { .. }), "{e}");
+    let e = wb.apply(assert_action("new == true")).unwrap_err();
+    assert!(matches!(e, WorkbenchError::TypeMismatch { .. }), "{e}");
+}
+
+#[test]
+fn boolean_fields_and_nested_paths() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    wb.apply(Action::LoadTask { task: path }).unwrap();
+    let pass = |o: Outcome| matches!(o, Outcome::Assertion(a) if a.passed);
+    assert!(pass(wb.apply(assert_action("params.kp == 40")).unwrap()));
+    assert!(pass(wb.apply(assert_action("horizon == 50")).unwrap()));
+    assert!(pass(wb.apply(assert_action("success_mm < 2.5")).unwrap()));
+    // A synthetic outcome with a boolean, through the same checker the workbench uses.
+    let o = Outcome::Assertion(AssertionOutcome {
+        expr: "x".into(),
+        of: "param_set".into(),
+        actual: serde_json::Value::Bool(false),
+        passed: true,
+    });
+    let e = command::parse_assert(1, "passed").unwrap();
+    assert!(check_assert(Some(&o), &e).unwrap().passed);
+    let e = command::parse_assert(1, "passed == false").unwrap();
+    assert!(!check_assert(Some(&o), &e).unwrap().passed);
+    let e = command::parse_assert(1, "passed != false").unwrap();
+    assert!(check_assert(Some(&o), &e).unwrap().passed);
+    let e = command::parse_assert(1, "passed < 1").unwrap();
+    assert!(check_assert(Some(&o), &e).is_err());
+}
+
+#[test]
+fn a_job_gives_the_same_bits_as_the_blocking_path() {
+    let (_d, path) = fixture();
+    let actions = vec![
+        Action::LoadTask { task: path },
+        Action::SetStart {
+            start: "easy".into(),
+        },
+        set("kl_step", ParamValue::Real(0.1 + 0.2)),
+        Action::SaveArtifact { name: None },
+        Action::Help,
+    ];
+    let mut blocking = Workbench::new(9);
+    let mut jobs = Workbench::new(9);
+    for a in actions {
+        let mut steps_blocking = Vec::new();
+        let o1 = blocking
+            .apply_with_progress(a.clone(), &mut |p| steps_blocking.push(p.clone()))
+            .unwrap();
+        let handle = jobs.spawn(a);
+        let mut steps_job = Vec::new();
+        let finished = handle.wait(&mut |p| steps_job.push(p.clone()));
+        let o2 = jobs.finish(finished).unwrap();
+        assert_eq!(
+            serde_json::to_value(&o1).unwrap(),
+            serde_json::to_value(&o2).unwrap()
+        );
+        assert_eq!(steps_blocking, steps_job);
+    }
+    assert_eq!(blocking.params(), jobs.params());
+    assert_eq!(blocking.state().start.as_deref(), Some("easy"));
+    assert_eq!(jobs.state().start.as_deref(), Some("easy"));
+    assert_eq!(blocking.take_artifacts(), jobs.take_artifacts());
+}
+
+#[test]
+fn polling_a_job_sees_progress_then_the_end() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    let mut h = wb.spawn(Action::LoadTask { task: path });
+    let mut progress = 0;
+    let finished = loop {
+        match h.try_next() {
+            Some(JobEvent::Progress(p)) => {
+                assert!(p.done <= p.total);
+                progress += 1;
+            }
+            Some(JobEvent::Finished(f)) => break *f,
+            None => std::thread::yield_now(),
+        }
+    };
+    assert!(h.try_next().is_none());
+    assert_eq!(progress, 3, "load, hash, done");
+    // The state changes only when the finished job is committed.
+    assert!(wb.state().task.is_none());
+    wb.finish(finished).unwrap();
+    assert_eq!(
+        wb.state().task.as_ref().map(|t| t.task.spec.name.as_str()),
+        Some("fixture")
+    );
+}
+
+#[test]
+fn a_cancelled_job_changes_nothing() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    let h = wb.spawn(Action::LoadTask { task: path });
+    h.cancel();
+    // The token is checked after reading the file; the job may have passed that point, in
+    // which case it also checks after hashing. Either way a cancelled load finishes Cancelled
+    // unless it had already finished when the flag was set.
+    let f = h.wait(&mut |_| {});
+    match wb.finish(f) {
+        Err(e) => {
+            assert!(matches!(e, WorkbenchError::Cancelled { .. }), "{e}");
+            assert!(!e.is_bad_input());
+            assert!(wb.state().task.is_none());
+        }
+        Ok(_) => assert!(wb.state().task.is_some()),
+    }
+    // Deterministically: a token set before the stage runs.
+    let cancel = AtomicBool::new(true);
+    let mut sink = |_: &Progress| {};
+    let mut ctx = JobCtx {
+        progress: &mut sink,
+        cancel: &cancel,
+        action: "task x".into(),
+    };
+    let (_d2, p2) = fixture();
+    let r = execute(
+        Workbench::new(0).state().clone(),
+        &Action::LoadTask { task: p2 },
+        &mut ctx,
+    );
+    assert!(matches!(r, Err(WorkbenchError::Cancelled { .. })));
+}
+
+#[test]
+fn a_stale_job_is_refused() {
+    let mut wb = Workbench::new(0);
+    let h = wb.spawn(set("kp", ParamValue::Real(70.0)));
+    wb.apply(set("kd", ParamValue::Real(5.0))).unwrap();
+    let e = wb.finish(h.wait(&mut |_| {})).unwrap_err();
+    assert!(matches!(e, WorkbenchError::StaleJob { .. }), "{e}");
+    assert_eq!(wb.params().kp, 50.0);
+    assert_eq!(wb.params().kd, 5.0);
+}
+
+#[test]
+fn save_writes_params_and_task_deterministically() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    let e = wb.apply(Action::SaveArtifact { name: None }).unwrap_err();
+    assert!(matches!(e, WorkbenchError::NoTask { .. }));
+    wb.apply(Action::LoadTask { task: path.clone() }).unwrap();
+    wb.apply(set("kp", ParamValue::Real(61.25))).unwrap();
+    let Outcome::Saved(s) = wb.apply(Action::SaveArtifact { name: None }).unwrap() else {
+        panic!()
+    };
+    assert_eq!(s.artifact, "save-001.json");
+    let arts = wb.take_artifacts();
+    assert_eq!(arts.len(), 1);
+    assert!(wb.take_artifacts().is_empty());
+    assert_eq!(arts[0].bytes.len() as u64, s.bytes);
+    assert_eq!(
+        s.hash,
+        format!(
+            "{:016x}",
+            crate::task::fnv1a64(&arts[0].bytes, crate::task::FNV_OFFSET)
+        )
+    );
+    let v: serde_json::Value = serde_json::from_slice(&arts[0].bytes).unwrap();
+    assert_eq!(v["params"]["kp"], serde_json::json!(61.25));
+    assert_eq!(v["task"], "fixture");
+    let params: Params = serde_json::from_value(v["params"].clone()).unwrap();
+    assert_eq!(&params, wb.params());
+    let Outcome::Saved(s2) = wb
+        .apply(Action::SaveArtifact {
+            name: Some("mine".into()),
+        })
+        .unwrap()
+    else {
+        panic!()
+    };
+    assert_eq!(s2.artifact, "mine.json");
+    assert_eq!(s2.hash, s.hash, "same state, same bytes");
+    let e = wb
+        .apply(Action::SaveArtifact {
+            name: Some("../evil".into()),
+        })
+        .unwrap_err();
+    assert!(matches!(e, WorkbenchError::BadArtifactName { .. }));
+}
+
+#[test]
+fn actions_and_outcomes_round_trip_through_json() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    for a in [
+        Action::LoadTask { task: path },
+        set("alpha", ParamValue::Real(1.0 / 3.0)),
+        assert_action("new < 0.34"),
+        set("seed", ParamValue::Integer(u64::MAX)),
+        set("method", ParamValue::Choice("ilqg".into())),
+        Action::Help,
+    ] {
+        let text = serde_json::to_string(&a).unwrap();
+        assert_eq!(serde_json::from_str::<Action>(&text).unwrap(), a);
+        let o = wb.apply(a).unwrap();
+        let text = serde_json::to_string(&o).unwrap();
+        let back: Outcome = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, o);
+        assert_eq!(
+            serde_json::to_value(&back).unwrap(),
+            serde_json::from_str::<serde_json::Value>(&text).unwrap()
+        );
+    }
+    assert_eq!(wb.params().alpha.to_bits(), (1.0f64 / 3.0).to_bits());
+    assert_eq!(wb.params().seed, u64::MAX);
+}
