@@ -30,6 +30,7 @@ pub mod cad;
 pub mod robot;
 pub mod scene;
 pub mod seed;
+pub mod session;
 pub mod task;
 pub mod tui;
 pub mod workbench;
