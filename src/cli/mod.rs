@@ -1,5 +1,6 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
+pub mod session;
 mod task;
 
 use crate::{Cli, Command, Exit};
@@ -8,6 +9,9 @@ use crate::{Cli, Command, Exit};
 pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
     match &cli.command {
         Some(Command::Tasks { json }) => task::tasks(*json),
+        Some(Command::Run { script, json }) => session::run(cli, script, *json),
+        Some(Command::Sessions { action, json }) => session::sessions(cli, action, *json),
+        Some(Command::Replay { id, verify, json }) => session::replay(cli, id, *verify, *json),
         None => task::tasks(false),
     }
 }
