@@ -142,6 +142,13 @@ fn a_failed_assertion_exits_1_and_is_recorded() {
     assert_eq!(o.code, 1, "{}\n{}", o.stdout, o.stderr);
     assert!(o.stderr.contains("line 3"), "{}", o.stderr);
     assert!(o.stdout.contains("1 assertion failed"), "{}", o.stdout);
+    // stderr is a pipe here: progress comes as plain lines, one per action and phase.
+    assert!(o.stderr.contains("[1/4] line 1: task "), "{}", o.stderr);
+    assert!(o.stderr.contains("hash 1/3"), "{}", o.stderr);
+    assert!(
+        !o.stderr.contains('\r'),
+        "no carriage returns off a terminal"
+    );
     let id = env.ids().pop().unwrap();
     // Replay re-computes the same failure: no mismatch, exit 0.
     let mut c = env.cmd();

@@ -488,6 +488,43 @@ mod tests {
     }
 
     #[test]
+    fn odd_input_is_an_error_never_a_panic() {
+        for text in [
+            "assert",
+            "assert ==",
+            "assert <",
+            "assert é<3",
+            "assert x <= é",
+            "assert ===",
+            "assert !x",
+            "assert x !",
+            "assert x == == 3",
+            "set",
+            "set kp",
+            "set é 3",
+            "set kp 1 2",
+            "set seed 1.5",
+            "set seed -1",
+            "set method",
+            "task",
+            "start a b",
+            "save a b",
+            "save é",
+            "héllo",
+            "\u{0}",
+            "set kl_step inf",
+            "set kp NaN",
+            "assert x < 1e999",
+        ] {
+            assert!(parse_line(7, text).is_err(), "{text:?} should be rejected");
+            let _ = complete(text);
+        }
+        for ok in ["#", "   ", "\t# x", "task peg#c"] {
+            assert!(parse_line(1, ok).is_ok(), "{ok:?}");
+        }
+    }
+
+    #[test]
     fn display_round_trips_through_the_parser() {
         let script = "task peg\nstart hard\nset kp 60.5\nset samples 3\nset method mp-pd\nassert new == 3\nsave\nsave mine\nhelp\n";
         for l in parse_script(script).unwrap() {
