@@ -17,9 +17,10 @@
 //! place (then the directory is fsynced), so a reader sees the old or the new file, never half
 //! of one. A last line without its newline is a torn write: it is reported as a warning and
 //! ignored, and nothing before it is lost. A session without an `end` record is
-//! *interrupted*. The manifest's `task`, `task_hash` and `params` describe the state after the
-//! latest action; `seed` and `started` are as the session was opened, which is what replay
-//! needs ([`replay::verify`]).
+//! *interrupted*. The manifest's `task` and `task_hash` are those of the latest task loaded,
+//! and its `params` those at the latest task load or, once the session has finished, at its
+//! end (every change is in the log); `seed` and `started` are as the session was opened,
+//! which is what replay needs ([`replay::verify`]).
 
 pub mod replay;
 pub mod time;
@@ -144,7 +145,7 @@ pub struct Manifest {
     pub seed: u64,
     /// When the session was opened (RFC 3339 UTC).
     pub started: String,
-    /// The parameters after the latest action.
+    /// The parameters at the latest task load, or at the end of a finished session.
     pub params: Params,
 }
 
@@ -388,6 +389,7 @@ impl Store {
             assertions_failed: 0,
             errors: 0,
             opened: std::time::Instant::now(),
+            last_params: None,
         })
     }
 
@@ -617,6 +619,7 @@ pub struct SessionWriter {
     assertions_failed: usize,
     errors: usize,
     opened: std::time::Instant,
+    last_params: Option<Params>,
 }
 
 impl SessionWriter {
@@ -681,20 +684,12 @@ impl SessionWriter {
         let st = wb.state();
         let task = st.task.as_ref().map(|t| t.task.spec.name.clone());
         let hash = st.task.as_ref().map(|t| t.content_hash.clone());
-        if task != self.manifest.task
-            || hash != self.manifest.task_hash
-            || st.params != self.manifest.params
-        {
-            let mut m = self.manifest.clone();
-            m.task = task;
-            m.task_hash = hash;
-            m.params = st.params.clone();
-            write_atomic(
-                &self.dir.join("manifest.json"),
-                &to_json_pretty(&m, "the manifest")?,
-            )?;
-            self.manifest = m;
+        if task != self.manifest.task || hash != self.manifest.task_hash {
+            // Parameters alone do not rewrite the manifest (the log has every change, and
+            // three fsyncs per `set` would triple its cost); finish() brings them up to date.
+            self.update_manifest(task, hash, st.params.clone())?;
         }
+        self.last_params = Some(st.params.clone());
         let (outcome, error) = match result {
             Ok(o) => (
                 Some(
@@ -748,8 +743,33 @@ impl SessionWriter {
         Ok(result)
     }
 
-    /// Write the end record: the session finished cleanly.
+    fn update_manifest(
+        &mut self,
+        task: Option<String>,
+        task_hash: Option<String>,
+        params: Params,
+    ) -> Result<(), SessionError> {
+        let mut m = self.manifest.clone();
+        m.task = task;
+        m.task_hash = task_hash;
+        m.params = params;
+        write_atomic(
+            &self.dir.join("manifest.json"),
+            &to_json_pretty(&m, "the manifest")?,
+        )?;
+        self.manifest = m;
+        Ok(())
+    }
+
+    /// Write the end record: the session finished cleanly. The manifest's parameters are
+    /// brought up to date first.
     pub fn finish(mut self) -> Result<EndRecord, SessionError> {
+        if let Some(p) = self.last_params.take()
+            && p != self.manifest.params
+        {
+            let (t, h) = (self.manifest.task.clone(), self.manifest.task_hash.clone());
+            self.update_manifest(t, h, p)?;
+        }
         let end = EndRecord {
             actions: self.next_index,
             assertions_failed: self.assertions_failed,

@@ -133,6 +133,10 @@ fn a_torn_last_line_is_a_warning_and_nothing_before_it_is_lost() {
     assert_eq!(s.warnings.len(), 1);
     assert!(s.warnings[0].contains("line 6") && s.warnings[0].contains("incomplete"));
     assert!(s.interrupted());
+    assert_eq!(
+        s.manifest.params.kp, 40.0,
+        "an unfinished session's manifest has the params of its task load"
+    );
     assert!(replay::verify(&s, &mut |_, _| {}).mismatches.is_empty());
     let l = store.list().unwrap();
     assert_eq!(l.sessions[0].actions, 5);
