@@ -2,11 +2,11 @@
 //! back with every complete record, at most one torn line (a warning), marked interrupted,
 //! and its recorded prefix must replay bit for bit.
 //!
-//! [`kill_while_recording`] is the harness. Today it is pointed at a child process that
-//! records real workbench actions through the session store as fast as it can (this test
-//! binary re-run with `FITBENCH_CRASH_CHILD` set). Once a long action exists (`ilqg 10`), point
-//! it also at `fitbench --sessions DIR run long.fbs` with a script that runs it:
-//! `kill_while_recording(fitbench_cmd, &store, 1)`.
+//! [`kill_while_recording`] is the harness. It is pointed at (1) a child process that records
+//! real workbench actions through the session store as fast as it can (this test binary re-run
+//! with `FITBENCH_CRASH_CHILD` set), and (2) `fitbench run` of a long script of short actions.
+//! Once a long action exists (`ilqg 10`), point it also at a script that runs one, killing it
+//! in the middle of the action: `kill_while_recording(fitbench_cmd, &store, 1)`.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -113,4 +113,29 @@ fn a_killed_writer_loses_nothing_but_its_last_line() {
         let n = kill_while_recording(cmd, store.path(), 20 + 15 * round);
         assert!(n >= 20);
     }
+}
+
+#[test]
+fn a_killed_fitbench_run_replays_what_it_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("sessions/fixture/task.toml");
+    let mut script = format!("task {}\n", fixture.display());
+    for i in 0..20_000 {
+        script += if i % 2 == 0 {
+            "help\n"
+        } else {
+            "set kl_step 0.5\n"
+        };
+    }
+    let path = dir.path().join("long.fbs");
+    std::fs::write(&path, script).unwrap();
+    let store = dir.path().join("store");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fitbench"));
+    cmd.arg("--quiet")
+        .arg("--sessions")
+        .arg(&store)
+        .arg("run")
+        .arg(&path);
+    let n = kill_while_recording(cmd, &store, 200);
+    assert!((200..20_001).contains(&n), "{n}");
 }

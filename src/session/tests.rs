@@ -273,3 +273,42 @@ fn errors_are_recorded_and_replayed() {
     assert!(replay::verify(&s, &mut |_, _| {}).mismatches.is_empty());
     assert_eq!(s.outcomes().unwrap()[0].as_ref().unwrap_err(), &e.message);
 }
+
+#[test]
+fn a_session_recorded_through_jobs_equals_one_recorded_blocking() {
+    let d = tempfile::tempdir().unwrap();
+    let task = fixture(d.path());
+    let store = Store::new(d.path().join("store"));
+    let blocking = record(&store, &task, true);
+    // The TUI's path: spawn, poll to the end, commit, then record.
+    let mut wb = Workbench::new(11);
+    let mut w = store.create(11, "tui").unwrap();
+    for l in command::parse_script(&SCRIPT.replace("TASK", &task)).unwrap() {
+        let t0 = std::time::Instant::now();
+        let h = wb.spawn(l.action.clone());
+        let finished = h.wait(&mut |_| {});
+        let result = wb.finish(finished);
+        w.record(
+            &mut wb,
+            Some(l.line),
+            &l.action,
+            &result,
+            t0.elapsed().as_secs_f64(),
+        )
+        .unwrap();
+    }
+    let jobs = w.id().to_string();
+    w.finish().unwrap();
+    let a = store.read(&blocking).unwrap();
+    let b = store.read(&jobs).unwrap();
+    assert_eq!(a.records.len(), b.records.len());
+    for (x, y) in a.records.iter().zip(&b.records) {
+        assert_eq!(x.outcome, y.outcome, "{}", x.command);
+        assert_eq!(x.action, y.action);
+    }
+    assert_eq!(
+        fs::read(a.artifact_path("save-001.json")).unwrap(),
+        fs::read(b.artifact_path("save-001.json")).unwrap()
+    );
+    assert!(replay::verify(&b, &mut |_, _| {}).mismatches.is_empty());
+}
