@@ -1,6 +1,21 @@
 //! CAD import: STL and OBJ meshes in any unit become meshes in metres, are checked, and are
 //! turned into collision geometry (convex hull, convex pieces, VHACD decomposition, trimesh).
+//! [`generate`] writes the built-in parts (peg, hole block, shaft, gear, the two U's).
 
+mod collision;
+mod error;
+pub mod generate;
+mod import;
+mod report;
 mod types;
 
+pub use collision::{
+    CONVEXITY_TOLERANCE, MAX_DECOMPOSE_RESOLUTION, MIN_DECOMPOSE_RESOLUTION, part_geometry,
+    piece_volume,
+};
+pub use error::{CadError, MeshWarning};
+pub use import::{
+    MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
+};
+pub use report::{GroupReport, MeshReport, mesh_report, signed_volume};
 pub use types::*;
