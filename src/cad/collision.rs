@@ -189,10 +189,10 @@ impl PartGeometry {
             })
             .map(|s| (Pose::IDENTITY, s))
             .collect();
-        if shapes.len() == 1 {
-            if let Some((_, s)) = shapes.pop() {
-                return s;
-            }
+        if shapes.len() == 1
+            && let Some((_, s)) = shapes.pop()
+        {
+            return s;
         }
         if !shapes.is_empty() {
             return SharedShape::compound(shapes);

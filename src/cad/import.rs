@@ -100,10 +100,8 @@ impl Soup {
                 if *start > t {
                     break;
                 }
-                if let Some(g) = current.take() {
-                    if g.end > g.start {
-                        groups.push(g);
-                    }
+                if let Some(g) = current.take().filter(|g| g.end > g.start) {
+                    groups.push(g);
                 }
                 current = Some(MeshGroup {
                     name: gname.clone(),
@@ -144,10 +142,8 @@ impl Soup {
                 g.end = triangles.len();
             }
         }
-        if let Some(g) = current.take() {
-            if g.end > g.start {
-                groups.push(g);
-            }
+        if let Some(g) = current.take().filter(|g| g.end > g.start) {
+            groups.push(g);
         }
         if triangles.is_empty() {
             return Err(CadError::NoTriangles {
@@ -234,6 +230,11 @@ pub(crate) fn bbox(mesh: &Mesh) -> (Point3<f64>, Point3<f64>) {
     (lo, hi)
 }
 
+/// Size in bytes of a binary STL with `n` triangles (`None` if it overflows).
+fn binary_len(n: usize) -> Option<usize> {
+    n.checked_mul(STL_RECORD)?.checked_add(STL_HEADER)
+}
+
 /// True when the bytes look like an ASCII STL (start with `solid` and mention `facet`, or
 /// cannot be a binary file of their length).
 fn looks_ascii(bytes: &[u8]) -> bool {
@@ -247,7 +248,7 @@ fn looks_ascii(bytes: &[u8]) -> bool {
     }
     if bytes.len() >= STL_HEADER {
         let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-        if STL_HEADER + n * STL_RECORD == bytes.len() {
+        if binary_len(n) == Some(bytes.len()) {
             return false;
         }
     }
@@ -269,7 +270,7 @@ fn read_stl(bytes: &[u8], name: &str, soup: &mut Soup) -> Result<(), CadError> {
         });
     }
     let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-    let expected = STL_HEADER + n * STL_RECORD;
+    let expected = binary_len(n).unwrap_or(usize::MAX);
     if bytes.len() < expected {
         return Err(CadError::Truncated {
             name: name.to_string(),
@@ -330,7 +331,6 @@ fn read_obj(bytes: &[u8], name: &str, soup: &mut Soup) -> Result<(), CadError> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let mut reader = Cursor::new(bytes);
     let (models, _materials) =
