@@ -435,6 +435,14 @@ fn collision_approximations() {
         .map(|t| t.map(|v| [v[0], v[1] * 2.0 + 10.0, v[2]]))
         .collect();
     let (two, _) = load(&obj(&[("foot", &a), ("leg", &b)]), "l.obj", LengthUnit::Mm);
+    // `g` groups split like `o` objects.
+    let as_groups = String::from_utf8(obj(&[("foot", &a), ("leg", &b)]))
+        .expect("utf8")
+        .replace("o ", "g ");
+    let (grouped, _) = load(as_groups.as_bytes(), "l.obj", LengthUnit::Mm);
+    assert_eq!(grouped.groups.len(), 2);
+    assert_eq!(grouped.groups[1].name, "leg");
+    assert_eq!((grouped.groups[1].start, grouped.groups[1].end), (12, 24));
     let g = part_geometry(two, CollisionKind::ConvexPieces, 64).expect("pieces");
     assert_eq!(g.piece_count(), 2);
     assert_eq!(g.pieces[1].name, "leg");
@@ -443,6 +451,8 @@ fn collision_approximations() {
 
     // VHACD: more than one piece, covering the L without much excess.
     let d = part_geometry(l.clone(), CollisionKind::Decompose, 64).expect("decompose");
+    let again = part_geometry(l.clone(), CollisionKind::Decompose, 64).expect("decompose");
+    assert_eq!(d, again, "VHACD is deterministic");
     assert!(d.piece_count() >= 2, "{} pieces", d.piece_count());
     let total: f64 = d.pieces.iter().map(piece_volume).sum::<f64>() * 1e9;
     assert!(total > 0.9 * 5000.0 && total < 1.15 * 5000.0, "{total}");
@@ -496,6 +506,61 @@ fn measure_import_and_vhacd_on_the_gear() {
     );
     // VHACD's pieces are convex hulls of voxel clusters: they cover the gear, with some excess.
     assert!(g.piece_count() >= 2);
+    // How much of the bore VHACD leaves free (informative: the free radius at mid-height).
+    let shape = g.to_parry_shape();
+    let free = (0..360)
+        .map(|i| {
+            let a = (i as f64).to_radians();
+            let ray = parry3d_f64::query::Ray::new(
+                parry3d_f64::math::Vector::new(0.0, 0.0, 0.014),
+                parry3d_f64::math::Vector::new(a.cos(), a.sin(), 0.0),
+            );
+            shape.cast_local_ray(&ray, 1.0, true).unwrap_or(0.0) * 1e3
+        })
+        .fold(f64::INFINITY, f64::min);
+    println!(
+        "gear decomposed: smallest free bore radius at z = 14 mm: {free:.3} mm (convex_pieces: 12.49)"
+    );
+
+    // A large mesh: a 256 x 256-segment closed torus-like grid, 131072 triangles.
+    let n = 256usize;
+    let p = |i: usize, j: usize| {
+        let (u, v) = (
+            2.0 * std::f64::consts::PI * (i % n) as f64 / n as f64,
+            2.0 * std::f64::consts::PI * (j % n) as f64 / n as f64,
+        );
+        let r = 40.0 + 10.0 * v.cos();
+        [
+            (r * u.cos()) as f32,
+            (r * u.sin()) as f32,
+            (10.0 * v.sin()) as f32,
+        ]
+    };
+    let mut tris = Vec::with_capacity(2 * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+            tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+        }
+    }
+    let bytes = binary_stl(&tris);
+    let t2 = Instant::now();
+    let (torus, w) = load(&bytes, "torus.stl", LengthUnit::Mm);
+    let big = t2.elapsed();
+    let r = mesh_report(&torus);
+    println!(
+        "torus.stl: {} triangles, {} vertices imported and checked in {:.1} ms, report in {:.1} ms",
+        torus.triangles.len(),
+        torus.vertices.len(),
+        big.as_secs_f64() * 1e3,
+        t2.elapsed().as_secs_f64() * 1e3 - big.as_secs_f64() * 1e3
+    );
+    assert!(w.is_empty(), "{w:?}");
+    assert!(r.watertight);
+    assert_eq!(torus.vertices.len(), n * n);
+    // Torus volume 2 pi^2 R r^2 within the polygonal approximation.
+    let exact = 2.0 * std::f64::consts::PI.powi(2) * 40.0 * 100.0;
+    assert!((r.volume_mm3.expect("closed") - exact).abs() < 2e-3 * exact);
     assert!(
         total > 0.95 * volume && total < 1.5 * volume,
         "{}",
