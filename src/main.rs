@@ -39,6 +39,26 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Import a CAD mesh (STL or OBJ), check it, and build its collision geometry.
+    ///
+    /// Reports triangles, size, whether the surface is closed, volume, and the convex pieces
+    /// the chosen approximation gives. Use it to pick `collision` for a task's part.
+    Cad {
+        /// The mesh file (.stl binary or ASCII, .obj).
+        file: std::path::PathBuf,
+        /// The unit the file is written in: mm, cm, m, in.
+        #[arg(long, default_value = "mm")]
+        unit: String,
+        /// Collision approximation: convex_hull, convex_pieces, decompose, trimesh.
+        #[arg(long, default_value = "convex_pieces")]
+        collision: String,
+        /// VHACD voxel resolution for `--collision decompose` (8-512).
+        #[arg(long, default_value_t = 64)]
+        resolution: u32,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// An error that carries its exit code.
@@ -77,6 +97,13 @@ impl From<anyhow::Error> for Exit {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`fitbench tasks | head`) ends the process quietly, as for any Unix tool,
+    // instead of a panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         if n == 0 {

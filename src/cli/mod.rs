@@ -1,5 +1,6 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
+mod cad;
 mod task;
 
 use crate::{Cli, Command, Exit};
@@ -8,6 +9,13 @@ use crate::{Cli, Command, Exit};
 pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
     match &cli.command {
         Some(Command::Tasks { json }) => task::tasks(*json),
+        Some(Command::Cad {
+            file,
+            unit,
+            collision,
+            resolution,
+            json,
+        }) => cad::cad(file, unit, collision, *resolution, *json),
         None => task::tasks(false),
     }
 }
