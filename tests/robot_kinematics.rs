@@ -231,11 +231,12 @@ fn table_workspace_is_reachable_palm_down() {
     let m = default_robot().unwrap();
     let tree = SeedTree::new(9);
     let opts = IkOptions::default();
-    // Palm pointing down: palm x axis along -z of the base.
-    let down = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+    // Palm pointing down: palm x axis along -z of the base, at three yaws about the vertical.
     let mut failures = Vec::new();
     let mut k = 0;
-    for &z in &[0.0, 0.05, 0.1] {
+    for (&z, yaw) in [0.0, 0.05, 0.1].iter().zip([0.0, 0.8, -0.8]) {
+        let down = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
         for ix in 0..=5 {
             for iy in 0..=7 {
                 let x = 0.35 + 0.1 * ix as f64;
@@ -367,4 +368,85 @@ fn default_g_is_the_mass_matrix_diagonal() {
     // The shoulder moves the whole arm, the wrist roll only the hand.
     assert!(g[0] > g[6] && g[1] > g[5] && g[6] >= 1e-3);
     println!("default G = {g:?}");
+}
+
+/// A 20-joint chain with mixed axes, a prismatic joint and rotated origins: exercises the
+/// long-chain path of `point_jacobian` and prismatic columns.
+fn long_chain() -> RobotModel {
+    let mut xml = String::from(r#"<robot name="long"><link name="l0"/>"#);
+    for i in 0..20 {
+        let (kind, axis) = match i % 4 {
+            0 => ("revolute", "0 0 1"),
+            1 => ("revolute", "0.6 0.8 0"),
+            2 => ("prismatic", "1 0 0"),
+            _ => ("continuous", "0 1 0"),
+        };
+        xml += &format!(
+            r#"<joint name="j{i}" type="{kind}"><parent link="l{i}"/><child link="l{n}"/>
+               <origin xyz="0.05 0.01 0.02" rpy="0.1 -0.2 0.3"/><axis xyz="{axis}"/>
+               <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+               <link name="l{n}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>"#,
+            n = i + 1
+        );
+    }
+    xml += "</robot>";
+    RobotModel::from_urdf_str(&xml, "long", "l0", "l20", &|_| Err(String::new()))
+        .unwrap()
+        .0
+}
+
+#[test]
+fn long_chain_jacobians_agree_and_match_finite_differences() {
+    let m = long_chain();
+    assert_eq!(m.dof(), 20);
+    check_jacobian(&m, 13);
+    let mut rng = SeedTree::new(8).rng(Purpose::Misc, &[]);
+    let q = m.random_config(&mut rng);
+    let pt = Point3::new(0.1, -0.2, 0.05);
+    let mut j6 = OMatrix::<f64, U6, Dyn>::zeros(20);
+    let mut j3 = OMatrix::<f64, U3, Dyn>::zeros(20);
+    m.jacobian(&q, &pt, &mut j6);
+    m.point_jacobian(&q, &pt, &mut j3);
+    assert!((j6.fixed_rows::<3>(0) - &j3).norm() < 1e-12);
+    // Prismatic columns: unit linear velocity along the axis, no angular velocity.
+    for i in (2..20).step_by(4) {
+        assert!((j6.fixed_rows::<3>(0).column(i).norm() - 1.0).abs() < 1e-12);
+        assert!(j6.fixed_rows::<3>(3).column(i).norm() < 1e-15);
+    }
+}
+
+#[test]
+fn ik_is_deterministic_and_starts_from_start() {
+    let m = default_robot().unwrap();
+    let q0 = [-0.5, 0.3, -0.7, -1.4, 0.2, -0.9, 0.4];
+    let target = m.tip_pose(&q0);
+    // Already at the target: no iteration, first attempt, same joints.
+    let mut rng = SeedTree::new(1).rng(Purpose::Ik, &[]);
+    let sol = m
+        .ik(&target, &IkOptions::default(), &mut rng, Some(&q0))
+        .unwrap();
+    assert_eq!((sol.attempts, sol.iterations), (1, 0));
+    assert_eq!(sol.q, q0.to_vec());
+    // Same seed, same bits.
+    let far = Isometry3::from_parts(
+        Translation3::new(0.6, -0.2, 0.1),
+        UnitQuaternion::from_euler_angles(0.0, 1.5, 0.3),
+    );
+    let run = |seed| {
+        let mut rng = SeedTree::new(seed).rng(Purpose::Ik, &[7]);
+        m.ik(&far, &IkOptions::default(), &mut rng, None).unwrap().q
+    };
+    let a = run(3);
+    let b = run(3);
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    // Bad options and a wrong start length are errors.
+    let bad = IkOptions {
+        max_step: 0.0,
+        ..IkOptions::default()
+    };
+    assert!(m.ik(&far, &bad, &mut rng, None).is_err());
+    assert!(
+        m.ik(&far, &IkOptions::default(), &mut rng, Some(&[0.0; 3]))
+            .is_err()
+    );
 }

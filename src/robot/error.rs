@@ -121,6 +121,14 @@ pub enum RobotError {
         /// Degrees of freedom.
         dof: usize,
     },
+    /// An [`crate::robot::IkOptions`] field is out of range.
+    #[error("IK option {field} = {value} is invalid: it must be finite and > 0")]
+    BadIkOptions {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// Inverse kinematics did not reach the target within tolerance.
     #[error("{}", ik_message(*attempts, *position_error, *rotation_error, joints_at_limit))]
     IkFailed {

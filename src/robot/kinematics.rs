@@ -6,7 +6,7 @@
 //! kinematics allocates its scratch once per call and reuses it across iterations and restarts.
 
 use nalgebra::{
-    Cholesky, Dyn, Isometry3, Matrix6, OMatrix, Point3, Translation3, U3, U6, UnitQuaternion,
+    Cholesky, Dyn, Isometry3, Matrix6, OMatrix, Point3, Quaternion, U3, U6, UnitQuaternion,
     Vector3, Vector6,
 };
 use rand::Rng as _;
@@ -101,14 +101,25 @@ impl RobotModel {
         self.joints.len()
     }
 
+    /// `t = t * origin_i * motion_i(q)`, without building the intermediate isometries: the
+    /// origin's translation is rotated once, its rotation multiplied only when it is not the
+    /// identity, and the joint rotation is the quaternion (cos q/2, axis sin q/2).
     #[inline(always)]
-    fn joint_transform(&self, i: usize, q: f64) -> Isometry3<f64> {
+    fn advance(&self, t: &mut Isometry3<f64>, i: usize, q: f64) {
         let j = &self.joints[i];
+        let o = &j.origin;
+        t.translation.vector += t.rotation * o.translation.vector;
+        if o.rotation.w != 1.0 {
+            t.rotation *= o.rotation;
+        }
+        let a = j.axis.as_ref();
         match j.kind {
             JointKind::Revolute | JointKind::Continuous => {
-                j.origin * UnitQuaternion::from_axis_angle(&j.axis, q)
+                let (s, c) = (0.5 * q).sin_cos();
+                t.rotation *=
+                    UnitQuaternion::new_unchecked(Quaternion::new(c, a.x * s, a.y * s, a.z * s));
             }
-            JointKind::Prismatic => j.origin * Translation3::from(j.axis.into_inner() * q),
+            JointKind::Prismatic => t.translation.vector += t.rotation * (a * q),
         }
     }
 
@@ -125,7 +136,9 @@ impl RobotModel {
         );
         frames[0] = Isometry3::identity();
         for i in 0..q.len() {
-            frames[i + 1] = frames[i] * self.joint_transform(i, q[i]);
+            let mut t = frames[i];
+            self.advance(&mut t, i, q[i]);
+            frames[i + 1] = t;
         }
     }
 
@@ -134,7 +147,7 @@ impl RobotModel {
         assert_eq!(q.len(), self.dof(), "tip_pose: q has the wrong length");
         let mut t = Isometry3::identity();
         for (i, &qi) in q.iter().enumerate() {
-            t *= self.joint_transform(i, qi);
+            self.advance(&mut t, i, qi);
         }
         t * self.tip_offset
     }
@@ -157,7 +170,7 @@ impl RobotModel {
         // First pass: store each joint's world origin (rows 0..3) and axis (rows 3..6).
         let mut t = Isometry3::identity();
         for (i, &qi) in q.iter().enumerate() {
-            t *= self.joint_transform(i, qi);
+            self.advance(&mut t, i, qi);
             let z = t.rotation * self.joints[i].axis.into_inner();
             let o = t.translation.vector;
             let mut c = out.column_mut(i);
@@ -209,40 +222,47 @@ impl RobotModel {
             self.dof(),
             "point_jacobian: out must have dof columns"
         );
-        // v_p = z x (p - o) = z x p - z x o: the first pass stores -(z x o) (or z for a
-        // prismatic joint), the second adds z x p once p is known.
+        // Chains up to 16 joints keep each joint's world axis and origin on the stack; longer
+        // ones use v_p = z x p - z x o in two passes over `out`.
+        const STACK: usize = 16;
+        if q.len() <= STACK {
+            let mut zo = [(Vector3::zeros(), Vector3::zeros()); STACK];
+            let mut t = Isometry3::identity();
+            for (i, &qi) in q.iter().enumerate() {
+                self.advance(&mut t, i, qi);
+                zo[i] = (
+                    t.rotation * self.joints[i].axis.into_inner(),
+                    t.translation.vector,
+                );
+            }
+            let p = t * self.tip_offset * point_in_tip;
+            for (i, (z, o)) in zo.iter().take(q.len()).enumerate() {
+                let v = match self.joints[i].kind {
+                    JointKind::Prismatic => *z,
+                    _ => z.cross(&(p.coords - o)),
+                };
+                out.set_column(i, &v);
+            }
+            return p;
+        }
         let mut t = Isometry3::identity();
         for (i, &qi) in q.iter().enumerate() {
-            t *= self.joint_transform(i, qi);
+            self.advance(&mut t, i, qi);
             let z = t.rotation * self.joints[i].axis.into_inner();
-            let mut c = out.column_mut(i);
-            match self.joints[i].kind {
-                JointKind::Prismatic => {
-                    c[0] = z.x;
-                    c[1] = z.y;
-                    c[2] = z.z;
-                }
-                _ => {
-                    let zo = z.cross(&t.translation.vector);
-                    c[0] = -zo.x;
-                    c[1] = -zo.y;
-                    c[2] = -zo.z;
-                }
-            }
+            let v = match self.joints[i].kind {
+                JointKind::Prismatic => z,
+                _ => -z.cross(&t.translation.vector),
+            };
+            out.set_column(i, &v);
         }
         let p = t * self.tip_offset * point_in_tip;
-        // Second pass: recompute axes (cheap rotations only) and add z x p.
-        let mut r = UnitQuaternion::identity();
-        for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate() {
-            r *= j.origin.rotation;
-            if j.kind != JointKind::Prismatic {
-                r *= UnitQuaternion::from_axis_angle(&j.axis, qi);
-                let z = r * j.axis.into_inner();
-                let zp = z.cross(&p.coords);
-                let mut c = out.column_mut(i);
-                c[0] += zp.x;
-                c[1] += zp.y;
-                c[2] += zp.z;
+        let mut t = Isometry3::identity();
+        for (i, &qi) in q.iter().enumerate() {
+            self.advance(&mut t, i, qi);
+            if self.joints[i].kind != JointKind::Prismatic {
+                let z = t.rotation * self.joints[i].axis.into_inner();
+                let v = out.column(i) + z.cross(&p.coords);
+                out.set_column(i, &v);
             }
         }
         p
@@ -506,6 +526,29 @@ impl RobotModel {
             return Err(RobotError::WrongDof {
                 got: s.len(),
                 dof: n,
+            });
+        }
+        for (field, value) in [
+            ("position_tolerance", opts.position_tolerance),
+            ("rotation_tolerance", opts.rotation_tolerance),
+            ("max_step", opts.max_step),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(RobotError::BadIkOptions { field, value });
+            }
+        }
+        if !(opts.null_space_gain.is_finite() && opts.null_space_gain >= 0.0) {
+            return Err(RobotError::BadIkOptions {
+                field: "null_space_gain",
+                value: opts.null_space_gain,
+            });
+        }
+        if !target.translation.vector.iter().all(|v| v.is_finite())
+            || !target.rotation.coords.iter().all(|v| v.is_finite())
+        {
+            return Err(RobotError::BadIkOptions {
+                field: "target (not finite)",
+                value: f64::NAN,
             });
         }
         let mut s = IkScratch {
