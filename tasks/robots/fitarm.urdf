@@ -20,7 +20,8 @@
 -->
 <robot name="fitarm">
 
-  <!-- Static base: a torso block behind the shoulder (PR2 torso_lift_link is about 0.3 m deep). -->
+  <!-- Static base: a torso block behind and left of the shoulder (the PR2 torso_lift_link is
+       about 0.3 m deep). Its inertial is nominal (the base never moves; nothing uses it). -->
   <link name="base">
     <inertial>
       <origin xyz="0.1 0.1 0.4"/>
