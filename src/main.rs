@@ -39,6 +39,36 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Describe a task: its parts and their fit, the robot, and whether each start and the
+    /// goal can be reached.
+    Show {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        task: String,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Load a URDF's serial chain and report its joints, limits and collision meshes.
+    ///
+    /// With one obvious chain, base and tip are found by themselves; otherwise the error
+    /// lists the candidate tips. Meshes that cannot be found are warnings here (the kinematics
+    /// are still reported); in a task they are an error.
+    Robot {
+        /// The URDF file.
+        urdf: std::path::PathBuf,
+        /// The chain's base link (default: the URDF's root).
+        #[arg(long)]
+        base: Option<String>,
+        /// The chain's tip link (default: the end of the only longest chain).
+        #[arg(long)]
+        tip: Option<String>,
+        /// Resolve `package://NAME/...` as DIR/...; repeatable.
+        #[arg(long, value_name = "NAME=DIR")]
+        package: Vec<String>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Import a CAD mesh (STL or OBJ), check it, and build its collision geometry.
     ///
     /// Reports triangles, size, whether the surface is closed, volume, and the convex pieces

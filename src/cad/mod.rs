@@ -6,6 +6,7 @@ mod collision;
 mod error;
 pub mod generate;
 mod import;
+mod measure;
 mod report;
 mod types;
 
@@ -17,5 +18,6 @@ pub use error::{CadError, MeshWarning};
 pub use import::{
     MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
 };
+pub use measure::{AxialKind, AxialSegment, axial_profile};
 pub use report::{GroupReport, MeshReport, mesh_report, signed_volume};
 pub use types::*;

@@ -1,6 +1,7 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
 mod cad;
+mod robot;
 mod task;
 
 use crate::{Cli, Command, Exit};
@@ -16,6 +17,14 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             resolution,
             json,
         }) => cad::cad(file, unit, collision, *resolution, *json),
+        Some(Command::Robot {
+            urdf,
+            base,
+            tip,
+            package,
+            json,
+        }) => robot::robot(urdf, base.as_deref(), tip.as_deref(), package, *json),
+        Some(Command::Show { task, json }) => task::show(task, *json),
         None => task::tasks(false),
     }
 }

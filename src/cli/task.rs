@@ -76,3 +76,238 @@ pub fn tasks(json: bool) -> Result<(), Exit> {
     }
     Ok(())
 }
+
+#[derive(Serialize)]
+struct PartOut {
+    name: String,
+    role: &'static str,
+    file: String,
+    unit: &'static str,
+    collision: &'static str,
+    triangles: usize,
+    pieces: usize,
+    bbox_mm: [f64; 3],
+    watertight: bool,
+    volume_mm3: Option<f64>,
+    /// Solid and bore stretches along the assembly axis, measured on the collision geometry.
+    profile: Vec<fitbench::cad::AxialSegment>,
+    warnings: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct RobotBrief {
+    name: String,
+    file: String,
+    base: String,
+    tip: String,
+    dof: usize,
+}
+
+#[derive(Serialize)]
+struct PoseCheck {
+    name: String,
+    description: String,
+    ik_ok: bool,
+    /// The IK error when it failed (what limits it).
+    ik_error: Option<String>,
+    q: Option<Vec<f64>>,
+}
+
+#[derive(Serialize)]
+struct ShowOut {
+    name: String,
+    description: String,
+    source: String,
+    content_hash: String,
+    clearance_mm: Option<f64>,
+    success_mm: f64,
+    horizon: fitbench::task::HorizonSpec,
+    parts: Vec<PartOut>,
+    robot: RobotBrief,
+    starts: Vec<PoseCheck>,
+    goal: PoseCheck,
+}
+
+fn part_out(
+    role: &'static str,
+    geometry: &fitbench::cad::PartGeometry,
+    info: &fitbench::scene::PartInfo,
+    spec: &fitbench::task::MeshSpec,
+    origin: nalgebra::Point3<f64>,
+    axis: nalgebra::Unit<nalgebra::Vector3<f64>>,
+) -> PartOut {
+    PartOut {
+        name: info.name.clone(),
+        role,
+        file: info.file.clone(),
+        unit: spec.unit.name(),
+        collision: spec.collision.name(),
+        triangles: info.report.triangles,
+        pieces: geometry.piece_count(),
+        bbox_mm: info.report.bbox_mm,
+        watertight: info.report.watertight,
+        volume_mm3: info.report.volume_mm3,
+        profile: fitbench::cad::axial_profile(geometry, &origin, &axis, 0.0005),
+        warnings: info.warnings.iter().map(|w| w.to_string()).collect(),
+    }
+}
+
+/// `fitbench show TASK [--json]`.
+pub fn show(task: &str, json: bool) -> Result<(), Exit> {
+    use fitbench::robot::IkOptions;
+    use fitbench::seed::{Purpose, SeedTree};
+    use nalgebra::{Point3, Unit, Vector3};
+
+    let t = LoadedTask::load(task).map_err(Exit::bad_input)?;
+    let assets = fitbench::scene::load_assets(&t).map_err(Exit::bad_input)?;
+    let s = &t.spec;
+    let goal_rel = s.goal.pose.to_isometry();
+    let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
+    let fixed_out = part_out(
+        "fixed",
+        &assets.fixed,
+        &assets.fixed_info,
+        &s.fixed.mesh_spec(),
+        Point3::from(goal_rel.translation.vector),
+        axis,
+    );
+    let grasped_out = part_out(
+        "grasped",
+        &assets.grasped,
+        &assets.grasped_info,
+        &s.grasped.mesh_spec(),
+        Point3::origin(),
+        Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner()),
+    );
+    let robot = &assets.robot;
+    let grasp = s.grasped.grasp.to_isometry();
+    let tree = SeedTree::new(0);
+    let check = |name: &str, description: &str, part_world: nalgebra::Isometry3<f64>, k: u64| {
+        let mut rng = tree.rng(Purpose::Ik, &[k]);
+        match robot.config_for_part_pose(&part_world, &grasp, &IkOptions::default(), &mut rng, None)
+        {
+            Ok(sol) => PoseCheck {
+                name: name.into(),
+                description: description.into(),
+                ik_ok: true,
+                ik_error: None,
+                q: Some(sol.q),
+            },
+            Err(e) => PoseCheck {
+                name: name.into(),
+                description: description.into(),
+                ik_ok: false,
+                ik_error: Some(e.to_string()),
+                q: None,
+            },
+        }
+    };
+    let starts: Vec<PoseCheck> = s
+        .starts
+        .iter()
+        .enumerate()
+        .map(|(i, (n, st))| check(n, &st.description, st.pose.to_isometry(), i as u64 + 1))
+        .collect();
+    let goal = check(
+        "goal",
+        "the grasped part assembled",
+        s.goal_in_world(&s.fixed.pose.to_isometry()),
+        0,
+    );
+    let out = ShowOut {
+        name: s.name.clone(),
+        description: s.description.clone(),
+        source: t.display(),
+        content_hash: t.content_hash().map_err(Exit::bad_input)?,
+        clearance_mm: s.clearance_mm,
+        success_mm: s.success_mm,
+        horizon: s.horizon.clone(),
+        parts: vec![fixed_out, grasped_out],
+        robot: RobotBrief {
+            name: robot.name.clone(),
+            file: t.file_display(&s.robot.urdf),
+            base: s.robot.base_link.clone(),
+            tip: s.robot.tip_link.clone(),
+            dof: robot.dof(),
+        },
+        starts,
+        goal,
+    };
+    let ok = out.goal.ik_ok && out.starts.iter().all(|c| c.ik_ok);
+    if json {
+        print_json(&out)?;
+    } else {
+        println!("{}: {}", out.name, out.description);
+        println!("  from {}  (content {})", out.source, out.content_hash);
+        if let Some(c) = out.clearance_mm {
+            println!(
+                "  clearance {c} mm (diametral); success within {} mm at t = T",
+                out.success_mm
+            );
+        }
+        println!(
+            "  horizon T = {} + {} steps of {} s (physics {} s)",
+            out.horizon.t_traj, out.horizon.t_final, out.horizon.dt, out.horizon.physics_dt
+        );
+        println!(
+            "  robot {} ({}), {} -> {}, {} DoF",
+            out.robot.name, out.robot.file, out.robot.base, out.robot.tip, out.robot.dof
+        );
+        for p in &out.parts {
+            println!(
+                "  {} part `{}`: {} ({}), {} triangles, {} piece{} ({}), {:.2} x {:.2} x {:.2} mm{}",
+                p.role,
+                p.name,
+                p.file,
+                p.unit,
+                p.triangles,
+                p.pieces,
+                if p.pieces == 1 { "" } else { "s" },
+                p.collision,
+                p.bbox_mm[0],
+                p.bbox_mm[1],
+                p.bbox_mm[2],
+                if p.watertight { "" } else { ", OPEN surface" }
+            );
+            for seg in p.profile.iter().filter(|s| s.length_mm() >= 2.0) {
+                let what = match seg.kind {
+                    fitbench::cad::AxialKind::Solid => "solid",
+                    fitbench::cad::AxialKind::Bore => "bore ",
+                };
+                println!(
+                    "      {what} diameter {:7.3} mm over {:6.2} mm ({:.1} to {:.1} along the axis)",
+                    seg.diameter_mm,
+                    seg.length_mm(),
+                    seg.from_mm,
+                    seg.to_mm
+                );
+            }
+            for w in &p.warnings {
+                println!("      warning: {w}");
+            }
+        }
+        for c in out.starts.iter().chain(std::iter::once(&out.goal)) {
+            let status = if c.ik_ok {
+                "reachable".to_string()
+            } else {
+                format!("NOT reachable: {}", c.ik_error.clone().unwrap_or_default())
+            };
+            println!("  {:5} {:9} {}", c.name, status, c.description);
+        }
+    }
+    if !ok {
+        let bad: Vec<String> = out
+            .starts
+            .iter()
+            .chain(std::iter::once(&out.goal))
+            .filter(|c| !c.ik_ok)
+            .map(|c| format!("{}: {}", c.name, c.ik_error.clone().unwrap_or_default()))
+            .collect();
+        return Err(Exit::bad_input(format!(
+            "{}: not every start and the goal can be reached; {}. Move the start (starts.NAME.pose) or the fixed part (fixed.pose) into the arm's workspace",
+            t.display(),
+            bad.join("; ")
+        )));
+    }
+    Ok(())
+}

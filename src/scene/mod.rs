@@ -2,5 +2,7 @@
 //! is estimated in each trial (estimation noise).
 
 mod estimate;
+mod models;
 
 pub use estimate::*;
+pub use models::*;

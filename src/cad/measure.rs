@@ -1,0 +1,237 @@
+//! Measuring a part along an axis: where its collision geometry is solid on the axis (a peg, a
+//! shaft) and where it leaves a bore around it (a hole, a gear's bore), with the diameter of
+//! each stretch. This is how `fitbench show` reports a task's fit dimensions from the CAD
+//! itself rather than from what the task file claims.
+
+use nalgebra::{Point3, Unit, Vector3};
+use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::query::Ray;
+use serde::Serialize;
+
+use super::types::PartGeometry;
+
+/// What the axis passes through over one stretch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AxialKind {
+    /// The axis is inside the part (a peg, a shaft, a slab).
+    Solid,
+    /// The axis is outside the part and the part closes around it in every direction (a bore).
+    Bore,
+}
+
+/// One stretch of the axis over which the part's cross-section is the same.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxialSegment {
+    /// Solid or bore.
+    pub kind: AxialKind,
+    /// Start of the stretch along the axis, from the part's first point on it (mm).
+    pub from_mm: f64,
+    /// End of the stretch (mm).
+    pub to_mm: f64,
+    /// Mean diameter over the stretch (mm): twice the mean distance from the axis to the
+    /// surface, over directions around the axis.
+    pub diameter_mm: f64,
+}
+
+impl AxialSegment {
+    /// Length of the stretch (mm).
+    pub fn length_mm(&self) -> f64 {
+        self.to_mm - self.from_mm
+    }
+}
+
+/// Directions around the axis used for each cross-section.
+const DIRECTIONS: usize = 128;
+
+/// The axial profile of `part` along the line through `origin` with direction `axis` (part
+/// frame, m), sampled every `step` m. Stretches where the part is open on some side (neither
+/// solid on the axis nor closed around it) are left out; stretches shorter than two samples
+/// are dropped; neighbouring samples whose diameters differ by less than 0.2 mm merge.
+pub fn axial_profile(
+    part: &PartGeometry,
+    origin: &Point3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    step: f64,
+) -> Vec<AxialSegment> {
+    let verts = &part.mesh.vertices;
+    if verts.is_empty() || !(step > 0.0) {
+        return Vec::new();
+    }
+    let t_of = |p: &Point3<f64>| (p - origin).dot(axis);
+    let (tmin, tmax) = verts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(t_of(p)), b.max(t_of(p)))
+        });
+    let reach = verts
+        .iter()
+        .map(|p| (p - origin).norm())
+        .fold(0.0, f64::max)
+        * 2.0
+        + 1.0;
+    let shape = part.to_parry_shape();
+    let pose = Pose::IDENTITY;
+    // An orthonormal basis (u, v) of the plane normal to the axis.
+    let a = axis.into_inner();
+    let helper = if a.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = a.cross(&helper).normalize();
+    let v = a.cross(&u);
+    let g = |p: Vector3<f64>| Vector::new(p.x, p.y, p.z);
+    let n = ((tmax - tmin) / step).floor() as usize;
+    let mut samples: Vec<(f64, AxialKind, f64)> = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = tmin + (k as f64 + 0.5) * step;
+        let c = origin.coords + a * t;
+        let solid = shape.contains_point(&pose, g(c));
+        let mut sum = 0.0;
+        let mut hits = 0;
+        for i in 0..DIRECTIONS {
+            let ang = i as f64 * std::f64::consts::TAU / DIRECTIONS as f64;
+            let d = u * ang.cos() + v * ang.sin();
+            let r = if solid {
+                // From outside towards the axis: the first hit is the outer surface.
+                let ray = Ray::new(g(c + d * reach), g(-d));
+                shape
+                    .cast_ray(&pose, &ray, reach, true)
+                    .map(|toi| reach - toi)
+            } else {
+                let ray = Ray::new(g(c), g(d));
+                shape.cast_ray(&pose, &ray, reach, true)
+            };
+            if let Some(r) = r {
+                sum += r;
+                hits += 1;
+            }
+        }
+        if hits == DIRECTIONS {
+            let kind = if solid {
+                AxialKind::Solid
+            } else {
+                AxialKind::Bore
+            };
+            samples.push((t, kind, 2.0 * sum / DIRECTIONS as f64));
+        } else {
+            samples.push((t, AxialKind::Solid, f64::NAN));
+        }
+    }
+    let mut out: Vec<(AxialSegment, usize)> = Vec::new();
+    for (t, kind, d) in samples {
+        let (from, to) = ((t - step / 2.0 - tmin) * 1e3, (t + step / 2.0 - tmin) * 1e3);
+        if d.is_nan() {
+            out.push((
+                AxialSegment {
+                    kind,
+                    from_mm: from,
+                    to_mm: to,
+                    diameter_mm: f64::NAN,
+                },
+                1,
+            ));
+            continue;
+        }
+        let d = d * 1e3;
+        match out.last_mut() {
+            Some((seg, count))
+                if seg.kind == kind
+                    && !seg.diameter_mm.is_nan()
+                    && (seg.diameter_mm - d).abs() < 0.2 =>
+            {
+                seg.diameter_mm = (seg.diameter_mm * *count as f64 + d) / (*count as f64 + 1.0);
+                seg.to_mm = to;
+                *count += 1;
+            }
+            _ => out.push((
+                AxialSegment {
+                    kind,
+                    from_mm: from,
+                    to_mm: to,
+                    diameter_mm: d,
+                },
+                1,
+            )),
+        }
+    }
+    out.into_iter()
+        .filter(|(s, c)| *c >= 2 && !s.diameter_mm.is_nan())
+        .map(|(s, _)| s)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cad::{generate, load_mesh_bytes, part_geometry};
+    use crate::task::{CollisionKind, LengthUnit};
+
+    fn part(name: &str, kind: CollisionKind) -> PartGeometry {
+        let g = generate::builtin_parts()
+            .into_iter()
+            .find(|p| p.name == name)
+            .unwrap();
+        let bytes = generate::to_obj(&g);
+        let (mesh, _) = load_mesh_bytes(bytes.as_bytes(), "x.obj", LengthUnit::Mm).unwrap();
+        part_geometry(mesh, kind, 64).unwrap()
+    }
+
+    fn longest(p: &[AxialSegment], kind: AxialKind) -> AxialSegment {
+        *p.iter()
+            .filter(|s| s.kind == kind)
+            .max_by(|a, b| a.length_mm().total_cmp(&b.length_mm()))
+            .unwrap()
+    }
+
+    #[test]
+    fn the_hole_block_has_a_25_mm_bore_30_mm_deep() {
+        let p = axial_profile(
+            &part("hole_block", CollisionKind::ConvexPieces),
+            &Point3::origin(),
+            &Vector3::z_axis(),
+            0.0005,
+        );
+        let bore = longest(&p, AxialKind::Bore);
+        assert!((bore.diameter_mm - 25.0).abs() < 0.05, "{bore:?}");
+        assert!((bore.length_mm() - 30.0).abs() < 1.0, "{bore:?}");
+        assert!((bore.from_mm - 10.0).abs() < 0.6, "{bore:?}");
+    }
+
+    #[test]
+    fn the_peg_is_solid_24_5_mm_over_46_mm() {
+        let p = axial_profile(
+            &part("peg", CollisionKind::ConvexHull),
+            &Point3::origin(),
+            &Vector3::z_axis(),
+            0.0005,
+        );
+        let s = longest(&p, AxialKind::Solid);
+        assert!((s.diameter_mm - 24.5).abs() < 0.05, "{s:?}");
+        let total: f64 = p.iter().map(|s| s.length_mm()).sum();
+        assert!((total - 46.0).abs() < 0.6, "{p:?}");
+    }
+
+    #[test]
+    fn a_hull_of_the_gear_has_no_bore_but_its_pieces_do() {
+        let pieces = axial_profile(
+            &part("gear", CollisionKind::ConvexPieces),
+            &Point3::origin(),
+            &Vector3::z_axis(),
+            0.0005,
+        );
+        let b = longest(&pieces, AxialKind::Bore);
+        assert!(
+            (b.diameter_mm - 25.0).abs() < 0.05 && b.length_mm() > 26.0,
+            "{b:?}"
+        );
+        let hull = axial_profile(
+            &part("gear", CollisionKind::ConvexHull),
+            &Point3::origin(),
+            &Vector3::z_axis(),
+            0.0005,
+        );
+        assert!(hull.iter().all(|s| s.kind == AxialKind::Solid), "{hull:?}");
+    }
+}
