@@ -55,7 +55,7 @@ pub fn axial_profile(
     step: f64,
 ) -> Vec<AxialSegment> {
     let verts = &part.mesh.vertices;
-    if verts.is_empty() || !(step > 0.0) {
+    if verts.is_empty() || step.is_nan() || step <= 0.0 {
         return Vec::new();
     }
     let t_of = |p: &Point3<f64>| (p - origin).dot(axis);

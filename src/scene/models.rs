@@ -24,7 +24,7 @@ pub enum AssetError {
         /// The part's name.
         part: String,
         /// What is wrong with it.
-        source: CadError,
+        source: Box<CadError>,
     },
     /// The robot is unusable.
     #[error("{file}: {source}")]
@@ -32,7 +32,7 @@ pub enum AssetError {
         /// The URDF file.
         file: String,
         /// What is wrong with it.
-        source: RobotError,
+        source: Box<RobotError>,
     },
     /// A collision mesh that a task's robot needs is missing (in a task this is an error).
     #[error(
@@ -84,11 +84,11 @@ fn load_part(
 ) -> Result<(PartGeometry, PartInfo), AssetError> {
     let file = task.file_display(&spec.mesh);
     let bytes = task.read(&spec.mesh)?;
-    let wrap = |source| AssetError::Cad {
+    let wrap = |source: CadError| AssetError::Cad {
         file: file.clone(),
         role,
         part: name.to_string(),
-        source,
+        source: Box::new(source),
     };
     let fname = spec.mesh.to_string_lossy();
     let (mesh, warnings) = cad::load_mesh_bytes(&bytes, &fname, spec.unit).map_err(wrap)?;
@@ -142,7 +142,7 @@ pub fn load_robot(task: &LoadedTask) -> Result<RobotModel, AssetError> {
     }
     .map_err(|source| AssetError::Robot {
         file: file.clone(),
-        source,
+        source: Box::new(source),
     })?;
     if let Some(w) = warnings
         .iter()
