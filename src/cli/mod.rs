@@ -1,5 +1,7 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
+mod cad;
+mod robot;
 pub mod session;
 mod task;
 
@@ -12,6 +14,21 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
         Some(Command::Run { script, json }) => session::run(cli, script, *json),
         Some(Command::Sessions { action, json }) => session::sessions(cli, action, *json),
         Some(Command::Replay { id, verify, json }) => session::replay(cli, id, *verify, *json),
+        Some(Command::Cad {
+            file,
+            unit,
+            collision,
+            resolution,
+            json,
+        }) => cad::cad(file, unit, collision, *resolution, *json),
+        Some(Command::Robot {
+            urdf,
+            base,
+            tip,
+            package,
+            json,
+        }) => robot::robot(urdf, base.as_deref(), tip.as_deref(), package, *json),
+        Some(Command::Show { task, json }) => task::show(task, *json),
         None => task::tasks(false),
     }
 }
