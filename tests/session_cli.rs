@@ -289,7 +289,10 @@ fn sessions_are_listed_shown_and_removed() {
     let mut c = env.cmd();
     c.args(["sessions", "rm", &ids[1]]);
     assert_eq!(run(c).code, 0);
-    assert_eq!(env.ids(), vec![ids[0].clone(), ids[2].clone()]);
+    // Ids sort by time to the second (the suffix only makes them unique), so compare as sets.
+    let mut left = vec![ids[0].clone(), ids[2].clone()];
+    left.sort();
+    assert_eq!(env.ids(), left);
     for bad in ["../x", "20000101-000000-0000"] {
         let mut c = env.cmd();
         c.args(["sessions", "rm", bad]);
