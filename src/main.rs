@@ -33,35 +33,6 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Run a script of workbench commands non-interactively (one command per line; `help`
-    /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
-    Run {
-        /// The script file (`.fbs`).
-        script: std::path::PathBuf,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
-    /// List recorded sessions, oldest first; `sessions show ID`, `sessions rm ID`.
-    Sessions {
-        /// Show or remove one session.
-        #[command(subcommand)]
-        action: Option<cli::session::SessionsAction>,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Print a recorded session, or re-execute it and compare every outcome (--verify).
-    Replay {
-        /// Session id (or the path of a session folder).
-        id: String,
-        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
-        #[arg(long)]
-        verify: bool,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
     /// List the built-in tasks and any tasks/*/task.toml under the current directory.
     Tasks {
         /// One JSON document on stdout.
@@ -114,6 +85,35 @@ pub enum Command {
         /// VHACD voxel resolution for `--collision decompose` (8-512).
         #[arg(long, default_value_t = 64)]
         resolution: u32,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a script of workbench commands non-interactively (one command per line; `help`
+    /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
+    Run {
+        /// The script file (`.fbs`).
+        script: std::path::PathBuf,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List recorded sessions, oldest first; `sessions show ID`, `sessions rm ID`.
+    Sessions {
+        /// Show or remove one session.
+        #[command(subcommand)]
+        action: Option<cli::session::SessionsAction>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a recorded session, or re-execute it and compare every outcome (--verify).
+    Replay {
+        /// Session id (or the path of a session folder).
+        id: String,
+        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
+        #[arg(long)]
+        verify: bool,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,

@@ -201,6 +201,13 @@ pub fn run(cli: &Cli, script: &Path, json: bool) -> Result<(), Exit> {
                 (None, None) => String::new(),
             };
             println!("line {:>3}  {:<28}  {what}", a.line, a.command);
+            if let Some(Ok(Outcome::Help(h))) = a
+                .outcome
+                .as_ref()
+                .map(|o| serde_json::from_value::<Outcome>(o.clone()))
+            {
+                print!("{}", h.render());
+            }
         }
         println!(
             "{} actions, {} assertion{} failed",

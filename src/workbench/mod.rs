@@ -407,6 +407,37 @@ pub struct HelpOutcome {
     pub params: Vec<ParamHelp>,
 }
 
+impl HelpOutcome {
+    /// The help as plain text lines (commands with their arguments, then the parameter table),
+    /// for the script runner and the TUI.
+    pub fn render(&self) -> String {
+        let mut out = String::from("commands:\n");
+        let w = self
+            .commands
+            .iter()
+            .map(|c| c.usage.len())
+            .max()
+            .unwrap_or(0);
+        for c in &self.commands {
+            out += &format!("  {:w$}  {}\n", c.usage, c.doc);
+        }
+        out += "parameters (set NAME VALUE):\n";
+        let nw = self.params.iter().map(|p| p.name.len()).max().unwrap_or(0);
+        for p in &self.params {
+            out += &format!(
+                "  {:nw$}  = {:<10} {:<9} range {}, default {}: {}\n",
+                p.name,
+                p.value.to_string(),
+                p.unit,
+                p.range,
+                p.default,
+                p.doc
+            );
+        }
+        out
+    }
+}
+
 /// The result of an action: the figures that matter and references to artifacts. No
 /// wall-clock figures live here (timings are recorded next to it), so outcomes of a replay
 /// compare bit for bit.

@@ -121,7 +121,7 @@ impl ParamInfo {
     /// The allowed range or choices, for messages and `help` (`[0, 10000]`, `mp-ilqg|ilqg|mp-pd`).
     pub fn range(&self) -> String {
         match self.kind {
-            ParamKind::Real { min, max, .. } => format!("[{min}, {max}]"),
+            ParamKind::Real { min, max, .. } => format!("[{}, {}]", short(min), short(max)),
             ParamKind::Integer { min, max, .. } => format!("{min}..={max} (whole number)"),
             ParamKind::Choice { choices, .. } => choices.join("|"),
         }
@@ -189,6 +189,15 @@ impl ParamInfo {
             allowed: self.range(),
             unit: self.unit.to_string(),
         }
+    }
+}
+
+/// A number as a person reads it: `1e-12` rather than `0.000000000001`.
+fn short(x: f64) -> String {
+    if x != 0.0 && x.abs() < 1e-3 {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 

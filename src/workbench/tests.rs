@@ -353,3 +353,29 @@ fn actions_and_outcomes_round_trip_through_json() {
     assert_eq!(wb.params().alpha.to_bits(), (1.0f64 / 3.0).to_bits());
     assert_eq!(wb.params().seed, u64::MAX);
 }
+
+#[test]
+fn help_lists_every_command_and_parameter_with_its_current_value() {
+    let mut wb = Workbench::new(0);
+    wb.apply(set("kp", ParamValue::Real(61.5))).unwrap();
+    let Outcome::Help(h) = wb.apply(Action::Help).unwrap() else {
+        panic!()
+    };
+    assert_eq!(h.commands.len(), command::COMMANDS.len());
+    assert_eq!(h.params.len(), PARAMS.len());
+    let kp = h.params.iter().find(|p| p.name == "kp").unwrap();
+    assert_eq!(
+        (kp.value.clone(), kp.default.clone()),
+        (ParamValue::Real(61.5), ParamValue::Real(50.0))
+    );
+    let text = h.render();
+    for c in command::COMMANDS {
+        assert!(text.contains(c.usage), "{}", c.usage);
+    }
+    assert!(
+        text.contains("61.5") && text.contains("[0, 10000]"),
+        "{text}"
+    );
+    // help is not something to assert on: the latest subject stays the `set`.
+    assert!(matches!(wb.state().latest, Some(Outcome::ParamSet(_))));
+}
