@@ -48,6 +48,31 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a task from your own CAD: two meshes exported in the assembly's frame.
+    ///
+    /// The goal comes from the files themselves (both parts in the assembly frame); the fixed
+    /// part is put on the table in front of the arm; a top grasp the arm can reach, an `easy`
+    /// start (lifted straight up) and a `hard` start (on the table beside it, turned) are chosen
+    /// and checked as `show` does. Edit the commented task.toml to refine it.
+    NewTask {
+        /// The directory to write task.toml into (created if missing).
+        dir: std::path::PathBuf,
+        /// The fixed part's mesh (STL or OBJ), in the assembly frame.
+        #[arg(long)]
+        fixed: std::path::PathBuf,
+        /// The grasped part's mesh (STL or OBJ), in the assembly frame.
+        #[arg(long)]
+        grasped: std::path::PathBuf,
+        /// The unit both meshes are written in: mm, cm, m, in.
+        #[arg(long, default_value = "mm")]
+        unit: String,
+        /// The robot's URDF (default: fitbench's 7-DoF arm, copied next to the task).
+        #[arg(long)]
+        robot: Option<std::path::PathBuf>,
+        /// Replace an existing task.toml.
+        #[arg(long)]
+        force: bool,
+    },
     /// Load a URDF's serial chain and report its joints, limits and collision meshes.
     ///
     /// With one obvious chain, base and tip are found by themselves; otherwise the error

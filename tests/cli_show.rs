@@ -281,3 +281,73 @@ fn cad_reports_a_part_and_rejects_garbage() {
         assert!(!err.contains("panicked"), "{name}: {err}");
     }
 }
+
+#[test]
+fn new_task_drafts_a_reachable_task_from_assembly_frame_cad() {
+    let dir = tempfile::tempdir().unwrap();
+    let parts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/parts");
+    // The peg in the hole block's frame, as a CAD tool exports an assembly: 10 mm up.
+    let peg = std::fs::read_to_string(parts.join("peg.obj")).unwrap();
+    let moved: String = peg
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(rest) => {
+                let v: Vec<f64> = rest
+                    .split_whitespace()
+                    .map(|x| x.parse().unwrap())
+                    .collect();
+                format!("v {} {} {}\n", v[0], v[1], v[2] + 10.0)
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    let peg_asm = dir.path().join("peg_asm.obj");
+    std::fs::write(&peg_asm, moved).unwrap();
+    let task_dir = dir.path().join("mine");
+    let out = fitbench()
+        .args([
+            "new-task",
+            task_dir.to_str().unwrap(),
+            "--fixed",
+            parts.join("hole_block.obj").to_str().unwrap(),
+            "--grasped",
+            peg_asm.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = show(task_dir.to_str().unwrap());
+    all_reachable(&v);
+    let t = fitbench::task::LoadedTask::load(task_dir.to_str().unwrap()).unwrap();
+    // The goal is the identity; the depth is the hole's (the peg's bottom is 10 mm up, the block is 40 mm tall).
+    assert_eq!(t.spec.goal.pose, fitbench::task::PoseSpec::IDENTITY);
+    assert!(
+        (t.spec.goal.depth - 0.030).abs() < 1e-9,
+        "{}",
+        t.spec.goal.depth
+    );
+    // The easy start is straight above the goal.
+    let easy = t.spec.starts["easy"].pose.to_isometry();
+    let goal = t.spec.goal_in_world(&t.spec.fixed.pose.to_isometry());
+    let d = goal.inverse() * easy;
+    assert!(d.translation.x.abs() < 1e-9 && d.translation.y.abs() < 1e-9 && d.translation.z > 0.03);
+    // A second run refuses to overwrite without --force.
+    let again = fitbench()
+        .args([
+            "new-task",
+            task_dir.to_str().unwrap(),
+            "--fixed",
+            parts.join("hole_block.obj").to_str().unwrap(),
+            "--grasped",
+            peg_asm.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+}

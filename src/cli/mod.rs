@@ -25,6 +25,14 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             json,
         }) => robot::robot(urdf, base.as_deref(), tip.as_deref(), package, *json),
         Some(Command::Show { task, json }) => task::show(task, *json),
+        Some(Command::NewTask {
+            dir,
+            fixed,
+            grasped,
+            unit,
+            robot,
+            force,
+        }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
         None => task::tasks(false),
     }
 }

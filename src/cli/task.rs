@@ -154,11 +154,42 @@ fn part_out(
 
 /// `fitbench show TASK [--json]`.
 pub fn show(task: &str, json: bool) -> Result<(), Exit> {
+    let t = LoadedTask::load(task).map_err(Exit::bad_input)?;
+    let out = inspect(&t)?;
+    if json {
+        print_json(&out)?;
+    } else {
+        print_show(&out);
+    }
+    check_reachable(&t, &out)
+}
+
+/// Fail (exit 2) unless every start and the goal can be reached.
+fn check_reachable(t: &LoadedTask, out: &ShowOut) -> Result<(), Exit> {
+    let ok = out.goal.ik_ok && out.starts.iter().all(|c| c.ik_ok);
+    if !ok {
+        let bad: Vec<String> = out
+            .starts
+            .iter()
+            .chain(std::iter::once(&out.goal))
+            .filter(|c| !c.ik_ok)
+            .map(|c| format!("{}: {}", c.name, c.ik_error.clone().unwrap_or_default()))
+            .collect();
+        return Err(Exit::bad_input(format!(
+            "{}: not every start and the goal can be reached; {}. Move the start (starts.NAME.pose) or the fixed part (fixed.pose) into the arm's workspace",
+            t.display(),
+            bad.join("; ")
+        )));
+    }
+    Ok(())
+}
+
+/// Load a task's models and check its starts and goal.
+fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     use fitbench::robot::IkOptions;
     use fitbench::seed::{Purpose, SeedTree};
     use nalgebra::{Point3, Unit, Vector3};
 
-    let t = LoadedTask::load(task).map_err(Exit::bad_input)?;
     let assets = fitbench::scene::load_assets(&t).map_err(Exit::bad_input)?;
     let s = &t.spec;
     let goal_rel = s.goal.pose.to_isometry();
@@ -233,10 +264,12 @@ pub fn show(task: &str, json: bool) -> Result<(), Exit> {
         starts,
         goal,
     };
-    let ok = out.goal.ik_ok && out.starts.iter().all(|c| c.ik_ok);
-    if json {
-        print_json(&out)?;
-    } else {
+    Ok(out)
+}
+
+/// The readable form of `show`.
+fn print_show(out: &ShowOut) {
+    {
         println!("{}: {}", out.name, out.description);
         println!("  from {}  (content {})", out.source, out.content_hash);
         if let Some(c) = out.clearance_mm {
@@ -295,18 +328,73 @@ pub fn show(task: &str, json: bool) -> Result<(), Exit> {
             println!("  {:5} {:9} {}", c.name, status, c.description);
         }
     }
-    if !ok {
-        let bad: Vec<String> = out
-            .starts
-            .iter()
-            .chain(std::iter::once(&out.goal))
-            .filter(|c| !c.ik_ok)
-            .map(|c| format!("{}: {}", c.name, c.ik_error.clone().unwrap_or_default()))
-            .collect();
+}
+
+/// `fitbench new-task DIR --fixed FILE --grasped FILE [--unit U] [--robot URDF] [--force]`.
+pub fn new_task(
+    dir: &Path,
+    fixed: &Path,
+    grasped: &Path,
+    unit: &str,
+    robot: Option<&Path>,
+    force: bool,
+) -> Result<(), Exit> {
+    use fitbench::scene::{DraftInput, draft_task};
+    use fitbench::task::LengthUnit;
+
+    let unit = LengthUnit::parse(unit).ok_or_else(|| {
+        Exit::bad_input(format!("--unit {unit}: unknown unit; use mm, cm, m or in"))
+    })?;
+    for (flag, p) in [("--fixed", fixed), ("--grasped", grasped)] {
+        if !p.is_file() {
+            return Err(Exit::bad_input(format!(
+                "{flag} {}: no such file",
+                p.display()
+            )));
+        }
+    }
+    let file = dir.join("task.toml");
+    if file.exists() && !force {
         return Err(Exit::bad_input(format!(
-            "{}: not every start and the goal can be reached; {}. Move the start (starts.NAME.pose) or the fixed part (fixed.pose) into the arm's workspace",
-            t.display(),
-            bad.join("; ")
+            "{}: already exists; pass --force to replace it",
+            file.display()
+        )));
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Exit::bad_input(format!("{}: cannot create: {e}", dir.display())))?;
+    let draft = draft_task(&DraftInput {
+        dir: dir.to_path_buf(),
+        fixed: fixed.to_path_buf(),
+        grasped: grasped.to_path_buf(),
+        unit,
+        robot: robot.map(Path::to_path_buf),
+        fixed_xy: [0.6, -0.15],
+    })
+    .map_err(Exit::bad_input)?;
+    for (rel, bytes) in &draft.files {
+        let p = dir.join(rel);
+        std::fs::write(&p, bytes)
+            .map_err(|e| Exit::bad_input(format!("{}: cannot write: {e}", p.display())))?;
+    }
+    std::fs::write(&file, &draft.task_toml)
+        .map_err(|e| Exit::bad_input(format!("{}: cannot write: {e}", file.display())))?;
+    println!("wrote {}", file.display());
+    for n in &draft.notes {
+        println!("  {n}");
+    }
+    let t = LoadedTask::from_file(&file).map_err(|e| {
+        Exit::bad_input(format!(
+            "the drafted task does not load (a bug in new-task; please report it): {e}"
+        ))
+    })?;
+    let out = inspect(&t)?;
+    print_show(&out);
+    if let Err(e) = check_reachable(&t, &out) {
+        return Err(Exit::bad_input(format!(
+            "{}\nedit {} (starts.NAME.pose, fixed.pose or grasped.grasp) and check again with `fitbench show {}`",
+            e.message,
+            file.display(),
+            file.display()
         )));
     }
     Ok(())
