@@ -169,6 +169,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     let (glo, ghi) = bbox(&grasped);
     let mut notes = Vec::new();
 
+    #[allow(clippy::type_complexity)]
     let (robot, urdf_rel, base, tip, files): (
         RobotModel,
         String,
