@@ -190,7 +190,7 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     use fitbench::seed::{Purpose, SeedTree};
     use nalgebra::{Point3, Unit, Vector3};
 
-    let assets = fitbench::scene::load_assets(&t).map_err(Exit::bad_input)?;
+    let assets = fitbench::scene::load_assets(t).map_err(Exit::bad_input)?;
     let s = &t.spec;
     let goal_rel = s.goal.pose.to_isometry();
     let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
