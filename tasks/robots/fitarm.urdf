@@ -251,9 +251,14 @@
       <inertia ixx="0.0016" ixy="0" ixz="0" iyy="0.0034" iyz="0" izz="0.0034"/>
     </inertial>
     <collision>
-      <!-- the palm block between the wrist and the palm frame: x in [-0.10, 0] -->
-      <origin xyz="-0.05 0 0"/>
-      <geometry><box size="0.1 0.09 0.05"/></geometry>
+      <!-- A slim tool flange between the wrist and the fingers: x in [-0.10, -0.015], 20 x 20 mm
+           in cross-section. The 15 mm in front of it (x in [-0.015, 0], around the palm frame)
+           is the finger zone: the fingers hold the part there and are not modelled as collision
+           geometry, because the grasped part is welded to the palm (the grasp itself is not
+           simulated). The slim flange lets a top grasp reach past a shaft that rises through a
+           gear and past the arms of the fixed U. -->
+      <origin xyz="-0.0575 0 0"/>
+      <geometry><box size="0.085 0.02 0.02"/></geometry>
     </collision>
   </link>
 </robot>
