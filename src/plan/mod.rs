@@ -1,0 +1,921 @@
+//! Motion planning from CAD: the geometric plan the learned controllers track.
+//!
+//! [`plan`] does, against the ESTIMATED fixed-part pose and the NOMINAL grasp:
+//! 1. start configuration: IK of the start pose, the collision-free solution nearest to the
+//!    middle of the joint ranges;
+//! 2. goal configuration: IK of the estimated goal, the collision-free solution nearest to
+//!    the start (resting contact of the part on the fixed part is allowed);
+//! 3. the narrow passage by disassembly: a straight motion of the part out of the fixed part,
+//!    found in the CAD (the task's goal axis first, then the part's and the fixed part's axes,
+//!    then evenly spread directions), kept when it frees the part by
+//!    [`PlanConfig::retreat_margin`]; followed with the arm by IK along the line, every edge
+//!    checked at [`PlanConfig::verify_resolution`] (0.05 mm). Random sampling never plans it;
+//! 4. RRT-Connect ([`Purpose::Planning`] stream) from the start to the line's free end, every
+//!    edge checked so that no point moves more than [`PlanConfig::resolution`] (0.25 mm)
+//!    between checks wherever the clearance is smaller (conservative advancement elsewhere);
+//! 5. random shortcutting of the free-space part (the disassembly stretch stays straight);
+//! 6. the taught-goal offset: the taught goal is the configuration in which the part TRULY
+//!    sits at its goal with the TRUE grasp (IK from the planned goal configuration). Their
+//!    difference `dq = q_taught - q_goal` is added in full over the disassembly stretch (a
+//!    constant joint offset of a few mrad keeps the approach a straight line to first order)
+//!    and ramped in over the free-space part with a smoothstep of the arc length (0 at the
+//!    start, whose configuration is the arm's real one, 1 at the line's free end). The
+//!    reference therefore ends exactly at the taught goal;
+//! 7. time parametrisation ([`Trajectory`], trapezoidal within the velocity limits and
+//!    [`PlanConfig::accel_limit`]) and the [`Reference`]: `T_traj` points with equal joint-space
+//!    spacing along the offset path, then `T_final` points on the taught goal.
+
+mod disassembly;
+mod path;
+mod rrt;
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+pub use path::{Trajectory, dist, equal_chord_points, path_length};
+
+use crate::robot::{IkOptions, RobotModel};
+use crate::scene::{
+    AssetError, CollisionWorld, SceneError, TaskAssets, TrialGeometry, WorldConfig, load_assets,
+};
+use crate::seed::{Purpose, SeedTree};
+use crate::task::{LoadedTask, PoseSpec, TaskError};
+
+/// Settings of the planner (task file `[plan]`, all optional).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanConfig {
+    /// Largest motion of any point of the moving shapes between collision checks of an edge
+    /// where the clearance is smaller (m). Default 0.25e-3.
+    pub resolution: f64,
+    /// Resolution of the checks of the disassembly stretch and of path verification (m).
+    /// Default 0.05e-3.
+    pub verify_resolution: f64,
+    /// RRT-Connect extension step in joint space (rad, Euclidean). Default 0.3.
+    pub step: f64,
+    /// RRT-Connect iteration limit. Default 20000.
+    pub max_iterations: usize,
+    /// RRT-Connect time limit (s). Default 10.
+    pub max_time_s: f64,
+    /// Shortcutting attempts. Default 200.
+    pub shortcut_iterations: usize,
+    /// The disassembly motion must take the part this far from the fixed part (m). Default 5e-3.
+    pub retreat_margin: f64,
+    /// Longest disassembly motion tried (m). Default 0.3.
+    pub max_retreat: f64,
+    /// Spacing of the IK waypoints along the disassembly line (m). Default 1e-3.
+    pub line_step: f64,
+    /// Largest change of a joint between two waypoints of the line (rad): more is a change of
+    /// IK branch. Default 0.05.
+    pub max_joint_jump: f64,
+    /// Evenly spread directions tried after the axes. Default 64.
+    pub sampled_directions: usize,
+    /// Path acceleration of the time parametrisation (rad/s^2). Default 2.
+    pub accel_limit: f64,
+    /// Inverse kinematics settings.
+    pub ik: IkOptions,
+    /// Collision world settings.
+    pub world: WorldConfig,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig {
+            resolution: 0.25e-3,
+            verify_resolution: 0.05e-3,
+            step: 0.3,
+            max_iterations: 20_000,
+            max_time_s: 10.0,
+            shortcut_iterations: 200,
+            retreat_margin: 5e-3,
+            max_retreat: 0.3,
+            line_step: 1e-3,
+            max_joint_jump: 0.05,
+            sampled_directions: 64,
+            accel_limit: 2.0,
+            ik: IkOptions::default(),
+            world: WorldConfig::default(),
+        }
+    }
+}
+
+impl PlanConfig {
+    /// The task's `[plan]` table over the defaults.
+    pub fn from_task(task: &LoadedTask) -> Result<PlanConfig, PlanError> {
+        let cfg: PlanConfig = match &task.spec.plan {
+            None => PlanConfig::default(),
+            Some(t) => t
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| PlanError::Config {
+                    field: "plan".into(),
+                    value: String::new(),
+                    reason: e.to_string(),
+                })?,
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Check every value's range.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let pos = |field: &str, v: f64, max: f64| {
+            if v > 0.0 && v <= max && v.is_finite() {
+                Ok(())
+            } else {
+                Err(PlanError::Config {
+                    field: format!("plan.{field}"),
+                    value: v.to_string(),
+                    reason: format!("must be in (0, {max}]"),
+                })
+            }
+        };
+        pos("resolution", self.resolution, 0.01)?;
+        pos("verify_resolution", self.verify_resolution, self.resolution)?;
+        pos("step", self.step, 3.0)?;
+        pos("max_time_s", self.max_time_s, 3600.0)?;
+        pos("retreat_margin", self.retreat_margin, 0.5)?;
+        pos("max_retreat", self.max_retreat, 2.0)?;
+        pos("line_step", self.line_step, 0.05)?;
+        pos("max_joint_jump", self.max_joint_jump, 1.0)?;
+        pos("accel_limit", self.accel_limit, 100.0)?;
+        Ok(())
+    }
+}
+
+/// Why no plan was made. Each names the configuration, the objects or the joints concerned and
+/// says what to change. The first five are bad input (the CLI exits 2).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The task's files could not be loaded.
+    #[error("{0}")]
+    Asset(#[from] AssetError),
+    /// The collision world could not be built.
+    #[error("{0}")]
+    Scene(#[from] SceneError),
+    /// The task file is wrong (e.g. an unknown start).
+    #[error("{0}")]
+    Task(String),
+    /// A planner setting is out of range.
+    #[error("{field} = {value}: {reason}")]
+    Config {
+        /// The field (`plan.step`).
+        field: String,
+        /// Its value.
+        value: String,
+        /// The range or parse error.
+        reason: String,
+    },
+    /// No arm configuration holds the part at the start pose.
+    #[error(
+        "start '{start}' (part at {pose:?}) is out of reach: {reason}. Move the start closer to the arm or change its orientation"
+    )]
+    StartUnreachable {
+        /// Start name.
+        start: String,
+        /// The part pose asked for.
+        pose: PoseSpec,
+        /// The IK failure (closest error, joints at their limits).
+        reason: String,
+    },
+    /// Every configuration holding the part at the start collides.
+    #[error(
+        "start '{start}' is in collision in all {solutions} IK solutions: {}. Move the start pose away from them",
+        pairs_text(pairs)
+    )]
+    StartInCollision {
+        /// Start name.
+        start: String,
+        /// IK solutions tried.
+        solutions: usize,
+        /// Colliding object pairs in the solution nearest to the neutral configuration.
+        pairs: Vec<(String, String)>,
+    },
+    /// No arm configuration holds the part at the (estimated) goal.
+    #[error(
+        "the goal (part at {pose:?}) is out of reach: {reason}. Move the fixed part closer to the arm"
+    )]
+    GoalUnreachable {
+        /// The part pose asked for.
+        pose: PoseSpec,
+        /// The IK failure (closest error, joints at their limits).
+        reason: String,
+    },
+    /// Every configuration holding the part at the goal collides.
+    #[error(
+        "the goal is in collision in all {solutions} IK solutions: {}. Change the grasp so the hand clears the fixed part",
+        pairs_text(pairs)
+    )]
+    GoalInCollision {
+        /// IK solutions tried.
+        solutions: usize,
+        /// Colliding object pairs in the solution nearest to the start.
+        pairs: Vec<(String, String)>,
+    },
+    /// No straight motion takes the part out of the fixed part, or the arm cannot follow one.
+    #[error("no straight disassembly found: the planner plans the narrow passage as a straight motion out of the fixed part and this task has none it could follow. Tried: {}", tried.join("; "))]
+    NoDisassembly {
+        /// What was tried and why each failed.
+        tried: Vec<String>,
+    },
+    /// RRT-Connect found no path within its limits.
+    #[error(
+        "no path from start '{start}' to the free end of the disassembly motion after {iterations} iterations, {elapsed_s:.2} s, {nodes} nodes; raise plan.max_iterations / plan.max_time_s or move the start"
+    )]
+    NoPath {
+        /// Start name.
+        start: String,
+        /// Iterations made.
+        iterations: usize,
+        /// Time spent (s).
+        elapsed_s: f64,
+        /// Nodes in both trees.
+        nodes: usize,
+    },
+    /// The reference would move a joint faster than its limit.
+    #[error(
+        "the reference moves joint '{joint}' at {speed:.3} rad/s, above its limit {limit:.3} rad/s; raise horizon.t_traj (now {t_traj})"
+    )]
+    TooFast {
+        /// The joint.
+        joint: String,
+        /// Its reference speed.
+        speed: f64,
+        /// Its limit.
+        limit: f64,
+        /// Reference points along the path.
+        t_traj: usize,
+    },
+    /// The robot has more joints than the planner's nearest-neighbour trees hold.
+    #[error("the robot has {dof} joints; the planner handles at most {max}")]
+    TooManyJoints {
+        /// Joints of the robot.
+        dof: usize,
+        /// The most supported.
+        max: usize,
+    },
+}
+
+impl PlanError {
+    /// True when the error is bad input (unknown start, unreachable or colliding start or
+    /// goal, bad settings): the CLI exits 2 for these.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, PlanError::NoPath { .. } | PlanError::TooFast { .. })
+    }
+}
+
+fn pairs_text(p: &[(String, String)]) -> String {
+    if p.is_empty() {
+        return "(no pair named)".into();
+    }
+    p.iter()
+        .map(|(a, b)| format!("{a} with {b}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl From<TaskError> for PlanError {
+    fn from(e: TaskError) -> Self {
+        PlanError::Task(e.to_string())
+    }
+}
+
+/// The straight disassembly motion that was used.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Disassembly {
+    /// Direction the part leaves in (world frame, unit).
+    pub direction: [f64; 3],
+    /// Where the direction came from ("goal.axis", "fixed part +z axis", ...).
+    pub source: String,
+    /// Travel from the goal to the free end (m).
+    pub length: f64,
+    /// Candidates tried before it, with why they failed.
+    pub rejected: Vec<String>,
+}
+
+/// The reference the controllers track: `T_traj` points along the plan, then `T_final`
+/// points on the taught goal, in joint space and as end-effector points.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Reference {
+    /// Control period (s).
+    pub dt: f64,
+    /// Points along the path.
+    pub t_traj: usize,
+    /// Points on the goal.
+    pub t_final: usize,
+    /// q*(t) for t = 0..T (rad or m).
+    pub q: Vec<Vec<f64>>,
+    /// qd*(t): central differences of q* over dt (rad/s), 0 on the goal.
+    pub qd: Vec<Vec<f64>>,
+    /// The task's three end-effector points (world, m) at q*(t) with the nominal grasp:
+    /// `[x0, y0, z0, x1, y1, z1, x2, y2, z2]`.
+    pub ee: Vec<[f64; 9]>,
+    /// First reference index on the disassembly (insertion) stretch.
+    pub insertion_start: usize,
+}
+
+/// A motion plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Plan {
+    /// Start configuration.
+    pub q_start: Vec<f64>,
+    /// Goal configuration against the estimate.
+    pub q_goal: Vec<f64>,
+    /// The taught goal: the part truly at its goal with the true grasp.
+    pub q_taught: Vec<f64>,
+    /// The planned path against the estimate (start to goal).
+    pub path: Vec<Vec<f64>>,
+    /// Index in `path` where the straight disassembly stretch begins (its free end).
+    pub insertion_start: usize,
+    /// The path with the taught-goal offset blended in (what the reference samples).
+    pub offset_path: Vec<Vec<f64>>,
+    /// The disassembly motion.
+    pub disassembly: Disassembly,
+    /// Time parametrisation of `offset_path`.
+    pub trajectory: Trajectory,
+    /// The reference.
+    pub reference: Reference,
+    /// Joint-space length of `path` (rad).
+    pub path_length_rad: f64,
+    /// RRT-Connect iterations (0 when the direct edge was free).
+    pub rrt_iterations: usize,
+    /// Shortcuts taken.
+    pub shortcuts: usize,
+}
+
+/// What a plan starts from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRequest {
+    /// Name of the start (for messages).
+    pub start_name: String,
+    /// The part's pose in the world at the start.
+    pub start_pose: Isometry3<f64>,
+    /// True and estimated geometry of the trial.
+    pub trial: TrialGeometry,
+    /// Points along the path.
+    pub t_traj: usize,
+    /// Points on the goal.
+    pub t_final: usize,
+    /// Control period (s).
+    pub dt: f64,
+}
+
+fn pose_spec(iso: &Isometry3<f64>) -> PoseSpec {
+    PoseSpec::from_isometry(iso)
+}
+
+/// The end-effector points of `ee_points` (part frame) at `q` with `grasp`.
+pub fn ee_points(
+    robot: &RobotModel,
+    q: &[f64],
+    grasp: &Isometry3<f64>,
+    pts: &[[f64; 3]; 3],
+) -> [f64; 9] {
+    let part = robot.tip_pose(q) * grasp;
+    let mut out = [0.0; 9];
+    for (k, p) in pts.iter().enumerate() {
+        let w = part * Point3::new(p[0], p[1], p[2]);
+        out[3 * k] = w.x;
+        out[3 * k + 1] = w.y;
+        out[3 * k + 2] = w.z;
+    }
+    out
+}
+
+/// Plan for `req` in `world` (built for the trial's ESTIMATED fixed pose and the NOMINAL
+/// grasp), deterministically from `seed`.
+pub fn plan(
+    assets: &TaskAssets,
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    cfg: &PlanConfig,
+    seed: SeedTree,
+) -> Result<Plan, PlanError> {
+    cfg.validate()?;
+    let robot = world.robot();
+    let dof = robot.dof();
+    if dof > rrt::KD_DIM {
+        return Err(PlanError::TooManyJoints {
+            dof,
+            max: rrt::KD_DIM,
+        });
+    }
+    let spec = &assets.task.spec;
+    let grasp = *world.grasp();
+    let mut s = world.scratch();
+
+    // 1. Start configuration.
+    let mid = robot.mid_config();
+    let mut rng = seed.rng(Purpose::Planning, &[1]);
+    let start_tip = req.start_pose * grasp.inverse();
+    let sols = robot
+        .ik_all(&start_tip, &cfg.ik, &mut rng, Some(&mid))
+        .map_err(|e| PlanError::StartUnreachable {
+            start: req.start_name.clone(),
+            pose: pose_spec(&req.start_pose),
+            reason: e.to_string(),
+        })?;
+    let q_start = match sols.iter().find(|sl| world.is_free(&sl.q, &mut s)) {
+        Some(sl) => sl.q.clone(),
+        None => {
+            return Err(PlanError::StartInCollision {
+                start: req.start_name.clone(),
+                solutions: sols.len(),
+                pairs: world.colliding_pairs(&sols[0].q, &mut s),
+            });
+        }
+    };
+
+    // 2. Goal configurations (estimated goal, nominal grasp), nearest to the start first.
+    let goal_est = req.trial.goal_est(spec);
+    let goal_tip = goal_est * grasp.inverse();
+    let mut rng = seed.rng(Purpose::Planning, &[2]);
+    let goal_sols = robot
+        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(&q_start))
+        .map_err(|e| PlanError::GoalUnreachable {
+            pose: pose_spec(&goal_est),
+            reason: e.to_string(),
+        })?;
+    let free_goals: Vec<&Vec<f64>> = goal_sols
+        .iter()
+        .map(|g| &g.q)
+        .filter(|q| world.is_free(q, &mut s))
+        .collect();
+    if free_goals.is_empty() {
+        return Err(PlanError::GoalInCollision {
+            solutions: goal_sols.len(),
+            pairs: world.colliding_pairs(&goal_sols[0].q, &mut s),
+        });
+    }
+
+    // 3. Disassembly: directions that free the part in the CAD, then the arm along the line.
+    let axis = Vector3::from(spec.goal.axis);
+    let cands =
+        disassembly::candidates(&axis, world.fixed_pose(), &goal_est, cfg.sampled_directions);
+    let mut tried: Vec<String> = Vec::new();
+    let mut chosen = None;
+    let mut rng = seed.rng(Purpose::Planning, &[3]);
+    'outer: for c in &cands {
+        let slide = disassembly::slide(
+            world,
+            &goal_est,
+            &c.dir,
+            cfg.retreat_margin,
+            cfg.max_retreat,
+            cfg.verify_resolution,
+        );
+        let length = match slide {
+            disassembly::Slide::Freed(l) => l,
+            disassembly::Slide::Blocked(l) => {
+                tried.push(format!(
+                    "{}: blocked by the fixed part after {:.2} mm",
+                    c.source,
+                    l * 1e3
+                ));
+                continue;
+            }
+            disassembly::Slide::NotFreed(l) => {
+                tried.push(format!(
+                    "{}: still within {:.1} mm of the fixed part after {:.0} mm",
+                    c.source,
+                    cfg.retreat_margin * 1e3,
+                    l * 1e3
+                ));
+                continue;
+            }
+        };
+        for (gi, qg) in free_goals.iter().enumerate() {
+            match disassembly::follow_line(
+                world,
+                qg,
+                &goal_est,
+                &c.dir,
+                length,
+                cfg.line_step,
+                cfg.verify_resolution,
+                cfg.max_joint_jump,
+                &cfg.ik,
+                &mut rng,
+                &mut s,
+            ) {
+                Ok(line) => {
+                    chosen = Some((c.clone(), length, line));
+                    break 'outer;
+                }
+                Err(f) => tried.push(format!(
+                    "{} ({:.1} mm) from goal solution {gi}: {}",
+                    c.source,
+                    length * 1e3,
+                    match f {
+                        disassembly::LineFailure::Ik { at, reason } =>
+                            format!("IK failed {:.1} mm out: {reason}", at * 1e3),
+                        disassembly::LineFailure::Jump { at, by } =>
+                            format!("IK jumped by {by:.3} rad {:.1} mm out", at * 1e3),
+                        disassembly::LineFailure::Collision { at, pairs } =>
+                            format!("collision {:.2} mm out: {}", at * 1e3, pairs_text(&pairs)),
+                    }
+                )),
+            }
+        }
+    }
+    let Some((cand, length, line)) = chosen else {
+        let n = tried.len();
+        if n > 12 {
+            tried.truncate(12);
+            tried.push(format!("{} more candidates failed the same ways", n - 12));
+        }
+        return Err(PlanError::NoDisassembly { tried });
+    };
+    let q_goal = line[0].clone();
+    let q_retreat = line[line.len() - 1].clone();
+
+    // 4. RRT-Connect from the start to the line's free end.
+    let r = rrt::Rrt {
+        world,
+        step: cfg.step,
+        resolution: cfg.resolution,
+        max_iterations: cfg.max_iterations,
+        max_time_s: cfg.max_time_s,
+        limits: robot.sampling_limits(),
+    };
+    let mut rng = seed.rng(Purpose::Planning, &[4]);
+    let (mut free_path, stats) =
+        r.solve(&q_start, &q_retreat, &mut rng)
+            .map_err(|st| PlanError::NoPath {
+                start: req.start_name.clone(),
+                iterations: st.iterations,
+                elapsed_s: st.elapsed_s,
+                nodes: st.nodes,
+            })?;
+
+    // 5. Shortcutting (free-space part only).
+    let mut rng = seed.rng(Purpose::Planning, &[5]);
+    let shortcuts = path::shortcut(
+        &mut free_path,
+        world,
+        cfg.resolution,
+        cfg.shortcut_iterations,
+        &mut rng,
+        &mut s,
+    );
+    path::simplify(&mut free_path, 1e-9);
+    let insertion_start = free_path.len() - 1;
+    let mut full = free_path;
+    full.extend(line.iter().rev().skip(1).cloned());
+
+    // 6. Taught goal and offset.
+    let goal_true_tip = req.trial.goal_true(spec) * req.trial.grasp_true.inverse();
+    let mut rng = seed.rng(Purpose::Planning, &[6]);
+    let taught_opts = IkOptions {
+        null_space_gain: 0.0,
+        ..cfg.ik.clone()
+    };
+    let taught = robot
+        .ik(&goal_true_tip, &taught_opts, &mut rng, Some(&q_goal))
+        .map_err(|e| PlanError::GoalUnreachable {
+            pose: pose_spec(&req.trial.goal_true(spec)),
+            reason: format!("(the true goal, for the taught configuration) {e}"),
+        })?;
+    let q_taught = taught.q;
+    let dq: Vec<f64> = q_taught.iter().zip(&q_goal).map(|(a, b)| a - b).collect();
+    let cum = path::cumulative(&full);
+    let s_r = cum[insertion_start];
+    let mut offset_path: Vec<Vec<f64>> = full
+        .iter()
+        .enumerate()
+        .map(|(k, q)| {
+            let w = if k >= insertion_start || s_r <= 0.0 {
+                1.0
+            } else {
+                let x = cum[k] / s_r;
+                x * x * (3.0 - 2.0 * x)
+            };
+            q.iter().zip(&dq).map(|(a, d)| a + d * w).collect()
+        })
+        .collect();
+    // The ramp is evaluated at waypoints only: subdivide long free-space edges so that the
+    // blended path follows the smoothstep (8 pieces per edge).
+    if dq.iter().any(|d| *d != 0.0) && insertion_start > 0 {
+        let mut dense: Vec<Vec<f64>> = Vec::new();
+        for k in 0..insertion_start {
+            for j in 0..8 {
+                let t = j as f64 / 8.0;
+                let sk = cum[k] + (cum[k + 1] - cum[k]) * t;
+                let x = (sk / s_r).clamp(0.0, 1.0);
+                let w = x * x * (3.0 - 2.0 * x);
+                dense.push(
+                    (0..dof)
+                        .map(|i| full[k][i] + (full[k + 1][i] - full[k][i]) * t + dq[i] * w)
+                        .collect(),
+                );
+            }
+        }
+        dense.extend(offset_path.drain(insertion_start..));
+        offset_path = dense;
+    }
+    let ins_off = offset_path.len() - (full.len() - insertion_start);
+    if let Some(last) = offset_path.last_mut() {
+        // Exactly the taught goal (no rounding from a + (b - a)).
+        last.clone_from(&q_taught);
+    }
+
+    // 7. Time parametrisation and reference.
+    let vel: Vec<f64> = robot.joints.iter().map(|j| j.velocity).collect();
+    let trajectory = Trajectory::new(&offset_path, &vel, cfg.accel_limit);
+    let reference = make_reference(
+        robot,
+        &offset_path,
+        ins_off,
+        &q_taught,
+        &grasp,
+        &spec.grasped.ee_points,
+        req,
+    )?;
+
+    Ok(Plan {
+        path_length_rad: path::path_length(&full),
+        q_start,
+        q_goal,
+        q_taught,
+        path: full,
+        insertion_start,
+        offset_path,
+        disassembly: Disassembly {
+            direction: [cand.dir.x, cand.dir.y, cand.dir.z],
+            source: cand.source,
+            length,
+            rejected: tried,
+        },
+        trajectory,
+        reference,
+        rrt_iterations: stats.iterations,
+        shortcuts,
+    })
+}
+
+fn make_reference(
+    robot: &RobotModel,
+    path: &[Vec<f64>],
+    insertion_index: usize,
+    q_taught: &[f64],
+    grasp: &Isometry3<f64>,
+    ee: &[[f64; 3]; 3],
+    req: &PlanRequest,
+) -> Result<Reference, PlanError> {
+    let n = req.t_traj.max(2);
+    let mut q = equal_chord_points(path, n);
+    for _ in 0..req.t_final {
+        q.push(q_taught.to_vec());
+    }
+    let total = q.len();
+    let dof = q_taught.len();
+    let dt = req.dt;
+    let mut qd = vec![vec![0.0; dof]; total];
+    for k in 0..n {
+        let a = if k == 0 { 0 } else { k - 1 };
+        let b = (k + 1).min(total - 1);
+        if b > a {
+            for i in 0..dof {
+                qd[k][i] = (q[b][i] - q[a][i]) / ((b - a) as f64 * dt);
+            }
+        }
+    }
+    for k in 0..n {
+        for (i, j) in robot.joints.iter().enumerate() {
+            if qd[k][i].abs() > j.velocity {
+                return Err(PlanError::TooFast {
+                    joint: j.name.clone(),
+                    speed: qd[k][i].abs(),
+                    limit: j.velocity,
+                    t_traj: req.t_traj,
+                });
+            }
+        }
+    }
+    let ee: Vec<[f64; 9]> = q.iter().map(|c| ee_points(robot, c, grasp, ee)).collect();
+    // First reference point at or past the free end of the disassembly line.
+    let cum = path::cumulative(path);
+    let s_ins = cum[insertion_index.min(cum.len() - 1)];
+    let mut insertion_start = n;
+    let mut buf = vec![0.0; dof];
+    for k in 0..n {
+        // arc-length position of reference point k: project by nearest waypoint segment
+        let sk = arclength_of(path, &cum, &q[k], &mut buf);
+        if sk >= s_ins - 1e-12 {
+            insertion_start = k;
+            break;
+        }
+    }
+    Ok(Reference {
+        dt,
+        t_traj: n,
+        t_final: req.t_final,
+        q,
+        qd,
+        ee,
+        insertion_start,
+    })
+}
+
+/// Arc length of the point of `path` nearest to `q` (projection onto every segment).
+fn arclength_of(path: &[Vec<f64>], cum: &[f64], q: &[f64], buf: &mut [f64]) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for k in 0..path.len().saturating_sub(1) {
+        let (a, b) = (&path[k], &path[k + 1]);
+        let l2: f64 = a.iter().zip(b).map(|(x, y)| (y - x).powi(2)).sum();
+        let t = if l2 > 0.0 {
+            (a.iter()
+                .zip(b)
+                .zip(q)
+                .map(|((x, y), z)| (y - x) * (z - x))
+                .sum::<f64>()
+                / l2)
+                .clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        for i in 0..q.len() {
+            buf[i] = a[i] + (b[i] - a[i]) * t;
+        }
+        let d = dist(buf, q);
+        if d < best.0 {
+            best = (d, cum[k] + t * (cum[k + 1] - cum[k]));
+        }
+    }
+    best.1
+}
+
+/// Plan a placement: the fixed part (estimate) at `trial.fixed_est`, the part starting at
+/// `start_pose`. `Ok(plan)` means the placement is feasible; a bad-input error
+/// ([`PlanError::is_bad_input`]) means it is not (unreachable, in collision, no disassembly).
+/// Used by the generalisation run to accept or reject sampled placements. `world` is moved to
+/// the trial's estimated fixed pose first.
+pub fn placement_feasible(
+    assets: &TaskAssets,
+    world: &mut CollisionWorld,
+    trial: &TrialGeometry,
+    start_pose: &Isometry3<f64>,
+    cfg: &PlanConfig,
+    seed: SeedTree,
+) -> Result<Plan, PlanError> {
+    world.set_fixed_pose(&trial.fixed_est);
+    let h = &assets.task.spec.horizon;
+    plan(
+        assets,
+        world,
+        &PlanRequest {
+            start_name: "placement".into(),
+            start_pose: *start_pose,
+            trial: *trial,
+            t_traj: h.t_traj,
+            t_final: h.t_final,
+            dt: h.dt,
+        },
+        cfg,
+        seed,
+    )
+}
+
+/// Options of [`plan_report`] (`fitbench plan TASK [--start S] [--seed N] [--repeat N]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportOptions {
+    /// Start name. Default "easy" when the task has it, else the first.
+    pub start: Option<String>,
+    /// First seed. Default 0.
+    pub seed: u64,
+    /// Runs, with seeds seed..seed+repeat. Default 1.
+    pub repeat: usize,
+    /// T_traj override (operator); the task's when None.
+    pub t_traj: Option<usize>,
+    /// T_final override (operator); the task's when None.
+    pub t_final: Option<usize>,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        ReportOptions {
+            start: None,
+            seed: 0,
+            repeat: 1,
+            t_traj: None,
+            t_final: None,
+        }
+    }
+}
+
+/// The `fitbench plan` report.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlanReport {
+    /// Task name.
+    pub task: String,
+    /// Start name.
+    pub start: String,
+    /// Runs made.
+    pub runs: usize,
+    /// Runs that found a plan.
+    pub solved: usize,
+    /// Median planning time over solved runs (ms; world building excluded).
+    pub median_ms: f64,
+    /// 90th percentile planning time (ms).
+    pub p90_ms: f64,
+    /// Median joint-space path length (rad).
+    pub path_length_rad: f64,
+    /// Smallest clearance at the reference points on the free-space stretch, over all runs
+    /// (mm). The insertion stretch is in contact by design and excluded.
+    pub min_clearance_mm: f64,
+    /// Waypoints of the first solved plan's path.
+    pub waypoints: usize,
+    /// Errors of the failed runs (seed, message).
+    pub failures: Vec<(u64, String)>,
+    /// Time to build the collision world once (ms).
+    pub world_ms: f64,
+}
+
+/// Run the planner `repeat` times (seeds `seed..seed + repeat`; run `k` plans trial 0 of
+/// `SeedTree::new(seed + k)`, i.e. against an estimate drawn with the task's noise) and report.
+/// Returns the report and the first solved plan (for `--out`). Bad input (unknown start,
+/// unreachable or colliding start or goal) is an error; a run that finds no path is counted.
+pub fn plan_report(
+    task: &LoadedTask,
+    opts: &ReportOptions,
+    cfg: Option<&PlanConfig>,
+) -> Result<(PlanReport, Option<Plan>), PlanError> {
+    let cfg = match cfg {
+        Some(c) => c.clone(),
+        None => PlanConfig::from_task(task)?,
+    };
+    let assets = load_assets(task)?;
+    let spec = &task.spec;
+    let start_name = match &opts.start {
+        Some(s) => s.clone(),
+        None if spec.starts.contains_key("easy") => "easy".to_string(),
+        None => spec.starts.keys().next().cloned().unwrap_or_default(),
+    };
+    let start_pose = task.start(&start_name)?.pose.to_isometry();
+    let t0 = Instant::now();
+    let nominal = TrialGeometry::nominal(spec);
+    let mut world = assets.world(&nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)?;
+    let world_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut times = Vec::new();
+    let mut lengths = Vec::new();
+    let mut first: Option<Plan> = None;
+    let mut failures = Vec::new();
+    let mut min_clear = f64::INFINITY;
+    for k in 0..opts.repeat.max(1) {
+        let sd = opts.seed.wrapping_add(k as u64);
+        let tree = SeedTree::new(sd);
+        let trial = TrialGeometry::sample(spec, &tree, 0);
+        world.set_fixed_pose(&trial.fixed_est);
+        let req = PlanRequest {
+            start_name: start_name.clone(),
+            start_pose,
+            trial,
+            t_traj: opts.t_traj.unwrap_or(spec.horizon.t_traj),
+            t_final: opts.t_final.unwrap_or(spec.horizon.t_final),
+            dt: spec.horizon.dt,
+        };
+        let t = Instant::now();
+        match plan(&assets, &world, &req, &cfg, tree) {
+            Ok(p) => {
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+                lengths.push(p.path_length_rad);
+                let mut s = world.scratch();
+                for q in &p.path[..p.insertion_start] {
+                    min_clear = min_clear.min(world.clearance_mm(q, &mut s));
+                }
+                if first.is_none() {
+                    first = Some(p);
+                }
+            }
+            Err(e) if e.is_bad_input() => return Err(e),
+            Err(e) => failures.push((sd, e.to_string())),
+        }
+    }
+    let pct = |v: &mut Vec<f64>, p: f64| -> f64 {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        let idx = ((v.len() - 1) as f64 * p).round() as usize;
+        v[idx]
+    };
+    let report = PlanReport {
+        task: spec.name.clone(),
+        start: start_name,
+        runs: opts.repeat.max(1),
+        solved: times.len(),
+        median_ms: pct(&mut times, 0.5),
+        p90_ms: pct(&mut times, 0.9),
+        path_length_rad: pct(&mut lengths, 0.5),
+        min_clearance_mm: if min_clear.is_finite() {
+            min_clear
+        } else {
+            f64::NAN
+        },
+        waypoints: first.as_ref().map(|p| p.path.len()).unwrap_or(0),
+        failures,
+        world_ms,
+    };
+    Ok((report, first))
+}
