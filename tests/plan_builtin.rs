@@ -1,64 +1,291 @@
-//! Planning every built-in task from both starts: solved, collision-free at 0.05 mm, the
-//! insertion stretch straight, the reference equally spaced and ending at the taught goal.
+//! Planning the built-in tasks: solved from both starts, collision-free at 0.05 mm, the
+//! insertion stretch straight, the reference equally spaced and ending at the taught goal,
+//! bit-for-bit determinism, and errors that name what is wrong.
 
-use fitbench::plan::{PlanConfig, PlanRequest, ReportOptions, dist, plan, plan_report};
-use fitbench::scene::{TrialGeometry, load_assets};
+use fitbench::plan::{
+    PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan, plan_report,
+};
+use fitbench::scene::{TaskAssets, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
-#[test]
-fn explore() {
-    for name in ["peg", "gear", "u_shape"] {
-        let task = LoadedTask::load(name).unwrap();
-        for start in ["easy", "hard"] {
-            let opts = ReportOptions {
-                start: Some(start.into()),
-                seed: 0,
-                repeat: 3,
-                ..Default::default()
-            };
-            match plan_report(&task, &opts, None) {
-                Ok((r, p)) => {
-                    println!("{name} {start}: {r:?}");
-                    if let Some(p) = p {
-                        println!(
-                            "  dis {:?} rrt {} sc {} wp {}",
-                            p.disassembly.source,
-                            p.rrt_iterations,
-                            p.shortcuts,
-                            p.path.len()
-                        );
-                    }
-                }
-                Err(e) => println!("{name} {start}: ERROR {e}"),
+fn request(a: &TaskAssets, start: &str, trial: TrialGeometry) -> PlanRequest {
+    let h = &a.task.spec.horizon;
+    PlanRequest {
+        start_name: start.into(),
+        start_pose: a.task.start(start).unwrap().pose.to_isometry(),
+        trial,
+        t_traj: h.t_traj,
+        t_final: h.t_final,
+        dt: h.dt,
+    }
+}
+
+/// Everything the plan must satisfy, for `seeds` seeds from `start`.
+fn check_task(name: &str, start: &str, seeds: u64, verify_seed: u64) {
+    let task = LoadedTask::load(name).unwrap();
+    let a = load_assets(&task).unwrap();
+    let cfg = PlanConfig::default();
+    let nominal = TrialGeometry::nominal(&task.spec);
+    let mut world = a
+        .world(&nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)
+        .unwrap();
+    for seed in 0..seeds {
+        let tree = SeedTree::new(seed);
+        let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+        world.set_fixed_pose(&trial.fixed_est);
+        let req = request(&a, start, trial);
+        let p = plan(&a, &world, &req, &cfg, tree)
+            .unwrap_or_else(|e| panic!("{name} {start} seed {seed}: {e}"));
+        let robot = world.robot();
+        let mut s = world.scratch();
+        let mut buf = Vec::new();
+
+        // The insertion stretch is the straight disassembly line through the estimated goal.
+        let goal = trial.goal_est(&task.spec);
+        let d = Vector3::from(p.disassembly.direction);
+        assert!((d.norm() - 1.0).abs() < 1e-12);
+        let line = &p.path[p.insertion_start..];
+        assert!(
+            line.len() >= 2,
+            "insertion stretch has {} points",
+            line.len()
+        );
+        for q in line {
+            let part = world.part_pose(q);
+            let r = part.translation.vector - goal.translation.vector;
+            let off = (r - d * r.dot(&d)).norm();
+            assert!(
+                off < 2e-5,
+                "{name}: insertion point {:.4} mm off the line",
+                off * 1e3
+            );
+            let ang = (part.rotation.inverse() * goal.rotation).angle();
+            assert!(ang < 2e-4, "{name}: insertion stretch turns by {ang} rad");
+            let along = r.dot(&d);
+            assert!(along > -2e-5 && along < p.disassembly.length + 2e-5);
+        }
+        let end = world.part_pose(line.last().unwrap());
+        assert!((end.translation.vector - goal.translation.vector).norm() < 2e-5);
+        let free_end = world.part_pose(&line[0]);
+        assert!(
+            world.part_fixed_distance(&free_end, 1.0).unwrap() >= cfg.retreat_margin - 1e-9,
+            "the free end is not {} mm clear",
+            cfg.retreat_margin * 1e3
+        );
+
+        // The reference: T_traj equal chords along the path, T_final on the taught goal.
+        let rf = &p.reference;
+        let h = &task.spec.horizon;
+        assert_eq!(rf.q.len(), h.t_traj + h.t_final);
+        assert_eq!(rf.ee.len(), rf.q.len());
+        let mut b = vec![0.0; rf.q[0].len()];
+        let cum = cumulative(&p.offset_path);
+        let pos: Vec<f64> = rf.q[..h.t_traj]
+            .iter()
+            .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
+            .collect();
+        let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+        let (lo, hi) = chords
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &c| (l.min(c), h.max(c)));
+        assert!(
+            hi > 0.0 && (hi - lo) / hi < 0.01,
+            "{name}: spacing {lo}..{hi}: {chords:?}"
+        );
+        for q in &rf.q[h.t_traj - 1..] {
+            assert_eq!(q, &p.q_taught);
+        }
+        for qd in &rf.qd[h.t_traj..] {
+            assert!(qd.iter().all(|v| *v == 0.0));
+        }
+        assert_eq!(rf.q[0], p.q_start);
+        // The taught goal is where the part TRULY sits at its goal with the TRUE grasp.
+        let truth = robot.tip_pose(rf.q.last().unwrap()) * trial.grasp_true;
+        let gt = trial.goal_true(&task.spec);
+        assert!((truth.translation.vector - gt.translation.vector).norm() < 2e-5);
+        assert!((truth.rotation.inverse() * gt.rotation).angle() < 2e-4);
+        // End-effector points are FK with the nominal grasp.
+        let e0 = robot.tip_pose(&rf.q[5]) * trial.grasp_nominal;
+        let pt = task.spec.grasped.ee_points[1];
+        let w = e0 * Point3::new(pt[0], pt[1], pt[2]);
+        assert!((w.coords - Vector3::new(rf.ee[5][3], rf.ee[5][4], rf.ee[5][5])).norm() < 1e-12);
+
+        // Same seed, same plan, bit for bit.
+        let again = plan(&a, &world, &req, &cfg, tree).unwrap();
+        assert_eq!(
+            serde_json::to_string(&again).unwrap(),
+            serde_json::to_string(&p).unwrap()
+        );
+
+        // Re-check the whole path at 0.05 mm against the estimated geometry: the free-space
+        // part with conservative advancement at 0.05 mm, the insertion stretch with plain
+        // discrete checks every 0.05 mm of the motion bound.
+        if seed == verify_seed {
+            let r = cfg.verify_resolution;
+            for w in p.path[..=p.insertion_start].windows(2) {
+                assert!(world.motion_free(&w[0], &w[1], r, &mut s, &mut buf));
+            }
+            for w in line.windows(2) {
+                assert!(
+                    world
+                        .motion_free_discrete(&w[0], &w[1], r, &mut s, &mut buf)
+                        .is_some()
+                );
             }
         }
     }
 }
 
 #[test]
-fn fractions() {
+fn peg_easy() {
+    check_task("peg", "easy", 5, 1);
+}
+
+#[test]
+fn peg_hard() {
+    check_task("peg", "hard", 5, 2);
+}
+
+/// gear and u_shape as the task files stand: the palm (a 100 x 90 x 50 mm box in fitarm.urdf)
+/// holding the part at the stated grasp overlaps the shaft / the fixed U at the goal, so no
+/// plan exists. This test states the fact so that the error stays clear; when the grasp or the
+/// palm is changed these tasks move to the full checks above.
+#[test]
+fn gear_and_u_shape_goals_collide_with_the_palm() {
+    for (name, fixed) in [("gear", "shaft"), ("u_shape", "u_fixed")] {
+        let task = LoadedTask::load(name).unwrap();
+        let a = load_assets(&task).unwrap();
+        let cfg = PlanConfig::default();
+        let n = TrialGeometry::nominal(&task.spec);
+        let world = a.world(&n.fixed_est, &n.grasp_nominal, &cfg.world).unwrap();
+        let e = plan(&a, &world, &request(&a, "easy", n), &cfg, SeedTree::new(0)).unwrap_err();
+        match &e {
+            PlanError::GoalInCollision { pairs, .. } => {
+                assert!(
+                    pairs
+                        .iter()
+                        .any(|(x, y)| x.contains("wrist_roll_link") && y.contains(fixed)),
+                    "{e}"
+                );
+                assert!(e.is_bad_input());
+            }
+            other => panic!("{name}: expected GoalInCollision, got {other}"),
+        }
+    }
+}
+
+#[test]
+fn bad_starts_and_goals_name_the_cause() {
+    let task = LoadedTask::load("peg").unwrap();
+    let a = load_assets(&task).unwrap();
+    let cfg = PlanConfig::default();
+    let n = TrialGeometry::nominal(&task.spec);
+    let mut world = a.world(&n.fixed_est, &n.grasp_nominal, &cfg.world).unwrap();
+    let tree = SeedTree::new(0);
+
+    // A start inside the fixed block.
+    let mut req = request(&a, "easy", n);
+    req.start_pose = Translation3::new(0.03, 0.0, -0.04) * req.start_pose;
+    let e = plan(&a, &world, &req, &cfg, tree).unwrap_err();
+    match &e {
+        PlanError::StartInCollision { pairs, .. } => {
+            assert!(
+                pairs
+                    .iter()
+                    .any(|(x, y)| x.contains("peg") && y.contains("block")),
+                "{e}"
+            );
+        }
+        other => panic!("expected StartInCollision, got {other}"),
+    }
+    assert!(e.to_string().contains("fixed part 'block'"));
+
+    // A start 3 m away.
+    let mut req = request(&a, "easy", n);
+    req.start_pose = Translation3::new(3.0, 0.0, 0.0) * req.start_pose;
+    match plan(&a, &world, &req, &cfg, tree).unwrap_err() {
+        PlanError::StartUnreachable { start, reason, .. } => {
+            assert_eq!(start, "easy");
+            assert!(reason.contains("mm"), "{reason}");
+        }
+        other => panic!("expected StartUnreachable, got {other}"),
+    }
+
+    // The fixed part (and so the goal) 3 m away.
+    let mut far = n;
+    far.fixed_est = Translation3::new(3.0, 0.0, 0.0) * n.fixed_est;
+    world.set_fixed_pose(&far.fixed_est);
+    match plan(&a, &world, &request(&a, "easy", far), &cfg, tree).unwrap_err() {
+        PlanError::GoalUnreachable { reason, .. } => assert!(reason.contains("mm"), "{reason}"),
+        other => panic!("expected GoalUnreachable, got {other}"),
+    }
+}
+
+#[test]
+fn world_distances_match_the_geometry() {
     let task = LoadedTask::load("peg").unwrap();
     let a = load_assets(&task).unwrap();
     let n = TrialGeometry::nominal(&task.spec);
-    let w = a
+    let world = a
         .world(&n.fixed_est, &n.grasp_nominal, &Default::default())
         .unwrap();
-    for f in w.sample_fractions() {
-        println!("{f:?}");
+    let goal = n.goal_est(&task.spec);
+    // At the goal the peg rests on the bottom of the hole: touching, not colliding.
+    assert_eq!(world.part_fixed_distance(&goal, 1.0), Some(0.0));
+    // Pushed 0.2 mm into the bottom it penetrates.
+    let down = Translation3::new(0.0, 0.0, -0.2e-3) * goal;
+    assert_eq!(world.part_fixed_distance(&down, 1.0), None);
+    // Lifted 50 mm, the tip is 20 mm above the block's top (the hole is 30 mm deep); the
+    // peg's 0.5 mm tip chamfer and the hole's rim chamfer make the gap at most 0.71 mm more.
+    let up = Translation3::new(0.0, 0.0, 0.050) * goal;
+    let d = world.part_fixed_distance(&up, 1.0).unwrap();
+    assert!(d > 0.0199 && d < 0.0208, "{d}");
+    // Sideways by 0.3 mm inside the hole (0.25 mm radial clearance): collision.
+    let side = Translation3::new(0.3e-3, 0.0, 0.0) * goal;
+    assert_eq!(world.part_fixed_distance(&side, 1.0), None);
+    // Lever bounds hold: a random small motion moves the part's points no more than the bound.
+    let robot = world.robot();
+    let q0 = robot.mid_config();
+    let mut q1 = q0.clone();
+    for (i, v) in q1.iter_mut().enumerate() {
+        *v += 0.01 * (i as f64 + 1.0).sin();
     }
-    let mut s = w.scratch();
-    let z = vec![0.0; a.robot.dof()];
-    println!(
-        "zero: {:?} clear {}",
-        w.colliding_pairs(&z, &mut s),
-        w.clearance_mm(&z, &mut s)
-    );
-    let _ = (
-        SeedTree::new(0),
-        PlanConfig::default(),
-        dist(&[0.0], &[1.0]),
-    );
-    let _ = plan;
-    let _ = std::any::type_name::<PlanRequest>();
+    let dq: Vec<f64> = q1.iter().zip(&q0).map(|(a, b)| a - b).collect();
+    let bound = world.part_motion_bound(&dq);
+    let (p0, p1): (Isometry3<f64>, Isometry3<f64>) = (world.part_pose(&q0), world.part_pose(&q1));
+    for p in &a.grasped.pieces[0].points {
+        let m = (p1 * p - p0 * p).norm();
+        assert!(m <= bound, "moved {m} > bound {bound}");
+    }
+}
+
+#[test]
+fn report_counts_runs() {
+    let task = LoadedTask::load("peg").unwrap();
+    let opts = ReportOptions {
+        start: Some("easy".into()),
+        seed: 3,
+        repeat: 2,
+        ..Default::default()
+    };
+    let (r, p) = plan_report(&task, &opts, None).unwrap();
+    assert_eq!((r.runs, r.solved), (2, 2));
+    assert!(r.median_ms > 0.0 && r.p90_ms >= r.median_ms);
+    let p = p.unwrap();
+    assert_eq!(r.waypoints, p.path.len());
+    assert!(r.min_clearance_mm > 0.0);
+    let json = serde_json::to_value(&r).unwrap();
+    for k in [
+        "runs",
+        "solved",
+        "median_ms",
+        "p90_ms",
+        "path_length_rad",
+        "min_clearance_mm",
+        "waypoints",
+    ] {
+        assert!(json.get(k).is_some(), "{k}");
+    }
 }

@@ -85,7 +85,7 @@ pub(crate) fn slide(
     let mut lambda = 0.0f64;
     loop {
         let pose = Translation3::from(dir.into_inner() * lambda) * goal;
-        let Some(d) = world.part_fixed_distance(&pose) else {
+        let Some(d) = world.part_fixed_distance(&pose, margin) else {
             return Slide::Blocked(lambda);
         };
         if d >= margin {
@@ -162,8 +162,26 @@ pub(crate) fn follow_line(
                 by: jump,
             });
         }
-        if !world.motion_free(&prev, &sol.q, resolution, s, &mut buf) {
-            let pairs = world.colliding_pairs(&buf.clone(), s);
+        // Discrete checks so that the part moves at most `resolution` between two: along the
+        // line the part (and the hand holding it) translates by `length / n` per waypoint; the
+        // joint-space interpolation between waypoints deviates from the line by far less than
+        // a micrometre (measured in the tests), which the step count's 2x margin covers.
+        let part_step = length / n as f64;
+        let checks = ((2.0 * part_step / resolution).ceil() as usize).max(1);
+        buf.resize(prev.len(), 0.0);
+        for c in 1..=checks {
+            let t = c as f64 / checks as f64;
+            for i in 0..prev.len() {
+                buf[i] = prev[i] + (sol.q[i] - prev[i]) * t;
+            }
+            // The part against the fixed part: the slide checked exactly this translation.
+            if !world.is_free_except_part_fixed(&buf, s) {
+                let pairs = world.colliding_pairs(&buf.clone(), s);
+                return Err(LineFailure::Collision { at: lambda, pairs });
+            }
+        }
+        if !world.is_free(&sol.q, s) {
+            let pairs = world.colliding_pairs(&sol.q, s);
             return Err(LineFailure::Collision { at: lambda, pairs });
         }
         out.push(sol.q);

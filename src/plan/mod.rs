@@ -22,8 +22,12 @@
 //!    start, whose configuration is the arm's real one, 1 at the line's free end). The
 //!    reference therefore ends exactly at the taught goal;
 //! 7. time parametrisation ([`Trajectory`], trapezoidal within the velocity limits and
-//!    [`PlanConfig::accel_limit`]) and the [`Reference`]: `T_traj` points with equal joint-space
-//!    spacing along the offset path, then `T_final` points on the taught goal.
+//!    [`PlanConfig::accel_limit`]) and the [`Reference`]: `T_traj` points equally spaced by
+//!    joint-space arc length along the offset path (the first at the start, the last on the
+//!    taught goal), then `T_final` points on the taught goal. Arc length in joint space rather
+//!    than the part's Cartesian path: the controllers track joint references, and the
+//!    insertion stretch (a few cm of a path of a metre or more) then gets few points, which
+//!    is what the paper's reference does too.
 
 mod disassembly;
 mod path;
@@ -33,7 +37,9 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-pub use path::{Trajectory, dist, equal_chord_points, path_length};
+pub use path::{
+    Trajectory, cumulative, dist, equal_arclength_points, equal_chord_points, path_length,
+};
 
 use crate::robot::{IkOptions, RobotModel};
 use crate::scene::{
@@ -58,7 +64,7 @@ pub struct PlanConfig {
     pub max_iterations: usize,
     /// RRT-Connect time limit (s). Default 10.
     pub max_time_s: f64,
-    /// Shortcutting attempts. Default 200.
+    /// Shortcutting attempts. Default 40.
     pub shortcut_iterations: usize,
     /// The disassembly motion must take the part this far from the fixed part (m). Default 5e-3.
     pub retreat_margin: f64,
@@ -87,7 +93,7 @@ impl Default for PlanConfig {
             step: 0.3,
             max_iterations: 20_000,
             max_time_s: 10.0,
-            shortcut_iterations: 200,
+            shortcut_iterations: 40,
             retreat_margin: 5e-3,
             max_retreat: 0.3,
             line_step: 1e-3,
@@ -654,6 +660,7 @@ pub fn plan(
     })
 }
 
+#[allow(clippy::needless_range_loop)]
 fn make_reference(
     robot: &RobotModel,
     path: &[Vec<f64>],
@@ -664,7 +671,7 @@ fn make_reference(
     req: &PlanRequest,
 ) -> Result<Reference, PlanError> {
     let n = req.t_traj.max(2);
-    let mut q = equal_chord_points(path, n);
+    let mut q = path::equal_arclength_points(path, n);
     for _ in 0..req.t_final {
         q.push(q_taught.to_vec());
     }
@@ -718,8 +725,9 @@ fn make_reference(
     })
 }
 
-/// Arc length of the point of `path` nearest to `q` (projection onto every segment).
-fn arclength_of(path: &[Vec<f64>], cum: &[f64], q: &[f64], buf: &mut [f64]) -> f64 {
+/// Arc length (rad) of the point of `path` nearest to `q` (projection onto every segment);
+/// `buf` is scratch of `q.len()`.
+pub fn arclength_of(path: &[Vec<f64>], cum: &[f64], q: &[f64], buf: &mut [f64]) -> f64 {
     let mut best = (f64::INFINITY, 0.0);
     for k in 0..path.len().saturating_sub(1) {
         let (a, b) = (&path[k], &path[k + 1]);

@@ -334,3 +334,26 @@ impl Trajectory {
         }
     }
 }
+
+/// `n` points equally spaced by joint-space arc length along the path (rad), the first at the
+/// start and the last exactly at the end.
+pub fn equal_arclength_points(path: &[Vec<f64>], n: usize) -> Vec<Vec<f64>> {
+    let cum = cumulative(path);
+    let total = cum[cum.len() - 1];
+    let mut out = Vec::with_capacity(n);
+    let mut q = vec![0.0; path[0].len()];
+    for k in 0..n {
+        if k + 1 == n {
+            out.push(path[path.len() - 1].clone());
+            break;
+        }
+        let s = if n > 1 {
+            total * k as f64 / (n - 1) as f64
+        } else {
+            0.0
+        };
+        at_arclength(path, &cum, s, &mut q);
+        out.push(q.clone());
+    }
+    out
+}

@@ -62,7 +62,7 @@ impl Tree {
         i
     }
     fn nearest(&self, q: &[f64]) -> usize {
-        if self.kd.size() as usize == self.len() {
+        if self.kd.size() == self.len() {
             let r = self
                 .kd
                 .query(&kd_point(q))

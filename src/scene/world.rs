@@ -138,6 +138,8 @@ struct PairCheck {
     /// Both colliders move with the arm (their relative motion is bounded by twice the bound
     /// of one).
     self_pair: bool,
+    /// The grasped part against the fixed part.
+    part_fixed: bool,
 }
 
 /// Reusable buffers of the collision queries (one per thread of work).
@@ -235,6 +237,7 @@ impl CollisionWorld {
     /// frame; the NOMINAL grasp for planning), with `fixed` at `fixed_pose` (the ESTIMATED pose)
     /// on `table`. Samples `cfg.sample_configs` configurations (a fixed stream, independent of
     /// any plan seed) to find always-colliding pairs.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         robot: Arc<RobotModel>,
         grasped: &PartGeometry,
@@ -422,11 +425,7 @@ impl CollisionWorld {
                             candidates.push((a, b));
                         }
                     }
-                    (Body(i), Part) | (Part, Body(i)) => {
-                        if i != hand {
-                            candidates.push((a, b));
-                        }
-                    }
+                    (Body(i), Part) | (Part, Body(i)) if i != hand => candidates.push((a, b)),
                     (Body(0), Fixed | Table) | (Fixed | Table, Body(0)) => {}
                     (Body(_), Fixed | Table) | (Fixed | Table, Body(_)) => {
                         obj_pairs.push((a, b, false, false))
@@ -439,7 +438,12 @@ impl CollisionWorld {
             }
         }
         // Temporarily check every candidate pair to count collisions at random samples.
-        let mk = |a: usize, b: usize, touch_ok: bool, self_pair: bool, cols: &[Collider]| {
+        let mk = |a: usize,
+                  b: usize,
+                  touch_ok: bool,
+                  self_pair: bool,
+                  cols: &[Collider],
+                  objs: &[(ObjKind, String)]| {
             let mut v = Vec::new();
             for (ia, ca) in cols.iter().enumerate() {
                 if ca.object != a {
@@ -447,11 +451,16 @@ impl CollisionWorld {
                 }
                 for (ib, cb) in cols.iter().enumerate() {
                     if cb.object == b {
+                        let kinds = (objs[a].0, objs[b].0);
                         v.push(PairCheck {
                             a: ia as u32,
                             b: ib as u32,
                             touch_ok,
                             self_pair,
+                            part_fixed: matches!(
+                                kinds,
+                                (ObjKind::Part, ObjKind::Fixed) | (ObjKind::Fixed, ObjKind::Part)
+                            ),
                         });
                     }
                 }
@@ -465,7 +474,7 @@ impl CollisionWorld {
             let mut s = self.scratch();
             let per: Vec<Vec<PairCheck>> = candidates
                 .iter()
-                .map(|&(a, b)| mk(a, b, false, true, &self.colliders))
+                .map(|&(a, b)| mk(a, b, false, true, &self.colliders, &self.objects))
                 .collect();
             for _ in 0..samples {
                 let q = self.robot.random_config(&mut rng);
@@ -490,11 +499,11 @@ impl CollisionWorld {
                 self.always_colliding
                     .push((self.objects[a].1.clone(), self.objects[b].1.clone()));
             } else {
-                pairs.extend(mk(a, b, false, true, &self.colliders));
+                pairs.extend(mk(a, b, false, true, &self.colliders, &self.objects));
             }
         }
         for (a, b, t, sp) in obj_pairs {
-            pairs.extend(mk(a, b, t, sp, &self.colliders));
+            pairs.extend(mk(a, b, t, sp, &self.colliders, &self.objects));
         }
         self.pairs = pairs;
     }
@@ -654,6 +663,17 @@ impl CollisionWorld {
         !self.pairs.iter().any(|p| self.pair_colliding(p, s))
     }
 
+    /// Like [`CollisionWorld::is_free`] without the grasped-part-against-fixed-part pairs: for
+    /// motions whose part trajectory was checked against the fixed part on its own (the
+    /// disassembly line, an exact translation checked by [`CollisionWorld::part_fixed_distance`]).
+    pub fn is_free_except_part_fixed(&self, q: &[f64], s: &mut WorldScratch) -> bool {
+        self.update(q, s);
+        !self
+            .pairs
+            .iter()
+            .any(|p| !p.part_fixed && self.pair_colliding(p, s))
+    }
+
     /// Names of the object pairs in collision at `q` (each pair once), for error messages.
     pub fn colliding_pairs(&self, q: &[f64], s: &mut WorldScratch) -> Vec<(String, String)> {
         self.update(q, s);
@@ -709,11 +729,9 @@ impl CollisionWorld {
         for p in &self.pairs {
             let cur = if p.self_pair { c.selfc } else { c.env };
             let d = self.pair_distance(p, s, cur);
-            if d <= 0.0 {
-                if self.pair_colliding(p, s) {
-                    return None;
-                }
-                // Touching (allowed pair).
+            // d = 0 is either a collision or an allowed resting contact.
+            if d <= 0.0 && self.pair_colliding(p, s) {
+                return None;
             }
             let d = d.max(0.0);
             if p.self_pair {
@@ -792,9 +810,9 @@ impl CollisionWorld {
     }
 
     /// Distance between the grasped part at `part_world` and the fixed part (m), ignoring the
-    /// arm; `None` when they penetrate deeper than the touch tolerance. Used by the
-    /// disassembly search.
-    pub fn part_fixed_distance(&self, part_world: &Isometry3<f64>) -> Option<f64> {
+    /// arm, capped at `cap` (pieces whose AABBs are farther apart are skipped); `None` when
+    /// they penetrate deeper than the touch tolerance. Used by the disassembly search.
+    pub fn part_fixed_distance(&self, part_world: &Isometry3<f64>, cap: f64) -> Option<f64> {
         let pp = to_pose(part_world);
         let mut best = f64::INFINITY;
         for ca in self
@@ -808,6 +826,15 @@ impl CollisionWorld {
                 .filter(|c| self.objects[c.object].0 == ObjKind::Fixed)
             {
                 let pa = pp * ca.local;
+                let lb = aabb_distance(
+                    &ca.shape.compute_aabb(&pa),
+                    &cb.shape.compute_aabb(&cb.local),
+                );
+                // Skip pieces provably farther than the closest so far (never overlapping ones:
+                // they may penetrate).
+                if lb > 0.0 && lb >= best.min(cap) {
+                    continue;
+                }
                 let d = query::distance(&pa, &*ca.shape, &cb.local, &*cb.shape)
                     .map(|d| d.distance)
                     .unwrap_or(0.0);
@@ -824,6 +851,6 @@ impl CollisionWorld {
                 best = best.min(d.max(0.0));
             }
         }
-        Some(best)
+        Some(best.min(cap))
     }
 }
