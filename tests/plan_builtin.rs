@@ -289,3 +289,27 @@ fn report_counts_runs() {
         assert!(json.get(k).is_some(), "{k}");
     }
 }
+
+/// The 20-seed figures of the report (run by hand: `cargo test --release --test plan_builtin
+/// report_figures -- --ignored --nocapture`); times are printed, never asserted.
+#[test]
+#[ignore]
+fn report_figures() {
+    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear,u_shape".into());
+    let seeds: usize = std::env::var("PLAN_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    for name in tasks.split(',') {
+        let task = LoadedTask::load(name).unwrap();
+        for start in ["easy", "hard"] {
+            let opts = ReportOptions {
+                start: Some(start.into()),
+                seed: 0,
+                repeat: seeds,
+                ..Default::default()
+            };
+            match plan_report(&task, &opts, None) {
+                Ok((r, _)) => println!("{}", serde_json::to_string(&r).unwrap()),
+                Err(e) => println!("{name} {start}: {e}"),
+            }
+        }
+    }
+}

@@ -184,6 +184,9 @@ pub struct CollisionWorld {
     sample_fractions: Vec<(String, String, f64)>,
     /// Farthest grasped-part point from the tip origin (m).
     part_radius: f64,
+    /// Bounding spheres of the moving shapes: (body index, centre in the body frame, radius);
+    /// the grasped part is one sphere on the last body.
+    spheres: Vec<(usize, Point3<f64>, f64)>,
 }
 
 /// Converts a nalgebra isometry to parry's pose.
@@ -380,6 +383,30 @@ impl CollisionWorld {
             }
         }
 
+        // Bounding spheres for the configuration-dependent motion bound of `motion_free`.
+        let mut spheres = Vec::new();
+        let mut part_pts: Vec<(Point3<f64>, f64)> = Vec::new();
+        for c in &colliders {
+            let bs = c.shape.compute_bounding_sphere(&c.local);
+            let ctr = bs.center();
+            let ctr = Point3::new(ctr.x, ctr.y, ctr.z);
+            if c.frame == part_frame {
+                part_pts.push((ctr, bs.radius()));
+            } else if c.frame <= dof {
+                spheres.push((c.frame, ctr, bs.radius()));
+            }
+        }
+        if !part_pts.is_empty() {
+            let n = part_pts.len() as f64;
+            let centre = Point3::from(
+                part_pts.iter().map(|(p, _)| p.coords).sum::<nalgebra::Vector3<f64>>() / n,
+            );
+            let r = part_pts
+                .iter()
+                .map(|(p, r)| (p - centre).norm() + r)
+                .fold(0.0, f64::max);
+            spheres.push((dof, tip_part * centre, r));
+        }
         let mut world = CollisionWorld {
             robot,
             objects,
@@ -394,6 +421,7 @@ impl CollisionWorld {
             always_colliding: Vec::new(),
             sample_fractions: Vec::new(),
             part_radius,
+            spheres,
         };
         world.build_pairs(cfg.sample_configs);
         Ok(world)
@@ -759,10 +787,17 @@ impl CollisionWorld {
     ) -> bool {
         let n = qa.len();
         qbuf.resize(n, 0.0);
+        // Motion bound over t in [0, 1] from the current t0 (see `step_bound`):
+        // displacement(dt) <= a dt + b dt^2, with `a` from the current axis distances and
+        // `b = (sum |dq|) (sum |dq_j| lever_j)` covering how those distances can grow.
+        let mut sum_dq = 0.0;
         let mut m = 0.0;
         for i in 0..n {
-            m += (qb[i] - qa[i]).abs() * self.lever[i];
+            let d = (qb[i] - qa[i]).abs();
+            sum_dq += d;
+            m += d * self.lever[i];
         }
+        let b = sum_dq * m;
         let mut t = 0.0f64;
         loop {
             for i in 0..n {
@@ -776,9 +811,47 @@ impl CollisionWorld {
             if t >= 1.0 || m == 0.0 {
                 return true;
             }
+            let a = self.axis_bound(qa, qb, s);
+            let solve = |d: f64| -> f64 {
+                let disc = (a * a + 4.0 * b * d).sqrt();
+                if a + disc > 0.0 { 2.0 * d / (a + disc) } else { 1.0 }
+            };
             let adv = c.env.min(0.5 * c.selfc).max(resolution);
-            t = (t + adv / m).min(1.0);
+            // Never step less than the global bound allows for `resolution`.
+            let dt = solve(adv).max(resolution / m);
+            t = (t + dt).min(1.0);
         }
+    }
+
+    /// Speed bound `a` of the motion from the configuration last passed to `update` (frames in
+    /// `s`) in the direction `qb - qa`: the largest over moving shapes of
+    /// `sum_i |dq_i| (distance of the shape's bounding-sphere centre from joint i's axis +
+    /// radius)` (1 per unit for prismatic joints).
+    fn axis_bound(&self, qa: &[f64], qb: &[f64], s: &WorldScratch) -> f64 {
+        let robot = &self.robot;
+        let mut best = 0.0f64;
+        for (body, ctr, r) in &self.spheres {
+            let cw = s.frames[*body] * ctr;
+            let mut sum = 0.0;
+            for i in 0..*body {
+                let d = (qb[i] - qa[i]).abs();
+                if d == 0.0 {
+                    continue;
+                }
+                let j = &robot.joints[i];
+                let lever = match j.kind {
+                    JointKind::Prismatic => 1.0,
+                    _ => {
+                        let f = &s.frames[i + 1];
+                        let axis = f.rotation * j.axis.into_inner();
+                        (cw - f.translation.vector).coords.cross(&axis).norm() + r
+                    }
+                };
+                sum += d * lever;
+            }
+            best = best.max(sum);
+        }
+        best
     }
 
     /// Like [`CollisionWorld::motion_free`] but with plain discrete checks ([`CollisionWorld::is_free`])
