@@ -162,23 +162,13 @@ pub(crate) fn follow_line(
                 by: jump,
             });
         }
-        // Discrete checks so that the part moves at most `resolution` between two: along the
-        // line the part (and the hand holding it) translates by `length / n` per waypoint; the
-        // joint-space interpolation between waypoints deviates from the line by far less than
-        // a micrometre (measured in the tests), which the step count's 2x margin covers.
-        let part_step = length / n as f64;
-        let checks = ((2.0 * part_step / resolution).ceil() as usize).max(1);
-        buf.resize(prev.len(), 0.0);
-        for c in 1..=checks {
-            let t = c as f64 / checks as f64;
-            for i in 0..prev.len() {
-                buf[i] = prev[i] + (sol.q[i] - prev[i]) * t;
-            }
-            // The part against the fixed part: the slide checked exactly this translation.
-            if !world.is_free_except_part_fixed(&buf, s) {
-                let pairs = world.colliding_pairs(&buf.clone(), s);
-                return Err(LineFailure::Collision { at: lambda, pairs });
-            }
+        // Every pair but the part against the fixed part by conservative advancement at
+        // `resolution`; the part against the fixed part was checked by the slide along exactly
+        // this translation (the IK waypoints are on it within the IK tolerance, 10 um), and
+        // each waypoint is checked with every pair below.
+        if !world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf) {
+            let pairs = world.colliding_pairs(&buf.clone(), s);
+            return Err(LineFailure::Collision { at: lambda, pairs });
         }
         if !world.is_free(&sol.q, s) {
             let pairs = world.colliding_pairs(&sol.q, s);

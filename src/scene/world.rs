@@ -749,12 +749,25 @@ impl CollisionWorld {
     /// Clearance at `q` split by kind, each capped at `cap` (m), or `None` when `q` collides.
     /// The cap lets the query skip pairs whose AABBs are farther apart than it.
     pub fn clearance_capped(&self, q: &[f64], cap: f64, s: &mut WorldScratch) -> Option<Clearance> {
+        self.clearance_filtered(q, cap, s, false)
+    }
+
+    fn clearance_filtered(
+        &self,
+        q: &[f64],
+        cap: f64,
+        s: &mut WorldScratch,
+        skip_part_fixed: bool,
+    ) -> Option<Clearance> {
         self.update(q, s);
         let mut c = Clearance {
             env: cap,
             selfc: cap,
         };
         for p in &self.pairs {
+            if skip_part_fixed && p.part_fixed {
+                continue;
+            }
             let cur = if p.self_pair { c.selfc } else { c.env };
             let d = self.pair_distance(p, s, cur);
             // d = 0 is either a collision or an allowed resting contact.
@@ -785,6 +798,31 @@ impl CollisionWorld {
         s: &mut WorldScratch,
         qbuf: &mut Vec<f64>,
     ) -> bool {
+        self.motion_free_filtered(qa, qb, resolution, s, qbuf, false)
+    }
+
+    /// [`CollisionWorld::motion_free`] without the grasped-part-against-fixed-part pairs (see
+    /// [`CollisionWorld::is_free_except_part_fixed`]).
+    pub fn motion_free_except_part_fixed(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        resolution: f64,
+        s: &mut WorldScratch,
+        qbuf: &mut Vec<f64>,
+    ) -> bool {
+        self.motion_free_filtered(qa, qb, resolution, s, qbuf, true)
+    }
+
+    fn motion_free_filtered(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        resolution: f64,
+        s: &mut WorldScratch,
+        qbuf: &mut Vec<f64>,
+        skip_part_fixed: bool,
+    ) -> bool {
         let n = qa.len();
         qbuf.resize(n, 0.0);
         // Motion bound over t in [0, 1] from the current t0 (see `step_bound`):
@@ -805,7 +843,7 @@ impl CollisionWorld {
             }
             let remaining = m * (1.0 - t);
             let cap = (2.0 * remaining).max(resolution);
-            let Some(c) = self.clearance_capped(qbuf, cap, s) else {
+            let Some(c) = self.clearance_filtered(qbuf, cap, s, skip_part_fixed) else {
                 return false;
             };
             if t >= 1.0 || m == 0.0 {
