@@ -23,8 +23,9 @@ fn request(a: &TaskAssets, start: &str, trial: TrialGeometry) -> PlanRequest {
 }
 
 /// Everything the plan must satisfy, for `seeds` seeds from `start`.
-fn check_task(name: &str, start: &str, seeds: u64, verify_seed: u64) {
-    let task = LoadedTask::load(name).unwrap();
+fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
+    let name = task.spec.name.as_str();
+    let task = task.clone();
     let a = load_assets(&task).unwrap();
     let cfg = PlanConfig::default();
     let nominal = TrialGeometry::nominal(&task.spec);
@@ -140,12 +141,32 @@ fn check_task(name: &str, start: &str, seeds: u64, verify_seed: u64) {
 
 #[test]
 fn peg_easy() {
-    check_task("peg", "easy", 5, 1);
+    check_task(&LoadedTask::load("peg").unwrap(), "easy", 5, 1);
 }
 
 #[test]
 fn peg_hard() {
-    check_task("peg", "hard", 5, 2);
+    check_task(&LoadedTask::load("peg").unwrap(), "hard", 5, 2);
+}
+
+#[test]
+fn gear_with_proposed_grasp_easy() {
+    check_task(&gear_proposed(), "easy", 5, 0);
+}
+
+#[test]
+fn gear_with_proposed_grasp_hard() {
+    check_task(&gear_proposed(), "hard", 5, 3);
+}
+
+#[test]
+fn u_shape_with_proposed_grasp_easy() {
+    check_task(&u_shape_proposed(), "easy", 5, 4);
+}
+
+#[test]
+fn u_shape_with_proposed_grasp_hard() {
+    check_task(&u_shape_proposed(), "hard", 5, 0);
 }
 
 /// gear and u_shape as the task files stand: the palm (a 100 x 90 x 50 mm box in fitarm.urdf)
@@ -295,10 +316,18 @@ fn report_counts_runs() {
 #[test]
 #[ignore]
 fn report_figures() {
-    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear,u_shape".into());
-    let seeds: usize = std::env::var("PLAN_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear*,u_shape*".into());
+    let seeds: usize = std::env::var("PLAN_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
     for name in tasks.split(',') {
-        let task = LoadedTask::load(name).unwrap();
+        // `name*`: the task with the grasp proposed to the lead.
+        let task = match name {
+            "gear*" => gear_proposed(),
+            "u_shape*" => u_shape_proposed(),
+            _ => LoadedTask::load(name).unwrap(),
+        };
         for start in ["easy", "hard"] {
             let opts = ReportOptions {
                 start: Some(start.into()),
@@ -312,4 +341,36 @@ fn report_figures() {
             }
         }
     }
+}
+
+/// The gear task with the grasp proposed to the lead: the palm's narrow side (50 mm) towards
+/// the shaft, its centre 42 mm from the gear's axis (palm edge 4.75 mm clear of the 12.25 mm
+/// shaft). Checked like the peg.
+fn gear_proposed() -> LoadedTask {
+    let t = LoadedTask::load("gear").unwrap();
+    let text = t.text.replace(
+        "grasp = { xyz = [0.022, -0.027, 0.0],",
+        "grasp = { xyz = [0.022, 0.0, -0.042],",
+    );
+    assert_ne!(
+        text, t.text,
+        "the gear task's grasp line changed; update this test"
+    );
+    LoadedTask::from_text(text, t.origin.clone()).unwrap()
+}
+
+/// The u_shape task with the grasp proposed to the lead: the palm's centre 38 mm from the
+/// grasped U's centre along its bar (palm edge 3 mm clear of the fixed U's 20 mm thick arms;
+/// the palm still covers the last 9.5 mm of the bar).
+fn u_shape_proposed() -> LoadedTask {
+    let t = LoadedTask::load("u_shape").unwrap();
+    let text = t.text.replace(
+        "grasp = { xyz = [0.010, 0.0, 0.022],",
+        "grasp = { xyz = [0.010, 0.0, 0.038],",
+    );
+    assert_ne!(
+        text, t.text,
+        "the u_shape task's grasp line changed; update this test"
+    );
+    LoadedTask::from_text(text, t.origin.clone()).unwrap()
 }

@@ -399,7 +399,11 @@ impl CollisionWorld {
         if !part_pts.is_empty() {
             let n = part_pts.len() as f64;
             let centre = Point3::from(
-                part_pts.iter().map(|(p, _)| p.coords).sum::<nalgebra::Vector3<f64>>() / n,
+                part_pts
+                    .iter()
+                    .map(|(p, _)| p.coords)
+                    .sum::<nalgebra::Vector3<f64>>()
+                    / n,
             );
             let r = part_pts
                 .iter()
@@ -852,7 +856,11 @@ impl CollisionWorld {
             let a = self.axis_bound(qa, qb, s);
             let solve = |d: f64| -> f64 {
                 let disc = (a * a + 4.0 * b * d).sqrt();
-                if a + disc > 0.0 { 2.0 * d / (a + disc) } else { 1.0 }
+                if a + disc > 0.0 {
+                    2.0 * d / (a + disc)
+                } else {
+                    1.0
+                }
             };
             let adv = c.env.min(0.5 * c.selfc).max(resolution);
             // Never step less than the global bound allows for `resolution`.
