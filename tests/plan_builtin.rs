@@ -266,6 +266,21 @@ fn world_distances_match_the_geometry() {
     // Sideways by 0.3 mm inside the hole (0.25 mm radial clearance): collision.
     let side = Translation3::new(0.3e-3, 0.0, 0.0) * goal;
     assert_eq!(world.part_fixed_distance(&side, 1.0), None);
+    // Casting: lifted 0.05 mm off the bottom, the peg goes up freely past the block's top,
+    // and sideways it hits the wall after the radial clearance (0.25 mm, less the facets).
+    let up_d = nalgebra::Unit::new_normalize(Vector3::z());
+    let x_d = nalgebra::Unit::new_normalize(Vector3::x());
+    let lifted = Translation3::new(0.0, 0.0, 0.05e-3) * goal;
+    let travel = world.part_fixed_slab_travel(&goal, &up_d);
+    assert!((travel - 0.030).abs() < 1e-6, "slab travel {travel}");
+    assert_eq!(world.part_fixed_cast(&lifted, &up_d, travel + 0.01), None);
+    let hit = world
+        .part_fixed_cast(&lifted, &x_d, 0.01)
+        .expect("the wall stops it");
+    assert!(
+        hit > 0.15e-3 && hit <= 0.26e-3,
+        "sideways impact after {hit}"
+    );
     // Lever bounds hold: a random small motion moves the part's points no more than the bound.
     let robot = world.robot();
     let q0 = robot.mid_config();

@@ -71,9 +71,11 @@ pub(crate) enum Slide {
     NotFreed(f64),
 }
 
-/// Slide the grasped part from `goal` along `dir` until it is at least `margin` from the fixed
-/// part: translation only, so every point moves exactly the step; steps are the current
-/// distance (conservative advancement) but at most... at least `resolution`.
+/// Slide the grasped part (alone, without the arm) from `goal` along `dir` until it is beyond
+/// the fixed part by `margin`: the travel is the slab travel (the part's lowest point along
+/// `dir` passes the fixed part's highest by `margin`, so the distance is at least `margin`),
+/// and the translation is checked by a discrete check at `resolution` (the first step, where
+/// the part may rest on the fixed part) and shape casting for the rest.
 pub(crate) fn slide(
     world: &CollisionWorld,
     goal: &Isometry3<f64>,
@@ -82,19 +84,25 @@ pub(crate) fn slide(
     max_travel: f64,
     resolution: f64,
 ) -> Slide {
-    let mut lambda = 0.0f64;
-    loop {
-        let pose = Translation3::from(dir.into_inner() * lambda) * goal;
-        let Some(d) = world.part_fixed_distance(&pose, margin) else {
-            return Slide::Blocked(lambda);
-        };
-        if d >= margin {
-            return Slide::Freed(lambda);
-        }
-        if lambda >= max_travel {
-            return Slide::NotFreed(lambda);
-        }
-        lambda = (lambda + d.max(resolution)).min(max_travel);
+    if world.part_fixed_distance(goal, margin).is_none() {
+        return Slide::Blocked(0.0);
+    }
+    let length = (world.part_fixed_slab_travel(goal, dir) + margin).max(resolution);
+    if length > max_travel {
+        return Slide::NotFreed(max_travel);
+    }
+    let first = Translation3::from(dir.into_inner() * resolution) * goal;
+    if world.part_fixed_distance(&first, margin).is_none() {
+        return Slide::Blocked(resolution);
+    }
+    if let Some(t) = world.part_fixed_cast(&first, dir, length - resolution) {
+        return Slide::Blocked(resolution + t);
+    }
+    let end = Translation3::from(dir.into_inner() * length) * goal;
+    match world.part_fixed_distance(&end, margin) {
+        Some(d) if d >= margin * (1.0 - 1e-9) => Slide::Freed(length),
+        Some(_) => Slide::NotFreed(length),
+        None => Slide::Blocked(length),
     }
 }
 
@@ -114,7 +122,8 @@ pub(crate) enum LineFailure {
 
 /// Follow the straight line of the part from `goal` along `dir` for `length` (m) with the arm,
 /// from `q_goal`: IK every `step` (m) from the previous solution, each edge checked at
-/// `resolution` (m) of any point's motion. Returns the configurations from the goal outwards.
+/// `resolution` (m) of any point's motion (the part against the fixed part left to the slide
+/// when `skip_part_fixed`). Returns the configurations from the goal outwards.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn follow_line(
     world: &CollisionWorld,
@@ -128,6 +137,7 @@ pub(crate) fn follow_line(
     ik: &IkOptions,
     rng: &mut Rng,
     s: &mut WorldScratch,
+    skip_part_fixed: bool,
 ) -> Result<Vec<Vec<f64>>, LineFailure> {
     let robot = world.robot();
     let grasp_inv = world.grasp().inverse();
@@ -166,7 +176,12 @@ pub(crate) fn follow_line(
         // `resolution`; the part against the fixed part was checked by the slide along exactly
         // this translation (the IK waypoints are on it within the IK tolerance, 10 um), and
         // each waypoint is checked with every pair below.
-        if !world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf) {
+        let free = if skip_part_fixed {
+            world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf)
+        } else {
+            world.motion_free(&prev, &sol.q, resolution, s, &mut buf)
+        };
+        if !free {
             let pairs = world.colliding_pairs(&buf.clone(), s);
             return Err(LineFailure::Collision { at: lambda, pairs });
         }

@@ -79,6 +79,10 @@ pub struct PlanConfig {
     pub sampled_directions: usize,
     /// Path acceleration of the time parametrisation (rad/s^2). Default 2.
     pub accel_limit: f64,
+    /// A start closer than `retreat_margin` to anything is first lifted straight up (world
+    /// +z) by this much (m), like the disassembly line, so that random sampling never works
+    /// in the sub-millimetre gap above the table. 0 turns it off. Default 0.01.
+    pub lift: f64,
     /// Inverse kinematics settings.
     pub ik: IkOptions,
     /// Collision world settings.
@@ -100,6 +104,7 @@ impl Default for PlanConfig {
             max_joint_jump: 0.05,
             sampled_directions: 64,
             accel_limit: 2.0,
+            lift: 0.01,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
         }
@@ -504,6 +509,7 @@ pub fn plan(
                 &cfg.ik,
                 &mut rng,
                 &mut s,
+                true,
             ) {
                 Ok(line) => {
                     chosen = Some((c.clone(), length, line));
@@ -536,7 +542,31 @@ pub fn plan(
     let q_goal = line[0].clone();
     let q_retreat = line[line.len() - 1].clone();
 
-    // 4. RRT-Connect from the start to the line's free end.
+    // 3b. Lift a start that sits (almost) on something straight up.
+    let mut lift_path: Vec<Vec<f64>> = vec![q_start.clone()];
+    if cfg.lift > 0.0 && world.clearance_mm(&q_start, &mut s) * 1e-3 < cfg.retreat_margin {
+        let up = nalgebra::Unit::new_normalize(Vector3::z());
+        let mut rng = seed.rng(Purpose::Planning, &[7]);
+        if let Ok(l) = disassembly::follow_line(
+            world,
+            &q_start,
+            &req.start_pose,
+            &up,
+            cfg.lift,
+            cfg.line_step,
+            cfg.resolution,
+            cfg.max_joint_jump,
+            &cfg.ik,
+            &mut rng,
+            &mut s,
+            false,
+        ) {
+            lift_path = l;
+        }
+    }
+    let q_lifted = lift_path[lift_path.len() - 1].clone();
+
+    // 4. RRT-Connect from the (lifted) start to the line's free end.
     let r = rrt::Rrt {
         world,
         step: cfg.step,
@@ -547,7 +577,7 @@ pub fn plan(
     };
     let mut rng = seed.rng(Purpose::Planning, &[4]);
     let (mut free_path, stats) =
-        r.solve(&q_start, &q_retreat, &mut rng)
+        r.solve(&q_lifted, &q_retreat, &mut rng)
             .map_err(|st| PlanError::NoPath {
                 start: req.start_name.clone(),
                 iterations: st.iterations,
@@ -566,8 +596,9 @@ pub fn plan(
         &mut s,
     );
     path::simplify(&mut free_path, 1e-9);
-    let insertion_start = free_path.len() - 1;
-    let mut full = free_path;
+    let mut full = lift_path;
+    full.extend(free_path.into_iter().skip(1));
+    let insertion_start = full.len() - 1;
     full.extend(line.iter().rev().skip(1).cloned());
 
     // 6. Taught goal and offset.

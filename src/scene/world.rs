@@ -38,7 +38,7 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose, Rot3, Vec3};
-use parry3d_f64::query;
+use parry3d_f64::query::{self, ShapeCastOptions};
 use parry3d_f64::shape::SharedShape;
 
 use crate::cad::PartGeometry;
@@ -142,6 +142,16 @@ struct PairCheck {
     part_fixed: bool,
 }
 
+/// Consecutive pairs of one moving collider against the colliders of one object; for a
+/// static object, the union of their AABBs lets a query skip the whole group at once.
+#[derive(Debug, Clone)]
+struct PairGroup {
+    a: u32,
+    start: u32,
+    end: u32,
+    static_aabb: Option<Aabb>,
+}
+
 /// Reusable buffers of the collision queries (one per thread of work).
 #[derive(Debug, Clone)]
 pub struct WorldScratch {
@@ -168,6 +178,8 @@ pub struct CollisionWorld {
     objects: Vec<(ObjKind, String)>,
     colliders: Vec<Collider>,
     pairs: Vec<PairCheck>,
+    /// `pairs` grouped by moving collider and other object (two-level broad phase).
+    groups: Vec<PairGroup>,
     /// Indices of colliders that never move (fixed part, table).
     static_colliders: Vec<usize>,
     grasp: Isometry3<f64>,
@@ -416,6 +428,7 @@ impl CollisionWorld {
             objects,
             colliders,
             pairs: Vec::new(),
+            groups: Vec::new(),
             static_colliders,
             grasp: *grasp,
             fixed_pose: *fixed_pose,
@@ -538,6 +551,48 @@ impl CollisionWorld {
             pairs.extend(mk(a, b, t, sp, &self.colliders, &self.objects));
         }
         self.pairs = pairs;
+        self.build_groups();
+    }
+
+    fn build_groups(&mut self) {
+        let world_frame = self.robot.dof() + 2;
+        let mut groups: Vec<PairGroup> = Vec::new();
+        for (k, p) in self.pairs.iter().enumerate() {
+            let ob = self.colliders[p.b as usize].object;
+            let same = groups.last().is_some_and(|g| {
+                g.a == p.a && self.colliders[self.pairs[g.start as usize].b as usize].object == ob
+            });
+            if same {
+                if let Some(g) = groups.last_mut() {
+                    g.end = k as u32 + 1;
+                }
+            } else {
+                groups.push(PairGroup {
+                    a: p.a,
+                    start: k as u32,
+                    end: k as u32 + 1,
+                    static_aabb: None,
+                });
+            }
+        }
+        for g in &mut groups {
+            let mut bb: Option<Aabb> = None;
+            let mut all_static = true;
+            for p in &self.pairs[g.start as usize..g.end as usize] {
+                let c = &self.colliders[p.b as usize];
+                if c.frame != world_frame {
+                    all_static = false;
+                    break;
+                }
+                let a = c.shape.compute_aabb(&c.local);
+                bb = Some(match bb {
+                    Some(x) => x.merged(&a),
+                    None => a,
+                });
+            }
+            g.static_aabb = if all_static { bb } else { None };
+        }
+        self.groups = groups;
     }
 
     /// A scratch buffer for this world's queries (allocate once, reuse).
@@ -587,6 +642,7 @@ impl CollisionWorld {
                 c.local = p;
             }
         }
+        self.build_groups();
     }
 
     /// Object pairs disabled because they collided in every sampled configuration (names).
@@ -692,7 +748,20 @@ impl CollisionWorld {
     /// True when configuration `q` is free of collisions (resting contact of the part allowed).
     pub fn is_free(&self, q: &[f64], s: &mut WorldScratch) -> bool {
         self.update(q, s);
-        !self.pairs.iter().any(|p| self.pair_colliding(p, s))
+        for g in &self.groups {
+            if let Some(bb) = &g.static_aabb
+                && !s.aabbs[g.a as usize].intersects(bb)
+            {
+                continue;
+            }
+            if self.pairs[g.start as usize..g.end as usize]
+                .iter()
+                .any(|p| self.pair_colliding(p, s))
+            {
+                return false;
+            }
+        }
+        true
     }
 
     /// Like [`CollisionWorld::is_free`] without the grasped-part-against-fixed-part pairs: for
@@ -700,10 +769,20 @@ impl CollisionWorld {
     /// disassembly line, an exact translation checked by [`CollisionWorld::part_fixed_distance`]).
     pub fn is_free_except_part_fixed(&self, q: &[f64], s: &mut WorldScratch) -> bool {
         self.update(q, s);
-        !self
-            .pairs
-            .iter()
-            .any(|p| !p.part_fixed && self.pair_colliding(p, s))
+        for g in &self.groups {
+            if let Some(bb) = &g.static_aabb
+                && !s.aabbs[g.a as usize].intersects(bb)
+            {
+                continue;
+            }
+            if self.pairs[g.start as usize..g.end as usize]
+                .iter()
+                .any(|p| !p.part_fixed && self.pair_colliding(p, s))
+            {
+                return false;
+            }
+        }
+        true
     }
 
     /// Names of the object pairs in collision at `q` (each pair once), for error messages.
@@ -768,21 +847,31 @@ impl CollisionWorld {
             env: cap,
             selfc: cap,
         };
-        for p in &self.pairs {
-            if skip_part_fixed && p.part_fixed {
+        for g in &self.groups {
+            let first = &self.pairs[g.start as usize];
+            if skip_part_fixed && first.part_fixed {
                 continue;
             }
-            let cur = if p.self_pair { c.selfc } else { c.env };
-            let d = self.pair_distance(p, s, cur);
-            // d = 0 is either a collision or an allowed resting contact.
-            if d <= 0.0 && self.pair_colliding(p, s) {
-                return None;
+            if let Some(bb) = &g.static_aabb {
+                let cur = if first.self_pair { c.selfc } else { c.env };
+                let lb = aabb_distance(&s.aabbs[g.a as usize], bb);
+                if lb > 0.0 && lb >= cur {
+                    continue;
+                }
             }
-            let d = d.max(0.0);
-            if p.self_pair {
-                c.selfc = c.selfc.min(d);
-            } else {
-                c.env = c.env.min(d);
+            for p in &self.pairs[g.start as usize..g.end as usize] {
+                let cur = if p.self_pair { c.selfc } else { c.env };
+                let d = self.pair_distance(p, s, cur);
+                // d = 0 is either a collision or an allowed resting contact.
+                if d <= 0.0 && self.pair_colliding(p, s) {
+                    return None;
+                }
+                let d = d.max(0.0);
+                if p.self_pair {
+                    c.selfc = c.selfc.min(d);
+                } else {
+                    c.env = c.env.min(d);
+                }
             }
         }
         Some(c)
@@ -971,5 +1060,88 @@ impl CollisionWorld {
             }
         }
         Some(best.min(cap))
+    }
+
+    /// The translation along `dir` (world, unit) after which the grasped part, starting at
+    /// `part_world`, lies entirely beyond the fixed part (the two separated by a slab normal to
+    /// `dir`): `max over fixed points of p.dir - min over part points of p.dir` (m; may be
+    /// negative when already beyond). Exact for convex pieces, an upper bound for a trimesh.
+    pub fn part_fixed_slab_travel(
+        &self,
+        part_world: &Isometry3<f64>,
+        dir: &nalgebra::Unit<nalgebra::Vector3<f64>>,
+    ) -> f64 {
+        // A rotation taking `dir` to +z: AABBs in that frame give the projections on `dir`.
+        let rot =
+            nalgebra::UnitQuaternion::rotation_between(&dir.into_inner(), &nalgebra::Vector3::z())
+                .unwrap_or_else(|| {
+                    nalgebra::UnitQuaternion::from_axis_angle(
+                        &nalgebra::Vector3::x_axis(),
+                        std::f64::consts::PI,
+                    )
+                });
+        let r = to_pose(&Isometry3::from_parts(
+            nalgebra::Translation3::identity(),
+            rot,
+        ));
+        let pp = to_pose(part_world);
+        let mut fixed_max = f64::NEG_INFINITY;
+        let mut part_min = f64::INFINITY;
+        for c in &self.colliders {
+            match self.objects[c.object].0 {
+                ObjKind::Fixed => {
+                    fixed_max = fixed_max.max(c.shape.compute_aabb(&(r * c.local)).maxs.z)
+                }
+                ObjKind::Part => {
+                    part_min = part_min.min(c.shape.compute_aabb(&(r * (pp * c.local))).mins.z)
+                }
+                _ => {}
+            }
+        }
+        fixed_max - part_min
+    }
+
+    /// First contact of the grasped part, translated from `part_world` along `dir` (world,
+    /// unit) by up to `max_travel` (m), with the fixed part: the travel at impact, or `None`
+    /// when the whole translation is free. Shape casting (time of impact) per piece pair;
+    /// contacts at the start that separate along `dir` are not impacts.
+    pub fn part_fixed_cast(
+        &self,
+        part_world: &Isometry3<f64>,
+        dir: &nalgebra::Unit<nalgebra::Vector3<f64>>,
+        max_travel: f64,
+    ) -> Option<f64> {
+        let pp = to_pose(part_world);
+        let v = Vec3::new(dir.x, dir.y, dir.z);
+        let opts = ShapeCastOptions {
+            max_time_of_impact: max_travel,
+            target_distance: 0.0,
+            stop_at_penetration: false,
+            compute_impact_geometry_on_penetration: false,
+        };
+        let mut first: Option<f64> = None;
+        for ca in self
+            .colliders
+            .iter()
+            .filter(|c| self.objects[c.object].0 == ObjKind::Part)
+        {
+            let pa = pp * ca.local;
+            for cb in self
+                .colliders
+                .iter()
+                .filter(|c| self.objects[c.object].0 == ObjKind::Fixed)
+            {
+                let hit =
+                    query::cast_shapes(&pa, v, &*ca.shape, &cb.local, Vec3::ZERO, &*cb.shape, opts);
+                let t = match hit {
+                    Ok(Some(h)) => h.time_of_impact,
+                    Ok(None) => continue,
+                    // A pair parry cannot cast: treat as blocked at once (never loosen).
+                    Err(_) => 0.0,
+                };
+                first = Some(first.map_or(t, |f: f64| f.min(t)));
+            }
+        }
+        first
     }
 }
