@@ -873,8 +873,9 @@ pub struct PlanReport {
 
 /// Run the planner `repeat` times (seeds `seed..seed + repeat`; run `k` plans trial 0 of
 /// `SeedTree::new(seed + k)`, i.e. against an estimate drawn with the task's noise) and report.
-/// Returns the report and the first solved plan (for `--out`). Bad input (unknown start,
-/// unreachable or colliding start or goal) is an error; a run that finds no path is counted.
+/// Returns the report and the first solved plan (for `--out`). A run that fails is counted
+/// with its error; when every run fails with bad input (unknown start, unreachable or
+/// colliding start or goal) that error is returned.
 pub fn plan_report(
     task: &LoadedTask,
     opts: &ReportOptions,
@@ -901,6 +902,7 @@ pub fn plan_report(
     let mut first: Option<Plan> = None;
     let mut failures = Vec::new();
     let mut min_clear = f64::INFINITY;
+    let mut last_bad: Option<PlanError> = None;
     for k in 0..opts.repeat.max(1) {
         let sd = opts.seed.wrapping_add(k as u64);
         let tree = SeedTree::new(sd);
@@ -927,9 +929,19 @@ pub fn plan_report(
                     first = Some(p);
                 }
             }
-            Err(e) if e.is_bad_input() => return Err(e),
-            Err(e) => failures.push((sd, e.to_string())),
+            Err(e) => {
+                if last_bad.is_none() && e.is_bad_input() {
+                    last_bad = Some(e.clone());
+                }
+                failures.push((sd, e.to_string()));
+            }
         }
+    }
+    // Bad input in every run (an unknown start, a goal out of reach): the error itself.
+    if times.is_empty()
+        && let Some(e) = last_bad
+    {
+        return Err(e);
     }
     let pct = |v: &mut Vec<f64>, p: f64| -> f64 {
         if v.is_empty() {

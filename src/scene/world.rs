@@ -24,6 +24,9 @@
 //! * the grasped part against the arm bodies except the hand (the body it is held by), and
 //!   except bodies it overlaps in every sample (a part held deep in the fingers).
 //!
+//! The table top is the task's `table.z`, lowered to the estimated fixed part's lowest point
+//! when an estimate sinks the part into the table (the believed table moves with the belief).
+//!
 //! Resting contact: the task's goal puts the grasped part ON the fixed part (a peg on the bottom
 //! of its hole), so for the part-against-fixed-part and part-against-table pairs touching is
 //! not a collision; penetration deeper than [`WorldConfig::touch_tolerance`] (default 1 um) is.
@@ -196,6 +199,8 @@ pub struct CollisionWorld {
     sample_fractions: Vec<(String, String, f64)>,
     /// Farthest grasped-part point from the tip origin (m).
     part_radius: f64,
+    /// The table top as the task states it (m) and the slab's half thickness (m).
+    table_top: (f64, f64),
     /// Bounding spheres of the moving shapes: (body index, centre in the body frame, radius);
     /// the grasped part is one sphere on the last body.
     spheres: Vec<(usize, Point3<f64>, f64)>,
@@ -438,8 +443,10 @@ impl CollisionWorld {
             always_colliding: Vec::new(),
             sample_fractions: Vec::new(),
             part_radius,
+            table_top: (table.z, th),
             spheres,
         };
+        world.place_table();
         world.build_pairs(cfg.sample_configs);
         Ok(world)
     }
@@ -642,7 +649,37 @@ impl CollisionWorld {
                 c.local = p;
             }
         }
+        self.place_table();
         self.build_groups();
+    }
+
+    /// The believed table top: the task's, lowered to the estimated fixed part's lowest point
+    /// when the estimate sinks the part into the table. The real part stands on the table, so
+    /// an estimate 2 mm too low means the robot believes the table 2 mm lower too; without
+    /// this, a goal resting a few mm above the table (the U's arms) would be "in the table".
+    fn place_table(&mut self) {
+        let mut lowest = f64::INFINITY;
+        for c in &self.colliders {
+            if self.objects[c.object].0 == ObjKind::Fixed {
+                lowest = lowest.min(c.shape.compute_aabb(&c.local).mins.z);
+            }
+        }
+        let (top, th) = self.table_top;
+        let z = top.min(lowest);
+        for c in &mut self.colliders {
+            if self.objects[c.object].0 == ObjKind::Table {
+                c.local.translation.z = z - th;
+            }
+        }
+    }
+
+    /// The believed table top (m): see the module doc.
+    pub fn table_top(&self) -> f64 {
+        self.colliders
+            .iter()
+            .find(|c| self.objects[c.object].0 == ObjKind::Table)
+            .map(|c| c.local.translation.z + self.table_top.1)
+            .unwrap_or(self.table_top.0)
     }
 
     /// Object pairs disabled because they collided in every sampled configuration (names).
