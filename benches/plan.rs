@@ -1,6 +1,7 @@
 //! Planning hot paths: one collision check (`is_free`), one clearance query, one edge check,
-//! and whole plans of the peg task. The baseline measured in the same run is a brute-force
-//! check of every shape pair with no AABB broad phase, to quote the broad phase as a ratio.
+//! and whole plans of the peg task. The baseline measured in the same run is the brute-force
+//! edge check (`motion_free_discrete`, a plain check every 0.25 mm of the motion bound) of the
+//! same edge as conservative advancement (`motion_free`), to quote the latter as a ratio.
 
 use std::hint::black_box;
 
@@ -58,6 +59,17 @@ fn bench(c: &mut Criterion) {
     c.bench_function("motion_free_retreat_to_start", |b| {
         b.iter(|| {
             black_box(world.motion_free(
+                &p.path[0],
+                &p.path[p.insertion_start],
+                cfg.resolution,
+                &mut s,
+                &mut buf,
+            ))
+        })
+    });
+    c.bench_function("motion_free_discrete_baseline", |b| {
+        b.iter(|| {
+            black_box(world.motion_free_discrete(
                 &p.path[0],
                 &p.path[p.insertion_start],
                 cfg.resolution,

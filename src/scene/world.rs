@@ -995,6 +995,29 @@ impl CollisionWorld {
         }
     }
 
+    /// Coefficients `(a, b)` of the bound `displacement(dt) <= a dt + b dt^2` of any point of
+    /// the moving shapes when the straight motion `qa -> qb` advances from `t` to `t + dt`
+    /// (t in [0, 1]): `a` from the axis distances at `q(t)`, `b = (sum |dq|)(sum |dq_j| lever_j)`.
+    /// What [`CollisionWorld::motion_free`] steps by; public for tests.
+    pub fn motion_bound_coefficients(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        t: f64,
+        s: &mut WorldScratch,
+    ) -> (f64, f64) {
+        let q: Vec<f64> = qa.iter().zip(qb).map(|(a, b)| a + (b - a) * t).collect();
+        self.update(&q, s);
+        let mut sum_dq = 0.0;
+        let mut m = 0.0;
+        for i in 0..qa.len() {
+            let d = (qb[i] - qa[i]).abs();
+            sum_dq += d;
+            m += d * self.lever[i];
+        }
+        (self.axis_bound(qa, qb, s), sum_dq * m)
+    }
+
     /// Speed bound `a` of the motion from the configuration last passed to `update` (frames in
     /// `s`) in the direction `qb - qa`: the largest over moving shapes of
     /// `sum_i |dq_i| (distance of the shape's bounding-sphere centre from joint i's axis +
