@@ -73,6 +73,28 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Plan from a start to the goal: RRT-Connect to the free end of a straight disassembly
+    /// motion found in the CAD, shortcut, time-parametrised into the reference the controllers
+    /// track. Each run plans against an estimate of the fixed part drawn with the task's noise.
+    Plan {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        task: String,
+        /// The start (default: easy).
+        #[arg(long)]
+        start: Option<String>,
+        /// The first seed; run k uses seed + k.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// How many runs (for timing and robustness figures).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Write the first run's reference trajectory as JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        out: Option<std::path::PathBuf>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Load a URDF's serial chain and report its joints, limits and collision meshes.
     ///
     /// With one obvious chain, base and tip are found by themselves; otherwise the error

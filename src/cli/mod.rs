@@ -1,6 +1,7 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
 mod cad;
+mod plan;
 mod robot;
 pub mod session;
 mod task;
@@ -37,6 +38,21 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             robot,
             force,
         }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
+        Some(Command::Plan {
+            task,
+            start,
+            seed,
+            repeat,
+            out,
+            json,
+        }) => plan::plan(
+            task,
+            start.as_deref(),
+            *seed,
+            *repeat,
+            out.as_deref(),
+            *json,
+        ),
         None => task::tasks(false),
     }
 }

@@ -1,0 +1,363 @@
+//! Planning the built-in tasks: solved from both starts, collision-free at 0.05 mm, the
+//! insertion stretch straight, the reference equally spaced and ending at the taught goal,
+//! bit-for-bit determinism, and errors that name what is wrong.
+
+use fitbench::plan::{
+    PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan, plan_report,
+};
+use fitbench::scene::{TaskAssets, TrialGeometry, load_assets};
+use fitbench::seed::SeedTree;
+use fitbench::task::LoadedTask;
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+
+fn request(a: &TaskAssets, start: &str, trial: TrialGeometry) -> PlanRequest {
+    let h = &a.task.spec.horizon;
+    PlanRequest {
+        start_name: start.into(),
+        start_pose: a.task.start(start).unwrap().pose.to_isometry(),
+        trial,
+        t_traj: h.t_traj,
+        t_final: h.t_final,
+        dt: h.dt,
+    }
+}
+
+/// Everything the plan must satisfy, for `seeds` seeds from `start`.
+fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
+    let name = task.spec.name.as_str();
+    let task = task.clone();
+    let a = load_assets(&task).unwrap();
+    let cfg = PlanConfig::default();
+    let nominal = TrialGeometry::nominal(&task.spec);
+    let mut world = a
+        .world(&nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)
+        .unwrap();
+    for seed in 0..seeds {
+        let tree = SeedTree::new(seed);
+        let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+        world.set_fixed_pose(&trial.fixed_est);
+        let req = request(&a, start, trial);
+        let p = plan(&a, &world, &req, &cfg, tree)
+            .unwrap_or_else(|e| panic!("{name} {start} seed {seed}: {e}"));
+        let robot = world.robot();
+        let mut s = world.scratch();
+        let mut buf = Vec::new();
+
+        // The insertion stretch is the straight disassembly line through the estimated goal.
+        let goal = trial.goal_est(&task.spec);
+        let d = Vector3::from(p.disassembly.direction);
+        assert!((d.norm() - 1.0).abs() < 1e-12);
+        let line = &p.path[p.insertion_start..];
+        assert!(
+            line.len() >= 2,
+            "insertion stretch has {} points",
+            line.len()
+        );
+        for q in line {
+            let part = world.part_pose(q);
+            let r = part.translation.vector - goal.translation.vector;
+            let off = (r - d * r.dot(&d)).norm();
+            assert!(
+                off < 2e-5,
+                "{name}: insertion point {:.4} mm off the line",
+                off * 1e3
+            );
+            let ang = (part.rotation.inverse() * goal.rotation).angle();
+            assert!(ang < 2e-4, "{name}: insertion stretch turns by {ang} rad");
+            let along = r.dot(&d);
+            assert!(along > -2e-5 && along < p.disassembly.length + 2e-5);
+        }
+        let end = world.part_pose(line.last().unwrap());
+        assert!((end.translation.vector - goal.translation.vector).norm() < 2e-5);
+        let free_end = world.part_pose(&line[0]);
+        assert!(
+            world.part_fixed_distance(&free_end, 1.0).unwrap() >= cfg.retreat_margin - 1e-9,
+            "the free end is not {} mm clear",
+            cfg.retreat_margin * 1e3
+        );
+
+        // The reference: T_traj equal chords along the path, T_final on the taught goal.
+        let rf = &p.reference;
+        let h = &task.spec.horizon;
+        assert_eq!(rf.q.len(), h.t_traj + h.t_final);
+        assert_eq!(rf.ee.len(), rf.q.len());
+        let mut b = vec![0.0; rf.q[0].len()];
+        let cum = cumulative(&p.offset_path);
+        let pos: Vec<f64> = rf.q[..h.t_traj]
+            .iter()
+            .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
+            .collect();
+        let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+        let (lo, hi) = chords
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &c| (l.min(c), h.max(c)));
+        assert!(
+            hi > 0.0 && (hi - lo) / hi < 0.01,
+            "{name}: spacing {lo}..{hi}: {chords:?}"
+        );
+        for q in &rf.q[h.t_traj - 1..] {
+            assert_eq!(q, &p.q_taught);
+        }
+        for qd in &rf.qd[h.t_traj..] {
+            assert!(qd.iter().all(|v| *v == 0.0));
+        }
+        assert_eq!(rf.q[0], p.q_start);
+        // The taught goal is where the part TRULY sits at its goal with the TRUE grasp.
+        let truth = robot.tip_pose(rf.q.last().unwrap()) * trial.grasp_true;
+        let gt = trial.goal_true(&task.spec);
+        assert!((truth.translation.vector - gt.translation.vector).norm() < 2e-5);
+        assert!((truth.rotation.inverse() * gt.rotation).angle() < 2e-4);
+        // End-effector points are FK with the nominal grasp.
+        let e0 = robot.tip_pose(&rf.q[5]) * trial.grasp_nominal;
+        let pt = task.spec.grasped.ee_points[1];
+        let w = e0 * Point3::new(pt[0], pt[1], pt[2]);
+        assert!((w.coords - Vector3::new(rf.ee[5][3], rf.ee[5][4], rf.ee[5][5])).norm() < 1e-12);
+
+        // Same seed, same plan, bit for bit.
+        let again = plan(&a, &world, &req, &cfg, tree).unwrap();
+        assert_eq!(
+            serde_json::to_string(&again).unwrap(),
+            serde_json::to_string(&p).unwrap()
+        );
+
+        // Re-check the whole path at 0.05 mm against the estimated geometry: the free-space
+        // part with conservative advancement at 0.05 mm, the insertion stretch with plain
+        // discrete checks every 0.05 mm of the motion bound.
+        if seed == verify_seed {
+            let r = cfg.verify_resolution;
+            for w in p.path[..=p.insertion_start].windows(2) {
+                assert!(world.motion_free(&w[0], &w[1], r, &mut s, &mut buf));
+            }
+            for w in line.windows(2) {
+                assert!(
+                    world
+                        .motion_free_discrete(&w[0], &w[1], r, &mut s, &mut buf)
+                        .is_some()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn peg_easy() {
+    check_task(&LoadedTask::load("peg").unwrap(), "easy", 5, 1);
+}
+
+#[test]
+fn peg_hard() {
+    check_task(&LoadedTask::load("peg").unwrap(), "hard", 5, 2);
+}
+
+#[test]
+fn gear_easy() {
+    check_task(&LoadedTask::load("gear").unwrap(), "easy", 5, 0);
+}
+
+#[test]
+fn gear_hard() {
+    check_task(&LoadedTask::load("gear").unwrap(), "hard", 5, 3);
+}
+
+#[test]
+fn u_shape_easy() {
+    check_task(&LoadedTask::load("u_shape").unwrap(), "easy", 5, 4);
+}
+
+#[test]
+fn u_shape_hard() {
+    check_task(&LoadedTask::load("u_shape").unwrap(), "hard", 5, 0);
+}
+
+#[test]
+fn bad_starts_and_goals_name_the_cause() {
+    let task = LoadedTask::load("peg").unwrap();
+    let a = load_assets(&task).unwrap();
+    let cfg = PlanConfig::default();
+    let n = TrialGeometry::nominal(&task.spec);
+    let mut world = a.world(&n.fixed_est, &n.grasp_nominal, &cfg.world).unwrap();
+    let tree = SeedTree::new(0);
+
+    // A start inside the fixed block.
+    let mut req = request(&a, "easy", n);
+    req.start_pose = Translation3::new(0.03, 0.0, -0.04) * req.start_pose;
+    let e = plan(&a, &world, &req, &cfg, tree).unwrap_err();
+    match &e {
+        PlanError::StartInCollision { pairs, .. } => {
+            assert!(
+                pairs
+                    .iter()
+                    .any(|(x, y)| x.contains("peg") && y.contains("block")),
+                "{e}"
+            );
+        }
+        other => panic!("expected StartInCollision, got {other}"),
+    }
+    assert!(e.to_string().contains("fixed part 'block'"));
+
+    // A start 3 m away.
+    let mut req = request(&a, "easy", n);
+    req.start_pose = Translation3::new(3.0, 0.0, 0.0) * req.start_pose;
+    match plan(&a, &world, &req, &cfg, tree).unwrap_err() {
+        PlanError::StartUnreachable { start, reason, .. } => {
+            assert_eq!(start, "easy");
+            assert!(reason.contains("mm"), "{reason}");
+        }
+        other => panic!("expected StartUnreachable, got {other}"),
+    }
+
+    // The fixed part (and so the goal) 3 m away.
+    let mut far = n;
+    far.fixed_est = Translation3::new(3.0, 0.0, 0.0) * n.fixed_est;
+    world.set_fixed_pose(&far.fixed_est);
+    match plan(&a, &world, &request(&a, "easy", far), &cfg, tree).unwrap_err() {
+        PlanError::GoalUnreachable { reason, .. } => assert!(reason.contains("mm"), "{reason}"),
+        other => panic!("expected GoalUnreachable, got {other}"),
+    }
+}
+
+#[test]
+fn world_distances_match_the_geometry() {
+    let task = LoadedTask::load("peg").unwrap();
+    let a = load_assets(&task).unwrap();
+    let n = TrialGeometry::nominal(&task.spec);
+    let world = a
+        .world(&n.fixed_est, &n.grasp_nominal, &Default::default())
+        .unwrap();
+    let goal = n.goal_est(&task.spec);
+    // At the goal the peg rests on the bottom of the hole: touching, not colliding.
+    assert_eq!(world.part_fixed_distance(&goal, 1.0), Some(0.0));
+    // Pushed 0.2 mm into the bottom it penetrates.
+    let down = Translation3::new(0.0, 0.0, -0.2e-3) * goal;
+    assert_eq!(world.part_fixed_distance(&down, 1.0), None);
+    // Lifted 50 mm, the tip is 20 mm above the block's top (the hole is 30 mm deep); the
+    // peg's 0.5 mm tip chamfer and the hole's rim chamfer make the gap at most 0.71 mm more.
+    let up = Translation3::new(0.0, 0.0, 0.050) * goal;
+    let d = world.part_fixed_distance(&up, 1.0).unwrap();
+    assert!(d > 0.0199 && d < 0.0208, "{d}");
+    // Sideways by 0.3 mm inside the hole (0.25 mm radial clearance): collision.
+    let side = Translation3::new(0.3e-3, 0.0, 0.0) * goal;
+    assert_eq!(world.part_fixed_distance(&side, 1.0), None);
+    // Casting: lifted 0.05 mm off the bottom, the peg goes up freely past the block's top,
+    // and sideways it hits the wall after the radial clearance (0.25 mm, less the facets).
+    let up_d = nalgebra::Unit::new_normalize(Vector3::z());
+    let x_d = nalgebra::Unit::new_normalize(Vector3::x());
+    let lifted = Translation3::new(0.0, 0.0, 0.05e-3) * goal;
+    let travel = world.part_fixed_slab_travel(&goal, &up_d);
+    assert!((travel - 0.030).abs() < 1e-6, "slab travel {travel}");
+    assert_eq!(world.part_fixed_cast(&lifted, &up_d, travel + 0.01), None);
+    let hit = world
+        .part_fixed_cast(&lifted, &x_d, 0.01)
+        .expect("the wall stops it");
+    assert!(
+        hit > 0.15e-3 && hit <= 0.26e-3,
+        "sideways impact after {hit}"
+    );
+    // Lever bounds hold: a random small motion moves the part's points no more than the bound.
+    let robot = world.robot();
+    let q0 = robot.mid_config();
+    let mut q1 = q0.clone();
+    for (i, v) in q1.iter_mut().enumerate() {
+        *v += 0.01 * (i as f64 + 1.0).sin();
+    }
+    let dq: Vec<f64> = q1.iter().zip(&q0).map(|(a, b)| a - b).collect();
+    let bound = world.part_motion_bound(&dq);
+    let (p0, p1): (Isometry3<f64>, Isometry3<f64>) = (world.part_pose(&q0), world.part_pose(&q1));
+    for p in &a.grasped.pieces[0].points {
+        let m = (p1 * p - p0 * p).norm();
+        assert!(m <= bound, "moved {m} > bound {bound}");
+    }
+}
+
+#[test]
+fn report_counts_runs() {
+    let task = LoadedTask::load("peg").unwrap();
+    let opts = ReportOptions {
+        start: Some("easy".into()),
+        seed: 3,
+        repeat: 2,
+        ..Default::default()
+    };
+    let (r, p) = plan_report(&task, &opts, None).unwrap();
+    assert_eq!((r.runs, r.solved), (2, 2));
+    assert!(r.median_ms > 0.0 && r.p90_ms >= r.median_ms);
+    let p = p.unwrap();
+    assert_eq!(r.waypoints, p.path.len());
+    assert!(r.min_clearance_mm > 0.0);
+    let json = serde_json::to_value(&r).unwrap();
+    for k in [
+        "runs",
+        "solved",
+        "median_ms",
+        "p90_ms",
+        "path_length_rad",
+        "min_clearance_mm",
+        "waypoints",
+    ] {
+        assert!(json.get(k).is_some(), "{k}");
+    }
+}
+
+/// The 20-seed figures of the report (run by hand: `cargo test --release --test plan_builtin
+/// report_figures -- --ignored --nocapture`); times are printed, never asserted.
+#[test]
+#[ignore]
+fn report_figures() {
+    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear,u_shape".into());
+    let seeds: usize = std::env::var("PLAN_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    for name in tasks.split(',') {
+        // `name*`: the task with the grasp proposed to the lead.
+        let task = match name {
+            "gear*" => gear_proposed(),
+            "u_shape*" => u_shape_proposed(),
+            _ => LoadedTask::load(name).unwrap(),
+        };
+        for start in ["easy", "hard"] {
+            let opts = ReportOptions {
+                start: Some(start.into()),
+                seed: 0,
+                repeat: seeds,
+                ..Default::default()
+            };
+            match plan_report(&task, &opts, None) {
+                Ok((r, _)) => println!("{}", serde_json::to_string(&r).unwrap()),
+                Err(e) => println!("{name} {start}: {e}"),
+            }
+        }
+    }
+}
+
+/// The gear task with the grasp proposed to the lead: the palm's narrow side (50 mm) towards
+/// the shaft, its centre 42 mm from the gear's axis (palm edge 4.75 mm clear of the 12.25 mm
+/// shaft). Checked like the peg.
+fn gear_proposed() -> LoadedTask {
+    let t = LoadedTask::load("gear").unwrap();
+    let text = t.text.replace(
+        "grasp = { xyz = [0.022, -0.027, 0.0],",
+        "grasp = { xyz = [0.022, 0.0, -0.042],",
+    );
+    assert_ne!(
+        text, t.text,
+        "the gear task's grasp line changed; update this test"
+    );
+    LoadedTask::from_text(text, t.origin.clone()).unwrap()
+}
+
+/// The u_shape task with the grasp proposed to the lead: the palm's centre 38 mm from the
+/// grasped U's centre along its bar (palm edge 3 mm clear of the fixed U's 20 mm thick arms;
+/// the palm still covers the last 9.5 mm of the bar).
+fn u_shape_proposed() -> LoadedTask {
+    let t = LoadedTask::load("u_shape").unwrap();
+    let text = t.text.replace(
+        "grasp = { xyz = [0.010, 0.0, 0.022],",
+        "grasp = { xyz = [0.010, 0.0, 0.038],",
+    );
+    assert_ne!(
+        text, t.text,
+        "the u_shape task's grasp line changed; update this test"
+    );
+    LoadedTask::from_text(text, t.origin.clone()).unwrap()
+}
