@@ -70,7 +70,9 @@ fn all_reachable(v: &Value) {
     );
     for s in starts {
         assert_eq!(s["ik_ok"], true, "{s}");
+        assert_eq!(s["collision_free"], true, "{s}");
     }
+    assert_eq!(v["goal"]["collision_free"], true, "{}", v["goal"]);
 }
 
 #[test]

@@ -110,6 +110,11 @@ struct PoseCheck {
     ik_ok: bool,
     /// The IK error when it failed (what limits it).
     ik_error: Option<String>,
+    /// Some arm configuration that reaches the pose is free of collisions (arm, hand and part
+    /// against the fixed part, the table and the arm itself; resting contact allowed).
+    collision_free: bool,
+    /// What collides in the nearest configuration when none is free.
+    colliding: Vec<(String, String)>,
     q: Option<Vec<f64>>,
 }
 
@@ -213,26 +218,53 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     let robot = &assets.robot;
     let grasp = s.grasped.grasp.to_isometry();
     let tree = SeedTree::new(0);
-    let check = |name: &str, description: &str, part_world: nalgebra::Isometry3<f64>, k: u64| {
-        let mut rng = tree.rng(Purpose::Ik, &[k]);
-        match robot.config_for_part_pose(&part_world, &grasp, &IkOptions::default(), &mut rng, None)
-        {
-            Ok(sol) => PoseCheck {
-                name: name.into(),
-                description: description.into(),
-                ik_ok: true,
-                ik_error: None,
-                q: Some(sol.q),
-            },
-            Err(e) => PoseCheck {
+    let nominal = fitbench::scene::TrialGeometry::nominal(s);
+    let plan_cfg = fitbench::plan::PlanConfig::from_task(t).map_err(Exit::bad_input)?;
+    let world = assets
+        .world(&nominal.fixed_est, &nominal.grasp_nominal, &plan_cfg.world)
+        .map_err(Exit::bad_input)?;
+    let mut scratch = world.scratch();
+    let mut check =
+        |name: &str, description: &str, part_world: nalgebra::Isometry3<f64>, k: u64| {
+            let mut rng = tree.rng(Purpose::Ik, &[k]);
+            let target = part_world * grasp.inverse();
+            let base = PoseCheck {
                 name: name.into(),
                 description: description.into(),
                 ik_ok: false,
-                ik_error: Some(e.to_string()),
+                ik_error: None,
+                collision_free: false,
+                colliding: Vec::new(),
                 q: None,
-            },
-        }
-    };
+            };
+            match robot.ik_all(&target, &IkOptions::default(), &mut rng, None) {
+                Ok(sols) if !sols.is_empty() => {
+                    let free = sols.iter().find(|sol| world.is_free(&sol.q, &mut scratch));
+                    match free {
+                        Some(sol) => PoseCheck {
+                            ik_ok: true,
+                            collision_free: true,
+                            q: Some(sol.q.clone()),
+                            ..base
+                        },
+                        None => PoseCheck {
+                            ik_ok: true,
+                            colliding: world.colliding_pairs(&sols[0].q, &mut scratch),
+                            q: Some(sols[0].q.clone()),
+                            ..base
+                        },
+                    }
+                }
+                Ok(_) => PoseCheck {
+                    ik_error: Some("no solution".into()),
+                    ..base
+                },
+                Err(e) => PoseCheck {
+                    ik_error: Some(e.to_string()),
+                    ..base
+                },
+            }
+        };
     let starts: Vec<PoseCheck> = s
         .starts
         .iter()
@@ -320,12 +352,19 @@ fn print_show(out: &ShowOut) {
             }
         }
         for c in out.starts.iter().chain(std::iter::once(&out.goal)) {
-            let status = if c.ik_ok {
-                "reachable".to_string()
+            let status = if c.ik_ok && c.collision_free {
+                "reachable, collision-free".to_string()
+            } else if c.ik_ok {
+                let pairs: Vec<String> = c
+                    .colliding
+                    .iter()
+                    .map(|(a, b)| format!("{a} with {b}"))
+                    .collect();
+                format!("reachable but IN COLLISION: {}", pairs.join(", "))
             } else {
                 format!("NOT reachable: {}", c.ik_error.clone().unwrap_or_default())
             };
-            println!("  {:5} {:9} {}", c.name, status, c.description);
+            println!("  {:5} {:26} {}", c.name, status, c.description);
         }
     }
 }
