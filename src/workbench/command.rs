@@ -56,6 +56,11 @@ pub const COMMANDS: &[CommandInfo] = &[
         doc: "write the current task and parameters as an artifact of the session (artifacts/NAME.json)",
     },
     CommandInfo {
+        name: "plan",
+        usage: "plan",
+        doc: "plan from the chosen start (easy if none) to the goal against an estimate of the fixed part drawn from the seed; makes the reference the controllers track",
+    },
+    CommandInfo {
         name: "help",
         usage: "help",
         doc: "list the commands and the parameters",
@@ -209,6 +214,16 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
             }
             [_, extra, ..] => {
                 return Err(err(line, extra, "the end of the line: `save [NAME]`"));
+            }
+        },
+        "plan" => match args.as_slice() {
+            [] => Action::Plan,
+            [extra, ..] => {
+                return Err(err(
+                    line,
+                    extra,
+                    "the end of the line: `plan` takes no arguments (choose the start with `start NAME`, the seed with `set seed N`)",
+                ));
             }
         },
         "help" => match args.as_slice() {

@@ -151,6 +151,26 @@ pub enum WorkbenchError {
         /// The serialiser's message.
         reason: String,
     },
+    /// A pipeline stage refused (no plan found, a start in collision, ...).
+    #[error("{action}: {reason}")]
+    Stage {
+        /// The action, as a command.
+        action: String,
+        /// The stage's message (it names what to change).
+        reason: String,
+        /// Whether it is the input's fault (exit code 2) rather than a failure of the method.
+        bad_input: bool,
+    },
+}
+
+impl From<crate::scene::AssetError> for WorkbenchError {
+    fn from(e: crate::scene::AssetError) -> Self {
+        WorkbenchError::Stage {
+            action: "task".into(),
+            reason: e.to_string(),
+            bad_input: true,
+        }
+    }
 }
 
 impl WorkbenchError {
@@ -162,6 +182,10 @@ impl WorkbenchError {
                 | WorkbenchError::StaleJob { .. }
                 | WorkbenchError::JobFailed { .. }
                 | WorkbenchError::Serialize { .. }
+                | WorkbenchError::Stage {
+                    bad_input: false,
+                    ..
+                }
         )
     }
 }
@@ -282,6 +306,9 @@ pub enum Action {
         /// Artifact name without extension (default `save-NNN`).
         name: Option<String>,
     },
+    /// `plan`: plan from the chosen start (easy if none) to the goal against an estimate of
+    /// the fixed part drawn for trial 0 of the seed, and make the reference the controllers track.
+    Plan,
     /// `help`: the commands and parameters.
     Help,
 }
@@ -296,6 +323,7 @@ impl std::fmt::Display for Action {
             Action::Assert { expr } => write!(f, "assert {expr}"),
             Action::SaveArtifact { name: None } => f.write_str("save"),
             Action::SaveArtifact { name: Some(n) } => write!(f, "save {n}"),
+            Action::Plan => f.write_str("plan"),
             Action::Help => f.write_str("help"),
         }
     }
@@ -320,6 +348,42 @@ pub struct TaskLoaded {
     pub success_mm: f64,
     /// The parameters after loading (kp, kd, horizon and noise come from the task).
     pub params: Params,
+}
+
+/// What `plan` reports (no timings: they are not reproducible, and outcomes replay bit for bit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Planned {
+    /// The start planned from.
+    pub start: String,
+    /// Joint-space length of the planned path (rad).
+    pub path_length_rad: f64,
+    /// Waypoints of the path.
+    pub waypoints: u64,
+    /// RRT-Connect iterations (0 when the direct edge was free).
+    pub rrt_iterations: u64,
+    /// Shortcuts taken.
+    pub shortcuts: u64,
+    /// Length of the straight disassembly stretch (mm).
+    pub disassembly_mm: f64,
+    /// Its direction in the world (unit).
+    pub disassembly_direction: [f64; 3],
+    /// Where the direction came from.
+    pub disassembly_source: String,
+    /// Reference points along the path.
+    pub t_traj: u64,
+    /// Reference points on the goal.
+    pub t_final: u64,
+    /// First reference index on the insertion stretch.
+    pub insertion_start: u64,
+    /// Smallest clearance over the free-space reference points (mm).
+    pub min_clearance_mm: f64,
+    /// Fixed-part estimation error of this trial (mm).
+    pub estimate_error_mm: f64,
+    /// Distance between the planned goal and the taught goal at the end-effector points (mm):
+    /// the offset the plan absorbed.
+    pub taught_offset_mm: f64,
+    /// The artifact holding the reference (`plan-NNN.json`).
+    pub artifact: String,
 }
 
 /// What `start` reports.
@@ -454,6 +518,8 @@ pub enum Outcome {
     Assertion(AssertionOutcome),
     /// `save`.
     Saved(Saved),
+    /// `plan`.
+    Planned(Planned),
     /// `help`.
     Help(HelpOutcome),
 }
@@ -467,6 +533,7 @@ impl Outcome {
             Outcome::ParamSet(_) => "param_set",
             Outcome::Assertion(_) => "assertion",
             Outcome::Saved(_) => "saved",
+            Outcome::Planned(_) => "planned",
             Outcome::Help(_) => "help",
         }
     }
@@ -514,6 +581,17 @@ impl Outcome {
                 a.actual
             ),
             Outcome::Saved(s) => format!("saved artifacts/{} ({} bytes)", s.artifact, s.bytes),
+            Outcome::Planned(p) => format!(
+                "plan from {}: {:.3} rad, {} waypoints, {} RRT iterations; disassembly {:.1} mm along {}; reference T = {} + {}",
+                p.start,
+                p.path_length_rad,
+                p.waypoints,
+                p.rrt_iterations,
+                p.disassembly_mm,
+                p.disassembly_source,
+                p.t_traj,
+                p.t_final
+            ),
             Outcome::Help(h) => format!(
                 "{} commands, {} parameters",
                 h.commands.len(),
@@ -614,6 +692,8 @@ pub struct TaskState {
     pub task: LoadedTask,
     /// Its content hash.
     pub content_hash: String,
+    /// Its robot and parts, loaded once.
+    pub assets: Arc<crate::scene::TaskAssets>,
 }
 
 /// The state of a working session. Cheap to clone (heavy parts are behind `Arc`), so a job
@@ -630,6 +710,10 @@ pub struct State {
     pub latest: Option<Outcome>,
     /// How many `save`s have run (names the default artifact).
     pub saves: u64,
+    /// The latest plan (cleared when the task, the start or a parameter changes).
+    pub plan: Option<Arc<crate::plan::Plan>>,
+    /// How many plans have been made (names their artifacts).
+    pub plans: u64,
 }
 
 /// One entry of the workbench's history.
@@ -783,6 +867,8 @@ impl Workbench {
                 },
                 latest: None,
                 saves: 0,
+                plan: None,
+                plans: 0,
             },
             history: Vec::new(),
             generation: 0,
@@ -955,6 +1041,14 @@ fn execute(
             ctx.report("hash", 1, 3, format!("hashing {}", loaded.display()));
             let content_hash = loaded.content_hash()?;
             ctx.check_cancel()?;
+            ctx.report(
+                "models",
+                2,
+                3,
+                format!("loading the robot and parts of {}", loaded.display()),
+            );
+            let assets = Arc::new(crate::scene::load_assets(&loaded)?);
+            ctx.check_cancel()?;
             let s = &loaded.spec;
             let p = &mut state.params;
             p.kp = s.controller.kp;
@@ -978,8 +1072,10 @@ fn execute(
             state.task = Some(Arc::new(TaskState {
                 task: loaded,
                 content_hash,
+                assets,
             }));
             state.start = None;
+            state.plan = None;
             ctx.report("done", 3, 3, format!("loaded {}", out.name));
             Outcome::TaskLoaded(out)
         }
@@ -997,11 +1093,13 @@ fn execute(
                 rpy: spec.pose.rpy,
             };
             state.start = Some(start.clone());
+            state.plan = None;
             Outcome::StartSet(out)
         }
         Action::SetParam { name, value } => {
             let info = param_info(name)?;
             let old = state.params.set(info.name, value)?;
+            state.plan = None;
             Outcome::ParamSet(ParamSet {
                 name: info.name.to_string(),
                 unit: info.unit.to_string(),
@@ -1069,6 +1167,18 @@ fn execute(
             });
             state.saves += 1;
             Outcome::Saved(out)
+        }
+        Action::Plan => {
+            let Some(ts) = state.task.clone() else {
+                return Err(WorkbenchError::NoTask {
+                    action: action.to_string(),
+                });
+            };
+            let (out, plan, artifact) = run_plan(&state, &ts, ctx)?;
+            artifacts.push(artifact);
+            state.plans += 1;
+            state.plan = Some(Arc::new(plan));
+            Outcome::Planned(out)
         }
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS
@@ -1170,3 +1280,113 @@ fn check_assert(
 
 #[cfg(test)]
 mod tests;
+
+/// The task spec with the operator's parameters applied (horizon, noise).
+pub fn effective_spec(state: &State, ts: &TaskState) -> crate::task::TaskSpec {
+    let mut spec = ts.task.spec.clone();
+    let p = &state.params;
+    spec.horizon.t_traj = p.t_traj as usize;
+    spec.horizon.t_final = p.t_final as usize;
+    spec.noise.fixed_pos_mm = p.fixed_pos_mm;
+    spec.noise.fixed_rot_deg = p.fixed_rot_deg;
+    spec.noise.grasp_pos_mm = p.grasp_pos_mm;
+    spec.noise.grasp_rot_deg = p.grasp_rot_deg;
+    spec.controller.kp = p.kp;
+    spec.controller.kd = p.kd;
+    spec
+}
+
+/// Plan for the state's task and start: trial 0 of the seed tree (its estimation noise).
+fn run_plan(
+    state: &State,
+    ts: &TaskState,
+    ctx: &mut JobCtx<'_>,
+) -> Result<(Planned, crate::plan::Plan, Artifact), WorkbenchError> {
+    use crate::plan::{PlanConfig, PlanRequest, plan};
+    use crate::scene::TrialGeometry;
+    let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
+    let start_spec = ts.task.start(&start)?;
+    let spec = effective_spec(state, ts);
+    let tree = SeedTree::new(state.params.seed);
+    let trial = TrialGeometry::sample(&spec, &tree, 0);
+    let cfg = PlanConfig::from_task(&ts.task).map_err(|e| WorkbenchError::Stage {
+        action: "plan".into(),
+        reason: e.to_string(),
+        bad_input: e.is_bad_input(),
+    })?;
+    ctx.report("world", 0, 2, "building the collision world");
+    let world = ts
+        .assets
+        .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+        .map_err(|e| WorkbenchError::Stage {
+            action: "plan".into(),
+            reason: e.to_string(),
+            bad_input: true,
+        })?;
+    ctx.check_cancel()?;
+    ctx.report("plan", 1, 2, format!("planning from {start}"));
+    let req = PlanRequest {
+        start_name: start.clone(),
+        start_pose: start_spec.pose.to_isometry(),
+        trial,
+        t_traj: spec.horizon.t_traj,
+        t_final: spec.horizon.t_final,
+        dt: spec.horizon.dt,
+    };
+    let p = plan(&ts.assets, &world, &req, &cfg, tree).map_err(|e| WorkbenchError::Stage {
+        action: "plan".into(),
+        reason: e.to_string(),
+        bad_input: e.is_bad_input(),
+    })?;
+    let mut scratch = world.scratch();
+    let min_clearance_mm = p.path[..p.insertion_start]
+        .iter()
+        .map(|q| world.clearance_mm(q, &mut scratch))
+        .fold(f64::INFINITY, f64::min);
+    let goal_planned = crate::plan::ee_points(
+        world.robot(),
+        &p.q_goal,
+        &trial.grasp_nominal,
+        &spec.grasped.ee_points,
+    );
+    let goal_taught = crate::plan::ee_points(
+        world.robot(),
+        &p.q_taught,
+        &trial.grasp_nominal,
+        &spec.grasped.ee_points,
+    );
+    let taught_offset_mm = (0..3)
+        .map(|k| {
+            ((0..3)
+                .map(|i| (goal_planned[3 * k + i] - goal_taught[3 * k + i]).powi(2))
+                .sum::<f64>())
+            .sqrt()
+                * 1e3
+        })
+        .fold(0.0, f64::max);
+    let name = format!("plan-{:03}.json", state.plans + 1);
+    let mut bytes = serde_json::to_vec(&p.reference).map_err(|e| WorkbenchError::Serialize {
+        what: "the reference".into(),
+        reason: e.to_string(),
+    })?;
+    bytes.push(b'\n');
+    let out = Planned {
+        start,
+        path_length_rad: p.path_length_rad,
+        waypoints: p.path.len() as u64,
+        rrt_iterations: p.rrt_iterations as u64,
+        shortcuts: p.shortcuts as u64,
+        disassembly_mm: p.disassembly.length * 1e3,
+        disassembly_direction: p.disassembly.direction,
+        disassembly_source: p.disassembly.source.clone(),
+        t_traj: p.reference.t_traj as u64,
+        t_final: p.reference.t_final as u64,
+        insertion_start: p.reference.insertion_start as u64,
+        min_clearance_mm,
+        estimate_error_mm: trial.fixed_error().0,
+        taught_offset_mm,
+        artifact: name.clone(),
+    };
+    ctx.report("plan", 2, 2, "planned");
+    Ok((out, p, Artifact { name, bytes }))
+}

@@ -225,7 +225,7 @@ fn polling_a_job_sees_progress_then_the_end() {
         }
     };
     assert!(h.try_next().is_none());
-    assert_eq!(progress, 3, "load, hash, done");
+    assert_eq!(progress, 4, "load, hash, models, done");
     // The state changes only when the finished job is committed.
     assert!(wb.state().task.is_none());
     wb.finish(finished).unwrap();
