@@ -27,8 +27,10 @@
 #![warn(missing_docs)]
 
 pub mod cad;
+pub mod control;
 pub mod robot;
 pub mod scene;
 pub mod seed;
+pub mod sim;
 pub mod task;
 pub mod tui;

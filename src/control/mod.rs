@@ -1,0 +1,365 @@
+//! Controllers: the [`Policy`] trait every rollout is driven by, the time-varying
+//! linear-Gaussian controller of iLQG ([`LinearGaussian`]), the PD tracking warm start
+//! ([`pd_warm_start`]) and the smoothed exploration noise ([`Noise`]).
+
+use nalgebra::{DMatrix, DVector};
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::seed::{Purpose, SeedTree};
+use crate::sim::StateLayout;
+
+/// A controller: maps the state x_t (see [`StateLayout`]) and the pre-drawn standard-normal
+/// noise eps_t of step t to joint torques u (N m). Must be deterministic given its inputs.
+pub trait Policy: Send + Sync {
+    /// Write the action of step `t` into `u` (length dU). `eps` has length dU (zeros for a
+    /// noise-free action).
+    fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]);
+}
+
+/// Errors of building controllers.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ControlError {
+    /// Dimensions disagree.
+    #[error("{what}: expected {expected}, got {got}")]
+    Shape {
+        /// Which input.
+        what: String,
+        /// Expected size.
+        expected: usize,
+        /// Given size.
+        got: usize,
+    },
+    /// A covariance is not symmetric positive definite.
+    #[error(
+        "covariance of step {t} is not positive definite; add a diagonal regulariser (e.g. 1e-6 I)"
+    )]
+    NotPositiveDefinite {
+        /// The step.
+        t: usize,
+    },
+    /// A value out of range.
+    #[error("{what} = {value}: {why}")]
+    Value {
+        /// Which input.
+        what: String,
+        /// The value.
+        value: f64,
+        /// Why it is wrong.
+        why: String,
+    },
+}
+
+/// A time-varying linear-Gaussian controller u_t ~ N(K_t x_t + k_t, Sigma_t).
+///
+/// The action is u = K_t x + k_t + L_t eps with L_t the lower Cholesky factor (Sigma_t = L_t
+/// L_t^T), which is the reference's `chol(Sigma)^T eps` with its upper factor. The inverse
+/// covariance is kept per step for the KL terms of policy search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearGaussian {
+    /// Horizon T.
+    pub t: usize,
+    /// dX.
+    pub dx: usize,
+    /// dU.
+    pub du: usize,
+    /// Gains K_t (dU x dX each).
+    pub k_mat: Vec<DMatrix<f64>>,
+    /// Offsets k_t (dU each).
+    pub k_vec: Vec<DVector<f64>>,
+    /// Covariances Sigma_t (dU x dU).
+    pub cov: Vec<DMatrix<f64>>,
+    /// Lower Cholesky factors L_t of Sigma_t.
+    pub chol: Vec<DMatrix<f64>>,
+    /// Inverse covariances Sigma_t^-1.
+    pub inv_cov: Vec<DMatrix<f64>>,
+}
+
+impl LinearGaussian {
+    /// Build from gains, offsets and covariances (all of length T), factorising each
+    /// covariance.
+    pub fn new(
+        k_mat: Vec<DMatrix<f64>>,
+        k_vec: Vec<DVector<f64>>,
+        cov: Vec<DMatrix<f64>>,
+    ) -> Result<LinearGaussian, ControlError> {
+        let t = k_mat.len();
+        let (du, dx) = k_mat.first().map(|m| m.shape()).unwrap_or((0, 0));
+        for (what, got) in [("offsets k_t", k_vec.len()), ("covariances", cov.len())] {
+            if got != t {
+                return Err(ControlError::Shape {
+                    what: what.into(),
+                    expected: t,
+                    got,
+                });
+            }
+        }
+        let mut chol = Vec::with_capacity(t);
+        let mut inv_cov = Vec::with_capacity(t);
+        for s in 0..t {
+            if k_mat[s].shape() != (du, dx) {
+                return Err(ControlError::Shape {
+                    what: format!("K_{s} columns"),
+                    expected: dx,
+                    got: k_mat[s].ncols(),
+                });
+            }
+            if k_vec[s].len() != du || cov[s].shape() != (du, du) {
+                return Err(ControlError::Shape {
+                    what: format!("k_{s} / Sigma_{s} size"),
+                    expected: du,
+                    got: k_vec[s].len().min(cov[s].nrows()),
+                });
+            }
+            let c = nalgebra::Cholesky::new(cov[s].clone())
+                .ok_or(ControlError::NotPositiveDefinite { t: s })?;
+            inv_cov.push(c.inverse());
+            chol.push(c.l());
+        }
+        Ok(LinearGaussian {
+            t,
+            dx,
+            du,
+            k_mat,
+            k_vec,
+            cov,
+            chol,
+            inv_cov,
+        })
+    }
+}
+
+impl Policy for LinearGaussian {
+    fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]) {
+        let s = t.min(self.t.saturating_sub(1));
+        let (km, kv, l) = (&self.k_mat[s], &self.k_vec[s], &self.chol[s]);
+        for i in 0..self.du {
+            let mut a = kv[i];
+            for j in 0..self.dx {
+                a += km[(i, j)] * x[j];
+            }
+            for j in 0..=i {
+                a += l[(i, j)] * eps[j];
+            }
+            u[i] = a;
+        }
+    }
+}
+
+/// The PD tracking warm start as a linear-Gaussian controller:
+/// u_t = G [Kp (q*_t - q) + Kd (qd*_t - qd)] + noise, i.e. K_t = -G [Kp I, Kd I, 0] and
+/// k_t = G (Kp q*_t + Kd qd*_t), with covariance `variance` I (N^2 m^2).
+///
+/// `q_ref` and `qd_ref` are T rows of n (rad, rad/s); `g` is the diagonal of G (kg m^2);
+/// kp (1/s^2) and kd (1/s) are the gains after G.
+pub fn pd_warm_start(
+    q_ref: &[Vec<f64>],
+    qd_ref: &[Vec<f64>],
+    kp: f64,
+    kd: f64,
+    g: &[f64],
+    layout: StateLayout,
+    variance: f64,
+) -> Result<LinearGaussian, ControlError> {
+    let n = layout.dof;
+    if g.len() != n {
+        return Err(ControlError::Shape {
+            what: "G diagonal".into(),
+            expected: n,
+            got: g.len(),
+        });
+    }
+    if qd_ref.len() != q_ref.len() {
+        return Err(ControlError::Shape {
+            what: "qd_ref rows".into(),
+            expected: q_ref.len(),
+            got: qd_ref.len(),
+        });
+    }
+    if !(variance.is_finite() && variance > 0.0) {
+        return Err(ControlError::Value {
+            what: "variance".into(),
+            value: variance,
+            why: "must be > 0 (N^2 m^2); use a tiny value such as 1e-8 for a noise-free PD".into(),
+        });
+    }
+    let (mut km, mut kv, mut cov) = (Vec::new(), Vec::new(), Vec::new());
+    for (s, (q, qd)) in q_ref.iter().zip(qd_ref).enumerate() {
+        if q.len() != n || qd.len() != n {
+            return Err(ControlError::Shape {
+                what: format!("reference row {s}"),
+                expected: n,
+                got: q.len().min(qd.len()),
+            });
+        }
+        let mut k = DMatrix::zeros(n, layout.dx());
+        let mut o = DVector::zeros(n);
+        for i in 0..n {
+            k[(i, layout.q() + i)] = -g[i] * kp;
+            k[(i, layout.qd() + i)] = -g[i] * kd;
+            o[i] = g[i] * (kp * q[i] + kd * qd[i]);
+        }
+        km.push(k);
+        kv.push(o);
+        cov.push(DMatrix::identity(n, n) * variance);
+    }
+    LinearGaussian::new(km, kv, cov)
+}
+
+/// Exploration noise of one rollout: T x dU numbers, row t is eps_t.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Noise {
+    /// Horizon T.
+    pub t: usize,
+    /// dU.
+    pub du: usize,
+    /// Row-major T x dU.
+    pub data: Vec<f64>,
+}
+
+impl Noise {
+    /// No noise (all zeros).
+    pub fn zeros(t: usize, du: usize) -> Noise {
+        Noise {
+            t,
+            du,
+            data: vec![0.0; t * du],
+        }
+    }
+
+    /// eps_t.
+    pub fn row(&self, t: usize) -> &[f64] {
+        &self.data[t * self.du..(t + 1) * self.du]
+    }
+
+    /// Draw the noise of one rollout from the stream `Exploration` at `path` of `tree`: T x dU
+    /// standard normals, each action dimension smoothed by a Gaussian filter of std
+    /// `smooth_std` steps (reflecting borders, kernel truncated at 4 std, as scipy's
+    /// `gaussian_filter1d`), then rescaled to unit sample std (population variance) per
+    /// dimension, as in the reference implementation. `smooth_std = 0` skips the smoothing.
+    pub fn draw(tree: &SeedTree, path: &[u64], t: usize, du: usize, smooth_std: f64) -> Noise {
+        let mut rng = tree.rng(Purpose::Exploration, path);
+        let mut data = vec![0.0; t * du];
+        for v in data.iter_mut() {
+            *v = StandardNormal.sample(&mut rng);
+        }
+        if t > 1 {
+            let mut col = vec![0.0; t];
+            let mut out = vec![0.0; t];
+            let kernel = gaussian_kernel(smooth_std);
+            let r = (kernel.len() / 2) as isize;
+            for j in 0..du {
+                for s in 0..t {
+                    col[s] = data[s * du + j];
+                }
+                for s in 0..t as isize {
+                    let mut a = 0.0;
+                    for (k, w) in kernel.iter().enumerate() {
+                        a += w * col[reflect(s + k as isize - r, t)];
+                    }
+                    out[s as usize] = a;
+                }
+                let mean = out.iter().sum::<f64>() / t as f64;
+                let var = out.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / t as f64;
+                let scale = if var > 0.0 { 1.0 / var.sqrt() } else { 1.0 };
+                for s in 0..t {
+                    data[s * du + j] = out[s] * scale;
+                }
+            }
+        }
+        Noise { t, du, data }
+    }
+}
+
+/// Normalised Gaussian kernel of std `sd` (steps), radius round(4 sd); [1] for sd <= 0.
+fn gaussian_kernel(sd: f64) -> Vec<f64> {
+    if !(sd > 0.0) {
+        return vec![1.0];
+    }
+    let r = (4.0 * sd + 0.5) as isize;
+    let mut k: Vec<f64> = (-r..=r)
+        .map(|i| (-0.5 * (i as f64 / sd).powi(2)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    k
+}
+
+/// scipy's `reflect` border: (d c b a | a b c d | d c b a).
+fn reflect(mut i: isize, n: usize) -> usize {
+    let n = n as isize;
+    loop {
+        if i < 0 {
+            i = -i - 1;
+        } else if i >= n {
+            i = 2 * n - i - 1;
+        } else {
+            return i as usize;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_is_smooth_unit_std_and_seeded() {
+        let tree = SeedTree::new(5);
+        let a = Noise::draw(&tree, &[0, 1, 2], 100, 7, 2.0);
+        let b = Noise::draw(&tree, &[0, 1, 2], 100, 7, 2.0);
+        let c = Noise::draw(&tree, &[0, 1, 3], 100, 7, 2.0);
+        assert!(
+            a.data
+                .iter()
+                .zip(&b.data)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        assert_ne!(a.data, c.data);
+        let raw = Noise::draw(&tree, &[0, 1, 2], 100, 7, 0.0);
+        for j in 0..7 {
+            let col: Vec<f64> = (0..100).map(|s| a.data[s * 7 + j]).collect();
+            let m = col.iter().sum::<f64>() / 100.0;
+            let v = col.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 100.0;
+            assert!((v - 1.0).abs() < 1e-12, "unit std after rescale: {v}");
+            // Lag-1 autocorrelation: a Gaussian filter of std 2 gives exp(-1/16) ~ 0.94 for
+            // white input; white noise gives ~0.
+            let ac = |c: &[f64]| {
+                let m = c.iter().sum::<f64>() / c.len() as f64;
+                let num: f64 = c.windows(2).map(|w| (w[0] - m) * (w[1] - m)).sum();
+                num / c.iter().map(|x| (x - m).powi(2)).sum::<f64>()
+            };
+            let rawc: Vec<f64> = (0..100).map(|s| raw.data[s * 7 + j]).collect();
+            assert!(ac(&col) > 0.8, "smoothed autocorrelation {}", ac(&col));
+            assert!(ac(&rawc).abs() < 0.35, "raw autocorrelation {}", ac(&rawc));
+        }
+        assert_eq!(reflect(-1, 5), 0);
+        assert_eq!(reflect(5, 5), 4);
+        assert_eq!(reflect(-3, 5), 2);
+    }
+
+    #[test]
+    fn pd_warm_start_is_the_pd_law_and_noise_has_its_covariance() {
+        let layout = StateLayout::new(2);
+        let q_ref = vec![vec![0.5, -0.2]; 3];
+        let qd_ref = vec![vec![0.1, 0.0]; 3];
+        let g = [2.0, 0.5];
+        let pol = pd_warm_start(&q_ref, &qd_ref, 50.0, 9.0, &g, layout, 4.0).unwrap();
+        let mut x = vec![0.0; layout.dx()];
+        x[0] = 0.1;
+        x[1] = 0.3;
+        x[2] = -0.4;
+        x[3] = 0.2;
+        x[layout.points()] = 7.0; // points must not matter
+        let mut u = [0.0; 2];
+        pol.act(1, &x, &[0.0, 0.0], &mut u);
+        let want0 = 2.0 * (50.0 * (0.5 - 0.1) + 9.0 * (0.1 + 0.4));
+        let want1 = 0.5 * (50.0 * (-0.2 - 0.3) + 9.0 * (0.0 - 0.2));
+        assert!((u[0] - want0).abs() < 1e-12 && (u[1] - want1).abs() < 1e-12);
+        let mut un = [0.0; 2];
+        pol.act(1, &x, &[1.0, -0.5], &mut un);
+        // Sigma = 4 I: L = 2 I.
+        assert!((un[0] - u[0] - 2.0).abs() < 1e-12 && (un[1] - u[1] + 1.0).abs() < 1e-12);
+        assert!((pol.inv_cov[0][(0, 0)] - 0.25).abs() < 1e-12);
+        assert!(pd_warm_start(&q_ref, &qd_ref, 50.0, 9.0, &g[..1], layout, 4.0).is_err());
+    }
+}

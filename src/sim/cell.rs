@@ -1,0 +1,1122 @@
+//! The simulated cell: the arm as a rapier multibody holding the grasped part, the fixed part
+//! and the table, driven by joint torques.
+
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use rapier3d_f64::glamx::{DMat3, DPose3, DQuat, DVec3};
+use rapier3d_f64::parry::query;
+use rapier3d_f64::parry::shape::SharedShape;
+use rapier3d_f64::prelude::*;
+
+use crate::cad::PartGeometry;
+use crate::robot::{Geometry, JointKind, RobotModel};
+use crate::scene::TrialGeometry;
+use crate::task::TaskSpec;
+
+use super::{SimConfig, SimError, StateLayout};
+
+/// Penetration above this at the start (m) is an overlap error.
+pub const START_OVERLAP_TOLERANCE: f64 = 1e-5;
+
+const GROUP_ARM: Group = Group::GROUP_1;
+const GROUP_PART: Group = Group::GROUP_2;
+const GROUP_FIXED: Group = Group::GROUP_3;
+const GROUP_TABLE: Group = Group::GROUP_4;
+
+fn v3(v: &Vector3<f64>) -> DVec3 {
+    DVec3::new(v.x, v.y, v.z)
+}
+fn p3(p: &Point3<f64>) -> DVec3 {
+    DVec3::new(p.x, p.y, p.z)
+}
+fn nv(v: DVec3) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+fn pose(iso: &Isometry3<f64>) -> DPose3 {
+    DPose3::from(*iso)
+}
+fn iso(p: &DPose3) -> Isometry3<f64> {
+    Isometry3::from(*p)
+}
+
+/// What happened during one control period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    /// Physics steps taken.
+    pub physics_steps: usize,
+    /// Largest number of active contact points on the grasped part during the period.
+    pub contacts: usize,
+    /// True when some joint torque hit its effort limit.
+    pub saturated: bool,
+}
+
+/// What an inner-loop (1 kHz) controller sees at each physics step.
+#[derive(Debug)]
+pub struct InnerView<'a> {
+    /// Physics step within the current call (0-based).
+    pub step: usize,
+    /// Time since the cell was built (s).
+    pub time: f64,
+    /// Joint angles (rad).
+    pub q: &'a [f64],
+    /// Joint velocities (rad/s).
+    pub qd: &'a [f64],
+    /// Believed pose of the grasped part's frame (FK of q with the nominal grasp).
+    pub part_pose: Isometry3<f64>,
+    /// Jacobian of the believed part frame: row-major 6 x n, rows 0-2 the linear velocity of
+    /// its origin (m/s per rad/s), rows 3-5 the angular velocity (world frame).
+    pub part_jacobian: &'a [f64],
+}
+
+/// A shape for geometric queries (penetration) with its name.
+#[derive(Clone)]
+struct Piece {
+    name: String,
+    shape: SharedShape,
+}
+
+/// The simulated robot cell. `Clone` branches a rollout from the current state (the clone
+/// continues bit-identically).
+pub struct Cell {
+    params: IntegrationParameters,
+    gravity: DVec3,
+    pipeline: PhysicsPipeline,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    ccd: CCDSolver,
+    soft: SoftBodySet,
+    /// Rigid bodies of the arm: [base, body 1, ..., body n].
+    links: Vec<RigidBodyHandle>,
+    /// Multibody link id of each body of `links`.
+    link_ids: Vec<usize>,
+    /// Assembly id (generalised coordinate index) of each joint.
+    dof_ids: Vec<usize>,
+    mb: MultibodyIndex,
+    /// Joint axes in the child body frame.
+    axes: Vec<DVec3>,
+    effort: Vec<f64>,
+    joint_names: Vec<String>,
+    part_colliders: Vec<ColliderHandle>,
+    /// Part frame in the last body's frame, nominal and true.
+    part_in_body_nominal: Isometry3<f64>,
+    part_in_body_true: Isometry3<f64>,
+    ee_points: [Vector3<f64>; 3],
+    goal_points: [Vector3<f64>; 3],
+    goal_origin: Vector3<f64>,
+    goal_axis: Vector3<f64>,
+    depth: f64,
+    success_mm: f64,
+    grasped_pieces: Vec<Piece>,
+    fixed_pieces: Vec<Piece>,
+    fixed_pose: DPose3,
+    fixed_aabbs: Vec<Aabb>,
+    gravity_compensation: bool,
+    /// Physics steps per control period.
+    substeps: usize,
+    dt: f64,
+    physics_dt: f64,
+    steps_done: u64,
+    // Scratch buffers (no allocation in the physics loop).
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
+    tau_cmd: Vec<f64>,
+    inner_cmd: Vec<f64>,
+    jac: Vec<f64>,
+    prev_points: Option<[f64; 9]>,
+    track_penetration: bool,
+    max_penetration: f64,
+}
+
+impl Clone for Cell {
+    fn clone(&self) -> Self {
+        Cell {
+            params: self.params,
+            gravity: self.gravity,
+            pipeline: PhysicsPipeline::new(),
+            islands: self.islands.clone(),
+            broad_phase: self.broad_phase.clone(),
+            narrow_phase: self.narrow_phase.clone(),
+            bodies: self.bodies.clone(),
+            colliders: self.colliders.clone(),
+            impulse_joints: self.impulse_joints.clone(),
+            multibody_joints: self.multibody_joints.clone(),
+            ccd: self.ccd.clone(),
+            soft: self.soft.clone(),
+            links: self.links.clone(),
+            link_ids: self.link_ids.clone(),
+            dof_ids: self.dof_ids.clone(),
+            mb: self.mb,
+            axes: self.axes.clone(),
+            effort: self.effort.clone(),
+            joint_names: self.joint_names.clone(),
+            part_colliders: self.part_colliders.clone(),
+            part_in_body_nominal: self.part_in_body_nominal,
+            part_in_body_true: self.part_in_body_true,
+            ee_points: self.ee_points,
+            goal_points: self.goal_points,
+            goal_origin: self.goal_origin,
+            goal_axis: self.goal_axis,
+            depth: self.depth,
+            success_mm: self.success_mm,
+            grasped_pieces: self.grasped_pieces.clone(),
+            fixed_pieces: self.fixed_pieces.clone(),
+            fixed_pose: self.fixed_pose,
+            fixed_aabbs: self.fixed_aabbs.clone(),
+            gravity_compensation: self.gravity_compensation,
+            substeps: self.substeps,
+            dt: self.dt,
+            physics_dt: self.physics_dt,
+            steps_done: self.steps_done,
+            q: self.q.clone(),
+            qd: self.qd.clone(),
+            tau: self.tau.clone(),
+            tau_cmd: self.tau_cmd.clone(),
+            inner_cmd: self.inner_cmd.clone(),
+            jac: self.jac.clone(),
+            prev_points: self.prev_points,
+            track_penetration: self.track_penetration,
+            max_penetration: self.max_penetration,
+        }
+    }
+}
+
+fn piece_shape(what: &str, points: &[Point3<f64>]) -> Result<SharedShape, SimError> {
+    let pts: Vec<DVec3> = points.iter().map(p3).collect();
+    SharedShape::convex_hull(&pts).ok_or_else(|| SimError::Shape {
+        what: what.to_string(),
+        reason: format!(
+            "the convex hull of its {} points is degenerate (flat or empty)",
+            pts.len()
+        ),
+    })
+}
+
+fn link_shape(what: &str, g: &Geometry) -> Result<(SharedShape, DPose3), SimError> {
+    let bad = |reason: String| SimError::Shape {
+        what: what.to_string(),
+        reason,
+    };
+    let pos_ok = |v: f64| v.is_finite() && v > 0.0;
+    Ok(match g {
+        Geometry::Box { half_extents: h } => {
+            if !(pos_ok(h.x) && pos_ok(h.y) && pos_ok(h.z)) {
+                return Err(bad(format!("box half extents {h:?} must be > 0")));
+            }
+            (SharedShape::cuboid(h.x, h.y, h.z), DPose3::IDENTITY)
+        }
+        Geometry::Cylinder { radius, length } => {
+            if !(pos_ok(*radius) && pos_ok(*length)) {
+                return Err(bad(format!("cylinder r {radius} l {length} must be > 0")));
+            }
+            // parry's cylinder runs along y, URDF's along z: turn y onto z.
+            (
+                SharedShape::cylinder(length / 2.0, *radius),
+                DPose3::from_rotation(DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2)),
+            )
+        }
+        Geometry::Sphere { radius } => {
+            if !pos_ok(*radius) {
+                return Err(bad(format!("sphere radius {radius} must be > 0")));
+            }
+            (SharedShape::ball(*radius), DPose3::IDENTITY)
+        }
+        Geometry::Capsule { radius, length } => {
+            if !(pos_ok(*radius) && length.is_finite() && *length >= 0.0) {
+                return Err(bad(format!("capsule r {radius} l {length} invalid")));
+            }
+            let h = length / 2.0;
+            (
+                SharedShape::capsule(DVec3::new(0.0, 0.0, -h), DVec3::new(0.0, 0.0, h), *radius),
+                DPose3::IDENTITY,
+            )
+        }
+        Geometry::Mesh(m) => (piece_shape(what, &m.vertices)?, DPose3::IDENTITY),
+    })
+}
+
+/// Rotation taking +x onto `axis` (the minimal one).
+fn x_to(axis: DVec3) -> DQuat {
+    DQuat::from_rotation_arc(DVec3::X, axis.normalize())
+}
+
+impl Cell {
+    /// Build the cell of one trial: the arm of `robot` at configuration `q0` (rad) with the
+    /// grasped part welded to its tip at the TRUE grasp of `trial`, the fixed part static at its
+    /// TRUE pose, and the task's table.
+    ///
+    /// Errors: a moving body without valid inertia, a degenerate shape, a `q0` of the wrong
+    /// length, or parts that overlap at the start (penetration above 0.01 mm).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        spec: &TaskSpec,
+        robot: &RobotModel,
+        fixed: &PartGeometry,
+        grasped: &PartGeometry,
+        trial: &TrialGeometry,
+        q0: &[f64],
+        cfg: &SimConfig,
+    ) -> Result<Cell, SimError> {
+        cfg.validate()?;
+        let n = robot.joints.len();
+        if q0.len() != n || q0.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::BadConfiguration {
+                reason: format!(
+                    "{} values given for {} joints (all must be finite): {q0:?}",
+                    q0.len(),
+                    n
+                ),
+            });
+        }
+        if cfg.armature.len() != 1 && cfg.armature.len() != n {
+            return Err(SimError::Config {
+                field: "sim.armature".into(),
+                message: format!(
+                    "{} values for {} joints: give one value or one per joint",
+                    cfg.armature.len(),
+                    n
+                ),
+            });
+        }
+        if robot.bodies.len() != n + 1 {
+            return Err(SimError::Load(format!(
+                "robot model has {} bodies for {} joints (expected n + 1)",
+                robot.bodies.len(),
+                n
+            )));
+        }
+        let hz = spec.horizon.dt / spec.horizon.physics_dt;
+        let substeps = hz.round() as usize;
+        if substeps == 0 || (hz - substeps as f64).abs() > 1e-6 {
+            return Err(SimError::Config {
+                field: "horizon.dt".into(),
+                message: format!(
+                    "{} s is not a whole multiple of physics_dt {} s",
+                    spec.horizon.dt, spec.horizon.physics_dt
+                ),
+            });
+        }
+
+        let mut params = IntegrationParameters {
+            dt: spec.horizon.physics_dt,
+            length_unit: cfg.length_unit,
+            contact_recycling: cfg.contact_recycling,
+            num_solver_iterations: cfg.solver_iterations,
+            ..IntegrationParameters::default()
+        };
+        params.contact_softness =
+            SpringCoefficients::new(cfg.contact_natural_frequency, cfg.contact_damping_ratio);
+        params.static_contact_softness =
+            SpringCoefficients::new(cfg.contact_natural_frequency, cfg.contact_damping_ratio);
+
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+
+        let arm_filter = if cfg.arm_contacts {
+            GROUP_FIXED | GROUP_TABLE
+        } else {
+            Group::NONE
+        };
+        let arm_groups = InteractionGroups::new(GROUP_ARM, arm_filter, InteractionTestMode::And);
+
+        // The arm: body 0 fixed at the world origin, bodies 1..=n dynamic.
+        let mut links = Vec::with_capacity(n + 1);
+        for (i, body) in robot.bodies.iter().enumerate() {
+            let builder = if i == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                let joint = &robot.joints[i - 1];
+                let inert = body.inertial.ok_or_else(|| SimError::NoInertia {
+                    body: body.name.clone(),
+                    joint: joint.name.clone(),
+                    problem: "no <inertial>".into(),
+                })?;
+                let i3 = inert.inertia;
+                let pd = i3.symmetric_eigenvalues().iter().all(|&e| e > 0.0);
+                if !(inert.mass.is_finite() && inert.mass > 0.0)
+                    || !pd
+                    || !i3.iter().all(|v| v.is_finite())
+                {
+                    return Err(SimError::NoInertia {
+                        body: body.name.clone(),
+                        joint: joint.name.clone(),
+                        problem: format!(
+                            "mass {} kg and inertia eigenvalues {:?} kg m^2",
+                            inert.mass,
+                            i3.symmetric_eigenvalues().as_slice()
+                        ),
+                    });
+                }
+                let m = DMat3::from_cols_array(&[
+                    i3[(0, 0)],
+                    i3[(1, 0)],
+                    i3[(2, 0)],
+                    i3[(0, 1)],
+                    i3[(1, 1)],
+                    i3[(2, 1)],
+                    i3[(0, 2)],
+                    i3[(1, 2)],
+                    i3[(2, 2)],
+                ]);
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(MassProperties::with_inertia_matrix(
+                        p3(&inert.com),
+                        inert.mass,
+                        m,
+                    ))
+            };
+            let h = bodies.insert(builder.build());
+            for (k, c) in body.collisions.iter().enumerate() {
+                let what = format!("link '{}' collision #{k}", c.link);
+                let (shape, local) = link_shape(&what, &c.geometry)?;
+                let col = ColliderBuilder::new(shape)
+                    .position(pose(&c.origin) * local)
+                    .density(0.0)
+                    .contact_skin(cfg.contact_skin)
+                    .friction(cfg.friction)
+                    .collision_groups(arm_groups)
+                    .build();
+                colliders.insert_with_parent(col, h, &mut bodies);
+            }
+            links.push(h);
+        }
+
+        // The joints.
+        let mut axes = Vec::with_capacity(n);
+        for (i, joint) in robot.joints.iter().enumerate() {
+            match joint.kind {
+                JointKind::Revolute | JointKind::Continuous => {}
+                JointKind::Prismatic => {
+                    return Err(SimError::UnsupportedJoint {
+                        joint: joint.name.clone(),
+                        kind: joint.kind.name().into(),
+                    });
+                }
+            }
+            let a = v3(&joint.axis);
+            let r = DPose3::from_rotation(x_to(a));
+            let mut builder = RevoluteJointBuilder::new(DVec3::X).contacts_enabled(false);
+            if joint.kind == JointKind::Revolute
+                && joint.lower.is_finite()
+                && joint.upper.is_finite()
+            {
+                builder = builder.limits([joint.lower, joint.upper]);
+            }
+            let mut gj: GenericJoint = builder.build().into();
+            gj.set_local_frame1(pose(&joint.origin) * r);
+            gj.set_local_frame2(r);
+            multibody_joints
+                .insert(links[i], links[i + 1], gj, true)
+                .ok_or_else(|| SimError::Load(format!("joint '{}' closes a loop", joint.name)))?;
+            axes.push(a.normalize());
+        }
+
+        // The grasped part on the last body at the true grasp.
+        let part_in_body_true = robot.tip_offset * trial.grasp_true;
+        let part_in_body_nominal = robot.tip_offset * trial.grasp_nominal;
+        let part_groups = InteractionGroups::new(
+            GROUP_PART,
+            GROUP_FIXED | GROUP_TABLE,
+            InteractionTestMode::And,
+        );
+        let mut grasped_pieces = Vec::new();
+        let mut part_colliders = Vec::new();
+        let tip = links[n];
+        for p in &grasped.pieces {
+            let shape = piece_shape(&format!("grasped piece '{}'", p.name), &p.points)?;
+            let col = ColliderBuilder::new(shape.clone())
+                .position(pose(&part_in_body_true))
+                .density(cfg.part_density)
+                .contact_skin(cfg.contact_skin)
+                .friction(cfg.friction)
+                .collision_groups(part_groups)
+                .build();
+            part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
+            grasped_pieces.push(Piece {
+                name: p.name.clone(),
+                shape,
+            });
+        }
+        if grasped_pieces.is_empty() {
+            return Err(SimError::Shape {
+                what: "grasped part".into(),
+                reason: "it has no convex pieces (a moving part cannot be a trimesh)".into(),
+            });
+        }
+
+        // The fixed part, static at its true pose.
+        let fixed_pose = pose(&trial.fixed_true);
+        let fixed_body = bodies.insert(RigidBodyBuilder::fixed().pose(fixed_pose).build());
+        let fixed_groups = InteractionGroups::new(
+            GROUP_FIXED,
+            GROUP_ARM | GROUP_PART,
+            InteractionTestMode::And,
+        );
+        let mut fixed_pieces = Vec::new();
+        let mut fixed_aabbs = Vec::new();
+        if fixed.pieces.is_empty() {
+            let pts: Vec<DVec3> = fixed.mesh.vertices.iter().map(p3).collect();
+            let shape = SharedShape::trimesh(pts, fixed.mesh.triangles.clone()).map_err(|e| {
+                SimError::Shape {
+                    what: "fixed part trimesh".into(),
+                    reason: e.to_string(),
+                }
+            })?;
+            fixed_pieces.push(Piece {
+                name: "trimesh".into(),
+                shape,
+            });
+        } else {
+            for p in &fixed.pieces {
+                fixed_pieces.push(Piece {
+                    name: p.name.clone(),
+                    shape: piece_shape(&format!("fixed piece '{}'", p.name), &p.points)?,
+                });
+            }
+        }
+        for p in &fixed_pieces {
+            let col = ColliderBuilder::new(p.shape.clone())
+                .contact_skin(cfg.contact_skin)
+                .friction(cfg.friction)
+                .collision_groups(fixed_groups)
+                .build();
+            colliders.insert_with_parent(col, fixed_body, &mut bodies);
+            fixed_aabbs.push(p.shape.compute_aabb(&fixed_pose));
+        }
+
+        // The table top: a 5 cm slab whose top face is at table.z.
+        let t = &spec.table;
+        let table_body = bodies.insert(
+            RigidBodyBuilder::fixed()
+                .translation(DVec3::new(t.center[0], t.center[1], t.z - 0.025))
+                .build(),
+        );
+        let table_groups = InteractionGroups::new(
+            GROUP_TABLE,
+            GROUP_ARM | GROUP_PART,
+            InteractionTestMode::And,
+        );
+        colliders.insert_with_parent(
+            ColliderBuilder::cuboid(t.half_extents[0], t.half_extents[1], 0.025)
+                .contact_skin(cfg.contact_skin)
+                .friction(cfg.friction)
+                .collision_groups(table_groups)
+                .build(),
+            table_body,
+            &mut bodies,
+        );
+
+        // Multibody bookkeeping.
+        let mut link_ids = Vec::with_capacity(n + 1);
+        let mut mb_index = None;
+        for &h in &links {
+            let id = multibody_joints
+                .rigid_body_link(h)
+                .ok_or_else(|| SimError::Load("arm body not in the multibody".into()))?;
+            mb_index = Some(id.multibody);
+            link_ids.push(id.id);
+        }
+        let mb = mb_index.ok_or_else(|| SimError::Load("robot has no bodies".into()))?;
+        for h in &links {
+            bodies[*h].recompute_mass_properties_from_colliders(&colliders);
+        }
+        let mut dof_ids = Vec::with_capacity(n);
+        {
+            let m = multibody_joints
+                .get_multibody_mut(mb)
+                .ok_or_else(|| SimError::Load("multibody missing".into()))?;
+            // Fix the root before anything else (until the first forward kinematics the root
+            // is a free joint and the arm would fall to the origin).
+            m.forward_kinematics(&bodies, true);
+            for i in 0..n {
+                let link = m
+                    .link(link_ids[i + 1])
+                    .ok_or_else(|| SimError::Load("multibody link missing".into()))?;
+                dof_ids.push(link.assembly_id());
+            }
+            if m.ndofs() != n {
+                return Err(SimError::Load(format!(
+                    "multibody has {} degrees of freedom for {} joints",
+                    m.ndofs(),
+                    n
+                )));
+            }
+            for i in 0..n {
+                m.armature_mut()[dof_ids[i]] = cfg.armature_of(i);
+                m.damping_mut()[dof_ids[i]] = robot.joints[i].damping;
+            }
+            let mut disp = vec![0.0; n];
+            for i in 0..n {
+                disp[dof_ids[i]] = q0[i];
+            }
+            m.apply_displacements(&disp);
+            m.forward_kinematics(&bodies, true);
+            m.update_rigid_bodies(&mut bodies, true);
+        }
+
+        let spec_goal = trial.goal_true(spec);
+        let ee_points = spec.ee_points();
+        let goal_points = ee_points.map(|p| (spec_goal * Point3::from(p)).coords);
+        let axis_local = Vector3::from(spec.goal.axis);
+        let goal_axis = trial.fixed_true.rotation * axis_local.normalize();
+
+        let mut cell = Cell {
+            params,
+            gravity: if cfg.gravity {
+                DVec3::new(0.0, 0.0, -9.81)
+            } else {
+                DVec3::ZERO
+            },
+            pipeline: PhysicsPipeline::new(),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::default(),
+            narrow_phase: NarrowPhase::new(),
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            ccd: CCDSolver::new(),
+            soft: SoftBodySet::default(),
+            links,
+            link_ids,
+            dof_ids,
+            mb,
+            axes,
+            effort: robot.joints.iter().map(|j| j.effort).collect(),
+            joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+            part_colliders,
+            part_in_body_nominal,
+            part_in_body_true,
+            ee_points,
+            goal_points,
+            goal_origin: spec_goal.translation.vector,
+            goal_axis,
+            depth: spec.goal.depth,
+            success_mm: spec.success_mm,
+            grasped_pieces,
+            fixed_pieces,
+            fixed_pose,
+            fixed_aabbs,
+            gravity_compensation: cfg.gravity_compensation,
+            substeps,
+            dt: spec.horizon.dt,
+            physics_dt: spec.horizon.physics_dt,
+            steps_done: 0,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            tau: vec![0.0; n],
+            tau_cmd: vec![0.0; n],
+            inner_cmd: vec![0.0; n],
+            jac: vec![0.0; 6 * n],
+            prev_points: None,
+            track_penetration: false,
+            max_penetration: 0.0,
+        };
+        if cfg.ccd {
+            for &h in &cell.links[1..] {
+                cell.bodies[h].enable_ccd(true);
+            }
+        }
+        let (depth, gi, fi) = cell.penetration();
+        if depth > START_OVERLAP_TOLERANCE {
+            return Err(SimError::StartOverlap {
+                grasped_piece: cell.grasped_pieces[gi].name.clone(),
+                fixed_piece: cell.fixed_pieces[fi].name.clone(),
+                depth_mm: depth * 1e3,
+            });
+        }
+        cell.read_joints();
+        Ok(cell)
+    }
+
+    /// Degrees of freedom n.
+    pub fn dof(&self) -> usize {
+        self.links.len() - 1
+    }
+
+    /// The state layout of this cell.
+    pub fn layout(&self) -> StateLayout {
+        StateLayout::new(self.dof())
+    }
+
+    /// Control period (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Physics step (s).
+    pub fn physics_dt(&self) -> f64 {
+        self.physics_dt
+    }
+
+    /// Physics steps per control period.
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+
+    /// Physics steps taken since the cell was built.
+    pub fn physics_steps(&self) -> u64 {
+        self.steps_done
+    }
+
+    /// Joint effort limits (N m).
+    pub fn effort_limits(&self) -> &[f64] {
+        &self.effort
+    }
+
+    /// The joint angles (rad) as measured.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// The joint velocities (rad/s) as measured.
+    pub fn qd(&self) -> &[f64] {
+        &self.qd
+    }
+
+    fn read_joints(&mut self) {
+        let m = &self
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("multibody exists");
+        let v = m.generalized_velocity();
+        for i in 0..self.q.len() {
+            let link = m.link(self.link_ids[i + 1]).expect("link exists");
+            self.q[i] = link.joint().coords()[3];
+            self.qd[i] = v[self.dof_ids[i]];
+        }
+    }
+
+    fn tip_pose(&self) -> Isometry3<f64> {
+        iso(self.bodies[self.links[self.links.len() - 1]].position())
+    }
+
+    /// The believed pose of the grasped part (forward kinematics of q with the nominal grasp).
+    pub fn part_pose_believed(&self) -> Isometry3<f64> {
+        self.tip_pose() * self.part_in_body_nominal
+    }
+
+    /// The true pose of the grasped part (with the true grasp).
+    pub fn part_pose_true(&self) -> Isometry3<f64> {
+        self.tip_pose() * self.part_in_body_true
+    }
+
+    /// The pose of arm body `i` (0 = base) in the world.
+    pub fn body_pose(&self, i: usize) -> Option<Isometry3<f64>> {
+        self.links.get(i).map(|h| iso(self.bodies[*h].position()))
+    }
+
+    /// The three end-effector points as the robot believes them (world, m), point-major.
+    pub fn believed_points(&self) -> [f64; 9] {
+        let p = self.part_pose_believed();
+        let mut out = [0.0; 9];
+        for (k, e) in self.ee_points.iter().enumerate() {
+            let w = p * Point3::from(*e);
+            out[3 * k..3 * k + 3].copy_from_slice(&[w.x, w.y, w.z]);
+        }
+        out
+    }
+
+    /// The true distance to the goal: max over the three end-effector points of |true point -
+    /// true goal point| (mm).
+    pub fn true_distance_mm(&self) -> f64 {
+        let p = self.part_pose_true();
+        self.ee_points
+            .iter()
+            .zip(&self.goal_points)
+            .map(|(e, g)| ((p * Point3::from(*e)).coords - g).norm())
+            .fold(0.0, f64::max)
+            * 1e3
+    }
+
+    /// Insertion depth (mm): goal depth minus the part's remaining distance to its true goal
+    /// along the goal axis, clamped to [0, depth].
+    pub fn depth_mm(&self) -> f64 {
+        let rem =
+            (self.part_pose_true().translation.vector - self.goal_origin).dot(&self.goal_axis);
+        (self.depth - rem).clamp(0.0, self.depth) * 1e3
+    }
+
+    /// Full insertion depth of the task (mm).
+    pub fn goal_depth_mm(&self) -> f64 {
+        self.depth * 1e3
+    }
+
+    /// Success threshold (mm).
+    pub fn success_mm(&self) -> f64 {
+        self.success_mm
+    }
+
+    /// The true goal pose's origin (world, m) and the goal axis (world, unit).
+    pub fn goal_frame(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (self.goal_origin, self.goal_axis)
+    }
+
+    /// Write the state x (layout [`StateLayout`]) into `x` and remember the points for the next
+    /// finite difference. Call once per control step, before acting.
+    pub fn observe(&mut self, x: &mut [f64]) {
+        let l = self.layout();
+        let n = self.dof();
+        x[l.q()..l.q() + n].copy_from_slice(&self.q);
+        x[l.qd()..l.qd() + n].copy_from_slice(&self.qd);
+        let p = self.believed_points();
+        x[l.points()..l.points() + 9].copy_from_slice(&p);
+        let v = &mut x[l.point_vels()..l.point_vels() + 9];
+        match self.prev_points {
+            None => v.fill(0.0),
+            Some(prev) => {
+                for k in 0..9 {
+                    v[k] = (p[k] - prev[k]) / self.dt;
+                }
+            }
+        }
+        self.prev_points = Some(p);
+    }
+
+    /// Largest geometric penetration (m) between the grasped part (true pose) and the fixed
+    /// part's pieces, measured with parry on the CAD pieces (not rapier's contact distances),
+    /// with the indices of the grasped and fixed piece; 0 when they do not touch.
+    pub fn penetration(&self) -> (f64, usize, usize) {
+        let part = pose(&self.part_pose_true());
+        let mut best = (0.0, 0, 0);
+        for (gi, g) in self.grasped_pieces.iter().enumerate() {
+            let ga = g.shape.compute_aabb(&part);
+            for (fi, f) in self.fixed_pieces.iter().enumerate() {
+                if !ga.intersects(&self.fixed_aabbs[fi]) {
+                    continue;
+                }
+                if let Ok(Some(c)) = query::contact(
+                    &part,
+                    g.shape.as_ref(),
+                    &self.fixed_pose,
+                    f.shape.as_ref(),
+                    0.0,
+                ) && -c.dist > best.0
+                {
+                    best = (-c.dist, gi, fi);
+                }
+            }
+        }
+        best
+    }
+
+    /// Track the largest penetration after every physics step (costs a query per step).
+    pub fn set_penetration_tracking(&mut self, on: bool) {
+        self.track_penetration = on;
+        self.max_penetration = 0.0;
+    }
+
+    /// Largest penetration (m) seen since tracking was switched on.
+    pub fn max_penetration(&self) -> f64 {
+        self.max_penetration
+    }
+
+    /// Active contact points on the grasped part now.
+    pub fn part_contacts(&self) -> usize {
+        let mut count = 0;
+        for &c in &self.part_colliders {
+            for pair in self.narrow_phase.contact_pairs_with(c) {
+                if let PairContacts::Rigid(r) = &pair.contacts {
+                    count += r
+                        .manifolds
+                        .iter()
+                        .map(|m| m.data.solver_contacts.len())
+                        .sum::<usize>();
+                }
+            }
+        }
+        count
+    }
+
+    /// Gravity-compensation torques for the current configuration: tau = -sum J_v^T m g, J_v
+    /// the Jacobian of each body's centre of mass (the grasped part's mass included).
+    pub fn gravity_torques(&self, out: &mut [f64]) {
+        out.fill(0.0);
+        let m = self
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("multibody exists");
+        for k in 1..self.links.len() {
+            let mass = self.bodies[self.links[k]].mass();
+            let j = m.body_jacobian(self.link_ids[k]);
+            let f = self.gravity * mass;
+            for (i, o) in out.iter_mut().enumerate() {
+                let c = self.dof_ids[i];
+                *o -= j[(0, c)] * f.x + j[(1, c)] * f.y + j[(2, c)] * f.z;
+            }
+        }
+    }
+
+    /// The joint-space mass matrix M = sum_b J_b^T diag(m_b, I_b) J_b (row-major n x n, kg m^2),
+    /// from rapier's body Jacobians (at each body's centre of mass), without armature.
+    pub fn mass_matrix(&self) -> Vec<f64> {
+        let n = self.dof();
+        let mut out = vec![0.0; n * n];
+        let m = self
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("multibody exists");
+        for k in 1..self.links.len() {
+            let rb = &self.bodies[self.links[k]];
+            let mass = rb.mass();
+            let inertia = rb.mass_properties().effective_angular_inertia();
+            let j = m.body_jacobian(self.link_ids[k]);
+            for a in 0..n {
+                let ca = self.dof_ids[a];
+                let wa = DVec3::new(j[(3, ca)], j[(4, ca)], j[(5, ca)]);
+                let iwa = inertia * wa;
+                for b in 0..n {
+                    let cb = self.dof_ids[b];
+                    let lin = (0..3).map(|r| j[(r, ca)] * j[(r, cb)]).sum::<f64>() * mass;
+                    let wb = DVec3::new(j[(3, cb)], j[(4, cb)], j[(5, cb)]);
+                    out[a * n + b] += lin + iwa.dot(wb);
+                }
+            }
+        }
+        out
+    }
+
+    /// Armature and viscous damping per joint as the multibody holds them.
+    pub fn armature_damping(&self) -> (Vec<f64>, Vec<f64>) {
+        let m = self
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("multibody exists");
+        (
+            self.dof_ids.iter().map(|&c| m.armature()[c]).collect(),
+            self.dof_ids.iter().map(|&c| m.damping()[c]).collect(),
+        )
+    }
+
+    fn check_torques(&self, torques: &[f64]) -> Result<(), SimError> {
+        if torques.len() != self.dof() {
+            return Err(SimError::TorqueLength {
+                got: torques.len(),
+                expected: self.dof(),
+            });
+        }
+        for (i, &v) in torques.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(SimError::NonFiniteTorque {
+                    joint: self.joint_names[i].clone(),
+                    index: i,
+                    value: v,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// One physics step with the commanded torques in `self.tau_cmd`: add gravity
+    /// compensation, clamp to the effort limits, apply as body torques, step, read joints.
+    fn physics_step(&mut self) -> Result<bool, SimError> {
+        let n = self.dof();
+        if self.gravity_compensation {
+            let mut g = std::mem::take(&mut self.tau);
+            self.gravity_torques(&mut g);
+            self.tau = g;
+        } else {
+            self.tau.fill(0.0);
+        }
+        let mut saturated = false;
+        for i in 0..n {
+            let t = self.tau[i] + self.tau_cmd[i];
+            let e = self.effort[i];
+            let c = t.clamp(-e, e);
+            saturated |= c != t;
+            self.tau[i] = c;
+        }
+        for &h in &self.links {
+            self.bodies[h].reset_torques(false);
+        }
+        for i in 0..n {
+            let child = self.links[i + 1];
+            let a = self.bodies[child].rotation() * self.axes[i];
+            let t = a * self.tau[i];
+            self.bodies[child].add_torque(t, false);
+            if i > 0 {
+                self.bodies[self.links[i]].add_torque(-t, false);
+            }
+        }
+        self.pipeline.step(
+            self.gravity,
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+        self.steps_done += 1;
+        self.read_joints();
+        if let Some(i) = (0..n).find(|&i| !(self.q[i].is_finite() && self.qd[i].is_finite())) {
+            return Err(SimError::Diverged {
+                step: self.steps_done,
+                what: format!("joint '{}'", self.joint_names[i]),
+            });
+        }
+        if self.track_penetration {
+            let d = self.penetration().0;
+            if d > self.max_penetration {
+                self.max_penetration = d;
+            }
+        }
+        Ok(saturated)
+    }
+
+    /// Hold joint torques `torques` (N m) for one control period (dt / physics_dt physics
+    /// steps), re-applied every physics step with gravity compensation (when on), clamped to
+    /// the effort limits. NaN or infinite torques are rejected before anything moves.
+    pub fn step(&mut self, torques: &[f64]) -> Result<StepInfo, SimError> {
+        self.check_torques(torques)?;
+        self.tau_cmd.copy_from_slice(torques);
+        let mut info = StepInfo::default();
+        for _ in 0..self.substeps {
+            info.saturated |= self.physics_step()?;
+            info.contacts = info.contacts.max(self.part_contacts());
+            info.physics_steps += 1;
+        }
+        Ok(info)
+    }
+
+    /// Run `physics_steps` physics steps with an inner-loop controller: before each step `f`
+    /// sees the joint state and the believed part frame with its Jacobian and writes the joint
+    /// torques (N m; gravity compensation is added on top when on), as a 1 kHz joint or
+    /// Cartesian tracker would.
+    pub fn step_with_inner(
+        &mut self,
+        physics_steps: usize,
+        f: &mut dyn FnMut(&InnerView<'_>, &mut [f64]),
+    ) -> Result<StepInfo, SimError> {
+        let mut info = StepInfo::default();
+        let mut cmd = std::mem::take(&mut self.inner_cmd);
+        let mut result = Ok(());
+        for s in 0..physics_steps {
+            self.part_jacobian_into();
+            let view = InnerView {
+                step: s,
+                time: self.steps_done as f64 * self.physics_dt,
+                q: &self.q,
+                qd: &self.qd,
+                part_pose: self.part_pose_believed(),
+                part_jacobian: &self.jac,
+            };
+            f(&view, &mut cmd);
+            if let Err(e) = self.check_torques(&cmd) {
+                result = Err(e);
+                break;
+            }
+            self.tau_cmd.copy_from_slice(&cmd);
+            match self.physics_step() {
+                Ok(sat) => info.saturated |= sat,
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+            info.contacts = info.contacts.max(self.part_contacts());
+            info.physics_steps += 1;
+        }
+        self.inner_cmd = cmd;
+        result.map(|_| info)
+    }
+
+    /// Fill `self.jac` with the Jacobian of the believed part frame (see [`InnerView`]).
+    fn part_jacobian_into(&mut self) {
+        let n = self.dof();
+        let m = self
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("multibody exists");
+        let last = self.links.len() - 1;
+        let j = m.body_jacobian(self.link_ids[last]);
+        let com = nv(self.bodies[self.links[last]].center_of_mass());
+        let r = self.part_pose_believed().translation.vector - com;
+        for i in 0..n {
+            let c = self.dof_ids[i];
+            let w = Vector3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
+            let v = Vector3::new(j[(0, c)], j[(1, c)], j[(2, c)]) + w.cross(&r);
+            for k in 0..3 {
+                self.jac[k * n + i] = v[k];
+                self.jac[(3 + k) * n + i] = w[k];
+            }
+        }
+    }
+
+    /// Set joint angles and velocities directly (teleport), then forward kinematics.
+    pub fn set_state(&mut self, q: &[f64], qd: &[f64]) -> Result<(), SimError> {
+        let n = self.dof();
+        if q.len() != n || qd.len() != n || q.iter().chain(qd).any(|v| !v.is_finite()) {
+            return Err(SimError::BadConfiguration {
+                reason: format!("set_state needs {n} finite angles and velocities"),
+            });
+        }
+        let m = self
+            .multibody_joints
+            .get_multibody_mut(self.mb)
+            .expect("multibody exists");
+        let mut disp = vec![0.0; n];
+        for i in 0..n {
+            disp[self.dof_ids[i]] = q[i] - self.q[i];
+        }
+        m.apply_displacements(&disp);
+        {
+            let mut v = m.generalized_velocity_mut();
+            for i in 0..n {
+                v[self.dof_ids[i]] = qd[i];
+            }
+        }
+        m.forward_kinematics(&self.bodies, false);
+        m.update_rigid_bodies(&mut self.bodies, true);
+        self.read_joints();
+        self.prev_points = None;
+        Ok(())
+    }
+
+    /// Forget the previous points, so the next observation has zero point velocities (the
+    /// start of a rollout).
+    pub fn reset_observation(&mut self) {
+        self.prev_points = None;
+    }
+
+    /// A hash of the full dynamic state (every body pose and joint velocity, by bits), to
+    /// compare runs for bit-identity.
+    pub fn state_hash(&self) -> u64 {
+        let mut h = crate::task::FNV_OFFSET;
+        for &b in &self.links {
+            let p = self.bodies[b].position();
+            for v in [
+                p.translation.x,
+                p.translation.y,
+                p.translation.z,
+                p.rotation.x,
+                p.rotation.y,
+                p.rotation.z,
+                p.rotation.w,
+            ] {
+                h = crate::task::fnv1a64(&v.to_bits().to_le_bytes(), h);
+            }
+        }
+        for v in &self.qd {
+            h = crate::task::fnv1a64(&v.to_bits().to_le_bytes(), h);
+        }
+        h
+    }
+}
+
+/// The rotation error vector (axis * angle, world frame) taking `from` to `to`.
+pub fn rotation_error(from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>) -> Vector3<f64> {
+    (to * from.inverse()).scaled_axis()
+}

@@ -1,0 +1,108 @@
+//! Rollouts: a policy driving a clone of a cell for T control steps.
+
+use rayon::prelude::*;
+
+use crate::control::{Noise, Policy};
+
+use super::{Cell, SimError};
+
+/// One rollout's record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Rollout {
+    /// Horizon T (control steps).
+    pub t: usize,
+    /// dX.
+    pub dx: usize,
+    /// dU.
+    pub du: usize,
+    /// States x_0 .. x_{T-1}, row-major T x dX (layout [`super::StateLayout`]).
+    pub x: Vec<f64>,
+    /// The state after the last action, x_T (dX).
+    pub x_final: Vec<f64>,
+    /// Actions u_0 .. u_{T-1} as the policy gave them (before clamping), row-major T x dU (N m).
+    pub u: Vec<f64>,
+    /// True distance to the goal at x_t (mm), T entries.
+    pub distance_mm: Vec<f64>,
+    /// Largest number of contact points on the grasped part during step t, T entries.
+    pub contacts: Vec<u32>,
+    /// True distance at t = T (mm).
+    pub final_distance_mm: f64,
+    /// Insertion depth at t = T (mm).
+    pub depth_mm: f64,
+    /// final_distance_mm <= the task's success threshold.
+    pub success: bool,
+}
+
+impl Rollout {
+    /// x_t.
+    pub fn x_row(&self, t: usize) -> &[f64] {
+        &self.x[t * self.dx..(t + 1) * self.dx]
+    }
+    /// u_t.
+    pub fn u_row(&self, t: usize) -> &[f64] {
+        &self.u[t * self.du..(t + 1) * self.du]
+    }
+}
+
+/// Run `policy` for `t` control steps on a clone of `template`, with the exploration noise
+/// `noise` (at least `t` rows of dU). The template is not changed.
+pub fn rollout(
+    template: &Cell,
+    policy: &dyn Policy,
+    noise: &Noise,
+    t: usize,
+) -> Result<Rollout, SimError> {
+    let mut cell = template.clone();
+    let layout = cell.layout();
+    let (dx, du) = (layout.dx(), layout.du());
+    if noise.du != du || noise.t < t {
+        return Err(SimError::Input(format!(
+            "noise is {} x {}, the rollout needs at least {t} x {du}",
+            noise.t, noise.du
+        )));
+    }
+    cell.reset_observation();
+    let mut r = Rollout {
+        t,
+        dx,
+        du,
+        x: vec![0.0; t * dx],
+        x_final: vec![0.0; dx],
+        u: vec![0.0; t * du],
+        distance_mm: vec![0.0; t],
+        contacts: vec![0; t],
+        final_distance_mm: 0.0,
+        depth_mm: 0.0,
+        success: false,
+    };
+    for s in 0..t {
+        let (xs, us) = (
+            &mut r.x[s * dx..(s + 1) * dx],
+            &mut r.u[s * du..(s + 1) * du],
+        );
+        cell.observe(xs);
+        r.distance_mm[s] = cell.true_distance_mm();
+        policy.act(s, xs, noise.row(s), us);
+        let info = cell.step(us)?;
+        r.contacts[s] = info.contacts as u32;
+    }
+    cell.observe(&mut r.x_final);
+    r.final_distance_mm = cell.true_distance_mm();
+    r.depth_mm = cell.depth_mm();
+    r.success = r.final_distance_mm <= cell.success_mm();
+    Ok(r)
+}
+
+/// Run one rollout per noise in parallel (rayon), each from its own clone of `template`.
+/// Results are in the order of `noises` and bit-identical on any number of threads.
+pub fn rollouts(
+    template: &Cell,
+    policy: &dyn Policy,
+    noises: &[Noise],
+    t: usize,
+) -> Result<Vec<Rollout>, SimError> {
+    noises
+        .par_iter()
+        .map(|n| rollout(template, policy, n, t))
+        .collect()
+}
