@@ -16,10 +16,12 @@ mod cell;
 mod config;
 mod error;
 mod layout;
+mod load;
 mod rollout;
 
 pub use cell::*;
 pub use config::SimConfig;
 pub use error::SimError;
 pub use layout::StateLayout;
+pub use load::{load_part, load_parts};
 pub use rollout::{Rollout, rollout, rollouts};
