@@ -2,6 +2,8 @@
 //! linear-Gaussian controller of iLQG ([`LinearGaussian`]), the PD tracking warm start
 //! ([`pd_warm_start`]) and the smoothed exploration noise ([`Noise`]).
 
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, DVector};
 use rand_distr::{Distribution, StandardNormal};
 
@@ -272,7 +274,7 @@ impl Noise {
 
 /// Normalised Gaussian kernel of std `sd` (steps), radius round(4 sd); [1] for sd <= 0.
 fn gaussian_kernel(sd: f64) -> Vec<f64> {
-    if !(sd > 0.0) {
+    if sd.is_nan() || sd <= 0.0 {
         return vec![1.0];
     }
     let r = (4.0 * sd + 0.5) as isize;

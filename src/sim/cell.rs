@@ -1,6 +1,9 @@
 //! The simulated cell: the arm as a rapier multibody holding the grasped part, the fixed part
 //! and the table, driven by joint torques.
 
+// Index loops over joints read like the equations (and as rapier's own code does).
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rapier3d_f64::glamx::{DMat3, DPose3, DQuat, DVec3};
 use rapier3d_f64::parry::query;
@@ -8,7 +11,7 @@ use rapier3d_f64::parry::shape::SharedShape;
 use rapier3d_f64::prelude::*;
 
 use crate::cad::PartGeometry;
-use crate::robot::{Geometry, JointKind, RobotModel};
+use crate::robot::{Geometry, IkOptions, JointKind, RobotModel};
 use crate::scene::TrialGeometry;
 use crate::task::TaskSpec;
 
@@ -323,6 +326,12 @@ impl Cell {
             Group::NONE
         };
         let arm_groups = InteractionGroups::new(GROUP_ARM, arm_filter, InteractionTestMode::And);
+        let hand_filter = if cfg.hand_contacts {
+            GROUP_FIXED | GROUP_TABLE
+        } else {
+            Group::NONE
+        };
+        let hand_groups = InteractionGroups::new(GROUP_ARM, hand_filter, InteractionTestMode::And);
 
         // The arm: body 0 fixed at the world origin, bodies 1..=n dynamic.
         let mut links = Vec::with_capacity(n + 1);
@@ -338,9 +347,10 @@ impl Cell {
                 })?;
                 let i3 = inert.inertia;
                 let pd = i3.symmetric_eigenvalues().iter().all(|&e| e > 0.0);
-                if !(inert.mass.is_finite() && inert.mass > 0.0)
-                    || !pd
-                    || !i3.iter().all(|v| v.is_finite())
+                if !(inert.mass.is_finite()
+                    && inert.mass > 0.0
+                    && pd
+                    && i3.iter().all(|v| v.is_finite()))
                 {
                     return Err(SimError::NoInertia {
                         body: body.name.clone(),
@@ -380,7 +390,7 @@ impl Cell {
                     .density(0.0)
                     .contact_skin(cfg.contact_skin)
                     .friction(cfg.friction)
-                    .collision_groups(arm_groups)
+                    .collision_groups(if i == n { hand_groups } else { arm_groups })
                     .build();
                 colliders.insert_with_parent(col, h, &mut bodies);
             }
@@ -635,6 +645,73 @@ impl Cell {
         Ok(cell)
     }
 
+    /// Build the cell with the arm where inverse kinematics puts the grasped part at
+    /// `part_world` (world pose of the part frame) with the TRUE grasp of `trial`. The IK starts
+    /// from `q_seed` when given, then from random configurations drawn from `rng`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn at_part_pose(
+        spec: &TaskSpec,
+        models: &super::TaskModels,
+        trial: &TrialGeometry,
+        part_world: &Isometry3<f64>,
+        cfg: &SimConfig,
+        rng: &mut crate::seed::Rng,
+        q_seed: Option<&[f64]>,
+    ) -> Result<Cell, SimError> {
+        let sol = models
+            .robot
+            .config_for_part_pose(
+                part_world,
+                &trial.grasp_true,
+                &IkOptions::default(),
+                rng,
+                q_seed,
+            )
+            .map_err(|e| SimError::StartIk {
+                pose: format!("{:?}", crate::task::PoseSpec::from_isometry(part_world)),
+                reason: e.to_string(),
+            })?;
+        Cell::new(
+            spec,
+            &models.robot,
+            &models.fixed,
+            &models.grasped,
+            trial,
+            &sol.q,
+            cfg,
+        )
+    }
+
+    /// Build the cell of a named start of the task (the start's part pose, IK with the true
+    /// grasp, IK restarts from the `Ik` stream of `tree` at `[trial_index]`).
+    pub fn at_start(
+        spec: &TaskSpec,
+        models: &super::TaskModels,
+        trial: &TrialGeometry,
+        start: &str,
+        cfg: &SimConfig,
+        tree: &crate::seed::SeedTree,
+        trial_index: u64,
+    ) -> Result<Cell, SimError> {
+        let s = spec.starts.get(start).ok_or_else(|| {
+            SimError::Input(format!(
+                "no start '{start}' in task '{}' (starts: {})",
+                spec.name,
+                spec.starts.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        let mut rng = tree.rng(crate::seed::Purpose::Ik, &[trial_index]);
+        Cell::at_part_pose(
+            spec,
+            models,
+            trial,
+            &s.pose.to_isometry(),
+            cfg,
+            &mut rng,
+            None,
+        )
+    }
+
     /// Degrees of freedom n.
     pub fn dof(&self) -> usize {
         self.links.len() - 1
@@ -834,6 +911,44 @@ impl Cell {
         count
     }
 
+    /// Every active contact pair now: (description of each collider, contact points), for
+    /// diagnosis.
+    pub fn contact_report(&self) -> Vec<(String, String, usize)> {
+        let mut out = Vec::new();
+        let name = |h: ColliderHandle| -> String {
+            let Some(c) = self.colliders.get(h) else {
+                return "?".into();
+            };
+            let Some(b) = c.parent() else {
+                return "static".into();
+            };
+            if let Some(i) = self.links.iter().position(|&l| l == b) {
+                if self.part_colliders.contains(&h) {
+                    return "grasped part".into();
+                }
+                return format!("arm body {i}");
+            }
+            if c.collision_groups().memberships == GROUP_FIXED {
+                "fixed part".into()
+            } else {
+                "table".into()
+            }
+        };
+        for pair in self.narrow_phase.contact_pairs() {
+            if let PairContacts::Rigid(r) = &pair.contacts {
+                let k: usize = r
+                    .manifolds
+                    .iter()
+                    .map(|m| m.data.solver_contacts.len())
+                    .sum();
+                if k > 0 {
+                    out.push((name(pair.collider1), name(pair.collider2), k));
+                }
+            }
+        }
+        out
+    }
+
     /// Gravity-compensation torques for the current configuration: tau = -sum J_v^T m g, J_v
     /// the Jacobian of each body's centre of mass (the grasped part's mass included).
     pub fn gravity_torques(&self, out: &mut [f64]) {
@@ -924,13 +1039,16 @@ impl Cell {
         } else {
             self.tau.fill(0.0);
         }
+        // The effort limit bounds the commanded (motor) torque; the gravity-compensation term
+        // is added on top, as the PR2-like arm's passive counterbalance carries its own weight
+        // (its shoulder's gravity load exceeds the 30 N m motor limit when stretched out).
         let mut saturated = false;
         for i in 0..n {
-            let t = self.tau[i] + self.tau_cmd[i];
+            let t = self.tau_cmd[i];
             let e = self.effort[i];
             let c = t.clamp(-e, e);
             saturated |= c != t;
-            self.tau[i] = c;
+            self.tau[i] += c;
         }
         for &h in &self.links {
             self.bodies[h].reset_torques(false);
@@ -977,8 +1095,8 @@ impl Cell {
     }
 
     /// Hold joint torques `torques` (N m) for one control period (dt / physics_dt physics
-    /// steps), re-applied every physics step with gravity compensation (when on), clamped to
-    /// the effort limits. NaN or infinite torques are rejected before anything moves.
+    /// steps), clamped to the effort limits and re-applied every physics step, plus gravity
+    /// compensation (when on) recomputed every physics step. NaN or infinite torques are rejected before anything moves.
     pub fn step(&mut self, torques: &[f64]) -> Result<StepInfo, SimError> {
         self.check_torques(torques)?;
         self.tau_cmd.copy_from_slice(torques);

@@ -93,9 +93,17 @@ pub struct SimConfig {
     /// (PLA).
     #[serde(default = "d_density")]
     pub part_density: f64,
-    /// Arm links collide with the fixed part and the table. Default true.
+    /// Arm links (all but the hand) collide with the fixed part and the table. Default true.
     #[serde(default = "d_true")]
     pub arm_contacts: bool,
+    /// The hand (the tip body's own collision geometry, not the grasped part) collides with
+    /// the fixed part and the table. Default false: the default arm lumps its gripper into one
+    /// palm box reaching to the palm frame, while the built-in grasps hold the parts 10-40 mm
+    /// beyond it between the fingers; with the box colliding, the palm was measured to hit the
+    /// fixed U at 10 mm of 45 mm depth and the gear's shaft at 22 mm of 67 mm, which a real
+    /// gripper's fingers would clear.
+    #[serde(default)]
+    pub hand_contacts: bool,
 }
 
 impl Default for SimConfig {
@@ -114,6 +122,7 @@ impl Default for SimConfig {
             armature: d_armature(),
             part_density: d_density(),
             arm_contacts: true,
+            hand_contacts: false,
         }
     }
 }

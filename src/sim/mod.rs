@@ -23,5 +23,5 @@ pub use cell::*;
 pub use config::SimConfig;
 pub use error::SimError;
 pub use layout::StateLayout;
-pub use load::{load_part, load_parts};
+pub use load::{TaskModels, load_part, load_parts, load_robot};
 pub use rollout::{Rollout, rollout, rollouts};

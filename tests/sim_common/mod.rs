@@ -1,5 +1,6 @@
 //! Shared fixtures of the simulation tests.
 #![allow(dead_code)]
+#![allow(clippy::needless_range_loop)]
 
 use fitbench::robot::{Body, CollisionGeom, Geometry, Inertial, Joint, JointKind, RobotModel};
 use nalgebra::{Isometry3, Matrix3, Point3, Unit, Vector3};
@@ -74,5 +75,127 @@ pub fn test_arm() -> RobotModel {
         bodies,
         tip_offset: Isometry3::translation(0.06, 0.0, 0.0),
         disabled_collisions: vec![],
+    }
+}
+
+use fitbench::scene::TrialGeometry;
+use fitbench::seed::{Purpose, SeedTree};
+use fitbench::sim::{Cell, InnerView, SimConfig, TaskModels, rotation_error};
+use fitbench::task::LoadedTask;
+use nalgebra::{Translation3, UnitQuaternion};
+
+/// A Cartesian impedance tracker on the believed part frame (what a 1 kHz Cartesian
+/// controller does): force K (p* - p) saturated at `f_max`, minus D v; torque Kr e_rot - Dr w.
+pub struct Tracker {
+    /// Lateral / axial stiffness (N/m).
+    pub k: f64,
+    /// Linear damping (N s/m).
+    pub d: f64,
+    /// Rotational stiffness (N m/rad).
+    pub kr: f64,
+    /// Rotational damping (N m s/rad).
+    pub dr: f64,
+    /// Largest spring force (N).
+    pub f_max: f64,
+}
+
+impl Tracker {
+    /// Torques that pull the part frame towards (p_target, r_target).
+    pub fn torques(
+        &self,
+        v: &InnerView<'_>,
+        p_target: &Vector3<f64>,
+        r_target: &UnitQuaternion<f64>,
+        tau: &mut [f64],
+    ) {
+        let n = v.q.len();
+        let j = v.part_jacobian;
+        let mut lin = Vector3::zeros();
+        let mut ang = Vector3::zeros();
+        for k in 0..3 {
+            for i in 0..n {
+                lin[k] += j[k * n + i] * v.qd[i];
+                ang[k] += j[(3 + k) * n + i] * v.qd[i];
+            }
+        }
+        let mut f = (p_target - v.part_pose.translation.vector) * self.k;
+        if f.norm() > self.f_max {
+            f *= self.f_max / f.norm();
+        }
+        let f = f - lin * self.d;
+        let t = rotation_error(&v.part_pose.rotation, r_target) * self.kr - ang * self.dr;
+        for (i, o) in tau.iter_mut().enumerate() {
+            let mut a = 0.0;
+            for k in 0..3 {
+                a += j[k * n + i] * f[k] + j[(3 + k) * n + i] * t[k];
+            }
+            *o = a;
+        }
+    }
+}
+
+/// The default tracker of the insertion tests.
+pub const TRACKER: Tracker = Tracker {
+    k: 3000.0,
+    d: 100.0,
+    kr: 30.0,
+    dr: 1.0,
+    f_max: 15.0,
+};
+
+/// Outcome of a scripted insertion.
+#[derive(Debug)]
+pub struct Insertion {
+    /// Final depth (mm).
+    pub depth_mm: f64,
+    /// Full depth of the task (mm).
+    pub goal_depth_mm: f64,
+    /// Largest parry-measured penetration (mm).
+    pub max_penetration_mm: f64,
+    /// Final true distance (mm).
+    pub distance_mm: f64,
+    /// Physics steps simulated.
+    pub steps: usize,
+}
+
+/// Start `above` m above the entry (goal depth + `above` above the goal) along its axis (plus a lateral `offset`, world), then lower
+/// the target along the axis at `speed` m/s to 3 mm below the goal, and hold `settle` s.
+pub fn scripted_insertion(
+    task: &str,
+    cfg: &SimConfig,
+    tracker: &Tracker,
+    above: f64,
+    offset: Vector3<f64>,
+    speed: f64,
+    settle: f64,
+) -> Insertion {
+    let task = LoadedTask::load(task).unwrap();
+    let models = TaskModels::load(&task).unwrap();
+    let trial = TrialGeometry::nominal(&task.spec);
+    let goal = trial.goal_true(&task.spec);
+    let axis = trial.fixed_true.rotation * Vector3::from(task.spec.goal.axis).normalize();
+    let above = above + task.spec.goal.depth;
+    let start = Translation3::from(axis * above + offset) * goal;
+    let mut rng = SeedTree::new(1).rng(Purpose::Ik, &[0]);
+    let mut cell =
+        Cell::at_part_pose(&task.spec, &models, &trial, &start, cfg, &mut rng, None).unwrap();
+    cell.set_penetration_tracking(true);
+    let travel = above + 0.003;
+    let r_target = start.rotation;
+    let p0 = start.translation.vector;
+    let steps = ((travel / speed + settle) / cell.physics_dt()) as usize;
+    let dtp = cell.physics_dt();
+    cell.step_with_inner(steps, &mut |v, tau| {
+        let s = (v.step as f64 * dtp * speed).min(travel);
+        let p = p0 - axis * s;
+        tracker.torques(v, &p, &r_target, tau);
+    })
+    .unwrap();
+    Insertion {
+        depth_mm: cell.depth_mm(),
+        goal_depth_mm: cell.goal_depth_mm(),
+        max_penetration_mm: cell.max_penetration() * 1e3,
+        distance_mm: cell.true_distance_mm(),
+        steps,
     }
 }
