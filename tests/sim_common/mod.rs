@@ -97,6 +97,9 @@ pub struct Tracker {
     pub dr: f64,
     /// Largest spring force (N).
     pub f_max: f64,
+    /// When > 0: a constant push (N) down the world z axis replaces the axial spring, and the
+    /// spring (unsaturated) acts laterally only.
+    pub push: f64,
 }
 
 impl Tracker {
@@ -118,8 +121,11 @@ impl Tracker {
                 ang[k] += j[(3 + k) * n + i] * v.qd[i];
             }
         }
-        let mut f = (p_target - v.part_pose.translation.vector) * self.k;
-        if f.norm() > self.f_max {
+        let e = p_target - v.part_pose.translation.vector;
+        let mut f = e * self.k;
+        if self.push > 0.0 {
+            f.z = -self.push;
+        } else if f.norm() > self.f_max {
             f *= self.f_max / f.norm();
         }
         let f = f - lin * self.d;
@@ -141,6 +147,7 @@ pub const TRACKER: Tracker = Tracker {
     kr: 30.0,
     dr: 1.0,
     f_max: 15.0,
+    push: 0.0,
 };
 
 /// Outcome of a scripted insertion.
