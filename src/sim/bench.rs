@@ -1,1 +1,189 @@
-//! placeholder
+//! `fitbench bench sim`: how fast the cell simulates an insertion in contact.
+//!
+//! The measured rollout starts with the part 2 mm above the hole's entry (goal depth + 2 mm
+//! above the goal, on the true axis), and the PD warm start tracks a joint reference (inverse
+//! kinematics of the part lowered along the axis) that ends 3 mm below the goal, so the last
+//! part of the 5 s is spent pushing the part into the fixed part: contact solving is measured,
+//! not free motion.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::control::{LinearGaussian, Noise, pd_warm_start};
+use crate::robot::IkOptions;
+use crate::scene::TrialGeometry;
+use crate::seed::{Purpose, SeedTree};
+use crate::task::LoadedTask;
+
+use super::{Cell, Rollout, SimConfig, SimError, TaskModels, rollout};
+
+/// The outcome of one bench run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimBenchReport {
+    /// Task name.
+    pub task: String,
+    /// Control steps of the rollout.
+    pub control_steps: usize,
+    /// Physics steps of the rollout.
+    pub physics_steps: usize,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Physics steps per wall-clock second.
+    pub steps_per_s: f64,
+    /// Simulated time per wall-clock time.
+    pub realtime_factor: f64,
+    /// Wall-clock time of the rollout (ms).
+    pub rollout_ms: f64,
+    /// Wall-clock time of cloning the cell (us).
+    pub clone_us: f64,
+    /// Mean number of contact points on the grasped part per control step.
+    pub contacts_mean: f64,
+    /// Fraction of control steps with the grasped part in contact.
+    pub contact_fraction: f64,
+    /// Convex pieces of the grasped and the fixed part.
+    pub pieces: (usize, usize),
+    /// Final insertion depth (mm) of the task's full depth (mm).
+    pub depth_mm: (f64, f64),
+    /// Final true distance to the goal (mm).
+    pub final_distance_mm: f64,
+    /// FNV-1a hash of every state and action bit of the rollout (equal across runs of the
+    /// same build on the same machine).
+    pub final_state_hash: u64,
+}
+
+/// Everything the bench rollout needs, built outside the timed part.
+pub struct BenchSetup {
+    /// The cell at the start.
+    pub cell: Cell,
+    /// The PD warm start tracking the reference.
+    pub policy: LinearGaussian,
+    /// Zero noise.
+    pub noise: Noise,
+    /// Horizon (control steps).
+    pub t: usize,
+    /// Piece counts (grasped, fixed).
+    pub pieces: (usize, usize),
+}
+
+/// Build the bench's cell and policy for `task` (5 s horizon at the task's dt).
+pub fn setup(task: &LoadedTask) -> Result<BenchSetup, SimError> {
+    setup_with(task, &SimConfig::from_task(&task.spec)?)
+}
+
+/// [`setup`] with explicit settings.
+pub fn setup_with(task: &LoadedTask, cfg: &SimConfig) -> Result<BenchSetup, SimError> {
+    let spec = &task.spec;
+    let models = TaskModels::load(task)?;
+    let cfg = cfg.clone();
+    let trial = TrialGeometry::nominal(spec);
+    let goal = trial.goal_true(spec);
+    let axis = trial.fixed_true.rotation * Vector3::from(spec.goal.axis).normalize();
+    let above = spec.goal.depth + 0.002;
+    let at = |h: f64| -> Isometry3<f64> { Translation3::from(axis * h) * goal };
+    let mut rng = SeedTree::new(0).rng(Purpose::Ik, &[0]);
+    let cell = Cell::at_part_pose(spec, &models, &trial, &at(above), &cfg, &mut rng, None)?;
+    let t = (5.0 / spec.horizon.dt).round() as usize;
+    // Reference: lower at constant speed over 80% of the horizon, then hold 3 mm below the goal.
+    let t_move = (t * 4 / 5).max(1);
+    let mut q_ref: Vec<Vec<f64>> = Vec::with_capacity(t);
+    let mut prev = cell.q().to_vec();
+    let opts = IkOptions::default();
+    for s in 0..t {
+        let f = ((s + 1) as f64 / t_move as f64).min(1.0);
+        let h = above - f * (above + 0.003);
+        let sol = models
+            .robot
+            .config_for_part_pose(&at(h), &trial.grasp_nominal, &opts, &mut rng, Some(&prev))
+            .map_err(|e| SimError::StartIk {
+                pose: format!("reference step {s} (height {h:.4} m above the goal)"),
+                reason: e.to_string(),
+            })?;
+        prev.clone_from(&sol.q);
+        q_ref.push(sol.q);
+    }
+    let n = cell.dof();
+    let qd_ref: Vec<Vec<f64>> = (0..t)
+        .map(|s| {
+            let a = if s == 0 { cell.q() } else { &q_ref[s - 1][..] };
+            (0..n)
+                .map(|i| {
+                    if s < t_move {
+                        (q_ref[s][i] - a[i]) / spec.horizon.dt
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let g = match &spec.controller.g {
+        Some(g) => g.clone(),
+        None => models.robot.default_g(),
+    };
+    let policy = pd_warm_start(
+        &q_ref,
+        &qd_ref,
+        spec.controller.kp,
+        spec.controller.kd,
+        &g,
+        cell.layout(),
+        1e-8,
+    )
+    .map_err(|e| SimError::Input(e.to_string()))?;
+    Ok(BenchSetup {
+        pieces: (models.grasped.pieces.len(), models.fixed.pieces.len()),
+        noise: Noise::zeros(t, n),
+        cell,
+        policy,
+        t,
+    })
+}
+
+/// FNV-1a over every state and action bit of a rollout.
+pub fn rollout_hash(r: &Rollout) -> u64 {
+    let mut h = crate::task::FNV_OFFSET;
+    for v in r.x.iter().chain(&r.x_final).chain(&r.u) {
+        h = crate::task::fnv1a64(&v.to_bits().to_le_bytes(), h);
+    }
+    h
+}
+
+/// Run the bench on `task`: one 5 s rollout of the PD warm start pushing the part into
+/// contact, timed on the calling thread.
+pub fn run(task: &LoadedTask) -> Result<SimBenchReport, SimError> {
+    run_with(task, &SimConfig::from_task(&task.spec)?)
+}
+
+/// [`run`] with explicit settings.
+pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, SimError> {
+    let s = setup_with(task, cfg)?;
+    let c0 = Instant::now();
+    let clone = s.cell.clone();
+    let clone_us = c0.elapsed().as_secs_f64() * 1e6;
+    drop(clone);
+    let t0 = Instant::now();
+    let r = rollout(&s.cell, &s.policy, &s.noise, s.t)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let physics_steps = s.t * s.cell.substeps();
+    let sim_time = s.t as f64 * s.cell.dt();
+    let contacts_mean = r.contacts.iter().map(|&c| c as f64).sum::<f64>() / s.t as f64;
+    let contact_fraction = r.contacts.iter().filter(|&&c| c > 0).count() as f64 / s.t as f64;
+    Ok(SimBenchReport {
+        task: task.spec.name.clone(),
+        control_steps: s.t,
+        physics_steps,
+        sim_time_s: sim_time,
+        steps_per_s: physics_steps as f64 / wall,
+        realtime_factor: sim_time / wall,
+        rollout_ms: wall * 1e3,
+        clone_us,
+        contacts_mean,
+        contact_fraction,
+        pieces: s.pieces,
+        depth_mm: (r.depth_mm, s.cell.goal_depth_mm()),
+        final_distance_mm: r.final_distance_mm,
+        final_state_hash: rollout_hash(&r),
+    })
+}

@@ -242,6 +242,19 @@ fn link_shape(what: &str, g: &Geometry) -> Result<(SharedShape, DPose3), SimErro
     })
 }
 
+/// One shape of several pieces: the piece itself when there is one, else their compound.
+fn compound_of(pieces: &[Piece]) -> SharedShape {
+    if pieces.len() == 1 {
+        return pieces[0].shape.clone();
+    }
+    SharedShape::compound(
+        pieces
+            .iter()
+            .map(|p| (DPose3::IDENTITY, p.shape.clone()))
+            .collect(),
+    )
+}
+
 /// Rotation taking +x onto `axis` (the minimal one).
 fn x_to(axis: DVec3) -> DQuat {
     DQuat::from_rotation_arc(DVec3::X, axis.normalize())
@@ -309,6 +322,7 @@ impl Cell {
             length_unit: cfg.length_unit,
             contact_recycling: cfg.contact_recycling,
             num_solver_iterations: cfg.solver_iterations,
+            normalized_prediction_distance: cfg.prediction_distance / cfg.length_unit,
             ..IntegrationParameters::default()
         };
         params.contact_softness =
@@ -440,7 +454,16 @@ impl Cell {
         let tip = links[n];
         for p in &grasped.pieces {
             let shape = piece_shape(&format!("grasped piece '{}'", p.name), &p.points)?;
-            let col = ColliderBuilder::new(shape.clone())
+            grasped_pieces.push(Piece {
+                name: p.name.clone(),
+                shape,
+            });
+        }
+        // One collider for the whole part (a compound when it has several pieces): rapier then
+        // clusters the manifolds of pieces sharing a contact normal into one (at most 4 points
+        // per contact plane), which is what keeps contact solving fast.
+        if !grasped_pieces.is_empty() {
+            let col = ColliderBuilder::new(compound_of(&grasped_pieces))
                 .position(pose(&part_in_body_true))
                 .density(cfg.part_density)
                 .contact_skin(cfg.contact_skin)
@@ -448,10 +471,6 @@ impl Cell {
                 .collision_groups(part_groups)
                 .build();
             part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
-            grasped_pieces.push(Piece {
-                name: p.name.clone(),
-                shape,
-            });
         }
         if grasped_pieces.is_empty() {
             return Err(SimError::Shape {
@@ -491,14 +510,14 @@ impl Cell {
             }
         }
         for p in &fixed_pieces {
-            let col = ColliderBuilder::new(p.shape.clone())
-                .contact_skin(cfg.contact_skin)
-                .friction(cfg.friction)
-                .collision_groups(fixed_groups)
-                .build();
-            colliders.insert_with_parent(col, fixed_body, &mut bodies);
             fixed_aabbs.push(p.shape.compute_aabb(&fixed_pose));
         }
+        let col = ColliderBuilder::new(compound_of(&fixed_pieces))
+            .contact_skin(cfg.contact_skin)
+            .friction(cfg.friction)
+            .collision_groups(fixed_groups)
+            .build();
+        colliders.insert_with_parent(col, fixed_body, &mut bodies);
 
         // The table top: a 5 cm slab whose top face is at table.z.
         let t = &spec.table;
@@ -901,7 +920,7 @@ impl Cell {
             for pair in self.narrow_phase.contact_pairs_with(c) {
                 if let PairContacts::Rigid(r) = &pair.contacts {
                     count += r
-                        .manifolds
+                        .solver_manifolds()
                         .iter()
                         .map(|m| m.data.solver_contacts.len())
                         .sum::<usize>();

@@ -13,6 +13,9 @@ use super::SimError;
 fn d_length_unit() -> f64 {
     0.01
 }
+fn d_prediction() -> f64 {
+    1e-4
+}
 fn d_softness_hz() -> f64 {
     200.0
 }
@@ -44,6 +47,13 @@ pub struct SimConfig {
     /// allows millimetres of error).
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
+    /// Contact prediction distance (m): contacts are generated for gaps below it. Default
+    /// 1e-4 (0.1 mm, twice rapier's allowed error of 0.05 mm at length unit 0.01). rapier's
+    /// default at length unit 0.01 is 0.2 mm, which is most of the 0.25 mm radial clearance of
+    /// the peg: a peg resting on one side of its 64-gon hole then has ~28 wall pieces within
+    /// prediction and ~100 contact points, where 0.1 mm gives fewer than half of them.
+    #[serde(default = "d_prediction")]
+    pub prediction_distance: f64,
     /// Reuse contact points between steps. Default false: with recycling on (5 cm recycle
     /// distance at the default length unit) the peg stopped at the rim in every measured case.
     #[serde(default)]
@@ -110,6 +120,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             length_unit: d_length_unit(),
+            prediction_distance: d_prediction(),
             contact_recycling: false,
             contact_natural_frequency: d_softness_hz(),
             contact_damping_ratio: d_damping_ratio(),
@@ -156,6 +167,13 @@ impl SimConfig {
                 "length_unit",
                 self.length_unit,
                 "must be > 0 (m), e.g. 0.01",
+            ));
+        }
+        if !(self.prediction_distance.is_finite() && self.prediction_distance > 0.0) {
+            return Err(bad(
+                "prediction_distance",
+                self.prediction_distance,
+                "must be > 0 m, e.g. 1e-4",
             ));
         }
         if !(self.contact_natural_frequency.is_finite() && self.contact_natural_frequency > 0.0) {
