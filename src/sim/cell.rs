@@ -323,6 +323,7 @@ impl Cell {
             contact_recycling: cfg.contact_recycling,
             num_solver_iterations: cfg.solver_iterations,
             normalized_prediction_distance: cfg.prediction_distance / cfg.length_unit,
+            normalized_contact_recycle_distance: cfg.contact_recycle_distance / cfg.length_unit,
             ..IntegrationParameters::default()
         };
         params.contact_softness =

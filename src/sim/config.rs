@@ -13,6 +13,9 @@ use super::SimError;
 fn d_length_unit() -> f64 {
     0.01
 }
+fn d_recycle() -> f64 {
+    1e-5
+}
 fn d_prediction() -> f64 {
     1e-4
 }
@@ -54,10 +57,18 @@ pub struct SimConfig {
     /// prediction and ~100 contact points, where 0.1 mm gives fewer than half of them.
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
-    /// Reuse contact points between steps. Default false: with recycling on (5 cm recycle
-    /// distance at the default length unit) the peg stopped at the rim in every measured case.
-    #[serde(default)]
+    /// Reuse a pair's contact points while the pair moved less than
+    /// `contact_recycle_distance`. Default true, with a 0.01 mm distance: measured 1.46x faster
+    /// on the peg bench with every physical fact of the tests unchanged. At rapier's own
+    /// distance (0.5 mm at length unit 0.01) stale points let the peg sink 0.09 mm into the
+    /// walls (tests/sim_settings.rs), and in the prototype it stopped at the rim.
+    #[serde(default = "d_true")]
     pub contact_recycling: bool,
+    /// Largest relative motion (m) under which a contact pair keeps its contact points when
+    /// `contact_recycling` is on. Default 1e-5 (0.01 mm, a fifth of the allowed penetration);
+    /// rapier's default at length unit 0.01 is 0.5 mm, twice the peg's radial clearance.
+    #[serde(default = "d_recycle")]
+    pub contact_recycle_distance: f64,
     /// Natural frequency of the contact constraint's softness (Hz), for contacts between two
     /// moving bodies and against static ones alike. Default 200: rapier's 30/60 Hz let a 10-70 N
     /// push sink 0.1-0.4 mm into a part.
@@ -121,7 +132,8 @@ impl Default for SimConfig {
         SimConfig {
             length_unit: d_length_unit(),
             prediction_distance: d_prediction(),
-            contact_recycling: false,
+            contact_recycling: true,
+            contact_recycle_distance: d_recycle(),
             contact_natural_frequency: d_softness_hz(),
             contact_damping_ratio: d_damping_ratio(),
             contact_skin: 0.0,
@@ -174,6 +186,13 @@ impl SimConfig {
                 "prediction_distance",
                 self.prediction_distance,
                 "must be > 0 m, e.g. 1e-4",
+            ));
+        }
+        if !(self.contact_recycle_distance.is_finite() && self.contact_recycle_distance >= 0.0) {
+            return Err(bad(
+                "contact_recycle_distance",
+                self.contact_recycle_distance,
+                "must be >= 0 m, e.g. 1e-5",
             ));
         }
         if !(self.contact_natural_frequency.is_finite() && self.contact_natural_frequency > 0.0) {
