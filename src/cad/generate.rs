@@ -66,9 +66,10 @@ pub const U_FIXED_BASE_MM: [f64; 3] = [50.0, 20.0, 15.0];
 pub const U_FIXED_ARM_MM: [f64; 3] = [15.0, 20.0, 45.0];
 /// Grasped U: the bar x, y, z (mm). Frame: origin at the centre of the bar's bottom face;
 /// the U is inverted in the y-z plane (arms hang down, -z).
-pub const U_GRASPED_BAR_MM: [f64; 3] = [19.0, 45.0, 15.0];
-/// Grasped U: each arm x, y, z (mm), hanging below the bar's ends.
-pub const U_GRASPED_ARM_MM: [f64; 3] = [19.0, 12.0, 12.0];
+pub const U_GRASPED_BAR_MM: [f64; 3] = [19.0, 61.0, 15.0];
+/// Grasped U: each arm x, y, z (mm), hanging below the bar's ends. The arms are 20 mm long in y so
+/// that a top grasp over one end sits outside the fixed U (which is 20 mm thick).
+pub const U_GRASPED_ARM_MM: [f64; 3] = [19.0, 20.0, 12.0];
 
 /// One convex piece of a generated part (mm).
 #[derive(Debug, Clone, PartialEq)]

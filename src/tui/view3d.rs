@@ -6,6 +6,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::cad::Mesh;
 
+/// A line segment between two points (m).
+pub type Edge = [Point3<f64>; 2];
+
 /// An orbit camera around a target point: yaw about the world z axis, pitch above the x-y
 /// plane, and a half-width of the view (m) that zooms.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,7 +60,7 @@ impl Camera {
 
 /// The feature edges of a mesh as pairs of vertex positions in the mesh frame: boundary edges
 /// and edges whose two faces meet at more than `angle_deg`.
-pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<[Point3<f64>; 2]> {
+pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<Edge> {
     use std::collections::HashMap;
     let cos_limit = angle_deg.to_radians().cos();
     let normal = |t: &[u32; 3]| -> Option<Vector3<f64>> {
@@ -73,7 +76,7 @@ pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<[Point3<f64>; 2]> {
             edges.entry((a.min(b), a.max(b))).or_default().push(n);
         }
     }
-    let mut out: Vec<((u32, u32), [Point3<f64>; 2])> = edges
+    let mut out: Vec<((u32, u32), Edge)> = edges
         .into_iter()
         .filter(|(_, ns)| ns.len() != 2 || ns[0].dot(&ns[1]) < cos_limit)
         .filter_map(|((a, b), _)| {
