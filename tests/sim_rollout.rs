@@ -7,7 +7,7 @@ use fitbench::seed::{Purpose, SeedTree};
 use fitbench::sim::bench::{rollout_hash, run, setup};
 use fitbench::sim::{Cell, SimConfig, SimError, TaskModels, rollout, rollouts};
 use fitbench::task::LoadedTask;
-use nalgebra::{Translation3, Vector3};
+use nalgebra::Translation3;
 
 #[test]
 fn rollouts_are_bit_identical_across_runs_and_thread_counts() {
@@ -125,5 +125,29 @@ fn the_real_arm_holds_still_under_gravity_compensation() {
         .fold(0.0, f64::max);
     eprintln!("fitarm drift over 5 s: {drift:.2e} rad");
     assert!(drift < 1e-6, "drift {drift} rad");
-    let _ = Vector3::<f64>::zeros();
+    // The same arm without compensation sags (so the hold above is the compensation's doing).
+    let mut sag = Cell::at_start(
+        &task.spec,
+        &models,
+        &trial,
+        "easy",
+        &SimConfig {
+            gravity_compensation: false,
+            ..SimConfig::default()
+        },
+        &SeedTree::new(3),
+        0,
+    )
+    .unwrap();
+    for _ in 0..10 {
+        sag.step(&zero).unwrap();
+    }
+    let fall = sag
+        .q()
+        .iter()
+        .zip(&q0)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    eprintln!("fitarm sag without compensation over 0.5 s: {fall:.2e} rad");
+    assert!(fall > 1e-3, "sag {fall} rad");
 }
