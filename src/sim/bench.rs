@@ -118,9 +118,17 @@ pub fn setup_with(task: &LoadedTask, cfg: &SimConfig) -> Result<BenchSetup, SimE
                 .collect()
         })
         .collect();
+    // G: the task's, or the diagonal of the joint-space inertia the simulation has (the
+    // robot's mass-matrix diagonal plus the simulated armature).
     let g = match &spec.controller.g {
         Some(g) => g.clone(),
-        None => models.robot.default_g(),
+        None => models
+            .robot
+            .default_g()
+            .iter()
+            .enumerate()
+            .map(|(i, m)| m + cfg.armature_of(i))
+            .collect(),
     };
     let policy = pd_warm_start(
         &q_ref,

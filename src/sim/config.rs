@@ -26,7 +26,7 @@ fn d_damping_ratio() -> f64 {
     10.0
 }
 fn d_iterations() -> usize {
-    4
+    2
 }
 fn d_friction() -> f64 {
     0.3
@@ -86,7 +86,12 @@ pub struct SimConfig {
     /// of an insertion, and it costs time.
     #[serde(default)]
     pub ccd: bool,
-    /// Velocity-solver iterations per step. Default 4: 8 gave no measurable gain and cost 40%.
+    /// Solver iterations per physics step; in rapier 0.36 each is a substep that also rebuilds
+    /// the arm's joint-space mass matrix (45% of a free-motion step). Default 2: every physical
+    /// fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction jam) holds
+    /// at 1, 2 and 4, and 2 runs 1.2-1.7x faster than 4 (the prototype's value; 8 gave no gain
+    /// and cost 40%). 1 was faster still but let a noisy u_shape rollout penetrate 3.4 mm where
+    /// 2 and 4 stay near 0.7 mm.
     #[serde(default = "d_iterations")]
     pub solver_iterations: usize,
     /// Coulomb friction coefficient between the parts and between the parts and the table.
@@ -273,7 +278,7 @@ mod tests {
             (c.friction, c.armature_of(5), c.gravity),
             (0.8, 0.02, false)
         );
-        assert_eq!(c.solver_iterations, 4);
+        assert_eq!(c.solver_iterations, 2);
         spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");
