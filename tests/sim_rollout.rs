@@ -83,6 +83,31 @@ fn overlapping_start_is_a_clear_error() {
 }
 
 #[test]
+fn unreachable_start_is_an_ik_error() {
+    let task = LoadedTask::load("peg").unwrap();
+    let models = TaskModels::load(&task).unwrap();
+    let trial = TrialGeometry::nominal(&task.spec);
+    let far = Translation3::new(3.0, 0.0, 0.5) * trial.goal_true(&task.spec);
+    let mut rng = SeedTree::new(1).rng(Purpose::Ik, &[0]);
+    match Cell::at_part_pose(
+        &task.spec,
+        &models,
+        &trial,
+        &far,
+        &SimConfig::default(),
+        &mut rng,
+        None,
+    ) {
+        Err(e @ SimError::StartIk { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("workspace"), "{msg}");
+        }
+        Err(e) => panic!("expected StartIk, got {e}"),
+        Ok(_) => panic!("a start 3 m away cannot be reachable"),
+    }
+}
+
+#[test]
 fn bench_rollout_pushes_into_contact() {
     let task = LoadedTask::load("peg").unwrap();
     let r = run(&task).unwrap();
