@@ -36,6 +36,11 @@ pub struct SimBenchReport {
     pub realtime_factor: f64,
     /// Wall-clock time of the rollout (ms).
     pub rollout_ms: f64,
+    /// CPU time of the rollout on its thread (ms; Linux `/proc/thread-self/stat`, 10 ms
+    /// resolution), immune to other processes sharing the cores; None where unavailable.
+    pub rollout_cpu_ms: Option<f64>,
+    /// Simulated time per CPU time of the rollout (None where CPU time is unavailable).
+    pub realtime_factor_cpu: Option<f64>,
     /// Wall-clock time of cloning the cell (us).
     pub clone_us: f64,
     /// Mean number of contact points on the grasped part per control step.
@@ -171,9 +176,14 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
     let clone = s.cell.clone();
     let clone_us = c0.elapsed().as_secs_f64() * 1e6;
     drop(clone);
+    let cpu0 = thread_cpu_seconds();
     let t0 = Instant::now();
     let r = rollout(&s.cell, &s.policy, &s.noise, s.t)?;
     let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (cpu0, thread_cpu_seconds()) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
     let physics_steps = s.t * s.cell.substeps();
     let sim_time = s.t as f64 * s.cell.dt();
     let contacts_mean = r.contacts.iter().map(|&c| c as f64).sum::<f64>() / s.t as f64;
@@ -186,6 +196,8 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
         steps_per_s: physics_steps as f64 / wall,
         realtime_factor: sim_time / wall,
         rollout_ms: wall * 1e3,
+        rollout_cpu_ms: cpu.map(|c| c * 1e3),
+        realtime_factor_cpu: cpu.filter(|&c| c > 0.0).map(|c| sim_time / c),
         clone_us,
         contacts_mean,
         contact_fraction,
@@ -194,4 +206,16 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
         final_distance_mm: r.final_distance_mm,
         final_state_hash: rollout_hash(&r),
     })
+}
+
+/// CPU time (user + system, s) of the calling thread, from `/proc/thread-self/stat` (Linux,
+/// clock ticks of 10 ms); None elsewhere.
+fn thread_cpu_seconds() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let after = text.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // Fields after the command name start at field 3 (state); utime is 14, stime 15.
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
