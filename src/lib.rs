@@ -31,6 +31,8 @@ pub mod control;
 pub mod robot;
 pub mod scene;
 pub mod seed;
+pub mod session;
 pub mod sim;
 pub mod task;
 pub mod tui;
+pub mod workbench;
