@@ -1,0 +1,289 @@
+//! Simulation settings: the task's optional `[sim]` table.
+//!
+//! Every default below was chosen from measurements of rapier3d-f64 0.36 at sub-millimetre
+//! clearance (`shared/notes/rapier-contact.md`); the reasons are given field by field, and the
+//! tests in `tests/sim_*.rs` re-check the facts they rest on.
+
+use serde::{Deserialize, Serialize};
+
+use crate::task::TaskSpec;
+
+use super::SimError;
+
+fn d_length_unit() -> f64 {
+    0.01
+}
+fn d_recycle() -> f64 {
+    1e-5
+}
+fn d_prediction() -> f64 {
+    1e-4
+}
+fn d_softness_hz() -> f64 {
+    200.0
+}
+fn d_damping_ratio() -> f64 {
+    10.0
+}
+fn d_iterations() -> usize {
+    2
+}
+fn d_friction() -> f64 {
+    0.3
+}
+fn d_true() -> bool {
+    true
+}
+fn d_armature() -> Vec<f64> {
+    vec![0.01]
+}
+fn d_density() -> f64 {
+    1240.0
+}
+
+/// Settings of the physics of the cell (`[sim]` in the task file). Unknown fields are errors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// rapier's length unit (m). Default 0.01: it scales the prediction distance to 0.2 mm and
+    /// the allowed penetration to 0.05 mm, which is what sub-mm clearances need (the default 1 m
+    /// allows millimetres of error).
+    #[serde(default = "d_length_unit")]
+    pub length_unit: f64,
+    /// Contact prediction distance (m): contacts are generated for gaps below it. Default
+    /// 1e-4 (0.1 mm, twice rapier's allowed error of 0.05 mm at length unit 0.01). rapier's
+    /// default at length unit 0.01 is 0.2 mm, which is most of the 0.25 mm radial clearance of
+    /// the peg: a peg resting on one side of its 64-gon hole then has ~28 wall pieces within
+    /// prediction and ~100 contact points, where 0.1 mm gives fewer than half of them.
+    #[serde(default = "d_prediction")]
+    pub prediction_distance: f64,
+    /// Reuse a pair's contact points while the pair moved less than
+    /// `contact_recycle_distance`. Default true, with a 0.01 mm distance: measured 1.46x faster
+    /// on the peg bench with every physical fact of the tests unchanged. At rapier's own
+    /// distance (0.5 mm at length unit 0.01) stale points let the peg sink 0.09 mm into the
+    /// walls (tests/sim_settings.rs), and in the prototype it stopped at the rim.
+    #[serde(default = "d_true")]
+    pub contact_recycling: bool,
+    /// Largest relative motion (m) under which a contact pair keeps its contact points when
+    /// `contact_recycling` is on. Default 1e-5 (0.01 mm, a fifth of the allowed penetration);
+    /// rapier's default at length unit 0.01 is 0.5 mm, twice the peg's radial clearance.
+    #[serde(default = "d_recycle")]
+    pub contact_recycle_distance: f64,
+    /// Natural frequency of the contact constraint's softness (Hz), for contacts between two
+    /// moving bodies and against static ones alike. Default 200: rapier's 30/60 Hz let a 10-70 N
+    /// push sink 0.1-0.4 mm into a part.
+    #[serde(default = "d_softness_hz")]
+    pub contact_natural_frequency: f64,
+    /// Damping ratio of the contact softness (rapier's default 10, kept: it was the measured
+    /// setting).
+    #[serde(default = "d_damping_ratio")]
+    pub contact_damping_ratio: f64,
+    /// Contact skin of every collider (m). Default 0: a 0.05 mm skin per collider closes a 0.2 mm
+    /// clearance.
+    #[serde(default)]
+    pub contact_skin: f64,
+    /// Continuous collision detection on the moving part. Default off: no effect at the speeds
+    /// of an insertion, and it costs time.
+    #[serde(default)]
+    pub ccd: bool,
+    /// Solver iterations per physics step; in rapier 0.36 each is a substep that also rebuilds
+    /// the arm's joint-space mass matrix (45% of a free-motion step). Default 2: every physical
+    /// fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction jam) holds
+    /// at 1, 2 and 4, and 2 runs 1.2-1.7x faster than 4 (the prototype's value; 8 gave no gain
+    /// and cost 40%). 1 was faster still but let a noisy u_shape rollout penetrate 3.4 mm where
+    /// 2 and 4 stay near 0.7 mm.
+    #[serde(default = "d_iterations")]
+    pub solver_iterations: usize,
+    /// Coulomb friction coefficient between the parts and between the parts and the table.
+    /// Default 0.3: dry PLA on PLA measures about 0.2-0.35 (static) in the literature on printed
+    /// parts; 0.3 is the middle of that range and the value at which a compliant, force-limited
+    /// insertion slides in while 0.8 jams (a fact the tests check). Combined by rapier's default
+    /// rule (average) when both sides carry this value, so the pair sees exactly this value.
+    #[serde(default = "d_friction")]
+    pub friction: f64,
+    /// Gravity on (9.81 m/s^2 along -z of the world, the robot base frame). Default on.
+    #[serde(default = "d_true")]
+    pub gravity: bool,
+    /// Add gravity-compensation torques (computed every physics step from the body Jacobians:
+    /// tau = -sum J_v^T m g) to the commanded torques. Default on, as on the real arm's
+    /// controller; without it the arm falls 1.4 rad in 0.5 s.
+    #[serde(default = "d_true")]
+    pub gravity_compensation: bool,
+    /// Armature per joint (kg m^2): reflected rotor inertia added to the diagonal of the joint
+    /// space mass matrix. One value for every joint, or one per joint. Default 0.01: it keeps the
+    /// light wrist links (inertia 2e-4 kg m^2) stable under stiff feedback at 1 kHz, where
+    /// explicit damping torques were measured to blow up.
+    #[serde(default = "d_armature")]
+    pub armature: Vec<f64>,
+    /// Density of the grasped part (kg/m^3) for its mass and inertia in the hand. Default 1240
+    /// (PLA).
+    #[serde(default = "d_density")]
+    pub part_density: f64,
+    /// Arm links (all but the hand) collide with the fixed part and the table. Default true.
+    #[serde(default = "d_true")]
+    pub arm_contacts: bool,
+    /// The hand (the tip body's own collision geometry, not the grasped part) collides with
+    /// the fixed part and the table. Default false: the default arm lumps its gripper into one
+    /// palm box reaching to the palm frame, while the built-in grasps hold the parts 10-40 mm
+    /// beyond it between the fingers; with the box colliding, the palm was measured to hit the
+    /// fixed U at 10 mm of 45 mm depth and the gear's shaft at 22 mm of 67 mm, which a real
+    /// gripper's fingers would clear.
+    #[serde(default)]
+    pub hand_contacts: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            length_unit: d_length_unit(),
+            prediction_distance: d_prediction(),
+            contact_recycling: true,
+            contact_recycle_distance: d_recycle(),
+            contact_natural_frequency: d_softness_hz(),
+            contact_damping_ratio: d_damping_ratio(),
+            contact_skin: 0.0,
+            ccd: false,
+            solver_iterations: d_iterations(),
+            friction: d_friction(),
+            gravity: true,
+            gravity_compensation: true,
+            armature: d_armature(),
+            part_density: d_density(),
+            arm_contacts: true,
+            hand_contacts: false,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Read the task's `[sim]` table (defaults when absent), then check every value.
+    pub fn from_task(spec: &TaskSpec) -> Result<SimConfig, SimError> {
+        let cfg: SimConfig = match &spec.sim {
+            None => SimConfig::default(),
+            Some(table) => {
+                SimConfig::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+                    SimError::Config {
+                        field: "sim".into(),
+                        message: e.to_string(),
+                    }
+                })?
+            }
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Check the ranges of the values (called by [`SimConfig::from_task`]).
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |field: &str, value: f64, why: &str| SimError::Config {
+            field: format!("sim.{field}"),
+            message: format!("{value}: {why}"),
+        };
+        if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
+            return Err(bad(
+                "length_unit",
+                self.length_unit,
+                "must be > 0 (m), e.g. 0.01",
+            ));
+        }
+        if !(self.prediction_distance.is_finite() && self.prediction_distance > 0.0) {
+            return Err(bad(
+                "prediction_distance",
+                self.prediction_distance,
+                "must be > 0 m, e.g. 1e-4",
+            ));
+        }
+        if !(self.contact_recycle_distance.is_finite() && self.contact_recycle_distance >= 0.0) {
+            return Err(bad(
+                "contact_recycle_distance",
+                self.contact_recycle_distance,
+                "must be >= 0 m, e.g. 1e-5",
+            ));
+        }
+        if !(self.contact_natural_frequency.is_finite() && self.contact_natural_frequency > 0.0) {
+            return Err(bad(
+                "contact_natural_frequency",
+                self.contact_natural_frequency,
+                "must be > 0 Hz, e.g. 200",
+            ));
+        }
+        if !(self.contact_damping_ratio.is_finite() && self.contact_damping_ratio > 0.0) {
+            return Err(bad(
+                "contact_damping_ratio",
+                self.contact_damping_ratio,
+                "must be > 0, e.g. 10",
+            ));
+        }
+        if !(self.contact_skin.is_finite() && self.contact_skin >= 0.0) {
+            return Err(bad(
+                "contact_skin",
+                self.contact_skin,
+                "must be >= 0 m, e.g. 0",
+            ));
+        }
+        if self.solver_iterations == 0 || self.solver_iterations > 100 {
+            return Err(bad(
+                "solver_iterations",
+                self.solver_iterations as f64,
+                "must be 1..=100, e.g. 4",
+            ));
+        }
+        if !(self.friction.is_finite() && self.friction >= 0.0) {
+            return Err(bad("friction", self.friction, "must be >= 0, e.g. 0.3"));
+        }
+        if self.armature.is_empty() {
+            return Err(SimError::Config {
+                field: "sim.armature".into(),
+                message: "empty: give one value for all joints or one per joint (kg m^2)".into(),
+            });
+        }
+        for &a in &self.armature {
+            if !(a.is_finite() && a >= 0.0) {
+                return Err(bad("armature", a, "must be >= 0 kg m^2, e.g. 0.01"));
+            }
+        }
+        if !(self.part_density.is_finite() && self.part_density > 0.0) {
+            return Err(bad(
+                "part_density",
+                self.part_density,
+                "must be > 0 kg/m^3, e.g. 1240",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The armature of joint `i` (one value for all, or per joint; the last repeats).
+    pub fn armature_of(&self, i: usize) -> f64 {
+        match self.armature.get(i) {
+            Some(&a) => a,
+            None => self.armature.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::LoadedTask;
+
+    #[test]
+    fn sim_table_overrides_defaults_and_names_bad_fields() {
+        let mut spec = LoadedTask::load("peg").unwrap().spec;
+        assert_eq!(SimConfig::from_task(&spec).unwrap(), SimConfig::default());
+        let t: toml::Table =
+            toml::from_str("friction = 0.8\narmature = [0.02]\ngravity = false").unwrap();
+        spec.sim = Some(t);
+        let c = SimConfig::from_task(&spec).unwrap();
+        assert_eq!(
+            (c.friction, c.armature_of(5), c.gravity),
+            (0.8, 0.02, false)
+        );
+        assert_eq!(c.solver_iterations, 2);
+        spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");
+        spec.sim = Some(toml::from_str("solver_iterations = \"four\"").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("solver_iterations"), "{e}");
+    }
+}
