@@ -31,4 +31,7 @@ pub mod plan;
 pub mod robot;
 pub mod scene;
 pub mod seed;
+pub mod session;
 pub mod task;
+pub mod tui;
+pub mod workbench;

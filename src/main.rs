@@ -39,6 +39,110 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Describe a task: its parts and their fit, the robot, and whether each start and the
+    /// goal can be reached.
+    Show {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        task: String,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a task from your own CAD: two meshes exported in the assembly's frame.
+    ///
+    /// The goal comes from the files themselves (both parts in the assembly frame); the fixed
+    /// part is put on the table in front of the arm; a top grasp the arm can reach, an `easy`
+    /// start (lifted straight up) and a `hard` start (on the table beside it, turned) are chosen
+    /// and checked as `show` does. Edit the commented task.toml to refine it.
+    NewTask {
+        /// The directory to write task.toml into (created if missing).
+        dir: std::path::PathBuf,
+        /// The fixed part's mesh (STL or OBJ), in the assembly frame.
+        #[arg(long)]
+        fixed: std::path::PathBuf,
+        /// The grasped part's mesh (STL or OBJ), in the assembly frame.
+        #[arg(long)]
+        grasped: std::path::PathBuf,
+        /// The unit both meshes are written in: mm, cm, m, in.
+        #[arg(long, default_value = "mm")]
+        unit: String,
+        /// The robot's URDF (default: fitbench's 7-DoF arm, copied next to the task).
+        #[arg(long)]
+        robot: Option<std::path::PathBuf>,
+        /// Replace an existing task.toml.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Load a URDF's serial chain and report its joints, limits and collision meshes.
+    ///
+    /// With one obvious chain, base and tip are found by themselves; otherwise the error
+    /// lists the candidate tips. Meshes that cannot be found are warnings here (the kinematics
+    /// are still reported); in a task they are an error.
+    Robot {
+        /// The URDF file.
+        urdf: std::path::PathBuf,
+        /// The chain's base link (default: the URDF's root).
+        #[arg(long)]
+        base: Option<String>,
+        /// The chain's tip link (default: the end of the only longest chain).
+        #[arg(long)]
+        tip: Option<String>,
+        /// Resolve `package://NAME/...` as DIR/...; repeatable.
+        #[arg(long, value_name = "NAME=DIR")]
+        package: Vec<String>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Import a CAD mesh (STL or OBJ), check it, and build its collision geometry.
+    ///
+    /// Reports triangles, size, whether the surface is closed, volume, and the convex pieces
+    /// the chosen approximation gives. Use it to pick `collision` for a task's part.
+    Cad {
+        /// The mesh file (.stl binary or ASCII, .obj).
+        file: std::path::PathBuf,
+        /// The unit the file is written in: mm, cm, m, in.
+        #[arg(long, default_value = "mm")]
+        unit: String,
+        /// Collision approximation: convex_hull, convex_pieces, decompose, trimesh.
+        #[arg(long, default_value = "convex_pieces")]
+        collision: String,
+        /// VHACD voxel resolution for `--collision decompose` (8-512).
+        #[arg(long, default_value_t = 64)]
+        resolution: u32,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a script of workbench commands non-interactively (one command per line; `help`
+    /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
+    Run {
+        /// The script file (`.fbs`).
+        script: std::path::PathBuf,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List recorded sessions, oldest first; `sessions show ID`, `sessions rm ID`.
+    Sessions {
+        /// Show or remove one session.
+        #[command(subcommand)]
+        action: Option<cli::session::SessionsAction>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a recorded session, or re-execute it and compare every outcome (--verify).
+    Replay {
+        /// Session id (or the path of a session folder).
+        id: String,
+        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
+        #[arg(long)]
+        verify: bool,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// An error that carries its exit code.
@@ -77,6 +181,13 @@ impl From<anyhow::Error> for Exit {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`fitbench tasks | head`) ends the process quietly, as for any Unix tool,
+    // instead of a panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         if n == 0 {

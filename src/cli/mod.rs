@@ -1,5 +1,8 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
+mod cad;
+mod robot;
+pub mod session;
 mod task;
 
 use crate::{Cli, Command, Exit};
@@ -8,6 +11,32 @@ use crate::{Cli, Command, Exit};
 pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
     match &cli.command {
         Some(Command::Tasks { json }) => task::tasks(*json),
+        Some(Command::Run { script, json }) => session::run(cli, script, *json),
+        Some(Command::Sessions { action, json }) => session::sessions(cli, action, *json),
+        Some(Command::Replay { id, verify, json }) => session::replay(cli, id, *verify, *json),
+        Some(Command::Cad {
+            file,
+            unit,
+            collision,
+            resolution,
+            json,
+        }) => cad::cad(file, unit, collision, *resolution, *json),
+        Some(Command::Robot {
+            urdf,
+            base,
+            tip,
+            package,
+            json,
+        }) => robot::robot(urdf, base.as_deref(), tip.as_deref(), package, *json),
+        Some(Command::Show { task, json }) => task::show(task, *json),
+        Some(Command::NewTask {
+            dir,
+            fixed,
+            grasped,
+            unit,
+            robot,
+            force,
+        }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
         None => task::tasks(false),
     }
 }

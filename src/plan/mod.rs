@@ -159,9 +159,9 @@ impl PlanConfig {
 /// says what to change. The first five are bad input (the CLI exits 2).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    /// The task's files could not be loaded.
+    /// The task's files could not be loaded (the loader's message: file and fix).
     #[error("{0}")]
-    Asset(#[from] AssetError),
+    Asset(String),
     /// The collision world could not be built.
     #[error("{0}")]
     Scene(#[from] SceneError),
@@ -284,6 +284,12 @@ fn pairs_text(p: &[(String, String)]) -> String {
         .map(|(a, b)| format!("{a} with {b}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+impl From<AssetError> for PlanError {
+    fn from(e: AssetError) -> Self {
+        PlanError::Asset(e.to_string())
+    }
 }
 
 impl From<TaskError> for PlanError {
