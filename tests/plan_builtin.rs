@@ -150,51 +150,23 @@ fn peg_hard() {
 }
 
 #[test]
-fn gear_with_proposed_grasp_easy() {
-    check_task(&gear_proposed(), "easy", 5, 0);
+fn gear_easy() {
+    check_task(&LoadedTask::load("gear").unwrap(), "easy", 5, 0);
 }
 
 #[test]
-fn gear_with_proposed_grasp_hard() {
-    check_task(&gear_proposed(), "hard", 5, 3);
+fn gear_hard() {
+    check_task(&LoadedTask::load("gear").unwrap(), "hard", 5, 3);
 }
 
 #[test]
-fn u_shape_with_proposed_grasp_easy() {
-    check_task(&u_shape_proposed(), "easy", 5, 4);
+fn u_shape_easy() {
+    check_task(&LoadedTask::load("u_shape").unwrap(), "easy", 5, 4);
 }
 
 #[test]
-fn u_shape_with_proposed_grasp_hard() {
-    check_task(&u_shape_proposed(), "hard", 5, 0);
-}
-
-/// gear and u_shape as the task files stand: the palm (a 100 x 90 x 50 mm box in fitarm.urdf)
-/// holding the part at the stated grasp overlaps the shaft / the fixed U at the goal, so no
-/// plan exists. This test states the fact so that the error stays clear; when the grasp or the
-/// palm is changed these tasks move to the full checks above.
-#[test]
-fn gear_and_u_shape_goals_collide_with_the_palm() {
-    for (name, fixed) in [("gear", "shaft"), ("u_shape", "u_fixed")] {
-        let task = LoadedTask::load(name).unwrap();
-        let a = load_assets(&task).unwrap();
-        let cfg = PlanConfig::default();
-        let n = TrialGeometry::nominal(&task.spec);
-        let world = a.world(&n.fixed_est, &n.grasp_nominal, &cfg.world).unwrap();
-        let e = plan(&a, &world, &request(&a, "easy", n), &cfg, SeedTree::new(0)).unwrap_err();
-        match &e {
-            PlanError::GoalInCollision { pairs, .. } => {
-                assert!(
-                    pairs
-                        .iter()
-                        .any(|(x, y)| x.contains("wrist_roll_link") && y.contains(fixed)),
-                    "{e}"
-                );
-                assert!(e.is_bad_input());
-            }
-            other => panic!("{name}: expected GoalInCollision, got {other}"),
-        }
-    }
+fn u_shape_hard() {
+    check_task(&LoadedTask::load("u_shape").unwrap(), "hard", 5, 0);
 }
 
 #[test]
@@ -331,18 +303,13 @@ fn report_counts_runs() {
 #[test]
 #[ignore]
 fn report_figures() {
-    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear*,u_shape*".into());
+    let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear,u_shape".into());
     let seeds: usize = std::env::var("PLAN_SEEDS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     for name in tasks.split(',') {
-        // `name*`: the task with the grasp proposed to the lead.
-        let task = match name {
-            "gear*" => gear_proposed(),
-            "u_shape*" => u_shape_proposed(),
-            _ => LoadedTask::load(name).unwrap(),
-        };
+        let task = LoadedTask::load(name).unwrap();
         for start in ["easy", "hard"] {
             let opts = ReportOptions {
                 start: Some(start.into()),
@@ -356,36 +323,4 @@ fn report_figures() {
             }
         }
     }
-}
-
-/// The gear task with the grasp proposed to the lead: the palm's narrow side (50 mm) towards
-/// the shaft, its centre 42 mm from the gear's axis (palm edge 4.75 mm clear of the 12.25 mm
-/// shaft). Checked like the peg.
-fn gear_proposed() -> LoadedTask {
-    let t = LoadedTask::load("gear").unwrap();
-    let text = t.text.replace(
-        "grasp = { xyz = [0.022, -0.027, 0.0],",
-        "grasp = { xyz = [0.022, 0.0, -0.042],",
-    );
-    assert_ne!(
-        text, t.text,
-        "the gear task's grasp line changed; update this test"
-    );
-    LoadedTask::from_text(text, t.origin.clone()).unwrap()
-}
-
-/// The u_shape task with the grasp proposed to the lead: the palm's centre 38 mm from the
-/// grasped U's centre along its bar (palm edge 3 mm clear of the fixed U's 20 mm thick arms;
-/// the palm still covers the last 9.5 mm of the bar).
-fn u_shape_proposed() -> LoadedTask {
-    let t = LoadedTask::load("u_shape").unwrap();
-    let text = t.text.replace(
-        "grasp = { xyz = [0.010, 0.0, 0.022],",
-        "grasp = { xyz = [0.010, 0.0, 0.038],",
-    );
-    assert_ne!(
-        text, t.text,
-        "the u_shape task's grasp line changed; update this test"
-    );
-    LoadedTask::from_text(text, t.origin.clone()).unwrap()
 }
