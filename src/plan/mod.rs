@@ -10,7 +10,9 @@
 //!    then evenly spread directions), kept when it frees the part by
 //!    [`PlanConfig::retreat_margin`]; followed with the arm by IK along the line, every edge
 //!    checked at [`PlanConfig::verify_resolution`] (0.05 mm). Random sampling never plans it;
-//! 4. RRT-Connect ([`Purpose::Planning`] stream) from the start to the line's free end, every
+//! 4. a start resting (within [`PlanConfig::retreat_margin`]) on something is first lifted
+//!    straight up by [`PlanConfig::lift`] the same way (IK along the line, every edge checked);
+//!    then RRT-Connect ([`Purpose::Planning`] stream) from there to the line's free end, every
 //!    edge checked so that no point moves more than [`PlanConfig::resolution`] (0.25 mm)
 //!    between checks wherever the clearance is smaller (conservative advancement elsewhere);
 //! 5. random shortcutting of the free-space part (the disassembly stretch stays straight);
