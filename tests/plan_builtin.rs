@@ -309,12 +309,7 @@ fn report_figures() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     for name in tasks.split(',') {
-        // `name*`: the task with the grasp proposed to the lead.
-        let task = match name {
-            "gear*" => gear_proposed(),
-            "u_shape*" => u_shape_proposed(),
-            _ => LoadedTask::load(name).unwrap(),
-        };
+        let task = LoadedTask::load(name).unwrap();
         for start in ["easy", "hard"] {
             let opts = ReportOptions {
                 start: Some(start.into()),
@@ -328,36 +323,4 @@ fn report_figures() {
             }
         }
     }
-}
-
-/// The gear task with the grasp proposed to the lead: the palm's narrow side (50 mm) towards
-/// the shaft, its centre 42 mm from the gear's axis (palm edge 4.75 mm clear of the 12.25 mm
-/// shaft). Checked like the peg.
-fn gear_proposed() -> LoadedTask {
-    let t = LoadedTask::load("gear").unwrap();
-    let text = t.text.replace(
-        "grasp = { xyz = [0.022, -0.027, 0.0],",
-        "grasp = { xyz = [0.022, 0.0, -0.042],",
-    );
-    assert_ne!(
-        text, t.text,
-        "the gear task's grasp line changed; update this test"
-    );
-    LoadedTask::from_text(text, t.origin.clone()).unwrap()
-}
-
-/// The u_shape task with the grasp proposed to the lead: the palm's centre 38 mm from the
-/// grasped U's centre along its bar (palm edge 3 mm clear of the fixed U's 20 mm thick arms;
-/// the palm still covers the last 9.5 mm of the bar).
-fn u_shape_proposed() -> LoadedTask {
-    let t = LoadedTask::load("u_shape").unwrap();
-    let text = t.text.replace(
-        "grasp = { xyz = [0.010, 0.0, 0.022],",
-        "grasp = { xyz = [0.010, 0.0, 0.038],",
-    );
-    assert_ne!(
-        text, t.text,
-        "the u_shape task's grasp line changed; update this test"
-    );
-    LoadedTask::from_text(text, t.origin.clone()).unwrap()
 }

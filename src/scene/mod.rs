@@ -16,27 +16,3 @@ pub use draft::*;
 pub use estimate::*;
 pub use models::*;
 pub use world::*;
-
-impl TaskAssets {
-    /// The collision world of this task with the fixed part at `fixed_pose` (the estimate)
-    /// and the grasped part held at `grasp` (the nominal grasp).
-    pub fn world(
-        &self,
-        fixed_pose: &nalgebra::Isometry3<f64>,
-        grasp: &nalgebra::Isometry3<f64>,
-        cfg: &WorldConfig,
-    ) -> Result<CollisionWorld, SceneError> {
-        let spec = &self.task.spec;
-        CollisionWorld::new(
-            self.robot.clone(),
-            &self.grasped,
-            &spec.grasped.name,
-            grasp,
-            &self.fixed,
-            &spec.fixed.name,
-            fixed_pose,
-            &spec.table,
-            cfg,
-        )
-    }
-}

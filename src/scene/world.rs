@@ -1205,3 +1205,27 @@ impl CollisionWorld {
         first
     }
 }
+
+impl super::TaskAssets {
+    /// The collision world of this task with the fixed part at `fixed_pose` (the estimate)
+    /// and the grasped part held at `grasp` (the nominal grasp).
+    pub fn world(
+        &self,
+        fixed_pose: &Isometry3<f64>,
+        grasp: &Isometry3<f64>,
+        cfg: &WorldConfig,
+    ) -> Result<CollisionWorld, SceneError> {
+        let spec = &self.task.spec;
+        CollisionWorld::new(
+            self.robot.clone(),
+            &self.grasped,
+            &spec.grasped.name,
+            grasp,
+            &self.fixed,
+            &spec.fixed.name,
+            fixed_pose,
+            &spec.table,
+            cfg,
+        )
+    }
+}
