@@ -27,6 +27,7 @@
 #![warn(missing_docs)]
 
 pub mod cad;
+pub mod gps;
 pub mod robot;
 pub mod scene;
 pub mod seed;

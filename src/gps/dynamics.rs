@@ -1,0 +1,282 @@
+//! Time-varying linear-Gaussian dynamics fitted per step with a normal-inverse-Wishart
+//! posterior whose prior is a Gaussian mixture over all kept transitions (reference
+//! `DynamicsLRPrior` with `DynamicsPriorGMM`, `gauss_fit_joint_prior`).
+//!
+//! At step t, with the N points `y_n = [x_t; u_t; x_{t+1}]` (dimension D = 2 dX + dU), their
+//! mean `m` and 1/N covariance `S`, and the prior `(mu0, Phi, m0, n0)`:
+//!
+//! ```text
+//! Sigma = [N S + Phi + (N m0/(N + m0)) (m - mu0)(m - mu0)^T] / (N + n0),   + reg I on (x,u)
+//! mean  = (N m + m0 mu0) / (N + m0)        (posterior mean; config posterior_mean)
+//! F_t   = (Sigma_{xu,xu}^-1 Sigma_{xu,x'})^T,  f_t = mean_x' - F_t mean_xu,
+//! Sigma_t = Sigma_{x'x'} - F_t Sigma_{xu,xu} F_t^T
+//! ```
+
+use std::collections::VecDeque;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::config::DynamicsConfig;
+use super::gmm::Gmm;
+use super::linalg::{cholesky_in_place, cholesky_solve_in_place, symmetrize};
+use super::{GpsError, Samples};
+use crate::seed::{Purpose, SeedTree};
+
+/// Fitted dynamics `x_{t+1} = F_t [x_t; u_t] + f_t + N(0, Sigma_t)` for t = 0..T-2, and the
+/// initial-state distribution. There is no transition out of the last step, so the vectors hold
+/// T - 1 entries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearDynamics {
+    /// State dimension dX.
+    pub dx: usize,
+    /// Action dimension dU.
+    pub du: usize,
+    /// F_t (dX x (dX + dU)).
+    pub f_mat: Vec<DMatrix<f64>>,
+    /// f_t (dX).
+    pub f_vec: Vec<DVector<f64>>,
+    /// Sigma_t (dX x dX), the transition noise covariance.
+    pub cov: Vec<DMatrix<f64>>,
+    /// Mean of x_0.
+    pub x0_mean: DVector<f64>,
+    /// Covariance of x_0.
+    pub x0_cov: DMatrix<f64>,
+}
+
+impl LinearDynamics {
+    /// The horizon T (number of states).
+    pub fn horizon(&self) -> usize {
+        self.f_mat.len() + 1
+    }
+}
+
+/// The dynamics prior: the newest trajectories and the mixture fitted to their transitions.
+/// Carried across iterations; each [`DynamicsPrior::update`] warm-starts EM from the last fit.
+#[derive(Debug, Clone)]
+pub struct DynamicsPrior {
+    cfg: DynamicsConfig,
+    seed: SeedTree,
+    /// Kept trajectories: (X: T x dX, U: T x dU, T).
+    pool: VecDeque<(Vec<f64>, Vec<f64>, usize)>,
+    dims: Option<(usize, usize)>,
+    gmm: Option<Gmm>,
+    updates: u64,
+}
+
+impl DynamicsPrior {
+    /// An empty prior; EM initialisation draws from `seed`'s `Purpose::Gmm` streams, indexed
+    /// by the update count.
+    pub fn new(cfg: DynamicsConfig, seed: SeedTree) -> DynamicsPrior {
+        DynamicsPrior {
+            cfg,
+            seed,
+            pool: VecDeque::new(),
+            dims: None,
+            gmm: None,
+            updates: 0,
+        }
+    }
+
+    /// The mixture of the last update (None before the first).
+    pub fn gmm(&self) -> Option<&Gmm> {
+        self.gmm.as_ref()
+    }
+
+    /// Trajectories currently kept.
+    pub fn trajectories(&self) -> usize {
+        self.pool.len()
+    }
+
+    /// Add the samples' trajectories, keep the newest `max_trajectories`, and refit the mixture
+    /// on every kept (x_t, u_t, x_{t+1}) with K = max(2, min(max_clusters, points /
+    /// min_points_per_cluster)) components.
+    pub fn update(&mut self, samples: &Samples) -> Result<(), GpsError> {
+        if let Some((dx, du)) = self.dims {
+            samples.check_dims(dx, du)?;
+        }
+        if samples.t < 2 {
+            return Err(GpsError::Dimension {
+                what: "horizon T for a dynamics prior",
+                got: samples.t,
+                expected: 2,
+            });
+        }
+        self.dims = Some((samples.dx, samples.du));
+        for s in 0..samples.n {
+            let xs = samples.x[s * samples.t * samples.dx..(s + 1) * samples.t * samples.dx].to_vec();
+            let us = samples.u[s * samples.t * samples.du..(s + 1) * samples.t * samples.du].to_vec();
+            self.pool.push_back((xs, us, samples.t));
+        }
+        while self.pool.len() > self.cfg.max_trajectories {
+            self.pool.pop_front();
+        }
+        let (dx, du) = (samples.dx, samples.du);
+        let d = 2 * dx + du;
+        let npts: usize = self.pool.iter().map(|(_, _, t)| t - 1).sum();
+        let mut data = DMatrix::zeros(d, npts);
+        let mut col = 0;
+        for (xs, us, t) in &self.pool {
+            for k in 0..t - 1 {
+                let mut c = data.column_mut(col);
+                c.rows_mut(0, dx).copy_from_slice(&xs[k * dx..(k + 1) * dx]);
+                c.rows_mut(dx, du).copy_from_slice(&us[k * du..(k + 1) * du]);
+                c.rows_mut(dx + du, dx).copy_from_slice(&xs[(k + 1) * dx..(k + 2) * dx]);
+                col += 1;
+            }
+        }
+        let k = (npts / self.cfg.min_points_per_cluster).clamp(2, self.cfg.max_clusters.max(2));
+        let mut rng = self.seed.rng(Purpose::Gmm, &[self.updates]);
+        self.gmm = Some(Gmm::fit(&data, k, self.gmm.as_ref(), &self.cfg, &mut rng));
+        self.updates += 1;
+        Ok(())
+    }
+
+    /// The NIW prior (mu0, Phi, m0, n0) for the points `pts` (D x n), scaled by the strength.
+    fn eval(&self, pts: &DMatrix<f64>, mu0: &mut DVector<f64>, phi: &mut DMatrix<f64>) -> Option<(f64, f64)> {
+        let g = self.gmm.as_ref()?;
+        if g.dim() != pts.nrows() {
+            return None;
+        }
+        let (m0, n0) = g.inference(pts, mu0, phi);
+        let s = self.cfg.prior_strength;
+        *phi *= m0 * s;
+        Some((m0 * s, n0 * s))
+    }
+
+    /// Mean and per-dimension variance of the kept trajectories' initial states.
+    fn initial_state(&self, dx: usize) -> Option<(DVector<f64>, DVector<f64>)> {
+        if self.pool.is_empty() || self.dims.map(|d| d.0) != Some(dx) {
+            return None;
+        }
+        let n = self.pool.len() as f64;
+        let mut mean = DVector::zeros(dx);
+        for (xs, _, _) in &self.pool {
+            mean += DVector::from_column_slice(&xs[..dx]);
+        }
+        mean /= n;
+        let mut var = DVector::zeros(dx);
+        for (xs, _, _) in &self.pool {
+            for i in 0..dx {
+                var[i] += (xs[i] - mean[i]).powi(2) / n;
+            }
+        }
+        Some((mean, var))
+    }
+}
+
+/// Fit the per-step dynamics of `samples` (N >= 2) with the mixture prior (None: plain
+/// ridge-regularised least squares on the samples alone).
+pub fn fit_dynamics(samples: &Samples, prior: Option<&DynamicsPrior>, cfg: &DynamicsConfig) -> Result<LinearDynamics, GpsError> {
+    let (n, tt, dx, du) = (samples.n, samples.t, samples.dx, samples.du);
+    if n < 2 {
+        return Err(GpsError::TooFewSamples { n });
+    }
+    if tt < 2 {
+        return Err(GpsError::Dimension {
+            what: "horizon T",
+            got: tt,
+            expected: 2,
+        });
+    }
+    let nxu = dx + du;
+    let d = nxu + dx;
+    let nf = n as f64;
+    let mut pts = DMatrix::zeros(d, n);
+    let mut mean = DVector::zeros(d);
+    let mut sigma = DMatrix::zeros(d, d);
+    let mut mu0 = DVector::zeros(d);
+    let mut phi = DMatrix::zeros(d, d);
+    let mut diff = DVector::zeros(d);
+    let mut a = DMatrix::zeros(nxu, nxu);
+    let mut b = DMatrix::zeros(nxu, dx);
+    let mut out = LinearDynamics {
+        dx,
+        du,
+        f_mat: Vec::with_capacity(tt - 1),
+        f_vec: Vec::with_capacity(tt - 1),
+        cov: Vec::with_capacity(tt - 1),
+        x0_mean: DVector::zeros(dx),
+        x0_cov: DMatrix::zeros(dx, dx),
+    };
+    for t in 0..tt - 1 {
+        for s in 0..n {
+            let mut c = pts.column_mut(s);
+            c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
+            c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
+            c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+        }
+        mean.copy_from(&pts.column_mean());
+        sigma.fill(0.0);
+        for s in 0..n {
+            diff.copy_from(&pts.column(s));
+            diff -= &mean;
+            sigma.ger(1.0 / nf, &diff, &diff, 1.0);
+        }
+        if let Some((m0, n0)) = prior.and_then(|p| p.eval(&pts, &mut mu0, &mut phi)) {
+            diff.copy_from(&mean);
+            diff -= &mu0;
+            sigma *= nf;
+            sigma += &phi;
+            sigma.ger(nf * m0 / (nf + m0), &diff, &diff, 1.0);
+            sigma /= nf + n0;
+            if cfg.posterior_mean {
+                mean *= nf / (nf + m0);
+                mean.axpy(m0 / (nf + m0), &mu0, 1.0);
+            }
+        }
+        symmetrize(&mut sigma);
+        for i in 0..nxu {
+            sigma[(i, i)] += cfg.regularization;
+        }
+        a.copy_from(&sigma.view((0, 0), (nxu, nxu)));
+        b.copy_from(&sigma.view((0, nxu), (nxu, dx)));
+        if !cholesky_in_place(&mut a) {
+            return Err(GpsError::FitSingular {
+                t,
+                regularization: cfg.regularization,
+            });
+        }
+        cholesky_solve_in_place(&a, &mut b); // b = A^-1 Sigma_{xu,x'}
+        let f = b.transpose();
+        let mut fv = mean.rows(nxu, dx).into_owned();
+        fv.gemv(-1.0, &f, &mean.rows(0, nxu), 1.0);
+        // Sigma_x'x' - Sigma_{x',xu} A^-1 Sigma_{xu,x'}
+        let mut cov = sigma.view((nxu, nxu), (dx, dx)).into_owned();
+        cov.gemm(-1.0, &sigma.view((nxu, 0), (dx, nxu)), &b, 1.0);
+        symmetrize(&mut cov);
+        out.f_mat.push(f);
+        out.f_vec.push(fv);
+        out.cov.push(cov);
+    }
+    // Initial state.
+    let mut m = DVector::zeros(dx);
+    for s in 0..n {
+        m += DVector::from_column_slice(samples.x(s, 0));
+    }
+    m /= nf;
+    let mut c = DMatrix::zeros(dx, dx);
+    for s in 0..n {
+        let x0 = samples.x(s, 0);
+        for i in 0..dx {
+            c[(i, i)] += (x0[i] - m[i]).powi(2) / nf;
+        }
+    }
+    if let Some((pm, pv)) = prior.and_then(|p| p.initial_state(dx)) {
+        let m0 = cfg.prior_strength;
+        let dd = &m - &pm;
+        c *= nf;
+        for i in 0..dx {
+            c[(i, i)] += m0 * pv[i];
+        }
+        c.ger(nf * m0 / (nf + m0), &dd, &dd, 1.0);
+        c /= nf + m0;
+    }
+    for i in 0..dx {
+        if c[(i, i)] < cfg.initial_state_var {
+            c[(i, i)] = cfg.initial_state_var;
+        }
+    }
+    out.x0_mean = m;
+    out.x0_cov = c;
+    Ok(out)
+}

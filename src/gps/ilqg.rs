@@ -1,0 +1,351 @@
+//! The iLQG iteration state carried across iterations, the step-size rule, and the
+//! `fitbench bench ilqg` measurement on synthetic samples.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+use rand_distr::{Distribution, StandardNormal};
+
+use super::config::GpsConfig;
+use super::controller::{TrajDistr, init_pd};
+use super::cost::{Cost, QuadCost, StateLayout, quadratise};
+use super::dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
+use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise};
+use super::{GpsError, Samples};
+use crate::seed::{Purpose, SeedTree};
+
+/// The Laplace estimate of the expected total cost of `ctrl` under `dynamics`, with the cost
+/// model `quad`: `sum_t cc_t + 0.5 tr(C_t S_t) + 0.5 mu_t^T C_t mu_t + mu_t^T c_t` over the
+/// forward-pass moments (reference `estimate_cost`).
+pub fn estimate_cost(ctrl: &TrajDistr, dynamics: &LinearDynamics, quad: &QuadCost, ws: &mut TrajOptWorkspace) -> f64 {
+    forward_pass(ctrl, dynamics, ws);
+    let mut total = 0.0;
+    for t in 0..ctrl.horizon() {
+        let (c, cv, mu, s) = (&quad.c_mat[t], &quad.c_vec[t], &ws.mu[t], &ws.sigma[t]);
+        let tr: f64 = c.iter().zip(s.iter()).map(|(a, b)| a * b).sum();
+        let mut cmu = 0.0;
+        for j in 0..mu.len() {
+            let mut r = 0.0;
+            for i in 0..mu.len() {
+                r += c[(i, j)] * mu[i];
+            }
+            cmu += r * mu[j];
+        }
+        total += quad.cc[t] + 0.5 * tr + 0.5 * cmu + mu.dot(cv);
+    }
+    total
+}
+
+/// The new step multiplier from predicted and actual improvement (reference
+/// `_set_new_mult`): `mult = predicted / (2 max(1e-4, predicted - actual))` clipped to
+/// [min_mult_change, max_mult_change], then `step_mult * mult` clipped to [min_step_mult,
+/// max_step_mult].
+pub fn step_mult_update(step_mult: f64, predicted: f64, actual: f64, cfg: &GpsConfig) -> f64 {
+    let mut mult = predicted / (2.0 * (predicted - actual).max(1e-4));
+    if !mult.is_finite() {
+        mult = cfg.min_mult_change;
+    }
+    let mult = mult.clamp(cfg.min_mult_change, cfg.max_mult_change);
+    (step_mult * mult).clamp(cfg.min_step_mult, cfg.max_step_mult)
+}
+
+/// What one [`IlqgState::iterate`] did (all deterministic; no timings).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IterationInfo {
+    /// Iteration index (0-based).
+    pub iteration: usize,
+    /// Mean total cost of the samples given to this iteration.
+    pub cost: f64,
+    /// KL(new || previous controller) of the update.
+    pub kl: f64,
+    /// KL bound epsilon = kl_step * step_mult * T.
+    pub kl_target: f64,
+    /// Final eta.
+    pub eta: f64,
+    /// Step multiplier used for this update.
+    pub step_mult: f64,
+    /// Rounds of the eta search.
+    pub rounds: usize,
+    /// Whether the eta search met its tolerance.
+    pub converged: bool,
+    /// Predicted improvement (Laplace), None at the first iteration.
+    pub predicted_improvement: Option<f64>,
+    /// Actual improvement (Laplace), None at the first iteration.
+    pub actual_improvement: Option<f64>,
+    /// EM iterations of the prior update.
+    pub em_iterations: usize,
+}
+
+#[derive(Debug, Clone)]
+struct PrevIteration {
+    ctrl: TrajDistr,
+    dynamics: LinearDynamics,
+    quad: QuadCost,
+}
+
+/// Everything an iLQG run carries from one iteration to the next: eta, the step multiplier,
+/// the dynamics prior, the previous controller and fit, and the optimiser's workspace.
+#[derive(Debug, Clone)]
+pub struct IlqgState {
+    cfg: GpsConfig,
+    /// Lagrange multiplier of the KL constraint, the start of the next search.
+    pub eta: f64,
+    /// Step multiplier of the KL bound.
+    pub step_mult: f64,
+    prior: DynamicsPrior,
+    prev: Option<PrevIteration>,
+    ws: Option<TrajOptWorkspace>,
+    iteration: usize,
+}
+
+impl IlqgState {
+    /// A fresh state (eta = eta_init, step_mult = 1); EM draws from `seed`'s `Purpose::Gmm`.
+    pub fn new(cfg: GpsConfig, seed: SeedTree) -> Result<IlqgState, GpsError> {
+        cfg.validate()?;
+        Ok(IlqgState {
+            eta: cfg.eta_init,
+            step_mult: 1.0,
+            prior: DynamicsPrior::new(cfg.dynamics.clone(), seed),
+            prev: None,
+            ws: None,
+            iteration: 0,
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GpsConfig {
+        &self.cfg
+    }
+
+    /// The dynamics prior.
+    pub fn prior(&self) -> &DynamicsPrior {
+        &self.prior
+    }
+
+    /// Iterations done.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// Fit the dynamics and cost model from `samples`, drawn with `controller`, adapt the
+    /// step size (from the second iteration), and return the KL-constrained update.
+    pub fn iterate(&mut self, samples: &Samples, cost: &Cost, controller: &TrajDistr) -> Result<(TrajDistr, IterationInfo), GpsError> {
+        let (dynamics, quad, em) = self.fit(samples, cost)?;
+        self.optimise_fitted(dynamics, quad, controller, em)
+    }
+
+    fn fit(&mut self, samples: &Samples, cost: &Cost) -> Result<(LinearDynamics, QuadCost, usize), GpsError> {
+        self.prior.update(samples)?;
+        let em = self.prior.gmm().map_or(0, |g| g.em_iterations);
+        let dynamics = fit_dynamics(samples, Some(&self.prior), &self.cfg.dynamics)?;
+        let quad = quadratise(cost, samples)?;
+        Ok((dynamics, quad, em))
+    }
+
+    fn optimise_fitted(
+        &mut self,
+        dynamics: LinearDynamics,
+        quad: QuadCost,
+        controller: &TrajDistr,
+        em_iterations: usize,
+    ) -> Result<(TrajDistr, IterationInfo), GpsError> {
+        let horizon = controller.horizon();
+        let ws = self
+            .ws
+            .get_or_insert_with(|| TrajOptWorkspace::new(horizon, controller.dx, controller.du));
+        if !ws.fits(horizon, controller.dx, controller.du) {
+            *ws = TrajOptWorkspace::new(horizon, controller.dx, controller.du);
+        }
+        let (mut predicted, mut actual) = (None, None);
+        if let Some(p) = &self.prev {
+            if p.ctrl.horizon() == horizon && p.dynamics.dx == dynamics.dx {
+                let prev_obj = estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws);
+                let new_pred = estimate_cost(controller, &p.dynamics, &p.quad, ws);
+                let new_act = estimate_cost(controller, &dynamics, &quad, ws);
+                let (pi, ai) = (prev_obj - new_pred, prev_obj - new_act);
+                if pi.is_finite() && ai.is_finite() {
+                    self.step_mult = step_mult_update(self.step_mult, pi, ai, &self.cfg);
+                }
+                predicted = Some(pi);
+                actual = Some(ai);
+            }
+        }
+        let kl_target = self.cfg.kl_step * self.step_mult * horizon as f64;
+        let mut eta = self.eta;
+        let (new, oi) = optimise(&quad, &dynamics, controller, &mut eta, kl_target, &self.cfg, ws)?;
+        self.eta = eta;
+        let info = IterationInfo {
+            iteration: self.iteration,
+            cost: quad.mean_cost(),
+            kl: oi.kl,
+            kl_target,
+            eta,
+            step_mult: self.step_mult,
+            rounds: oi.rounds,
+            converged: oi.converged,
+            predicted_improvement: predicted,
+            actual_improvement: actual,
+            em_iterations,
+        };
+        self.prev = Some(PrevIteration {
+            ctrl: controller.clone(),
+            dynamics,
+            quad,
+        });
+        self.iteration += 1;
+        Ok((new, info))
+    }
+}
+
+/// A synthetic arm-like linear system for tests and benches: q integrates qd, qd integrates
+/// u / inertia (dt), the end-effector points are a fixed linear map of q and their velocities
+/// the same map of qd, plus small process noise.
+#[derive(Debug, Clone)]
+pub struct SyntheticSystem {
+    /// State layout (`StateLayout::arm(dof, n_points)`).
+    pub layout: StateLayout,
+    /// x_{t+1} = a x_t + b u_t + noise.
+    pub a: DMatrix<f64>,
+    /// Input matrix.
+    pub b: DMatrix<f64>,
+    /// Process-noise standard deviation per state component.
+    pub noise: f64,
+    /// Start state.
+    pub x0: DVector<f64>,
+}
+
+impl SyntheticSystem {
+    /// The system with `dof` joints and `n_points` end-effector points; the point map and the
+    /// start come from `seed` (`Purpose::Misc`).
+    pub fn new(dof: usize, n_points: usize, dt: f64, noise: f64, seed: SeedTree) -> SyntheticSystem {
+        let lay = StateLayout::arm(dof, n_points);
+        let mut rng = seed.rng(Purpose::Misc, &[0x5157]);
+        let pd = lay.point_dims;
+        let cmap = DMatrix::from_fn(pd, dof, |_, _| 0.3 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng));
+        let inertia: Vec<f64> = super::config::PR2_TORQUE_SCALE.iter().cycle().take(dof).copied().collect();
+        // q' = q + dt qd + dt^2 u/I, qd' = qd + dt u/I, p' = C q', pv' = C qd'.
+        let mut aq = DMatrix::zeros(2 * dof, lay.dx);
+        let mut bq = DMatrix::zeros(2 * dof, dof);
+        for i in 0..dof {
+            aq[(i, i)] = 1.0;
+            aq[(i, dof + i)] = dt;
+            aq[(dof + i, dof + i)] = 1.0;
+            bq[(i, i)] = dt * dt / inertia[i];
+            bq[(dof + i, i)] = dt / inertia[i];
+        }
+        let mut a = DMatrix::zeros(lay.dx, lay.dx);
+        let mut b = DMatrix::zeros(lay.dx, dof);
+        a.view_mut((0, 0), (2 * dof, lay.dx)).copy_from(&aq);
+        b.view_mut((0, 0), (2 * dof, dof)).copy_from(&bq);
+        let ca = &cmap * aq.rows(0, dof);
+        let cb = &cmap * bq.rows(0, dof);
+        a.view_mut((lay.points, 0), (pd, lay.dx)).copy_from(&ca);
+        b.view_mut((lay.points, 0), (pd, dof)).copy_from(&cb);
+        let cav = &cmap * aq.rows(dof, dof);
+        let cbv = &cmap * bq.rows(dof, dof);
+        a.view_mut((lay.point_velocities, 0), (pd, lay.dx)).copy_from(&cav);
+        b.view_mut((lay.point_velocities, 0), (pd, dof)).copy_from(&cbv);
+        let q0 = DVector::from_fn(dof, |_, _| 0.5 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng));
+        let mut x0 = DVector::zeros(lay.dx);
+        x0.rows_mut(0, dof).copy_from(&q0);
+        x0.rows_mut(lay.points, pd).copy_from(&(&cmap * &q0));
+        SyntheticSystem {
+            layout: lay,
+            a,
+            b,
+            noise,
+            x0,
+        }
+    }
+
+    /// N rollouts of `ctrl` (exploration noise and process noise from `seed`'s
+    /// `Purpose::Exploration` streams at `[iteration, sample]`).
+    pub fn rollouts(&self, ctrl: &TrajDistr, n: usize, seed: SeedTree, iteration: u64) -> Result<Samples, GpsError> {
+        let (dx, du, tt) = (self.layout.dx, self.layout.du, ctrl.horizon());
+        let mut xs = Vec::with_capacity(n * tt * dx);
+        let mut us = Vec::with_capacity(n * tt * du);
+        let mut x = DVector::zeros(dx);
+        let mut u = DVector::zeros(du);
+        let mut eps = vec![0.0; du];
+        for s in 0..n {
+            let mut rng = seed.rng(Purpose::Exploration, &[iteration, s as u64]);
+            x.copy_from(&self.x0);
+            for t in 0..tt {
+                for e in eps.iter_mut() {
+                    *e = StandardNormal.sample(&mut rng);
+                }
+                ctrl.act(t, x.as_slice(), &eps, u.as_mut_slice());
+                xs.extend_from_slice(x.as_slice());
+                us.extend_from_slice(u.as_slice());
+                let mut nx = &self.a * &x + &self.b * &u;
+                for v in nx.iter_mut() {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    *v += self.noise * z;
+                }
+                x = nx;
+            }
+        }
+        Samples::new(n, tt, dx, du, xs, us)
+    }
+}
+
+/// Figures of `fitbench bench ilqg` (milliseconds, medians over the timed iterations).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IlqgBenchReport {
+    /// Prior update (EM, warm-started) + dynamics fit + cost quadratisation.
+    pub fit_ms: f64,
+    /// Step-size estimate + eta search (backward and forward passes).
+    pub optimise_ms: f64,
+    /// One whole iteration (fit + optimise).
+    pub iteration_ms: f64,
+    /// Median eta-search rounds.
+    pub rounds: usize,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The `bench ilqg` measurement without rollouts: synthetic samples of dX = 32, dU = 7,
+/// T = 100, N = 5 (the [`SyntheticSystem`], seeded), `iterations` timed iLQG iterations after
+/// one warm-up iteration; rollouts are generated outside the timed sections.
+pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, GpsError> {
+    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, seed);
+    let horizon = 100;
+    let cfg = GpsConfig::default();
+    let goal: Vec<f64> = sys.x0.rows(sys.layout.points, 9).iter().map(|v| v + 0.05).collect();
+    let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon)?;
+    let mut state = IlqgState::new(cfg.clone(), seed)?;
+    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init)?;
+    let (mut fit, mut opt, mut it, mut rounds) = (vec![], vec![], vec![], vec![]);
+    for i in 0..=iterations {
+        let samples = sys.rollouts(&ctrl, cfg.samples, seed, i as u64)?;
+        let t0 = Instant::now();
+        let (dynamics, quad, em) = state.fit(&samples, &cost)?;
+        let t1 = Instant::now();
+        let (new, info) = state.optimise_fitted(dynamics, quad, &ctrl, em)?;
+        let t2 = Instant::now();
+        if i > 0 {
+            fit.push((t1 - t0).as_secs_f64() * 1e3);
+            opt.push((t2 - t1).as_secs_f64() * 1e3);
+            it.push((t2 - t0).as_secs_f64() * 1e3);
+            rounds.push(info.rounds as f64);
+        }
+        ctrl = new;
+    }
+    if it.is_empty() {
+        return Err(GpsError::Config {
+            field: "bench iterations",
+            value: iterations.to_string(),
+            why: "need at least 1 timed iteration",
+        });
+    }
+    Ok(IlqgBenchReport {
+        fit_ms: median(&mut fit),
+        optimise_ms: median(&mut opt),
+        iteration_ms: median(&mut it),
+        rounds: median(&mut rounds) as usize,
+    })
+}

@@ -1,0 +1,359 @@
+//! KL-constrained trajectory optimisation (reference `traj_opt_lqr_python.py`).
+//!
+//! Backward pass with the augmented cost `C'_t = C_t/eta + [[K^T P K, -K^T P], [-P K, P]]`,
+//! `c'_t = c_t/eta + [K^T P k; -P k]` (K, k, P = Sigma^-1 of the previous controller):
+//! `Q = C' + F^T V'' F`, `q = c' + F^T (V' + V'' f)`, new `K = -Q_uu^-1 Q_ux`,
+//! `k = -Q_uu^-1 q_u`, `Sigma = Q_uu^-1`, `V'' = Q_xx + Q_xu K`, `V' = q_x + Q_xu k`.
+//! Forward pass of the state-action moments through the fitted dynamics; closed-form
+//! `KL(new || prev)` under the new state marginal, summed over t (each step clipped at 0);
+//! eta searched geometrically in [min_eta, max_eta] until `|KL - eps| < tol eps`.
+//!
+//! All per-step work runs in a preallocated [`TrajOptWorkspace`]: no allocation inside the
+//! backward pass, the forward pass or the KL.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::GpsError;
+use super::config::GpsConfig;
+use super::controller::TrajDistr;
+use super::cost::QuadCost;
+use super::dynamics::LinearDynamics;
+use super::linalg::{chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, symmetrize, tview};
+
+/// Scratch memory of the trajectory optimiser for one (T, dX, dU); reuse across iterations.
+#[derive(Debug, Clone)]
+pub struct TrajOptWorkspace {
+    t: usize,
+    dx: usize,
+    du: usize,
+    qtt: DMatrix<f64>,
+    qt: DVector<f64>,
+    ftv: DMatrix<f64>,
+    vxx: DMatrix<f64>,
+    vx: DVector<f64>,
+    tmp_x: DVector<f64>,
+    quu_l: DMatrix<f64>,
+    pk: DMatrix<f64>,
+    ksx: DMatrix<f64>,
+    uu: DMatrix<f64>,
+    fs: DMatrix<f64>,
+    kd: DMatrix<f64>,
+    vu: DVector<f64>,
+    pv: DVector<f64>,
+    /// State-action means of the last forward pass (dX + dU each).
+    pub mu: Vec<DVector<f64>>,
+    /// State-action covariances of the last forward pass.
+    pub sigma: Vec<DMatrix<f64>>,
+    cand: TrajDistr,
+}
+
+impl TrajOptWorkspace {
+    /// Buffers for horizon T, state dimension dX and action dimension dU.
+    pub fn new(t: usize, dx: usize, du: usize) -> Self {
+        let n = dx + du;
+        TrajOptWorkspace {
+            t,
+            dx,
+            du,
+            qtt: DMatrix::zeros(n, n),
+            qt: DVector::zeros(n),
+            ftv: DMatrix::zeros(n, dx),
+            vxx: DMatrix::zeros(dx, dx),
+            vx: DVector::zeros(dx),
+            tmp_x: DVector::zeros(dx),
+            quu_l: DMatrix::zeros(du, du),
+            pk: DMatrix::zeros(du, dx),
+            ksx: DMatrix::zeros(du, dx),
+            uu: DMatrix::zeros(du, du),
+            fs: DMatrix::zeros(dx, n),
+            kd: DMatrix::zeros(du, dx),
+            vu: DVector::zeros(du),
+            pv: DVector::zeros(du),
+            mu: vec![DVector::zeros(n); t],
+            sigma: vec![DMatrix::zeros(n, n); t],
+            cand: TrajDistr::zeros(t, dx, du),
+        }
+    }
+
+    /// True when the buffers fit this problem.
+    pub fn fits(&self, t: usize, dx: usize, du: usize) -> bool {
+        self.t == t && self.dx == dx && self.du == du
+    }
+}
+
+/// What one [`optimise`] call did.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OptInfo {
+    /// KL(new || prev) of the returned controller, summed over t.
+    pub kl: f64,
+    /// The KL bound epsilon it aimed at.
+    pub kl_target: f64,
+    /// The eta of the returned controller.
+    pub eta: f64,
+    /// Rounds of backward + forward pass.
+    pub rounds: usize,
+    /// Whether |KL - eps| < tol eps was reached.
+    pub converged: bool,
+    /// Times eta was increased because Q_uu was not positive definite.
+    pub eta_increases: usize,
+}
+
+/// One backward pass into `out`. `prev = Some((controller, eta))` adds the KL term with
+/// multiplier eta; `None` is plain LQR on the cost (the Riccati recursion). `Err(t)` names the
+/// step where Q_uu was not positive definite.
+pub fn lqr_backward(
+    quad: &QuadCost,
+    dynamics: &LinearDynamics,
+    prev: Option<(&TrajDistr, f64)>,
+    out: &mut TrajDistr,
+    ws: &mut TrajOptWorkspace,
+) -> Result<(), usize> {
+    let (dx, du) = (ws.dx, ws.du);
+    let horizon = ws.t;
+    for t in (0..horizon).rev() {
+        match prev {
+            Some((p, eta)) => {
+                let inv_eta = 1.0 / eta;
+                ws.qtt.copy_from(&quad.c_mat[t]);
+                ws.qtt *= inv_eta;
+                ws.qt.copy_from(&quad.c_vec[t]);
+                ws.qt *= inv_eta;
+                let (k, kb, pm) = (&p.gain[t], &p.bias[t], &p.inv_cov[t]);
+                ws.pk.gemm(1.0, pm, k, 0.0); // P K
+                ws.qtt.view_mut((0, 0), (dx, dx)).gemm(1.0, &tview(k), &ws.pk, 1.0);
+                for i in 0..du {
+                    for j in 0..dx {
+                        let v = ws.pk[(i, j)];
+                        ws.qtt[(dx + i, j)] -= v;
+                        ws.qtt[(j, dx + i)] -= v;
+                    }
+                    for j in 0..du {
+                        ws.qtt[(dx + i, dx + j)] += pm[(i, j)];
+                    }
+                }
+                ws.qt.rows_mut(0, dx).gemv_tr(1.0, &ws.pk, kb, 1.0);
+                ws.qt.rows_mut(dx, du).gemv(-1.0, pm, kb, 1.0);
+            }
+            None => {
+                ws.qtt.copy_from(&quad.c_mat[t]);
+                ws.qt.copy_from(&quad.c_vec[t]);
+            }
+        }
+        if t + 1 < horizon {
+            let f = &dynamics.f_mat[t];
+            ws.ftv.gemm(1.0, &tview(f), &ws.vxx, 0.0);
+            ws.qtt.gemm(1.0, &ws.ftv, f, 1.0);
+            ws.tmp_x.copy_from(&ws.vx);
+            ws.tmp_x.gemv(1.0, &ws.vxx, &dynamics.f_vec[t], 1.0);
+            ws.qt.gemv_tr(1.0, f, &ws.tmp_x, 1.0);
+        }
+        symmetrize(&mut ws.qtt);
+        ws.quu_l.copy_from(&ws.qtt.view((dx, dx), (du, du)));
+        if !cholesky_in_place(&mut ws.quu_l) {
+            return Err(t);
+        }
+        out.inv_cov[t].copy_from(&ws.qtt.view((dx, dx), (du, du)));
+        cholesky_inverse_into(&ws.quu_l, &mut out.cov[t]);
+        out.chol[t].copy_from(&out.cov[t]);
+        if !cholesky_in_place(&mut out.chol[t]) {
+            return Err(t);
+        }
+        let gain = &mut out.gain[t];
+        gain.copy_from(&ws.qtt.view((dx, 0), (du, dx)));
+        cholesky_solve_in_place(&ws.quu_l, gain);
+        gain.neg_mut();
+        let bias = &mut out.bias[t];
+        bias.copy_from(&ws.qt.rows(dx, du));
+        ws.quu_l.solve_lower_triangular_mut(bias);
+        ws.quu_l.tr_solve_lower_triangular_mut(bias);
+        bias.neg_mut();
+        ws.vxx.copy_from(&ws.qtt.view((0, 0), (dx, dx)));
+        ws.vxx.gemm(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.gain[t], 1.0);
+        symmetrize(&mut ws.vxx);
+        ws.vx.copy_from(&ws.qt.rows(0, dx));
+        ws.vx.gemv(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.bias[t], 1.0);
+        if !ws.vx.iter().all(|v| v.is_finite()) || !ws.vxx.iter().all(|v| v.is_finite()) {
+            return Err(t);
+        }
+    }
+    Ok(())
+}
+
+/// Propagate the state-action moments of `ctrl` through `dynamics` from the initial-state
+/// distribution; results in `ws.mu` and `ws.sigma` (reference `forward`).
+pub fn forward_pass(ctrl: &TrajDistr, dynamics: &LinearDynamics, ws: &mut TrajOptWorkspace) {
+    let (dx, du) = (ws.dx, ws.du);
+    ws.mu[0].rows_mut(0, dx).copy_from(&dynamics.x0_mean);
+    ws.sigma[0].view_mut((0, 0), (dx, dx)).copy_from(&dynamics.x0_cov);
+    for t in 0..ws.t {
+        let k = &ctrl.gain[t];
+        {
+            let s = &mut ws.sigma[t];
+            ws.ksx.gemm(1.0, k, &s.view((0, 0), (dx, dx)), 0.0);
+            s.view_mut((dx, 0), (du, dx)).copy_from(&ws.ksx);
+            s.view_mut((0, dx), (dx, du)).tr_copy_from(&ws.ksx);
+            ws.uu.copy_from(&ctrl.cov[t]);
+            ws.uu.gemm(1.0, &ws.ksx, &tview(k), 1.0);
+            s.view_mut((dx, dx), (du, du)).copy_from(&ws.uu);
+            symmetrize(s);
+        }
+        {
+            let m = &mut ws.mu[t];
+            ws.vu.copy_from(&ctrl.bias[t]);
+            ws.vu.gemv(1.0, k, &m.rows(0, dx), 1.0);
+            m.rows_mut(dx, du).copy_from(&ws.vu);
+        }
+        if t + 1 < ws.t {
+            let f = &dynamics.f_mat[t];
+            let (head, tail) = ws.sigma.split_at_mut(t + 1);
+            ws.fs.gemm(1.0, f, &head[t], 0.0);
+            let next = &mut tail[0];
+            next.view_mut((0, 0), (dx, dx)).copy_from(&dynamics.cov[t]);
+            next.view_mut((0, 0), (dx, dx)).gemm(1.0, &ws.fs, &tview(f), 1.0);
+            let (mh, mt) = ws.mu.split_at_mut(t + 1);
+            ws.tmp_x.copy_from(&dynamics.f_vec[t]);
+            ws.tmp_x.gemv(1.0, f, &mh[t], 1.0);
+            mt[0].rows_mut(0, dx).copy_from(&ws.tmp_x);
+        }
+    }
+}
+
+/// `sum_t max(0, E_{x ~ new}[KL(new(u|x) || prev(u|x))])` using the moments of the last
+/// [`forward_pass`] of `new` in `ws` (reference `traj_distr_kl`).
+pub fn kl_divergence(new: &TrajDistr, prev: &TrajDistr, ws: &mut TrajOptWorkspace) -> f64 {
+    let (dx, du) = (ws.dx, ws.du);
+    let mut total = 0.0;
+    for t in 0..ws.t {
+        let p = &prev.inv_cov[t];
+        let ld_prev = chol_logdet(&prev.chol[t]);
+        let ld_new = chol_logdet(&new.chol[t]);
+        ws.kd.copy_from(&prev.gain[t]);
+        ws.kd -= &new.gain[t];
+        // v = Kd mu_x + kd
+        ws.vu.copy_from(&prev.bias[t]);
+        ws.vu -= &new.bias[t];
+        ws.vu.gemv(1.0, &ws.kd, &ws.mu[t].rows(0, dx), 1.0);
+        ws.pv.gemv(1.0, p, &ws.vu, 0.0);
+        let quad = ws.vu.dot(&ws.pv);
+        // tr(P Kd Sxx Kd^T)
+        ws.ksx.gemm(1.0, &ws.kd, &ws.sigma[t].view((0, 0), (dx, dx)), 0.0);
+        ws.uu.gemm(1.0, &ws.ksx, &tview(&ws.kd), 0.0);
+        let mut tr = 0.0;
+        for i in 0..du {
+            for j in 0..du {
+                tr += p[(i, j)] * (ws.uu[(j, i)] + new.cov[t][(j, i)]);
+            }
+        }
+        let kl = 0.5 * (ld_prev - ld_new - du as f64 + tr + quad);
+        total += kl.max(0.0);
+    }
+    total
+}
+
+fn check_inputs(quad: &QuadCost, dynamics: &LinearDynamics, prev: &TrajDistr) -> Result<(), GpsError> {
+    let t = prev.horizon();
+    if quad.c_mat.len() != t || dynamics.horizon() != t {
+        return Err(GpsError::Controller {
+            why: format!(
+                "horizons differ: controller {t}, cost {}, dynamics {}",
+                quad.c_mat.len(),
+                dynamics.horizon()
+            ),
+        });
+    }
+    if prev.dx != dynamics.dx || prev.du != dynamics.du {
+        return Err(GpsError::Controller {
+            why: format!(
+                "controller is dX={} dU={}, dynamics dX={} dU={}",
+                prev.dx, prev.du, dynamics.dx, dynamics.du
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The KL-constrained update: search eta so that the new controller's KL from `prev` is
+/// within `cfg.kl_tolerance` of `kl_target` (epsilon, total over t); `eta` is the start and
+/// receives the final value. Q_uu not positive definite: eta is raised by
+/// `eta_increment`, doubling per failure, and the call fails past `max_eta` (never a NaN
+/// controller).
+pub fn optimise(
+    quad: &QuadCost,
+    dynamics: &LinearDynamics,
+    prev: &TrajDistr,
+    eta: &mut f64,
+    kl_target: f64,
+    cfg: &GpsConfig,
+    ws: &mut TrajOptWorkspace,
+) -> Result<(TrajDistr, OptInfo), GpsError> {
+    check_inputs(quad, dynamics, prev)?;
+    if !ws.fits(prev.horizon(), prev.dx, prev.du) {
+        *ws = TrajOptWorkspace::new(prev.horizon(), prev.dx, prev.du);
+    }
+    let mut min_eta = cfg.min_eta;
+    let mut max_eta = cfg.max_eta;
+    let mut cur = eta.clamp(min_eta, max_eta);
+    let mut cand = std::mem::replace(&mut ws.cand, TrajDistr::zeros(0, 0, 0));
+    let mut info = OptInfo {
+        kl: f64::NAN,
+        kl_target,
+        eta: cur,
+        rounds: 0,
+        converged: false,
+        eta_increases: 0,
+    };
+    let result = (|| {
+        for _ in 0..cfg.eta_rounds {
+            info.rounds += 1;
+            // Backward pass, raising eta until Q_uu is positive definite.
+            let eta0 = cur;
+            let mut del = cfg.eta_increment;
+            loop {
+                match lqr_backward(quad, dynamics, Some((prev, cur)), &mut cand, ws) {
+                    Ok(()) => break,
+                    Err(t) => {
+                        cur = eta0 + del;
+                        del *= 2.0;
+                        info.eta_increases += 1;
+                        if !(cur < cfg.max_eta) {
+                            return Err(GpsError::EtaDiverged {
+                                t,
+                                eta: cur,
+                                limit: cfg.max_eta,
+                            });
+                        }
+                    }
+                }
+            }
+            forward_pass(&cand, dynamics, ws);
+            let kl = kl_divergence(&cand, prev, ws);
+            info.kl = kl;
+            info.eta = cur;
+            let con = kl - kl_target;
+            if con.abs() < cfg.kl_tolerance * kl_target {
+                info.converged = true;
+                break;
+            }
+            if con < 0.0 {
+                max_eta = cur;
+                cur = (min_eta * max_eta).sqrt().max(0.1 * max_eta);
+            } else {
+                min_eta = cur;
+                cur = (min_eta * max_eta).sqrt().min(10.0 * min_eta);
+            }
+        }
+        Ok(())
+    })();
+    let out = cand.clone();
+    ws.cand = cand;
+    result?;
+    if !out.is_finite() || !info.kl.is_finite() {
+        return Err(GpsError::EtaDiverged {
+            t: 0,
+            eta: info.eta,
+            limit: cfg.max_eta,
+        });
+    }
+    *eta = info.eta;
+    Ok((out, info))
+}
