@@ -1,132 +1,51 @@
-//! [`TrajDistr`]: the numbers of a time-varying linear-Gaussian controller as the trajectory
-//! optimiser produces and consumes them, and the reference's initial controllers.
+//! The reference's initial controllers for the vanilla method (`init_pd`, `init_lqr`) as
+//! [`LinearGaussian`] controllers, and small helpers on that type.
 //!
 //! `u_t ~ N(K_t x_t + k_t, Sigma_t)`, sampled as `u = K x + k + L eps` with `Sigma = L L^T`
-//! (L lower). The simulator's `control::LinearGaussian` is the policy that runs these numbers
-//! in a rollout; this struct is the optimiser's side of the boundary.
+//! (L lower); see [`crate::control::LinearGaussian`].
 
 use nalgebra::{DMatrix, DVector};
 
 use super::config::InitConfig;
 use super::cost::QuadCost;
 use super::dynamics::LinearDynamics;
-use super::linalg::{cholesky_in_place, cholesky_inverse_into};
 use super::traj_opt::{TrajOptWorkspace, lqr_backward};
 use super::GpsError;
+use crate::control::LinearGaussian;
 
-/// Gains, biases and action covariances of a time-varying linear-Gaussian controller over T
-/// steps (torques in N m, covariances in (N m)^2).
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrajDistr {
-    /// State dimension dX.
-    pub dx: usize,
-    /// Action dimension dU.
-    pub du: usize,
-    /// K_t (dU x dX).
-    pub gain: Vec<DMatrix<f64>>,
-    /// k_t (dU).
-    pub bias: Vec<DVector<f64>>,
-    /// Sigma_t (dU x dU).
-    pub cov: Vec<DMatrix<f64>>,
-    /// Lower Cholesky factor L_t of Sigma_t.
-    pub chol: Vec<DMatrix<f64>>,
-    /// Sigma_t^-1 (the precision).
-    pub inv_cov: Vec<DMatrix<f64>>,
+/// A zero controller with identity covariance over T steps (a buffer to be overwritten by
+/// the backward pass).
+pub fn zero_controller(horizon: usize, dx: usize, du: usize) -> LinearGaussian {
+    LinearGaussian {
+        t: horizon,
+        dx,
+        du,
+        k_mat: vec![DMatrix::zeros(du, dx); horizon],
+        k_vec: vec![DVector::zeros(du); horizon],
+        cov: vec![DMatrix::identity(du, du); horizon],
+        chol: vec![DMatrix::identity(du, du); horizon],
+        inv_cov: vec![DMatrix::identity(du, du); horizon],
+    }
 }
 
-impl TrajDistr {
-    /// A zero controller with identity covariance (a buffer to be overwritten).
-    pub fn zeros(horizon: usize, dx: usize, du: usize) -> TrajDistr {
-        TrajDistr {
-            dx,
-            du,
-            gain: vec![DMatrix::zeros(du, dx); horizon],
-            bias: vec![DVector::zeros(du); horizon],
-            cov: vec![DMatrix::identity(du, du); horizon],
-            chol: vec![DMatrix::identity(du, du); horizon],
-            inv_cov: vec![DMatrix::identity(du, du); horizon],
-        }
-    }
+/// True when every number of the controller is finite.
+pub fn is_finite(c: &LinearGaussian) -> bool {
+    let f = |m: &DMatrix<f64>| m.iter().all(|v| v.is_finite());
+    c.k_mat.iter().all(f)
+        && c.cov.iter().all(f)
+        && c.chol.iter().all(f)
+        && c.inv_cov.iter().all(f)
+        && c.k_vec.iter().all(|b| b.iter().all(|v| v.is_finite()))
+}
 
-    /// Build from gains, biases and covariances, computing factors and precisions; fails if a
-    /// covariance is not positive definite or sizes disagree.
-    pub fn from_parts(gain: Vec<DMatrix<f64>>, bias: Vec<DVector<f64>>, cov: Vec<DMatrix<f64>>) -> Result<TrajDistr, GpsError> {
-        let horizon = gain.len();
-        if horizon == 0 || bias.len() != horizon || cov.len() != horizon {
-            return Err(GpsError::Controller {
-                why: format!(
-                    "gain, bias and covariance counts differ or are zero: {}, {}, {}",
-                    horizon,
-                    bias.len(),
-                    cov.len()
-                ),
-            });
-        }
-        let (du, dx) = gain[0].shape();
-        let mut chol = Vec::with_capacity(horizon);
-        let mut inv = Vec::with_capacity(horizon);
-        for t in 0..horizon {
-            if gain[t].shape() != (du, dx) || bias[t].len() != du || cov[t].shape() != (du, du) {
-                return Err(GpsError::Controller {
-                    why: format!("step {t}: sizes differ from step 0 (dU = {du}, dX = {dx})"),
-                });
-            }
-            let mut l = cov[t].clone();
-            if !cholesky_in_place(&mut l) {
-                return Err(GpsError::Controller {
-                    why: format!("step {t}: action covariance is not positive definite"),
-                });
-            }
-            let mut p = DMatrix::zeros(du, du);
-            cholesky_inverse_into(&l, &mut p);
-            chol.push(l);
-            inv.push(p);
-        }
-        Ok(TrajDistr {
-            dx,
-            du,
-            gain,
-            bias,
-            cov,
-            chol,
-            inv_cov: inv,
-        })
-    }
-
-    /// The horizon T.
-    pub fn horizon(&self) -> usize {
-        self.gain.len()
-    }
-
-    /// `u = K_t x + k_t + L_t eps` into `u` (dU); `eps` standard-normal (dU), zeros for the mean.
-    pub fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]) {
-        for i in 0..self.du {
-            let mut s = self.bias[t][i];
-            for (j, xj) in x.iter().enumerate() {
-                s += self.gain[t][(i, j)] * xj;
-            }
-            for (j, ej) in eps.iter().enumerate().take(i + 1) {
-                s += self.chol[t][(i, j)] * ej;
-            }
-            u[i] = s;
-        }
-    }
-
-    /// True when every number is finite.
-    pub fn is_finite(&self) -> bool {
-        let f = |m: &DMatrix<f64>| m.iter().all(|v| v.is_finite());
-        self.gain.iter().all(f)
-            && self.cov.iter().all(f)
-            && self.chol.iter().all(f)
-            && self.inv_cov.iter().all(f)
-            && self.bias.iter().all(|b| b.iter().all(|v| v.is_finite()))
-    }
+fn build(k_mat: Vec<DMatrix<f64>>, k_vec: Vec<DVector<f64>>, cov: Vec<DMatrix<f64>>) -> Result<LinearGaussian, GpsError> {
+    LinearGaussian::new(k_mat, k_vec, cov).map_err(|e| GpsError::Controller { why: e.to_string() })
 }
 
 /// The reference's `init_pd`: `K = -g [I, c I, 0]` on the joint angles (first dU entries of x)
 /// and velocities (next dU), `k = -K x0`, constant over T steps, so the mean action holds the
 /// start state; covariance `initial_variance I`.
-pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Result<TrajDistr, GpsError> {
+pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Result<LinearGaussian, GpsError> {
     let dx = x0.len();
     if dx < 2 * du {
         return Err(GpsError::Dimension {
@@ -141,7 +60,7 @@ pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Resul
         k[(i, du + i)] = -cfg.pd_gain * cfg.velocity_multiplier;
     }
     let bias = -(&k * DVector::from_column_slice(x0));
-    TrajDistr::from_parts(
+    build(
         vec![k; horizon],
         vec![bias; horizon],
         vec![DMatrix::identity(du, du) * cfg.initial_variance; horizon],
@@ -152,7 +71,7 @@ pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Resul
 /// with `acc` the inverse effective inertias, e.g. 1 / [3.09, 1.08, ...]) for the cost
 /// `0.5 [q - q0; qd - qd0; u]^T diag(s, s sv, u-weight 1) [..] / variance` (x `final_weight`
 /// at the last step), holding the start state. Action covariance = Q_uu^-1.
-pub fn init_lqr(x0: &[f64], acc: &[f64], horizon: usize, dt: f64, cfg: &InitConfig) -> Result<TrajDistr, GpsError> {
+pub fn init_lqr(x0: &[f64], acc: &[f64], horizon: usize, dt: f64, cfg: &InitConfig) -> Result<LinearGaussian, GpsError> {
     let dx = x0.len();
     let du = acc.len();
     if dx < 2 * du || horizon == 0 {
@@ -200,7 +119,7 @@ pub fn init_lqr(x0: &[f64], acc: &[f64], horizon: usize, dt: f64, cfg: &InitConf
         *cm *= cfg.lqr_final_weight;
         *cvl *= cfg.lqr_final_weight;
     }
-    let mut out = TrajDistr::zeros(horizon, dx, du);
+    let mut out = zero_controller(horizon, dx, du);
     let mut ws = TrajOptWorkspace::new(horizon, dx, du);
     lqr_backward(&quad, &dyn_, None, &mut out, &mut ws)
         .map_err(|t| GpsError::Controller { why: format!("init_lqr: Q_uu not positive definite at step {t}") })?;

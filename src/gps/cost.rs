@@ -96,6 +96,17 @@ impl StateLayout {
         }
     }
 
+    /// The layout of the simulator's state (`sim::StateLayout`: 3 points after q and qd).
+    pub fn from_sim(sim: crate::sim::StateLayout) -> StateLayout {
+        StateLayout {
+            dx: sim.dx(),
+            du: sim.du(),
+            points: sim.points(),
+            point_dims: 9,
+            point_velocities: sim.point_vels(),
+        }
+    }
+
     /// Check that both blocks lie inside the state.
     pub fn validate(&self) -> Result<(), GpsError> {
         if self.points + self.point_dims > self.dx || self.point_velocities + self.point_dims > self.dx {

@@ -7,7 +7,8 @@ use nalgebra::{DMatrix, DVector};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::config::GpsConfig;
-use super::controller::{TrajDistr, init_pd};
+use super::controller::init_pd;
+use crate::control::{LinearGaussian, Policy};
 use super::cost::{Cost, QuadCost, StateLayout, quadratise};
 use super::dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise};
@@ -17,10 +18,10 @@ use crate::seed::{Purpose, SeedTree};
 /// The Laplace estimate of the expected total cost of `ctrl` under `dynamics`, with the cost
 /// model `quad`: `sum_t cc_t + 0.5 tr(C_t S_t) + 0.5 mu_t^T C_t mu_t + mu_t^T c_t` over the
 /// forward-pass moments (reference `estimate_cost`).
-pub fn estimate_cost(ctrl: &TrajDistr, dynamics: &LinearDynamics, quad: &QuadCost, ws: &mut TrajOptWorkspace) -> f64 {
+pub fn estimate_cost(ctrl: &LinearGaussian, dynamics: &LinearDynamics, quad: &QuadCost, ws: &mut TrajOptWorkspace) -> f64 {
     forward_pass(ctrl, dynamics, ws);
     let mut total = 0.0;
-    for t in 0..ctrl.horizon() {
+    for t in 0..ctrl.t {
         let (c, cv, mu, s) = (&quad.c_mat[t], &quad.c_vec[t], &ws.mu[t], &ws.sigma[t]);
         let tr: f64 = c.iter().zip(s.iter()).map(|(a, b)| a * b).sum();
         let mut cmu = 0.0;
@@ -78,7 +79,7 @@ pub struct IterationInfo {
 
 #[derive(Debug, Clone)]
 struct PrevIteration {
-    ctrl: TrajDistr,
+    ctrl: LinearGaussian,
     dynamics: LinearDynamics,
     quad: QuadCost,
 }
@@ -130,7 +131,7 @@ impl IlqgState {
 
     /// Fit the dynamics and cost model from `samples`, drawn with `controller`, adapt the
     /// step size (from the second iteration), and return the KL-constrained update.
-    pub fn iterate(&mut self, samples: &Samples, cost: &Cost, controller: &TrajDistr) -> Result<(TrajDistr, IterationInfo), GpsError> {
+    pub fn iterate(&mut self, samples: &Samples, cost: &Cost, controller: &LinearGaussian) -> Result<(LinearGaussian, IterationInfo), GpsError> {
         let (dynamics, quad, em) = self.fit(samples, cost)?;
         self.optimise_fitted(dynamics, quad, controller, em)
     }
@@ -147,10 +148,10 @@ impl IlqgState {
         &mut self,
         dynamics: LinearDynamics,
         quad: QuadCost,
-        controller: &TrajDistr,
+        controller: &LinearGaussian,
         em_iterations: usize,
-    ) -> Result<(TrajDistr, IterationInfo), GpsError> {
-        let horizon = controller.horizon();
+    ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
+        let horizon = controller.t;
         let ws = self
             .ws
             .get_or_insert_with(|| TrajOptWorkspace::new(horizon, controller.dx, controller.du));
@@ -159,7 +160,7 @@ impl IlqgState {
         }
         let (mut predicted, mut actual) = (None, None);
         if let Some(p) = &self.prev {
-            if p.ctrl.horizon() == horizon && p.dynamics.dx == dynamics.dx {
+            if p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx {
                 let prev_obj = estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws);
                 let new_pred = estimate_cost(controller, &p.dynamics, &p.quad, ws);
                 let new_act = estimate_cost(controller, &dynamics, &quad, ws);
@@ -261,8 +262,8 @@ impl SyntheticSystem {
 
     /// N rollouts of `ctrl` (exploration noise and process noise from `seed`'s
     /// `Purpose::Exploration` streams at `[iteration, sample]`).
-    pub fn rollouts(&self, ctrl: &TrajDistr, n: usize, seed: SeedTree, iteration: u64) -> Result<Samples, GpsError> {
-        let (dx, du, tt) = (self.layout.dx, self.layout.du, ctrl.horizon());
+    pub fn rollouts(&self, ctrl: &LinearGaussian, n: usize, seed: SeedTree, iteration: u64) -> Result<Samples, GpsError> {
+        let (dx, du, tt) = (self.layout.dx, self.layout.du, ctrl.t);
         let mut xs = Vec::with_capacity(n * tt * dx);
         let mut us = Vec::with_capacity(n * tt * du);
         let mut x = DVector::zeros(dx);

@@ -47,7 +47,7 @@ pub mod linalg;
 pub mod traj_opt;
 
 pub use config::{CostConfig, DynamicsConfig, GpsConfig, InitConfig, PointTermConfig};
-pub use controller::{TrajDistr, init_lqr, init_pd};
+pub use controller::{init_lqr, init_pd, is_finite, zero_controller};
 pub use cost::{Cost, CostDerivatives, QuadCost, Ramp, StateLayout, quadratise};
 pub use dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 pub use gmm::Gmm;

@@ -15,7 +15,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::GpsError;
 use super::config::GpsConfig;
-use super::controller::TrajDistr;
+use crate::control::LinearGaussian;
 use super::cost::QuadCost;
 use super::dynamics::LinearDynamics;
 use super::linalg::{chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, symmetrize, tview};
@@ -44,7 +44,7 @@ pub struct TrajOptWorkspace {
     pub mu: Vec<DVector<f64>>,
     /// State-action covariances of the last forward pass.
     pub sigma: Vec<DMatrix<f64>>,
-    cand: TrajDistr,
+    cand: LinearGaussian,
 }
 
 impl TrajOptWorkspace {
@@ -71,7 +71,7 @@ impl TrajOptWorkspace {
             pv: DVector::zeros(du),
             mu: vec![DVector::zeros(n); t],
             sigma: vec![DMatrix::zeros(n, n); t],
-            cand: TrajDistr::zeros(t, dx, du),
+            cand: super::controller::zero_controller(t, dx, du),
         }
     }
 
@@ -104,8 +104,8 @@ pub struct OptInfo {
 pub fn lqr_backward(
     quad: &QuadCost,
     dynamics: &LinearDynamics,
-    prev: Option<(&TrajDistr, f64)>,
-    out: &mut TrajDistr,
+    prev: Option<(&LinearGaussian, f64)>,
+    out: &mut LinearGaussian,
     ws: &mut TrajOptWorkspace,
 ) -> Result<(), usize> {
     let (dx, du) = (ws.dx, ws.du);
@@ -118,7 +118,7 @@ pub fn lqr_backward(
                 ws.qtt *= inv_eta;
                 ws.qt.copy_from(&quad.c_vec[t]);
                 ws.qt *= inv_eta;
-                let (k, kb, pm) = (&p.gain[t], &p.bias[t], &p.inv_cov[t]);
+                let (k, kb, pm) = (&p.k_mat[t], &p.k_vec[t], &p.inv_cov[t]);
                 ws.pk.gemm(1.0, pm, k, 0.0); // P K
                 ws.qtt.view_mut((0, 0), (dx, dx)).gemm(1.0, &tview(k), &ws.pk, 1.0);
                 for i in 0..du {
@@ -158,20 +158,20 @@ pub fn lqr_backward(
         if !cholesky_in_place(&mut out.chol[t]) {
             return Err(t);
         }
-        let gain = &mut out.gain[t];
+        let gain = &mut out.k_mat[t];
         gain.copy_from(&ws.qtt.view((dx, 0), (du, dx)));
         cholesky_solve_in_place(&ws.quu_l, gain);
         gain.neg_mut();
-        let bias = &mut out.bias[t];
+        let bias = &mut out.k_vec[t];
         bias.copy_from(&ws.qt.rows(dx, du));
         ws.quu_l.solve_lower_triangular_mut(bias);
         ws.quu_l.tr_solve_lower_triangular_mut(bias);
         bias.neg_mut();
         ws.vxx.copy_from(&ws.qtt.view((0, 0), (dx, dx)));
-        ws.vxx.gemm(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.gain[t], 1.0);
+        ws.vxx.gemm(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_mat[t], 1.0);
         symmetrize(&mut ws.vxx);
         ws.vx.copy_from(&ws.qt.rows(0, dx));
-        ws.vx.gemv(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.bias[t], 1.0);
+        ws.vx.gemv(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_vec[t], 1.0);
         if !ws.vx.iter().all(|v| v.is_finite()) || !ws.vxx.iter().all(|v| v.is_finite()) {
             return Err(t);
         }
@@ -181,12 +181,12 @@ pub fn lqr_backward(
 
 /// Propagate the state-action moments of `ctrl` through `dynamics` from the initial-state
 /// distribution; results in `ws.mu` and `ws.sigma` (reference `forward`).
-pub fn forward_pass(ctrl: &TrajDistr, dynamics: &LinearDynamics, ws: &mut TrajOptWorkspace) {
+pub fn forward_pass(ctrl: &LinearGaussian, dynamics: &LinearDynamics, ws: &mut TrajOptWorkspace) {
     let (dx, du) = (ws.dx, ws.du);
     ws.mu[0].rows_mut(0, dx).copy_from(&dynamics.x0_mean);
     ws.sigma[0].view_mut((0, 0), (dx, dx)).copy_from(&dynamics.x0_cov);
     for t in 0..ws.t {
-        let k = &ctrl.gain[t];
+        let k = &ctrl.k_mat[t];
         {
             let s = &mut ws.sigma[t];
             ws.ksx.gemm(1.0, k, &s.view((0, 0), (dx, dx)), 0.0);
@@ -199,7 +199,7 @@ pub fn forward_pass(ctrl: &TrajDistr, dynamics: &LinearDynamics, ws: &mut TrajOp
         }
         {
             let m = &mut ws.mu[t];
-            ws.vu.copy_from(&ctrl.bias[t]);
+            ws.vu.copy_from(&ctrl.k_vec[t]);
             ws.vu.gemv(1.0, k, &m.rows(0, dx), 1.0);
             m.rows_mut(dx, du).copy_from(&ws.vu);
         }
@@ -220,18 +220,18 @@ pub fn forward_pass(ctrl: &TrajDistr, dynamics: &LinearDynamics, ws: &mut TrajOp
 
 /// `sum_t max(0, E_{x ~ new}[KL(new(u|x) || prev(u|x))])` using the moments of the last
 /// [`forward_pass`] of `new` in `ws` (reference `traj_distr_kl`).
-pub fn kl_divergence(new: &TrajDistr, prev: &TrajDistr, ws: &mut TrajOptWorkspace) -> f64 {
+pub fn kl_divergence(new: &LinearGaussian, prev: &LinearGaussian, ws: &mut TrajOptWorkspace) -> f64 {
     let (dx, du) = (ws.dx, ws.du);
     let mut total = 0.0;
     for t in 0..ws.t {
         let p = &prev.inv_cov[t];
         let ld_prev = chol_logdet(&prev.chol[t]);
         let ld_new = chol_logdet(&new.chol[t]);
-        ws.kd.copy_from(&prev.gain[t]);
-        ws.kd -= &new.gain[t];
+        ws.kd.copy_from(&prev.k_mat[t]);
+        ws.kd -= &new.k_mat[t];
         // v = Kd mu_x + kd
-        ws.vu.copy_from(&prev.bias[t]);
-        ws.vu -= &new.bias[t];
+        ws.vu.copy_from(&prev.k_vec[t]);
+        ws.vu -= &new.k_vec[t];
         ws.vu.gemv(1.0, &ws.kd, &ws.mu[t].rows(0, dx), 1.0);
         ws.pv.gemv(1.0, p, &ws.vu, 0.0);
         let quad = ws.vu.dot(&ws.pv);
@@ -250,8 +250,8 @@ pub fn kl_divergence(new: &TrajDistr, prev: &TrajDistr, ws: &mut TrajOptWorkspac
     total
 }
 
-fn check_inputs(quad: &QuadCost, dynamics: &LinearDynamics, prev: &TrajDistr) -> Result<(), GpsError> {
-    let t = prev.horizon();
+fn check_inputs(quad: &QuadCost, dynamics: &LinearDynamics, prev: &LinearGaussian) -> Result<(), GpsError> {
+    let t = prev.t;
     if quad.c_mat.len() != t || dynamics.horizon() != t {
         return Err(GpsError::Controller {
             why: format!(
@@ -280,20 +280,20 @@ fn check_inputs(quad: &QuadCost, dynamics: &LinearDynamics, prev: &TrajDistr) ->
 pub fn optimise(
     quad: &QuadCost,
     dynamics: &LinearDynamics,
-    prev: &TrajDistr,
+    prev: &LinearGaussian,
     eta: &mut f64,
     kl_target: f64,
     cfg: &GpsConfig,
     ws: &mut TrajOptWorkspace,
-) -> Result<(TrajDistr, OptInfo), GpsError> {
+) -> Result<(LinearGaussian, OptInfo), GpsError> {
     check_inputs(quad, dynamics, prev)?;
-    if !ws.fits(prev.horizon(), prev.dx, prev.du) {
-        *ws = TrajOptWorkspace::new(prev.horizon(), prev.dx, prev.du);
+    if !ws.fits(prev.t, prev.dx, prev.du) {
+        *ws = TrajOptWorkspace::new(prev.t, prev.dx, prev.du);
     }
     let mut min_eta = cfg.min_eta;
     let mut max_eta = cfg.max_eta;
     let mut cur = eta.clamp(min_eta, max_eta);
-    let mut cand = std::mem::replace(&mut ws.cand, TrajDistr::zeros(0, 0, 0));
+    let mut cand = std::mem::replace(&mut ws.cand, super::controller::zero_controller(0, 0, 0));
     let mut info = OptInfo {
         kl: f64::NAN,
         kl_target,
@@ -347,7 +347,7 @@ pub fn optimise(
     let out = cand.clone();
     ws.cand = cand;
     result?;
-    if !out.is_finite() || !info.kl.is_finite() {
+    if !super::controller::is_finite(&out) || !info.kl.is_finite() {
         return Err(GpsError::EtaDiverged {
             t: 0,
             eta: info.eta,
