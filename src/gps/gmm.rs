@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::Rng as _;
 
 use super::config::DynamicsConfig;
-use super::linalg::{chol_logdet, cholesky_in_place, tview};
+use super::linalg::{chol_logdet, cholesky_in_place, gemm_bt};
 use crate::seed::Rng;
 
 /// A Gaussian mixture in D dimensions with K components.
@@ -91,7 +91,7 @@ impl Gmm {
             c -= &mean;
         }
         let mut pooled = DMatrix::zeros(d, d);
-        pooled.gemm(1.0 / n.max(1) as f64, &centred, &tview(&centred), 0.0);
+        gemm_bt(&mut pooled, 1.0 / n.max(1) as f64, &centred, &centred, 0.0);
         for i in 0..d {
             pooled[(i, i)] += reg;
         }
@@ -183,7 +183,7 @@ impl Gmm {
                             scratch[(r, i)] = (data[(r, i)] - m[r]) * w;
                         }
                     }
-                    g.sigma[c].gemm(1.0, &scratch, &tview(&scratch), 0.0);
+                    gemm_bt(&mut g.sigma[c], 1.0, &scratch, &scratch, 0.0);
                     super::linalg::symmetrize(&mut g.sigma[c]);
                     for r in 0..d {
                         g.sigma[c][(r, r)] += reg;

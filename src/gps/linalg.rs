@@ -2,16 +2,74 @@
 //!
 //! nalgebra's dynamic `gemm` hands matrices larger than 5 x 5 to `matrixmultiply` using their
 //! strides, so a transposed *view* (swapped strides, no copy) multiplies at full speed without
-//! the allocation that `transpose()` makes. The Cholesky routines work in place on caller
-//! buffers so the hot loops of the trajectory optimiser never allocate.
+//! the allocation that `transpose()` makes. Below that size nalgebra 0.35's fallback
+//! (`axcpy_uninit`) takes the length of a strided column from its underlying slice and writes
+//! past the output: so strided views are only ever handed to `gemm` through [`gemm_at`] and
+//! [`gemm_bt`], which use them only on the `matrixmultiply` path and plain loops otherwise.
+//! The Cholesky routines work in place on caller buffers so the hot loops of the trajectory
+//! optimiser never allocate.
 
-use nalgebra::{DMatrix, Dyn, MatrixView};
+use nalgebra::{DMatrix, Dyn, Matrix, MatrixView, Storage, StorageMut};
+
+/// nalgebra's threshold above which `gemm` on dynamic matrices uses `matrixmultiply`.
+const SMALL_DIM: usize = 5;
+
+fn big(r1: usize, c1: usize, r2: usize, c2: usize) -> bool {
+    r1 > SMALL_DIM && c1 > SMALL_DIM && r2 > SMALL_DIM && c2 > SMALL_DIM
+}
+
+/// `y = alpha A^T B + beta y` without allocating (`y`: a.ncols x b.ncols).
+pub fn gemm_at<SY, SB>(y: &mut Matrix<f64, Dyn, Dyn, SY>, alpha: f64, a: &DMatrix<f64>, b: &Matrix<f64, Dyn, Dyn, SB>, beta: f64)
+where
+    SY: StorageMut<f64, Dyn, Dyn>,
+    SB: Storage<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    assert!(a.nrows() == b.nrows() && r1 == a.ncols() && c1 == b.ncols(), "gemm_at: dimension mismatch");
+    if big(r1, c1, a.ncols(), a.nrows()) {
+        y.gemm(alpha, &tview(a), b, beta);
+    } else {
+        for j in 0..c1 {
+            for i in 0..r1 {
+                let mut s = 0.0;
+                for k in 0..a.nrows() {
+                    s += a[(k, i)] * b[(k, j)];
+                }
+                y[(i, j)] = if beta == 0.0 { alpha * s } else { alpha * s + beta * y[(i, j)] };
+            }
+        }
+    }
+}
+
+/// `y = alpha A B^T + beta y` without allocating (`y`: a.nrows x b.nrows).
+pub fn gemm_bt<SY, SA>(y: &mut Matrix<f64, Dyn, Dyn, SY>, alpha: f64, a: &Matrix<f64, Dyn, Dyn, SA>, b: &DMatrix<f64>, beta: f64)
+where
+    SY: StorageMut<f64, Dyn, Dyn>,
+    SA: Storage<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    assert!(a.ncols() == b.ncols() && r1 == a.nrows() && c1 == b.nrows(), "gemm_bt: dimension mismatch");
+    if big(r1, c1, a.nrows(), a.ncols()) {
+        y.gemm(alpha, a, &tview(b), beta);
+    } else {
+        for j in 0..c1 {
+            for i in 0..r1 {
+                let mut s = 0.0;
+                for k in 0..a.ncols() {
+                    s += a[(i, k)] * b[(j, k)];
+                }
+                y[(i, j)] = if beta == 0.0 { alpha * s } else { alpha * s + beta * y[(i, j)] };
+            }
+        }
+    }
+}
 
 /// A strided read-only view used for transposes.
 pub type TView<'a> = MatrixView<'a, f64, Dyn, Dyn, Dyn, Dyn>;
 
-/// The transpose of `a` as a strided view (no copy).
-pub fn tview(a: &DMatrix<f64>) -> TView<'_> {
+/// The transpose of `a` as a strided view (no copy). Only for `gemm` on matrices larger than
+/// 5 x 5 (see the module documentation); use [`gemm_at`] / [`gemm_bt`].
+fn tview(a: &DMatrix<f64>) -> TView<'_> {
     let (r, c) = a.shape();
     if r == 0 || c == 0 {
         return TView::from_slice_with_strides(&[], c, r, 1, 1);
@@ -86,13 +144,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn transposed_view_multiplies_like_transpose() {
-        let a = DMatrix::from_fn(7, 9, |i, j| (i as f64 + 1.0) * 0.3 - (j as f64) * 0.7);
-        let b = DMatrix::from_fn(7, 8, |i, j| ((i * j) as f64).sin());
-        let mut c = DMatrix::zeros(9, 8);
-        c.gemm(1.0, &tview(&a), &b, 0.0);
-        let want = a.transpose() * &b;
-        assert!((c - want).amax() < 1e-12);
+    fn transposed_products_match_transpose_at_every_size() {
+        for (r, k, c) in [(7, 9, 8), (2, 3, 4), (9, 4, 7), (6, 6, 6), (1, 7, 1)] {
+            let a = DMatrix::from_fn(k, r, |i, j| (i as f64 + 1.0) * 0.3 - (j as f64) * 0.7);
+            let b = DMatrix::from_fn(k, c, |i, j| ((i * j) as f64).sin());
+            let mut y = DMatrix::from_element(r, c, 1.0);
+            gemm_at(&mut y, 2.0, &a, &b, 0.5);
+            let want = a.transpose() * &b * 2.0 + DMatrix::from_element(r, c, 0.5);
+            assert!((&y - want).amax() < 1e-12);
+            let bt = b.transpose();
+            let mut z = DMatrix::zeros(r, c);
+            gemm_bt(&mut z, 1.0, &a.transpose(), &bt, 0.0);
+            assert!((z - a.transpose() * &b).amax() < 1e-12);
+        }
     }
 
     #[test]

@@ -18,7 +18,7 @@ use super::config::GpsConfig;
 use crate::control::LinearGaussian;
 use super::cost::QuadCost;
 use super::dynamics::LinearDynamics;
-use super::linalg::{chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, symmetrize, tview};
+use super::linalg::{chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, gemm_at, gemm_bt, symmetrize};
 
 /// Scratch memory of the trajectory optimiser for one (T, dX, dU); reuse across iterations.
 #[derive(Debug, Clone)]
@@ -120,7 +120,7 @@ pub fn lqr_backward(
                 ws.qt *= inv_eta;
                 let (k, kb, pm) = (&p.k_mat[t], &p.k_vec[t], &p.inv_cov[t]);
                 ws.pk.gemm(1.0, pm, k, 0.0); // P K
-                ws.qtt.view_mut((0, 0), (dx, dx)).gemm(1.0, &tview(k), &ws.pk, 1.0);
+                gemm_at(&mut ws.qtt.view_mut((0, 0), (dx, dx)), 1.0, k, &ws.pk, 1.0);
                 for i in 0..du {
                     for j in 0..dx {
                         let v = ws.pk[(i, j)];
@@ -141,7 +141,7 @@ pub fn lqr_backward(
         }
         if t + 1 < horizon {
             let f = &dynamics.f_mat[t];
-            ws.ftv.gemm(1.0, &tview(f), &ws.vxx, 0.0);
+            gemm_at(&mut ws.ftv, 1.0, f, &ws.vxx, 0.0);
             ws.qtt.gemm(1.0, &ws.ftv, f, 1.0);
             ws.tmp_x.copy_from(&ws.vx);
             ws.tmp_x.gemv(1.0, &ws.vxx, &dynamics.f_vec[t], 1.0);
@@ -193,7 +193,7 @@ pub fn forward_pass(ctrl: &LinearGaussian, dynamics: &LinearDynamics, ws: &mut T
             s.view_mut((dx, 0), (du, dx)).copy_from(&ws.ksx);
             s.view_mut((0, dx), (dx, du)).tr_copy_from(&ws.ksx);
             ws.uu.copy_from(&ctrl.cov[t]);
-            ws.uu.gemm(1.0, &ws.ksx, &tview(k), 1.0);
+            gemm_bt(&mut ws.uu, 1.0, &ws.ksx, k, 1.0);
             s.view_mut((dx, dx), (du, du)).copy_from(&ws.uu);
             symmetrize(s);
         }
@@ -209,7 +209,7 @@ pub fn forward_pass(ctrl: &LinearGaussian, dynamics: &LinearDynamics, ws: &mut T
             ws.fs.gemm(1.0, f, &head[t], 0.0);
             let next = &mut tail[0];
             next.view_mut((0, 0), (dx, dx)).copy_from(&dynamics.cov[t]);
-            next.view_mut((0, 0), (dx, dx)).gemm(1.0, &ws.fs, &tview(f), 1.0);
+            gemm_bt(&mut next.view_mut((0, 0), (dx, dx)), 1.0, &ws.fs, f, 1.0);
             let (mh, mt) = ws.mu.split_at_mut(t + 1);
             ws.tmp_x.copy_from(&dynamics.f_vec[t]);
             ws.tmp_x.gemv(1.0, f, &mh[t], 1.0);
@@ -237,7 +237,7 @@ pub fn kl_divergence(new: &LinearGaussian, prev: &LinearGaussian, ws: &mut TrajO
         let quad = ws.vu.dot(&ws.pv);
         // tr(P Kd Sxx Kd^T)
         ws.ksx.gemm(1.0, &ws.kd, &ws.sigma[t].view((0, 0), (dx, dx)), 0.0);
-        ws.uu.gemm(1.0, &ws.ksx, &tview(&ws.kd), 0.0);
+        gemm_bt(&mut ws.uu, 1.0, &ws.ksx, &ws.kd, 0.0);
         let mut tr = 0.0;
         for i in 0..du {
             for j in 0..du {
