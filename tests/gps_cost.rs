@@ -1,11 +1,16 @@
 //! Cost derivatives against finite differences; the quadratic model against the cost.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
-use fitbench::gps::{Cost, CostConfig, CostDerivatives, PointTermConfig, Ramp, Samples, StateLayout, quadratise};
+use fitbench::gps::{
+    Cost, CostConfig, CostDerivatives, PointTermConfig, Ramp, Samples, StateLayout, quadratise,
+};
 use fitbench::seed::{Purpose, SeedTree};
 use rand_distr::{Distribution, StandardNormal};
 
 fn randn(rng: &mut fitbench::seed::Rng, n: usize, s: f64) -> Vec<f64> {
-    (0..n).map(|_| s * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)).collect()
+    (0..n)
+        .map(|_| s * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng))
+        .collect()
 }
 
 fn configs() -> Vec<CostConfig> {
@@ -55,7 +60,11 @@ fn cost_derivatives_match_finite_differences() {
                         xm[i] -= h;
                         let g = (cost.value(t, &xp, &u) - cost.value(t, &xm, &u)) / (2.0 * h);
                         let tol = 1e-6 * (1.0 + g.abs());
-                        assert!((g - d.lx[i]).abs() < tol, "lx[{i}] t={t} s={scale}: fd {g} vs {}", d.lx[i]);
+                        assert!(
+                            (g - d.lx[i]).abs() < tol,
+                            "lx[{i}] t={t} s={scale}: fd {g} vs {}",
+                            d.lx[i]
+                        );
                         // Hessian column i from differences of the analytic gradient.
                         cost.derivatives(t, &xp, &u, &mut dd);
                         let gp = dd.lx.clone();
@@ -64,7 +73,11 @@ fn cost_derivatives_match_finite_differences() {
                         for j in 0..lay.dx {
                             let hfd = (gp[j] - dd.lx[j]) / (2.0 * h);
                             let tol = 1e-4 * (1.0 + hfd.abs());
-                            assert!((hfd - d.lxx[(j, i)]).abs() < tol, "lxx[{j},{i}] t={t} s={scale}: fd {hfd} vs {}", d.lxx[(j, i)]);
+                            assert!(
+                                (hfd - d.lxx[(j, i)]).abs() < tol,
+                                "lxx[{j},{i}] t={t} s={scale}: fd {hfd} vs {}",
+                                d.lxx[(j, i)]
+                            );
                         }
                         for j in 0..lay.du {
                             let hfd = (gup[j] - dd.lu[j]) / (2.0 * h);
@@ -158,7 +171,9 @@ fn quadratic_model_is_the_taylor_expansion_averaged() {
             let mut y = nalgebra::DVector::zeros(lay.dx + lay.du);
             y.rows_mut(0, lay.dx).copy_from_slice(one.x(0, t));
             y.rows_mut(lay.dx, lay.du).copy_from_slice(one.u(0, t));
-            let model = |y: &nalgebra::DVector<f64>| 0.5 * y.dot(&(&q.c_mat[t] * y)) + y.dot(&q.c_vec[t]) + q.cc[t];
+            let model = |y: &nalgebra::DVector<f64>| {
+                0.5 * y.dot(&(&q.c_mat[t] * y)) + y.dot(&q.c_vec[t]) + q.cc[t]
+            };
             let l0 = cost.value(t, one.x(0, t), one.u(0, t));
             assert!((model(&y) - l0).abs() < 1e-9 * (1.0 + l0.abs()));
             let dir = nalgebra::DVector::from_vec(randn(&mut rng, lay.dx + lay.du, 1.0));
@@ -175,7 +190,13 @@ fn quadratic_model_is_the_taylor_expansion_averaged() {
     for t in 0..horizon {
         assert!((q_all.cc[t] - sum_cc[t]).abs() < 1e-9 * (1.0 + sum_cc[t].abs()));
     }
-    let total: f64 = (0..n).map(|s| (0..horizon).map(|t| cost.value(t, all.x(s, t), all.u(s, t))).sum::<f64>()).sum();
+    let total: f64 = (0..n)
+        .map(|s| {
+            (0..horizon)
+                .map(|t| cost.value(t, all.x(s, t), all.u(s, t)))
+                .sum::<f64>()
+        })
+        .sum();
     assert!((q_all.mean_cost() - total / n as f64).abs() < 1e-9);
 }
 
@@ -192,5 +213,16 @@ fn bad_inputs_are_errors() {
     let mut x = vec![0.0; 24];
     x[13] = f64::INFINITY;
     let e = Samples::new(2, 3, 4, 1, x, vec![0.0; 6]).unwrap_err();
-    assert!(matches!(e, fitbench::gps::GpsError::NonFinite { sample: 1, t: 0, index: 1, .. }), "{e:?}");
+    assert!(
+        matches!(
+            e,
+            fitbench::gps::GpsError::NonFinite {
+                sample: 1,
+                t: 0,
+                index: 1,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
 }

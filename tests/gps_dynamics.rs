@@ -1,6 +1,8 @@
 //! The dynamics fit against a known linear-Gaussian system, with and without the mixture prior.
 
-use fitbench::gps::{DynamicsConfig, DynamicsPrior, GpsError, LinearDynamics, Samples, fit_dynamics};
+use fitbench::gps::{
+    DynamicsConfig, DynamicsPrior, GpsError, LinearDynamics, Samples, fit_dynamics,
+};
 use fitbench::seed::{Purpose, SeedTree};
 use nalgebra::{DMatrix, DVector};
 use rand_distr::{Distribution, StandardNormal};
@@ -24,7 +26,11 @@ fn system() -> System {
     for i in 0..DX {
         ab[(i, i)] += 0.9;
     }
-    let l = DMatrix::from_fn(DX, DX, |i, j| if i >= j { 0.02 * n01(&mut rng) } else { 0.0 }) + DMatrix::identity(DX, DX) * 0.03;
+    let l = DMatrix::from_fn(
+        DX,
+        DX,
+        |i, j| if i >= j { 0.02 * n01(&mut rng) } else { 0.0 },
+    ) + DMatrix::identity(DX, DX) * 0.03;
     System { ab, noise_l: l }
 }
 
@@ -49,7 +55,11 @@ fn rollouts(sys: &System, n: usize, label: u64) -> Samples {
 }
 
 fn mean_gain_error(fit: &LinearDynamics, sys: &System) -> f64 {
-    fit.f_mat.iter().map(|f| (f - &sys.ab).norm() / sys.ab.norm()).sum::<f64>() / fit.f_mat.len() as f64
+    fit.f_mat
+        .iter()
+        .map(|f| (f - &sys.ab).norm() / sys.ab.norm())
+        .sum::<f64>()
+        / fit.f_mat.len() as f64
 }
 
 #[test]
@@ -91,7 +101,11 @@ fn prior_from_earlier_data_improves_a_five_sample_fit() {
         with += mean_gain_error(&fit_dynamics(&s, Some(&prior), &cfg).unwrap(), &sys);
         without += mean_gain_error(&fit_dynamics(&s, None, &cfg).unwrap(), &sys);
     }
-    eprintln!("5-sample relative gain error: with prior {:.4}, without {:.4}", with / 5.0, without / 5.0);
+    eprintln!(
+        "5-sample relative gain error: with prior {:.4}, without {:.4}",
+        with / 5.0,
+        without / 5.0
+    );
     assert!(with < 0.5 * without, "with prior {with}, without {without}");
     // The reference's empirical-mean variant is also helped by the prior; ours is not worse
     // than it by more than noise.
@@ -102,7 +116,10 @@ fn prior_from_earlier_data_improves_a_five_sample_fit() {
     let s = rollouts(&sys, 5, 20);
     let e_post = mean_gain_error(&fit_dynamics(&s, Some(&prior), &cfg).unwrap(), &sys);
     let e_emp = mean_gain_error(&fit_dynamics(&s, Some(&prior), &emp).unwrap(), &sys);
-    assert!(e_post < 1.1 * e_emp, "posterior mean {e_post} vs empirical {e_emp}");
+    assert!(
+        e_post < 1.1 * e_emp,
+        "posterior mean {e_post} vs empirical {e_emp}"
+    );
 }
 
 /// Quirk decisions: exactly max_trajectories kept, n0 follows the current pool, the EM stop
@@ -117,10 +134,21 @@ fn prior_bookkeeping_follows_our_quirk_decisions() {
     assert_eq!(first.n_points, 10 * (T - 1));
     prior.update(&rollouts(&sys, 10, 31)).unwrap();
     prior.update(&rollouts(&sys, 10, 32)).unwrap();
-    assert_eq!(prior.trajectories(), 20, "keeps exactly max_trajectories (the reference keeps 19)");
+    assert_eq!(
+        prior.trajectories(),
+        20,
+        "keeps exactly max_trajectories (the reference keeps 19)"
+    );
     let g = prior.gmm().unwrap();
-    assert_eq!(g.n_points, 20 * (T - 1), "the mixture's N follows the pool (not frozen at the first fit)");
-    assert!(g.em_iterations < cfg.em_iterations, "EM relative stop test fires");
+    assert_eq!(
+        g.n_points,
+        20 * (T - 1),
+        "the mixture's N follows the pool (not frozen at the first fit)"
+    );
+    assert!(
+        g.em_iterations < cfg.em_iterations,
+        "EM relative stop test fires"
+    );
     // K = clamp(points / 40, 2, 20).
     assert_eq!(g.k(), (20 * (T - 1)) / 40);
     let mut again = DynamicsPrior::new(cfg.clone(), SeedTree::new(8));
@@ -128,21 +156,39 @@ fn prior_bookkeeping_follows_our_quirk_decisions() {
         again.update(&rollouts(&sys, 10, l)).unwrap();
     }
     let a = again.gmm().unwrap();
-    assert!(a.mu.iter().zip(&g.mu).all(|(x, y)| x.iter().zip(y.iter()).all(|(p, q)| p.to_bits() == q.to_bits())));
+    assert!(a.mu.iter().zip(&g.mu).all(|(x, y)| {
+        x.iter()
+            .zip(y.iter())
+            .all(|(p, q)| p.to_bits() == q.to_bits())
+    }));
 }
 
 #[test]
 fn degenerate_inputs_are_errors_or_floored() {
     let cfg = DynamicsConfig::default();
     let one = Samples::new(1, 3, 2, 1, vec![0.0; 6], vec![0.0; 3]).unwrap();
-    assert!(matches!(fit_dynamics(&one, None, &cfg), Err(GpsError::TooFewSamples { n: 1 })));
+    assert!(matches!(
+        fit_dynamics(&one, None, &cfg),
+        Err(GpsError::TooFewSamples { n: 1 })
+    ));
     // Identical start states: the initial covariance is the floor, not zero.
-    let s = Samples::new(2, 3, 2, 1, vec![1.0, 2.0, 0.1, 0.0, 0.3, 0.1, 1.0, 2.0, 0.2, 0.1, 0.1, 0.4], vec![0.5, -0.5, 0.2, 0.1, 0.3, -0.2]).unwrap();
+    let s = Samples::new(
+        2,
+        3,
+        2,
+        1,
+        vec![1.0, 2.0, 0.1, 0.0, 0.3, 0.1, 1.0, 2.0, 0.2, 0.1, 0.1, 0.4],
+        vec![0.5, -0.5, 0.2, 0.1, 0.3, -0.2],
+    )
+    .unwrap();
     let fit = fit_dynamics(&s, None, &cfg).unwrap();
     assert_eq!(fit.x0_cov[(0, 0)], cfg.initial_state_var);
     assert_eq!(fit.x0_mean.as_slice(), &[1.0, 2.0]);
     let mut prior = DynamicsPrior::new(cfg.clone(), SeedTree::new(1));
     prior.update(&s).unwrap();
     let other = Samples::new(2, 3, 3, 1, vec![0.0; 18], vec![0.0; 6]).unwrap();
-    assert!(matches!(prior.update(&other), Err(GpsError::Dimension { .. })));
+    assert!(matches!(
+        prior.update(&other),
+        Err(GpsError::Dimension { .. })
+    ));
 }

@@ -1,11 +1,12 @@
 //! Trajectory optimisation against known answers: the batch optimum of a linear-quadratic
 //! problem, the KL bound, Monte-Carlo expectations, and the indefinite-cost safeguards.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
 use fitbench::control::LinearGaussian;
 use fitbench::gps::traj_opt::{forward_pass, kl_divergence, lqr_backward};
 use fitbench::gps::{
-    GpsConfig, GpsError, LinearDynamics, QuadCost, TrajOptWorkspace, estimate_cost, is_finite, optimise, step_mult_update,
-    zero_controller,
+    GpsConfig, GpsError, LinearDynamics, QuadCost, TrajOptWorkspace, estimate_cost, is_finite,
+    optimise, step_mult_update, zero_controller,
 };
 use fitbench::seed::{Purpose, SeedTree};
 use nalgebra::{DMatrix, DVector};
@@ -58,8 +59,10 @@ fn problem(seed: u64) -> (LinearDynamics, QuadCost) {
     };
     for _ in 0..T {
         let m = randm(&mut rng, n, n, 0.5);
-        quad.c_mat.push(&m * m.transpose() + DMatrix::identity(n, n) * 0.1);
-        quad.c_vec.push(randm(&mut rng, n, 1, 1.0).column(0).into_owned());
+        quad.c_mat
+            .push(&m * m.transpose() + DMatrix::identity(n, n) * 0.1);
+        quad.c_vec
+            .push(randm(&mut rng, n, 1, 1.0).column(0).into_owned());
         quad.cc.push(n01(&mut rng));
     }
     (dynamics, quad)
@@ -99,7 +102,11 @@ fn batch_optimum(d: &LinearDynamics, q: &QuadCost) -> DVector<f64> {
         g[i] = (open_loop_cost(d, q, &e(i)) - open_loop_cost(d, q, &(-e(i)))) / (2.0 * h);
         for k in 0..m {
             let (ei, ek) = (e(i), e(k));
-            hess[(i, k)] = (open_loop_cost(d, q, &(&ei + &ek)) - open_loop_cost(d, q, &ei) - open_loop_cost(d, q, &ek) + j0) / (h * h);
+            hess[(i, k)] = (open_loop_cost(d, q, &(&ei + &ek))
+                - open_loop_cost(d, q, &ei)
+                - open_loop_cost(d, q, &ek)
+                + j0)
+                / (h * h);
         }
     }
     -hess.lu().solve(&g).unwrap()
@@ -154,7 +161,9 @@ fn backward_pass_without_kl_is_the_riccati_solution() {
 fn prev_controller(seed: u64) -> LinearGaussian {
     let mut rng = SeedTree::new(seed).rng(Purpose::Misc, &[7]);
     let k: Vec<_> = (0..T).map(|_| randm(&mut rng, DU, DX, 0.3)).collect();
-    let b: Vec<_> = (0..T).map(|_| randm(&mut rng, DU, 1, 0.3).column(0).into_owned()).collect();
+    let b: Vec<_> = (0..T)
+        .map(|_| randm(&mut rng, DU, 1, 0.3).column(0).into_owned())
+        .collect();
     let cov: Vec<_> = (0..T).map(|_| DMatrix::identity(DU, DU) * 2.0).collect();
     LinearGaussian::new(k, b, cov).unwrap()
 }
@@ -192,7 +201,9 @@ fn log_gauss(x: &DVector<f64>, m: &DVector<f64>, cov: &DMatrix<f64>) -> f64 {
     let ch = cov.clone().cholesky().unwrap();
     let d = x - m;
     let z = ch.l().solve_lower_triangular(&d).unwrap();
-    -0.5 * z.norm_squared() - 0.5 * cov.determinant().ln() - 0.5 * d.len() as f64 * (2.0 * std::f64::consts::PI).ln()
+    -0.5 * z.norm_squared()
+        - 0.5 * cov.determinant().ln()
+        - 0.5 * d.len() as f64 * (2.0 * std::f64::consts::PI).ln()
 }
 
 /// The closed-form KL and the Laplace cost estimate agree with Monte Carlo over sampled
@@ -210,7 +221,11 @@ fn kl_and_expected_cost_match_monte_carlo() {
     let runs = 20000;
     let (mut kl_sum, mut j_sum, mut j_sq) = (0.0, 0.0, 0.0);
     let l0 = d.x0_cov.clone().cholesky().unwrap().l();
-    let ldyn: Vec<_> = d.cov.iter().map(|s| s.clone().cholesky().unwrap().l()).collect();
+    let ldyn: Vec<_> = d
+        .cov
+        .iter()
+        .map(|s| s.clone().cholesky().unwrap().l())
+        .collect();
     for _ in 0..runs {
         let mut x = &d.x0_mean + &l0 * DVector::from_fn(DX, |_, _| n01(&mut rng));
         let mut j = 0.0;
@@ -224,7 +239,9 @@ fn kl_and_expected_cost_match_monte_carlo() {
             y.rows_mut(DX, DU).copy_from(&u);
             j += 0.5 * y.dot(&(&q.c_mat[t] * &y)) + y.dot(&q.c_vec[t]) + q.cc[t];
             if t + 1 < T {
-                x = &d.f_mat[t] * &y + &d.f_vec[t] + &ldyn[t] * DVector::from_fn(DX, |_, _| n01(&mut rng));
+                x = &d.f_mat[t] * &y
+                    + &d.f_vec[t]
+                    + &ldyn[t] * DVector::from_fn(DX, |_, _| n01(&mut rng));
             }
         }
         j_sum += j;
@@ -232,10 +249,17 @@ fn kl_and_expected_cost_match_monte_carlo() {
     }
     let j_mc = j_sum / runs as f64;
     let j_se = ((j_sq / runs as f64 - j_mc * j_mc) / runs as f64).sqrt();
-    assert!((j_mc - j_est).abs() < 4.0 * j_se, "cost MC {j_mc} +- {j_se} vs Laplace {j_est}");
+    assert!(
+        (j_mc - j_est).abs() < 4.0 * j_se,
+        "cost MC {j_mc} +- {j_se} vs Laplace {j_est}"
+    );
     let kl_mc = kl_sum / runs as f64;
     // Per-step KLs are positive here, so clipping at 0 does not bias the comparison.
-    assert!((kl_mc - info.kl).abs() < 0.05 * info.kl, "KL MC {kl_mc} vs closed form {}", info.kl);
+    assert!(
+        (kl_mc - info.kl).abs() < 0.05 * info.kl,
+        "KL MC {kl_mc} vs closed form {}",
+        info.kl
+    );
 }
 
 /// An indefinite cost (negative curvature in u) never yields a NaN controller: eta is raised
@@ -258,13 +282,24 @@ fn indefinite_cost_never_gives_a_nan_controller() {
     assert!(info.eta_increases > 0, "{info:?}");
     assert!(info.kl.is_finite() && info.kl >= 0.0);
     for t in 0..T {
-        assert!(c.cov[t].clone().cholesky().is_some(), "step {t} covariance not PD");
+        assert!(
+            c.cov[t].clone().cholesky().is_some(),
+            "step {t} covariance not PD"
+        );
     }
     // A previous controller with (numerically) no precision: nothing can fix Q_uu.
-    let flat = LinearGaussian::new(prev.k_mat.clone(), prev.k_vec.clone(), vec![DMatrix::identity(DU, DU) * 1e30; T]).unwrap();
+    let flat = LinearGaussian::new(
+        prev.k_mat.clone(),
+        prev.k_vec.clone(),
+        vec![DMatrix::identity(DU, DU) * 1e30; T],
+    )
+    .unwrap();
     let mut eta = 1.0;
     let e = optimise(&q, &d, &flat, &mut eta, 0.2 * T as f64, &cfg, &mut ws).unwrap_err();
-    assert!(matches!(e, GpsError::EtaDiverged { eta, .. } if eta >= 1e16), "{e:?}");
+    assert!(
+        matches!(e, GpsError::EtaDiverged { eta, .. } if eta >= 1e16),
+        "{e:?}"
+    );
     assert_eq!(eta, 1.0, "eta is left untouched on failure");
 }
 

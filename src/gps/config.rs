@@ -85,8 +85,13 @@ pub struct DynamicsConfig {
     pub min_points_per_cluster: usize,
     /// Most EM iterations per prior update (default 100).
     pub em_iterations: usize,
-    /// EM stops when the log-likelihood changes by less than this times its magnitude (default 1e-5).
+    /// A cold-started EM stops when the log-likelihood changes by less than this times its
+    /// magnitude (default 1e-5).
     pub em_tolerance: f64,
+    /// The same for EM warm-started from the previous fit (default 1e-3: the prior is a
+    /// regulariser refreshed every iteration, and each EM iteration on the full pool costs
+    /// ~20 ms at dX = 32).
+    pub em_warm_tolerance: f64,
     /// A component whose responsibilities sum to fewer points than this is re-seeded (default 1).
     pub min_cluster_points: f64,
     /// Prior strength: pseudo-observations of the mixture prior (default 1).
@@ -107,6 +112,7 @@ impl Default for DynamicsConfig {
             min_points_per_cluster: 40,
             em_iterations: 100,
             em_tolerance: 1e-5,
+            em_warm_tolerance: 1e-3,
             min_cluster_points: 1.0,
             prior_strength: 1.0,
             initial_state_var: 1e-6,
@@ -236,8 +242,18 @@ fn check(ok: bool, field: &'static str, value: f64, why: &'static str) -> Result
 impl GpsConfig {
     /// Check ranges; the error names the field, its value and the allowed range.
     pub fn validate(&self) -> Result<(), GpsError> {
-        check(self.samples >= 2, "samples", self.samples as f64, "need at least 2 rollouts per iteration")?;
-        check(self.kl_step > 0.0 && self.kl_step.is_finite(), "kl_step", self.kl_step, "must be a positive number")?;
+        check(
+            self.samples >= 2,
+            "samples",
+            self.samples as f64,
+            "need at least 2 rollouts per iteration",
+        )?;
+        check(
+            self.kl_step > 0.0 && self.kl_step.is_finite(),
+            "kl_step",
+            self.kl_step,
+            "must be a positive number",
+        )?;
         check(
             self.min_step_mult > 0.0 && self.min_step_mult <= self.max_step_mult,
             "min_step_mult",
@@ -268,23 +284,43 @@ impl GpsConfig {
             self.kl_tolerance,
             "must be in (0, 1)",
         )?;
-        check(self.eta_increment > 0.0, "eta_increment", self.eta_increment, "must be positive")?;
+        check(
+            self.eta_increment > 0.0,
+            "eta_increment",
+            self.eta_increment,
+            "must be positive",
+        )?;
         let d = &self.dynamics;
-        check(d.regularization >= 0.0, "dynamics.regularization", d.regularization, "must be >= 0")?;
+        check(
+            d.regularization >= 0.0,
+            "dynamics.regularization",
+            d.regularization,
+            "must be >= 0",
+        )?;
         check(
             d.max_trajectories >= 2,
             "dynamics.max_trajectories",
             d.max_trajectories as f64,
             "must be at least 2",
         )?;
-        check(d.max_clusters >= 1, "dynamics.max_clusters", d.max_clusters as f64, "must be at least 1")?;
+        check(
+            d.max_clusters >= 1,
+            "dynamics.max_clusters",
+            d.max_clusters as f64,
+            "must be at least 1",
+        )?;
         check(
             d.min_points_per_cluster >= 1,
             "dynamics.min_points_per_cluster",
             d.min_points_per_cluster as f64,
             "must be at least 1",
         )?;
-        check(d.prior_strength >= 0.0, "dynamics.prior_strength", d.prior_strength, "must be >= 0")?;
+        check(
+            d.prior_strength >= 0.0,
+            "dynamics.prior_strength",
+            d.prior_strength,
+            "must be >= 0",
+        )?;
         check(
             d.initial_state_var > 0.0,
             "dynamics.initial_state_var",
@@ -292,9 +328,19 @@ impl GpsConfig {
             "must be positive",
         )?;
         let c = &self.cost;
-        check(c.alpha > 0.0, "cost.alpha", c.alpha, "must be positive (it keeps the log finite at d = 0)")?;
+        check(
+            c.alpha > 0.0,
+            "cost.alpha",
+            c.alpha,
+            "must be positive (it keeps the log finite at d = 0)",
+        )?;
         for w in c.torque_weights.iter().chain(&c.point_weights) {
-            check(*w >= 0.0 && w.is_finite(), "cost weights", *w, "weights must be finite and >= 0")?;
+            check(
+                *w >= 0.0 && w.is_finite(),
+                "cost weights",
+                *w,
+                "weights must be finite and >= 0",
+            )?;
         }
         check(
             self.init.initial_variance > 0.0,
@@ -317,12 +363,22 @@ mod tests {
         let s = toml::to_string(&c).unwrap();
         let back: GpsConfig = toml::from_str(&s).unwrap();
         assert_eq!(back, c);
-        let partial: GpsConfig = toml::from_str("kl_step = 0.5\n[dynamics]\nmax_clusters = 4\n").unwrap();
+        let partial: GpsConfig =
+            toml::from_str("kl_step = 0.5\n[dynamics]\nmax_clusters = 4\n").unwrap();
         assert_eq!(partial.kl_step, 0.5);
         assert_eq!(partial.dynamics.max_clusters, 4);
         assert_eq!(partial.samples, 5);
         assert!(toml::from_str::<GpsConfig>("kl_stepp = 0.5").is_err());
-        let bad = GpsConfig { kl_step: -1.0, ..GpsConfig::default() };
-        assert!(matches!(bad.validate(), Err(GpsError::Config { field: "kl_step", .. })));
+        let bad = GpsConfig {
+            kl_step: -1.0,
+            ..GpsConfig::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(GpsError::Config {
+                field: "kl_step",
+                ..
+            })
+        ));
     }
 }

@@ -6,11 +6,11 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::GpsError;
 use super::config::InitConfig;
 use super::cost::QuadCost;
 use super::dynamics::LinearDynamics;
 use super::traj_opt::{TrajOptWorkspace, lqr_backward};
-use super::GpsError;
 use crate::control::LinearGaussian;
 
 /// A zero controller with identity covariance over T steps (a buffer to be overwritten by
@@ -38,14 +38,23 @@ pub fn is_finite(c: &LinearGaussian) -> bool {
         && c.k_vec.iter().all(|b| b.iter().all(|v| v.is_finite()))
 }
 
-fn build(k_mat: Vec<DMatrix<f64>>, k_vec: Vec<DVector<f64>>, cov: Vec<DMatrix<f64>>) -> Result<LinearGaussian, GpsError> {
+fn build(
+    k_mat: Vec<DMatrix<f64>>,
+    k_vec: Vec<DVector<f64>>,
+    cov: Vec<DMatrix<f64>>,
+) -> Result<LinearGaussian, GpsError> {
     LinearGaussian::new(k_mat, k_vec, cov).map_err(|e| GpsError::Controller { why: e.to_string() })
 }
 
 /// The reference's `init_pd`: `K = -g [I, c I, 0]` on the joint angles (first dU entries of x)
 /// and velocities (next dU), `k = -K x0`, constant over T steps, so the mean action holds the
 /// start state; covariance `initial_variance I`.
-pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Result<LinearGaussian, GpsError> {
+pub fn init_pd(
+    x0: &[f64],
+    du: usize,
+    horizon: usize,
+    cfg: &InitConfig,
+) -> Result<LinearGaussian, GpsError> {
     let dx = x0.len();
     if dx < 2 * du {
         return Err(GpsError::Dimension {
@@ -71,7 +80,13 @@ pub fn init_pd(x0: &[f64], du: usize, horizon: usize, cfg: &InitConfig) -> Resul
 /// with `acc` the inverse effective inertias, e.g. 1 / [3.09, 1.08, ...]) for the cost
 /// `0.5 [q - q0; qd - qd0; u]^T diag(s, s sv, u-weight 1) [..] / variance` (x `final_weight`
 /// at the last step), holding the start state. Action covariance = Q_uu^-1.
-pub fn init_lqr(x0: &[f64], acc: &[f64], horizon: usize, dt: f64, cfg: &InitConfig) -> Result<LinearGaussian, GpsError> {
+pub fn init_lqr(
+    x0: &[f64],
+    acc: &[f64],
+    horizon: usize,
+    dt: f64,
+    cfg: &InitConfig,
+) -> Result<LinearGaussian, GpsError> {
     let dx = x0.len();
     let du = acc.len();
     if dx < 2 * du || horizon == 0 {
@@ -121,7 +136,8 @@ pub fn init_lqr(x0: &[f64], acc: &[f64], horizon: usize, dt: f64, cfg: &InitConf
     }
     let mut out = zero_controller(horizon, dx, du);
     let mut ws = TrajOptWorkspace::new(horizon, dx, du);
-    lqr_backward(&quad, &dyn_, None, &mut out, &mut ws)
-        .map_err(|t| GpsError::Controller { why: format!("init_lqr: Q_uu not positive definite at step {t}") })?;
+    lqr_backward(&quad, &dyn_, None, &mut out, &mut ws).map_err(|t| GpsError::Controller {
+        why: format!("init_lqr: Q_uu not positive definite at step {t}"),
+    })?;
     Ok(out)
 }

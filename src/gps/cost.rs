@@ -109,7 +109,9 @@ impl StateLayout {
 
     /// Check that both blocks lie inside the state.
     pub fn validate(&self) -> Result<(), GpsError> {
-        if self.points + self.point_dims > self.dx || self.point_velocities + self.point_dims > self.dx {
+        if self.points + self.point_dims > self.dx
+            || self.point_velocities + self.point_dims > self.dx
+        {
             return Err(GpsError::Layout {
                 why: format!(
                     "point block {}..{} or velocity block {}..{} exceeds dX = {}",
@@ -178,7 +180,12 @@ impl CostDerivatives {
 
 impl Cost {
     /// The standard cost `sum_t l(x_t, x_goal)`: every step's target is `goal` (point_dims, m).
-    pub fn standard(layout: StateLayout, cfg: &CostConfig, goal: &[f64], horizon: usize) -> Result<Cost, GpsError> {
+    pub fn standard(
+        layout: StateLayout,
+        cfg: &CostConfig,
+        goal: &[f64],
+        horizon: usize,
+    ) -> Result<Cost, GpsError> {
         if goal.len() != layout.point_dims {
             return Err(GpsError::Dimension {
                 what: "goal points",
@@ -192,7 +199,12 @@ impl Cost {
 
     /// The motion-plan cost `sum_t l(x_t, x_ref_t)`: `refs` holds T rows of point_dims target
     /// coordinates (m), row-major.
-    pub fn motion_plan(layout: StateLayout, cfg: &CostConfig, refs: &[f64], horizon: usize) -> Result<Cost, GpsError> {
+    pub fn motion_plan(
+        layout: StateLayout,
+        cfg: &CostConfig,
+        refs: &[f64],
+        horizon: usize,
+    ) -> Result<Cost, GpsError> {
         if refs.len() != horizon * layout.point_dims {
             return Err(GpsError::Dimension {
                 what: "reference points (T x point_dims)",
@@ -203,7 +215,12 @@ impl Cost {
         Cost::build(layout, cfg, refs.to_vec(), horizon)
     }
 
-    fn build(layout: StateLayout, cfg: &CostConfig, targets: Vec<f64>, horizon: usize) -> Result<Cost, GpsError> {
+    fn build(
+        layout: StateLayout,
+        cfg: &CostConfig,
+        targets: Vec<f64>,
+        horizon: usize,
+    ) -> Result<Cost, GpsError> {
         layout.validate()?;
         if horizon == 0 {
             return Err(GpsError::Dimension {
@@ -231,7 +248,7 @@ impl Cost {
                 why: format!("non-finite target coordinate {bad}"),
             });
         }
-        if !(cfg.alpha > 0.0) {
+        if cfg.alpha.is_nan() || cfg.alpha <= 0.0 {
             return Err(GpsError::Config {
                 field: "cost.alpha",
                 value: cfg.alpha.to_string(),

@@ -103,8 +103,10 @@ impl DynamicsPrior {
         }
         self.dims = Some((samples.dx, samples.du));
         for s in 0..samples.n {
-            let xs = samples.x[s * samples.t * samples.dx..(s + 1) * samples.t * samples.dx].to_vec();
-            let us = samples.u[s * samples.t * samples.du..(s + 1) * samples.t * samples.du].to_vec();
+            let xs =
+                samples.x[s * samples.t * samples.dx..(s + 1) * samples.t * samples.dx].to_vec();
+            let us =
+                samples.u[s * samples.t * samples.du..(s + 1) * samples.t * samples.du].to_vec();
             self.pool.push_back((xs, us, samples.t));
         }
         while self.pool.len() > self.cfg.max_trajectories {
@@ -119,8 +121,10 @@ impl DynamicsPrior {
             for k in 0..t - 1 {
                 let mut c = data.column_mut(col);
                 c.rows_mut(0, dx).copy_from_slice(&xs[k * dx..(k + 1) * dx]);
-                c.rows_mut(dx, du).copy_from_slice(&us[k * du..(k + 1) * du]);
-                c.rows_mut(dx + du, dx).copy_from_slice(&xs[(k + 1) * dx..(k + 2) * dx]);
+                c.rows_mut(dx, du)
+                    .copy_from_slice(&us[k * du..(k + 1) * du]);
+                c.rows_mut(dx + du, dx)
+                    .copy_from_slice(&xs[(k + 1) * dx..(k + 2) * dx]);
                 col += 1;
             }
         }
@@ -131,13 +135,15 @@ impl DynamicsPrior {
         Ok(())
     }
 
-    /// The NIW prior (mu0, Phi, m0, n0) for the points `pts` (D x n), scaled by the strength.
-    fn eval(&self, pts: &DMatrix<f64>, mu0: &mut DVector<f64>, phi: &mut DMatrix<f64>) -> Option<(f64, f64)> {
+    /// The NIW prior (mu0, Phi, m0, n0) for component weights `w`, scaled by the strength.
+    fn eval(
+        &self,
+        w: &[f64],
+        mu0: &mut DVector<f64>,
+        phi: &mut DMatrix<f64>,
+    ) -> Option<(f64, f64)> {
         let g = self.gmm.as_ref()?;
-        if g.dim() != pts.nrows() {
-            return None;
-        }
-        let (m0, n0) = g.inference(pts, mu0, phi);
+        let (m0, n0) = g.moments(w, mu0, phi);
         let s = self.cfg.prior_strength;
         *phi *= m0 * s;
         Some((m0 * s, n0 * s))
@@ -166,7 +172,11 @@ impl DynamicsPrior {
 
 /// Fit the per-step dynamics of `samples` (N >= 2) with the mixture prior (None: plain
 /// ridge-regularised least squares on the samples alone).
-pub fn fit_dynamics(samples: &Samples, prior: Option<&DynamicsPrior>, cfg: &DynamicsConfig) -> Result<LinearDynamics, GpsError> {
+pub fn fit_dynamics(
+    samples: &Samples,
+    prior: Option<&DynamicsPrior>,
+    cfg: &DynamicsConfig,
+) -> Result<LinearDynamics, GpsError> {
     let (n, tt, dx, du) = (samples.n, samples.t, samples.dx, samples.du);
     if n < 2 {
         return Err(GpsError::TooFewSamples { n });
@@ -198,12 +208,33 @@ pub fn fit_dynamics(samples: &Samples, prior: Option<&DynamicsPrior>, cfg: &Dyna
         x0_mean: DVector::zeros(dx),
         x0_cov: DMatrix::zeros(dx, dx),
     };
+    // Responsibilities of the prior's components for every (step, sample) point at once
+    // (one matrix product); per step, the prior uses their mean over the step's points.
+    let prior = prior.filter(|p| p.gmm.as_ref().is_some_and(|g| g.dim() == d));
+    let resp = prior.and_then(|p| p.gmm.as_ref()).map(|g| {
+        let mut all = DMatrix::zeros(d, n * (tt - 1));
+        for t in 0..tt - 1 {
+            for s in 0..n {
+                let mut c = all.column_mut(t * n + s);
+                c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
+                c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
+                c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+            }
+        }
+        g.responsibilities(&all)
+    });
+    let mut w = vec![0.0; resp.as_ref().map_or(0, |r| r.ncols())];
     for t in 0..tt - 1 {
         for s in 0..n {
             let mut c = pts.column_mut(s);
             c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
             c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
             c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+        }
+        if let Some(r) = &resp {
+            for (c, wc) in w.iter_mut().enumerate() {
+                *wc = (0..n).map(|s| r[(t * n + s, c)]).sum::<f64>() / nf;
+            }
         }
         mean.copy_from(&pts.column_mean());
         sigma.fill(0.0);
@@ -212,7 +243,7 @@ pub fn fit_dynamics(samples: &Samples, prior: Option<&DynamicsPrior>, cfg: &Dyna
             diff -= &mean;
             sigma.ger(1.0 / nf, &diff, &diff, 1.0);
         }
-        if let Some((m0, n0)) = prior.and_then(|p| p.eval(&pts, &mut mu0, &mut phi)) {
+        if let Some((m0, n0)) = prior.and_then(|p| p.eval(&w, &mut mu0, &mut phi)) {
             diff.copy_from(&mean);
             diff -= &mu0;
             sigma *= nf;

@@ -23,9 +23,16 @@ pub struct Gmm {
     pub em_iterations: usize,
     /// Components re-seeded during the last fit.
     pub reseeded: usize,
-    chol: Vec<DMatrix<f64>>,
+    /// The inverse Cholesky factors L_k^-1 stacked (K D x D), so one matrix product gives
+    /// every point's whitened coordinates under every component.
+    linv: DMatrix<f64>,
+    /// L_k^-1 mu_k stacked (K D).
+    linv_mu: DVector<f64>,
     logdet: Vec<f64>,
 }
+
+/// Points per block of the E-step product (keeps the K D x block result in cache).
+const BLOCK: usize = 256;
 
 fn logsumexp(v: impl Iterator<Item = f64> + Clone) -> f64 {
     let m = v.clone().fold(f64::NEG_INFINITY, f64::max);
@@ -72,15 +79,34 @@ impl Gmm {
     }
 
     fn refactor(&mut self, k: usize) {
+        let d = self.dim();
         let l = robust_chol(&mut self.sigma[k]);
         self.logdet[k] = chol_logdet(&l);
-        self.chol[k] = l;
+        let mut inv = DMatrix::identity(d, d);
+        l.solve_lower_triangular_mut(&mut inv);
+        let lm = &inv * &self.mu[k];
+        self.linv.view_mut((k * d, 0), (d, d)).copy_from(&inv);
+        self.linv_mu.rows_mut(k * d, d).copy_from(&lm);
     }
 
     /// Fit K components to `data` (D x N, one point per column) by EM. `warm` (same K and D)
     /// is the starting point; otherwise every point is assigned to a uniformly random component
     /// drawn from `rng` and each component starts at its points' mean and covariance.
-    pub fn fit(data: &DMatrix<f64>, k: usize, warm: Option<&Gmm>, cfg: &DynamicsConfig, rng: &mut Rng) -> Gmm {
+    /// A cold fit stops at a relative log-likelihood change below `em_tolerance`, a warm one
+    /// below `em_warm_tolerance`.
+    pub fn fit(
+        data: &DMatrix<f64>,
+        k: usize,
+        warm: Option<&Gmm>,
+        cfg: &DynamicsConfig,
+        rng: &mut Rng,
+    ) -> Gmm {
+        let warm_ok = warm.is_some_and(|w| w.k() == k.max(1) && w.dim() == data.nrows());
+        let tol = if warm_ok {
+            cfg.em_warm_tolerance
+        } else {
+            cfg.em_tolerance
+        };
         let (d, n) = data.shape();
         let k = k.max(1);
         let reg = cfg.regularization;
@@ -109,10 +135,37 @@ impl Gmm {
                     n_points: n,
                     em_iterations: 0,
                     reseeded: 0,
-                    chol: vec![DMatrix::zeros(d, d); k],
+                    linv: DMatrix::zeros(k * d, d),
+                    linv_mu: DVector::zeros(k * d),
                     logdet: vec![0.0; k],
                 };
-                let assign: Vec<usize> = (0..n).map(|_| rng.random_range(0..k)).collect();
+                // K distinct random points as seeds; every point joins its nearest seed
+                // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
+                // the symmetry between components from the start.
+                let mut seeds: Vec<usize> = Vec::with_capacity(k);
+                while seeds.len() < k.min(n) {
+                    let i = rng.random_range(0..n);
+                    if !seeds.contains(&i) {
+                        seeds.push(i);
+                    }
+                }
+                let assign: Vec<usize> = (0..n)
+                    .map(|i| {
+                        let mut best = (f64::INFINITY, 0);
+                        for (c, &j) in seeds.iter().enumerate() {
+                            let dist: f64 = data
+                                .column(i)
+                                .iter()
+                                .zip(data.column(j).iter())
+                                .map(|(a, b)| (a - b) * (a - b))
+                                .sum();
+                            if dist < best.0 {
+                                best = (dist, c);
+                            }
+                        }
+                        best.1
+                    })
+                    .collect();
                 for c in 0..k {
                     let idx: Vec<usize> = (0..n).filter(|&i| assign[i] == c).collect();
                     if idx.is_empty() {
@@ -139,13 +192,29 @@ impl Gmm {
             g.refactor(c);
         }
         let mut logobs = DMatrix::zeros(n, k);
+        let mut z = DMatrix::zeros(0, 0);
         let mut scratch = DMatrix::zeros(d, n);
+        let mut idx: Vec<usize> = Vec::with_capacity(n);
         let mut prev_ll = f64::NEG_INFINITY;
         let mut just_reseeded = false;
         let mut iters = 0;
+        let mut tmp = DVector::zeros(d);
         for _ in 0..cfg.em_iterations {
             iters += 1;
-            g.estep(data, &mut logobs, &mut scratch);
+            // Sparse E-step (Neal & Hinton): once responsibilities are known, a point is only
+            // re-evaluated under the components that held more than 1e-10 of it; a full pass
+            // runs first, after a re-seed, and every 10th iteration.
+            let active = if iters == 1 || just_reseeded || iters % 10 == 0 {
+                n * k
+            } else {
+                logobs.iter().filter(|&&r| r > 1e-10).count()
+            };
+            // The dense pass is one matrix product; the sparse one pays off below ~1/4 density.
+            if 4 * active > n * k {
+                g.estep(data, &mut logobs, &mut z);
+            } else {
+                g.estep_sparse(data, &mut logobs, &mut tmp);
+            }
             let mut ll = 0.0;
             for i in 0..n {
                 let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
@@ -157,7 +226,7 @@ impl Gmm {
             if !just_reseeded && ll < prev_ll {
                 break;
             }
-            if (ll - prev_ll).abs() < cfg.em_tolerance * prev_ll.abs() {
+            if (ll - prev_ll).abs() < tol * prev_ll.abs() {
                 break;
             }
             prev_ll = ll;
@@ -175,12 +244,30 @@ impl Gmm {
                     g.reseeded += 1;
                     just_reseeded = true;
                 } else {
+                    // Points with a negligible responsibility (< 1e-10 of the largest) are
+                    // skipped: they change the moments by less than rounding.
+                    let rmax = logobs.column(c).max();
+                    idx.clear();
+                    idx.extend((0..n).filter(|&i| logobs[(i, c)] > 1e-10 * rmax));
+                    let nk: f64 = idx.iter().map(|&i| logobs[(i, c)]).sum();
                     let mut m = DVector::zeros(d);
-                    m.gemv(1.0 / nk, data, &logobs.column(c), 0.0);
-                    for i in 0..n {
+                    let xs = data.as_slice();
+                    for &i in &idx {
+                        let w = logobs[(i, c)] / nk;
+                        for (mr, xr) in m.iter_mut().zip(&xs[i * d..(i + 1) * d]) {
+                            *mr += w * xr;
+                        }
+                    }
+                    scratch.resize_mut(d, idx.len(), 0.0);
+                    let ys = scratch.as_mut_slice();
+                    for (j, &i) in idx.iter().enumerate() {
                         let w = (logobs[(i, c)] / nk).sqrt();
-                        for r in 0..d {
-                            scratch[(r, i)] = (data[(r, i)] - m[r]) * w;
+                        for ((y, xr), mr) in ys[j * d..(j + 1) * d]
+                            .iter_mut()
+                            .zip(&xs[i * d..(i + 1) * d])
+                            .zip(m.iter())
+                        {
+                            *y = (xr - mr) * w;
                         }
                     }
                     gemm_bt(&mut g.sigma[c], 1.0, &scratch, &scratch, 0.0);
@@ -203,68 +290,125 @@ impl Gmm {
     }
 
     /// Log density of each point (column of `data`) under each component, plus its log mass,
-    /// into `logobs` (N x K); `scratch` is D x N.
-    fn estep(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>, scratch: &mut DMatrix<f64>) {
+    /// into `logobs` (N x K); `z` is scratch of K D x min(N, BLOCK).
+    fn estep(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>, z: &mut DMatrix<f64>) {
+        let (d, n) = data.shape();
+        debug_assert_eq!(d, self.dim());
+        let k = self.k();
+        let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            if z.ncols() != len || z.nrows() != k * d {
+                *z = DMatrix::zeros(k * d, len);
+            }
+            z.gemm(1.0, &self.linv, &data.columns(start, len), 0.0);
+            let lmu = self.linv_mu.as_slice();
+            let kd = k * d;
+            for (i, col) in z.as_slice().chunks_exact(kd).enumerate() {
+                for c in 0..k {
+                    let sq: f64 = col[c * d..(c + 1) * d]
+                        .iter()
+                        .zip(&lmu[c * d..(c + 1) * d])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    logobs[(start + i, c)] =
+                        -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
+                }
+            }
+            start += len;
+        }
+    }
+
+    /// [`Gmm::estep`] restricted to the (point, component) pairs whose responsibility in
+    /// `logobs` (on entry) exceeds 1e-10; the others get log density -inf.
+    fn estep_sparse(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>, tmp: &mut DVector<f64>) {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
         for c in 0..self.k() {
+            let linv = self.linv.view((c * d, 0), (d, d));
+            let lmu = self.linv_mu.rows(c * d, d);
             for i in 0..n {
-                for r in 0..d {
-                    scratch[(r, i)] = data[(r, i)] - self.mu[c][r];
+                if logobs[(i, c)] > 1e-10 {
+                    tmp.gemv(1.0, &linv, &data.column(i), 0.0);
+                    let sq: f64 = tmp
+                        .iter()
+                        .zip(lmu.iter())
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    logobs[(i, c)] = -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
+                } else {
+                    logobs[(i, c)] = f64::NEG_INFINITY;
                 }
-            }
-            self.chol[c].solve_lower_triangular_mut(scratch);
-            for i in 0..n {
-                let sq = scratch.column(i).norm_squared();
-                logobs[(i, c)] = -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
             }
         }
     }
 
     /// Total log-likelihood of `data` (D x N).
     pub fn log_likelihood(&self, data: &DMatrix<f64>) -> f64 {
-        let (d, n) = data.shape();
+        let n = data.ncols();
         let mut logobs = DMatrix::zeros(n, self.k());
-        let mut scratch = DMatrix::zeros(d, n);
-        self.estep(data, &mut logobs, &mut scratch);
-        (0..n).map(|i| logsumexp((0..self.k()).map(|c| logobs[(i, c)]))).sum()
+        let mut z = DMatrix::zeros(0, 0);
+        self.estep(data, &mut logobs, &mut z);
+        (0..n)
+            .map(|i| logsumexp((0..self.k()).map(|c| logobs[(i, c)])))
+            .sum()
     }
 
-    /// The normal-inverse-Wishart prior for a set of points `pts` (D x n): with `w_k` the mean
-    /// responsibility of the points, `mu0 = sum w_k mu_k`, `Phi = sum w_k (Sigma_k + (mu_k -
-    /// mu0)(mu_k - mu0)^T)` written into the buffers; returns `(m0, n0)` = (1, max(0, (N - 2 -
-    /// D) / N)) with N the mixture's point count (reference `GMM.inference`).
-    pub fn inference(&self, pts: &DMatrix<f64>, mu0: &mut DVector<f64>, phi: &mut DMatrix<f64>) -> (f64, f64) {
-        let (d, n) = pts.shape();
+    /// Responsibilities of every component for every point of `pts` (D x n): n x K, rows
+    /// summing to 1.
+    pub fn responsibilities(&self, pts: &DMatrix<f64>) -> DMatrix<f64> {
+        let n = pts.ncols();
         let k = self.k();
         let mut logobs = DMatrix::zeros(n, k);
-        let mut scratch = DMatrix::zeros(d, n);
-        self.estep(pts, &mut logobs, &mut scratch);
-        let mut w = vec![0.0; k];
+        let mut z = DMatrix::zeros(0, 0);
+        self.estep(pts, &mut logobs, &mut z);
         for i in 0..n {
             let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
-            for (c, wc) in w.iter_mut().enumerate() {
-                *wc += (logobs[(i, c)] - lse).exp() / n as f64;
+            for c in 0..k {
+                logobs[(i, c)] = (logobs[(i, c)] - lse).exp();
             }
         }
+        logobs
+    }
+
+    /// The normal-inverse-Wishart prior for component weights `w` (summing to 1):
+    /// `mu0 = sum w_k mu_k`, `Phi = sum w_k (Sigma_k + (mu_k - mu0)(mu_k - mu0)^T)` written into
+    /// the buffers; returns `(m0, n0)` = (1, max(0, (N - 2 - D) / N)) with N the mixture's
+    /// point count (reference `GMM.moments` and `GMM.inference`).
+    pub fn moments(&self, w: &[f64], mu0: &mut DVector<f64>, phi: &mut DMatrix<f64>) -> (f64, f64) {
+        let d = self.dim();
         mu0.fill(0.0);
-        for c in 0..k {
-            mu0.axpy(w[c], &self.mu[c], 1.0);
+        for (c, &wc) in w.iter().enumerate() {
+            mu0.axpy(wc, &self.mu[c], 1.0);
         }
         phi.fill(0.0);
         let mut diff = DVector::zeros(d);
-        for c in 0..k {
-            if w[c] < 1e-300 {
+        for (c, &wc) in w.iter().enumerate() {
+            if wc < 1e-12 {
                 continue;
             }
-            let wc = w[c];
             phi.zip_apply(&self.sigma[c], |a, b| *a += wc * b);
             diff.copy_from(&self.mu[c]);
             diff -= &*mu0;
-            phi.ger(w[c], &diff, &diff, 1.0);
+            phi.ger(wc, &diff, &diff, 1.0);
         }
         let nn = self.n_points.max(1) as f64;
         (1.0, ((nn - 2.0 - d as f64) / nn).max(0.0))
+    }
+
+    /// The prior for a set of points `pts` (D x n): [`Gmm::moments`] of their mean
+    /// responsibilities (reference `GMM.inference`).
+    pub fn inference(
+        &self,
+        pts: &DMatrix<f64>,
+        mu0: &mut DVector<f64>,
+        phi: &mut DMatrix<f64>,
+    ) -> (f64, f64) {
+        let r = self.responsibilities(pts);
+        let n = r.nrows().max(1) as f64;
+        let w: Vec<f64> = (0..self.k()).map(|c| r.column(c).sum() / n).collect();
+        self.moments(&w, mu0, phi)
     }
 }
 
@@ -281,7 +425,11 @@ mod tests {
         let n = 600;
         let mut data = DMatrix::zeros(2, n);
         for i in 0..n {
-            let (cx, cy, s) = if i % 3 == 0 { (5.0, 0.0, 0.5) } else { (-5.0, 2.0, 1.0) };
+            let (cx, cy, s) = if i % 3 == 0 {
+                (5.0, 0.0, 0.5)
+            } else {
+                (-5.0, 2.0, 1.0)
+            };
             let a: f64 = StandardNormal.sample(&mut rng);
             let b: f64 = StandardNormal.sample(&mut rng);
             data[(0, i)] = cx + s * a;
@@ -291,16 +439,26 @@ mod tests {
         let mut erng = SeedTree::new(9).rng(Purpose::Gmm, &[0]);
         let g = Gmm::fit(&data, 2, None, &cfg, &mut erng);
         let (small, big) = if g.mu[0][0] > 0.0 { (0, 1) } else { (1, 0) };
-        assert!((g.mu[small][0] - 5.0).abs() < 0.15 && g.mu[small][1].abs() < 0.15, "{:?}", g.mu);
+        assert!(
+            (g.mu[small][0] - 5.0).abs() < 0.15 && g.mu[small][1].abs() < 0.15,
+            "{:?}",
+            g.mu
+        );
         assert!((g.mu[big][0] + 5.0).abs() < 0.2 && (g.mu[big][1] - 2.0).abs() < 0.2);
         assert!((g.logmass[small].exp() - 1.0 / 3.0).abs() < 0.02);
         assert!((g.sigma[small][(0, 0)] - 0.25).abs() < 0.07);
         assert!((g.sigma[big][(1, 1)] - 1.0).abs() < 0.2);
-        assert!(g.em_iterations < cfg.em_iterations, "relative stop test must fire");
+        assert!(
+            g.em_iterations < cfg.em_iterations,
+            "relative stop test must fire"
+        );
         // A warm start from the fit converges at once and keeps the likelihood.
         let g2 = Gmm::fit(&data, 2, Some(&g), &cfg, &mut erng);
         assert!(g2.em_iterations <= 3, "{}", g2.em_iterations);
-        assert!(g2.log_likelihood(&data) >= g.log_likelihood(&data) - 1e-6 * g.log_likelihood(&data).abs());
+        assert!(
+            g2.log_likelihood(&data)
+                >= g.log_likelihood(&data) - 1e-6 * g.log_likelihood(&data).abs()
+        );
         // Inference on points of one blob puts the prior on that blob.
         let pts = DMatrix::from_column_slice(2, 2, &[5.1, 0.0, 4.9, 0.1]);
         let mut mu0 = DVector::zeros(2);

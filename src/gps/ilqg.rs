@@ -8,17 +8,22 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::config::GpsConfig;
 use super::controller::init_pd;
-use crate::control::{LinearGaussian, Policy};
 use super::cost::{Cost, QuadCost, StateLayout, quadratise};
 use super::dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise};
 use super::{GpsError, Samples};
+use crate::control::{LinearGaussian, Policy};
 use crate::seed::{Purpose, SeedTree};
 
 /// The Laplace estimate of the expected total cost of `ctrl` under `dynamics`, with the cost
 /// model `quad`: `sum_t cc_t + 0.5 tr(C_t S_t) + 0.5 mu_t^T C_t mu_t + mu_t^T c_t` over the
 /// forward-pass moments (reference `estimate_cost`).
-pub fn estimate_cost(ctrl: &LinearGaussian, dynamics: &LinearDynamics, quad: &QuadCost, ws: &mut TrajOptWorkspace) -> f64 {
+pub fn estimate_cost(
+    ctrl: &LinearGaussian,
+    dynamics: &LinearDynamics,
+    quad: &QuadCost,
+    ws: &mut TrajOptWorkspace,
+) -> f64 {
     forward_pass(ctrl, dynamics, ws);
     let mut total = 0.0;
     for t in 0..ctrl.t {
@@ -77,6 +82,17 @@ pub struct IterationInfo {
     pub em_iterations: usize,
 }
 
+/// The models fitted from one iteration's samples.
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    /// The dynamics fit.
+    pub dynamics: LinearDynamics,
+    /// The quadratic cost model.
+    pub quad: QuadCost,
+    /// EM iterations of the prior update.
+    pub em_iterations: usize,
+}
+
 #[derive(Debug, Clone)]
 struct PrevIteration {
     ctrl: LinearGaussian,
@@ -131,26 +147,42 @@ impl IlqgState {
 
     /// Fit the dynamics and cost model from `samples`, drawn with `controller`, adapt the
     /// step size (from the second iteration), and return the KL-constrained update.
-    pub fn iterate(&mut self, samples: &Samples, cost: &Cost, controller: &LinearGaussian) -> Result<(LinearGaussian, IterationInfo), GpsError> {
-        let (dynamics, quad, em) = self.fit(samples, cost)?;
-        self.optimise_fitted(dynamics, quad, controller, em)
+    pub fn iterate(
+        &mut self,
+        samples: &Samples,
+        cost: &Cost,
+        controller: &LinearGaussian,
+    ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
+        let fitted = self.fit(samples, cost)?;
+        self.update(fitted, controller)
     }
 
-    fn fit(&mut self, samples: &Samples, cost: &Cost) -> Result<(LinearDynamics, QuadCost, usize), GpsError> {
+    /// The first half of [`IlqgState::iterate`]: update the prior with `samples`, fit the
+    /// dynamics, quadratise the cost.
+    pub fn fit(&mut self, samples: &Samples, cost: &Cost) -> Result<Fitted, GpsError> {
         self.prior.update(samples)?;
-        let em = self.prior.gmm().map_or(0, |g| g.em_iterations);
+        let em_iterations = self.prior.gmm().map_or(0, |g| g.em_iterations);
         let dynamics = fit_dynamics(samples, Some(&self.prior), &self.cfg.dynamics)?;
         let quad = quadratise(cost, samples)?;
-        Ok((dynamics, quad, em))
+        Ok(Fitted {
+            dynamics,
+            quad,
+            em_iterations,
+        })
     }
 
-    fn optimise_fitted(
+    /// The second half of [`IlqgState::iterate`]: adapt the step size, run the eta search
+    /// from `controller` (the one that drew the samples of `fitted`), remember this iteration.
+    pub fn update(
         &mut self,
-        dynamics: LinearDynamics,
-        quad: QuadCost,
+        fitted: Fitted,
         controller: &LinearGaussian,
-        em_iterations: usize,
     ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
+        let Fitted {
+            dynamics,
+            quad,
+            em_iterations,
+        } = fitted;
         let horizon = controller.t;
         let ws = self
             .ws
@@ -159,8 +191,12 @@ impl IlqgState {
             *ws = TrajOptWorkspace::new(horizon, controller.dx, controller.du);
         }
         let (mut predicted, mut actual) = (None, None);
-        if let Some(p) = &self.prev {
-            if p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx {
+        if let Some(p) = self
+            .prev
+            .as_ref()
+            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx)
+        {
+            {
                 let prev_obj = estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws);
                 let new_pred = estimate_cost(controller, &p.dynamics, &p.quad, ws);
                 let new_act = estimate_cost(controller, &dynamics, &quad, ws);
@@ -174,7 +210,9 @@ impl IlqgState {
         }
         let kl_target = self.cfg.kl_step * self.step_mult * horizon as f64;
         let mut eta = self.eta;
-        let (new, oi) = optimise(&quad, &dynamics, controller, &mut eta, kl_target, &self.cfg, ws)?;
+        let (new, oi) = optimise(
+            &quad, &dynamics, controller, &mut eta, kl_target, &self.cfg, ws,
+        )?;
         self.eta = eta;
         let info = IterationInfo {
             iteration: self.iteration,
@@ -219,12 +257,25 @@ pub struct SyntheticSystem {
 impl SyntheticSystem {
     /// The system with `dof` joints and `n_points` end-effector points; the point map and the
     /// start come from `seed` (`Purpose::Misc`).
-    pub fn new(dof: usize, n_points: usize, dt: f64, noise: f64, seed: SeedTree) -> SyntheticSystem {
+    pub fn new(
+        dof: usize,
+        n_points: usize,
+        dt: f64,
+        noise: f64,
+        seed: SeedTree,
+    ) -> SyntheticSystem {
         let lay = StateLayout::arm(dof, n_points);
         let mut rng = seed.rng(Purpose::Misc, &[0x5157]);
         let pd = lay.point_dims;
-        let cmap = DMatrix::from_fn(pd, dof, |_, _| 0.3 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng));
-        let inertia: Vec<f64> = super::config::PR2_TORQUE_SCALE.iter().cycle().take(dof).copied().collect();
+        let cmap = DMatrix::from_fn(pd, dof, |_, _| {
+            0.3 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng)
+        });
+        let inertia: Vec<f64> = super::config::PR2_TORQUE_SCALE
+            .iter()
+            .cycle()
+            .take(dof)
+            .copied()
+            .collect();
         // q' = q + dt qd + dt^2 u/I, qd' = qd + dt u/I, p' = C q', pv' = C qd'.
         let mut aq = DMatrix::zeros(2 * dof, lay.dx);
         let mut bq = DMatrix::zeros(2 * dof, dof);
@@ -245,9 +296,13 @@ impl SyntheticSystem {
         b.view_mut((lay.points, 0), (pd, dof)).copy_from(&cb);
         let cav = &cmap * aq.rows(dof, dof);
         let cbv = &cmap * bq.rows(dof, dof);
-        a.view_mut((lay.point_velocities, 0), (pd, lay.dx)).copy_from(&cav);
-        b.view_mut((lay.point_velocities, 0), (pd, dof)).copy_from(&cbv);
-        let q0 = DVector::from_fn(dof, |_, _| 0.5 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng));
+        a.view_mut((lay.point_velocities, 0), (pd, lay.dx))
+            .copy_from(&cav);
+        b.view_mut((lay.point_velocities, 0), (pd, dof))
+            .copy_from(&cbv);
+        let q0 = DVector::from_fn(dof, |_, _| {
+            0.5 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng)
+        });
         let mut x0 = DVector::zeros(lay.dx);
         x0.rows_mut(0, dof).copy_from(&q0);
         x0.rows_mut(lay.points, pd).copy_from(&(&cmap * &q0));
@@ -262,7 +317,13 @@ impl SyntheticSystem {
 
     /// N rollouts of `ctrl` (exploration noise and process noise from `seed`'s
     /// `Purpose::Exploration` streams at `[iteration, sample]`).
-    pub fn rollouts(&self, ctrl: &LinearGaussian, n: usize, seed: SeedTree, iteration: u64) -> Result<Samples, GpsError> {
+    pub fn rollouts(
+        &self,
+        ctrl: &LinearGaussian,
+        n: usize,
+        seed: SeedTree,
+        iteration: u64,
+    ) -> Result<Samples, GpsError> {
         let (dx, du, tt) = (self.layout.dx, self.layout.du, ctrl.t);
         let mut xs = Vec::with_capacity(n * tt * dx);
         let mut us = Vec::with_capacity(n * tt * du);
@@ -302,6 +363,19 @@ pub struct IlqgBenchReport {
     pub iteration_ms: f64,
     /// Median eta-search rounds.
     pub rounds: usize,
+    /// Median EM iterations of the prior update.
+    pub em_iterations: usize,
+    /// Median on-CPU time of one iteration (ms) from `/proc/thread-self/schedstat`, which
+    /// excludes time spent waiting for a core on a loaded machine; None where unavailable.
+    pub iteration_cpu_ms: Option<f64>,
+    /// Median on-CPU time of the fit (ms), as `iteration_cpu_ms`.
+    pub fit_cpu_ms: Option<f64>,
+}
+
+/// On-CPU nanoseconds of the calling thread (Linux schedstat), None elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -316,23 +390,38 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
     let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, seed);
     let horizon = 100;
     let cfg = GpsConfig::default();
-    let goal: Vec<f64> = sys.x0.rows(sys.layout.points, 9).iter().map(|v| v + 0.05).collect();
+    let goal: Vec<f64> = sys
+        .x0
+        .rows(sys.layout.points, 9)
+        .iter()
+        .map(|v| v + 0.05)
+        .collect();
     let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon)?;
     let mut state = IlqgState::new(cfg.clone(), seed)?;
     let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init)?;
-    let (mut fit, mut opt, mut it, mut rounds) = (vec![], vec![], vec![], vec![]);
+    let (mut fit, mut opt, mut it, mut rounds, mut em) = (vec![], vec![], vec![], vec![], vec![]);
+    let (mut cpu_it, mut cpu_fit) = (vec![], vec![]);
     for i in 0..=iterations {
         let samples = sys.rollouts(&ctrl, cfg.samples, seed, i as u64)?;
+        let c0 = thread_cpu_ns();
         let t0 = Instant::now();
-        let (dynamics, quad, em) = state.fit(&samples, &cost)?;
+        let fitted = state.fit(&samples, &cost)?;
         let t1 = Instant::now();
-        let (new, info) = state.optimise_fitted(dynamics, quad, &ctrl, em)?;
+        let c1 = thread_cpu_ns();
+        let em_its = fitted.em_iterations as f64;
+        let (new, info) = state.update(fitted, &ctrl)?;
         let t2 = Instant::now();
+        let c2 = thread_cpu_ns();
         if i > 0 {
+            if let (Some(c0), Some(c1), Some(c2)) = (c0, c1, c2) {
+                cpu_fit.push((c1 - c0) as f64 * 1e-6);
+                cpu_it.push((c2 - c0) as f64 * 1e-6);
+            }
             fit.push((t1 - t0).as_secs_f64() * 1e3);
             opt.push((t2 - t1).as_secs_f64() * 1e3);
             it.push((t2 - t0).as_secs_f64() * 1e3);
             rounds.push(info.rounds as f64);
+            em.push(em_its);
         }
         ctrl = new;
     }
@@ -348,5 +437,8 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
         optimise_ms: median(&mut opt),
         iteration_ms: median(&mut it),
         rounds: median(&mut rounds) as usize,
+        em_iterations: median(&mut em) as usize,
+        iteration_cpu_ms: (!cpu_it.is_empty()).then(|| median(&mut cpu_it)),
+        fit_cpu_ms: (!cpu_fit.is_empty()).then(|| median(&mut cpu_fit)),
     })
 }

@@ -19,13 +19,21 @@ fn big(r1: usize, c1: usize, r2: usize, c2: usize) -> bool {
 }
 
 /// `y = alpha A^T B + beta y` without allocating (`y`: a.ncols x b.ncols).
-pub fn gemm_at<SY, SB>(y: &mut Matrix<f64, Dyn, Dyn, SY>, alpha: f64, a: &DMatrix<f64>, b: &Matrix<f64, Dyn, Dyn, SB>, beta: f64)
-where
+pub fn gemm_at<SY, SB>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    alpha: f64,
+    a: &DMatrix<f64>,
+    b: &Matrix<f64, Dyn, Dyn, SB>,
+    beta: f64,
+) where
     SY: StorageMut<f64, Dyn, Dyn>,
     SB: Storage<f64, Dyn, Dyn>,
 {
     let (r1, c1) = y.shape();
-    assert!(a.nrows() == b.nrows() && r1 == a.ncols() && c1 == b.ncols(), "gemm_at: dimension mismatch");
+    assert!(
+        a.nrows() == b.nrows() && r1 == a.ncols() && c1 == b.ncols(),
+        "gemm_at: dimension mismatch"
+    );
     if big(r1, c1, a.ncols(), a.nrows()) {
         y.gemm(alpha, &tview(a), b, beta);
     } else {
@@ -35,20 +43,32 @@ where
                 for k in 0..a.nrows() {
                     s += a[(k, i)] * b[(k, j)];
                 }
-                y[(i, j)] = if beta == 0.0 { alpha * s } else { alpha * s + beta * y[(i, j)] };
+                y[(i, j)] = if beta == 0.0 {
+                    alpha * s
+                } else {
+                    alpha * s + beta * y[(i, j)]
+                };
             }
         }
     }
 }
 
 /// `y = alpha A B^T + beta y` without allocating (`y`: a.nrows x b.nrows).
-pub fn gemm_bt<SY, SA>(y: &mut Matrix<f64, Dyn, Dyn, SY>, alpha: f64, a: &Matrix<f64, Dyn, Dyn, SA>, b: &DMatrix<f64>, beta: f64)
-where
+pub fn gemm_bt<SY, SA>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    alpha: f64,
+    a: &Matrix<f64, Dyn, Dyn, SA>,
+    b: &DMatrix<f64>,
+    beta: f64,
+) where
     SY: StorageMut<f64, Dyn, Dyn>,
     SA: Storage<f64, Dyn, Dyn>,
 {
     let (r1, c1) = y.shape();
-    assert!(a.ncols() == b.ncols() && r1 == a.nrows() && c1 == b.nrows(), "gemm_bt: dimension mismatch");
+    assert!(
+        a.ncols() == b.ncols() && r1 == a.nrows() && c1 == b.nrows(),
+        "gemm_bt: dimension mismatch"
+    );
     if big(r1, c1, a.nrows(), a.ncols()) {
         y.gemm(alpha, a, &tview(b), beta);
     } else {
@@ -58,7 +78,11 @@ where
                 for k in 0..a.ncols() {
                     s += a[(i, k)] * b[(j, k)];
                 }
-                y[(i, j)] = if beta == 0.0 { alpha * s } else { alpha * s + beta * y[(i, j)] };
+                y[(i, j)] = if beta == 0.0 {
+                    alpha * s
+                } else {
+                    alpha * s + beta * y[(i, j)]
+                };
             }
         }
     }
@@ -99,7 +123,7 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
         for k in 0..j {
             d -= a[(j, k)] * a[(j, k)];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
         }
         let ljj = d.sqrt();

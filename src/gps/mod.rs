@@ -26,6 +26,8 @@
 //! | the mixture's point count `N` (hence `n0 = (N - 2 - D)/N`) is frozen at the first, cold fit; warm starts keep it | recompute `N` from the current pool at every update; `n0` floored at 0 | the prior's confidence should follow the data it was fitted on; a tiny pool (`N < D + 2`) must not give a negative `n0` |
 //! | EM stop test `abs(ll - prev) < 1e-5 prev` never fires when the log-likelihood is negative | relative test `abs(ll - prev) < tol abs(prev)`, and stop when ll decreases (as the reference) except right after a re-seed | otherwise every update runs all 100 iterations |
 //! | EM's initial covariance is `diff diff^T / K` (divided by the number of clusters) | divide by the cluster's point count (the sample covariance) | `1/K` is a unit slip that makes initial clusters K-dependent |
+//! | cold EM assigns every point to a uniformly random cluster | K distinct random points (stream `Purpose::Gmm`) as seeds, each point joins the nearest | random assignment starts all components at the global mean; EM then needs many iterations to break the symmetry (tested: two blobs are found) |
+//! | (speed) EM runs to its tolerance on every update | warm starts stop at a looser relative tolerance (`em_warm_tolerance` 1e-3, cold 1e-5); E-step as one product with the stacked inverse Cholesky factors, and sparse (Neal & Hinton) when under 1/4 of the responsibilities exceed 1e-10 | the prior is refreshed every iteration; 4 instead of 9 warm EM iterations on the 20-trajectory pool (measured in `bench ilqg`) |
 //! | clusters that lose all responsibility keep a degenerate covariance | a component with fewer than `min_cluster_points` responsibility is re-seeded at a random pooled point with the pooled covariance (stream `Purpose::Gmm`) | keeps every component meaningful and the fit deterministic |
 //! | the conditional dynamics use the *empirical* mean with the *posterior* covariance | posterior mean `(N m + m0 mu0)/(N + m0)` (config `posterior_mean`) | the NIW posterior is used consistently; tested to be closer with the prior |
 //! | the initial-state prior adds `Phi` undivided (`Sigma0 += Phi + ...`, with `Phi = dX * var`) | NIW posterior `(N S + m0 V + N m0/(N+m0) dd^T)/(N + m0)` with `m0 = strength`, floored by `initial_state_var`; empirical mean | the reference inflates the start covariance by a factor ~dX/N |
@@ -51,7 +53,10 @@ pub use controller::{init_lqr, init_pd, is_finite, zero_controller};
 pub use cost::{Cost, CostDerivatives, QuadCost, Ramp, StateLayout, quadratise};
 pub use dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 pub use gmm::Gmm;
-pub use ilqg::{IlqgBenchReport, IlqgState, IterationInfo, SyntheticSystem, bench_ilqg, estimate_cost, step_mult_update};
+pub use ilqg::{
+    Fitted, IlqgBenchReport, IlqgState, IterationInfo, SyntheticSystem, bench_ilqg, estimate_cost,
+    step_mult_update,
+};
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 
 /// Errors of the policy search; each says what was wrong and how to fix it.
@@ -72,13 +77,17 @@ pub enum GpsError {
         dim: usize,
     },
     /// Too few samples for a per-step fit.
-    #[error("need at least 2 samples per iteration to fit dynamics, got {n}; collect more rollouts (gps.samples)")]
+    #[error(
+        "need at least 2 samples per iteration to fit dynamics, got {n}; collect more rollouts (gps.samples)"
+    )]
     TooFewSamples {
         /// Samples given.
         n: usize,
     },
     /// A sample value is NaN or infinite.
-    #[error("non-finite value {value} in {what} of sample {sample} at step {t}, index {index}; the rollout diverged: lower the controller gains or the exploration variance")]
+    #[error(
+        "non-finite value {value} in {what} of sample {sample} at step {t}, index {index}; the rollout diverged: lower the controller gains or the exploration variance"
+    )]
     NonFinite {
         /// X or U.
         what: &'static str,
@@ -118,7 +127,9 @@ pub enum GpsError {
         why: &'static str,
     },
     /// Q_uu stayed indefinite up to the eta limit.
-    #[error("no positive-definite Q_uu at step {t} even with eta = {eta:e} (limit {limit:e}); the cost or the dynamics fit is badly conditioned: check the cost weights, raise dynamics.regularization, or collect more samples")]
+    #[error(
+        "no positive-definite Q_uu at step {t} even with eta = {eta:e} (limit {limit:e}); the cost or the dynamics fit is badly conditioned: check the cost weights, raise dynamics.regularization, or collect more samples"
+    )]
     EtaDiverged {
         /// Step where the Cholesky factorisation failed last.
         t: usize,
@@ -128,7 +139,9 @@ pub enum GpsError {
         limit: f64,
     },
     /// A joint covariance of the dynamics fit is not positive definite.
-    #[error("dynamics fit at step {t}: the (x, u) covariance is not positive definite; raise dynamics.regularization (now {regularization:e}) or add exploration noise")]
+    #[error(
+        "dynamics fit at step {t}: the (x, u) covariance is not positive definite; raise dynamics.regularization (now {regularization:e}) or add exploration noise"
+    )]
     FitSingular {
         /// Step.
         t: usize,
@@ -163,7 +176,14 @@ pub struct Samples {
 
 impl Samples {
     /// Wrap sample arrays, checking their sizes and that every value is finite.
-    pub fn new(n: usize, t: usize, dx: usize, du: usize, x: Vec<f64>, u: Vec<f64>) -> Result<Samples, GpsError> {
+    pub fn new(
+        n: usize,
+        t: usize,
+        dx: usize,
+        du: usize,
+        x: Vec<f64>,
+        u: Vec<f64>,
+    ) -> Result<Samples, GpsError> {
         if x.len() != n * t * dx {
             return Err(GpsError::SampleShape {
                 what: "X",

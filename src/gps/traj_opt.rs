@@ -15,10 +15,13 @@ use nalgebra::{DMatrix, DVector};
 
 use super::GpsError;
 use super::config::GpsConfig;
-use crate::control::LinearGaussian;
 use super::cost::QuadCost;
 use super::dynamics::LinearDynamics;
-use super::linalg::{chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, gemm_at, gemm_bt, symmetrize};
+use super::linalg::{
+    chol_logdet, cholesky_in_place, cholesky_inverse_into, cholesky_solve_in_place, gemm_at,
+    gemm_bt, symmetrize,
+};
+use crate::control::LinearGaussian;
 
 /// Scratch memory of the trajectory optimiser for one (T, dX, dU); reuse across iterations.
 #[derive(Debug, Clone)]
@@ -168,10 +171,12 @@ pub fn lqr_backward(
         ws.quu_l.tr_solve_lower_triangular_mut(bias);
         bias.neg_mut();
         ws.vxx.copy_from(&ws.qtt.view((0, 0), (dx, dx)));
-        ws.vxx.gemm(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_mat[t], 1.0);
+        ws.vxx
+            .gemm(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_mat[t], 1.0);
         symmetrize(&mut ws.vxx);
         ws.vx.copy_from(&ws.qt.rows(0, dx));
-        ws.vx.gemv(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_vec[t], 1.0);
+        ws.vx
+            .gemv(1.0, &ws.qtt.view((0, dx), (dx, du)), &out.k_vec[t], 1.0);
         if !ws.vx.iter().all(|v| v.is_finite()) || !ws.vxx.iter().all(|v| v.is_finite()) {
             return Err(t);
         }
@@ -184,7 +189,9 @@ pub fn lqr_backward(
 pub fn forward_pass(ctrl: &LinearGaussian, dynamics: &LinearDynamics, ws: &mut TrajOptWorkspace) {
     let (dx, du) = (ws.dx, ws.du);
     ws.mu[0].rows_mut(0, dx).copy_from(&dynamics.x0_mean);
-    ws.sigma[0].view_mut((0, 0), (dx, dx)).copy_from(&dynamics.x0_cov);
+    ws.sigma[0]
+        .view_mut((0, 0), (dx, dx))
+        .copy_from(&dynamics.x0_cov);
     for t in 0..ws.t {
         let k = &ctrl.k_mat[t];
         {
@@ -220,7 +227,11 @@ pub fn forward_pass(ctrl: &LinearGaussian, dynamics: &LinearDynamics, ws: &mut T
 
 /// `sum_t max(0, E_{x ~ new}[KL(new(u|x) || prev(u|x))])` using the moments of the last
 /// [`forward_pass`] of `new` in `ws` (reference `traj_distr_kl`).
-pub fn kl_divergence(new: &LinearGaussian, prev: &LinearGaussian, ws: &mut TrajOptWorkspace) -> f64 {
+pub fn kl_divergence(
+    new: &LinearGaussian,
+    prev: &LinearGaussian,
+    ws: &mut TrajOptWorkspace,
+) -> f64 {
     let (dx, du) = (ws.dx, ws.du);
     let mut total = 0.0;
     for t in 0..ws.t {
@@ -236,7 +247,8 @@ pub fn kl_divergence(new: &LinearGaussian, prev: &LinearGaussian, ws: &mut TrajO
         ws.pv.gemv(1.0, p, &ws.vu, 0.0);
         let quad = ws.vu.dot(&ws.pv);
         // tr(P Kd Sxx Kd^T)
-        ws.ksx.gemm(1.0, &ws.kd, &ws.sigma[t].view((0, 0), (dx, dx)), 0.0);
+        ws.ksx
+            .gemm(1.0, &ws.kd, &ws.sigma[t].view((0, 0), (dx, dx)), 0.0);
         gemm_bt(&mut ws.uu, 1.0, &ws.ksx, &ws.kd, 0.0);
         let mut tr = 0.0;
         for i in 0..du {
@@ -250,7 +262,11 @@ pub fn kl_divergence(new: &LinearGaussian, prev: &LinearGaussian, ws: &mut TrajO
     total
 }
 
-fn check_inputs(quad: &QuadCost, dynamics: &LinearDynamics, prev: &LinearGaussian) -> Result<(), GpsError> {
+fn check_inputs(
+    quad: &QuadCost,
+    dynamics: &LinearDynamics,
+    prev: &LinearGaussian,
+) -> Result<(), GpsError> {
     let t = prev.t;
     if quad.c_mat.len() != t || dynamics.horizon() != t {
         return Err(GpsError::Controller {
@@ -315,7 +331,7 @@ pub fn optimise(
                         cur = eta0 + del;
                         del *= 2.0;
                         info.eta_increases += 1;
-                        if !(cur < cfg.max_eta) {
+                        if cur.is_nan() || cur >= cfg.max_eta {
                             return Err(GpsError::EtaDiverged {
                                 t,
                                 eta: cur,

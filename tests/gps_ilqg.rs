@@ -1,0 +1,152 @@
+//! The iLQG iteration on a synthetic arm-like linear system, and the initial controllers.
+
+use fitbench::control::Policy;
+use fitbench::gps::{
+    Cost, GpsConfig, IlqgState, InitConfig, SyntheticSystem, bench_ilqg, init_lqr, init_pd,
+};
+use fitbench::seed::SeedTree;
+use nalgebra::DVector;
+
+fn run(seed: u64, iterations: usize) -> Vec<fitbench::gps::IterationInfo> {
+    let tree = SeedTree::new(seed);
+    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
+    let horizon = 40;
+    let cfg = GpsConfig::default();
+    let goal: Vec<f64> = sys
+        .x0
+        .rows(sys.layout.points, 9)
+        .iter()
+        .map(|v| v + 0.05)
+        .collect();
+    let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon).unwrap();
+    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
+    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let mut infos = vec![];
+    for i in 0..iterations {
+        let samples = sys.rollouts(&ctrl, cfg.samples, tree, i as u64).unwrap();
+        let (next, info) = state.iterate(&samples, &cost, &ctrl).unwrap();
+        assert!(fitbench::gps::is_finite(&next));
+        infos.push(info);
+        ctrl = next;
+    }
+    // Cost of the final controller's samples.
+    let samples = sys.rollouts(&ctrl, cfg.samples, tree, 99).unwrap();
+    let q = fitbench::gps::quadratise(&cost, &samples).unwrap();
+    let mut last = infos[iterations - 1];
+    last.cost = q.mean_cost();
+    last.iteration = iterations;
+    infos.push(last);
+    infos
+}
+
+/// iLQG lowers the sampled cost on a system it can model exactly, meets its KL bounds, adapts
+/// the step from the second iteration, and is deterministic in the seed.
+#[test]
+fn ilqg_improves_the_cost_and_is_deterministic() {
+    let infos = run(3, 6);
+    let first = infos[0].cost;
+    let final_cost = infos.last().unwrap().cost;
+    assert!(
+        final_cost < first - 0.2 * first.abs(),
+        "cost {first} -> {final_cost}: {infos:#?}"
+    );
+    for (i, info) in infos.iter().take(6).enumerate() {
+        assert!(
+            info.kl <= 1.1 * info.kl_target || !info.converged,
+            "{info:?}"
+        );
+        assert_eq!(info.predicted_improvement.is_some(), i > 0);
+    }
+    assert!(
+        infos.iter().take(6).filter(|i| i.converged).count() >= 5,
+        "{infos:#?}"
+    );
+    assert!(
+        infos[1..6].iter().any(|i| i.step_mult != 1.0),
+        "step size adapts"
+    );
+    let again = run(3, 6);
+    for (a, b) in infos.iter().zip(&again) {
+        assert_eq!(a.cost.to_bits(), b.cost.to_bits());
+        assert_eq!(a.eta.to_bits(), b.eta.to_bits());
+    }
+}
+
+#[test]
+fn init_pd_holds_the_start() {
+    let cfg = InitConfig::default();
+    let x0: Vec<f64> = (0..32).map(|i| 0.1 * i as f64).collect();
+    let c = init_pd(&x0, 7, 10, &cfg).unwrap();
+    let mut u = vec![1.0; 7];
+    c.act(3, &x0, &[0.0; 7], &mut u);
+    assert!(u.iter().all(|v| v.abs() < 1e-12), "{u:?}");
+    assert_eq!(c.k_mat[0][(2, 2)], -10.0);
+    assert!((c.k_mat[0][(2, 9)] + 0.1).abs() < 1e-15);
+    assert_eq!(c.k_mat[0][(2, 20)], 0.0);
+    assert_eq!(c.cov[5][(1, 1)], 10.0);
+    // A joint displaced by +0.1 rad is pushed back with -g * 0.1 = -1 N m.
+    let mut x = x0.clone();
+    x[4] += 0.1;
+    c.act(0, &x, &[0.0; 7], &mut u);
+    assert!((u[4] + 1.0).abs() < 1e-12);
+}
+
+/// init_lqr holds the start (zero mean action at x0) and its closed loop on the guessed
+/// double-integrator dynamics pulls a displaced joint back.
+#[test]
+fn init_lqr_stabilises_the_guessed_dynamics() {
+    let cfg = InitConfig::default();
+    let acc: Vec<f64> = fitbench::gps::config::PR2_TORQUE_SCALE
+        .iter()
+        .map(|s| 1.0 / s)
+        .collect();
+    // At rest (qd = 0): holding q0 is then feasible.
+    let x0: Vec<f64> = (0..32)
+        .map(|i| {
+            if (7..14).contains(&i) {
+                0.0
+            } else {
+                0.05 * i as f64
+            }
+        })
+        .collect();
+    let dt = 0.05;
+    let horizon = 60;
+    let c = init_lqr(&x0, &acc, horizon, dt, &cfg).unwrap();
+    let mut u = vec![0.0; 7];
+    for t in [0, 30, horizon - 1] {
+        c.act(t, &x0, &[0.0; 7], &mut u);
+        assert!(u.iter().all(|v| v.abs() < 1e-9), "t={t}: {u:?}");
+    }
+    let mut x = DVector::from_column_slice(&x0);
+    x[0] += 0.2;
+    let d0 = 0.2;
+    for t in 0..horizon {
+        c.act(t, x.as_slice(), &[0.0; 7], &mut u);
+        for i in 0..7 {
+            let a = acc[i] * u[i];
+            x[i] += dt * x[7 + i] + dt * dt * a;
+            x[7 + i] += dt * a;
+        }
+    }
+    assert!(
+        (x[0] - x0[0]).abs() < 0.5 * d0,
+        "joint 0 still off by {}",
+        x[0] - x0[0]
+    );
+    for t in 0..horizon {
+        assert!(c.cov[t].clone().cholesky().is_some());
+    }
+}
+
+#[test]
+fn bench_report_is_complete() {
+    let r = bench_ilqg(SeedTree::new(1), 5).unwrap();
+    eprintln!("bench ilqg: {}", serde_json::to_string(&r).unwrap());
+    assert!(r.fit_ms > 0.0 && r.optimise_ms > 0.0 && r.iteration_ms >= r.fit_ms);
+    assert!(r.rounds >= 1);
+    let json = serde_json::to_value(r).unwrap();
+    for k in ["fit_ms", "optimise_ms", "iteration_ms"] {
+        assert!(json[k].is_number(), "{k}");
+    }
+}
