@@ -32,6 +32,8 @@ pub mod gps;
 pub mod robot;
 pub mod scene;
 pub mod seed;
+pub mod session;
 pub mod sim;
 pub mod task;
 pub mod tui;
+pub mod workbench;

@@ -427,14 +427,14 @@ impl LoadedTask {
                 "must be in [0, 1000]; the method uses 9",
             ));
         }
-        if let Some(g) = &c.g {
-            if g.iter().any(|v| !v.is_finite() || *v <= 0.0) {
-                return Err(self.invalid(
-                    "controller.g",
-                    format!("{g:?}"),
-                    "every gain must be positive and finite",
-                ));
-            }
+        if let Some(g) = &c.g
+            && g.iter().any(|v| !v.is_finite() || *v <= 0.0)
+        {
+            return Err(self.invalid(
+                "controller.g",
+                format!("{g:?}"),
+                "every gain must be positive and finite",
+            ));
         }
         let n = &s.noise;
         for (f, v, max) in [
