@@ -46,6 +46,12 @@ fn ilqg_improves_the_cost_and_is_deterministic() {
     let infos = run(3, 6);
     let first = infos[0].cost;
     let final_cost = infos.last().unwrap().cost;
+    for i in &infos {
+        eprintln!(
+            "iteration {}: cost {:.3} kl {:.3}/{:.3} eta {:.3e} step_mult {:.3} rounds {} em {}",
+            i.iteration, i.cost, i.kl, i.kl_target, i.eta, i.step_mult, i.rounds, i.em_iterations
+        );
+    }
     assert!(
         final_cost < first - 0.2 * first.abs(),
         "cost {first} -> {final_cost}: {infos:#?}"
