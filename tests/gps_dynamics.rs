@@ -191,4 +191,9 @@ fn degenerate_inputs_are_errors_or_floored() {
         prior.update(&other),
         Err(GpsError::Dimension { .. })
     ));
+    // A prior over another dimension is an error, not silently ignored.
+    assert!(matches!(
+        fit_dynamics(&other, Some(&prior), &cfg),
+        Err(GpsError::Dimension { .. })
+    ));
 }

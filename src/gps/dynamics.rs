@@ -210,7 +210,15 @@ pub fn fit_dynamics(
     };
     // Responsibilities of the prior's components for every (step, sample) point at once
     // (one matrix product); per step, the prior uses their mean over the step's points.
-    let prior = prior.filter(|p| p.gmm.as_ref().is_some_and(|g| g.dim() == d));
+    if let Some(g) = prior.and_then(|p| p.gmm.as_ref())
+        && g.dim() != d
+    {
+        return Err(GpsError::Dimension {
+            what: "dynamics prior dimension (2 dX + dU of its trajectories)",
+            got: g.dim(),
+            expected: d,
+        });
+    }
     let resp = prior.and_then(|p| p.gmm.as_ref()).map(|g| {
         let mut all = DMatrix::zeros(d, n * (tt - 1));
         for t in 0..tt - 1 {
