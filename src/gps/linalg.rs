@@ -1,0 +1,201 @@
+//! Small allocation-free dense linear-algebra helpers on nalgebra `DMatrix` buffers.
+//!
+//! nalgebra's dynamic `gemm` hands matrices larger than 5 x 5 to `matrixmultiply` using their
+//! strides, so a transposed *view* (swapped strides, no copy) multiplies at full speed without
+//! the allocation that `transpose()` makes. Below that size nalgebra 0.35's fallback
+//! (`axcpy_uninit`) takes the length of a strided column from its underlying slice and writes
+//! past the output: so strided views are only ever handed to `gemm` through [`gemm_at`] and
+//! [`gemm_bt`], which use them only on the `matrixmultiply` path and plain loops otherwise.
+//! The Cholesky routines work in place on caller buffers so the hot loops of the trajectory
+//! optimiser never allocate.
+
+use nalgebra::{DMatrix, Dyn, Matrix, MatrixView, Storage, StorageMut};
+
+/// nalgebra's threshold above which `gemm` on dynamic matrices uses `matrixmultiply`.
+const SMALL_DIM: usize = 5;
+
+fn big(r1: usize, c1: usize, r2: usize, c2: usize) -> bool {
+    r1 > SMALL_DIM && c1 > SMALL_DIM && r2 > SMALL_DIM && c2 > SMALL_DIM
+}
+
+/// `y = alpha A^T B + beta y` without allocating (`y`: a.ncols x b.ncols).
+pub fn gemm_at<SY, SB>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    alpha: f64,
+    a: &DMatrix<f64>,
+    b: &Matrix<f64, Dyn, Dyn, SB>,
+    beta: f64,
+) where
+    SY: StorageMut<f64, Dyn, Dyn>,
+    SB: Storage<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    assert!(
+        a.nrows() == b.nrows() && r1 == a.ncols() && c1 == b.ncols(),
+        "gemm_at: dimension mismatch"
+    );
+    if big(r1, c1, a.ncols(), a.nrows()) {
+        y.gemm(alpha, &tview(a), b, beta);
+    } else {
+        for j in 0..c1 {
+            for i in 0..r1 {
+                let mut s = 0.0;
+                for k in 0..a.nrows() {
+                    s += a[(k, i)] * b[(k, j)];
+                }
+                y[(i, j)] = if beta == 0.0 {
+                    alpha * s
+                } else {
+                    alpha * s + beta * y[(i, j)]
+                };
+            }
+        }
+    }
+}
+
+/// `y = alpha A B^T + beta y` without allocating (`y`: a.nrows x b.nrows).
+pub fn gemm_bt<SY, SA>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    alpha: f64,
+    a: &Matrix<f64, Dyn, Dyn, SA>,
+    b: &DMatrix<f64>,
+    beta: f64,
+) where
+    SY: StorageMut<f64, Dyn, Dyn>,
+    SA: Storage<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    assert!(
+        a.ncols() == b.ncols() && r1 == a.nrows() && c1 == b.nrows(),
+        "gemm_bt: dimension mismatch"
+    );
+    if big(r1, c1, a.nrows(), a.ncols()) {
+        y.gemm(alpha, a, &tview(b), beta);
+    } else {
+        for j in 0..c1 {
+            for i in 0..r1 {
+                let mut s = 0.0;
+                for k in 0..a.ncols() {
+                    s += a[(i, k)] * b[(j, k)];
+                }
+                y[(i, j)] = if beta == 0.0 {
+                    alpha * s
+                } else {
+                    alpha * s + beta * y[(i, j)]
+                };
+            }
+        }
+    }
+}
+
+/// A strided read-only view used for transposes.
+pub type TView<'a> = MatrixView<'a, f64, Dyn, Dyn, Dyn, Dyn>;
+
+/// The transpose of `a` as a strided view (no copy). Only for `gemm` on matrices larger than
+/// 5 x 5 (see the module documentation); use [`gemm_at`] / [`gemm_bt`].
+fn tview(a: &DMatrix<f64>) -> TView<'_> {
+    let (r, c) = a.shape();
+    if r == 0 || c == 0 {
+        return TView::from_slice_with_strides(&[], c, r, 1, 1);
+    }
+    TView::from_slice_with_strides(a.as_slice(), c, r, r, 1)
+}
+
+/// Replace `a` by `(a + a^T) / 2` in place (square `a`).
+pub fn symmetrize(a: &mut DMatrix<f64>) {
+    let n = a.nrows();
+    for j in 0..n {
+        for i in (j + 1)..n {
+            let m = 0.5 * (a[(i, j)] + a[(j, i)]);
+            a[(i, j)] = m;
+            a[(j, i)] = m;
+        }
+    }
+}
+
+/// In-place lower Cholesky factor of the symmetric matrix `a` (only the lower triangle is
+/// read); on success `a = L` with zeros above the diagonal. Returns false (and leaves `a`
+/// partly overwritten) if `a` is not numerically positive definite or holds non-finite values.
+pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let ljj = d.sqrt();
+        a[(j, j)] = ljj;
+        for i in (j + 1)..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = s / ljj;
+        }
+    }
+    for j in 1..n {
+        for i in 0..j {
+            a[(i, j)] = 0.0;
+        }
+    }
+    true
+}
+
+/// Solve `L L^T X = B` in place (`b` becomes `X`), `l` a lower Cholesky factor.
+pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    l.solve_lower_triangular_mut(b);
+    l.tr_solve_lower_triangular_mut(b);
+}
+
+/// `log det(L L^T)` from a lower Cholesky factor.
+pub fn chol_logdet(l: &DMatrix<f64>) -> f64 {
+    2.0 * (0..l.nrows()).map(|i| l[(i, i)].ln()).sum::<f64>()
+}
+
+/// The inverse of `L L^T` written into `out` (no allocation), `l` a lower Cholesky factor.
+pub fn cholesky_inverse_into(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    out.fill(0.0);
+    out.fill_diagonal(1.0);
+    cholesky_solve_in_place(l, out);
+    symmetrize(out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transposed_products_match_transpose_at_every_size() {
+        for (r, k, c) in [(7, 9, 8), (2, 3, 4), (9, 4, 7), (6, 6, 6), (1, 7, 1)] {
+            let a = DMatrix::from_fn(k, r, |i, j| (i as f64 + 1.0) * 0.3 - (j as f64) * 0.7);
+            let b = DMatrix::from_fn(k, c, |i, j| ((i * j) as f64).sin());
+            let mut y = DMatrix::from_element(r, c, 1.0);
+            gemm_at(&mut y, 2.0, &a, &b, 0.5);
+            let want = a.transpose() * &b * 2.0 + DMatrix::from_element(r, c, 0.5);
+            assert!((&y - want).amax() < 1e-12);
+            let bt = b.transpose();
+            let mut z = DMatrix::zeros(r, c);
+            gemm_bt(&mut z, 1.0, &a.transpose(), &bt, 0.0);
+            assert!((z - a.transpose() * &b).amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn cholesky_matches_and_rejects_indefinite() {
+        let m = DMatrix::from_fn(6, 6, |i, j| ((i + 2 * j) as f64).cos());
+        let spd = &m * m.transpose() + DMatrix::identity(6, 6);
+        let mut l = spd.clone();
+        assert!(cholesky_in_place(&mut l));
+        assert!((&l * l.transpose() - &spd).amax() < 1e-12);
+        let mut inv = DMatrix::zeros(6, 6);
+        cholesky_inverse_into(&l, &mut inv);
+        assert!((&inv * &spd - DMatrix::<f64>::identity(6, 6)).amax() < 1e-10);
+        assert!((chol_logdet(&l) - spd.determinant().ln()).abs() < 1e-10);
+        let mut bad = spd.clone();
+        bad[(3, 3)] = -5.0;
+        assert!(!cholesky_in_place(&mut bad));
+    }
+}
