@@ -1,0 +1,576 @@
+//! The application behind the TUI: it owns the [`Workbench`], runs every action as a job
+//! (one at a time, in the order asked), records each finished one through the session store
+//! exactly as `fitbench run` does ([`SessionWriter::record`]), loads a task's models once per
+//! content hash on a worker thread, and verifies stored sessions as jobs. Nothing here blocks
+//! on a job or touches the terminal: [`App::poll`] takes what is ready, every frame.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
+use std::sync::mpsc;
+use std::time::Instant;
+
+use super::data::{PlanData, TaskInfo, TrainData};
+use super::state::{Mode, UiCommand, UiState};
+use super::view3d::Camera;
+use super::views::{Header, ViewState};
+use crate::session::{RecordedSession, SessionError, SessionSummary, SessionWriter, Store};
+use crate::workbench::{
+    Action, JobEvent, JobHandle, Outcome, Progress, TaskState, Workbench, WorkbenchError,
+};
+
+/// A workbench action running as a job.
+struct Running {
+    handle: JobHandle,
+    started: Instant,
+    progress: Option<Progress>,
+}
+
+/// A `replay --verify` running on a worker thread.
+struct Verifying {
+    id: String,
+    rx: mpsc::Receiver<VerifyEvent>,
+    done: usize,
+    total: usize,
+}
+
+enum VerifyEvent {
+    Step(usize),
+    Done(Result<crate::session::replay::VerifyReport, String>),
+}
+
+/// Models being loaded for a task content hash.
+struct Loading {
+    hash: String,
+    rx: mpsc::Receiver<Result<TaskInfo, String>>,
+}
+
+/// A stored session opened for stepping through its recorded outcomes.
+#[derive(Debug, Clone)]
+pub struct ReplayView {
+    /// The session id.
+    pub id: String,
+    /// Its task, if any.
+    pub task: Option<String>,
+    /// What opened it and when.
+    pub front: String,
+    /// When it started.
+    pub started: String,
+    /// Whether it has no end record.
+    pub interrupted: bool,
+    /// Each action as a command with its recorded outcome or error message.
+    pub steps: Vec<(String, Result<Outcome, String>)>,
+}
+
+impl ReplayView {
+    /// The recorded outcomes of `s`, read without recomputing anything.
+    pub fn from_recorded(s: &RecordedSession) -> Result<ReplayView, SessionError> {
+        let outcomes = s.outcomes()?;
+        Ok(ReplayView {
+            id: s.id.clone(),
+            task: s.manifest.task.clone(),
+            front: s.manifest.front.clone(),
+            started: s.manifest.started.clone(),
+            interrupted: s.interrupted(),
+            steps: s
+                .records
+                .iter()
+                .map(|r| r.command.clone())
+                .zip(outcomes)
+                .collect(),
+        })
+    }
+}
+
+/// The TUI's application state; see the module documentation.
+pub struct App {
+    wb: Workbench,
+    writer: Option<SessionWriter>,
+    store: Option<Store>,
+    /// The UI state the key handler works on.
+    pub ui: UiState,
+    queue: VecDeque<Action>,
+    job: Option<Running>,
+    verify: Option<Verifying>,
+    loading: Option<Loading>,
+    scenes: HashMap<String, Arc<TaskInfo>>,
+    scene_error: Option<String>,
+    sessions: Vec<SessionSummary>,
+    replay: Option<ReplayView>,
+    plan: Option<PlanData>,
+    train: Option<TrainData>,
+    last: Option<String>,
+    quit: bool,
+}
+
+impl App {
+    /// A working session recorded in `store` (a new session opened by `front`), on a fresh
+    /// workbench with seed `seed`.
+    pub fn new(store: Store, seed: u64, front: &str) -> Result<App, SessionError> {
+        let wb = Workbench::new(seed);
+        let writer = store.create(wb.params().seed, front)?;
+        let mut app = App::blank(wb, Some(writer), Some(store));
+        app.refresh_sessions();
+        Ok(app)
+    }
+
+    /// A read-only view of stored session `id` (`fitbench tui --replay ID`): no actions run
+    /// and nothing is recorded.
+    pub fn replay_only(store: Store, id: &str) -> Result<App, SessionError> {
+        let s = store.read(id)?;
+        let mut app = App::blank(Workbench::new(s.manifest.seed), None, Some(store));
+        app.ui.read_only = true;
+        app.refresh_sessions();
+        app.ui.session_sel = app.sessions.iter().position(|x| x.id == s.id).unwrap_or(0);
+        app.open(&s)?;
+        app.ui.tab = super::state::Tab::Sessions;
+        Ok(app)
+    }
+
+    fn blank(wb: Workbench, writer: Option<SessionWriter>, store: Option<Store>) -> App {
+        App {
+            wb,
+            writer,
+            store,
+            ui: UiState::default(),
+            queue: VecDeque::new(),
+            job: None,
+            verify: None,
+            loading: None,
+            scenes: HashMap::new(),
+            scene_error: None,
+            sessions: Vec::new(),
+            replay: None,
+            plan: None,
+            train: None,
+            last: None,
+            quit: false,
+        }
+    }
+
+    /// The workbench.
+    pub fn workbench(&self) -> &Workbench {
+        &self.wb
+    }
+
+    /// The id of the session being recorded (None when read-only).
+    pub fn session_id(&self) -> Option<&str> {
+        self.writer.as_ref().map(|w| w.id())
+    }
+
+    /// True once the user asked to quit.
+    pub fn should_quit(&self) -> bool {
+        self.quit
+    }
+
+    /// True while a job, a verification or a model load runs, or actions wait.
+    pub fn busy(&self) -> bool {
+        self.job.is_some()
+            || self.verify.is_some()
+            || self.loading.is_some()
+            || !self.queue.is_empty()
+    }
+
+    /// The scene of the loaded task, once its models are loaded.
+    pub fn scene(&self) -> Option<&Arc<TaskInfo>> {
+        let hash = &self.wb.state().task.as_ref()?.content_hash;
+        self.scenes.get(hash)
+    }
+
+    /// Queue an action; it runs as a job after the ones before it.
+    pub fn submit(&mut self, action: Action) {
+        if self.ui.read_only {
+            self.ui.error(format!(
+                "`{action}`: this is a read-only replay; nothing can change"
+            ));
+            return;
+        }
+        self.queue.push_back(action);
+        self.pump();
+    }
+
+    /// Do what the key handler asked.
+    pub fn handle(&mut self, cmds: Vec<UiCommand>) {
+        for c in cmds {
+            match c {
+                UiCommand::Apply(a) => self.submit(a),
+                UiCommand::CancelJob => self.cancel(),
+                UiCommand::Quit => {
+                    self.queue.clear();
+                    self.cancel();
+                    self.quit = true;
+                }
+                UiCommand::RefreshSessions => self.refresh_sessions(),
+                UiCommand::OpenSession(i) => self.open_index(i),
+                UiCommand::VerifySession(i) => self.verify_index(i),
+            }
+        }
+        self.sync_ui();
+    }
+
+    fn cancel(&mut self) {
+        if let Some(j) = &self.job {
+            j.handle.cancel();
+            self.ui.info(format!("cancelling `{}`", j.handle.action()));
+        } else if self.verify.is_some() {
+            self.ui
+                .info("verification runs to its end (it cannot be cancelled)");
+        } else {
+            self.ui.info("no job is running");
+        }
+    }
+
+    fn pump(&mut self) {
+        if self.job.is_none()
+            && let Some(a) = self.queue.pop_front()
+        {
+            self.job = Some(Running {
+                handle: self.wb.spawn(a),
+                started: Instant::now(),
+                progress: None,
+            });
+        }
+        self.sync_ui();
+    }
+
+    /// Take whatever finished or progressed since the last call (never blocks).
+    pub fn poll(&mut self) {
+        let mut finished = None;
+        if let Some(j) = &mut self.job {
+            while let Some(ev) = j.handle.try_next() {
+                match ev {
+                    JobEvent::Progress(p) => j.progress = Some(p),
+                    JobEvent::Finished(f) => {
+                        finished = Some((f, j.started.elapsed().as_secs_f64()));
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some((f, wall)) = finished {
+            self.job = None;
+            let action = f.action().clone();
+            let result = self.wb.finish(*f);
+            self.record(&action, &result, wall);
+            self.after(&action, &result);
+            self.pump();
+        }
+        self.poll_loading();
+        self.poll_verify();
+        self.sync_ui();
+    }
+
+    /// Poll until nothing runs and nothing waits (for tests and benches; the TUI never calls it).
+    pub fn wait_idle(&mut self) {
+        while self.busy() {
+            self.poll();
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+
+    fn record(&mut self, action: &Action, result: &Result<Outcome, WorkbenchError>, wall: f64) {
+        if let Some(w) = &mut self.writer
+            && let Err(e) = w.record(&mut self.wb, None, action, result, wall)
+        {
+            self.ui
+                .error(format!("the session could not be recorded: {e}"));
+        }
+    }
+
+    fn after(&mut self, action: &Action, result: &Result<Outcome, WorkbenchError>) {
+        match result {
+            Ok(o) => {
+                let s = o.summary();
+                if o.is_failed_assertion() {
+                    self.ui.error(format!("assertion {s}"));
+                } else {
+                    self.ui.info(s.clone());
+                }
+                self.last = Some(s);
+                if matches!(o, Outcome::TaskLoaded(_)) {
+                    self.ensure_scene();
+                }
+            }
+            Err(e) => self.ui.error(format!("`{action}`: {e}")),
+        }
+    }
+
+    /// Start loading the models of the current task unless they are cached or loading.
+    fn ensure_scene(&mut self) {
+        let Some(ts) = self.wb.state().task.clone() else {
+            return;
+        };
+        if self.scenes.contains_key(&ts.content_hash)
+            || self
+                .loading
+                .as_ref()
+                .is_some_and(|l| l.hash == ts.content_hash)
+        {
+            self.reset_camera();
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let hash = ts.content_hash.clone();
+        let spawned = std::thread::Builder::new()
+            .name("fitbench-assets".into())
+            .spawn(move || {
+                let _ = tx.send(load_scene(&ts));
+            });
+        match spawned {
+            Ok(_) => {
+                self.scene_error = None;
+                self.loading = Some(Loading { hash, rx });
+            }
+            Err(e) => self.scene_error = Some(format!("cannot start a loader thread: {e}")),
+        }
+    }
+
+    fn reset_camera(&mut self) {
+        if let Some(s) = self.scene() {
+            let (c, hw) = s.framing();
+            self.ui.camera = Camera::looking_at(c, hw);
+        }
+    }
+
+    fn poll_loading(&mut self) {
+        let Some(l) = &self.loading else { return };
+        match l.rx.try_recv() {
+            Ok(r) => {
+                let hash = l.hash.clone();
+                self.loading = None;
+                match r {
+                    Ok(info) => {
+                        self.scenes.insert(hash, Arc::new(info));
+                        self.reset_camera();
+                    }
+                    Err(e) => self.scene_error = Some(e),
+                }
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.loading = None;
+                self.scene_error = Some("the model loader stopped without a result".into());
+            }
+        }
+    }
+
+    /// Read the session listing again.
+    pub fn refresh_sessions(&mut self) {
+        let Some(store) = &self.store else { return };
+        match store.list() {
+            Ok(l) => {
+                self.sessions = l.sessions;
+                if let Some(w) = l.warnings.first() {
+                    self.ui
+                        .error(format!("{} unreadable session(s): {w}", l.warnings.len()));
+                }
+            }
+            Err(e) => self.ui.error(e.to_string()),
+        }
+        self.ui.session_count = self.sessions.len();
+        self.ui.session_sel = self
+            .ui
+            .session_sel
+            .min(self.sessions.len().saturating_sub(1));
+    }
+
+    fn read_index(&mut self, i: usize) -> Option<RecordedSession> {
+        let id = self.sessions.get(i)?.id.clone();
+        let store = self.store.as_ref()?;
+        match store.read(&id) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                self.ui.error(e.to_string());
+                None
+            }
+        }
+    }
+
+    fn open(&mut self, s: &RecordedSession) -> Result<(), SessionError> {
+        let r = ReplayView::from_recorded(s)?;
+        self.ui.replay_len = r.steps.len();
+        self.ui.replay_pos = 0;
+        if r.steps.is_empty() {
+            self.ui.info(format!("session {} has no actions", r.id));
+        }
+        self.replay = Some(r);
+        Ok(())
+    }
+
+    fn open_index(&mut self, i: usize) {
+        if let Some(s) = self.read_index(i)
+            && let Err(e) = self.open(&s)
+        {
+            self.ui.error(e.to_string());
+        }
+    }
+
+    fn verify_index(&mut self, i: usize) {
+        if self.verify.is_some() {
+            self.ui.error("a verification is already running");
+            return;
+        }
+        let Some(s) = self.read_index(i) else { return };
+        let (tx, rx) = mpsc::channel();
+        let id = s.id.clone();
+        let total = s.records.len();
+        let spawned = std::thread::Builder::new()
+            .name("fitbench-verify".into())
+            .spawn(move || {
+                let step = tx.clone();
+                let r = crate::session::replay::verify(&s, &mut |i, _| {
+                    let _ = step.send(VerifyEvent::Step(i));
+                });
+                let _ = tx.send(VerifyEvent::Done(Ok(r)));
+            });
+        match spawned {
+            Ok(_) => {
+                self.verify = Some(Verifying {
+                    id,
+                    rx,
+                    done: 0,
+                    total,
+                })
+            }
+            Err(e) => self.ui.error(format!("cannot start the verification: {e}")),
+        }
+    }
+
+    fn poll_verify(&mut self) {
+        let Some(v) = &mut self.verify else { return };
+        let mut result = None;
+        loop {
+            match v.rx.try_recv() {
+                Ok(VerifyEvent::Step(i)) => v.done = i + 1,
+                Ok(VerifyEvent::Done(r)) => {
+                    result = Some(r);
+                    break;
+                }
+                Err(mpsc::TryRecvError::Empty) => break,
+                Err(mpsc::TryRecvError::Disconnected) => {
+                    result = Some(Err(
+                        "the verification thread stopped without a result".into()
+                    ));
+                    break;
+                }
+            }
+        }
+        let Some(r) = result else { return };
+        let id = v.id.clone();
+        self.verify = None;
+        match r {
+            Ok(rep) if rep.mismatches.is_empty() => self.ui.info(format!(
+                "session {id} verified: {} actions replayed, 0 mismatches (every outcome identical)",
+                rep.actions
+            )),
+            Ok(rep) => {
+                let m = &rep.mismatches[0];
+                self.ui.error(format!(
+                    "session {id}: {} mismatch(es); first at action {} (`{}`), field {}: recorded {}, recomputed {}",
+                    rep.mismatches.len(),
+                    m.index,
+                    m.command,
+                    m.path,
+                    m.recorded,
+                    m.recomputed
+                ))
+            }
+            Err(e) => self.ui.error(e),
+        }
+    }
+
+    /// Bring the UI's mirrored fields up to date.
+    fn sync_ui(&mut self) {
+        let st = self.wb.state();
+        self.ui.job_running = self.job.is_some() || self.verify.is_some() || !self.queue.is_empty();
+        if !self.ui.job_running && self.ui.mode == Mode::ConfirmQuit {
+            self.ui.mode = Mode::Normal;
+        }
+        self.ui.start = st.start.clone();
+        match &st.task {
+            Some(t) => {
+                if self.ui.starts.len() != t.task.spec.starts.len()
+                    || !t.task.spec.starts.keys().eq(self.ui.starts.iter())
+                {
+                    self.ui.starts = t.task.spec.starts.keys().cloned().collect();
+                }
+            }
+            None => self.ui.starts.clear(),
+        }
+        if self.replay.is_some() && self.ui.replay_len == 0 {
+            self.replay = None;
+        }
+        self.ui.plan_len = self.plan.as_ref().map_or(0, |p| p.ee.len());
+    }
+
+    /// What the views draw, borrowed from the application.
+    pub fn view(&self) -> ViewState<'_> {
+        let st = self.wb.state();
+        let task: Option<&Arc<TaskState>> = st.task.as_ref();
+        let job = if let Some(j) = &self.job {
+            Some((j.handle.action().to_string(), j.progress.clone()))
+        } else {
+            self.verify.as_ref().map(|v| {
+                (
+                    format!("verify {}", v.id),
+                    Some(Progress {
+                        phase: "replay".into(),
+                        done: v.done as u64,
+                        total: v.total as u64,
+                        message: String::new(),
+                    }),
+                )
+            })
+        };
+        ViewState {
+            ui: &self.ui,
+            header: Header {
+                task: task.map(|t| format!("{} ({})", t.task.spec.name, t.content_hash)),
+                start: st.start.clone(),
+                session: self.session_id().map(str::to_string).or_else(|| {
+                    self.replay
+                        .as_ref()
+                        .map(|r| format!("{} (read-only)", r.id))
+                }),
+                job,
+                queued: self.queue.len(),
+            },
+            params: &st.params,
+            scene: self.scene().map(|s| &**s),
+            scene_loading: self.loading.is_some(),
+            scene_error: self.scene_error.as_deref(),
+            plan: self.plan.as_ref(),
+            train: self.train.as_ref(),
+            sessions: &self.sessions,
+            replay: self.replay.as_ref(),
+            last: self.last.as_deref(),
+        }
+    }
+
+    /// End the session: cancel and drain a running job (recording it), and write the end
+    /// record. Returns the session id (None when read-only).
+    pub fn close(mut self) -> Result<Option<String>, SessionError> {
+        self.queue.clear();
+        if let Some(j) = self.job.take() {
+            j.handle.cancel();
+            let wall = j.started.elapsed().as_secs_f64();
+            let f = j.handle.wait(&mut |_| {});
+            let action = f.action().clone();
+            let result = self.wb.finish(f);
+            self.record(&action, &result, wall);
+        }
+        match self.writer.take() {
+            Some(w) => {
+                let id = w.id().to_string();
+                w.finish()?;
+                Ok(Some(id))
+            }
+            None => Ok(None),
+        }
+    }
+}
+
+/// Load a task's models and measure what the Task screen shows.
+fn load_scene(ts: &TaskState) -> Result<TaskInfo, String> {
+    let a = crate::scene::load_assets(&ts.task).map_err(|e| e.to_string())?;
+    Ok(TaskInfo::from_assets(&a, &ts.content_hash))
+}

@@ -1,0 +1,230 @@
+//! Plain data the views draw: what a task looks like (computed once per task content hash),
+//! and the shapes the Plan and Train views take (a reference trajectory, an iteration table),
+//! so wiring a later stage into the TUI is a conversion into these types.
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+
+use super::view3d::{Edge, feature_edges};
+use crate::cad::{AxialKind, AxialSegment, PartGeometry};
+use crate::scene::TaskAssets;
+
+/// One part of a task as the Task screen lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartSummary {
+    /// `fixed` or `grasped`.
+    pub role: &'static str,
+    /// The part's name from the task.
+    pub name: String,
+    /// The mesh file as a person would look for it.
+    pub file: String,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+    /// Convex pieces of the collision geometry (0 for a triangle mesh).
+    pub pieces: usize,
+    /// Collision approximation name.
+    pub collision: &'static str,
+    /// Bounding-box size (mm).
+    pub bbox_mm: [f64; 3],
+    /// Solid and bore stretches along the assembly axis (as `fitbench show` reports them).
+    pub profile: Vec<AxialSegment>,
+}
+
+/// A task as the Task screen shows it: figures and the wireframes, in world poses.
+#[derive(Debug, Clone)]
+pub struct TaskInfo {
+    /// Task name.
+    pub name: String,
+    /// One-line description.
+    pub description: String,
+    /// Where it came from.
+    pub origin: String,
+    /// Content hash (16 hex digits).
+    pub content_hash: String,
+    /// Designed diametral clearance (mm), if the task states it.
+    pub clearance_mm: Option<f64>,
+    /// Success threshold at t = T (mm).
+    pub success_mm: f64,
+    /// Reference points along the plan (steps).
+    pub t_traj: usize,
+    /// Reference points on the goal (steps).
+    pub t_final: usize,
+    /// Control period (s).
+    pub dt: f64,
+    /// Robot name.
+    pub robot: String,
+    /// Robot base and tip links.
+    pub chain: (String, String),
+    /// Degrees of freedom.
+    pub dof: usize,
+    /// The fixed part, then the grasped part.
+    pub parts: [PartSummary; 2],
+    /// The named starts with their descriptions and grasped-part world poses.
+    pub starts: Vec<(String, String, Isometry3<f64>)>,
+    /// World pose of the fixed part.
+    pub fixed_pose: Isometry3<f64>,
+    /// World pose of the grasped part at the goal.
+    pub goal_pose: Isometry3<f64>,
+    /// Feature edges of the fixed part (part frame, m).
+    pub fixed_edges: Vec<Edge>,
+    /// Feature edges of the grasped part (part frame, m).
+    pub grasped_edges: Vec<Edge>,
+    /// The three end-effector points (grasped-part frame, m).
+    pub ee_points: [Vector3<f64>; 3],
+}
+
+/// Feature-edge angle for the wireframes (deg): facets of a tessellated cylinder meet at
+/// less than this, so a cylinder shows its rims and not its facets.
+pub const EDGE_ANGLE_DEG: f64 = 35.0;
+
+fn summary(
+    role: &'static str,
+    g: &PartGeometry,
+    info: &crate::scene::PartInfo,
+    origin: Point3<f64>,
+    axis: Unit<Vector3<f64>>,
+) -> PartSummary {
+    PartSummary {
+        role,
+        name: info.name.clone(),
+        file: info.file.clone(),
+        triangles: info.report.triangles,
+        pieces: g.piece_count(),
+        collision: g.kind.name(),
+        bbox_mm: info.report.bbox_mm,
+        profile: crate::cad::axial_profile(g, &origin, &axis, 0.0005),
+    }
+}
+
+impl TaskInfo {
+    /// Everything the Task screen shows, from a task's loaded models (the same measurements
+    /// as `fitbench show`). `content_hash` is the workbench's hash of the task.
+    pub fn from_assets(a: &TaskAssets, content_hash: &str) -> TaskInfo {
+        let s = &a.task.spec;
+        let goal_rel = s.goal.pose.to_isometry();
+        let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
+        let fixed = summary(
+            "fixed",
+            &a.fixed,
+            &a.fixed_info,
+            Point3::from(goal_rel.translation.vector),
+            axis,
+        );
+        let grasped = summary(
+            "grasped",
+            &a.grasped,
+            &a.grasped_info,
+            Point3::origin(),
+            Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner()),
+        );
+        let fixed_pose = s.fixed.pose.to_isometry();
+        TaskInfo {
+            name: s.name.clone(),
+            description: s.description.clone(),
+            origin: a.task.display(),
+            content_hash: content_hash.to_string(),
+            clearance_mm: s.clearance_mm,
+            success_mm: s.success_mm,
+            t_traj: s.horizon.t_traj,
+            t_final: s.horizon.t_final,
+            dt: s.horizon.dt,
+            robot: a.robot.name.clone(),
+            chain: (s.robot.base_link.clone(), s.robot.tip_link.clone()),
+            dof: a.robot.dof(),
+            parts: [fixed, grasped],
+            starts: s
+                .starts
+                .iter()
+                .map(|(n, st)| (n.clone(), st.description.clone(), st.pose.to_isometry()))
+                .collect(),
+            goal_pose: s.goal_in_world(&fixed_pose),
+            fixed_pose,
+            fixed_edges: feature_edges(&a.fixed.mesh, EDGE_ANGLE_DEG),
+            grasped_edges: feature_edges(&a.grasped.mesh, EDGE_ANGLE_DEG),
+            ee_points: s.ee_points(),
+        }
+    }
+
+    /// The world pose of the grasped part at start `name`, if the task has it.
+    pub fn start_pose(&self, name: &str) -> Option<&Isometry3<f64>> {
+        self.starts.iter().find(|s| s.0 == name).map(|s| &s.2)
+    }
+
+    /// The three end-effector points at the goal, in the world (m).
+    pub fn goal_points(&self) -> [Point3<f64>; 3] {
+        self.ee_points.map(|p| self.goal_pose * Point3::from(p))
+    }
+
+    /// A point between the fixed part and the starts, and a half-width (m) that shows them
+    /// all: where the camera looks first.
+    pub fn framing(&self) -> (Point3<f64>, f64) {
+        let mut pts: Vec<Point3<f64>> = vec![
+            Point3::from(self.fixed_pose.translation.vector),
+            Point3::from(self.goal_pose.translation.vector),
+        ];
+        pts.extend(
+            self.starts
+                .iter()
+                .map(|s| Point3::from(s.2.translation.vector)),
+        );
+        let n = pts.len() as f64;
+        let c = Point3::from(pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
+        let r = pts.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
+        let size = self.parts[0].bbox_mm.iter().fold(0.0_f64, |a, b| a.max(*b)) * 1e-3;
+        (c, (r + size).max(0.02) * 1.1)
+    }
+}
+
+/// Text for a profile stretch: `bore  diameter 25.000 mm over 29.50 mm`.
+pub fn profile_line(seg: &AxialSegment) -> String {
+    format!(
+        "{} {:7.3} mm dia over {:6.2} mm",
+        match seg.kind {
+            AxialKind::Solid => "solid",
+            AxialKind::Bore => "bore ",
+        },
+        seg.diameter_mm,
+        seg.length_mm()
+    )
+}
+
+/// A reference trajectory for the Plan view: the three end-effector points per step (world,
+/// m); the first `t_traj` steps follow the plan, the rest sit on the goal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanData {
+    /// The points, one triple per step.
+    pub ee: Vec<[Point3<f64>; 3]>,
+    /// Steps along the plan (the rest are the T_final goal points).
+    pub t_traj: usize,
+    /// Control period (s), for the time axis.
+    pub dt: f64,
+}
+
+/// One iLQG iteration as the Train view's table lists it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterRow {
+    /// Mean cost of the iteration's rollouts.
+    pub cost: f64,
+    /// KL divergence of the update (nats per step).
+    pub kl: f64,
+    /// The dual variable eta.
+    pub eta: f64,
+    /// Step-size multiplier.
+    pub step_mult: f64,
+    /// Distance of the grasped part to its goal at t = T (mm).
+    pub final_distance_mm: f64,
+    /// Whether that distance is within the success threshold.
+    pub success: bool,
+}
+
+/// Policy-search progress for the Train view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainData {
+    /// The iterations so far.
+    pub rows: Vec<IterRow>,
+    /// Distance to the goal (mm) over time of the latest rollout, one value per step.
+    pub distance_mm: Vec<f64>,
+    /// Control period (s).
+    pub dt: f64,
+    /// Success threshold (mm).
+    pub success_mm: f64,
+}

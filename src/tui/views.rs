@@ -1,0 +1,872 @@
+//! The views: read-only functions of plain data. [`render`] draws the whole screen from a
+//! [`ViewState`]; the screen views ([`render_task`], [`render_plan`], [`render_train`],
+//! [`render_sessions`]) take only the data they draw, so a later stage is wired in by
+//! filling that data.
+
+use nalgebra::{Isometry3, Point3};
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::canvas::{Canvas, Context, Line as CLine, Points};
+use ratatui::widgets::{
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset, GraphType, Paragraph, Row, Table,
+    TableState, Tabs, Wrap,
+};
+
+use super::app::ReplayView;
+use super::data::{PlanData, TaskInfo, TrainData, profile_line};
+use super::state::{Mode, Tab, UiState};
+use super::view3d::{Camera, Edge};
+use crate::session::SessionSummary;
+use crate::workbench::{Outcome, Params, Progress, command};
+
+/// What the header shows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Header {
+    /// `peg (48242987801b474c)`.
+    pub task: Option<String>,
+    /// The chosen start.
+    pub start: Option<String>,
+    /// The session being recorded (or the one replayed).
+    pub session: Option<String>,
+    /// The running job and its latest progress.
+    pub job: Option<(String, Option<Progress>)>,
+    /// Actions waiting behind it.
+    pub queued: usize,
+}
+
+/// Everything the screen shows, borrowed.
+pub struct ViewState<'a> {
+    /// The UI's own state.
+    pub ui: &'a UiState,
+    /// The header line.
+    pub header: Header,
+    /// The workbench's parameters.
+    pub params: &'a Params,
+    /// The loaded task's scene, once loaded.
+    pub scene: Option<&'a TaskInfo>,
+    /// Models are being loaded.
+    pub scene_loading: bool,
+    /// Why the models could not be loaded.
+    pub scene_error: Option<&'a str>,
+    /// The plan, once the workbench has one.
+    pub plan: Option<&'a PlanData>,
+    /// Policy-search progress, once the workbench has some.
+    pub train: Option<&'a TrainData>,
+    /// Stored sessions, oldest first.
+    pub sessions: &'a [SessionSummary],
+    /// The opened stored session.
+    pub replay: Option<&'a ReplayView>,
+    /// The latest outcome's summary.
+    pub last: Option<&'a str>,
+}
+
+const FIXED: Color = Color::Gray;
+const START: Color = Color::Yellow;
+const GOAL: Color = Color::Green;
+const ACCENT: Color = Color::Cyan;
+
+/// Draw the whole screen.
+pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
+    let [head, tabs, body, msg, status] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(1),
+        Constraint::Min(3),
+        Constraint::Length(1),
+        Constraint::Length(1),
+    ])
+    .areas(area);
+    render_header(frame, head, &v.header);
+    render_tabs(frame, tabs, v.ui.tab);
+    match v.ui.tab {
+        Tab::Task => match v.scene {
+            Some(s) => render_task(
+                frame,
+                body,
+                s,
+                v.params,
+                v.ui.start.as_deref(),
+                &v.ui.camera,
+            ),
+            None => render_no_task(frame, body, v),
+        },
+        Tab::Plan => match (v.plan, v.scene) {
+            (Some(p), s) => render_plan(frame, body, s, p, &v.ui.camera, v.ui.plan_cursor),
+            (None, _) => render_missing(
+                frame,
+                body,
+                "Plan",
+                "plan",
+                "p",
+                "the geometric motion planner (disassembly search over the CAD, reversed into a reference trajectory)",
+            ),
+        },
+        Tab::Train => match v.train {
+            Some(t) => render_train(frame, body, t),
+            None => render_missing(
+                frame,
+                body,
+                "Train",
+                "train",
+                "t",
+                "policy search (iLQG guided by the plan, with the PD warm start)",
+            ),
+        },
+        Tab::Generalise => render_missing(
+            frame,
+            body,
+            "Generalise",
+            "generalise",
+            "g",
+            "generalisation (the network with soft attention over the plan)",
+        ),
+        Tab::Sessions => match v.replay {
+            Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
+            None => render_sessions(frame, body, v.sessions, v.ui.session_sel),
+        },
+    }
+    render_message(frame, msg, v);
+    render_status(frame, status, v.ui);
+    if v.ui.mode == Mode::Help {
+        render_help(frame, body);
+    }
+}
+
+fn bar(done: u64, total: u64, width: usize) -> String {
+    let f = if total == 0 {
+        0.0
+    } else {
+        (done as f64 / total as f64).clamp(0.0, 1.0)
+    };
+    let n = (f * width as f64).round() as usize;
+    format!("{}{}", "█".repeat(n), "░".repeat(width - n))
+}
+
+fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
+    let sep = Span::styled(" │ ", Style::new().fg(Color::DarkGray));
+    let mut spans = vec![
+        Span::styled(
+            "fitbench",
+            Style::new().fg(ACCENT).add_modifier(Modifier::BOLD),
+        ),
+        sep.clone(),
+    ];
+    spans.push(Span::raw(match &h.task {
+        Some(t) => format!("task {t}"),
+        None => "no task".into(),
+    }));
+    spans.push(sep.clone());
+    spans.push(Span::raw(format!(
+        "start {}",
+        h.start.as_deref().unwrap_or("-")
+    )));
+    spans.push(sep.clone());
+    match &h.job {
+        Some((a, p)) => {
+            let mut s = format!("▶ {a}");
+            if let Some(p) = p {
+                s += &format!(
+                    " {} {}/{} {}",
+                    p.phase,
+                    p.done,
+                    p.total,
+                    bar(p.done, p.total, 8)
+                );
+            }
+            if h.queued > 0 {
+                s += &format!(" (+{} queued)", h.queued);
+            }
+            spans.push(Span::styled(s, Style::new().fg(START)));
+        }
+        None => spans.push(Span::styled("idle", Style::new().fg(Color::DarkGray))),
+    }
+    spans.push(sep);
+    spans.push(Span::raw(format!(
+        "session {}",
+        h.session.as_deref().unwrap_or("-")
+    )));
+    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+}
+
+fn render_tabs(frame: &mut Frame, area: Rect, tab: Tab) {
+    let titles = Tab::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, t)| format!("{} {}", i + 1, t.title()));
+    frame.render_widget(
+        Tabs::new(titles)
+            .select(tab.index())
+            .highlight_style(
+                Style::new()
+                    .fg(ACCENT)
+                    .add_modifier(Modifier::BOLD | Modifier::REVERSED),
+            )
+            .divider("│"),
+        area,
+    );
+}
+
+fn render_message(frame: &mut Frame, area: Rect, v: &ViewState) {
+    let (text, style) = match (&v.ui.message, v.last) {
+        (Some(m), _) if m.error => (m.text.as_str(), Style::new().fg(Color::Red)),
+        (Some(m), _) => (m.text.as_str(), Style::new()),
+        (None, Some(l)) => (l, Style::new().fg(Color::DarkGray)),
+        (None, None) => ("", Style::new()),
+    };
+    frame.render_widget(Paragraph::new(Span::styled(text, style)), area);
+}
+
+fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
+    if ui.mode == Mode::Command {
+        let prefix = ":";
+        let width = area.width.saturating_sub(1) as usize;
+        let scroll = ui.input.visual_scroll(width);
+        let value: String = ui.input.value().chars().skip(scroll).collect();
+        let mut spans = vec![
+            Span::styled(prefix, Style::new().fg(ACCENT)),
+            Span::raw(value),
+        ];
+        if ui.completions.len() > 1 {
+            spans.push(Span::styled(
+                format!(
+                    "   ({}/{} completions)",
+                    ui.completion_idx + 1,
+                    ui.completions.len()
+                ),
+                Style::new().fg(Color::DarkGray),
+            ));
+        }
+        frame.render_widget(Paragraph::new(Line::from(spans)), area);
+        let x = area.x + 1 + (ui.input.visual_cursor().saturating_sub(scroll)) as u16;
+        frame.set_cursor_position((x.min(area.right().saturating_sub(1)), area.y));
+    } else {
+        frame.render_widget(
+            Paragraph::new(Span::styled(
+                ui.status_keys(),
+                Style::new().fg(Color::DarkGray),
+            )),
+            area,
+        );
+    }
+}
+
+/// The `?` overlay: every key, and the commands of the language.
+fn render_help(frame: &mut Frame, area: Rect) {
+    let w = area.width.min(76);
+    let h = area.height;
+    let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
+    let key = |k: &str, d: &str| {
+        Line::from(vec![
+            Span::styled(format!("{k:<14}"), Style::new().fg(ACCENT)),
+            Span::raw(d.to_string()),
+        ])
+    };
+    let mut lines = vec![
+        key(
+            "1-5, Tab",
+            "screens: Task, Plan, Train, Generalise, Sessions",
+        ),
+        key(":", "command line (Tab completes, Up/Down history)"),
+        key("s", "Task: the next start"),
+        key("arrows, hjkl", "Task/Plan: orbit the view; + and - zoom"),
+        key("[ ]", "Plan: move the time slider"),
+        key("Enter, v, r", "Sessions: open, verify, refresh the list"),
+        key("Esc", "cancel the running job; close a replay"),
+        key("q, :q", "quit (asks first while a job runs)"),
+        Line::raw(""),
+    ];
+    for c in command::COMMANDS {
+        lines.push(key(
+            c.usage.split_whitespace().next().unwrap_or(c.name),
+            c.usage,
+        ));
+    }
+    frame.render_widget(Clear, r);
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(" help (any key closes) ")),
+        r,
+    );
+}
+
+fn render_no_task(frame: &mut Frame, area: Rect, v: &ViewState) {
+    let text = if let Some(e) = v.scene_error {
+        Span::styled(
+            format!("the task's models could not be loaded: {e}"),
+            Style::new().fg(Color::Red),
+        )
+    } else if v.scene_loading || v.header.job.is_some() {
+        Span::raw("loading the task's models ...")
+    } else {
+        Span::raw("no task loaded: `:task peg` (or gear, u_shape, or a path to a task.toml)")
+    };
+    frame.render_widget(
+        Paragraph::new(text)
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(" Task ")),
+        area,
+    );
+}
+
+fn render_missing(frame: &mut Frame, area: Rect, title: &str, cmd: &str, key: &str, what: &str) {
+    let built = command::COMMANDS.iter().any(|c| c.name == cmd);
+    let text = if built {
+        format!("no {cmd} yet: press {key} or type :{cmd}")
+    } else {
+        format!("not built in this version: {what}. The workbench has no `{cmd}` action yet.")
+    };
+    frame.render_widget(
+        Paragraph::new(text)
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(format!(" {title} "))),
+        area,
+    );
+}
+
+/// View bounds for a canvas of `area` (Braille dots are about square): (x half, y half).
+fn bounds(area: Rect, half: f64) -> (f64, f64) {
+    let (w, h) = (area.width.max(1) as f64, area.height.max(1) as f64);
+    let r = w / (2.0 * h);
+    if r >= 1.0 {
+        (half * r, half)
+    } else {
+        (half, half / r)
+    }
+}
+
+fn draw_edges(
+    ctx: &mut Context,
+    edges: &[Edge],
+    pose: &Isometry3<f64>,
+    cam: &Camera,
+    color: Color,
+) {
+    for [a, b] in edges {
+        let (x1, y1) = cam.project(&(pose * a));
+        let (x2, y2) = cam.project(&(pose * b));
+        ctx.draw(&CLine::new(x1, y1, x2, y2, color));
+    }
+}
+
+/// The wireframe canvas: the fixed part, the grasped part at `start` and at the goal.
+fn parts_canvas<'a>(
+    s: &'a TaskInfo,
+    start: Option<&'a Isometry3<f64>>,
+    cam: &'a Camera,
+    area: Rect,
+    title: String,
+    extra: impl Fn(&mut Context) + 'a,
+) -> Canvas<'a, impl Fn(&mut Context) + 'a> {
+    let (xh, yh) = bounds(area, cam.half_width);
+    Canvas::default()
+        .block(Block::bordered().title(title))
+        .marker(Marker::Braille)
+        .x_bounds([-xh, xh])
+        .y_bounds([-yh, yh])
+        .paint(move |ctx| {
+            draw_edges(ctx, &s.fixed_edges, &s.fixed_pose, cam, FIXED);
+            draw_edges(ctx, &s.grasped_edges, &s.goal_pose, cam, GOAL);
+            if let Some(p) = start {
+                draw_edges(ctx, &s.grasped_edges, p, cam, START);
+            }
+            ctx.layer();
+            extra(ctx);
+        })
+}
+
+fn mm3(b: &[f64; 3]) -> String {
+    format!("{:.2} x {:.2} x {:.2} mm", b[0], b[1], b[2])
+}
+
+/// The Task screen: the parts and their fit, the robot, the starts, the parameters, and
+/// the wireframe of the fixed part and the grasped part at `start` and at the goal.
+pub fn render_task(
+    frame: &mut Frame,
+    area: Rect,
+    s: &TaskInfo,
+    params: &Params,
+    start: Option<&str>,
+    camera: &Camera,
+) {
+    let left_w = (area.width * 11 / 20).clamp(36.min(area.width), 64);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(10)]).areas(area);
+    let dim = Style::new().fg(Color::DarkGray);
+    let head = Style::new().add_modifier(Modifier::BOLD);
+    let mut lines = vec![
+        Line::from(vec![
+            Span::styled(s.name.clone(), head.fg(ACCENT)),
+            Span::raw(format!(": {}", s.description)),
+        ]),
+        Line::styled(format!("{}  content {}", s.origin, s.content_hash), dim),
+        Line::raw(format!(
+            "clearance {} · success within {} mm",
+            s.clearance_mm.map_or("-".into(), |c| format!("{c} mm")),
+            s.success_mm
+        )),
+        Line::raw(format!(
+            "T = {} + {} steps of {} s",
+            s.t_traj, s.t_final, s.dt
+        )),
+        Line::raw(format!(
+            "robot {}: {} -> {}, {} DoF",
+            s.robot, s.chain.0, s.chain.1, s.dof
+        )),
+    ];
+    for (p, color) in s.parts.iter().zip([FIXED, START]) {
+        lines.push(Line::from(vec![
+            Span::styled(format!("{} ", p.role), head.fg(color)),
+            Span::styled(format!("`{}` ", p.name), head),
+            Span::styled(p.file.clone(), dim),
+        ]));
+        lines.push(Line::raw(format!(
+            "  {}, {} tris, {} piece{} ({})",
+            mm3(&p.bbox_mm),
+            p.triangles,
+            p.pieces,
+            if p.pieces == 1 { "" } else { "s" },
+            p.collision
+        )));
+        for seg in &p.profile {
+            lines.push(Line::raw(format!("  {}", profile_line(seg))));
+        }
+    }
+    let mut sl = vec![Span::raw("starts ")];
+    for (n, _, _) in &s.starts {
+        if Some(n.as_str()) == start {
+            sl.push(Span::styled(
+                format!("▸{n} "),
+                Style::new().fg(START).add_modifier(Modifier::BOLD),
+            ));
+        } else {
+            sl.push(Span::raw(format!(" {n} ")));
+        }
+    }
+    lines.push(Line::from(sl));
+    if let Some(d) = start.and_then(|n| s.starts.iter().find(|x| x.0 == n)) {
+        lines.push(Line::styled(format!("  {}", d.1), dim));
+    }
+    lines.push(Line::raw(format!(
+        "kp {}  kd {}  samples {}  kl_step {}",
+        params.kp, params.kd, params.samples, params.kl_step
+    )));
+    lines.push(Line::raw(format!(
+        "t_traj {}  t_final {}  seed {}  method {}",
+        params.t_traj,
+        params.t_final,
+        params.seed,
+        params.method.name()
+    )));
+    frame.render_widget(
+        Paragraph::new(lines).block(Block::new().borders(Borders::RIGHT)),
+        left,
+    );
+    let sp = start.and_then(|n| s.start_pose(n));
+    let title = format!(
+        " fixed · {} · goal ",
+        match start {
+            Some(n) => format!("start {n}"),
+            None => "no start".into(),
+        }
+    );
+    frame.render_widget(parts_canvas(s, sp, camera, right, title, |_| {}), right);
+}
+
+/// The Plan view: the reference trajectory's three end-effector points over the parts
+/// (plan points as dots, the T_final goal points marked `◆`, the slider's step `●`), and a
+/// time slider.
+pub fn render_plan(
+    frame: &mut Frame,
+    area: Rect,
+    scene: Option<&TaskInfo>,
+    plan: &PlanData,
+    camera: &Camera,
+    cursor: usize,
+) {
+    let [canvas_area, slider] =
+        Layout::vertical([Constraint::Min(3), Constraint::Length(1)]).areas(area);
+    let n = plan.ee.len();
+    let cursor = cursor.min(n.saturating_sub(1));
+    let t_traj = plan.t_traj.min(n);
+    let path: Vec<(f64, f64)> = plan.ee[..t_traj]
+        .iter()
+        .flat_map(|tri| tri.iter().map(|p| camera.project(p)))
+        .collect();
+    let goal: Vec<(f64, f64)> = plan.ee[t_traj..]
+        .iter()
+        .flat_map(|tri| tri.iter().map(|p| camera.project(p)))
+        .collect();
+    let here: Vec<(f64, f64)> = plan
+        .ee
+        .get(cursor)
+        .map(|tri| tri.iter().map(|p| camera.project(p)).collect())
+        .unwrap_or_default();
+    let extra = move |ctx: &mut Context| {
+        for k in 0..3 {
+            for w in plan.ee[..t_traj].windows(2) {
+                let (a, b) = (camera.project(&w[0][k]), camera.project(&w[1][k]));
+                ctx.draw(&CLine::new(a.0, a.1, b.0, b.1, Color::Blue));
+            }
+        }
+        ctx.draw(&Points::new(&path, ACCENT));
+        ctx.layer();
+        if let Some(&(x, y)) = goal.first() {
+            ctx.print(x, y, Span::styled("◆", Style::new().fg(GOAL)));
+        }
+        for &(x, y) in goal.iter().skip(1).step_by(3).take(3) {
+            ctx.print(x, y, Span::styled("◆", Style::new().fg(GOAL)));
+        }
+        for &(x, y) in &here {
+            ctx.print(x, y, Span::styled("●", Style::new().fg(Color::Magenta)));
+        }
+    };
+    let title = format!(
+        " plan: {} steps along the plan, {} on the goal ",
+        t_traj,
+        n - t_traj
+    );
+    match scene {
+        Some(s) => frame.render_widget(
+            parts_canvas(s, None, camera, canvas_area, title, extra),
+            canvas_area,
+        ),
+        None => {
+            let (xh, yh) = bounds(canvas_area, camera.half_width);
+            frame.render_widget(
+                Canvas::default()
+                    .block(Block::bordered().title(title))
+                    .marker(Marker::Braille)
+                    .x_bounds([-xh, xh])
+                    .y_bounds([-yh, yh])
+                    .paint(extra),
+                canvas_area,
+            )
+        }
+    }
+    frame.render_widget(
+        Paragraph::new(time_slider(
+            cursor,
+            n,
+            t_traj,
+            plan.dt,
+            slider.width as usize,
+        )),
+        slider,
+    );
+}
+
+/// `t = 1.70 s  step 34/100  [━━━━━●─────]` with the plan/goal boundary marked `┃`.
+pub fn time_slider(cursor: usize, n: usize, t_traj: usize, dt: f64, width: usize) -> String {
+    let head = format!(
+        "t = {:.2} s  step {}/{}  ",
+        cursor as f64 * dt,
+        cursor + 1,
+        n
+    );
+    let w = width.saturating_sub(head.chars().count() + 2).max(4);
+    let pos = |i: usize| if n <= 1 { 0 } else { i * (w - 1) / (n - 1) };
+    let (c, b) = (pos(cursor), pos(t_traj.min(n.saturating_sub(1))));
+    let track: String = (0..w)
+        .map(|i| {
+            if i == c {
+                '●'
+            } else if i == b && t_traj < n {
+                '┃'
+            } else if i < c {
+                '━'
+            } else {
+                '─'
+            }
+        })
+        .collect();
+    format!("{head}[{track}]")
+}
+
+fn axis_labels(lo: f64, hi: f64, fmt: impl Fn(f64) -> String) -> Vec<Line<'static>> {
+    vec![
+        Line::raw(fmt(lo)),
+        Line::raw(fmt((lo + hi) / 2.0)),
+        Line::raw(fmt(hi)),
+    ]
+}
+
+fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if !lo.is_finite() {
+        (0.0, 1.0)
+    } else if hi - lo < 1e-12 {
+        (lo - 0.5, hi + 0.5)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// The Train view: cost per iteration, the distance to the goal over time with the success
+/// line, and the iterations table.
+pub fn render_train(frame: &mut Frame, area: Rect, t: &TrainData) {
+    let table_h = (t.rows.len() as u16 + 3).min(area.height / 2).max(4);
+    let [charts, table] =
+        Layout::vertical([Constraint::Min(5), Constraint::Length(table_h)]).areas(area);
+    let [left, right] =
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(charts);
+
+    let cost: Vec<(f64, f64)> = t
+        .rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (i as f64 + 1.0, r.cost))
+        .collect();
+    let (clo, chi) = range(cost.iter().map(|p| p.1));
+    let n = cost.len().max(2) as f64;
+    frame.render_widget(
+        Chart::new(vec![
+            Dataset::default()
+                .name("cost")
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(ACCENT))
+                .data(&cost),
+        ])
+        .block(Block::bordered().title(" cost per iteration "))
+        .x_axis(
+            Axis::default()
+                .title("iter")
+                .bounds([1.0, n])
+                .labels(axis_labels(1.0, n, |x| format!("{x:.0}"))),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([clo, chi])
+                .labels(axis_labels(clo, chi, |x| format!("{x:.3}"))),
+        ),
+        left,
+    );
+
+    let dist: Vec<(f64, f64)> = t
+        .distance_mm
+        .iter()
+        .enumerate()
+        .map(|(i, d)| (i as f64 * t.dt, *d))
+        .collect();
+    let tmax = (dist.len().max(2) - 1) as f64 * t.dt;
+    let (_, dhi) = range(dist.iter().map(|p| p.1).chain([t.success_mm * 2.0]));
+    let line = [(0.0, t.success_mm), (tmax, t.success_mm)];
+    let success = format!("{} mm", t.success_mm);
+    frame.render_widget(
+        Chart::new(vec![
+            Dataset::default()
+                .name("distance")
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(START))
+                .data(&dist),
+            Dataset::default()
+                .name(success)
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(GOAL))
+                .data(&line),
+        ])
+        .block(Block::bordered().title(" distance to goal (mm) "))
+        .x_axis(
+            Axis::default()
+                .title("t (s)")
+                .bounds([0.0, tmax])
+                .labels(axis_labels(0.0, tmax, |x| format!("{x:.1}"))),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([0.0, dhi])
+                .labels(axis_labels(0.0, dhi, |x| format!("{x:.1}"))),
+        ),
+        right,
+    );
+
+    let visible = table.height.saturating_sub(3) as usize;
+    let skip = t.rows.len().saturating_sub(visible);
+    let rows =
+        t.rows.iter().enumerate().skip(skip).map(|(i, r)| {
+            Row::new(vec![
+                Cell::from(format!("{}", i + 1)),
+                Cell::from(format!("{:.4}", r.cost)),
+                Cell::from(format!("{:.3}", r.kl)),
+                Cell::from(format!("{:.3}", r.eta)),
+                Cell::from(format!("{:.2}", r.step_mult)),
+                Cell::from(format!("{:.2}", r.final_distance_mm)),
+                Cell::from(if r.success { "yes" } else { "no" })
+                    .style(Style::new().fg(if r.success { GOAL } else { Color::Red })),
+            ])
+        });
+    let w = Constraint::Length(9);
+    frame.render_widget(
+        Table::new(
+            rows,
+            [
+                Constraint::Length(5),
+                Constraint::Length(11),
+                w,
+                w,
+                w,
+                Constraint::Length(11),
+                Constraint::Length(7),
+            ],
+        )
+        .header(
+            Row::new(["iter", "cost", "kl", "eta", "step", "final mm", "success"])
+                .style(Style::new().add_modifier(Modifier::BOLD)),
+        )
+        .block(Block::bordered().title(" iterations ")),
+        table,
+    );
+}
+
+fn short_time(rfc: &str) -> String {
+    rfc.get(..19).unwrap_or(rfc).replace('T', " ")
+}
+
+/// The Sessions screen: the stored sessions, the selected one highlighted.
+pub fn render_sessions(frame: &mut Frame, area: Rect, sessions: &[SessionSummary], sel: usize) {
+    let rows = sessions.iter().map(|s| {
+        Row::new(vec![
+            Cell::from(short_time(&s.started)),
+            Cell::from(s.task.clone().unwrap_or_else(|| "-".into())),
+            Cell::from(format!("{:>7}", s.actions)),
+            Cell::from(if s.interrupted {
+                "interrupted"
+            } else {
+                "finished"
+            })
+            .style(Style::new().fg(if s.interrupted { START } else { GOAL })),
+            Cell::from(s.id.clone()),
+        ])
+    });
+    let title = format!(
+        " {} stored session{} ",
+        sessions.len(),
+        if sessions.len() == 1 { "" } else { "s" }
+    );
+    let table = Table::new(
+        rows,
+        [
+            Constraint::Length(19),
+            Constraint::Length(10),
+            Constraint::Length(7),
+            Constraint::Length(11),
+            Constraint::Min(20),
+        ],
+    )
+    .header(
+        Row::new(["started (UTC)", "task", "actions", "state", "id"])
+            .style(Style::new().add_modifier(Modifier::BOLD)),
+    )
+    .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+    .highlight_symbol("▸")
+    .block(Block::bordered().title(title));
+    let mut st =
+        TableState::default().with_selected(if sessions.is_empty() { None } else { Some(sel) });
+    if sessions.is_empty() {
+        frame.render_widget(
+            Paragraph::new("no stored sessions yet").block(Block::bordered().title(" sessions ")),
+            area,
+        );
+    } else {
+        frame.render_stateful_widget(table, area, &mut st);
+    }
+}
+
+/// An opened session: its actions, the selected one highlighted, and its recorded outcome.
+pub fn render_replay(frame: &mut Frame, area: Rect, r: &ReplayView, pos: usize) {
+    let list_w = (area.width * 2 / 5).clamp(20.min(area.width), 48);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(list_w), Constraint::Min(10)]).areas(area);
+    let rows = r.steps.iter().enumerate().map(|(i, (c, res))| {
+        let mark = match res {
+            Ok(o) if o.is_failed_assertion() => Span::styled("✗", Style::new().fg(Color::Red)),
+            Ok(_) => Span::styled("✓", Style::new().fg(GOAL)),
+            Err(_) => Span::styled("!", Style::new().fg(Color::Red)),
+        };
+        Row::new(vec![
+            Cell::from(format!("{i:>3}")),
+            Cell::from(mark),
+            Cell::from(c.clone()),
+        ])
+    });
+    let title = format!(
+        " {} · {} · {} ",
+        r.id,
+        r.task.as_deref().unwrap_or("-"),
+        if r.interrupted {
+            "interrupted"
+        } else {
+            "finished"
+        }
+    );
+    let mut st = TableState::default().with_selected(Some(pos));
+    frame.render_stateful_widget(
+        Table::new(
+            rows,
+            [
+                Constraint::Length(3),
+                Constraint::Length(1),
+                Constraint::Min(10),
+            ],
+        )
+        .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+        .block(Block::bordered().title(title)),
+        left,
+        &mut st,
+    );
+    let mut lines = vec![Line::styled(
+        format!("opened by `{}` at {}", r.front, short_time(&r.started)),
+        Style::new().fg(Color::DarkGray),
+    )];
+    if let Some((c, res)) = r.steps.get(pos) {
+        lines.push(Line::styled(
+            format!("{pos}: {c}"),
+            Style::new().add_modifier(Modifier::BOLD),
+        ));
+        match res {
+            Ok(o) => {
+                lines.push(Line::raw(o.summary()));
+                lines.push(Line::styled(
+                    format!("kind {}", o.kind()),
+                    Style::new().fg(Color::DarkGray),
+                ));
+                lines.extend(outcome_fields(o));
+            }
+            Err(e) => lines.push(Line::styled(
+                format!("error: {e}"),
+                Style::new().fg(Color::Red),
+            )),
+        }
+    }
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title(format!(
+                " recorded outcome {}/{} ",
+                pos + 1,
+                r.steps.len()
+            ))),
+        right,
+    );
+}
+
+fn outcome_fields(o: &Outcome) -> Vec<Line<'static>> {
+    o.scalar_fields()
+        .into_iter()
+        .map(|(k, v)| Line::raw(format!("  {k} = {v}")))
+        .collect()
+}
+
+/// Project helper for tests and benches: where a world point lands in view coordinates.
+pub fn project(camera: &Camera, p: &Point3<f64>) -> (f64, f64) {
+    camera.project(p)
+}
