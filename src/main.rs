@@ -33,6 +33,15 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// The interactive workbench (the default with no subcommand): task, plan, train,
+    /// generalise and sessions screens; every change is recorded as a session.
+    Tui {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml (default: peg).
+        task: Option<String>,
+        /// Open stored session ID read-only, to step through its recorded outcomes.
+        #[arg(long, value_name = "ID", conflicts_with = "task")]
+        replay: Option<String>,
+    },
     /// Run a script of workbench commands non-interactively (one command per line; `help`
     /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
     Run {

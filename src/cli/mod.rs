@@ -4,6 +4,7 @@ mod cad;
 mod robot;
 pub mod session;
 mod task;
+mod tui;
 
 use crate::{Cli, Command, Exit};
 
@@ -37,6 +38,9 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             robot,
             force,
         }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
+        Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
+        // With no subcommand: the workbench on a terminal, the task list otherwise.
+        None if std::io::IsTerminal::is_terminal(&std::io::stdout()) => tui::tui(cli, None, None),
         None => task::tasks(false),
     }
 }

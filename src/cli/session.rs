@@ -30,7 +30,7 @@ pub enum SessionsAction {
 }
 
 /// The store chosen by `--sessions DIR`, else `FITBENCH_SESSIONS`, else the data directory.
-fn store(cli: &Cli) -> Result<Store, Exit> {
+pub fn store(cli: &Cli) -> Result<Store, Exit> {
     if let Some(d) = &cli.sessions {
         return Ok(Store::new(d));
     }

@@ -524,7 +524,13 @@ impl App {
         ViewState {
             ui: &self.ui,
             header: Header {
-                task: task.map(|t| format!("{} ({})", t.task.spec.name, t.content_hash)),
+                task: task.map(|t| {
+                    format!(
+                        "{} ({})",
+                        t.task.spec.name,
+                        t.content_hash.get(..8).unwrap_or(&t.content_hash)
+                    )
+                }),
                 start: st.start.clone(),
                 session: self.session_id().map(str::to_string).or_else(|| {
                     self.replay

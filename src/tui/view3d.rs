@@ -60,33 +60,75 @@ impl Camera {
 
 /// The feature edges of a mesh as pairs of vertex positions in the mesh frame: boundary edges
 /// and edges whose two faces meet at more than `angle_deg`.
+///
+/// Vertices are matched by position (to 0.1 um), and a face that coincides with an opposite
+/// face (where two convex pieces of a part touch) is inside the solid: such pairs cancel, so a
+/// part built from pieces draws as its outside only.
 pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<Edge> {
     use std::collections::HashMap;
     let cos_limit = angle_deg.to_radians().cos();
+    let key = |p: &Point3<f64>| {
+        let q = |x: f64| (x * 1e7).round() as i64;
+        [q(p.x), q(p.y), q(p.z)]
+    };
+    let mut ids: HashMap<[i64; 3], u32> = HashMap::new();
+    let mut pos: Vec<Point3<f64>> = Vec::new();
+    let canon: Vec<u32> = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            *ids.entry(key(p)).or_insert_with(|| {
+                pos.push(*p);
+                (pos.len() - 1) as u32
+            })
+        })
+        .collect();
     let normal = |t: &[u32; 3]| -> Option<Vector3<f64>> {
-        let p = |i: u32| mesh.vertices.get(i as usize).copied();
+        let p = |i: u32| pos.get(i as usize).copied();
         let (a, b, c) = (p(t[0])?, p(t[1])?, p(t[2])?);
         (b - a).cross(&(c - a)).try_normalize(1e-18)
     };
     let mut edges: HashMap<(u32, u32), Vec<Vector3<f64>>> = HashMap::new();
     for t in &mesh.triangles {
-        let Some(n) = normal(t) else { continue };
+        let Some(t) = t
+            .iter()
+            .map(|&i| canon.get(i as usize).copied())
+            .collect::<Option<Vec<u32>>>()
+        else {
+            continue;
+        };
+        let t = [t[0], t[1], t[2]];
+        let Some(n) = normal(&t) else { continue };
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
             edges.entry((a.min(b), a.max(b))).or_default().push(n);
         }
     }
+    let is_feature = |ns: &mut Vec<Vector3<f64>>| {
+        // Cancel coincident opposite faces (interfaces between pieces).
+        let mut i = 0;
+        while i < ns.len() {
+            match (i + 1..ns.len()).find(|&j| ns[i].dot(&ns[j]) < -0.9999) {
+                Some(j) => {
+                    ns.swap_remove(j);
+                    ns.swap_remove(i);
+                }
+                None => i += 1,
+            }
+        }
+        match ns.len() {
+            0 => false,
+            2 => ns[0].dot(&ns[1]) < cos_limit,
+            _ => true,
+        }
+    };
     let mut out: Vec<((u32, u32), Edge)> = edges
         .into_iter()
-        .filter(|(_, ns)| ns.len() != 2 || ns[0].dot(&ns[1]) < cos_limit)
-        .filter_map(|((a, b), _)| {
-            Some((
-                (a, b),
-                [
-                    *mesh.vertices.get(a as usize)?,
-                    *mesh.vertices.get(b as usize)?,
-                ],
-            ))
+        .filter_map(|((a, b), mut ns)| {
+            if !is_feature(&mut ns) {
+                return None;
+            }
+            Some(((a, b), [*pos.get(a as usize)?, *pos.get(b as usize)?]))
         })
         .collect();
     out.sort_by_key(|(k, _)| *k);
@@ -148,6 +190,25 @@ mod tests {
     fn a_cube_has_twelve_feature_edges() {
         // The diagonals of the faces are flat edges and must not be drawn.
         assert_eq!(feature_edges(&cube(), 20.0).len(), 12);
+    }
+
+    #[test]
+    fn two_cubes_sharing_a_face_draw_as_one_box() {
+        // A 2 x 1 x 1 box made of two unit cubes, each with its own vertices: the shared face
+        // is inside and must vanish, leaving the box's 12 edges (its long edges split in two,
+        // so 4 + 4 + 4 * 2 = 16 segments) and no edge around the interface square.
+        let a = cube();
+        let mut m = cube();
+        let n = m.vertices.len() as u32;
+        m.vertices
+            .extend(a.vertices.iter().map(|p| Point3::new(p.x + 1.0, p.y, p.z)));
+        m.triangles
+            .extend(a.triangles.iter().map(|t| [t[0] + n, t[1] + n, t[2] + n]));
+        let e = feature_edges(&m, 20.0);
+        assert_eq!(e.len(), 16);
+        let on_interface = |p: &Point3<f64>| (p.x - 1.0).abs() < 1e-12;
+        // Segments lying in the plane x = 1 would be the interface square's sides.
+        assert!(!e.iter().any(|[p, q]| on_interface(p) && on_interface(q)));
     }
 
     #[test]

@@ -25,7 +25,7 @@ use crate::workbench::{Outcome, Params, Progress, command};
 /// What the header shows.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Header {
-    /// `peg (48242987801b474c)`.
+    /// `peg (48242987)`: the name and the head of the content hash.
     pub task: Option<String>,
     /// The chosen start.
     pub start: Option<String>,
@@ -146,13 +146,14 @@ fn bar(done: u64, total: u64, width: usize) -> String {
 
 fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
     let sep = Span::styled(" │ ", Style::new().fg(Color::DarkGray));
-    let mut spans = vec![
-        Span::styled(
+    let mut spans = Vec::new();
+    if area.width >= 100 {
+        spans.push(Span::styled(
             "fitbench",
             Style::new().fg(ACCENT).add_modifier(Modifier::BOLD),
-        ),
-        sep.clone(),
-    ];
+        ));
+        spans.push(sep.clone());
+    }
     spans.push(Span::raw(match &h.task {
         Some(t) => format!("task {t}"),
         None => "no task".into(),
@@ -278,10 +279,10 @@ fn render_help(frame: &mut Frame, area: Rect) {
         Line::raw(""),
     ];
     for c in command::COMMANDS {
-        lines.push(key(
-            c.usage.split_whitespace().next().unwrap_or(c.name),
-            c.usage,
-        ));
+        lines.push(Line::from(vec![
+            Span::styled(format!(":{}  ", c.usage), Style::new().fg(ACCENT)),
+            Span::raw(c.doc),
+        ]));
     }
     frame.render_widget(Clear, r);
     frame.render_widget(
@@ -674,7 +675,7 @@ pub fn render_train(frame: &mut Frame, area: Rect, t: &TrainData) {
                 .style(Style::new().fg(GOAL))
                 .data(&line),
         ])
-        .block(Block::bordered().title(" distance to goal (mm) "))
+        .block(Block::bordered().title(format!(" to goal (mm) vs {} mm ", t.success_mm)))
         .x_axis(
             Axis::default()
                 .title("t (s)")
