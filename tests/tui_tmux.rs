@@ -1,0 +1,191 @@
+//! End to end in a real terminal: tmux runs the built `fitbench tui peg` with a temporary
+//! session store, keys are sent, the pane is captured and checked for the task's real numbers,
+//! the window is resized, `q` quits, and the session on disk replays with `--verify`.
+//! Skipped (with a message) when tmux is not installed.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_fitbench");
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn run(&self, args: &[&str]) -> Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux runs")
+    }
+
+    fn screen(&self) -> String {
+        String::from_utf8_lossy(&self.run(&["capture-pane", "-p"]).stdout).into_owned()
+    }
+
+    fn keys(&self, literal: &str) {
+        self.run(&["send-keys", "-l", literal]);
+    }
+
+    fn key(&self, name: &str) {
+        self.run(&["send-keys", name]);
+    }
+
+    /// Wait until the pane shows `what` (up to 60 s on a loaded machine).
+    fn wait_for(&self, what: &str) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.contains(what) {
+                return s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "the pane never showed `{what}`; it shows:\n{s}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
+    }
+}
+
+fn fitbench(dir: &Path, args: &[&str]) -> Output {
+    Command::new(BIN)
+        .env("FITBENCH_SESSIONS", dir)
+        .args(args)
+        .output()
+        .expect("fitbench runs")
+}
+
+#[test]
+fn tui_in_tmux_records_a_session_that_verifies() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    let t = Tmux {
+        socket: format!("fitbench-tui-{}-{nanos}", std::process::id()),
+    };
+    let cmd = format!(
+        "FITBENCH_SESSIONS='{}' '{BIN}' tui peg; echo EXIT=$?; sleep 60",
+        dir.path().display()
+    );
+    let out = t.run(&[
+        "new-session",
+        "-d",
+        "-x",
+        "160",
+        "-y",
+        "48",
+        "sh",
+        "-c",
+        &cmd,
+    ]);
+    assert!(out.status.success(), "tmux new-session: {out:?}");
+
+    // The real figures of the peg task (as `fitbench show peg` measures them).
+    let s = t.wait_for("24.51 x 24.51 x 46.00 mm");
+    assert!(
+        s.contains("80.00 x 80.00 x 40.00 mm, 1292 tris, 65 pieces"),
+        "{s}"
+    );
+    assert!(s.contains("bore   25.000 mm dia over  29.50 mm"), "{s}");
+    assert!(s.contains("robot fitarm: base -> palm, 7 DoF"), "{s}");
+    assert!(s.contains("clearance 0.5 mm"), "{s}");
+
+    t.keys(":start hard");
+    t.key("Enter");
+    let s = t.wait_for("▸hard");
+    assert!(s.contains("start hard"), "{s}");
+    t.keys(":set kp 60");
+    t.key("Enter");
+    let s = t.wait_for("kp: 50 -> 60 1/s^2");
+    assert!(s.contains("kp 60  kd 9"), "{s}");
+
+    // A resize redraws at the new size with the same state.
+    t.run(&["resize-window", "-x", "80", "-y", "24"]);
+    let s = t.wait_for("kp 60  kd 9");
+    assert!(s.lines().all(|l| l.chars().count() <= 80), "{s}");
+
+    t.key("q");
+    let s = t.wait_for("EXIT=");
+    assert!(s.contains("EXIT=0"), "{s}");
+    assert!(s.contains("recorded"), "{s}");
+
+    // The session is on disk, finished, with the three actions, and replays bit for bit.
+    let store = fitbench::session::Store::new(dir.path());
+    let listing = store.list().unwrap();
+    assert_eq!(listing.sessions.len(), 1, "{:?}", listing.sessions);
+    let sess = &listing.sessions[0];
+    assert!(!sess.interrupted);
+    let rec = store.read(&sess.id).unwrap();
+    let cmds: Vec<&str> = rec.records.iter().map(|r| r.command.as_str()).collect();
+    assert_eq!(cmds, ["task peg", "start hard", "set kp 60"]);
+    assert_eq!(rec.manifest.front, "tui");
+    assert_eq!(rec.manifest.params.kp, 60.0);
+    let v = fitbench(dir.path(), &["replay", &sess.id, "--verify"]);
+    assert!(v.status.success(), "replay --verify: {v:?}");
+    assert!(String::from_utf8_lossy(&v.stdout).contains("0 mismatches"));
+}
+
+#[test]
+fn replay_flag_opens_a_session_read_only() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("s.fbs");
+    std::fs::write(&script, "task peg\nstart easy\nset kd 7\n").unwrap();
+    let r = fitbench(dir.path(), &["run", script.to_str().unwrap()]);
+    assert!(r.status.success(), "{r:?}");
+    let store = fitbench::session::Store::new(dir.path());
+    let id = store.list().unwrap().sessions[0].id.clone();
+    let t = Tmux {
+        socket: format!("fitbench-tui-replay-{}", std::process::id()),
+    };
+    let cmd = format!(
+        "FITBENCH_SESSIONS='{}' '{BIN}' tui --replay {id}; echo EXIT=$?; sleep 60",
+        dir.path().display()
+    );
+    t.run(&[
+        "new-session",
+        "-d",
+        "-x",
+        "120",
+        "-y",
+        "30",
+        "sh",
+        "-c",
+        &cmd,
+    ]);
+    let s = t.wait_for("recorded outcome 1/3");
+    assert!(s.contains("(read-only)"), "{s}");
+    t.key("End");
+    let s = t.wait_for("recorded outcome 3/3");
+    assert!(s.contains("kd: 9 -> 7 1/s"), "{s}");
+    // An action is refused: nothing may change a replayed session.
+    t.keys(":set kp 1");
+    t.key("Enter");
+    t.wait_for("read-only replay");
+    t.key("q");
+    assert!(t.wait_for("EXIT=").contains("EXIT=0"));
+    assert_eq!(store.list().unwrap().sessions.len(), 1, "no new session");
+    assert_eq!(store.read(&id).unwrap().records.len(), 3);
+}
