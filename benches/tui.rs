@@ -1,0 +1,128 @@
+//! TUI responsiveness: one frame of each screen rendered at 160x48 (target < 10 ms), and the
+//! latency of handling a key (key handler, app, poll, and the frame it causes) while a
+//! workbench job runs, printed as median and 99th percentile before the criterion runs.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::Criterion;
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use fitbench::session::Store;
+use fitbench::tui::data::{IterRow, PlanData, TrainData};
+use fitbench::tui::views::{render_plan, render_train};
+use fitbench::tui::{App, Tab, on_key, render};
+use fitbench::workbench::Action;
+use nalgebra::Point3;
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+fn peg_app(dir: &std::path::Path) -> App {
+    let mut app = App::new(Store::new(dir), 0, "bench").expect("store");
+    app.submit(Action::LoadTask { task: "peg".into() });
+    app.wait_idle();
+    app
+}
+
+/// Key latency while a job runs: press `l` (orbit: the whole wireframe is redrawn) and time
+/// key handling plus the next frame, keeping a `task` job running behind it.
+fn key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
+    let key = KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE);
+    let mut times = Vec::new();
+    let mut with_job = 0;
+    for _ in 0..400 {
+        if !app.busy() {
+            app.submit(Action::LoadTask { task: "peg".into() });
+        }
+        let t0 = Instant::now();
+        let running = app.busy();
+        let cmds = on_key(&mut app.ui, key);
+        app.handle(cmds);
+        app.poll();
+        term.draw(|f| render(f, f.area(), &app.view()))
+            .expect("draw");
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        with_job += running as usize;
+    }
+    app.wait_idle();
+    times.sort_by(f64::total_cmp);
+    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+    println!(
+        "key latency with a job running (Task screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while a job ran)",
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        times.len()
+    );
+}
+
+fn main() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut app = peg_app(dir.path());
+    let mut term = Terminal::new(TestBackend::new(160, 48)).expect("terminal");
+    key_latency(&mut app, &mut term);
+
+    let scene = app.scene().expect("peg scene").clone();
+    let start = *scene.start_pose("easy").expect("easy");
+    let goal = scene.goal_points();
+    let plan = PlanData {
+        ee: (0..100)
+            .map(|i| {
+                let f = (i as f64 / 79.0).min(1.0);
+                [0, 1, 2].map(|k| {
+                    let a = start * Point3::from(scene.ee_points[k]);
+                    a + (goal[k] - a) * f
+                })
+            })
+            .collect(),
+        t_traj: 80,
+        dt: 0.05,
+    };
+    let train = TrainData {
+        rows: (0..50)
+            .map(|i| IterRow {
+                cost: (-0.1 * i as f64).exp(),
+                kl: 0.2,
+                eta: 1.0,
+                step_mult: 1.0,
+                final_distance_mm: 30.0 * (-0.2 * i as f64).exp(),
+                success: i > 20,
+            })
+            .collect(),
+        distance_mm: (0..100)
+            .map(|t| 50.0 * (-(t as f64) / 20.0).exp())
+            .collect(),
+        dt: 0.05,
+        success_mm: 2.0,
+    };
+
+    let mut c = Criterion::default().configure_from_args();
+    c.bench_function("frame_task_160x48", |b| {
+        b.iter(|| {
+            app.ui.camera.orbit(0.01, 0.0);
+            term.draw(|f| render(f, f.area(), &app.view()))
+                .expect("draw");
+            black_box(term.backend().buffer().area);
+        })
+    });
+    app.ui.tab = Tab::Sessions;
+    c.bench_function("frame_sessions_160x48", |b| {
+        b.iter(|| {
+            term.draw(|f| render(f, f.area(), &app.view()))
+                .expect("draw");
+        })
+    });
+    let cam = app.ui.camera;
+    c.bench_function("frame_plan_160x48", |b| {
+        b.iter(|| {
+            term.draw(|f| render_plan(f, f.area(), Some(&scene), &plan, &cam, 40))
+                .expect("draw");
+        })
+    });
+    c.bench_function("frame_train_160x48", |b| {
+        b.iter(|| {
+            term.draw(|f| render_train(f, f.area(), &train))
+                .expect("draw");
+        })
+    });
+    c.final_summary();
+}
