@@ -42,35 +42,6 @@ pub enum Command {
         #[arg(long, value_name = "ID", conflicts_with = "task")]
         replay: Option<String>,
     },
-    /// Run a script of workbench commands non-interactively (one command per line; `help`
-    /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
-    Run {
-        /// The script file (`.fbs`).
-        script: std::path::PathBuf,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
-    /// List recorded sessions, oldest first; `sessions show ID`, `sessions rm ID`.
-    Sessions {
-        /// Show or remove one session.
-        #[command(subcommand)]
-        action: Option<cli::session::SessionsAction>,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Print a recorded session, or re-execute it and compare every outcome (--verify).
-    Replay {
-        /// Session id (or the path of a session folder).
-        id: String,
-        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
-        #[arg(long)]
-        verify: bool,
-        /// One JSON document on stdout.
-        #[arg(long)]
-        json: bool,
-    },
     /// List the built-in tasks and any tasks/*/task.toml under the current directory.
     Tasks {
         /// One JSON document on stdout.
@@ -111,6 +82,28 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Plan from a start to the goal: RRT-Connect to the free end of a straight disassembly
+    /// motion found in the CAD, shortcut, time-parametrised into the reference the controllers
+    /// track. Each run plans against an estimate of the fixed part drawn with the task's noise.
+    Plan {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        task: String,
+        /// The start (default: easy).
+        #[arg(long)]
+        start: Option<String>,
+        /// The first seed; run k uses seed + k.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// How many runs (for timing and robustness figures).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Write the first run's reference trajectory as JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        out: Option<std::path::PathBuf>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Load a URDF's serial chain and report its joints, limits and collision meshes.
     ///
     /// With one obvious chain, base and tip are found by themselves; otherwise the error
@@ -148,6 +141,35 @@ pub enum Command {
         /// VHACD voxel resolution for `--collision decompose` (8-512).
         #[arg(long, default_value_t = 64)]
         resolution: u32,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a script of workbench commands non-interactively (one command per line; `help`
+    /// lists them). Exit 1 if an assertion failed, 2 on a bad line.
+    Run {
+        /// The script file (`.fbs`).
+        script: std::path::PathBuf,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List recorded sessions, oldest first; `sessions show ID`, `sessions rm ID`.
+    Sessions {
+        /// Show or remove one session.
+        #[command(subcommand)]
+        action: Option<cli::session::SessionsAction>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a recorded session, or re-execute it and compare every outcome (--verify).
+    Replay {
+        /// Session id (or the path of a session folder).
+        id: String,
+        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
+        #[arg(long)]
+        verify: bool,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,

@@ -1,6 +1,7 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
 mod cad;
+mod plan;
 mod robot;
 pub mod session;
 mod task;
@@ -38,6 +39,21 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             robot,
             force,
         }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
+        Some(Command::Plan {
+            task,
+            start,
+            seed,
+            repeat,
+            out,
+            json,
+        }) => plan::plan(
+            task,
+            start.as_deref(),
+            *seed,
+            *repeat,
+            out.as_deref(),
+            *json,
+        ),
         Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
         // With no subcommand: the workbench on a terminal, the task list otherwise.
         None if std::io::IsTerminal::is_terminal(&std::io::stdout()) => tui::tui(cli, None, None),
