@@ -179,10 +179,9 @@ fn sessions_screen_over_a_temporary_store() {
     let mask = |mut s: String| {
         for (i, x) in listed.iter().enumerate() {
             s = s.replace(&x.id, &format!("session-{i}-id-xxxxxx"));
-            s = s.replace(
-                &x.started[..19].replace('T', " "),
-                &format!("2026-01-0{} 00:00:00", i + 1),
-            );
+            // The replay view shows the opening time of the session.
+            // Sessions opened within one second share a time: mask them all alike.
+            s = s.replace(&x.started[..19].replace('T', " "), "2026-01-01 00:00:00");
         }
         s.replace(&own, "session-2-id-xxxxxx")
     };
@@ -197,4 +196,39 @@ fn sessions_screen_over_a_temporary_store() {
     assert!(s.contains("kp: 50 -> 60 1/s^2"), "{s}");
     insta::assert_snapshot!("replay_160x48", s);
     insta::assert_snapshot!("replay_80x24", mask(app_screen(&app, 80, 24)));
+}
+
+#[test]
+fn every_screen_draws_at_any_size_from_tiny_to_wide() {
+    // Resizing must never panic or spill: draw every screen, the help and the prompt at
+    // sizes from 1x1 up, each the full buffer and nothing outside it.
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    let scene = app.scene().expect("scene").clone();
+    let plan = plan_for(&scene);
+    let train = train_data();
+    for (w, h) in [
+        (1, 1),
+        (7, 3),
+        (20, 6),
+        (40, 12),
+        (80, 24),
+        (123, 37),
+        (240, 70),
+    ] {
+        for tab in Tab::ALL {
+            for mode in [Mode::Normal, Mode::Help, Mode::Command] {
+                app.ui.tab = tab;
+                app.ui.mode = mode;
+                let s = app_screen(&app, w, h);
+                assert_eq!(s.lines().count(), h as usize);
+            }
+        }
+        let s = screen(w, h, |f| {
+            render_plan(f, f.area(), Some(&scene), &plan, &app.ui.camera, 99)
+        });
+        assert_eq!(s.lines().count(), h as usize);
+        let s = screen(w, h, |f| render_train(f, f.area(), &train));
+        assert_eq!(s.lines().count(), h as usize);
+    }
 }
