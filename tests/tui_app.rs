@@ -87,3 +87,46 @@ fn a_bad_task_is_an_error_message_and_a_recorded_error() {
     assert_eq!(s.records.len(), 1);
     assert!(s.records[0].error.is_some());
 }
+
+#[test]
+fn a_cancelled_job_changes_nothing_and_is_not_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = App::new(Store::new(dir.path()), 0, "test").unwrap();
+    app.submit(Action::LoadTask { task: "peg".into() });
+    app.wait_idle();
+    app.submit(Action::LoadTask {
+        task: "gear".into(),
+    });
+    // Cancel at once: the job stops at its next check, or finishes first if it is quicker.
+    app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
+    app.wait_idle();
+    let task = app
+        .workbench()
+        .state()
+        .task
+        .as_ref()
+        .unwrap()
+        .task
+        .spec
+        .name
+        .clone();
+    let id = app.close().unwrap().unwrap();
+    let s = Store::new(dir.path()).read(&id).unwrap();
+    let cmds: Vec<&str> = s.records.iter().map(|r| r.command.as_str()).collect();
+    if task == "peg" {
+        assert_eq!(
+            cmds,
+            ["task peg"],
+            "cancelled: nothing changed, nothing recorded"
+        );
+    } else {
+        assert_eq!(
+            cmds,
+            ["task peg", "task gear"],
+            "finished before the cancel"
+        );
+    }
+    // Either way the session replays bit for bit.
+    let v = fitbench::session::replay::verify(&s, &mut |_, _| {});
+    assert!(v.mismatches.is_empty(), "{:?}", v.mismatches);
+}

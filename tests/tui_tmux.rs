@@ -184,6 +184,9 @@ fn replay_flag_opens_a_session_read_only() {
     t.keys(":set kp 1");
     t.key("Enter");
     t.wait_for("read-only replay");
+    // `v` re-verifies it as a job, as `replay --verify` does.
+    t.key("v");
+    t.wait_for("verified: 3 actions replayed, 0 mismatches");
     t.key("q");
     assert!(t.wait_for("EXIT=").contains("EXIT=0"));
     assert_eq!(store.list().unwrap().sessions.len(), 1, "no new session");

@@ -267,7 +267,13 @@ impl App {
         }
     }
 
+    /// Record a finished action in the session, as `fitbench run` does. A cancelled job
+    /// changed nothing and would not recur on replay (which runs every action to its end),
+    /// so it is not recorded.
     fn record(&mut self, action: &Action, result: &Result<Outcome, WorkbenchError>, wall: f64) {
+        if matches!(result, Err(WorkbenchError::Cancelled { .. })) {
+            return;
+        }
         if let Some(w) = &mut self.writer
             && let Err(e) = w.record(&mut self.wb, None, action, result, wall)
         {
@@ -289,6 +295,9 @@ impl App {
                 if matches!(o, Outcome::TaskLoaded(_)) {
                     self.ensure_scene();
                 }
+            }
+            Err(e @ WorkbenchError::Cancelled { .. }) => {
+                self.ui.info(format!("{e} (not recorded in the session)"))
             }
             Err(e) => self.ui.error(format!("`{action}`: {e}")),
         }
