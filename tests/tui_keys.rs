@@ -131,6 +131,29 @@ fn tabs_help_orbit_and_zoom() {
 }
 
 #[test]
+fn plan_key_and_time_slider() {
+    let mut ui = peg_ui();
+    on_key(&mut ui, k(KeyCode::Char('2')));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('p'))),
+        [UiCommand::Apply(Action::Plan)]
+    );
+    ui.plan_len = 100;
+    on_key(&mut ui, k(KeyCode::Char('}')));
+    on_key(&mut ui, k(KeyCode::Char(']')));
+    assert_eq!(ui.plan_cursor, 11);
+    for _ in 0..20 {
+        on_key(&mut ui, k(KeyCode::Char('}')));
+    }
+    assert_eq!(ui.plan_cursor, 99);
+    on_key(&mut ui, k(KeyCode::Char('[')));
+    assert_eq!(ui.plan_cursor, 98);
+    // `p` elsewhere is not a plan.
+    on_key(&mut ui, k(KeyCode::Char('1')));
+    assert!(on_key(&mut ui, k(KeyCode::Char('p'))).is_empty());
+}
+
+#[test]
 fn quit_asks_first_while_a_job_runs() {
     let mut ui = peg_ui();
     assert_eq!(on_key(&mut ui, k(KeyCode::Char('q'))), [UiCommand::Quit]);

@@ -65,8 +65,32 @@ fn unbuilt_screens_say_what_is_missing() {
     for tab in [Tab::Plan, Tab::Train, Tab::Generalise] {
         app.ui.tab = tab;
         let s = app_screen(&app, 80, 24);
-        assert!(s.contains("not built in this version"), "{s}");
+        if tab == Tab::Plan {
+            // The workbench has the plan action: the hint says how to make one.
+            assert!(s.contains("no plan yet: press p or type :plan"), "{s}");
+        } else {
+            assert!(s.contains("not built in this version"), "{s}");
+        }
         insta::assert_snapshot!(format!("missing_{}_80x24", tab.title()), s);
+    }
+}
+
+#[test]
+fn plan_screen_with_the_workbench_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    app.submit(Action::SetStart {
+        start: "hard".into(),
+    });
+    app.submit(Action::Plan);
+    app.wait_idle();
+    app.ui.tab = Tab::Plan;
+    app.ui.plan_cursor = 30;
+    for (w, h) in SIZES {
+        let s = app_screen(&app, w, h);
+        assert!(s.contains("plan: 80 steps along the plan, 20 on the goal"), "{s}");
+        assert!(s.contains("t = 1.50 s  step 31/100"), "{s}");
+        insta::assert_snapshot!(format!("plan_workbench_{w}x{h}"), s);
     }
 }
 

@@ -118,6 +118,15 @@ fn tui_in_tmux_records_a_session_that_verifies() {
     let s = t.wait_for("kp: 50 -> 60 1/s^2");
     assert!(s.contains("kp 60  kd 9"), "{s}");
 
+    // Plan from the hard start as a job, and show it with its time slider.
+    t.key("2");
+    t.key("p");
+    let s = t.wait_for("plan: 80 steps along the plan, 20 on the goal");
+    assert!(s.contains("step 1/100"), "{s}");
+    t.key("}");
+    t.wait_for("step 11/100");
+    t.key("1");
+
     // A resize redraws at the new size with the same state.
     t.run(&["resize-window", "-x", "80", "-y", "24"]);
     let s = t.wait_for("kp 60  kd 9");
@@ -136,7 +145,7 @@ fn tui_in_tmux_records_a_session_that_verifies() {
     assert!(!sess.interrupted);
     let rec = store.read(&sess.id).unwrap();
     let cmds: Vec<&str> = rec.records.iter().map(|r| r.command.as_str()).collect();
-    assert_eq!(cmds, ["task peg", "start hard", "set kp 60"]);
+    assert_eq!(cmds, ["task peg", "start hard", "set kp 60", "plan"]);
     assert_eq!(rec.manifest.front, "tui");
     assert_eq!(rec.manifest.params.kp, 60.0);
     let v = fitbench(dir.path(), &["replay", &sess.id, "--verify"]);

@@ -1,7 +1,7 @@
 //! The application behind the TUI: it owns the [`Workbench`], runs every action as a job
 //! (one at a time, in the order asked), records each finished one through the session store
-//! exactly as `fitbench run` does ([`SessionWriter::record`]), loads a task's models once per
-//! content hash on a worker thread, and verifies stored sessions as jobs. Nothing here blocks
+//! exactly as `fitbench run` does ([`SessionWriter::record`]), measures a task's models (the
+//! workbench loads them with the task) once per content hash on a worker thread, and verifies stored sessions as jobs. Nothing here blocks
 //! on a job or touches the terminal: [`App::poll`] takes what is ready, every frame.
 
 use std::collections::{HashMap, VecDeque};
@@ -97,6 +97,7 @@ pub struct App {
     sessions: Vec<SessionSummary>,
     replay: Option<ReplayView>,
     plan: Option<PlanData>,
+    plan_src: Option<Arc<crate::plan::Plan>>,
     train: Option<TrainData>,
     last: Option<String>,
     quit: bool,
@@ -141,6 +142,7 @@ impl App {
             sessions: Vec::new(),
             replay: None,
             plan: None,
+            plan_src: None,
             train: None,
             last: None,
             quit: false,
@@ -508,6 +510,19 @@ impl App {
         if self.replay.is_some() && self.ui.replay_len == 0 {
             self.replay = None;
         }
+        // The Plan view's data follows the workbench's latest plan.
+        if !match (&st.plan, &self.plan_src) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        } {
+            self.plan_src = st.plan.clone();
+            self.plan = st
+                .plan
+                .as_ref()
+                .map(|p| PlanData::from_reference(&p.reference));
+            self.ui.plan_cursor = 0;
+        }
         self.ui.plan_len = self.plan.as_ref().map_or(0, |p| p.ee.len());
     }
 
@@ -584,8 +599,7 @@ impl App {
     }
 }
 
-/// Load a task's models and measure what the Task screen shows.
+/// Measure what the Task screen shows from the models the workbench loaded with the task.
 fn load_scene(ts: &TaskState) -> Result<TaskInfo, String> {
-    let a = crate::scene::load_assets(&ts.task).map_err(|e| e.to_string())?;
-    Ok(TaskInfo::from_assets(&a, &ts.content_hash))
+    Ok(TaskInfo::from_assets(&ts.assets, &ts.content_hash))
 }

@@ -194,7 +194,7 @@ impl UiState {
                     "1-5/Tab screens  s next start  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
                 }
                 Tab::Plan => {
-                    "1-5/Tab screens  [ ] time  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
+                    "1-5/Tab screens  p plan  [ ] time  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
                 }
                 Tab::Sessions if self.replay_len > 0 => {
                     "Left/Right step  Home/End  Esc close  v verify  : command  ? help  q quit"
@@ -427,6 +427,15 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             return vec![UiCommand::Apply(Action::SetStart {
                 start: ui.starts[next].clone(),
             })];
+        }
+        KeyCode::Char('p') if ui.tab == Tab::Plan => {
+            return vec![UiCommand::Apply(Action::Plan)];
+        }
+        KeyCode::Char('{') if ui.tab == Tab::Plan => {
+            ui.plan_cursor = ui.plan_cursor.saturating_sub(10)
+        }
+        KeyCode::Char('}') if ui.tab == Tab::Plan => {
+            ui.plan_cursor = (ui.plan_cursor + 10).min(ui.plan_len.saturating_sub(1))
         }
         KeyCode::Char('[') if ui.tab == Tab::Plan => {
             ui.plan_cursor = ui.plan_cursor.saturating_sub(1)

@@ -272,7 +272,10 @@ fn render_help(frame: &mut Frame, area: Rect) {
         key(":", "command line (Tab completes, Up/Down history)"),
         key("s", "Task: the next start"),
         key("arrows, hjkl", "Task/Plan: orbit the view; + and - zoom"),
-        key("[ ]", "Plan: move the time slider"),
+        key(
+            "p, [ ] { }",
+            "Plan: plan from the start; time slider by 1 or 10 steps",
+        ),
         key("Enter, v, r", "Sessions: open, verify, refresh the list"),
         key("Esc", "cancel the running job; close a replay"),
         key("q, :q", "quit (asks first while a job runs)"),
