@@ -19,19 +19,24 @@ use ratatui::backend::TestBackend;
 fn peg_app(dir: &std::path::Path) -> App {
     let mut app = App::new(Store::new(dir), 0, "bench").expect("store");
     app.submit(Action::LoadTask { task: "peg".into() });
+    app.submit(Action::SetStart {
+        start: "hard".into(),
+    });
     app.wait_idle();
     app
 }
 
 /// Key latency while a job runs: press `l` (orbit: the whole wireframe is redrawn) and time
-/// key handling plus the next frame, keeping a `task` job running behind it.
+/// key handling plus the next frame, keeping a `plan` job (RRT-Connect and the reference,
+/// about 0.2 s) running behind it.
 fn key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     let key = KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE);
     let mut times = Vec::new();
     let mut with_job = 0;
     for _ in 0..400 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
         if !app.busy() {
-            app.submit(Action::LoadTask { task: "peg".into() });
+            app.submit(Action::Plan);
         }
         let t0 = Instant::now();
         let running = app.busy();

@@ -88,7 +88,10 @@ fn plan_screen_with_the_workbench_plan() {
     app.ui.plan_cursor = 30;
     for (w, h) in SIZES {
         let s = app_screen(&app, w, h);
-        assert!(s.contains("plan: 80 steps along the plan, 20 on the goal"), "{s}");
+        assert!(
+            s.contains("plan: 80 steps along the plan, 20 on the goal"),
+            "{s}"
+        );
         assert!(s.contains("t = 1.50 s  step 31/100"), "{s}");
         insta::assert_snapshot!(format!("plan_workbench_{w}x{h}"), s);
     }
