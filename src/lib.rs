@@ -27,11 +27,13 @@
 #![warn(missing_docs)]
 
 pub mod cad;
+pub mod control;
 pub mod plan;
 pub mod robot;
 pub mod scene;
 pub mod seed;
 pub mod session;
+pub mod sim;
 pub mod task;
 pub mod tui;
 pub mod workbench;
