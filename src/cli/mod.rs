@@ -5,6 +5,7 @@ mod plan;
 mod robot;
 pub mod session;
 mod task;
+mod tui;
 
 use crate::{Cli, Command, Exit};
 
@@ -53,6 +54,9 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             out.as_deref(),
             *json,
         ),
+        Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
+        // With no subcommand: the workbench on a terminal, the task list otherwise.
+        None if std::io::IsTerminal::is_terminal(&std::io::stdout()) => tui::tui(cli, None, None),
         None => task::tasks(false),
     }
 }
