@@ -104,6 +104,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Measure the hot paths on this machine: the simulation in contact, the planner, one
+    /// iLQG iteration. Figures are wall-clock and, where the OS gives it, CPU time (which a
+    /// loaded machine does not inflate).
+    Bench {
+        /// What to measure: sim, plan, ilqg or all.
+        #[arg(default_value = "all")]
+        what: String,
+        /// The task for sim and plan.
+        #[arg(long, default_value = "peg")]
+        task: String,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Load a URDF's serial chain and report its joints, limits and collision meshes.
     ///
     /// With one obvious chain, base and tip are found by themselves; otherwise the error

@@ -353,3 +353,82 @@ fn new_task_drafts_a_reachable_task_from_assembly_frame_cad() {
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
+
+#[test]
+fn robot_rejects_garbage_and_truncated_urdfs() {
+    let urdf = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/robots/fitarm.urdf"),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.urdf");
+    for cut in [0, 1, 100, urdf.len() / 3, urdf.len() / 2, urdf.len() - 20] {
+        std::fs::write(&p, &urdf.as_bytes()[..cut]).unwrap();
+        let out = fitbench()
+            .args([
+                "robot",
+                p.to_str().unwrap(),
+                "--base",
+                "base",
+                "--tip",
+                "palm",
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "cut {cut}: {err}");
+        assert!(
+            err.contains("bad.urdf") && !err.contains("panicked"),
+            "cut {cut}: {err}"
+        );
+    }
+    std::fs::write(&p, [0xffu8, 0xfe, 0, 1, 2]).unwrap();
+    let out = fitbench()
+        .args(["robot", p.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = fitbench()
+        .args(["robot", "/no/such.urdf"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such.urdf"));
+}
+
+#[test]
+fn plan_cli_reports_and_writes_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("ref.json");
+    let out = fitbench()
+        .args([
+            "plan",
+            "peg",
+            "--start",
+            "easy",
+            "--repeat",
+            "2",
+            "--out",
+            out_file.to_str().unwrap(),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["runs"], 2);
+    assert_eq!(v["solved"], 2);
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&out_file).unwrap()).unwrap();
+    assert_eq!(r["q"].as_array().unwrap().len(), 100);
+    assert_eq!(r["ee"].as_array().unwrap().len(), 100);
+    let bad = fitbench()
+        .args(["plan", "peg", "--start", "sideways"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("sideways"));
+}

@@ -1,5 +1,6 @@
 //! Subcommand handlers, one module per area. Each returns `Result<(), Exit>`.
 
+mod bench;
 mod cad;
 mod plan;
 mod robot;
@@ -57,6 +58,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
         Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
         // With no subcommand: the workbench on a terminal, the task list otherwise.
         None if std::io::IsTerminal::is_terminal(&std::io::stdout()) => tui::tui(cli, None, None),
+        Some(Command::Bench { what, task, json }) => bench::bench(what, task, *json, cli.quiet),
         None => task::tasks(false),
     }
 }

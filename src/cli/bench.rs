@@ -1,0 +1,96 @@
+//! `fitbench bench [sim|plan|ilqg|all]`: the speed figures of the hot paths on this machine.
+
+use fitbench::plan::{ReportOptions, plan_report};
+use fitbench::seed::SeedTree;
+use fitbench::task::LoadedTask;
+use serde::Serialize;
+
+use super::print_json;
+use crate::Exit;
+
+#[derive(Serialize, Default)]
+struct BenchOut {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sim: Option<fitbench::sim::bench::SimBenchReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plan: Option<fitbench::plan::PlanReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ilqg: Option<fitbench::gps::ilqg::IlqgBenchReport>,
+}
+
+/// `fitbench bench WHAT [--task T] [--json]`.
+pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit> {
+    let all = what == "all";
+    if !matches!(what, "sim" | "plan" | "ilqg" | "all") {
+        return Err(Exit::bad_input(format!(
+            "bench {what}: unknown; use sim, plan, ilqg or all (the network bench comes with the network)"
+        )));
+    }
+    let t = LoadedTask::load(task).map_err(Exit::bad_input)?;
+    let mut out = BenchOut::default();
+    let note = |s: &str| {
+        if !quiet && !json {
+            eprintln!("{s}");
+        }
+    };
+    if all || what == "sim" {
+        note("sim: a 5 s rollout of a PD controller pushing the part into contact ...");
+        let r = fitbench::sim::bench::run(&t).map_err(Exit::bad_input)?;
+        if !json {
+            println!(
+                "sim ({}): {:.0} physics steps/s, {:.1}x realtime (wall), {} (CPU); 5 s rollout {:.0} ms; {:.1} contacts per step, in contact {:.0}% of steps; clone {:.0} us; state hash {:016x}",
+                r.task,
+                r.steps_per_s,
+                r.realtime_factor,
+                r.realtime_factor_cpu
+                    .map(|f| format!("{f:.1}x"))
+                    .unwrap_or_else(|| "-".into()),
+                r.rollout_ms,
+                r.contacts_mean,
+                r.contact_fraction * 100.0,
+                r.clone_us,
+                r.final_state_hash
+            );
+        }
+        out.sim = Some(r);
+    }
+    if all || what == "plan" {
+        note("plan: 20 runs from the hard start ...");
+        let opts = ReportOptions {
+            start: Some("hard".into()),
+            seed: 0,
+            repeat: 20,
+            ..ReportOptions::default()
+        };
+        let (r, _) = plan_report(&t, &opts, None).map_err(Exit::bad_input)?;
+        if !json {
+            println!(
+                "plan ({} from {}): {}/{} solved, median {:.1} ms, p90 {:.1} ms",
+                r.task, r.start, r.solved, r.runs, r.median_ms, r.p90_ms
+            );
+        }
+        out.plan = Some(r);
+    }
+    if all || what == "ilqg" {
+        note("ilqg: iterations on synthetic samples (dX = 32, dU = 7, T = 100, N = 5) ...");
+        let r = fitbench::gps::ilqg::bench_ilqg(SeedTree::new(0), 5).map_err(Exit::failed)?;
+        if !json {
+            println!(
+                "ilqg: fit {:.1} ms, optimise {:.1} ms, iteration {:.1} ms (CPU {}), {} eta rounds, {} EM iterations",
+                r.fit_ms,
+                r.optimise_ms,
+                r.iteration_ms,
+                r.iteration_cpu_ms
+                    .map(|v| format!("{v:.1} ms"))
+                    .unwrap_or_else(|| "-".into()),
+                r.rounds,
+                r.em_iterations
+            );
+        }
+        out.ilqg = Some(r);
+    }
+    if json {
+        print_json(&out)?;
+    }
+    Ok(())
+}
