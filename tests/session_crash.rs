@@ -139,3 +139,68 @@ fn a_killed_fitbench_run_replays_what_it_recorded() {
     let n = kill_while_recording(cmd, &store, 200);
     assert!((200..20_001).contains(&n), "{n}");
 }
+
+/// The case: SIGKILL in the middle of a long action (`ilqg 200` on the built-in peg,
+/// minutes of rollouts). Every action completed before it (task, start, plan) is in the log
+/// and replays; the killed action left no line; the session lists as interrupted.
+#[test]
+fn a_kill_in_the_middle_of_ilqg_keeps_every_completed_action() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("train.fbs");
+    std::fs::write(&path, "task peg\nstart easy\nplan\nilqg 200\n").unwrap();
+    let store = dir.path().join("store");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fitbench"));
+    cmd.arg("--quiet")
+        .arg("--sessions")
+        .arg(&store)
+        .arg("run")
+        .arg(&path);
+    let mut child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start fitbench run");
+    let t0 = Instant::now();
+    // Wait until the three quick actions are recorded, then give ilqg time to be mid-way.
+    loop {
+        let n = std::fs::read_dir(&store)
+            .ok()
+            .and_then(|rd| {
+                rd.flatten()
+                    .map(|e| e.path().join("log.jsonl"))
+                    .find(|p| p.is_file())
+            })
+            .and_then(|p| std::fs::read(p).ok())
+            .map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count());
+        if n >= 3 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "task, start and plan were not recorded in 120 s"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "fitbench run ended before the kill"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "ilqg 200 finished before the kill"
+    );
+    child.kill().expect("SIGKILL");
+    let _ = child.wait();
+    let listing = Store::new(&store).list().unwrap();
+    assert_eq!(listing.sessions.len(), 1);
+    assert!(listing.sessions[0].interrupted);
+    let s = Store::new(&store).read(&listing.sessions[0].id).unwrap();
+    assert_eq!(
+        s.records.len(),
+        3,
+        "task, start and plan, and nothing of the killed ilqg"
+    );
+    let r = replay::verify(&s, &mut |_, _| {});
+    assert!(r.mismatches.is_empty(), "{:?}", r.mismatches.first());
+}

@@ -68,6 +68,8 @@ fn unbuilt_screens_say_what_is_missing() {
         if tab == Tab::Plan {
             // The workbench has the plan action: the hint says how to make one.
             assert!(s.contains("no plan yet: press p or type :plan"), "{s}");
+        } else if tab == Tab::Train {
+            assert!(s.contains("no ilqg yet: press n or type :ilqg"), "{s}");
         } else {
             assert!(s.contains("not built in this version"), "{s}");
         }
@@ -258,4 +260,17 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
         let s = screen(w, h, |f| render_train(f, f.area(), &train));
         assert_eq!(s.lines().count(), h as usize);
     }
+}
+
+#[test]
+fn train_screen_shows_the_workbench_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    app.submit(Action::Plan);
+    app.submit(Action::Ilqg { n: 1 });
+    app.wait_idle();
+    app.ui.tab = Tab::Train;
+    let s = app_screen(&app, 160, 48);
+    assert!(!s.contains("no ilqg yet"), "{s}");
+    assert!(s.contains("final mm") && s.contains("step"), "{s}");
 }

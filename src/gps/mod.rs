@@ -46,6 +46,7 @@ pub mod dynamics;
 pub mod gmm;
 pub mod ilqg;
 pub mod linalg;
+pub mod train;
 pub mod traj_opt;
 
 pub use config::{CostConfig, DynamicsConfig, GpsConfig, InitConfig, PointTermConfig};
@@ -57,6 +58,7 @@ pub use ilqg::{
     Fitted, IlqgBenchReport, IlqgState, IterationInfo, SyntheticSystem, bench_ilqg, estimate_cost,
     step_mult_update,
 };
+pub use train::{Method, TrainError, TrainIteration, Trainer};
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 
 /// Errors of the policy search; each says what was wrong and how to fix it.

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use super::data::{PlanData, TaskInfo, TrainData};
+use super::data::{IterRow, PlanData, TaskInfo, TrainData};
 use super::state::{Mode, UiCommand, UiState};
 use super::view3d::Camera;
 use super::views::{Header, ViewState};
@@ -99,6 +99,7 @@ pub struct App {
     plan: Option<PlanData>,
     plan_src: Option<Arc<crate::plan::Plan>>,
     train: Option<TrainData>,
+    train_src: Option<Arc<crate::gps::Trainer>>,
     last: Option<String>,
     quit: bool,
 }
@@ -144,6 +145,7 @@ impl App {
             plan: None,
             plan_src: None,
             train: None,
+            train_src: None,
             last: None,
             quit: false,
         }
@@ -524,6 +526,35 @@ impl App {
             self.ui.plan_cursor = 0;
         }
         self.ui.plan_len = self.plan.as_ref().map_or(0, |p| p.ee.len());
+        // The Train view follows the workbench's training in progress.
+        if !match (&st.trainer, &self.train_src) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        } {
+            self.train_src = st.trainer.clone();
+            self.train = st.trainer.as_ref().map(|t| TrainData {
+                rows: t
+                    .iterations
+                    .iter()
+                    .map(|i| IterRow {
+                        cost: i.cost,
+                        kl: i.kl,
+                        eta: i.eta,
+                        step_mult: i.step_mult,
+                        final_distance_mm: i.final_distance_mm,
+                        success: i.success,
+                    })
+                    .collect(),
+                distance_mm: t
+                    .last_eval
+                    .as_ref()
+                    .map(|e| e.distance_mm.clone())
+                    .unwrap_or_default(),
+                dt: st.task.as_ref().map_or(0.05, |ts| ts.task.spec.horizon.dt),
+                success_mm: st.task.as_ref().map_or(2.0, |ts| ts.task.spec.success_mm),
+            });
+        }
     }
 
     /// What the views draw, borrowed from the application.

@@ -431,6 +431,9 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Char('p') if ui.tab == Tab::Plan => {
             return vec![UiCommand::Apply(Action::Plan)];
         }
+        KeyCode::Char('n') if ui.tab == Tab::Train => {
+            return vec![UiCommand::Apply(Action::Ilqg { n: 1 })];
+        }
         KeyCode::Char('{') if ui.tab == Tab::Plan => {
             ui.plan_cursor = ui.plan_cursor.saturating_sub(10)
         }

@@ -61,6 +61,11 @@ pub const COMMANDS: &[CommandInfo] = &[
         doc: "plan from the chosen start (easy if none) to the goal against an estimate of the fixed part drawn from the seed; makes the reference the controllers track",
     },
     CommandInfo {
+        name: "ilqg",
+        usage: "ilqg N",
+        doc: "run N iterations of iLQG policy search on the current plan (method, samples, kl_step, alpha from the parameters); repeated calls continue the same training",
+    },
+    CommandInfo {
         name: "help",
         usage: "help",
         doc: "list the commands and the parameters",
@@ -215,6 +220,20 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
             [_, extra, ..] => {
                 return Err(err(line, extra, "the end of the line: `save [NAME]`"));
             }
+        },
+        "ilqg" => match args.as_slice() {
+            [n] => match n.parse::<u64>() {
+                Ok(v) if (1..=1000).contains(&v) => Action::Ilqg { n: v },
+                _ => {
+                    return Err(err(
+                        line,
+                        n,
+                        "a number of iterations from 1 to 1000: `ilqg N`",
+                    ));
+                }
+            },
+            [] => return Err(err(line, body, "a number of iterations: `ilqg N`")),
+            [_, extra, ..] => return Err(err(line, extra, "the end of the line: `ilqg N`")),
         },
         "plan" => match args.as_slice() {
             [] => Action::Plan,

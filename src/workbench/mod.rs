@@ -309,6 +309,13 @@ pub enum Action {
     /// `plan`: plan from the chosen start (easy if none) to the goal against an estimate of
     /// the fixed part drawn for trial 0 of the seed, and make the reference the controllers track.
     Plan,
+    /// `ilqg N`: run N iterations of iLQG policy search from the current plan (the method,
+    /// samples per iteration, KL step and alpha from the parameters); continues the same
+    /// training until the task, start, a parameter or the plan changes.
+    Ilqg {
+        /// Iterations to run.
+        n: u64,
+    },
     /// `help`: the commands and parameters.
     Help,
 }
@@ -324,6 +331,7 @@ impl std::fmt::Display for Action {
             Action::SaveArtifact { name: None } => f.write_str("save"),
             Action::SaveArtifact { name: Some(n) } => write!(f, "save {n}"),
             Action::Plan => f.write_str("plan"),
+            Action::Ilqg { n } => write!(f, "ilqg {n}"),
             Action::Help => f.write_str("help"),
         }
     }
@@ -384,6 +392,25 @@ pub struct Planned {
     pub taught_offset_mm: f64,
     /// The artifact holding the reference (`plan-NNN.json`).
     pub artifact: String,
+}
+
+/// What `ilqg N` reports (no timings).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trained {
+    /// The method.
+    pub method: String,
+    /// The iterations this action ran.
+    pub iterations: Vec<crate::gps::TrainIteration>,
+    /// Iterations of this training so far.
+    pub total_iterations: u64,
+    /// Training rollouts so far.
+    pub rollouts: u64,
+    /// Success of the latest controller's noise-free rollout.
+    pub success: bool,
+    /// Its true distance to the goal at t = T (mm).
+    pub final_distance_mm: f64,
+    /// Its insertion depth (mm).
+    pub depth_mm: f64,
 }
 
 /// What `start` reports.
@@ -520,6 +547,8 @@ pub enum Outcome {
     Saved(Saved),
     /// `plan`.
     Planned(Planned),
+    /// `ilqg N`.
+    Trained(Trained),
     /// `help`.
     Help(HelpOutcome),
 }
@@ -534,6 +563,7 @@ impl Outcome {
             Outcome::Assertion(_) => "assertion",
             Outcome::Saved(_) => "saved",
             Outcome::Planned(_) => "planned",
+            Outcome::Trained(_) => "trained",
             Outcome::Help(_) => "help",
         }
     }
@@ -591,6 +621,18 @@ impl Outcome {
                 p.disassembly_source,
                 p.t_traj,
                 p.t_final
+            ),
+            Outcome::Trained(t) => format!(
+                "{} iteration{} of {} ({} in all, {} rollouts): cost {:.4}, final distance {:.2} mm, depth {:.1} mm, {}",
+                t.iterations.len(),
+                if t.iterations.len() == 1 { "" } else { "s" },
+                t.method,
+                t.total_iterations,
+                t.rollouts,
+                t.iterations.last().map_or(f64::NAN, |i| i.cost),
+                t.final_distance_mm,
+                t.depth_mm,
+                if t.success { "SUCCESS" } else { "not yet" }
             ),
             Outcome::Help(h) => format!(
                 "{} commands, {} parameters",
@@ -714,6 +756,8 @@ pub struct State {
     pub plan: Option<Arc<crate::plan::Plan>>,
     /// How many plans have been made (names their artifacts).
     pub plans: u64,
+    /// The training in progress on the latest plan (cleared with the plan).
+    pub trainer: Option<Arc<crate::gps::Trainer>>,
 }
 
 /// One entry of the workbench's history.
@@ -869,6 +913,7 @@ impl Workbench {
                 saves: 0,
                 plan: None,
                 plans: 0,
+                trainer: None,
             },
             history: Vec::new(),
             generation: 0,
@@ -1076,6 +1121,7 @@ fn execute(
             }));
             state.start = None;
             state.plan = None;
+            state.trainer = None;
             ctx.report("done", 3, 3, format!("loaded {}", out.name));
             Outcome::TaskLoaded(out)
         }
@@ -1094,12 +1140,14 @@ fn execute(
             };
             state.start = Some(start.clone());
             state.plan = None;
+            state.trainer = None;
             Outcome::StartSet(out)
         }
         Action::SetParam { name, value } => {
             let info = param_info(name)?;
             let old = state.params.set(info.name, value)?;
             state.plan = None;
+            state.trainer = None;
             Outcome::ParamSet(ParamSet {
                 name: info.name.to_string(),
                 unit: info.unit.to_string(),
@@ -1178,7 +1226,73 @@ fn execute(
             artifacts.push(artifact);
             state.plans += 1;
             state.plan = Some(Arc::new(plan));
+            state.trainer = None;
             Outcome::Planned(out)
+        }
+        Action::Ilqg { n } => {
+            let Some(ts) = state.task.clone() else {
+                return Err(WorkbenchError::NoTask {
+                    action: action.to_string(),
+                });
+            };
+            let Some(plan) = state.plan.clone() else {
+                return Err(WorkbenchError::Stage {
+                    action: action.to_string(),
+                    reason: "no plan yet: run `plan` first (the cost and the warm start follow it)"
+                        .into(),
+                    bad_input: true,
+                });
+            };
+            let stage = |e: crate::gps::TrainError| WorkbenchError::Stage {
+                action: action.to_string(),
+                reason: e.to_string(),
+                bad_input: false,
+            };
+            let mut trainer = match state.trainer.take() {
+                Some(t) => Arc::try_unwrap(t).unwrap_or_else(|a| (*a).clone()),
+                None => {
+                    let method = match state.params.method {
+                        params::Method::MpIlqg => crate::gps::Method::MpIlqg,
+                        params::Method::Ilqg => crate::gps::Method::Ilqg,
+                        params::Method::MpPd => {
+                            return Err(WorkbenchError::Stage { action: action.to_string(), reason: "method mp-pd does not learn: `set method mp-ilqg` or `set method ilqg` before `ilqg N`".into(), bad_input: true });
+                        }
+                    };
+                    let spec = effective_spec(&state, &ts);
+                    let tree = SeedTree::new(state.params.seed);
+                    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+                    let mut cfg = crate::gps::GpsConfig {
+                        samples: state.params.samples as usize,
+                        kl_step: state.params.kl_step,
+                        ..Default::default()
+                    };
+                    cfg.cost.alpha = state.params.alpha;
+                    let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
+                    crate::gps::Trainer::new(
+                        &ts.assets, &spec, &trial, &start, &plan, method, cfg, tree, 0,
+                    )
+                    .map_err(stage)?
+                }
+            };
+            let mut rows = Vec::new();
+            for k in 0..*n {
+                ctx.check_cancel()?;
+                ctx.report("ilqg", k, *n, format!("iteration {} of {n}", k + 1));
+                rows.push(trainer.iterate().map_err(stage)?);
+            }
+            ctx.report("ilqg", *n, *n, "done");
+            let eval = trainer.last_eval.clone();
+            let out = Trained {
+                method: format!("{:?}", trainer.method),
+                iterations: rows,
+                total_iterations: trainer.iterations.len() as u64,
+                rollouts: trainer.rollouts(),
+                success: eval.as_ref().is_some_and(|e| e.success),
+                final_distance_mm: eval.as_ref().map_or(f64::NAN, |e| e.final_distance_mm),
+                depth_mm: eval.as_ref().map_or(f64::NAN, |e| e.depth_mm),
+            };
+            state.trainer = Some(Arc::new(trainer));
+            Outcome::Trained(out)
         }
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS

@@ -1,0 +1,279 @@
+//! Training one controller on the simulated cell: the guided-policy-search iteration.
+//!
+//! Each iteration draws N exploration noises (stream `Exploration`, `[trial, iteration,
+//! sample]`), runs N rollouts of the current linear-Gaussian controller in parallel from the
+//! trial's start, fits the dynamics and quadratises the cost on them, and takes the
+//! KL-constrained step to the next controller ([`IlqgState::iterate`]); the new controller's
+//! noise-free rollout is then evaluated (success, final distance, insertion depth). The
+//! methods differ only in the cost and the first controller:
+//!
+//! | method | cost | first controller |
+//! |---|---|---|
+//! | `mp-ilqg` (the paper's) | tracks the plan's end-effector points | PD tracking the plan |
+//! | `ilqg` (vanilla) | the goal's end-effector points at every step | the reference's init_pd |
+//! | `mp-cost` (ablation) | tracks the plan | init_pd |
+//! | `pd-warm` (ablation) | the goal | PD tracking the plan |
+//!
+//! The goal the robot knows is the taught goal (the plan's last reference point), as on the
+//! robot in the paper; the physics measures the distance to the true goal.
+
+use serde::{Deserialize, Serialize};
+
+use super::{Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd};
+use crate::control::{LinearGaussian, Noise, pd_warm_start};
+use crate::plan::Plan;
+use crate::scene::{TaskAssets, TrialGeometry};
+use crate::seed::SeedTree;
+use crate::sim::{Cell, Rollout, SimConfig, rollout, rollouts};
+use crate::task::TaskSpec;
+
+/// The learning methods fitbench compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Plan-tracking cost and PD warm start: the paper's method.
+    MpIlqg,
+    /// Standard cost to the goal and the reference's default initialisation.
+    Ilqg,
+    /// Ablation: plan-tracking cost, default initialisation.
+    MpCost,
+    /// Ablation: standard cost, PD warm start.
+    PdWarm,
+}
+
+impl Method {
+    /// Whether the cost tracks the plan (else it pulls to the goal at every step).
+    pub fn plan_cost(self) -> bool {
+        matches!(self, Method::MpIlqg | Method::MpCost)
+    }
+    /// Whether the first controller is the PD tracker of the plan (else init_pd).
+    pub fn pd_warm_start(self) -> bool {
+        matches!(self, Method::MpIlqg | Method::PdWarm)
+    }
+}
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The simulation refused (start in collision, NaN torque, ...).
+    #[error("simulation: {0}")]
+    Sim(String),
+    /// The policy search failed (e.g. the eta search diverged).
+    #[error(transparent)]
+    Gps(#[from] GpsError),
+    /// A controller could not be built.
+    #[error("controller: {0}")]
+    Control(String),
+}
+
+/// One iteration of training, as reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainIteration {
+    /// Iteration index (0-based).
+    pub iteration: u64,
+    /// Mean cost of the iteration's samples.
+    pub cost: f64,
+    /// KL(new || previous) of the update.
+    pub kl: f64,
+    /// Final eta of the KL constraint.
+    pub eta: f64,
+    /// Step multiplier used.
+    pub step_mult: f64,
+    /// True distance to the goal at t = T of the new controller's noise-free rollout (mm).
+    pub final_distance_mm: f64,
+    /// Its insertion depth (mm).
+    pub depth_mm: f64,
+    /// Its success.
+    pub success: bool,
+    /// Training rollouts so far (samples only; evaluations are not counted).
+    pub rollouts: u64,
+    /// Mean true distance of the iteration's samples at t = T (mm).
+    pub samples_final_distance_mm: f64,
+}
+
+/// The state of one training run: the trial's cell, the cost, the current controller and the
+/// policy search's memory.
+#[derive(Clone)]
+pub struct Trainer {
+    /// The method.
+    pub method: Method,
+    cell: Cell,
+    cost: Cost,
+    controller: LinearGaussian,
+    ilqg: IlqgState,
+    cfg: GpsConfig,
+    tree: SeedTree,
+    trial: u64,
+    horizon: usize,
+    /// Iterations so far.
+    pub iterations: Vec<TrainIteration>,
+    /// The latest noise-free evaluation.
+    pub last_eval: Option<Rollout>,
+}
+
+/// The first controller's exploration covariance, per joint: `initial_variance * (G_j / max G)^2`.
+///
+/// The reference draws the same torque variance on every joint (10 (N m)^2 on the PR2). On an
+/// arm whose wrist has a thousandth of the shoulder's inertia that is a thousand times the
+/// acceleration noise at the wrist, which spins the wrist and swamps every sample. Scaling the
+/// torque noise by G gives each joint the same acceleration noise, and keeps `initial_variance`
+/// meaning what it says for the heaviest joint. Used for every method alike, so the comparison
+/// of methods is not skewed by it.
+fn scale_exploration(
+    c: LinearGaussian,
+    g: &[f64],
+    variance: f64,
+) -> Result<LinearGaussian, TrainError> {
+    let gmax = g.iter().copied().fold(0.0, f64::max).max(1e-12);
+    let diag = nalgebra::DVector::from_iterator(
+        c.du,
+        (0..c.du).map(|j| variance * (g.get(j).copied().unwrap_or(gmax) / gmax).powi(2)),
+    );
+    let cov = vec![nalgebra::DMatrix::from_diagonal(&diag); c.t];
+    LinearGaussian::new(c.k_mat, c.k_vec, cov).map_err(|e| TrainError::Control(e.to_string()))
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("method", &self.method)
+            .field("trial", &self.trial)
+            .field("horizon", &self.horizon)
+            .field("iterations", &self.iterations)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Trainer {
+    /// Set up training of `method` for a trial: the cell at the named start with the trial's
+    /// true geometry, the cost and the first controller from `plan`. `kp`, `kd` are the PD warm
+    /// start's gains; G is the arm's joint-space inertia diagonal plus the simulated armature.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        assets: &TaskAssets,
+        spec: &TaskSpec,
+        trial: &TrialGeometry,
+        start: &str,
+        plan: &Plan,
+        method: Method,
+        cfg: GpsConfig,
+        tree: SeedTree,
+        trial_index: u64,
+    ) -> Result<Trainer, TrainError> {
+        cfg.validate()?;
+        let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
+        let cell = Cell::at_start(spec, assets, trial, start, &sim_cfg, &tree, trial_index)
+            .map_err(|e| TrainError::Sim(e.to_string()))?;
+        let r = &plan.reference;
+        let horizon = r.q.len();
+        let layout = StateLayout::from_sim(cell.layout());
+        let refs: Vec<f64> = r.ee.iter().flat_map(|p| p.iter().copied()).collect();
+        let cost = if method.plan_cost() {
+            Cost::motion_plan(layout, &cfg.cost, &refs, horizon)?
+        } else {
+            let goal = r.ee.last().copied().unwrap_or([0.0; 9]);
+            Cost::standard(layout, &cfg.cost, &goal, horizon)?
+        };
+        let mut g = assets.robot.default_g();
+        let (armature, _) = cell.armature_damping();
+        for (gi, a) in g.iter_mut().zip(armature) {
+            *gi += a;
+        }
+        let g = spec.controller.g.clone().unwrap_or(g);
+        let controller = if method.pd_warm_start() {
+            let (kp, kd) = (spec.controller.kp, spec.controller.kd);
+            pd_warm_start(
+                &r.q,
+                &r.qd,
+                kp,
+                kd,
+                &g,
+                cell.layout(),
+                cfg.init.initial_variance,
+            )
+            .map_err(|e| TrainError::Control(e.to_string()))?
+        } else {
+            let mut c = cell.clone();
+            let mut x0 = vec![0.0; layout.dx];
+            c.observe(&mut x0);
+            init_pd(&x0, layout.du, horizon, &cfg.init)?
+        };
+        let controller = scale_exploration(controller, &g, cfg.init.initial_variance)?;
+        let ilqg = IlqgState::new(cfg.clone(), tree.child(trial_index))?;
+        Ok(Trainer {
+            method,
+            cell,
+            cost,
+            controller,
+            ilqg,
+            cfg,
+            tree,
+            trial: trial_index,
+            horizon,
+            iterations: Vec::new(),
+            last_eval: None,
+        })
+    }
+
+    /// The current controller.
+    pub fn controller(&self) -> &LinearGaussian {
+        &self.controller
+    }
+
+    /// The noise-free rollout of the current controller.
+    pub fn evaluate(&self) -> Result<Rollout, TrainError> {
+        let du = self.cell.layout().du();
+        rollout(
+            &self.cell,
+            &self.controller,
+            &Noise::zeros(self.horizon, du),
+            self.horizon,
+        )
+        .map_err(|e| TrainError::Sim(e.to_string()))
+    }
+
+    /// Training rollouts so far.
+    pub fn rollouts(&self) -> u64 {
+        self.iterations.last().map_or(0, |i| i.rollouts)
+    }
+
+    /// One iteration: N noisy rollouts in parallel, the iLQG update, the noise-free evaluation.
+    pub fn iterate(&mut self) -> Result<TrainIteration, TrainError> {
+        let it = self.iterations.len() as u64;
+        let layout = self.cell.layout();
+        let (dx, du, t) = (layout.dx(), layout.du(), self.horizon);
+        let n = self.cfg.samples;
+        let noises: Vec<Noise> = (0..n as u64)
+            .map(|s| Noise::draw(&self.tree, &[self.trial, it, s], t, du, 2.0))
+            .collect();
+        let rs = rollouts(&self.cell, &self.controller, &noises, t)
+            .map_err(|e| TrainError::Sim(e.to_string()))?;
+        let mut x = Vec::with_capacity(n * t * dx);
+        let mut u = Vec::with_capacity(n * t * du);
+        for r in &rs {
+            x.extend_from_slice(&r.x);
+            u.extend_from_slice(&r.u);
+        }
+        let samples = Samples::new(n, t, dx, du, x, u)?;
+        let (next, info): (LinearGaussian, IterationInfo) =
+            self.ilqg.iterate(&samples, &self.cost, &self.controller)?;
+        self.controller = next;
+        let eval = self.evaluate()?;
+        let row = TrainIteration {
+            iteration: it,
+            cost: info.cost,
+            kl: info.kl,
+            eta: info.eta,
+            step_mult: info.step_mult,
+            final_distance_mm: eval.final_distance_mm,
+            depth_mm: eval.depth_mm,
+            success: eval.success,
+            rollouts: self.rollouts() + n as u64,
+            samples_final_distance_mm: rs.iter().map(|r| r.final_distance_mm).sum::<f64>()
+                / n.max(1) as f64,
+        };
+        self.last_eval = Some(eval);
+        self.iterations.push(row.clone());
+        Ok(row)
+    }
+}
