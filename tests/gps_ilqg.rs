@@ -89,7 +89,7 @@ fn init_pd_holds_the_start() {
     assert_eq!(c.k_mat[0][(2, 2)], -10.0);
     assert!((c.k_mat[0][(2, 9)] + 0.1).abs() < 1e-15);
     assert_eq!(c.k_mat[0][(2, 20)], 0.0);
-    assert_eq!(c.cov[5][(1, 1)], 10.0);
+    assert_eq!(c.cov[5][(1, 1)], cfg.initial_variance);
     // A joint displaced by +0.1 rad is pushed back with -g * 0.1 = -1 N m.
     let mut x = x0.clone();
     x[4] += 0.1;

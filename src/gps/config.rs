@@ -201,7 +201,11 @@ pub struct InitConfig {
     pub pd_gain: f64,
     /// Velocity multiplier c (s; default 0.01).
     pub velocity_multiplier: f64,
-    /// Initial action variance (N m)^2 (default 10).
+    /// Initial action variance (N m)^2 of the heaviest joint (default 1; the reference's 10 is
+    /// for the PR2's torque scale). The training loop scales it per joint by (G_j / max G)^2
+    /// (see `gps::train`). Measured with `cargo run --release --example ilqg_probe -- peg easy V 4 1`:
+    /// with 10 the first iLQG update took the peg's PD warm start from 0.01 mm to 30.5 mm (jammed at
+    /// the rim); with 1 and 0.1 it stayed within 0.3 mm over four iterations.
     pub initial_variance: f64,
     /// `init_lqr` position stiffness s (default 0.5, the PR2 example).
     pub lqr_stiffness: f64,
@@ -218,7 +222,7 @@ impl Default for InitConfig {
         InitConfig {
             pd_gain: 10.0,
             velocity_multiplier: 0.01,
-            initial_variance: 10.0,
+            initial_variance: 1.0,
             lqr_stiffness: 0.5,
             lqr_stiffness_vel: 0.25,
             lqr_final_weight: 50.0,
