@@ -162,8 +162,24 @@ impl Trainer {
     ) -> Result<Trainer, TrainError> {
         cfg.validate()?;
         let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
-        let cell = Cell::at_start(spec, assets, trial, start, &sim_cfg, &tree, trial_index)
-            .map_err(|e| TrainError::Sim(e.to_string()))?;
+        // The arm starts where the plan starts: the robot plans from the configuration it is
+        // in. (An IK of its own could pick another solution, an elbow or wrist flipped, and the
+        // warm start would then swing the arm across the cell to the plan's first point.) Only
+        // when the true grasp would put the part into the table or the fixed part there is the
+        // arm placed by IK of the start with the true grasp instead.
+        let cell = match Cell::new(
+            spec,
+            &assets.robot,
+            &assets.fixed,
+            &assets.grasped,
+            trial,
+            &plan.q_start,
+            &sim_cfg,
+        ) {
+            Ok(c) => c,
+            Err(_) => Cell::at_start(spec, assets, trial, start, &sim_cfg, &tree, trial_index)
+                .map_err(|e| TrainError::Sim(e.to_string()))?,
+        };
         let r = &plan.reference;
         let horizon = r.q.len();
         let layout = StateLayout::from_sim(cell.layout());
