@@ -784,27 +784,19 @@ impl CollisionWorld {
 
     /// True when configuration `q` is free of collisions (resting contact of the part allowed).
     pub fn is_free(&self, q: &[f64], s: &mut WorldScratch) -> bool {
-        self.update(q, s);
-        for g in &self.groups {
-            if let Some(bb) = &g.static_aabb
-                && !s.aabbs[g.a as usize].intersects(bb)
-            {
-                continue;
-            }
-            if self.pairs[g.start as usize..g.end as usize]
-                .iter()
-                .any(|p| self.pair_colliding(p, s))
-            {
-                return false;
-            }
-        }
-        true
+        self.free_at(q, s, false)
     }
 
     /// Like [`CollisionWorld::is_free`] without the grasped-part-against-fixed-part pairs: for
     /// motions whose part trajectory was checked against the fixed part on its own (the
     /// disassembly line, an exact translation checked by [`CollisionWorld::part_fixed_distance`]).
     pub fn is_free_except_part_fixed(&self, q: &[f64], s: &mut WorldScratch) -> bool {
+        self.free_at(q, s, true)
+    }
+
+    /// The check behind both `is_free` variants: every group whose broad phase overlaps,
+    /// every pair in it (optionally without the part-against-fixed-part pairs).
+    fn free_at(&self, q: &[f64], s: &mut WorldScratch, skip_part_fixed: bool) -> bool {
         self.update(q, s);
         for g in &self.groups {
             if let Some(bb) = &g.static_aabb
@@ -814,7 +806,7 @@ impl CollisionWorld {
             }
             if self.pairs[g.start as usize..g.end as usize]
                 .iter()
-                .any(|p| !p.part_fixed && self.pair_colliding(p, s))
+                .any(|p| !(skip_part_fixed && p.part_fixed) && self.pair_colliding(p, s))
             {
                 return false;
             }
