@@ -28,6 +28,7 @@
 
 pub mod cad;
 pub mod control;
+pub mod experiment;
 pub mod gps;
 pub mod plan;
 pub mod robot;

@@ -30,6 +30,34 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+/// The experiments (`fitbench experiment ...`).
+#[derive(Subcommand, Debug)]
+pub enum ExperimentKind {
+    /// Tables I and II: TRIALS independent trainings (each with its own estimation and
+    /// exploration noise) of each method from each start of each task; successes out of
+    /// trials, and the median rollouts to the first success.
+    FixedStarts {
+        /// Tasks, comma-separated.
+        #[arg(long, default_value = "peg,gear,u_shape")]
+        tasks: String,
+        /// Methods, comma-separated (mp-ilqg, ilqg, mp-pd, mp-cost, pd-warm).
+        #[arg(long, default_value = "mp-ilqg,ilqg,mp-pd")]
+        methods: String,
+        /// Trials per task, start and method.
+        #[arg(long, default_value_t = 5)]
+        trials: u64,
+        /// Iterations at most per trial (5 rollouts each).
+        #[arg(long, default_value_t = 20)]
+        iterations: u64,
+        /// The root seed; trial k uses index k of it.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
@@ -103,6 +131,38 @@ pub enum Command {
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Train a controller for one task from one start: plan against a noisy estimate of the
+    /// fixed part, then iLQG policy search until the noise-free rollout puts the part within
+    /// the task's success distance of its true goal (or the iteration limit). Recorded as a
+    /// session; exit 1 when it did not succeed.
+    ///
+    /// Methods: mp-ilqg (the paper's: plan cost + PD warm start), ilqg (goal cost, default
+    /// initialisation), mp-pd (1 kHz joint PD on the plan, no learning), mp-cost and pd-warm
+    /// (the two ablations).
+    Train {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        task: String,
+        /// The start (default: easy).
+        #[arg(long)]
+        start: Option<String>,
+        /// The method (default: mp-ilqg).
+        #[arg(long)]
+        method: Option<String>,
+        /// The root seed: estimation noise, planning and exploration streams.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Iterations at most (default 20; each one 5 rollouts).
+        #[arg(long)]
+        iterations: Option<u64>,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's experiments in simulation.
+    Experiment {
+        #[command(subcommand)]
+        which: ExperimentKind,
     },
     /// Measure the hot paths on this machine: the simulation in contact, the planner, one
     /// iLQG iteration. Figures are wall-clock and, where the OS gives it, CPU time (which a

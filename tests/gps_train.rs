@@ -29,7 +29,7 @@ fn trainer(method: Method, seed: u64) -> Trainer {
         &assets,
         spec,
         &trial,
-        "easy",
+        &req.start_pose,
         &p,
         method,
         GpsConfig::default(),

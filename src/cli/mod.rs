@@ -55,6 +55,32 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             out.as_deref(),
             *json,
         ),
+        Some(Command::Train {
+            task,
+            start,
+            method,
+            seed,
+            iterations,
+            json,
+        }) => session::train(
+            cli,
+            task,
+            start.as_deref(),
+            method.as_deref(),
+            *seed,
+            *iterations,
+            *json,
+        ),
+        Some(Command::Experiment { which }) => match which {
+            crate::ExperimentKind::FixedStarts {
+                tasks,
+                methods,
+                trials,
+                iterations,
+                seed,
+                json,
+            } => session::fixed_starts(cli, tasks, methods, *trials, *iterations, *seed, *json),
+        },
         Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
         // With no subcommand: the workbench on a terminal, the task list otherwise.
         None if std::io::IsTerminal::is_terminal(&std::io::stdout()) => tui::tui(cli, None, None),

@@ -387,3 +387,289 @@ pub fn replay(cli: &Cli, id: &str, verify: bool, json: bool) -> Result<(), Exit>
     }
     Ok(())
 }
+
+/// Run `actions` as one recorded session (named `what` in the manifest), with progress on
+/// stderr; the outcomes in order and the session id. A failing action stops the run with its
+/// error (exit 2 for bad input, 1 otherwise).
+fn run_actions(
+    cli: &Cli,
+    what: &str,
+    actions: Vec<fitbench::workbench::Action>,
+) -> Result<(String, Vec<(Outcome, f64)>), Exit> {
+    let store = store(cli)?;
+    let mut wb = Workbench::new(0);
+    let mut writer = store
+        .create(wb.params().seed, what)
+        .map_err(Exit::bad_input)?;
+    let id = writer.id().to_string();
+    let mut rep = Reporter::new(cli.quiet);
+    let mut out = Vec::new();
+    for a in actions {
+        let head = a.to_string();
+        rep.line(&head);
+        let t0 = std::time::Instant::now();
+        let r = writer
+            .apply(&mut wb, None, a, &mut |p| rep.progress(&head, p))
+            .map_err(Exit::bad_input)?;
+        let wall = t0.elapsed().as_secs_f64();
+        match r {
+            Ok(o) => out.push((o, wall)),
+            Err(e) => {
+                rep.done();
+                let bad = e.is_bad_input();
+                let _ = writer.finish();
+                let msg = format!("{head}: {e} (session {id})");
+                return Err(if bad { Exit::bad_input(msg) } else { Exit::failed(msg) });
+            }
+        }
+    }
+    rep.done();
+    writer.finish().map_err(Exit::bad_input)?;
+    Ok((id, out))
+}
+
+#[derive(Serialize)]
+struct TrainIterOut {
+    cost: f64,
+    kl: f64,
+    eta: f64,
+    step_mult: f64,
+    final_distance_mm: f64,
+    depth_mm: f64,
+    success: bool,
+    rollouts: u64,
+}
+
+#[derive(Serialize)]
+struct TrainOut {
+    session: String,
+    task: String,
+    start: String,
+    method: String,
+    seed: u64,
+    success: bool,
+    final_distance_mm: f64,
+    depth_mm: f64,
+    rollouts: u64,
+    rollouts_to_success: Option<u64>,
+    iterations: Vec<TrainIterOut>,
+    wall_s: f64,
+}
+
+/// `fitbench train TASK [--start S] [--method M] [--seed N] [--iterations N] [--json]`: a
+/// session of `task`, `start`, `set seed`, `plan`, `train`; exit 1 when it did not succeed.
+pub fn train(
+    cli: &Cli,
+    task: &str,
+    start: Option<&str>,
+    method: Option<&str>,
+    seed: u64,
+    iterations: Option<u64>,
+    json: bool,
+) -> Result<(), Exit> {
+    use fitbench::workbench::{Action, ParamValue};
+    let method = match method {
+        None => None,
+        Some(m) => Some(fitbench::experiment::Method::parse(m).ok_or_else(|| {
+            Exit::bad_input(format!(
+                "--method {m}: unknown method (methods: {})",
+                fitbench::experiment::Method::NAMES.join(", ")
+            ))
+        })?),
+    };
+    if let Some(n) = iterations
+        && !(1..=1000).contains(&n)
+    {
+        return Err(Exit::bad_input(format!(
+            "--iterations {n}: give 1 to 1000"
+        )));
+    }
+    let start = start.unwrap_or("easy").to_string();
+    let actions = vec![
+        Action::LoadTask {
+            task: task.to_string(),
+        },
+        Action::SetStart {
+            start: start.clone(),
+        },
+        Action::SetParam {
+            name: "seed".into(),
+            value: ParamValue::Integer(seed),
+        },
+        Action::Plan,
+        Action::Train { method, iterations },
+    ];
+    let t0 = std::time::Instant::now();
+    let (session, outs) = run_actions(cli, &format!("train {task}"), actions)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let Some((Outcome::Trained(t), _)) = outs.last() else {
+        return Err(Exit::failed("train: no training outcome"));
+    };
+    let task_name = match outs.first() {
+        Some((Outcome::TaskLoaded(l), _)) => l.name.clone(),
+        _ => task.to_string(),
+    };
+    let out = TrainOut {
+        session,
+        task: task_name,
+        start,
+        method: t.method.clone(),
+        seed,
+        success: t.success,
+        final_distance_mm: t.final_distance_mm,
+        depth_mm: t.depth_mm,
+        rollouts: t.rollouts,
+        rollouts_to_success: t.rollouts_to_success,
+        iterations: t
+            .iterations
+            .iter()
+            .map(|i| TrainIterOut {
+                cost: i.cost,
+                kl: i.kl,
+                eta: i.eta,
+                step_mult: i.step_mult,
+                final_distance_mm: i.final_distance_mm,
+                depth_mm: i.depth_mm,
+                success: i.success,
+                rollouts: i.rollouts,
+            })
+            .collect(),
+        wall_s,
+    };
+    if json {
+        print_json(&out)?;
+    } else {
+        println!(
+            "{} from {}, {} (seed {}), session {}",
+            out.task, out.start, out.method, seed, out.session
+        );
+        if !out.iterations.is_empty() {
+            println!(
+                "{:>4} {:>10} {:>8} {:>9} {:>6} {:>9} {:>8} {:>8}",
+                "it", "cost", "kl", "eta", "mult", "final mm", "depth", "rollouts"
+            );
+        }
+        for (k, i) in out.iterations.iter().enumerate() {
+            println!(
+                "{k:>4} {:>10.3} {:>8.2} {:>9.4} {:>6.2} {:>9.2} {:>8.2} {:>8}{}",
+                i.cost,
+                i.kl,
+                i.eta,
+                i.step_mult,
+                i.final_distance_mm,
+                i.depth_mm,
+                i.rollouts,
+                if i.success { "  success" } else { "" }
+            );
+        }
+        println!(
+            "{}: final distance {:.2} mm, depth {:.2} mm, {} rollouts, {:.1} s",
+            if out.success { "SUCCESS" } else { "NO SUCCESS" },
+            out.final_distance_mm,
+            out.depth_mm,
+            out.rollouts,
+            out.wall_s
+        );
+    }
+    if out.success {
+        Ok(())
+    } else {
+        Err(Exit::failed(format!(
+            "{} from {} with {}: no success after {} rollouts (final distance {:.2} mm)",
+            out.task, out.start, out.method, out.rollouts, out.final_distance_mm
+        )))
+    }
+}
+
+#[derive(Serialize)]
+struct FixedStartsOut<'a> {
+    session: String,
+    seed: u64,
+    cells: Vec<CellOut<'a>>,
+    wall_s: f64,
+}
+
+#[derive(Serialize)]
+struct CellOut<'a> {
+    task: &'a str,
+    start: &'a str,
+    method: &'a str,
+    successes: u64,
+    trials: u64,
+    median_rollouts: Option<f64>,
+    trial_results: &'a [fitbench::experiment::TrialResult],
+}
+
+/// `fitbench experiment fixed-starts [--tasks a,b] [--methods m,n] [--trials N]
+/// [--iterations N] [--seed N] [--json]`: the paper's Tables I and II, as one session.
+pub fn fixed_starts(
+    cli: &Cli,
+    tasks: &str,
+    methods: &str,
+    trials: u64,
+    iterations: u64,
+    seed: u64,
+    json: bool,
+) -> Result<(), Exit> {
+    use fitbench::workbench::{Action, ParamValue};
+    let methods = fitbench::experiment::Method::parse_list(methods)
+        .map_err(|e| Exit::bad_input(format!("--methods: {e}")))?;
+    let tasks: Vec<String> = tasks
+        .split(',')
+        .map(str::trim)
+        .filter(|t| !t.is_empty())
+        .map(String::from)
+        .collect();
+    if tasks.is_empty() || methods.is_empty() {
+        return Err(Exit::bad_input(
+            "--tasks and --methods need at least one name each",
+        ));
+    }
+    for (what, n) in [("--trials", trials), ("--iterations", iterations)] {
+        if !(1..=1000).contains(&n) {
+            return Err(Exit::bad_input(format!("{what} {n}: give 1 to 1000")));
+        }
+    }
+    let actions = vec![
+        Action::SetParam {
+            name: "seed".into(),
+            value: ParamValue::Integer(seed),
+        },
+        Action::FixedStarts {
+            tasks,
+            methods,
+            trials,
+            iterations,
+        },
+    ];
+    let t0 = std::time::Instant::now();
+    let (session, outs) = run_actions(cli, "experiment fixed-starts", actions)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let Some((Outcome::FixedStarts(r), _)) = outs.last() else {
+        return Err(Exit::failed("experiment: no report"));
+    };
+    if json {
+        print_json(&FixedStartsOut {
+            session,
+            seed,
+            cells: r
+                .cells
+                .iter()
+                .map(|c| CellOut {
+                    task: &c.task,
+                    start: &c.start,
+                    method: c.method.name(),
+                    successes: c.successes,
+                    trials: c.trials,
+                    median_rollouts: c.median_rollouts,
+                    trial_results: &c.results,
+                })
+                .collect(),
+            wall_s,
+        })?;
+    } else {
+        print!("{}", fitbench::experiment::render_tables(r));
+        println!("session {session}, seed {seed}, {wall_s:.0} s");
+    }
+    Ok(())
+}

@@ -27,6 +27,9 @@ use crate::seed::SeedTree;
 use crate::sim::{Cell, Rollout, SimConfig, rollout, rollouts};
 use crate::task::TaskSpec;
 
+/// How far (m) the part is lifted off its start when the true grasp puts it into the table.
+pub const START_LIFT_M: f64 = 0.001;
+
 /// The learning methods fitbench compares.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -133,6 +136,56 @@ fn scale_exploration(
     LinearGaussian::new(c.k_mat, c.k_vec, cov).map_err(|e| TrainError::Control(e.to_string()))
 }
 
+/// The trial's cell at its start: the arm where the plan starts (the robot plans from the
+/// configuration it is in; an IK of its own could pick another solution, an elbow or wrist
+/// flipped, and a tracker would then swing the arm across the cell to the plan's first
+/// point). Only when the true grasp puts the part into the table or the fixed part there is
+/// the arm placed by IK instead (see [`START_LIFT_M`]). Used by training and by the
+/// joint-trajectory PD baseline alike.
+#[allow(clippy::too_many_arguments)]
+pub fn trial_cell(
+    assets: &TaskAssets,
+    spec: &TaskSpec,
+    trial: &TrialGeometry,
+    start_pose: &nalgebra::Isometry3<f64>,
+    plan: &Plan,
+    sim_cfg: &SimConfig,
+    tree: &SeedTree,
+    trial_index: u64,
+) -> Result<Cell, TrainError> {
+    let placed = Cell::new(
+        spec,
+        &assets.robot,
+        &assets.fixed,
+        &assets.grasped,
+        trial,
+        &plan.q_start,
+        sim_cfg,
+    );
+    match placed {
+        Ok(c) => Ok(c),
+        Err(first) => {
+            // The true grasp differs from the nominal one, so at the planned start a part
+            // resting on the table can sit a fraction of a millimetre inside it. The arm is
+            // then placed by IK of the start pose with the true grasp, lifted by 1 mm,
+            // seeded at the plan's start so that IK converges to the same arm posture.
+            let mut pose = *start_pose;
+            pose.translation.vector.z += START_LIFT_M;
+            let mut rng = tree.rng(crate::seed::Purpose::Ik, &[trial_index]);
+            Cell::at_part_pose(
+                spec,
+                assets,
+                trial,
+                &pose,
+                sim_cfg,
+                &mut rng,
+                Some(&plan.q_start),
+            )
+            .map_err(|e| TrainError::Sim(format!("{first}; placing by IK: {e}")))
+        }
+    }
+}
+
 impl std::fmt::Debug for Trainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Trainer")
@@ -145,15 +198,15 @@ impl std::fmt::Debug for Trainer {
 }
 
 impl Trainer {
-    /// Set up training of `method` for a trial: the cell at the named start with the trial's
-    /// true geometry, the cost and the first controller from `plan`. `kp`, `kd` are the PD warm
+    /// Set up training of `method` for a trial: the cell at the start (`start_pose`, the part's
+    /// world pose the plan started from; see [`trial_cell`]) with the trial's true geometry, the cost and the first controller from `plan`. `kp`, `kd` are the PD warm
     /// start's gains; G is the arm's joint-space inertia diagonal plus the simulated armature.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         assets: &TaskAssets,
         spec: &TaskSpec,
         trial: &TrialGeometry,
-        start: &str,
+        start_pose: &nalgebra::Isometry3<f64>,
         plan: &Plan,
         method: Method,
         cfg: GpsConfig,
@@ -162,24 +215,7 @@ impl Trainer {
     ) -> Result<Trainer, TrainError> {
         cfg.validate()?;
         let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
-        // The arm starts where the plan starts: the robot plans from the configuration it is
-        // in. (An IK of its own could pick another solution, an elbow or wrist flipped, and the
-        // warm start would then swing the arm across the cell to the plan's first point.) Only
-        // when the true grasp would put the part into the table or the fixed part there is the
-        // arm placed by IK of the start with the true grasp instead.
-        let cell = match Cell::new(
-            spec,
-            &assets.robot,
-            &assets.fixed,
-            &assets.grasped,
-            trial,
-            &plan.q_start,
-            &sim_cfg,
-        ) {
-            Ok(c) => c,
-            Err(_) => Cell::at_start(spec, assets, trial, start, &sim_cfg, &tree, trial_index)
-                .map_err(|e| TrainError::Sim(e.to_string()))?,
-        };
+        let cell = trial_cell(assets, spec, trial, start_pose, plan, &sim_cfg, &tree, trial_index)?;
         let r = &plan.reference;
         let horizon = r.q.len();
         let layout = StateLayout::from_sim(cell.layout());
@@ -229,6 +265,11 @@ impl Trainer {
             iterations: Vec::new(),
             last_eval: None,
         })
+    }
+
+    /// The trial's cell at its start (every rollout branches from it).
+    pub fn cell(&self) -> &Cell {
+        &self.cell
     }
 
     /// The current controller.

@@ -23,4 +23,4 @@ pub use cell::*;
 pub use config::SimConfig;
 pub use error::SimError;
 pub use layout::StateLayout;
-pub use rollout::{Rollout, rollout, rollouts};
+pub use rollout::{Rollout, rollout, rollout_inner, rollouts};

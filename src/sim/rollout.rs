@@ -106,3 +106,51 @@ pub fn rollouts(
         .map(|n| rollout(template, policy, n, t))
         .collect()
 }
+
+/// Run `t` control periods on a clone of `template` under a 1 kHz inner-loop controller `f`
+/// (it gets the control step, the physics step within it and the [`super::InnerView`], and
+/// writes the joint torques; gravity compensation is added on top when on), recording the same
+/// [`Rollout`] as [`rollout`] at the control rate (`u` holds the torques of each period's first
+/// physics step). Used by the joint-trajectory PD baseline (`mp-pd`), which, like MoveIt's
+/// controllers on a robot, closes its loop at the physics rate rather than at 20 Hz.
+pub fn rollout_inner(
+    template: &Cell,
+    t: usize,
+    f: &mut dyn FnMut(usize, &super::InnerView<'_>, &mut [f64]),
+) -> Result<Rollout, SimError> {
+    let mut cell = template.clone();
+    let layout = cell.layout();
+    let (dx, du) = (layout.dx(), layout.du());
+    let substeps = cell.substeps();
+    cell.reset_observation();
+    let mut r = Rollout {
+        t,
+        dx,
+        du,
+        x: vec![0.0; t * dx],
+        x_final: vec![0.0; dx],
+        u: vec![0.0; t * du],
+        distance_mm: vec![0.0; t],
+        contacts: vec![0; t],
+        final_distance_mm: 0.0,
+        depth_mm: 0.0,
+        success: false,
+    };
+    for s in 0..t {
+        cell.observe(&mut r.x[s * dx..(s + 1) * dx]);
+        r.distance_mm[s] = cell.true_distance_mm();
+        let us = &mut r.u[s * du..(s + 1) * du];
+        let info = cell.step_with_inner(substeps, &mut |v, tau| {
+            f(s, v, tau);
+            if v.step == 0 {
+                us.copy_from_slice(tau);
+            }
+        })?;
+        r.contacts[s] = info.contacts as u32;
+    }
+    cell.observe(&mut r.x_final);
+    r.final_distance_mm = cell.true_distance_mm();
+    r.depth_mm = cell.depth_mm();
+    r.success = r.final_distance_mm <= cell.success_mm();
+    Ok(r)
+}

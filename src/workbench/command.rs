@@ -14,6 +14,7 @@
 //! Command names and parameter names are case-insensitive. Errors name the line, the token,
 //! and what was expected there.
 
+use super::params::Method;
 use super::{Action, AssertExpr, CmpOp, Literal, PARAMS, ParamKind, WorkbenchError, param_info};
 use crate::task::BUILTIN_TASKS;
 
@@ -64,6 +65,21 @@ pub const COMMANDS: &[CommandInfo] = &[
         name: "ilqg",
         usage: "ilqg N",
         doc: "run N iterations of iLQG policy search on the current plan (method, samples, kl_step, alpha from the parameters); repeated calls continue the same training",
+    },
+    CommandInfo {
+        name: "train",
+        usage: "train [METHOD] [N]",
+        doc: "train from scratch on the current plan (planning first if there is none) until the noise-free rollout succeeds or N iterations ran (default: the method and max_iterations parameters); mp-pd runs the 1 kHz PD baseline once",
+    },
+    CommandInfo {
+        name: "eval",
+        usage: "eval",
+        doc: "the noise-free rollout of the current controller (the method's first controller if nothing was trained yet): success, final distance, depth, distance over time",
+    },
+    CommandInfo {
+        name: "experiment",
+        usage: "experiment fixed-starts [tasks=a,b] [methods=m,n] [trials=N] [iterations=N]",
+        doc: "the paper's Tables I and II: N independent trials (default 5) of each method (default mp-ilqg,ilqg,mp-pd) from each start of each task (default peg,gear,u_shape), at most `iterations` each (default 20)",
     },
     CommandInfo {
         name: "help",
@@ -234,6 +250,91 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
             },
             [] => return Err(err(line, body, "a number of iterations: `ilqg N`")),
             [_, extra, ..] => return Err(err(line, extra, "the end of the line: `ilqg N`")),
+        },
+        "train" => {
+            let mut method = None;
+            let mut iterations = None;
+            for a in &args {
+                if let Ok(v) = a.parse::<u64>() {
+                    if iterations.is_some() || !(1..=1000).contains(&v) {
+                        return Err(err(
+                            line,
+                            a,
+                            "one number of iterations from 1 to 1000: `train [METHOD] [N]`",
+                        ));
+                    }
+                    iterations = Some(v);
+                } else if let Some(m) = Method::parse(&a.to_ascii_lowercase()) {
+                    if method.is_some() {
+                        return Err(err(line, a, "one method: `train [METHOD] [N]`"));
+                    }
+                    method = Some(m);
+                } else {
+                    return Err(err(
+                        line,
+                        a,
+                        format!(
+                            "a method ({}) or a number of iterations: `train [METHOD] [N]`",
+                            Method::NAMES.join(", ")
+                        ),
+                    ));
+                }
+            }
+            Action::Train { method, iterations }
+        }
+        "eval" => match args.as_slice() {
+            [] => Action::Eval,
+            [extra, ..] => return Err(err(line, extra, "the end of the line: `eval`")),
+        },
+        "experiment" => match args.split_first() {
+            Some((kind, opts)) if kind.eq_ignore_ascii_case("fixed-starts") => {
+                let mut tasks: Vec<String> = vec!["peg".into(), "gear".into(), "u_shape".into()];
+                let mut methods = vec![Method::MpIlqg, Method::Ilqg, Method::MpPd];
+                let (mut trials, mut iterations) = (5u64, 20u64);
+                for o in opts {
+                    let Some((k, v)) = o.split_once('=') else {
+                        return Err(err(line, o, "KEY=VALUE (tasks, methods, trials, iterations)"));
+                    };
+                    match k {
+                        "tasks" => {
+                            tasks = v.split(',').filter(|t| !t.is_empty()).map(String::from).collect();
+                            if tasks.is_empty() {
+                                return Err(err(line, o, "tasks=NAME[,NAME...]"));
+                            }
+                        }
+                        "methods" => {
+                            methods = Method::parse_list(v).map_err(|e| err(line, o, e))?;
+                            if methods.is_empty() {
+                                return Err(err(line, o, "methods=METHOD[,METHOD...]"));
+                            }
+                        }
+                        "trials" | "iterations" => {
+                            let n = v.parse::<u64>().ok().filter(|n| (1..=1000).contains(n));
+                            let Some(n) = n else {
+                                return Err(err(line, o, format!("{k}=N with N from 1 to 1000")));
+                            };
+                            if k == "trials" {
+                                trials = n;
+                            } else {
+                                iterations = n;
+                            }
+                        }
+                        _ => {
+                            return Err(err(line, k, "one of tasks, methods, trials, iterations"));
+                        }
+                    }
+                }
+                Action::FixedStarts {
+                    tasks,
+                    methods,
+                    trials,
+                    iterations,
+                }
+            }
+            Some((kind, _)) => {
+                return Err(err(line, kind, "an experiment: fixed-starts"));
+            }
+            None => return Err(err(line, body, format!("`{}`", usage("experiment")))),
         },
         "plan" => match args.as_slice() {
             [] => Action::Plan,

@@ -316,6 +316,31 @@ pub enum Action {
         /// Iterations to run.
         n: u64,
     },
+    /// `train [METHOD] [N]`: train from scratch on the current plan (planning first when
+    /// there is none) until the noise-free rollout succeeds or N iterations ran; `mp-pd` runs
+    /// the 1 kHz PD baseline once. The training can be continued with `ilqg N`.
+    Train {
+        /// The method (default: the `method` parameter).
+        #[serde(default)]
+        method: Option<params::Method>,
+        /// Iterations at most (default: the `max_iterations` parameter).
+        #[serde(default)]
+        iterations: Option<u64>,
+    },
+    /// `eval`: the noise-free rollout of the current controller (the method's first
+    /// controller when nothing was trained yet).
+    Eval,
+    /// `experiment fixed-starts ...`: the paper's Tables I and II.
+    FixedStarts {
+        /// Tasks (built-in names or paths).
+        tasks: Vec<String>,
+        /// Methods.
+        methods: Vec<params::Method>,
+        /// Trials per cell.
+        trials: u64,
+        /// Iterations at most per trial.
+        iterations: u64,
+    },
     /// `help`: the commands and parameters.
     Help,
 }
@@ -332,6 +357,28 @@ impl std::fmt::Display for Action {
             Action::SaveArtifact { name: Some(n) } => write!(f, "save {n}"),
             Action::Plan => f.write_str("plan"),
             Action::Ilqg { n } => write!(f, "ilqg {n}"),
+            Action::Train { method, iterations } => {
+                f.write_str("train")?;
+                if let Some(m) = method {
+                    write!(f, " {m}")?;
+                }
+                if let Some(n) = iterations {
+                    write!(f, " {n}")?;
+                }
+                Ok(())
+            }
+            Action::Eval => f.write_str("eval"),
+            Action::FixedStarts {
+                tasks,
+                methods,
+                trials,
+                iterations,
+            } => write!(
+                f,
+                "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
+                tasks.join(","),
+                methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+            ),
             Action::Help => f.write_str("help"),
         }
     }
@@ -411,6 +458,29 @@ pub struct Trained {
     pub final_distance_mm: f64,
     /// Its insertion depth (mm).
     pub depth_mm: f64,
+    /// Rollouts when the noise-free rollout first succeeded in this training (`train`; 0
+    /// for a method that succeeds without learning), if it did.
+    #[serde(default)]
+    pub rollouts_to_success: Option<u64>,
+}
+
+/// What `eval` reports: the noise-free rollout of the current controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluated {
+    /// The method whose controller it is.
+    pub method: String,
+    /// Iterations the controller has been trained for.
+    pub iterations: u64,
+    /// Success (within the task's success distance of the true goal at t = T).
+    pub success: bool,
+    /// True distance to the goal at t = T (mm).
+    pub final_distance_mm: f64,
+    /// Insertion depth at t = T (mm).
+    pub depth_mm: f64,
+    /// True distance to the goal at every step (mm).
+    pub distance_mm: Vec<f64>,
+    /// Most contact points on the grasped part during the rollout.
+    pub max_contacts: u64,
 }
 
 /// What `start` reports.
@@ -547,8 +617,12 @@ pub enum Outcome {
     Saved(Saved),
     /// `plan`.
     Planned(Planned),
-    /// `ilqg N`.
+    /// `ilqg N`, `train`.
     Trained(Trained),
+    /// `eval`.
+    Evaluated(Evaluated),
+    /// `experiment fixed-starts`.
+    FixedStarts(crate::experiment::FixedStartsReport),
     /// `help`.
     Help(HelpOutcome),
 }
@@ -564,6 +638,8 @@ impl Outcome {
             Outcome::Saved(_) => "saved",
             Outcome::Planned(_) => "planned",
             Outcome::Trained(_) => "trained",
+            Outcome::Evaluated(_) => "evaluated",
+            Outcome::FixedStarts(_) => "fixed_starts",
             Outcome::Help(_) => "help",
         }
     }
@@ -634,6 +710,20 @@ impl Outcome {
                 t.depth_mm,
                 if t.success { "SUCCESS" } else { "not yet" }
             ),
+            Outcome::Evaluated(e) => format!(
+                "{} after {} iteration{}: final distance {:.2} mm, depth {:.1} mm, {}",
+                e.method,
+                e.iterations,
+                if e.iterations == 1 { "" } else { "s" },
+                e.final_distance_mm,
+                e.depth_mm,
+                if e.success { "SUCCESS" } else { "no success" }
+            ),
+            Outcome::FixedStarts(r) => {
+                let ok: u64 = r.cells.iter().map(|c| c.successes).sum();
+                let n: u64 = r.cells.iter().map(|c| c.trials).sum();
+                format!("{} cells, {ok}/{n} trials succeeded", r.cells.len())
+            }
             Outcome::Help(h) => format!(
                 "{} commands, {} parameters",
                 h.commands.len(),
@@ -1230,70 +1320,123 @@ fn execute(
             Outcome::Planned(out)
         }
         Action::Ilqg { n } => {
-            let Some(ts) = state.task.clone() else {
-                return Err(WorkbenchError::NoTask {
-                    action: action.to_string(),
-                });
-            };
-            let Some(plan) = state.plan.clone() else {
-                return Err(WorkbenchError::Stage {
-                    action: action.to_string(),
-                    reason: "no plan yet: run `plan` first (the cost and the warm start follow it)"
-                        .into(),
-                    bad_input: true,
-                });
-            };
-            let stage = |e: crate::gps::TrainError| WorkbenchError::Stage {
-                action: action.to_string(),
-                reason: e.to_string(),
-                bad_input: false,
-            };
+            let (ts, plan) = task_and_plan(&state, action)?;
             let mut trainer = match state.trainer.take() {
                 Some(t) => Arc::try_unwrap(t).unwrap_or_else(|a| (*a).clone()),
-                None => {
-                    let method = match state.params.method {
-                        params::Method::MpIlqg => crate::gps::Method::MpIlqg,
-                        params::Method::Ilqg => crate::gps::Method::Ilqg,
-                        params::Method::MpPd => {
-                            return Err(WorkbenchError::Stage { action: action.to_string(), reason: "method mp-pd does not learn: `set method mp-ilqg` or `set method ilqg` before `ilqg N`".into(), bad_input: true });
-                        }
-                    };
-                    let spec = effective_spec(&state, &ts);
-                    let tree = SeedTree::new(state.params.seed);
-                    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
-                    let mut cfg = crate::gps::GpsConfig {
-                        samples: state.params.samples as usize,
-                        kl_step: state.params.kl_step,
-                        ..Default::default()
-                    };
-                    cfg.cost.alpha = state.params.alpha;
-                    let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
-                    crate::gps::Trainer::new(
-                        &ts.assets, &spec, &trial, &start, &plan, method, cfg, tree, 0,
-                    )
-                    .map_err(stage)?
-                }
+                None => new_trainer(&state, &ts, &plan, state.params.method, action)?,
             };
             let mut rows = Vec::new();
             for k in 0..*n {
                 ctx.check_cancel()?;
                 ctx.report("ilqg", k, *n, format!("iteration {} of {n}", k + 1));
-                rows.push(trainer.iterate().map_err(stage)?);
+                rows.push(trainer.iterate().map_err(|e| stage_err(action, e))?);
             }
             ctx.report("ilqg", *n, *n, "done");
-            let eval = trainer.last_eval.clone();
-            let out = Trained {
-                method: format!("{:?}", trainer.method),
-                iterations: rows,
-                total_iterations: trainer.iterations.len() as u64,
-                rollouts: trainer.rollouts(),
-                success: eval.as_ref().is_some_and(|e| e.success),
-                final_distance_mm: eval.as_ref().map_or(f64::NAN, |e| e.final_distance_mm),
-                depth_mm: eval.as_ref().map_or(f64::NAN, |e| e.depth_mm),
-            };
+            let out = trained_outcome(&trainer, rows, None);
             state.trainer = Some(Arc::new(trainer));
             Outcome::Trained(out)
         }
+        Action::Train { method, iterations } => {
+            let method = method.unwrap_or(state.params.method);
+            let max = iterations.unwrap_or(state.params.max_iterations);
+            if state.plan.is_none() {
+                let Some(ts) = state.task.clone() else {
+                    return Err(WorkbenchError::NoTask {
+                        action: action.to_string(),
+                    });
+                };
+                let (_, plan, artifact) = run_plan(&state, &ts, ctx)?;
+                artifacts.push(artifact);
+                state.plans += 1;
+                state.plan = Some(Arc::new(plan));
+            }
+            let (ts, plan) = task_and_plan(&state, action)?;
+            state.trainer = None;
+            if method.learning().is_none() {
+                ctx.report("mp-pd", 0, 1, "1 kHz PD tracking the plan");
+                let e = mp_pd_eval(&state, &ts, &plan, action)?;
+                ctx.report("mp-pd", 1, 1, "done");
+                Outcome::Trained(Trained {
+                    method: method.name().to_string(),
+                    iterations: Vec::new(),
+                    total_iterations: 0,
+                    rollouts: 0,
+                    success: e.success,
+                    final_distance_mm: e.final_distance_mm,
+                    depth_mm: e.depth_mm,
+                    rollouts_to_success: e.success.then_some(0),
+                })
+            } else {
+                let mut trainer = new_trainer(&state, &ts, &plan, method, action)?;
+                let mut rows = Vec::new();
+                let mut first = None;
+                for k in 0..max {
+                    ctx.check_cancel()?;
+                    ctx.report(
+                        "train",
+                        k,
+                        max,
+                        match rows.last() {
+                            None => format!("{method}: iteration 1 of at most {max}"),
+                            Some(r) => {
+                                let r: &crate::gps::TrainIteration = r;
+                                format!(
+                                    "{method}: iteration {} of at most {max} (last: cost {:.2}, {:.2} mm)",
+                                    k + 1,
+                                    r.cost,
+                                    r.final_distance_mm
+                                )
+                            }
+                        },
+                    );
+                    let row = trainer.iterate().map_err(|e| stage_err(action, e))?;
+                    let ok = row.success;
+                    if ok {
+                        first = Some(row.rollouts);
+                    }
+                    rows.push(row);
+                    if ok {
+                        break;
+                    }
+                }
+                ctx.report("train", max, max, "done");
+                let out = trained_outcome(&trainer, rows, first);
+                state.trainer = Some(Arc::new(trainer));
+                Outcome::Trained(out)
+            }
+        }
+        Action::Eval => {
+            let (ts, plan) = task_and_plan(&state, action)?;
+            if state.trainer.is_none() && state.params.method.learning().is_none() {
+                let e = mp_pd_eval(&state, &ts, &plan, action)?;
+                Outcome::Evaluated(evaluated("mp-pd", 0, &e))
+            } else {
+                let trainer = match &state.trainer {
+                    Some(t) => t.clone(),
+                    None => Arc::new(new_trainer(&state, &ts, &plan, state.params.method, action)?),
+                };
+                ctx.report("eval", 0, 1, "noise-free rollout");
+                let e = match &trainer.last_eval {
+                    Some(e) => e.clone(),
+                    None => trainer.evaluate().map_err(|e| stage_err(action, e))?,
+                };
+                let name = method_of(trainer.method).name();
+                Outcome::Evaluated(evaluated(name, trainer.iterations.len() as u64, &e))
+            }
+        }
+        Action::FixedStarts {
+            tasks,
+            methods,
+            trials,
+            iterations,
+        } => Outcome::FixedStarts(run_fixed_starts(
+            &state,
+            tasks,
+            methods,
+            *trials,
+            *iterations,
+            ctx,
+        )?),
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS
                 .iter()
@@ -1408,6 +1551,211 @@ pub fn effective_spec(state: &State, ts: &TaskState) -> crate::task::TaskSpec {
     spec.controller.kp = p.kp;
     spec.controller.kd = p.kd;
     spec
+}
+
+fn stage_err(action: &Action, e: impl std::fmt::Display) -> WorkbenchError {
+    WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: e.to_string(),
+        bad_input: false,
+    }
+}
+
+/// The loaded task and the current plan, or the error saying which is missing.
+fn task_and_plan(
+    state: &State,
+    action: &Action,
+) -> Result<(Arc<TaskState>, Arc<crate::plan::Plan>), WorkbenchError> {
+    let Some(ts) = state.task.clone() else {
+        return Err(WorkbenchError::NoTask {
+            action: action.to_string(),
+        });
+    };
+    let Some(plan) = state.plan.clone() else {
+        return Err(WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: "no plan yet: run `plan` first (the cost and the warm start follow it)".into(),
+            bad_input: true,
+        });
+    };
+    Ok((ts, plan))
+}
+
+/// The policy-search settings from the parameters.
+fn gps_config(p: &Params) -> crate::gps::GpsConfig {
+    let mut cfg = crate::gps::GpsConfig {
+        samples: p.samples as usize,
+        kl_step: p.kl_step,
+        ..Default::default()
+    };
+    cfg.cost.alpha = p.alpha;
+    cfg
+}
+
+/// The start's part pose (easy when none is chosen).
+fn start_pose(
+    state: &State,
+    ts: &TaskState,
+) -> Result<nalgebra::Isometry3<f64>, WorkbenchError> {
+    let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
+    Ok(ts.task.start(&start)?.pose.to_isometry())
+}
+
+/// A fresh trainer of `method` on `plan`: trial 0 of the seed tree, as `plan` used.
+fn new_trainer(
+    state: &State,
+    ts: &TaskState,
+    plan: &crate::plan::Plan,
+    method: params::Method,
+    action: &Action,
+) -> Result<crate::gps::Trainer, WorkbenchError> {
+    let Some(m) = method.learning() else {
+        return Err(WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: "method mp-pd does not learn: `train mp-pd` runs it; `set method mp-ilqg` (or ilqg, mp-cost, pd-warm) before `ilqg N`".into(),
+            bad_input: true,
+        });
+    };
+    let spec = effective_spec(state, ts);
+    let tree = SeedTree::new(state.params.seed);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let pose = start_pose(state, ts)?;
+    crate::gps::Trainer::new(
+        &ts.assets,
+        &spec,
+        &trial,
+        &pose,
+        plan,
+        m,
+        gps_config(&state.params),
+        tree,
+        0,
+    )
+    .map_err(|e| stage_err(action, e))
+}
+
+/// The experiment-level name of a policy-search method.
+fn method_of(m: crate::gps::Method) -> params::Method {
+    match m {
+        crate::gps::Method::MpIlqg => params::Method::MpIlqg,
+        crate::gps::Method::Ilqg => params::Method::Ilqg,
+        crate::gps::Method::MpCost => params::Method::MpCost,
+        crate::gps::Method::PdWarm => params::Method::PdWarm,
+    }
+}
+
+fn trained_outcome(
+    trainer: &crate::gps::Trainer,
+    rows: Vec<crate::gps::TrainIteration>,
+    rollouts_to_success: Option<u64>,
+) -> Trained {
+    let eval = trainer.last_eval.as_ref();
+    Trained {
+        method: method_of(trainer.method).name().to_string(),
+        iterations: rows,
+        total_iterations: trainer.iterations.len() as u64,
+        rollouts: trainer.rollouts(),
+        success: eval.is_some_and(|e| e.success),
+        final_distance_mm: eval.map_or(f64::NAN, |e| e.final_distance_mm),
+        depth_mm: eval.map_or(f64::NAN, |e| e.depth_mm),
+        rollouts_to_success,
+    }
+}
+
+fn evaluated(method: &str, iterations: u64, e: &crate::sim::Rollout) -> Evaluated {
+    Evaluated {
+        method: method.to_string(),
+        iterations,
+        success: e.success,
+        final_distance_mm: e.final_distance_mm,
+        depth_mm: e.depth_mm,
+        distance_mm: e.distance_mm.clone(),
+        max_contacts: e.contacts.iter().copied().max().unwrap_or(0) as u64,
+    }
+}
+
+/// The 1 kHz PD baseline's noise-free rollout on the current plan (trial 0).
+fn mp_pd_eval(
+    state: &State,
+    ts: &TaskState,
+    plan: &crate::plan::Plan,
+    action: &Action,
+) -> Result<crate::sim::Rollout, WorkbenchError> {
+    let spec = effective_spec(state, ts);
+    let tree = SeedTree::new(state.params.seed);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let pose = start_pose(state, ts)?;
+    let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
+    let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
+        .map_err(|e| stage_err(action, e))?;
+    let g = crate::experiment::warm_start_g(&ts.assets, &spec, &cell);
+    crate::experiment::mp_pd_rollout(&cell, plan, &g).map_err(|e| stage_err(action, e))
+}
+
+/// `experiment fixed-starts`: every task loaded fresh (with the workbench's parameters
+/// applied except those a task file sets per task: kp, kd, horizon and noise come from
+/// each task), the seed from the parameters.
+fn run_fixed_starts(
+    state: &State,
+    tasks: &[String],
+    methods: &[params::Method],
+    trials: u64,
+    iterations: u64,
+    ctx: &mut JobCtx<'_>,
+) -> Result<crate::experiment::FixedStartsReport, WorkbenchError> {
+    let action = "experiment fixed-starts";
+    let mut loaded = Vec::new();
+    for t in tasks {
+        ctx.report("load", 0, tasks.len() as u64, format!("loading {t}"));
+        let task = crate::task::LoadedTask::load(t)?;
+        let assets = crate::scene::load_assets(&task)?;
+        let cfg = crate::plan::PlanConfig::from_task(&task).map_err(|e| WorkbenchError::Stage {
+            action: action.into(),
+            reason: e.to_string(),
+            bad_input: e.is_bad_input(),
+        })?;
+        loaded.push((task, assets, cfg));
+    }
+    let pairs: Vec<(&crate::task::LoadedTask, &crate::scene::TaskAssets)> =
+        loaded.iter().map(|(t, a, _)| (t, a)).collect();
+    let cfgs: Vec<crate::plan::PlanConfig> = loaded.iter().map(|(_, _, c)| c.clone()).collect();
+    let opts = crate::experiment::FixedStartsOptions {
+        methods: methods.to_vec(),
+        trials,
+        max_iterations: iterations,
+        ..Default::default()
+    };
+    let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;
+    ctx.report("fixed-starts", 0, total, format!("{total} cells of {trials} trials"));
+    let cancel: &AtomicBool = ctx.cancel;
+    let tree = SeedTree::new(state.params.seed);
+    let gps = gps_config(&state.params);
+    crate::experiment::fixed_starts(&pairs, &cfgs, &gps, &opts, &tree, cancel, &mut |d| {
+        ctx.report(
+            "fixed-starts",
+            d.done,
+            d.total,
+            format!(
+                "{} {} {}: {}/{} (median rollouts {})",
+                d.cell.task,
+                d.cell.start,
+                d.cell.method,
+                d.cell.successes,
+                d.cell.trials,
+                d.cell.median_rollouts.map_or("-".into(), |m| m.to_string())
+            ),
+        )
+    })
+    .map_err(|e| match e {
+        crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {
+            action: action.into(),
+        },
+        e => WorkbenchError::Stage {
+            action: action.into(),
+            bad_input: e.is_bad_input(),
+            reason: e.to_string(),
+        },
+    })
 }
 
 /// Plan for the state's task and start: trial 0 of the seed tree (its estimation noise).

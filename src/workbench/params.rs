@@ -5,43 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use super::WorkbenchError;
 
-/// The policy-search method the later stages run (`set method mp-ilqg`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Method {
-    /// iLQG guided by the motion plan (the paper's method). Default.
-    #[serde(rename = "mp-ilqg")]
-    MpIlqg,
-    /// iLQG with the standard distance-to-goal cost.
-    #[serde(rename = "ilqg")]
-    Ilqg,
-    /// The PD controller tracking the motion plan, without learning.
-    #[serde(rename = "mp-pd")]
-    MpPd,
-}
-
-impl Method {
-    /// Every method's name, default first.
-    pub const NAMES: &'static [&'static str] = &["mp-ilqg", "ilqg", "mp-pd"];
-
-    /// The name used in the command language and in JSON.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::MpIlqg => "mp-ilqg",
-            Method::Ilqg => "ilqg",
-            Method::MpPd => "mp-pd",
-        }
-    }
-
-    /// Parse a method name (`mp-ilqg`, `ilqg`, `mp-pd`).
-    pub fn parse(s: &str) -> Option<Method> {
-        match s {
-            "mp-ilqg" => Some(Method::MpIlqg),
-            "ilqg" => Some(Method::Ilqg),
-            "mp-pd" => Some(Method::MpPd),
-            _ => None,
-        }
-    }
-}
+/// The method the later stages run (`set method mp-ilqg`): see [`crate::experiment::Method`].
+pub use crate::experiment::Method;
 
 /// A parameter's value as the command language and the session log carry it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -254,6 +219,16 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "rollouts per iLQG iteration (N)",
     },
     ParamInfo {
+        name: "max_iterations",
+        unit: "iterations",
+        kind: ParamKind::Integer {
+            min: 1,
+            max: 1000,
+            default: 20,
+        },
+        doc: "iterations `train` runs at most before it gives up (each one `samples` rollouts)",
+    },
+    ParamInfo {
         name: "kl_step",
         unit: "nats/step",
         kind: ParamKind::Real {
@@ -330,7 +305,7 @@ pub const PARAMS: &[ParamInfo] = &[
             choices: Method::NAMES,
             default: "mp-ilqg",
         },
-        doc: "policy search method: mp-ilqg (plan-guided, the paper's), ilqg (distance cost), mp-pd (PD on the plan)",
+        doc: "method: mp-ilqg (plan cost + PD warm start, the paper's), ilqg (goal cost, default init), mp-pd (1 kHz PD on the plan, no learning), mp-cost and pd-warm (the ablations)",
     },
 ];
 
@@ -360,6 +335,9 @@ pub struct Params {
     pub t_final: u64,
     /// Rollouts per iLQG iteration.
     pub samples: u64,
+    /// Iterations `train` runs at most.
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: u64,
     /// KL step per time step (nats).
     pub kl_step: f64,
     /// Cost alpha (m^2).
@@ -378,6 +356,10 @@ pub struct Params {
     pub method: Method,
 }
 
+fn default_max_iterations() -> u64 {
+    20
+}
+
 impl Default for Params {
     /// The table's defaults.
     fn default() -> Self {
@@ -387,6 +369,7 @@ impl Default for Params {
             t_traj: 80,
             t_final: 20,
             samples: 5,
+            max_iterations: default_max_iterations(),
             kl_step: 0.2,
             alpha: 1e-5,
             fixed_pos_mm: 2.0,
@@ -409,6 +392,7 @@ impl Params {
             "t_traj" => ParamValue::Integer(self.t_traj),
             "t_final" => ParamValue::Integer(self.t_final),
             "samples" => ParamValue::Integer(self.samples),
+            "max_iterations" => ParamValue::Integer(self.max_iterations),
             "kl_step" => ParamValue::Real(self.kl_step),
             "alpha" => ParamValue::Real(self.alpha),
             "fixed_pos_mm" => ParamValue::Real(self.fixed_pos_mm),
@@ -441,6 +425,7 @@ impl Params {
             "t_traj" => self.t_traj = int,
             "t_final" => self.t_final = int,
             "samples" => self.samples = int,
+            "max_iterations" => self.max_iterations = int,
             "kl_step" => self.kl_step = real,
             "alpha" => self.alpha = real,
             "fixed_pos_mm" => self.fixed_pos_mm = real,

@@ -1,0 +1,612 @@
+//! Experiments: one training trial from a start, and the paper's fixed-start tables.
+//!
+//! A **trial** is an independent training run with its own seed stream: trial `k` of a seed
+//! tree draws its own estimation noise ([`TrialGeometry::sample`] at index `k`), plans against
+//! that estimate with the planning streams of `tree.child(k)`, and trains with the exploration
+//! streams of index `k`. Rollouts count training samples only (the noise-free evaluation after
+//! each iteration is not counted, as the paper counts them).
+//!
+//! [`fixed_starts`] runs `trials` trials per (task, start, method) and reports Table I
+//! (successes out of trials) and Table II (median rollouts to the first success) of the paper.
+//! Trials of one cell run in parallel (rayon); every result is bit-identical on any number of
+//! threads because every random draw comes from the trial's own streams.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use nalgebra::Isometry3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::gps::{GpsConfig, TrainError, TrainIteration, Trainer, trial_cell};
+use crate::plan::{Plan, PlanConfig, PlanError, PlanRequest, plan};
+use crate::scene::{TaskAssets, TrialGeometry};
+use crate::seed::SeedTree;
+use crate::sim::{Rollout, SimConfig, rollout_inner};
+use crate::task::{LoadedTask, TaskSpec};
+
+/// The methods compared in the fixed-start tables (`--method`, `set method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    /// Plan-tracking cost and PD warm start: the paper's method. Default.
+    #[serde(rename = "mp-ilqg")]
+    MpIlqg,
+    /// Standard distance-to-goal cost and the reference's default initialisation.
+    #[serde(rename = "ilqg")]
+    Ilqg,
+    /// The plan tracked by a 1 kHz joint-trajectory PD controller (as MoveIt's controllers
+    /// do on a robot), no learning.
+    #[serde(rename = "mp-pd")]
+    MpPd,
+    /// Ablation: plan-tracking cost with the default initialisation.
+    #[serde(rename = "mp-cost")]
+    MpCost,
+    /// Ablation: standard cost with the PD warm start.
+    #[serde(rename = "pd-warm")]
+    PdWarm,
+}
+
+impl Method {
+    /// Every method's name, default first.
+    pub const NAMES: &'static [&'static str] = &["mp-ilqg", "ilqg", "mp-pd", "mp-cost", "pd-warm"];
+
+    /// The name used in the command language, the CLI and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::MpIlqg => "mp-ilqg",
+            Method::Ilqg => "ilqg",
+            Method::MpPd => "mp-pd",
+            Method::MpCost => "mp-cost",
+            Method::PdWarm => "pd-warm",
+        }
+    }
+
+    /// Parse a method name (one of [`Method::NAMES`]).
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "mp-ilqg" => Some(Method::MpIlqg),
+            "ilqg" => Some(Method::Ilqg),
+            "mp-pd" => Some(Method::MpPd),
+            "mp-cost" => Some(Method::MpCost),
+            "pd-warm" => Some(Method::PdWarm),
+            _ => None,
+        }
+    }
+
+    /// Parse a comma-separated list of method names, naming the bad one and the choices.
+    pub fn parse_list(s: &str) -> Result<Vec<Method>, String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|m| !m.is_empty())
+            .map(|m| {
+                Method::parse(m).ok_or_else(|| {
+                    format!(
+                        "unknown method '{m}' (methods: {})",
+                        Method::NAMES.join(", ")
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// The policy-search method, or `None` for the non-learning PD baseline.
+    pub fn learning(self) -> Option<crate::gps::Method> {
+        match self {
+            Method::MpIlqg => Some(crate::gps::Method::MpIlqg),
+            Method::Ilqg => Some(crate::gps::Method::Ilqg),
+            Method::MpCost => Some(crate::gps::Method::MpCost),
+            Method::PdWarm => Some(crate::gps::Method::PdWarm),
+            Method::MpPd => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Errors of an experiment; each names the task, start and trial it happened in.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// Planning failed.
+    #[error("{task} from {start}, trial {trial}: planning: {source}")]
+    Plan {
+        /// Task name.
+        task: String,
+        /// Start name.
+        start: String,
+        /// Trial index.
+        trial: u64,
+        /// The planner's error.
+        source: Box<PlanError>,
+    },
+    /// Training or the simulation failed.
+    #[error("{task} from {start}, trial {trial}: {source}")]
+    Train {
+        /// Task name.
+        task: String,
+        /// Start name.
+        start: String,
+        /// Trial index.
+        trial: u64,
+        /// The trainer's error.
+        source: Box<TrainError>,
+    },
+    /// Bad options (a start the task does not have, zero trials, ...).
+    #[error("{0}")]
+    BadInput(String),
+    /// The run was cancelled.
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl ExperimentError {
+    /// Whether the error is the user's input (the CLI exits 2).
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            ExperimentError::BadInput(_) => true,
+            ExperimentError::Plan { source, .. } => source.is_bad_input(),
+            _ => false,
+        }
+    }
+}
+
+/// Gains of the joint-trajectory PD baseline (`mp-pd`), per joint from the same G as the warm
+/// start: Kp_i = omega^2 G_i (N m/rad), Kd_i = 2 omega G_i (N m s/rad): each joint, taken
+/// alone, is a critically damped second-order system of natural frequency omega.
+///
+/// omega = 25 rad/s (about 4 Hz of bandwidth) is what a position-controlled arm's trajectory
+/// controller achieves (a PR2 arm's default joint gains give 15-40 rad/s on the heavy joints);
+/// at 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is
+/// limited to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every
+/// task).
+pub const MP_PD_OMEGA: f64 = 25.0;
+
+/// Everything one trial needs that does not change between trials.
+#[derive(Clone, Copy)]
+pub struct TrialContext<'a> {
+    /// The task's models.
+    pub assets: &'a TaskAssets,
+    /// The task as trained (parameters applied).
+    pub spec: &'a TaskSpec,
+    /// Planner settings.
+    pub plan_cfg: &'a PlanConfig,
+    /// Policy-search settings.
+    pub gps: &'a GpsConfig,
+    /// Iterations at most (each one `gps.samples` rollouts).
+    pub max_iterations: u64,
+}
+
+/// What one trial gives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialResult {
+    /// The method.
+    pub method: Method,
+    /// The start.
+    pub start: String,
+    /// Trial index.
+    pub trial: u64,
+    /// Success of the final controller's noise-free rollout.
+    pub success: bool,
+    /// Its true final distance to the goal (mm).
+    pub final_distance_mm: f64,
+    /// Its insertion depth (mm).
+    pub depth_mm: f64,
+    /// Training rollouts used (to the first success, or all of them).
+    pub rollouts: u64,
+    /// Rollouts when the noise-free rollout first succeeded (0 for a method that succeeds
+    /// without learning), or `None`.
+    pub rollouts_to_success: Option<u64>,
+    /// The iterations (empty for `mp-pd`).
+    pub iterations: Vec<TrainIteration>,
+    /// The estimation error of the fixed part in this trial (mm).
+    pub estimate_error_mm: f64,
+}
+
+/// The trial's geometry and plan: trial `k`'s estimation noise, planned against the estimate
+/// from `start_pose` with the planning streams of `plan_tree`.
+pub fn plan_trial(
+    ctx: &TrialContext<'_>,
+    start_name: &str,
+    start_pose: &Isometry3<f64>,
+    trial_tree: &SeedTree,
+    plan_tree: SeedTree,
+    trial: u64,
+) -> Result<(TrialGeometry, Plan), PlanError> {
+    let geometry = TrialGeometry::sample(ctx.spec, trial_tree, trial);
+    let world = ctx
+        .assets
+        .world(&geometry.fixed_est, &geometry.grasp_nominal, &ctx.plan_cfg.world)
+        .map_err(|e| PlanError::Asset(e.to_string()))?;
+    let h = &ctx.spec.horizon;
+    let req = PlanRequest {
+        start_name: start_name.to_string(),
+        start_pose: *start_pose,
+        trial: geometry,
+        t_traj: h.t_traj,
+        t_final: h.t_final,
+        dt: h.dt,
+    };
+    let p = plan(ctx.assets, &world, &req, ctx.plan_cfg, plan_tree)?;
+    Ok((geometry, p))
+}
+
+/// Train `trainer` until its noise-free rollout succeeds or `max_iterations` iterations ran;
+/// `on_iteration` sees every iteration and returns false to stop early (cancellation).
+pub fn train_until_success(
+    trainer: &mut Trainer,
+    max_iterations: u64,
+    on_iteration: &mut dyn FnMut(&TrainIteration) -> bool,
+) -> Result<Option<u64>, TrainError> {
+    if trainer.last_eval.as_ref().is_some_and(|e| e.success) {
+        return Ok(Some(trainer.rollouts()));
+    }
+    for _ in 0..max_iterations {
+        let row = trainer.iterate()?;
+        let go_on = on_iteration(&row);
+        if row.success {
+            return Ok(Some(row.rollouts));
+        }
+        if !go_on {
+            break;
+        }
+    }
+    Ok(None)
+}
+
+/// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
+/// (gains [`MP_PD_OMEGA`] on `g`), the reference interpolated linearly between its points.
+pub fn mp_pd_rollout(
+    cell: &crate::sim::Cell,
+    plan: &Plan,
+    g: &[f64],
+) -> Result<Rollout, crate::sim::SimError> {
+    let r = &plan.reference;
+    let t = r.q.len();
+    let n = g.len();
+    let sub = cell.substeps() as f64;
+    let kp: Vec<f64> = g.iter().map(|g| MP_PD_OMEGA * MP_PD_OMEGA * g).collect();
+    let kd: Vec<f64> = g.iter().map(|g| 2.0 * MP_PD_OMEGA * g).collect();
+    rollout_inner(cell, t, &mut |s, v, tau| {
+        let a = &r.q[s];
+        let b = &r.q[(s + 1).min(t - 1)];
+        let f = v.step as f64 / sub;
+        for i in 0..n {
+            let q_ref = a[i] + (b[i] - a[i]) * f;
+            let qd_ref = (b[i] - a[i]) / r.dt;
+            tau[i] = kp[i] * (q_ref - v.q[i]) + kd[i] * (qd_ref - v.qd[i]);
+        }
+    })
+}
+
+/// G of the task's arm as the warm start uses it: the joint-space inertia diagonal plus the
+/// simulated armature, or the task's `controller.g`.
+pub fn warm_start_g(assets: &TaskAssets, spec: &TaskSpec, cell: &crate::sim::Cell) -> Vec<f64> {
+    if let Some(g) = &spec.controller.g {
+        return g.clone();
+    }
+    let mut g = assets.robot.default_g();
+    let (armature, _) = cell.armature_damping();
+    for (gi, a) in g.iter_mut().zip(armature) {
+        *gi += a;
+    }
+    g
+}
+
+/// One whole trial of `method` from `start`: plan, then train to success (or run the PD
+/// baseline). `tree` is the experiment's root; the trial uses index `trial` of it.
+pub fn run_trial(
+    ctx: &TrialContext<'_>,
+    method: Method,
+    start: &str,
+    tree: &SeedTree,
+    trial: u64,
+    cancel: &AtomicBool,
+) -> Result<TrialResult, ExperimentError> {
+    let spec = ctx.spec;
+    let s = spec.starts.get(start).ok_or_else(|| {
+        ExperimentError::BadInput(format!(
+            "task '{}' has no start '{start}' (starts: {})",
+            spec.name,
+            spec.starts.keys().cloned().collect::<Vec<_>>().join(", ")
+        ))
+    })?;
+    let start_pose = s.pose.to_isometry();
+    let (geometry, p) = plan_trial(ctx, start, &start_pose, tree, tree.child(trial), trial)
+        .map_err(|source| ExperimentError::Plan {
+            task: spec.name.clone(),
+            start: start.to_string(),
+            trial,
+            source: Box::new(source),
+        })?;
+    let err = |source: TrainError| ExperimentError::Train {
+        task: spec.name.clone(),
+        start: start.to_string(),
+        trial,
+        source: Box::new(source),
+    };
+    let estimate_error_mm = geometry.fixed_error().0;
+    match method.learning() {
+        None => {
+            let sim_cfg = SimConfig::from_task(spec).map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            let cell = trial_cell(ctx.assets, spec, &geometry, &start_pose, &p, &sim_cfg, tree, trial)
+                .map_err(err)?;
+            let g = warm_start_g(ctx.assets, spec, &cell);
+            let e = mp_pd_rollout(&cell, &p, &g).map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            Ok(TrialResult {
+                method,
+                start: start.to_string(),
+                trial,
+                success: e.success,
+                final_distance_mm: e.final_distance_mm,
+                depth_mm: e.depth_mm,
+                rollouts: 0,
+                rollouts_to_success: e.success.then_some(0),
+                iterations: Vec::new(),
+                estimate_error_mm,
+            })
+        }
+        Some(m) => {
+            let mut trainer = Trainer::new(
+                ctx.assets,
+                spec,
+                &geometry,
+                &start_pose,
+                &p,
+                m,
+                ctx.gps.clone(),
+                *tree,
+                trial,
+            )
+            .map_err(err)?;
+            let first = train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
+                !cancel.load(Ordering::Relaxed)
+            })
+            .map_err(err)?;
+            if first.is_none() && cancel.load(Ordering::Relaxed) {
+                return Err(ExperimentError::Cancelled);
+            }
+            let e = match trainer.last_eval.clone() {
+                Some(e) => e,
+                None => trainer.evaluate().map_err(err)?,
+            };
+            Ok(TrialResult {
+                method,
+                start: start.to_string(),
+                trial,
+                success: e.success,
+                final_distance_mm: e.final_distance_mm,
+                depth_mm: e.depth_mm,
+                rollouts: trainer.rollouts(),
+                rollouts_to_success: first,
+                iterations: trainer.iterations.clone(),
+                estimate_error_mm,
+            })
+        }
+    }
+}
+
+/// Options of [`fixed_starts`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedStartsOptions {
+    /// Starts to run from each task (default easy, hard).
+    pub starts: Vec<String>,
+    /// Methods (default mp-ilqg, ilqg, mp-pd: the paper's rows).
+    pub methods: Vec<Method>,
+    /// Trials per cell (the paper: 5).
+    pub trials: u64,
+    /// Iterations at most per trial (default 20, i.e. 100 rollouts at 5 samples).
+    pub max_iterations: u64,
+}
+
+impl Default for FixedStartsOptions {
+    fn default() -> Self {
+        FixedStartsOptions {
+            starts: vec!["easy".into(), "hard".into()],
+            methods: vec![Method::MpIlqg, Method::Ilqg, Method::MpPd],
+            trials: 5,
+            max_iterations: 20,
+        }
+    }
+}
+
+/// One cell of the tables: a task, a start and a method over its trials.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedStartsCell {
+    /// Task name.
+    pub task: String,
+    /// Start name.
+    pub start: String,
+    /// Method.
+    pub method: Method,
+    /// Trials whose final controller succeeded.
+    pub successes: u64,
+    /// Trials run.
+    pub trials: u64,
+    /// Median rollouts to the first success over the successful trials (`None` without any).
+    pub median_rollouts: Option<f64>,
+    /// Every trial.
+    pub results: Vec<TrialResult>,
+}
+
+/// The fixed-start experiment's report: the cells in (task, start, method) order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedStartsReport {
+    /// The cells.
+    pub cells: Vec<FixedStartsCell>,
+}
+
+/// Progress of [`fixed_starts`]: a cell has finished.
+#[derive(Debug, Clone)]
+pub struct CellDone<'a> {
+    /// Cells finished so far.
+    pub done: u64,
+    /// Cells in all.
+    pub total: u64,
+    /// The finished cell.
+    pub cell: &'a FixedStartsCell,
+}
+
+/// The median of `v` (mean of the middle two for an even count); `None` when empty.
+pub fn median(v: &[u64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    let m = s.len() / 2;
+    Some(if s.len() % 2 == 1 {
+        s[m] as f64
+    } else {
+        (s[m - 1] + s[m]) as f64 / 2.0
+    })
+}
+
+/// The paper's Tables I and II: `opts.trials` trials of every method from every start of
+/// every task. The trials of one cell run in parallel; `on_cell` is told after each cell.
+/// Trial `k` of every cell uses index `k` of `tree` (the same estimation noise for every
+/// method, so the methods are compared on the same draws).
+pub fn fixed_starts(
+    tasks: &[(&LoadedTask, &TaskAssets)],
+    plan_cfgs: &[PlanConfig],
+    gps: &GpsConfig,
+    opts: &FixedStartsOptions,
+    tree: &SeedTree,
+    cancel: &AtomicBool,
+    on_cell: &mut dyn FnMut(CellDone<'_>),
+) -> Result<FixedStartsReport, ExperimentError> {
+    if opts.trials == 0 {
+        return Err(ExperimentError::BadInput(
+            "--trials 0: run at least one trial per cell".into(),
+        ));
+    }
+    for (t, _) in tasks {
+        for s in &opts.starts {
+            if !t.spec.starts.contains_key(s) {
+                return Err(ExperimentError::BadInput(format!(
+                    "task '{}' has no start '{s}' (starts: {})",
+                    t.spec.name,
+                    t.spec.starts.keys().cloned().collect::<Vec<_>>().join(", ")
+                )));
+            }
+        }
+    }
+    let total = (tasks.len() * opts.starts.len() * opts.methods.len()) as u64;
+    let mut cells = Vec::new();
+    for ((task, assets), plan_cfg) in tasks.iter().zip(plan_cfgs) {
+        for start in &opts.starts {
+            for &method in &opts.methods {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(ExperimentError::Cancelled);
+                }
+                let ctx = TrialContext {
+                    assets,
+                    spec: &task.spec,
+                    plan_cfg,
+                    gps,
+                    max_iterations: opts.max_iterations,
+                };
+                let results: Vec<TrialResult> = (0..opts.trials)
+                    .into_par_iter()
+                    .map(|k| run_trial(&ctx, method, start, tree, k, cancel))
+                    .collect::<Result<_, _>>()?;
+                let firsts: Vec<u64> =
+                    results.iter().filter_map(|r| r.rollouts_to_success).collect();
+                let cell = FixedStartsCell {
+                    task: task.spec.name.clone(),
+                    start: start.clone(),
+                    method,
+                    successes: results.iter().filter(|r| r.success).count() as u64,
+                    trials: opts.trials,
+                    median_rollouts: median(&firsts),
+                    results,
+                };
+                cells.push(cell);
+                on_cell(CellDone {
+                    done: cells.len() as u64,
+                    total,
+                    cell: cells.last().expect("just pushed"),
+                });
+            }
+        }
+    }
+    Ok(FixedStartsReport { cells })
+}
+
+/// Tables I and II as text for a person: successes / trials, and the median rollouts to the
+/// first success (mp-pd does not learn: "-" there), one column per task and start.
+pub fn render_tables(report: &FixedStartsReport) -> String {
+    let mut cols: Vec<(String, String)> = Vec::new();
+    let mut methods: Vec<Method> = Vec::new();
+    for c in &report.cells {
+        let col = (c.task.clone(), c.start.clone());
+        if !cols.contains(&col) {
+            cols.push(col);
+        }
+        if !methods.contains(&c.method) {
+            methods.push(c.method);
+        }
+    }
+    let find = |m: Method, col: &(String, String)| {
+        report
+            .cells
+            .iter()
+            .find(|c| c.method == m && c.task == col.0 && c.start == col.1)
+    };
+    let header: String = cols
+        .iter()
+        .map(|(t, s)| format!(" {:>12}", format!("{t} {s}")))
+        .collect();
+    let mut out = String::new();
+    out.push_str("Table I: success from fixed starts (successes / trials)\n");
+    out.push_str(&format!("{:<10}{header}\n", "method"));
+    for &m in &methods {
+        out.push_str(&format!("{:<10}", m.name()));
+        for col in &cols {
+            let v = find(m, col).map_or("".to_string(), |c| format!("{}/{}", c.successes, c.trials));
+            out.push_str(&format!(" {v:>12}"));
+        }
+        out.push('\n');
+    }
+    out.push_str("\nTable II: median rollouts to the first success (successful trials only)\n");
+    out.push_str(&format!("{:<10}{header}\n", "method"));
+    for &m in &methods {
+        out.push_str(&format!("{:<10}", m.name()));
+        for col in &cols {
+            let v = match find(m, col) {
+                Some(_) if m == Method::MpPd => "-".to_string(),
+                Some(c) => c.median_rollouts.map_or("none".into(), |r| format!("{r}")),
+                None => String::new(),
+            };
+            out.push_str(&format!(" {v:>12}"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_names_round_trip_and_lists_name_the_bad_one() {
+        for n in Method::NAMES {
+            assert_eq!(Method::parse(n).map(Method::name), Some(*n));
+        }
+        assert_eq!(
+            Method::parse_list("mp-ilqg, mp-pd").unwrap(),
+            vec![Method::MpIlqg, Method::MpPd]
+        );
+        let e = Method::parse_list("mp-ilqg,bogus").unwrap_err();
+        assert!(e.contains("'bogus'") && e.contains("pd-warm"), "{e}");
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&[]), None);
+        assert_eq!(median(&[30, 10, 20]), Some(20.0));
+        assert_eq!(median(&[40, 10, 20, 30]), Some(25.0));
+    }
+}
