@@ -207,6 +207,42 @@ pub fn pd_warm_start(
     LinearGaussian::new(km, kv, cov)
 }
 
+/// Add the feed-forward of the joints' viscous damping to a tracking controller:
+/// k_t += D qd*_t, so that u_t = G [Kp (q*_t - q) + Kd (qd*_t - qd)] + D qd*_t.
+///
+/// Why: the arm's joints have viscous damping (the PR2's URDF: 10 N m s/rad on the shoulder
+/// pan and lift), and the 20 Hz PD alone then lags by D qd* / (G Kp): measured 7 mm of the
+/// part on the peg's hard start, mostly sideways because the lag is in the two shoulder joints,
+/// so the part reached the hole 5-10 mm off. The robot knows its damping from its model as it
+/// knows gravity (which the inner loop compensates); with the feed-forward the free-space
+/// tracking error fell to 0.6 mm. `damping` is one value per joint (N m s/rad).
+pub fn add_damping_feedforward(
+    c: &mut LinearGaussian,
+    qd_ref: &[Vec<f64>],
+    damping: &[f64],
+) -> Result<(), ControlError> {
+    if damping.len() != c.du {
+        return Err(ControlError::Shape {
+            what: "damping".into(),
+            expected: c.du,
+            got: damping.len(),
+        });
+    }
+    if qd_ref.len() != c.t {
+        return Err(ControlError::Shape {
+            what: "qd_ref rows".into(),
+            expected: c.t,
+            got: qd_ref.len(),
+        });
+    }
+    for (kv, qd) in c.k_vec.iter_mut().zip(qd_ref) {
+        for (i, d) in damping.iter().enumerate() {
+            kv[i] += d * qd.get(i).copied().unwrap_or(0.0);
+        }
+    }
+    Ok(())
+}
+
 /// Exploration noise of one rollout: T x dU numbers, row t is eps_t.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Noise {
@@ -363,5 +399,28 @@ mod tests {
         assert!((un[0] - u[0] - 2.0).abs() < 1e-12 && (un[1] - u[1] + 1.0).abs() < 1e-12);
         assert!((pol.inv_cov[0][(0, 0)] - 0.25).abs() < 1e-12);
         assert!(pd_warm_start(&q_ref, &qd_ref, 50.0, 9.0, &g[..1], layout, 4.0).is_err());
+    }
+
+    #[test]
+    fn damping_feedforward_adds_d_times_the_reference_velocity() {
+        let layout = StateLayout::new(2);
+        let q_ref = vec![vec![0.1, -0.2], vec![0.3, 0.0]];
+        let qd_ref = vec![vec![1.0, -2.0], vec![0.5, 0.25]];
+        let g = [2.0, 0.5];
+        let d = [10.0, 0.1];
+        let mut c = pd_warm_start(&q_ref, &qd_ref, 50.0, 9.0, &g, layout, 1.0).unwrap();
+        add_damping_feedforward(&mut c, &qd_ref, &d).unwrap();
+        let x = [0.05, -0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut u = [0.0; 2];
+        for t in 0..2 {
+            c.act(t, &x, &[0.0, 0.0], &mut u);
+            for i in 0..2 {
+                let pd = g[i] * (50.0 * (q_ref[t][i] - x[i]) + 9.0 * (qd_ref[t][i] - x[2 + i]));
+                let want = pd + d[i] * qd_ref[t][i];
+                assert!((u[i] - want).abs() < 1e-12, "t {t} joint {i}: {} vs {want}", u[i]);
+            }
+        }
+        assert!(add_damping_feedforward(&mut c, &qd_ref, &d[..1]).is_err());
     }
 }

@@ -14,13 +14,17 @@
 //! | `mp-cost` (ablation) | tracks the plan | init_pd |
 //! | `pd-warm` (ablation) | the goal | PD tracking the plan |
 //!
+//! The PD warm start carries the feed-forward of the joints' viscous damping
+//! ([`crate::control::add_damping_feedforward`]): without it the 20 Hz PD lags the plan by
+//! millimetres sideways.
+//!
 //! The goal the robot knows is the taught goal (the plan's last reference point), as on the
 //! robot in the paper; the physics measures the distance to the true goal.
 
 use serde::{Deserialize, Serialize};
 
 use super::{Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd};
-use crate::control::{LinearGaussian, Noise, pd_warm_start};
+use crate::control::{LinearGaussian, Noise, add_damping_feedforward, pd_warm_start};
 use crate::plan::Plan;
 use crate::scene::{TaskAssets, TrialGeometry};
 use crate::seed::SeedTree;
@@ -250,6 +254,12 @@ impl Trainer {
             c.observe(&mut x0);
             init_pd(&x0, layout.du, horizon, &cfg.init)?
         };
+        let mut controller = controller;
+        if method.pd_warm_start() {
+            let (_, damping) = cell.armature_damping();
+            add_damping_feedforward(&mut controller, &r.qd, &damping)
+                .map_err(|e| TrainError::Control(e.to_string()))?;
+        }
         let controller = scale_exploration(controller, &g, cfg.init.initial_variance)?;
         let ilqg = IlqgState::new(cfg.clone(), tree.child(trial_index))?;
         Ok(Trainer {

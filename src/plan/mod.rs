@@ -72,6 +72,15 @@ pub struct PlanConfig {
     pub retreat_margin: f64,
     /// Longest disassembly motion tried (m). Default 0.3.
     pub max_retreat: f64,
+    /// The approach (m): the straight disassembly line is continued this far past the point
+    /// where it frees the part (when the arm can follow it there without collision), so that
+    /// the reference comes down a straight line onto the fixed part. Default 0.04. A tracker
+    /// lags behind a reference that turns a corner (measured: the 20 Hz PD warm start swings
+    /// 5-10 mm off the path at the turn onto the line and needs about 0.3 s, some 20 mm of
+    /// descent, to settle); with the line ending 5 mm above the rim the part arrived there
+    /// still 5-10 mm off and landed on the rim on every hard start.
+    #[serde(default = "default_approach")]
+    pub approach: f64,
     /// Spacing of the IK waypoints along the disassembly line (m). Default 1e-3.
     pub line_step: f64,
     /// Largest change of a joint between two waypoints of the line (rad): more is a change of
@@ -91,6 +100,10 @@ pub struct PlanConfig {
     pub world: WorldConfig,
 }
 
+fn default_approach() -> f64 {
+    0.04
+}
+
 impl Default for PlanConfig {
     fn default() -> Self {
         PlanConfig {
@@ -102,6 +115,7 @@ impl Default for PlanConfig {
             shortcut_iterations: 40,
             retreat_margin: 5e-3,
             max_retreat: 0.3,
+            approach: default_approach(),
             line_step: 1e-3,
             max_joint_jump: 0.05,
             sampled_directions: 64,
@@ -150,6 +164,13 @@ impl PlanConfig {
         pos("max_time_s", self.max_time_s, 3600.0)?;
         pos("retreat_margin", self.retreat_margin, 0.5)?;
         pos("max_retreat", self.max_retreat, 2.0)?;
+        if !(self.approach.is_finite() && (0.0..=0.5).contains(&self.approach)) {
+            return Err(PlanError::Config {
+                field: "plan.approach".into(),
+                value: self.approach.to_string(),
+                reason: "must be in [0, 0.5] m (0 turns the approach off)".into(),
+            });
+        }
         pos("line_step", self.line_step, 0.05)?;
         pos("max_joint_jump", self.max_joint_jump, 1.0)?;
         pos("accel_limit", self.accel_limit, 100.0)?;
@@ -504,7 +525,18 @@ pub fn plan(
                 continue;
             }
         };
-        for (gi, qg) in free_goals.iter().enumerate() {
+        // With the approach first, then without it (an arm that cannot follow the longer
+        // line, or a part that would hit something on it, still gets the shorter one).
+        let mut lengths = vec![length];
+        if cfg.approach > 0.0 && length + cfg.approach <= cfg.max_retreat {
+            lengths.insert(0, length + cfg.approach);
+        }
+        for (gi, (qg, length)) in free_goals
+            .iter()
+            .flat_map(|q| lengths.iter().map(move |l| (q, *l)))
+            .enumerate()
+        {
+            let gi = gi / lengths.len();
             match disassembly::follow_line(
                 world,
                 qg,
