@@ -19,8 +19,12 @@ fn recycling_at_rapiers_distance_keeps_stale_contacts_ours_does_not() {
     let ours = peg(&SimConfig::default());
     assert!(ours.depth_mm > ours.goal_depth_mm - 0.5);
     // rapier's default recycle distance is 0.05 length units: 0.5 mm at length unit 0.01.
+    // Measured on parry's plain hull of the peg (whose cap offers the contact clipping an arc of
+    // four vertices): with the regular-loft shape the scripted push stays out of the walls even
+    // at 0.5 mm, but the bench's PD push then stops at the rim (1.6 of 30 mm), so 0.01 mm stays.
     let rapier = peg(&SimConfig {
         contact_recycle_distance: 5e-4,
+        loft_shapes: false,
         ..SimConfig::default()
     });
     // Stale contact points (reused while the peg slides up to 0.5 mm) let it sink into the

@@ -15,6 +15,7 @@ use crate::robot::{Geometry, IkOptions, JointKind, RobotModel};
 use crate::scene::TrialGeometry;
 use crate::task::TaskSpec;
 
+use super::loft::RegularLoft;
 use super::{SimConfig, SimError, StateLayout};
 
 /// Penetration above this at the start (m) is an overlap error.
@@ -242,15 +243,28 @@ fn link_shape(what: &str, g: &Geometry) -> Result<(SharedShape, DPose3), SimErro
     })
 }
 
-/// One shape of several pieces: the piece itself when there is one, else their compound.
-fn compound_of(pieces: &[Piece]) -> SharedShape {
+/// The shape the physics uses for a piece: a [`RegularLoft`] (the same vertices, O(1) support
+/// functions) when `lofts` is on and the piece is one, else the piece's hull itself.
+fn sim_shape(piece: &Piece, lofts: bool) -> SharedShape {
+    if lofts
+        && let Some(hull) = piece.shape.as_convex_polyhedron()
+        && let Some(loft) = RegularLoft::recognise(hull.points())
+    {
+        return SharedShape::new(loft);
+    }
+    piece.shape.clone()
+}
+
+/// One shape of several pieces for the physics: the piece itself when there is one, else their
+/// compound (see [`sim_shape`]).
+fn compound_of(pieces: &[Piece], lofts: bool) -> SharedShape {
     if pieces.len() == 1 {
-        return pieces[0].shape.clone();
+        return sim_shape(&pieces[0], lofts);
     }
     SharedShape::compound(
         pieces
             .iter()
-            .map(|p| (DPose3::IDENTITY, p.shape.clone()))
+            .map(|p| (DPose3::IDENTITY, sim_shape(p, lofts)))
             .collect(),
     )
 }
@@ -464,7 +478,7 @@ impl Cell {
         // clusters the manifolds of pieces sharing a contact normal into one (at most 4 points
         // per contact plane), which is what keeps contact solving fast.
         if !grasped_pieces.is_empty() {
-            let col = ColliderBuilder::new(compound_of(&grasped_pieces))
+            let col = ColliderBuilder::new(compound_of(&grasped_pieces, cfg.loft_shapes))
                 .position(pose(&part_in_body_true))
                 .density(cfg.part_density)
                 .contact_skin(cfg.contact_skin)
@@ -513,7 +527,7 @@ impl Cell {
         for p in &fixed_pieces {
             fixed_aabbs.push(p.shape.compute_aabb(&fixed_pose));
         }
-        let col = ColliderBuilder::new(compound_of(&fixed_pieces))
+        let col = ColliderBuilder::new(compound_of(&fixed_pieces, cfg.loft_shapes))
             .contact_skin(cfg.contact_skin)
             .friction(cfg.friction)
             .collision_groups(fixed_groups)

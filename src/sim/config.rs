@@ -130,6 +130,12 @@ pub struct SimConfig {
     /// gripper's fingers would clear.
     #[serde(default)]
     pub hand_contacts: bool,
+    /// Convex pieces recognised as regular lofts (stacks of regular n-gons around one axis:
+    /// the peg, the shaft) use [`crate::sim::RegularLoft`]: the same vertices with O(1) support
+    /// functions instead of parry's scan of every vertex and face (measured at 18% of a peg
+    /// rollout). Default true; false gives parry's plain hull.
+    #[serde(default = "d_true")]
+    pub loft_shapes: bool,
 }
 
 impl Default for SimConfig {
@@ -151,6 +157,7 @@ impl Default for SimConfig {
             part_density: d_density(),
             arm_contacts: true,
             hand_contacts: false,
+            loft_shapes: true,
         }
     }
 }

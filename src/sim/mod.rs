@@ -16,6 +16,7 @@ mod cell;
 mod config;
 mod error;
 mod layout;
+mod loft;
 
 mod rollout;
 
@@ -23,4 +24,5 @@ pub use cell::*;
 pub use config::SimConfig;
 pub use error::SimError;
 pub use layout::StateLayout;
+pub use loft::{LOFT_MIN_SEGMENTS, LOFT_TOLERANCE, RegularLoft};
 pub use rollout::{Rollout, rollout, rollouts};
