@@ -98,7 +98,7 @@ impl RegularLoft {
             }
         }
         let layers = levels.len();
-        if layers < 2 || total % layers != 0 {
+        if layers < 2 || !total.is_multiple_of(layers) {
             return None;
         }
         let n = total / layers;
