@@ -16,11 +16,12 @@ mod cell;
 mod config;
 mod error;
 mod layout;
-
+mod loft;
 mod rollout;
 
 pub use cell::*;
 pub use config::SimConfig;
 pub use error::SimError;
 pub use layout::StateLayout;
+pub use loft::{LOFT_MIN_SEGMENTS, LOFT_TOLERANCE, RegularLoft};
 pub use rollout::{Rollout, rollout, rollout_inner, rollouts};
