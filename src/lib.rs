@@ -29,6 +29,7 @@
 pub mod cad;
 pub mod control;
 pub mod gps;
+pub mod nn;
 pub mod plan;
 pub mod robot;
 pub mod scene;

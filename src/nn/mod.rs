@@ -1,0 +1,243 @@
+//! The neural-network policies: the soft-attention network over the motion plan (the paper's
+//! section IV-C) and the plain MLP baseline, trained by behavioural cloning of iLQG
+//! controllers, stored as safetensors, and rolled out as a [`crate::control::Policy`].
+//!
+//! ## The attention network
+//!
+//! Inputs: the state x = [q (n), qd (n), p (9), pd (9)] ([`crate::sim::StateLayout`]), the
+//! reference trajectory s_0..s_{T-1} (the three end-effector points of the plan,
+//! [`crate::plan::Reference::ee`], 9 numbers each, m) and the 0-based step t.
+//!
+//! 1. Window: s^i = s_{clip(t+i, 0, T-1)} for i = -k..k (2k+1 points).
+//! 2. Directions d^i = s^i - p (9 each, m): the reference relative to the current points.
+//! 3. Attention MLP on (d^{-k}..d^k, pd) (9 (2k+1) + 9 inputs) -> 2k+1 logits -> softmax w.
+//! 4. Attended direction d_a = sum_i w_i d^i (9, m).
+//! 5. Action MLP on (q, qd, p, pd, d_a) (2n + 27 inputs) -> u (n, N m).
+//!
+//! The plain MLP baseline (what earlier guided policy search used) is the action MLP on the
+//! state alone (2n + 18 inputs); it sees neither the plan nor t.
+//!
+//! ## Normalisation
+//!
+//! The inputs span six orders of magnitude (direction components of a millimetre, torques of
+//! 30 N m), so every network carries a [`Normalization`] fitted on its training data (the
+//! training split of the first [`train_bc`] call, then kept so that fine-tuning does not
+//! change the function the weights mean):
+//!
+//! * state: x_n = (x - mean_x) / std_x per feature (32 for 7 DoF);
+//! * directions: d_n = d / rms_d per coordinate (9: the three points' x, y, z), the rms taken
+//!   over all window offsets and samples. No mean is subtracted, so d = 0 still means "on the
+//!   reference"; d_a is formed from the normalised d_n, which is the same as normalising d_a;
+//! * actions: the network outputs u_n and u = mean_u + std_u u_n per joint; the cloning loss
+//!   is the mean squared error in these normalised units (1.0 = always predicting the mean).
+//!
+//! Every std is floored at [`BcConfig::std_floor`] (in the feature's SI unit) so a feature that
+//! hardly varies in the training data (a joint that does not move) cannot blow up at test time.
+//!
+//! ## Determinism
+//!
+//! Initial weights are drawn from the [`crate::seed::SeedTree`] (Glorot-uniform weights, zero
+//! biases, as TensorFlow's dense layers), never from candle's unseeded initialisers; the
+//! validation split and the minibatch order too. Training runs on a private one-thread pool,
+//! and candle's CPU matrix products split work only over output blocks (the sum over the inner
+//! dimension is sequential in every block), so weights are bit-identical on any thread count
+//! (`RAYON_NUM_THREADS` or `--threads`); `tests/nn_determinism.rs` checks it in subprocesses.
+//!
+//! ## Speed
+//!
+//! Rollouts call the policy 100 times each from rayon threads: [`NetPolicy`] runs a plain-Rust
+//! f64 forward pass on weights extracted once ([`PlainNet`]), which equals the candle forward
+//! to rounding and is much faster than a candle call per action (`fitbench bench nn`).
+
+#![allow(clippy::needless_range_loop)]
+
+pub mod bench;
+mod io;
+mod net;
+mod plain;
+mod train;
+
+pub use net::{Net, NetDType, NetForward, NetInputs, Normalization, window_directions};
+pub use plain::{NetPolicy, PlainNet};
+pub use train::{BcConfig, BcData, BcEpoch, BcReport, BcRollout, BcStop, train_bc};
+
+use serde::{Deserialize, Serialize};
+
+/// Which network: the paper's attention over the reference, or the plain MLP baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NetKind {
+    /// Soft attention over the reference window, then the action MLP (section IV-C).
+    #[default]
+    Attention,
+    /// The action MLP on the state alone (no reference, no t).
+    Mlp,
+}
+
+impl NetKind {
+    /// `"attention"` or `"mlp"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            NetKind::Attention => "attention",
+            NetKind::Mlp => "mlp",
+        }
+    }
+}
+
+/// The nonlinearity between hidden layers (the output layers of both MLPs are linear).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// max(0, z).
+    #[default]
+    Relu,
+    /// tanh(z) (smooth: finite differences and second-order checks).
+    Tanh,
+}
+
+impl Activation {
+    /// Apply to one value.
+    #[inline]
+    pub fn apply(self, z: f64) -> f64 {
+        match self {
+            Activation::Relu => z.max(0.0),
+            Activation::Tanh => z.tanh(),
+        }
+    }
+}
+
+/// The architecture of a policy network (nested as `[nn]` in a task file). It does not fix
+/// the number type: [`Net::new`] takes f32 (training default) or f64 (gradient checks).
+///
+/// Sizes, and why: the action MLP maps 41 inputs (7 DoF: q, qd 7 each, p, pd, d_a 9 each) to
+/// 7 torques. The controllers it imitates are time-varying linear (u = K_t x + k_t) per
+/// condition, so the function is close to piecewise-linear in the state with a gain schedule
+/// set by the attended direction; two ReLU layers of 128 give ~22k parameters, about 4x the
+/// 5 000 samples of one iLQG iteration over 10 conditions, and still fit in the L1 cache for a
+/// ~10 us action. The attention MLP maps 108 inputs (11 directions x 9 + pd) to 11 logits; it
+/// only has to rank window points by how far ahead they are along the velocity, so two layers
+/// of 64 (~12k parameters) suffice. Torques of up to ~30 N m and directions of millimetres are
+/// brought to unit scale by the [`Normalization`], not by the layer sizes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetConfig {
+    /// `attention` (default) or `mlp` (the baseline on the state alone).
+    pub kind: NetKind,
+    /// Half-width k of the reference window: 2k+1 points around t. Default 5 (the paper's).
+    /// At most 50.
+    pub k: usize,
+    /// Hidden layer widths of the attention MLP (directions and pd -> logits). Default
+    /// [64, 64]; empty = linear logits. Unused by `mlp`.
+    pub attention_hidden: Vec<usize>,
+    /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [128, 128];
+    /// empty = a linear policy.
+    pub action_hidden: Vec<usize>,
+    /// Nonlinearity of the hidden layers: `relu` (default) or `tanh`.
+    pub activation: Activation,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        NetConfig {
+            kind: NetKind::Attention,
+            k: 5,
+            attention_hidden: vec![64, 64],
+            action_hidden: vec![128, 128],
+            activation: Activation::Relu,
+        }
+    }
+}
+
+/// The widest hidden layer accepted (a typo guard: 40960 instead of 4096).
+pub const MAX_WIDTH: usize = 4096;
+
+impl NetConfig {
+    /// The default architecture of `kind`.
+    pub fn of_kind(kind: NetKind) -> NetConfig {
+        NetConfig {
+            kind,
+            ..NetConfig::default()
+        }
+    }
+
+    /// Number of window points 2k+1.
+    pub fn window(&self) -> usize {
+        2 * self.k + 1
+    }
+
+    /// Check the ranges (k <= 50, every width 1..=[`MAX_WIDTH`]).
+    pub fn validate(&self) -> Result<(), NnError> {
+        if self.k > 50 {
+            return Err(NnError::Config {
+                field: "nn.k".into(),
+                value: self.k.to_string(),
+                why: "the window half-width must be at most 50 steps (the paper uses 5)".into(),
+            });
+        }
+        for (name, widths) in [
+            ("nn.attention_hidden", &self.attention_hidden),
+            ("nn.action_hidden", &self.action_hidden),
+        ] {
+            if let Some(w) = widths.iter().find(|w| **w == 0 || **w > MAX_WIDTH) {
+                return Err(NnError::Config {
+                    field: name.into(),
+                    value: format!("{widths:?}"),
+                    why: format!(
+                        "width {w}: every hidden layer needs 1..={MAX_WIDTH} units (e.g. [64, 64])"
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Errors of the network stage.
+#[derive(Debug, thiserror::Error)]
+pub enum NnError {
+    /// A configuration value out of range.
+    #[error("{field} = {value}: {why}")]
+    Config {
+        /// The field (e.g. `nn.k`, `bc.batch_size`).
+        field: String,
+        /// The value given.
+        value: String,
+        /// Why it is wrong and what would fix it.
+        why: String,
+    },
+    /// Sizes disagree.
+    #[error("{what}: expected {expected}, got {got}")]
+    Shape {
+        /// Which input.
+        what: String,
+        /// Expected size.
+        expected: usize,
+        /// Given size.
+        got: usize,
+    },
+    /// Training or input data unusable.
+    #[error("{what}: {why}")]
+    Data {
+        /// Which data (e.g. `rollout 3 step 7`).
+        what: String,
+        /// What is wrong and how to fix it.
+        why: String,
+    },
+    /// Weights bytes that cannot be read back.
+    #[error("network weights: {field}: {why}")]
+    Weights {
+        /// The header, metadata field or tensor at fault.
+        field: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// Training was cancelled by the progress callback; the network is as before the call.
+    #[error("training cancelled after epoch {epoch}; the network was left unchanged")]
+    Cancelled {
+        /// Epochs completed when cancelled.
+        epoch: usize,
+    },
+    /// A tensor computation failed (an internal error: shapes are checked before).
+    #[error("network computation: {0}")]
+    Candle(#[from] candle_core::Error),
+}
