@@ -105,10 +105,10 @@ pub enum Command {
         json: bool,
     },
     /// Measure the hot paths on this machine: the simulation in contact, the planner, one
-    /// iLQG iteration. Figures are wall-clock and, where the OS gives it, CPU time (which a
+    /// iLQG iteration, the networks' forward pass and training step. Figures are wall-clock and, where the OS gives it, CPU time (which a
     /// loaded machine does not inflate).
     Bench {
-        /// What to measure: sim, plan, ilqg or all.
+        /// What to measure: sim, plan, ilqg, nn or all.
         #[arg(default_value = "all")]
         what: String,
         /// The task for sim and plan.

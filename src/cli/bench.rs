@@ -1,4 +1,4 @@
-//! `fitbench bench [sim|plan|ilqg|all]`: the speed figures of the hot paths on this machine.
+//! `fitbench bench [sim|plan|ilqg|nn|all]`: the speed figures of the hot paths on this machine.
 
 use fitbench::plan::{ReportOptions, plan_report};
 use fitbench::seed::SeedTree;
@@ -16,14 +16,16 @@ struct BenchOut {
     plan: Option<fitbench::plan::PlanReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     ilqg: Option<fitbench::gps::ilqg::IlqgBenchReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    nn: Option<fitbench::nn::bench::NnBenchReport>,
 }
 
 /// `fitbench bench WHAT [--task T] [--json]`.
 pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit> {
     let all = what == "all";
-    if !matches!(what, "sim" | "plan" | "ilqg" | "all") {
+    if !matches!(what, "sim" | "plan" | "ilqg" | "nn" | "all") {
         return Err(Exit::bad_input(format!(
-            "bench {what}: unknown; use sim, plan, ilqg or all (the network bench comes with the network)"
+            "bench {what}: unknown; use sim, plan, ilqg, nn or all"
         )));
     }
     let t = LoadedTask::load(task).map_err(Exit::bad_input)?;
@@ -88,6 +90,31 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
             );
         }
         out.ilqg = Some(r);
+    }
+    if all || what == "nn" {
+        note("nn: forward passes and training steps of both networks (7 DoF, seeded inputs) ...");
+        let r = fitbench::nn::bench::run(SeedTree::new(0), 1).map_err(Exit::failed)?;
+        if !json {
+            for k in &r.kinds {
+                println!(
+                    "nn {} ({} parameters): action {:.1} us (policy path; one row through candle {:.0} us, {:.0}x); batch of {} through candle {:.2} ms ({:.1} us/row); training step of {} {:.2} ms (CPU {})",
+                    k.kind,
+                    k.parameters,
+                    k.act_us,
+                    k.candle_one_us,
+                    k.candle_one_us / k.act_us,
+                    r.batch,
+                    k.candle_batch_ms,
+                    k.candle_batch_row_us,
+                    r.train_batch,
+                    k.train_step_ms,
+                    k.train_step_cpu_ms
+                        .map(|v| format!("{v:.2} ms"))
+                        .unwrap_or_else(|| "-".into()),
+                );
+            }
+        }
+        out.nn = Some(r);
     }
     if json {
         print_json(&out)?;

@@ -181,6 +181,8 @@ pub struct NnKindBench {
     pub parameters: usize,
     /// One action through the rollout policy (plain f64), microseconds.
     pub act_us: f64,
+    /// On-CPU time of one action (us, Linux schedstat).
+    pub act_cpu_us: Option<f64>,
     /// One row through candle (f32), microseconds: the baseline of `act_us`.
     pub candle_one_us: f64,
     /// [`BATCH`] rows through candle in one call, milliseconds.
@@ -238,23 +240,15 @@ fn time<F: FnMut() -> Result<(), NnError>>(
     Ok((median(wall), cpu))
 }
 
-/// Measure both kinds (`scale` multiplies the repetitions: 1 for the CLI). Training steps run
-/// on a one-thread pool, as [`super::train_bc`] does.
+/// Measure both kinds (`scale` multiplies the repetitions: 1 for the CLI).
 pub fn run(seed: SeedTree, scale: usize) -> Result<NnBenchReport, NnError> {
     let scale = scale.max(1);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| NnError::Data {
-            what: "bench thread".into(),
-            why: e.to_string(),
-        })?;
     let mut kinds = Vec::new();
     for kind in [NetKind::Attention, NetKind::Mlp] {
         let s = Setup::new(kind, seed)?;
         let mut u = [0.0; 7];
         let mut j = 0;
-        let (act_us, _) = time(9, 2000 * scale, || {
+        let (act_us, act_cpu) = time(9, 2000 * scale, || {
             s.act(j, &mut u);
             j += 1;
             Ok(())
@@ -264,13 +258,14 @@ pub fn run(seed: SeedTree, scale: usize) -> Result<NnBenchReport, NnError> {
             j += 1;
             Ok(())
         })?;
-        let (batch_us, _) = pool.install(|| time(5, 10 * scale, || s.forward_batch().map(|_| ())))?;
+        let (batch_us, _) = time(5, 10 * scale, || s.forward_batch().map(|_| ()))?;
         let mut step = TrainStep::new(&s)?;
-        let (step_us, step_cpu) = pool.install(|| time(5, 20 * scale, || step.step()))?;
+        let (step_us, step_cpu) = time(5, 20 * scale, || step.step())?;
         kinds.push(NnKindBench {
             kind: kind.name().into(),
             parameters: s.net.parameter_count(),
             act_us,
+            act_cpu_us: act_cpu,
             candle_one_us,
             candle_batch_ms: batch_us * 1e-3,
             candle_batch_row_us: batch_us / BATCH as f64,

@@ -38,10 +38,12 @@
 //!
 //! Initial weights are drawn from the [`crate::seed::SeedTree`] (Glorot-uniform weights, zero
 //! biases, as TensorFlow's dense layers), never from candle's unseeded initialisers; the
-//! validation split and the minibatch order too. Training runs on a private one-thread pool,
-//! and candle's CPU matrix products split work only over output blocks (the sum over the inner
-//! dimension is sequential in every block), so weights are bit-identical on any thread count
-//! (`RAYON_NUM_THREADS` or `--threads`); `tests/nn_determinism.rs` checks it in subprocesses.
+//! validation split and the minibatch order too. The matrix products are fitbench's own
+//! single-threaded candle op (candle's asks for the thread count on every call, which costs
+//! 0.1-0.5 ms without `RAYON_NUM_THREADS` set, and may split work over threads); the other
+//! ops on these sizes run on the calling thread, elementwise. So training gives bit-identical
+//! weights on any thread count (`RAYON_NUM_THREADS` or `--threads`);
+//! `tests/nn_determinism.rs` checks it in subprocesses.
 //!
 //! ## Speed
 //!
@@ -54,6 +56,7 @@
 pub mod bench;
 mod io;
 mod net;
+mod ops;
 mod plain;
 mod train;
 

@@ -132,8 +132,7 @@ pub(crate) struct Layer {
 
 impl Layer {
     fn forward(&self, a: &Tensor) -> Result<Tensor, NnError> {
-        Ok(a.matmul(&self.w.as_tensor().t()?)?
-            .broadcast_add(self.b.as_tensor())?)
+        Ok(super::ops::matmul(a, &self.w.as_tensor().t()?)?.broadcast_add(self.b.as_tensor())?)
     }
 }
 
@@ -443,7 +442,7 @@ impl Net {
             xf.extend_from_slice(x);
         }
         let dt = self.dtype.candle();
-        let x = Tensor::from_vec(xf, (b, dx), &Device::Cpu)?.to_dtype(dt)?;
+        let x = super::ops::tensor(&xf, &[b, dx], dt)?;
         let d = match self.config.kind {
             NetKind::Mlp => None,
             NetKind::Attention => {
@@ -466,7 +465,7 @@ impl Net {
                         &mut df[j * w * 9..(j + 1) * w * 9],
                     );
                 }
-                Some(Tensor::from_vec(df, (b, w, 9), &Device::Cpu)?.to_dtype(dt)?)
+                Some(super::ops::tensor(&df, &[b, w, 9], dt)?)
             }
         };
         Ok(NetInputs { x, d })

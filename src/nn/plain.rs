@@ -10,18 +10,56 @@ use super::{Activation, NetConfig, NetKind, NnError};
 use crate::control::Policy;
 use crate::sim::StateLayout;
 
-/// One dense layer in f64, weights stored transposed (in x out, row j = input j's column of
-/// W) so the product is a sequence of vectorisable axpys.
+/// One dense layer, weights stored transposed (in x out, row j = input j's column of W) so
+/// the product is a sequence of vectorisable axpys; in f32 for an f32 network (half the
+/// memory traffic: the weights, not the arithmetic, bound a single action), else f64.
+/// Activations and sums are f64 either way.
 #[derive(Debug, Clone, PartialEq)]
 struct Dense {
     n_in: usize,
     n_out: usize,
-    wt: Vec<f64>,
+    wt32: Vec<f32>,
+    wt64: Vec<f64>,
     b: Vec<f64>,
 }
 
+/// y += W^T a over the transposed weights, input by input. Every y[o] sums its inputs in the
+/// same order whatever the instruction set (vector lanes run over outputs, and Rust never fuses
+/// a multiply and an add), so the AVX2 build below gives the same bits as the generic one.
+#[inline(always)]
+fn axpys<W: Copy + Into<f64>>(wt: &[W], a: &[f64], y: &mut [f64]) {
+    let n_out = y.len();
+    for (j, &aj) in a.iter().enumerate() {
+        if aj == 0.0 {
+            continue;
+        }
+        let col = &wt[j * n_out..(j + 1) * n_out];
+        for (yo, &w) in y.iter_mut().zip(col) {
+            *yo += w.into() * aj;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpys_avx2<W: Copy + Into<f64>>(wt: &[W], a: &[f64], y: &mut [f64]) {
+    axpys(wt, a, y)
+}
+
+/// [`axpys`] with AVX2 where the CPU has it (measured about 2x the baseline x86-64 build).
+#[inline]
+fn axpys_best<W: Copy + Into<f64>>(wt: &[W], a: &[f64], y: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { axpys_avx2(wt, a, y) };
+        return;
+    }
+    axpys(wt, a, y)
+}
+
 impl Dense {
-    fn from_layer(l: &Layer) -> Result<Dense, NnError> {
+    fn from_layer(l: &Layer, f32_weights: bool) -> Result<Dense, NnError> {
         let w = l.w.as_tensor().to_dtype(DType::F64)?.to_vec2::<f64>()?;
         let b = l.b.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
         let (n_out, n_in) = (w.len(), w.first().map_or(0, Vec::len));
@@ -31,7 +69,19 @@ impl Dense {
                 wt[j * n_out + o] = w[o][j];
             }
         }
-        Ok(Dense { n_in, n_out, wt, b })
+        let (wt32, wt64) = if f32_weights {
+            // Exact: the values came from f32.
+            (wt.iter().map(|v| *v as f32).collect(), Vec::new())
+        } else {
+            (Vec::new(), wt)
+        };
+        Ok(Dense {
+            n_in,
+            n_out,
+            wt32,
+            wt64,
+            b,
+        })
     }
 
     /// y = act(W a + b) (no activation on output layers).
@@ -39,11 +89,11 @@ impl Dense {
     fn apply(&self, a: &[f64], y: &mut [f64], act: Option<Activation>) {
         let y = &mut y[..self.n_out];
         y.copy_from_slice(&self.b);
-        for (j, &aj) in a[..self.n_in].iter().enumerate() {
-            let col = &self.wt[j * self.n_out..(j + 1) * self.n_out];
-            for (yo, &w) in y.iter_mut().zip(col) {
-                *yo += w * aj;
-            }
+        let a = &a[..self.n_in];
+        if self.wt64.is_empty() {
+            axpys_best(&self.wt32, a, y);
+        } else {
+            axpys_best(&self.wt64, a, y);
         }
         match act {
             Some(Activation::Relu) => y.iter_mut().for_each(|v| *v = v.max(0.0)),
@@ -53,9 +103,9 @@ impl Dense {
     }
 }
 
-/// The network in plain f64 Rust for single actions: the same function as [`Net::forward`]
-/// (to rounding: 1e-12 relative from f64 parameters, f32 rounding from f32 ones), without
-/// tensor allocations. Immutable, `Send + Sync`; scratch memory is per thread.
+/// The network in plain Rust for single actions: the same function as [`Net::forward`]
+/// (to rounding: 1e-12 relative from f64 parameters; from f32 ones, f64 sums of the f32
+/// weights, within 1e-5 of candle's f32 arithmetic), without tensor allocations. Immutable, `Send + Sync`; scratch memory is per thread.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlainNet {
     config: NetConfig,
@@ -99,7 +149,12 @@ fn run_mlp(layers: &[Dense], a: &[f64], act: Activation, buf: &mut [f64], width:
 impl PlainNet {
     /// Extract the weights and scaling of `net` (f64 copies).
     pub fn from_net(net: &Net) -> Result<PlainNet, NnError> {
-        let conv = |ls: &[Layer]| ls.iter().map(Dense::from_layer).collect::<Result<Vec<_>, _>>();
+        let f32_weights = net.dtype == super::NetDType::F32;
+        let conv = |ls: &[Layer]| {
+            ls.iter()
+                .map(|l| Dense::from_layer(l, f32_weights))
+                .collect::<Result<Vec<_>, _>>()
+        };
         let attention = conv(&net.attention)?;
         let action = conv(&net.action)?;
         let n = &net.norm;

@@ -8,6 +8,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use super::net::{Net, Normalization, window_directions};
+use super::ops::tensor;
 use super::{NetKind, NnError};
 use crate::control::Policy;
 use crate::seed::{Purpose, SeedTree};
@@ -416,16 +417,15 @@ fn split_tensors(tb: &Table, net: &Net) -> Result<Split, NnError> {
                 .map(|(j, u)| (u - norm.u_mean[j]) / norm.u_std[j])
         })
         .collect();
-    let dev = Device::Cpu;
     Ok(Split {
         n: tb.n,
-        x: Tensor::from_slice(&tb.x, (tb.n, l.dx()), &dev)?.to_dtype(dt)?,
+        x: tensor(&tb.x, &[tb.n, l.dx()], dt)?,
         d: if tb.d.is_empty() {
             None
         } else {
-            Some(Tensor::from_slice(&tb.d, (tb.n, w, 9), &dev)?.to_dtype(dt)?)
+            Some(tensor(&tb.d, &[tb.n, w, 9], dt)?)
         },
-        un: Tensor::from_vec(un, (tb.n, l.du()), &dev)?.to_dtype(dt)?,
+        un: tensor(&un, &[tb.n, l.du()], dt)?,
     })
 }
 
@@ -468,7 +468,8 @@ fn eval_loss(net: &Net, s: &Split) -> Result<f64, NnError> {
 /// * `progress` is called after every epoch; returning false cancels: the network is
 ///   restored to its state on entry and [`NnError::Cancelled`] is returned.
 ///
-/// Runs on a private one-thread pool: the weights do not depend on the caller's thread count.
+/// Single-threaded (see [`super`] on determinism): the weights do not depend on the caller's
+/// thread count.
 /// A second call with the same `tree` reuses the same shuffles: give pre-training and
 /// fine-tuning different children (`tree.child(..)`).
 pub fn train_bc(
@@ -476,27 +477,10 @@ pub fn train_bc(
     data: &BcData,
     cfg: &BcConfig,
     tree: &SeedTree,
-    progress: &mut (dyn FnMut(&BcEpoch) -> bool + Send),
+    progress: &mut dyn FnMut(&BcEpoch) -> bool,
 ) -> Result<BcReport, NnError> {
     cfg.validate()?;
     data.validate(net.layout, net.config.kind)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| NnError::Data {
-            what: "training thread".into(),
-            why: format!("cannot start it: {e}"),
-        })?;
-    pool.install(|| train_inner(net, data, cfg, tree, progress))
-}
-
-fn train_inner(
-    net: &mut Net,
-    data: &BcData,
-    cfg: &BcConfig,
-    tree: &SeedTree,
-    progress: &mut (dyn FnMut(&BcEpoch) -> bool + Send),
-) -> Result<BcReport, NnError> {
     let started = Instant::now();
     // Split by whole rollouts (only rollouts with steps count).
     let mut order: Vec<usize> = (0..data.rollouts.len())
