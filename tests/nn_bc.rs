@@ -59,7 +59,9 @@ fn cloning_recovers_a_linear_gaussian_controller_and_fine_tuning_continues() {
     let mut data = BcData::new(layout);
     let r = data.add_reference(vec![]);
     for _ in 0..80 {
-        let states = (0..horizon).map(|_| random_state(layout, &mut rng)).collect();
+        let states = (0..horizon)
+            .map(|_| random_state(layout, &mut rng))
+            .collect();
         data.rollouts
             .push(BcRollout::from_policy(r, states, &teacher, du));
     }
@@ -89,7 +91,10 @@ fn cloning_recovers_a_linear_gaussian_controller_and_fine_tuning_continues() {
     assert_eq!((rep.train_rollouts, rep.val_rollouts), (64, 16));
     assert_eq!(rep.val_samples, 16 * horizon);
     assert!(rep.fitted_normalization);
-    assert!(rep.initial_val_loss > 0.5, "an untrained net is no better than the mean");
+    assert!(
+        rep.initial_val_loss > 0.5,
+        "an untrained net is no better than the mean"
+    );
     assert!(
         rep.best_val_loss < 0.02 * rep.initial_val_loss && rep.best_val_loss < 0.02,
         "validation loss {} (initial {})",
@@ -198,19 +203,14 @@ impl Task {
 
     /// A rollout near `reference`: points 3 mm off it, velocities their finite differences,
     /// joints unrelated noise.
-    fn rollout(
-        &self,
-        data: &mut BcData,
-        reference: usize,
-        rng: &mut impl Rng,
-    ) -> BcRollout {
+    fn rollout(&self, data: &mut BcData, reference: usize, rng: &mut impl Rng) -> BcRollout {
         let l = data.layout;
         let s = &data.references[reference];
         let mut xs: Vec<Vec<f64>> = Vec::new();
-        for t in 0..s.len() {
+        for st in s {
             let mut x = random_state(l, rng);
             for c in 0..9 {
-                x[l.points() + c] = s[t][c] + 0.003 * normal(rng);
+                x[l.points() + c] = st[c] + 0.003 * normal(rng);
                 x[l.point_vels() + c] = match xs.last() {
                     Some(prev) => (x[l.points() + c] - prev[l.points() + c]) / 0.05,
                     None => 0.0,
@@ -262,8 +262,7 @@ fn attention_generalises_to_unseen_references_where_the_mlp_cannot() {
     };
     let mut results = Vec::new();
     for kind in [NetKind::Attention, NetKind::Mlp] {
-        let mut net =
-            Net::new(&NetConfig::of_kind(kind), layout, NetDType::F32, &tree).unwrap();
+        let mut net = Net::new(&NetConfig::of_kind(kind), layout, NetDType::F32, &tree).unwrap();
         let rep = train_bc(&mut net, &train, &cfg, &tree, &mut |_| true).unwrap();
         // Test loss in the network's normalised units, on the unseen references.
         let plain = net.plain().unwrap();
@@ -295,6 +294,10 @@ fn attention_generalises_to_unseen_references_where_the_mlp_cannot() {
     let (att, mlp) = (&results[0], &results[1]);
     assert!(att.1 < 0.1, "attention test loss {}", att.1);
     assert!(att.2 > 0.8, "attention picks s(t+1): mean weight {}", att.2);
-    assert!(mlp.1 > 0.5, "the MLP cannot know the next reference point: {}", mlp.1);
+    assert!(
+        mlp.1 > 0.5,
+        "the MLP cannot know the next reference point: {}",
+        mlp.1
+    );
     assert!(mlp.1 > 5.0 * att.1);
 }

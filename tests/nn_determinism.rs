@@ -77,7 +77,11 @@ fn in_subprocess(threads: &str) -> String {
         .env("RAYON_NUM_THREADS", threads)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = s.lines().filter(|l| l.starts_with("FINGERPRINT")).collect();
     assert_eq!(lines.len(), 2, "{s}");

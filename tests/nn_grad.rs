@@ -34,14 +34,12 @@ fn random_norm(layout: StateLayout, seed: u64) -> Normalization {
 
 /// States, steps and a reference for a batch of `b` rows.
 #[allow(clippy::type_complexity)]
-fn batch(
-    layout: StateLayout,
-    b: usize,
-    seed: u64,
-) -> (Vec<Vec<f64>>, Vec<usize>, Vec<[f64; 9]>) {
+fn batch(layout: StateLayout, b: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<usize>, Vec<[f64; 9]>) {
     let mut rng = SeedTree::new(seed).rng(Purpose::Misc, &[2]);
     let reference: Vec<[f64; 9]> = (0..20)
-        .map(|t| std::array::from_fn(|c| 0.3 + 0.01 * t as f64 * (1 + c % 3) as f64 + 0.02 * c as f64))
+        .map(|t| {
+            std::array::from_fn(|c| 0.3 + 0.01 * t as f64 * (1 + c % 3) as f64 + 0.02 * c as f64)
+        })
         .collect();
     let steps: Vec<usize> = (0..b).map(|j| (j * 7) % 24).collect();
     let xs = (0..b)
@@ -199,19 +197,18 @@ fn mlp_gradients_match_finite_differences() {
 fn attention_weights_lie_on_the_simplex() {
     let layout = StateLayout::new(7);
     for dtype in [NetDType::F64, NetDType::F32] {
-        let mut net = Net::new(
-            &NetConfig::default(),
-            layout,
-            dtype,
-            &SeedTree::new(1),
-        )
-        .unwrap();
+        let mut net = Net::new(&NetConfig::default(), layout, dtype, &SeedTree::new(1)).unwrap();
         net.set_normalization(random_norm(layout, 8)).unwrap();
         let (xs, ts, reference) = batch(layout, 64, 9);
         let xr: Vec<&[f64]> = xs.iter().map(Vec::as_slice).collect();
         let refs = vec![reference.as_slice(); xs.len()];
         let f = net.forward(&net.inputs(&xr, &ts, &refs).unwrap()).unwrap();
-        let w = f.w.unwrap().to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap();
+        let w =
+            f.w.unwrap()
+                .to_dtype(DType::F64)
+                .unwrap()
+                .to_vec2::<f64>()
+                .unwrap();
         let tol = if dtype == NetDType::F64 { 1e-12 } else { 1e-6 };
         for row in &w {
             assert_eq!(row.len(), 11);
@@ -313,7 +310,11 @@ fn hand_set_attention_looks_ahead_along_the_velocity() {
     x[layout.point_vels()] = 1.0;
     let mut u = [0.0; 7];
     plain.forward_one(40, &x, &reference, &mut u, None);
-    assert!(u[0].abs() < 1e-12, "at the goal the direction is zero: {}", u[0]);
+    assert!(
+        u[0].abs() < 1e-12,
+        "at the goal the direction is zero: {}",
+        u[0]
+    );
 }
 
 #[test]

@@ -74,7 +74,7 @@ fn with_meta(bytes: &[u8], f: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     f(&mut header);
     let mut h = serde_json::to_vec(&header).unwrap();
-    while h.len() % 8 != 0 {
+    while !h.len().is_multiple_of(8) {
         h.push(b' ');
     }
     let mut out = (h.len() as u64).to_le_bytes().to_vec();
@@ -85,7 +85,10 @@ fn with_meta(bytes: &[u8], f: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
 
 fn meta_field(bytes: &[u8], f: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
     with_meta(bytes, |h| {
-        let s = h["__metadata__"]["fitbench.net"].as_str().unwrap().to_string();
+        let s = h["__metadata__"]["fitbench.net"]
+            .as_str()
+            .unwrap()
+            .to_string();
         let mut m: serde_json::Value = serde_json::from_str(&s).unwrap();
         f(&mut m);
         h["__metadata__"]["fitbench.net"] = serde_json::Value::String(m.to_string());
@@ -94,7 +97,9 @@ fn meta_field(bytes: &[u8], f: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
 
 #[test]
 fn damaged_bytes_are_errors_naming_the_field() {
-    let good = net(NetKind::Attention, NetDType::F32).to_safetensors().unwrap();
+    let good = net(NetKind::Attention, NetDType::F32)
+        .to_safetensors()
+        .unwrap();
 
     // Not safetensors at all, empty, truncated anywhere.
     assert!(err(b"").contains("header"));
@@ -115,7 +120,10 @@ fn damaged_bytes_are_errors_naming_the_field() {
     let e = err(&with_meta(&good, |h| {
         h.as_object_mut().unwrap().remove("__metadata__");
     }));
-    assert!(e.contains("__metadata__.fitbench.net") && e.contains("missing"), "{e}");
+    assert!(
+        e.contains("__metadata__.fitbench.net") && e.contains("missing"),
+        "{e}"
+    );
     // A missing or bad field inside it is named.
     let e = err(&meta_field(&good, |m| {
         m.as_object_mut().unwrap().remove("dof");
@@ -126,12 +134,19 @@ fn damaged_bytes_are_errors_naming_the_field() {
     }));
     assert!(e.contains("u_std"), "{e}");
     let e = err(&meta_field(&good, |m| m["config"]["k"] = 4.into()));
-    assert!(e.contains("attention.0.weight") && e.contains("shape"), "{e}");
-    let e = err(&meta_field(&good, |m| m["config"]["kind"] = "transformer".into()));
+    assert!(
+        e.contains("attention.0.weight") && e.contains("shape"),
+        "{e}"
+    );
+    let e = err(&meta_field(&good, |m| {
+        m["config"]["kind"] = "transformer".into()
+    }));
     assert!(e.contains("kind") || e.contains("transformer"), "{e}");
     let e = err(&meta_field(&good, |m| m["format"] = 99.into()));
     assert!(e.contains("format") && e.contains("99"), "{e}");
-    let e = err(&meta_field(&good, |m| m["normalization"]["x_std"][3] = (-1.0).into()));
+    let e = err(&meta_field(&good, |m| {
+        m["normalization"]["x_std"][3] = (-1.0).into()
+    }));
     assert!(e.contains("x_std"), "{e}");
     let e = err(&meta_field(&good, |m| m["dof"] = 6.into()));
     assert!(e.contains("shape") || e.contains("normalization"), "{e}");

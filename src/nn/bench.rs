@@ -70,7 +70,15 @@ impl Setup {
         let mut norm = net.normalization().clone();
         norm.fitted = true;
         norm.x_std = (0..layout.dx())
-            .map(|i| if i < 7 { 0.9 } else if i < 14 { 0.3 } else { 0.05 })
+            .map(|i| {
+                if i < 7 {
+                    0.9
+                } else if i < 14 {
+                    0.3
+                } else {
+                    0.05
+                }
+            })
             .collect();
         norm.x_mean[layout.points()..layout.points() + 9].fill(0.5);
         norm.d_rms = vec![0.02; 9];
@@ -150,11 +158,7 @@ impl TrainStep {
                 .map(|d| d.narrow(0, 0, TRAIN_BATCH))
                 .transpose()?,
         };
-        let target = Tensor::zeros(
-            (TRAIN_BATCH, 7),
-            net.dtype().candle(),
-            &Device::Cpu,
-        )?;
+        let target = Tensor::zeros((TRAIN_BATCH, 7), net.dtype().candle(), &Device::Cpu)?;
         Ok(TrainStep {
             net,
             opt,

@@ -102,8 +102,8 @@ impl Net {
                 e.to_string(),
             )
         })?;
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| weights_err("tensors", e.to_string()))?;
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| weights_err("tensors", e.to_string()))?;
         let (att_shapes, act_shapes) = layer_shapes(&meta.config, layout);
         let mut dtype: Option<NetDType> = None;
         let mut load = |name: String, shape: &[usize]| -> Result<Var, NnError> {
@@ -164,7 +164,12 @@ impl Net {
         let expected = 2 * (att_shapes.len() + act_shapes.len());
         if st.len() != expected {
             let known: Vec<String> = (0..att_shapes.len())
-                .flat_map(|i| [format!("attention.{i}.weight"), format!("attention.{i}.bias")])
+                .flat_map(|i| {
+                    [
+                        format!("attention.{i}.weight"),
+                        format!("attention.{i}.bias"),
+                    ]
+                })
                 .chain(
                     (0..act_shapes.len())
                         .flat_map(|i| [format!("action.{i}.weight"), format!("action.{i}.bias")]),

@@ -213,11 +213,11 @@ pub struct Net {
     pub(crate) action: Vec<Layer>,
 }
 
-/// The (in, out) sizes of each layer of both MLPs.
-pub(crate) fn layer_shapes(
-    config: &NetConfig,
-    layout: StateLayout,
-) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+/// (in, out) sizes of the layers of one MLP.
+pub(crate) type Shapes = Vec<(usize, usize)>;
+
+/// The (in, out) sizes of each layer of both MLPs (attention, action).
+pub(crate) fn layer_shapes(config: &NetConfig, layout: StateLayout) -> (Shapes, Shapes) {
     let chain = |n_in: usize, hidden: &[usize], n_out: usize| {
         let mut sizes = vec![n_in];
         sizes.extend_from_slice(hidden);
@@ -269,8 +269,8 @@ impl Net {
                 let w: Vec<f64> = (0..n_in * n_out)
                     .map(|_| (2.0 * rng.random::<f64>() - 1.0) * a)
                     .collect();
-                let wt = Tensor::from_vec(w, (n_out, n_in), &Device::Cpu)?
-                    .to_dtype(dtype.candle())?;
+                let wt =
+                    Tensor::from_vec(w, (n_out, n_in), &Device::Cpu)?.to_dtype(dtype.candle())?;
                 let bt = Tensor::zeros(n_out, dtype.candle(), &Device::Cpu)?;
                 out.push(Layer {
                     w: Var::from_tensor(&wt)?,

@@ -140,7 +140,7 @@ fn run_mlp(layers: &[Dense], a: &[f64], act: Activation, buf: &mut [f64], width:
             l.apply(h1, h0, (!last).then_some(act));
         }
     }
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         let m = layers[n - 1].n_out;
         h0[..m].copy_from_slice(&h1[..m]);
     }
@@ -303,8 +303,7 @@ impl NetPolicy {
         if net.config.kind == NetKind::Attention && reference.is_empty() {
             return Err(NnError::Data {
                 what: "policy reference".into(),
-                why: "the attention network needs the plan's reference (at least one point)"
-                    .into(),
+                why: "the attention network needs the plan's reference (at least one point)".into(),
             });
         }
         let du = net.layout.du();

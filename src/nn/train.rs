@@ -90,7 +90,11 @@ impl BcConfig {
             }
         }
         if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
-            return bad("epsilon", self.epsilon.to_string(), "must be > 0 (e.g. 1e-7)");
+            return bad(
+                "epsilon",
+                self.epsilon.to_string(),
+                "must be > 0 (e.g. 1e-7)",
+            );
         }
         if self.batch_size == 0 {
             return bad("batch_size", "0".into(), "must be at least 1 (e.g. 64)");
@@ -408,15 +412,14 @@ fn split_tensors(tb: &Table, net: &Net) -> Result<Split, NnError> {
     let dt = net.dtype.candle();
     let w = net.config.window();
     let norm = &net.norm;
-    let un: Vec<f64> = tb
-        .u
-        .chunks_exact(l.du())
-        .flat_map(|row| {
-            row.iter()
-                .enumerate()
-                .map(|(j, u)| (u - norm.u_mean[j]) / norm.u_std[j])
-        })
-        .collect();
+    let un: Vec<f64> =
+        tb.u.chunks_exact(l.du())
+            .flat_map(|row| {
+                row.iter()
+                    .enumerate()
+                    .map(|(j, u)| (u - norm.u_mean[j]) / norm.u_std[j])
+            })
+            .collect();
     Ok(Split {
         n: tb.n,
         x: tensor(&tb.x, &[tb.n, l.dx()], dt)?,
@@ -506,12 +509,7 @@ pub fn train_bc(
     let entry_norm = net.norm.clone();
     let fitted_normalization = !net.norm.fitted;
     if fitted_normalization {
-        net.set_normalization(fit_normalization(
-            &train_tb,
-            net.layout,
-            w,
-            cfg.std_floor,
-        ))?;
+        net.set_normalization(fit_normalization(&train_tb, net.layout, w, cfg.std_floor))?;
     }
     let train = split_tensors(&train_tb, net)?;
     let val = split_tensors(&val_tb, net)?;
@@ -549,7 +547,11 @@ pub fn train_bc(
             let idx = Tensor::from_slice(batch, batch.len(), &Device::Cpu)?;
             let inp = super::NetInputs {
                 x: train.x.index_select(&idx, 0)?,
-                d: train.d.as_ref().map(|d| d.index_select(&idx, 0)).transpose()?,
+                d: train
+                    .d
+                    .as_ref()
+                    .map(|d| d.index_select(&idx, 0))
+                    .transpose()?,
             };
             let target = train.un.index_select(&idx, 0)?;
             let f = net.forward(&inp)?;
