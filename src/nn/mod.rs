@@ -109,7 +109,7 @@ impl Activation {
     }
 }
 
-/// The architecture of a policy network (nested as `[nn]` in a task file). It does not fix
+/// The architecture of a policy network (serde, to nest as `[nn]` in a task file). It does not fix
 /// the number type: [`Net::new`] takes f32 (training default) or f64 (gradient checks).
 ///
 /// Sizes, and why: the action MLP maps 41 inputs (7 DoF: q, qd 7 each, p, pd, d_a 9 each) to

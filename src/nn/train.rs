@@ -21,7 +21,7 @@ const TAG_SHUFFLE: u64 = 0x5407;
 /// Rows per chunk when evaluating losses without gradients.
 const EVAL_CHUNK: usize = 256;
 
-/// Settings of [`train_bc`] (nested as `[bc]` in a task file). The optimiser is Adam with
+/// Settings of [`train_bc`] (serde, to nest as `[bc]` in a task file). The optimiser is Adam with
 /// TensorFlow's defaults, as the paper's (candle's AdamW with weight decay 0; candle adds
 /// epsilon to sqrt(v_hat), TensorFlow to sqrt(v) before bias correction, a difference of
 /// order epsilon).
