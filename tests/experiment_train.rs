@@ -1,0 +1,85 @@
+//! Training trials end to end: `train` reaches the goal from the peg's easy start and counts
+//! its rollouts, the 1 kHz PD baseline runs without learning, a trial repeats bit for bit, and
+//! the CLI's `train --json` carries the fields operators and CI read.
+
+use std::sync::atomic::AtomicBool;
+
+use assert_cmd::Command;
+use fitbench::experiment::{Method, TrialContext, run_trial};
+use fitbench::gps::GpsConfig;
+use fitbench::plan::PlanConfig;
+use fitbench::scene::load_assets;
+use fitbench::seed::SeedTree;
+use fitbench::task::LoadedTask;
+
+fn trial(method: Method, seed: u64) -> fitbench::experiment::TrialResult {
+    let task = LoadedTask::load("peg").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let plan_cfg = PlanConfig::from_task(&task).unwrap();
+    let gps = GpsConfig::default();
+    let ctx = TrialContext {
+        assets: &assets,
+        spec: &task.spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: 4,
+    };
+    run_trial(&ctx, method, "easy", &SeedTree::new(seed), 0, &AtomicBool::new(false)).unwrap()
+}
+
+#[test]
+fn mp_ilqg_inserts_the_peg_from_the_easy_start_and_counts_samples_only() {
+    let r = trial(Method::MpIlqg, 3);
+    eprintln!(
+        "peg easy mp-ilqg: success {}, {:.2} mm, depth {:.2} mm, {} rollouts",
+        r.success, r.final_distance_mm, r.depth_mm, r.rollouts
+    );
+    assert!(r.success, "final distance {} mm", r.final_distance_mm);
+    assert!(r.depth_mm > 29.0, "depth {} mm of 30", r.depth_mm);
+    // Five samples per iteration; the evaluations are not counted.
+    assert_eq!(r.rollouts, 5 * r.iterations.len() as u64);
+    assert_eq!(r.rollouts_to_success, Some(r.rollouts));
+}
+
+#[test]
+fn the_pd_baseline_does_not_learn_and_a_trial_repeats_bit_for_bit() {
+    let a = trial(Method::MpPd, 4);
+    let b = trial(Method::MpPd, 4);
+    assert!(a.iterations.is_empty());
+    assert_eq!(a.rollouts, 0);
+    assert_eq!(a.final_distance_mm.to_bits(), b.final_distance_mm.to_bits());
+    assert_eq!(a.depth_mm.to_bits(), b.depth_mm.to_bits());
+    // Tracking the plan at 1 kHz from just above the hole gets the peg in.
+    assert!(a.depth_mm > 5.0, "depth {} mm", a.depth_mm);
+}
+
+#[test]
+fn train_json_has_the_contract_fields_and_exit_code_follows_success() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::cargo_bin("fitbench")
+        .unwrap()
+        .args(["--quiet", "--sessions"])
+        .arg(dir.path())
+        .args(["train", "peg", "--start", "easy", "--seed", "3", "--iterations", "4", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for k in ["success", "final_distance_mm", "depth_mm", "rollouts", "iterations", "wall_s"] {
+        assert!(v.get(k).is_some(), "missing {k} in {v}");
+    }
+    let it = &v["iterations"][0];
+    for k in ["cost", "kl", "eta", "step_mult", "final_distance_mm", "success"] {
+        assert!(it.get(k).is_some(), "missing iterations[0].{k}");
+    }
+    assert_eq!(out.status.code(), Some(if v["success"] == true { 0 } else { 1 }));
+    // Bad input: exit 2 naming the option.
+    let bad = Command::cargo_bin("fitbench")
+        .unwrap()
+        .args(["--quiet", "--sessions"])
+        .arg(dir.path())
+        .args(["train", "peg", "--method", "sgd"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--method sgd"));
+}
