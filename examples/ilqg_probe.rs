@@ -40,10 +40,25 @@ fn main() {
     if let Some(k) = std::env::var("KL").ok().and_then(|v| v.parse().ok()) {
         g.kl_step = k;
     }
-    let mut t = Trainer::new(&assets, spec, &trial, &start_pose, &p, Method::MpIlqg, g, tree, 0).unwrap();
+    let mut t = Trainer::new(
+        &assets,
+        spec,
+        &trial,
+        &start_pose,
+        &p,
+        Method::MpIlqg,
+        g,
+        tree,
+        0,
+    )
+    .unwrap();
     let mut x0 = vec![0.0; t.cell().layout().dx()];
     t.cell().clone().observe(&mut x0);
-    let dq = x0.iter().zip(&p.q_start).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let dq = x0
+        .iter()
+        .zip(&p.q_start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     println!("start: max |q0 - q_start| = {dq:.4} rad");
     let e = t.evaluate().unwrap();
     if std::env::var_os("TRACE").is_some() {
@@ -51,12 +66,33 @@ fn main() {
         for k in 0..e.t {
             let x = e.x_row(k);
             let r = &p.reference.ee[k];
-            let dev = (0..3).map(|i| (x[l.points() + i] - r[i]).powi(2)).sum::<f64>().sqrt() * 1e3;
-            let dq = (0..l.dof).map(|j| (x[j] - p.reference.q[k][j]).abs()).fold(0.0, f64::max);
+            let dev = (0..3)
+                .map(|i| (x[l.points() + i] - r[i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                * 1e3;
+            let dq = (0..l.dof)
+                .map(|j| (x[j] - p.reference.q[k][j]).abs())
+                .fold(0.0, f64::max);
             let rn = &p.reference.ee[(k + 1).min(e.t - 1)];
             let sp = (0..3).map(|i| (rn[i] - r[i]).powi(2)).sum::<f64>().sqrt() * 1e3;
-            print!("ref z {:7.2} step {sp:5.2} mm  qd* {:?} ", r[2] * 1e3, p.reference.qd[k].iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>());
-            println!("t {k:3} dist {:8.2} mm  dev_ref {dev:7.2} mm  max|dq| {dq:.4}  contacts {}  u {:?}", e.distance_mm[k], e.contacts[k], e.u_row(k).iter().map(|v| format!("{v:.1}")).collect::<Vec<_>>());
+            print!(
+                "ref z {:7.2} step {sp:5.2} mm  qd* {:?} ",
+                r[2] * 1e3,
+                p.reference.qd[k]
+                    .iter()
+                    .map(|v| format!("{v:.2}"))
+                    .collect::<Vec<_>>()
+            );
+            println!(
+                "t {k:3} dist {:8.2} mm  dev_ref {dev:7.2} mm  max|dq| {dq:.4}  contacts {}  u {:?}",
+                e.distance_mm[k],
+                e.contacts[k],
+                e.u_row(k)
+                    .iter()
+                    .map(|v| format!("{v:.1}"))
+                    .collect::<Vec<_>>()
+            );
         }
     }
     println!(

@@ -24,7 +24,15 @@ fn trial(method: Method, seed: u64) -> fitbench::experiment::TrialResult {
         gps: &gps,
         max_iterations: 4,
     };
-    run_trial(&ctx, method, "easy", &SeedTree::new(seed), 0, &AtomicBool::new(false)).unwrap()
+    run_trial(
+        &ctx,
+        method,
+        "easy",
+        &SeedTree::new(seed),
+        0,
+        &AtomicBool::new(false),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -60,18 +68,45 @@ fn train_json_has_the_contract_fields_and_exit_code_follows_success() {
         .unwrap()
         .args(["--quiet", "--sessions"])
         .arg(dir.path())
-        .args(["train", "peg", "--start", "easy", "--seed", "3", "--iterations", "4", "--json"])
+        .args([
+            "train",
+            "peg",
+            "--start",
+            "easy",
+            "--seed",
+            "3",
+            "--iterations",
+            "4",
+            "--json",
+        ])
         .output()
         .unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for k in ["success", "final_distance_mm", "depth_mm", "rollouts", "iterations", "wall_s"] {
+    for k in [
+        "success",
+        "final_distance_mm",
+        "depth_mm",
+        "rollouts",
+        "iterations",
+        "wall_s",
+    ] {
         assert!(v.get(k).is_some(), "missing {k} in {v}");
     }
     let it = &v["iterations"][0];
-    for k in ["cost", "kl", "eta", "step_mult", "final_distance_mm", "success"] {
+    for k in [
+        "cost",
+        "kl",
+        "eta",
+        "step_mult",
+        "final_distance_mm",
+        "success",
+    ] {
         assert!(it.get(k).is_some(), "missing iterations[0].{k}");
     }
-    assert_eq!(out.status.code(), Some(if v["success"] == true { 0 } else { 1 }));
+    assert_eq!(
+        out.status.code(),
+        Some(if v["success"] == true { 0 } else { 1 })
+    );
     // Bad input: exit 2 naming the option.
     let bad = Command::cargo_bin("fitbench")
         .unwrap()

@@ -419,7 +419,11 @@ fn run_actions(
                 let bad = e.is_bad_input();
                 let _ = writer.finish();
                 let msg = format!("{head}: {e} (session {id})");
-                return Err(if bad { Exit::bad_input(msg) } else { Exit::failed(msg) });
+                return Err(if bad {
+                    Exit::bad_input(msg)
+                } else {
+                    Exit::failed(msg)
+                });
             }
         }
     }
@@ -480,9 +484,7 @@ pub fn train(
     if let Some(n) = iterations
         && !(1..=1000).contains(&n)
     {
-        return Err(Exit::bad_input(format!(
-            "--iterations {n}: give 1 to 1000"
-        )));
+        return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
     }
     let start = start.unwrap_or("easy").to_string();
     let actions = vec![

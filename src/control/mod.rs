@@ -410,15 +410,21 @@ mod tests {
         let d = [10.0, 0.1];
         let mut c = pd_warm_start(&q_ref, &qd_ref, 50.0, 9.0, &g, layout, 1.0).unwrap();
         add_damping_feedforward(&mut c, &qd_ref, &d).unwrap();
-        let x = [0.05, -0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let x = [
+            0.05, -0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0,
+        ];
         let mut u = [0.0; 2];
         for t in 0..2 {
             c.act(t, &x, &[0.0, 0.0], &mut u);
             for i in 0..2 {
                 let pd = g[i] * (50.0 * (q_ref[t][i] - x[i]) + 9.0 * (qd_ref[t][i] - x[2 + i]));
                 let want = pd + d[i] * qd_ref[t][i];
-                assert!((u[i] - want).abs() < 1e-12, "t {t} joint {i}: {} vs {want}", u[i]);
+                assert!(
+                    (u[i] - want).abs() < 1e-12,
+                    "t {t} joint {i}: {} vs {want}",
+                    u[i]
+                );
             }
         }
         assert!(add_damping_feedforward(&mut c, &qd_ref, &d[..1]).is_err());

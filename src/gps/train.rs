@@ -219,7 +219,16 @@ impl Trainer {
     ) -> Result<Trainer, TrainError> {
         cfg.validate()?;
         let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
-        let cell = trial_cell(assets, spec, trial, start_pose, plan, &sim_cfg, &tree, trial_index)?;
+        let cell = trial_cell(
+            assets,
+            spec,
+            trial,
+            start_pose,
+            plan,
+            &sim_cfg,
+            &tree,
+            trial_index,
+        )?;
         let r = &plan.reference;
         let horizon = r.q.len();
         let layout = StateLayout::from_sim(cell.layout());

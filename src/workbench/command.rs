@@ -293,11 +293,19 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                 let (mut trials, mut iterations) = (5u64, 20u64);
                 for o in opts {
                     let Some((k, v)) = o.split_once('=') else {
-                        return Err(err(line, o, "KEY=VALUE (tasks, methods, trials, iterations)"));
+                        return Err(err(
+                            line,
+                            o,
+                            "KEY=VALUE (tasks, methods, trials, iterations)",
+                        ));
                     };
                     match k {
                         "tasks" => {
-                            tasks = v.split(',').filter(|t| !t.is_empty()).map(String::from).collect();
+                            tasks = v
+                                .split(',')
+                                .filter(|t| !t.is_empty())
+                                .map(String::from)
+                                .collect();
                             if tasks.is_empty() {
                                 return Err(err(line, o, "tasks=NAME[,NAME...]"));
                             }
@@ -679,7 +687,11 @@ mod tests {
         );
         assert_eq!(
             complete("set method mp"),
-            vec!["set method mp-ilqg", "set method mp-pd"]
+            vec![
+                "set method mp-cost",
+                "set method mp-ilqg",
+                "set method mp-pd"
+            ]
         );
         assert_eq!(complete("task p"), vec!["task peg"]);
         assert!(complete("zzz").is_empty());

@@ -377,7 +377,11 @@ impl std::fmt::Display for Action {
                 f,
                 "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
                 tasks.join(","),
-                methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+                methods
+                    .iter()
+                    .map(|m| m.name())
+                    .collect::<Vec<_>>()
+                    .join(",")
             ),
             Action::Help => f.write_str("help"),
         }
@@ -1413,7 +1417,13 @@ fn execute(
             } else {
                 let trainer = match &state.trainer {
                     Some(t) => t.clone(),
-                    None => Arc::new(new_trainer(&state, &ts, &plan, state.params.method, action)?),
+                    None => Arc::new(new_trainer(
+                        &state,
+                        &ts,
+                        &plan,
+                        state.params.method,
+                        action,
+                    )?),
                 };
                 ctx.report("eval", 0, 1, "noise-free rollout");
                 let e = match &trainer.last_eval {
@@ -1593,10 +1603,7 @@ fn gps_config(p: &Params) -> crate::gps::GpsConfig {
 }
 
 /// The start's part pose (easy when none is chosen).
-fn start_pose(
-    state: &State,
-    ts: &TaskState,
-) -> Result<nalgebra::Isometry3<f64>, WorkbenchError> {
+fn start_pose(state: &State, ts: &TaskState) -> Result<nalgebra::Isometry3<f64>, WorkbenchError> {
     let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
     Ok(ts.task.start(&start)?.pose.to_isometry())
 }
@@ -1726,7 +1733,12 @@ fn run_fixed_starts(
         ..Default::default()
     };
     let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;
-    ctx.report("fixed-starts", 0, total, format!("{total} cells of {trials} trials"));
+    ctx.report(
+        "fixed-starts",
+        0,
+        total,
+        format!("{total} cells of {trials} trials"),
+    );
     let cancel: &AtomicBool = ctx.cancel;
     let tree = SeedTree::new(state.params.seed);
     let gps = gps_config(&state.params);
