@@ -24,6 +24,8 @@ use crate::seed::SeedTree;
 use crate::sim::{Rollout, SimConfig, rollout_inner};
 use crate::task::{LoadedTask, TaskSpec};
 
+pub mod generalize;
+
 /// The methods compared in the fixed-start tables (`--method`, `set method`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Method {
@@ -217,7 +219,11 @@ pub fn plan_trial(
     let geometry = TrialGeometry::sample(ctx.spec, trial_tree, trial);
     let world = ctx
         .assets
-        .world(&geometry.fixed_est, &geometry.grasp_nominal, &ctx.plan_cfg.world)
+        .world(
+            &geometry.fixed_est,
+            &geometry.grasp_nominal,
+            &ctx.plan_cfg.world,
+        )
         .map_err(|e| PlanError::Asset(e.to_string()))?;
     let h = &ctx.spec.horizon;
     let req = PlanRequest {
@@ -329,11 +335,22 @@ pub fn run_trial(
     let estimate_error_mm = geometry.fixed_error().0;
     match method.learning() {
         None => {
-            let sim_cfg = SimConfig::from_task(spec).map_err(|e| err(TrainError::Sim(e.to_string())))?;
-            let cell = trial_cell(ctx.assets, spec, &geometry, &start_pose, &p, &sim_cfg, tree, trial)
-                .map_err(err)?;
+            let sim_cfg =
+                SimConfig::from_task(spec).map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            let cell = trial_cell(
+                ctx.assets,
+                spec,
+                &geometry,
+                &start_pose,
+                &p,
+                &sim_cfg,
+                tree,
+                trial,
+            )
+            .map_err(err)?;
             let g = warm_start_g(ctx.assets, spec, &cell);
-            let e = mp_pd_rollout(&cell, &p, &g).map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            let e =
+                mp_pd_rollout(&cell, &p, &g).map_err(|e| err(TrainError::Sim(e.to_string())))?;
             Ok(TrialResult {
                 method,
                 start: start.to_string(),
@@ -511,8 +528,10 @@ pub fn fixed_starts(
                     .into_par_iter()
                     .map(|k| run_trial(&ctx, method, start, tree, k, cancel))
                     .collect::<Result<_, _>>()?;
-                let firsts: Vec<u64> =
-                    results.iter().filter_map(|r| r.rollouts_to_success).collect();
+                let firsts: Vec<u64> = results
+                    .iter()
+                    .filter_map(|r| r.rollouts_to_success)
+                    .collect();
                 let cell = FixedStartsCell {
                     task: task.spec.name.clone(),
                     start: start.clone(),
@@ -564,7 +583,8 @@ pub fn render_tables(report: &FixedStartsReport) -> String {
     for &m in &methods {
         out.push_str(&format!("{:<10}", m.name()));
         for col in &cols {
-            let v = find(m, col).map_or("".to_string(), |c| format!("{}/{}", c.successes, c.trials));
+            let v =
+                find(m, col).map_or("".to_string(), |c| format!("{}/{}", c.successes, c.trials));
             out.push_str(&format!(" {v:>12}"));
         }
         out.push('\n');

@@ -1,0 +1,703 @@
+//! The generalisation run (the paper's Table III): iLQG on a few training placements of the
+//! grasped part, behavioural cloning into a network, then one noise-free rollout of the
+//! network from every placement, training and test, with that placement's plan as its input.
+//!
+//! ## Placements
+//!
+//! [`sample_placements`] draws the grasped part's start pose as the paper does: x, y uniform
+//! over a rectangle the arm reaches ([`PlacementRect::around_hard`]: a square of
+//! [`DEFAULT_HALF_WIDTH_M`] half-width around the task's `hard` start, which is on the table
+//! and reachable by construction of the task), z the z of that start (the part resting on the
+//! table), roll from {0, pi}, pitch 0, yaw from {0, pi/2, 3pi/2}. A draw is kept only if
+//! [`super::plan_trial`] from it succeeds (the planner is the feasibility test: a roll of pi
+//! with a top grasp the arm cannot reach is rejected, the paper's rule); rejected draws are
+//! counted. Draw `a` uses stream [`Purpose::Placement`] `[a]`, the estimation noise of trial
+//! `a` and the planning streams of `tree.child(a)`, so the placements are a function of the
+//! seed alone.
+//!
+//! ## The run ([`generalize`])
+//!
+//! Seed streams of the root `tree`: the split placements from `tree.child(0)` (the first
+//! `train` are training, the rest test), the pre-training placements from `tree.child(3)`,
+//! network initialisation `tree.child(4)`, pre-training `tree.child(1)`, fine-tuning
+//! `tree.child(2)`.
+//!
+//! 1. **iLQG** (`mp-ilqg`: plan cost, PD warm start) per training placement, in parallel,
+//!    until its noise-free rollout succeeds or `max_iterations` ran. Its data: the final
+//!    controller's noise-free rollout states, plus `gps.samples` noisy rollouts of the final
+//!    controller (the GPS supervised step's samples), each state labelled with the
+//!    controller's mean action there ([`BcRollout::from_policy`]).
+//! 2. **Pre-training** (auxiliary data): the same on `pretrain` extra random placements drawn
+//!    from an independent stream, unrelated to the split. This is a simplification of the
+//!    paper's auxiliary data (random starts *and* goals): here the goal stays the task's.
+//!    Default 4 placements, small because each costs a full iLQG run on this 2-core machine.
+//! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
+//!    pre-trained weights (and their normalisation).
+//! 4. **Evaluation**: one noise-free rollout of the network from every placement, in
+//!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use rand::Rng as _;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{ExperimentError, TrialContext, plan_trial, train_until_success};
+use crate::control::Noise;
+use crate::gps::{Method, TrainError, Trainer, trial_cell};
+use crate::nn::{BcConfig, BcData, BcRollout, Net, NetConfig, NetDType, NetKind, train_bc};
+use crate::plan::Plan;
+use crate::scene::TrialGeometry;
+use crate::seed::{Purpose, SeedTree};
+use crate::sim::{SimConfig, StateLayout, rollout, rollouts};
+
+/// Half-width of the default placement square around the hard start (m): 8 cm, so that
+/// every placement stays on the table's free side, clear of the fixed part.
+pub const DEFAULT_HALF_WIDTH_M: f64 = 0.08;
+
+/// Draws tried per placement asked for before [`sample_placements`] gives up.
+pub const ATTEMPTS_PER_PLACEMENT: u64 = 20;
+
+/// The yaws a placement is drawn from (rad).
+pub const YAWS: [f64; 3] = [
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    3.0 * std::f64::consts::FRAC_PI_2,
+];
+
+/// The rolls a placement is drawn from (rad).
+pub const ROLLS: [f64; 2] = [0.0, std::f64::consts::PI];
+
+/// The rectangle of the table the placements' x, y are drawn from (world, m), and the z of
+/// the part resting on the table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlacementRect {
+    /// x range [lo, hi] (m).
+    pub x: [f64; 2],
+    /// y range [lo, hi] (m).
+    pub y: [f64; 2],
+    /// z of the part's mesh frame resting on the table (m).
+    pub z: f64,
+}
+
+impl PlacementRect {
+    /// A square of half-width `half` (m) around the task's `hard` start (the part standing
+    /// on the table), at its z.
+    pub fn around_hard(
+        spec: &crate::task::TaskSpec,
+        half: f64,
+    ) -> Result<PlacementRect, ExperimentError> {
+        let hard = spec.starts.get("hard").ok_or_else(|| {
+            ExperimentError::BadInput(format!(
+                "task '{}' has no start 'hard' (the part on the table) to place the rectangle \
+                 of placements around (starts: {})",
+                spec.name,
+                spec.starts.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        if !(half.is_finite() && half >= 0.0) {
+            return Err(ExperimentError::BadInput(format!(
+                "placement half-width {half} m: must be finite and >= 0 (e.g. 0.08)"
+            )));
+        }
+        let [x, y, z] = hard.pose.xyz;
+        Ok(PlacementRect {
+            x: [x - half, x + half],
+            y: [y - half, y + half],
+            z,
+        })
+    }
+}
+
+/// Training or test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    /// iLQG ran from it and the network was cloned on its data.
+    Train,
+    /// Unseen in training.
+    Test,
+    /// Auxiliary pre-training data.
+    Pretrain,
+}
+
+/// One feasible placement: the start pose, the trial's geometry and the plan from it.
+#[derive(Debug, Clone)]
+pub struct Placement {
+    /// The draw index (its trial index for estimation noise and planning streams).
+    pub trial: u64,
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// z (m).
+    pub z: f64,
+    /// Roll (rad), 0 or pi.
+    pub roll: f64,
+    /// Yaw (rad), one of [`YAWS`].
+    pub yaw: f64,
+    /// The pose (roll, pitch 0, yaw; as [`crate::task::PoseSpec::to_isometry`]).
+    pub pose: Isometry3<f64>,
+    /// The trial's geometry (estimation noise of trial `trial`).
+    pub geometry: TrialGeometry,
+    /// The plan from it.
+    pub plan: Plan,
+    /// The seed tree it was drawn from (its trial's streams).
+    pub tree: SeedTree,
+}
+
+/// What [`sample_placements`] gives.
+#[derive(Debug, Clone)]
+pub struct Placements {
+    /// The feasible placements, in draw order.
+    pub placements: Vec<Placement>,
+    /// Draws the planner rejected, with why (`trial: message`).
+    pub rejected: Vec<String>,
+}
+
+/// `n` feasible placements of the grasped part's start (see the module docs), drawn from
+/// `tree`; at most `n * ATTEMPTS_PER_PLACEMENT` draws before a [`ExperimentError::BadInput`]
+/// that says how many were found. Plans of a batch of draws run in parallel; the result does
+/// not depend on the thread count.
+pub fn sample_placements(
+    ctx: &TrialContext<'_>,
+    n: usize,
+    rect: &PlacementRect,
+    tree: &SeedTree,
+) -> Result<Placements, ExperimentError> {
+    let cap = n as u64 * ATTEMPTS_PER_PLACEMENT;
+    let mut out = Placements {
+        placements: Vec::new(),
+        rejected: Vec::new(),
+    };
+    let mut next = 0u64;
+    while out.placements.len() < n {
+        if next >= cap {
+            return Err(ExperimentError::BadInput(format!(
+                "task '{}': only {} of {n} placements have a plan after {cap} draws in x {:?}, \
+                 y {:?} m (last rejections: {}); use a smaller rectangle or fewer placements",
+                ctx.spec.name,
+                out.placements.len(),
+                rect.x,
+                rect.y,
+                out.rejected
+                    .iter()
+                    .rev()
+                    .take(3)
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )));
+        }
+        let batch = ((n - out.placements.len()) as u64).min(cap - next);
+        let drawn: Vec<Result<Placement, String>> = (next..next + batch)
+            .into_par_iter()
+            .map(|a| draw_one(ctx, rect, tree, a))
+            .collect();
+        next += batch;
+        for d in drawn {
+            match d {
+                Ok(p) if out.placements.len() < n => out.placements.push(p),
+                Ok(_) => {}
+                Err(e) => out.rejected.push(e),
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Draw `a` and plan from it.
+fn draw_one(
+    ctx: &TrialContext<'_>,
+    rect: &PlacementRect,
+    tree: &SeedTree,
+    a: u64,
+) -> Result<Placement, String> {
+    let mut rng = tree.rng(Purpose::Placement, &[a]);
+    let x = rect.x[0] + (rect.x[1] - rect.x[0]) * rng.random::<f64>();
+    let y = rect.y[0] + (rect.y[1] - rect.y[0]) * rng.random::<f64>();
+    let roll = ROLLS[rng.random_range(0..ROLLS.len())];
+    let yaw = YAWS[rng.random_range(0..YAWS.len())];
+    let z = rect.z;
+    let pose = Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(roll, 0.0, yaw),
+    );
+    let name = format!("placement{a}");
+    match plan_trial(ctx, &name, &pose, tree, tree.child(a), a) {
+        Ok((geometry, plan)) => Ok(Placement {
+            trial: a,
+            x,
+            y,
+            z,
+            roll,
+            yaw,
+            pose,
+            geometry,
+            plan,
+            tree: *tree,
+        }),
+        Err(e) => Err(format!(
+            "draw {a} (x {x:.3}, y {y:.3}, roll {roll:.2}, yaw {yaw:.2}): {e}"
+        )),
+    }
+}
+
+/// Which networks `policy` names: `attention`, `mlp` or `both`.
+pub fn parse_policies(policy: &str) -> Option<Vec<NetKind>> {
+    match policy {
+        "attention" => Some(vec![NetKind::Attention]),
+        "mlp" => Some(vec![NetKind::Mlp]),
+        "both" => Some(vec![NetKind::Attention, NetKind::Mlp]),
+        _ => None,
+    }
+}
+
+/// Options of [`generalize`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeneralizeOptions {
+    /// Training placements (the paper: 10).
+    pub train: usize,
+    /// Test placements (the paper: 20).
+    pub test: usize,
+    /// The networks to clone and evaluate.
+    pub policies: Vec<NetKind>,
+    /// iLQG iterations at most per placement.
+    pub max_iterations: u64,
+    /// Auxiliary pre-training placements (default 4; 0 skips pre-training).
+    pub pretrain: usize,
+    /// Half-width of the placement square around the hard start (m).
+    pub half_width_m: f64,
+    /// Cloning settings (pre-training and fine-tuning alike).
+    pub bc: BcConfig,
+}
+
+impl Default for GeneralizeOptions {
+    fn default() -> Self {
+        GeneralizeOptions {
+            train: 10,
+            test: 20,
+            policies: vec![NetKind::Attention],
+            max_iterations: 20,
+            pretrain: 4,
+            half_width_m: DEFAULT_HALF_WIDTH_M,
+            bc: BcConfig::default(),
+        }
+    }
+}
+
+/// Successes out of placements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SplitCount {
+    /// Successful rollouts.
+    pub successes: u64,
+    /// Placements.
+    pub total: u64,
+}
+
+/// One placement's evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlacementResult {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// Roll (rad).
+    pub roll: f64,
+    /// Yaw (rad).
+    pub yaw: f64,
+    /// `train` or `test`.
+    pub split: Split,
+    /// The network's noise-free rollout succeeded.
+    pub success: bool,
+    /// Its true final distance to the goal (mm).
+    pub final_distance_mm: f64,
+}
+
+/// One policy's results (issue 7's JSON document).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyReport {
+    /// `attention` or `mlp`.
+    pub policy: String,
+    /// Training placements.
+    pub train: SplitCount,
+    /// Test placements.
+    pub test: SplitCount,
+    /// Every placement, training first.
+    pub placements: Vec<PlacementResult>,
+}
+
+/// Wall-clock time per phase (s); not reproducible, kept apart from the results.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct GeneralizeTimings {
+    /// Sampling and planning the placements.
+    pub placements_s: f64,
+    /// iLQG on the training placements.
+    pub ilqg_s: f64,
+    /// iLQG on the pre-training placements and pre-training of every network.
+    pub pretrain_s: f64,
+    /// Cloning (fine-tuning) of every network.
+    pub cloning_s: f64,
+    /// Noise-free rollouts of every network from every placement.
+    pub evaluation_s: f64,
+}
+
+/// The report of [`generalize`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeneralizeReport {
+    /// Task name.
+    pub task: String,
+    /// The rectangle the placements were drawn from.
+    pub rect: PlacementRect,
+    /// Draws the planner rejected (split and pre-training placements).
+    pub rejected: u64,
+    /// Training placements whose iLQG teacher succeeded.
+    pub teacher: SplitCount,
+    /// Per policy, in the order asked for.
+    pub results: Vec<PolicyReport>,
+    /// Where the time went (not compared between runs).
+    pub timings: GeneralizeTimings,
+}
+
+/// Progress of [`generalize`].
+#[derive(Debug, Clone)]
+pub struct GeneralizeProgress {
+    /// `placements`, `ilqg`, `pretrain`, `cloning`, `evaluation`.
+    pub phase: &'static str,
+    /// Done in this phase.
+    pub done: u64,
+    /// Total in this phase.
+    pub total: u64,
+    /// For a person.
+    pub message: String,
+}
+
+/// iLQG from one placement and its cloning data (one noise-free and `samples` noisy
+/// rollouts of the final controller, labelled with its mean actions). Returns the teacher's
+/// success too.
+fn teacher_data(
+    ctx: &TrialContext<'_>,
+    p: &Placement,
+    cancel: &AtomicBool,
+) -> Result<(bool, Vec<Vec<Vec<f64>>>, Trainer), ExperimentError> {
+    let err = |source: TrainError| ExperimentError::Train {
+        task: ctx.spec.name.clone(),
+        start: format!("placement{}", p.trial),
+        trial: p.trial,
+        source: Box::new(source),
+    };
+    let mut trainer = Trainer::new(
+        ctx.assets,
+        ctx.spec,
+        &p.geometry,
+        &p.pose,
+        &p.plan,
+        Method::MpIlqg,
+        ctx.gps.clone(),
+        p.tree,
+        p.trial,
+    )
+    .map_err(err)?;
+    train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
+        !cancel.load(Ordering::Relaxed)
+    })
+    .map_err(err)?;
+    if cancel.load(Ordering::Relaxed) {
+        return Err(ExperimentError::Cancelled);
+    }
+    let eval = match trainer.last_eval.clone() {
+        Some(e) => e,
+        None => trainer.evaluate().map_err(err)?,
+    };
+    let t = eval.t;
+    let du = eval.du;
+    // Noise paths disjoint from the training iterations' [trial, it, s] (it < 2^32).
+    let noises: Vec<Noise> = (0..ctx.gps.samples as u64)
+        .map(|s| Noise::draw(&p.tree, &[p.trial, 1 << 40, s], t, du, 2.0))
+        .collect();
+    let noisy = rollouts(trainer.cell(), trainer.controller(), &noises, t)
+        .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+    let states = std::iter::once(&eval)
+        .chain(noisy.iter())
+        .map(|r| (0..r.t).map(|s| r.x_row(s).to_vec()).collect())
+        .collect();
+    Ok((eval.success, states, trainer))
+}
+
+/// Collect the cloning data of `placements` (iLQG in parallel).
+fn collect(
+    ctx: &TrialContext<'_>,
+    placements: &[Placement],
+    layout: StateLayout,
+    cancel: &AtomicBool,
+) -> Result<(BcData, u64), ExperimentError> {
+    let per: Vec<(bool, Vec<Vec<Vec<f64>>>, Trainer)> = placements
+        .par_iter()
+        .map(|p| teacher_data(ctx, p, cancel))
+        .collect::<Result<_, _>>()?;
+    let mut data = BcData::new(layout);
+    let mut ok = 0;
+    for (p, (success, states, trainer)) in placements.iter().zip(per) {
+        ok += u64::from(success);
+        let r = data.add_reference(p.plan.reference.ee.clone());
+        for s in states {
+            data.rollouts.push(BcRollout::from_policy(
+                r,
+                s,
+                trainer.controller(),
+                layout.du(),
+            ));
+        }
+    }
+    Ok((data, ok))
+}
+
+fn nn_err(e: crate::nn::NnError) -> ExperimentError {
+    match e {
+        crate::nn::NnError::Cancelled { .. } => ExperimentError::Cancelled,
+        e => ExperimentError::BadInput(format!("network: {e}")),
+    }
+}
+
+/// The generalisation run (see the module docs). `progress` is told at every phase and
+/// after every cloning epoch; `cancel` stops it between iterations and epochs.
+pub fn generalize(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    tree: &SeedTree,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<GeneralizeReport, ExperimentError> {
+    if opts.train == 0 {
+        return Err(ExperimentError::BadInput(
+            "train=0: the network needs at least one training placement".into(),
+        ));
+    }
+    if opts.policies.is_empty() {
+        return Err(ExperimentError::BadInput(
+            "no policy to evaluate: attention, mlp or both".into(),
+        ));
+    }
+    opts.bc.validate().map_err(nn_err)?;
+    let ctx = &TrialContext {
+        max_iterations: opts.max_iterations,
+        ..*ctx
+    };
+    let check = || {
+        if cancel.load(Ordering::Relaxed) {
+            Err(ExperimentError::Cancelled)
+        } else {
+            Ok(())
+        }
+    };
+    let mut timings = GeneralizeTimings::default();
+    let rect = PlacementRect::around_hard(ctx.spec, opts.half_width_m)?;
+    let n = opts.train + opts.test;
+
+    let t0 = Instant::now();
+    progress(GeneralizeProgress {
+        phase: "placements",
+        done: 0,
+        total: (n + opts.pretrain) as u64,
+        message: format!(
+            "planning {n} placements and {} for pre-training",
+            opts.pretrain
+        ),
+    });
+    let split = sample_placements(ctx, n, &rect, &tree.child(0))?;
+    let aux = sample_placements(ctx, opts.pretrain, &rect, &tree.child(3))?;
+    timings.placements_s = t0.elapsed().as_secs_f64();
+    check()?;
+
+    let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
+    let train_p = &split.placements[..opts.train];
+    let t0 = Instant::now();
+    progress(GeneralizeProgress {
+        phase: "ilqg",
+        done: 0,
+        total: opts.train as u64,
+        message: format!("iLQG on {} training placements", opts.train),
+    });
+    let (train_data, teacher_ok) = collect(ctx, train_p, layout, cancel)?;
+    timings.ilqg_s = t0.elapsed().as_secs_f64();
+    progress(GeneralizeProgress {
+        phase: "ilqg",
+        done: opts.train as u64,
+        total: opts.train as u64,
+        message: format!("iLQG succeeded on {teacher_ok}/{}", opts.train),
+    });
+
+    let t0 = Instant::now();
+    let aux_data = if opts.pretrain > 0 {
+        progress(GeneralizeProgress {
+            phase: "pretrain",
+            done: 0,
+            total: opts.pretrain as u64,
+            message: format!("iLQG on {} auxiliary placements", opts.pretrain),
+        });
+        Some(collect(ctx, &aux.placements, layout, cancel)?.0)
+    } else {
+        None
+    };
+    let mut nets = Vec::new();
+    for &kind in &opts.policies {
+        let mut net = Net::new(
+            &NetConfig::of_kind(kind),
+            layout,
+            NetDType::F32,
+            &tree.child(4),
+        )
+        .map_err(nn_err)?;
+        if let Some(d) = &aux_data {
+            train_bc(&mut net, d, &opts.bc, &tree.child(1), &mut |e| {
+                progress(GeneralizeProgress {
+                    phase: "pretrain",
+                    done: e.epoch as u64 + 1,
+                    total: opts.bc.max_epochs as u64,
+                    message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+                });
+                !cancel.load(Ordering::Relaxed)
+            })
+            .map_err(nn_err)?;
+        }
+        nets.push(net);
+    }
+    timings.pretrain_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    for (net, &kind) in nets.iter_mut().zip(&opts.policies) {
+        train_bc(net, &train_data, &opts.bc, &tree.child(2), &mut |e| {
+            progress(GeneralizeProgress {
+                phase: "cloning",
+                done: e.epoch as u64 + 1,
+                total: opts.bc.max_epochs as u64,
+                message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+            });
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(nn_err)?;
+    }
+    timings.cloning_s = t0.elapsed().as_secs_f64();
+    check()?;
+
+    let t0 = Instant::now();
+    let sim_cfg =
+        SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
+    let mut results = Vec::new();
+    for (net, &kind) in nets.iter().zip(&opts.policies) {
+        progress(GeneralizeProgress {
+            phase: "evaluation",
+            done: 0,
+            total: n as u64,
+            message: format!("{} from {n} placements", kind.name()),
+        });
+        let placements: Vec<PlacementResult> = split
+            .placements
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| evaluate(ctx, net, p, &sim_cfg, i < opts.train))
+            .collect::<Result<_, _>>()?;
+        let count = |s: Split| SplitCount {
+            successes: placements
+                .iter()
+                .filter(|r| r.split == s && r.success)
+                .count() as u64,
+            total: placements.iter().filter(|r| r.split == s).count() as u64,
+        };
+        results.push(PolicyReport {
+            policy: kind.name().to_string(),
+            train: count(Split::Train),
+            test: count(Split::Test),
+            placements,
+        });
+        check()?;
+    }
+    timings.evaluation_s = t0.elapsed().as_secs_f64();
+    Ok(GeneralizeReport {
+        task: ctx.spec.name.clone(),
+        rect,
+        rejected: (split.rejected.len() + aux.rejected.len()) as u64,
+        teacher: SplitCount {
+            successes: teacher_ok,
+            total: opts.train as u64,
+        },
+        results,
+        timings,
+    })
+}
+
+/// One noise-free rollout of `net` from `p` with its plan as the input.
+fn evaluate(
+    ctx: &TrialContext<'_>,
+    net: &Net,
+    p: &Placement,
+    sim_cfg: &SimConfig,
+    train: bool,
+) -> Result<PlacementResult, ExperimentError> {
+    let err = |source: TrainError| ExperimentError::Train {
+        task: ctx.spec.name.clone(),
+        start: format!("placement{}", p.trial),
+        trial: p.trial,
+        source: Box::new(source),
+    };
+    let cell = trial_cell(
+        ctx.assets,
+        ctx.spec,
+        &p.geometry,
+        &p.pose,
+        &p.plan,
+        sim_cfg,
+        &p.tree,
+        p.trial,
+    )
+    .map_err(err)?;
+    let policy = net.policy(p.plan.reference.ee.clone()).map_err(nn_err)?;
+    let t = p.plan.reference.q.len();
+    let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
+        .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+    Ok(PlacementResult {
+        x: p.x,
+        y: p.y,
+        roll: p.roll,
+        yaw: p.yaw,
+        split: if train { Split::Train } else { Split::Test },
+        success: r.success,
+        final_distance_mm: r.final_distance_mm,
+    })
+}
+
+/// Table III as text: train, test and overall successes and rates per policy.
+pub fn render_table(report: &GeneralizeReport) -> String {
+    let mut out = format!(
+        "Table III: generalisation on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
+        report.task, report.teacher.successes, report.teacher.total, report.rejected
+    );
+    out.push_str(&format!(
+        "{:<10} {:>14} {:>14} {:>14}\n",
+        "policy", "train", "test", "overall"
+    ));
+    let cell = |s: u64, n: u64| {
+        let rate = if n == 0 { 0.0 } else { s as f64 / n as f64 };
+        format!("{s}/{n} ({rate:.2})")
+    };
+    for r in &report.results {
+        out.push_str(&format!(
+            "{:<10} {:>14} {:>14} {:>14}\n",
+            r.policy,
+            cell(r.train.successes, r.train.total),
+            cell(r.test.successes, r.test.total),
+            cell(
+                r.train.successes + r.test.successes,
+                r.train.total + r.test.total
+            )
+        ));
+    }
+    let t = &report.timings;
+    out.push_str(&format!(
+        "time: placements {:.1} s, iLQG {:.1} s, pre-training {:.1} s, cloning {:.1} s, evaluation {:.1} s\n",
+        t.placements_s, t.ilqg_s, t.pretrain_s, t.cloning_s, t.evaluation_s
+    ));
+    out
+}

@@ -1,0 +1,135 @@
+//! The generalisation run: placements follow the paper's sampling rules and repeat bit for bit
+//! from the seed; a tiny end-to-end run gives a consistent report.
+
+use std::sync::atomic::AtomicBool;
+
+use fitbench::experiment::TrialContext;
+use fitbench::experiment::generalize::{
+    DEFAULT_HALF_WIDTH_M, GeneralizeOptions, PlacementRect, ROLLS, Split, YAWS, generalize,
+    sample_placements,
+};
+use fitbench::gps::GpsConfig;
+use fitbench::nn::{BcConfig, NetKind};
+use fitbench::plan::PlanConfig;
+use fitbench::scene::load_assets;
+use fitbench::seed::SeedTree;
+use fitbench::task::LoadedTask;
+
+#[test]
+fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them() {
+    let task = LoadedTask::load("u_shape").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let plan_cfg = PlanConfig::from_task(&task).unwrap();
+    let gps = GpsConfig {
+        samples: 2,
+        ..GpsConfig::default()
+    };
+    let ctx = TrialContext {
+        assets: &assets,
+        spec: &task.spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: 1,
+    };
+    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let hard = task.spec.starts["hard"].pose.xyz;
+    assert_eq!(rect.z, hard[2], "z on the table: the hard start's");
+    assert!((rect.x[1] - rect.x[0] - 2.0 * DEFAULT_HALF_WIDTH_M).abs() < 1e-12);
+
+    let tree = SeedTree::new(11);
+    let a = sample_placements(&ctx, 3, &rect, &tree).unwrap();
+    let b = sample_placements(&ctx, 3, &rect, &tree).unwrap();
+    assert_eq!(a.placements.len(), 3);
+    for (p, q) in a.placements.iter().zip(&b.placements) {
+        assert_eq!(p.trial, q.trial);
+        assert_eq!(
+            [p.x, p.y, p.z, p.roll, p.yaw].map(f64::to_bits),
+            [q.x, q.y, q.z, q.roll, q.yaw].map(f64::to_bits)
+        );
+        assert_eq!(p.plan, q.plan, "the plan repeats bit for bit");
+    }
+    assert_eq!(a.rejected, b.rejected);
+    for p in &a.placements {
+        assert!(ROLLS.contains(&p.roll), "roll {}", p.roll);
+        assert!(YAWS.contains(&p.yaw), "yaw {}", p.yaw);
+        assert_eq!(p.z, hard[2]);
+        assert!((rect.x[0]..=rect.x[1]).contains(&p.x), "x {}", p.x);
+        assert!((rect.y[0]..=rect.y[1]).contains(&p.y), "y {}", p.y);
+        // The pose is roll about x, then yaw about z: pitch 0.
+        let (r, pitch, y) = p.pose.rotation.euler_angles();
+        assert!(pitch.abs() < 1e-9, "pitch {pitch}");
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
+        assert!((wrap(r) - wrap(p.roll)).abs() < 1e-9 || (wrap(r) - wrap(p.roll)).abs() > 6.28);
+        assert!((wrap(y) - wrap(p.yaw)).abs() < 1e-9 || (wrap(y) - wrap(p.yaw)).abs() > 6.28);
+        // Each has a plan that starts at its pose's configuration and has a reference.
+        assert!(!p.plan.reference.ee.is_empty());
+        assert_eq!(p.plan.reference.ee.len(), p.plan.reference.q.len());
+    }
+    // Another seed gives other placements.
+    let c = sample_placements(&ctx, 1, &rect, &SeedTree::new(12)).unwrap();
+    assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
+
+    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs.
+    let opts = GeneralizeOptions {
+        train: 1,
+        test: 1,
+        policies: vec![NetKind::Attention, NetKind::Mlp],
+        max_iterations: 1,
+        pretrain: 0,
+        bc: BcConfig {
+            max_epochs: 2,
+            ..BcConfig::default()
+        },
+        ..GeneralizeOptions::default()
+    };
+    let cancel = AtomicBool::new(false);
+    let mut phases = Vec::new();
+    let r = generalize(&ctx, &opts, &tree, &cancel, &mut |p| phases.push(p.phase)).unwrap();
+    assert_eq!(r.task, task.spec.name);
+    assert_eq!(r.results.len(), 2);
+    assert_eq!(r.results[0].policy, "attention");
+    assert_eq!(r.results[1].policy, "mlp");
+    for pr in &r.results {
+        assert_eq!((pr.train.total, pr.test.total), (1, 1));
+        assert_eq!(pr.placements.len(), 2);
+        assert_eq!(pr.placements[0].split, Split::Train);
+        assert_eq!(pr.placements[1].split, Split::Test);
+        let ok = |s: Split| {
+            pr.placements
+                .iter()
+                .filter(|p| p.split == s && p.success)
+                .count()
+        };
+        assert_eq!(pr.train.successes as usize, ok(Split::Train));
+        assert_eq!(pr.test.successes as usize, ok(Split::Test));
+        for p in &pr.placements {
+            assert!(p.final_distance_mm.is_finite() && p.final_distance_mm >= 0.0);
+            // Success means within the task's threshold.
+            assert_eq!(
+                p.success,
+                p.final_distance_mm <= task.spec.success_mm,
+                "{p:?}"
+            );
+        }
+    }
+    for ph in ["placements", "ilqg", "cloning", "evaluation"] {
+        assert!(phases.contains(&ph), "phase {ph} reported: {phases:?}");
+    }
+    let json = serde_json::to_value(&r.results[0]).unwrap();
+    for k in ["policy", "train", "test", "placements"] {
+        assert!(json.get(k).is_some(), "{k} in {json}");
+    }
+    let p0 = &json["placements"][0];
+    for k in [
+        "x",
+        "y",
+        "roll",
+        "yaw",
+        "split",
+        "success",
+        "final_distance_mm",
+    ] {
+        assert!(p0.get(k).is_some(), "{k} in {p0}");
+    }
+    assert_eq!(p0["split"], "train");
+}
