@@ -56,6 +56,31 @@ pub enum ExperimentKind {
         #[arg(long)]
         json: bool,
     },
+    /// Table III: iLQG on TRAIN placements of the part, cloning into the network, then its
+    /// noise-free rollout from every training and TEST placement with a plan as its input.
+    Generalize {
+        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+        #[arg(long, default_value = "u_shape")]
+        task: String,
+        /// Training placements.
+        #[arg(long, default_value_t = 10)]
+        train: u64,
+        /// Test placements.
+        #[arg(long, default_value_t = 20)]
+        test: u64,
+        /// attention, mlp or both.
+        #[arg(long, default_value = "attention")]
+        policy: String,
+        /// The root seed of the placements, iLQG and the networks.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// iLQG iterations at most per placement (default: the task's max_iterations).
+        #[arg(long)]
+        iterations: Option<u64>,
+        /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// The subcommands.

@@ -58,9 +58,10 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         // The pose is roll about x, then yaw about z: pitch 0.
         let (r, pitch, y) = p.pose.rotation.euler_angles();
         assert!(pitch.abs() < 1e-9, "pitch {pitch}");
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
-        assert!((wrap(r) - wrap(p.roll)).abs() < 1e-9 || (wrap(r) - wrap(p.roll)).abs() > 6.28);
-        assert!((wrap(y) - wrap(p.yaw)).abs() < 1e-9 || (wrap(y) - wrap(p.yaw)).abs() > 6.28);
+        let same =
+            |a: f64, b: f64| (a.cos() - b.cos()).abs() < 1e-9 && (a.sin() - b.sin()).abs() < 1e-9;
+        assert!(same(r, p.roll), "roll {r} vs {}", p.roll);
+        assert!(same(y, p.yaw), "yaw {y} vs {}", p.yaw);
         // Each has a plan that starts at its pose's configuration and has a reference.
         assert!(!p.plan.reference.ee.is_empty());
         assert_eq!(p.plan.reference.ee.len(), p.plan.reference.q.len());
@@ -132,4 +133,37 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         assert!(p0.get(k).is_some(), "{k} in {p0}");
     }
     assert_eq!(p0["split"], "train");
+}
+
+#[test]
+fn the_generalize_command_parses_with_defaults_round_trips_and_names_bad_values() {
+    use fitbench::workbench::Action;
+    use fitbench::workbench::command::parse_line;
+    let a = parse_line(1, "generalize").unwrap().unwrap();
+    assert_eq!(
+        a,
+        Action::Generalize {
+            train: 10,
+            test: 20,
+            policy: "attention".into()
+        }
+    );
+    let b = parse_line(1, "generalize train=3 test=0 policy=both")
+        .unwrap()
+        .unwrap();
+    assert_eq!(parse_line(1, &b.to_string()).unwrap().unwrap(), b);
+    assert_eq!(b.to_string(), "generalize train=3 test=0 policy=both");
+    for bad in [
+        "generalize train=0",
+        "generalize policy=cnn",
+        "generalize tests=3",
+        "generalize 3",
+    ] {
+        let e = parse_line(1, bad).unwrap_err().to_string();
+        assert!(!e.is_empty(), "{bad}");
+    }
+    let e = parse_line(1, "generalize policy=cnn")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("both"), "{e}");
 }

@@ -80,6 +80,23 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 seed,
                 json,
             } => session::fixed_starts(cli, tasks, methods, *trials, *iterations, *seed, *json),
+            crate::ExperimentKind::Generalize {
+                task,
+                train,
+                test,
+                policy,
+                seed,
+                iterations,
+                json,
+            } => session::generalize(
+                cli,
+                task,
+                (*train, *test),
+                policy,
+                *seed,
+                *iterations,
+                *json,
+            ),
         },
         Some(Command::Tui { task, replay }) => tui::tui(cli, task.as_deref(), replay.as_deref()),
         // With no subcommand: the workbench on a terminal, the task list otherwise.

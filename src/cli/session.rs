@@ -419,7 +419,11 @@ fn run_actions(
                 let bad = e.is_bad_input();
                 let _ = writer.finish();
                 let msg = format!("{head}: {e} (session {id})");
-                return Err(if bad { Exit::bad_input(msg) } else { Exit::failed(msg) });
+                return Err(if bad {
+                    Exit::bad_input(msg)
+                } else {
+                    Exit::failed(msg)
+                });
             }
         }
     }
@@ -480,9 +484,7 @@ pub fn train(
     if let Some(n) = iterations
         && !(1..=1000).contains(&n)
     {
-        return Err(Exit::bad_input(format!(
-            "--iterations {n}: give 1 to 1000"
-        )));
+        return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
     }
     let start = start.unwrap_or("easy").to_string();
     let actions = vec![
@@ -669,6 +671,91 @@ pub fn fixed_starts(
         })?;
     } else {
         print!("{}", fitbench::experiment::render_tables(r));
+        println!("session {session}, seed {seed}, {wall_s:.0} s");
+    }
+    Ok(())
+}
+
+/// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
+/// attention|mlp|both] [--seed N] [--iterations N] [--json]`: the paper's Table III, as one
+/// session.
+pub fn generalize(
+    cli: &Cli,
+    task: &str,
+    (train, test): (u64, u64),
+    policy: &str,
+    seed: u64,
+    iterations: Option<u64>,
+    json: bool,
+) -> Result<(), Exit> {
+    use fitbench::workbench::{Action, ParamValue};
+    if fitbench::experiment::generalize::parse_policies(policy).is_none() {
+        return Err(Exit::bad_input(format!(
+            "--policy {policy}: attention, mlp or both"
+        )));
+    }
+    if !(1..=1000).contains(&train) || test > 1000 {
+        return Err(Exit::bad_input(format!(
+            "--train {train} --test {test}: give 1 to 1000 training and 0 to 1000 test placements"
+        )));
+    }
+    if let Some(n) = iterations
+        && !(1..=1000).contains(&n)
+    {
+        return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
+    }
+    let mut actions = vec![
+        Action::LoadTask {
+            task: task.to_string(),
+        },
+        Action::SetParam {
+            name: "seed".into(),
+            value: ParamValue::Integer(seed),
+        },
+    ];
+    if let Some(n) = iterations {
+        actions.push(Action::SetParam {
+            name: "max_iterations".into(),
+            value: ParamValue::Integer(n),
+        });
+    }
+    actions.push(Action::Generalize {
+        train,
+        test,
+        policy: policy.to_string(),
+    });
+    let t0 = std::time::Instant::now();
+    let (session, outs) = run_actions(cli, &format!("experiment generalize {task}"), actions)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let Some((Outcome::Generalized(r), _)) = outs.last() else {
+        return Err(Exit::failed("experiment generalize: no report"));
+    };
+    if json {
+        // Issue 7's document(s), plus fields that are not compared between runs.
+        let mut doc = if r.results.len() == 1 {
+            serde_json::to_value(&r.results[0])
+        } else {
+            serde_json::to_value(serde_json::json!({ "results": r.results }))
+        }
+        .map_err(|e| Exit::failed(format!("cannot serialise output: {e}")))?;
+        if let Some(m) = doc.as_object_mut() {
+            m.insert("task".into(), r.task.clone().into());
+            m.insert("session".into(), session.clone().into());
+            m.insert("seed".into(), seed.into());
+            m.insert("rejected".into(), r.rejected.into());
+            m.insert(
+                "teacher".into(),
+                serde_json::json!({"successes": r.teacher.successes, "total": r.teacher.total}),
+            );
+            m.insert(
+                "timings".into(),
+                serde_json::to_value(r.timings).unwrap_or_default(),
+            );
+            m.insert("wall_s".into(), wall_s.into());
+        }
+        print_json(&doc)?;
+    } else {
+        print!("{}", fitbench::experiment::generalize::render_table(r));
         println!("session {session}, seed {seed}, {wall_s:.0} s");
     }
     Ok(())

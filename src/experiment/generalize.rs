@@ -374,6 +374,9 @@ pub struct GeneralizeProgress {
     pub message: String,
 }
 
+/// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
+type Teacher = (bool, Vec<Vec<Vec<f64>>>, Trainer);
+
 /// iLQG from one placement and its cloning data (one noise-free and `samples` noisy
 /// rollouts of the final controller, labelled with its mean actions). Returns the teacher's
 /// success too.
@@ -381,7 +384,7 @@ fn teacher_data(
     ctx: &TrialContext<'_>,
     p: &Placement,
     cancel: &AtomicBool,
-) -> Result<(bool, Vec<Vec<Vec<f64>>>, Trainer), ExperimentError> {
+) -> Result<Teacher, ExperimentError> {
     let err = |source: TrainError| ExperimentError::Train {
         task: ctx.spec.name.clone(),
         start: format!("placement{}", p.trial),
@@ -433,7 +436,7 @@ fn collect(
     layout: StateLayout,
     cancel: &AtomicBool,
 ) -> Result<(BcData, u64), ExperimentError> {
-    let per: Vec<(bool, Vec<Vec<Vec<f64>>>, Trainer)> = placements
+    let per: Vec<Teacher> = placements
         .par_iter()
         .map(|p| teacher_data(ctx, p, cancel))
         .collect::<Result<_, _>>()?;

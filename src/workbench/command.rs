@@ -82,6 +82,11 @@ pub const COMMANDS: &[CommandInfo] = &[
         doc: "the paper's Tables I and II: N independent trials (default 5) of each method (default mp-ilqg,ilqg,mp-pd) from each start of each task (default peg,gear,u_shape), at most `iterations` each (default 20)",
     },
     CommandInfo {
+        name: "generalize",
+        usage: "generalize [train=N] [test=N] [policy=attention|mlp|both]",
+        doc: "the paper's Table III on the current task: iLQG on N training placements (default 10), cloning into the network, then its noise-free rollout from every training and test placement (default 20 test); policy attention (default), mlp or both; iterations from max_iterations",
+    },
+    CommandInfo {
         name: "help",
         usage: "help",
         doc: "list the commands and the parameters",
@@ -293,11 +298,19 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                 let (mut trials, mut iterations) = (5u64, 20u64);
                 for o in opts {
                     let Some((k, v)) = o.split_once('=') else {
-                        return Err(err(line, o, "KEY=VALUE (tasks, methods, trials, iterations)"));
+                        return Err(err(
+                            line,
+                            o,
+                            "KEY=VALUE (tasks, methods, trials, iterations)",
+                        ));
                     };
                     match k {
                         "tasks" => {
-                            tasks = v.split(',').filter(|t| !t.is_empty()).map(String::from).collect();
+                            tasks = v
+                                .split(',')
+                                .filter(|t| !t.is_empty())
+                                .map(String::from)
+                                .collect();
                             if tasks.is_empty() {
                                 return Err(err(line, o, "tasks=NAME[,NAME...]"));
                             }
@@ -336,6 +349,54 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
             }
             None => return Err(err(line, body, format!("`{}`", usage("experiment")))),
         },
+        "generalize" => {
+            let (mut train, mut test) = (10u64, 20u64);
+            let mut policy = "attention".to_string();
+            for o in &args {
+                let Some((k, v)) = o.split_once('=') else {
+                    return Err(err(line, o, "train=N, test=N or policy=attention|mlp|both"));
+                };
+                match k {
+                    "train" | "test" => {
+                        let n = v.parse::<u64>().ok().filter(|n| *n <= 1000);
+                        let n = match (k, n) {
+                            ("train", Some(0)) | (_, None) => {
+                                return Err(err(
+                                    line,
+                                    o,
+                                    format!(
+                                        "{k}=N with N from {} to 1000",
+                                        u64::from(k == "train")
+                                    ),
+                                ));
+                            }
+                            (_, Some(n)) => n,
+                        };
+                        if k == "train" {
+                            train = n;
+                        } else {
+                            test = n;
+                        }
+                    }
+                    "policy" => {
+                        if crate::experiment::generalize::parse_policies(v).is_none() {
+                            return Err(err(
+                                line,
+                                o,
+                                "policy=attention, policy=mlp or policy=both",
+                            ));
+                        }
+                        policy = v.to_string();
+                    }
+                    _ => return Err(err(line, k, "one of train, test, policy")),
+                }
+            }
+            Action::Generalize {
+                train,
+                test,
+                policy,
+            }
+        }
         "plan" => match args.as_slice() {
             [] => Action::Plan,
             [extra, ..] => {

@@ -341,6 +341,15 @@ pub enum Action {
         /// Iterations at most per trial.
         iterations: u64,
     },
+    /// `generalize train=N test=N policy=P`: the paper's Table III on the current task.
+    Generalize {
+        /// Training placements.
+        train: u64,
+        /// Test placements.
+        test: u64,
+        /// `attention`, `mlp` or `both`.
+        policy: String,
+    },
     /// `help`: the commands and parameters.
     Help,
 }
@@ -377,8 +386,17 @@ impl std::fmt::Display for Action {
                 f,
                 "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
                 tasks.join(","),
-                methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+                methods
+                    .iter()
+                    .map(|m| m.name())
+                    .collect::<Vec<_>>()
+                    .join(",")
             ),
+            Action::Generalize {
+                train,
+                test,
+                policy,
+            } => write!(f, "generalize train={train} test={test} policy={policy}"),
             Action::Help => f.write_str("help"),
         }
     }
@@ -623,6 +641,8 @@ pub enum Outcome {
     Evaluated(Evaluated),
     /// `experiment fixed-starts`.
     FixedStarts(crate::experiment::FixedStartsReport),
+    /// `generalize`.
+    Generalized(crate::experiment::generalize::GeneralizeReport),
     /// `help`.
     Help(HelpOutcome),
 }
@@ -640,6 +660,7 @@ impl Outcome {
             Outcome::Trained(_) => "trained",
             Outcome::Evaluated(_) => "evaluated",
             Outcome::FixedStarts(_) => "fixed_starts",
+            Outcome::Generalized(_) => "generalized",
             Outcome::Help(_) => "help",
         }
     }
@@ -724,6 +745,17 @@ impl Outcome {
                 let n: u64 = r.cells.iter().map(|c| c.trials).sum();
                 format!("{} cells, {ok}/{n} trials succeeded", r.cells.len())
             }
+            Outcome::Generalized(r) => r
+                .results
+                .iter()
+                .map(|p| {
+                    format!(
+                        "{}: train {}/{}, test {}/{}",
+                        p.policy, p.train.successes, p.train.total, p.test.successes, p.test.total
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
             Outcome::Help(h) => format!(
                 "{} commands, {} parameters",
                 h.commands.len(),
@@ -1413,7 +1445,13 @@ fn execute(
             } else {
                 let trainer = match &state.trainer {
                     Some(t) => t.clone(),
-                    None => Arc::new(new_trainer(&state, &ts, &plan, state.params.method, action)?),
+                    None => Arc::new(new_trainer(
+                        &state,
+                        &ts,
+                        &plan,
+                        state.params.method,
+                        action,
+                    )?),
                 };
                 ctx.report("eval", 0, 1, "noise-free rollout");
                 let e = match &trainer.last_eval {
@@ -1437,6 +1475,11 @@ fn execute(
             *iterations,
             ctx,
         )?),
+        Action::Generalize {
+            train,
+            test,
+            policy,
+        } => Outcome::Generalized(run_generalize(&state, *train, *test, policy, action, ctx)?),
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS
                 .iter()
@@ -1593,10 +1636,7 @@ fn gps_config(p: &Params) -> crate::gps::GpsConfig {
 }
 
 /// The start's part pose (easy when none is chosen).
-fn start_pose(
-    state: &State,
-    ts: &TaskState,
-) -> Result<nalgebra::Isometry3<f64>, WorkbenchError> {
+fn start_pose(state: &State, ts: &TaskState) -> Result<nalgebra::Isometry3<f64>, WorkbenchError> {
     let start = state.start.clone().unwrap_or_else(|| "easy".to_string());
     Ok(ts.task.start(&start)?.pose.to_isometry())
 }
@@ -1692,6 +1732,66 @@ fn mp_pd_eval(
     crate::experiment::mp_pd_rollout(&cell, plan, &g).map_err(|e| stage_err(action, e))
 }
 
+/// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
+/// alpha, max_iterations per placement), the default pre-training and cloning settings.
+fn run_generalize(
+    state: &State,
+    train: u64,
+    test: u64,
+    policy: &str,
+    action: &Action,
+    ctx: &mut JobCtx<'_>,
+) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
+    use crate::experiment::generalize::{GeneralizeOptions, generalize, parse_policies};
+    let Some(ts) = state.task.clone() else {
+        return Err(WorkbenchError::NoTask {
+            action: action.to_string(),
+        });
+    };
+    let policies = parse_policies(policy).ok_or_else(|| WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: format!("policy '{policy}': attention, mlp or both"),
+        bad_input: true,
+    })?;
+    let spec = effective_spec(state, &ts);
+    let plan_cfg =
+        crate::plan::PlanConfig::from_task(&ts.task).map_err(|e| WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: e.to_string(),
+            bad_input: e.is_bad_input(),
+        })?;
+    let gps = gps_config(&state.params);
+    let tctx = crate::experiment::TrialContext {
+        assets: &ts.assets,
+        spec: &spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: state.params.max_iterations,
+    };
+    let opts = GeneralizeOptions {
+        train: train as usize,
+        test: test as usize,
+        policies,
+        max_iterations: state.params.max_iterations,
+        ..GeneralizeOptions::default()
+    };
+    let tree = SeedTree::new(state.params.seed);
+    let cancel: &AtomicBool = ctx.cancel;
+    generalize(&tctx, &opts, &tree, cancel, &mut |p| {
+        ctx.report(p.phase, p.done, p.total, p.message)
+    })
+    .map_err(|e| match e {
+        crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {
+            action: action.to_string(),
+        },
+        e => WorkbenchError::Stage {
+            action: action.to_string(),
+            bad_input: e.is_bad_input(),
+            reason: e.to_string(),
+        },
+    })
+}
+
 /// `experiment fixed-starts`: every task loaded fresh (with the workbench's parameters
 /// applied except those a task file sets per task: kp, kd, horizon and noise come from
 /// each task), the seed from the parameters.
@@ -1726,7 +1826,12 @@ fn run_fixed_starts(
         ..Default::default()
     };
     let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;
-    ctx.report("fixed-starts", 0, total, format!("{total} cells of {trials} trials"));
+    ctx.report(
+        "fixed-starts",
+        0,
+        total,
+        format!("{total} cells of {trials} trials"),
+    );
     let cancel: &AtomicBool = ctx.cancel;
     let tree = SeedTree::new(state.params.seed);
     let gps = gps_config(&state.params);
