@@ -24,6 +24,8 @@ use crate::seed::SeedTree;
 use crate::sim::{Rollout, SimConfig, rollout_inner};
 use crate::task::{LoadedTask, TaskSpec};
 
+pub mod generalize;
+
 /// The methods compared in the fixed-start tables (`--method`, `set method`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Method {

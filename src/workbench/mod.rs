@@ -341,6 +341,15 @@ pub enum Action {
         /// Iterations at most per trial.
         iterations: u64,
     },
+    /// `generalize train=N test=N policy=P`: the paper's Table III on the current task.
+    Generalize {
+        /// Training placements.
+        train: u64,
+        /// Test placements.
+        test: u64,
+        /// `attention`, `mlp` or `both`.
+        policy: String,
+    },
     /// `help`: the commands and parameters.
     Help,
 }
@@ -383,6 +392,11 @@ impl std::fmt::Display for Action {
                     .collect::<Vec<_>>()
                     .join(",")
             ),
+            Action::Generalize {
+                train,
+                test,
+                policy,
+            } => write!(f, "generalize train={train} test={test} policy={policy}"),
             Action::Help => f.write_str("help"),
         }
     }
@@ -627,6 +641,8 @@ pub enum Outcome {
     Evaluated(Evaluated),
     /// `experiment fixed-starts`.
     FixedStarts(crate::experiment::FixedStartsReport),
+    /// `generalize`.
+    Generalized(crate::experiment::generalize::GeneralizeReport),
     /// `help`.
     Help(HelpOutcome),
 }
@@ -644,6 +660,7 @@ impl Outcome {
             Outcome::Trained(_) => "trained",
             Outcome::Evaluated(_) => "evaluated",
             Outcome::FixedStarts(_) => "fixed_starts",
+            Outcome::Generalized(_) => "generalized",
             Outcome::Help(_) => "help",
         }
     }
@@ -728,6 +745,17 @@ impl Outcome {
                 let n: u64 = r.cells.iter().map(|c| c.trials).sum();
                 format!("{} cells, {ok}/{n} trials succeeded", r.cells.len())
             }
+            Outcome::Generalized(r) => r
+                .results
+                .iter()
+                .map(|p| {
+                    format!(
+                        "{}: train {}/{}, test {}/{}",
+                        p.policy, p.train.successes, p.train.total, p.test.successes, p.test.total
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
             Outcome::Help(h) => format!(
                 "{} commands, {} parameters",
                 h.commands.len(),
@@ -1447,6 +1475,11 @@ fn execute(
             *iterations,
             ctx,
         )?),
+        Action::Generalize {
+            train,
+            test,
+            policy,
+        } => Outcome::Generalized(run_generalize(&state, *train, *test, policy, action, ctx)?),
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS
                 .iter()
@@ -1697,6 +1730,66 @@ fn mp_pd_eval(
         .map_err(|e| stage_err(action, e))?;
     let g = crate::experiment::warm_start_g(&ts.assets, &spec, &cell);
     crate::experiment::mp_pd_rollout(&cell, plan, &g).map_err(|e| stage_err(action, e))
+}
+
+/// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
+/// alpha, max_iterations per placement), the default pre-training and cloning settings.
+fn run_generalize(
+    state: &State,
+    train: u64,
+    test: u64,
+    policy: &str,
+    action: &Action,
+    ctx: &mut JobCtx<'_>,
+) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
+    use crate::experiment::generalize::{GeneralizeOptions, generalize, parse_policies};
+    let Some(ts) = state.task.clone() else {
+        return Err(WorkbenchError::NoTask {
+            action: action.to_string(),
+        });
+    };
+    let policies = parse_policies(policy).ok_or_else(|| WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: format!("policy '{policy}': attention, mlp or both"),
+        bad_input: true,
+    })?;
+    let spec = effective_spec(state, &ts);
+    let plan_cfg =
+        crate::plan::PlanConfig::from_task(&ts.task).map_err(|e| WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: e.to_string(),
+            bad_input: e.is_bad_input(),
+        })?;
+    let gps = gps_config(&state.params);
+    let tctx = crate::experiment::TrialContext {
+        assets: &ts.assets,
+        spec: &spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: state.params.max_iterations,
+    };
+    let opts = GeneralizeOptions {
+        train: train as usize,
+        test: test as usize,
+        policies,
+        max_iterations: state.params.max_iterations,
+        ..GeneralizeOptions::default()
+    };
+    let tree = SeedTree::new(state.params.seed);
+    let cancel: &AtomicBool = ctx.cancel;
+    generalize(&tctx, &opts, &tree, cancel, &mut |p| {
+        ctx.report(p.phase, p.done, p.total, p.message)
+    })
+    .map_err(|e| match e {
+        crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {
+            action: action.to_string(),
+        },
+        e => WorkbenchError::Stage {
+            action: action.to_string(),
+            bad_input: e.is_bad_input(),
+            reason: e.to_string(),
+        },
+    })
 }
 
 /// `experiment fixed-starts`: every task loaded fresh (with the workbench's parameters
