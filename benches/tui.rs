@@ -9,9 +9,9 @@ use criterion::Criterion;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use fitbench::session::Store;
 use fitbench::tui::data::{IterRow, PlanData, TrainData};
-use fitbench::tui::views::{render_plan, render_train};
+use fitbench::tui::views::{ParamEditor, render_plan, render_train};
 use fitbench::tui::{App, Tab, on_key, render};
-use fitbench::workbench::Action;
+use fitbench::workbench::{Action, Params};
 use nalgebra::Point3;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -60,11 +60,55 @@ fn key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     );
 }
 
+/// Key latency on the Train screen while iLQG iterations run: Down and Up in the parameter
+/// editor (and the frame each causes, charts and table included), with `ilqg 1` jobs (5
+/// samples of T = 100 steps, about a second each) kept running behind them.
+fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
+    app.submit(Action::Plan);
+    app.wait_idle();
+    app.ui.tab = Tab::Train;
+    let keys = [KeyCode::Down, KeyCode::Up].map(|c| KeyEvent::new(c, KeyModifiers::NONE));
+    let mut times = Vec::new();
+    let mut with_job = 0;
+    for i in 0..300 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        if !app.busy() {
+            app.submit(Action::Ilqg { n: 1 });
+        }
+        let t0 = Instant::now();
+        let running = app.busy();
+        let cmds = on_key(&mut app.ui, keys[i % 2]);
+        app.handle(cmds);
+        app.poll();
+        term.draw(|f| render(f, f.area(), &app.view()))
+            .expect("draw");
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        with_job += running as usize;
+    }
+    app.wait_idle();
+    times.sort_by(f64::total_cmp);
+    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+    println!(
+        "key latency with ilqg running (Train screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while a job ran, {} iterations)",
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        times.len(),
+        app.workbench()
+            .state()
+            .trainer
+            .as_ref()
+            .map_or(0, |t| t.iterations.len())
+    );
+    app.ui.tab = Tab::Task;
+}
+
 fn main() {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut app = peg_app(dir.path());
     let mut term = Terminal::new(TestBackend::new(160, 48)).expect("terminal");
     key_latency(&mut app, &mut term);
+    train_key_latency(&mut app, &mut term);
 
     let scene = app.scene().expect("peg scene").clone();
     let start = *scene.start_pose("easy").expect("easy");
@@ -82,7 +126,13 @@ fn main() {
         t_traj: 80,
         dt: 0.05,
     };
+    let curve = |a: f64, tau: f64| -> Vec<f64> {
+        (0..100)
+            .map(|t| a * (-(t as f64) / tau).exp() + 0.5)
+            .collect()
+    };
     let train = TrainData {
+        method: "mp-ilqg".into(),
         rows: (0..50)
             .map(|i| IterRow {
                 cost: (-0.1 * i as f64).exp(),
@@ -91,13 +141,24 @@ fn main() {
                 step_mult: 1.0,
                 final_distance_mm: 30.0 * (-0.2 * i as f64).exp(),
                 success: i > 20,
+                samples_final_mm: 40.0 * (-0.2 * i as f64).exp(),
+                rollouts: 5 * (i + 1),
             })
             .collect(),
-        distance_mm: (0..100)
-            .map(|t| 50.0 * (-(t as f64) / 20.0).exp())
+        distance_mm: curve(50.0, 20.0),
+        samples_mm: (0..5)
+            .map(|s| curve(50.0 + s as f64, 15.0 + s as f64))
             .collect(),
         dt: 0.05,
         success_mm: 2.0,
+        live: false,
+    };
+    let params = Params::default();
+    let editor = ParamEditor {
+        shown: &params,
+        committed: &params,
+        sel: 4,
+        editing: None,
     };
 
     let mut c = Criterion::default().configure_from_args();
@@ -123,9 +184,17 @@ fn main() {
                 .expect("draw");
         })
     });
+    app.ui.tab = Tab::Train;
+    c.bench_function("frame_train_workbench_160x48", |b| {
+        b.iter(|| {
+            term.draw(|f| render(f, f.area(), &app.view()))
+                .expect("draw");
+        })
+    });
+    app.ui.tab = Tab::Sessions;
     c.bench_function("frame_train_160x48", |b| {
         b.iter(|| {
-            term.draw(|f| render_train(f, f.area(), &train))
+            term.draw(|f| render_train(f, f.area(), Some(&train), &editor))
                 .expect("draw");
         })
     });

@@ -130,3 +130,178 @@ fn a_cancelled_job_changes_nothing_and_is_not_recorded() {
     let v = fitbench::session::replay::verify(&s, &mut |_, _| {});
     assert!(v.mismatches.is_empty(), "{:?}", v.mismatches);
 }
+
+fn press(app: &mut App, code: KeyCode) {
+    let cmds = on_key(&mut app.ui, KeyEvent::new(code, KeyModifiers::NONE));
+    app.handle(cmds);
+}
+
+/// Poll (never blocking on the job) until `done` holds; false if the app went idle first.
+fn poll_until(app: &mut App, mut done: impl FnMut(&App) -> bool) -> bool {
+    loop {
+        app.poll();
+        if done(app) {
+            return true;
+        }
+        if !app.busy() {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+/// peg with a short horizon (T = 30 + 10) and 2 samples per iteration, so training is quick.
+fn quick_peg(dir: &std::path::Path) -> App {
+    let mut app = App::new(Store::new(dir), 0, "test").unwrap();
+    app.submit(Action::LoadTask { task: "peg".into() });
+    for (name, v) in [("samples", 2), ("t_traj", 30), ("t_final", 10)] {
+        app.submit(Action::SetParam {
+            name: name.into(),
+            value: ParamValue::Integer(v),
+        });
+    }
+    app.wait_idle();
+    app
+}
+
+#[test]
+fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = quick_peg(dir.path());
+    press(&mut app, KeyCode::Char('3'));
+    // `r`: train (planning first) for at most max_iterations = 20; the noise-free rollout of
+    // this short horizon does not reach the goal, so it runs until cancelled.
+    press(&mut app, KeyCode::Char('r'));
+    assert!(app.ui.job_running, "the key returned while the job runs");
+    // The Train view shows each iteration as the job reports it, before the job is over.
+    let live = poll_until(&mut app, |a| {
+        a.view().train.is_some_and(|t| t.live && t.rows.len() >= 2)
+    });
+    assert!(live, "two iterations were drawn while `train` ran");
+    {
+        let v = app.view();
+        let t = v.train.unwrap();
+        assert_eq!(t.samples_mm.len(), 2, "one curve per sample");
+        assert_eq!(
+            t.distance_mm.len(),
+            40,
+            "the noise-free rollout, T = 40 steps"
+        );
+        assert_eq!(t.rows[1].rollouts, 4);
+        assert!(
+            app.workbench().state().trainer.is_none(),
+            "not committed yet"
+        );
+    }
+    press(&mut app, KeyCode::Char('x'));
+    app.wait_idle();
+    // Cancelled: nothing changed (no plan, no training) and nothing recorded.
+    assert!(app.workbench().state().plan.is_none());
+    assert!(app.view().train.is_none());
+    let m = app.ui.message.clone().expect("a message");
+    assert!(m.text.contains("cancelled"), "{m:?}");
+    // Two iterations at most, then `e`: the view shows the committed training and the
+    // eval's distances are those of the trainer's noise-free rollout.
+    app.submit(Action::SetParam {
+        name: "max_iterations".into(),
+        value: ParamValue::Integer(2),
+    });
+    press(&mut app, KeyCode::Char('r'));
+    app.wait_idle();
+    press(&mut app, KeyCode::Char('n'));
+    press(&mut app, KeyCode::Char('e'));
+    app.wait_idle();
+    let trainer = app.workbench().state().trainer.clone().expect("trained");
+    assert_eq!(trainer.iterations.len(), 3);
+    let v = app.view();
+    let t = v.train.expect("the Train view has the training");
+    assert!(!t.live);
+    assert_eq!(t.rows.len(), 3);
+    assert_eq!(
+        t.distance_mm,
+        trainer.last_eval.as_ref().unwrap().distance_mm
+    );
+    assert_eq!(
+        t.rows[2].final_distance_mm,
+        trainer.iterations[2].final_distance_mm
+    );
+    drop(v);
+    let id = app.close().unwrap().expect("a session");
+    let s = Store::new(dir.path()).read(&id).unwrap();
+    let cmds: Vec<&str> = s.records.iter().map(|r| r.command.as_str()).collect();
+    assert_eq!(
+        cmds,
+        [
+            "task peg",
+            "set samples 2",
+            "set t_traj 30",
+            "set t_final 10",
+            "set max_iterations 2",
+            "train",
+            "ilqg 1",
+            "eval"
+        ]
+    );
+}
+
+#[test]
+fn editor_changes_are_recorded_sets_and_bad_values_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = App::new(Store::new(dir.path()), 0, "test").unwrap();
+    app.submit(Action::LoadTask { task: "peg".into() });
+    app.wait_idle();
+    press(&mut app, KeyCode::Char('3'));
+    let kp = app.workbench().params().kp;
+    // Two steps up before the workbench has run the first: they add up.
+    press(&mut app, KeyCode::Right);
+    press(&mut app, KeyCode::Right);
+    app.wait_idle();
+    let stepped = app.workbench().params().kp;
+    assert!(stepped > kp, "{kp} -> {stepped}");
+    // kd: type 4.5.
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        press(&mut app, KeyCode::Backspace);
+    }
+    for c in "4.5".chars() {
+        press(&mut app, KeyCode::Char(c));
+    }
+    press(&mut app, KeyCode::Enter);
+    // A value out of range: the workbench's message, nothing issued.
+    press(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        press(&mut app, KeyCode::Backspace);
+    }
+    for c in "-3".chars() {
+        press(&mut app, KeyCode::Char(c));
+    }
+    press(&mut app, KeyCode::Enter);
+    let m = app.ui.message.clone().expect("an error");
+    assert!(
+        m.error && m.text.contains("kd") && m.text.contains("[0, 1000]"),
+        "{m:?}"
+    );
+    press(&mut app, KeyCode::Esc);
+    app.wait_idle();
+    assert_eq!(app.workbench().params().kd, 4.5);
+    assert_eq!(app.ui.params, *app.workbench().params());
+    let id = app.close().unwrap().expect("a session");
+    let s = Store::new(dir.path()).read(&id).unwrap();
+    let cmds: Vec<String> = s.records.iter().map(|r| r.command.clone()).collect();
+    let step1 = fitbench::tui::state::step_value(
+        &fitbench::workbench::param_info("kp").unwrap().kind,
+        &ParamValue::Real(kp),
+        true,
+        1,
+    );
+    assert_eq!(
+        cmds,
+        [
+            "task peg".to_string(),
+            format!("set kp {step1}"),
+            format!("set kp {stepped}"),
+            "set kd 4.5".to_string()
+        ]
+    );
+}

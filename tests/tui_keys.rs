@@ -197,3 +197,175 @@ fn sessions_select_open_step_and_verify() {
     on_key(&mut ui, k(KeyCode::Esc));
     assert_eq!(ui.replay_len, 0);
 }
+
+fn train_ui() -> UiState {
+    let mut ui = peg_ui();
+    on_key(&mut ui, k(KeyCode::Char('3')));
+    assert_eq!(ui.tab, Tab::Train);
+    ui
+}
+
+fn set(name: &str, value: ParamValue) -> UiCommand {
+    UiCommand::Apply(Action::SetParam {
+        name: name.into(),
+        value,
+    })
+}
+
+#[test]
+fn train_keys_run_step_evaluate_and_cancel() {
+    let mut ui = train_ui();
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('r'))),
+        [UiCommand::Apply(Action::Train {
+            method: None,
+            iterations: None
+        })]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('n'))),
+        [UiCommand::Apply(Action::Ilqg { n: 1 })]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('e'))),
+        [UiCommand::Apply(Action::Eval)]
+    );
+    ui.job_running = true;
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('x'))),
+        [UiCommand::CancelJob]
+    );
+    // The training keys belong to the Train screen: `r` on the Sessions screen refreshes.
+    on_key(&mut ui, k(KeyCode::Char('5')));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('r'))),
+        [UiCommand::RefreshSessions]
+    );
+    on_key(&mut ui, k(KeyCode::Char('1')));
+    assert!(on_key(&mut ui, k(KeyCode::Char('n'))).is_empty());
+}
+
+#[test]
+fn the_editor_issues_set_with_the_stepped_or_typed_value() {
+    let mut ui = train_ui();
+    // kp 50: Right steps by half its decade, twice adds up before the workbench answers.
+    assert_eq!(ui.params.kp, 50.0);
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Right)),
+        [set("kp", ParamValue::Real(55.0))]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('l'))),
+        [set("kp", ParamValue::Real(60.0))]
+    );
+    // Shift steps ten times.
+    assert_eq!(
+        on_key(&mut ui, KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)),
+        [set("kp", ParamValue::Real(10.0))]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("kp", ParamValue::Real(9.5))]
+    );
+    // Down to samples (the 5th row): whole numbers step by one.
+    for _ in 0..4 {
+        assert!(on_key(&mut ui, k(KeyCode::Down)).is_empty());
+    }
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("samples", ParamValue::Integer(4))]
+    );
+    // Enter types a value: what is there is replaced, Enter issues the set.
+    on_key(&mut ui, k(KeyCode::Enter));
+    assert_eq!(ui.mode, Mode::EditParam);
+    assert_eq!(ui.input.value(), "4");
+    on_key(&mut ui, k(KeyCode::Backspace));
+    assert!(typed(&mut ui, "12").is_empty());
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Enter)),
+        [set("samples", ParamValue::Integer(12))]
+    );
+    assert_eq!(ui.mode, Mode::Normal);
+    assert_eq!(ui.params.samples, 12);
+    // A bad value is the workbench's error (name, value, range), no action, and the prompt
+    // stays open to correct it; Esc leaves the value as it was.
+    on_key(&mut ui, k(KeyCode::Enter));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    typed(&mut ui, "500");
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    let m = ui.message.clone().expect("an error");
+    assert!(
+        m.error
+            && m.text.contains("samples")
+            && m.text.contains("500")
+            && m.text.contains("1..=100"),
+        "{m:?}"
+    );
+    assert_eq!(ui.mode, Mode::EditParam);
+    on_key(&mut ui, k(KeyCode::Esc));
+    assert_eq!(ui.mode, Mode::Normal);
+    assert_eq!(ui.params.samples, 12);
+    // The method cycles through its choices; End is the last row.
+    on_key(&mut ui, k(KeyCode::End));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Right)),
+        [set("method", ParamValue::Choice("ilqg".into()))]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("method", ParamValue::Choice("mp-ilqg".into()))]
+    );
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("method", ParamValue::Choice("pd-warm".into()))]
+    );
+    // A value at the end of its range goes no further and says so.
+    on_key(&mut ui, k(KeyCode::Home));
+    ui.params.kp = 10000.0;
+    assert!(on_key(&mut ui, k(KeyCode::Right)).is_empty());
+    assert!(ui.message.as_ref().is_some_and(|m| m.text.contains("top")));
+}
+
+#[test]
+fn real_steps_land_on_round_values_and_stay_in_range() {
+    use fitbench::tui::state::step_value;
+    use fitbench::workbench::param_info;
+    let step = |name: &str, x: f64, up: bool| match step_value(
+        &param_info(name).unwrap().kind,
+        &ParamValue::Real(x),
+        up,
+        1,
+    ) {
+        ParamValue::Real(v) => v,
+        v => panic!("{v:?}"),
+    };
+    assert_eq!(step("kl_step", 0.2, true), 0.25);
+    assert_eq!(step("kl_step", 0.25, true), 0.3);
+    assert_eq!(step("kl_step", 0.1, false), 0.095);
+    assert_eq!(
+        step("kl_step", 0.001, false),
+        0.001,
+        "the bottom of the range"
+    );
+    assert_eq!(step("alpha", 1e-5, true), 1.5e-5);
+    assert_eq!(step("kd", 9.0, true), 9.5);
+    assert_eq!(step("kd", 10.0, false), 9.5);
+    assert_eq!(
+        step("kp", 0.0, true),
+        100.0,
+        "from 0: a hundredth of the range"
+    );
+    assert_eq!(step("kp", 9999.0, true), 10000.0, "the top of the range");
+    assert_eq!(step("fixed_pos_mm", 0.0, false), 0.0);
+}
+
+#[test]
+fn help_lists_the_keys_of_the_screen_shown() {
+    let mut ui = train_ui();
+    let keys: Vec<&str> = ui.screen_keys().iter().map(|(k, _)| *k).collect();
+    assert!(keys.contains(&"r") && keys.contains(&"n") && keys.contains(&"Enter"));
+    on_key(&mut ui, k(KeyCode::Char('2')));
+    let keys: Vec<&str> = ui.screen_keys().iter().map(|(k, _)| *k).collect();
+    assert!(keys.contains(&"p") && !keys.contains(&"r"));
+}

@@ -112,6 +112,9 @@ pub struct Trainer {
     pub iterations: Vec<TrainIteration>,
     /// The latest noise-free evaluation.
     pub last_eval: Option<Rollout>,
+    /// True distance to the goal (mm) at every step of each noisy sample of the latest
+    /// iteration (for a front's chart; empty before the first iteration).
+    pub last_samples_distance_mm: Vec<Vec<f64>>,
 }
 
 /// The first controller's exploration covariance, per joint: `initial_variance * (G_j / max G)^2`.
@@ -264,6 +267,7 @@ impl Trainer {
             horizon,
             iterations: Vec::new(),
             last_eval: None,
+            last_samples_distance_mm: Vec::new(),
         })
     }
 
@@ -330,6 +334,7 @@ impl Trainer {
                 / n.max(1) as f64,
         };
         self.last_eval = Some(eval);
+        self.last_samples_distance_mm = rs.iter().map(|r| r.distance_mm.clone()).collect();
         self.iterations.push(row.clone());
         Ok(row)
     }

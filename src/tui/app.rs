@@ -9,13 +9,14 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use super::data::{IterRow, PlanData, TaskInfo, TrainData};
+use super::data::{GeneraliseSetup, PlanData, TaskInfo, TrainData};
 use super::state::{Mode, UiCommand, UiState};
 use super::view3d::Camera;
 use super::views::{Header, ViewState};
 use crate::session::{RecordedSession, SessionError, SessionSummary, SessionWriter, Store};
 use crate::workbench::{
-    Action, JobEvent, JobHandle, Outcome, Progress, TaskState, Workbench, WorkbenchError,
+    Action, JobEvent, JobHandle, Outcome, Progress, TaskState, TrainSnapshot, Workbench,
+    WorkbenchError,
 };
 
 /// A workbench action running as a job.
@@ -100,6 +101,13 @@ pub struct App {
     plan_src: Option<Arc<crate::plan::Plan>>,
     train: Option<TrainData>,
     train_src: Option<Arc<crate::gps::Trainer>>,
+    /// The training as the running job reported it last (drawn instead of `train`).
+    train_live: Option<TrainData>,
+    /// The latest `eval` outcome's distances, for the Train view when no trainer has one
+    /// (an `eval` before any training evaluates a controller it does not keep).
+    eval: Option<(String, Vec<f64>)>,
+    /// The Train view's data must be rebuilt (a new `eval`, a new plan).
+    train_dirty: bool,
     last: Option<String>,
     quit: bool,
 }
@@ -146,6 +154,9 @@ impl App {
             plan_src: None,
             train: None,
             train_src: None,
+            train_live: None,
+            eval: None,
+            train_dirty: false,
             last: None,
             quit: false,
         }
@@ -239,10 +250,22 @@ impl App {
     /// Take whatever finished or progressed since the last call (never blocks).
     pub fn poll(&mut self) {
         let mut finished = None;
+        let mut live = None;
         if let Some(j) = &mut self.job {
             while let Some(ev) = j.handle.try_next() {
                 match ev {
-                    JobEvent::Progress(p) => j.progress = Some(p),
+                    JobEvent::Progress(mut p) => {
+                        if let Some(snap) = p.train.take() {
+                            let method = match j.handle.action() {
+                                Action::Train {
+                                    method: Some(m), ..
+                                } => *m,
+                                _ => self.wb.params().method,
+                            };
+                            live = Some((snap, method));
+                        }
+                        j.progress = Some(p);
+                    }
                     JobEvent::Finished(f) => {
                         finished = Some((f, j.started.elapsed().as_secs_f64()));
                         break;
@@ -250,8 +273,12 @@ impl App {
                 }
             }
         }
+        if let Some((snap, method)) = live {
+            self.train_live = Some(self.train_data(&snap, method.name(), true));
+        }
         if let Some((f, wall)) = finished {
             self.job = None;
+            self.train_live = None;
             let action = f.action().clone();
             let result = self.wb.finish(*f);
             self.record(&action, &result, wall);
@@ -298,6 +325,10 @@ impl App {
                 self.last = Some(s);
                 if matches!(o, Outcome::TaskLoaded(_)) {
                     self.ensure_scene();
+                }
+                if let Outcome::Evaluated(e) = o {
+                    self.eval = Some((e.method.clone(), e.distance_mm.clone()));
+                    self.train_dirty = true;
                 }
             }
             Err(e @ WorkbenchError::Cancelled { .. }) => {
@@ -524,37 +555,67 @@ impl App {
                 .as_ref()
                 .map(|p| PlanData::from_reference(&p.reference));
             self.ui.plan_cursor = 0;
+            // An `eval` belongs to the plan it ran on.
+            self.eval = None;
+            self.train_dirty = true;
         }
         self.ui.plan_len = self.plan.as_ref().map_or(0, |p| p.ee.len());
         // The Train view follows the workbench's training in progress.
-        if !match (&st.trainer, &self.train_src) {
+        let same = match (&st.trainer, &self.train_src) {
             (Some(a), Some(b)) => Arc::ptr_eq(a, b),
             (None, None) => true,
             _ => false,
-        } {
+        };
+        if !same || self.train_dirty {
+            self.train_dirty = false;
             self.train_src = st.trainer.clone();
-            self.train = st.trainer.as_ref().map(|t| TrainData {
-                rows: t
-                    .iterations
-                    .iter()
-                    .map(|i| IterRow {
-                        cost: i.cost,
-                        kl: i.kl,
-                        eta: i.eta,
-                        step_mult: i.step_mult,
-                        final_distance_mm: i.final_distance_mm,
-                        success: i.success,
-                    })
-                    .collect(),
-                distance_mm: t
-                    .last_eval
-                    .as_ref()
-                    .map(|e| e.distance_mm.clone())
-                    .unwrap_or_default(),
-                dt: st.task.as_ref().map_or(0.05, |ts| ts.task.spec.horizon.dt),
-                success_mm: st.task.as_ref().map_or(2.0, |ts| ts.task.spec.success_mm),
-            });
+            self.train = match (&st.trainer, &self.eval) {
+                (Some(t), eval) => {
+                    let mut snap = TrainSnapshot::of(t);
+                    if snap.eval_distance_mm.is_empty()
+                        && let Some((_, d)) = eval
+                    {
+                        snap.eval_distance_mm = d.clone();
+                    }
+                    Some(self.train_data(&snap, gps_method_name(t.method), false))
+                }
+                (None, Some((method, d))) => Some(self.train_data(
+                    &TrainSnapshot {
+                        iterations: Vec::new(),
+                        eval_distance_mm: d.clone(),
+                        samples_distance_mm: Vec::new(),
+                    },
+                    method,
+                    false,
+                )),
+                (None, None) => None,
+            };
         }
+        // The editor shows the workbench's parameters with the waiting `set`s applied.
+        let mut shown = st.params.clone();
+        for a in self
+            .job
+            .iter()
+            .map(|j| j.handle.action())
+            .chain(self.queue.iter())
+        {
+            if let Action::SetParam { name, value } = a {
+                let _ = shown.set(name, value);
+            }
+        }
+        self.ui.params = shown;
+    }
+
+    /// The Train view's data from a snapshot of a training of `method`.
+    fn train_data(&self, snap: &TrainSnapshot, method: &str, live: bool) -> TrainData {
+        let st = self.wb.state();
+        TrainData::from_snapshot(
+            snap,
+            method,
+            st.task.as_ref().map_or(0.05, |ts| ts.task.spec.horizon.dt),
+            st.task.as_ref().map_or(2.0, |ts| ts.task.spec.success_mm),
+            live,
+        )
     }
 
     /// What the views draw, borrowed from the application.
@@ -572,6 +633,7 @@ impl App {
                         done: v.done as u64,
                         total: v.total as u64,
                         message: String::new(),
+                        train: None,
                     }),
                 )
             })
@@ -600,10 +662,16 @@ impl App {
             scene_loading: self.loading.is_some(),
             scene_error: self.scene_error.as_deref(),
             plan: self.plan.as_ref(),
-            train: self.train.as_ref(),
+            train: self.train_live.as_ref().or(self.train.as_ref()),
             sessions: &self.sessions,
             replay: self.replay.as_ref(),
             last: self.last.as_deref(),
+            generalise_setup: GeneraliseSetup {
+                task: task.map_or_else(|| "u_shape".to_string(), |t| t.task.spec.name.clone()),
+                seed: st.params.seed,
+                ..GeneraliseSetup::default()
+            },
+            generalise: None,
         }
     }
 
@@ -633,4 +701,13 @@ impl App {
 /// Measure what the Task screen shows from the models the workbench loaded with the task.
 fn load_scene(ts: &TaskState) -> Result<TaskInfo, String> {
     Ok(TaskInfo::from_assets(&ts.assets, &ts.content_hash))
+}
+
+/// The command-language name of a policy-search method (`mp-ilqg`).
+fn gps_method_name(m: crate::gps::Method) -> &'static str {
+    crate::workbench::Method::NAMES
+        .iter()
+        .find(|n| crate::workbench::Method::parse(n).and_then(|x| x.learning()) == Some(m))
+        .copied()
+        .unwrap_or("?")
 }

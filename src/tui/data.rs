@@ -254,21 +254,146 @@ pub struct IterRow {
     pub eta: f64,
     /// Step-size multiplier.
     pub step_mult: f64,
-    /// Distance of the grasped part to its goal at t = T (mm).
+    /// Distance of the grasped part to its goal at t = T of the noise-free rollout (mm).
     pub final_distance_mm: f64,
     /// Whether that distance is within the success threshold.
     pub success: bool,
+    /// Mean distance at t = T of the iteration's noisy samples (mm).
+    pub samples_final_mm: f64,
+    /// Training rollouts so far.
+    pub rollouts: u64,
+}
+
+impl From<&crate::gps::TrainIteration> for IterRow {
+    fn from(i: &crate::gps::TrainIteration) -> IterRow {
+        IterRow {
+            cost: i.cost,
+            kl: i.kl,
+            eta: i.eta,
+            step_mult: i.step_mult,
+            final_distance_mm: i.final_distance_mm,
+            success: i.success,
+            samples_final_mm: i.samples_final_distance_mm,
+            rollouts: i.rollouts,
+        }
+    }
 }
 
 /// Policy-search progress for the Train view.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainData {
+    /// The method being trained.
+    pub method: String,
     /// The iterations so far.
     pub rows: Vec<IterRow>,
-    /// Distance to the goal (mm) over time of the latest rollout, one value per step.
+    /// Distance to the goal (mm) over time of the latest noise-free rollout, one value per
+    /// step (empty when there is none yet).
     pub distance_mm: Vec<f64>,
+    /// The same for each noisy sample of the latest iteration.
+    pub samples_mm: Vec<Vec<f64>>,
     /// Control period (s).
     pub dt: f64,
     /// Success threshold (mm).
     pub success_mm: f64,
+    /// Taken from a job's progress while it runs (not yet committed to the workbench).
+    pub live: bool,
+}
+
+impl TrainData {
+    /// The Train view's data from a trainer's figures.
+    pub fn from_snapshot(
+        s: &crate::workbench::TrainSnapshot,
+        method: &str,
+        dt: f64,
+        success_mm: f64,
+        live: bool,
+    ) -> TrainData {
+        TrainData {
+            method: method.to_string(),
+            rows: s.iterations.iter().map(IterRow::from).collect(),
+            distance_mm: s.eval_distance_mm.clone(),
+            samples_mm: s.samples_distance_mm.clone(),
+            dt,
+            success_mm,
+            live,
+        }
+    }
+}
+
+/// Which set a placement of a generalisation run belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    /// An iLQG controller was trained there and the network cloned it.
+    Train,
+    /// Only the network ran there.
+    Test,
+}
+
+/// One placement of the parts in a generalisation run (the fields of issue 7's JSON).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placement {
+    /// Position on the table (m, world).
+    pub x: f64,
+    /// Position on the table (m, world).
+    pub y: f64,
+    /// Roll (rad): 0 or pi.
+    pub roll: f64,
+    /// Yaw (rad): 0, pi/2 or 3pi/2.
+    pub yaw: f64,
+    /// Training or test placement.
+    pub split: Split,
+    /// The network's noise-free rollout succeeded (None: not run yet).
+    pub success: Option<bool>,
+    /// Its distance to the goal at t = T (mm), once run.
+    pub final_distance_mm: Option<f64>,
+}
+
+/// Successes of one policy on the training and the test placements: a column pair of the
+/// paper's Table III.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyResult {
+    /// `attention` or `mlp`.
+    pub policy: String,
+    /// Successes on the training placements, and how many there are.
+    pub train: (u64, u64),
+    /// Successes on the test placements, and how many there are.
+    pub test: (u64, u64),
+}
+
+/// What the Generalise screen shows of a run: the placements (map) and the results table.
+/// The workbench has no generalisation action yet; wiring it in is filling this.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GeneraliseData {
+    /// Every placement of the run.
+    pub placements: Vec<Placement>,
+    /// One row per policy evaluated.
+    pub results: Vec<PolicyResult>,
+}
+
+/// The parameters of a generalisation run as the Generalise screen lists them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneraliseSetup {
+    /// The task (built-in name or path).
+    pub task: String,
+    /// Training placements.
+    pub train: u64,
+    /// Test placements.
+    pub test: u64,
+    /// `attention`, `mlp` or `both`.
+    pub policy: String,
+    /// The seed the placements are drawn from.
+    pub seed: u64,
+}
+
+impl Default for GeneraliseSetup {
+    /// The paper's: U-shape, 10 training and 20 test placements, the attention network.
+    fn default() -> Self {
+        GeneraliseSetup {
+            task: "u_shape".into(),
+            train: 10,
+            test: 20,
+            policy: "attention".into(),
+            seed: 0,
+        }
+    }
 }

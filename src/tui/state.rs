@@ -8,7 +8,7 @@ use tui_input::Input;
 use tui_input::backend::crossterm::EventHandler;
 
 use super::view3d::Camera;
-use crate::workbench::{Action, command};
+use crate::workbench::{Action, PARAMS, ParamKind, ParamValue, Params, command};
 
 /// The screens, in tab order (number keys 1 to 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,6 +63,8 @@ pub enum Mode {
     Help,
     /// `q` was pressed while a job runs: `y` quits (cancelling it), anything else stays.
     ConfirmQuit,
+    /// Typing a value for the selected parameter of the Train screen's editor.
+    EditParam,
 }
 
 /// A line for the message bar.
@@ -133,6 +135,12 @@ pub struct UiState {
     pub plan_cursor: usize,
     /// No actions: a stored session opened with `--replay`.
     pub read_only: bool,
+    /// The parameters as the editor shows them: the workbench's, with the `set`s that are
+    /// queued or running applied (the application keeps it up to date; a key that issues a
+    /// `set` applies it here at once, so repeated steps add up).
+    pub params: Params,
+    /// The selected row of the parameter editor (an index into [`PARAMS`]).
+    pub param_sel: usize,
 }
 
 impl Default for UiState {
@@ -157,6 +165,8 @@ impl Default for UiState {
             plan_len: 0,
             plan_cursor: 0,
             read_only: false,
+            params: Params::default(),
+            param_sel: 0,
         }
     }
 }
@@ -189,6 +199,7 @@ impl UiState {
             Mode::Command => "Enter run  Tab complete  Up/Down history  Esc close",
             Mode::Help => "any key closes the help",
             Mode::ConfirmQuit => "a job is running: y quit (cancels it)  any other key stays",
+            Mode::EditParam => "type the value  Enter set  Esc leave it as it is",
             Mode::Normal => match self.tab {
                 Tab::Task => {
                     "1-5/Tab screens  s next start  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
@@ -196,14 +207,75 @@ impl UiState {
                 Tab::Plan => {
                     "1-5/Tab screens  p plan  [ ] time  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
                 }
+                Tab::Train => {
+                    "↑↓ ←→ Enter edit params  r train  n iterate  e eval  x cancel  ? help  q quit"
+                }
+                Tab::Generalise => "1-5/Tab screens  g generalise  : command  ? help  q quit",
                 Tab::Sessions if self.replay_len > 0 => {
                     "Left/Right step  Home/End  Esc close  v verify  : command  ? help  q quit"
                 }
                 Tab::Sessions => {
                     "Up/Down select  Enter open  v verify  r refresh  : command  ? help  q quit"
                 }
-                _ => "1-5/Tab screens  : command  ? help  q quit",
             },
+        }
+    }
+
+    /// The keys of the screen shown, for the `?` help: (keys, what they do).
+    pub fn screen_keys(&self) -> &'static [(&'static str, &'static str)] {
+        match self.tab {
+            Tab::Task => &[
+                ("s", "the next start of the task"),
+                ("arrows, hjkl", "orbit the view"),
+                ("+ -", "zoom in, out"),
+                (
+                    ":task NAME|PATH",
+                    "load another task (built-in name or a task.toml)",
+                ),
+            ],
+            Tab::Plan => &[
+                ("p", "plan from the chosen start (a job)"),
+                ("[ ]", "time slider one step back, forward"),
+                ("{ }", "time slider ten steps back, forward"),
+                ("arrows, hjkl", "orbit the view; + and - zoom"),
+                (":set seed N", "then p: replan with another seed"),
+            ],
+            Tab::Train => &[
+                ("Up/Down, k j", "select a parameter of the editor"),
+                (
+                    "Left/Right, h l",
+                    "step it down, up (a choice cycles); Shift: 10 steps",
+                ),
+                (
+                    "Enter",
+                    "type a value for it (Enter sets it, Esc leaves it)",
+                ),
+                (
+                    "r",
+                    "train: from scratch to success or max_iterations (plans first)",
+                ),
+                ("n", "one more iLQG iteration (ilqg 1)"),
+                (
+                    "e",
+                    "eval: the noise-free rollout of the current controller",
+                ),
+            ],
+            Tab::Generalise => &[
+                ("g", "start the generalisation run (not available yet)"),
+                (":set seed N", "the seed the placements are drawn from"),
+            ],
+            Tab::Sessions if self.replay_len > 0 => &[
+                ("Left/Right, h l", "the previous, next recorded action"),
+                ("Home End", "the first, last recorded action"),
+                ("v", "re-verify the session (replay --verify, a job)"),
+                ("Esc", "close the session"),
+            ],
+            Tab::Sessions => &[
+                ("Up/Down, k j", "select a stored session"),
+                ("Enter", "open it: step through its recorded outcomes"),
+                ("v", "re-verify it (replay --verify, a job)"),
+                ("r", "read the listing again"),
+            ],
         }
     }
 
@@ -253,6 +325,7 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             }
         }
         Mode::Command => command_key(ui, key),
+        Mode::EditParam => edit_key(ui, key),
         Mode::Normal => normal_key(ui, key),
     }
 }
@@ -394,12 +467,19 @@ fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Esc if ui.job_running && !(ui.tab == Tab::Sessions && ui.replay_len > 0) => {
             return vec![UiCommand::CancelJob];
         }
+        KeyCode::Char('x') => return vec![UiCommand::CancelJob],
         _ => {}
     }
     match ui.tab {
         Tab::Task | Tab::Plan => view_key(ui, key),
+        Tab::Train => train_key(ui, key),
+        Tab::Generalise => {
+            if key.code == KeyCode::Char('g') {
+                ui.error("not available yet: the workbench has no `generalize` action (issue 7)");
+            }
+            Vec::new()
+        }
         Tab::Sessions => sessions_key(ui, key),
-        _ => Vec::new(),
     }
 }
 
@@ -431,9 +511,6 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Char('p') if ui.tab == Tab::Plan => {
             return vec![UiCommand::Apply(Action::Plan)];
         }
-        KeyCode::Char('n') if ui.tab == Tab::Train => {
-            return vec![UiCommand::Apply(Action::Ilqg { n: 1 })];
-        }
         KeyCode::Char('{') if ui.tab == Tab::Plan => {
             ui.plan_cursor = ui.plan_cursor.saturating_sub(10)
         }
@@ -449,6 +526,164 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         _ => {}
     }
     Vec::new()
+}
+
+/// The Train screen: the parameter editor and the training keys.
+fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+    match key.code {
+        KeyCode::Up | KeyCode::Char('k') => ui.param_sel = ui.param_sel.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => {
+            ui.param_sel = (ui.param_sel + 1).min(PARAMS.len() - 1)
+        }
+        KeyCode::Home => ui.param_sel = 0,
+        KeyCode::End => ui.param_sel = PARAMS.len() - 1,
+        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
+            let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
+            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+            let Ok(current) = ui.params.get(info.name) else {
+                return Vec::new();
+            };
+            let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
+            if next == current {
+                ui.info(format!(
+                    "{} is at the {} of {}",
+                    info.name,
+                    if up { "top" } else { "bottom" },
+                    info.range()
+                ));
+                return Vec::new();
+            }
+            return set_param(ui, info.name, next);
+        }
+        KeyCode::Enter => {
+            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+            let text = ui
+                .params
+                .get(info.name)
+                .map(|v| v.to_string())
+                .unwrap_or_default();
+            ui.set_input(&text);
+            ui.mode = Mode::EditParam;
+        }
+        KeyCode::Char('r') => {
+            return vec![UiCommand::Apply(Action::Train {
+                method: None,
+                iterations: None,
+            })];
+        }
+        KeyCode::Char('n') => return vec![UiCommand::Apply(Action::Ilqg { n: 1 })],
+        KeyCode::Char('e') => return vec![UiCommand::Apply(Action::Eval)],
+        _ => {}
+    }
+    Vec::new()
+}
+
+/// Typing a parameter value: Enter checks it as the workbench does and issues the `set`.
+fn edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    match key.code {
+        KeyCode::Esc => {
+            ui.mode = Mode::Normal;
+            ui.input.reset();
+            Vec::new()
+        }
+        KeyCode::Enter => {
+            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+            let text = ui.input.value().trim().to_string();
+            match info.parse_value(&text) {
+                Ok(v) => {
+                    ui.mode = Mode::Normal;
+                    ui.input.reset();
+                    if ui.params.get(info.name).ok().as_ref() == Some(&v) {
+                        ui.info(format!("{} is {v} already", info.name));
+                        return Vec::new();
+                    }
+                    set_param(ui, info.name, v)
+                }
+                // The workbench's own message (name, value, range, unit); the prompt stays
+                // open to correct it.
+                Err(e) => {
+                    ui.error(e.to_string());
+                    Vec::new()
+                }
+            }
+        }
+        _ => {
+            ui.input.handle_event(&Event::Key(key));
+            Vec::new()
+        }
+    }
+}
+
+/// Issue `set NAME VALUE` and show the value at once (the application confirms or reverts
+/// it when the workbench has run the action).
+fn set_param(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
+    // A value out of range is not shown (the workbench says why, and records the error).
+    let _ = ui.params.set(name, &value);
+    vec![UiCommand::Apply(Action::SetParam {
+        name: name.to_string(),
+        value,
+    })]
+}
+
+/// One step of a parameter's value, `times` steps at once, kept in its range. Whole numbers
+/// step by 1; real numbers by half of their decade (50 -> 55, 0.2 -> 0.25, 1e-5 -> 1.5e-5),
+/// rounded to that step so repeated steps land on round values; a choice cycles.
+pub fn step_value(kind: &ParamKind, v: &ParamValue, up: bool, times: u32) -> ParamValue {
+    match (kind, v) {
+        (ParamKind::Integer { min, max, .. }, ParamValue::Integer(i)) => {
+            let t = times as u64;
+            ParamValue::Integer(if up {
+                i.saturating_add(t).min(*max)
+            } else {
+                i.saturating_sub(t).max(*min)
+            })
+        }
+        (ParamKind::Real { min, max, .. }, ParamValue::Real(x)) => {
+            let mut x = *x;
+            for _ in 0..times {
+                x = real_step(x, *min, *max, up);
+            }
+            ParamValue::Real(x)
+        }
+        (ParamKind::Real { .. }, ParamValue::Integer(i)) => {
+            step_value(kind, &ParamValue::Real(*i as f64), up, times)
+        }
+        (ParamKind::Choice { choices, .. }, ParamValue::Choice(c)) => {
+            let n = choices.len();
+            let i = choices.iter().position(|x| x == c).unwrap_or(0);
+            let j = if up {
+                (i + times as usize) % n
+            } else {
+                (i + n * times as usize - times as usize) % n
+            };
+            ParamValue::Choice(choices[j].to_string())
+        }
+        _ => v.clone(),
+    }
+}
+
+fn real_step(x: f64, min: f64, max: f64, up: bool) -> f64 {
+    // The step is half the decade of the value (of the value just below it going down, so
+    // 10 steps down to 9.5, not to 5); from 0 it is a hundredth of the range's top decade.
+    let probe = if up { x } else { x * (1.0 - 1e-9) };
+    let step = if probe.abs() > 0.0 && probe.is_finite() {
+        10f64.powf(probe.abs().log10().floor()) / 2.0
+    } else {
+        10f64.powf((max.abs().max(min.abs()) / 100.0).log10().floor())
+    };
+    let next = if up { x + step } else { x - step };
+    let digits = (-(step.log10().floor()) as i32 + 1).clamp(0, 15) as usize;
+    let rounded = format!("{:.*}", digits, (next / step).round() * step)
+        .parse::<f64>()
+        .unwrap_or(next);
+    if rounded < min {
+        // Going below the range: its bottom, unless that is where the value is (then 0 is
+        // not a step for a range that starts above it).
+        min
+    } else {
+        rounded.min(max)
+    }
 }
 
 fn sessions_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {

@@ -1,7 +1,7 @@
 //! The views: read-only functions of plain data. [`render`] draws the whole screen from a
 //! [`ViewState`]; the screen views ([`render_task`], [`render_plan`], [`render_train`],
-//! [`render_sessions`]) take only the data they draw, so a later stage is wired in by
-//! filling that data.
+//! [`render_generalise`], [`render_sessions`]) take only the data they draw, so a later
+//! stage is wired in by filling that data.
 
 use nalgebra::{Isometry3, Point3};
 use ratatui::Frame;
@@ -16,11 +16,14 @@ use ratatui::widgets::{
 };
 
 use super::app::ReplayView;
-use super::data::{PlanData, TaskInfo, TrainData, profile_line};
+use super::data::{
+    GeneraliseData, GeneraliseSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
+};
 use super::state::{Mode, Tab, UiState};
 use super::view3d::{Camera, Edge};
 use crate::session::SessionSummary;
-use crate::workbench::{Outcome, Params, Progress, command};
+use crate::workbench::{Outcome, PARAMS, ParamInfo, ParamKind, Params, Progress, command};
+use tui_input::Input;
 
 /// What the header shows.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -61,6 +64,10 @@ pub struct ViewState<'a> {
     pub replay: Option<&'a ReplayView>,
     /// The latest outcome's summary.
     pub last: Option<&'a str>,
+    /// The parameters of a generalisation run.
+    pub generalise_setup: GeneraliseSetup,
+    /// A generalisation run's results, once the workbench has some.
+    pub generalise: Option<&'a GeneraliseData>,
 }
 
 const FIXED: Color = Color::Gray;
@@ -103,24 +110,23 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
                 "the geometric motion planner (disassembly search over the CAD, reversed into a reference trajectory)",
             ),
         },
-        Tab::Train => match v.train {
-            Some(t) => render_train(frame, body, t),
-            None => render_missing(
-                frame,
-                body,
-                "Train",
-                "ilqg",
-                "n",
-                "policy search (iLQG guided by the plan, with the PD warm start)",
-            ),
-        },
-        Tab::Generalise => render_missing(
+        Tab::Train => render_train(
             frame,
             body,
-            "Generalise",
-            "generalise",
-            "g",
-            "generalisation (the network with soft attention over the plan)",
+            v.train,
+            &ParamEditor {
+                shown: &v.ui.params,
+                committed: v.params,
+                sel: v.ui.param_sel,
+                editing: (v.ui.mode == Mode::EditParam).then_some(&v.ui.input),
+            },
+        ),
+        Tab::Generalise => render_generalise(
+            frame,
+            body,
+            &v.generalise_setup,
+            v.generalise,
+            v.header.job.as_ref().and_then(|j| j.1.as_ref()),
         ),
         Tab::Sessions => match v.replay {
             Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
@@ -130,7 +136,7 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
     render_message(frame, msg, v);
     render_status(frame, status, v.ui);
     if v.ui.mode == Mode::Help {
-        render_help(frame, body);
+        render_help(frame, body, v.ui);
     }
 }
 
@@ -220,9 +226,17 @@ fn render_message(frame: &mut Frame, area: Rect, v: &ViewState) {
 }
 
 fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
-    if ui.mode == Mode::Command {
-        let prefix = ":";
-        let width = area.width.saturating_sub(1) as usize;
+    if matches!(ui.mode, Mode::Command | Mode::EditParam) {
+        let edit_prefix;
+        let prefix = if ui.mode == Mode::EditParam {
+            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+            edit_prefix = format!("set {} = ", info.name);
+            edit_prefix.as_str()
+        } else {
+            ":"
+        };
+        let plen = prefix.chars().count() as u16;
+        let width = area.width.saturating_sub(plen) as usize;
         let scroll = ui.input.visual_scroll(width);
         let value: String = ui.input.value().chars().skip(scroll).collect();
         let mut spans = vec![
@@ -240,7 +254,7 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
             ));
         }
         frame.render_widget(Paragraph::new(Line::from(spans)), area);
-        let x = area.x + 1 + (ui.input.visual_cursor().saturating_sub(scroll)) as u16;
+        let x = area.x + plen + (ui.input.visual_cursor().saturating_sub(scroll)) as u16;
         frame.set_cursor_position((x.min(area.right().saturating_sub(1)), area.y));
     } else {
         frame.render_widget(
@@ -253,34 +267,37 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
     }
 }
 
-/// The `?` overlay: every key, and the commands of the language.
-fn render_help(frame: &mut Frame, area: Rect) {
-    let w = area.width.min(76);
+/// The `?` overlay: the keys of the screen shown, the keys of every screen, and the
+/// commands of the language.
+fn render_help(frame: &mut Frame, area: Rect, ui: &UiState) {
+    let w = area.width.min(84);
     let h = area.height;
     let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
     let key = |k: &str, d: &str| {
         Line::from(vec![
-            Span::styled(format!("{k:<14}"), Style::new().fg(ACCENT)),
+            Span::styled(format!("{k:<16}"), Style::new().fg(ACCENT)),
             Span::raw(d.to_string()),
         ])
     };
-    let mut lines = vec![
-        key(
+    let bold = Style::new().add_modifier(Modifier::BOLD);
+    let mut lines = vec![Line::styled(format!("{} screen", ui.tab.title()), bold)];
+    for (k, d) in ui.screen_keys() {
+        lines.push(key(k, d));
+    }
+    lines.push(Line::styled("every screen", bold));
+    for (k, d) in [
+        (
             "1-5, Tab",
             "screens: Task, Plan, Train, Generalise, Sessions",
         ),
-        key(":", "command line (Tab completes, Up/Down history)"),
-        key("s", "Task: the next start"),
-        key("arrows, hjkl", "Task/Plan: orbit the view; + and - zoom"),
-        key(
-            "p, [ ] { }",
-            "Plan: plan from the start; time slider by 1 or 10 steps",
-        ),
-        key("Enter, v, r", "Sessions: open, verify, refresh the list"),
-        key("Esc", "cancel the running job; close a replay"),
-        key("q, :q", "quit (asks first while a job runs)"),
-        Line::raw(""),
-    ];
+        (":", "command line (Tab completes, Up/Down history)"),
+        ("x, Esc", "cancel the running job"),
+        ("?", "this help"),
+        ("q, :q", "quit (asks first while a job runs)"),
+    ] {
+        lines.push(key(k, d));
+    }
+    lines.push(Line::styled("commands", bold));
     for c in command::COMMANDS {
         lines.push(Line::from(vec![
             Span::styled(format!(":{}  ", c.usage), Style::new().fg(ACCENT)),
@@ -291,7 +308,7 @@ fn render_help(frame: &mut Frame, area: Rect) {
     frame.render_widget(
         Paragraph::new(lines)
             .wrap(Wrap { trim: true })
-            .block(Block::bordered().title(" help (any key closes) ")),
+            .block(Block::bordered().title(format!(" help: {} (any key closes) ", ui.tab.title()))),
         r,
     );
 }
@@ -612,14 +629,233 @@ fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
-/// The Train view: cost per iteration, the distance to the goal over time with the success
-/// line, and the iterations table.
-pub fn render_train(frame: &mut Frame, area: Rect, t: &TrainData) {
-    let table_h = (t.rows.len() as u16 + 3).min(area.height / 2).max(4);
-    let [charts, table] =
-        Layout::vertical([Constraint::Min(5), Constraint::Length(table_h)]).areas(area);
+/// The parameter editor as the Train screen draws it.
+pub struct ParamEditor<'a> {
+    /// The values shown: the workbench's with the queued `set`s applied.
+    pub shown: &'a Params,
+    /// The workbench's values (a shown value that differs is marked as waiting).
+    pub committed: &'a Params,
+    /// The selected row (index into [`PARAMS`]).
+    pub sel: usize,
+    /// The value being typed for the selected row, if one is.
+    pub editing: Option<&'a Input>,
+}
+
+/// A parameter's range in a few characters: `0–10000`, `1–2000`, `≥ 0`, `5 choices`.
+pub fn compact_range(p: &ParamInfo) -> String {
+    fn num(x: f64) -> String {
+        if x != 0.0 && x.abs() < 1e-3 {
+            format!("{x:e}")
+        } else {
+            format!("{x}")
+        }
+    }
+    match p.kind {
+        ParamKind::Real { min, max, .. } => format!("{}–{}", num(min), num(max)),
+        ParamKind::Integer { min, max, .. } if max == u64::MAX => format!("≥ {min}"),
+        ParamKind::Integer { min, max, .. } => format!("{min}–{max}"),
+        ParamKind::Choice { choices, .. } => format!("{} choices", choices.len()),
+    }
+}
+
+/// The parameter table (name, value, unit, range when there is room) and, under it, the
+/// selected parameter's range, default and meaning.
+pub fn render_params(frame: &mut Frame, area: Rect, ed: &ParamEditor) {
+    let table_h = (PARAMS.len() as u16 + 3).min(area.height);
+    let [top, detail] =
+        Layout::vertical([Constraint::Length(table_h), Constraint::Min(0)]).areas(area);
+    let wide = area.width >= 56;
+    let sel = ed.sel.min(PARAMS.len() - 1);
+    let rows = PARAMS.iter().enumerate().map(|(i, p)| {
+        let shown = ed
+            .shown
+            .get(p.name)
+            .map(|v| v.to_string())
+            .unwrap_or_default();
+        let pending = ed.shown.get(p.name).ok() != ed.committed.get(p.name).ok();
+        let value = match ed.editing {
+            Some(input) if i == sel => Cell::from(format!("{}▏", input.value()))
+                .style(Style::new().fg(Color::Black).bg(START)),
+            _ if pending => Cell::from(format!("{shown}*")).style(Style::new().fg(START)),
+            _ => Cell::from(shown),
+        };
+        let mut cells = vec![Cell::from(p.name), value, Cell::from(p.unit)];
+        if wide {
+            cells.push(Cell::from(compact_range(p)).style(Style::new().fg(Color::DarkGray)));
+        }
+        Row::new(cells)
+    });
+    let mut widths = vec![
+        Constraint::Length(14),
+        Constraint::Length(if wide { 12 } else { 9 }),
+        Constraint::Length(10),
+    ];
+    let mut header = vec!["parameter", "value", "unit"];
+    if wide {
+        widths.push(Constraint::Min(8));
+        header.push("range");
+    }
+    let mut st = TableState::default().with_selected(Some(sel));
+    frame.render_stateful_widget(
+        Table::new(rows, widths)
+            .column_spacing(1)
+            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+            .highlight_symbol("▸")
+            .block(Block::bordered().title(" parameters (Enter edits, ←→ steps) ")),
+        top,
+        &mut st,
+    );
+    let p = &PARAMS[sel];
+    let mut lines = vec![Line::from(vec![
+        Span::styled(p.name, Style::new().fg(ACCENT).add_modifier(Modifier::BOLD)),
+        Span::raw(format!(
+            " in {} {}, default {}",
+            p.range(),
+            p.unit,
+            p.default_value()
+        )),
+    ])];
+    lines.push(Line::styled(p.doc, Style::new().fg(Color::DarkGray)));
+    if PARAMS
+        .iter()
+        .any(|q| ed.shown.get(q.name).ok() != ed.committed.get(q.name).ok())
+    {
+        lines.push(Line::styled(
+            "* waiting: the `set` runs after the job before it",
+            Style::new().fg(START),
+        ));
+    }
+    let detail_h = (lines.len() as u16 + 3).min(detail.height);
+    let [detail, rest] =
+        Layout::vertical([Constraint::Length(detail_h), Constraint::Min(0)]).areas(detail);
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), detail);
+    // With room to spare, the keys of the screen.
+    if rest.height >= 9 {
+        let keys: Vec<Line> = [
+            ("r", "train to success or max_iterations"),
+            ("n", "one more iteration"),
+            ("e", "noise-free rollout"),
+            ("x, Esc", "cancel the running job"),
+            ("↑↓ / ←→", "select / step a parameter"),
+            ("Enter", "type a value"),
+        ]
+        .iter()
+        .map(|(k, d)| {
+            Line::from(vec![
+                Span::styled(format!("{k:<9}"), Style::new().fg(ACCENT)),
+                Span::raw(*d),
+            ])
+        })
+        .collect();
+        frame.render_widget(
+            Paragraph::new(keys).block(Block::bordered().title(" keys ")),
+            Rect { height: 8, ..rest },
+        );
+    }
+}
+
+/// The Train screen: the parameter editor on the left; on the right the training (or what
+/// to press for one).
+pub fn render_train(frame: &mut Frame, area: Rect, t: Option<&TrainData>, ed: &ParamEditor) {
+    let left_w = if area.width >= 120 {
+        62
+    } else {
+        (area.width * 9 / 20).clamp(38.min(area.width), 44)
+    };
     let [left, right] =
-        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(charts);
+        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
+    render_params(frame, left, ed);
+    match t {
+        Some(t) => render_training(frame, right, t),
+        None => frame.render_widget(
+            Paragraph::new(vec![
+                Line::raw("no training yet."),
+                Line::raw(""),
+                Line::raw("r  train from scratch to success or max_iterations (plans first)"),
+                Line::raw("n  one iLQG iteration on the current plan (ilqg 1)"),
+                Line::raw("e  the noise-free rollout of the first controller"),
+            ])
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(" training ")),
+            right,
+        ),
+    }
+}
+
+/// `x` with `decimals` decimals, or in scientific notation when that does not fit `width`.
+fn fixed(x: f64, decimals: usize, width: usize) -> String {
+    let s = format!("{x:.decimals$}");
+    if s.chars().count() <= width {
+        s
+    } else {
+        format!("{x:.1e}")
+    }
+}
+
+/// Decade labels `0.1`, `1`, `10` for a log10 axis from `lo` to `hi` (whole decades).
+fn decade_labels(lo: i32, hi: i32) -> Vec<Line<'static>> {
+    (lo..=hi)
+        .map(|e| {
+            let v = 10f64.powi(e);
+            Line::raw(if e < 0 {
+                format!("{:.*}", (-e) as usize, v)
+            } else {
+                format!("{v:.0}")
+            })
+        })
+        .collect()
+}
+
+/// The training: a summary line, the cost per iteration, the distance to the goal over time
+/// of the samples and of the noise-free rollout with the success line (log scale), and the
+/// iterations table.
+pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
+    let table_h = (t.rows.len() as u16 + 3).min(area.height / 3).max(4);
+    let [summary, charts, table] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Min(4),
+        Constraint::Length(table_h),
+    ])
+    .areas(area);
+    let last = t.rows.last();
+    let narrow = summary.width < 70;
+    let mut spans = vec![Span::styled(
+        t.method.clone(),
+        Style::new().fg(ACCENT).add_modifier(Modifier::BOLD),
+    )];
+    let (n, r) = (t.rows.len(), last.map_or(0, |r| r.rollouts));
+    spans.push(Span::raw(if narrow {
+        format!(" · {n} it")
+    } else {
+        format!(
+            " · {n} iteration{} · {r} rollouts",
+            if n == 1 { "" } else { "s" }
+        )
+    }));
+    if let Some(d) = t.distance_mm.last() {
+        let d = last.map_or(*d, |r| r.final_distance_mm);
+        let ok = last.map_or(d <= t.success_mm, |r| r.success);
+        spans.push(Span::raw(if narrow {
+            format!(" · {d:.2} mm ")
+        } else {
+            format!(" · noise-free {d:.2} mm ")
+        }));
+        spans.push(Span::styled(
+            if ok { "success" } else { "not yet" },
+            Style::new().fg(if ok { GOAL } else { Color::Red }),
+        ));
+    }
+    if t.live {
+        spans.push(Span::styled(" · running", Style::new().fg(START)));
+    }
+    frame.render_widget(Paragraph::new(Line::from(spans)), summary);
+
+    let [cost_area, dist_area] = if charts.width >= 90 {
+        Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(charts)
+    } else {
+        Layout::vertical([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(charts)
+    };
 
     let cost: Vec<(f64, f64)> = t
         .rows
@@ -632,9 +868,12 @@ pub fn render_train(frame: &mut Frame, area: Rect, t: &TrainData) {
     frame.render_widget(
         Chart::new(vec![
             Dataset::default()
-                .name("cost")
                 .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
+                .graph_type(if cost.len() > 1 {
+                    GraphType::Line
+                } else {
+                    GraphType::Scatter
+                })
                 .style(Style::new().fg(ACCENT))
                 .data(&cost),
         ])
@@ -648,86 +887,317 @@ pub fn render_train(frame: &mut Frame, area: Rect, t: &TrainData) {
         .y_axis(
             Axis::default()
                 .bounds([clo, chi])
-                .labels(axis_labels(clo, chi, |x| format!("{x:.3}"))),
+                .labels(axis_labels(clo, chi, |x| format!("{x:.2}"))),
         ),
+        cost_area,
+    );
+
+    // Distances on a log scale: the 2 mm line sits where the eye can tell 1.9 from 2.1 mm
+    // while the samples start tens of millimetres away.
+    const FLOOR_MM: f64 = 1e-3;
+    let lg = |d: f64| d.max(FLOOR_MM).log10();
+    let series = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .map(|(i, d)| (i as f64 * t.dt, lg(*d)))
+            .collect()
+    };
+    let samples: Vec<Vec<(f64, f64)>> = t.samples_mm.iter().map(|s| series(s)).collect();
+    let eval = series(&t.distance_mm);
+    let steps = t
+        .samples_mm
+        .iter()
+        .map(Vec::len)
+        .chain([t.distance_mm.len()])
+        .max()
+        .unwrap_or(0);
+    let tmax = (steps.max(2) - 1) as f64 * t.dt;
+    let (ylo, yhi) = range(
+        samples
+            .iter()
+            .flatten()
+            .chain(&eval)
+            .map(|p| p.1)
+            .chain([lg(t.success_mm)]),
+    );
+    let ylo = (ylo.floor() as i32).min(lg(t.success_mm).floor() as i32);
+    let yhi = (yhi.ceil() as i32).max(ylo + 1);
+    let line = [(0.0, lg(t.success_mm)), (tmax, lg(t.success_mm))];
+    let mut sets: Vec<Dataset> = samples
+        .iter()
+        .map(|s| {
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(Color::Blue))
+                .data(s)
+        })
+        .collect();
+    sets.push(
+        Dataset::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(GOAL))
+            .data(&line),
+    );
+    sets.push(
+        Dataset::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(START))
+            .data(&eval),
+    );
+    frame.render_widget(
+        Chart::new(sets)
+            .block(Block::bordered().title(Line::from(vec![
+                Span::raw(if dist_area.width >= 48 {
+                    " to goal (mm, log): "
+                } else {
+                    " to goal: "
+                }),
+                Span::styled("samples", Style::new().fg(Color::Blue)),
+                Span::raw(" "),
+                Span::styled("noise-free", Style::new().fg(START)),
+                Span::raw(" "),
+                Span::styled(format!("{} mm", t.success_mm), Style::new().fg(GOAL)),
+                Span::raw(" "),
+            ])))
+            .x_axis(
+                Axis::default()
+                    .title("t (s)")
+                    .bounds([0.0, tmax])
+                    .labels(axis_labels(0.0, tmax, |x| format!("{x:.1}"))),
+            )
+            .y_axis(
+                Axis::default()
+                    .bounds([ylo as f64, yhi as f64])
+                    .labels(decade_labels(ylo, yhi)),
+            ),
+        dist_area,
+    );
+
+    let wide = table.width >= 70;
+    let visible = table.height.saturating_sub(3) as usize;
+    let skip = t.rows.len().saturating_sub(visible);
+    let rows = t.rows.iter().enumerate().skip(skip).map(|(i, r)| {
+        let ok = Cell::from(if r.success { "yes" } else { "no" })
+            .style(Style::new().fg(if r.success { GOAL } else { Color::Red }));
+        if wide {
+            Row::new(vec![
+                Cell::from(format!("{}", i + 1)),
+                Cell::from(fixed(r.cost, 4, 10)),
+                Cell::from(fixed(r.kl, 3, 8)),
+                Cell::from(fixed(r.eta, 3, 9)),
+                Cell::from(fixed(r.step_mult, 2, 5)),
+                Cell::from(format!("{:.2}", r.final_distance_mm)),
+                Cell::from(format!("{:.2}", r.samples_final_mm)),
+                Cell::from(format!("{}", r.rollouts)),
+                ok,
+            ])
+        } else {
+            Row::new(vec![
+                Cell::from(format!("{}", i + 1)),
+                Cell::from(fixed(r.cost, 3, 8)),
+                Cell::from(fixed(r.kl, 2, 5)),
+                Cell::from(format!("{:.2}", r.final_distance_mm)),
+                ok,
+            ])
+        }
+    });
+    let (widths, header): (Vec<Constraint>, Vec<&str>) = if wide {
+        (
+            vec![
+                Constraint::Length(4),
+                Constraint::Length(10),
+                Constraint::Length(8),
+                Constraint::Length(9),
+                Constraint::Length(5),
+                Constraint::Length(9),
+                Constraint::Length(10),
+                Constraint::Length(8),
+                Constraint::Length(7),
+            ],
+            vec![
+                "iter",
+                "cost",
+                "kl",
+                "eta",
+                "step",
+                "final mm",
+                "samples mm",
+                "rollouts",
+                "success",
+            ],
+        )
+    } else {
+        (
+            vec![
+                Constraint::Length(4),
+                Constraint::Length(8),
+                Constraint::Length(5),
+                Constraint::Length(8),
+                Constraint::Length(4),
+            ],
+            vec!["iter", "cost", "kl", "final mm", "ok"],
+        )
+    };
+    frame.render_widget(
+        Table::new(rows, widths)
+            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+            .block(Block::bordered().title(" iterations ")),
+        table,
+    );
+}
+
+/// The Generalise screen: the run's parameters and its progress on the left; a top-down map
+/// of the placements coloured by split and outcome, and the results table like the paper's
+/// Table III. Without `data` it says that the run is not available yet.
+pub fn render_generalise(
+    frame: &mut Frame,
+    area: Rect,
+    setup: &GeneraliseSetup,
+    data: Option<&GeneraliseData>,
+    progress: Option<&Progress>,
+) {
+    let left_w = (area.width * 2 / 5).clamp(30.min(area.width), 44);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
+    let results_h = (data.map_or(1, |d| d.results.len().max(1)) as u16 + 3).min(area.height / 2);
+    let [map, results] =
+        Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(right);
+
+    let dim = Style::new().fg(Color::DarkGray);
+    let kv = |k: &str, v: String| {
+        Line::from(vec![
+            Span::styled(format!("{k:<18}"), Style::new().fg(ACCENT)),
+            Span::raw(v),
+        ])
+    };
+    let mut lines = vec![
+        kv("task", setup.task.clone()),
+        kv("train placements", setup.train.to_string()),
+        kv("test placements", setup.test.to_string()),
+        kv("policy", setup.policy.clone()),
+        kv("seed", setup.seed.to_string()),
+        Line::raw(""),
+    ];
+    match (data, progress) {
+        (_, Some(p)) => {
+            lines.push(Line::raw(format!("{} {}/{}", p.phase, p.done, p.total)));
+            lines.push(Line::raw(bar(
+                p.done,
+                p.total,
+                left.width.saturating_sub(4) as usize,
+            )));
+            lines.push(Line::styled(p.message.clone(), dim));
+        }
+        (Some(_), None) => lines.push(Line::raw("the latest run's results")),
+        (None, None) => {
+            lines.push(Line::styled(
+                "not available yet",
+                Style::new().fg(START).add_modifier(Modifier::BOLD),
+            ));
+            lines.push(Line::raw(
+                "the workbench has no `generalize` action yet (issue 7: the attention policy). Once it has, g starts the run: iLQG on the training placements, cloning into the network, one rollout from every placement.",
+            ));
+        }
+    }
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(" generalisation run ")),
         left,
     );
 
-    let dist: Vec<(f64, f64)> = t
-        .distance_mm
-        .iter()
-        .enumerate()
-        .map(|(i, d)| (i as f64 * t.dt, *d))
-        .collect();
-    let tmax = (dist.len().max(2) - 1) as f64 * t.dt;
-    let (_, dhi) = range(dist.iter().map(|p| p.1).chain([t.success_mm * 2.0]));
-    let line = [(0.0, t.success_mm), (tmax, t.success_mm)];
-    let success = format!("{} mm", t.success_mm);
-    frame.render_widget(
-        Chart::new(vec![
-            Dataset::default()
-                .name("distance")
+    // The map: x, y of every placement on the table, train ■ and test ●, green a success,
+    // red a failure, grey not run yet.
+    let placements = data.map_or(&[][..], |d| &d.placements[..]);
+    if placements.is_empty() {
+        frame.render_widget(
+            Paragraph::new(Span::styled("no placements: no run yet", dim))
+                .block(Block::bordered().title(" placements, top-down (x, y) ")),
+            map,
+        );
+    } else {
+        let (xlo, xhi) = range(placements.iter().map(|p| p.x));
+        let (ylo, yhi) = range(placements.iter().map(|p| p.y));
+        let pad = 0.05 * (xhi - xlo).max(yhi - ylo);
+        frame.render_widget(
+            Canvas::default()
+                .block(
+                    Block::bordered()
+                        .title(format!(
+                            " placements, top-down: x {xlo:.2}–{xhi:.2} m, y {ylo:.2}–{yhi:.2} m "
+                        ))
+                        .title_bottom(" ■ train  ● test  green success, red failure "),
+                )
                 .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(START))
-                .data(&dist),
-            Dataset::default()
-                .name(success)
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(GOAL))
-                .data(&line),
-        ])
-        .block(Block::bordered().title(format!(" to goal (mm) vs {} mm ", t.success_mm)))
-        .x_axis(
-            Axis::default()
-                .title("t (s)")
-                .bounds([0.0, tmax])
-                .labels(axis_labels(0.0, tmax, |x| format!("{x:.1}"))),
-        )
-        .y_axis(
-            Axis::default()
-                .bounds([0.0, dhi])
-                .labels(axis_labels(0.0, dhi, |x| format!("{x:.1}"))),
-        ),
-        right,
-    );
+                .x_bounds([xlo - pad, xhi + pad])
+                .y_bounds([ylo - pad, yhi + pad])
+                .paint(move |ctx| {
+                    for p in placements {
+                        let color = match p.success {
+                            Some(true) => GOAL,
+                            Some(false) => Color::Red,
+                            None => Color::DarkGray,
+                        };
+                        let glyph = match p.split {
+                            Split::Train => "■",
+                            Split::Test => "●",
+                        };
+                        ctx.print(p.x, p.y, Span::styled(glyph, Style::new().fg(color)));
+                    }
+                }),
+            map,
+        );
+    }
 
-    let visible = table.height.saturating_sub(3) as usize;
-    let skip = t.rows.len().saturating_sub(visible);
-    let rows =
-        t.rows.iter().enumerate().skip(skip).map(|(i, r)| {
+    let frac = |(s, n): (u64, u64)| {
+        if n == 0 {
+            "-".to_string()
+        } else {
+            format!("{s}/{n}  {:.2}", s as f64 / n as f64)
+        }
+    };
+    let rows: Vec<Row> = match data {
+        Some(d) if !d.results.is_empty() => d
+            .results
+            .iter()
+            .map(|r| {
+                Row::new(vec![
+                    r.policy.clone(),
+                    frac(r.train),
+                    frac(r.test),
+                    frac((r.train.0 + r.test.0, r.train.1 + r.test.1)),
+                ])
+            })
+            .collect(),
+        _ => vec![
             Row::new(vec![
-                Cell::from(format!("{}", i + 1)),
-                Cell::from(format!("{:.4}", r.cost)),
-                Cell::from(format!("{:.3}", r.kl)),
-                Cell::from(format!("{:.3}", r.eta)),
-                Cell::from(format!("{:.2}", r.step_mult)),
-                Cell::from(format!("{:.2}", r.final_distance_mm)),
-                Cell::from(if r.success { "yes" } else { "no" })
-                    .style(Style::new().fg(if r.success { GOAL } else { Color::Red })),
+                setup.policy.clone(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
             ])
-        });
-    let w = Constraint::Length(9);
+            .style(dim),
+        ],
+    };
     frame.render_widget(
         Table::new(
             rows,
             [
-                Constraint::Length(5),
-                Constraint::Length(11),
-                w,
-                w,
-                w,
-                Constraint::Length(11),
-                Constraint::Length(7),
+                Constraint::Length(10),
+                Constraint::Length(12),
+                Constraint::Length(12),
+                Constraint::Length(12),
             ],
         )
         .header(
-            Row::new(["iter", "cost", "kl", "eta", "step", "final mm", "success"])
+            Row::new(["policy", "train", "test", "overall"])
                 .style(Style::new().add_modifier(Modifier::BOLD)),
         )
-        .block(Block::bordered().title(" iterations ")),
-        table,
+        .block(Block::bordered().title(" successes and rate (Table III) ")),
+        results,
     );
 }
 

@@ -775,6 +775,36 @@ pub struct Progress {
     pub total: u64,
     /// A line for people.
     pub message: String,
+    /// The training so far, after each iteration of `ilqg` and `train` (so a front can draw
+    /// it while the job runs; the state has it only once the job is over).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train: Option<Box<TrainSnapshot>>,
+}
+
+/// A training job's progress as a front draws it: a copy of the trainer's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainSnapshot {
+    /// Every iteration of the training so far.
+    pub iterations: Vec<crate::gps::TrainIteration>,
+    /// True distance to the goal (mm) at every step of the latest noise-free rollout.
+    pub eval_distance_mm: Vec<f64>,
+    /// The same for each noisy sample of the latest iteration.
+    pub samples_distance_mm: Vec<Vec<f64>>,
+}
+
+impl TrainSnapshot {
+    /// The figures of `t`.
+    pub fn of(t: &crate::gps::Trainer) -> TrainSnapshot {
+        TrainSnapshot {
+            iterations: t.iterations.clone(),
+            eval_distance_mm: t
+                .last_eval
+                .as_ref()
+                .map(|e| e.distance_mm.clone())
+                .unwrap_or_default(),
+            samples_distance_mm: t.last_samples_distance_mm.clone(),
+        }
+    }
 }
 
 /// What a stage gets from the job running it: a progress sink and the cancellation token.
@@ -792,6 +822,25 @@ impl JobCtx<'_> {
             done,
             total,
             message: message.into(),
+            train: None,
+        };
+        (self.progress)(&p);
+    }
+
+    /// Report progress with a snapshot of the training `t`.
+    pub fn report_train(
+        &mut self,
+        phase: &str,
+        done: u64,
+        total: u64,
+        t: &crate::gps::Trainer,
+    ) {
+        let p = Progress {
+            phase: phase.to_string(),
+            done,
+            total,
+            message: format!("{done} of {total} iterations done"),
+            train: Some(Box::new(TrainSnapshot::of(t))),
         };
         (self.progress)(&p);
     }
@@ -1330,6 +1379,7 @@ fn execute(
                 ctx.check_cancel()?;
                 ctx.report("ilqg", k, *n, format!("iteration {} of {n}", k + 1));
                 rows.push(trainer.iterate().map_err(|e| stage_err(action, e))?);
+                ctx.report_train("ilqg", k + 1, *n, &trainer);
             }
             ctx.report("ilqg", *n, *n, "done");
             let out = trained_outcome(&trainer, rows, None);
@@ -1395,6 +1445,7 @@ fn execute(
                         first = Some(row.rollouts);
                     }
                     rows.push(row);
+                    ctx.report_train("train", k + 1, max, &trainer);
                     if ok {
                         break;
                     }
