@@ -828,13 +828,7 @@ impl JobCtx<'_> {
     }
 
     /// Report progress with a snapshot of the training `t`.
-    pub fn report_train(
-        &mut self,
-        phase: &str,
-        done: u64,
-        total: u64,
-        t: &crate::gps::Trainer,
-    ) {
+    pub fn report_train(&mut self, phase: &str, done: u64, total: u64, t: &crate::gps::Trainer) {
         let p = Progress {
             phase: phase.to_string(),
             done,
