@@ -168,9 +168,15 @@ fn quick_peg(dir: &std::path::Path) -> App {
 fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
     let dir = tempfile::tempdir().unwrap();
     let mut app = quick_peg(dir.path());
+    // Without a proportional gain the warm start does not track the plan, so the training
+    // does not reach the goal within a few iterations and runs until cancelled.
+    app.submit(Action::SetParam {
+        name: "kp".into(),
+        value: ParamValue::Real(0.0),
+    });
+    app.wait_idle();
     press(&mut app, KeyCode::Char('3'));
-    // `r`: train (planning first) for at most max_iterations = 20; the noise-free rollout of
-    // this short horizon does not reach the goal, so it runs until cancelled.
+    // `r`: train (planning first) for at most max_iterations = 20.
     press(&mut app, KeyCode::Char('r'));
     assert!(app.ui.job_running, "the key returned while the job runs");
     // The Train view shows each iteration as the job reports it, before the job is over.
@@ -236,6 +242,7 @@ fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
             "set samples 2",
             "set t_traj 30",
             "set t_final 10",
+            "set kp 0",
             "set max_iterations 2",
             "train",
             "ilqg 1",
