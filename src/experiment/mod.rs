@@ -158,11 +158,10 @@ impl ExperimentError {
 /// start: Kp_i = omega^2 G_i (N m/rad), Kd_i = 2 omega G_i (N m s/rad): each joint, taken
 /// alone, is a critically damped second-order system of natural frequency omega.
 ///
-/// omega = 25 rad/s (about 4 Hz of bandwidth) is what a position-controlled arm's trajectory
-/// controller achieves (a PR2 arm's default joint gains give 15-40 rad/s on the heavy joints);
-/// at 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is
-/// limited to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every
-/// task).
+/// omega = 25 rad/s (about 4 Hz of bandwidth), a stiff but ordinary figure for a position-
+/// controlled arm's trajectory controller (chosen, not taken from a PR2 configuration); at
+/// 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is limited
+/// to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every task).
 pub const MP_PD_OMEGA: f64 = 25.0;
 
 /// Everything one trial needs that does not change between trials.
@@ -286,20 +285,6 @@ pub fn mp_pd_rollout(
     })
 }
 
-/// G of the task's arm as the warm start uses it: the joint-space inertia diagonal plus the
-/// simulated armature, or the task's `controller.g`.
-pub fn warm_start_g(assets: &TaskAssets, spec: &TaskSpec, cell: &crate::sim::Cell) -> Vec<f64> {
-    if let Some(g) = &spec.controller.g {
-        return g.clone();
-    }
-    let mut g = assets.robot.default_g();
-    let (armature, _) = cell.armature_damping();
-    for (gi, a) in g.iter_mut().zip(armature) {
-        *gi += a;
-    }
-    g
-}
-
 /// One whole trial of `method` from `start`: plan, then train to success (or run the PD
 /// baseline). `tree` is the experiment's root; the trial uses index `trial` of it.
 pub fn run_trial(
@@ -348,7 +333,7 @@ pub fn run_trial(
                 trial,
             )
             .map_err(err)?;
-            let g = warm_start_g(ctx.assets, spec, &cell);
+            let g = crate::gps::warm_start_g(ctx.assets, spec, &cell);
             let e =
                 mp_pd_rollout(&cell, &p, &g).map_err(|e| err(TrainError::Sim(e.to_string())))?;
             Ok(TrialResult {

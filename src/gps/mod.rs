@@ -58,7 +58,9 @@ pub use ilqg::{
     Fitted, IlqgBenchReport, IlqgState, IterationInfo, SyntheticSystem, bench_ilqg, estimate_cost,
     step_mult_update,
 };
-pub use train::{Method, START_LIFT_M, TrainError, TrainIteration, Trainer, trial_cell};
+pub use train::{
+    Method, START_LIFT_M, TrainError, TrainIteration, Trainer, trial_cell, warm_start_g,
+};
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 
 /// Errors of the policy search; each says what was wrong and how to fix it.

@@ -193,6 +193,20 @@ pub fn trial_cell(
     }
 }
 
+/// G of the PD warm start (kg m^2 per joint): the task's `controller.g` when it gives one,
+/// else the arm's joint-space inertia diagonal plus the simulated armature.
+pub fn warm_start_g(assets: &TaskAssets, spec: &TaskSpec, cell: &Cell) -> Vec<f64> {
+    if let Some(g) = &spec.controller.g {
+        return g.clone();
+    }
+    let mut g = assets.robot.default_g();
+    let (armature, _) = cell.armature_damping();
+    for (gi, a) in g.iter_mut().zip(armature) {
+        *gi += a;
+    }
+    g
+}
+
 impl std::fmt::Debug for Trainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Trainer")
@@ -242,12 +256,7 @@ impl Trainer {
             let goal = r.ee.last().copied().unwrap_or([0.0; 9]);
             Cost::standard(layout, &cfg.cost, &goal, horizon)?
         };
-        let mut g = assets.robot.default_g();
-        let (armature, _) = cell.armature_damping();
-        for (gi, a) in g.iter_mut().zip(armature) {
-            *gi += a;
-        }
-        let g = spec.controller.g.clone().unwrap_or(g);
+        let g = warm_start_g(assets, spec, &cell);
         let controller = if method.pd_warm_start() {
             let (kp, kd) = (spec.controller.kp, spec.controller.kd);
             pd_warm_start(

@@ -34,6 +34,29 @@ pub struct Rollout {
 }
 
 impl Rollout {
+    /// A record of `t` steps, all zeros, to be filled step by step.
+    fn zeroed(t: usize, dx: usize, du: usize) -> Rollout {
+        Rollout {
+            t,
+            dx,
+            du,
+            x: vec![0.0; t * dx],
+            x_final: vec![0.0; dx],
+            u: vec![0.0; t * du],
+            distance_mm: vec![0.0; t],
+            contacts: vec![0; t],
+            final_distance_mm: 0.0,
+            depth_mm: 0.0,
+            success: false,
+        }
+    }
+    /// Record the final state, distance, depth and success from the cell after the last step.
+    fn finish(&mut self, cell: &mut Cell) {
+        cell.observe(&mut self.x_final);
+        self.final_distance_mm = cell.true_distance_mm();
+        self.depth_mm = cell.depth_mm();
+        self.success = self.final_distance_mm <= cell.success_mm();
+    }
     /// x_t.
     pub fn x_row(&self, t: usize) -> &[f64] {
         &self.x[t * self.dx..(t + 1) * self.dx]
@@ -62,19 +85,7 @@ pub fn rollout(
         )));
     }
     cell.reset_observation();
-    let mut r = Rollout {
-        t,
-        dx,
-        du,
-        x: vec![0.0; t * dx],
-        x_final: vec![0.0; dx],
-        u: vec![0.0; t * du],
-        distance_mm: vec![0.0; t],
-        contacts: vec![0; t],
-        final_distance_mm: 0.0,
-        depth_mm: 0.0,
-        success: false,
-    };
+    let mut r = Rollout::zeroed(t, dx, du);
     for s in 0..t {
         let (xs, us) = (
             &mut r.x[s * dx..(s + 1) * dx],
@@ -86,10 +97,7 @@ pub fn rollout(
         let info = cell.step(us)?;
         r.contacts[s] = info.contacts as u32;
     }
-    cell.observe(&mut r.x_final);
-    r.final_distance_mm = cell.true_distance_mm();
-    r.depth_mm = cell.depth_mm();
-    r.success = r.final_distance_mm <= cell.success_mm();
+    r.finish(&mut cell);
     Ok(r)
 }
 
@@ -123,19 +131,7 @@ pub fn rollout_inner(
     let (dx, du) = (layout.dx(), layout.du());
     let substeps = cell.substeps();
     cell.reset_observation();
-    let mut r = Rollout {
-        t,
-        dx,
-        du,
-        x: vec![0.0; t * dx],
-        x_final: vec![0.0; dx],
-        u: vec![0.0; t * du],
-        distance_mm: vec![0.0; t],
-        contacts: vec![0; t],
-        final_distance_mm: 0.0,
-        depth_mm: 0.0,
-        success: false,
-    };
+    let mut r = Rollout::zeroed(t, dx, du);
     for s in 0..t {
         cell.observe(&mut r.x[s * dx..(s + 1) * dx]);
         r.distance_mm[s] = cell.true_distance_mm();
@@ -148,9 +144,6 @@ pub fn rollout_inner(
         })?;
         r.contacts[s] = info.contacts as u32;
     }
-    cell.observe(&mut r.x_final);
-    r.final_distance_mm = cell.true_distance_mm();
-    r.depth_mm = cell.depth_mm();
-    r.success = r.final_distance_mm <= cell.success_mm();
+    r.finish(&mut cell);
     Ok(r)
 }

@@ -1773,7 +1773,7 @@ fn mp_pd_eval(
     let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
     let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
         .map_err(|e| stage_err(action, e))?;
-    let g = crate::experiment::warm_start_g(&ts.assets, &spec, &cell);
+    let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
     crate::experiment::mp_pd_rollout(&cell, plan, &g).map_err(|e| stage_err(action, e))
 }
 
