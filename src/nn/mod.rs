@@ -43,7 +43,7 @@
 //! 0.1-0.5 ms without `RAYON_NUM_THREADS` set, and may split work over threads); the other
 //! ops on these sizes run on the calling thread, elementwise. So training gives bit-identical
 //! weights on any thread count (`RAYON_NUM_THREADS` or `--threads`);
-//! `tests/nn_determinism.rs` checks it in subprocesses.
+//! `tests/it/nn_determinism.rs` checks it in subprocesses.
 //!
 //! ## Speed
 //!

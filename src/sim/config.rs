@@ -2,7 +2,7 @@
 //!
 //! Every default below was chosen from measurements of rapier3d-f64 0.36 at sub-millimetre
 //! clearance (`shared/notes/rapier-contact.md`); the reasons are given field by field, and the
-//! tests in `tests/sim_*.rs` re-check the facts they rest on.
+//! tests in `tests/it/sim_*.rs` re-check the facts they rest on.
 
 use serde::{Deserialize, Serialize};
 
@@ -61,7 +61,7 @@ pub struct SimConfig {
     /// `contact_recycle_distance`. Default true, with a 0.01 mm distance: measured 1.46x faster
     /// on the peg bench with every physical fact of the tests unchanged. At rapier's own
     /// distance (0.5 mm at length unit 0.01) stale points let the peg sink 0.09 mm into the
-    /// walls (tests/sim_settings.rs), and in the prototype it stopped at the rim.
+    /// walls (tests/it/sim_settings.rs), and in the prototype it stopped at the rim.
     #[serde(default = "d_true")]
     pub contact_recycling: bool,
     /// Largest relative motion (m) under which a contact pair keeps its contact points when
