@@ -33,7 +33,17 @@
 //!    Default 4 placements, small because each costs a full iLQG run on this 2-core machine.
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
-//! 4. **Evaluation**: one noise-free rollout of the network from every placement, in
+//! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
+//!    one supervised step): `dagger` rounds in which the network drives `dagger_rollouts`
+//!    rollouts from every training placement (one noise-free, the others with the teacher's
+//!    exploration noise), every state it visits is labelled with its teacher's mean action
+//!    K_t x + k_t, added to the data, and the network fine-tuned on all of it. Cloning alone
+//!    only sees the teachers' states; a network that drifts a few millimetres off them meets
+//!    states it never saw and the error compounds, which is what the paper's network avoids
+//!    with its full GPS loop. Streams `tree.child(5).child(net).child(round)`; noise paths
+//!    `[trial, 2^41, round, s]`. Only training placements are used: test placements never
+//!    have a teacher.
+//! 5. **Evaluation**: one noise-free rollout of the network from every placement, in
 //!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,7 +55,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{ExperimentError, TrialContext, plan_trial, train_until_success};
-use crate::control::Noise;
+use crate::control::{LinearGaussian, Noise, Policy};
 use crate::gps::{Method, TrainError, Trainer, trial_cell};
 use crate::nn::{BcConfig, BcData, BcRollout, Net, NetConfig, NetDType, NetKind, train_bc};
 use crate::plan::Plan;
@@ -272,6 +282,14 @@ pub struct GeneralizeOptions {
     pub half_width_m: f64,
     /// Cloning settings (pre-training and fine-tuning alike).
     pub bc: BcConfig,
+    /// Data-aggregation rounds after cloning (see the module docs; 0 = the paper's single
+    /// supervised step). Default 3.
+    #[serde(default)]
+    pub dagger: usize,
+    /// Rollouts of the network per training placement and round: one noise-free, the rest
+    /// with the teacher's exploration noise. Default 3.
+    #[serde(default)]
+    pub dagger_rollouts: usize,
 }
 
 impl Default for GeneralizeOptions {
@@ -284,6 +302,8 @@ impl Default for GeneralizeOptions {
             pretrain: 4,
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
+            dagger: 3,
+            dagger_rollouts: 3,
         }
     }
 }
@@ -340,6 +360,10 @@ pub struct GeneralizeTimings {
     pub pretrain_s: f64,
     /// Cloning (fine-tuning) of every network.
     pub cloning_s: f64,
+    /// Data-aggregation rounds (network rollouts from the training placements, relabelling
+    /// and fine-tuning) of every network.
+    #[serde(default)]
+    pub dagger_s: f64,
     /// Noise-free rollouts of every network from every placement.
     pub evaluation_s: f64,
 }
@@ -435,13 +459,14 @@ fn collect(
     placements: &[Placement],
     layout: StateLayout,
     cancel: &AtomicBool,
-) -> Result<(BcData, u64), ExperimentError> {
+) -> Result<(BcData, u64, Vec<LinearGaussian>), ExperimentError> {
     let per: Vec<Teacher> = placements
         .par_iter()
         .map(|p| teacher_data(ctx, p, cancel))
         .collect::<Result<_, _>>()?;
     let mut data = BcData::new(layout);
     let mut ok = 0;
+    let mut teachers = Vec::with_capacity(per.len());
     for (p, (success, states, trainer)) in placements.iter().zip(per) {
         ok += u64::from(success);
         let r = data.add_reference(p.plan.reference.ee.clone());
@@ -453,8 +478,83 @@ fn collect(
                 layout.du(),
             ));
         }
+        teachers.push(trainer.controller().clone());
     }
-    Ok((data, ok))
+    Ok((data, ok, teachers))
+}
+
+/// The network acting, with the teacher's exploration noise L_t eps_t added (the teacher's
+/// covariance is what its own samples explored with). `net` has noise scale 0.
+struct NoisyNet<'a> {
+    net: &'a crate::nn::NetPolicy,
+    teacher: &'a LinearGaussian,
+}
+
+impl Policy for NoisyNet<'_> {
+    fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]) {
+        let du = u.len();
+        self.net.act(t, x, eps, u);
+        let l = &self.teacher.chol[t.min(self.teacher.t.saturating_sub(1))];
+        for i in 0..du {
+            for j in 0..=i {
+                u[i] += l[(i, j)] * eps[j];
+            }
+        }
+    }
+}
+
+/// The states `net` visits from training placement `p` (index `i`) in DAgger round `round`:
+/// `rollouts` rollouts, the first noise-free.
+#[allow(clippy::too_many_arguments)]
+fn net_states(
+    ctx: &TrialContext<'_>,
+    net: &Net,
+    p: &Placement,
+    teacher: &LinearGaussian,
+    sim_cfg: &SimConfig,
+    round: usize,
+    n_rollouts: usize,
+) -> Result<Vec<Vec<Vec<f64>>>, ExperimentError> {
+    let err = |source: TrainError| ExperimentError::Train {
+        task: ctx.spec.name.clone(),
+        start: format!("placement{}", p.trial),
+        trial: p.trial,
+        source: Box::new(source),
+    };
+    let cell = trial_cell(
+        ctx.assets,
+        ctx.spec,
+        &p.geometry,
+        &p.pose,
+        &p.plan,
+        sim_cfg,
+        &p.tree,
+        p.trial,
+    )
+    .map_err(err)?;
+    let du = cell.layout().du();
+    let policy = net
+        .policy(p.plan.reference.ee.clone())
+        .and_then(|p| p.with_noise_std(vec![0.0; du]))
+        .map_err(nn_err)?;
+    let noisy = NoisyNet {
+        net: &policy,
+        teacher,
+    };
+    let t = p.plan.reference.q.len();
+    let mut out = Vec::with_capacity(n_rollouts);
+    for s in 0..n_rollouts as u64 {
+        let r = if s == 0 {
+            rollout(&cell, &policy, &Noise::zeros(t, du), t)
+        } else {
+            // Paths disjoint from the training iterations' and the teacher samples'.
+            let noise = Noise::draw(&p.tree, &[p.trial, 2 << 40, round as u64, s], t, du, 2.0);
+            rollout(&cell, &noisy, &noise, t)
+        }
+        .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+        out.push((0..r.t).map(|s| r.x_row(s).to_vec()).collect());
+    }
+    Ok(out)
 }
 
 fn nn_err(e: crate::nn::NnError) -> ExperimentError {
@@ -523,7 +623,7 @@ pub fn generalize(
         total: opts.train as u64,
         message: format!("iLQG on {} training placements", opts.train),
     });
-    let (train_data, teacher_ok) = collect(ctx, train_p, layout, cancel)?;
+    let (train_data, teacher_ok, teachers) = collect(ctx, train_p, layout, cancel)?;
     timings.ilqg_s = t0.elapsed().as_secs_f64();
     progress(GeneralizeProgress {
         phase: "ilqg",
@@ -585,9 +685,69 @@ pub fn generalize(
     timings.cloning_s = t0.elapsed().as_secs_f64();
     check()?;
 
-    let t0 = Instant::now();
     let sim_cfg =
         SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
+    let t0 = Instant::now();
+    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
+        let mut data = train_data.clone();
+        for round in 0..opts.dagger {
+            progress(GeneralizeProgress {
+                phase: "dagger",
+                done: round as u64,
+                total: opts.dagger as u64,
+                message: format!(
+                    "{} round {}: {} rollouts from each training placement",
+                    kind.name(),
+                    round + 1,
+                    opts.dagger_rollouts.max(1)
+                ),
+            });
+            let visited: Vec<Vec<Vec<Vec<f64>>>> = train_p
+                .par_iter()
+                .zip(&teachers)
+                .map(|(p, teacher)| {
+                    net_states(
+                        ctx,
+                        net,
+                        p,
+                        teacher,
+                        &sim_cfg,
+                        round,
+                        opts.dagger_rollouts.max(1),
+                    )
+                })
+                .collect::<Result<_, _>>()?;
+            // train_data holds one reference per training placement, in order.
+            for (i, states) in visited.into_iter().enumerate() {
+                for s in states {
+                    data.rollouts
+                        .push(BcRollout::from_policy(i, s, &teachers[i], layout.du()));
+                }
+            }
+            check()?;
+            let sub = tree.child(5).child(ni as u64).child(round as u64);
+            train_bc(net, &data, &opts.bc, &sub, &mut |e| {
+                progress(GeneralizeProgress {
+                    phase: "dagger",
+                    done: round as u64,
+                    total: opts.dagger as u64,
+                    message: format!(
+                        "{} round {} epoch {}: val {:.4}",
+                        kind.name(),
+                        round + 1,
+                        e.epoch,
+                        e.val_loss
+                    ),
+                });
+                !cancel.load(Ordering::Relaxed)
+            })
+            .map_err(nn_err)?;
+        }
+    }
+    timings.dagger_s = t0.elapsed().as_secs_f64();
+    check()?;
+
+    let t0 = Instant::now();
     let mut results = Vec::new();
     for (net, &kind) in nets.iter().zip(&opts.policies) {
         progress(GeneralizeProgress {

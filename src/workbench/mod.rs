@@ -1676,7 +1676,19 @@ fn gps_config(p: &Params) -> crate::gps::GpsConfig {
         kl_step: p.kl_step,
         ..Default::default()
     };
-    cfg.cost.alpha = p.alpha;
+    let c = &mut cfg.cost;
+    c.alpha = p.alpha;
+    // CostConfig::default has the ramped tracking term first and the last-step term second.
+    if let [track, last, ..] = c.point_terms.as_mut_slice() {
+        track.l1 = p.w_track_log;
+        track.l2 = p.w_track_l2;
+        last.l1 = p.w_final_log;
+        last.final_multiplier = p.final_mult;
+    }
+    for w in &mut c.torque_weights {
+        *w *= p.w_torque;
+    }
+    c.final_velocity_weight = p.w_final_vel;
     cfg
 }
 

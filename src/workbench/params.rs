@@ -249,6 +249,66 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "alpha of the cost l(d) = |d|^2 + log(alpha + |d|^2)",
     },
     ParamInfo {
+        name: "w_track_log",
+        unit: "-",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 1000.0,
+            default: 0.1,
+        },
+        doc: "weight of log(alpha + |d|^2) in the tracking term (ramped linearly over time; d = points - reference, or - goal for the standard cost)",
+    },
+    ParamInfo {
+        name: "w_track_l2",
+        unit: "1/m^2",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 1e6,
+            default: 1e-4,
+        },
+        doc: "weight of |d|^2 in the tracking term (ramped linearly over time)",
+    },
+    ParamInfo {
+        name: "w_final_log",
+        unit: "-",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 1000.0,
+            default: 1.0,
+        },
+        doc: "weight of log(alpha + |d|^2) at the last step only (the goal term)",
+    },
+    ParamInfo {
+        name: "final_mult",
+        unit: "-",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 10000.0,
+            default: 10.0,
+        },
+        doc: "multiplier of the goal term at the last step",
+    },
+    ParamInfo {
+        name: "w_torque",
+        unit: "-",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 10000.0,
+            default: 1.0,
+        },
+        doc: "scale of the torque cost 0.5 u^T diag(wu) u (wu = 5e-3 / the PR2 per-joint scale, as the reference)",
+    },
+    ParamInfo {
+        name: "w_final_vel",
+        unit: "s^2/m^2",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 1e6,
+            default: 0.0,
+        },
+        doc: "weight of 0.5 |p_dot|^2 of the end-effector point velocities at the last step (the reference: 0)",
+    },
+    ParamInfo {
         name: "fixed_pos_mm",
         unit: "mm",
         kind: ParamKind::Real {
@@ -342,6 +402,24 @@ pub struct Params {
     pub kl_step: f64,
     /// Cost alpha (m^2).
     pub alpha: f64,
+    /// Weight of the log term of the ramped tracking term.
+    #[serde(default = "default_w_track_log")]
+    pub w_track_log: f64,
+    /// Weight of the squared term of the ramped tracking term (1/m^2).
+    #[serde(default = "default_w_track_l2")]
+    pub w_track_l2: f64,
+    /// Weight of the log term at the last step.
+    #[serde(default = "default_w_final_log")]
+    pub w_final_log: f64,
+    /// Multiplier of the last-step term.
+    #[serde(default = "default_final_mult")]
+    pub final_mult: f64,
+    /// Scale of the per-joint torque weights.
+    #[serde(default = "default_w_torque")]
+    pub w_torque: f64,
+    /// Weight of the end-effector point velocities at the last step (s^2/m^2).
+    #[serde(default)]
+    pub w_final_vel: f64,
     /// Fixed-part position estimate std. dev. (mm).
     pub fixed_pos_mm: f64,
     /// Fixed-part orientation estimate std. dev. (deg).
@@ -360,6 +438,24 @@ fn default_max_iterations() -> u64 {
     20
 }
 
+// The cost weights' defaults are the reference's (gps::CostConfig::default); sessions
+// recorded before they were parameters read with these.
+fn default_w_track_log() -> f64 {
+    0.1
+}
+fn default_w_track_l2() -> f64 {
+    1e-4
+}
+fn default_w_final_log() -> f64 {
+    1.0
+}
+fn default_final_mult() -> f64 {
+    10.0
+}
+fn default_w_torque() -> f64 {
+    1.0
+}
+
 impl Default for Params {
     /// The table's defaults.
     fn default() -> Self {
@@ -372,6 +468,12 @@ impl Default for Params {
             max_iterations: default_max_iterations(),
             kl_step: 0.2,
             alpha: 1e-5,
+            w_track_log: default_w_track_log(),
+            w_track_l2: default_w_track_l2(),
+            w_final_log: default_w_final_log(),
+            final_mult: default_final_mult(),
+            w_torque: default_w_torque(),
+            w_final_vel: 0.0,
             fixed_pos_mm: 2.0,
             fixed_rot_deg: 1.0,
             grasp_pos_mm: 0.5,
@@ -395,6 +497,12 @@ impl Params {
             "max_iterations" => ParamValue::Integer(self.max_iterations),
             "kl_step" => ParamValue::Real(self.kl_step),
             "alpha" => ParamValue::Real(self.alpha),
+            "w_track_log" => ParamValue::Real(self.w_track_log),
+            "w_track_l2" => ParamValue::Real(self.w_track_l2),
+            "w_final_log" => ParamValue::Real(self.w_final_log),
+            "final_mult" => ParamValue::Real(self.final_mult),
+            "w_torque" => ParamValue::Real(self.w_torque),
+            "w_final_vel" => ParamValue::Real(self.w_final_vel),
             "fixed_pos_mm" => ParamValue::Real(self.fixed_pos_mm),
             "fixed_rot_deg" => ParamValue::Real(self.fixed_rot_deg),
             "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
@@ -428,6 +536,12 @@ impl Params {
             "max_iterations" => self.max_iterations = int,
             "kl_step" => self.kl_step = real,
             "alpha" => self.alpha = real,
+            "w_track_log" => self.w_track_log = real,
+            "w_track_l2" => self.w_track_l2 = real,
+            "w_final_log" => self.w_final_log = real,
+            "final_mult" => self.final_mult = real,
+            "w_torque" => self.w_torque = real,
+            "w_final_vel" => self.w_final_vel = real,
             "fixed_pos_mm" => self.fixed_pos_mm = real,
             "fixed_rot_deg" => self.fixed_rot_deg = real,
             "grasp_pos_mm" => self.grasp_pos_mm = real,
@@ -462,7 +576,7 @@ mod tests {
             );
             info.check(&info.default_value()).unwrap();
         }
-        // Every field of Params is in the table (the struct has 13 fields).
+        // Every field of Params is in the table (the struct has 19 fields).
         let v = serde_json::to_value(&p).unwrap();
         assert_eq!(v.as_object().unwrap().len(), PARAMS.len());
         for info in PARAMS {

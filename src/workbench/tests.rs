@@ -379,3 +379,35 @@ fn help_lists_every_command_and_parameter_with_its_current_value() {
     // help is not something to assert on: the latest subject stays the `set`.
     assert!(matches!(wb.state().latest, Some(Outcome::ParamSet(_))));
 }
+
+#[test]
+fn cost_weight_parameters_reach_the_cost_and_default_to_the_reference() {
+    // The defaults give exactly the reference's cost (gps::CostConfig::default).
+    let p = Params::default();
+    assert_eq!(gps_config(&p).cost, crate::gps::GpsConfig::default().cost);
+    let mut p = Params::default();
+    for (name, v) in [
+        ("w_track_log", 0.5),
+        ("w_track_l2", 2e-3),
+        ("w_final_log", 3.0),
+        ("final_mult", 20.0),
+        ("w_torque", 2.0),
+        ("w_final_vel", 0.25),
+    ] {
+        p.set(name, &ParamValue::Real(v)).unwrap();
+    }
+    let c = gps_config(&p).cost;
+    let d = crate::gps::GpsConfig::default().cost;
+    assert_eq!(c.point_terms[0].l1, 0.5);
+    assert_eq!(c.point_terms[0].l2, 2e-3);
+    assert_eq!(c.point_terms[1].l1, 3.0);
+    assert_eq!(c.point_terms[1].final_multiplier, 20.0);
+    assert_eq!(c.final_velocity_weight, 0.25);
+    for (a, b) in c.torque_weights.iter().zip(&d.torque_weights) {
+        assert_eq!(*a, 2.0 * b);
+    }
+    // Out of range is refused with the allowed range, and nothing changes.
+    let err = p.set("w_torque", &ParamValue::Real(-1.0)).unwrap_err();
+    assert!(err.to_string().contains("w_torque"), "{err}");
+    assert_eq!(p.w_torque, 2.0);
+}
