@@ -77,6 +77,10 @@ pub enum ExperimentKind {
         /// iLQG iterations at most per placement (default: the task's max_iterations).
         #[arg(long)]
         iterations: Option<u64>,
+        /// DAgger rounds after cloning (0 = the paper's single supervised step): the network
+        /// drives from each training placement and its iLQG teacher relabels what it visits.
+        #[arg(long, default_value_t = 0)]
+        dagger: u64,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,

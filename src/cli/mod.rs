@@ -87,6 +87,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 policy,
                 seed,
                 iterations,
+                dagger,
                 json,
             } => session::generalize(
                 cli,
@@ -94,7 +95,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 (*train, *test),
                 policy,
                 *seed,
-                *iterations,
+                (*iterations, *dagger),
                 *json,
             ),
         },

@@ -677,15 +677,15 @@ pub fn fixed_starts(
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
-/// attention|mlp|both] [--seed N] [--iterations N] [--json]`: the paper's Table III, as one
-/// session.
+/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--json]`: the paper's
+/// Table III, as one session.
 pub fn generalize(
     cli: &Cli,
     task: &str,
     (train, test): (u64, u64),
     policy: &str,
     seed: u64,
-    iterations: Option<u64>,
+    (iterations, dagger): (Option<u64>, u64),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -704,6 +704,11 @@ pub fn generalize(
     {
         return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
     }
+    if dagger > 20 {
+        return Err(Exit::bad_input(format!(
+            "--dagger {dagger}: give 0 to 20 rounds"
+        )));
+    }
     let mut actions = vec![
         Action::LoadTask {
             task: task.to_string(),
@@ -717,6 +722,12 @@ pub fn generalize(
         actions.push(Action::SetParam {
             name: "max_iterations".into(),
             value: ParamValue::Integer(n),
+        });
+    }
+    if dagger > 0 {
+        actions.push(Action::SetParam {
+            name: "dagger".into(),
+            value: ParamValue::Integer(dagger),
         });
     }
     actions.push(Action::Generalize {

@@ -34,7 +34,7 @@
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
-//!    one supervised step): `dagger` rounds in which the network drives `dagger_rollouts`
+//!    one supervised step; off by default, `set dagger N` in the workbench): `dagger` rounds in which the network drives `dagger_rollouts`
 //!    rollouts from every training placement (one noise-free, the others with the teacher's
 //!    exploration noise), every state it visits is labelled with its teacher's mean action
 //!    K_t x + k_t, added to the data, and the network fine-tuned on all of it. Cloning alone
@@ -283,7 +283,8 @@ pub struct GeneralizeOptions {
     /// Cloning settings (pre-training and fine-tuning alike).
     pub bc: BcConfig,
     /// Data-aggregation rounds after cloning (see the module docs; 0 = the paper's single
-    /// supervised step). Default 3.
+    /// supervised step). Default 0: on u_shape, seed 0, 3 rounds took 224 s and moved the
+    /// attention network from 4/30 to 6/30 successes, within the run-to-run spread.
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per training placement and round: one noise-free, the rest
@@ -302,7 +303,7 @@ impl Default for GeneralizeOptions {
             pretrain: 4,
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
-            dagger: 3,
+            dagger: 0,
             dagger_rollouts: 3,
         }
     }

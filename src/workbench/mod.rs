@@ -1830,6 +1830,7 @@ fn run_generalize(
         test: test as usize,
         policies,
         max_iterations: state.params.max_iterations,
+        dagger: state.params.dagger as usize,
         ..GeneralizeOptions::default()
     };
     let tree = SeedTree::new(state.params.seed);

@@ -349,6 +349,16 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "std. dev. of the true grasp orientation against nominal, per axis; a task load sets it from noise.grasp_rot_deg",
     },
     ParamInfo {
+        name: "dagger",
+        unit: "rounds",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: 20,
+            default: 0,
+        },
+        doc: "DAgger rounds of `generalize` after cloning: the network drives from each training placement and its teacher relabels the states it visits (0 = the paper's single supervised step)",
+    },
+    ParamInfo {
         name: "seed",
         unit: "-",
         kind: ParamKind::Integer {
@@ -428,6 +438,9 @@ pub struct Params {
     pub grasp_pos_mm: f64,
     /// Grasp orientation std. dev. (deg).
     pub grasp_rot_deg: f64,
+    /// DAgger rounds of `generalize`.
+    #[serde(default)]
+    pub dagger: u64,
     /// Root seed of the seed tree.
     pub seed: u64,
     /// Policy-search method.
@@ -474,6 +487,7 @@ impl Default for Params {
             final_mult: default_final_mult(),
             w_torque: default_w_torque(),
             w_final_vel: 0.0,
+            dagger: 0,
             fixed_pos_mm: 2.0,
             fixed_rot_deg: 1.0,
             grasp_pos_mm: 0.5,
@@ -507,6 +521,7 @@ impl Params {
             "fixed_rot_deg" => ParamValue::Real(self.fixed_rot_deg),
             "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
             "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
+            "dagger" => ParamValue::Integer(self.dagger),
             "seed" => ParamValue::Integer(self.seed),
             _ => ParamValue::Choice(self.method.name().to_string()),
         })
@@ -546,6 +561,7 @@ impl Params {
             "fixed_rot_deg" => self.fixed_rot_deg = real,
             "grasp_pos_mm" => self.grasp_pos_mm = real,
             "grasp_rot_deg" => self.grasp_rot_deg = real,
+            "dagger" => self.dagger = int,
             "seed" => self.seed = int,
             _ => {
                 if let ParamValue::Choice(s) = value {
@@ -576,7 +592,7 @@ mod tests {
             );
             info.check(&info.default_value()).unwrap();
         }
-        // Every field of Params is in the table (the struct has 19 fields).
+        // Every field of Params is in the table (the struct has 20 fields).
         let v = serde_json::to_value(&p).unwrap();
         assert_eq!(v.as_object().unwrap().len(), PARAMS.len());
         for info in PARAMS {

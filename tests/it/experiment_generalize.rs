@@ -70,7 +70,7 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     let c = sample_placements(&ctx, 1, &rect, &SeedTree::new(12)).unwrap();
     assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
 
-    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs.
+    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 DAgger round.
     let opts = GeneralizeOptions {
         train: 1,
         test: 1,
@@ -81,6 +81,8 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
             max_epochs: 2,
             ..BcConfig::default()
         },
+        dagger: 1,
+        dagger_rollouts: 2,
         ..GeneralizeOptions::default()
     };
     let cancel = AtomicBool::new(false);
@@ -113,7 +115,7 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
             );
         }
     }
-    for ph in ["placements", "ilqg", "cloning", "evaluation"] {
+    for ph in ["placements", "ilqg", "cloning", "dagger", "evaluation"] {
         assert!(phases.contains(&ph), "phase {ph} reported: {phases:?}");
     }
     let json = serde_json::to_value(&r.results[0]).unwrap();
