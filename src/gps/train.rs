@@ -119,6 +119,10 @@ pub struct Trainer {
     /// True distance to the goal (mm) at every step of each noisy sample of the latest
     /// iteration (for a front's chart; empty before the first iteration).
     pub last_samples_distance_mm: Vec<Vec<f64>>,
+    /// The cost of each step of the latest iteration, averaged over its noisy samples (the
+    /// cost the iteration optimised; its sum over the steps is that iteration's `cost`).
+    /// Empty before the first iteration.
+    pub last_samples_cost: Vec<f64>,
 }
 
 /// The first controller's exploration covariance, per joint: `initial_variance * (G_j / max G)^2`.
@@ -296,6 +300,7 @@ impl Trainer {
             iterations: Vec::new(),
             last_eval: None,
             last_samples_distance_mm: Vec::new(),
+            last_samples_cost: Vec::new(),
         })
     }
 
@@ -319,6 +324,14 @@ impl Trainer {
             self.horizon,
         )
         .map_err(|e| TrainError::Sim(e.to_string()))
+    }
+
+    /// The cost l(x_t, u_t) of every step of rollout `r` under this training's cost (the one
+    /// the iterations optimise): one value per step, `r.t` of them.
+    pub fn step_costs(&self, r: &Rollout) -> Vec<f64> {
+        (0..r.t.min(self.cost.horizon()))
+            .map(|s| self.cost.value(s, r.x_row(s), r.u_row(s)))
+            .collect()
     }
 
     /// Training rollouts so far.
@@ -363,6 +376,13 @@ impl Trainer {
         };
         self.last_eval = Some(eval);
         self.last_samples_distance_mm = rs.iter().map(|r| r.distance_mm.clone()).collect();
+        let mut mean = vec![0.0; t];
+        for r in &rs {
+            for (m, c) in mean.iter_mut().zip(self.step_costs(r)) {
+                *m += c / n.max(1) as f64;
+            }
+        }
+        self.last_samples_cost = mean;
         self.iterations.push(row.clone());
         Ok(row)
     }

@@ -480,6 +480,10 @@ pub struct Trained {
     /// for a method that succeeds without learning), if it did.
     #[serde(default)]
     pub rollouts_to_success: Option<u64>,
+    /// The latest iteration's curves over time (cost and distance per step), so a replay
+    /// plots them without recomputing; absent when nothing was learnt (`mp-pd`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curves: Option<TrainCurves>,
 }
 
 /// What `eval` reports: the noise-free rollout of the current controller.
@@ -813,15 +817,53 @@ pub struct Progress {
     pub train: Option<Box<TrainSnapshot>>,
 }
 
+/// The curves over time of a training's latest iteration, one value per time step: what a
+/// front plots next to the cost per iteration.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrainCurves {
+    /// The cost of each step averaged over the latest iteration's noisy samples (the cost the
+    /// iteration optimised; its sum is the iteration's `cost`).
+    #[serde(default)]
+    pub cost_per_step: Vec<f64>,
+    /// The cost of each step of the latest noise-free rollout (the new controller's).
+    #[serde(default)]
+    pub eval_cost_per_step: Vec<f64>,
+    /// True distance to the goal (mm) at every step of the latest noise-free rollout.
+    #[serde(default)]
+    pub eval_distance_mm: Vec<f64>,
+    /// The same for each noisy sample of the latest iteration.
+    #[serde(default)]
+    pub samples_distance_mm: Vec<Vec<f64>>,
+}
+
+impl TrainCurves {
+    /// The curves of `t`'s latest iteration (empty before the first one).
+    pub fn of(t: &crate::gps::Trainer) -> TrainCurves {
+        TrainCurves {
+            cost_per_step: t.last_samples_cost.clone(),
+            eval_cost_per_step: t
+                .last_eval
+                .as_ref()
+                .map(|e| t.step_costs(e))
+                .unwrap_or_default(),
+            eval_distance_mm: t
+                .last_eval
+                .as_ref()
+                .map(|e| e.distance_mm.clone())
+                .unwrap_or_default(),
+            samples_distance_mm: t.last_samples_distance_mm.clone(),
+        }
+    }
+}
+
 /// A training job's progress as a front draws it: a copy of the trainer's figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainSnapshot {
     /// Every iteration of the training so far.
     pub iterations: Vec<crate::gps::TrainIteration>,
-    /// True distance to the goal (mm) at every step of the latest noise-free rollout.
-    pub eval_distance_mm: Vec<f64>,
-    /// The same for each noisy sample of the latest iteration.
-    pub samples_distance_mm: Vec<Vec<f64>>,
+    /// The latest iteration's curves over time.
+    #[serde(flatten)]
+    pub curves: TrainCurves,
 }
 
 impl TrainSnapshot {
@@ -829,12 +871,7 @@ impl TrainSnapshot {
     pub fn of(t: &crate::gps::Trainer) -> TrainSnapshot {
         TrainSnapshot {
             iterations: t.iterations.clone(),
-            eval_distance_mm: t
-                .last_eval
-                .as_ref()
-                .map(|e| e.distance_mm.clone())
-                .unwrap_or_default(),
-            samples_distance_mm: t.last_samples_distance_mm.clone(),
+            curves: TrainCurves::of(t),
         }
     }
 }
@@ -1441,6 +1478,7 @@ fn execute(
                     final_distance_mm: e.final_distance_mm,
                     depth_mm: e.depth_mm,
                     rollouts_to_success: e.success.then_some(0),
+                    curves: None,
                 })
             } else {
                 let mut trainer = new_trainer(&state, &ts, &plan, method, action)?;
@@ -1744,6 +1782,7 @@ fn trained_outcome(
         final_distance_mm: eval.map_or(f64::NAN, |e| e.final_distance_mm),
         depth_mm: eval.map_or(f64::NAN, |e| e.depth_mm),
         rollouts_to_success,
+        curves: (!trainer.iterations.is_empty()).then(|| TrainCurves::of(trainer)),
     }
 }
 
