@@ -429,16 +429,48 @@ fn teacher_data(
     Ok((eval.success, states, trainer))
 }
 
-/// Collect the cloning data of `placements` (iLQG in parallel).
+/// `f` over `items` in parallel (in order, as `par_iter` gives them), telling `tick` on the
+/// calling thread how many have finished each time one does: the parallel work runs on a
+/// scoped thread, the calling thread only counts.
+fn par_map_counted<T: Sync, R: Send>(
+    items: &[T],
+    f: impl Fn(&T) -> R + Sync + Send,
+    tick: &mut dyn FnMut(u64),
+) -> Vec<R> {
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    std::thread::scope(|s| {
+        let worker = s.spawn(move || {
+            items
+                .par_iter()
+                .map(|x| {
+                    let r = f(x);
+                    let _ = tx.send(());
+                    r
+                })
+                .collect::<Vec<R>>()
+        });
+        // The loop ends when the worker is done and its sender dropped.
+        for (done, ()) in rx.iter().enumerate() {
+            tick(done as u64 + 1);
+        }
+        match worker.join() {
+            Ok(v) => v,
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    })
+}
+
+/// Collect the cloning data of `placements` (iLQG in parallel), telling `tick` how many
+/// teachers are done as each finishes.
 fn collect(
     ctx: &TrialContext<'_>,
     placements: &[Placement],
     layout: StateLayout,
     cancel: &AtomicBool,
+    tick: &mut dyn FnMut(u64),
 ) -> Result<(BcData, u64), ExperimentError> {
-    let per: Vec<Teacher> = placements
-        .par_iter()
-        .map(|p| teacher_data(ctx, p, cancel))
+    let per: Vec<Teacher> = par_map_counted(placements, |p| teacher_data(ctx, p, cancel), tick)
+        .into_iter()
         .collect::<Result<_, _>>()?;
     let mut data = BcData::new(layout);
     let mut ok = 0;
@@ -464,8 +496,9 @@ fn nn_err(e: crate::nn::NnError) -> ExperimentError {
     }
 }
 
-/// The generalisation run (see the module docs). `progress` is told at every phase and
-/// after every cloning epoch; `cancel` stops it between iterations and epochs.
+/// The generalisation run (see the module docs). `progress` is told at every phase, as each
+/// placement's iLQG teacher or evaluation finishes (on the calling thread) and after every
+/// cloning epoch; `cancel` stops it between iterations and epochs.
 pub fn generalize(
     ctx: &TrialContext<'_>,
     opts: &GeneralizeOptions,
@@ -523,7 +556,14 @@ pub fn generalize(
         total: opts.train as u64,
         message: format!("iLQG on {} training placements", opts.train),
     });
-    let (train_data, teacher_ok) = collect(ctx, train_p, layout, cancel)?;
+    let (train_data, teacher_ok) = collect(ctx, train_p, layout, cancel, &mut |done| {
+        progress(GeneralizeProgress {
+            phase: "ilqg",
+            done,
+            total: opts.train as u64,
+            message: format!("iLQG: {done} of {} training placements done", opts.train),
+        })
+    })?;
     timings.ilqg_s = t0.elapsed().as_secs_f64();
     progress(GeneralizeProgress {
         phase: "ilqg",
@@ -540,7 +580,20 @@ pub fn generalize(
             total: opts.pretrain as u64,
             message: format!("iLQG on {} auxiliary placements", opts.pretrain),
         });
-        Some(collect(ctx, &aux.placements, layout, cancel)?.0)
+        Some(
+            collect(ctx, &aux.placements, layout, cancel, &mut |done| {
+                progress(GeneralizeProgress {
+                    phase: "pretrain",
+                    done,
+                    total: opts.pretrain as u64,
+                    message: format!(
+                        "iLQG: {done} of {} auxiliary placements done",
+                        opts.pretrain
+                    ),
+                })
+            })?
+            .0,
+        )
     } else {
         None
     };
@@ -596,12 +649,21 @@ pub fn generalize(
             total: n as u64,
             message: format!("{} from {n} placements", kind.name()),
         });
-        let placements: Vec<PlacementResult> = split
-            .placements
-            .par_iter()
-            .enumerate()
-            .map(|(i, p)| evaluate(ctx, net, p, &sim_cfg, i < opts.train))
-            .collect::<Result<_, _>>()?;
+        let indexed: Vec<(usize, &Placement)> = split.placements.iter().enumerate().collect();
+        let placements: Vec<PlacementResult> = par_map_counted(
+            &indexed,
+            |(i, p)| evaluate(ctx, net, p, &sim_cfg, *i < opts.train),
+            &mut |done| {
+                progress(GeneralizeProgress {
+                    phase: "evaluation",
+                    done,
+                    total: n as u64,
+                    message: format!("{} from {done} of {n} placements", kind.name()),
+                })
+            },
+        )
+        .into_iter()
+        .collect::<Result<_, _>>()?;
         let count = |s: Split| SplitCount {
             successes: placements
                 .iter()
