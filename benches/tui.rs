@@ -8,9 +8,14 @@ use std::time::Instant;
 use criterion::Criterion;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use fitbench::session::Store;
-use fitbench::tui::data::{IterRow, PlanData, TrainData};
-use fitbench::tui::views::{ParamEditor, render_plan, render_train};
+use fitbench::tui::data::{
+    GeneraliseData, GeneraliseSetup, IterRow, Placement, PlanData, PolicyResult, Split, TrainData,
+};
+use fitbench::tui::views::{
+    GeneraliseEditor, ParamEditor, render_generalise, render_plan, render_train,
+};
 use fitbench::tui::{App, Tab, on_key, render};
+use fitbench::workbench::Progress;
 use fitbench::workbench::{Action, Params};
 use nalgebra::Point3;
 use ratatui::Terminal;
@@ -149,6 +154,8 @@ fn main() {
         samples_mm: (0..5)
             .map(|s| curve(50.0 + s as f64, 15.0 + s as f64))
             .collect(),
+        cost_per_step: curve(0.3, 20.0),
+        eval_cost_per_step: curve(0.2, 25.0),
         dt: 0.05,
         success_mm: 2.0,
         live: false,
@@ -196,6 +203,61 @@ fn main() {
         b.iter(|| {
             term.draw(|f| render_train(f, f.area(), Some(&train), &editor))
                 .expect("draw");
+        })
+    });
+    // The Generalise screen with the paper's 30 placements and two policies, mid-run.
+    let gen_data = GeneraliseData {
+        placements: (0..30)
+            .map(|i| Placement {
+                x: 0.4 + 0.005 * i as f64,
+                y: 0.1 * ((i % 7) as f64 / 7.0),
+                roll: 0.0,
+                yaw: 0.0,
+                split: if i < 10 { Split::Train } else { Split::Test },
+                success: Some(i % 5 != 0),
+                final_distance_mm: Some(1.0),
+            })
+            .collect(),
+        placements_policy: "attention".into(),
+        results: ["attention", "mlp"]
+            .iter()
+            .map(|p| PolicyResult {
+                policy: p.to_string(),
+                train: (9, 10),
+                test: (16, 20),
+            })
+            .collect(),
+        rect: Some([[0.38, 0.56], [-0.01, 0.11]]),
+        teacher: (10, 10),
+        rejected: 3,
+    };
+    let setup = GeneraliseSetup::default();
+    let gen_job = (
+        "generalize train=10 test=20 policy=both".to_string(),
+        Some(Progress {
+            phase: "evaluation".into(),
+            done: 12,
+            total: 30,
+            message: "attention from 12 of 30 placements".into(),
+            train: None,
+        }),
+    );
+    c.bench_function("frame_generalise_160x48", |b| {
+        b.iter(|| {
+            term.draw(|f| {
+                render_generalise(
+                    f,
+                    f.area(),
+                    &GeneraliseEditor {
+                        setup: &setup,
+                        sel: 1,
+                        editing: None,
+                    },
+                    Some(&gen_data),
+                    Some(&gen_job),
+                )
+            })
+            .expect("draw");
         })
     });
     c.final_summary();

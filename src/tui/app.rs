@@ -9,14 +9,14 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use super::data::{GeneraliseSetup, PlanData, TaskInfo, TrainData};
+use super::data::{GeneraliseData, PlanData, TaskInfo, TrainData};
 use super::state::{Mode, UiCommand, UiState};
 use super::view3d::Camera;
 use super::views::{Header, ViewState};
 use crate::session::{RecordedSession, SessionError, SessionSummary, SessionWriter, Store};
 use crate::workbench::{
-    Action, JobEvent, JobHandle, Outcome, Progress, TaskState, TrainSnapshot, Workbench,
-    WorkbenchError,
+    Action, JobEvent, JobHandle, Outcome, Progress, TaskState, TrainCurves, TrainSnapshot,
+    Workbench, WorkbenchError,
 };
 
 /// A workbench action running as a job.
@@ -60,24 +60,121 @@ pub struct ReplayView {
     pub interrupted: bool,
     /// Each action as a command with its recorded outcome or error message.
     pub steps: Vec<(String, Result<Outcome, String>)>,
+    /// What each step's outcome plots, from the recorded outcomes alone (one per step).
+    pub plots: Vec<Option<ReplayPlot>>,
+}
+
+/// What a recorded outcome plots in an opened session.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplayPlot {
+    /// A `train`, `ilqg` or `eval`: the training's iterations up to it and the latest
+    /// iteration's curves, as the Train screen draws them.
+    Train(TrainData),
+    /// A `generalize`: the placements and Table III, as the Generalise screen draws them.
+    Generalise(GeneraliseData),
+}
+
+/// The plots of recorded outcomes `steps`: a training's iterations are gathered back over
+/// the `ilqg`s and `train`s of the session that make it up (each outcome says how many
+/// iterations the training had in all), the control period and the success threshold come
+/// from the latest `task` outcome before the step.
+pub fn replay_plots(steps: &[(String, Result<Outcome, String>)]) -> Vec<Option<ReplayPlot>> {
+    let outcome = |i: usize| steps[i].1.as_ref().ok();
+    let task_figures = |i: usize| {
+        (0..=i)
+            .rev()
+            .find_map(|j| match outcome(j) {
+                Some(Outcome::TaskLoaded(t)) => Some((t.dt, t.success_mm)),
+                _ => None,
+            })
+            .unwrap_or((0.05, 2.0))
+    };
+    // The training that step `i` ends: its iterations (oldest first) and its latest curves.
+    let training = |i: usize| -> Option<(String, Vec<crate::gps::TrainIteration>, TrainCurves)> {
+        let (method, total, curves) = (0..=i).rev().find_map(|j| match outcome(j) {
+            Some(Outcome::Trained(t)) => Some((
+                t.method.clone(),
+                t.total_iterations as usize,
+                t.curves.clone().unwrap_or_default(),
+            )),
+            // A plan starts the training afresh.
+            Some(Outcome::Planned(_)) | Some(Outcome::TaskLoaded(_)) => {
+                Some((String::new(), 0, TrainCurves::default()))
+            }
+            _ => None,
+        })?;
+        if total == 0 {
+            return None;
+        }
+        let mut parts = Vec::new();
+        let mut have = 0;
+        for j in (0..=i).rev() {
+            if let Some(Outcome::Trained(t)) = outcome(j) {
+                parts.push(&t.iterations);
+                have += t.iterations.len();
+                if have >= total || t.total_iterations as usize == t.iterations.len() {
+                    break;
+                }
+            }
+        }
+        let mut rows: Vec<_> = parts.into_iter().rev().flatten().cloned().collect();
+        rows.drain(..rows.len().saturating_sub(total));
+        Some((method, rows, curves))
+    };
+    (0..steps.len())
+        .map(|i| match outcome(i)? {
+            Outcome::Trained(t) if !t.iterations.is_empty() => {
+                let (method, iterations, curves) = training(i)?;
+                let (dt, success_mm) = task_figures(i);
+                Some(ReplayPlot::Train(TrainData::from_snapshot(
+                    &TrainSnapshot { iterations, curves },
+                    &method,
+                    dt,
+                    success_mm,
+                    false,
+                )))
+            }
+            Outcome::Evaluated(e) => {
+                let (_, iterations, _) = training(i).unwrap_or_default();
+                let (dt, success_mm) = task_figures(i);
+                Some(ReplayPlot::Train(TrainData::from_snapshot(
+                    &TrainSnapshot {
+                        iterations,
+                        curves: TrainCurves {
+                            eval_distance_mm: e.distance_mm.clone(),
+                            ..TrainCurves::default()
+                        },
+                    },
+                    &e.method,
+                    dt,
+                    success_mm,
+                    false,
+                )))
+            }
+            Outcome::Generalized(r) => Some(ReplayPlot::Generalise(GeneraliseData::from_report(r))),
+            _ => None,
+        })
+        .collect()
 }
 
 impl ReplayView {
     /// The recorded outcomes of `s`, read without recomputing anything.
     pub fn from_recorded(s: &RecordedSession) -> Result<ReplayView, SessionError> {
         let outcomes = s.outcomes()?;
+        let steps: Vec<_> = s
+            .records
+            .iter()
+            .map(|r| r.command.clone())
+            .zip(outcomes)
+            .collect();
         Ok(ReplayView {
             id: s.id.clone(),
             task: s.manifest.task.clone(),
             front: s.manifest.front.clone(),
             started: s.manifest.started.clone(),
             interrupted: s.interrupted(),
-            steps: s
-                .records
-                .iter()
-                .map(|r| r.command.clone())
-                .zip(outcomes)
-                .collect(),
+            plots: replay_plots(&steps),
+            steps,
         })
     }
 }
@@ -108,6 +205,8 @@ pub struct App {
     eval: Option<(String, Vec<f64>)>,
     /// The Train view's data must be rebuilt (a new `eval`, a new plan).
     train_dirty: bool,
+    /// The latest `generalize` outcome, as the Generalise screen draws it.
+    generalise: Option<GeneraliseData>,
     last: Option<String>,
     quit: bool,
 }
@@ -157,6 +256,7 @@ impl App {
             train_live: None,
             eval: None,
             train_dirty: false,
+            generalise: None,
             last: None,
             quit: false,
         }
@@ -329,6 +429,9 @@ impl App {
                 if let Outcome::Evaluated(e) = o {
                     self.eval = Some((e.method.clone(), e.distance_mm.clone()));
                     self.train_dirty = true;
+                }
+                if let Outcome::Generalized(r) = o {
+                    self.generalise = Some(GeneraliseData::from_report(r));
                 }
             }
             Err(e @ WorkbenchError::Cancelled { .. }) => {
@@ -572,18 +675,20 @@ impl App {
             self.train = match (&st.trainer, &self.eval) {
                 (Some(t), eval) => {
                     let mut snap = TrainSnapshot::of(t);
-                    if snap.eval_distance_mm.is_empty()
+                    if snap.curves.eval_distance_mm.is_empty()
                         && let Some((_, d)) = eval
                     {
-                        snap.eval_distance_mm = d.clone();
+                        snap.curves.eval_distance_mm = d.clone();
                     }
                     Some(self.train_data(&snap, gps_method_name(t.method), false))
                 }
                 (None, Some((method, d))) => Some(self.train_data(
                     &TrainSnapshot {
                         iterations: Vec::new(),
-                        eval_distance_mm: d.clone(),
-                        samples_distance_mm: Vec::new(),
+                        curves: TrainCurves {
+                            eval_distance_mm: d.clone(),
+                            ..TrainCurves::default()
+                        },
                     },
                     method,
                     false,
@@ -591,18 +696,29 @@ impl App {
                 (None, None) => None,
             };
         }
-        // The editor shows the workbench's parameters with the waiting `set`s applied.
+        // The editors show the workbench's parameters and task with the waiting `set`s and
+        // `task`s applied.
         let mut shown = st.params.clone();
+        let mut task = st.task.as_ref().map(|t| t.task.spec.name.clone());
         for a in self
             .job
             .iter()
             .map(|j| j.handle.action())
             .chain(self.queue.iter())
         {
-            if let Action::SetParam { name, value } = a {
-                let _ = shown.set(name, value);
+            match a {
+                Action::SetParam { name, value } => {
+                    let _ = shown.set(name, value);
+                }
+                Action::LoadTask { task: t } => task = Some(t.clone()),
+                _ => {}
             }
         }
+        if let Some(t) = task {
+            self.ui.generalise.task = t;
+        }
+        self.ui.generalise.seed = shown.seed;
+        self.ui.generalise.max_iterations = shown.max_iterations;
         self.ui.params = shown;
     }
 
@@ -666,12 +782,14 @@ impl App {
             sessions: &self.sessions,
             replay: self.replay.as_ref(),
             last: self.last.as_deref(),
-            generalise_setup: GeneraliseSetup {
-                task: task.map_or_else(|| "u_shape".to_string(), |t| t.task.spec.name.clone()),
-                seed: st.params.seed,
-                ..GeneraliseSetup::default()
-            },
-            generalise: None,
+            generalise_setup: self.ui.generalise.clone(),
+            generalise: self.generalise.as_ref(),
+            generalise_job: self.job.as_ref().and_then(|j| match j.handle.action() {
+                Action::Generalize { .. } => {
+                    Some((j.handle.action().to_string(), j.progress.clone()))
+                }
+                _ => None,
+            }),
         }
     }
 

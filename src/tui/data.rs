@@ -291,6 +291,11 @@ pub struct TrainData {
     pub distance_mm: Vec<f64>,
     /// The same for each noisy sample of the latest iteration.
     pub samples_mm: Vec<Vec<f64>>,
+    /// The cost of each step of the latest iteration, averaged over its noisy samples
+    /// (empty when there is none yet).
+    pub cost_per_step: Vec<f64>,
+    /// The cost of each step of the latest noise-free rollout.
+    pub eval_cost_per_step: Vec<f64>,
     /// Control period (s).
     pub dt: f64,
     /// Success threshold (mm).
@@ -311,8 +316,10 @@ impl TrainData {
         TrainData {
             method: method.to_string(),
             rows: s.iterations.iter().map(IterRow::from).collect(),
-            distance_mm: s.eval_distance_mm.clone(),
-            samples_mm: s.samples_distance_mm.clone(),
+            distance_mm: s.curves.eval_distance_mm.clone(),
+            samples_mm: s.curves.samples_distance_mm.clone(),
+            cost_per_step: s.curves.cost_per_step.clone(),
+            eval_cost_per_step: s.curves.eval_cost_per_step.clone(),
             dt,
             success_mm,
             live,
@@ -361,19 +368,69 @@ pub struct PolicyResult {
 }
 
 /// What the Generalise screen shows of a run: the placements (map) and the results table.
-/// The workbench has no generalisation action yet; wiring it in is filling this.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GeneraliseData {
-    /// Every placement of the run.
+    /// Every placement of the run, coloured by the outcome of the first policy's rollout.
     pub placements: Vec<Placement>,
+    /// The policy the placements' outcomes are of.
+    pub placements_policy: String,
     /// One row per policy evaluated.
     pub results: Vec<PolicyResult>,
+    /// The rectangle the placements were drawn from: x [lo, hi], y [lo, hi] (m, world).
+    pub rect: Option<[[f64; 2]; 2]>,
+    /// Training placements whose iLQG teacher succeeded, and how many there are.
+    pub teacher: (u64, u64),
+    /// Draws the planner rejected.
+    pub rejected: u64,
+}
+
+impl GeneraliseData {
+    /// The Generalise screen's data from a run's report (the workbench's `generalized`
+    /// outcome, live or recorded): the placements with the first policy's outcomes.
+    pub fn from_report(r: &crate::experiment::generalize::GeneralizeReport) -> GeneraliseData {
+        use crate::experiment::generalize::Split as S;
+        let first = r.results.first();
+        GeneraliseData {
+            placements: first.map_or_else(Vec::new, |p| {
+                p.placements
+                    .iter()
+                    .filter(|q| q.split != S::Pretrain)
+                    .map(|q| Placement {
+                        x: q.x,
+                        y: q.y,
+                        roll: q.roll,
+                        yaw: q.yaw,
+                        split: if q.split == S::Train {
+                            Split::Train
+                        } else {
+                            Split::Test
+                        },
+                        success: Some(q.success),
+                        final_distance_mm: Some(q.final_distance_mm),
+                    })
+                    .collect()
+            }),
+            placements_policy: first.map_or_else(String::new, |p| p.policy.clone()),
+            results: r
+                .results
+                .iter()
+                .map(|p| PolicyResult {
+                    policy: p.policy.clone(),
+                    train: (p.train.successes, p.train.total),
+                    test: (p.test.successes, p.test.total),
+                })
+                .collect(),
+            rect: Some([r.rect.x, r.rect.y]),
+            teacher: (r.teacher.successes, r.teacher.total),
+            rejected: r.rejected,
+        }
+    }
 }
 
 /// The parameters of a generalisation run as the Generalise screen lists them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneraliseSetup {
-    /// The task (built-in name or path).
+    /// The task (built-in name or path): the workbench's loaded task.
     pub task: String,
     /// Training placements.
     pub train: u64,
@@ -381,8 +438,10 @@ pub struct GeneraliseSetup {
     pub test: u64,
     /// `attention`, `mlp` or `both`.
     pub policy: String,
-    /// The seed the placements are drawn from.
+    /// The seed the placements are drawn from (the workbench's `seed`).
     pub seed: u64,
+    /// iLQG iterations at most per training placement (the workbench's `max_iterations`).
+    pub max_iterations: u64,
 }
 
 impl Default for GeneraliseSetup {
@@ -394,6 +453,7 @@ impl Default for GeneraliseSetup {
             test: 20,
             policy: "attention".into(),
             seed: 0,
+            max_iterations: 20,
         }
     }
 }

@@ -7,8 +7,9 @@ use nalgebra::Point3;
 use tui_input::Input;
 use tui_input::backend::crossterm::EventHandler;
 
+use super::data::GeneraliseSetup;
 use super::view3d::Camera;
-use crate::workbench::{Action, PARAMS, ParamKind, ParamValue, Params, command};
+use crate::workbench::{Action, PARAMS, ParamInfo, ParamKind, ParamValue, Params, command};
 
 /// The screens, in tab order (number keys 1 to 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,6 +66,8 @@ pub enum Mode {
     ConfirmQuit,
     /// Typing a value for the selected parameter of the Train screen's editor.
     EditParam,
+    /// Typing a value for the selected row of the Generalise screen's editor.
+    EditSetup,
 }
 
 /// A line for the message bar.
@@ -141,6 +144,14 @@ pub struct UiState {
     pub params: Params,
     /// The selected row of the parameter editor (an index into [`PARAMS`]).
     pub param_sel: usize,
+    /// The generalisation run as the Generalise screen's editor shows it: `train`, `test`
+    /// and `policy` are the editor's own (they become the `generalize` action's arguments
+    /// when `g` issues it); the application mirrors `task`, `seed` and `max_iterations` from
+    /// the workbench (with the queued `set`s applied).
+    pub generalise: GeneraliseSetup,
+    /// The selected row of the Generalise screen's editor (an index into
+    /// [`generalise_rows`]).
+    pub gen_sel: usize,
 }
 
 impl Default for UiState {
@@ -167,6 +178,8 @@ impl Default for UiState {
             read_only: false,
             params: Params::default(),
             param_sel: 0,
+            generalise: GeneraliseSetup::default(),
+            gen_sel: 0,
         }
     }
 }
@@ -199,7 +212,7 @@ impl UiState {
             Mode::Command => "Enter run  Tab complete  Up/Down history  Esc close",
             Mode::Help => "any key closes the help",
             Mode::ConfirmQuit => "a job is running: y quit (cancels it)  any other key stays",
-            Mode::EditParam => "type the value  Enter set  Esc leave it as it is",
+            Mode::EditParam | Mode::EditSetup => "type the value  Enter set  Esc leave it as it is",
             Mode::Normal => match self.tab {
                 Tab::Task => {
                     "1-5/Tab screens  s next start  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
@@ -210,7 +223,9 @@ impl UiState {
                 Tab::Train => {
                     "↑↓ ←→ Enter edit params  r train  n iterate  e eval  x cancel  ? help  q quit"
                 }
-                Tab::Generalise => "1-5/Tab screens  g generalise  : command  ? help  q quit",
+                Tab::Generalise => {
+                    "↑↓ ←→ Enter edit the run  g generalise  x cancel  1-5 screens  ? help  q quit"
+                }
                 Tab::Sessions if self.replay_len > 0 => {
                     "Left/Right step  Home/End  Esc close  v verify  : command  ? help  q quit"
                 }
@@ -261,8 +276,24 @@ impl UiState {
                 ),
             ],
             Tab::Generalise => &[
-                ("g", "start the generalisation run (not available yet)"),
-                (":set seed N", "the seed the placements are drawn from"),
+                ("Up/Down, k j", "select a row of the run's editor"),
+                (
+                    "Left/Right, h l",
+                    "step it down, up (task and policy cycle); Shift: 10 steps",
+                ),
+                (
+                    "Enter",
+                    "type a value for it (a task: a built-in name or a task.toml)",
+                ),
+                (
+                    "g",
+                    "start the run: generalize train=N test=N policy=P (a job)",
+                ),
+                ("x, Esc", "cancel the run"),
+                (
+                    "task, seed, iters",
+                    "are the workbench's: changing one issues task or set",
+                ),
             ],
             Tab::Sessions if self.replay_len > 0 => &[
                 ("Left/Right, h l", "the previous, next recorded action"),
@@ -326,6 +357,7 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         }
         Mode::Command => command_key(ui, key),
         Mode::EditParam => edit_key(ui, key),
+        Mode::EditSetup => setup_edit_key(ui, key),
         Mode::Normal => normal_key(ui, key),
     }
 }
@@ -473,12 +505,7 @@ fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     match ui.tab {
         Tab::Task | Tab::Plan => view_key(ui, key),
         Tab::Train => train_key(ui, key),
-        Tab::Generalise => {
-            if key.code == KeyCode::Char('g') {
-                ui.error("not available yet: the workbench has no `generalize` action (issue 7)");
-            }
-            Vec::new()
-        }
+        Tab::Generalise => generalise_key(ui, key),
         Tab::Sessions => sessions_key(ui, key),
     }
 }
@@ -683,6 +710,205 @@ fn real_step(x: f64, min: f64, max: f64, up: bool) -> f64 {
         min
     } else {
         rounded.min(max)
+    }
+}
+
+/// The task row of the Generalise screen's editor: a built-in task (a path is typed with
+/// Enter). The workbench's: a change loads the task with `task NAME`.
+pub const GEN_TASK: ParamInfo = ParamInfo {
+    name: "task",
+    unit: "-",
+    kind: ParamKind::Choice {
+        choices: crate::task::BUILTIN_TASKS,
+        default: "u_shape",
+    },
+    doc: "the task the run is on: the workbench's (a change loads it with `task NAME`); Enter types a built-in name or the path of a task.toml",
+};
+
+/// The training placements row of the Generalise screen's editor (the range of the
+/// command language's `generalize train=N`).
+pub const GEN_TRAIN: ParamInfo = ParamInfo {
+    name: "train",
+    unit: "placements",
+    kind: ParamKind::Integer {
+        min: 1,
+        max: 1000,
+        default: 10,
+    },
+    doc: "training placements: an iLQG teacher on each, cloned into the network (the paper: 10)",
+};
+
+/// The test placements row of the Generalise screen's editor (`generalize test=N`).
+pub const GEN_TEST: ParamInfo = ParamInfo {
+    name: "test",
+    unit: "placements",
+    kind: ParamKind::Integer {
+        min: 0,
+        max: 1000,
+        default: 20,
+    },
+    doc: "test placements: unseen in training, only the network runs there (the paper: 20)",
+};
+
+/// The policy row of the Generalise screen's editor (`generalize policy=P`).
+pub const GEN_POLICY: ParamInfo = ParamInfo {
+    name: "policy",
+    unit: "-",
+    kind: ParamKind::Choice {
+        choices: &["attention", "mlp", "both"],
+        default: "attention",
+    },
+    doc: "the network cloned and evaluated: the attention network, the MLP, or both (Table III's columns)",
+};
+
+fn workbench_row(name: &str) -> &'static ParamInfo {
+    PARAMS.iter().find(|p| p.name == name).unwrap_or(&PARAMS[0])
+}
+
+/// The rows of the Generalise screen's editor, in order: the task, the run's own train, test
+/// and policy, and the workbench's seed and max_iterations (iLQG iterations per placement).
+pub fn generalise_rows() -> [&'static ParamInfo; 6] {
+    [
+        &GEN_TASK,
+        &GEN_TRAIN,
+        &GEN_TEST,
+        &GEN_POLICY,
+        workbench_row("seed"),
+        workbench_row("max_iterations"),
+    ]
+}
+
+/// The value row `i` of the Generalise screen's editor shows.
+pub fn generalise_value(ui: &UiState, i: usize) -> ParamValue {
+    let rows = generalise_rows();
+    let g = &ui.generalise;
+    match rows[i.min(rows.len() - 1)].name {
+        "task" => ParamValue::Choice(g.task.clone()),
+        "train" => ParamValue::Integer(g.train),
+        "test" => ParamValue::Integer(g.test),
+        "policy" => ParamValue::Choice(g.policy.clone()),
+        name => ui.params.get(name).unwrap_or(ParamValue::Integer(0)),
+    }
+}
+
+/// The `generalize` action the Generalise screen's editor describes.
+pub fn generalise_action(ui: &UiState) -> Action {
+    Action::Generalize {
+        train: ui.generalise.train,
+        test: ui.generalise.test,
+        policy: ui.generalise.policy.clone(),
+    }
+}
+
+/// The Generalise screen: the run's editor and `g`.
+fn generalise_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+    let rows = generalise_rows();
+    let sel = ui.gen_sel.min(rows.len() - 1);
+    match key.code {
+        KeyCode::Up | KeyCode::Char('k') => ui.gen_sel = sel.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => ui.gen_sel = (sel + 1).min(rows.len() - 1),
+        KeyCode::Home => ui.gen_sel = 0,
+        KeyCode::End => ui.gen_sel = rows.len() - 1,
+        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
+            let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
+            let info = rows[sel];
+            let current = generalise_value(ui, sel);
+            let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
+            if next == current {
+                ui.info(format!(
+                    "{} is at the {} of {}",
+                    info.name,
+                    if up { "top" } else { "bottom" },
+                    info.range()
+                ));
+                return Vec::new();
+            }
+            return set_generalise(ui, info.name, next);
+        }
+        KeyCode::Enter => {
+            let text = generalise_value(ui, sel).to_string();
+            ui.set_input(&text);
+            ui.mode = Mode::EditSetup;
+        }
+        KeyCode::Char('g') => return vec![UiCommand::Apply(generalise_action(ui))],
+        _ => {}
+    }
+    Vec::new()
+}
+
+/// A new value for a row of the Generalise screen's editor: the run's own rows change the
+/// editor (the action `g` issues carries them); the task and the workbench's parameters
+/// issue `task NAME` or `set NAME VALUE`.
+fn set_generalise(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
+    let g = &mut ui.generalise;
+    match (name, value) {
+        ("task", ParamValue::Choice(task)) => {
+            g.task = task.clone();
+            vec![UiCommand::Apply(Action::LoadTask { task })]
+        }
+        ("train", ParamValue::Integer(n)) => {
+            g.train = n;
+            ui.info(format!("the run: {n} training placements (g starts it)"));
+            Vec::new()
+        }
+        ("test", ParamValue::Integer(n)) => {
+            g.test = n;
+            ui.info(format!("the run: {n} test placements (g starts it)"));
+            Vec::new()
+        }
+        ("policy", ParamValue::Choice(p)) => {
+            ui.info(format!("the run: policy {p} (g starts it)"));
+            ui.generalise.policy = p;
+            Vec::new()
+        }
+        (name, value) => set_param(ui, name, value),
+    }
+}
+
+/// Typing a value for a row of the Generalise screen's editor: Enter checks its range and
+/// applies it (a task is any name or path: the workbench checks it when it loads it).
+fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    match key.code {
+        KeyCode::Esc => {
+            ui.mode = Mode::Normal;
+            ui.input.reset();
+            Vec::new()
+        }
+        KeyCode::Enter => {
+            let rows = generalise_rows();
+            let sel = ui.gen_sel.min(rows.len() - 1);
+            let info = rows[sel];
+            let text = ui.input.value().trim().to_string();
+            let parsed = if info.name == "task" {
+                if text.is_empty() {
+                    ui.error("task: type a built-in name (peg, gear, u_shape) or a task.toml path");
+                    return Vec::new();
+                }
+                Ok(ParamValue::Choice(text))
+            } else {
+                info.parse_value(&text)
+            };
+            match parsed {
+                Ok(v) => {
+                    ui.mode = Mode::Normal;
+                    ui.input.reset();
+                    if generalise_value(ui, sel) == v {
+                        ui.info(format!("{} is {v} already", info.name));
+                        return Vec::new();
+                    }
+                    set_generalise(ui, info.name, v)
+                }
+                Err(e) => {
+                    ui.error(e.to_string());
+                    Vec::new()
+                }
+            }
+        }
+        _ => {
+            ui.input.handle_event(&Event::Key(key));
+            Vec::new()
+        }
     }
 }
 

@@ -11,15 +11,15 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Context, Line as CLine, Points};
 use ratatui::widgets::{
-    Axis, Block, Borders, Cell, Chart, Clear, Dataset, GraphType, Paragraph, Row, Table,
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Row, Table,
     TableState, Tabs, Wrap,
 };
 
-use super::app::ReplayView;
+use super::app::{ReplayPlot, ReplayView};
 use super::data::{
     GeneraliseData, GeneraliseSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
 };
-use super::state::{Mode, Tab, UiState};
+use super::state::{Mode, Tab, UiState, generalise_rows};
 use super::view3d::{Camera, Edge};
 use crate::session::SessionSummary;
 use crate::workbench::{Outcome, PARAMS, ParamInfo, ParamKind, Params, Progress, command};
@@ -68,6 +68,8 @@ pub struct ViewState<'a> {
     pub generalise_setup: GeneraliseSetup,
     /// A generalisation run's results, once the workbench has some.
     pub generalise: Option<&'a GeneraliseData>,
+    /// The running `generalize` action and its latest progress.
+    pub generalise_job: Option<(String, Option<Progress>)>,
 }
 
 const FIXED: Color = Color::Gray;
@@ -124,9 +126,13 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
         Tab::Generalise => render_generalise(
             frame,
             body,
-            &v.generalise_setup,
+            &GeneraliseEditor {
+                setup: &v.generalise_setup,
+                sel: v.ui.gen_sel,
+                editing: (v.ui.mode == Mode::EditSetup).then_some(&v.ui.input),
+            },
             v.generalise,
-            v.header.job.as_ref().and_then(|j| j.1.as_ref()),
+            v.generalise_job.as_ref(),
         ),
         Tab::Sessions => match v.replay {
             Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
@@ -226,14 +232,25 @@ fn render_message(frame: &mut Frame, area: Rect, v: &ViewState) {
 }
 
 fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
-    if matches!(ui.mode, Mode::Command | Mode::EditParam) {
+    if matches!(ui.mode, Mode::Command | Mode::EditParam | Mode::EditSetup) {
         let edit_prefix;
-        let prefix = if ui.mode == Mode::EditParam {
-            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
-            edit_prefix = format!("set {} = ", info.name);
-            edit_prefix.as_str()
-        } else {
-            ":"
+        let prefix = match ui.mode {
+            Mode::EditParam => {
+                let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+                edit_prefix = format!("set {} = ", info.name);
+                edit_prefix.as_str()
+            }
+            Mode::EditSetup => {
+                let rows = generalise_rows();
+                let info = rows[ui.gen_sel.min(rows.len() - 1)];
+                edit_prefix = match info.name {
+                    "task" => "task ".to_string(),
+                    "train" | "test" | "policy" => format!("generalize {}=", info.name),
+                    n => format!("set {n} = "),
+                };
+                edit_prefix.as_str()
+            }
+            _ => ":",
         };
         let plen = prefix.chars().count() as u16;
         let width = area.width.saturating_sub(plen) as usize;
@@ -807,9 +824,10 @@ fn decade_labels(lo: i32, hi: i32) -> Vec<Line<'static>> {
         .collect()
 }
 
-/// The training: a summary line, the cost per iteration, the distance to the goal over time
-/// of the samples and of the noise-free rollout with the success line (log scale), and the
-/// iterations table.
+/// The training: a summary line, the cost per iteration, the cost per time step of the latest
+/// iteration (the samples' mean and the noise-free rollout), the distance to the goal over
+/// time of the samples and of the noise-free rollout with the success line (log scale), and
+/// the iterations table.
 pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     let table_h = (t.rows.len() as u16 + 3).min(area.height / 3).max(4);
     let [summary, charts, table] = Layout::vertical([
@@ -851,10 +869,17 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     }
     frame.render_widget(Paragraph::new(Line::from(spans)), summary);
 
-    let [cost_area, dist_area] = if charts.width >= 90 {
+    // Wide: the two cost charts stacked beside the distances; narrow: side by side above them.
+    let wide_charts = charts.width >= 90;
+    let [costs, dist_area] = if wide_charts {
         Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(charts)
     } else {
         Layout::vertical([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(charts)
+    };
+    let [cost_area, step_area] = if wide_charts {
+        Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(costs)
+    } else {
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(costs)
     };
 
     let cost: Vec<(f64, f64)> = t
@@ -877,7 +902,11 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
                 .style(Style::new().fg(ACCENT))
                 .data(&cost),
         ])
-        .block(Block::bordered().title(" cost per iteration "))
+        .block(Block::bordered().title(if cost_area.width >= 30 {
+            " cost per iteration "
+        } else {
+            " cost/iter "
+        }))
         .x_axis(
             Axis::default()
                 .title("iter")
@@ -890,6 +919,64 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
                 .labels(axis_labels(clo, chi, |x| format!("{x:.2}"))),
         ),
         cost_area,
+    );
+
+    // The cost of every step of the latest iteration: the samples' mean (what the iteration
+    // optimised) and the new controller's noise-free rollout.
+    let per_step = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .map(|(i, c)| (i as f64 * t.dt, *c))
+            .collect()
+    };
+    let samples_cost = per_step(&t.cost_per_step);
+    let eval_cost = per_step(&t.eval_cost_per_step);
+    let (slo, shi) = range(samples_cost.iter().chain(&eval_cost).map(|p| p.1));
+    let steps_c = t.cost_per_step.len().max(t.eval_cost_per_step.len());
+    let tmax_c = (steps_c.max(2) - 1) as f64 * t.dt;
+    let step_title = if step_area.width >= 44 {
+        vec![
+            Span::raw(" cost per step, latest iteration: "),
+            Span::styled("samples", Style::new().fg(Color::Blue)),
+            Span::raw(" "),
+            Span::styled("noise-free", Style::new().fg(START)),
+            Span::raw(" "),
+        ]
+    } else {
+        vec![
+            Span::raw(" cost/step: "),
+            Span::styled("mean", Style::new().fg(Color::Blue)),
+            Span::raw(" "),
+            Span::styled("eval", Style::new().fg(START)),
+            Span::raw(" "),
+        ]
+    };
+    frame.render_widget(
+        Chart::new(vec![
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(Color::Blue))
+                .data(&samples_cost),
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(START))
+                .data(&eval_cost),
+        ])
+        .block(Block::bordered().title(Line::from(step_title)))
+        .x_axis(
+            Axis::default()
+                .title("t (s)")
+                .bounds([0.0, tmax_c])
+                .labels(axis_labels(0.0, tmax_c, |x| format!("{x:.1}"))),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([slo, shi])
+                .labels(axis_labels(slo, shi, |x| format!("{x:.2}"))),
+        ),
+        step_area,
     );
 
     // Distances on a log scale: the 2 mm line sits where the eye can tell 1.9 from 2.1 mm
@@ -1049,92 +1136,270 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     );
 }
 
-/// The Generalise screen: the run's parameters and its progress on the left; a top-down map
-/// of the placements coloured by split and outcome, and the results table like the paper's
-/// Table III. Without `data` it says that the run is not available yet.
+/// The Generalise screen's editor as the view draws it.
+pub struct GeneraliseEditor<'a> {
+    /// The run's parameters (train, test, policy; the workbench's task, seed, iterations).
+    pub setup: &'a GeneraliseSetup,
+    /// The selected row (an index into [`generalise_rows`]).
+    pub sel: usize,
+    /// The value being typed for the selected row, if one is.
+    pub editing: Option<&'a Input>,
+}
+
+/// The phases of a generalisation run in order, as its progress names them.
+pub const GENERALISE_PHASES: [&str; 5] =
+    ["placements", "ilqg", "pretrain", "cloning", "evaluation"];
+
+/// The Generalise screen: on the left the run's editor and, while it runs, a gauge of the
+/// current phase and the phases done; on the right a top-down map of the placements coloured
+/// by split and outcome, and the results table like the paper's Table III. `job` is the
+/// running `generalize` action and its latest progress.
 pub fn render_generalise(
+    frame: &mut Frame,
+    area: Rect,
+    ed: &GeneraliseEditor,
+    data: Option<&GeneraliseData>,
+    job: Option<&(String, Option<Progress>)>,
+) {
+    let left_w = (area.width * 2 / 5).clamp(30.min(area.width), 48);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
+    let rows = generalise_rows();
+    let table_h = (rows.len() as u16 + 3).min(left.height);
+    let [editor, rest] =
+        Layout::vertical([Constraint::Length(table_h), Constraint::Min(0)]).areas(left);
+    render_generalise_editor(frame, editor, ed);
+
+    let dim = Style::new().fg(Color::DarkGray);
+    let sel = ed.sel.min(rows.len() - 1);
+    let p = rows[sel];
+    let doc = vec![
+        Line::from(vec![
+            Span::styled(p.name, Style::new().fg(ACCENT).add_modifier(Modifier::BOLD)),
+            Span::raw(format!(" in {}", compact_range(p))),
+        ]),
+        Line::styled(p.doc, dim),
+    ];
+    let doc_h = if rest.height >= 14 { 5 } else { 3 }.min(rest.height);
+    let [doc_area, run_area] =
+        Layout::vertical([Constraint::Length(doc_h), Constraint::Min(0)]).areas(rest);
+    frame.render_widget(Paragraph::new(doc).wrap(Wrap { trim: true }), doc_area);
+    render_generalise_run(frame, run_area, ed.setup, data, job);
+    render_generalise_results(frame, right, data);
+}
+
+/// The rows of the run's editor: name, value (the typed text while editing), unit and range.
+fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor) {
+    let rows = generalise_rows();
+    let sel = ed.sel.min(rows.len() - 1);
+    let wide = area.width >= 44;
+    let s = ed.setup;
+    let value = |name: &str| match name {
+        "task" => s.task.clone(),
+        "train" => s.train.to_string(),
+        "test" => s.test.to_string(),
+        "policy" => s.policy.clone(),
+        "seed" => s.seed.to_string(),
+        "max_iterations" => s.max_iterations.to_string(),
+        _ => String::new(),
+    };
+    let table_rows = rows.iter().enumerate().map(|(i, p)| {
+        let v = match ed.editing {
+            Some(input) if i == sel => Cell::from(format!("{}▏", input.value()))
+                .style(Style::new().fg(Color::Black).bg(START)),
+            _ => Cell::from(value(p.name)),
+        };
+        let mut cells = vec![Cell::from(p.name), v];
+        if wide {
+            cells.push(Cell::from(p.unit).style(Style::new().fg(Color::DarkGray)));
+        }
+        Row::new(cells)
+    });
+    let mut widths = vec![Constraint::Length(14), Constraint::Min(8)];
+    let mut header = vec!["run", "value"];
+    if wide {
+        widths.push(Constraint::Length(10));
+        header.push("unit");
+    }
+    let mut st = TableState::default().with_selected(Some(sel));
+    frame.render_stateful_widget(
+        Table::new(table_rows, widths)
+            .column_spacing(1)
+            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+            .highlight_symbol("▸")
+            .block(Block::bordered().title(if area.width >= 40 {
+                " generalisation run (Enter edits, ←→ steps) "
+            } else {
+                " generalisation run "
+            })),
+        area,
+        &mut st,
+    );
+}
+
+/// The run's state: while it runs, the current phase's gauge and the phases done; else the
+/// command `g` issues and the latest run's teachers.
+fn render_generalise_run(
     frame: &mut Frame,
     area: Rect,
     setup: &GeneraliseSetup,
     data: Option<&GeneraliseData>,
-    progress: Option<&Progress>,
+    job: Option<&(String, Option<Progress>)>,
 ) {
-    let left_w = (area.width * 2 / 5).clamp(30.min(area.width), 44);
-    let [left, right] =
-        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
-    let results_h = (data.map_or(1, |d| d.results.len().max(1)) as u16 + 3).min(area.height / 2);
-    let [map, results] =
-        Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(right);
-
+    if area.height < 3 {
+        return;
+    }
     let dim = Style::new().fg(Color::DarkGray);
-    let kv = |k: &str, v: String| {
-        Line::from(vec![
-            Span::styled(format!("{k:<18}"), Style::new().fg(ACCENT)),
-            Span::raw(v),
-        ])
-    };
-    let mut lines = vec![
-        kv("task", setup.task.clone()),
-        kv("train placements", setup.train.to_string()),
-        kv("test placements", setup.test.to_string()),
-        kv("policy", setup.policy.clone()),
-        kv("seed", setup.seed.to_string()),
-        Line::raw(""),
-    ];
-    match (data, progress) {
-        (_, Some(p)) => {
-            lines.push(Line::raw(format!("{} {}/{}", p.phase, p.done, p.total)));
-            lines.push(Line::raw(bar(
-                p.done,
-                p.total,
-                left.width.saturating_sub(4) as usize,
-            )));
-            lines.push(Line::styled(p.message.clone(), dim));
-        }
-        (Some(_), None) => lines.push(Line::raw("the latest run's results")),
-        (None, None) => {
+    let block = Block::bordered().title(" run ");
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let mut lines = Vec::new();
+    match job {
+        Some((action, progress)) => {
             lines.push(Line::styled(
-                "not available yet",
+                format!("▶ {action}"),
                 Style::new().fg(START).add_modifier(Modifier::BOLD),
             ));
-            lines.push(Line::raw(
-                "the workbench has no `generalize` action yet (issue 7: the attention policy). Once it has, g starts the run: iLQG on the training placements, cloning into the network, one rollout from every placement.",
-            ));
+            let current = progress
+                .as_ref()
+                .and_then(|p| GENERALISE_PHASES.iter().position(|x| *x == p.phase));
+            let [head, gauge, rest] = Layout::vertical([
+                Constraint::Length(1),
+                Constraint::Length(1),
+                Constraint::Min(0),
+            ])
+            .areas(inner);
+            frame.render_widget(Paragraph::new(lines), head);
+            let (ratio, label) = match progress {
+                Some(p) => (
+                    if p.total == 0 {
+                        0.0
+                    } else {
+                        (p.done as f64 / p.total as f64).clamp(0.0, 1.0)
+                    },
+                    format!("{} {}/{}", p.phase, p.done, p.total),
+                ),
+                None => (0.0, "starting".to_string()),
+            };
+            frame.render_widget(
+                Gauge::default()
+                    .gauge_style(Style::new().fg(ACCENT).bg(Color::DarkGray))
+                    .use_unicode(true)
+                    .ratio(ratio)
+                    .label(label),
+                gauge,
+            );
+            let mut more: Vec<Line> = GENERALISE_PHASES
+                .iter()
+                .enumerate()
+                .map(|(i, ph)| match current {
+                    Some(c) if i < c => Line::from(vec![
+                        Span::styled("✓ ", Style::new().fg(GOAL)),
+                        Span::raw(*ph),
+                    ]),
+                    Some(c) if i == c => Line::from(vec![
+                        Span::styled("▶ ", Style::new().fg(START)),
+                        Span::styled(*ph, Style::new().add_modifier(Modifier::BOLD)),
+                    ]),
+                    _ => Line::styled(format!("· {ph}"), dim),
+                })
+                .collect();
+            if let Some(p) = progress
+                && !p.message.is_empty()
+            {
+                more.push(Line::styled(p.message.clone(), dim));
+            }
+            frame.render_widget(Paragraph::new(more).wrap(Wrap { trim: true }), rest);
+            return;
+        }
+        None => {
+            lines.push(Line::from(vec![
+                Span::styled("g ", Style::new().fg(ACCENT)),
+                Span::raw(format!(
+                    "generalize train={} test={} policy={}",
+                    setup.train, setup.test, setup.policy
+                )),
+            ]));
+            match data {
+                Some(d) => {
+                    lines.push(Line::raw(format!(
+                        "latest run: iLQG teachers {}/{}, {} draws rejected",
+                        d.teacher.0, d.teacher.1, d.rejected
+                    )));
+                }
+                None => lines.push(Line::styled(
+                    "iLQG on the training placements, cloning into the network, then one noise-free rollout from every placement",
+                    dim,
+                )),
+            }
         }
     }
-    frame.render_widget(
-        Paragraph::new(lines)
-            .wrap(Wrap { trim: true })
-            .block(Block::bordered().title(" generalisation run ")),
-        left,
-    );
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
+}
+
+/// The map of the placements and Table III (the Generalise screen's right side; an opened
+/// session draws a recorded run with it too).
+pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&GeneraliseData>) {
+    let results_h = (data.map_or(1, |d| d.results.len().max(1)) as u16 + 3).min(area.height / 2);
+    let [map, results] =
+        Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(area);
+    let dim = Style::new().fg(Color::DarkGray);
 
     // The map: x, y of every placement on the table, train ■ and test ●, green a success,
-    // red a failure, grey not run yet.
+    // red a failure, grey not run yet; the rectangle they were drawn from.
     let placements = data.map_or(&[][..], |d| &d.placements[..]);
-    if placements.is_empty() {
+    let rect = data.and_then(|d| d.rect);
+    if placements.is_empty() && rect.is_none() {
         frame.render_widget(
-            Paragraph::new(Span::styled("no placements: no run yet", dim))
+            Paragraph::new(Span::styled("no placements yet: a run draws them (g)", dim))
                 .block(Block::bordered().title(" placements, top-down (x, y) ")),
             map,
         );
     } else {
-        let (xlo, xhi) = range(placements.iter().map(|p| p.x));
-        let (ylo, yhi) = range(placements.iter().map(|p| p.y));
-        let pad = 0.05 * (xhi - xlo).max(yhi - ylo);
+        let xs = placements
+            .iter()
+            .map(|p| p.x)
+            .chain(rect.iter().flat_map(|r| r[0]));
+        let ys = placements
+            .iter()
+            .map(|p| p.y)
+            .chain(rect.iter().flat_map(|r| r[1]));
+        let (xlo, xhi) = range(xs);
+        let (ylo, yhi) = range(ys);
+        let (cx, cy) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0);
+        let half = 0.55 * (xhi - xlo).max(yhi - ylo);
+        let inner = Block::bordered().inner(map);
+        let (xh, yh) = bounds(inner, half);
+        let policy = data.map_or("", |d| d.placements_policy.as_str());
+        let title = if map.width >= 60 {
+            format!(" placements, top-down: x {xlo:.2}–{xhi:.2} m, y {ylo:.2}–{yhi:.2} m ")
+        } else {
+            " placements, top-down (x, y) ".to_string()
+        };
+        let legend = if map.width >= 56 {
+            format!(" ■ train  ● test  green success, red failure ({policy}) ")
+        } else {
+            " ■ train ● test ".to_string()
+        };
         frame.render_widget(
             Canvas::default()
-                .block(
-                    Block::bordered()
-                        .title(format!(
-                            " placements, top-down: x {xlo:.2}–{xhi:.2} m, y {ylo:.2}–{yhi:.2} m "
-                        ))
-                        .title_bottom(" ■ train  ● test  green success, red failure "),
-                )
+                .block(Block::bordered().title(title).title_bottom(legend))
                 .marker(Marker::Braille)
-                .x_bounds([xlo - pad, xhi + pad])
-                .y_bounds([ylo - pad, yhi + pad])
+                .x_bounds([cx - xh, cx + xh])
+                .y_bounds([cy - yh, cy + yh])
                 .paint(move |ctx| {
+                    if let Some([[x0, x1], [y0, y1]]) = rect {
+                        for (a, b, c, d) in [
+                            (x0, y0, x1, y0),
+                            (x1, y0, x1, y1),
+                            (x1, y1, x0, y1),
+                            (x0, y1, x0, y0),
+                        ] {
+                            ctx.draw(&CLine::new(a, b, c, d, Color::DarkGray));
+                        }
+                    }
+                    ctx.layer();
                     for p in placements {
                         let color = match p.success {
                             Some(true) => GOAL,
@@ -1172,15 +1437,7 @@ pub fn render_generalise(
                 ])
             })
             .collect(),
-        _ => vec![
-            Row::new(vec![
-                setup.policy.clone(),
-                "-".into(),
-                "-".into(),
-                "-".into(),
-            ])
-            .style(dim),
-        ],
+        _ => vec![Row::new(vec!["-", "-", "-", "-"]).style(dim)],
     };
     frame.render_widget(
         Table::new(
@@ -1297,6 +1554,7 @@ pub fn render_replay(frame: &mut Frame, area: Rect, r: &ReplayView, pos: usize) 
         left,
         &mut st,
     );
+    let plot = r.plots.get(pos).and_then(Option::as_ref);
     let mut lines = vec![Line::styled(
         format!("opened by `{}` at {}", r.front, short_time(&r.started)),
         Style::new().fg(Color::DarkGray),
@@ -1310,10 +1568,20 @@ pub fn render_replay(frame: &mut Frame, area: Rect, r: &ReplayView, pos: usize) 
             Ok(o) => {
                 lines.push(Line::raw(o.summary()));
                 lines.push(Line::styled(
-                    format!("kind {}", o.kind()),
+                    format!(
+                        "kind {}{}",
+                        o.kind(),
+                        if plot.is_some() {
+                            " · plotted from the record, nothing recomputed"
+                        } else {
+                            ""
+                        }
+                    ),
                     Style::new().fg(Color::DarkGray),
                 ));
-                lines.extend(outcome_fields(o));
+                if plot.is_none() {
+                    lines.extend(outcome_fields(o));
+                }
             }
             Err(e) => lines.push(Line::styled(
                 format!("error: {e}"),
@@ -1321,23 +1589,62 @@ pub fn render_replay(frame: &mut Frame, area: Rect, r: &ReplayView, pos: usize) 
             )),
         }
     }
-    frame.render_widget(
-        Paragraph::new(lines)
-            .wrap(Wrap { trim: false })
-            .block(Block::bordered().title(format!(
-                " recorded outcome {}/{} ",
-                pos + 1,
-                r.steps.len()
-            ))),
-        right,
-    );
+    let block =
+        Block::bordered().title(format!(" recorded outcome {}/{} ", pos + 1, r.steps.len()));
+    match plot {
+        None => frame.render_widget(
+            Paragraph::new(lines)
+                .wrap(Wrap { trim: false })
+                .block(block),
+            right,
+        ),
+        Some(plot) => {
+            let inner = block.inner(right);
+            frame.render_widget(block, right);
+            let head_h = (lines.len() as u16 + 1).min(inner.height / 3).max(1);
+            let [head, body] =
+                Layout::vertical([Constraint::Length(head_h), Constraint::Min(0)]).areas(inner);
+            frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), head);
+            match plot {
+                ReplayPlot::Train(t) => render_training(frame, body, t),
+                ReplayPlot::Generalise(g) => render_generalise_results(frame, body, Some(g)),
+            }
+        }
+    }
 }
 
+/// The outcome's numbers by path, a long list of numbers (a curve) as one line: its length,
+/// first and last values.
 fn outcome_fields(o: &Outcome) -> Vec<Line<'static>> {
-    o.scalar_fields()
-        .into_iter()
-        .map(|(k, v)| Line::raw(format!("  {k} = {v}")))
-        .collect()
+    let fields = o.scalar_fields();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < fields.len() {
+        let (k, v) = &fields[i];
+        // `distance_mm[0]`, `distance_mm[1]`, ...: a run of one array's elements.
+        if let Some(base) = k.strip_suffix("[0]") {
+            let n = fields[i..]
+                .iter()
+                .take_while(|(k2, _)| {
+                    k2.strip_prefix(base)
+                        .and_then(|r| r.strip_prefix('['))
+                        .and_then(|r| r.strip_suffix(']'))
+                        .is_some_and(|d| d.bytes().all(|b| b.is_ascii_digit()))
+                })
+                .count();
+            if n > 6 {
+                out.push(Line::raw(format!(
+                    "  {base} = [{v}, ..., {}] ({n} values)",
+                    fields[i + n - 1].1
+                )));
+                i += n;
+                continue;
+            }
+        }
+        out.push(Line::raw(format!("  {k} = {v}")));
+        i += 1;
+    }
+    out
 }
 
 /// Project helper for tests and benches: where a world point lands in view coordinates.

@@ -369,3 +369,155 @@ fn help_lists_the_keys_of_the_screen_shown() {
     let keys: Vec<&str> = ui.screen_keys().iter().map(|(k, _)| *k).collect();
     assert!(keys.contains(&"p") && !keys.contains(&"r"));
 }
+
+fn generalise_ui() -> UiState {
+    let mut ui = peg_ui();
+    on_key(&mut ui, k(KeyCode::Char('4')));
+    assert_eq!(ui.tab, Tab::Generalise);
+    ui
+}
+
+#[test]
+fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
+    let mut ui = generalise_ui();
+    // The defaults are the paper's run.
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('g'))),
+        [UiCommand::Apply(Action::Generalize {
+            train: 10,
+            test: 20,
+            policy: "attention".into()
+        })]
+    );
+    // train: Right twice, Shift+Left once (10 steps): 10 -> 12 -> 2. The run's own rows
+    // change the editor only; no action until `g`.
+    on_key(&mut ui, k(KeyCode::Down));
+    assert!(on_key(&mut ui, k(KeyCode::Right)).is_empty());
+    assert!(on_key(&mut ui, k(KeyCode::Char('l'))).is_empty());
+    assert!(on_key(&mut ui, KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)).is_empty());
+    assert_eq!(ui.generalise.train, 2);
+    // test: typed.
+    on_key(&mut ui, k(KeyCode::Down));
+    on_key(&mut ui, k(KeyCode::Enter));
+    assert_eq!(ui.mode, Mode::EditSetup);
+    assert_eq!(ui.input.value(), "20");
+    on_key(&mut ui, k(KeyCode::Backspace));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    assert!(typed(&mut ui, "5").is_empty());
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    assert_eq!((ui.mode, ui.generalise.test), (Mode::Normal, 5));
+    // policy cycles attention -> mlp -> both.
+    on_key(&mut ui, k(KeyCode::Down));
+    on_key(&mut ui, k(KeyCode::Right));
+    on_key(&mut ui, k(KeyCode::Right));
+    assert_eq!(ui.generalise.policy, "both");
+    // Nothing was issued along the way; `g` issues exactly the edited run, once.
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('g'))),
+        [UiCommand::Apply(Action::Generalize {
+            train: 2,
+            test: 5,
+            policy: "both".into()
+        })]
+    );
+    // x cancels it.
+    ui.job_running = true;
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Char('x'))),
+        [UiCommand::CancelJob]
+    );
+    // `g` on another screen is nothing.
+    on_key(&mut ui, k(KeyCode::Char('3')));
+    assert!(on_key(&mut ui, k(KeyCode::Char('g'))).is_empty());
+}
+
+#[test]
+fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
+    let mut ui = generalise_ui();
+    // train is 1..=1000: Left from 1 stays and says so; a typed 0 is the range error, the
+    // prompt stays open, Esc leaves the value.
+    on_key(&mut ui, k(KeyCode::Down));
+    ui.generalise.train = 1;
+    assert!(on_key(&mut ui, k(KeyCode::Left)).is_empty());
+    assert_eq!(ui.generalise.train, 1);
+    assert!(
+        ui.message
+            .as_ref()
+            .is_some_and(|m| m.text.contains("bottom") && m.text.contains("1..=1000"))
+    );
+    on_key(&mut ui, k(KeyCode::Enter));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    typed(&mut ui, "0");
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    let m = ui.message.clone().expect("an error");
+    assert!(
+        m.error && m.text.contains("train") && m.text.contains("1..=1000"),
+        "{m:?}"
+    );
+    assert_eq!(ui.mode, Mode::EditSetup);
+    on_key(&mut ui, k(KeyCode::Backspace));
+    typed(&mut ui, "1001");
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    assert!(ui.message.as_ref().is_some_and(|m| m.error));
+    on_key(&mut ui, k(KeyCode::Esc));
+    assert_eq!((ui.mode, ui.generalise.train), (Mode::Normal, 1));
+    // test is 0..=1000: 0 is a run without test placements.
+    on_key(&mut ui, k(KeyCode::Down));
+    on_key(&mut ui, k(KeyCode::Enter));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    on_key(&mut ui, k(KeyCode::Backspace));
+    typed(&mut ui, "0");
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    assert_eq!(ui.generalise.test, 0);
+    // policy takes its three names only.
+    on_key(&mut ui, k(KeyCode::Down));
+    on_key(&mut ui, k(KeyCode::Enter));
+    for _ in 0.."attention".len() {
+        on_key(&mut ui, k(KeyCode::Backspace));
+    }
+    typed(&mut ui, "cnn");
+    assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
+    assert!(
+        ui.message
+            .as_ref()
+            .is_some_and(|m| m.error && m.text.contains("attention|mlp|both"))
+    );
+    on_key(&mut ui, k(KeyCode::Esc));
+    assert_eq!(ui.generalise.policy, "attention");
+    // The seed and the iterations are the workbench's: a change is a `set` (recorded).
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Right)),
+        [set("seed", ParamValue::Integer(1))]
+    );
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("max_iterations", ParamValue::Integer(19))]
+    );
+    // The task is the workbench's too: a step loads the next built-in task, a typed path
+    // loads that file.
+    on_key(&mut ui, k(KeyCode::Home));
+    ui.generalise.task = "peg".into();
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Right)),
+        [UiCommand::Apply(Action::LoadTask {
+            task: "gear".into()
+        })]
+    );
+    on_key(&mut ui, k(KeyCode::Enter));
+    for _ in 0..4 {
+        on_key(&mut ui, k(KeyCode::Backspace));
+    }
+    typed(&mut ui, "./mine/task.toml");
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Enter)),
+        [UiCommand::Apply(Action::LoadTask {
+            task: "./mine/task.toml".into()
+        })]
+    );
+    // The help and the status line name the keys.
+    let keys: Vec<&str> = ui.screen_keys().iter().map(|(k, _)| *k).collect();
+    assert!(keys.contains(&"g") && keys.contains(&"Enter"));
+    assert!(ui.status_keys().contains("g generalise"));
+}

@@ -5,14 +5,20 @@
 //! results, the Sessions screen over a temporary store.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
-use fitbench::session::Store;
-use fitbench::tui::data::{
-    GeneraliseData, GeneraliseSetup, IterRow, Placement, PlanData, PolicyResult, Split, TaskInfo,
-    TrainData,
+use fitbench::experiment::generalize::{
+    GeneralizeReport, GeneralizeTimings, PlacementRect, PlacementResult, PolicyReport,
+    Split as GSplit, SplitCount,
 };
-use fitbench::tui::views::{ParamEditor, render_generalise, render_plan, render_train};
+use fitbench::session::Store;
+use fitbench::tui::app::ReplayPlot;
+use fitbench::tui::data::{
+    GeneraliseData, GeneraliseSetup, IterRow, PlanData, TaskInfo, TrainData,
+};
+use fitbench::tui::views::{
+    GeneraliseEditor, ParamEditor, render_generalise, render_plan, render_train,
+};
 use fitbench::tui::{App, Mode, Tab, render};
-use fitbench::workbench::{Action, ParamValue, Params};
+use fitbench::workbench::{Action, Outcome, ParamValue, Params, Progress, Workbench};
 use nalgebra::Point3;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -86,10 +92,19 @@ fn screens_before_a_plan_say_what_to_press() {
                     }
                     assert!(s.contains("1/s^2") && s.contains("mp-ilqg"), "{s}");
                 }
-                _ => assert!(
-                    s.contains("not available yet") && s.contains("placements"),
-                    "{s}"
-                ),
+                // The run's editor, the action `g` issues, no placements yet.
+                _ => {
+                    assert!(
+                        s.contains("generalize train=10 test=20")
+                            && s.contains("policy=attention")
+                            && s.contains("no placements yet"),
+                        "{s}"
+                    );
+                    for row in ["task", "train", "test", "policy", "seed", "max_iterations"] {
+                        assert!(s.contains(row), "{row} missing\n{s}");
+                    }
+                    assert!(s.contains("peg"), "the workbench's task\n{s}");
+                }
             }
             insta::assert_snapshot!(format!("before_{}_{w}x{h}", tab.title()), s);
         }
@@ -186,6 +201,8 @@ fn train_data() -> TrainData {
         rows,
         distance_mm: curve(60.0, 25.0, 0.28),
         samples_mm: vec![curve(70.0, 30.0, 3.0), curve(50.0, 20.0, 1.2)],
+        cost_per_step: curve(0.4, 20.0, -0.2),
+        eval_cost_per_step: curve(0.3, 15.0, -0.25),
         dt: 0.05,
         success_mm: 2.0,
         live: false,
@@ -208,8 +225,14 @@ fn train_view_with_constructed_data() {
     for (w, h) in SIZES {
         let s = screen(w, h, |f| render_train(f, f.area(), Some(&t), &editor(&p)));
         assert!(
-            s.contains("cost per iteration") && s.contains("2 mm") && s.contains("noise-free"),
+            (s.contains("cost per iteration") || s.contains("cost/iter"))
+                && s.contains("2 mm")
+                && s.contains("noise-free"),
             "{s}"
+        );
+        assert!(
+            s.contains("cost per step, latest iteration") || s.contains("cost/step"),
+            "the cost over time of the latest iteration\n{s}"
         );
         // The last iteration is in the table: 40 exp(-0.45 * 11) = 0.28 mm, a success.
         assert!(s.contains("0.28") && s.contains("yes"), "{s}");
@@ -239,6 +262,24 @@ fn train_screen_after_a_few_iterations() {
     assert_eq!(trainer.iterations.len(), 3);
     assert_eq!(trainer.last_samples_distance_mm.len(), 2);
     let last = trainer.iterations.last().unwrap();
+    // The cost over time of the latest iteration: one value per step (T = 40), and summed
+    // over the steps the samples' mean is the iteration's cost (the mean total cost of its
+    // samples, which the iLQG update computed on its own).
+    assert_eq!(trainer.last_samples_cost.len(), 40);
+    let total: f64 = trainer.last_samples_cost.iter().sum();
+    assert!(
+        (total - last.cost).abs() <= 1e-9 * last.cost.abs().max(1.0),
+        "sum of the per-step mean {total} vs the iteration's cost {}",
+        last.cost
+    );
+    let view = app.view();
+    let t = view.train.expect("train data");
+    assert_eq!(t.cost_per_step, trainer.last_samples_cost);
+    // The noise-free rollout's per-step cost is the cost of its own states and torques.
+    let eval = trainer.last_eval.as_ref().expect("an evaluation");
+    assert_eq!(t.eval_cost_per_step, trainer.step_costs(eval));
+    assert_eq!(t.eval_cost_per_step.len(), 40);
+    drop(view);
     for (w, h) in SIZES {
         let s = app_screen(&app, w, h);
         assert!(
@@ -251,6 +292,10 @@ fn train_screen_after_a_few_iterations() {
             last.final_distance_mm
         );
         assert!(s.contains("samples") && s.contains("noise-free"), "{s}");
+        assert!(
+            s.contains("cost per step, latest iteration") || s.contains("cost/step"),
+            "{s}"
+        );
         insta::assert_snapshot!(format!("train_workbench_{w}x{h}"), s);
     }
     // The parameter editor typing a value: the row shows what is typed, the status line
@@ -269,67 +314,212 @@ fn train_screen_after_a_few_iterations() {
     insta::assert_snapshot!("help_train_80x24", s);
 }
 
+/// A run as the workbench reports it: 10 training placements on a row, 20 test placements
+/// on two rows, inside the rectangle they were drawn from; one training and two test
+/// placements fail for the attention network, the MLP does worse.
+fn generalise_report() -> GeneralizeReport {
+    let placements = |fails: &[usize]| -> Vec<PlacementResult> {
+        (0..30)
+            .map(|i| {
+                let (split, x, y) = if i < 10 {
+                    (GSplit::Train, 0.4 + 0.015 * i as f64, 0.05)
+                } else {
+                    let j = i - 10;
+                    (
+                        GSplit::Test,
+                        0.4 + 0.015 * (j % 10) as f64,
+                        -0.02 - 0.05 * (j / 10) as f64,
+                    )
+                };
+                let ok = !fails.contains(&i);
+                PlacementResult {
+                    x,
+                    y,
+                    roll: 0.0,
+                    yaw: 0.0,
+                    split,
+                    success: ok,
+                    final_distance_mm: if ok { 0.5 } else { 12.0 },
+                }
+            })
+            .collect()
+    };
+    let policy = |name: &str, fails: &[usize]| {
+        let p = placements(fails);
+        let count = |s: GSplit| SplitCount {
+            successes: p.iter().filter(|r| r.split == s && r.success).count() as u64,
+            total: p.iter().filter(|r| r.split == s).count() as u64,
+        };
+        PolicyReport {
+            policy: name.into(),
+            train: count(GSplit::Train),
+            test: count(GSplit::Test),
+            placements: p,
+        }
+    };
+    let mlp_fails: Vec<usize> = [3, 7].into_iter().chain(10..25).collect();
+    GeneralizeReport {
+        task: "u_shape".into(),
+        rect: PlacementRect {
+            x: [0.39, 0.55],
+            y: [-0.13, 0.07],
+            z: 0.02,
+        },
+        rejected: 4,
+        teacher: SplitCount {
+            successes: 10,
+            total: 10,
+        },
+        results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
+        timings: GeneralizeTimings::default(),
+    }
+}
+
 fn generalise_data() -> GeneraliseData {
-    // 10 training placements on a row, 20 test placements on two rows; one of each fails.
-    let placements = (0..30)
-        .map(|i| {
-            let (split, x, y) = if i < 10 {
-                (Split::Train, 0.4 + 0.03 * i as f64, 0.1)
-            } else {
-                let j = i - 10;
-                (
-                    Split::Test,
-                    0.4 + 0.03 * (j % 10) as f64,
-                    -0.1 - 0.1 * (j / 10) as f64,
-                )
-            };
-            let ok = i != 3 && i != 17 && i != 25;
-            Placement {
-                x,
-                y,
-                roll: 0.0,
-                yaw: 0.0,
-                split,
-                success: Some(ok),
-                final_distance_mm: Some(if ok { 0.5 } else { 12.0 }),
-            }
-        })
-        .collect();
-    GeneraliseData {
-        placements,
-        results: vec![
-            PolicyResult {
-                policy: "attention".into(),
-                train: (9, 10),
-                test: (18, 20),
-            },
-            PolicyResult {
-                policy: "mlp".into(),
-                train: (8, 10),
-                test: (5, 20),
-            },
-        ],
+    GeneraliseData::from_report(&generalise_report())
+}
+
+fn gen_editor(setup: &GeneraliseSetup) -> GeneraliseEditor<'_> {
+    GeneraliseEditor {
+        setup,
+        sel: 1,
+        editing: None,
     }
 }
 
 #[test]
 fn generalise_view_with_constructed_results() {
     let d = generalise_data();
+    assert_eq!(d.placements.len(), 30);
+    assert_eq!(d.placements_policy, "attention");
     let setup = GeneraliseSetup::default();
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &setup, Some(&d), None)
+            render_generalise(f, f.area(), &gen_editor(&setup), Some(&d), None)
         });
-        // Table III: 9/10 and 18/20, 27/30 overall, 0.90 each.
+        // Table III: 9/10 and 18/20, 27/30 overall, 0.90 each; the MLP 8/10 and 5/20.
         assert!(s.contains("9/10  0.90") && s.contains("18/20  0.90"), "{s}");
         assert!(
             s.contains("27/30  0.90") && s.contains("13/30  0.43"),
             "{s}"
         );
         assert!(s.contains("■") && s.contains("●"), "{s}");
-        assert!(!s.contains("not available yet"), "{s}");
+        // The teachers' line (wrapped at either width).
+        assert!(
+            s.contains("iLQG teachers") && s.contains("10/10, 4 draws"),
+            "{s}"
+        );
         insta::assert_snapshot!(format!("generalise_{w}x{h}"), s);
     }
+}
+
+/// While a run goes: the gauge names the phase and its count, the phases before it are done.
+#[test]
+fn generalise_view_while_a_run_goes() {
+    let setup = GeneraliseSetup {
+        task: "peg".into(),
+        train: 10,
+        test: 20,
+        ..GeneraliseSetup::default()
+    };
+    let job = (
+        "generalize train=10 test=20 policy=attention".to_string(),
+        Some(Progress {
+            phase: "ilqg".into(),
+            done: 3,
+            total: 10,
+            message: "iLQG: 3 of 10 training placements done".into(),
+            train: None,
+        }),
+    );
+    for (w, h) in SIZES {
+        let s = screen(w, h, |f| {
+            render_generalise(f, f.area(), &gen_editor(&setup), None, Some(&job))
+        });
+        assert!(s.contains("ilqg 3/10"), "{s}");
+        assert!(s.contains("✓ placements") && s.contains("▶ ilqg"), "{s}");
+        assert!(s.contains("· evaluation"), "{s}");
+        insta::assert_snapshot!(format!("generalise_running_{w}x{h}"), s);
+    }
+}
+
+/// A stored session opened in the TUI draws its recorded `generalize` (map and Table III)
+/// and its recorded training (iterations, cost per step, distances) from the records alone;
+/// `fitbench tui --replay ID` is [`App::replay_only`].
+#[test]
+fn an_opened_session_plots_its_recorded_training_and_generalisation() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::new(dir.path());
+    // A session with a recorded generalisation (the outcome as the workbench records it).
+    let mut w = store.create(0, "test").unwrap();
+    let mut wb = Workbench::new(0);
+    w.record(
+        &mut wb,
+        None,
+        &Action::Generalize {
+            train: 10,
+            test: 20,
+            policy: "both".into(),
+        },
+        &Ok(Outcome::Generalized(generalise_report())),
+        1.0,
+    )
+    .unwrap();
+    let gen_id = w.id().to_string();
+    w.finish().unwrap();
+    let app = App::replay_only(Store::new(dir.path()), &gen_id).unwrap();
+    assert_eq!(app.ui.tab, Tab::Sessions);
+    let r = app.view().replay.expect("opened").clone();
+    assert!(matches!(&r.plots[0], Some(ReplayPlot::Generalise(g)) if g.placements.len() == 30));
+    let s = app_screen(&app, 160, 48).replace(&gen_id, "YYYYMMDD-HHMMSS-xxxx");
+    let s = s.replace(&r.started[..19].replace('T', " "), "2026-01-01 00:00:00");
+    assert!(
+        s.contains("27/30  0.90") && s.contains("■") && s.contains("●"),
+        "{s}"
+    );
+    assert!(s.contains("nothing recomputed"), "{s}");
+    insta::assert_snapshot!("replay_generalize_160x48", s);
+
+    // A training recorded through the app: plan, ilqg 2, ilqg 1, eval.
+    let mut app = App::new(Store::new(dir.path()), 0, "test").unwrap();
+    app.submit(Action::LoadTask { task: "peg".into() });
+    for (name, v) in [("samples", 2), ("t_traj", 30), ("t_final", 10)] {
+        app.submit(Action::SetParam {
+            name: name.into(),
+            value: ParamValue::Integer(v),
+        });
+    }
+    app.submit(Action::Plan);
+    app.submit(Action::Ilqg { n: 2 });
+    app.submit(Action::Ilqg { n: 1 });
+    app.submit(Action::Eval);
+    app.wait_idle();
+    let trainer = app.workbench().state().trainer.clone().expect("trained");
+    let live = app.view().train.expect("train data").clone();
+    let id = app.close().unwrap().expect("recorded");
+    let app = App::replay_only(Store::new(dir.path()), &id).unwrap();
+    let r = app.view().replay.expect("opened").clone();
+    assert_eq!(r.steps.len(), 8);
+    // The second `ilqg`: the training's three iterations and the latest curves, the same
+    // figures the Train screen drew when they were computed.
+    let Some(ReplayPlot::Train(t)) = &r.plots[6] else {
+        panic!("a training plot at `ilqg 1`: {:?}", r.plots[6]);
+    };
+    assert_eq!(t.rows, live.rows);
+    assert_eq!(t.cost_per_step, trainer.last_samples_cost);
+    assert_eq!(t.eval_cost_per_step, live.eval_cost_per_step);
+    assert_eq!(t.distance_mm, live.distance_mm);
+    assert_eq!(t.samples_mm, live.samples_mm);
+    // The first `ilqg` had two iterations of its own.
+    let Some(ReplayPlot::Train(t1)) = &r.plots[5] else {
+        panic!("a training plot at `ilqg 2`");
+    };
+    assert_eq!(t1.rows[..], live.rows[..2]);
+    // `eval`: the training's iterations and the recorded distances.
+    assert!(
+        matches!(&r.plots[7], Some(ReplayPlot::Train(e)) if e.rows.len() == 3 && e.distance_mm.len() == 40)
+    );
+    assert!(r.plots[..5].iter().all(Option::is_none));
 }
 
 #[test]
@@ -398,7 +588,13 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
         (240, 70),
     ] {
         for tab in Tab::ALL {
-            for mode in [Mode::Normal, Mode::Help, Mode::Command, Mode::EditParam] {
+            for mode in [
+                Mode::Normal,
+                Mode::Help,
+                Mode::Command,
+                Mode::EditParam,
+                Mode::EditSetup,
+            ] {
                 app.ui.tab = tab;
                 app.ui.mode = mode;
                 let s = app_screen(&app, w, h);
@@ -415,8 +611,9 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
         });
         assert_eq!(s.lines().count(), h as usize);
         let g = generalise_data();
+        let setup = GeneraliseSetup::default();
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &GeneraliseSetup::default(), Some(&g), None)
+            render_generalise(f, f.area(), &gen_editor(&setup), Some(&g), None)
         });
         assert_eq!(s.lines().count(), h as usize);
     }
