@@ -934,22 +934,22 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     let (slo, shi) = range(samples_cost.iter().chain(&eval_cost).map(|p| p.1));
     let steps_c = t.cost_per_step.len().max(t.eval_cost_per_step.len());
     let tmax_c = (steps_c.max(2) - 1) as f64 * t.dt;
-    let step_title = if step_area.width >= 44 {
-        vec![
+    let step_title = match step_area.width {
+        58.. => vec![
             Span::raw(" cost per step, latest iteration: "),
             Span::styled("samples", Style::new().fg(Color::Blue)),
             Span::raw(" "),
             Span::styled("noise-free", Style::new().fg(START)),
             Span::raw(" "),
-        ]
-    } else {
-        vec![
-            Span::raw(" cost/step: "),
-            Span::styled("mean", Style::new().fg(Color::Blue)),
+        ],
+        37.. => vec![
+            Span::raw(" cost per step: "),
+            Span::styled("samples", Style::new().fg(Color::Blue)),
             Span::raw(" "),
-            Span::styled("eval", Style::new().fg(START)),
+            Span::styled("noise-free", Style::new().fg(START)),
             Span::raw(" "),
-        ]
+        ],
+        _ => vec![Span::raw(" cost/step ")],
     };
     frame.render_widget(
         Chart::new(vec![

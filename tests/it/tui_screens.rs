@@ -231,7 +231,7 @@ fn train_view_with_constructed_data() {
             "{s}"
         );
         assert!(
-            s.contains("cost per step, latest iteration") || s.contains("cost/step"),
+            s.contains("cost per step") || s.contains("cost/step"),
             "the cost over time of the latest iteration\n{s}"
         );
         // The last iteration is in the table: 40 exp(-0.45 * 11) = 0.28 mm, a success.
@@ -293,7 +293,7 @@ fn train_screen_after_a_few_iterations() {
         );
         assert!(s.contains("samples") && s.contains("noise-free"), "{s}");
         assert!(
-            s.contains("cost per step, latest iteration") || s.contains("cost/step"),
+            s.contains("cost per step") || s.contains("cost/step"),
             "{s}"
         );
         insta::assert_snapshot!(format!("train_workbench_{w}x{h}"), s);
