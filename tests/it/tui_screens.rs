@@ -87,10 +87,13 @@ fn screens_before_a_plan_say_what_to_press() {
                         s.contains("no training yet") && s.contains("r  train"),
                         "{s}"
                     );
-                    for p in fitbench::workbench::PARAMS {
+                    // At 80x24 the editor scrolls: only the first rows show before it does.
+                    let shown = if h >= 48 { fitbench::workbench::PARAMS.len() } else { 10 };
+                    for p in &fitbench::workbench::PARAMS[..shown] {
                         assert!(s.contains(p.name), "{} missing\n{s}", p.name);
                     }
-                    assert!(s.contains("1/s^2") && s.contains("mp-ilqg"), "{s}");
+                    assert!(s.contains("1/s^2"), "{s}");
+                    assert!(h < 48 || s.contains("mp-ilqg"), "{s}");
                 }
                 // The run's editor, the action `g` issues, no placements yet.
                 _ => {
