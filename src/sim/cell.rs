@@ -970,8 +970,10 @@ impl Cell {
         };
         for pair in self.narrow_phase.contact_pairs() {
             if let PairContacts::Rigid(r) = &pair.contacts {
+                // The manifolds the solver sees (rapier's clusters when it merged the pair's
+                // manifolds: the plain manifolds then hold no solver contacts).
                 let k: usize = r
-                    .manifolds
+                    .solver_manifolds()
                     .iter()
                     .map(|m| m.data.solver_contacts.len())
                     .sum();
