@@ -404,6 +404,7 @@ impl Cell {
                 ]);
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
+                    .soft_ccd_prediction(cfg.soft_ccd_prediction)
                     .additional_mass_properties(MassProperties::with_inertia_matrix(
                         p3(&inert.com),
                         inert.mass,

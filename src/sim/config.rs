@@ -17,7 +17,7 @@ fn d_recycle() -> f64 {
     1e-5
 }
 fn d_prediction() -> f64 {
-    1e-4
+    1e-5
 }
 fn d_softness_hz() -> f64 {
     200.0
@@ -40,6 +40,9 @@ fn d_armature() -> Vec<f64> {
 fn d_density() -> f64 {
     1240.0
 }
+fn d_soft_ccd() -> f64 {
+    2e-3
+}
 
 /// Settings of the physics of the cell (`[sim]` in the task file). Unknown fields are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,11 +53,17 @@ pub struct SimConfig {
     /// allows millimetres of error).
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
-    /// Contact prediction distance (m): contacts are generated for gaps below it. Default
-    /// 1e-4 (0.1 mm, twice rapier's allowed error of 0.05 mm at length unit 0.01). rapier's
-    /// default at length unit 0.01 is 0.2 mm, which is most of the 0.25 mm radial clearance of
-    /// the peg: a peg resting on one side of its 64-gon hole then has ~28 wall pieces within
-    /// prediction and ~100 contact points, where 0.1 mm gives fewer than half of them.
+    /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
+    /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm). A peg resting on one
+    /// side of its 64-gon hole (0.25 mm radial clearance) has wall facets at every gap from 0
+    /// to 0.5 mm, each a 4-point manifold within prediction; the solver pays a multibody
+    /// Jacobian and an M^-1 solve per point and direction. Measured on the peg bench
+    /// (`fitbench bench sim --task peg`): 0.1 mm (the earlier default) gave 61.5 contact points
+    /// per step, 0.05 mm 35, 0.02 mm 16, 0.01 mm 9.7 and 1.5x the speed, with the same depth
+    /// (29.97 mm), final distance (0.22 mm) and peak penetration (0.005 mm); every fact of
+    /// `tests/it/sim_*.rs` holds at 0.01 mm. The contacts a slow insertion needs are those that
+    /// can close within one step (7.5 mm/s moves 0.0075 mm per 1 ms step); faster approaches
+    /// are covered by `soft_ccd_prediction`.
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
@@ -136,6 +145,15 @@ pub struct SimConfig {
     /// rollout). Default true; false gives parry's plain hull.
     #[serde(default = "d_true")]
     pub loft_shapes: bool,
+    /// rapier's soft CCD on every arm body (m): a pair's contacts are searched up to
+    /// max(`prediction_distance`, the body's travel in one step), capped at this distance, and
+    /// kept when they can close within the step, so the small prediction distance does not let
+    /// a fast part tunnel into the fixed one. Default 2e-3: the travel of a body at 2 m/s in a
+    /// 1 ms step, above what the arm reaches (joint velocity limits of a few rad/s at < 1 m
+    /// reach). At the bench's speeds it changes nothing (bit-identical rollout with 0); it was
+    /// not measured on fast impacts. 0 turns it off.
+    #[serde(default = "d_soft_ccd")]
+    pub soft_ccd_prediction: f64,
 }
 
 impl Default for SimConfig {
@@ -158,6 +176,7 @@ impl Default for SimConfig {
             arm_contacts: true,
             hand_contacts: false,
             loft_shapes: true,
+            soft_ccd_prediction: d_soft_ccd(),
         }
     }
 }
@@ -235,6 +254,13 @@ impl SimConfig {
                 "must be 1..=100, e.g. 4",
             ));
         }
+        if !(self.soft_ccd_prediction.is_finite() && self.soft_ccd_prediction >= 0.0) {
+            return Err(bad(
+                "soft_ccd_prediction",
+                self.soft_ccd_prediction,
+                "must be >= 0 m, e.g. 0.002 (0: off)",
+            ));
+        }
         if !(self.friction.is_finite() && self.friction >= 0.0) {
             return Err(bad("friction", self.friction, "must be >= 0, e.g. 0.3"));
         }
@@ -289,6 +315,9 @@ mod tests {
         spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");
+        spec.sim = Some(toml::from_str("soft_ccd_prediction = -1e-3").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("sim.soft_ccd_prediction"), "{e}");
         spec.sim = Some(toml::from_str("solver_iterations = \"four\"").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("solver_iterations"), "{e}");
