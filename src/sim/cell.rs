@@ -269,6 +269,64 @@ fn compound_of(pieces: &[Piece], lofts: bool) -> SharedShape {
     )
 }
 
+/// The physics shapes of a part's pieces, grouped into compounds each expressed in its own frame
+/// (returned with the frame's rotation in the part's frame).
+///
+/// parry tests a compound against the other part piece by piece wherever their bounding boxes
+/// overlap, and both boxes are taken in the compound's frame. The pieces of a bore or ring (thin
+/// wedges around the axis) have boxes many times their volume in the part's frame except near
+/// its x and y axes, and a peg's square box reaches into the wedges around its diagonals: 56 of
+/// the hole's 65 pieces were tested every step. Here the candidate frames are the part's frame
+/// turned about `axis` by multiples of 90°/`frames`; each piece goes to the frame in which its
+/// box is smallest, and each non-empty group becomes one compound collider. The geometry is
+/// unchanged (the same pieces at the same place); only the boxes are tighter. `frames` 1, or a
+/// part of at most `frames` pieces, gives one compound in the part's frame.
+fn frame_groups(
+    pieces: &[Piece],
+    axis: DVec3,
+    frames: usize,
+    lofts: bool,
+) -> Vec<(DQuat, SharedShape)> {
+    if frames <= 1 || pieces.len() <= frames {
+        return vec![(DQuat::IDENTITY, compound_of(pieces, lofts))];
+    }
+    let axis = axis.try_normalize().unwrap_or(DVec3::Z);
+    let base = DQuat::from_rotation_arc(DVec3::Z, axis);
+    let rot = |j: usize| {
+        base * DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2 * j as f64 / frames as f64)
+    };
+    let mut groups: Vec<Vec<(DPose3, SharedShape)>> = vec![Vec::new(); frames];
+    for p in pieces {
+        let volume = |j: usize| {
+            let inv = DPose3::from_rotation(rot(j).inverse());
+            let b = p.shape.compute_aabb(&inv);
+            let e = b.maxs - b.mins;
+            e.x * e.y * e.z
+        };
+        // The first frame of least volume (ties keep the part's frame).
+        let mut best = 0;
+        for j in 1..frames {
+            if volume(j) < volume(best) * (1.0 - 1e-9) {
+                best = j;
+            }
+        }
+        let inv = DPose3::from_rotation(rot(best).inverse());
+        groups[best].push((inv, sim_shape(p, lofts)));
+    }
+    groups
+        .into_iter()
+        .enumerate()
+        .filter(|(_, g)| !g.is_empty())
+        .map(|(j, g)| {
+            if g.len() == 1 && j == 0 {
+                (DQuat::IDENTITY, g[0].1.clone())
+            } else {
+                (rot(j), SharedShape::compound(g))
+            }
+        })
+        .collect()
+}
+
 /// Rotation taking +x onto `axis` (the minimal one).
 fn x_to(axis: DVec3) -> DQuat {
     DQuat::from_rotation_arc(DVec3::X, axis.normalize())
@@ -475,18 +533,29 @@ impl Cell {
                 shape,
             });
         }
-        // One collider for the whole part (a compound when it has several pieces): rapier then
-        // clusters the manifolds of pieces sharing a contact normal into one (at most 4 points
-        // per contact plane), which is what keeps contact solving fast.
+        // Few colliders for the whole part (compounds of pieces, see `frame_groups`): rapier
+        // clusters the manifolds of the pieces of one collider sharing a contact normal into
+        // one (at most 4 points per contact plane), which keeps contact solving fast.
+        // The insertion axis in the grasped part's frame (where it sits at the goal).
+        let axis_fixed = v3(&Vector3::from(spec.goal.axis));
+        let goal_rot = pose(&spec.goal.pose.to_isometry()).rotation;
+        let axis_grasped = goal_rot.inverse() * axis_fixed;
         if !grasped_pieces.is_empty() {
-            let col = ColliderBuilder::new(compound_of(&grasped_pieces, cfg.loft_shapes))
-                .position(pose(&part_in_body_true))
-                .density(cfg.part_density)
-                .contact_skin(cfg.contact_skin)
-                .friction(cfg.friction)
-                .collision_groups(part_groups)
-                .build();
-            part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
+            for (r, shape) in frame_groups(
+                &grasped_pieces,
+                axis_grasped,
+                cfg.piece_frames,
+                cfg.loft_shapes,
+            ) {
+                let col = ColliderBuilder::new(shape)
+                    .position(pose(&part_in_body_true) * DPose3::from_rotation(r))
+                    .density(cfg.part_density)
+                    .contact_skin(cfg.contact_skin)
+                    .friction(cfg.friction)
+                    .collision_groups(part_groups)
+                    .build();
+                part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
+            }
         }
         if grasped_pieces.is_empty() {
             return Err(SimError::Shape {
@@ -528,12 +597,16 @@ impl Cell {
         for p in &fixed_pieces {
             fixed_aabbs.push(p.shape.compute_aabb(&fixed_pose));
         }
-        let col = ColliderBuilder::new(compound_of(&fixed_pieces, cfg.loft_shapes))
-            .contact_skin(cfg.contact_skin)
-            .friction(cfg.friction)
-            .collision_groups(fixed_groups)
-            .build();
-        colliders.insert_with_parent(col, fixed_body, &mut bodies);
+        for (r, shape) in frame_groups(&fixed_pieces, axis_fixed, cfg.piece_frames, cfg.loft_shapes)
+        {
+            let col = ColliderBuilder::new(shape)
+                .position(DPose3::from_rotation(r))
+                .contact_skin(cfg.contact_skin)
+                .friction(cfg.friction)
+                .collision_groups(fixed_groups)
+                .build();
+            colliders.insert_with_parent(col, fixed_body, &mut bodies);
+        }
 
         // The table top: a 5 cm slab whose top face is at table.z.
         let t = &spec.table;

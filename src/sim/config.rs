@@ -43,6 +43,9 @@ fn d_density() -> f64 {
 fn d_soft_ccd() -> f64 {
     2e-3
 }
+fn d_piece_frames() -> usize {
+    1
+}
 
 /// Settings of the physics of the cell (`[sim]` in the task file). Unknown fields are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -145,6 +148,19 @@ pub struct SimConfig {
     /// rollout). Default true; false gives parry's plain hull.
     #[serde(default = "d_true")]
     pub loft_shapes: bool,
+    /// Number of frames, turned about the insertion axis by multiples of 90°/`piece_frames`,
+    /// among which each convex piece of a part takes the one where its bounding box is
+    /// smallest; each frame's pieces form one collider (see `frame_groups` in cell.rs). The
+    /// geometry is unchanged, but parry's box test (in the collider's frame) then skips the
+    /// wedges of a bore that cannot touch: with 16 frames the narrow phase of the peg bench fell
+    /// from 24% to 15% of a step (about 1.2x overall with the 0.01 mm prediction distance).
+    /// Default 1 (one collider per part), because rapier clusters only the manifolds of one
+    /// collider: the chamfer facets of adjacent wedges (normals 4° apart) are merged into one
+    /// manifold with one normal in a single collider, and split over 4, 8 or 16 colliders
+    /// (at the 0.01 mm prediction distance) the arm-held peg at 0.5 mm misalignment then slid
+    /// in at mu 0.8 where the friction test (tests/it/sim_friction.rs) expects a jam.
+    #[serde(default = "d_piece_frames")]
+    pub piece_frames: usize,
     /// rapier's soft CCD on every arm body (m): a pair's contacts are searched up to
     /// max(`prediction_distance`, the body's travel in one step), capped at this distance, and
     /// kept when they can close within the step, so the small prediction distance does not let
@@ -176,6 +192,7 @@ impl Default for SimConfig {
             arm_contacts: true,
             hand_contacts: false,
             loft_shapes: true,
+            piece_frames: d_piece_frames(),
             soft_ccd_prediction: d_soft_ccd(),
         }
     }
@@ -261,6 +278,13 @@ impl SimConfig {
                 "must be >= 0 m, e.g. 0.002 (0: off)",
             ));
         }
+        if self.piece_frames == 0 || self.piece_frames > 360 {
+            return Err(bad(
+                "piece_frames",
+                self.piece_frames as f64,
+                "must be 1..=360, e.g. 16 (1: one collider per part)",
+            ));
+        }
         if !(self.friction.is_finite() && self.friction >= 0.0) {
             return Err(bad("friction", self.friction, "must be >= 0, e.g. 0.3"));
         }
@@ -315,6 +339,9 @@ mod tests {
         spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");
+        spec.sim = Some(toml::from_str("piece_frames = 0").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("sim.piece_frames"), "{e}");
         spec.sim = Some(toml::from_str("soft_ccd_prediction = -1e-3").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.soft_ccd_prediction"), "{e}");
