@@ -17,7 +17,7 @@ fn d_recycle() -> f64 {
     1e-5
 }
 fn d_prediction() -> f64 {
-    1e-5
+    3e-5
 }
 fn d_softness_hz() -> f64 {
     200.0
@@ -57,16 +57,18 @@ pub struct SimConfig {
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
     /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
-    /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm). A peg resting on one
+    /// fast arm body, see `soft_ccd_prediction`). Default 3e-5 (0.03 mm). A peg resting on one
     /// side of its 64-gon hole (0.25 mm radial clearance) has wall facets at every gap from 0
     /// to 0.5 mm, each a 4-point manifold within prediction; the solver pays a multibody
     /// Jacobian and an M^-1 solve per point and direction. Measured on the peg bench
     /// (`fitbench bench sim --task peg`): 0.1 mm (the earlier default) gave 61.5 contact points
-    /// per step, 0.05 mm 35, 0.02 mm 16, 0.01 mm 9.7 and 1.5x the speed, with the same depth
-    /// (29.97 mm), final distance (0.22 mm) and peak penetration (0.005 mm); every fact of
-    /// `tests/it/sim_*.rs` holds at 0.01 mm. The contacts a slow insertion needs are those that
-    /// can close within one step (7.5 mm/s moves 0.0075 mm per 1 ms step); faster approaches
-    /// are covered by `soft_ccd_prediction`.
+    /// per step, 0.05 mm 35, 0.03 mm 23.5, 0.01 mm 9.7, with the same depth (29.97 mm), final
+    /// distance (0.22 mm) and peak penetration (0.005 mm); every fact of `tests/it/sim_*.rs`
+    /// holds at 0.01 and 0.03 mm. 0.01 mm was faster still, but `fitbench train gear --start
+    /// hard` then failed (66 mm after 100 rollouts) where 0.03 and 0.05 mm succeed (0.46 mm),
+    /// so 0.03 mm. The contacts a slow insertion needs are those that can close within one step
+    /// (7.5 mm/s moves 0.0075 mm per 1 ms step); faster approaches are covered by
+    /// `soft_ccd_prediction`.
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
