@@ -17,7 +17,7 @@ fn d_recycle() -> f64 {
     1e-5
 }
 fn d_prediction() -> f64 {
-    1e-4
+    3e-5
 }
 fn d_softness_hz() -> f64 {
     200.0
@@ -40,6 +40,12 @@ fn d_armature() -> Vec<f64> {
 fn d_density() -> f64 {
     1240.0
 }
+fn d_soft_ccd() -> f64 {
+    2e-3
+}
+fn d_piece_frames() -> usize {
+    1
+}
 
 /// Settings of the physics of the cell (`[sim]` in the task file). Unknown fields are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,11 +56,19 @@ pub struct SimConfig {
     /// allows millimetres of error).
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
-    /// Contact prediction distance (m): contacts are generated for gaps below it. Default
-    /// 1e-4 (0.1 mm, twice rapier's allowed error of 0.05 mm at length unit 0.01). rapier's
-    /// default at length unit 0.01 is 0.2 mm, which is most of the 0.25 mm radial clearance of
-    /// the peg: a peg resting on one side of its 64-gon hole then has ~28 wall pieces within
-    /// prediction and ~100 contact points, where 0.1 mm gives fewer than half of them.
+    /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
+    /// fast arm body, see `soft_ccd_prediction`). Default 3e-5 (0.03 mm). A peg resting on one
+    /// side of its 64-gon hole (0.25 mm radial clearance) has wall facets at every gap from 0
+    /// to 0.5 mm, each a 4-point manifold within prediction; the solver pays a multibody
+    /// Jacobian and an M^-1 solve per point and direction. Measured on the peg bench
+    /// (`fitbench bench sim --task peg`): 0.1 mm (the earlier default) gave 61.5 contact points
+    /// per step, 0.05 mm 35, 0.03 mm 23.5, 0.01 mm 9.7, with the same depth (29.97 mm), final
+    /// distance (0.22 mm) and peak penetration (0.005 mm); every fact of `tests/it/sim_*.rs`
+    /// holds at 0.01 and 0.03 mm. 0.01 mm was faster still, but `fitbench train gear --start
+    /// hard` then failed (66 mm after 100 rollouts) where 0.03 and 0.05 mm succeed (0.46 mm),
+    /// so 0.03 mm. The contacts a slow insertion needs are those that can close within one step
+    /// (7.5 mm/s moves 0.0075 mm per 1 ms step); faster approaches are covered by
+    /// `soft_ccd_prediction`.
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
@@ -136,6 +150,28 @@ pub struct SimConfig {
     /// rollout). Default true; false gives parry's plain hull.
     #[serde(default = "d_true")]
     pub loft_shapes: bool,
+    /// Number of frames, turned about the insertion axis by multiples of 90°/`piece_frames`,
+    /// among which each convex piece of a part takes the one where its bounding box is
+    /// smallest; each frame's pieces form one collider (see `frame_groups` in cell.rs). The
+    /// geometry is unchanged, but parry's box test (in the collider's frame) then skips the
+    /// wedges of a bore that cannot touch: with 16 frames the narrow phase of the peg bench fell
+    /// from 24% to 15% of a step (about 1.2x overall with the 0.01 mm prediction distance).
+    /// Default 1 (one collider per part), because rapier clusters only the manifolds of one
+    /// collider: the chamfer facets of adjacent wedges (normals 4° apart) are merged into one
+    /// manifold with one normal in a single collider, and split over 4, 8 or 16 colliders
+    /// (at the 0.01 mm prediction distance) the arm-held peg at 0.5 mm misalignment then slid
+    /// in at mu 0.8 where the friction test (tests/it/sim_friction.rs) expects a jam.
+    #[serde(default = "d_piece_frames")]
+    pub piece_frames: usize,
+    /// rapier's soft CCD on every arm body (m): a pair's contacts are searched up to
+    /// max(`prediction_distance`, the body's travel in one step), capped at this distance, and
+    /// kept when they can close within the step, so the small prediction distance does not let
+    /// a fast part tunnel into the fixed one. Default 2e-3: the travel of a body at 2 m/s in a
+    /// 1 ms step, above what the arm reaches (joint velocity limits of a few rad/s at < 1 m
+    /// reach). At the bench's speeds it changes nothing (bit-identical rollout with 0); it was
+    /// not measured on fast impacts. 0 turns it off.
+    #[serde(default = "d_soft_ccd")]
+    pub soft_ccd_prediction: f64,
 }
 
 impl Default for SimConfig {
@@ -158,6 +194,8 @@ impl Default for SimConfig {
             arm_contacts: true,
             hand_contacts: false,
             loft_shapes: true,
+            piece_frames: d_piece_frames(),
+            soft_ccd_prediction: d_soft_ccd(),
         }
     }
 }
@@ -235,6 +273,20 @@ impl SimConfig {
                 "must be 1..=100, e.g. 4",
             ));
         }
+        if !(self.soft_ccd_prediction.is_finite() && self.soft_ccd_prediction >= 0.0) {
+            return Err(bad(
+                "soft_ccd_prediction",
+                self.soft_ccd_prediction,
+                "must be >= 0 m, e.g. 0.002 (0: off)",
+            ));
+        }
+        if self.piece_frames == 0 || self.piece_frames > 360 {
+            return Err(bad(
+                "piece_frames",
+                self.piece_frames as f64,
+                "must be 1..=360, e.g. 16 (1: one collider per part)",
+            ));
+        }
         if !(self.friction.is_finite() && self.friction >= 0.0) {
             return Err(bad("friction", self.friction, "must be >= 0, e.g. 0.3"));
         }
@@ -289,6 +341,12 @@ mod tests {
         spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");
+        spec.sim = Some(toml::from_str("piece_frames = 0").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("sim.piece_frames"), "{e}");
+        spec.sim = Some(toml::from_str("soft_ccd_prediction = -1e-3").unwrap());
+        let e = SimConfig::from_task(&spec).unwrap_err().to_string();
+        assert!(e.contains("sim.soft_ccd_prediction"), "{e}");
         spec.sim = Some(toml::from_str("solver_iterations = \"four\"").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("solver_iterations"), "{e}");
