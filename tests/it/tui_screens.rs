@@ -88,7 +88,11 @@ fn screens_before_a_plan_say_what_to_press() {
                         "{s}"
                     );
                     // At 80x24 the editor scrolls: only the first rows show before it does.
-                    let shown = if h >= 48 { fitbench::workbench::PARAMS.len() } else { 10 };
+                    let shown = if h >= 48 {
+                        fitbench::workbench::PARAMS.len()
+                    } else {
+                        10
+                    };
                     for p in &fitbench::workbench::PARAMS[..shown] {
                         assert!(s.contains(p.name), "{} missing\n{s}", p.name);
                     }
