@@ -284,7 +284,9 @@ pub struct GeneralizeOptions {
     pub bc: BcConfig,
     /// Data-aggregation rounds after cloning (see the module docs; 0 = the paper's single
     /// supervised step). Default 0: on u_shape, seed 0, 3 rounds took 224 s and moved the
-    /// attention network from 4/30 to 6/30 successes, within the run-to-run spread.
+    /// attention network from 4/30 to 6/30 successes, within the run-to-run spread; on peg,
+    /// seed 0, they took it from 3/30 to 0/30, with some arms flying off, since far from its
+    /// own trajectory a time-varying linear teacher's label extrapolates rather than corrects.
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per training placement and round: one noise-free, the rest
