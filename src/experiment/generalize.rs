@@ -404,6 +404,35 @@ pub struct GeneralizeProgress {
 /// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
 type Teacher = (bool, Vec<Vec<Vec<f64>>>, Trainer);
 
+/// A training error of placement `p`, named as the experiment reports it.
+fn placement_err(ctx: &TrialContext<'_>, p: &Placement, source: TrainError) -> ExperimentError {
+    ExperimentError::Train {
+        task: ctx.spec.name.clone(),
+        start: format!("placement{}", p.trial),
+        trial: p.trial,
+        source: Box::new(source),
+    }
+}
+
+/// The simulated cell of placement `p` (its trial's estimation noise and geometry).
+fn placement_cell(
+    ctx: &TrialContext<'_>,
+    p: &Placement,
+    sim_cfg: &SimConfig,
+) -> Result<crate::sim::Cell, ExperimentError> {
+    trial_cell(
+        ctx.assets,
+        ctx.spec,
+        &p.geometry,
+        &p.pose,
+        &p.plan,
+        sim_cfg,
+        &p.tree,
+        p.trial,
+    )
+    .map_err(|e| placement_err(ctx, p, e))
+}
+
 /// iLQG from one placement and its cloning data (one noise-free and `samples` noisy
 /// rollouts of the final controller, labelled with its mean actions). Returns the teacher's
 /// success too.
@@ -412,12 +441,7 @@ fn teacher_data(
     p: &Placement,
     cancel: &AtomicBool,
 ) -> Result<Teacher, ExperimentError> {
-    let err = |source: TrainError| ExperimentError::Train {
-        task: ctx.spec.name.clone(),
-        start: format!("placement{}", p.trial),
-        trial: p.trial,
-        source: Box::new(source),
-    };
+    let err = |source| placement_err(ctx, p, source);
     let mut trainer = Trainer::new(
         ctx.assets,
         ctx.spec,
@@ -550,23 +574,8 @@ fn net_states(
     round: usize,
     n_rollouts: usize,
 ) -> Result<Vec<Vec<Vec<f64>>>, ExperimentError> {
-    let err = |source: TrainError| ExperimentError::Train {
-        task: ctx.spec.name.clone(),
-        start: format!("placement{}", p.trial),
-        trial: p.trial,
-        source: Box::new(source),
-    };
-    let cell = trial_cell(
-        ctx.assets,
-        ctx.spec,
-        &p.geometry,
-        &p.pose,
-        &p.plan,
-        sim_cfg,
-        &p.tree,
-        p.trial,
-    )
-    .map_err(err)?;
+    let err = |source| placement_err(ctx, p, source);
+    let cell = placement_cell(ctx, p, sim_cfg)?;
     let du = cell.layout().du();
     let policy = net
         .policy(p.plan.reference.ee.clone())
@@ -864,23 +873,8 @@ fn evaluate(
     sim_cfg: &SimConfig,
     train: bool,
 ) -> Result<PlacementResult, ExperimentError> {
-    let err = |source: TrainError| ExperimentError::Train {
-        task: ctx.spec.name.clone(),
-        start: format!("placement{}", p.trial),
-        trial: p.trial,
-        source: Box::new(source),
-    };
-    let cell = trial_cell(
-        ctx.assets,
-        ctx.spec,
-        &p.geometry,
-        &p.pose,
-        &p.plan,
-        sim_cfg,
-        &p.tree,
-        p.trial,
-    )
-    .map_err(err)?;
+    let err = |source| placement_err(ctx, p, source);
+    let cell = placement_cell(ctx, p, sim_cfg)?;
     let policy = net.policy(p.plan.reference.ee.clone()).map_err(nn_err)?;
     let t = p.plan.reference.q.len();
     let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
