@@ -75,7 +75,7 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
     }
     if all || what == "ilqg" {
         note("ilqg: iterations on synthetic samples (dX = 32, dU = 7, T = 100, N = 5) ...");
-        let r = fitbench::gps::ilqg::bench_ilqg(SeedTree::new(0), 5).map_err(Exit::failed)?;
+        let r = fitbench::gps::ilqg::bench_ilqg(SeedTree::new(0), 9).map_err(Exit::failed)?;
         if !json {
             println!(
                 "ilqg: fit {:.1} ms, optimise {:.1} ms, iteration {:.1} ms (CPU {}), {} eta rounds, {} EM iterations",

@@ -15,6 +15,7 @@
 use std::collections::VecDeque;
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
 use super::gmm::Gmm;
@@ -109,8 +110,11 @@ impl DynamicsPrior {
                 samples.u[s * samples.t * samples.du..(s + 1) * samples.t * samples.du].to_vec();
             self.pool.push_back((xs, us, samples.t));
         }
+        let mut dropped = 0;
         while self.pool.len() > self.cfg.max_trajectories {
-            self.pool.pop_front();
+            if let Some((_, _, t)) = self.pool.pop_front() {
+                dropped += t - 1;
+            }
         }
         let (dx, du) = (samples.dx, samples.du);
         let d = 2 * dx + du;
@@ -130,7 +134,13 @@ impl DynamicsPrior {
         }
         let k = (npts / self.cfg.min_points_per_cluster).clamp(2, self.cfg.max_clusters.max(2));
         let mut rng = self.seed.rng(Purpose::Gmm, &[self.updates]);
-        self.gmm = Some(Gmm::fit(&data, k, self.gmm.as_ref(), &self.cfg, &mut rng));
+        self.gmm = Some(Gmm::fit(
+            &data,
+            k,
+            self.gmm.as_ref().map(|g| (g, dropped)),
+            &self.cfg,
+            &mut rng,
+        ));
         self.updates += 1;
         Ok(())
     }
@@ -170,6 +180,38 @@ impl DynamicsPrior {
     }
 }
 
+/// One step's fit: (F_t, f_t, Sigma_t).
+type StepFit = (DMatrix<f64>, DVector<f64>, DMatrix<f64>);
+
+/// Per-step buffers of [`fit_dynamics`].
+struct StepScratch {
+    pts: DMatrix<f64>,
+    mean: DVector<f64>,
+    sigma: DMatrix<f64>,
+    mu0: DVector<f64>,
+    phi: DMatrix<f64>,
+    diff: DVector<f64>,
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    w: Vec<f64>,
+}
+
+impl StepScratch {
+    fn new(d: usize, n: usize, nxu: usize, dx: usize, k: usize) -> Self {
+        StepScratch {
+            pts: DMatrix::zeros(d, n),
+            mean: DVector::zeros(d),
+            sigma: DMatrix::zeros(d, d),
+            mu0: DVector::zeros(d),
+            phi: DMatrix::zeros(d, d),
+            diff: DVector::zeros(d),
+            a: DMatrix::zeros(nxu, nxu),
+            b: DMatrix::zeros(nxu, dx),
+            w: vec![0.0; k],
+        }
+    }
+}
+
 /// Fit the per-step dynamics of `samples` (N >= 2) with the mixture prior (None: plain
 /// ridge-regularised least squares on the samples alone).
 pub fn fit_dynamics(
@@ -191,14 +233,6 @@ pub fn fit_dynamics(
     let nxu = dx + du;
     let d = nxu + dx;
     let nf = n as f64;
-    let mut pts = DMatrix::zeros(d, n);
-    let mut mean = DVector::zeros(d);
-    let mut sigma = DMatrix::zeros(d, d);
-    let mut mu0 = DVector::zeros(d);
-    let mut phi = DMatrix::zeros(d, d);
-    let mut diff = DVector::zeros(d);
-    let mut a = DMatrix::zeros(nxu, nxu);
-    let mut b = DMatrix::zeros(nxu, dx);
     let mut out = LinearDynamics {
         dx,
         du,
@@ -231,58 +265,81 @@ pub fn fit_dynamics(
         }
         g.responsibilities(&all)
     });
-    let mut w = vec![0.0; resp.as_ref().map_or(0, |r| r.ncols())];
-    for t in 0..tt - 1 {
-        for s in 0..n {
-            let mut c = pts.column_mut(s);
-            c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
-            c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
-            c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
-        }
-        if let Some(r) = &resp {
-            for (c, wc) in w.iter_mut().enumerate() {
-                *wc = (0..n).map(|s| r[(t * n + s, c)]).sum::<f64>() / nf;
-            }
-        }
-        mean.copy_from(&pts.column_mean());
-        sigma.fill(0.0);
-        for s in 0..n {
-            diff.copy_from(&pts.column(s));
-            diff -= &mean;
-            sigma.ger(1.0 / nf, &diff, &diff, 1.0);
-        }
-        if let Some((m0, n0)) = prior.and_then(|p| p.eval(&w, &mut mu0, &mut phi)) {
-            diff.copy_from(&mean);
-            diff -= &mu0;
-            sigma *= nf;
-            sigma += &phi;
-            sigma.ger(nf * m0 / (nf + m0), &diff, &diff, 1.0);
-            sigma /= nf + n0;
-            if cfg.posterior_mean {
-                mean *= nf / (nf + m0);
-                mean.axpy(m0 / (nf + m0), &mu0, 1.0);
-            }
-        }
-        symmetrize(&mut sigma);
-        for i in 0..nxu {
-            sigma[(i, i)] += cfg.regularization;
-        }
-        a.copy_from(&sigma.view((0, 0), (nxu, nxu)));
-        b.copy_from(&sigma.view((0, nxu), (nxu, dx)));
-        if !cholesky_in_place(&mut a) {
-            return Err(GpsError::FitSingular {
-                t,
-                regularization: cfg.regularization,
-            });
-        }
-        cholesky_solve_in_place(&a, &mut b); // b = A^-1 Sigma_{xu,x'}
-        let f = b.transpose();
-        let mut fv = mean.rows(nxu, dx).into_owned();
-        fv.gemv(-1.0, &f, &mean.rows(0, nxu), 1.0);
-        // Sigma_x'x' - Sigma_{x',xu} A^-1 Sigma_{xu,x'}
-        let mut cov = sigma.view((nxu, nxu), (dx, dx)).into_owned();
-        cov.gemm(-1.0, &sigma.view((nxu, 0), (dx, nxu)), &b, 1.0);
-        symmetrize(&mut cov);
+    // Each step's fit is independent: in parallel, each with its own buffers (the same
+    // result on any thread count).
+    let kk = resp.as_ref().map_or(0, |r| r.ncols());
+    let fits: Vec<Result<StepFit, GpsError>> = (0..tt - 1)
+        .into_par_iter()
+        .map_init(
+            || StepScratch::new(d, n, nxu, dx, kk),
+            |ws, t| {
+                let StepScratch {
+                    pts,
+                    mean,
+                    sigma,
+                    mu0,
+                    phi,
+                    diff,
+                    a,
+                    b,
+                    w,
+                } = ws;
+                for s in 0..n {
+                    let mut c = pts.column_mut(s);
+                    c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
+                    c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
+                    c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+                }
+                if let Some(r) = &resp {
+                    for (c, wc) in w.iter_mut().enumerate() {
+                        *wc = (0..n).map(|s| r[(t * n + s, c)]).sum::<f64>() / nf;
+                    }
+                }
+                mean.copy_from(&pts.column_mean());
+                sigma.fill(0.0);
+                for s in 0..n {
+                    diff.copy_from(&pts.column(s));
+                    *diff -= &*mean;
+                    sigma.ger(1.0 / nf, diff, diff, 1.0);
+                }
+                if let Some((m0, n0)) = prior.and_then(|p| p.eval(w, mu0, phi)) {
+                    diff.copy_from(mean);
+                    *diff -= &*mu0;
+                    *sigma *= nf;
+                    *sigma += &*phi;
+                    sigma.ger(nf * m0 / (nf + m0), diff, diff, 1.0);
+                    *sigma /= nf + n0;
+                    if cfg.posterior_mean {
+                        *mean *= nf / (nf + m0);
+                        mean.axpy(m0 / (nf + m0), mu0, 1.0);
+                    }
+                }
+                symmetrize(sigma);
+                for i in 0..nxu {
+                    sigma[(i, i)] += cfg.regularization;
+                }
+                a.copy_from(&sigma.view((0, 0), (nxu, nxu)));
+                b.copy_from(&sigma.view((0, nxu), (nxu, dx)));
+                if !cholesky_in_place(a) {
+                    return Err(GpsError::FitSingular {
+                        t,
+                        regularization: cfg.regularization,
+                    });
+                }
+                cholesky_solve_in_place(a, b); // b = A^-1 Sigma_{xu,x'}
+                let f = b.transpose();
+                let mut fv = mean.rows(nxu, dx).into_owned();
+                fv.gemv(-1.0, &f, &mean.rows(0, nxu), 1.0);
+                // Sigma_x'x' - Sigma_{x',xu} A^-1 Sigma_{xu,x'}
+                let mut cov = sigma.view((nxu, nxu), (dx, dx)).into_owned();
+                cov.gemm(-1.0, &sigma.view((nxu, 0), (dx, nxu)), &*b, 1.0);
+                symmetrize(&mut cov);
+                Ok((f, fv, cov))
+            },
+        )
+        .collect();
+    for fit in fits {
+        let (f, fv, cov) = fit?;
         out.f_mat.push(f);
         out.f_vec.push(fv);
         out.cov.push(cov);

@@ -3,9 +3,10 @@
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng as _;
+use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
-use super::linalg::{chol_logdet, cholesky_in_place, gemm_bt};
+use super::linalg::{chol_logdet, cholesky_in_place, gemm_bt, lower_triangular_inverse};
 use crate::seed::Rng;
 
 /// A Gaussian mixture in D dimensions with K components.
@@ -23,16 +24,15 @@ pub struct Gmm {
     pub em_iterations: usize,
     /// Components re-seeded during the last fit.
     pub reseeded: usize,
-    /// The inverse Cholesky factors L_k^-1 stacked (K D x D), so one matrix product gives
-    /// every point's whitened coordinates under every component.
+    /// The inverse Cholesky factors L_k^-1 stacked (K D x D).
     linv: DMatrix<f64>,
     /// L_k^-1 mu_k stacked (K D).
     linv_mu: DVector<f64>,
     logdet: Vec<f64>,
+    /// The responsibilities (N x K) of the last E-step of the last fit, the starting point of
+    /// a warm fit.
+    resp: DMatrix<f64>,
 }
-
-/// Points per block of the E-step product (keeps the K D x block result in cache).
-const BLOCK: usize = 256;
 
 fn logsumexp(v: impl Iterator<Item = f64> + Clone) -> f64 {
     let m = v.clone().fold(f64::NEG_INFINITY, f64::max);
@@ -67,6 +67,67 @@ fn robust_chol(s: &mut DMatrix<f64>) -> DMatrix<f64> {
     }
 }
 
+/// Points per block of the E-step and M-step products (a D x BLOCK block stays in cache and
+/// below the allocator's mmap threshold).
+const BLOCK: usize = 128;
+
+/// The whitening of one component: `(L^-1, L^-1 mu, log det Sigma)` with `Sigma = L L^T`
+/// (jittered in place if it does not factor).
+fn factor(sigma: &mut DMatrix<f64>, mu: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let d = sigma.nrows();
+    let l = robust_chol(sigma);
+    let logdet = chol_logdet(&l);
+    let mut inv = DMatrix::zeros(d, d);
+    lower_triangular_inverse(&l, &mut inv);
+    let lm = &inv * mu;
+    (inv, lm, logdet)
+}
+
+/// The weighted mean and covariance (+ `reg` I) of the points of `data` (D x N) with
+/// responsibilities `resp` (N) and their log share of the N points. Points with a negligible
+/// responsibility (< 1e-10 of the largest) are skipped: they change the moments by less than
+/// rounding.
+fn weighted_moments(
+    data: &DMatrix<f64>,
+    resp: &[f64],
+    reg: f64,
+    sigma: &mut DMatrix<f64>,
+) -> (DVector<f64>, f64) {
+    let (d, n) = data.shape();
+    let rmax = resp.iter().copied().fold(0.0, f64::max);
+    let idx: Vec<usize> = (0..n).filter(|&i| resp[i] > 1e-10 * rmax).collect();
+    let nk: f64 = idx.iter().map(|&i| resp[i]).sum();
+    let mut m = DVector::zeros(d);
+    let xs = data.as_slice();
+    let ms = m.as_mut_slice();
+    for &i in &idx {
+        let w = resp[i] / nk;
+        for (mr, xr) in ms.iter_mut().zip(&xs[i * d..(i + 1) * d]) {
+            *mr += w * xr;
+        }
+    }
+    // Sigma = Y Y^T over the weighted, centred points, accumulated by blocks of BLOCK.
+    let mut scratch = DMatrix::zeros(d, BLOCK.min(idx.len()));
+    sigma.fill(0.0);
+    for chunk in idx.chunks(BLOCK.max(1)) {
+        let len = chunk.len();
+        for (y, &i) in scratch.as_mut_slice().chunks_exact_mut(d).zip(chunk) {
+            let w = (resp[i] / nk).sqrt();
+            for ((y, xr), mr) in y.iter_mut().zip(&xs[i * d..(i + 1) * d]).zip(ms.iter()) {
+                *y = (xr - mr) * w;
+            }
+        }
+        // A last, partial block: zero columns add nothing to the product.
+        scratch.as_mut_slice()[len * d..].fill(0.0);
+        gemm_bt(sigma, 1.0, &scratch, &scratch, 1.0);
+    }
+    super::linalg::symmetrize(sigma);
+    for r in 0..d {
+        sigma[(r, r)] += reg;
+    }
+    (m, (nk / n as f64).ln())
+}
+
 impl Gmm {
     /// The dimension D.
     pub fn dim(&self) -> usize {
@@ -78,29 +139,40 @@ impl Gmm {
         self.mu.len()
     }
 
-    fn refactor(&mut self, k: usize) {
+    /// Factor every component's covariance (in parallel; each component's result is the same
+    /// on any thread count) and stack the whitening factors for [`Gmm::estep`].
+    fn refactor_all(&mut self) {
         let d = self.dim();
-        let l = robust_chol(&mut self.sigma[k]);
-        self.logdet[k] = chol_logdet(&l);
-        let mut inv = DMatrix::identity(d, d);
-        l.solve_lower_triangular_mut(&mut inv);
-        let lm = &inv * &self.mu[k];
-        self.linv.view_mut((k * d, 0), (d, d)).copy_from(&inv);
-        self.linv_mu.rows_mut(k * d, d).copy_from(&lm);
+        let factors: Vec<(DMatrix<f64>, DVector<f64>, f64)> = self
+            .sigma
+            .par_iter_mut()
+            .zip(self.mu.par_iter())
+            .map(|(sigma, mu)| factor(sigma, mu))
+            .collect();
+        for (k, (inv, lm, logdet)) in factors.into_iter().enumerate() {
+            self.logdet[k] = logdet;
+            self.linv.view_mut((k * d, 0), (d, d)).copy_from(&inv);
+            self.linv_mu.rows_mut(k * d, d).copy_from(&lm);
+        }
     }
 
     /// Fit K components to `data` (D x N, one point per column) by EM. `warm` (same K and D)
-    /// is the starting point; otherwise every point is assigned to a uniformly random component
+    /// is the starting point, with the number of its data's leading points that `data` no
+    /// longer holds: the next ones are taken to be `data`'s first columns, in order, and
+    /// start from their last responsibilities (a point is re-evaluated under the components
+    /// that held it, and every point after them under every component). Otherwise every point is assigned to a uniformly random component
     /// drawn from `rng` and each component starts at its points' mean and covariance.
     /// A cold fit stops at a relative log-likelihood change below `em_tolerance`, a warm one
     /// below `em_warm_tolerance`.
     pub fn fit(
         data: &DMatrix<f64>,
         k: usize,
-        warm: Option<&Gmm>,
+        warm: Option<(&Gmm, usize)>,
         cfg: &DynamicsConfig,
         rng: &mut Rng,
     ) -> Gmm {
+        let dropped = warm.map_or(0, |w| w.1);
+        let warm = warm.map(|w| w.0);
         let warm_ok = warm.is_some_and(|w| w.k() == k.max(1) && w.dim() == data.nrows());
         let tol = if warm_ok {
             cfg.em_warm_tolerance
@@ -138,6 +210,7 @@ impl Gmm {
                     linv: DMatrix::zeros(k * d, d),
                     linv_mu: DVector::zeros(k * d),
                     logdet: vec![0.0; k],
+                    resp: DMatrix::zeros(0, 0),
                 };
                 // K distinct random points as seeds; every point joins its nearest seed
                 // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
@@ -188,33 +261,37 @@ impl Gmm {
             }
         };
         g.reseeded = 0;
-        for c in 0..k {
-            g.refactor(c);
-        }
+        g.refactor_all();
         let mut logobs = DMatrix::zeros(n, k);
-        let mut z = DMatrix::zeros(0, 0);
-        let mut scratch = DMatrix::zeros(d, n);
-        let mut idx: Vec<usize> = Vec::with_capacity(n);
+        // Points known from the warm fit keep their responsibilities for the first E-step.
+        let mut full = vec![true; k];
+        let mut full_from = n;
+        if warm_ok && g.resp.ncols() == k && g.resp.nrows() > dropped {
+            let known = (g.resp.nrows() - dropped).min(n);
+            logobs
+                .rows_mut(0, known)
+                .copy_from(&g.resp.rows(dropped, known));
+            full.fill(false);
+            full_from = known;
+        }
         let mut prev_ll = f64::NEG_INFINITY;
         let mut just_reseeded = false;
         let mut iters = 0;
-        let mut tmp = DVector::zeros(d);
+        // `full`: components to evaluate on every point at the next E-step (all of them at a
+        // cold start, the re-seeded ones after an M-step: their responsibilities are unknown);
+        // points from `full_from` on are evaluated under every component.
         for _ in 0..cfg.em_iterations {
             iters += 1;
             // Sparse E-step (Neal & Hinton): once responsibilities are known, a point is only
-            // re-evaluated under the components that held more than 1e-10 of it; a full pass
-            // runs first, after a re-seed, and every 10th iteration.
-            let active = if iters == 1 || just_reseeded || iters % 10 == 0 {
-                n * k
-            } else {
-                logobs.iter().filter(|&&r| r > 1e-10).count()
-            };
-            // The dense pass is one matrix product; the sparse one pays off below ~1/4 density.
-            if 4 * active > n * k {
-                g.estep(data, &mut logobs, &mut z);
-            } else {
-                g.estep_sparse(data, &mut logobs, &mut tmp);
+            // re-evaluated under the components that held more than 1e-10 of it; every
+            // component is evaluated on every point at the first and every 10th iteration,
+            // and a re-seeded component on every point at the iteration after its re-seed.
+            if iters % 10 == 0 {
+                full.fill(true);
             }
+            g.estep_sparse(data, &mut logobs, &full, full_from);
+            full.fill(false);
+            full_from = n;
             let mut ll = 0.0;
             for i in 0..n {
                 let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
@@ -231,7 +308,9 @@ impl Gmm {
             }
             prev_ll = ll;
             just_reseeded = false;
-            // M-step.
+            // M-step: the re-seeds in component order (they draw from `rng`), then the other
+            // components' moments in parallel.
+            let mut refit = vec![false; k];
             for c in 0..k {
                 let nk: f64 = logobs.column(c).sum();
                 if nk < cfg.min_cluster_points.max(1e-12) {
@@ -242,114 +321,101 @@ impl Gmm {
                     g.sigma[c].copy_from(&pooled);
                     g.logmass[c] = -(k as f64).ln();
                     g.reseeded += 1;
+                    full[c] = true;
                     just_reseeded = true;
                 } else {
-                    // Points with a negligible responsibility (< 1e-10 of the largest) are
-                    // skipped: they change the moments by less than rounding.
-                    let rmax = logobs.column(c).max();
-                    idx.clear();
-                    idx.extend((0..n).filter(|&i| logobs[(i, c)] > 1e-10 * rmax));
-                    let nk: f64 = idx.iter().map(|&i| logobs[(i, c)]).sum();
-                    let mut m = DVector::zeros(d);
-                    let xs = data.as_slice();
-                    for &i in &idx {
-                        let w = logobs[(i, c)] / nk;
-                        for (mr, xr) in m.iter_mut().zip(&xs[i * d..(i + 1) * d]) {
-                            *mr += w * xr;
-                        }
-                    }
-                    scratch.resize_mut(d, idx.len(), 0.0);
-                    let ys = scratch.as_mut_slice();
-                    for (j, &i) in idx.iter().enumerate() {
-                        let w = (logobs[(i, c)] / nk).sqrt();
-                        for ((y, xr), mr) in ys[j * d..(j + 1) * d]
-                            .iter_mut()
-                            .zip(&xs[i * d..(i + 1) * d])
-                            .zip(m.iter())
-                        {
-                            *y = (xr - mr) * w;
-                        }
-                    }
-                    gemm_bt(&mut g.sigma[c], 1.0, &scratch, &scratch, 0.0);
-                    super::linalg::symmetrize(&mut g.sigma[c]);
-                    for r in 0..d {
-                        g.sigma[c][(r, r)] += reg;
-                    }
-                    g.mu[c] = m;
-                    g.logmass[c] = (nk / n as f64).ln();
+                    refit[c] = true;
                 }
-                g.refactor(c);
             }
+            let resp = logobs.as_slice();
+            g.sigma
+                .par_iter_mut()
+                .zip(g.mu.par_iter_mut())
+                .zip(g.logmass.par_iter_mut())
+                .enumerate()
+                .filter(|(c, _)| refit[*c])
+                .for_each(|(c, ((sigma, mu), logmass))| {
+                    let (m, lm) = weighted_moments(data, &resp[c * n..(c + 1) * n], reg, sigma);
+                    *mu = m;
+                    *logmass = lm;
+                });
+            g.refactor_all();
             let lse = logsumexp(g.logmass.iter().copied());
             for lm in &mut g.logmass {
                 *lm -= lse;
             }
         }
         g.em_iterations = iters;
+        g.resp = logobs;
         g
     }
 
     /// Log density of each point (column of `data`) under each component, plus its log mass,
-    /// into `logobs` (N x K); `z` is scratch of K D x min(N, BLOCK).
-    fn estep(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>, z: &mut DMatrix<f64>) {
-        let (d, n) = data.shape();
-        debug_assert_eq!(d, self.dim());
-        let k = self.k();
-        let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
-        let mut start = 0;
-        while start < n {
-            let len = BLOCK.min(n - start);
-            if z.ncols() != len || z.nrows() != k * d {
-                *z = DMatrix::zeros(k * d, len);
-            }
-            z.gemm(1.0, &self.linv, &data.columns(start, len), 0.0);
-            let lmu = self.linv_mu.as_slice();
-            let kd = k * d;
-            for (i, col) in z.as_slice().chunks_exact(kd).enumerate() {
-                for c in 0..k {
-                    let sq: f64 = col[c * d..(c + 1) * d]
-                        .iter()
-                        .zip(&lmu[c * d..(c + 1) * d])
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum();
-                    logobs[(start + i, c)] =
-                        -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
-                }
-            }
-            start += len;
-        }
+    /// into `logobs` (N x K).
+    fn estep(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>) {
+        debug_assert_eq!(data.nrows(), self.dim());
+        self.estep_sparse(data, logobs, &vec![true; self.k()], data.ncols());
     }
 
     /// [`Gmm::estep`] restricted to the (point, component) pairs whose responsibility in
-    /// `logobs` (on entry) exceeds 1e-10; the others get log density -inf.
-    fn estep_sparse(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>, tmp: &mut DVector<f64>) {
+    /// `logobs` (on entry) exceeds 1e-10, to every point for the components marked in
+    /// `full`, and to every component for the points from `full_from` on; the other pairs get
+    /// log density -inf. Components run in parallel (each one's
+    /// column is the same on any thread count); a component's points are gathered so that
+    /// their whitening is one matrix product.
+    fn estep_sparse(
+        &self,
+        data: &DMatrix<f64>,
+        logobs: &mut DMatrix<f64>,
+        full: &[bool],
+        full_from: usize,
+    ) {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
-        for c in 0..self.k() {
-            let linv = self.linv.view((c * d, 0), (d, d));
-            let lmu = self.linv_mu.rows(c * d, d);
-            for i in 0..n {
-                if logobs[(i, c)] > 1e-10 {
-                    tmp.gemv(1.0, &linv, &data.column(i), 0.0);
-                    let sq: f64 = tmp
-                        .iter()
-                        .zip(lmu.iter())
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum();
-                    logobs[(i, c)] = -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
+        let xs = data.as_slice();
+        logobs
+            .as_mut_slice()
+            .par_chunks_mut(n)
+            .enumerate()
+            .for_each(|(c, col)| {
+                let linv = self.linv.view((c * d, 0), (d, d));
+                let lmu = &self.linv_mu.as_slice()[c * d..(c + 1) * d];
+                let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
+                let idx: Vec<usize> = if full[c] {
+                    (0..n).collect()
                 } else {
-                    logobs[(i, c)] = f64::NEG_INFINITY;
+                    (0..n)
+                        .filter(|&i| i >= full_from || col[i] > 1e-10)
+                        .collect()
+                };
+                col.fill(f64::NEG_INFINITY);
+                // Blocks of points small enough to stay in cache (and below the allocator's
+                // mmap threshold).
+                let mut gathered = DMatrix::zeros(d, BLOCK.min(idx.len()));
+                let mut z = gathered.clone();
+                for chunk in idx.chunks(BLOCK) {
+                    let m = chunk.len();
+                    for (g, &i) in gathered.as_mut_slice().chunks_exact_mut(d).zip(chunk) {
+                        g.copy_from_slice(&xs[i * d..(i + 1) * d]);
+                    }
+                    super::linalg::gemm_into(
+                        &mut z.columns_mut(0, m),
+                        &linv,
+                        &gathered.columns(0, m),
+                    );
+                    for (zc, &i) in z.as_slice().chunks_exact(d).zip(chunk) {
+                        let sq: f64 = zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum();
+                        col[i] = base(sq);
+                    }
                 }
-            }
-        }
+            });
     }
 
     /// Total log-likelihood of `data` (D x N).
     pub fn log_likelihood(&self, data: &DMatrix<f64>) -> f64 {
         let n = data.ncols();
         let mut logobs = DMatrix::zeros(n, self.k());
-        let mut z = DMatrix::zeros(0, 0);
-        self.estep(data, &mut logobs, &mut z);
+        self.estep(data, &mut logobs);
         (0..n)
             .map(|i| logsumexp((0..self.k()).map(|c| logobs[(i, c)])))
             .sum()
@@ -361,8 +427,7 @@ impl Gmm {
         let n = pts.ncols();
         let k = self.k();
         let mut logobs = DMatrix::zeros(n, k);
-        let mut z = DMatrix::zeros(0, 0);
-        self.estep(pts, &mut logobs, &mut z);
+        self.estep(pts, &mut logobs);
         for i in 0..n {
             let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
             for c in 0..k {
@@ -453,7 +518,7 @@ mod tests {
             "relative stop test must fire"
         );
         // A warm start from the fit converges at once and keeps the likelihood.
-        let g2 = Gmm::fit(&data, 2, Some(&g), &cfg, &mut erng);
+        let g2 = Gmm::fit(&data, 2, Some((&g, 0)), &cfg, &mut erng);
         assert!(g2.em_iterations <= 3, "{}", g2.em_iterations);
         assert!(
             g2.log_likelihood(&data)
@@ -468,5 +533,56 @@ mod tests {
         assert!((n0 - (600.0 - 4.0) / 600.0).abs() < 1e-12);
         assert!((mu0[0] - 5.0).abs() < 0.2);
         assert!((phi[(0, 0)] - 0.25).abs() < 0.1);
+    }
+
+    /// The parallel E- and M-steps give the same mixture bit for bit on 1 and 2 threads, cold
+    /// and warm-started with dropped points (the incremental first E-step).
+    #[test]
+    fn fit_is_bit_identical_on_any_thread_count() {
+        let mut rng = SeedTree::new(5).rng(Purpose::Misc, &[2]);
+        let (d, n) = (9, 900);
+        let data = DMatrix::from_fn(d, n, |i, j| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            (j % 4) as f64 * 3.0 * ((i + j % 4) % 3) as f64 + z
+        });
+        let cfg = DynamicsConfig::default();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut erng = SeedTree::new(9).rng(Purpose::Gmm, &[0]);
+                let cold = Gmm::fit(&data.columns(0, 600).into_owned(), 6, None, &cfg, &mut erng);
+                let warm = Gmm::fit(
+                    &data.columns(300, 600).into_owned(),
+                    6,
+                    Some((&cold, 300)),
+                    &cfg,
+                    &mut erng,
+                );
+                (cold, warm)
+            })
+        };
+        let (c1, w1) = run(1);
+        let (c2, w2) = run(2);
+        let bits = |g: &Gmm| -> Vec<u64> {
+            g.mu.iter()
+                .flat_map(|m| m.iter().copied().collect::<Vec<_>>())
+                .chain(
+                    g.sigma
+                        .iter()
+                        .flat_map(|s| s.iter().copied().collect::<Vec<_>>()),
+                )
+                .chain(g.logmass.iter().copied())
+                .map(f64::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&c1), bits(&c2));
+        assert_eq!(bits(&w1), bits(&w2));
+        // The warm fit on data that shares half of its points is at least as good there as
+        // the mixture it started from.
+        let shifted = data.columns(300, 600).into_owned();
+        assert!(w1.log_likelihood(&shifted) >= c1.log_likelihood(&shifted));
     }
 }

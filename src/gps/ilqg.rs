@@ -365,17 +365,27 @@ pub struct IlqgBenchReport {
     pub rounds: usize,
     /// Median EM iterations of the prior update.
     pub em_iterations: usize,
-    /// Median on-CPU time of one iteration (ms) from `/proc/thread-self/schedstat`, which
-    /// excludes time spent waiting for a core on a loaded machine; None where unavailable.
+    /// Median on-CPU time of one iteration (ms), summed over the process's threads (from
+    /// `/proc/self/task/*/schedstat`): it excludes time spent waiting for a core on a loaded
+    /// machine, and is the work done; None where unavailable.
     pub iteration_cpu_ms: Option<f64>,
-    /// Median on-CPU time of the fit (ms), as `iteration_cpu_ms`.
+    /// Median on-CPU time of the fit (ms, all threads), as `iteration_cpu_ms`.
     pub fit_cpu_ms: Option<f64>,
 }
 
-/// On-CPU nanoseconds of the calling thread (Linux schedstat), None elsewhere.
+/// On-CPU nanoseconds of all the process's threads so far (Linux schedstat, summed over
+/// `/proc/self/task`), None elsewhere. The parallel parts of an iteration run on the worker
+/// threads, so the calling thread's own time would miss them.
 fn thread_cpu_ns() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok()
+    let mut total = 0u64;
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = entry.ok()?.path().join("schedstat");
+        // A worker thread may exit between listing and reading: skip it.
+        if let Ok(s) = std::fs::read_to_string(path) {
+            total += s.split_whitespace().next()?.parse::<u64>().ok()?;
+        }
+    }
+    Some(total)
 }
 
 fn median(v: &mut [f64]) -> f64 {

@@ -88,6 +88,37 @@ pub fn gemm_bt<SY, SA>(
     }
 }
 
+/// `y = A B` without allocating (`y`: a.nrows x b.ncols, already that shape); `a` may be a
+/// strided view.
+pub fn gemm_into<SY, SA, SB>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    a: &Matrix<f64, Dyn, Dyn, SA>,
+    b: &Matrix<f64, Dyn, Dyn, SB>,
+) where
+    SY: StorageMut<f64, Dyn, Dyn>,
+    SA: Storage<f64, Dyn, Dyn>,
+    SB: Storage<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    assert!(
+        a.ncols() == b.nrows() && r1 == a.nrows() && c1 == b.ncols(),
+        "gemm_into: dimension mismatch"
+    );
+    if big(r1, c1, a.nrows(), a.ncols()) {
+        y.gemm(1.0, a, b, 0.0);
+    } else {
+        for j in 0..c1 {
+            for i in 0..r1 {
+                let mut s = 0.0;
+                for k in 0..a.ncols() {
+                    s += a[(i, k)] * b[(k, j)];
+                }
+                y[(i, j)] = s;
+            }
+        }
+    }
+}
+
 /// A strided read-only view used for transposes.
 pub type TView<'a> = MatrixView<'a, f64, Dyn, Dyn, Dyn, Dyn>;
 
@@ -118,36 +149,90 @@ pub fn symmetrize(a: &mut DMatrix<f64>) {
 /// partly overwritten) if `a` is not numerically positive definite or holds non-finite values.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
     let n = a.nrows();
+    let s = a.as_mut_slice();
+    // Left-looking, column by column: column j of L is column j of A minus L_jk times the
+    // tail of column k for every k < j (contiguous axpys in column-major storage).
     for j in 0..n {
-        let mut d = a[(j, j)];
+        let (done, rest) = s.split_at_mut(j * n);
+        let col = &mut rest[j..n];
         for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+            let ck = &done[k * n + j..k * n + n];
+            let ljk = ck[0];
+            if ljk != 0.0 {
+                for (x, l) in col.iter_mut().zip(ck) {
+                    *x -= ljk * l;
+                }
+            }
         }
+        let d = col[0];
         if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
         }
         let ljj = d.sqrt();
-        a[(j, j)] = ljj;
-        for i in (j + 1)..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = s / ljj;
+        col[0] = ljj;
+        let inv = 1.0 / ljj;
+        for x in &mut col[1..] {
+            *x *= inv;
         }
     }
     for j in 1..n {
         for i in 0..j {
-            a[(i, j)] = 0.0;
+            s[j * n + i] = 0.0;
         }
     }
     true
 }
 
+/// The inverse of the lower-triangular `l` (non-zero diagonal) written into `out` (same
+/// shape, lower triangular): forward substitution on each unit column, skipping the zeros
+/// above it (d^3 / 6 multiply-adds).
+pub fn lower_triangular_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    let n = l.nrows();
+    out.fill(0.0);
+    let ls = l.as_slice();
+    let os = out.as_mut_slice();
+    for j in 0..n {
+        let x = &mut os[j * n..(j + 1) * n];
+        x[j] = 1.0;
+        for k in j..n {
+            let xk = x[k] / ls[k * n + k];
+            x[k] = xk;
+            if xk != 0.0 {
+                for (xi, lik) in x[k + 1..].iter_mut().zip(&ls[k * n + k + 1..(k + 1) * n]) {
+                    *xi -= lik * xk;
+                }
+            }
+        }
+    }
+}
+
 /// Solve `L L^T X = B` in place (`b` becomes `X`), `l` a lower Cholesky factor.
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    l.solve_lower_triangular_mut(b);
-    l.tr_solve_lower_triangular_mut(b);
+    let n = l.nrows();
+    assert!(
+        l.ncols() == n && b.nrows() == n,
+        "cholesky_solve: dimension mismatch"
+    );
+    let ls = l.as_slice();
+    for x in b.as_mut_slice().chunks_exact_mut(n.max(1)) {
+        // L y = b: column-oriented forward substitution (contiguous axpys).
+        for k in 0..n {
+            let xk = x[k] / ls[k * n + k];
+            x[k] = xk;
+            for (xi, lik) in x[k + 1..].iter_mut().zip(&ls[k * n + k + 1..(k + 1) * n]) {
+                *xi -= lik * xk;
+            }
+        }
+        // L^T x = y: backward substitution (contiguous dot products down L's columns).
+        for k in (0..n).rev() {
+            let dot: f64 = x[k + 1..]
+                .iter()
+                .zip(&ls[k * n + k + 1..(k + 1) * n])
+                .map(|(a, b)| a * b)
+                .sum();
+            x[k] = (x[k] - dot) / ls[k * n + k];
+        }
+    }
 }
 
 /// `log det(L L^T)` from a lower Cholesky factor.
@@ -197,5 +282,22 @@ mod tests {
         let mut bad = spd.clone();
         bad[(3, 3)] = -5.0;
         assert!(!cholesky_in_place(&mut bad));
+    }
+
+    #[test]
+    fn lower_triangular_inverse_inverts_a_71_dimensional_factor() {
+        let m = DMatrix::from_fn(71, 71, |i, j| ((i * 7 + 3 * j) as f64).sin());
+        let spd = &m * m.transpose() + DMatrix::identity(71, 71) * 0.5;
+        let mut l = spd.clone();
+        assert!(cholesky_in_place(&mut l));
+        assert!((&l * l.transpose() - &spd).amax() < 1e-9 * spd.amax());
+        let mut inv = DMatrix::zeros(71, 71);
+        lower_triangular_inverse(&l, &mut inv);
+        assert!((&inv * &l - DMatrix::<f64>::identity(71, 71)).amax() < 1e-9);
+        for j in 1..71 {
+            for i in 0..j {
+                assert_eq!(inv[(i, j)], 0.0);
+            }
+        }
     }
 }
