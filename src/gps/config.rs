@@ -17,7 +17,12 @@ pub struct GpsConfig {
     pub samples: usize,
     /// iLQG iterations of a training run (default 10).
     pub iterations: usize,
-    /// KL step per time step; the bound of an iteration is `kl_step * step_mult * T` (default 0.2).
+    /// KL step per time step; the bound of an iteration is `kl_step * step_mult * T` (default
+    /// 0.5; the reference's is 0.2). Measured with `fitbench experiment fixed-starts --methods
+    /// mp-ilqg --trials 5`: with 0.2, 26 to 27 of 30 trials succeeded and gear hard needed a
+    /// median of 45 to 55 rollouts, because a part jammed at the rim is freed only by a larger
+    /// change of the mean trajectory than 0.2 nats a step allows per iteration; with 0.5 all
+    /// 30 succeeded with median rollouts 5 to 30 in every cell.
     pub kl_step: f64,
     /// Lower bound of the step multiplier (default 0.01).
     pub min_step_mult: f64,
@@ -52,7 +57,7 @@ impl Default for GpsConfig {
         GpsConfig {
             samples: 5,
             iterations: 10,
-            kl_step: 0.2,
+            kl_step: 0.5,
             min_step_mult: 0.01,
             max_step_mult: 10.0,
             min_mult_change: 0.1,

@@ -234,9 +234,9 @@ pub const PARAMS: &[ParamInfo] = &[
         kind: ParamKind::Real {
             min: 0.001,
             max: 10.0,
-            default: 0.2,
+            default: 0.5,
         },
-        doc: "KL step of the trajectory optimisation per time step (times T)",
+        doc: "KL step of the trajectory optimisation per time step (times T); default 0.5, not the reference's 0.2: with 0.2 parts jammed at the rim stayed jammed for many iterations (26-27/30 fixed-start trials against 30/30)",
     },
     ParamInfo {
         name: "alpha",
@@ -479,7 +479,7 @@ impl Default for Params {
             t_final: 20,
             samples: 5,
             max_iterations: default_max_iterations(),
-            kl_step: 0.2,
+            kl_step: 0.5,
             alpha: 1e-5,
             w_track_log: default_w_track_log(),
             w_track_l2: default_w_track_l2(),
