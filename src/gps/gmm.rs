@@ -160,8 +160,9 @@ impl Gmm {
     /// is the starting point, with the number of its data's leading points that `data` no
     /// longer holds: the next ones are taken to be `data`'s first columns, in order, and
     /// start from their last responsibilities (a point is re-evaluated under the components
-    /// that held it, and every point after them under every component). Otherwise every point is assigned to a uniformly random component
-    /// drawn from `rng` and each component starts at its points' mean and covariance.
+    /// that held it, and every point after them under every component). Otherwise K distinct
+    /// points drawn from `rng` seed the components, every point joins its nearest seed, and
+    /// each component starts at its points' mean and covariance.
     /// A cold fit stops at a relative log-likelihood change below `em_tolerance`, a warm one
     /// below `em_warm_tolerance`.
     pub fn fit(
@@ -360,9 +361,9 @@ impl Gmm {
     /// [`Gmm::estep`] restricted to the (point, component) pairs whose responsibility in
     /// `logobs` (on entry) exceeds 1e-10, to every point for the components marked in
     /// `full`, and to every component for the points from `full_from` on; the other pairs get
-    /// log density -inf. Components run in parallel (each one's
-    /// column is the same on any thread count); a component's points are gathered so that
-    /// their whitening is one matrix product.
+    /// log density -inf. Components run in parallel (each one's column is the same on any
+    /// thread count); a component's points are gathered so that their whitening is one matrix
+    /// product per block.
     fn estep_sparse(
         &self,
         data: &DMatrix<f64>,

@@ -376,7 +376,7 @@ pub struct IlqgBenchReport {
 /// On-CPU nanoseconds of all the process's threads so far (Linux schedstat, summed over
 /// `/proc/self/task`), None elsewhere. The parallel parts of an iteration run on the worker
 /// threads, so the calling thread's own time would miss them.
-fn thread_cpu_ns() -> Option<u64> {
+fn process_cpu_ns() -> Option<u64> {
     let mut total = 0u64;
     for entry in std::fs::read_dir("/proc/self/task").ok()? {
         let path = entry.ok()?.path().join("schedstat");
@@ -413,15 +413,15 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
     let (mut cpu_it, mut cpu_fit) = (vec![], vec![]);
     for i in 0..=iterations {
         let samples = sys.rollouts(&ctrl, cfg.samples, seed, i as u64)?;
-        let c0 = thread_cpu_ns();
+        let c0 = process_cpu_ns();
         let t0 = Instant::now();
         let fitted = state.fit(&samples, &cost)?;
         let t1 = Instant::now();
-        let c1 = thread_cpu_ns();
+        let c1 = process_cpu_ns();
         let em_its = fitted.em_iterations as f64;
         let (new, info) = state.update(fitted, &ctrl)?;
         let t2 = Instant::now();
-        let c2 = thread_cpu_ns();
+        let c2 = process_cpu_ns();
         if i > 0 {
             if let (Some(c0), Some(c1), Some(c2)) = (c0, c1, c2) {
                 cpu_fit.push((c1 - c0) as f64 * 1e-6);

@@ -18,6 +18,33 @@ fn big(r1: usize, c1: usize, r2: usize, c2: usize) -> bool {
     r1 > SMALL_DIM && c1 > SMALL_DIM && r2 > SMALL_DIM && c2 > SMALL_DIM
 }
 
+/// The small-size fallback of the products below: `y_ij = alpha sum_k prod(i, j, k) + beta
+/// y_ij` over `inner` terms (`beta = 0` ignores the old `y`, even a NaN in it).
+fn naive_gemm<SY>(
+    y: &mut Matrix<f64, Dyn, Dyn, SY>,
+    alpha: f64,
+    beta: f64,
+    inner: usize,
+    prod: impl Fn(usize, usize, usize) -> f64,
+) where
+    SY: StorageMut<f64, Dyn, Dyn>,
+{
+    let (r1, c1) = y.shape();
+    for j in 0..c1 {
+        for i in 0..r1 {
+            let mut s = 0.0;
+            for k in 0..inner {
+                s += prod(i, j, k);
+            }
+            y[(i, j)] = if beta == 0.0 {
+                alpha * s
+            } else {
+                alpha * s + beta * y[(i, j)]
+            };
+        }
+    }
+}
+
 /// `y = alpha A^T B + beta y` without allocating (`y`: a.ncols x b.ncols).
 pub fn gemm_at<SY, SB>(
     y: &mut Matrix<f64, Dyn, Dyn, SY>,
@@ -37,19 +64,7 @@ pub fn gemm_at<SY, SB>(
     if big(r1, c1, a.ncols(), a.nrows()) {
         y.gemm(alpha, &tview(a), b, beta);
     } else {
-        for j in 0..c1 {
-            for i in 0..r1 {
-                let mut s = 0.0;
-                for k in 0..a.nrows() {
-                    s += a[(k, i)] * b[(k, j)];
-                }
-                y[(i, j)] = if beta == 0.0 {
-                    alpha * s
-                } else {
-                    alpha * s + beta * y[(i, j)]
-                };
-            }
-        }
+        naive_gemm(y, alpha, beta, a.nrows(), |i, j, k| a[(k, i)] * b[(k, j)]);
     }
 }
 
@@ -72,19 +87,7 @@ pub fn gemm_bt<SY, SA>(
     if big(r1, c1, a.nrows(), a.ncols()) {
         y.gemm(alpha, a, &tview(b), beta);
     } else {
-        for j in 0..c1 {
-            for i in 0..r1 {
-                let mut s = 0.0;
-                for k in 0..a.ncols() {
-                    s += a[(i, k)] * b[(j, k)];
-                }
-                y[(i, j)] = if beta == 0.0 {
-                    alpha * s
-                } else {
-                    alpha * s + beta * y[(i, j)]
-                };
-            }
-        }
+        naive_gemm(y, alpha, beta, a.ncols(), |i, j, k| a[(i, k)] * b[(j, k)]);
     }
 }
 
@@ -107,15 +110,7 @@ pub fn gemm_into<SY, SA, SB>(
     if big(r1, c1, a.nrows(), a.ncols()) {
         y.gemm(1.0, a, b, 0.0);
     } else {
-        for j in 0..c1 {
-            for i in 0..r1 {
-                let mut s = 0.0;
-                for k in 0..a.ncols() {
-                    s += a[(i, k)] * b[(k, j)];
-                }
-                y[(i, j)] = s;
-            }
-        }
+        naive_gemm(y, 1.0, 0.0, a.ncols(), |i, j, k| a[(i, k)] * b[(k, j)]);
     }
 }
 
