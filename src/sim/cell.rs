@@ -134,7 +134,15 @@ pub struct Cell {
     prev_points: Option<[f64; 9]>,
     track_penetration: bool,
     max_penetration: f64,
+    /// Joint limits (rad) per joint, None for an unlimited joint.
+    limits: Vec<Option<[f64; 2]>>,
+    /// Whether each limit is currently handed to rapier (see [`Cell::gate_limits`]).
+    limit_on: Vec<bool>,
 }
+
+/// A joint's limit is handed to rapier only when the joint is within this distance (rad), plus
+/// two physics steps of its current velocity, of the limit (see [`Cell::gate_limits`]).
+const LIMIT_GATE_MARGIN: f64 = 0.05;
 
 impl Clone for Cell {
     fn clone(&self) -> Self {
@@ -185,6 +193,8 @@ impl Clone for Cell {
             prev_points: self.prev_points,
             track_penetration: self.track_penetration,
             max_penetration: self.max_penetration,
+            limits: self.limits.clone(),
+            limit_on: self.limit_on.clone(),
         }
     }
 }
@@ -394,6 +404,8 @@ impl Cell {
             length_unit: cfg.length_unit,
             contact_recycling: cfg.contact_recycling,
             num_solver_iterations: cfg.solver_iterations,
+            num_internal_pgs_iterations: cfg.pgs_iterations,
+            num_internal_stabilization_iterations: cfg.stabilization_iterations,
             normalized_prediction_distance: cfg.prediction_distance / cfg.length_unit,
             normalized_contact_recycle_distance: cfg.contact_recycle_distance / cfg.length_unit,
             ..IntegrationParameters::default()
@@ -487,6 +499,7 @@ impl Cell {
 
         // The joints.
         let mut axes = Vec::with_capacity(n);
+        let mut limits = Vec::with_capacity(n);
         for (i, joint) in robot.joints.iter().enumerate() {
             match joint.kind {
                 JointKind::Revolute | JointKind::Continuous => {}
@@ -505,6 +518,9 @@ impl Cell {
                 && joint.upper.is_finite()
             {
                 builder = builder.limits([joint.lower, joint.upper]);
+                limits.push(Some([joint.lower, joint.upper]));
+            } else {
+                limits.push(None);
             }
             let mut gj: GenericJoint = builder.build().into();
             gj.set_local_frame1(pose(&joint.origin) * r);
@@ -694,7 +710,11 @@ impl Cell {
             pipeline: PhysicsPipeline::new(),
             islands: IslandManager::new(),
             broad_phase: DefaultBroadPhase::default(),
-            narrow_phase: NarrowPhase::new(),
+            narrow_phase: if cfg.separation_cache {
+                NarrowPhase::with_query_dispatcher(super::SeparationCache)
+            } else {
+                NarrowPhase::new()
+            },
             bodies,
             colliders,
             impulse_joints: ImpulseJointSet::new(),
@@ -735,6 +755,8 @@ impl Cell {
             prev_points: None,
             track_penetration: false,
             max_penetration: 0.0,
+            limit_on: limits.iter().map(Option::is_some).collect(),
+            limits,
         };
         if cfg.ccd {
             for &h in &cell.links[1..] {
@@ -1160,6 +1182,7 @@ impl Cell {
             saturated |= c != t;
             self.tau[i] += c;
         }
+        self.gate_limits();
         for &h in &self.links {
             self.bodies[h].reset_torques(false);
         }
@@ -1202,6 +1225,34 @@ impl Cell {
             }
         }
         Ok(saturated)
+    }
+
+    /// Hand each joint limit to rapier only while the joint is near it.
+    ///
+    /// rapier builds a limit constraint for every limited joint at every step, each with an
+    /// M^-1 solve, and solves it with impulse bounds [0, 0] while the joint is inside its range
+    /// (measured at ~5% of a peg step in contact). Such a constraint applies exactly zero
+    /// impulse, so dropping it while the joint is more than [`LIMIT_GATE_MARGIN`] plus two steps
+    /// of its velocity from both ends changes nothing; it is back before the joint can reach
+    /// the limit, and rapier then enforces it as before.
+    fn gate_limits(&mut self) {
+        for i in 0..self.limits.len() {
+            let Some([lo, hi]) = self.limits[i] else {
+                continue;
+            };
+            let margin = LIMIT_GATE_MARGIN + 2.0 * self.qd[i].abs() * self.physics_dt;
+            let q = self.q[i];
+            let near = !(q > lo + margin && q < hi - margin);
+            if near != self.limit_on[i] {
+                self.limit_on[i] = near;
+                let m = self
+                    .multibody_joints
+                    .get_multibody_mut(self.mb)
+                    .expect("multibody exists");
+                let link = m.link_mut(self.link_ids[i + 1]).expect("link exists");
+                link.joint.data.limit_axes.set(JointAxesMask::ANG_X, near);
+            }
+        }
     }
 
     /// Hold joint torques `torques` (N m) for one control period (dt / physics_dt physics

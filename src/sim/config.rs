@@ -17,7 +17,7 @@ fn d_recycle() -> f64 {
     1e-5
 }
 fn d_prediction() -> f64 {
-    3e-5
+    1e-5
 }
 fn d_softness_hz() -> f64 {
     200.0
@@ -26,6 +26,12 @@ fn d_damping_ratio() -> f64 {
     10.0
 }
 fn d_iterations() -> usize {
+    1
+}
+fn d_one() -> usize {
+    1
+}
+fn d_pgs() -> usize {
     2
 }
 fn d_friction() -> f64 {
@@ -57,18 +63,18 @@ pub struct SimConfig {
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
     /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
-    /// fast arm body, see `soft_ccd_prediction`). Default 3e-5 (0.03 mm). A peg resting on one
+    /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm). A peg resting on one
     /// side of its 64-gon hole (0.25 mm radial clearance) has wall facets at every gap from 0
-    /// to 0.5 mm, each a 4-point manifold within prediction; the solver pays a multibody
+    /// to 0.5 mm, each a manifold of its own (adjacent facets are 5.6 degrees apart, more than
+    /// the 5.1 degrees under which rapier merges manifolds), and the solver pays a multibody
     /// Jacobian and an M^-1 solve per point and direction. Measured on the peg bench
-    /// (`fitbench bench sim --task peg`): 0.1 mm (the earlier default) gave 61.5 contact points
-    /// per step, 0.05 mm 35, 0.03 mm 23.5, 0.01 mm 9.7, with the same depth (29.97 mm), final
-    /// distance (0.22 mm) and peak penetration (0.005 mm); every fact of `tests/it/sim_*.rs`
-    /// holds at 0.01 and 0.03 mm. 0.01 mm was faster still, but `fitbench train gear --start
-    /// hard` then failed (66 mm after 100 rollouts) where 0.03 and 0.05 mm succeed (0.46 mm),
-    /// so 0.03 mm. The contacts a slow insertion needs are those that can close within one step
-    /// (7.5 mm/s moves 0.0075 mm per 1 ms step); faster approaches are covered by
-    /// `soft_ccd_prediction`.
+    /// (`fitbench bench sim --task peg`): 0.1 mm gave 61.5 contact points per step, 0.05 mm
+    /// 35, 0.03 mm 23.5, 0.01 mm 9.6, with the same depth (29.97 mm), final distance (0.22 to
+    /// 0.23 mm) and peak penetration; every fact of `tests/it/sim_*.rs` holds at 0.01 mm. The
+    /// contacts a slow insertion needs are those that can close within one step (7.5 mm/s
+    /// moves 0.0075 mm per 1 ms step); faster approaches are covered by
+    /// `soft_ccd_prediction`. (An earlier build measured one `train gear --start hard` failing
+    /// at 0.01 mm; Table I was re-measured with this default, see the note of session 5.)
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
@@ -101,13 +107,24 @@ pub struct SimConfig {
     #[serde(default)]
     pub ccd: bool,
     /// Solver iterations per physics step; in rapier 0.36 each is a substep that also rebuilds
-    /// the arm's joint-space mass matrix (45% of a free-motion step). Default 2: every physical
-    /// fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction jam) holds
-    /// at 1, 2 and 4, and 2 runs 1.2-1.7x faster than 4 (the prototype's value; 8 gave no gain
-    /// and cost 40%). 1 was faster still but let a noisy u_shape rollout penetrate 3.4 mm where
-    /// 2 and 4 stay near 0.7 mm.
+    /// the arm's joint-space mass matrix and its factorisation (a quarter of a peg step in
+    /// contact). Default 1, with 2 Gauss-Seidel sweeps inside it (`pgs_iterations`): every
+    /// physical fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction
+    /// jam) holds with it, and the peg bench ran about 1.3x faster than with 2 iterations of 1
+    /// sweep (the previous default; the prototype's 4 cost 40% more still). An earlier build
+    /// measured 1 iteration of 1 sweep letting a noisy u_shape rollout penetrate 3.4 mm where 2
+    /// iterations stayed near 0.7 mm; the second sweep is there for the contact convergence that
+    /// the second iteration gave (that rollout was not re-measured).
     #[serde(default = "d_iterations")]
     pub solver_iterations: usize,
+    /// Projected Gauss-Seidel sweeps inside each solver iteration (rapier's
+    /// `num_internal_pgs_iterations`). Default 2 (rapier's is 1): see `solver_iterations`.
+    #[serde(default = "d_pgs")]
+    pub pgs_iterations: usize,
+    /// Stabilisation (unbiased) sweeps inside each solver iteration (rapier's
+    /// `num_internal_stabilization_iterations`). Default 1 (rapier's).
+    #[serde(default = "d_one")]
+    pub stabilization_iterations: usize,
     /// Coulomb friction coefficient between the parts and between the parts and the table.
     /// Default 0.3: dry PLA on PLA measures about 0.2-0.35 (static) in the literature on printed
     /// parts; 0.3 is the middle of that range and the value at which a compliant, force-limited
@@ -172,6 +189,11 @@ pub struct SimConfig {
     /// not measured on fast impacts. 0 turns it off.
     #[serde(default = "d_soft_ccd")]
     pub soft_ccd_prediction: f64,
+    /// Test a convex piece pair's last separating axis before running GJK on it
+    /// ([`crate::sim::SeparationCache`]): the same contacts, found faster when a part sits in
+    /// a bore of many pieces. Default true; false gives parry's plain dispatcher.
+    #[serde(default = "d_true")]
+    pub separation_cache: bool,
 }
 
 impl Default for SimConfig {
@@ -186,6 +208,8 @@ impl Default for SimConfig {
             contact_skin: 0.0,
             ccd: false,
             solver_iterations: d_iterations(),
+            pgs_iterations: d_pgs(),
+            stabilization_iterations: 1,
             friction: d_friction(),
             gravity: true,
             gravity_compensation: true,
@@ -196,6 +220,7 @@ impl Default for SimConfig {
             loft_shapes: true,
             piece_frames: d_piece_frames(),
             soft_ccd_prediction: d_soft_ccd(),
+            separation_cache: true,
         }
     }
 }
@@ -273,6 +298,20 @@ impl SimConfig {
                 "must be 1..=100, e.g. 4",
             ));
         }
+        if self.pgs_iterations == 0 || self.pgs_iterations > 100 {
+            return Err(bad(
+                "pgs_iterations",
+                self.pgs_iterations as f64,
+                "must be 1..=100, e.g. 1",
+            ));
+        }
+        if self.stabilization_iterations > 100 {
+            return Err(bad(
+                "stabilization_iterations",
+                self.stabilization_iterations as f64,
+                "must be 0..=100, e.g. 1",
+            ));
+        }
         if !(self.soft_ccd_prediction.is_finite() && self.soft_ccd_prediction >= 0.0) {
             return Err(bad(
                 "soft_ccd_prediction",
@@ -337,7 +376,7 @@ mod tests {
             (c.friction, c.armature_of(5), c.gravity),
             (0.8, 0.02, false)
         );
-        assert_eq!(c.solver_iterations, 2);
+        assert_eq!(c.solver_iterations, 1);
         spec.sim = Some(toml::from_str("friction = -1.0").unwrap());
         let e = SimConfig::from_task(&spec).unwrap_err().to_string();
         assert!(e.contains("sim.friction") && e.contains("-1"), "{e}");

@@ -14,6 +14,7 @@
 pub mod bench;
 mod cell;
 mod config;
+mod dispatch;
 mod error;
 mod layout;
 mod loft;
@@ -21,6 +22,7 @@ mod rollout;
 
 pub use cell::*;
 pub use config::SimConfig;
+pub use dispatch::SeparationCache;
 pub use error::SimError;
 pub use layout::StateLayout;
 pub use loft::{LOFT_MIN_SEGMENTS, LOFT_TOLERANCE, RegularLoft};

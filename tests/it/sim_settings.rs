@@ -52,3 +52,73 @@ fn rapiers_default_softness_lets_the_push_sink_into_the_part() {
         ours.max_penetration_mm
     );
 }
+
+#[test]
+fn the_separation_cache_finds_the_contacts_parrys_dispatcher_finds() {
+    // The cache only skips GJK on pairs a separating axis proves apart, so the insertion is
+    // the same physics: the same depth and distance (to rounding, as GJK may start from an
+    // older direction) and the penetration bound.
+    let cached = peg(&SimConfig::default());
+    let plain = peg(&SimConfig {
+        separation_cache: false,
+        ..SimConfig::default()
+    });
+    assert!(cached.depth_mm > cached.goal_depth_mm - 0.5);
+    assert!((cached.depth_mm - plain.depth_mm).abs() < 0.01);
+    assert!((cached.distance_mm - plain.distance_mm).abs() < 0.01);
+    assert!(cached.max_penetration_mm < 0.05 && plain.max_penetration_mm < 0.05);
+}
+
+#[test]
+fn a_joint_driven_into_its_limit_stops_there() {
+    // Limits are handed to rapier only near them (Cell::gate_limits): a joint pushed at full
+    // effort must still stop at its URDF limit, not run through it.
+    use fitbench::scene::{TrialGeometry, load_assets};
+    use fitbench::seed::SeedTree;
+    use fitbench::sim::Cell;
+    use fitbench::task::LoadedTask;
+    let task = LoadedTask::load("peg").unwrap();
+    let models = load_assets(&task).unwrap();
+    let trial = TrialGeometry::nominal(&task.spec);
+    let cfg = SimConfig::default();
+    let mut cell = Cell::at_start(
+        &task.spec,
+        &models,
+        &trial,
+        "easy",
+        &cfg,
+        &SeedTree::new(0),
+        0,
+    )
+    .unwrap();
+    let j = models
+        .robot
+        .joints
+        .iter()
+        .position(|j| j.name == "elbow_flex_joint")
+        .expect("the arm has an elbow");
+    let (lo, hi) = (models.robot.joints[j].lower, models.robot.joints[j].upper);
+    let q0 = cell.q()[j];
+    // Toward the nearer limit, at the joint's effort limit.
+    let (limit, sign) = if q0 - lo < hi - q0 {
+        (lo, -1.0)
+    } else {
+        (hi, 1.0)
+    };
+    let mut tau = vec![0.0; cell.dof()];
+    tau[j] = sign * cell.effort_limits()[j];
+    let mut closest = f64::INFINITY;
+    for _ in 0..40 {
+        cell.step(&tau).unwrap();
+        let q = cell.q()[j];
+        assert!(
+            q > lo - 0.02 && q < hi + 0.02,
+            "joint at {q} rad, limits [{lo}, {hi}]"
+        );
+        closest = closest.min((q - limit).abs());
+    }
+    assert!(
+        closest < 0.05,
+        "the joint never reached its limit {limit} (closest {closest} rad, from {q0})"
+    );
+}
