@@ -134,10 +134,9 @@ pub struct Cell {
     prev_points: Option<[f64; 9]>,
     track_penetration: bool,
     max_penetration: f64,
-    /// Joint limits (rad) per joint, None for an unlimited joint.
+    /// Joint limits (rad) per joint, None for an unlimited joint. Whether rapier holds a
+    /// limit at the moment is its joint's `limit_axes` bit (see [`Cell::gate_limits`]).
     limits: Vec<Option<[f64; 2]>>,
-    /// Whether each limit is currently handed to rapier (see [`Cell::gate_limits`]).
-    limit_on: Vec<bool>,
 }
 
 /// A joint's limit is handed to rapier only when the joint is within this distance (rad), plus
@@ -194,7 +193,6 @@ impl Clone for Cell {
             track_penetration: self.track_penetration,
             max_penetration: self.max_penetration,
             limits: self.limits.clone(),
-            limit_on: self.limit_on.clone(),
         }
     }
 }
@@ -755,7 +753,6 @@ impl Cell {
             prev_points: None,
             track_penetration: false,
             max_penetration: 0.0,
-            limit_on: limits.iter().map(Option::is_some).collect(),
             limits,
         };
         if cfg.ccd {
@@ -1236,21 +1233,25 @@ impl Cell {
     /// of its velocity from both ends changes nothing; it is back before the joint can reach
     /// the limit, and rapier then enforces it as before.
     fn gate_limits(&mut self) {
-        for i in 0..self.limits.len() {
-            let Some([lo, hi]) = self.limits[i] else {
+        let m = self
+            .multibody_joints
+            .get_multibody_mut(self.mb)
+            .expect("multibody exists");
+        for (i, limits) in self.limits.iter().enumerate() {
+            let Some([lo, hi]) = *limits else {
                 continue;
             };
             let margin = LIMIT_GATE_MARGIN + 2.0 * self.qd[i].abs() * self.physics_dt;
             let q = self.q[i];
             let near = !(q > lo + margin && q < hi - margin);
-            if near != self.limit_on[i] {
-                self.limit_on[i] = near;
-                let m = self
-                    .multibody_joints
-                    .get_multibody_mut(self.mb)
-                    .expect("multibody exists");
-                let link = m.link_mut(self.link_ids[i + 1]).expect("link exists");
-                link.joint.data.limit_axes.set(JointAxesMask::ANG_X, near);
+            let axes = &mut m
+                .link_mut(self.link_ids[i + 1])
+                .expect("link exists")
+                .joint
+                .data
+                .limit_axes;
+            if axes.contains(JointAxesMask::ANG_X) != near {
+                axes.set(JointAxesMask::ANG_X, near);
             }
         }
     }
