@@ -282,6 +282,9 @@ pub struct GeneralizeOptions {
     pub half_width_m: f64,
     /// Cloning settings (pre-training and fine-tuning alike).
     pub bc: BcConfig,
+    /// The architecture of every network run; its `kind` is replaced by each of `policies`.
+    #[serde(default)]
+    pub net: NetConfig,
     /// Data-aggregation rounds after cloning (see the module docs; 0 = the paper's single
     /// supervised step). Default 0: on u_shape, seed 0, 3 rounds took 224 s and moved the
     /// attention network from 4/30 to 6/30 successes, within the run-to-run spread; on peg,
@@ -305,6 +308,7 @@ impl Default for GeneralizeOptions {
             pretrain: 4,
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
+            net: NetConfig::default(),
             dagger: 0,
             dagger_rollouts: 3,
         }
@@ -712,7 +716,10 @@ pub fn generalize(
     let mut nets = Vec::new();
     for &kind in &opts.policies {
         let mut net = Net::new(
-            &NetConfig::of_kind(kind),
+            &NetConfig {
+                kind,
+                ..opts.net.clone()
+            },
             layout,
             NetDType::F32,
             &tree.child(4),

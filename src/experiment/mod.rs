@@ -472,7 +472,7 @@ pub fn median(v: &[u64]) -> Option<f64> {
 pub fn fixed_starts(
     tasks: &[(&LoadedTask, &TaskAssets)],
     plan_cfgs: &[PlanConfig],
-    gps: &GpsConfig,
+    gps_cfgs: &[GpsConfig],
     opts: &FixedStartsOptions,
     tree: &SeedTree,
     cancel: &AtomicBool,
@@ -496,7 +496,15 @@ pub fn fixed_starts(
     }
     let total = (tasks.len() * opts.starts.len() * opts.methods.len()) as u64;
     let mut cells = Vec::new();
-    for ((task, assets), plan_cfg) in tasks.iter().zip(plan_cfgs) {
+    if plan_cfgs.len() != tasks.len() || gps_cfgs.len() != tasks.len() {
+        return Err(ExperimentError::BadInput(format!(
+            "{} tasks need as many planner and policy-search settings (got {} and {})",
+            tasks.len(),
+            plan_cfgs.len(),
+            gps_cfgs.len()
+        )));
+    }
+    for (((task, assets), plan_cfg), gps) in tasks.iter().zip(plan_cfgs).zip(gps_cfgs) {
         for start in &opts.starts {
             for &method in &opts.methods {
                 if cancel.load(Ordering::Relaxed) {

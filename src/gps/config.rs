@@ -249,6 +249,24 @@ fn check(ok: bool, field: &'static str, value: f64, why: &'static str) -> Result
 }
 
 impl GpsConfig {
+    /// The task's `[gps]` table over the defaults, checked ([`GpsConfig::validate`]). Unknown
+    /// fields are errors that name the field (a misspelt `kl_stepp` must not be ignored).
+    pub fn from_task(spec: &crate::task::TaskSpec) -> Result<GpsConfig, GpsError> {
+        let cfg: GpsConfig = match &spec.gps {
+            None => GpsConfig::default(),
+            Some(table) => {
+                GpsConfig::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+                    GpsError::TaskTable {
+                        task: spec.name.clone(),
+                        message: e.to_string(),
+                    }
+                })?
+            }
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Check ranges; the error names the field, its value and the allowed range.
     pub fn validate(&self) -> Result<(), GpsError> {
         check(

@@ -121,6 +121,16 @@ pub enum GpsError {
         /// What is wrong.
         why: String,
     },
+    /// The task file's `[gps]` table does not read as a [`GpsConfig`].
+    #[error(
+        "task '{task}', table [gps]: {message}; the fields and their defaults are those of fitbench's GpsConfig (tasks/README.md)"
+    )]
+    TaskTable {
+        /// The task's name.
+        task: String,
+        /// What the TOML reader said (it names the field).
+        message: String,
+    },
     /// A configuration value is out of range.
     #[error("gps config field `{field}` = {value}: {why}")]
     Config {

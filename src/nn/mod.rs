@@ -154,6 +154,42 @@ impl Default for NetConfig {
 /// The widest hidden layer accepted (a typo guard: 40960 instead of 4096).
 pub const MAX_WIDTH: usize = 4096;
 
+/// The network stage's settings of a task file: the `[nn]` table holds the [`NetConfig`]
+/// fields (its `kind` is only the default: `--policy` chooses the network run), and an
+/// optional `[nn.bc]` sub-table the [`BcConfig`] fields. Unknown fields are errors naming
+/// them.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct NnSettings {
+    /// The architecture.
+    pub net: NetConfig,
+    /// Behavioural cloning.
+    pub bc: BcConfig,
+}
+
+impl NnSettings {
+    /// The task's `[nn]` table over the defaults, checked.
+    pub fn from_task(spec: &crate::task::TaskSpec) -> Result<NnSettings, NnError> {
+        let Some(table) = &spec.nn else {
+            return Ok(NnSettings::default());
+        };
+        let bad = |field: &str, e: toml::de::Error| NnError::Config {
+            field: field.into(),
+            value: format!("the [{field}] table of task '{}'", spec.name),
+            why: e.to_string(),
+        };
+        let mut net_table = table.clone();
+        let bc = match net_table.remove("bc") {
+            None => BcConfig::default(),
+            Some(v) => BcConfig::deserialize(v).map_err(|e| bad("nn.bc", e))?,
+        };
+        let net =
+            NetConfig::deserialize(toml::Value::Table(net_table)).map_err(|e| bad("nn", e))?;
+        net.validate()?;
+        bc.validate()?;
+        Ok(NnSettings { net, bc })
+    }
+}
+
 impl NetConfig {
     /// The default architecture of `kind`.
     pub fn of_kind(kind: NetKind) -> NetConfig {

@@ -1306,6 +1306,11 @@ fn execute(
             p.fixed_rot_deg = s.noise.fixed_rot_deg;
             p.grasp_pos_mm = s.noise.grasp_pos_mm;
             p.grasp_rot_deg = s.noise.grasp_rot_deg;
+            params_from_gps_table(p, s).map_err(|e| WorkbenchError::Stage {
+                action: format!("task {task}"),
+                reason: e.to_string(),
+                bad_input: true,
+            })?;
             let out = TaskLoaded {
                 name: s.name.clone(),
                 origin: loaded.display(),
@@ -1707,13 +1712,16 @@ fn task_and_plan(
     Ok((ts, plan))
 }
 
-/// The policy-search settings from the parameters.
-fn gps_config(p: &Params) -> crate::gps::GpsConfig {
-    let mut cfg = crate::gps::GpsConfig {
-        samples: p.samples as usize,
-        kl_step: p.kl_step,
-        ..Default::default()
-    };
+/// The policy-search settings of `spec`: its `[gps]` table over the defaults, then the
+/// parameters that mirror gps fields on top (samples, kl_step, the cost weights; a task load
+/// sets those parameters from the table when it names them, so `set` after the load wins).
+fn gps_config(
+    p: &Params,
+    spec: &crate::task::TaskSpec,
+) -> Result<crate::gps::GpsConfig, crate::gps::GpsError> {
+    let mut cfg = crate::gps::GpsConfig::from_task(spec)?;
+    cfg.samples = p.samples as usize;
+    cfg.kl_step = p.kl_step;
     let c = &mut cfg.cost;
     c.alpha = p.alpha;
     // CostConfig::default has the ramped tracking term first and the last-step term second.
@@ -1727,7 +1735,47 @@ fn gps_config(p: &Params) -> crate::gps::GpsConfig {
         *w *= p.w_torque;
     }
     c.final_velocity_weight = p.w_final_vel;
-    cfg
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Set the parameters that mirror gps fields from the task's `[gps]` table, where it names
+/// them (a task without the table leaves them as they are).
+fn params_from_gps_table(
+    p: &mut Params,
+    spec: &crate::task::TaskSpec,
+) -> Result<(), crate::gps::GpsError> {
+    let Some(table) = &spec.gps else {
+        return Ok(());
+    };
+    let cfg = crate::gps::GpsConfig::from_task(spec)?;
+    if table.contains_key("samples") {
+        p.samples = cfg.samples as u64;
+    }
+    if table.contains_key("iterations") {
+        p.max_iterations = cfg.iterations as u64;
+    }
+    if table.contains_key("kl_step") {
+        p.kl_step = cfg.kl_step;
+    }
+    if let Some(cost) = table.get("cost").and_then(|c| c.as_table()) {
+        let c = &cfg.cost;
+        if cost.contains_key("alpha") {
+            p.alpha = c.alpha;
+        }
+        if cost.contains_key("final_velocity_weight") {
+            p.w_final_vel = c.final_velocity_weight;
+        }
+        if cost.contains_key("point_terms") {
+            if let [track, last, ..] = c.point_terms.as_slice() {
+                p.w_track_log = track.l1;
+                p.w_track_l2 = track.l2;
+                p.w_final_log = last.l1;
+                p.final_mult = last.final_multiplier;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The start's part pose (easy when none is chosen).
@@ -1762,7 +1810,11 @@ fn new_trainer(
         &pose,
         plan,
         m,
-        gps_config(&state.params),
+        gps_config(&state.params, &spec).map_err(|e| WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: e.to_string(),
+            bad_input: true,
+        })?,
         tree,
         0,
     )
@@ -1856,7 +1908,11 @@ fn run_generalize(
             reason: e.to_string(),
             bad_input: e.is_bad_input(),
         })?;
-    let gps = gps_config(&state.params);
+    let gps = gps_config(&state.params, &spec).map_err(|e| WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: e.to_string(),
+        bad_input: true,
+    })?;
     let tctx = crate::experiment::TrialContext {
         assets: &ts.assets,
         spec: &spec,
@@ -1864,7 +1920,14 @@ fn run_generalize(
         gps: &gps,
         max_iterations: state.params.max_iterations,
     };
+    let nn = crate::nn::NnSettings::from_task(&spec).map_err(|e| WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: e.to_string(),
+        bad_input: true,
+    })?;
     let opts = GeneralizeOptions {
+        net: nn.net,
+        bc: nn.bc,
         train: train as usize,
         test: test as usize,
         policies,
@@ -1911,11 +1974,17 @@ fn run_fixed_starts(
             reason: e.to_string(),
             bad_input: e.is_bad_input(),
         })?;
-        loaded.push((task, assets, cfg));
+        let gps = gps_config(&state.params, &task.spec).map_err(|e| WorkbenchError::Stage {
+            action: action.into(),
+            reason: e.to_string(),
+            bad_input: true,
+        })?;
+        loaded.push((task, assets, cfg, gps));
     }
     let pairs: Vec<(&crate::task::LoadedTask, &crate::scene::TaskAssets)> =
-        loaded.iter().map(|(t, a, _)| (t, a)).collect();
-    let cfgs: Vec<crate::plan::PlanConfig> = loaded.iter().map(|(_, _, c)| c.clone()).collect();
+        loaded.iter().map(|(t, a, _, _)| (t, a)).collect();
+    let cfgs: Vec<crate::plan::PlanConfig> = loaded.iter().map(|(_, _, c, _)| c.clone()).collect();
+    let gps: Vec<crate::gps::GpsConfig> = loaded.iter().map(|(_, _, _, g)| g.clone()).collect();
     let opts = crate::experiment::FixedStartsOptions {
         methods: methods.to_vec(),
         trials,
@@ -1931,7 +2000,6 @@ fn run_fixed_starts(
     );
     let cancel: &AtomicBool = ctx.cancel;
     let tree = SeedTree::new(state.params.seed);
-    let gps = gps_config(&state.params);
     crate::experiment::fixed_starts(&pairs, &cfgs, &gps, &opts, &tree, cancel, &mut |d| {
         ctx.report(
             "fixed-starts",

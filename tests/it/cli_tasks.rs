@@ -55,3 +55,60 @@ fn tasks_lists_local_task_files() {
             .any(|t| t["name"] == "mine")
     );
 }
+
+/// The peg task as a file in `dir` with `extra` appended (its mesh and URDF paths made
+/// absolute, so the file works from anywhere).
+fn peg_file_with(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
+    let tasks = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks");
+    let text = std::fs::read_to_string(tasks.join("peg/task.toml")).unwrap();
+    let text = text.replace("\"../", &format!("\"{}/", tasks.display()));
+    let path = dir.join("task.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).unwrap();
+    path
+}
+
+#[test]
+fn a_task_files_gps_table_sets_the_policy_search() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = peg_file_with(dir.path(), "[gps]\nsamples = 3\nkl_step = 0.75\n");
+    let script = dir.path().join("s.fbs");
+    std::fs::write(
+        &script,
+        format!(
+            "task {}\nassert params.samples == 3\nassert params.kl_step == 0.75\nstart easy\nplan\nilqg 1\nassert rollouts == 3\nset samples 4\nilqg 1\nassert rollouts == 7\n",
+            task.display()
+        ),
+    )
+    .unwrap();
+    let out = fitbench()
+        .args(["--quiet", "run"])
+        .arg(&script)
+        .arg("--sessions")
+        .arg(dir.path().join("sessions"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "stdout {}\nstderr {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn a_misspelt_gps_field_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = peg_file_with(dir.path(), "[gps]\nkl_stepp = 0.75\n");
+    let script = dir.path().join("s.fbs");
+    std::fs::write(&script, format!("task {}\n", task.display())).unwrap();
+    let out = fitbench()
+        .args(["--quiet", "run"])
+        .arg(&script)
+        .arg("--sessions")
+        .arg(dir.path().join("sessions"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("kl_stepp") && err.contains("[gps]"), "{err}");
+}
