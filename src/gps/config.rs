@@ -360,34 +360,3 @@ impl GpsConfig {
         Ok(())
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn defaults_round_trip_and_unknown_fields_fail() {
-        let c = GpsConfig::default();
-        c.validate().unwrap();
-        let s = toml::to_string(&c).unwrap();
-        let back: GpsConfig = toml::from_str(&s).unwrap();
-        assert_eq!(back, c);
-        let partial: GpsConfig =
-            toml::from_str("kl_step = 0.5\n[dynamics]\nmax_clusters = 4\n").unwrap();
-        assert_eq!(partial.kl_step, 0.5);
-        assert_eq!(partial.dynamics.max_clusters, 4);
-        assert_eq!(partial.samples, 5);
-        assert!(toml::from_str::<GpsConfig>("kl_stepp = 0.5").is_err());
-        let bad = GpsConfig {
-            kl_step: -1.0,
-            ..GpsConfig::default()
-        };
-        assert!(matches!(
-            bad.validate(),
-            Err(GpsError::Config {
-                field: "kl_step",
-                ..
-            })
-        ));
-    }
-}

@@ -42,6 +42,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 pub use path::{
     Trajectory, cumulative, dist, equal_arclength_points, equal_chord_points, path_length,
 };
+// Internal steps of the path smoothing, public for the tests in tests/it only.
+#[doc(hidden)]
+pub use path::{at_arclength, simplify};
 
 use crate::robot::{IkOptions, RobotModel};
 use crate::scene::{

@@ -781,6 +781,3 @@ impl SessionWriter {
         Ok(end)
     }
 }
-
-#[cfg(test)]
-mod tests;

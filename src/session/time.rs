@@ -3,7 +3,9 @@
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Days since 1970-01-01 to (year, month, day), proleptic Gregorian (H. Hinnant's algorithm).
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
+/// Public for the tests in tests/it only.
+#[doc(hidden)]
+pub fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z.rem_euclid(146_097);
@@ -58,37 +60,5 @@ impl Stamp {
     pub fn id_prefix(&self) -> String {
         let (y, mo, d, h, mi, s) = self.parts();
         format!("{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}")
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn known_dates() {
-        let s = Stamp { secs: 0, nanos: 0 };
-        assert_eq!(s.rfc3339(), "1970-01-01T00:00:00.000000Z");
-        // 2000-02-29 (a leap day of a century leap year) 12:34:56 = 951827696.
-        let s = Stamp {
-            secs: 951_827_696,
-            nanos: 789_000_000,
-        };
-        assert_eq!(s.rfc3339(), "2000-02-29T12:34:56.789000Z");
-        assert_eq!(s.id_prefix(), "20000229-123456");
-        // 2026-12-14T03:15:00Z = 1797218100.
-        let s = Stamp {
-            secs: 1_797_218_100,
-            nanos: 0,
-        };
-        assert_eq!(s.id_prefix(), "20261214-031500");
-        // Consecutive days never repeat or skip across 400 years.
-        let mut prev = civil_from_days(-1);
-        for z in 0..146_097 {
-            let c = civil_from_days(z);
-            assert!(c > prev, "{c:?} after {prev:?}");
-            prev = c;
-        }
-        assert_eq!(civil_from_days(146_097), (2370, 1, 1));
     }
 }

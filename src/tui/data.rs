@@ -199,34 +199,6 @@ pub struct PlanData {
     pub dt: f64,
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_reference_becomes_plan_points_in_order() {
-        let r = crate::plan::Reference {
-            dt: 0.05,
-            t_traj: 2,
-            t_final: 1,
-            q: vec![vec![0.0]; 3],
-            qd: vec![vec![0.0]; 3],
-            ee: vec![
-                [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
-                [0.0; 9],
-                [-1.0; 9],
-            ],
-            insertion_start: 1,
-        };
-        let p = PlanData::from_reference(&r);
-        assert_eq!(p.ee.len(), 3);
-        assert_eq!(p.ee[0][1], Point3::new(4.0, 5.0, 6.0));
-        assert_eq!(p.ee[0][2], Point3::new(7.0, 8.0, 9.0));
-        assert_eq!(p.ee[2][0], Point3::new(-1.0, -1.0, -1.0));
-        assert_eq!((p.t_traj, p.dt), (2, 0.05));
-    }
-}
-
 impl PlanData {
     /// The Plan view's data from a planner's reference (its `ee` rows are the three points
     /// `[x0, y0, z0, x1, y1, z1, x2, y2, z2]` in the world, m).

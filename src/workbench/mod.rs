@@ -883,7 +883,22 @@ pub struct JobCtx<'a> {
     action: String,
 }
 
-impl JobCtx<'_> {
+impl<'a> JobCtx<'a> {
+    /// A context from its parts. Public for the tests in tests/it only (jobs build theirs
+    /// themselves).
+    #[doc(hidden)]
+    pub fn new(
+        progress: &'a mut dyn FnMut(&Progress),
+        cancel: &'a AtomicBool,
+        action: String,
+    ) -> JobCtx<'a> {
+        JobCtx {
+            progress,
+            cancel,
+            action,
+        }
+    }
+
     /// Report progress.
     pub fn report(&mut self, phase: &str, done: u64, total: u64, message: impl Into<String>) {
         let p = Progress {
@@ -973,7 +988,8 @@ pub struct HistoryEntry {
 
 /// What running an action produced, before it is committed.
 #[derive(Debug)]
-struct Done {
+#[doc(hidden)]
+pub struct Done {
     state: State,
     outcome: Outcome,
     artifacts: Vec<Artifact>,
@@ -1273,8 +1289,9 @@ impl Workbench {
 }
 
 /// Run one action against a snapshot of the state. The single implementation behind both the
-/// blocking path and jobs.
-fn execute(
+/// blocking path and jobs. Public for the tests in tests/it only.
+#[doc(hidden)]
+pub fn execute(
     mut state: State,
     action: &Action,
     ctx: &mut JobCtx<'_>,
@@ -1597,8 +1614,9 @@ fn execute(
     })
 }
 
-/// Evaluate `expr` against `latest`.
-fn check_assert(
+/// Evaluate `expr` against `latest`. Public for the tests in tests/it only.
+#[doc(hidden)]
+pub fn check_assert(
     latest: Option<&Outcome>,
     expr: &AssertExpr,
 ) -> Result<AssertionOutcome, WorkbenchError> {
@@ -1661,9 +1679,6 @@ fn check_assert(
     })
 }
 
-#[cfg(test)]
-mod tests;
-
 /// The task spec with the operator's parameters applied (horizon, noise).
 pub fn effective_spec(state: &State, ts: &TaskState) -> crate::task::TaskSpec {
     let mut spec = ts.task.spec.clone();
@@ -1707,8 +1722,9 @@ fn task_and_plan(
     Ok((ts, plan))
 }
 
-/// The policy-search settings from the parameters.
-fn gps_config(p: &Params) -> crate::gps::GpsConfig {
+/// The policy-search settings from the parameters. Public for the tests in tests/it only.
+#[doc(hidden)]
+pub fn gps_config(p: &Params) -> crate::gps::GpsConfig {
     let mut cfg = crate::gps::GpsConfig {
         samples: p.samples as usize,
         kl_step: p.kl_step,

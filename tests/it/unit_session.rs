@@ -1,5 +1,12 @@
-use super::*;
-use crate::workbench::{ParamValue, command};
+//! Session recording and replay (were lib unit tests in src/session).
+
+use std::fs;
+use std::path::Path;
+
+use fitbench::session::*;
+use fitbench::workbench::{Action, Outcome, Workbench};
+
+use fitbench::workbench::{ParamValue, command};
 
 fn fixture(dir: &Path) -> String {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("sessions/fixture");
@@ -68,7 +75,7 @@ fn a_session_is_written_and_read_back() {
     assert_eq!(
         format!(
             "{:016x}",
-            crate::task::fnv1a64(&bytes, crate::task::FNV_OFFSET)
+            fitbench::task::fnv1a64(&bytes, fitbench::task::FNV_OFFSET)
         ),
         sv.hash
     );
@@ -311,4 +318,77 @@ fn a_session_recorded_through_jobs_equals_one_recorded_blocking() {
         fs::read(b.artifact_path("save-001.json")).unwrap()
     );
     assert!(replay::verify(&b, &mut |_, _| {}).mismatches.is_empty());
+}
+
+/// Stamps (src/session/time.rs).
+mod time {
+    use fitbench::session::time::*;
+
+    #[test]
+    fn known_dates() {
+        let s = Stamp { secs: 0, nanos: 0 };
+        assert_eq!(s.rfc3339(), "1970-01-01T00:00:00.000000Z");
+        // 2000-02-29 (a leap day of a century leap year) 12:34:56 = 951827696.
+        let s = Stamp {
+            secs: 951_827_696,
+            nanos: 789_000_000,
+        };
+        assert_eq!(s.rfc3339(), "2000-02-29T12:34:56.789000Z");
+        assert_eq!(s.id_prefix(), "20000229-123456");
+        // 2026-12-14T03:15:00Z = 1797218100.
+        let s = Stamp {
+            secs: 1_797_218_100,
+            nanos: 0,
+        };
+        assert_eq!(s.id_prefix(), "20261214-031500");
+        // Consecutive days never repeat or skip across 400 years.
+        let mut prev = civil_from_days(-1);
+        for z in 0..146_097 {
+            let c = civil_from_days(z);
+            assert!(c > prev, "{c:?} after {prev:?}");
+            prev = c;
+        }
+        assert_eq!(civil_from_days(146_097), (2370, 1, 1));
+    }
+}
+
+/// Replay comparison (src/session/replay.rs).
+mod replay_diff {
+    use fitbench::session::replay::*;
+    use serde_json::Value;
+
+    use serde_json::json;
+
+    #[test]
+    fn first_difference_finds_the_path() {
+        let a = json!({"outcome": {"kind": "param_set", "new": 60.0, "xs": [1, 2, 3]}});
+        assert_eq!(first_difference("", &a, &a.clone()), None);
+        let b =
+            json!({"outcome": {"kind": "param_set", "new": 60.000000000000014, "xs": [1, 2, 3]}});
+        let (p, ra, rb) = first_difference("", &a, &b).unwrap();
+        assert_eq!(p, "outcome.new");
+        assert_eq!((ra, rb), (json!(60.0), json!(60.000000000000014)));
+        let c = json!({"outcome": {"kind": "param_set", "new": 60.0, "xs": [1, 2]}});
+        let (p, ra, rb) = first_difference("", &a, &c).unwrap();
+        assert_eq!(
+            (p.as_str(), ra, rb),
+            ("outcome.xs[2]", json!(3), Value::Null)
+        );
+        let d = json!({"outcome": {"kind": "param_set", "new": 60.0, "xs": [1, 2, 3], "extra": 1}});
+        assert_eq!(first_difference("", &a, &d).unwrap().0, "outcome.extra");
+    }
+
+    #[test]
+    fn json_text_round_trips_f64_bits() {
+        // Values whose shortest decimal has 17 digits: the parser must give back the same bits.
+        let mut x = 0.1f64;
+        for i in 0..2000 {
+            x = (x * 1.000_000_119 + (i as f64).sqrt() * 1e-7).fract() + 1e-300 * i as f64;
+            let v = serde_json::to_value(x).unwrap();
+            let text = serde_json::to_string(&v).unwrap();
+            let back: Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(back.as_f64().unwrap().to_bits(), x.to_bits(), "{text}");
+            assert_eq!(back, v);
+        }
+    }
 }

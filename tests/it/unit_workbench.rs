@@ -1,4 +1,8 @@
-use super::*;
+//! The workbench's tests (were lib unit tests in src/workbench): commands, parameters, jobs.
+
+use std::sync::atomic::AtomicBool;
+
+use fitbench::workbench::*;
 
 /// The fixture task of `sessions/fixture`, copied into a temporary directory.
 fn fixture() -> (tempfile::TempDir, String) {
@@ -256,11 +260,7 @@ fn a_cancelled_job_changes_nothing() {
     // Deterministically: a token set before the stage runs.
     let cancel = AtomicBool::new(true);
     let mut sink = |_: &Progress| {};
-    let mut ctx = JobCtx {
-        progress: &mut sink,
-        cancel: &cancel,
-        action: "task x".into(),
-    };
+    let mut ctx = JobCtx::new(&mut sink, &cancel, "task x".into());
     let (_d2, p2) = fixture();
     let r = execute(
         Workbench::new(0).state().clone(),
@@ -301,7 +301,7 @@ fn save_writes_params_and_task_deterministically() {
         s.hash,
         format!(
             "{:016x}",
-            crate::task::fnv1a64(&arts[0].bytes, crate::task::FNV_OFFSET)
+            fitbench::task::fnv1a64(&arts[0].bytes, fitbench::task::FNV_OFFSET)
         )
     );
     let v: serde_json::Value = serde_json::from_slice(&arts[0].bytes).unwrap();
@@ -384,7 +384,10 @@ fn help_lists_every_command_and_parameter_with_its_current_value() {
 fn cost_weight_parameters_reach_the_cost_and_default_to_the_reference() {
     // The defaults give exactly the reference's cost (gps::CostConfig::default).
     let p = Params::default();
-    assert_eq!(gps_config(&p).cost, crate::gps::GpsConfig::default().cost);
+    assert_eq!(
+        gps_config(&p).cost,
+        fitbench::gps::GpsConfig::default().cost
+    );
     let mut p = Params::default();
     for (name, v) in [
         ("w_track_log", 0.5),
@@ -397,7 +400,7 @@ fn cost_weight_parameters_reach_the_cost_and_default_to_the_reference() {
         p.set(name, &ParamValue::Real(v)).unwrap();
     }
     let c = gps_config(&p).cost;
-    let d = crate::gps::GpsConfig::default().cost;
+    let d = fitbench::gps::GpsConfig::default().cost;
     assert_eq!(c.point_terms[0].l1, 0.5);
     assert_eq!(c.point_terms[0].l2, 2e-3);
     assert_eq!(c.point_terms[1].l1, 3.0);
@@ -410,4 +413,272 @@ fn cost_weight_parameters_reach_the_cost_and_default_to_the_reference() {
     let err = p.set("w_torque", &ParamValue::Real(-1.0)).unwrap_err();
     assert!(err.to_string().contains("w_torque"), "{err}");
     assert_eq!(p.w_torque, 2.0);
+}
+
+/// The command parser (src/workbench/command.rs).
+mod command_parse {
+    use fitbench::workbench::command::*;
+    use fitbench::workbench::*;
+
+    use fitbench::workbench::ParamValue;
+
+    #[test]
+    fn parses_every_command() {
+        assert_eq!(
+            parse_line(1, "  task peg  # the default").unwrap(),
+            Some(Action::LoadTask { task: "peg".into() })
+        );
+        assert_eq!(
+            parse_line(1, "task my tasks/x.toml").unwrap(),
+            Some(Action::LoadTask {
+                task: "my tasks/x.toml".into()
+            })
+        );
+        assert_eq!(
+            parse_line(1, "start hard").unwrap(),
+            Some(Action::SetStart {
+                start: "hard".into()
+            })
+        );
+        assert_eq!(
+            parse_line(1, "SET Kp 60").unwrap(),
+            Some(Action::SetParam {
+                name: "kp".into(),
+                value: ParamValue::Real(60.0)
+            })
+        );
+        assert_eq!(
+            parse_line(1, "set samples 7").unwrap(),
+            Some(Action::SetParam {
+                name: "samples".into(),
+                value: ParamValue::Integer(7)
+            })
+        );
+        assert_eq!(
+            parse_line(1, "save").unwrap(),
+            Some(Action::SaveArtifact { name: None })
+        );
+        assert_eq!(parse_line(1, "help").unwrap(), Some(Action::Help));
+        assert_eq!(parse_line(3, "   # only a comment").unwrap(), None);
+        assert_eq!(parse_line(3, "").unwrap(), None);
+    }
+
+    #[test]
+    fn parses_assertions() {
+        let a = parse_assert(1, "final_distance_mm < 2").unwrap();
+        assert_eq!(a.field, "final_distance_mm");
+        assert_eq!(a.cmp, Some((CmpOp::Lt, Literal::Number(2.0))));
+        let a = parse_assert(1, "rollouts<=30").unwrap();
+        assert_eq!(a.cmp, Some((CmpOp::Le, Literal::Number(30.0))));
+        assert_eq!(
+            parse_assert(1, "x >= -1.5").unwrap().cmp,
+            Some((CmpOp::Ge, Literal::Number(-1.5)))
+        );
+        assert_eq!(
+            parse_assert(1, "x > 1e-3").unwrap().cmp,
+            Some((CmpOp::Gt, Literal::Number(1e-3)))
+        );
+        assert_eq!(
+            parse_assert(1, "x != 4").unwrap().cmp,
+            Some((CmpOp::Ne, Literal::Number(4.0)))
+        );
+        assert_eq!(
+            parse_assert(1, "ok == false").unwrap().cmp,
+            Some((CmpOp::Eq, Literal::Bool(false)))
+        );
+        assert_eq!(parse_assert(1, "success").unwrap().cmp, None);
+        assert_eq!(
+            parse_assert(1, "params.kp == 50").unwrap().field,
+            "params.kp"
+        );
+        // The Display form parses back to the same expression.
+        for text in ["a.b == 3", "success", "x < -0.25", "f != true"] {
+            let e = parse_assert(1, text).unwrap();
+            assert_eq!(parse_assert(1, &e.to_string()).unwrap(), e);
+        }
+    }
+
+    #[test]
+    fn errors_name_line_token_and_expectation() {
+        let e = parse_line(4, "sett kp 5").unwrap_err().to_string();
+        assert!(
+            e.starts_with("line 4: `sett`") && e.contains("task, start, set"),
+            "{e}"
+        );
+        let e = parse_line(2, "set kp fast").unwrap_err().to_string();
+        assert!(
+            e.contains("line 2") && e.contains("`fast`") && e.contains("[0, 10000]"),
+            "{e}"
+        );
+        let e = parse_line(2, "set kp -5").unwrap_err().to_string();
+        assert!(e.contains("`-5`") && e.contains("kp"), "{e}");
+        let e = parse_line(2, "set gain 5").unwrap_err().to_string();
+        assert!(e.contains("`gain`") && e.contains("kl_step"), "{e}");
+        let e = parse_line(9, "assert x < ").unwrap_err().to_string();
+        assert!(
+            e.contains("line 9") && e.contains("a value after `<`"),
+            "{e}"
+        );
+        let e = parse_line(9, "assert x => 3").unwrap_err().to_string();
+        assert!(e.contains("`=>`"), "{e}");
+        let e = parse_line(9, "assert x y < 3").unwrap_err().to_string();
+        assert!(e.contains("`y`"), "{e}");
+        let e = parse_line(9, "assert x < nan").unwrap_err().to_string();
+        assert!(e.contains("`nan`"), "{e}");
+        let e = parse_line(1, "start").unwrap_err().to_string();
+        assert!(e.contains("start NAME"), "{e}");
+        let e = parse_line(1, "save ../x").unwrap_err().to_string();
+        assert!(e.contains("`../x`"), "{e}");
+        let e = parse_line(1, "help me").unwrap_err().to_string();
+        assert!(e.contains("`me`"), "{e}");
+        let e = parse_script("task peg\n\nstart easy\nbogus\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("line 4: `bogus`"), "{e}");
+    }
+
+    #[test]
+    fn odd_input_is_an_error_never_a_panic() {
+        for text in [
+            "assert",
+            "assert ==",
+            "assert <",
+            "assert é<3",
+            "assert x <= é",
+            "assert ===",
+            "assert !x",
+            "assert x !",
+            "assert x == == 3",
+            "set",
+            "set kp",
+            "set é 3",
+            "set kp 1 2",
+            "set seed 1.5",
+            "set seed -1",
+            "set method",
+            "task",
+            "start a b",
+            "save a b",
+            "save é",
+            "héllo",
+            "\u{0}",
+            "set kl_step inf",
+            "set kp NaN",
+            "assert x < 1e999",
+        ] {
+            assert!(parse_line(7, text).is_err(), "{text:?} should be rejected");
+            let _ = complete(text);
+        }
+        for ok in ["#", "   ", "\t# x", "task peg#c"] {
+            assert!(parse_line(1, ok).is_ok(), "{ok:?}");
+        }
+    }
+
+    #[test]
+    fn display_round_trips_through_the_parser() {
+        let script = "task peg\nstart hard\nset kp 60.5\nset samples 3\nset method mp-pd\nassert new == 3\nsave\nsave mine\nhelp\n";
+        for l in parse_script(script).unwrap() {
+            assert_eq!(
+                parse_line(1, &l.action.to_string()).unwrap(),
+                Some(l.action.clone())
+            );
+        }
+    }
+
+    #[test]
+    fn completes_commands_params_and_choices() {
+        assert_eq!(complete("s"), vec!["save", "set ", "start "]);
+        assert_eq!(
+            complete("set k"),
+            vec!["set kd ", "set kl_step ", "set kp "]
+        );
+        assert_eq!(
+            complete("set method mp"),
+            vec![
+                "set method mp-cost",
+                "set method mp-ilqg",
+                "set method mp-pd"
+            ]
+        );
+        assert_eq!(complete("task p"), vec!["task peg"]);
+        assert!(complete("zzz").is_empty());
+        assert_eq!(complete("").len(), COMMANDS.len());
+    }
+}
+
+/// The parameter table (src/workbench/params.rs).
+mod params {
+    use fitbench::workbench::*;
+
+    #[test]
+    fn table_defaults_match_struct_defaults_and_ranges() {
+        let p = Params::default();
+        for info in PARAMS {
+            assert_eq!(
+                p.get(info.name).unwrap(),
+                info.default_value(),
+                "{}",
+                info.name
+            );
+            info.check(&info.default_value()).unwrap();
+        }
+        // Every field of Params is in the table (the struct has 20 fields).
+        let v = serde_json::to_value(&p).unwrap();
+        assert_eq!(v.as_object().unwrap().len(), PARAMS.len());
+        for info in PARAMS {
+            assert!(
+                v.get(info.name).is_some(),
+                "{} missing from Params",
+                info.name
+            );
+        }
+    }
+
+    #[test]
+    fn set_validates_and_returns_old() {
+        let mut p = Params::default();
+        let old = p.set("Kp", &ParamValue::Real(60.0)).unwrap();
+        assert_eq!(old, ParamValue::Real(50.0));
+        assert_eq!(p.kp, 60.0);
+        let e = p
+            .set("kp", &ParamValue::Real(-1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("kp") && e.contains("-1") && e.contains("[0, 10000]"),
+            "{e}"
+        );
+        assert_eq!(p.kp, 60.0, "a rejected value changes nothing");
+        assert!(p.set("kp", &ParamValue::Real(f64::NAN)).is_err());
+        assert!(p.set("samples", &ParamValue::Real(2.5)).is_err());
+        assert!(p.set("samples", &ParamValue::Integer(0)).is_err());
+        p.set("method", &ParamValue::Choice("mp-pd".into()))
+            .unwrap();
+        assert_eq!(p.method, Method::MpPd);
+        let e = p
+            .set("method", &ParamValue::Choice("sgd".into()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("mp-ilqg|ilqg|mp-pd"), "{e}");
+        let e = p
+            .set("gain", &ParamValue::Real(1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gain") && e.contains("kl_step"), "{e}");
+        let seed = u64::MAX;
+        p.set("seed", &ParamValue::Integer(seed)).unwrap();
+        assert_eq!(p.seed, seed);
+    }
+
+    #[test]
+    fn parse_value_checks_text() {
+        let kp = param_info("kp").unwrap();
+        assert_eq!(kp.parse_value("75.5").unwrap(), ParamValue::Real(75.5));
+        assert!(kp.parse_value("fast").is_err());
+        assert!(kp.parse_value("1e5").is_err());
+        let s = param_info("samples").unwrap();
+        assert_eq!(s.parse_value("7").unwrap(), ParamValue::Integer(7));
+        assert!(s.parse_value("7.0").is_err());
+        assert!(s.parse_value("101").is_err());
+    }
 }

@@ -1,0 +1,201 @@
+//! Policy-search building blocks (were lib unit tests in src/gps).
+
+/// Dense kernels (src/gps/linalg.rs).
+mod linalg {
+    use fitbench::gps::linalg::*;
+    use nalgebra::DMatrix;
+
+    #[test]
+    fn transposed_products_match_transpose_at_every_size() {
+        for (r, k, c) in [(7, 9, 8), (2, 3, 4), (9, 4, 7), (6, 6, 6), (1, 7, 1)] {
+            let a = DMatrix::from_fn(k, r, |i, j| (i as f64 + 1.0) * 0.3 - (j as f64) * 0.7);
+            let b = DMatrix::from_fn(k, c, |i, j| ((i * j) as f64).sin());
+            let mut y = DMatrix::from_element(r, c, 1.0);
+            gemm_at(&mut y, 2.0, &a, &b, 0.5);
+            let want = a.transpose() * &b * 2.0 + DMatrix::from_element(r, c, 0.5);
+            assert!((&y - want).amax() < 1e-12);
+            let bt = b.transpose();
+            let mut z = DMatrix::zeros(r, c);
+            gemm_bt(&mut z, 1.0, &a.transpose(), &bt, 0.0);
+            assert!((z - a.transpose() * &b).amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn cholesky_matches_and_rejects_indefinite() {
+        let m = DMatrix::from_fn(6, 6, |i, j| ((i + 2 * j) as f64).cos());
+        let spd = &m * m.transpose() + DMatrix::identity(6, 6);
+        let mut l = spd.clone();
+        assert!(cholesky_in_place(&mut l));
+        assert!((&l * l.transpose() - &spd).amax() < 1e-12);
+        let mut inv = DMatrix::zeros(6, 6);
+        cholesky_inverse_into(&l, &mut inv);
+        assert!((&inv * &spd - DMatrix::<f64>::identity(6, 6)).amax() < 1e-10);
+        assert!((chol_logdet(&l) - spd.determinant().ln()).abs() < 1e-10);
+        let mut bad = spd.clone();
+        bad[(3, 3)] = -5.0;
+        assert!(!cholesky_in_place(&mut bad));
+    }
+
+    #[test]
+    fn lower_triangular_inverse_inverts_a_71_dimensional_factor() {
+        let m = DMatrix::from_fn(71, 71, |i, j| ((i * 7 + 3 * j) as f64).sin());
+        let spd = &m * m.transpose() + DMatrix::identity(71, 71) * 0.5;
+        let mut l = spd.clone();
+        assert!(cholesky_in_place(&mut l));
+        assert!((&l * l.transpose() - &spd).amax() < 1e-9 * spd.amax());
+        let mut inv = DMatrix::zeros(71, 71);
+        lower_triangular_inverse(&l, &mut inv);
+        assert!((&inv * &l - DMatrix::<f64>::identity(71, 71)).amax() < 1e-9);
+        for j in 1..71 {
+            for i in 0..j {
+                assert_eq!(inv[(i, j)], 0.0);
+            }
+        }
+    }
+}
+
+/// Settings (src/gps/config.rs).
+mod config {
+    use fitbench::gps::GpsError;
+    use fitbench::gps::config::*;
+
+    #[test]
+    fn defaults_round_trip_and_unknown_fields_fail() {
+        let c = GpsConfig::default();
+        c.validate().unwrap();
+        let s = toml::to_string(&c).unwrap();
+        let back: GpsConfig = toml::from_str(&s).unwrap();
+        assert_eq!(back, c);
+        let partial: GpsConfig =
+            toml::from_str("kl_step = 0.5\n[dynamics]\nmax_clusters = 4\n").unwrap();
+        assert_eq!(partial.kl_step, 0.5);
+        assert_eq!(partial.dynamics.max_clusters, 4);
+        assert_eq!(partial.samples, 5);
+        assert!(toml::from_str::<GpsConfig>("kl_stepp = 0.5").is_err());
+        let bad = GpsConfig {
+            kl_step: -1.0,
+            ..GpsConfig::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(GpsError::Config {
+                field: "kl_step",
+                ..
+            })
+        ));
+    }
+}
+
+/// The dynamics prior mixture (src/gps/gmm.rs).
+mod gmm {
+    use fitbench::gps::config::DynamicsConfig;
+    use fitbench::gps::gmm::*;
+    use nalgebra::{DMatrix, DVector};
+
+    use fitbench::seed::{Purpose, SeedTree};
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// Two well-separated 2-D blobs: EM recovers their means, weights and covariances.
+    #[test]
+    fn em_recovers_two_separated_blobs() {
+        let mut rng = SeedTree::new(3).rng(Purpose::Misc, &[1]);
+        let n = 600;
+        let mut data = DMatrix::zeros(2, n);
+        for i in 0..n {
+            let (cx, cy, s) = if i % 3 == 0 {
+                (5.0, 0.0, 0.5)
+            } else {
+                (-5.0, 2.0, 1.0)
+            };
+            let a: f64 = StandardNormal.sample(&mut rng);
+            let b: f64 = StandardNormal.sample(&mut rng);
+            data[(0, i)] = cx + s * a;
+            data[(1, i)] = cy + s * b;
+        }
+        let cfg = DynamicsConfig::default();
+        let mut erng = SeedTree::new(9).rng(Purpose::Gmm, &[0]);
+        let g = Gmm::fit(&data, 2, None, &cfg, &mut erng);
+        let (small, big) = if g.mu[0][0] > 0.0 { (0, 1) } else { (1, 0) };
+        assert!(
+            (g.mu[small][0] - 5.0).abs() < 0.15 && g.mu[small][1].abs() < 0.15,
+            "{:?}",
+            g.mu
+        );
+        assert!((g.mu[big][0] + 5.0).abs() < 0.2 && (g.mu[big][1] - 2.0).abs() < 0.2);
+        assert!((g.logmass[small].exp() - 1.0 / 3.0).abs() < 0.02);
+        assert!((g.sigma[small][(0, 0)] - 0.25).abs() < 0.07);
+        assert!((g.sigma[big][(1, 1)] - 1.0).abs() < 0.2);
+        assert!(
+            g.em_iterations < cfg.em_iterations,
+            "relative stop test must fire"
+        );
+        // A warm start from the fit converges at once and keeps the likelihood.
+        let g2 = Gmm::fit(&data, 2, Some((&g, 0)), &cfg, &mut erng);
+        assert!(g2.em_iterations <= 3, "{}", g2.em_iterations);
+        assert!(
+            g2.log_likelihood(&data)
+                >= g.log_likelihood(&data) - 1e-6 * g.log_likelihood(&data).abs()
+        );
+        // Inference on points of one blob puts the prior on that blob.
+        let pts = DMatrix::from_column_slice(2, 2, &[5.1, 0.0, 4.9, 0.1]);
+        let mut mu0 = DVector::zeros(2);
+        let mut phi = DMatrix::zeros(2, 2);
+        let (m0, n0) = g.inference(&pts, &mut mu0, &mut phi);
+        assert_eq!(m0, 1.0);
+        assert!((n0 - (600.0 - 4.0) / 600.0).abs() < 1e-12);
+        assert!((mu0[0] - 5.0).abs() < 0.2);
+        assert!((phi[(0, 0)] - 0.25).abs() < 0.1);
+    }
+
+    /// The parallel E- and M-steps give the same mixture bit for bit on 1 and 2 threads, cold
+    /// and warm-started with dropped points (the incremental first E-step).
+    #[test]
+    fn fit_is_bit_identical_on_any_thread_count() {
+        let mut rng = SeedTree::new(5).rng(Purpose::Misc, &[2]);
+        let (d, n) = (9, 900);
+        let data = DMatrix::from_fn(d, n, |i, j| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            (j % 4) as f64 * 3.0 * ((i + j % 4) % 3) as f64 + z
+        });
+        let cfg = DynamicsConfig::default();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut erng = SeedTree::new(9).rng(Purpose::Gmm, &[0]);
+                let cold = Gmm::fit(&data.columns(0, 600).into_owned(), 6, None, &cfg, &mut erng);
+                let warm = Gmm::fit(
+                    &data.columns(300, 600).into_owned(),
+                    6,
+                    Some((&cold, 300)),
+                    &cfg,
+                    &mut erng,
+                );
+                (cold, warm)
+            })
+        };
+        let (c1, w1) = run(1);
+        let (c2, w2) = run(2);
+        let bits = |g: &Gmm| -> Vec<u64> {
+            g.mu.iter()
+                .flat_map(|m| m.iter().copied().collect::<Vec<_>>())
+                .chain(
+                    g.sigma
+                        .iter()
+                        .flat_map(|s| s.iter().copied().collect::<Vec<_>>()),
+                )
+                .chain(g.logmass.iter().copied())
+                .map(f64::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&c1), bits(&c2));
+        assert_eq!(bits(&w1), bits(&w2));
+        // The warm fit on data that shares half of its points is at least as good there as
+        // the mixture it started from.
+        let shifted = data.columns(300, 600).into_owned();
+        assert!(w1.log_likelihood(&shifted) >= c1.log_likelihood(&shifted));
+    }
+}
