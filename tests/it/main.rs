@@ -1,6 +1,10 @@
 //! The integration tests, one binary: each module was its own test crate, but 34 binaries
 //! linking the whole engine cost CI minutes. Run one module with
 //! `cargo test --release --test it MODULE::`.
+//!
+//! The `unit_*` modules hold what were the lib's `#[cfg(test)]` unit tests (one module per
+//! source area), so that the lib is not compiled a second time as a test harness
+//! (`[lib] test = false`).
 
 mod cad_import;
 mod cad_parts;
