@@ -75,7 +75,7 @@ fn a_task_files_gps_table_sets_the_policy_search() {
     std::fs::write(
         &script,
         format!(
-            "task {}\nassert params.samples == 3\nassert params.kl_step == 0.75\nstart easy\nplan\nilqg 1\nassert rollouts == 3\nset samples 4\nilqg 1\nassert rollouts == 7\n",
+            "task {}\nassert params.samples == 3\nassert params.kl_step == 0.75\nstart easy\nplan\nilqg 1\nassert rollouts == 3\nset samples 4\nplan\nilqg 1\nassert rollouts == 4\n",
             task.display()
         ),
     )

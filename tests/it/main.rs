@@ -1,6 +1,10 @@
 //! The integration tests, one binary: each module was its own test crate, but 34 binaries
 //! linking the whole engine cost CI minutes. Run one module with
 //! `cargo test --release --test it MODULE::`.
+//!
+//! The `unit_*` modules hold what were the lib's `#[cfg(test)]` unit tests (one module per
+//! source area), so that the lib is not compiled a second time as a test harness
+//! (`[lib] test = false`).
 
 mod cad_import;
 mod cad_parts;
@@ -36,3 +40,15 @@ mod tui_app;
 mod tui_keys;
 mod tui_screens;
 mod tui_tmux;
+mod unit_cad;
+mod unit_control;
+mod unit_experiment;
+mod unit_gps;
+mod unit_plan;
+mod unit_scene;
+mod unit_seed;
+mod unit_session;
+mod unit_sim;
+mod unit_task;
+mod unit_tui;
+mod unit_workbench;
