@@ -1991,11 +1991,16 @@ fn run_fixed_starts(
             reason: e.to_string(),
             bad_input: e.is_bad_input(),
         })?;
-        let gps = gps_config(&state.params, &task.spec).map_err(|e| WorkbenchError::Stage {
-            action: action.into(),
-            reason: e.to_string(),
-            bad_input: true,
-        })?;
+        // Each task file's own [gps] values win for that task over the parameters (which
+        // follow the loaded task, if any).
+        let mut p = state.params.clone();
+        let gps = params_from_gps_table(&mut p, &task.spec)
+            .and_then(|()| gps_config(&p, &task.spec))
+            .map_err(|e| WorkbenchError::Stage {
+                action: action.into(),
+                reason: e.to_string(),
+                bad_input: true,
+            })?;
         loaded.push((task, assets, cfg, gps));
     }
     let pairs: Vec<(&crate::task::LoadedTask, &crate::scene::TaskAssets)> =
