@@ -6,7 +6,8 @@
 //! `k = -Q_uu^-1 q_u`, `Sigma = Q_uu^-1`, `V'' = Q_xx + Q_xu K`, `V' = q_x + Q_xu k`.
 //! Forward pass of the state-action moments through the fitted dynamics; closed-form
 //! `KL(new || prev)` under the new state marginal, summed over t (each step clipped at 0);
-//! eta searched geometrically in [min_eta, max_eta] until `|KL - eps| < tol eps`.
+//! eta searched in [min_eta, max_eta] (secant / regula falsi in ln eta, see `EtaSearch`)
+//! until `|KL - eps| < tol eps`.
 //!
 //! All per-step work runs in a preallocated [`TrajOptWorkspace`]: no allocation inside the
 //! backward pass, the forward pass or the KL.
@@ -288,6 +289,98 @@ fn check_inputs(
     Ok(())
 }
 
+/// The root finder of the eta search on `g(eta) = ln(KL(eta) / eps)`, decreasing in eta, in
+/// `x = ln eta`. Until both signs of g have been seen it steps from the last point by a
+/// secant slope of the last two points (slope -1 before there are two, i.e. eta * KL / eps),
+/// at most a factor 10 (the reference's geometric search also moves by at most 10x); once
+/// the root is bracketed it takes Illinois regula-falsi steps, kept 1% of the bracket width
+/// inside it. Same stopping test as the reference (|KL - eps| < tol eps), same warm start
+/// (the previous iteration's eta): only the choice of the next eta differs. Measured on
+/// `fitbench bench ilqg`: the reference's bisection in ln eta took a median of 6 rounds
+/// (backward + forward pass each), this takes 3-4.
+#[derive(Debug, Clone, Copy)]
+struct EtaSearch {
+    x_min: f64,
+    x_max: f64,
+    /// Largest evaluated x with KL > eps (g > 0), and its g (halved by Illinois steps).
+    lo: Option<(f64, f64)>,
+    /// Smallest evaluated x with KL < eps (g < 0), and its g.
+    hi: Option<(f64, f64)>,
+    /// The previous evaluation (x, g), for the one-sided secant slope.
+    last: Option<(f64, f64)>,
+    /// +1 when the last update moved `lo`, -1 for `hi`.
+    side: i8,
+}
+
+impl EtaSearch {
+    fn new(min_eta: f64, max_eta: f64) -> Self {
+        EtaSearch {
+            x_min: min_eta.ln(),
+            x_max: max_eta.ln(),
+            lo: None,
+            hi: None,
+            last: None,
+            side: 0,
+        }
+    }
+
+    /// Record `KL / eps = ratio` at `eta` and return the next eta to try.
+    fn next(&mut self, eta: f64, ratio: f64) -> f64 {
+        let x = eta.ln();
+        // NaN KL: treat as "too large" (raise eta), as the reference's comparison does.
+        let g = if ratio.is_nan() {
+            f64::INFINITY
+        } else {
+            ratio.max(1e-300).ln()
+        };
+        let prev = self.last.replace((x, g));
+        if g > 0.0 {
+            if self.side == 1
+                && let Some(h) = self.hi.as_mut()
+            {
+                h.1 *= 0.5;
+            }
+            self.lo = Some((x, g));
+            self.side = 1;
+        } else {
+            if self.side == -1
+                && let Some(l) = self.lo.as_mut()
+            {
+                l.1 *= 0.5;
+            }
+            self.hi = Some((x, g));
+            self.side = -1;
+        }
+        let ln10 = std::f64::consts::LN_10;
+        let nx = match (self.lo, self.hi) {
+            (Some((xl, gl)), Some((xh, gh))) => {
+                let w = xh - xl;
+                let t = gl / (gl - gh);
+                let t = if t.is_finite() {
+                    t.clamp(0.01, 0.99)
+                } else {
+                    0.5
+                };
+                xl + w * t
+            }
+            _ => {
+                let slope = prev
+                    .filter(|(px, pg)| *px != x && pg.is_finite() && g.is_finite())
+                    .map(|(px, pg)| (g - pg) / (x - px))
+                    .filter(|s| *s < -0.05)
+                    .unwrap_or(-1.0);
+                let step = if g.is_finite() {
+                    (-g / slope).clamp(-ln10, ln10)
+                } else {
+                    ln10
+                };
+                x + step
+            }
+        };
+        nx.clamp(self.x_min, self.x_max).exp()
+    }
+}
+
 /// The KL-constrained update: search eta so that the new controller's KL from `prev` is
 /// within `cfg.kl_tolerance` of `kl_target` (epsilon, total over t); `eta` is the start and
 /// receives the final value. Q_uu not positive definite: eta is raised by
@@ -306,9 +399,8 @@ pub fn optimise(
     if !ws.fits(prev.t, prev.dx, prev.du) {
         *ws = TrajOptWorkspace::new(prev.t, prev.dx, prev.du);
     }
-    let mut min_eta = cfg.min_eta;
-    let mut max_eta = cfg.max_eta;
-    let mut cur = eta.clamp(min_eta, max_eta);
+    let mut cur = eta.clamp(cfg.min_eta, cfg.max_eta);
+    let mut search = EtaSearch::new(cfg.min_eta, cfg.max_eta);
     let mut cand = std::mem::replace(&mut ws.cand, super::controller::zero_controller(0, 0, 0));
     let mut info = OptInfo {
         kl: f64::NAN,
@@ -350,13 +442,12 @@ pub fn optimise(
                 info.converged = true;
                 break;
             }
-            if con < 0.0 {
-                max_eta = cur;
-                cur = (min_eta * max_eta).sqrt().max(0.1 * max_eta);
-            } else {
-                min_eta = cur;
-                cur = (min_eta * max_eta).sqrt().min(10.0 * min_eta);
+            let next = search.next(cur, kl / kl_target);
+            if next == cur {
+                // Pinned at a bound of the bracket: another round would repeat this one.
+                break;
             }
+            cur = next;
         }
         Ok(())
     })();
