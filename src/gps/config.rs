@@ -24,7 +24,12 @@ pub struct GpsConfig {
     /// change of the mean trajectory than 0.2 nats a step allows per iteration; with 0.5 all
     /// 30 succeeded with median rollouts 5 to 30 in every cell.
     pub kl_step: f64,
-    /// Lower bound of the step multiplier (default 0.01).
+    /// Lower bound of the step multiplier (default 0.1; the reference's is 0.01). Measured
+    /// with `fitbench experiment fixed-starts --tasks gear,u_shape --methods mp-ilqg --trials 5`
+    /// (seed 0): with 0.01, a part jammed at the rim drove the multiplier to its floor within
+    /// a few iterations (actual improvement far below the predicted one), after which the
+    /// controller hardly changed and the trial stayed jammed: 17 of 20 succeeded; with 0.1,
+    /// 19 of 20, and the same medians (gear 5 and 40, u_shape 5 and 15).
     pub min_step_mult: f64,
     /// Upper bound of the step multiplier (default 10).
     pub max_step_mult: f64,
@@ -58,7 +63,7 @@ impl Default for GpsConfig {
             samples: 5,
             iterations: 10,
             kl_step: 0.5,
-            min_step_mult: 0.01,
+            min_step_mult: 0.1,
             max_step_mult: 10.0,
             min_mult_change: 0.1,
             max_mult_change: 5.0,

@@ -36,8 +36,10 @@
 //! | dynamics at the last step are zero matrices | [`LinearDynamics`] holds `T - 1` steps only | there is no transition out of the last step; a zero model would be a silent lie |
 //! | steps where a point term's ramp is 0 still add the constant `0.5 l1 log(alpha)` | such steps add nothing | a constant does not change the optimum but makes reported costs misleading |
 //! | `kl_step` 0.2 nats per step | 0.5 | measured on Table I (`fitbench experiment fixed-starts --methods mp-ilqg --trials 5`): with 0.2, 26-27/30 trials and gear hard at a median of 45-55 rollouts (a part jammed at the rim needs a larger change of the mean trajectory than 0.2 allows per iteration); with 0.5, 30/30 and medians 5-30 |
+//! | step multiplier floored at 0.01 | 0.1 (`min_step_mult`) | measured on gear and u_shape (`fitbench experiment fixed-starts --tasks gear,u_shape --methods mp-ilqg --trials 5`): a part jammed at the rim drives the multiplier to its floor, after which the controller hardly changes and stays jammed; 17/20 with 0.01, 19/20 with 0.1 |
+//! | eta found by geometric bisection in log space | secant steps, then Illinois regula falsi on ln(KL/eps) against ln eta, same bracket and tolerance ([`traj_opt`]) | median 6 to 3 backward + forward rounds per optimisation; the result is another eta within the same 10 % of the KL step |
 //!
-//! The eta search, the augmented cost, the backward and forward passes, the KL formula and the
+//! The augmented cost, the backward and forward passes, the KL formula and the
 //! step-size rule follow the reference exactly.
 
 pub mod config;

@@ -312,6 +312,11 @@ fn step_multiplier_follows_the_reference_rule() {
     assert!((step_mult_update(1.0, 2.0, 0.0, &cfg) - 0.5).abs() < 1e-12);
     // Things got worse: clipped at 0.1, and the product at min_step_mult.
     assert!((step_mult_update(1.0, 1.0, -10.0, &cfg) - 0.1).abs() < 1e-12);
-    assert_eq!(step_mult_update(0.02, 1.0, -10.0, &cfg), 0.01);
+    assert_eq!(step_mult_update(0.2, 1.0, -10.0, &cfg), cfg.min_step_mult);
+    let reference = GpsConfig {
+        min_step_mult: 0.01,
+        ..GpsConfig::default()
+    };
+    assert_eq!(step_mult_update(0.02, 1.0, -10.0, &reference), 0.01);
     assert_eq!(step_mult_update(9.0, 1.0, 1.0, &cfg), 10.0);
 }
