@@ -36,11 +36,14 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
         }
     };
     if all || what == "sim" {
-        note("sim: a 5 s rollout of a PD controller pushing the part into contact ...");
+        note(&format!(
+            "sim: a 5 s rollout of a PD controller pushing the part into contact, {} times (the fastest counts) ...",
+            fitbench::sim::bench::BENCH_REPEATS
+        ));
         let r = fitbench::sim::bench::run(&t).map_err(Exit::bad_input)?;
         if !json {
             println!(
-                "sim ({}): {:.0} physics steps/s, {:.1}x realtime (wall), {} (CPU); 5 s rollout {:.0} ms; {:.1} contacts per step, in contact {:.0}% of steps; clone {:.0} us; state hash {:016x}",
+                "sim ({}): {:.0} physics steps/s, {:.1}x realtime (wall), {} (CPU); 5 s rollout {:.0} ms (runs: {}); {:.1} contacts per step, in contact {:.0}% of steps; clone {:.0} us; state hash {:016x}",
                 r.task,
                 r.steps_per_s,
                 r.realtime_factor,
@@ -48,6 +51,11 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
                     .map(|f| format!("{f:.1}x"))
                     .unwrap_or_else(|| "-".into()),
                 r.rollout_ms,
+                r.rollout_ms_all
+                    .iter()
+                    .map(|m| format!("{m:.0}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 r.contacts_mean,
                 r.contact_fraction * 100.0,
                 r.clone_us,

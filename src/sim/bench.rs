@@ -34,8 +34,10 @@ pub struct SimBenchReport {
     pub steps_per_s: f64,
     /// Simulated time per wall-clock time.
     pub realtime_factor: f64,
-    /// Wall-clock time of the rollout (ms).
+    /// Wall-clock time of the rollout (ms): the fastest of [`BENCH_REPEATS`] identical runs.
     pub rollout_ms: f64,
+    /// Wall-clock time of every run (ms), in order: the spread other processes cause.
+    pub rollout_ms_all: Vec<f64>,
     /// CPU time of the rollout on its thread (ms; Linux `/proc/thread-self/stat`, 10 ms
     /// resolution), immune to other processes sharing the cores; None where unavailable.
     pub rollout_cpu_ms: Option<f64>,
@@ -57,6 +59,12 @@ pub struct SimBenchReport {
     /// same build on the same machine).
     pub final_state_hash: u64,
 }
+
+/// Identical rollouts the bench times; it reports the fastest. Other processes on a shared
+/// machine only ever slow a run down (on this 2-core VM the same binary measured 1.5x apart
+/// from run to run), so the minimum is the estimate of the code's own speed; the runs must
+/// also give bit-identical states, which the bench checks.
+pub const BENCH_REPEATS: usize = 3;
 
 /// Everything the bench rollout needs, built outside the timed part.
 pub struct BenchSetup {
@@ -163,8 +171,8 @@ pub fn rollout_hash(r: &Rollout) -> u64 {
     h
 }
 
-/// Run the bench on `task`: one 5 s rollout of the PD warm start pushing the part into
-/// contact, timed on the calling thread.
+/// Run the bench on `task`: a 5 s rollout of the PD warm start pushing the part into
+/// contact, timed on the calling thread ([`BENCH_REPEATS`] times; the fastest is reported).
 pub fn run(task: &LoadedTask) -> Result<SimBenchReport, SimError> {
     run_with(task, &SimConfig::from_task(&task.spec)?)
 }
@@ -176,14 +184,35 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
     let clone = s.cell.clone();
     let clone_us = c0.elapsed().as_secs_f64() * 1e6;
     drop(clone);
-    let cpu0 = thread_cpu_seconds();
-    let t0 = Instant::now();
-    let r = rollout(&s.cell, &s.policy, &s.noise, s.t)?;
-    let wall = t0.elapsed().as_secs_f64();
-    let cpu = match (cpu0, thread_cpu_seconds()) {
-        (Some(a), Some(b)) => Some(b - a),
-        _ => None,
+    let mut walls = Vec::with_capacity(BENCH_REPEATS);
+    let mut cpus = Vec::with_capacity(BENCH_REPEATS);
+    let mut first: Option<(Rollout, u64)> = None;
+    for _ in 0..BENCH_REPEATS {
+        let cpu0 = thread_cpu_seconds();
+        let t0 = Instant::now();
+        let r = rollout(&s.cell, &s.policy, &s.noise, s.t)?;
+        walls.push(t0.elapsed().as_secs_f64());
+        if let (Some(a), Some(b)) = (cpu0, thread_cpu_seconds()) {
+            cpus.push(b - a);
+        }
+        let h = rollout_hash(&r);
+        match &first {
+            None => first = Some((r, h)),
+            Some((_, h0)) if *h0 != h => {
+                return Err(SimError::Input(format!(
+                    "the bench's identical rollouts differ (state hashes {h0:016x} and {h:016x}): \
+                     the simulation is not deterministic, which is a bug to report"
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    let Some((r, hash)) = first else {
+        return Err(SimError::Input("the bench ran no rollout".into()));
     };
+    let wall = walls.iter().copied().fold(f64::INFINITY, f64::min);
+    let cpu =
+        (cpus.len() == BENCH_REPEATS).then(|| cpus.iter().copied().fold(f64::INFINITY, f64::min));
     let physics_steps = s.t * s.cell.substeps();
     let sim_time = s.t as f64 * s.cell.dt();
     let contacts_mean = r.contacts.iter().map(|&c| c as f64).sum::<f64>() / s.t as f64;
@@ -196,6 +225,7 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
         steps_per_s: physics_steps as f64 / wall,
         realtime_factor: sim_time / wall,
         rollout_ms: wall * 1e3,
+        rollout_ms_all: walls.iter().map(|w| w * 1e3).collect(),
         rollout_cpu_ms: cpu.map(|c| c * 1e3),
         realtime_factor_cpu: cpu.filter(|&c| c > 0.0).map(|c| sim_time / c),
         clone_us,
@@ -204,7 +234,7 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
         pieces: s.pieces,
         depth_mm: (r.depth_mm, s.cell.goal_depth_mm()),
         final_distance_mm: r.final_distance_mm,
-        final_state_hash: rollout_hash(&r),
+        final_state_hash: hash,
     })
 }
 
