@@ -1783,13 +1783,13 @@ fn params_from_gps_table(
         if cost.contains_key("final_velocity_weight") {
             p.w_final_vel = c.final_velocity_weight;
         }
-        if cost.contains_key("point_terms") {
-            if let [track, last, ..] = c.point_terms.as_slice() {
-                p.w_track_log = track.l1;
-                p.w_track_l2 = track.l2;
-                p.w_final_log = last.l1;
-                p.final_mult = last.final_multiplier;
-            }
+        if cost.contains_key("point_terms")
+            && let [track, last, ..] = c.point_terms.as_slice()
+        {
+            p.w_track_log = track.l1;
+            p.w_track_l2 = track.l2;
+            p.w_final_log = last.l1;
+            p.final_mult = last.final_multiplier;
         }
     }
     Ok(())
