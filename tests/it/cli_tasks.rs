@@ -67,26 +67,30 @@ fn peg_file_with(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
     path
 }
 
+/// `fitbench --quiet run` of a script `text` in `dir` (sessions kept in `dir` too).
+fn run_script(dir: &std::path::Path, text: &str) -> std::process::Output {
+    let script = dir.join("s.fbs");
+    std::fs::write(&script, text).unwrap();
+    fitbench()
+        .args(["--quiet", "run"])
+        .arg(&script)
+        .arg("--sessions")
+        .arg(dir.join("sessions"))
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn a_task_files_gps_table_sets_the_policy_search() {
     let dir = tempfile::tempdir().unwrap();
     let task = peg_file_with(dir.path(), "[gps]\nsamples = 3\nkl_step = 0.75\n");
-    let script = dir.path().join("s.fbs");
-    std::fs::write(
-        &script,
-        format!(
+    let out = run_script(
+        dir.path(),
+        &format!(
             "task {}\nassert params.samples == 3\nassert params.kl_step == 0.75\nstart easy\nplan\nilqg 1\nassert rollouts == 3\nset samples 4\nplan\nilqg 1\nassert rollouts == 4\n",
             task.display()
         ),
-    )
-    .unwrap();
-    let out = fitbench()
-        .args(["--quiet", "run"])
-        .arg(&script)
-        .arg("--sessions")
-        .arg(dir.path().join("sessions"))
-        .output()
-        .unwrap();
+    );
     assert!(
         out.status.success(),
         "stdout {}\nstderr {}",
@@ -99,15 +103,7 @@ fn a_task_files_gps_table_sets_the_policy_search() {
 fn a_misspelt_gps_field_is_an_error_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let task = peg_file_with(dir.path(), "[gps]\nkl_stepp = 0.75\n");
-    let script = dir.path().join("s.fbs");
-    std::fs::write(&script, format!("task {}\n", task.display())).unwrap();
-    let out = fitbench()
-        .args(["--quiet", "run"])
-        .arg(&script)
-        .arg("--sessions")
-        .arg(dir.path().join("sessions"))
-        .output()
-        .unwrap();
+    let out = run_script(dir.path(), &format!("task {}\n", task.display()));
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("kl_stepp") && err.contains("[gps]"), "{err}");

@@ -163,3 +163,36 @@ fn damaged_bytes_are_errors_naming_the_field() {
     let e = err(&b);
     assert!(e.contains("not finite"), "{e}");
 }
+
+#[test]
+fn a_task_files_nn_table_sets_the_architecture_and_the_cloning() {
+    let mut spec = fitbench::task::LoadedTask::load_builtin("u_shape")
+        .unwrap()
+        .spec;
+    assert_eq!(
+        fitbench::nn::NnSettings::from_task(&spec).unwrap(),
+        fitbench::nn::NnSettings::default()
+    );
+    spec.nn =
+        Some(toml::from_str("action_hidden = [256, 64]\nk = 3\n[bc]\nmax_epochs = 7\n").unwrap());
+    let s = fitbench::nn::NnSettings::from_task(&spec).unwrap();
+    assert_eq!(s.net.action_hidden, [256, 64]);
+    assert_eq!(s.net.k, 3);
+    assert_eq!(
+        s.net.attention_hidden,
+        fitbench::nn::NetConfig::default().attention_hidden
+    );
+    assert_eq!(s.bc.max_epochs, 7);
+    // A misspelt field, in either table, is an error naming it; so is a value out of range.
+    for (text, word) in [
+        ("action_hiden = [8]\n", "action_hiden"),
+        ("[bc]\nmax_epoch = 7\n", "max_epoch"),
+        ("k = 99\n", "nn.k"),
+    ] {
+        spec.nn = Some(toml::from_str(text).unwrap());
+        let e = fitbench::nn::NnSettings::from_task(&spec)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(word), "{text}: {e}");
+    }
+}
