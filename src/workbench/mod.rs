@@ -1323,11 +1323,7 @@ pub fn execute(
             p.fixed_rot_deg = s.noise.fixed_rot_deg;
             p.grasp_pos_mm = s.noise.grasp_pos_mm;
             p.grasp_rot_deg = s.noise.grasp_rot_deg;
-            params_from_gps_table(p, s).map_err(|e| WorkbenchError::Stage {
-                action: format!("task {task}"),
-                reason: e.to_string(),
-                bad_input: true,
-            })?;
+            params_from_gps_table(p, s).map_err(|e| input_err(format!("task {task}"), e))?;
             let out = TaskLoaded {
                 name: s.name.clone(),
                 origin: loaded.display(),
@@ -1757,42 +1753,54 @@ pub fn gps_config(
 }
 
 /// Set the parameters that mirror gps fields from the task's `[gps]` table, where it names
-/// them (a task without the table leaves them as they are).
-fn params_from_gps_table(
-    p: &mut Params,
-    spec: &crate::task::TaskSpec,
-) -> Result<(), crate::gps::GpsError> {
+/// them (a task without the table leaves them as they are), through [`Params::set`] so that
+/// a file's value meets the same range check as a typed `set`.
+fn params_from_gps_table(p: &mut Params, spec: &crate::task::TaskSpec) -> Result<(), String> {
     let Some(table) = &spec.gps else {
         return Ok(());
     };
-    let cfg = crate::gps::GpsConfig::from_task(spec)?;
+    let cfg = crate::gps::GpsConfig::from_task(spec).map_err(|e| e.to_string())?;
+    let c = &cfg.cost;
+    let cost = table.get("cost").and_then(|c| c.as_table());
+    let in_cost = |key: &str| cost.is_some_and(|t| t.contains_key(key));
+    let mut named: Vec<(&str, ParamValue)> = Vec::new();
     if table.contains_key("samples") {
-        p.samples = cfg.samples as u64;
+        named.push(("samples", ParamValue::Integer(cfg.samples as u64)));
     }
     if table.contains_key("iterations") {
-        p.max_iterations = cfg.iterations as u64;
+        named.push(("max_iterations", ParamValue::Integer(cfg.iterations as u64)));
     }
     if table.contains_key("kl_step") {
-        p.kl_step = cfg.kl_step;
+        named.push(("kl_step", ParamValue::Real(cfg.kl_step)));
     }
-    if let Some(cost) = table.get("cost").and_then(|c| c.as_table()) {
-        let c = &cfg.cost;
-        if cost.contains_key("alpha") {
-            p.alpha = c.alpha;
-        }
-        if cost.contains_key("final_velocity_weight") {
-            p.w_final_vel = c.final_velocity_weight;
-        }
-        if cost.contains_key("point_terms")
-            && let [track, last, ..] = c.point_terms.as_slice()
-        {
-            p.w_track_log = track.l1;
-            p.w_track_l2 = track.l2;
-            p.w_final_log = last.l1;
-            p.final_mult = last.final_multiplier;
-        }
+    if in_cost("alpha") {
+        named.push(("alpha", ParamValue::Real(c.alpha)));
+    }
+    if in_cost("final_velocity_weight") {
+        named.push(("w_final_vel", ParamValue::Real(c.final_velocity_weight)));
+    }
+    if in_cost("point_terms")
+        && let [track, last, ..] = c.point_terms.as_slice()
+    {
+        named.push(("w_track_log", ParamValue::Real(track.l1)));
+        named.push(("w_track_l2", ParamValue::Real(track.l2)));
+        named.push(("w_final_log", ParamValue::Real(last.l1)));
+        named.push(("final_mult", ParamValue::Real(last.final_multiplier)));
+    }
+    for (name, v) in named {
+        p.set(name, &v)
+            .map_err(|e| format!("task '{}', table [gps]: {e}", spec.name))?;
     }
     Ok(())
+}
+
+/// A stage error caused by the input (a task file's table): exit code 2.
+fn input_err(action: impl std::fmt::Display, e: impl std::fmt::Display) -> WorkbenchError {
+    WorkbenchError::Stage {
+        action: action.to_string(),
+        reason: e.to_string(),
+        bad_input: true,
+    }
 }
 
 /// The start's part pose (easy when none is chosen).
@@ -1827,11 +1835,7 @@ fn new_trainer(
         &pose,
         plan,
         m,
-        gps_config(&state.params, &spec).map_err(|e| WorkbenchError::Stage {
-            action: action.to_string(),
-            reason: e.to_string(),
-            bad_input: true,
-        })?,
+        gps_config(&state.params, &spec).map_err(|e| input_err(action, e))?,
         tree,
         0,
     )
@@ -1925,11 +1929,7 @@ fn run_generalize(
             reason: e.to_string(),
             bad_input: e.is_bad_input(),
         })?;
-    let gps = gps_config(&state.params, &spec).map_err(|e| WorkbenchError::Stage {
-        action: action.to_string(),
-        reason: e.to_string(),
-        bad_input: true,
-    })?;
+    let gps = gps_config(&state.params, &spec).map_err(|e| input_err(action, e))?;
     let tctx = crate::experiment::TrialContext {
         assets: &ts.assets,
         spec: &spec,
@@ -1937,11 +1937,7 @@ fn run_generalize(
         gps: &gps,
         max_iterations: state.params.max_iterations,
     };
-    let nn = crate::nn::NnSettings::from_task(&spec).map_err(|e| WorkbenchError::Stage {
-        action: action.to_string(),
-        reason: e.to_string(),
-        bad_input: true,
-    })?;
+    let nn = crate::nn::NnSettings::from_task(&spec).map_err(|e| input_err(action, e))?;
     let opts = GeneralizeOptions {
         net: nn.net,
         bc: nn.bc,
@@ -1994,13 +1990,8 @@ fn run_fixed_starts(
         // Each task file's own [gps] values win for that task over the parameters (which
         // follow the loaded task, if any).
         let mut p = state.params.clone();
-        let gps = params_from_gps_table(&mut p, &task.spec)
-            .and_then(|()| gps_config(&p, &task.spec))
-            .map_err(|e| WorkbenchError::Stage {
-                action: action.into(),
-                reason: e.to_string(),
-                bad_input: true,
-            })?;
+        params_from_gps_table(&mut p, &task.spec).map_err(|e| input_err(action, e))?;
+        let gps = gps_config(&p, &task.spec).map_err(|e| input_err(action, e))?;
         loaded.push((task, assets, cfg, gps));
     }
     let pairs: Vec<(&crate::task::LoadedTask, &crate::scene::TaskAssets)> =
