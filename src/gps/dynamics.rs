@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
 use super::gmm::Gmm;
-use super::linalg::{cholesky_in_place, cholesky_solve_in_place, symmetrize};
+use super::linalg::{cholesky_in_place, cholesky_solve_right_in_place, symmetrize};
 use super::{GpsError, Samples};
 use crate::seed::{Purpose, SeedTree};
 
@@ -145,18 +145,51 @@ impl DynamicsPrior {
         Ok(())
     }
 
-    /// The NIW prior (mu0, Phi, m0, n0) for component weights `w`, scaled by the strength.
-    fn eval(
-        &self,
-        w: &[f64],
-        mu0: &mut DVector<f64>,
-        phi: &mut DMatrix<f64>,
-    ) -> Option<(f64, f64)> {
+    /// The NIW priors for the component weights in the columns of `w` (K x m): their means
+    /// (D x m), their Phi flattened as columns (D^2 x m) and `(m0, n0)`, scaled by the
+    /// strength ([`Gmm::moments_many`]).
+    fn eval_many(&self, w: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>, f64, f64)> {
         let g = self.gmm.as_ref()?;
-        let (m0, n0) = g.moments(w, mu0, phi);
+        let (mus, mut phis, m0, n0) = g.moments_many(w);
         let s = self.cfg.prior_strength;
-        *phi *= m0 * s;
-        Some((m0 * s, n0 * s))
+        phis *= m0 * s;
+        Some((mus, phis, m0 * s, n0 * s))
+    }
+
+    /// The last fit's responsibilities of `samples`' transitions (N (T - 1) x K, row
+    /// `t N + s` for sample s at step t) when `samples` are the newest trajectories of the
+    /// pool, bit for bit, and the mixture's responsibilities are current
+    /// ([`Gmm::last_responsibilities`]): the E-step that ended the fit already evaluated
+    /// them, so [`fit_dynamics`] need not evaluate them again.
+    fn known_responsibilities(&self, samples: &Samples) -> Option<DMatrix<f64>> {
+        let r = self.gmm.as_ref()?.last_responsibilities()?;
+        let (n, tt) = (samples.n, samples.t);
+        if self.pool.len() < n || tt < 2 {
+            return None;
+        }
+        let npts: usize = self.pool.iter().map(|(_, _, t)| t - 1).sum();
+        if r.nrows() != npts {
+            return None;
+        }
+        let first = self.pool.len() - n;
+        for (s, (xs, us, t)) in self.pool.iter().skip(first).enumerate() {
+            let same = *t == tt
+                && xs.len() == tt * samples.dx
+                && us.len() == tt * samples.du
+                && (0..tt).all(|k| {
+                    bits_eq(&xs[k * samples.dx..(k + 1) * samples.dx], samples.x(s, k))
+                        && bits_eq(&us[k * samples.du..(k + 1) * samples.du], samples.u(s, k))
+                });
+            if !same {
+                return None;
+            }
+        }
+        let base = npts - n * (tt - 1);
+        let k = r.ncols();
+        Some(DMatrix::from_fn(n * (tt - 1), k, |row, c| {
+            let (t, s) = (row / n, row % n);
+            r[(base + s * (tt - 1) + t, c)]
+        }))
     }
 
     /// Mean and per-dimension variance of the kept trajectories' initial states.
@@ -180,6 +213,10 @@ impl DynamicsPrior {
     }
 }
 
+fn bits_eq(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// One step's fit: (F_t, f_t, Sigma_t).
 type StepFit = (DMatrix<f64>, DVector<f64>, DMatrix<f64>);
 
@@ -192,12 +229,10 @@ struct StepScratch {
     phi: DMatrix<f64>,
     diff: DVector<f64>,
     a: DMatrix<f64>,
-    b: DMatrix<f64>,
-    w: Vec<f64>,
 }
 
 impl StepScratch {
-    fn new(d: usize, n: usize, nxu: usize, dx: usize, k: usize) -> Self {
+    fn new(d: usize, n: usize, nxu: usize) -> Self {
         StepScratch {
             pts: DMatrix::zeros(d, n),
             mean: DVector::zeros(d),
@@ -206,8 +241,6 @@ impl StepScratch {
             phi: DMatrix::zeros(d, d),
             diff: DVector::zeros(d),
             a: DMatrix::zeros(nxu, nxu),
-            b: DMatrix::zeros(nxu, dx),
-            w: vec![0.0; k],
         }
     }
 }
@@ -243,7 +276,8 @@ pub fn fit_dynamics(
         x0_cov: DMatrix::zeros(dx, dx),
     };
     // Responsibilities of the prior's components for every (step, sample) point at once
-    // (one matrix product); per step, the prior uses their mean over the step's points.
+    // (one matrix product, or the prior's own when it was just fitted on these samples);
+    // per step, the prior uses their mean over the step's points.
     if let Some(g) = prior.and_then(|p| p.gmm.as_ref())
         && g.dim() != d
     {
@@ -253,25 +287,32 @@ pub fn fit_dynamics(
             expected: d,
         });
     }
-    let resp = prior.and_then(|p| p.gmm.as_ref()).map(|g| {
-        let mut all = DMatrix::zeros(d, n * (tt - 1));
-        for t in 0..tt - 1 {
-            for s in 0..n {
-                let mut c = all.column_mut(t * n + s);
-                c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
-                c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
-                c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+    let priors = prior.and_then(|p| {
+        let g = p.gmm.as_ref()?;
+        let resp = p.known_responsibilities(samples).unwrap_or_else(|| {
+            let mut all = DMatrix::zeros(d, n * (tt - 1));
+            for t in 0..tt - 1 {
+                for s in 0..n {
+                    let mut c = all.column_mut(t * n + s);
+                    c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
+                    c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
+                    c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
+                }
             }
-        }
-        g.responsibilities(&all)
+            g.responsibilities(&all)
+        });
+        let w = DMatrix::from_fn(resp.ncols(), tt - 1, |c, t| {
+            (0..n).map(|s| resp[(t * n + s, c)]).sum::<f64>() / nf
+        });
+        // Every step's (mu0, Phi) from two matrix products.
+        p.eval_many(&w)
     });
     // Each step's fit is independent: in parallel, each with its own buffers (the same
     // result on any thread count).
-    let kk = resp.as_ref().map_or(0, |r| r.ncols());
     let fits: Vec<Result<StepFit, GpsError>> = (0..tt - 1)
         .into_par_iter()
         .map_init(
-            || StepScratch::new(d, n, nxu, dx, kk),
+            || StepScratch::new(d, n, nxu),
             |ws, t| {
                 let StepScratch {
                     pts,
@@ -281,19 +322,12 @@ pub fn fit_dynamics(
                     phi,
                     diff,
                     a,
-                    b,
-                    w,
                 } = ws;
                 for s in 0..n {
                     let mut c = pts.column_mut(s);
                     c.rows_mut(0, dx).copy_from_slice(samples.x(s, t));
                     c.rows_mut(dx, du).copy_from_slice(samples.u(s, t));
                     c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
-                }
-                if let Some(r) = &resp {
-                    for (c, wc) in w.iter_mut().enumerate() {
-                        *wc = (0..n).map(|s| r[(t * n + s, c)]).sum::<f64>() / nf;
-                    }
                 }
                 mean.copy_from(&pts.column_mean());
                 sigma.fill(0.0);
@@ -302,7 +336,10 @@ pub fn fit_dynamics(
                     *diff -= &*mean;
                     sigma.ger(1.0 / nf, diff, diff, 1.0);
                 }
-                if let Some((m0, n0)) = prior.and_then(|p| p.eval(w, mu0, phi)) {
+                if let Some((mus, phis, m0, n0)) = &priors {
+                    let (m0, n0) = (*m0, *n0);
+                    mu0.copy_from(&mus.column(t));
+                    phi.copy_from_slice(phis.column(t).as_slice());
                     diff.copy_from(mean);
                     *diff -= &*mu0;
                     *sigma *= nf;
@@ -319,20 +356,20 @@ pub fn fit_dynamics(
                     sigma[(i, i)] += cfg.regularization;
                 }
                 a.copy_from(&sigma.view((0, 0), (nxu, nxu)));
-                b.copy_from(&sigma.view((0, nxu), (nxu, dx)));
                 if !cholesky_in_place(a) {
                     return Err(GpsError::FitSingular {
                         t,
                         regularization: cfg.regularization,
                     });
                 }
-                cholesky_solve_in_place(a, b); // b = A^-1 Sigma_{xu,x'}
-                let f = b.transpose();
+                // F = Sigma_{x',xu} A^-1 (A symmetric: the transpose of A^-1 Sigma_{xu,x'}).
+                let mut f = sigma.view((nxu, 0), (dx, nxu)).into_owned();
+                cholesky_solve_right_in_place(a, &mut f);
                 let mut fv = mean.rows(nxu, dx).into_owned();
                 fv.gemv(-1.0, &f, &mean.rows(0, nxu), 1.0);
-                // Sigma_x'x' - Sigma_{x',xu} A^-1 Sigma_{xu,x'}
+                // Sigma_x'x' - F Sigma_{xu,x'} = Sigma_x'x' - Sigma_{x',xu} A^-1 Sigma_{xu,x'}
                 let mut cov = sigma.view((nxu, nxu), (dx, dx)).into_owned();
-                cov.gemm(-1.0, &sigma.view((nxu, 0), (dx, nxu)), &*b, 1.0);
+                cov.gemm(-1.0, &f, &sigma.view((0, nxu), (nxu, dx)), 1.0);
                 symmetrize(&mut cov);
                 Ok((f, fv, cov))
             },

@@ -32,6 +32,50 @@ pub struct Gmm {
     /// The responsibilities (N x K) of the last E-step of the last fit, the starting point of
     /// a warm fit.
     resp: DMatrix<f64>,
+    /// The moment table of [`Gmm::moments`], built at the end of a fit.
+    table: MomentTable,
+    /// Whether `resp` is of the final parameters (the fit ended on an E-step).
+    resp_current: bool,
+}
+
+/// Each component's moments about one common centre `c` (the components' mean): `a_k = mu_k -
+/// c` stacked as the D x K `dmu`, and `S_k = Sigma_k + a_k a_k^T` flattened as the columns of
+/// the D^2 x K `second`. With weights w summing to 1, `b = sum w_k a_k`,
+/// `mu0 = c + b` and `sum w_k (Sigma_k + (mu_k - mu0)(mu_k - mu0)^T) = sum w_k S_k - b b^T`:
+/// one matrix-vector product per prior instead of K rank-one updates. Centring keeps `a_k`
+/// at the scale of the components' spread, so the subtraction does not cancel digits the way
+/// uncentred second moments (means of order 1, covariances of order 1e-6) would.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct MomentTable {
+    centre: DVector<f64>,
+    dmu: DMatrix<f64>,
+    second: DMatrix<f64>,
+}
+
+impl MomentTable {
+    fn new(mu: &[DVector<f64>], sigma: &[DMatrix<f64>]) -> MomentTable {
+        let k = mu.len();
+        let d = mu.first().map_or(0, |m| m.len());
+        let mut centre = DVector::zeros(d);
+        for m in mu {
+            centre += m;
+        }
+        centre /= k.max(1) as f64;
+        let mut dmu = DMatrix::zeros(d, k);
+        let mut second = DMatrix::zeros(d * d, k);
+        for c in 0..k {
+            let a = &mu[c] - &centre;
+            dmu.set_column(c, &a);
+            let mut sc = DMatrix::from_column_slice(d, d, sigma[c].as_slice());
+            sc.ger(1.0, &a, &a, 1.0);
+            second.column_mut(c).copy_from_slice(sc.as_slice());
+        }
+        MomentTable {
+            centre,
+            dmu,
+            second,
+        }
+    }
 }
 
 fn logsumexp(v: impl Iterator<Item = f64> + Clone) -> f64 {
@@ -212,6 +256,8 @@ impl Gmm {
                     linv_mu: DVector::zeros(k * d),
                     logdet: vec![0.0; k],
                     resp: DMatrix::zeros(0, 0),
+                    table: MomentTable::default(),
+                    resp_current: false,
                 };
                 // K distinct random points as seeds; every point joins its nearest seed
                 // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
@@ -278,6 +324,7 @@ impl Gmm {
         let mut prev_ll = f64::NEG_INFINITY;
         let mut just_reseeded = false;
         let mut iters = 0;
+        let mut ended_on_estep = false;
         // `full`: components to evaluate on every point at the next E-step (all of them at a
         // cold start, the re-seeded ones after an M-step: their responsibilities are unknown);
         // points from `full_from` on are evaluated under every component.
@@ -301,10 +348,8 @@ impl Gmm {
                     logobs[(i, c)] = (logobs[(i, c)] - lse).exp(); // responsibilities
                 }
             }
-            if !just_reseeded && ll < prev_ll {
-                break;
-            }
-            if (ll - prev_ll).abs() < tol * prev_ll.abs() {
+            if (!just_reseeded && ll < prev_ll) || (ll - prev_ll).abs() < tol * prev_ll.abs() {
+                ended_on_estep = true;
                 break;
             }
             prev_ll = ll;
@@ -348,6 +393,8 @@ impl Gmm {
         }
         g.em_iterations = iters;
         g.resp = logobs;
+        g.table = MomentTable::new(&g.mu, &g.sigma);
+        g.resp_current = ended_on_estep;
         g
     }
 
@@ -438,29 +485,53 @@ impl Gmm {
         logobs
     }
 
-    /// The normal-inverse-Wishart prior for component weights `w` (summing to 1):
+    /// The normal-inverse-Wishart prior for component weights `w` (normalised to sum to 1):
     /// `mu0 = sum w_k mu_k`, `Phi = sum w_k (Sigma_k + (mu_k - mu0)(mu_k - mu0)^T)` written into
     /// the buffers; returns `(m0, n0)` = (1, max(0, (N - 2 - D) / N)) with N the mixture's
-    /// point count (reference `GMM.moments` and `GMM.inference`).
+    /// point count (reference `GMM.moments` and `GMM.inference`). [`Gmm::moments_many`] for
+    /// one weight vector.
     pub fn moments(&self, w: &[f64], mu0: &mut DVector<f64>, phi: &mut DMatrix<f64>) -> (f64, f64) {
+        let (mus, phis, m0, n0) = self.moments_many(&DMatrix::from_column_slice(w.len(), 1, w));
+        mu0.copy_from_slice(mus.as_slice());
+        phi.copy_from_slice(phis.as_slice());
+        (m0, n0)
+    }
+
+    /// [`Gmm::moments`] for m weight vectors at once, the columns of `w` (K x m): the means
+    /// (D x m) and the Phi matrices flattened column-major as the columns of a D^2 x m matrix,
+    /// and `(m0, n0)`. Two matrix products over the fit's moment table (see `MomentTable`),
+    /// so the table is read once for all m, not once per weight vector.
+    pub fn moments_many(&self, w: &DMatrix<f64>) -> (DMatrix<f64>, DMatrix<f64>, f64, f64) {
         let d = self.dim();
-        mu0.fill(0.0);
-        for (c, &wc) in w.iter().enumerate() {
-            mu0.axpy(wc, &self.mu[c], 1.0);
+        let m = w.ncols();
+        let t = &self.table;
+        let mut wn = w.clone();
+        for mut c in wn.column_iter_mut() {
+            let sw = c.sum();
+            c *= if sw > 0.0 { 1.0 / sw } else { 0.0 };
         }
-        phi.fill(0.0);
-        let mut diff = DVector::zeros(d);
-        for (c, &wc) in w.iter().enumerate() {
-            if wc < 1e-12 {
-                continue;
-            }
-            phi.zip_apply(&self.sigma[c], |a, b| *a += wc * b);
-            diff.copy_from(&self.mu[c]);
-            diff -= &*mu0;
-            phi.ger(wc, &diff, &diff, 1.0);
+        // b_j = sum_k w_kj a_k; Phi_j = sum_k w_kj S_k - b_j b_j^T; mu0_j = c + b_j.
+        let mut mus = DMatrix::zeros(d, m);
+        super::linalg::gemm_into(&mut mus, &t.dmu, &wn);
+        let mut phis = DMatrix::zeros(d * d, m);
+        super::linalg::gemm_into(&mut phis, &t.second, &wn);
+        for j in 0..m {
+            let b = mus.column(j).into_owned();
+            let flat = &mut phis.as_mut_slice()[j * d * d..(j + 1) * d * d];
+            let mut phi = nalgebra::DMatrixViewMut::from_slice(flat, d, d);
+            phi.ger(-1.0, &b, &b, 1.0);
+            mus.column_mut(j).copy_from(&(b + &t.centre));
         }
         let nn = self.n_points.max(1) as f64;
-        (1.0, ((nn - 2.0 - d as f64) / nn).max(0.0))
+        (mus, phis, 1.0, ((nn - 2.0 - d as f64) / nn).max(0.0))
+    }
+
+    /// The responsibilities (N x K, rows summing to 1) of the points of the last fit's data,
+    /// in its column order, when they are those of the final mixture: the fit stopped right
+    /// after an E-step (converged), not at the iteration limit after an M-step. Pairs the
+    /// sparse E-step skipped (below 1e-10 at the step before) are 0.
+    pub fn last_responsibilities(&self) -> Option<&DMatrix<f64>> {
+        self.resp_current.then_some(&self.resp)
     }
 
     /// The prior for a set of points `pts` (D x n): [`Gmm::moments`] of their mean

@@ -28,14 +28,11 @@ pub fn estimate_cost(
     let mut total = 0.0;
     for t in 0..ctrl.t {
         let (c, cv, mu, s) = (&quad.c_mat[t], &quad.c_vec[t], &ws.mu[t], &ws.sigma[t]);
-        let tr: f64 = c.iter().zip(s.iter()).map(|(a, b)| a * b).sum();
+        let tr = super::linalg::dot(c.as_slice(), s.as_slice());
+        let n = mu.len();
         let mut cmu = 0.0;
-        for j in 0..mu.len() {
-            let mut r = 0.0;
-            for i in 0..mu.len() {
-                r += c[(i, j)] * mu[i];
-            }
-            cmu += r * mu[j];
+        for (j, cj) in c.as_slice().chunks_exact(n.max(1)).enumerate() {
+            cmu += super::linalg::dot(cj, mu.as_slice()) * mu[j];
         }
         total += quad.cc[t] + 0.5 * tr + 0.5 * cmu + mu.dot(cv);
     }

@@ -201,6 +201,27 @@ pub fn lower_triangular_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     }
 }
 
+/// `sum a_i b_i` over the shorter length, in four interleaved partial sums (a fixed order, so
+/// the same bits on every run; the compiler can keep the four in one vector register, which a
+/// single running sum forbids).
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ar.iter().zip(br) {
+        tail += x * y;
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
 /// Solve `L L^T X = B` in place (`b` becomes `X`), `l` a lower Cholesky factor.
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     let n = l.nrows();
@@ -220,12 +241,62 @@ pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
         }
         // L^T x = y: backward substitution (contiguous dot products down L's columns).
         for k in (0..n).rev() {
-            let dot: f64 = x[k + 1..]
-                .iter()
-                .zip(&ls[k * n + k + 1..(k + 1) * n])
-                .map(|(a, b)| a * b)
-                .sum();
-            x[k] = (x[k] - dot) / ls[k * n + k];
+            let d = dot(&x[k + 1..], &ls[k * n + k + 1..(k + 1) * n]);
+            x[k] = (x[k] - d) / ls[k * n + k];
+        }
+    }
+}
+
+/// Solve `X L L^T = B` in place (`b`, m x n, becomes `X = B (L L^T)^-1`), `l` an n x n lower
+/// Cholesky factor: for a symmetric `A = L L^T` this is `(A^-1 B^T)^T`, the transposed
+/// solve, without a transpose. Column-oriented on both triangles, so every inner loop is an
+/// axpy along one contiguous column of `b` (m long): much faster than column-by-column
+/// substitution when `b` has many rows (`cholesky_solve_in_place` on 32 columns of 39 spends
+/// its time in 39-long dependent loops).
+pub fn cholesky_solve_right_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    let n = l.nrows();
+    let m = b.nrows();
+    assert!(
+        l.ncols() == n && b.ncols() == n,
+        "cholesky_solve_right: dimension mismatch"
+    );
+    if m == 0 || n == 0 {
+        return;
+    }
+    let ls = l.as_slice();
+    let bs = b.as_mut_slice();
+    // Y L^T = B: column j of Y = (B_j - sum_{k<j} L_jk Y_k) / L_jj, forward in j.
+    for j in 0..n {
+        let (done, rest) = bs.split_at_mut(j * m);
+        let col = &mut rest[..m];
+        for k in 0..j {
+            let ljk = ls[k * n + j];
+            if ljk != 0.0 {
+                for (x, y) in col.iter_mut().zip(&done[k * m..(k + 1) * m]) {
+                    *x -= ljk * y;
+                }
+            }
+        }
+        let inv = 1.0 / ls[j * n + j];
+        for x in col.iter_mut() {
+            *x *= inv;
+        }
+    }
+    // Z L = Y: column j of Z = (Y_j - sum_{k>j} L_kj Z_k) / L_jj, backward in j.
+    for j in (0..n).rev() {
+        let (head, later) = bs.split_at_mut((j + 1) * m);
+        let col = &mut head[j * m..];
+        for k in j + 1..n {
+            let lkj = ls[j * n + k];
+            if lkj != 0.0 {
+                for (x, z) in col.iter_mut().zip(&later[(k - j - 1) * m..(k - j) * m]) {
+                    *x -= lkj * z;
+                }
+            }
+        }
+        let inv = 1.0 / ls[j * n + j];
+        for x in col.iter_mut() {
+            *x *= inv;
         }
     }
 }

@@ -197,3 +197,87 @@ fn degenerate_inputs_are_errors_or_floored() {
         Err(GpsError::Dimension { .. })
     ));
 }
+
+/// The fit right after a prior update on the same samples takes the responsibilities from the
+/// update's last E-step instead of evaluating them again. Handing it the same trajectories in
+/// another order (so the shortcut does not apply, and every per-step sum runs in another
+/// order) must give the same dynamics to rounding: the shortcut maps each transition to its
+/// own responsibilities. The mixture's own responsibilities equal a fresh evaluation too.
+#[test]
+fn responsibilities_of_the_last_em_step_give_the_fresh_fit() {
+    let sys = system();
+    let cfg = DynamicsConfig::default();
+    let mut prior = DynamicsPrior::new(cfg.clone(), SeedTree::new(9));
+    prior.update(&rollouts(&sys, 10, 30)).unwrap();
+    let s = rollouts(&sys, 5, 31);
+    prior.update(&s).unwrap();
+    let g = prior.gmm().unwrap();
+    let r = g
+        .last_responsibilities()
+        .expect("a converged fit ends on an E-step");
+    let npts = 15 * (T - 1);
+    assert_eq!(r.nrows(), npts);
+    let order = [3usize, 0, 4, 1, 2];
+    let (mut xs, mut us) = (vec![], vec![]);
+    for &k in &order {
+        for t in 0..T {
+            xs.extend_from_slice(s.x(k, t));
+            us.extend_from_slice(s.u(k, t));
+        }
+    }
+    let permuted = Samples::new(5, T, DX, DU, xs, us).unwrap();
+    let a = fit_dynamics(&s, Some(&prior), &cfg).unwrap();
+    let b = fit_dynamics(&permuted, Some(&prior), &cfg).unwrap();
+    for t in 0..T - 1 {
+        let scale = a.f_mat[t].amax().max(1.0);
+        assert!(
+            (&a.f_mat[t] - &b.f_mat[t]).amax() < 1e-8 * scale,
+            "step {t}: F differs by {}",
+            (&a.f_mat[t] - &b.f_mat[t]).amax()
+        );
+        assert!((&a.cov[t] - &b.cov[t]).amax() < 1e-10);
+        assert!((&a.f_vec[t] - &b.f_vec[t]).amax() < 1e-8);
+    }
+    // A wrong weight would move F by far more than rounding: a prior for other data does.
+    let mut other = DynamicsPrior::new(cfg.clone(), SeedTree::new(9));
+    other.update(&rollouts(&sys, 10, 40)).unwrap();
+    let c = fit_dynamics(&s, Some(&other), &cfg).unwrap();
+    assert!((&a.f_mat[0] - &c.f_mat[0]).amax() > 1e-6);
+}
+
+/// The prior's moments from the centred moment table equal the definition
+/// `mu0 = sum w_k mu_k`, `Phi = sum w_k (Sigma_k + (mu_k - mu0)(mu_k - mu0)^T)`, one weight
+/// vector at a time and many at once.
+#[test]
+fn mixture_moments_match_their_definition() {
+    let sys = system();
+    let cfg = DynamicsConfig {
+        min_points_per_cluster: 20,
+        ..DynamicsConfig::default()
+    };
+    let mut prior = DynamicsPrior::new(cfg, SeedTree::new(3));
+    prior.update(&rollouts(&sys, 12, 50)).unwrap();
+    let g = prior.gmm().unwrap();
+    let (k, d) = (g.k(), g.dim());
+    assert!(k >= 3, "K = {k}");
+    let w = DMatrix::from_fn(k, 4, |c, j| ((c * 3 + j * 5) % 7) as f64 + 0.5);
+    let (mus, phis, _, _) = g.moments_many(&w);
+    for j in 0..4 {
+        let wj: Vec<f64> = w.column(j).iter().map(|v| v / w.column(j).sum()).collect();
+        let mut mu0 = DVector::zeros(d);
+        for (m, wc) in g.mu.iter().zip(&wj) {
+            mu0 += m * *wc;
+        }
+        let mut phi = DMatrix::zeros(d, d);
+        for ((m, sg), wc) in g.mu.iter().zip(&g.sigma).zip(&wj) {
+            let dm = m - &mu0;
+            phi += (sg + &dm * dm.transpose()) * *wc;
+        }
+        let got_phi = DMatrix::from_column_slice(d, d, phis.column(j).as_slice());
+        assert!((&got_phi - &phi).amax() < 1e-12 * phi.amax().max(1e-300) + 1e-15);
+        assert!((mus.column(j) - &mu0).amax() < 1e-12 * mu0.amax().max(1.0));
+        let (mut m1, mut p1) = (DVector::zeros(d), DMatrix::zeros(d, d));
+        g.moments(&wj, &mut m1, &mut p1);
+        assert!((p1 - &phi).amax() < 1e-12 * phi.amax() + 1e-15);
+    }
+}

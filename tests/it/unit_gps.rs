@@ -37,6 +37,36 @@ mod linalg {
         assert!(!cholesky_in_place(&mut bad));
     }
 
+    /// The right-hand solve `X A = B` against the explicit inverse, on the dynamics fit's
+    /// shape (32 x 39) and on degenerate ones; and the left solve agrees with it transposed.
+    #[test]
+    fn right_cholesky_solve_equals_the_inverse_and_the_transposed_left_solve() {
+        for (m, n) in [(32, 39), (1, 7), (7, 1), (5, 5)] {
+            let g = DMatrix::from_fn(n, n, |i, j| ((i * 5 + 2 * j) as f64).sin());
+            let a = &g * g.transpose() + DMatrix::identity(n, n) * 0.3;
+            let mut l = a.clone();
+            assert!(cholesky_in_place(&mut l));
+            let b = DMatrix::from_fn(m, n, |i, j| (i as f64 * 0.3 - j as f64 * 0.1).cos());
+            let mut x = b.clone();
+            cholesky_solve_right_in_place(&l, &mut x);
+            let want = &b * a.clone().try_inverse().unwrap();
+            assert!((&x - &want).amax() < 1e-9 * want.amax().max(1.0), "{m}x{n}");
+            let mut y = b.transpose();
+            cholesky_solve_in_place(&l, &mut y);
+            assert!((y.transpose() - &x).amax() < 1e-9 * want.amax().max(1.0));
+        }
+    }
+
+    #[test]
+    fn dot_matches_the_plain_sum_at_every_length() {
+        for n in 0..13 {
+            let a: Vec<f64> = (0..n).map(|i| i as f64 * 0.5 - 1.0).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+            let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert!((dot(&a, &b) - want).abs() < 1e-12, "{n}");
+        }
+    }
+
     #[test]
     fn lower_triangular_inverse_inverts_a_71_dimensional_factor() {
         let m = DMatrix::from_fn(71, 71, |i, j| ((i * 7 + 3 * j) as f64).sin());
