@@ -203,6 +203,11 @@ pub struct TrialResult {
     pub iterations: Vec<TrainIteration>,
     /// The estimation error of the fixed part in this trial (mm).
     pub estimate_error_mm: f64,
+    /// Why training stopped before its iteration limit without success (the policy search
+    /// gave out, see [`train_until_success`]; the rollouts of that last, failed iteration are
+    /// not counted), or None.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// The trial's geometry and plan: trial `k`'s estimation noise, planned against the estimate
@@ -239,25 +244,41 @@ pub fn plan_trial(
 
 /// Train `trainer` until its noise-free rollout succeeds or `max_iterations` iterations ran;
 /// `on_iteration` sees every iteration and returns false to stop early (cancellation).
+/// Returns the rollouts at the first success, and why training stopped early when the policy
+/// search itself gave out: an eta search that found no positive-definite Q_uu below its limit
+/// ([`crate::gps::GpsError::EtaDiverged`]) or a singular dynamics fit
+/// ([`crate::gps::GpsError::FitSingular`]) ends that trial as a failure at its last
+/// controller, so that one ill-conditioned trial does not abort a whole experiment. Every other
+/// error (the simulation refusing, bad settings) is returned.
 pub fn train_until_success(
     trainer: &mut Trainer,
     max_iterations: u64,
     on_iteration: &mut dyn FnMut(&TrainIteration) -> bool,
-) -> Result<Option<u64>, TrainError> {
+) -> Result<(Option<u64>, Option<String>), TrainError> {
+    use crate::gps::GpsError;
     if trainer.last_eval.as_ref().is_some_and(|e| e.success) {
-        return Ok(Some(trainer.rollouts()));
+        return Ok((Some(trainer.rollouts()), None));
     }
     for _ in 0..max_iterations {
-        let row = trainer.iterate()?;
+        let row = match trainer.iterate() {
+            Ok(row) => row,
+            Err(TrainError::Gps(
+                e @ (GpsError::EtaDiverged { .. } | GpsError::FitSingular { .. }),
+            )) => {
+                let it = trainer.iterations.len();
+                return Ok((None, Some(format!("iteration {it}: {e}"))));
+            }
+            Err(e) => return Err(e),
+        };
         let go_on = on_iteration(&row);
         if row.success {
-            return Ok(Some(row.rollouts));
+            return Ok((Some(row.rollouts), None));
         }
         if !go_on {
             break;
         }
     }
-    Ok(None)
+    Ok((None, None))
 }
 
 /// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
@@ -347,6 +368,7 @@ pub fn run_trial(
                 rollouts_to_success: e.success.then_some(0),
                 iterations: Vec::new(),
                 estimate_error_mm,
+                stopped: None,
             })
         }
         Some(m) => {
@@ -362,10 +384,11 @@ pub fn run_trial(
                 trial,
             )
             .map_err(err)?;
-            let first = train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
-                !cancel.load(Ordering::Relaxed)
-            })
-            .map_err(err)?;
+            let (first, stopped) =
+                train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
+                    !cancel.load(Ordering::Relaxed)
+                })
+                .map_err(err)?;
             if first.is_none() && cancel.load(Ordering::Relaxed) {
                 return Err(ExperimentError::Cancelled);
             }
@@ -384,6 +407,7 @@ pub fn run_trial(
                 rollouts_to_success: first,
                 iterations: trainer.iterations.clone(),
                 estimate_error_mm,
+                stopped,
             })
         }
     }
