@@ -29,7 +29,9 @@
 //!    taught goal), then `T_final` points on the taught goal. Arc length in joint space rather
 //!    than the part's Cartesian path: the controllers track joint references, and the
 //!    insertion stretch (a few cm of a path of a metre or more) then gets few points, which
-//!    is what the paper's reference does too.
+//!    is what the paper's reference does too. [`PlanConfig::rest_steps`] > 0 instead stops
+//!    the reference at the top of the approach line for that many points (free motion from
+//!    rest to rest, then the line at constant speed).
 
 mod disassembly;
 mod path;
@@ -93,6 +95,20 @@ pub struct PlanConfig {
     pub sampled_directions: usize,
     /// Path acceleration of the time parametrisation (rad/s^2). Default 2.
     pub accel_limit: f64,
+    /// Reference points (of 0.05 s) spent at rest at the top of the approach line, before the
+    /// descent. 0 (the default) spreads the `T_traj` points in equal joint-space chords over
+    /// the whole path: constant speed from the first point to the goal, turning onto the line
+    /// at full speed. N > 0: the free motion is a smoothstep in arc length (it starts from
+    /// rest and comes to rest at the line's top), N points hold there, then the line at
+    /// constant speed; the free motion and the line share the remaining `T_traj - N` points
+    /// by arc length, as equal chords would. A tracker then starts the descent settled on the
+    /// line instead of swinging off it at the turn (6 points, 0.3 s, is about the settling
+    /// time of the PD warm start, see `approach`). The built-in gear sets 6: measured with
+    /// `fitbench experiment fixed-starts --methods mp-ilqg,mp-pd --trials 5` (seed 0), 6 on
+    /// every task gave mp-ilqg 29/30 with every median at 10 rollouts or less, 0 gave 28/30
+    /// with a median of 40 on the gear's hard start, 10 gave 24/30; but on the peg 6 was
+    /// slower for some trials (seed 1 hard: median 30 against 5), so it is not the default.
+    pub rest_steps: usize,
     /// A start closer than `retreat_margin` to anything is first lifted straight up (world
     /// +z) by this much (m), like the disassembly line, so that random sampling never works
     /// in the sub-millimetre gap above the table. 0 turns it off. Default 0.01.
@@ -123,6 +139,7 @@ impl Default for PlanConfig {
             max_joint_jump: 0.05,
             sampled_directions: 64,
             accel_limit: 2.0,
+            rest_steps: 0,
             lift: 0.01,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
@@ -711,6 +728,7 @@ pub fn plan(
         &grasp,
         &spec.grasped.ee_points,
         req,
+        cfg.rest_steps,
     )?;
 
     Ok(Plan {
@@ -734,7 +752,60 @@ pub fn plan(
     })
 }
 
-#[allow(clippy::needless_range_loop)]
+/// The `n` reference configurations of [`PlanConfig::rest_steps`] = `rest` > 0: a smoothstep
+/// in arc length over the free part (`path[..=line]`), `rest` points on `path[line]`, then
+/// constant speed down the line; the free part and the line share the other `n - rest`
+/// points by arc length (at least 2 each).
+fn rest_at_line_points(
+    path: &[Vec<f64>],
+    line: usize,
+    n: usize,
+    rest: usize,
+) -> Result<Vec<Vec<f64>>, PlanError> {
+    let cum = path::cumulative(path);
+    let total = cum[cum.len() - 1];
+    let line = line.min(path.len() - 1);
+    let s_free = cum[line];
+    let moving = n.saturating_sub(rest);
+    if moving < 4 {
+        return Err(PlanError::Config {
+            field: "plan.rest_steps".into(),
+            value: rest.to_string(),
+            reason: format!(
+                "leaves {moving} of horizon.t_traj = {n} reference points to move in; need 4: \
+                 lower plan.rest_steps or raise horizon.t_traj"
+            ),
+        });
+    }
+    // Points of the free part (its last one the line's top) and of the line (after the rest).
+    let share = if total > 0.0 { s_free / total } else { 0.0 };
+    let n_free = ((moving as f64 * share).round() as usize).clamp(2, moving - 2);
+    let n_line = moving - n_free;
+    let mut pos = Vec::with_capacity(n);
+    for k in 0..n_free {
+        let x = k as f64 / (n_free - 1) as f64;
+        pos.push(s_free * x * x * (3.0 - 2.0 * x));
+    }
+    pos.extend(std::iter::repeat_n(s_free, rest));
+    for k in 1..=n_line {
+        pos.push(s_free + (total - s_free) * k as f64 / n_line as f64);
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut q = vec![0.0; path[0].len()];
+    for (k, &s) in pos.iter().enumerate() {
+        if k + 1 == pos.len() {
+            out.push(path[path.len() - 1].clone());
+        } else if s == s_free {
+            out.push(path[line].clone());
+        } else {
+            path::at_arclength(path, &cum, s, &mut q);
+            out.push(q.clone());
+        }
+    }
+    Ok(out)
+}
+
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 fn make_reference(
     robot: &RobotModel,
     path: &[Vec<f64>],
@@ -743,9 +814,14 @@ fn make_reference(
     grasp: &Isometry3<f64>,
     ee: &[[f64; 3]; 3],
     req: &PlanRequest,
+    rest_steps: usize,
 ) -> Result<Reference, PlanError> {
     let n = req.t_traj.max(2);
-    let mut q = path::equal_arclength_points(path, n);
+    let mut q = if rest_steps == 0 {
+        path::equal_arclength_points(path, n)
+    } else {
+        rest_at_line_points(path, insertion_index, n, rest_steps)?
+    };
     for _ in 0..req.t_final {
         q.push(q_taught.to_vec());
     }

@@ -1,5 +1,6 @@
 //! Planning the built-in tasks: solved from both starts, collision-free at 0.05 mm, the
-//! insertion stretch straight, the reference equally spaced and ending at the taught goal,
+//! insertion stretch straight, the reference timed (equal chords, or at rest at the top of the
+//! approach line) and ending at the taught goal,
 //! bit-for-bit determinism, and errors that name what is wrong.
 
 use fitbench::plan::{
@@ -76,24 +77,15 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
             cfg.retreat_margin * 1e3
         );
 
-        // The reference: T_traj equal chords along the path, T_final on the taught goal.
+        // The reference: T_traj points along the path (at rest at the line's top for
+        // plan.rest_steps points), T_final on the taught goal.
         let rf = &p.reference;
         let h = &task.spec.horizon;
-        assert_eq!(rf.q.len(), h.t_traj + h.t_final);
-        assert_eq!(rf.ee.len(), rf.q.len());
-        let mut b = vec![0.0; rf.q[0].len()];
-        let cum = cumulative(&p.offset_path);
-        let pos: Vec<f64> = rf.q[..h.t_traj]
-            .iter()
-            .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
-            .collect();
-        let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
-        let (lo, hi) = chords
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(l, h), &c| (l.min(c), h.max(c)));
-        assert!(
-            hi > 0.0 && (hi - lo) / hi < 0.01,
-            "{name}: spacing {lo}..{hi}: {chords:?}"
+        check_timing(
+            &p,
+            h,
+            cfg.rest_steps,
+            &format!("{name} {start} seed {seed}"),
         );
         for q in &rf.q[h.t_traj - 1..] {
             assert_eq!(q, &p.q_taught);
@@ -323,4 +315,112 @@ fn report_figures() {
             }
         }
     }
+}
+
+/// The reference's timing along `p`'s offset path: `rest` = 0, T_traj equal joint-space
+/// chords; `rest` > 0, a free part that starts and ends at rest (a smoothstep in arc
+/// length, checked when it has 6 chords or more), `rest` points held at the line's top
+/// (velocity exactly 0, `insertion_start` the first of them), then equal chords down the
+/// line. Either way the first point is the start and the last T_traj one the taught goal.
+fn check_timing(
+    p: &fitbench::plan::Plan,
+    h: &fitbench::task::HorizonSpec,
+    rest: usize,
+    what: &str,
+) {
+    let rf = &p.reference;
+    assert_eq!(rf.q.len(), h.t_traj + h.t_final, "{what}");
+    assert_eq!(rf.ee.len(), rf.q.len());
+    assert_eq!(rf.q[0], p.q_start, "{what}");
+    assert_eq!(rf.q[h.t_traj - 1], p.q_taught, "{what}");
+    let mut b = vec![0.0; rf.q[0].len()];
+    let cum = cumulative(&p.offset_path);
+    let pos: Vec<f64> = rf.q[..h.t_traj]
+        .iter()
+        .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
+        .collect();
+    let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+    let even = |c: &[f64], part: &str| {
+        let (lo, hi) = c
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &c| (l.min(c), h.max(c)));
+        assert!(
+            hi > 0.0 && (hi - lo) / hi < 0.01,
+            "{what}: {part} spacing {lo}..{hi}: {c:?}"
+        );
+    };
+    if rest == 0 {
+        even(&chords, "whole");
+        return;
+    }
+    let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
+    let at_top: Vec<usize> = (0..h.t_traj).filter(|&k| &rf.q[k] == top).collect();
+    assert!(at_top.len() > rest, "{what}: {at_top:?}");
+    assert!(
+        at_top.windows(2).all(|w| w[1] == w[0] + 1),
+        "{what}: {at_top:?}"
+    );
+    let (first, last) = (at_top[0], at_top[at_top.len() - 1]);
+    assert_eq!(rf.insertion_start, first, "{what}");
+    for k in first + 1..last {
+        assert!(rf.qd[k].iter().all(|v| *v == 0.0), "{what}: at rest at {k}");
+    }
+    let free = &chords[..first];
+    assert!(free.iter().all(|c| *c >= 0.0), "{what}: {free:?}");
+    if free.len() >= 6 {
+        // A smoothstep over m chords: the first and last are (3/m - 2/m^2) of the mean, the
+        // middle one 1.5 times it.
+        let m = free.len() as f64;
+        let mean = free.iter().sum::<f64>() / m;
+        let peak = free.iter().copied().fold(0.0, f64::max);
+        assert!(
+            free[0] < 3.0 / m * mean && free[free.len() - 1] < 3.0 / m * mean,
+            "{what}: not from rest to rest: {free:?}"
+        );
+        assert!(peak < 1.51 * mean, "{what}: {free:?}");
+    }
+    even(&chords[last..], "line");
+}
+
+/// `plan.rest_steps` = 0 gives equal chords over the whole path and 6 the rest at the
+/// line's top (the gear's hard start, which turns onto the line after a long transport);
+/// a rest that leaves fewer than 4 points to move in names the field.
+#[test]
+fn the_rest_at_the_line_top_and_equal_chords() {
+    let task = LoadedTask::load("gear").unwrap();
+    let a = load_assets(&task).unwrap();
+    let n = TrialGeometry::nominal(&task.spec);
+    let base = PlanConfig::default();
+    let mut world = a
+        .world(&n.fixed_est, &n.grasp_nominal, &base.world)
+        .unwrap();
+    let tree = SeedTree::new(0);
+    let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+    world.set_fixed_pose(&trial.fixed_est);
+    let req = request(&a, "hard", trial);
+    let h = &task.spec.horizon;
+    for rest in [0, 6] {
+        let cfg = PlanConfig {
+            rest_steps: rest,
+            ..base.clone()
+        };
+        let p = plan(&a, &world, &req, &cfg, tree).unwrap();
+        check_timing(&p, h, rest, &format!("rest {rest}"));
+        if rest > 0 {
+            let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
+            let held = p.reference.q.iter().filter(|q| *q == top).count();
+            assert_eq!(
+                held,
+                rest + 1,
+                "the free part's last point and {rest} at rest"
+            );
+        }
+    }
+    let bad = PlanConfig {
+        rest_steps: h.t_traj - 2,
+        ..base
+    };
+    let e = plan(&a, &world, &req, &bad, tree).unwrap_err();
+    assert!(matches!(e, PlanError::Config { .. }), "{e}");
+    assert!(e.to_string().contains("plan.rest_steps"), "{e}");
 }
