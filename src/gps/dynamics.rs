@@ -14,7 +14,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector};
 use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
@@ -225,8 +225,6 @@ struct StepScratch {
     pts: DMatrix<f64>,
     mean: DVector<f64>,
     sigma: DMatrix<f64>,
-    mu0: DVector<f64>,
-    phi: DMatrix<f64>,
     diff: DVector<f64>,
     a: DMatrix<f64>,
 }
@@ -237,8 +235,6 @@ impl StepScratch {
             pts: DMatrix::zeros(d, n),
             mean: DVector::zeros(d),
             sigma: DMatrix::zeros(d, d),
-            mu0: DVector::zeros(d),
-            phi: DMatrix::zeros(d, d),
             diff: DVector::zeros(d),
             a: DMatrix::zeros(nxu, nxu),
         }
@@ -318,8 +314,6 @@ pub fn fit_dynamics(
                     pts,
                     mean,
                     sigma,
-                    mu0,
-                    phi,
                     diff,
                     a,
                 } = ws;
@@ -338,17 +332,18 @@ pub fn fit_dynamics(
                 }
                 if let Some((mus, phis, m0, n0)) = &priors {
                     let (m0, n0) = (*m0, *n0);
-                    mu0.copy_from(&mus.column(t));
-                    phi.copy_from_slice(phis.column(t).as_slice());
+                    let mu0 = mus.column(t);
+                    let phi =
+                        DMatrixView::from_slice(&phis.as_slice()[t * d * d..(t + 1) * d * d], d, d);
                     diff.copy_from(mean);
-                    *diff -= &*mu0;
+                    *diff -= &mu0;
                     *sigma *= nf;
-                    *sigma += &*phi;
+                    *sigma += &phi;
                     sigma.ger(nf * m0 / (nf + m0), diff, diff, 1.0);
                     *sigma /= nf + n0;
                     if cfg.posterior_mean {
                         *mean *= nf / (nf + m0);
-                        mean.axpy(m0 / (nf + m0), mu0, 1.0);
+                        mean.axpy(m0 / (nf + m0), &mu0, 1.0);
                     }
                 }
                 symmetrize(sigma);

@@ -106,7 +106,7 @@ pub struct PlanConfig {
     /// time of the PD warm start, see `approach`). The built-in gear sets 6: measured with
     /// `fitbench experiment fixed-starts --methods mp-ilqg,mp-pd --trials 5` (seed 0), 6 on
     /// every task gave mp-ilqg 29/30 with every median at 10 rollouts or less, 0 gave 28/30
-    /// with a median of 40 on the gear's hard start, 10 gave 24/30; but on the peg 6 was
+    /// with a median of 40 on the gear's hard start, 10 gave 25/30; but on the peg 6 was
     /// slower for some trials (seed 1 hard: median 30 against 5), so it is not the default.
     pub rest_steps: usize,
     /// A start closer than `retreat_margin` to anything is first lifted straight up (world
