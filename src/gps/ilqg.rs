@@ -108,7 +108,9 @@ pub struct IlqgState {
     pub step_mult: f64,
     prior: DynamicsPrior,
     prev: Option<PrevIteration>,
-    ws: Option<TrajOptWorkspace>,
+    /// The optimiser's workspace and two more for the step-size estimates, which run
+    /// concurrently (resized on first use).
+    ws: [TrajOptWorkspace; 3],
     iteration: usize,
 }
 
@@ -121,7 +123,7 @@ impl IlqgState {
             step_mult: 1.0,
             prior: DynamicsPrior::new(cfg.dynamics.clone(), seed),
             prev: None,
-            ws: None,
+            ws: std::array::from_fn(|_| TrajOptWorkspace::new(0, 0, 0)),
             iteration: 0,
             cfg,
         })
@@ -157,10 +159,19 @@ impl IlqgState {
     /// The first half of [`IlqgState::iterate`]: update the prior with `samples`, fit the
     /// dynamics, quadratise the cost.
     pub fn fit(&mut self, samples: &Samples, cost: &Cost) -> Result<Fitted, GpsError> {
-        self.prior.update(samples)?;
-        let em_iterations = self.prior.gmm().map_or(0, |g| g.em_iterations);
-        let dynamics = fit_dynamics(samples, Some(&self.prior), &self.cfg.dynamics)?;
-        let quad = quadratise(cost, samples)?;
+        // The cost's quadratisation does not depend on the dynamics: it runs beside the
+        // prior's EM and the per-step fit (each result is the same on any thread count).
+        let (prior, dyn_cfg) = (&mut self.prior, &self.cfg.dynamics);
+        let (fitted, quad) = rayon::join(
+            || -> Result<_, GpsError> {
+                prior.update(samples)?;
+                let em_iterations = prior.gmm().map_or(0, |g| g.em_iterations);
+                Ok((fit_dynamics(samples, Some(prior), dyn_cfg)?, em_iterations))
+            },
+            || quadratise(cost, samples),
+        );
+        let (dynamics, em_iterations) = fitted?;
+        let quad = quad?;
         Ok(Fitted {
             dynamics,
             quad,
@@ -181,12 +192,13 @@ impl IlqgState {
             em_iterations,
         } = fitted;
         let horizon = controller.t;
-        let ws = self
-            .ws
-            .get_or_insert_with(|| TrajOptWorkspace::new(horizon, controller.dx, controller.du));
-        if !ws.fits(horizon, controller.dx, controller.du) {
-            *ws = TrajOptWorkspace::new(horizon, controller.dx, controller.du);
+        let (dx, du) = (controller.dx, controller.du);
+        for ws in &mut self.ws {
+            if !ws.fits(horizon, dx, du) {
+                *ws = TrajOptWorkspace::new(horizon, dx, du);
+            }
         }
+        let [ws, ws_b, ws_c] = &mut self.ws;
         let (mut predicted, mut actual) = (None, None);
         if let Some(p) = self
             .prev
@@ -194,9 +206,16 @@ impl IlqgState {
             .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx)
         {
             {
-                let prev_obj = estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws);
-                let new_pred = estimate_cost(controller, &p.dynamics, &p.quad, ws);
-                let new_act = estimate_cost(controller, &dynamics, &quad, ws);
+                // Three independent forward passes, on their own workspaces.
+                let (prev_obj, (new_pred, new_act)) = rayon::join(
+                    || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws),
+                    || {
+                        rayon::join(
+                            || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
+                            || estimate_cost(controller, &dynamics, &quad, ws_c),
+                        )
+                    },
+                );
                 let (pi, ai) = (prev_obj - new_pred, prev_obj - new_act);
                 if pi.is_finite() && ai.is_finite() {
                     self.step_mult = step_mult_update(self.step_mult, pi, ai, &self.cfg);
