@@ -81,6 +81,11 @@ pub enum ExperimentKind {
         /// drives from each training placement and its iLQG teacher relabels what it visits.
         #[arg(long, default_value_t = 0)]
         dagger: u64,
+        /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
+        /// each teacher takes an iLQG step with its KL constraint to the network, then the
+        /// network is fine-tuned on the new teachers.
+        #[arg(long, default_value_t = 0)]
+        gps_rounds: u64,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,

@@ -88,6 +88,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 seed,
                 iterations,
                 dagger,
+                gps_rounds,
                 json,
             } => session::generalize(
                 cli,
@@ -95,7 +96,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 (*train, *test),
                 policy,
                 *seed,
-                (*iterations, *dagger),
+                (*iterations, *dagger, *gps_rounds),
                 *json,
             ),
         },

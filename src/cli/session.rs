@@ -677,7 +677,7 @@ pub fn fixed_starts(
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
-/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--json]`: the paper's
+/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--gps-rounds N] [--json]`: the paper's
 /// Table III, as one session.
 pub fn generalize(
     cli: &Cli,
@@ -685,7 +685,7 @@ pub fn generalize(
     (train, test): (u64, u64),
     policy: &str,
     seed: u64,
-    (iterations, dagger): (Option<u64>, u64),
+    (iterations, dagger, gps_rounds): (Option<u64>, u64, u64),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -709,6 +709,11 @@ pub fn generalize(
             "--dagger {dagger}: give 0 to 20 rounds"
         )));
     }
+    if gps_rounds > 20 {
+        return Err(Exit::bad_input(format!(
+            "--gps-rounds {gps_rounds}: give 0 to 20 rounds"
+        )));
+    }
     let mut actions = vec![
         Action::LoadTask {
             task: task.to_string(),
@@ -728,6 +733,12 @@ pub fn generalize(
         actions.push(Action::SetParam {
             name: "dagger".into(),
             value: ParamValue::Integer(dagger),
+        });
+    }
+    if gps_rounds > 0 {
+        actions.push(Action::SetParam {
+            name: "gps_rounds".into(),
+            value: ParamValue::Integer(gps_rounds),
         });
     }
     actions.push(Action::Generalize {

@@ -296,6 +296,12 @@ pub struct GeneralizeOptions {
     /// with the teacher's exploration noise. Default 3.
     #[serde(default)]
     pub dagger_rollouts: usize,
+    /// Guided-policy-search rounds after cloning (see the module docs; 0 = the paper's
+    /// single supervised step): each training placement's iLQG takes one step with its KL
+    /// constraint to the network linearised along its trajectory, then the network is
+    /// fine-tuned on the new teachers' rollouts. Default 0.
+    #[serde(default)]
+    pub gps_rounds: usize,
 }
 
 impl Default for GeneralizeOptions {
@@ -311,6 +317,7 @@ impl Default for GeneralizeOptions {
             net: NetConfig::default(),
             dagger: 0,
             dagger_rollouts: 3,
+            gps_rounds: 0,
         }
     }
 }
@@ -371,6 +378,10 @@ pub struct GeneralizeTimings {
     /// and fine-tuning) of every network.
     #[serde(default)]
     pub dagger_s: f64,
+    /// Guided-policy-search rounds (an iLQG step toward the network on every training
+    /// placement, then fine-tuning) of every network.
+    #[serde(default)]
+    pub gps_s: f64,
     /// Noise-free rollouts of every network from every placement.
     pub evaluation_s: f64,
 }
@@ -465,15 +476,33 @@ fn teacher_data(
     if cancel.load(Ordering::Relaxed) {
         return Err(ExperimentError::Cancelled);
     }
+    let (success, states) = teacher_states(ctx, p, &trainer, &[1 << 40])?;
+    Ok((success, states, trainer))
+}
+
+/// The cloning data of `trainer`'s current controller from placement `p`: the states of its
+/// noise-free rollout and of `gps.samples` noisy ones (noise paths `[trial, path.., s]`,
+/// disjoint from the training iterations' `[trial, it, s]`, it < 2^32), and its success.
+fn teacher_states(
+    ctx: &TrialContext<'_>,
+    p: &Placement,
+    trainer: &Trainer,
+    path: &[u64],
+) -> Result<(bool, Vec<Vec<Vec<f64>>>), ExperimentError> {
+    let err = |source| placement_err(ctx, p, source);
     let eval = match trainer.last_eval.clone() {
         Some(e) => e,
         None => trainer.evaluate().map_err(err)?,
     };
     let t = eval.t;
     let du = eval.du;
-    // Noise paths disjoint from the training iterations' [trial, it, s] (it < 2^32).
     let noises: Vec<Noise> = (0..ctx.gps.samples as u64)
-        .map(|s| Noise::draw(&p.tree, &[p.trial, 1 << 40, s], t, du, 2.0))
+        .map(|s| {
+            let mut at = vec![p.trial];
+            at.extend_from_slice(path);
+            at.push(s);
+            Noise::draw(&p.tree, &at, t, du, 2.0)
+        })
         .collect();
     let noisy = rollouts(trainer.cell(), trainer.controller(), &noises, t)
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;
@@ -481,7 +510,57 @@ fn teacher_data(
         .chain(noisy.iter())
         .map(|r| (0..r.t).map(|s| r.x_row(s).to_vec()).collect())
         .collect();
-    Ok((eval.success, states, trainer))
+    Ok((eval.success, states))
+}
+
+/// Relative step of the central differences of [`linearise`]: `h_j = LINEARISE_STEP (1 +
+/// |x_j|)`.
+pub const LINEARISE_STEP: f64 = 1e-5;
+
+/// `policy` linearised along `states` (one state of dX per step; T = `like.t`): at step t,
+/// `K_t = d pi_t / dx` at `x_t` by central differences and `k_t = pi_t(x_t) - K_t x_t`, so the
+/// linear controller reproduces the policy's action at `x_t` and its first-order change
+/// around it. The covariances are `like`'s (the teacher's), so the KL divergence from the
+/// teacher to this controller measures how far their mean actions differ in the teacher's
+/// own exploration metric (the guided-policy-search anchor of
+/// [`crate::gps::IlqgState::update_toward`]).
+pub fn linearise(
+    policy: &dyn Policy,
+    states: &[Vec<f64>],
+    like: &LinearGaussian,
+) -> Result<LinearGaussian, ExperimentError> {
+    let (t, dx, du) = (like.t, like.dx, like.du);
+    if states.len() != t || states.iter().any(|x| x.len() != dx) {
+        return Err(ExperimentError::BadInput(format!(
+            "linearise: {} states of {:?} numbers for a controller of T = {t}, dX = {dx}",
+            states.len(),
+            states.first().map(|x| x.len())
+        )));
+    }
+    let zeros = vec![0.0; du];
+    let (mut up, mut um) = (vec![0.0; du], vec![0.0; du]);
+    let mut out = like.clone();
+    for (step, x0) in states.iter().enumerate() {
+        let mut x = x0.clone();
+        let k = &mut out.k_mat[step];
+        for j in 0..dx {
+            let h = LINEARISE_STEP * (1.0 + x0[j].abs());
+            x[j] = x0[j] + h;
+            policy.act(step, &x, &zeros, &mut up);
+            x[j] = x0[j] - h;
+            policy.act(step, &x, &zeros, &mut um);
+            x[j] = x0[j];
+            for i in 0..du {
+                k[(i, j)] = (up[i] - um[i]) / (2.0 * h);
+            }
+        }
+        policy.act(step, x0, &zeros, &mut up);
+        let kv = &mut out.k_vec[step];
+        for i in 0..du {
+            kv[i] = up[i] - (0..dx).map(|j| k[(i, j)] * x0[j]).sum::<f64>();
+        }
+    }
+    Ok(out)
 }
 
 /// `f` over `items` in parallel (in order, as `par_iter` gives them), telling `tick` on the
@@ -523,7 +602,7 @@ fn collect(
     layout: StateLayout,
     cancel: &AtomicBool,
     tick: &mut dyn FnMut(u64),
-) -> Result<(BcData, u64, Vec<LinearGaussian>), ExperimentError> {
+) -> Result<(BcData, u64, Vec<Trainer>), ExperimentError> {
     let per: Vec<Teacher> = par_map_counted(placements, |p| teacher_data(ctx, p, cancel), tick)
         .into_iter()
         .collect::<Result<_, _>>()?;
@@ -541,7 +620,7 @@ fn collect(
                 layout.du(),
             ));
         }
-        teachers.push(trainer.controller().clone());
+        teachers.push(trainer);
     }
     Ok((data, ok, teachers))
 }
@@ -757,10 +836,36 @@ pub fn generalize(
     timings.cloning_s = t0.elapsed().as_secs_f64();
     check()?;
 
+    // Guided-policy-search rounds, each network with its own copy of the teachers (they
+    // move toward the network they guide).
+    let t0 = Instant::now();
+    let mut guided: Vec<Vec<Trainer>> = Vec::with_capacity(nets.len());
+    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
+        let mut trainers = teachers.clone();
+        if opts.gps_rounds > 0 {
+            gps_rounds(
+                ctx,
+                opts,
+                net,
+                (ni, kind),
+                train_p,
+                &mut trainers,
+                &tree.child(6).child(ni as u64),
+                cancel,
+                progress,
+            )?;
+        }
+        guided.push(trainers);
+    }
+    timings.gps_s = t0.elapsed().as_secs_f64();
+    check()?;
+
     let sim_cfg =
         SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
     let t0 = Instant::now();
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
+        let teachers: Vec<LinearGaussian> =
+            guided[ni].iter().map(|t| t.controller().clone()).collect();
         let mut data = train_data.clone();
         for round in 0..opts.dagger {
             progress(GeneralizeProgress {
@@ -777,7 +882,7 @@ pub fn generalize(
             let visited: Vec<Vec<Vec<Vec<f64>>>> = train_p
                 .par_iter()
                 .zip(&teachers)
-                .map(|(p, teacher)| {
+                .map(|(p, teacher): (&Placement, &LinearGaussian)| {
                     net_states(
                         ctx,
                         net,
@@ -870,6 +975,107 @@ pub fn generalize(
         results,
         timings,
     })
+}
+
+/// `opts.gps_rounds` rounds of guided policy search for `net` (of `kind`, the `ni`-th
+/// network) from the training placements `train_p` and their teachers `trainers` (in
+/// order), mirror-descent style (Montgomery and Levine 2016): per round, in parallel over
+/// the placements, the network is linearised along its teacher's noise-free trajectory
+/// ([`linearise`]) and the teacher takes one iLQG step (fresh samples, dynamics fit) with its
+/// KL constraint to that linearisation, so the teacher improves its cost while moving toward
+/// what the network can represent ([`Trainer::iterate_toward`]); a step whose eta search
+/// gives out keeps the teacher as it was. Then the network is fine-tuned (streams
+/// `tree.child(round)`) on the new teachers' rollouts (noise paths `[trial, 3 2^40, round,
+/// s]`), continuing from its weights.
+#[allow(clippy::too_many_arguments)]
+fn gps_rounds(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    net: &mut Net,
+    (ni, kind): (usize, NetKind),
+    train_p: &[Placement],
+    trainers: &mut [Trainer],
+    tree: &SeedTree,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<(), ExperimentError> {
+    use crate::gps::GpsError;
+    let _ = ni;
+    let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
+    let du = layout.du();
+    let rounds = opts.gps_rounds as u64;
+    for round in 0..rounds {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(ExperimentError::Cancelled);
+        }
+        progress(GeneralizeProgress {
+            phase: "gps",
+            done: round,
+            total: rounds,
+            message: format!(
+                "{} round {}: an iLQG step toward the network on {} placements",
+                kind.name(),
+                round + 1,
+                train_p.len()
+            ),
+        });
+        let per: Vec<(bool, Vec<Vec<Vec<f64>>>)> = train_p
+            .par_iter()
+            .zip(trainers.par_iter_mut())
+            .map(|(p, trainer)| {
+                let err = |source| placement_err(ctx, p, source);
+                let policy = net
+                    .policy(p.plan.reference.ee.clone())
+                    .and_then(|pol| pol.with_noise_std(vec![0.0; du]))
+                    .map_err(nn_err)?;
+                let eval = match trainer.last_eval.clone() {
+                    Some(e) => e,
+                    None => trainer.evaluate().map_err(err)?,
+                };
+                let states: Vec<Vec<f64>> = (0..trainer.controller().t)
+                    .map(|s| eval.x_row(s).to_vec())
+                    .collect();
+                let anchor = linearise(&policy, &states, trainer.controller())?;
+                let before = trainer.clone();
+                match trainer.iterate_toward(Some(&anchor)) {
+                    Ok(_) => {}
+                    Err(TrainError::Gps(
+                        GpsError::EtaDiverged { .. } | GpsError::FitSingular { .. },
+                    )) => *trainer = before,
+                    Err(e) => return Err(err(e)),
+                }
+                teacher_states(ctx, p, trainer, &[3 << 40, round])
+            })
+            .collect::<Result<_, _>>()?;
+        let mut data = BcData::new(layout);
+        let mut ok = 0;
+        for ((p, (success, states)), trainer) in train_p.iter().zip(per).zip(trainers.iter()) {
+            ok += u64::from(success);
+            let r = data.add_reference(p.plan.reference.ee.clone());
+            for st in states {
+                data.rollouts
+                    .push(BcRollout::from_policy(r, st, trainer.controller(), du));
+            }
+        }
+        train_bc(net, &data, &opts.bc, &tree.child(round), &mut |e| {
+            progress(GeneralizeProgress {
+                phase: "gps",
+                done: round,
+                total: rounds,
+                message: format!(
+                    "{} round {} (teachers {ok}/{}) epoch {}: val {:.4}",
+                    kind.name(),
+                    round + 1,
+                    train_p.len(),
+                    e.epoch,
+                    e.val_loss
+                ),
+            });
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(nn_err)?;
+    }
+    Ok(())
 }
 
 /// One noise-free rollout of `net` from `p` with its plan as the input.

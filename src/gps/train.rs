@@ -341,6 +341,16 @@ impl Trainer {
 
     /// One iteration: N noisy rollouts in parallel, the iLQG update, the noise-free evaluation.
     pub fn iterate(&mut self) -> Result<TrainIteration, TrainError> {
+        self.iterate_toward(None)
+    }
+
+    /// [`Trainer::iterate`] with the update's KL constraint taken to `anchor` (a controller
+    /// of this trainer's shape) instead of the current controller
+    /// ([`IlqgState::update_toward`]): a guided-policy-search step toward a network policy.
+    pub fn iterate_toward(
+        &mut self,
+        anchor: Option<&LinearGaussian>,
+    ) -> Result<TrainIteration, TrainError> {
         let it = self.iterations.len() as u64;
         let layout = self.cell.layout();
         let (dx, du, t) = (layout.dx(), layout.du(), self.horizon);
@@ -357,8 +367,9 @@ impl Trainer {
             u.extend_from_slice(&r.u);
         }
         let samples = Samples::new(n, t, dx, du, x, u)?;
+        let fitted = self.ilqg.fit(&samples, &self.cost)?;
         let (next, info): (LinearGaussian, IterationInfo) =
-            self.ilqg.iterate(&samples, &self.cost, &self.controller)?;
+            self.ilqg.update_toward(fitted, &self.controller, anchor)?;
         self.controller = next;
         let eval = self.evaluate()?;
         let row = TrainIteration {

@@ -1147,12 +1147,13 @@ pub struct GeneraliseEditor<'a> {
 }
 
 /// The phases of a generalisation run in order, as its progress names them.
-/// (`dagger` runs only with `set dagger N`, N > 0.)
-pub const GENERALISE_PHASES: [&str; 6] = [
+/// (`gps` runs only with `set gps_rounds N`, `dagger` only with `set dagger N`, N > 0.)
+pub const GENERALISE_PHASES: [&str; 7] = [
     "placements",
     "ilqg",
     "pretrain",
     "cloning",
+    "gps",
     "dagger",
     "evaluation",
 ];

@@ -1946,6 +1946,7 @@ fn run_generalize(
         policies,
         max_iterations: state.params.max_iterations,
         dagger: state.params.dagger as usize,
+        gps_rounds: state.params.gps_rounds as usize,
         ..GeneralizeOptions::default()
     };
     let tree = SeedTree::new(state.params.seed);

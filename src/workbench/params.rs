@@ -359,6 +359,16 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "DAgger rounds of `generalize` after cloning: the network drives from each training placement and its teacher relabels the states it visits (0 = the paper's single supervised step)",
     },
     ParamInfo {
+        name: "gps_rounds",
+        unit: "rounds",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: 20,
+            default: 0,
+        },
+        doc: "guided-policy-search rounds of `generalize` after cloning: each teacher takes an iLQG step with its KL constraint to the network, then the network is fine-tuned on the new teachers (0 = the paper's single supervised step)",
+    },
+    ParamInfo {
         name: "seed",
         unit: "-",
         kind: ParamKind::Integer {
@@ -441,6 +451,9 @@ pub struct Params {
     /// DAgger rounds of `generalize`.
     #[serde(default)]
     pub dagger: u64,
+    /// Guided-policy-search rounds of `generalize` after cloning.
+    #[serde(default)]
+    pub gps_rounds: u64,
     /// Root seed of the seed tree.
     pub seed: u64,
     /// Policy-search method.
@@ -488,6 +501,7 @@ impl Default for Params {
             w_torque: default_w_torque(),
             w_final_vel: 0.0,
             dagger: 0,
+            gps_rounds: 0,
             fixed_pos_mm: 2.0,
             fixed_rot_deg: 1.0,
             grasp_pos_mm: 0.5,
@@ -522,6 +536,7 @@ impl Params {
             "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
             "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
             "dagger" => ParamValue::Integer(self.dagger),
+            "gps_rounds" => ParamValue::Integer(self.gps_rounds),
             "seed" => ParamValue::Integer(self.seed),
             _ => ParamValue::Choice(self.method.name().to_string()),
         })
@@ -562,6 +577,7 @@ impl Params {
             "grasp_pos_mm" => self.grasp_pos_mm = real,
             "grasp_rot_deg" => self.grasp_rot_deg = real,
             "dagger" => self.dagger = int,
+            "gps_rounds" => self.gps_rounds = int,
             "seed" => self.seed = int,
             _ => {
                 if let ParamValue::Choice(s) = value {

@@ -5,8 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use fitbench::experiment::TrialContext;
 use fitbench::experiment::generalize::{
-    DEFAULT_HALF_WIDTH_M, GeneralizeOptions, PlacementRect, ROLLS, Split, YAWS, generalize,
-    sample_placements,
+    DEFAULT_HALF_WIDTH_M, GeneralizeOptions, LINEARISE_STEP, PlacementRect, ROLLS, Split, YAWS,
+    generalize, linearise, sample_placements,
 };
 use fitbench::gps::GpsConfig;
 use fitbench::nn::{BcConfig, NetKind};
@@ -70,7 +70,8 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     let c = sample_placements(&ctx, 1, &rect, &SeedTree::new(12)).unwrap();
     assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
 
-    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 DAgger round.
+    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 guided
+    // policy search round, 1 DAgger round.
     let opts = GeneralizeOptions {
         train: 1,
         test: 1,
@@ -83,6 +84,7 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         },
         dagger: 1,
         dagger_rollouts: 2,
+        gps_rounds: 1,
         ..GeneralizeOptions::default()
     };
     let cancel = AtomicBool::new(false);
@@ -115,7 +117,14 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
             );
         }
     }
-    for ph in ["placements", "ilqg", "cloning", "dagger", "evaluation"] {
+    for ph in [
+        "placements",
+        "ilqg",
+        "cloning",
+        "gps",
+        "dagger",
+        "evaluation",
+    ] {
         assert!(phases.contains(&ph), "phase {ph} reported: {phases:?}");
     }
     let json = serde_json::to_value(&r.results[0]).unwrap();
@@ -168,4 +177,58 @@ fn the_generalize_command_parses_with_defaults_round_trips_and_names_bad_values(
         .unwrap_err()
         .to_string();
     assert!(e.contains("both"), "{e}");
+}
+
+/// A smooth nonlinear policy, u_i = sin(a_i . x) + 0.1 i t, linearised along states: the
+/// linear controller reproduces the action at each state and its Jacobian is the analytic
+/// one (central differences: error O(h^2)); the covariances are the template's.
+#[test]
+fn linearising_a_policy_gives_its_action_and_its_jacobian() {
+    struct Wavy;
+    impl fitbench::control::Policy for Wavy {
+        fn act(&self, t: usize, x: &[f64], _eps: &[f64], u: &mut [f64]) {
+            for (i, ui) in u.iter_mut().enumerate() {
+                let s: f64 = x.iter().enumerate().map(|(j, v)| a(i, j) * v).sum();
+                *ui = s.sin() + 0.1 * i as f64 * t as f64;
+            }
+        }
+    }
+    fn a(i: usize, j: usize) -> f64 {
+        ((i * 7 + j * 3) % 11) as f64 / 11.0 - 0.4
+    }
+    let (t, dx, du) = (4, 5, 3);
+    let mut like = fitbench::gps::zero_controller(t, dx, du);
+    like.cov[2] *= 3.0;
+    let states: Vec<Vec<f64>> = (0..t)
+        .map(|s| (0..dx).map(|j| 0.3 * s as f64 - 0.2 * j as f64).collect())
+        .collect();
+    let lin = linearise(&Wavy, &states, &like).unwrap();
+    assert_eq!(lin.cov, like.cov);
+    for (s, x) in states.iter().enumerate() {
+        let mut u = vec![0.0; du];
+        fitbench::control::Policy::act(&Wavy, s, x, &[0.0; 3], &mut u);
+        for i in 0..du {
+            let arg: f64 = (0..dx).map(|j| a(i, j) * x[j]).sum();
+            let lu: f64 =
+                lin.k_vec[s][i] + (0..dx).map(|j| lin.k_mat[s][(i, j)] * x[j]).sum::<f64>();
+            assert!(
+                (lu - u[i]).abs() < 1e-12,
+                "step {s} joint {i}: {lu} vs {}",
+                u[i]
+            );
+            for j in 0..dx {
+                let exact = arg.cos() * a(i, j);
+                let h = LINEARISE_STEP * (1.0 + x[j].abs());
+                assert!(
+                    (lin.k_mat[s][(i, j)] - exact).abs() < 1e-6 + h * h,
+                    "step {s} dU {i} dX {j}: {} vs {exact}",
+                    lin.k_mat[s][(i, j)]
+                );
+            }
+        }
+    }
+    assert!(
+        linearise(&Wavy, &states[..3], &like).is_err(),
+        "T mismatch is an error"
+    );
 }

@@ -156,3 +156,70 @@ fn bench_report_is_complete() {
         assert!(json[k].is_number(), "{k}");
     }
 }
+
+/// The guided-policy-search step: with its KL constraint taken to an anchor (here the
+/// sampling controller with every offset shifted by 1 N m), the new controller lies within
+/// the KL bound of the anchor, as measured by a fresh forward pass, and much closer to it
+/// than the plain step's controller, which is bound to the sampling controller instead.
+#[test]
+fn a_step_toward_an_anchor_keeps_its_kl_bound_to_the_anchor() {
+    use fitbench::gps::TrajOptWorkspace;
+    use fitbench::gps::traj_opt::{forward_pass, kl_divergence};
+    let tree = SeedTree::new(5);
+    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
+    let horizon = 40;
+    let cfg = GpsConfig::default();
+    let goal: Vec<f64> = sys
+        .x0
+        .rows(sys.layout.points, 9)
+        .iter()
+        .map(|v| v + 0.05)
+        .collect();
+    let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon).unwrap();
+    let ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let mut anchor = ctrl.clone();
+    for k in &mut anchor.k_vec {
+        k.add_scalar_mut(1.0);
+    }
+    let samples = sys.rollouts(&ctrl, cfg.samples, tree, 0).unwrap();
+    let mut toward_state = IlqgState::new(cfg.clone(), tree).unwrap();
+    let mut plain_state = toward_state.clone();
+    let fitted = toward_state.fit(&samples, &cost).unwrap();
+    let dynamics = fitted.dynamics.clone();
+    let (toward, info) = toward_state
+        .update_toward(fitted, &ctrl, Some(&anchor))
+        .unwrap();
+    let fitted = plain_state.fit(&samples, &cost).unwrap();
+    let (plain, _) = plain_state.update(fitted, &ctrl).unwrap();
+    let kl_to_anchor = |c: &fitbench::control::LinearGaussian| {
+        let mut ws = TrajOptWorkspace::new(horizon, c.dx, c.du);
+        forward_pass(c, &dynamics, &mut ws);
+        kl_divergence(c, &anchor, &mut ws)
+    };
+    let start = kl_to_anchor(&ctrl);
+    let (kt, kp) = (kl_to_anchor(&toward), kl_to_anchor(&plain));
+    eprintln!(
+        "KL to the anchor: sampling controller {start:.3}, step toward {kt:.3} (bound {:.3}), plain step {kp:.3}",
+        info.kl_target
+    );
+    assert!(
+        start > 2.0 * info.kl_target,
+        "the anchor is outside the bound at the start"
+    );
+    assert!(info.converged, "{info:?}");
+    assert!(kt <= 1.1 * info.kl_target, "{kt} vs {}", info.kl_target);
+    assert!(
+        (kt - info.kl).abs() <= 1e-9 * kt.max(1.0),
+        "{kt} vs {}",
+        info.kl
+    );
+    assert!(kt < 0.5 * kp, "toward {kt}, plain {kp}");
+    // A wrongly shaped anchor is an error, not a panic.
+    let short = init_pd(sys.x0.as_slice(), 7, horizon - 1, &cfg.init).unwrap();
+    let fitted = plain_state.fit(&samples, &cost).unwrap();
+    assert!(
+        plain_state
+            .update_toward(fitted, &ctrl, Some(&short))
+            .is_err()
+    );
+}
