@@ -82,10 +82,14 @@ pub enum ExperimentKind {
         #[arg(long, default_value_t = 0)]
         dagger: u64,
         /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
-        /// each teacher takes an iLQG step with its KL constraint to the network, then the
-        /// network is fine-tuned on the new teachers.
+        /// each teacher takes an iLQG step whose cost adds its distance to the network's
+        /// action (weight: `set gps_weight`, default 0.01), then the network is fine-tuned on
+        /// the new teachers.
         #[arg(long, default_value_t = 0)]
         gps_rounds: u64,
+        /// Weight of the network term in the teachers' cost in those rounds (default 0.01).
+        #[arg(long)]
+        gps_weight: Option<f64>,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,

@@ -89,6 +89,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 iterations,
                 dagger,
                 gps_rounds,
+                gps_weight,
                 json,
             } => session::generalize(
                 cli,
@@ -96,7 +97,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 (*train, *test),
                 policy,
                 *seed,
-                (*iterations, *dagger, *gps_rounds),
+                (*iterations, *dagger, *gps_rounds, *gps_weight),
                 *json,
             ),
         },

@@ -677,7 +677,7 @@ pub fn fixed_starts(
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
-/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--gps-rounds N] [--json]`: the paper's
+/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--gps-rounds N] [--gps-weight W] [--json]`: the paper's
 /// Table III, as one session.
 pub fn generalize(
     cli: &Cli,
@@ -685,7 +685,7 @@ pub fn generalize(
     (train, test): (u64, u64),
     policy: &str,
     seed: u64,
-    (iterations, dagger, gps_rounds): (Option<u64>, u64, u64),
+    (iterations, dagger, gps_rounds, gps_weight): (Option<u64>, u64, u64, Option<f64>),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -739,6 +739,13 @@ pub fn generalize(
         actions.push(Action::SetParam {
             name: "gps_rounds".into(),
             value: ParamValue::Integer(gps_rounds),
+        });
+    }
+    if let Some(w) = gps_weight {
+        // Range-checked by the parameter itself (a bad value is exit 2 naming it).
+        actions.push(Action::SetParam {
+            name: "gps_weight".into(),
+            value: ParamValue::Real(w),
         });
     }
     actions.push(Action::Generalize {

@@ -43,6 +43,22 @@
 //!    with its full GPS loop. Streams `tree.child(5).child(net).child(round)`; noise paths
 //!    `[trial, 2^41, round, s]`. Only training placements are used: test placements never
 //!    have a teacher.
+//! 4a. **Guided policy search rounds** (off by default, `--gps-rounds N`, `set gps_rounds
+//!    N`; before any DAgger round): the paper trains its network inside guided policy search,
+//!    not by one supervised step. Each round follows the reference's BADMM variant
+//!    (`algorithm_badmm`) with a fixed policy weight `gps_weight` (its initial `pol_wt`,
+//!    0.01): per training placement, in parallel, the network is linearised along its
+//!    teacher's noise-free trajectory ([`linearise`], central differences) and the teacher
+//!    takes one iLQG step from fresh samples on its cost plus `gps_weight/2 (u -
+//!    pi(x))^T Sigma^-1 (u - pi(x))` (its KL bound to itself unchanged), so it keeps its cost
+//!    while moving to where the network can follow; the network is then fine-tuned on the
+//!    new teachers' rollouts. Simplifications: the network term's metric is the teacher's
+//!    covariance (the reference fits the network's), the weight does not adapt, and the
+//!    teachers sample themselves. Each network guides its own copy of the teachers. Streams
+//!    `tree.child(6).child(net).child(round)`; noise paths `[trial, 3 2^40, round, s]`. A
+//!    first version bounded the KL to the network instead of adding a term (mirror-descent
+//!    GPS): with the network far from its teachers, that bound pulled every teacher onto the
+//!    failing network (u_shape seed 1: teachers 8/10 -> 0/10 after one round).
 //! 5. **Evaluation**: one noise-free rollout of the network from every placement, in
 //!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
 
@@ -297,11 +313,19 @@ pub struct GeneralizeOptions {
     #[serde(default)]
     pub dagger_rollouts: usize,
     /// Guided-policy-search rounds after cloning (see the module docs; 0 = the paper's
-    /// single supervised step): each training placement's iLQG takes one step with its KL
-    /// constraint to the network linearised along its trajectory, then the network is
-    /// fine-tuned on the new teachers' rollouts. Default 0.
+    /// single supervised step): each training placement's iLQG takes one step whose cost
+    /// adds the network term (the network linearised along the teacher's trajectory), then
+    /// the network is fine-tuned on the new teachers' rollouts. Default 0.
     #[serde(default)]
     pub gps_rounds: usize,
+    /// Weight of the network term in the teachers' cost in those rounds (default 0.01, the
+    /// reference BADMM's initial `pol_wt`).
+    #[serde(default = "default_gps_weight")]
+    pub gps_weight: f64,
+}
+
+fn default_gps_weight() -> f64 {
+    0.01
 }
 
 impl Default for GeneralizeOptions {
@@ -318,6 +342,7 @@ impl Default for GeneralizeOptions {
             dagger: 0,
             dagger_rollouts: 3,
             gps_rounds: 0,
+            gps_weight: default_gps_weight(),
         }
     }
 }
@@ -520,10 +545,10 @@ pub const LINEARISE_STEP: f64 = 1e-5;
 /// `policy` linearised along `states` (one state of dX per step; T = `like.t`): at step t,
 /// `K_t = d pi_t / dx` at `x_t` by central differences and `k_t = pi_t(x_t) - K_t x_t`, so the
 /// linear controller reproduces the policy's action at `x_t` and its first-order change
-/// around it. The covariances are `like`'s (the teacher's), so the KL divergence from the
-/// teacher to this controller measures how far their mean actions differ in the teacher's
-/// own exploration metric (the guided-policy-search anchor of
-/// [`crate::gps::IlqgState::update_toward`]).
+/// around it. The covariances are `like`'s (the teacher's), so the penalty built from it
+/// measures how far the teacher's and the network's mean actions differ in the teacher's
+/// own exploration metric (the network term of a guided-policy-search step,
+/// [`crate::gps::QuadCost::add_policy_penalty`]).
 pub fn linearise(
     policy: &dyn Policy,
     states: &[Vec<f64>],
@@ -847,7 +872,7 @@ pub fn generalize(
                 ctx,
                 opts,
                 net,
-                (ni, kind),
+                kind,
                 train_p,
                 &mut trainers,
                 &tree.child(6).child(ni as u64),
@@ -977,13 +1002,14 @@ pub fn generalize(
     })
 }
 
-/// `opts.gps_rounds` rounds of guided policy search for `net` (of `kind`, the `ni`-th
-/// network) from the training placements `train_p` and their teachers `trainers` (in
-/// order), mirror-descent style (Montgomery and Levine 2016): per round, in parallel over
-/// the placements, the network is linearised along its teacher's noise-free trajectory
-/// ([`linearise`]) and the teacher takes one iLQG step (fresh samples, dynamics fit) with its
-/// KL constraint to that linearisation, so the teacher improves its cost while moving toward
-/// what the network can represent ([`Trainer::iterate_toward`]); a step whose eta search
+/// `opts.gps_rounds` rounds of guided policy search for `net` (of `kind`) from the training
+/// placements `train_p` and their teachers `trainers` (in order), BADMM style (the reference's
+/// `algorithm_badmm` with a fixed policy weight): per round, in parallel over the placements,
+/// the network is linearised along its teacher's noise-free trajectory ([`linearise`]) and
+/// the teacher takes one iLQG step (fresh samples, dynamics fit, the usual KL bound to
+/// itself) on its cost plus `opts.gps_weight` times the network term
+/// ([`crate::gps::QuadCost::add_policy_penalty`], [`Trainer::iterate_toward`]), so it keeps
+/// improving its cost while moving toward what the network does; a step whose eta search
 /// gives out keeps the teacher as it was. Then the network is fine-tuned (streams
 /// `tree.child(round)`) on the new teachers' rollouts (noise paths `[trial, 3 2^40, round,
 /// s]`), continuing from its weights.
@@ -992,7 +1018,7 @@ fn gps_rounds(
     ctx: &TrialContext<'_>,
     opts: &GeneralizeOptions,
     net: &mut Net,
-    (ni, kind): (usize, NetKind),
+    kind: NetKind,
     train_p: &[Placement],
     trainers: &mut [Trainer],
     tree: &SeedTree,
@@ -1000,7 +1026,6 @@ fn gps_rounds(
     progress: &mut dyn FnMut(GeneralizeProgress),
 ) -> Result<(), ExperimentError> {
     use crate::gps::GpsError;
-    let _ = ni;
     let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
     let du = layout.du();
     let rounds = opts.gps_rounds as u64;
@@ -1037,7 +1062,7 @@ fn gps_rounds(
                     .collect();
                 let anchor = linearise(&policy, &states, trainer.controller())?;
                 let before = trainer.clone();
-                match trainer.iterate_toward(Some(&anchor)) {
+                match trainer.iterate_toward(Some((&anchor, opts.gps_weight))) {
                     Ok(_) => {}
                     Err(TrainError::Gps(
                         GpsError::EtaDiverged { .. } | GpsError::FitSingular { .. },

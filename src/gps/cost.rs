@@ -379,6 +379,60 @@ pub struct QuadCost {
 }
 
 impl QuadCost {
+    /// Add `weight/2 (u - K_t x - k_t)^T P_t (u - K_t x - k_t)` to every step's model, with
+    /// `K_t`, `k_t` and `P_t` (its `inv_cov`) from `policy`: the policy term of the BADMM
+    /// variant of guided policy search (the reference's `algorithm_badmm`, cost augmented
+    /// with `pol_wt` times the linearised policy's negative log-likelihood, up to its
+    /// constant), which draws the trajectory toward what the policy does without giving up
+    /// the cost. With `A = [-K, I]`: `C += weight A^T P A`, `c -= weight A^T P k`, `cc +=
+    /// weight/2 k^T P k`. `sample_costs` (the task's own objective) are left as they are.
+    pub fn add_policy_penalty(
+        &mut self,
+        policy: &crate::control::LinearGaussian,
+        weight: f64,
+    ) -> Result<(), GpsError> {
+        let (dx, du) = (policy.dx, policy.du);
+        if policy.t != self.c_mat.len() || self.c_mat.first().is_some_and(|c| c.nrows() != dx + du)
+        {
+            return Err(GpsError::Dimension {
+                what: "policy-penalty horizon T (and dX + dU) against the cost model's",
+                got: policy.t,
+                expected: self.c_mat.len(),
+            });
+        }
+        for t in 0..policy.t {
+            let (k, kv, p) = (&policy.k_mat[t], &policy.k_vec[t], &policy.inv_cov[t]);
+            let pk = p * k; // P K (dU x dX)
+            let pkv = p * kv; // P k (dU)
+            let c = &mut self.c_mat[t];
+            let ktpk = k.transpose() * &pk;
+            for i in 0..dx {
+                for j in 0..dx {
+                    c[(i, j)] += weight * ktpk[(i, j)];
+                }
+            }
+            for i in 0..du {
+                for j in 0..dx {
+                    c[(dx + i, j)] -= weight * pk[(i, j)];
+                    c[(j, dx + i)] -= weight * pk[(i, j)];
+                }
+                for j in 0..du {
+                    c[(dx + i, dx + j)] += weight * p[(i, j)];
+                }
+            }
+            let ktpkv = k.transpose() * &pkv;
+            let cv = &mut self.c_vec[t];
+            for i in 0..dx {
+                cv[i] += weight * ktpkv[i];
+            }
+            for i in 0..du {
+                cv[dx + i] -= weight * pkv[i];
+            }
+            self.cc[t] += 0.5 * weight * kv.dot(&pkv);
+        }
+        Ok(())
+    }
+
     /// Mean over samples of the total cost.
     pub fn mean_cost(&self) -> f64 {
         self.sample_costs.iter().sum::<f64>() / self.sample_costs.len().max(1) as f64

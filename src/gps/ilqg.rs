@@ -186,30 +186,6 @@ impl IlqgState {
         fitted: Fitted,
         controller: &LinearGaussian,
     ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
-        self.update_toward(fitted, controller, None)
-    }
-
-    /// [`IlqgState::update`] with the KL constraint taken to `anchor` instead of to
-    /// `controller` (the one that drew the samples): the trajectory-optimisation step of
-    /// mirror-descent guided policy search (Montgomery and Levine 2016), where the anchor is
-    /// the network policy linearised along the samples. The step size still adapts from
-    /// `controller`'s predicted and actual improvement. `anchor` must have `controller`'s
-    /// shape.
-    pub fn update_toward(
-        &mut self,
-        fitted: Fitted,
-        controller: &LinearGaussian,
-        anchor: Option<&LinearGaussian>,
-    ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
-        if let Some(a) = anchor
-            && (a.t != controller.t || a.dx != controller.dx || a.du != controller.du)
-        {
-            return Err(GpsError::Dimension {
-                what: "KL anchor (T, dX, dU) against the sampling controller's",
-                got: a.t * 1_000_000 + a.dx * 1_000 + a.du,
-                expected: controller.t * 1_000_000 + controller.dx * 1_000 + controller.du,
-            });
-        }
         let Fitted {
             dynamics,
             quad,
@@ -251,13 +227,7 @@ impl IlqgState {
         let kl_target = self.cfg.kl_step * self.step_mult * horizon as f64;
         let mut eta = self.eta;
         let (new, oi) = optimise(
-            &quad,
-            &dynamics,
-            anchor.unwrap_or(controller),
-            &mut eta,
-            kl_target,
-            &self.cfg,
-            ws,
+            &quad, &dynamics, controller, &mut eta, kl_target, &self.cfg, ws,
         )?;
         self.eta = eta;
         let info = IterationInfo {

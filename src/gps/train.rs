@@ -344,12 +344,13 @@ impl Trainer {
         self.iterate_toward(None)
     }
 
-    /// [`Trainer::iterate`] with the update's KL constraint taken to `anchor` (a controller
-    /// of this trainer's shape) instead of the current controller
-    /// ([`IlqgState::update_toward`]): a guided-policy-search step toward a network policy.
+    /// [`Trainer::iterate`] with the cost model augmented by `weight` times the policy term
+    /// of `policy` ([`super::QuadCost::add_policy_penalty`]): a guided-policy-search step
+    /// toward a network policy linearised as `policy` (of this trainer's shape). The KL bound
+    /// to the current controller stays as it is.
     pub fn iterate_toward(
         &mut self,
-        anchor: Option<&LinearGaussian>,
+        penalty: Option<(&LinearGaussian, f64)>,
     ) -> Result<TrainIteration, TrainError> {
         let it = self.iterations.len() as u64;
         let layout = self.cell.layout();
@@ -367,9 +368,12 @@ impl Trainer {
             u.extend_from_slice(&r.u);
         }
         let samples = Samples::new(n, t, dx, du, x, u)?;
-        let fitted = self.ilqg.fit(&samples, &self.cost)?;
+        let mut fitted = self.ilqg.fit(&samples, &self.cost)?;
+        if let Some((policy, weight)) = penalty {
+            fitted.quad.add_policy_penalty(policy, weight)?;
+        }
         let (next, info): (LinearGaussian, IterationInfo) =
-            self.ilqg.update_toward(fitted, &self.controller, anchor)?;
+            self.ilqg.update(fitted, &self.controller)?;
         self.controller = next;
         let eval = self.evaluate()?;
         let row = TrainIteration {

@@ -1298,21 +1298,33 @@ fn render_generalise_run(
                     .label(label),
                 gauge,
             );
-            let mut more: Vec<Line> = GENERALISE_PHASES
-                .iter()
-                .enumerate()
-                .map(|(i, ph)| match current {
-                    Some(c) if i < c => Line::from(vec![
-                        Span::styled("✓ ", Style::new().fg(GOAL)),
-                        Span::raw(*ph),
-                    ]),
-                    Some(c) if i == c => Line::from(vec![
+            // The two optional phases (`gps`, `dagger`) share a line, so the list keeps to
+            // six lines on the smallest screen.
+            let mark = |i: usize, ph: &'static str| -> Vec<Span<'static>> {
+                match current {
+                    Some(c) if i < c => {
+                        vec![Span::styled("✓ ", Style::new().fg(GOAL)), Span::raw(ph)]
+                    }
+                    Some(c) if i == c => vec![
                         Span::styled("▶ ", Style::new().fg(START)),
-                        Span::styled(*ph, Style::new().add_modifier(Modifier::BOLD)),
-                    ]),
-                    _ => Line::styled(format!("· {ph}"), dim),
-                })
-                .collect();
+                        Span::styled(ph, Style::new().add_modifier(Modifier::BOLD)),
+                    ],
+                    _ => vec![Span::styled(format!("· {ph}"), dim)],
+                }
+            };
+            let mut more: Vec<Line> = Vec::with_capacity(GENERALISE_PHASES.len());
+            let mut i = 0;
+            while i < GENERALISE_PHASES.len() {
+                let ph = GENERALISE_PHASES[i];
+                let mut spans = mark(i, ph);
+                if ph == "gps" && GENERALISE_PHASES.get(i + 1) == Some(&"dagger") {
+                    spans.push(Span::raw("  "));
+                    spans.extend(mark(i + 1, "dagger"));
+                    i += 1;
+                }
+                more.push(Line::from(spans));
+                i += 1;
+            }
             if let Some(p) = progress
                 && !p.message.is_empty()
             {

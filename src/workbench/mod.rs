@@ -1947,6 +1947,7 @@ fn run_generalize(
         max_iterations: state.params.max_iterations,
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
+        gps_weight: state.params.gps_weight,
         ..GeneralizeOptions::default()
     };
     let tree = SeedTree::new(state.params.seed);

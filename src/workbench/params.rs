@@ -366,7 +366,17 @@ pub const PARAMS: &[ParamInfo] = &[
             max: 20,
             default: 0,
         },
-        doc: "guided-policy-search rounds of `generalize` after cloning: each teacher takes an iLQG step with its KL constraint to the network, then the network is fine-tuned on the new teachers (0 = the paper's single supervised step)",
+        doc: "guided-policy-search rounds of `generalize` after cloning: each teacher takes an iLQG step whose cost adds gps_weight times its squared distance to the network's action (in the teacher's exploration metric), then the network is fine-tuned on the new teachers (0 = the paper's single supervised step)",
+    },
+    ParamInfo {
+        name: "gps_weight",
+        unit: "1",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 100.0,
+            default: 0.01,
+        },
+        doc: "weight of the network term in the teachers' cost in `gps_rounds` (the reference BADMM's initial pol_wt, 0.01)",
     },
     ParamInfo {
         name: "seed",
@@ -454,6 +464,9 @@ pub struct Params {
     /// Guided-policy-search rounds of `generalize` after cloning.
     #[serde(default)]
     pub gps_rounds: u64,
+    /// Weight of the network term in the teachers' cost in guided-policy-search rounds.
+    #[serde(default = "default_gps_weight")]
+    pub gps_weight: f64,
     /// Root seed of the seed tree.
     pub seed: u64,
     /// Policy-search method.
@@ -478,6 +491,10 @@ fn default_w_final_log() -> f64 {
 fn default_final_mult() -> f64 {
     10.0
 }
+fn default_gps_weight() -> f64 {
+    0.01
+}
+
 fn default_w_torque() -> f64 {
     1.0
 }
@@ -502,6 +519,7 @@ impl Default for Params {
             w_final_vel: 0.0,
             dagger: 0,
             gps_rounds: 0,
+            gps_weight: default_gps_weight(),
             fixed_pos_mm: 2.0,
             fixed_rot_deg: 1.0,
             grasp_pos_mm: 0.5,
@@ -537,6 +555,7 @@ impl Params {
             "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
             "dagger" => ParamValue::Integer(self.dagger),
             "gps_rounds" => ParamValue::Integer(self.gps_rounds),
+            "gps_weight" => ParamValue::Real(self.gps_weight),
             "seed" => ParamValue::Integer(self.seed),
             _ => ParamValue::Choice(self.method.name().to_string()),
         })
@@ -565,6 +584,7 @@ impl Params {
             "samples" => self.samples = int,
             "max_iterations" => self.max_iterations = int,
             "kl_step" => self.kl_step = real,
+            "gps_weight" => self.gps_weight = real,
             "alpha" => self.alpha = real,
             "w_track_log" => self.w_track_log = real,
             "w_track_l2" => self.w_track_l2 = real,

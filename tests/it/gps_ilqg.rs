@@ -157,12 +157,69 @@ fn bench_report_is_complete() {
     }
 }
 
-/// The guided-policy-search step: with its KL constraint taken to an anchor (here the
-/// sampling controller with every offset shifted by 1 N m), the new controller lies within
-/// the KL bound of the anchor, as measured by a fresh forward pass, and much closer to it
-/// than the plain step's controller, which is bound to the sampling controller instead.
+/// The network term of a guided-policy-search step is the quadratic it claims to be:
+/// `0.5 y^T dC y + y^T dc + dcc = w/2 (u - K x - k)^T P (u - K x - k)` at arbitrary
+/// y = [x; u], for a controller with random gains, offsets and covariances.
 #[test]
-fn a_step_toward_an_anchor_keeps_its_kl_bound_to_the_anchor() {
+fn the_policy_penalty_is_the_weighted_squared_distance_to_the_policy() {
+    use fitbench::control::LinearGaussian;
+    use fitbench::gps::QuadCost;
+    use nalgebra::DMatrix;
+    use rand::Rng as _;
+    let (t, dx, du) = (3, 6, 2);
+    let mut rng = SeedTree::new(8).rng(fitbench::seed::Purpose::Misc, &[]);
+    let mut r = || rng.random_range(-1.0..1.0);
+    let k_mat: Vec<DMatrix<f64>> = (0..t)
+        .map(|_| DMatrix::from_fn(du, dx, |_, _| r()))
+        .collect();
+    let k_vec: Vec<DVector<f64>> = (0..t).map(|_| DVector::from_fn(du, |_, _| r())).collect();
+    let cov: Vec<DMatrix<f64>> = (0..t)
+        .map(|_| {
+            let a = DMatrix::from_fn(du, du, |_, _| r());
+            &a * a.transpose() + DMatrix::identity(du, du) * 0.1
+        })
+        .collect();
+    let pol = LinearGaussian::new(k_mat, k_vec, cov).unwrap();
+    let n = dx + du;
+    let mut q = QuadCost {
+        c_mat: vec![DMatrix::zeros(n, n); t],
+        c_vec: vec![DVector::zeros(n); t],
+        cc: vec![0.0; t],
+        sample_costs: vec![1.5],
+    };
+    let w = 0.37;
+    q.add_policy_penalty(&pol, w).unwrap();
+    assert_eq!(
+        q.sample_costs,
+        vec![1.5],
+        "the task's own objective is left alone"
+    );
+    for step in 0..t {
+        assert!((&q.c_mat[step] - q.c_mat[step].transpose()).amax() < 1e-15);
+        for _ in 0..5 {
+            let y = DVector::from_fn(n, |_, _| r());
+            let model = 0.5 * y.dot(&(&q.c_mat[step] * &y)) + y.dot(&q.c_vec[step]) + q.cc[step];
+            let res = y.rows(dx, du) - &pol.k_mat[step] * y.rows(0, dx) - &pol.k_vec[step];
+            let direct = 0.5 * w * res.dot(&(&pol.inv_cov[step] * &res));
+            assert!(
+                (model - direct).abs() < 1e-12 * (1.0 + direct),
+                "{model} vs {direct}"
+            );
+        }
+    }
+    let short = fitbench::gps::zero_controller(t - 1, dx, du);
+    assert!(
+        q.add_policy_penalty(&short, w).is_err(),
+        "a horizon mismatch is an error"
+    );
+}
+
+/// A guided-policy-search step on a system iLQG models exactly: with the network term of a
+/// policy (the sampling controller with every offset shifted by 1 N m) in the cost, the new
+/// controller ends much closer to that policy than the plain step's, and still within its
+/// KL bound of the sampling controller.
+#[test]
+fn a_step_with_the_policy_term_moves_toward_the_policy_within_its_kl_bound() {
     use fitbench::gps::TrajOptWorkspace;
     use fitbench::gps::traj_opt::{forward_pass, kl_divergence};
     let tree = SeedTree::new(5);
@@ -177,49 +234,34 @@ fn a_step_toward_an_anchor_keeps_its_kl_bound_to_the_anchor() {
         .collect();
     let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon).unwrap();
     let ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
-    let mut anchor = ctrl.clone();
-    for k in &mut anchor.k_vec {
+    let mut policy = ctrl.clone();
+    for k in &mut policy.k_vec {
         k.add_scalar_mut(1.0);
     }
     let samples = sys.rollouts(&ctrl, cfg.samples, tree, 0).unwrap();
     let mut toward_state = IlqgState::new(cfg.clone(), tree).unwrap();
     let mut plain_state = toward_state.clone();
-    let fitted = toward_state.fit(&samples, &cost).unwrap();
+    let mut fitted = toward_state.fit(&samples, &cost).unwrap();
     let dynamics = fitted.dynamics.clone();
-    let (toward, info) = toward_state
-        .update_toward(fitted, &ctrl, Some(&anchor))
-        .unwrap();
+    fitted.quad.add_policy_penalty(&policy, 10.0).unwrap();
+    let (toward, info) = toward_state.update(fitted, &ctrl).unwrap();
     let fitted = plain_state.fit(&samples, &cost).unwrap();
     let (plain, _) = plain_state.update(fitted, &ctrl).unwrap();
-    let kl_to_anchor = |c: &fitbench::control::LinearGaussian| {
+    let kl_to_policy = |c: &fitbench::control::LinearGaussian| {
         let mut ws = TrajOptWorkspace::new(horizon, c.dx, c.du);
         forward_pass(c, &dynamics, &mut ws);
-        kl_divergence(c, &anchor, &mut ws)
+        kl_divergence(c, &policy, &mut ws)
     };
-    let start = kl_to_anchor(&ctrl);
-    let (kt, kp) = (kl_to_anchor(&toward), kl_to_anchor(&plain));
+    let (kt, kp) = (kl_to_policy(&toward), kl_to_policy(&plain));
     eprintln!(
-        "KL to the anchor: sampling controller {start:.3}, step toward {kt:.3} (bound {:.3}), plain step {kp:.3}",
+        "KL to the policy: sampling controller {:.3}, step with the term {kt:.3}, plain step {kp:.3}; KL to the sampling controller {:.3} (bound {:.3})",
+        kl_to_policy(&ctrl),
+        info.kl,
         info.kl_target
     );
     assert!(
-        start > 2.0 * info.kl_target,
-        "the anchor is outside the bound at the start"
+        info.converged && info.kl <= 1.1 * info.kl_target,
+        "{info:?}"
     );
-    assert!(info.converged, "{info:?}");
-    assert!(kt <= 1.1 * info.kl_target, "{kt} vs {}", info.kl_target);
-    assert!(
-        (kt - info.kl).abs() <= 1e-9 * kt.max(1.0),
-        "{kt} vs {}",
-        info.kl
-    );
-    assert!(kt < 0.5 * kp, "toward {kt}, plain {kp}");
-    // A wrongly shaped anchor is an error, not a panic.
-    let short = init_pd(sys.x0.as_slice(), 7, horizon - 1, &cfg.init).unwrap();
-    let fitted = plain_state.fit(&samples, &cost).unwrap();
-    assert!(
-        plain_state
-            .update_toward(fitted, &ctrl, Some(&short))
-            .is_err()
-    );
+    assert!(kt < 0.5 * kp, "with the term {kt}, plain {kp}");
 }
