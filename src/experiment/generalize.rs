@@ -43,8 +43,8 @@
 //!    with its full GPS loop. Streams `tree.child(5).child(net).child(round)`; noise paths
 //!    `[trial, 2^41, round, s]`. Only training placements are used: test placements never
 //!    have a teacher.
-//! 4a. **Guided policy search rounds** (off by default, `--gps-rounds N`, `set gps_rounds
-//!    N`; before any DAgger round): the paper trains its network inside guided policy search,
+//! 5. **Guided policy search rounds** (off by default, `--gps-rounds N`, `set gps_rounds
+//!    N`; they run after cloning, before the DAgger rounds of 4): the paper trains its network inside guided policy search,
 //!    not by one supervised step. Each round follows the reference's BADMM variant
 //!    (`algorithm_badmm`) with a fixed policy weight `gps_weight` (its initial `pol_wt`,
 //!    0.01): per training placement, in parallel, the network is linearised along its
@@ -59,7 +59,7 @@
 //!    first version bounded the KL to the network instead of adding a term (mirror-descent
 //!    GPS): with the network far from its teachers, that bound pulled every teacher onto the
 //!    failing network (u_shape seed 1: teachers 8/10 -> 0/10 after one round).
-//! 5. **Evaluation**: one noise-free rollout of the network from every placement, in
+//! 6. **Evaluation**: one noise-free rollout of the network from every placement, in
 //!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -442,7 +442,10 @@ pub struct GeneralizeProgress {
 }
 
 /// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
-type Teacher = (bool, Vec<Vec<Vec<f64>>>, Trainer);
+/// The states of some rollouts: per rollout, per step, the state vector.
+type RolloutStates = Vec<Vec<Vec<f64>>>;
+
+type Teacher = (bool, RolloutStates, Trainer);
 
 /// A training error of placement `p`, named as the experiment reports it.
 fn placement_err(ctx: &TrialContext<'_>, p: &Placement, source: TrainError) -> ExperimentError {
@@ -513,7 +516,7 @@ fn teacher_states(
     p: &Placement,
     trainer: &Trainer,
     path: &[u64],
-) -> Result<(bool, Vec<Vec<Vec<f64>>>), ExperimentError> {
+) -> Result<(bool, RolloutStates), ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let eval = match trainer.last_eval.clone() {
         Some(e) => e,
@@ -1009,8 +1012,9 @@ pub fn generalize(
 /// the teacher takes one iLQG step (fresh samples, dynamics fit, the usual KL bound to
 /// itself) on its cost plus `opts.gps_weight` times the network term
 /// ([`crate::gps::QuadCost::add_policy_penalty`], [`Trainer::iterate_toward`]), so it keeps
-/// improving its cost while moving toward what the network does; a step whose eta search
-/// gives out keeps the teacher as it was. Then the network is fine-tuned (streams
+/// improving its cost while moving toward what the network does; a step that loses the
+/// teacher's success, ends farther from the goal, or whose eta search gives out is not
+/// taken (the teacher stays as it was). Then the network is fine-tuned (streams
 /// `tree.child(round)`) on the new teachers' rollouts (noise paths `[trial, 3 2^40, round,
 /// s]`), continuing from its weights.
 #[allow(clippy::too_many_arguments)]
@@ -1044,7 +1048,7 @@ fn gps_rounds(
                 train_p.len()
             ),
         });
-        let per: Vec<(bool, Vec<Vec<Vec<f64>>>)> = train_p
+        let per: Vec<(bool, RolloutStates)> = train_p
             .par_iter()
             .zip(trainers.par_iter_mut())
             .map(|(p, trainer)| {
@@ -1062,8 +1066,13 @@ fn gps_rounds(
                     .collect();
                 let anchor = linearise(&policy, &states, trainer.controller())?;
                 let before = trainer.clone();
+                let was = (eval.success, eval.final_distance_mm);
                 match trainer.iterate_toward(Some((&anchor, opts.gps_weight))) {
-                    Ok(_) => {}
+                    // A teacher is a source of labels: a step that loses its success, or
+                    // ends farther from the goal, is not taken (iLQG is not monotone: one
+                    // more step after a success broke 6 of 8 teachers on u_shape, seed 1).
+                    Ok(row) if row.success || (!was.0 && row.final_distance_mm <= was.1) => {}
+                    Ok(_) => *trainer = before,
                     Err(TrainError::Gps(
                         GpsError::EtaDiverged { .. } | GpsError::FitSingular { .. },
                     )) => *trainer = before,

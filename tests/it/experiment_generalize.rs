@@ -183,6 +183,7 @@ fn the_generalize_command_parses_with_defaults_round_trips_and_names_bad_values(
 /// linear controller reproduces the action at each state and its Jacobian is the analytic
 /// one (central differences: error O(h^2)); the covariances are the template's.
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn linearising_a_policy_gives_its_action_and_its_jacobian() {
     struct Wavy;
     impl fitbench::control::Policy for Wavy {
