@@ -315,7 +315,9 @@ pub struct GeneralizeOptions {
     /// Guided-policy-search rounds after cloning (see the module docs; 0 = the paper's
     /// single supervised step): each training placement's iLQG takes one step whose cost
     /// adds the network term (the network linearised along the teacher's trajectory), then
-    /// the network is fine-tuned on the new teachers' rollouts. Default 0.
+    /// the network is fine-tuned on the new teachers' rollouts. Default 0: on u_shape, seed
+    /// 1, 3 rounds (weight 1) took 271 s and gave the attention network 1/10 and 2/20
+    /// against 1/10 and 1/20 without them, within the run-to-run spread.
     #[serde(default)]
     pub gps_rounds: usize,
     /// Weight of the network term in the teachers' cost in those rounds (default 0.01, the
