@@ -7,10 +7,10 @@ use fitbench::gps::{
 use fitbench::seed::SeedTree;
 use nalgebra::DVector;
 
-fn run(seed: u64, iterations: usize) -> Vec<fitbench::gps::IterationInfo> {
-    let tree = SeedTree::new(seed);
+/// The synthetic 7-joint system, the default configuration and the standard cost to a goal
+/// 5 cm off its start points, over `horizon` steps.
+fn synthetic_problem(tree: SeedTree, horizon: usize) -> (SyntheticSystem, GpsConfig, Cost) {
     let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
-    let horizon = 40;
     let cfg = GpsConfig::default();
     let goal: Vec<f64> = sys
         .x0
@@ -19,6 +19,13 @@ fn run(seed: u64, iterations: usize) -> Vec<fitbench::gps::IterationInfo> {
         .map(|v| v + 0.05)
         .collect();
     let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon).unwrap();
+    (sys, cfg, cost)
+}
+
+fn run(seed: u64, iterations: usize) -> Vec<fitbench::gps::IterationInfo> {
+    let tree = SeedTree::new(seed);
+    let horizon = 40;
+    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
     let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
     let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
     let mut infos = vec![];
@@ -223,16 +230,8 @@ fn a_step_with_the_policy_term_moves_toward_the_policy_within_its_kl_bound() {
     use fitbench::gps::TrajOptWorkspace;
     use fitbench::gps::traj_opt::{forward_pass, kl_divergence};
     let tree = SeedTree::new(5);
-    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
     let horizon = 40;
-    let cfg = GpsConfig::default();
-    let goal: Vec<f64> = sys
-        .x0
-        .rows(sys.layout.points, 9)
-        .iter()
-        .map(|v| v + 0.05)
-        .collect();
-    let cost = Cost::standard(sys.layout, &cfg.cost, &goal, horizon).unwrap();
+    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
     let ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
     let mut policy = ctrl.clone();
     for k in &mut policy.k_vec {
