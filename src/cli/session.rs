@@ -709,11 +709,6 @@ pub fn generalize(
             "--dagger {dagger}: give 0 to 20 rounds"
         )));
     }
-    if gps_rounds > 20 {
-        return Err(Exit::bad_input(format!(
-            "--gps-rounds {gps_rounds}: give 0 to 20 rounds"
-        )));
-    }
     let mut actions = vec![
         Action::LoadTask {
             task: task.to_string(),
@@ -723,30 +718,27 @@ pub fn generalize(
             value: ParamValue::Integer(seed),
         },
     ];
-    if let Some(n) = iterations {
-        actions.push(Action::SetParam {
-            name: "max_iterations".into(),
-            value: ParamValue::Integer(n),
-        });
-    }
-    if dagger > 0 {
-        actions.push(Action::SetParam {
-            name: "dagger".into(),
-            value: ParamValue::Integer(dagger),
-        });
-    }
-    if gps_rounds > 0 {
-        actions.push(Action::SetParam {
-            name: "gps_rounds".into(),
-            value: ParamValue::Integer(gps_rounds),
-        });
-    }
-    if let Some(w) = gps_weight {
-        // Range-checked by the parameter itself (a bad value is exit 2 naming it).
-        actions.push(Action::SetParam {
-            name: "gps_weight".into(),
-            value: ParamValue::Real(w),
-        });
+    // The flags given, as parameters; `gps_rounds` and `gps_weight` are range-checked by
+    // the parameters themselves (a bad value is exit 2 naming the parameter and its range).
+    let given = [
+        ("max_iterations", iterations.map(ParamValue::Integer)),
+        (
+            "dagger",
+            (dagger > 0).then_some(ParamValue::Integer(dagger)),
+        ),
+        (
+            "gps_rounds",
+            (gps_rounds > 0).then_some(ParamValue::Integer(gps_rounds)),
+        ),
+        ("gps_weight", gps_weight.map(ParamValue::Real)),
+    ];
+    for (name, value) in given {
+        if let Some(value) = value {
+            actions.push(Action::SetParam {
+                name: name.into(),
+                value,
+            });
+        }
     }
     actions.push(Action::Generalize {
         train,

@@ -868,24 +868,30 @@ pub fn generalize(
 
     // Guided-policy-search rounds, each network with its own copy of the teachers (they
     // move toward the network they guide).
+    // Without rounds every network keeps the original teachers (no copies).
     let t0 = Instant::now();
-    let mut guided: Vec<Vec<Trainer>> = Vec::with_capacity(nets.len());
+    let controllers = |ts: &[Trainer]| -> Vec<LinearGaussian> {
+        ts.iter().map(|t| t.controller().clone()).collect()
+    };
+    let mut guided: Vec<Vec<LinearGaussian>> = Vec::with_capacity(nets.len());
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
-        let mut trainers = teachers.clone();
-        if opts.gps_rounds > 0 {
-            gps_rounds(
-                ctx,
-                opts,
-                net,
-                kind,
-                train_p,
-                &mut trainers,
-                &tree.child(6).child(ni as u64),
-                cancel,
-                progress,
-            )?;
+        if opts.gps_rounds == 0 {
+            guided.push(controllers(&teachers));
+            continue;
         }
-        guided.push(trainers);
+        let mut trainers = teachers.clone();
+        gps_rounds(
+            ctx,
+            opts,
+            net,
+            kind,
+            train_p,
+            &mut trainers,
+            &tree.child(6).child(ni as u64),
+            cancel,
+            progress,
+        )?;
+        guided.push(controllers(&trainers));
     }
     timings.gps_s = t0.elapsed().as_secs_f64();
     check()?;
@@ -894,8 +900,7 @@ pub fn generalize(
         SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
     let t0 = Instant::now();
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
-        let teachers: Vec<LinearGaussian> =
-            guided[ni].iter().map(|t| t.controller().clone()).collect();
+        let teachers = &guided[ni];
         let mut data = train_data.clone();
         for round in 0..opts.dagger {
             progress(GeneralizeProgress {
@@ -911,8 +916,8 @@ pub fn generalize(
             });
             let visited: Vec<Vec<Vec<Vec<f64>>>> = train_p
                 .par_iter()
-                .zip(&teachers)
-                .map(|(p, teacher): (&Placement, &LinearGaussian)| {
+                .zip(teachers)
+                .map(|(p, teacher)| {
                     net_states(
                         ctx,
                         net,

@@ -392,12 +392,18 @@ impl QuadCost {
         weight: f64,
     ) -> Result<(), GpsError> {
         let (dx, du) = (policy.dx, policy.du);
-        if policy.t != self.c_mat.len() || self.c_mat.first().is_some_and(|c| c.nrows() != dx + du)
-        {
+        if policy.t != self.c_mat.len() {
             return Err(GpsError::Dimension {
-                what: "policy-penalty horizon T (and dX + dU) against the cost model's",
+                what: "policy-penalty horizon T against the cost model's",
                 got: policy.t,
                 expected: self.c_mat.len(),
+            });
+        }
+        if let Some(c) = self.c_mat.first().filter(|c| c.nrows() != dx + du) {
+            return Err(GpsError::Dimension {
+                what: "policy-penalty dX + dU against the cost model's",
+                got: dx + du,
+                expected: c.nrows(),
             });
         }
         for t in 0..policy.t {
