@@ -30,7 +30,7 @@ fn bench(c: &mut Criterion) {
         ctrl = state.iterate(&s, &cost, &ctrl).unwrap().0;
     }
     let samples = sys.rollouts(&ctrl, 5, tree, 4).unwrap();
-    let fitted = state.clone().fit(&samples, &cost).unwrap();
+    let fitted = state.clone().fit(&samples, &cost, &ctrl).unwrap();
     let mut ws = TrajOptWorkspace::new(horizon, 32, 7);
     let mut out = zero_controller(horizon, 32, 7);
     let mut g = c.benchmark_group("ilqg");
@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("fit", |b| {
         b.iter_batched(
             || state.clone(),
-            |mut s| s.fit(&samples, &cost).unwrap(),
+            |mut s| s.fit(&samples, &cost, &ctrl).unwrap(),
             criterion::BatchSize::LargeInput,
         )
     });

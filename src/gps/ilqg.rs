@@ -10,7 +10,7 @@ use super::config::GpsConfig;
 use super::controller::init_pd;
 use super::cost::{Cost, QuadCost, StateLayout, quadratise};
 use super::dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
-use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise};
+use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise_overlapped};
 use super::{GpsError, Samples};
 use crate::control::{LinearGaussian, Policy};
 use crate::seed::{Purpose, SeedTree};
@@ -88,6 +88,36 @@ pub struct Fitted {
     pub quad: QuadCost,
     /// EM iterations of the prior update.
     pub em_iterations: usize,
+    /// The step-size estimates that need only the previous iteration, made during the fit.
+    estimates: Option<PrevEstimates>,
+}
+
+/// The two Laplace estimates under the previous iteration's dynamics and cost model: of the
+/// previous controller, and of the controller that drew the new samples (identified by
+/// [`fingerprint`], so [`IlqgState::update`] recomputes them if given another).
+#[derive(Debug, Clone, Copy)]
+struct PrevEstimates {
+    prev_obj: f64,
+    new_pred: f64,
+    fingerprint: u64,
+}
+
+/// A hash of the bits of a controller's gains, offsets and covariances (what a Laplace
+/// estimate reads).
+fn fingerprint(c: &LinearGaussian) -> u64 {
+    let mut h: u64 =
+        0xcbf2_9ce4_8422_2325 ^ ((c.t as u64) << 32 | (c.dx as u64) << 16 | c.du as u64);
+    let mut mix = |v: f64| {
+        h = (h ^ v.to_bits())
+            .wrapping_mul(0x0000_0100_0000_01b3)
+            .rotate_left(29);
+    };
+    for t in 0..c.t {
+        c.k_mat[t].iter().for_each(|&v| mix(v));
+        c.k_vec[t].iter().for_each(|&v| mix(v));
+        c.cov[t].iter().for_each(|&v| mix(v));
+    }
+    h
 }
 
 #[derive(Debug, Clone)]
@@ -152,23 +182,64 @@ impl IlqgState {
         cost: &Cost,
         controller: &LinearGaussian,
     ) -> Result<(LinearGaussian, IterationInfo), GpsError> {
-        let fitted = self.fit(samples, cost)?;
+        let fitted = self.fit(samples, cost, controller)?;
         self.update(fitted, controller)
     }
 
-    /// The first half of [`IlqgState::iterate`]: update the prior with `samples`, fit the
-    /// dynamics, quadratise the cost.
-    pub fn fit(&mut self, samples: &Samples, cost: &Cost) -> Result<Fitted, GpsError> {
-        // The cost's quadratisation does not depend on the dynamics: it runs beside the
-        // prior's EM and the per-step fit (each result is the same on any thread count).
-        let (prior, dyn_cfg) = (&mut self.prior, &self.cfg.dynamics);
-        let (fitted, quad) = rayon::join(
+    /// The first half of [`IlqgState::iterate`]: update the prior with `samples` (drawn with
+    /// `controller`), fit the dynamics, quadratise the cost; beside them, the step-size
+    /// estimates that need only the previous iteration.
+    pub fn fit(
+        &mut self,
+        samples: &Samples,
+        cost: &Cost,
+        controller: &LinearGaussian,
+    ) -> Result<Fitted, GpsError> {
+        let (horizon, dx, du) = (controller.t, controller.dx, controller.du);
+        let IlqgState {
+            prior,
+            cfg,
+            prev,
+            ws,
+            ..
+        } = self;
+        let [_, ws_a, ws_b] = ws;
+        for w in [&mut *ws_a, &mut *ws_b] {
+            if !w.fits(horizon, dx, du) {
+                *w = TrajOptWorkspace::new(horizon, dx, du);
+            }
+        }
+        let prev = prev
+            .as_ref()
+            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == samples.dx && samples.dx == dx);
+        let dyn_cfg = &cfg.dynamics;
+        // The cost's quadratisation and the two estimates do not depend on the new dynamics:
+        // they run beside the prior's EM and the per-step fit (each result is the same on
+        // any thread count).
+        let (fitted, (quad, estimates)) = rayon::join(
             || -> Result<_, GpsError> {
                 prior.update(samples)?;
                 let em_iterations = prior.gmm().map_or(0, |g| g.em_iterations);
                 Ok((fit_dynamics(samples, Some(prior), dyn_cfg)?, em_iterations))
             },
-            || quadratise(cost, samples),
+            || {
+                rayon::join(
+                    || quadratise(cost, samples),
+                    || {
+                        prev.map(|p| {
+                            let (prev_obj, new_pred) = rayon::join(
+                                || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws_a),
+                                || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
+                            );
+                            PrevEstimates {
+                                prev_obj,
+                                new_pred,
+                                fingerprint: fingerprint(controller),
+                            }
+                        })
+                    },
+                )
+            },
         );
         let (dynamics, em_iterations) = fitted?;
         let quad = quad?;
@@ -176,6 +247,7 @@ impl IlqgState {
             dynamics,
             quad,
             em_iterations,
+            estimates,
         })
     }
 
@@ -190,6 +262,7 @@ impl IlqgState {
             dynamics,
             quad,
             em_iterations,
+            estimates,
         } = fitted;
         let horizon = controller.t;
         let (dx, du) = (controller.dx, controller.du);
@@ -198,37 +271,46 @@ impl IlqgState {
                 *ws = TrajOptWorkspace::new(horizon, dx, du);
             }
         }
-        let [ws, ws_b, ws_c] = &mut self.ws;
-        let (mut predicted, mut actual) = (None, None);
-        if let Some(p) = self
+        let [ws, ws_a, ws_b] = &mut self.ws;
+        let prev = self
             .prev
             .as_ref()
-            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx)
-        {
-            {
-                // Three independent forward passes, on their own workspaces.
-                let (prev_obj, (new_pred, new_act)) = rayon::join(
-                    || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws),
-                    || {
-                        rayon::join(
-                            || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
-                            || estimate_cost(controller, &dynamics, &quad, ws_c),
-                        )
-                    },
-                );
+            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx);
+        let known = estimates.filter(|e| e.fingerprint == fingerprint(controller));
+        let (cfg, step_mult0) = (&self.cfg, self.step_mult);
+        let (dyn_ref, quad_ref) = (&dynamics, &quad);
+        // The step-size adaptation (the new controller's estimate under the new fit, and
+        // the two of the fit when it did not make them) runs beside the first round of the
+        // eta search, which does not depend on the bound.
+        let target = move || {
+            let (mut predicted, mut actual, mut step_mult) = (None, None, step_mult0);
+            if let Some(p) = prev {
+                let (prev_obj, new_pred) = match known {
+                    Some(e) => (e.prev_obj, e.new_pred),
+                    None => rayon::join(
+                        || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws_a),
+                        || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
+                    ),
+                };
+                let new_act = estimate_cost(controller, dyn_ref, quad_ref, ws_a);
                 let (pi, ai) = (prev_obj - new_pred, prev_obj - new_act);
                 if pi.is_finite() && ai.is_finite() {
-                    self.step_mult = step_mult_update(self.step_mult, pi, ai, &self.cfg);
+                    step_mult = step_mult_update(step_mult, pi, ai, cfg);
                 }
                 predicted = Some(pi);
                 actual = Some(ai);
             }
-        }
-        let kl_target = self.cfg.kl_step * self.step_mult * horizon as f64;
+            (
+                cfg.kl_step * step_mult * horizon as f64,
+                (predicted, actual, step_mult),
+            )
+        };
         let mut eta = self.eta;
-        let (new, oi) = optimise(
-            &quad, &dynamics, controller, &mut eta, kl_target, &self.cfg, ws,
+        let (new, oi, (predicted, actual, step_mult)) = optimise_overlapped(
+            &quad, &dynamics, controller, &mut eta, target, &self.cfg, ws,
         )?;
+        self.step_mult = step_mult;
+        let kl_target = oi.kl_target;
         self.eta = eta;
         let info = IterationInfo {
             iteration: self.iteration,
@@ -431,7 +513,7 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
         let samples = sys.rollouts(&ctrl, cfg.samples, seed, i as u64)?;
         let c0 = process_cpu_ns();
         let t0 = Instant::now();
-        let fitted = state.fit(&samples, &cost)?;
+        let fitted = state.fit(&samples, &cost, &ctrl)?;
         let t1 = Instant::now();
         let c1 = process_cpu_ns();
         let em_its = fitted.em_iterations as f64;

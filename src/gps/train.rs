@@ -368,7 +368,7 @@ impl Trainer {
             u.extend_from_slice(&r.u);
         }
         let samples = Samples::new(n, t, dx, du, x, u)?;
-        let mut fitted = self.ilqg.fit(&samples, &self.cost)?;
+        let mut fitted = self.ilqg.fit(&samples, &self.cost, &self.controller)?;
         if let Some((policy, weight)) = penalty {
             fitted.quad.add_policy_penalty(policy, weight)?;
         }

@@ -395,6 +395,23 @@ pub fn optimise(
     cfg: &GpsConfig,
     ws: &mut TrajOptWorkspace,
 ) -> Result<(LinearGaussian, OptInfo), GpsError> {
+    optimise_overlapped(quad, dynamics, prev, eta, || (kl_target, ()), cfg, ws)
+        .map(|(c, info, ())| (c, info))
+}
+
+/// [`optimise`] with the KL bound computed by `target` (returning the bound and a value
+/// handed back) while the first round runs: that round's backward and forward pass at the
+/// starting eta do not depend on the bound, so the two run in parallel and the result is the
+/// same as computing the bound first.
+pub fn optimise_overlapped<R: Send>(
+    quad: &QuadCost,
+    dynamics: &LinearDynamics,
+    prev: &LinearGaussian,
+    eta: &mut f64,
+    target: impl FnOnce() -> (f64, R) + Send,
+    cfg: &GpsConfig,
+    ws: &mut TrajOptWorkspace,
+) -> Result<(LinearGaussian, OptInfo, R), GpsError> {
     check_inputs(quad, dynamics, prev)?;
     if !ws.fits(prev.t, prev.dx, prev.du) {
         *ws = TrajOptWorkspace::new(prev.t, prev.dx, prev.du);
@@ -404,37 +421,58 @@ pub fn optimise(
     let mut cand = std::mem::replace(&mut ws.cand, super::controller::zero_controller(0, 0, 0));
     let mut info = OptInfo {
         kl: f64::NAN,
-        kl_target,
+        kl_target: f64::NAN,
         eta: cur,
         rounds: 0,
         converged: false,
         eta_increases: 0,
     };
-    let result = (|| {
-        for _ in 0..cfg.eta_rounds {
-            info.rounds += 1;
-            // Backward pass, raising eta until Q_uu is positive definite.
-            let eta0 = cur;
-            let mut del = cfg.eta_increment;
-            loop {
-                match lqr_backward(quad, dynamics, Some((prev, cur)), &mut cand, ws) {
-                    Ok(()) => break,
-                    Err(t) => {
-                        cur = eta0 + del;
-                        del *= 2.0;
-                        info.eta_increases += 1;
-                        if cur.is_nan() || cur >= cfg.max_eta {
-                            return Err(GpsError::EtaDiverged {
-                                t,
-                                eta: cur,
-                                limit: cfg.max_eta,
-                            });
-                        }
+    // One round: the backward pass at `cur` (raising it until Q_uu is positive definite),
+    // the forward pass, and the KL of the candidate.
+    let round = |cur: &mut f64,
+                 increases: &mut usize,
+                 cand: &mut LinearGaussian,
+                 ws: &mut TrajOptWorkspace|
+     -> Result<f64, GpsError> {
+        let eta0 = *cur;
+        let mut del = cfg.eta_increment;
+        loop {
+            match lqr_backward(quad, dynamics, Some((prev, *cur)), cand, ws) {
+                Ok(()) => break,
+                Err(t) => {
+                    *cur = eta0 + del;
+                    del *= 2.0;
+                    *increases += 1;
+                    if cur.is_nan() || *cur >= cfg.max_eta {
+                        return Err(GpsError::EtaDiverged {
+                            t,
+                            eta: *cur,
+                            limit: cfg.max_eta,
+                        });
                     }
                 }
             }
-            forward_pass(&cand, dynamics, ws);
-            let kl = kl_divergence(&cand, prev, ws);
+        }
+        forward_pass(cand, dynamics, ws);
+        Ok(kl_divergence(cand, prev, ws))
+    };
+    let (mut first, (kl_target, extra)) = if cfg.eta_rounds > 0 {
+        let (r, t) = rayon::join(
+            || round(&mut cur, &mut info.eta_increases, &mut cand, ws),
+            target,
+        );
+        (Some(r), t)
+    } else {
+        (None, target())
+    };
+    info.kl_target = kl_target;
+    let result = (|| {
+        for _ in 0..cfg.eta_rounds {
+            info.rounds += 1;
+            let kl = match first.take() {
+                Some(k) => k?,
+                None => round(&mut cur, &mut info.eta_increases, &mut cand, ws)?,
+            };
             info.kl = kl;
             info.eta = cur;
             let con = kl - kl_target;
@@ -462,5 +500,5 @@ pub fn optimise(
         });
     }
     *eta = info.eta;
-    Ok((out, info))
+    Ok((out, info, extra))
 }

@@ -240,11 +240,11 @@ fn a_step_with_the_policy_term_moves_toward_the_policy_within_its_kl_bound() {
     let samples = sys.rollouts(&ctrl, cfg.samples, tree, 0).unwrap();
     let mut toward_state = IlqgState::new(cfg.clone(), tree).unwrap();
     let mut plain_state = toward_state.clone();
-    let mut fitted = toward_state.fit(&samples, &cost).unwrap();
+    let mut fitted = toward_state.fit(&samples, &cost, &ctrl).unwrap();
     let dynamics = fitted.dynamics.clone();
     fitted.quad.add_policy_penalty(&policy, 10.0).unwrap();
     let (toward, info) = toward_state.update(fitted, &ctrl).unwrap();
-    let fitted = plain_state.fit(&samples, &cost).unwrap();
+    let fitted = plain_state.fit(&samples, &cost, &ctrl).unwrap();
     let (plain, _) = plain_state.update(fitted, &ctrl).unwrap();
     let kl_to_policy = |c: &fitbench::control::LinearGaussian| {
         let mut ws = TrajOptWorkspace::new(horizon, c.dx, c.du);
@@ -263,4 +263,75 @@ fn a_step_with_the_policy_term_moves_toward_the_policy_within_its_kl_bound() {
         "{info:?}"
     );
     assert!(kt < 0.5 * kp, "with the term {kt}, plain {kp}");
+}
+
+/// The step-size estimates made during the fit (beside the EM) and the bound computed beside
+/// the first round of the eta search give the same step as computing everything in order:
+/// an update given another controller than the fit's recomputes the estimates, and equals
+/// the update of a state whose fit saw that controller; and `optimise_overlapped` equals
+/// `optimise` with the bound given.
+#[test]
+fn overlapped_estimates_and_bound_give_the_sequential_step() {
+    use fitbench::gps::TrajOptWorkspace;
+    use fitbench::gps::traj_opt::{optimise, optimise_overlapped};
+    let tree = SeedTree::new(9);
+    let horizon = 30;
+    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
+    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
+    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    for i in 0..2 {
+        let s = sys.rollouts(&ctrl, 5, tree, i).unwrap();
+        ctrl = state.iterate(&s, &cost, &ctrl).unwrap().0;
+    }
+    let samples = sys.rollouts(&ctrl, 5, tree, 2).unwrap();
+    let mut other = ctrl.clone();
+    for k in &mut other.k_vec {
+        k.add_scalar_mut(0.01);
+    }
+    // Fit with `ctrl`, update with `other`: the estimates must be redone for `other`.
+    let mut a = state.clone();
+    let fitted = a.fit(&samples, &cost, &ctrl).unwrap();
+    let (ca, ia) = a.update(fitted, &other).unwrap();
+    let mut b = state.clone();
+    let fitted = b.fit(&samples, &cost, &other).unwrap();
+    let (cb, ib) = b.update(fitted, &other).unwrap();
+    assert!(ia.predicted_improvement.is_some());
+    assert_eq!(
+        ia.predicted_improvement.map(f64::to_bits),
+        ib.predicted_improvement.map(f64::to_bits)
+    );
+    assert_eq!(ia.step_mult.to_bits(), ib.step_mult.to_bits());
+    assert_eq!(ca.k_vec, cb.k_vec);
+    assert_eq!(ca.k_mat, cb.k_mat);
+    // The eta search with the bound computed beside its first round.
+    let mut c = state.clone();
+    let fitted = c.fit(&samples, &cost, &ctrl).unwrap();
+    let target = 0.2 * horizon as f64;
+    let (mut e1, mut e2) = (c.eta, c.eta);
+    let mut ws = TrajOptWorkspace::new(horizon, 32, 7);
+    let (n1, o1) = optimise(
+        &fitted.quad,
+        &fitted.dynamics,
+        &ctrl,
+        &mut e1,
+        target,
+        &cfg,
+        &mut ws,
+    )
+    .unwrap();
+    let (n2, o2, extra) = optimise_overlapped(
+        &fitted.quad,
+        &fitted.dynamics,
+        &ctrl,
+        &mut e2,
+        || (target, 42),
+        &cfg,
+        &mut ws,
+    )
+    .unwrap();
+    assert_eq!(extra, 42);
+    assert_eq!((o1.kl.to_bits(), o1.rounds), (o2.kl.to_bits(), o2.rounds));
+    assert_eq!(e1.to_bits(), e2.to_bits());
+    assert_eq!(n1.k_mat, n2.k_mat);
+    assert_eq!(n1.k_vec, n2.k_vec);
 }
