@@ -6,7 +6,10 @@ use rand::Rng as _;
 use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
-use super::linalg::{chol_logdet, cholesky_in_place, gemm_bt, lower_triangular_inverse};
+use super::linalg::{
+    NB, chol_logdet, cholesky_in_place, gemm_blocks, gemm_blocks_bt, gemm_bt,
+    lower_triangular_inverse,
+};
 use crate::seed::Rng;
 
 /// A Gaussian mixture in D dimensions with K components.
@@ -113,7 +116,7 @@ fn robust_chol(s: &mut DMatrix<f64>) -> DMatrix<f64> {
 
 /// Points per block of the E-step and M-step products (a D x BLOCK block stays in cache and
 /// below the allocator's mmap threshold).
-const BLOCK: usize = 128;
+const BLOCK: usize = 1024;
 
 /// The whitening of one component: `(L^-1, L^-1 mu, log det Sigma)` with `Sigma = L L^T`
 /// (jittered in place if it does not factor).
@@ -150,7 +153,9 @@ fn weighted_moments(
             *mr += w * xr;
         }
     }
-    // Sigma = Y Y^T over the weighted, centred points, accumulated by blocks of BLOCK.
+    // Sigma = Y Y^T over the weighted, centred points, accumulated by blocks of BLOCK: on
+    // and below the diagonal only, a block column of NB at a time (two thirds of the full
+    // product at D = 71), then mirrored.
     let mut scratch = DMatrix::zeros(d, BLOCK.min(idx.len()));
     sigma.fill(0.0);
     for chunk in idx.chunks(BLOCK.max(1)) {
@@ -161,11 +166,26 @@ fn weighted_moments(
                 *y = (xr - mr) * w;
             }
         }
-        // A last, partial block: zero columns add nothing to the product.
-        scratch.as_mut_slice()[len * d..].fill(0.0);
-        gemm_bt(sigma, 1.0, &scratch, &scratch, 1.0);
+        let ys = scratch.as_slice();
+        let ss = sigma.as_mut_slice();
+        let mut jb = 0;
+        while jb < d {
+            let w = NB.min(d - jb);
+            gemm_blocks_bt(
+                (&mut ss[jb * d + jb..], d - jb, w, d),
+                1.0,
+                (&ys[jb..], d - jb, len, d),
+                (&ys[jb..], w, len, d),
+                1.0,
+            );
+            jb += w;
+        }
     }
-    super::linalg::symmetrize(sigma);
+    for j in 0..d {
+        for i in j + 1..d {
+            sigma[(j, i)] = sigma[(i, j)];
+        }
+    }
     for r in 0..d {
         sigma[(r, r)] += reg;
     }
@@ -227,17 +247,24 @@ impl Gmm {
         let (d, n) = data.shape();
         let k = k.max(1);
         let reg = cfg.regularization;
-        // Pooled moments, for empty or re-seeded components.
+        // Pooled moments, for a cold start and for re-seeded components (computed on first
+        // use: a warm fit rarely re-seeds, and the covariance is a D x D x N product).
         let mean = data.column_mean();
-        let mut centred = data.clone();
-        for mut c in centred.column_iter_mut() {
-            c -= &mean;
-        }
-        let mut pooled = DMatrix::zeros(d, d);
-        gemm_bt(&mut pooled, 1.0 / n.max(1) as f64, &centred, &centred, 0.0);
-        for i in 0..d {
-            pooled[(i, i)] += reg;
-        }
+        let pooled_cell = std::cell::OnceCell::new();
+        let pooled = || {
+            pooled_cell.get_or_init(|| {
+                let mut centred = data.clone();
+                for mut c in centred.column_iter_mut() {
+                    c -= &mean;
+                }
+                let mut pooled = DMatrix::zeros(d, d);
+                gemm_bt(&mut pooled, 1.0 / n.max(1) as f64, &centred, &centred, 0.0);
+                for i in 0..d {
+                    pooled[(i, i)] += reg;
+                }
+                pooled
+            })
+        };
         let mut g = match warm {
             Some(w) if w.k() == k && w.dim() == d => {
                 let mut g = w.clone();
@@ -247,7 +274,7 @@ impl Gmm {
             _ => {
                 let mut g = Gmm {
                     mu: vec![mean.clone(); k],
-                    sigma: vec![pooled.clone(); k],
+                    sigma: vec![pooled().clone(); k],
                     logmass: vec![-(k as f64).ln(); k],
                     n_points: n,
                     em_iterations: 0,
@@ -364,7 +391,7 @@ impl Gmm {
                     if n > 0 {
                         g.mu[c] = data.column(i).into_owned();
                     }
-                    g.sigma[c].copy_from(&pooled);
+                    g.sigma[c].copy_from(pooled());
                     g.logmass[c] = -(k as f64).ln();
                     g.reseeded += 1;
                     full[c] = true;
@@ -421,12 +448,12 @@ impl Gmm {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
         let xs = data.as_slice();
+        let (linv_all, k_d) = (self.linv.as_slice(), self.linv.nrows());
         logobs
             .as_mut_slice()
             .par_chunks_mut(n)
             .enumerate()
             .for_each(|(c, col)| {
-                let linv = self.linv.view((c * d, 0), (d, d));
                 let lmu = &self.linv_mu.as_slice()[c * d..(c + 1) * d];
                 let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
                 let idx: Vec<usize> = if full[c] {
@@ -446,11 +473,23 @@ impl Gmm {
                     for (g, &i) in gathered.as_mut_slice().chunks_exact_mut(d).zip(chunk) {
                         g.copy_from_slice(&xs[i * d..(i + 1) * d]);
                     }
-                    super::linalg::gemm_into(
-                        &mut z.columns_mut(0, m),
-                        &linv,
-                        &gathered.columns(0, m),
-                    );
+                    // z = L^-1 x on the block, a row block of NB at a time: L^-1 is lower
+                    // triangular, so row block r needs only the first columns up to its end.
+                    let (ls, lstride) = (linv_all, k_d);
+                    let loff = c * d;
+                    let mut rb = 0;
+                    while rb < d {
+                        let h = NB.min(d - rb);
+                        let cols = rb + h;
+                        gemm_blocks(
+                            (&mut z.as_mut_slice()[rb..], h, m, d),
+                            1.0,
+                            (&ls[loff + rb..], h, cols, lstride),
+                            (gathered.as_slice(), cols, m, d),
+                            0.0,
+                        );
+                        rb += h;
+                    }
                     for (zc, &i) in z.as_slice().chunks_exact(d).zip(chunk) {
                         let sq: f64 = zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum();
                         col[i] = base(sq);

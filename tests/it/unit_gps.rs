@@ -67,19 +67,36 @@ mod linalg {
         }
     }
 
+    /// The factor and the inverse at sizes around the block size of the blocked kernels
+    /// (24) and at the mixture's 71: `L L^T = A`, `L^-1 L = I`, both exactly lower
+    /// triangular; a matrix that is indefinite only in its last block is rejected.
     #[test]
-    fn lower_triangular_inverse_inverts_a_71_dimensional_factor() {
-        let m = DMatrix::from_fn(71, 71, |i, j| ((i * 7 + 3 * j) as f64).sin());
-        let spd = &m * m.transpose() + DMatrix::identity(71, 71) * 0.5;
-        let mut l = spd.clone();
-        assert!(cholesky_in_place(&mut l));
-        assert!((&l * l.transpose() - &spd).amax() < 1e-9 * spd.amax());
-        let mut inv = DMatrix::zeros(71, 71);
-        lower_triangular_inverse(&l, &mut inv);
-        assert!((&inv * &l - DMatrix::<f64>::identity(71, 71)).amax() < 1e-9);
-        for j in 1..71 {
-            for i in 0..j {
-                assert_eq!(inv[(i, j)], 0.0);
+    fn blocked_cholesky_and_triangular_inverse_at_every_block_boundary() {
+        for n in [1, 5, 6, 23, 24, 25, 30, 47, 48, 49, 71, 140] {
+            let m = DMatrix::from_fn(n, n, |i, j| ((i * 7 + 3 * j) as f64).sin());
+            let spd = &m * m.transpose() + DMatrix::identity(n, n) * 0.5;
+            let mut l = spd.clone();
+            assert!(cholesky_in_place(&mut l), "{n}");
+            assert!(
+                (&l * l.transpose() - &spd).amax() < 1e-9 * spd.amax(),
+                "{n}"
+            );
+            let mut inv = DMatrix::from_element(n, n, f64::NAN);
+            lower_triangular_inverse(&l, &mut inv);
+            assert!(
+                (&inv * &l - DMatrix::<f64>::identity(n, n)).amax() < 1e-9,
+                "{n}"
+            );
+            for j in 1..n {
+                for i in 0..j {
+                    assert_eq!(l[(i, j)], 0.0);
+                    assert_eq!(inv[(i, j)], 0.0);
+                }
+            }
+            if n > 1 {
+                let mut bad = spd.clone();
+                bad[(n - 1, n - 1)] = -1.0;
+                assert!(!cholesky_in_place(&mut bad), "{n}");
             }
         }
     }
