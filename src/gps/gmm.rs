@@ -114,8 +114,9 @@ fn robust_chol(s: &mut DMatrix<f64>) -> DMatrix<f64> {
     }
 }
 
-/// Points per block of the E-step and M-step products (a D x BLOCK block stays in cache and
-/// below the allocator's mmap threshold).
+/// Points per block of the E-step and M-step products: large enough that `matrixmultiply`
+/// runs near its peak (measured, interleaved best of 15: 18 GFlop/s at 71 x 71 x 128, 29 at
+/// 71 x 71 x 1024), and a D x BLOCK block (580 kB at D = 71) stays in the 2 MB L2 cache.
 const BLOCK: usize = 1024;
 
 /// The whitening of one component: `(L^-1, L^-1 mu, log det Sigma)` with `Sigma = L L^T`
@@ -464,8 +465,7 @@ impl Gmm {
                         .collect()
                 };
                 col.fill(f64::NEG_INFINITY);
-                // Blocks of points small enough to stay in cache (and below the allocator's
-                // mmap threshold).
+                // Blocks of points (see BLOCK).
                 let mut gathered = DMatrix::zeros(d, BLOCK.min(idx.len()));
                 let mut z = gathered.clone();
                 for chunk in idx.chunks(BLOCK) {
