@@ -119,6 +119,31 @@ fn robust_chol(s: &mut DMatrix<f64>) -> DMatrix<f64> {
 /// 71 x 71 x 1024), and a D x BLOCK block (580 kB at D = 71) stays in the 2 MB L2 cache.
 const BLOCK: usize = 1024;
 
+thread_local! {
+    /// Each thread's two block buffers for the E-step and the M-step, reused from call to
+    /// call (a fresh D x BLOCK buffer per component and step cost its allocation and zeroing:
+    /// 4% of `bench ilqg` in memset alone).
+    static SCRATCH: std::cell::RefCell<[Vec<f64>; 2]> =
+        const { std::cell::RefCell::new([Vec::new(), Vec::new()]) };
+}
+
+/// Run `f` on two buffers of `len` values (contents unspecified: `f` writes before it reads),
+/// this thread's reused ones unless they are already in use.
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut bufs) => {
+            let [a, b] = &mut *bufs;
+            for v in [&mut *a, &mut *b] {
+                if v.len() < len {
+                    v.resize(len, 0.0);
+                }
+            }
+            f(&mut a[..len], &mut b[..len])
+        }
+        Err(_) => f(&mut vec![0.0; len], &mut vec![0.0; len]),
+    })
+}
+
 /// The whitening of one component: `(L^-1, L^-1 mu, log det Sigma)` with `Sigma = L L^T`
 /// (jittered in place if it does not factor).
 fn factor(sigma: &mut DMatrix<f64>, mu: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>, f64) {
@@ -157,31 +182,32 @@ fn weighted_moments(
     // Sigma = Y Y^T over the weighted, centred points, accumulated by blocks of BLOCK: on
     // and below the diagonal only, a block column of NB at a time (two thirds of the full
     // product at D = 71), then mirrored.
-    let mut scratch = DMatrix::zeros(d, BLOCK.min(idx.len()));
     sigma.fill(0.0);
-    for chunk in idx.chunks(BLOCK.max(1)) {
-        let len = chunk.len();
-        for (y, &i) in scratch.as_mut_slice().chunks_exact_mut(d).zip(chunk) {
-            let w = (resp[i] / nk).sqrt();
-            for ((y, xr), mr) in y.iter_mut().zip(&xs[i * d..(i + 1) * d]).zip(ms.iter()) {
-                *y = (xr - mr) * w;
+    with_scratch(d * BLOCK.min(idx.len()), |scratch, _| {
+        for chunk in idx.chunks(BLOCK.max(1)) {
+            let len = chunk.len();
+            for (y, &i) in scratch.chunks_exact_mut(d).zip(chunk) {
+                let w = (resp[i] / nk).sqrt();
+                for ((y, xr), mr) in y.iter_mut().zip(&xs[i * d..(i + 1) * d]).zip(ms.iter()) {
+                    *y = (xr - mr) * w;
+                }
+            }
+            let ys = &*scratch;
+            let ss = sigma.as_mut_slice();
+            let mut jb = 0;
+            while jb < d {
+                let w = NB.min(d - jb);
+                gemm_blocks_bt(
+                    (&mut ss[jb * d + jb..], d - jb, w, d),
+                    1.0,
+                    (&ys[jb..], d - jb, len, d),
+                    (&ys[jb..], w, len, d),
+                    1.0,
+                );
+                jb += w;
             }
         }
-        let ys = scratch.as_slice();
-        let ss = sigma.as_mut_slice();
-        let mut jb = 0;
-        while jb < d {
-            let w = NB.min(d - jb);
-            gemm_blocks_bt(
-                (&mut ss[jb * d + jb..], d - jb, w, d),
-                1.0,
-                (&ys[jb..], d - jb, len, d),
-                (&ys[jb..], w, len, d),
-                1.0,
-            );
-            jb += w;
-        }
-    }
+    });
     for j in 0..d {
         for i in j + 1..d {
             sigma[(j, i)] = sigma[(i, j)];
@@ -466,35 +492,35 @@ impl Gmm {
                 };
                 col.fill(f64::NEG_INFINITY);
                 // Blocks of points (see BLOCK).
-                let mut gathered = DMatrix::zeros(d, BLOCK.min(idx.len()));
-                let mut z = gathered.clone();
-                for chunk in idx.chunks(BLOCK) {
-                    let m = chunk.len();
-                    for (g, &i) in gathered.as_mut_slice().chunks_exact_mut(d).zip(chunk) {
-                        g.copy_from_slice(&xs[i * d..(i + 1) * d]);
+                with_scratch(d * BLOCK.min(idx.len()), |gathered, z| {
+                    for chunk in idx.chunks(BLOCK) {
+                        let m = chunk.len();
+                        for (g, &i) in gathered.chunks_exact_mut(d).zip(chunk) {
+                            g.copy_from_slice(&xs[i * d..(i + 1) * d]);
+                        }
+                        // z = L^-1 x on the block, a row block of NB at a time: L^-1 is
+                        // lower triangular, so row block r needs only the columns up to its
+                        // end.
+                        let loff = c * d;
+                        let mut rb = 0;
+                        while rb < d {
+                            let h = NB.min(d - rb);
+                            let cols = rb + h;
+                            gemm_blocks(
+                                (&mut z[rb..], h, m, d),
+                                1.0,
+                                (&linv_all[loff + rb..], h, cols, k_d),
+                                (&*gathered, cols, m, d),
+                                0.0,
+                            );
+                            rb += h;
+                        }
+                        for (zc, &i) in z.chunks_exact(d).zip(chunk) {
+                            let sq: f64 = zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum();
+                            col[i] = base(sq);
+                        }
                     }
-                    // z = L^-1 x on the block, a row block of NB at a time: L^-1 is lower
-                    // triangular, so row block r needs only the first columns up to its end.
-                    let (ls, lstride) = (linv_all, k_d);
-                    let loff = c * d;
-                    let mut rb = 0;
-                    while rb < d {
-                        let h = NB.min(d - rb);
-                        let cols = rb + h;
-                        gemm_blocks(
-                            (&mut z.as_mut_slice()[rb..], h, m, d),
-                            1.0,
-                            (&ls[loff + rb..], h, cols, lstride),
-                            (gathered.as_slice(), cols, m, d),
-                            0.0,
-                        );
-                        rb += h;
-                    }
-                    for (zc, &i) in z.as_slice().chunks_exact(d).zip(chunk) {
-                        let sq: f64 = zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum();
-                        col[i] = base(sq);
-                    }
-                }
+                });
             });
     }
 
