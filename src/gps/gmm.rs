@@ -7,8 +7,7 @@ use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
 use super::linalg::{
-    NB, chol_logdet, cholesky_in_place, gemm_blocks, gemm_blocks_bt, gemm_bt,
-    lower_triangular_inverse,
+    NB, chol_logdet, cholesky_in_place, gemm_blocks, gemm_bt, lower_triangular_inverse,
 };
 use crate::seed::Rng;
 
@@ -197,11 +196,12 @@ fn weighted_moments(
             let mut jb = 0;
             while jb < d {
                 let w = NB.min(d - jb);
-                gemm_blocks_bt(
+                gemm_blocks(
                     (&mut ss[jb * d + jb..], d - jb, w, d),
                     1.0,
                     (&ys[jb..], d - jb, len, d),
                     (&ys[jb..], w, len, d),
+                    true,
                     1.0,
                 );
                 jb += w;
@@ -511,6 +511,7 @@ impl Gmm {
                                 1.0,
                                 (&linv_all[loff + rb..], h, cols, k_d),
                                 (&*gathered, cols, m, d),
+                                false,
                                 0.0,
                             );
                             rb += h;

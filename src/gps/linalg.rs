@@ -165,10 +165,11 @@ fn block_view(b: Block<'_>, transposed: bool) -> MatrixView<'_, f64, Dyn, Dyn, D
     }
 }
 
-/// `y = alpha op(a) op(b) + beta y` on blocks, `op(b)` the transpose where `bt`:
+/// `y = alpha a op(b) + beta y` on column-major sub-blocks (see [`Block`]), `op(b)` the
+/// transpose where `bt`:
 /// `matrixmultiply` through nalgebra when every dimension exceeds [`SMALL_DIM`] (strided
 /// views are safe there), plain loops otherwise (see the module documentation).
-fn block_product(
+pub(crate) fn gemm_blocks(
     y: (&mut [f64], usize, usize, usize),
     alpha: f64,
     a: Block<'_>,
@@ -195,29 +196,6 @@ fn block_product(
             av[(i, k)] * bv[(k, j)]
         });
     }
-}
-
-/// `y = alpha a b + beta y` on column-major sub-blocks (see [`Block`]).
-pub(crate) fn gemm_blocks(
-    y: (&mut [f64], usize, usize, usize),
-    alpha: f64,
-    a: Block<'_>,
-    b: Block<'_>,
-    beta: f64,
-) {
-    block_product(y, alpha, a, b, false, beta);
-}
-
-/// The same product with `b` read transposed: `y = alpha a b^T + beta y`, `b` given as its
-/// untransposed block.
-pub(crate) fn gemm_blocks_bt(
-    y: (&mut [f64], usize, usize, usize),
-    alpha: f64,
-    a: Block<'_>,
-    b: Block<'_>,
-    beta: f64,
-) {
-    block_product(y, alpha, a, b, true, beta);
 }
 
 /// The columns `j0..j1` of the Cholesky factor of `s` (n x n, column-major), left-looking
@@ -276,11 +254,12 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
             // y = A[jb.., jb..jb+w]; a = L[jb.., kb..kb+b]; b = L[jb..jb+w, kb..kb+b].
             let yoff = (jb - kb - b) * n + jb;
             let aoff = kb * n + jb;
-            gemm_blocks_bt(
+            gemm_blocks(
                 (&mut right[yoff..], rows, w, n),
                 -1.0,
                 (&left[aoff..], rows, b, n),
                 (&left[aoff..], w, b, n),
+                true,
                 1.0,
             );
             jb += w;
@@ -341,6 +320,7 @@ pub fn lower_triangular_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
                 1.0,
                 (&ls[rb..], b, rb, n),
                 (os, rb, rb, n),
+                false,
                 0.0,
             );
             let (head, diag) = os.split_at_mut(rb * n);
@@ -351,6 +331,7 @@ pub fn lower_triangular_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
                 -1.0,
                 (xii, b, b, n),
                 (tt, b, rb, b),
+                false,
                 0.0,
             );
         }
