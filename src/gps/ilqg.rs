@@ -120,6 +120,13 @@ fn fingerprint(c: &LinearGaussian) -> u64 {
     h
 }
 
+/// The previous iteration, when the step-size estimates apply to it: the same horizon and
+/// state dimension.
+fn comparable(prev: &Option<PrevIteration>, horizon: usize, dx: usize) -> Option<&PrevIteration> {
+    prev.as_ref()
+        .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dx)
+}
+
 #[derive(Debug, Clone)]
 struct PrevIteration {
     ctrl: LinearGaussian,
@@ -209,9 +216,8 @@ impl IlqgState {
                 *w = TrajOptWorkspace::new(horizon, dx, du);
             }
         }
-        let prev = prev
-            .as_ref()
-            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == samples.dx && samples.dx == dx);
+        // (A controller that does not match its samples fails in `update`, not here.)
+        let prev = comparable(prev, horizon, dx).filter(|_| samples.dx == dx);
         let dyn_cfg = &cfg.dynamics;
         // The cost's quadratisation and the two estimates do not depend on the new dynamics:
         // they run beside the prior's EM and the per-step fit (each result is the same on
@@ -272,10 +278,7 @@ impl IlqgState {
             }
         }
         let [ws, ws_a, ws_b] = &mut self.ws;
-        let prev = self
-            .prev
-            .as_ref()
-            .filter(|p| p.ctrl.t == horizon && p.dynamics.dx == dynamics.dx);
+        let prev = comparable(&self.prev, horizon, dynamics.dx);
         let known = estimates.filter(|e| e.fingerprint == fingerprint(controller));
         let (cfg, step_mult0) = (&self.cfg, self.step_mult);
         let (dyn_ref, quad_ref) = (&dynamics, &quad);
