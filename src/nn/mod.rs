@@ -62,7 +62,7 @@ mod train;
 
 pub use net::{Net, NetDType, NetForward, NetInputs, Normalization, window_directions};
 pub use plain::{NetPolicy, PlainNet};
-pub use train::{BcConfig, BcData, BcEpoch, BcReport, BcRollout, BcStop, train_bc};
+pub use train::{BcConfig, BcData, BcEpoch, BcLoss, BcReport, BcRollout, BcStop, train_bc};
 
 use serde::{Deserialize, Serialize};
 

@@ -49,6 +49,27 @@ pub struct BcConfig {
     /// Floor of every normalisation scale, in the feature's SI unit (rad, rad/s, m, m/s,
     /// N m). Default 1e-3.
     pub std_floor: f64,
+    /// The regression metric: `mse` (every joint's normalised torque error alike) or
+    /// `precision` (the reference's: each error weighted by its teacher's action precision
+    /// at that step, see [`BcLoss`]). Default `mse`.
+    pub loss: BcLoss,
+}
+
+/// The metric of the cloning loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum BcLoss {
+    /// Mean squared error of the normalised actions.
+    #[default]
+    Mse,
+    /// The guided policy search reference's loss (`policy_opt_tf`, its Euclidean loss with
+    /// `tgt_prc`): `r^T Sigma_t^-1 r` with `r` the action error and `Sigma_t` the teacher's
+    /// exploration covariance at that step ([`BcRollout::prc`]), so that the network is held
+    /// closest where the teacher is most certain (iLQG narrows its covariance where the cost
+    /// is steepest, at the fits), in the normalised action space and scaled, as the reference
+    /// does, so that the mean diagonal weight over the training split is 1 (the loss then
+    /// reads like `mse`). Every rollout must carry its precisions.
+    Precision,
 }
 
 impl Default for BcConfig {
@@ -63,6 +84,7 @@ impl Default for BcConfig {
             patience: 20,
             val_fraction: 0.2,
             std_floor: 1e-3,
+            loss: BcLoss::Mse,
         }
     }
 }
@@ -127,6 +149,11 @@ pub struct BcRollout {
     pub x: Vec<Vec<f64>>,
     /// Targets u_0..u_{T-1} (the teacher's mean actions).
     pub u: Vec<Vec<f64>>,
+    /// The teacher's action precisions Sigma_t^-1 (dU x dU, row-major, N^-2 m^-2), one per
+    /// step, for [`BcLoss::Precision`]; empty when the teacher has none (a deterministic
+    /// policy).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prc: Vec<Vec<f64>>,
 }
 
 impl BcRollout {
@@ -152,7 +179,27 @@ impl BcRollout {
             reference,
             x: states,
             u,
+            prc: Vec::new(),
         }
+    }
+
+    /// Pairs from a linear-Gaussian teacher: its mean action K_t x_t + k_t at each state,
+    /// with its precision Sigma_t^-1 at that step (steps beyond its horizon take its last).
+    pub fn from_teacher(
+        reference: usize,
+        states: Vec<Vec<f64>>,
+        teacher: &crate::control::LinearGaussian,
+    ) -> BcRollout {
+        let mut r = BcRollout::from_policy(reference, states, teacher, teacher.du);
+        r.prc = (0..r.x.len())
+            .map(|t| {
+                let p = &teacher.inv_cov[t.min(teacher.t.saturating_sub(1))];
+                (0..teacher.du)
+                    .flat_map(|i| (0..teacher.du).map(move |j| p[(i, j)]))
+                    .collect()
+            })
+            .collect();
+        r
     }
 }
 
@@ -246,6 +293,32 @@ impl BcData {
                     });
                 }
             }
+            if !r.prc.is_empty() {
+                if r.prc.len() != r.x.len() {
+                    return Err(NnError::Shape {
+                        what: format!("data: rollout {ri} precisions (one per state)"),
+                        expected: r.x.len(),
+                        got: r.prc.len(),
+                    });
+                }
+                for (t, p) in r.prc.iter().enumerate() {
+                    if p.len() != du * du {
+                        return Err(NnError::Shape {
+                            what: format!("data: rollout {ri} step {t} precision (dU x dU)"),
+                            expected: du * du,
+                            got: p.len(),
+                        });
+                    }
+                    if p.iter().any(|v| !v.is_finite()) || (0..du).any(|i| p[i * du + i] <= 0.0) {
+                        return Err(NnError::Data {
+                            what: format!("data: rollout {ri} step {t} precision"),
+                            why: "not finite, or a diagonal entry <= 0 (a precision is positive \
+                                  definite)"
+                                .into(),
+                        });
+                    }
+                }
+            }
         }
         if self.n_samples() == 0 {
             return Err(NnError::Data {
@@ -283,8 +356,9 @@ pub enum BcStop {
     MaxEpochs,
 }
 
-/// What [`train_bc`] did. Losses are mean squared errors of the normalised actions (1.0 =
-/// predicting each joint's mean torque).
+/// What [`train_bc`] did. Losses are per joint and row, in the normalised actions: mean
+/// squared errors (1.0 = predicting each joint's mean torque), or with [`BcLoss::Precision`]
+/// the precision-weighted errors, scaled to read alike.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BcReport {
     /// Epochs run.
@@ -327,9 +401,11 @@ struct Table {
     x: Vec<f64>,
     d: Vec<f64>,
     u: Vec<f64>,
+    /// Raw precisions (n dU dU) when the loss weights by them, else empty.
+    p: Vec<f64>,
 }
 
-fn table(data: &BcData, rollouts: &[usize], k: usize, attention: bool) -> Table {
+fn table(data: &BcData, rollouts: &[usize], k: usize, attention: bool, prc: bool) -> Table {
     let l = data.layout;
     let w = 2 * k + 1;
     let mut tb = Table {
@@ -337,6 +413,7 @@ fn table(data: &BcData, rollouts: &[usize], k: usize, attention: bool) -> Table 
         x: Vec::new(),
         d: Vec::new(),
         u: Vec::new(),
+        p: Vec::new(),
     };
     let mut dir = vec![0.0; 9 * w];
     for &ri in rollouts {
@@ -345,6 +422,9 @@ fn table(data: &BcData, rollouts: &[usize], k: usize, attention: bool) -> Table 
         for (t, (x, u)) in r.x.iter().zip(&r.u).enumerate() {
             tb.x.extend_from_slice(x);
             tb.u.extend_from_slice(u);
+            if prc {
+                tb.p.extend_from_slice(&r.prc[t]);
+            }
             if attention {
                 window_directions(reference, t, &x[l.points()..l.points() + 9], k, &mut dir);
                 tb.d.extend_from_slice(&dir);
@@ -405,9 +485,31 @@ struct Split {
     x: Tensor,
     d: Option<Tensor>,
     un: Tensor,
+    /// The loss metric of each row in the normalised action space (n, dU, dU), for
+    /// [`BcLoss::Precision`].
+    m: Option<Tensor>,
 }
 
-fn split_tensors(tb: &Table, net: &Net) -> Result<Split, NnError> {
+/// The mean diagonal entry of D P D over a table's precisions, D = diag(u_std): what
+/// [`BcLoss::Precision`] divides by (the reference normalises its precisions the same way).
+fn precision_scale(tb: &Table, norm: &Normalization) -> f64 {
+    let du = norm.u_std.len();
+    if tb.n == 0 || tb.p.is_empty() {
+        return 1.0;
+    }
+    let sum: f64 =
+        tb.p.chunks_exact(du * du)
+            .map(|p| {
+                (0..du)
+                    .map(|i| p[i * du + i] * norm.u_std[i] * norm.u_std[i])
+                    .sum::<f64>()
+            })
+            .sum();
+    let s = sum / (tb.n * du) as f64;
+    if s.is_finite() && s > 0.0 { s } else { 1.0 }
+}
+
+fn split_tensors(tb: &Table, net: &Net, scale: f64) -> Result<Split, NnError> {
     let l = net.layout;
     let dt = net.dtype.candle();
     let w = net.config.window();
@@ -429,6 +531,35 @@ fn split_tensors(tb: &Table, net: &Net) -> Result<Split, NnError> {
             Some(tensor(&tb.d, &[tb.n, w, 9], dt)?)
         },
         un: tensor(&un, &[tb.n, l.du()], dt)?,
+        m: if tb.p.is_empty() {
+            None
+        } else {
+            let du = l.du();
+            let sd = &norm.u_std;
+            let m: Vec<f64> =
+                tb.p.chunks_exact(du * du)
+                    .flat_map(|p| {
+                        (0..du * du).map(move |ij| {
+                            let (i, j) = (ij / du, ij % du);
+                            p[ij] * sd[i] * sd[j] / scale
+                        })
+                    })
+                    .collect();
+            Some(tensor(&m, &[tb.n, du, du], dt)?)
+        },
+    })
+}
+
+/// The loss of a batch (summed over rows, not averaged): sum of squared normalised errors,
+/// or of `r^T M r` with the rows' metrics `m` (B, dU, dU).
+fn batch_loss_sum(diff: &Tensor, m: Option<&Tensor>) -> Result<Tensor, NnError> {
+    Ok(match m {
+        None => diff.sqr()?.sum_all()?,
+        Some(m) => {
+            // (r^T M)_j = sum_i r_i M_ij, then times r_j.
+            let rm = diff.unsqueeze(2)?.broadcast_mul(m)?.sum(1)?;
+            (rm * diff)?.sum_all()?
+        }
     })
 }
 
@@ -447,9 +578,8 @@ fn eval_loss(net: &Net, s: &Split) -> Result<f64, NnError> {
         let len = EVAL_CHUNK.min(s.n - start);
         let f = net.forward(&rows(s, start, len)?)?;
         let diff = (f.u_norm - s.un.narrow(0, start, len)?)?;
-        total += diff
-            .sqr()?
-            .sum_all()?
+        let m = s.m.as_ref().map(|m| m.narrow(0, start, len)).transpose()?;
+        total += batch_loss_sum(&diff, m.as_ref())?
             .to_dtype(DType::F64)?
             .to_scalar::<f64>()?;
         start += len;
@@ -464,8 +594,8 @@ fn eval_loss(net: &Net, s: &Split) -> Result<f64, NnError> {
 /// * Normalisation: fitted on the training split if the network has none yet (its first
 ///   training), else kept (fine-tuning must not change what the weights mean).
 /// * Minibatches of `cfg.batch_size`, order reshuffled each epoch from `tree`
-///   (`[0x5407, epoch]`); Adam as [`BcConfig`]; loss = mean squared error of the
-///   normalised actions.
+///   (`[0x5407, epoch]`); Adam as [`BcConfig`]; loss ([`BcConfig::loss`]) = mean squared
+///   error of the normalised actions, or their teacher-precision-weighted error.
 /// * Early stopping: after `cfg.patience` epochs without a new best validation loss, or at
 ///   `cfg.max_epochs`; the best weights (possibly those on entry) are kept.
 /// * `progress` is called after every epoch; returning false cancels: the network is
@@ -502,17 +632,28 @@ pub fn train_bc(
     train_ids.sort_unstable();
 
     let attention = net.config.kind == NetKind::Attention;
+    let prc = cfg.loss == BcLoss::Precision;
+    if prc && let Some(ri) = order.iter().find(|&&i| data.rollouts[i].prc.is_empty()) {
+        return Err(NnError::Data {
+            what: format!("data: rollout {ri} precisions"),
+            why: "none, and bc.loss = \"precision\" weights every step by its teacher's \
+                  precision; build the rollouts with BcRollout::from_teacher, or set bc.loss = \
+                  \"mse\""
+                .into(),
+        });
+    }
     let (k, w) = (net.config.k, net.config.window());
-    let train_tb = table(data, &train_ids, k, attention);
-    let val_tb = table(data, &val_ids, k, attention);
+    let train_tb = table(data, &train_ids, k, attention, prc);
+    let val_tb = table(data, &val_ids, k, attention, prc);
 
     let entry_norm = net.norm.clone();
     let fitted_normalization = !net.norm.fitted;
     if fitted_normalization {
         net.set_normalization(fit_normalization(&train_tb, net.layout, w, cfg.std_floor))?;
     }
-    let train = split_tensors(&train_tb, net)?;
-    let val = split_tensors(&val_tb, net)?;
+    let scale = precision_scale(&train_tb, &net.norm);
+    let train = split_tensors(&train_tb, net, scale)?;
+    let val = split_tensors(&val_tb, net, scale)?;
     drop((train_tb, val_tb));
 
     let entry = net.snapshot()?;
@@ -554,8 +695,14 @@ pub fn train_bc(
                     .transpose()?,
             };
             let target = train.un.index_select(&idx, 0)?;
+            let m = train
+                .m
+                .as_ref()
+                .map(|m| m.index_select(&idx, 0))
+                .transpose()?;
             let f = net.forward(&inp)?;
-            let loss = (f.u_norm - target)?.sqr()?.mean_all()?;
+            let loss = (batch_loss_sum(&(f.u_norm - target)?, m.as_ref())?
+                / (batch.len() * net.layout.du()) as f64)?;
             opt.backward_step(&loss)?;
             sum += loss.to_dtype(DType::F64)?.to_scalar::<f64>()? * batch.len() as f64;
             steps += 1;

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use fitbench::control::{LinearGaussian, Policy};
 use fitbench::nn::{
-    BcConfig, BcData, BcRollout, Net, NetConfig, NetDType, NetKind, NnError, train_bc,
+    BcConfig, BcData, BcLoss, BcRollout, Net, NetConfig, NetDType, NetKind, NnError, train_bc,
 };
 use fitbench::seed::{Purpose, SeedTree};
 use fitbench::sim::StateLayout;
@@ -227,6 +227,7 @@ impl Task {
             reference,
             x: xs,
             u,
+            prc: Vec::new(),
         }
     }
 }
@@ -300,4 +301,73 @@ fn attention_generalises_to_unseen_references_where_the_mlp_cannot() {
         mlp.1
     );
     assert!(mlp.1 > 5.0 * att.1);
+}
+
+/// The reference's loss weights each error by its teacher's precision: where two teachers
+/// disagree at the same state, the network settles on their precision-weighted mean
+/// (here (3 (+1) + 1 (-1)) / 4 = 0.5 N m on joint 0), where the mean squared error settles on
+/// their plain mean (0). Without precisions in the data the precision loss is refused.
+#[test]
+fn precision_loss_fits_the_precision_weighted_mean_of_disagreeing_teachers() {
+    let layout = StateLayout::new(7);
+    let (dx, du, horizon) = (layout.dx(), layout.du(), 50);
+    let tree = SeedTree::new(5);
+    let x = random_state(layout, &mut tree.rng(Purpose::Misc, &[7]));
+    let teacher = |sign: f64, prc0: f64| {
+        let mut cov = DMatrix::identity(du, du);
+        cov[(0, 0)] = 1.0 / prc0;
+        let mut k = DVector::zeros(du);
+        k[0] = sign;
+        LinearGaussian::new(
+            vec![DMatrix::zeros(du, dx); horizon],
+            vec![k; horizon],
+            vec![cov; horizon],
+        )
+        .unwrap()
+    };
+    let (a, b) = (teacher(1.0, 3.0), teacher(-1.0, 1.0));
+    let mut data = BcData::new(layout);
+    let r = data.add_reference(vec![]);
+    for _ in 0..3 {
+        for t in [&a, &b] {
+            data.rollouts
+                .push(BcRollout::from_teacher(r, vec![x.clone(); horizon], t));
+        }
+    }
+    let fit = |loss: BcLoss, data: &BcData| {
+        let mut net = Net::new(
+            &NetConfig {
+                action_hidden: vec![16],
+                ..NetConfig::of_kind(NetKind::Mlp)
+            },
+            layout,
+            NetDType::F64,
+            &tree.child(1),
+        )
+        .unwrap();
+        let cfg = BcConfig {
+            max_epochs: 300,
+            patience: 300,
+            val_fraction: 0.0,
+            loss,
+            ..BcConfig::default()
+        };
+        train_bc(&mut net, data, &cfg, &tree.child(2), &mut |_| true)?;
+        Ok::<f64, NnError>(net.predict(&[&x], &[0], &[&[]]).unwrap()[0][0])
+    };
+    let weighted = fit(BcLoss::Precision, &data).unwrap();
+    let plain = fit(BcLoss::Mse, &data).unwrap();
+    assert!(
+        (weighted - 0.5).abs() < 0.05,
+        "precision loss gave {weighted}, expected 0.5"
+    );
+    assert!(plain.abs() < 0.05, "mse gave {plain}, expected 0");
+
+    for r in &mut data.rollouts[1..2] {
+        r.prc.clear();
+    }
+    match fit(BcLoss::Precision, &data) {
+        Err(NnError::Data { what, .. }) => assert!(what.contains("rollout 1"), "{what}"),
+        other => panic!("expected a data error naming rollout 1, got {other:?}"),
+    }
 }

@@ -30,7 +30,12 @@ fn fingerprint(kind: NetKind) -> String {
                 .iter()
                 .map(|x| (0..7).map(|j| 10.0 * x[j] - 3.0 * x[20 + j]).collect())
                 .collect();
-            data.rollouts.push(BcRollout { reference: r, x, u });
+            data.rollouts.push(BcRollout {
+                reference: r,
+                x,
+                u,
+                prc: Vec::new(),
+            });
         }
     }
     let mut net = Net::new(&NetConfig::of_kind(kind), layout, NetDType::F32, &tree).unwrap();
