@@ -77,6 +77,10 @@ pub enum ExperimentKind {
         /// iLQG iterations at most per placement (default: the task's max_iterations).
         #[arg(long)]
         iterations: Option<u64>,
+        /// Auxiliary placements to pre-train on (default 16; 0 = none): an iLQG teacher each,
+        /// from a random start to a random goal in free space (the paper's auxiliary data).
+        #[arg(long)]
+        pretrain: Option<u64>,
         /// DAgger rounds after cloning (0 = the paper's single supervised step): the network
         /// drives from each training placement and its iLQG teacher relabels what it visits.
         #[arg(long, default_value_t = 0)]

@@ -677,7 +677,8 @@ pub fn fixed_starts(
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
-/// attention|mlp|both] [--seed N] [--iterations N] [--dagger N] [--gps-rounds N] [--gps-weight W] [--json]`: the paper's
+/// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--dagger N] [--gps-rounds N]
+/// [--gps-weight W] [--json]`: the paper's
 /// Table III, as one session.
 pub fn generalize(
     cli: &Cli,
@@ -685,7 +686,13 @@ pub fn generalize(
     (train, test): (u64, u64),
     policy: &str,
     seed: u64,
-    (iterations, dagger, gps_rounds, gps_weight): (Option<u64>, u64, u64, Option<f64>),
+    (iterations, pretrain, dagger, gps_rounds, gps_weight): (
+        Option<u64>,
+        Option<u64>,
+        u64,
+        u64,
+        Option<f64>,
+    ),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -718,10 +725,11 @@ pub fn generalize(
             value: ParamValue::Integer(seed),
         },
     ];
-    // The flags given, as parameters; `gps_rounds` and `gps_weight` are range-checked by
+    // The flags given, as parameters; `pretrain`, `gps_rounds` and `gps_weight` are range-checked by
     // the parameters themselves (a bad value is exit 2 naming the parameter and its range).
     let given = [
         ("max_iterations", iterations.map(ParamValue::Integer)),
+        ("pretrain", pretrain.map(ParamValue::Integer)),
         (
             "dagger",
             (dagger > 0).then_some(ParamValue::Integer(dagger)),

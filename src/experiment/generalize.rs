@@ -27,10 +27,13 @@
 //!    controller's noise-free rollout states, plus `gps.samples` noisy rollouts of the final
 //!    controller (the GPS supervised step's samples), each state labelled with the
 //!    controller's mean action there ([`BcRollout::from_policy`]).
-//! 2. **Pre-training** (auxiliary data): the same on `pretrain` extra random placements drawn
-//!    from an independent stream, unrelated to the split. This is a simplification of the
-//!    paper's auxiliary data (random starts *and* goals): here the goal stays the task's.
-//!    Default 4 placements, small because each costs a full iLQG run on this 2-core machine.
+//! 2. **Pre-training** (auxiliary data, the paper's): the same on `pretrain` extra random
+//!    placements drawn from an independent stream, unrelated to the split, each with a
+//!    random goal in free space above the fixed part ([`GoalBox`], drawn after its start),
+//!    so the auxiliary references start and end anywhere and contain no insertion: a network
+//!    that memorised one goal fits them badly, one that follows its attended direction fits
+//!    them all. Default 16 placements (free-space teachers converge in a few iterations:
+//!    112 s for 16 with their pre-training on peg). `pretrain_goals: None` keeps the task's goal (the earlier simplification).
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
@@ -172,6 +175,84 @@ pub struct Placement {
     pub plan: Plan,
     /// The seed tree it was drawn from (its trial's streams).
     pub tree: SeedTree,
+    /// The task (and its models, whose task the planner reads) with this placement's own
+    /// goal, for an auxiliary placement with a random goal ([`GoalBox`]); None when the goal
+    /// is the task's.
+    pub assets: Option<std::sync::Arc<crate::scene::TaskAssets>>,
+}
+
+impl Placement {
+    /// The task of this placement: its own when its goal is its own, else `ctx`'s.
+    pub fn spec<'a>(&'a self, ctx: &TrialContext<'a>) -> &'a crate::task::TaskSpec {
+        self.assets.as_deref().map_or(ctx.spec, |a| &a.task.spec)
+    }
+
+    /// The context of this placement: `ctx` with its own task and models when its goal is
+    /// its own.
+    pub fn context<'a>(&'a self, ctx: &TrialContext<'a>) -> TrialContext<'a> {
+        match self.assets.as_deref() {
+            Some(a) => TrialContext {
+                assets: a,
+                spec: &a.task.spec,
+                ..*ctx
+            },
+            None => *ctx,
+        }
+    }
+}
+
+/// Where the random goals of the auxiliary (pre-training) placements are drawn, in the fixed
+/// part's frame: the task's goal moved by x, y uniform in [-`half_xy`, `half_xy`], z uniform
+/// in [`z[0]`, `z[1]`] above the top of the fit (the goal lifted along its axis by the
+/// insertion depth and that height; x, y are the fixed frame's) so
+/// that the part ends in free space, and turned about the vertical by a yaw from [`YAWS`]. A
+/// draw the planner cannot reach is rejected like a start. This is the paper's auxiliary
+/// data (reference trajectories with random starts and goals, no insertion), which makes the
+/// network follow the directions to its reference rather than memorise one goal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GoalBox {
+    /// Half-width of the square of x, y offsets (m).
+    pub half_xy: f64,
+    /// Range of the height above the top of the fit (m).
+    pub z: [f64; 2],
+}
+
+/// The default [`GoalBox`]: offsets within 10 cm, 2 to 12 cm above the top of the fit.
+pub const DEFAULT_GOAL_BOX: GoalBox = GoalBox {
+    half_xy: 0.10,
+    z: [0.02, 0.12],
+};
+
+/// `spec` with its goal moved as [`GoalBox`] says, from `rng`.
+fn random_goal(
+    spec: &crate::task::TaskSpec,
+    b: &GoalBox,
+    rng: &mut impl rand::Rng,
+) -> crate::task::TaskSpec {
+    let dx = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
+    let dy = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
+    let dz = b.z[0] + (b.z[1] - b.z[0]) * rng.random::<f64>();
+    let yaw = YAWS[rng.random_range(0..YAWS.len())];
+    let goal = spec.goal.pose.to_isometry();
+    let a = nalgebra::Vector3::from(spec.goal.axis);
+    let a = if a.norm() > 0.0 {
+        a.normalize()
+    } else {
+        nalgebra::Vector3::z()
+    };
+    let up = a * (spec.goal.depth + dz);
+    let lifted = Isometry3::from_parts(
+        Translation3::new(dx + up.x, dy + up.y, up.z),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+    ) * goal;
+    let (r, p, y) = lifted.rotation.euler_angles();
+    let t = lifted.translation.vector;
+    let mut out = spec.clone();
+    out.goal.pose = crate::task::PoseSpec {
+        xyz: [t.x, t.y, t.z],
+        rpy: [r, p, y],
+    };
+    out
 }
 
 /// What [`sample_placements`] gives.
@@ -191,6 +272,7 @@ pub fn sample_placements(
     ctx: &TrialContext<'_>,
     n: usize,
     rect: &PlacementRect,
+    goals: Option<&GoalBox>,
     tree: &SeedTree,
 ) -> Result<Placements, ExperimentError> {
     let cap = n as u64 * ATTEMPTS_PER_PLACEMENT;
@@ -220,7 +302,7 @@ pub fn sample_placements(
         let batch = ((n - out.placements.len()) as u64).min(cap - next);
         let drawn: Vec<Result<Placement, String>> = (next..next + batch)
             .into_par_iter()
-            .map(|a| draw_one(ctx, rect, tree, a))
+            .map(|a| draw_one(ctx, rect, goals, tree, a))
             .collect();
         next += batch;
         for d in drawn {
@@ -234,10 +316,11 @@ pub fn sample_placements(
     Ok(out)
 }
 
-/// Draw `a` and plan from it.
+/// Draw `a` (and its goal from `goals` after its start) and plan from it.
 fn draw_one(
     ctx: &TrialContext<'_>,
     rect: &PlacementRect,
+    goals: Option<&GoalBox>,
     tree: &SeedTree,
     a: u64,
 ) -> Result<Placement, String> {
@@ -251,8 +334,22 @@ fn draw_one(
         Translation3::new(x, y, z),
         UnitQuaternion::from_euler_angles(roll, 0.0, yaw),
     );
+    // The task with its own goal: the planner reads the task of the models.
+    let assets = goals.map(|b| {
+        let mut own = ctx.assets.clone();
+        own.task.spec = random_goal(ctx.spec, b, &mut rng);
+        std::sync::Arc::new(own)
+    });
     let name = format!("placement{a}");
-    match plan_trial(ctx, &name, &pose, tree, tree.child(a), a) {
+    let pctx = match assets.as_deref() {
+        Some(own) => TrialContext {
+            assets: own,
+            spec: &own.task.spec,
+            ..*ctx
+        },
+        None => *ctx,
+    };
+    match plan_trial(&pctx, &name, &pose, tree, tree.child(a), a) {
         Ok((geometry, plan)) => Ok(Placement {
             trial: a,
             x,
@@ -264,6 +361,7 @@ fn draw_one(
             geometry,
             plan,
             tree: *tree,
+            assets,
         }),
         Err(e) => Err(format!(
             "draw {a} (x {x:.3}, y {y:.3}, roll {roll:.2}, yaw {yaw:.2}): {e}"
@@ -292,8 +390,15 @@ pub struct GeneralizeOptions {
     pub policies: Vec<NetKind>,
     /// iLQG iterations at most per placement.
     pub max_iterations: u64,
-    /// Auxiliary pre-training placements (default 4; 0 skips pre-training).
+    /// Auxiliary pre-training placements (default 16; 0 skips pre-training). On peg, seed
+    /// 0, training placements only: 4 with random goals gave the attention network 1/10, 16
+    /// gave 4/10 (4 with the task's goal: 3/10); each costs an iLQG run (16: 112 s with
+    /// their pre-training).
     pub pretrain: usize,
+    /// The random goals of the pre-training placements (default [`DEFAULT_GOAL_BOX`], the
+    /// paper's random goals); None keeps the task's goal for them.
+    #[serde(default = "default_goal_box")]
+    pub pretrain_goals: Option<GoalBox>,
     /// Half-width of the placement square around the hard start (m).
     pub half_width_m: f64,
     /// Cloning settings (pre-training and fine-tuning alike).
@@ -330,6 +435,10 @@ fn default_gps_weight() -> f64 {
     0.01
 }
 
+fn default_goal_box() -> Option<GoalBox> {
+    Some(DEFAULT_GOAL_BOX)
+}
+
 impl Default for GeneralizeOptions {
     fn default() -> Self {
         GeneralizeOptions {
@@ -337,7 +446,8 @@ impl Default for GeneralizeOptions {
             test: 20,
             policies: vec![NetKind::Attention],
             max_iterations: 20,
-            pretrain: 4,
+            pretrain: 16,
+            pretrain_goals: default_goal_box(),
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
             net: NetConfig::default(),
@@ -375,6 +485,10 @@ pub struct PlacementResult {
     pub success: bool,
     /// Its true final distance to the goal (mm).
     pub final_distance_mm: f64,
+    /// Training placements: whether its iLQG teacher succeeded (a network cloned from a
+    /// failed teacher has nothing right to copy there). None for test placements.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_success: Option<bool>,
 }
 
 /// One policy's results (issue 7's JSON document).
@@ -465,6 +579,7 @@ fn placement_cell(
     p: &Placement,
     sim_cfg: &SimConfig,
 ) -> Result<crate::sim::Cell, ExperimentError> {
+    let ctx = &p.context(ctx);
     trial_cell(
         ctx.assets,
         ctx.spec,
@@ -487,6 +602,7 @@ fn teacher_data(
     cancel: &AtomicBool,
 ) -> Result<Teacher, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
+    let ctx = &p.context(ctx);
     let mut trainer = Trainer::new(
         ctx.assets,
         ctx.spec,
@@ -632,23 +748,19 @@ fn collect(
     layout: StateLayout,
     cancel: &AtomicBool,
     tick: &mut dyn FnMut(u64),
-) -> Result<(BcData, u64, Vec<Trainer>), ExperimentError> {
+) -> Result<(BcData, Vec<bool>, Vec<Trainer>), ExperimentError> {
     let per: Vec<Teacher> = par_map_counted(placements, |p| teacher_data(ctx, p, cancel), tick)
         .into_iter()
         .collect::<Result<_, _>>()?;
     let mut data = BcData::new(layout);
-    let mut ok = 0;
+    let mut ok = Vec::with_capacity(per.len());
     let mut teachers = Vec::with_capacity(per.len());
     for (p, (success, states, trainer)) in placements.iter().zip(per) {
-        ok += u64::from(success);
+        ok.push(success);
         let r = data.add_reference(p.plan.reference.ee.clone());
         for s in states {
-            data.rollouts.push(BcRollout::from_policy(
-                r,
-                s,
-                trainer.controller(),
-                layout.du(),
-            ));
+            data.rollouts
+                .push(BcRollout::from_teacher(r, s, trainer.controller()));
         }
         teachers.push(trainer);
     }
@@ -767,8 +879,14 @@ pub fn generalize(
             opts.pretrain
         ),
     });
-    let split = sample_placements(ctx, n, &rect, &tree.child(0))?;
-    let aux = sample_placements(ctx, opts.pretrain, &rect, &tree.child(3))?;
+    let split = sample_placements(ctx, n, &rect, None, &tree.child(0))?;
+    let aux = sample_placements(
+        ctx,
+        opts.pretrain,
+        &rect,
+        opts.pretrain_goals.as_ref(),
+        &tree.child(3),
+    )?;
     timings.placements_s = t0.elapsed().as_secs_f64();
     check()?;
 
@@ -781,15 +899,17 @@ pub fn generalize(
         total: opts.train as u64,
         message: format!("iLQG on {} training placements", opts.train),
     });
-    let (train_data, teacher_ok, teachers) = collect(ctx, train_p, layout, cancel, &mut |done| {
-        progress(GeneralizeProgress {
-            phase: "ilqg",
-            done,
-            total: opts.train as u64,
-            message: format!("iLQG: {done} of {} training placements done", opts.train),
-        })
-    })?;
+    let (train_data, teacher_success, teachers) =
+        collect(ctx, train_p, layout, cancel, &mut |done| {
+            progress(GeneralizeProgress {
+                phase: "ilqg",
+                done,
+                total: opts.train as u64,
+                message: format!("iLQG: {done} of {} training placements done", opts.train),
+            })
+        })?;
     timings.ilqg_s = t0.elapsed().as_secs_f64();
+    let teacher_ok = teacher_success.iter().filter(|&&s| s).count() as u64;
     progress(GeneralizeProgress {
         phase: "ilqg",
         done: opts.train as u64,
@@ -933,7 +1053,7 @@ pub fn generalize(
             for (i, states) in visited.into_iter().enumerate() {
                 for s in states {
                     data.rollouts
-                        .push(BcRollout::from_policy(i, s, &teachers[i], layout.du()));
+                        .push(BcRollout::from_teacher(i, s, &teachers[i]));
                 }
             }
             check()?;
@@ -971,7 +1091,7 @@ pub fn generalize(
         let indexed: Vec<(usize, &Placement)> = split.placements.iter().enumerate().collect();
         let placements: Vec<PlacementResult> = par_map_counted(
             &indexed,
-            |(i, p)| evaluate(ctx, net, p, &sim_cfg, *i < opts.train),
+            |(i, p)| evaluate(ctx, net, p, &sim_cfg, teacher_success.get(*i).copied()),
             &mut |done| {
                 progress(GeneralizeProgress {
                     phase: "evaluation",
@@ -1095,7 +1215,7 @@ fn gps_rounds(
             let r = data.add_reference(p.plan.reference.ee.clone());
             for st in states {
                 data.rollouts
-                    .push(BcRollout::from_policy(r, st, trainer.controller(), du));
+                    .push(BcRollout::from_teacher(r, st, trainer.controller()));
             }
         }
         train_bc(net, &data, &opts.bc, &tree.child(round), &mut |e| {
@@ -1119,13 +1239,14 @@ fn gps_rounds(
     Ok(())
 }
 
-/// One noise-free rollout of `net` from `p` with its plan as the input.
+/// One noise-free rollout of `net` from `p` with its plan as the input; `teacher` is the
+/// success of its iLQG teacher for a training placement, None for a test placement.
 fn evaluate(
     ctx: &TrialContext<'_>,
     net: &Net,
     p: &Placement,
     sim_cfg: &SimConfig,
-    train: bool,
+    teacher: Option<bool>,
 ) -> Result<PlacementResult, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
@@ -1138,9 +1259,14 @@ fn evaluate(
         y: p.y,
         roll: p.roll,
         yaw: p.yaw,
-        split: if train { Split::Train } else { Split::Test },
+        split: if teacher.is_some() {
+            Split::Train
+        } else {
+            Split::Test
+        },
         success: r.success,
         final_distance_mm: r.final_distance_mm,
+        teacher_success: teacher,
     })
 }
 

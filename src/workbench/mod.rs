@@ -1945,6 +1945,7 @@ fn run_generalize(
         test: test as usize,
         policies,
         max_iterations: state.params.max_iterations,
+        pretrain: state.params.pretrain as usize,
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,

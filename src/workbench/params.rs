@@ -349,6 +349,16 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "std. dev. of the true grasp orientation against nominal, per axis; a task load sets it from noise.grasp_rot_deg",
     },
     ParamInfo {
+        name: "pretrain",
+        unit: "placements",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: 100,
+            default: 16,
+        },
+        doc: "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal in free space above the fixed part (the paper's auxiliary data; 0 = no pre-training)",
+    },
+    ParamInfo {
         name: "dagger",
         unit: "rounds",
         kind: ParamKind::Integer {
@@ -458,6 +468,9 @@ pub struct Params {
     pub grasp_pos_mm: f64,
     /// Grasp orientation std. dev. (deg).
     pub grasp_rot_deg: f64,
+    /// Auxiliary pre-training placements of `generalize`.
+    #[serde(default = "default_pretrain")]
+    pub pretrain: u64,
     /// DAgger rounds of `generalize`.
     #[serde(default)]
     pub dagger: u64,
@@ -491,6 +504,10 @@ fn default_w_final_log() -> f64 {
 fn default_final_mult() -> f64 {
     10.0
 }
+fn default_pretrain() -> u64 {
+    16
+}
+
 fn default_gps_weight() -> f64 {
     0.01
 }
@@ -517,6 +534,7 @@ impl Default for Params {
             final_mult: default_final_mult(),
             w_torque: default_w_torque(),
             w_final_vel: 0.0,
+            pretrain: default_pretrain(),
             dagger: 0,
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
@@ -553,6 +571,7 @@ impl Params {
             "fixed_rot_deg" => ParamValue::Real(self.fixed_rot_deg),
             "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
             "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
+            "pretrain" => ParamValue::Integer(self.pretrain),
             "dagger" => ParamValue::Integer(self.dagger),
             "gps_rounds" => ParamValue::Integer(self.gps_rounds),
             "gps_weight" => ParamValue::Real(self.gps_weight),
@@ -596,6 +615,7 @@ impl Params {
             "fixed_rot_deg" => self.fixed_rot_deg = real,
             "grasp_pos_mm" => self.grasp_pos_mm = real,
             "grasp_rot_deg" => self.grasp_rot_deg = real,
+            "pretrain" => self.pretrain = int,
             "dagger" => self.dagger = int,
             "gps_rounds" => self.gps_rounds = int,
             "seed" => self.seed = int,

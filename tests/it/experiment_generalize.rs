@@ -37,8 +37,8 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     assert!((rect.x[1] - rect.x[0] - 2.0 * DEFAULT_HALF_WIDTH_M).abs() < 1e-12);
 
     let tree = SeedTree::new(11);
-    let a = sample_placements(&ctx, 3, &rect, &tree).unwrap();
-    let b = sample_placements(&ctx, 3, &rect, &tree).unwrap();
+    let a = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
+    let b = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
     assert_eq!(a.placements.len(), 3);
     for (p, q) in a.placements.iter().zip(&b.placements) {
         assert_eq!(p.trial, q.trial);
@@ -67,7 +67,7 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         assert_eq!(p.plan.reference.ee.len(), p.plan.reference.q.len());
     }
     // Another seed gives other placements.
-    let c = sample_placements(&ctx, 1, &rect, &SeedTree::new(12)).unwrap();
+    let c = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(12)).unwrap();
     assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
 
     // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 guided
@@ -232,4 +232,82 @@ fn linearising_a_policy_gives_its_action_and_its_jacobian() {
         linearise(&Wavy, &states[..3], &like).is_err(),
         "T mismatch is an error"
     );
+}
+
+/// The auxiliary placements' random goals (the paper's pre-training data): each lies in the
+/// goal box, in free space above the fit, differs from the task's, repeats from the seed,
+/// and its plan ends there, while the start draws are those of the same seed without goals.
+#[test]
+fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
+    use fitbench::experiment::generalize::DEFAULT_GOAL_BOX;
+    let task = LoadedTask::load("peg").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let plan_cfg = PlanConfig::from_task(&task).unwrap();
+    let gps = GpsConfig::default();
+    let ctx = TrialContext {
+        assets: &assets,
+        spec: &task.spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: 1,
+    };
+    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let tree = SeedTree::new(21);
+    let b = DEFAULT_GOAL_BOX;
+    let aux = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
+    let again = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
+    let plain = sample_placements(&ctx, 1, &rect, None, &tree).unwrap();
+    let g0 = task.spec.goal.pose.xyz;
+    let top = g0[2] + task.spec.goal.depth;
+    let mut goals = Vec::new();
+    for (p, q) in aux.placements.iter().zip(&again.placements) {
+        let spec = &p
+            .assets
+            .as_deref()
+            .expect("an auxiliary placement has its own goal")
+            .task
+            .spec;
+        let g = spec.goal.pose.xyz;
+        assert_eq!(
+            g.map(f64::to_bits),
+            q.spec(&ctx).goal.pose.xyz.map(f64::to_bits)
+        );
+        assert!(
+            (g[0] - g0[0]).abs() <= b.half_xy && (g[1] - g0[1]).abs() <= b.half_xy,
+            "{g:?}"
+        );
+        assert!(
+            (top + b.z[0]..=top + b.z[1]).contains(&g[2]),
+            "goal z {} outside {}..{} above the fit",
+            g[2],
+            top + b.z[0],
+            top + b.z[1]
+        );
+        // The plan ends at the taught goal (the part truly at its random goal, seen through
+        // the nominal grasp): within the estimation noise of the true goal's points.
+        let want = p.geometry.goal_true(spec) * nalgebra::Point3::from(spec.ee_points()[0]);
+        let end = p.plan.reference.ee.last().unwrap();
+        let miss =
+            ((end[0] - want.x).powi(2) + (end[1] - want.y).powi(2) + (end[2] - want.z).powi(2))
+                .sqrt();
+        assert!(
+            miss < 5e-3,
+            "plan ends {:.2} mm from its random goal",
+            miss * 1e3
+        );
+        goals.push(g);
+    }
+    assert!(
+        goals.windows(2).all(|w| w[0] != w[1]),
+        "goals differ: {goals:?}"
+    );
+    // The goal is drawn after the start: the first start is the plain draw's.
+    let (p, q) = (&aux.placements[0], &plain.placements[0]);
+    if p.trial == q.trial {
+        assert_eq!(
+            [p.x, p.y, p.yaw].map(f64::to_bits),
+            [q.x, q.y, q.yaw].map(f64::to_bits)
+        );
+    }
+    assert!(plain.placements[0].assets.is_none());
 }

@@ -347,6 +347,7 @@ fn generalise_report() -> GeneralizeReport {
                     split,
                     success: ok,
                     final_distance_mm: if ok { 0.5 } else { 12.0 },
+                    teacher_success: None,
                 }
             })
             .collect()
