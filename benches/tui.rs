@@ -216,6 +216,7 @@ fn main() {
                 split: if i < 10 { Split::Train } else { Split::Test },
                 success: Some(i % 5 != 0),
                 final_distance_mm: Some(1.0),
+                teacher_success: (i < 10).then_some(i != 3),
             })
             .collect(),
         placements_policy: "attention".into(),

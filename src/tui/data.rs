@@ -325,6 +325,8 @@ pub struct Placement {
     pub success: Option<bool>,
     /// Its distance to the goal at t = T (mm), once run.
     pub final_distance_mm: Option<f64>,
+    /// A training placement's iLQG teacher succeeded (None: a test placement, or unknown).
+    pub teacher_success: Option<bool>,
 }
 
 /// Successes of one policy on the training and the test placements: a column pair of the
@@ -379,6 +381,7 @@ impl GeneraliseData {
                         },
                         success: Some(q.success),
                         final_distance_mm: Some(q.final_distance_mm),
+                        teacher_success: q.teacher_success,
                     })
                     .collect()
             }),

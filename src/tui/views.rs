@@ -1366,8 +1366,9 @@ pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&Ge
         Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(area);
     let dim = Style::new().fg(Color::DarkGray);
 
-    // The map: x, y of every placement on the table, train ■ and test ●, green a success,
-    // red a failure, grey not run yet; the rectangle they were drawn from.
+    // The map: x, y of every placement on the table, train ■ (□ where its iLQG teacher
+    // failed: the network had no success to copy there) and test ●, green a success, red a
+    // failure, grey not run yet; the rectangle they were drawn from.
     let placements = data.map_or(&[][..], |d| &d.placements[..]);
     let rect = data.and_then(|d| d.rect);
     if placements.is_empty() && rect.is_none() {
@@ -1397,7 +1398,12 @@ pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&Ge
         } else {
             " placements, top-down (x, y) ".to_string()
         };
-        let legend = if map.width >= 56 {
+        let any_failed_teacher = placements.iter().any(|p| p.teacher_success == Some(false));
+        let legend = if any_failed_teacher && map.width >= 76 {
+            format!(
+                " ■ train (□ its teacher failed)  ● test  green success, red failure ({policy}) "
+            )
+        } else if map.width >= 56 {
             format!(" ■ train  ● test  green success, red failure ({policy}) ")
         } else {
             " ■ train ● test ".to_string()
@@ -1427,6 +1433,7 @@ pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&Ge
                             None => Color::DarkGray,
                         };
                         let glyph = match p.split {
+                            Split::Train if p.teacher_success == Some(false) => "□",
                             Split::Train => "■",
                             Split::Test => "●",
                         };

@@ -323,7 +323,8 @@ fn train_screen_after_a_few_iterations() {
 
 /// A run as the workbench reports it: 10 training placements on a row, 20 test placements
 /// on two rows, inside the rectangle they were drawn from; one training and two test
-/// placements fail for the attention network, the MLP does worse.
+/// placements fail for the attention network (the training one where its iLQG teacher
+/// failed too), the MLP does worse.
 fn generalise_report() -> GeneralizeReport {
     let placements = |fails: &[usize]| -> Vec<PlacementResult> {
         (0..30)
@@ -347,7 +348,9 @@ fn generalise_report() -> GeneralizeReport {
                     split,
                     success: ok,
                     final_distance_mm: if ok { 0.5 } else { 12.0 },
-                    teacher_success: None,
+                    // The teacher of training placement 3 failed (the attention network fails
+                    // there too).
+                    teacher_success: (i < 10).then_some(i != 3),
                 }
             })
             .collect()
@@ -375,7 +378,7 @@ fn generalise_report() -> GeneralizeReport {
         },
         rejected: 4,
         teacher: SplitCount {
-            successes: 10,
+            successes: 9,
             total: 10,
         },
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
@@ -412,9 +415,11 @@ fn generalise_view_with_constructed_results() {
             "{s}"
         );
         assert!(s.contains("■") && s.contains("●"), "{s}");
+        // The placement whose teacher failed is hollow.
+        assert!(s.contains("□"), "{s}");
         // The teachers' line (wrapped at either width).
         assert!(
-            s.contains("iLQG teachers") && s.contains("10/10, 4 draws"),
+            s.contains("iLQG teachers") && s.contains("9/10, 4 draws"),
             "{s}"
         );
         insta::assert_snapshot!(format!("generalise_{w}x{h}"), s);
