@@ -725,8 +725,9 @@ pub fn generalize(
             value: ParamValue::Integer(seed),
         },
     ];
-    // The flags given, as parameters; `pretrain`, `gps_rounds` and `gps_weight` are range-checked by
-    // the parameters themselves (a bad value is exit 2 naming the parameter and its range).
+    // The flags given, as parameters; `pretrain`, `gps_rounds` and `gps_weight` are
+    // range-checked by the parameters themselves (a bad value is exit 2 naming the parameter
+    // and its range).
     let given = [
         ("max_iterations", iterations.map(ParamValue::Integer)),
         ("pretrain", pretrain.map(ParamValue::Integer)),

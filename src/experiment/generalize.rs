@@ -33,7 +33,8 @@
 //!    so the auxiliary references start and end anywhere and contain no insertion: a network
 //!    that memorised one goal fits them badly, one that follows its attended direction fits
 //!    them all. Default 16 placements (free-space teachers converge in a few iterations:
-//!    112 s for 16 with their pre-training on peg). `pretrain_goals: None` keeps the task's goal (the earlier simplification).
+//!    112 s for 16 with their pre-training on peg). `pretrain_goals: None` keeps the task's
+//!    goal (the earlier simplification).
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
@@ -85,6 +86,9 @@ use crate::sim::{SimConfig, StateLayout, rollout, rollouts};
 /// Half-width of the default placement square around the hard start (m): 8 cm, so that
 /// every placement stays on the table's free side, clear of the fixed part.
 pub const DEFAULT_HALF_WIDTH_M: f64 = 0.08;
+
+/// Auxiliary pre-training placements of a run by default (see the module docs, step 2).
+pub const DEFAULT_PRETRAIN: usize = 16;
 
 /// Draws tried per placement asked for before [`sample_placements`] gives up.
 pub const ATTEMPTS_PER_PLACEMENT: u64 = 20;
@@ -182,22 +186,25 @@ pub struct Placement {
 }
 
 impl Placement {
-    /// The task of this placement: its own when its goal is its own, else `ctx`'s.
-    pub fn spec<'a>(&'a self, ctx: &TrialContext<'a>) -> &'a crate::task::TaskSpec {
-        self.assets.as_deref().map_or(ctx.spec, |a| &a.task.spec)
-    }
-
     /// The context of this placement: `ctx` with its own task and models when its goal is
     /// its own.
     pub fn context<'a>(&'a self, ctx: &TrialContext<'a>) -> TrialContext<'a> {
-        match self.assets.as_deref() {
-            Some(a) => TrialContext {
-                assets: a,
-                spec: &a.task.spec,
-                ..*ctx
-            },
-            None => *ctx,
-        }
+        with_own_goal(ctx, self.assets.as_deref())
+    }
+}
+
+/// `ctx` with the task and models `own` (a placement's own goal), or `ctx` itself.
+fn with_own_goal<'a>(
+    ctx: &TrialContext<'a>,
+    own: Option<&'a crate::scene::TaskAssets>,
+) -> TrialContext<'a> {
+    match own {
+        Some(a) => TrialContext {
+            assets: a,
+            spec: &a.task.spec,
+            ..*ctx
+        },
+        None => *ctx,
     }
 }
 
@@ -341,14 +348,7 @@ fn draw_one(
         std::sync::Arc::new(own)
     });
     let name = format!("placement{a}");
-    let pctx = match assets.as_deref() {
-        Some(own) => TrialContext {
-            assets: own,
-            spec: &own.task.spec,
-            ..*ctx
-        },
-        None => *ctx,
-    };
+    let pctx = with_own_goal(ctx, assets.as_deref());
     match plan_trial(&pctx, &name, &pose, tree, tree.child(a), a) {
         Ok((geometry, plan)) => Ok(Placement {
             trial: a,
@@ -446,7 +446,7 @@ impl Default for GeneralizeOptions {
             test: 20,
             policies: vec![NetKind::Attention],
             max_iterations: 20,
-            pretrain: 16,
+            pretrain: DEFAULT_PRETRAIN,
             pretrain_goals: default_goal_box(),
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),

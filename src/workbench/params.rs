@@ -354,7 +354,7 @@ pub const PARAMS: &[ParamInfo] = &[
         kind: ParamKind::Integer {
             min: 0,
             max: 100,
-            default: 16,
+            default: crate::experiment::generalize::DEFAULT_PRETRAIN as u64,
         },
         doc: "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal in free space above the fixed part (the paper's auxiliary data; 0 = no pre-training)",
     },
@@ -505,7 +505,7 @@ fn default_final_mult() -> f64 {
     10.0
 }
 fn default_pretrain() -> u64 {
-    16
+    crate::experiment::generalize::DEFAULT_PRETRAIN as u64
 }
 
 fn default_gps_weight() -> f64 {

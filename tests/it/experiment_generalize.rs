@@ -256,7 +256,7 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     let b = DEFAULT_GOAL_BOX;
     let aux = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
     let again = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
-    let plain = sample_placements(&ctx, 1, &rect, None, &tree).unwrap();
+    let plain = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
     let g0 = task.spec.goal.pose.xyz;
     let top = g0[2] + task.spec.goal.depth;
     let mut goals = Vec::new();
@@ -270,7 +270,7 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
         let g = spec.goal.pose.xyz;
         assert_eq!(
             g.map(f64::to_bits),
-            q.spec(&ctx).goal.pose.xyz.map(f64::to_bits)
+            q.context(&ctx).spec.goal.pose.xyz.map(f64::to_bits)
         );
         assert!(
             (g[0] - g0[0]).abs() <= b.half_xy && (g[1] - g0[1]).abs() <= b.half_xy,
@@ -301,13 +301,20 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
         goals.windows(2).all(|w| w[0] != w[1]),
         "goals differ: {goals:?}"
     );
-    // The goal is drawn after the start: the first start is the plain draw's.
-    let (p, q) = (&aux.placements[0], &plain.placements[0]);
-    if p.trial == q.trial {
-        assert_eq!(
-            [p.x, p.y, p.yaw].map(f64::to_bits),
-            [q.x, q.y, q.yaw].map(f64::to_bits)
-        );
+    // The goal is drawn after the start: a draw kept both with and without goals has the
+    // same start (a draw can be kept in one and not the other: its goal may be unreachable).
+    let mut same = 0;
+    for p in &aux.placements {
+        if let Some(q) = plain.placements.iter().find(|q| q.trial == p.trial) {
+            assert_eq!(
+                [p.x, p.y, p.roll, p.yaw].map(f64::to_bits),
+                [q.x, q.y, q.roll, q.yaw].map(f64::to_bits),
+                "draw {}",
+                p.trial
+            );
+            same += 1;
+        }
     }
-    assert!(plain.placements[0].assets.is_none());
+    assert!(same > 0, "no draw kept both with and without a goal");
+    assert!(plain.placements.iter().all(|q| q.assets.is_none()));
 }
