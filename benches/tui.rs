@@ -230,6 +230,7 @@ fn main() {
             .collect(),
         rect: Some([[0.38, 0.56], [-0.01, 0.11]]),
         teacher: (10, 10),
+        teacher_rollouts: (21, 50),
         rejected: 3,
     };
     let setup = GeneraliseSetup::default();

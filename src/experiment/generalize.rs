@@ -23,10 +23,12 @@
 //! `tree.child(2)`.
 //!
 //! 1. **iLQG** (`mp-ilqg`: plan cost, PD warm start) per training placement, in parallel,
-//!    until its noise-free rollout succeeds or `max_iterations` ran. Its data: the final
-//!    controller's noise-free rollout states, plus `gps.samples` noisy rollouts of the final
-//!    controller (the GPS supervised step's samples), each state labelled with the
-//!    controller's mean action there ([`BcRollout::from_policy`]).
+//!    until its noise-free rollout succeeds or `max_iterations` ran. Its data
+//!    ([`DataConfig`], the task's `[nn.data]`): the final controller's noise-free rollout
+//!    states, plus `data.rollouts` rollouts of it with its exploration noise scaled by
+//!    `data.noise_scale` (default 5 at 1: the GPS supervised step's samples; a smaller
+//!    scale, DART's, is measured on [`DataConfig`]), each state labelled with the
+//!    controller's mean action there ([`BcRollout::from_teacher`]).
 //! 2. **Pre-training** (auxiliary data, the paper's): the same on `pretrain` extra random
 //!    placements drawn from an independent stream, unrelated to the split, each with a
 //!    random goal in free space above the fixed part ([`GoalBox`], drawn after its start),
@@ -77,7 +79,9 @@ use serde::{Deserialize, Serialize};
 use super::{ExperimentError, TrialContext, plan_trial, train_until_success};
 use crate::control::{LinearGaussian, Noise, Policy};
 use crate::gps::{Method, TrainError, Trainer, trial_cell};
-use crate::nn::{BcConfig, BcData, BcRollout, Net, NetConfig, NetDType, NetKind, train_bc};
+use crate::nn::{
+    BcConfig, BcData, BcRollout, DataConfig, Net, NetConfig, NetDType, NetKind, train_bc,
+};
 use crate::plan::Plan;
 use crate::scene::TrialGeometry;
 use crate::seed::{Purpose, SeedTree};
@@ -403,6 +407,9 @@ pub struct GeneralizeOptions {
     pub half_width_m: f64,
     /// Cloning settings (pre-training and fine-tuning alike).
     pub bc: BcConfig,
+    /// How the cloning data is drawn from each teacher (the task's `[nn.data]`).
+    #[serde(default)]
+    pub data: DataConfig,
     /// The architecture of every network run; its `kind` is replaced by each of `policies`.
     #[serde(default)]
     pub net: NetConfig,
@@ -450,6 +457,7 @@ impl Default for GeneralizeOptions {
             pretrain_goals: default_goal_box(),
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
+            data: DataConfig::default(),
             net: NetConfig::default(),
             dagger: 0,
             dagger_rollouts: 3,
@@ -489,6 +497,12 @@ pub struct PlacementResult {
     /// failed teacher has nothing right to copy there). None for test placements.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub teacher_success: Option<bool>,
+    /// Training placements: how many of its teacher's noisy cloning rollouts succeeded, out
+    /// of how many (how robust the teacher is: a student drifts like a noisy rollout, and
+    /// cannot be expected to succeed where its teacher's own noisy rollouts fail). None for
+    /// test placements.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_rollouts: Option<SplitCount>,
 }
 
 /// One policy's results (issue 7's JSON document).
@@ -538,6 +552,9 @@ pub struct GeneralizeReport {
     pub rejected: u64,
     /// Training placements whose iLQG teacher succeeded.
     pub teacher: SplitCount,
+    /// The noisy cloning rollouts of those teachers that succeeded, out of all of them.
+    #[serde(default = "no_count")]
+    pub teacher_rollouts: SplitCount,
     /// Per policy, in the order asked for.
     pub results: Vec<PolicyReport>,
     /// Where the time went (not compared between runs).
@@ -561,7 +578,23 @@ pub struct GeneralizeProgress {
 /// The states of some rollouts: per rollout, per step, the state vector.
 type RolloutStates = Vec<Vec<Vec<f64>>>;
 
-type Teacher = (bool, RolloutStates, Trainer);
+type Teacher = (TeacherOutcome, RolloutStates, Trainer);
+
+/// How a teacher fared: its noise-free rollout, and its noisy cloning rollouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TeacherOutcome {
+    /// Its noise-free rollout succeeded.
+    pub success: bool,
+    /// Of its noisy cloning rollouts, how many succeeded.
+    pub rollouts: SplitCount,
+}
+
+fn no_count() -> SplitCount {
+    SplitCount {
+        successes: 0,
+        total: 0,
+    }
+}
 
 /// A training error of placement `p`, named as the experiment reports it.
 fn placement_err(ctx: &TrialContext<'_>, p: &Placement, source: TrainError) -> ExperimentError {
@@ -593,12 +626,13 @@ fn placement_cell(
     .map_err(|e| placement_err(ctx, p, e))
 }
 
-/// iLQG from one placement and its cloning data (one noise-free and `samples` noisy
+/// iLQG from one placement and its cloning data (one noise-free and `data.rollouts` noisy
 /// rollouts of the final controller, labelled with its mean actions). Returns the teacher's
 /// success too.
 fn teacher_data(
     ctx: &TrialContext<'_>,
     p: &Placement,
+    data: &DataConfig,
     cancel: &AtomicBool,
 ) -> Result<Teacher, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
@@ -622,19 +656,21 @@ fn teacher_data(
     if cancel.load(Ordering::Relaxed) {
         return Err(ExperimentError::Cancelled);
     }
-    let (success, states) = teacher_states(ctx, p, &trainer, &[1 << 40])?;
-    Ok((success, states, trainer))
+    let (outcome, states) = teacher_states(ctx, p, &trainer, &[1 << 40], data)?;
+    Ok((outcome, states, trainer))
 }
 
 /// The cloning data of `trainer`'s current controller from placement `p`: the states of its
-/// noise-free rollout and of `gps.samples` noisy ones (noise paths `[trial, path.., s]`,
+/// noise-free rollout and of `data.rollouts` noisy ones, their noise scaled by
+/// `data.noise_scale` (noise paths `[trial, path.., s]`,
 /// disjoint from the training iterations' `[trial, it, s]`, it < 2^32), and its success.
 fn teacher_states(
     ctx: &TrialContext<'_>,
     p: &Placement,
     trainer: &Trainer,
     path: &[u64],
-) -> Result<(bool, RolloutStates), ExperimentError> {
+    data: &DataConfig,
+) -> Result<(TeacherOutcome, RolloutStates), ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let eval = match trainer.last_eval.clone() {
         Some(e) => e,
@@ -642,12 +678,14 @@ fn teacher_states(
     };
     let t = eval.t;
     let du = eval.du;
-    let noises: Vec<Noise> = (0..ctx.gps.samples as u64)
+    let noises: Vec<Noise> = (0..data.rollouts as u64)
         .map(|s| {
             let mut at = vec![p.trial];
             at.extend_from_slice(path);
             at.push(s);
-            Noise::draw(&p.tree, &at, t, du, 2.0)
+            let mut n = Noise::draw(&p.tree, &at, t, du, 2.0);
+            n.data.iter_mut().for_each(|v| *v *= data.noise_scale);
+            n
         })
         .collect();
     let noisy = rollouts(trainer.cell(), trainer.controller(), &noises, t)
@@ -656,7 +694,14 @@ fn teacher_states(
         .chain(noisy.iter())
         .map(|r| (0..r.t).map(|s| r.x_row(s).to_vec()).collect())
         .collect();
-    Ok((eval.success, states))
+    let outcome = TeacherOutcome {
+        success: eval.success,
+        rollouts: SplitCount {
+            successes: noisy.iter().filter(|r| r.success).count() as u64,
+            total: noisy.len() as u64,
+        },
+    };
+    Ok((outcome, states))
 }
 
 /// Relative step of the central differences of [`linearise`]: `h_j = LINEARISE_STEP (1 +
@@ -740,23 +785,29 @@ fn par_map_counted<T: Sync, R: Send>(
     })
 }
 
-/// Collect the cloning data of `placements` (iLQG in parallel), telling `tick` how many
-/// teachers are done as each finishes.
-fn collect(
+/// The cloning data of `placements` (step 1 of the run, and of pre-training): iLQG from each,
+/// in parallel, then the states of its final controller's rollouts drawn as `cfg` says,
+/// labelled with its mean actions and precisions ([`BcRollout::from_teacher`]); rollouts in
+/// placement order, the noise-free one first, each placement with its own reference (index
+/// = its position). Also each teacher's success and the trained teachers. `tick` is told
+/// how many teachers are done as each finishes.
+pub fn cloning_data(
     ctx: &TrialContext<'_>,
     placements: &[Placement],
     layout: StateLayout,
+    cfg: &DataConfig,
     cancel: &AtomicBool,
     tick: &mut dyn FnMut(u64),
-) -> Result<(BcData, Vec<bool>, Vec<Trainer>), ExperimentError> {
-    let per: Vec<Teacher> = par_map_counted(placements, |p| teacher_data(ctx, p, cancel), tick)
-        .into_iter()
-        .collect::<Result<_, _>>()?;
+) -> Result<(BcData, Vec<TeacherOutcome>, Vec<Trainer>), ExperimentError> {
+    let per: Vec<Teacher> =
+        par_map_counted(placements, |p| teacher_data(ctx, p, cfg, cancel), tick)
+            .into_iter()
+            .collect::<Result<_, _>>()?;
     let mut data = BcData::new(layout);
     let mut ok = Vec::with_capacity(per.len());
     let mut teachers = Vec::with_capacity(per.len());
-    for (p, (success, states, trainer)) in placements.iter().zip(per) {
-        ok.push(success);
+    for (p, (outcome, states, trainer)) in placements.iter().zip(per) {
+        ok.push(outcome);
         let r = data.add_reference(p.plan.reference.ee.clone());
         for s in states {
             data.rollouts
@@ -900,7 +951,7 @@ pub fn generalize(
         message: format!("iLQG on {} training placements", opts.train),
     });
     let (train_data, teacher_success, teachers) =
-        collect(ctx, train_p, layout, cancel, &mut |done| {
+        cloning_data(ctx, train_p, layout, &opts.data, cancel, &mut |done| {
             progress(GeneralizeProgress {
                 phase: "ilqg",
                 done,
@@ -909,12 +960,19 @@ pub fn generalize(
             })
         })?;
     timings.ilqg_s = t0.elapsed().as_secs_f64();
-    let teacher_ok = teacher_success.iter().filter(|&&s| s).count() as u64;
+    let teacher_ok = teacher_success.iter().filter(|o| o.success).count() as u64;
+    let teacher_rollouts = SplitCount {
+        successes: teacher_success.iter().map(|o| o.rollouts.successes).sum(),
+        total: teacher_success.iter().map(|o| o.rollouts.total).sum(),
+    };
     progress(GeneralizeProgress {
         phase: "ilqg",
         done: opts.train as u64,
         total: opts.train as u64,
-        message: format!("iLQG succeeded on {teacher_ok}/{}", opts.train),
+        message: format!(
+            "iLQG succeeded on {teacher_ok}/{}; their noisy rollouts on {}/{}",
+            opts.train, teacher_rollouts.successes, teacher_rollouts.total
+        ),
     });
 
     let t0 = Instant::now();
@@ -926,17 +984,24 @@ pub fn generalize(
             message: format!("iLQG on {} auxiliary placements", opts.pretrain),
         });
         Some(
-            collect(ctx, &aux.placements, layout, cancel, &mut |done| {
-                progress(GeneralizeProgress {
-                    phase: "pretrain",
-                    done,
-                    total: opts.pretrain as u64,
-                    message: format!(
-                        "iLQG: {done} of {} auxiliary placements done",
-                        opts.pretrain
-                    ),
-                })
-            })?
+            cloning_data(
+                ctx,
+                &aux.placements,
+                layout,
+                &opts.data,
+                cancel,
+                &mut |done| {
+                    progress(GeneralizeProgress {
+                        phase: "pretrain",
+                        done,
+                        total: opts.pretrain as u64,
+                        message: format!(
+                            "iLQG: {done} of {} auxiliary placements done",
+                            opts.pretrain
+                        ),
+                    })
+                },
+            )?
             .0,
         )
     } else {
@@ -1127,6 +1192,7 @@ pub fn generalize(
             successes: teacher_ok,
             total: opts.train as u64,
         },
+        teacher_rollouts,
         results,
         timings,
     })
@@ -1175,7 +1241,7 @@ fn gps_rounds(
                 train_p.len()
             ),
         });
-        let per: Vec<(bool, RolloutStates)> = train_p
+        let per: Vec<(TeacherOutcome, RolloutStates)> = train_p
             .par_iter()
             .zip(trainers.par_iter_mut())
             .map(|(p, trainer)| {
@@ -1205,13 +1271,13 @@ fn gps_rounds(
                     )) => *trainer = before,
                     Err(e) => return Err(err(e)),
                 }
-                teacher_states(ctx, p, trainer, &[3 << 40, round])
+                teacher_states(ctx, p, trainer, &[3 << 40, round], &opts.data)
             })
             .collect::<Result<_, _>>()?;
         let mut data = BcData::new(layout);
         let mut ok = 0;
-        for ((p, (success, states)), trainer) in train_p.iter().zip(per).zip(trainers.iter()) {
-            ok += u64::from(success);
+        for ((p, (outcome, states)), trainer) in train_p.iter().zip(per).zip(trainers.iter()) {
+            ok += u64::from(outcome.success);
             let r = data.add_reference(p.plan.reference.ee.clone());
             for st in states {
                 data.rollouts
@@ -1239,14 +1305,14 @@ fn gps_rounds(
     Ok(())
 }
 
-/// One noise-free rollout of `net` from `p` with its plan as the input; `teacher` is the
-/// success of its iLQG teacher for a training placement, None for a test placement.
+/// One noise-free rollout of `net` from `p` with its plan as the input; `teacher` is how
+/// its iLQG teacher fared for a training placement, None for a test placement.
 fn evaluate(
     ctx: &TrialContext<'_>,
     net: &Net,
     p: &Placement,
     sim_cfg: &SimConfig,
-    teacher: Option<bool>,
+    teacher: Option<TeacherOutcome>,
 ) -> Result<PlacementResult, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
@@ -1266,7 +1332,8 @@ fn evaluate(
         },
         success: r.success,
         final_distance_mm: r.final_distance_mm,
-        teacher_success: teacher,
+        teacher_success: teacher.map(|o| o.success),
+        teacher_rollouts: teacher.map(|o| o.rollouts),
     })
 }
 
@@ -1276,6 +1343,15 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         "Table III: generalisation on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
         report.task, report.teacher.successes, report.teacher.total, report.rejected
     );
+    let tr = report.teacher_rollouts;
+    if tr.total > 0 {
+        out.push_str(&format!(
+            "The teachers' noisy cloning rollouts succeeded {}/{} ({:.2}): a network drifting like them cannot be expected to do better\n",
+            tr.successes,
+            tr.total,
+            tr.successes as f64 / tr.total as f64
+        ));
+    }
     out.push_str(&format!(
         "{:<10} {:>14} {:>14} {:>14}\n",
         "policy", "train", "test", "overall"

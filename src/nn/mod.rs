@@ -156,14 +156,82 @@ pub const MAX_WIDTH: usize = 4096;
 
 /// The network stage's settings of a task file: the `[nn]` table holds the [`NetConfig`]
 /// fields (its `kind` is only the default: `--policy` chooses the network run), and an
-/// optional `[nn.bc]` sub-table the [`BcConfig`] fields. Unknown fields are errors naming
-/// them.
+/// optional `[nn.bc]` sub-table the [`BcConfig`] fields, its optional `[nn.data]` sub-table
+/// the [`DataConfig`] fields. Unknown fields are errors naming them.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct NnSettings {
     /// The architecture.
     pub net: NetConfig,
     /// Behavioural cloning.
     pub bc: BcConfig,
+    /// How the cloning data is drawn from each teacher.
+    pub data: DataConfig,
+}
+
+/// How the cloning data is drawn from each trained iLQG teacher (serde, to nest as
+/// `[nn.data]` in a task file): its noise-free rollout and `rollouts` more with its
+/// exploration noise scaled by `noise_scale`, every state labelled with the teacher's mean
+/// action.
+///
+/// The scale is DART's knob (Laskey et al. 2017: inject noise of the size of the student's
+/// own drift, so the data shows the teacher correcting the errors the student will make).
+/// The exploration covariance iLQG ends with is what it explored with, and at that size the
+/// teachers hardly ever succeed: on peg, seed 0, 1 of the 50 noisy rollouts of the 10
+/// teachers reached the fit (they stop on the rim); at 0.3 of it, 24 of 50; at 0.1, 32 of
+/// 50. Measured effect on the attention network (`fitbench experiment generalize`, seed 0):
+///
+/// | task, set-up | 1.0 (default) | 0.3 | 0.3, 10 rollouts | 0.1 |
+/// |---|---|---|---|---|
+/// | peg, no pre-training, train | 2/10 | 5/10 | 6/10 | 2/10 |
+/// | peg, pre-training 16, train | 4/10 | 3/10 | 4/10 (test 2/20) | |
+/// | u_shape seed 0, train / test | 0/10, 2/20 | 0/10, 2/20 | | |
+/// | u_shape seed 1, train / test | 3/10, 3/20 | 0/10, 3/20 | | |
+///
+/// Within the run-to-run spread once pre-training is on, so the default stays the
+/// reference's (the teacher's own samples, scale 1). At 0.1 the network fits its data far
+/// better (validation 0.010 against 0.097) and still fails: the states hardly leave the
+/// noise-free trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DataConfig {
+    /// Noisy rollouts per teacher, besides its noise-free one. Default 5 (an iLQG
+    /// iteration's samples).
+    pub rollouts: usize,
+    /// Scale of the teacher's exploration noise in those rollouts (1 = its covariance as
+    /// iLQG left it, the default; 0 = repeats of the noise-free rollout).
+    pub noise_scale: f64,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        DataConfig {
+            rollouts: 5,
+            noise_scale: 1.0,
+        }
+    }
+}
+
+impl DataConfig {
+    /// Check the ranges (rollouts at most 1000, the scale finite and >= 0).
+    pub fn validate(&self) -> Result<(), NnError> {
+        if self.rollouts > 1000 {
+            return Err(NnError::Config {
+                field: "nn.data.rollouts".into(),
+                value: self.rollouts.to_string(),
+                why: "at most 1000 noisy rollouts per teacher (e.g. 5)".into(),
+            });
+        }
+        if !(self.noise_scale.is_finite() && self.noise_scale >= 0.0) {
+            return Err(NnError::Config {
+                field: "nn.data.noise_scale".into(),
+                value: self.noise_scale.to_string(),
+                why: "must be finite and >= 0 (0 = noise-free repeats, 1 = the teacher's own \
+                      exploration; e.g. 0.3)"
+                    .into(),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl NnSettings {
@@ -182,11 +250,16 @@ impl NnSettings {
             None => BcConfig::default(),
             Some(v) => BcConfig::deserialize(v).map_err(|e| bad("nn.bc", e))?,
         };
+        let data = match net_table.remove("data") {
+            None => DataConfig::default(),
+            Some(v) => DataConfig::deserialize(v).map_err(|e| bad("nn.data", e))?,
+        };
         let net =
             NetConfig::deserialize(toml::Value::Table(net_table)).map_err(|e| bad("nn", e))?;
         net.validate()?;
         bc.validate()?;
-        Ok(NnSettings { net, bc })
+        data.validate()?;
+        Ok(NnSettings { net, bc, data })
     }
 }
 

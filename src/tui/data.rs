@@ -354,6 +354,9 @@ pub struct GeneraliseData {
     pub rect: Option<[[f64; 2]; 2]>,
     /// Training placements whose iLQG teacher succeeded, and how many there are.
     pub teacher: (u64, u64),
+    /// The teachers' noisy cloning rollouts that succeeded, and how many there are (0, 0:
+    /// not reported).
+    pub teacher_rollouts: (u64, u64),
     /// Draws the planner rejected.
     pub rejected: u64,
 }
@@ -397,6 +400,7 @@ impl GeneraliseData {
                 .collect(),
             rect: Some([r.rect.x, r.rect.y]),
             teacher: (r.teacher.successes, r.teacher.total),
+            teacher_rollouts: (r.teacher_rollouts.successes, r.teacher_rollouts.total),
             rejected: r.rejected,
         }
     }

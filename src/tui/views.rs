@@ -1343,8 +1343,12 @@ fn render_generalise_run(
             ]));
             match data {
                 Some(d) => {
+                    let noisy = match d.teacher_rollouts {
+                        (_, 0) => String::new(),
+                        (s, n) => format!(" (their noisy rollouts {s}/{n})"),
+                    };
                     lines.push(Line::raw(format!(
-                        "latest run: iLQG teachers {}/{}, {} draws rejected",
+                        "latest run: iLQG teachers {}/{}{noisy}, {} draws rejected",
                         d.teacher.0, d.teacher.1, d.rejected
                     )));
                 }

@@ -1941,6 +1941,7 @@ fn run_generalize(
     let opts = GeneralizeOptions {
         net: nn.net,
         bc: nn.bc,
+        data: nn.data,
         train: train as usize,
         test: test as usize,
         policies,

@@ -144,6 +144,13 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         assert!(p0.get(k).is_some(), "{k} in {p0}");
     }
     assert_eq!(p0["split"], "train");
+    // The teacher's noisy cloning rollouts are counted: 5 (the default) for the one
+    // training placement, none for the test placement.
+    assert_eq!(r.teacher_rollouts.total, 5);
+    for pr in &r.results {
+        assert_eq!(pr.placements[0].teacher_rollouts, Some(r.teacher_rollouts));
+        assert_eq!(pr.placements[1].teacher_rollouts, None);
+    }
 }
 
 #[test]
@@ -317,4 +324,67 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     }
     assert!(same > 0, "no draw kept both with and without a goal");
     assert!(plain.placements.iter().all(|q| q.assets.is_none()));
+}
+
+#[test]
+fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise() {
+    use fitbench::experiment::generalize::cloning_data;
+    use fitbench::nn::DataConfig;
+    use fitbench::sim::StateLayout;
+    let task = LoadedTask::load("peg").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let plan_cfg = PlanConfig::from_task(&task).unwrap();
+    let gps = GpsConfig {
+        samples: 2,
+        ..GpsConfig::default()
+    };
+    let ctx = TrialContext {
+        assets: &assets,
+        spec: &task.spec,
+        plan_cfg: &plan_cfg,
+        gps: &gps,
+        max_iterations: 1,
+    };
+    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let placements = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(5))
+        .unwrap()
+        .placements;
+    let layout = StateLayout::new(assets.robot.dof());
+    let cancel = AtomicBool::new(false);
+    let data = |rollouts: usize, noise_scale: f64| {
+        let cfg = DataConfig {
+            rollouts,
+            noise_scale,
+        };
+        cloning_data(&ctx, &placements, layout, &cfg, &cancel, &mut |_| {})
+            .unwrap()
+            .0
+    };
+    // Noise scaled to 0: every rollout repeats the noise-free one, bit for bit.
+    let still = data(2, 0.0);
+    assert_eq!(still.rollouts.len(), 3, "the noise-free rollout and 2 more");
+    assert_eq!(still.references.len(), 1);
+    for r in &still.rollouts[1..] {
+        assert_eq!(r.x, still.rollouts[0].x);
+        assert_eq!(r.u, still.rollouts[0].u);
+    }
+    // The same noise paths at half and at full scale: after one control period the joint
+    // velocities have moved by the torque noise times the inverse inertia, so half the
+    // noise moves them half as far (to within the nonlinearity of one 50 ms period;
+    // measured 0.50007 and 0.49999).
+    let qd = layout.qd()..layout.qd() + layout.dof;
+    let dev = |d: &fitbench::nn::BcData, s: usize| -> f64 {
+        let (a, b) = (&d.rollouts[0].x[1], &d.rollouts[s].x[1]);
+        qd.clone()
+            .map(|j| (a[j] - b[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let (half, full) = (data(2, 0.5), data(2, 1.0));
+    assert_eq!(half.rollouts[0].x, full.rollouts[0].x, "the same teacher");
+    for s in 1..3 {
+        let ratio = dev(&half, s) / dev(&full, s);
+        assert!(dev(&full, s) > 1e-4, "rollout {s}: the noise moves the arm");
+        assert!((0.45..0.55).contains(&ratio), "rollout {s}: ratio {ratio}");
+    }
 }

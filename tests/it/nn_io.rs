@@ -178,8 +178,12 @@ fn a_task_files_nn_table_sets_the_architecture_and_the_cloning() {
         fitbench::nn::NnSettings::from_task(&spec).unwrap(),
         fitbench::nn::NnSettings::default()
     );
-    spec.nn =
-        Some(toml::from_str("action_hidden = [256, 64]\nk = 3\n[bc]\nmax_epochs = 7\n").unwrap());
+    spec.nn = Some(
+        toml::from_str(
+            "action_hidden = [256, 64]\nk = 3\n[bc]\nmax_epochs = 7\n[data]\nrollouts = 9\n",
+        )
+        .unwrap(),
+    );
     let s = fitbench::nn::NnSettings::from_task(&spec).unwrap();
     assert_eq!(s.net.action_hidden, [256, 64]);
     assert_eq!(s.net.k, 3);
@@ -188,11 +192,18 @@ fn a_task_files_nn_table_sets_the_architecture_and_the_cloning() {
         fitbench::nn::NetConfig::default().attention_hidden
     );
     assert_eq!(s.bc.max_epochs, 7);
+    assert_eq!(s.data.rollouts, 9);
+    assert_eq!(
+        s.data.noise_scale,
+        fitbench::nn::DataConfig::default().noise_scale
+    );
     // A misspelt field, in either table, is an error naming it; so is a value out of range.
     for (text, word) in [
         ("action_hiden = [8]\n", "action_hiden"),
         ("[bc]\nmax_epoch = 7\n", "max_epoch"),
         ("k = 99\n", "nn.k"),
+        ("[data]\nnoise = 0.1\n", "noise"),
+        ("[data]\nnoise_scale = -0.1\n", "nn.data.noise_scale"),
     ] {
         spec.nn = Some(toml::from_str(text).unwrap());
         let e = fitbench::nn::NnSettings::from_task(&spec)

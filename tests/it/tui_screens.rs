@@ -351,6 +351,10 @@ fn generalise_report() -> GeneralizeReport {
                     // The teacher of training placement 3 failed (the attention network fails
                     // there too).
                     teacher_success: (i < 10).then_some(i != 3),
+                    teacher_rollouts: (i < 10).then_some(SplitCount {
+                        successes: if i == 3 { 0 } else { 2 },
+                        total: 5,
+                    }),
                 }
             })
             .collect()
@@ -380,6 +384,10 @@ fn generalise_report() -> GeneralizeReport {
         teacher: SplitCount {
             successes: 9,
             total: 10,
+        },
+        teacher_rollouts: SplitCount {
+            successes: 18,
+            total: 50,
         },
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
         timings: GeneralizeTimings::default(),
@@ -419,7 +427,10 @@ fn generalise_view_with_constructed_results() {
         assert!(s.contains("□"), "{s}");
         // The teachers' line (wrapped at either width).
         assert!(
-            s.contains("iLQG teachers") && s.contains("9/10, 4 draws"),
+            s.contains("iLQG teachers")
+                && s.contains("9/10")
+                && s.contains("noisy")
+                && s.contains("18/50"),
             "{s}"
         );
         insta::assert_snapshot!(format!("generalise_{w}x{h}"), s);
