@@ -43,7 +43,13 @@
 //!    one supervised step; off by default, `set dagger N` in the workbench): `dagger` rounds in which the network drives `dagger_rollouts`
 //!    rollouts from every training placement (one noise-free, the others with the teacher's
 //!    exploration noise), every state it visits is labelled with its teacher's mean action
-//!    K_t x + k_t, added to the data, and the network fine-tuned on all of it. Cloning alone
+//!    K_t x + k_t, added to the data, and the network fine-tuned on all of it. A rollout is
+//!    relabelled only up to where it leaves the teacher's trust region (its points more
+//!    than `dagger_radius_mm`, default 5, from the teacher's noise-free rollout at that
+//!    step, [`trusted_prefix`]): farther off, the linear teacher's label extrapolates (an
+//!    unbounded first version flew an arm to 144 mm on peg). Measured on peg, seed 0, no
+//!    pre-training, 2 rounds: 1/10 and 0/20, no arm flying off, against 2/10 on the
+//!    training placements without the rounds. Cloning alone
 //!    only sees the teachers' states; a network that drifts a few millimetres off them meets
 //!    states it never saw and the error compounds, which is what the paper's network avoids
 //!    with its full GPS loop. Streams `tree.child(5).child(net).child(round)`; noise paths
@@ -417,13 +423,21 @@ pub struct GeneralizeOptions {
     /// supervised step). Default 0: on u_shape, seed 0, 3 rounds took 224 s and moved the
     /// attention network from 4/30 to 6/30 successes, within the run-to-run spread; on peg,
     /// seed 0, they took it from 3/30 to 0/30, with some arms flying off, since far from its
-    /// own trajectory a time-varying linear teacher's label extrapolates rather than corrects.
+    /// own trajectory a time-varying linear teacher's label extrapolates rather than corrects
+    /// (both before the trust region of `dagger_radius_mm`).
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per training placement and round: one noise-free, the rest
     /// with the teacher's exploration noise. Default 3.
     #[serde(default)]
     pub dagger_rollouts: usize,
+    /// The teacher's trust region in those rounds (mm): a network rollout is relabelled only
+    /// up to its first step whose end-effector points are farther than this from the
+    /// teacher's noise-free rollout at that step, since a time-varying linear teacher's
+    /// label is its linearisation's, right only near its own trajectory (unbounded, peg
+    /// seed 0 flew an arm to 144 mm). 0 relabels every state. Default 5.
+    #[serde(default = "default_dagger_radius")]
+    pub dagger_radius_mm: f64,
     /// Guided-policy-search rounds after cloning (see the module docs; 0 = the paper's
     /// single supervised step): each training placement's iLQG takes one step whose cost
     /// adds the network term (the network linearised along the teacher's trajectory), then
@@ -436,6 +450,10 @@ pub struct GeneralizeOptions {
     /// reference BADMM's initial `pol_wt`).
     #[serde(default = "default_gps_weight")]
     pub gps_weight: f64,
+}
+
+fn default_dagger_radius() -> f64 {
+    5.0
 }
 
 fn default_gps_weight() -> f64 {
@@ -461,6 +479,7 @@ impl Default for GeneralizeOptions {
             net: NetConfig::default(),
             dagger: 0,
             dagger_rollouts: 3,
+            dagger_radius_mm: default_dagger_radius(),
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
         }
@@ -839,7 +858,9 @@ impl Policy for NoisyNet<'_> {
 }
 
 /// The states `net` visits from training placement `p` (index `i`) in DAgger round `round`:
-/// `rollouts` rollouts, the first noise-free.
+/// `rollouts` rollouts, the first noise-free, each cut at its first step whose end-effector
+/// points are more than `radius_mm` from the teacher's noise-free rollout at that step
+/// (0 = not cut; an empty rollout is dropped).
 #[allow(clippy::too_many_arguments)]
 fn net_states(
     ctx: &TrialContext<'_>,
@@ -849,6 +870,7 @@ fn net_states(
     sim_cfg: &SimConfig,
     round: usize,
     n_rollouts: usize,
+    radius_mm: f64,
 ) -> Result<Vec<Vec<Vec<f64>>>, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
@@ -862,6 +884,10 @@ fn net_states(
         teacher,
     };
     let t = p.plan.reference.q.len();
+    let layout = cell.layout();
+    let own = rollout(&cell, teacher, &Noise::zeros(t, du), t)
+        .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+    let own: Vec<Vec<f64>> = (0..own.t).map(|s| own.x_row(s).to_vec()).collect();
     let mut out = Vec::with_capacity(n_rollouts);
     for s in 0..n_rollouts as u64 {
         let r = if s == 0 {
@@ -872,9 +898,42 @@ fn net_states(
             rollout(&cell, &noisy, &noise, t)
         }
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;
-        out.push((0..r.t).map(|s| r.x_row(s).to_vec()).collect());
+        let states: Vec<Vec<f64>> = (0..r.t).map(|s| r.x_row(s).to_vec()).collect();
+        let n = trusted_prefix(layout, &states, &own, radius_mm);
+        if n > 0 {
+            out.push(states[..n].to_vec());
+        }
     }
     Ok(out)
+}
+
+/// How many leading steps of `states` stay within `radius_mm` of `teacher` (one state per
+/// step, both in `layout`): the steps before the first one at which any of the three
+/// end-effector points is farther than `radius_mm` from the teacher's at the same step, at
+/// most the shorter length. `radius_mm <= 0` keeps every step both have.
+pub fn trusted_prefix(
+    layout: StateLayout,
+    states: &[Vec<f64>],
+    teacher: &[Vec<f64>],
+    radius_mm: f64,
+) -> usize {
+    let o = layout.points();
+    let apart_mm = |a: &[f64], b: &[f64]| -> f64 {
+        (0..3)
+            .map(|k| {
+                (0..3)
+                    .map(|c| (a[o + 3 * k + c] - b[o + 3 * k + c]).powi(2))
+                    .sum::<f64>()
+            })
+            .fold(0.0f64, f64::max)
+            .sqrt()
+            * 1e3
+    };
+    states
+        .iter()
+        .zip(teacher)
+        .take_while(|(a, b)| radius_mm <= 0.0 || apart_mm(a, b) <= radius_mm)
+        .count()
 }
 
 fn nn_err(e: crate::nn::NnError) -> ExperimentError {
@@ -1111,6 +1170,7 @@ pub fn generalize(
                         &sim_cfg,
                         round,
                         opts.dagger_rollouts.max(1),
+                        opts.dagger_radius_mm,
                     )
                 })
                 .collect::<Result<_, _>>()?;

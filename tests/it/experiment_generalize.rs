@@ -388,3 +388,36 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
         assert!((0.45..0.55).contains(&ratio), "rollout {s}: ratio {ratio}");
     }
 }
+
+#[test]
+fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_region() {
+    use fitbench::experiment::generalize::trusted_prefix;
+    use fitbench::sim::StateLayout;
+    let layout = StateLayout::new(7);
+    let o = layout.points();
+    // The teacher's points at rest; the student's second point drifts 1 mm a step along y
+    // and its third 0.5 mm a step along z (the largest of the three distances counts).
+    let teacher: Vec<Vec<f64>> = (0..10).map(|_| vec![0.1; layout.dx()]).collect();
+    let student: Vec<Vec<f64>> = (0..10)
+        .map(|s| {
+            let mut x = vec![0.1; layout.dx()];
+            x[o + 4] += 1e-3 * s as f64;
+            x[o + 8] += 0.5e-3 * s as f64;
+            x
+        })
+        .collect();
+    // Step s is s mm off: steps 0..=4 are within 4.9 mm, 0..=5 within 5.5 mm.
+    assert_eq!(trusted_prefix(layout, &student, &teacher, 4.9), 5);
+    assert_eq!(trusted_prefix(layout, &student, &teacher, 5.5), 6);
+    assert_eq!(trusted_prefix(layout, &student, &teacher, 0.5), 1);
+    // Radius 0 keeps every step both have; a shorter teacher bounds the prefix.
+    assert_eq!(trusted_prefix(layout, &student, &teacher, 0.0), 10);
+    assert_eq!(trusted_prefix(layout, &student, &teacher[..4], 100.0), 4);
+    // q and qd do not count: a student whose joints differ but whose points agree is kept.
+    let mut far_joints = teacher.clone();
+    for x in &mut far_joints {
+        x[0] += 1.0;
+        x[layout.qd()] -= 2.0;
+    }
+    assert_eq!(trusted_prefix(layout, &far_joints, &teacher, 0.1), 10);
+}
