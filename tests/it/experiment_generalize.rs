@@ -15,22 +15,47 @@ use fitbench::scene::load_assets;
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 
+/// A built-in task with its models and planner settings, and `samples` rollouts per iLQG
+/// iteration: what a [`TrialContext`] borrows.
+struct Fixture {
+    task: LoadedTask,
+    assets: fitbench::scene::TaskAssets,
+    plan_cfg: PlanConfig,
+    gps: GpsConfig,
+}
+
+impl Fixture {
+    fn new(name: &str, samples: usize) -> Fixture {
+        let task = LoadedTask::load(name).unwrap();
+        let assets = load_assets(&task).unwrap();
+        let plan_cfg = PlanConfig::from_task(&task).unwrap();
+        Fixture {
+            task,
+            assets,
+            plan_cfg,
+            gps: GpsConfig {
+                samples,
+                ..GpsConfig::default()
+            },
+        }
+    }
+
+    /// The context of trials of at most one iLQG iteration.
+    fn ctx(&self) -> TrialContext<'_> {
+        TrialContext {
+            assets: &self.assets,
+            spec: &self.task.spec,
+            plan_cfg: &self.plan_cfg,
+            gps: &self.gps,
+            max_iterations: 1,
+        }
+    }
+}
+
 #[test]
 fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them() {
-    let task = LoadedTask::load("u_shape").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let plan_cfg = PlanConfig::from_task(&task).unwrap();
-    let gps = GpsConfig {
-        samples: 2,
-        ..GpsConfig::default()
-    };
-    let ctx = TrialContext {
-        assets: &assets,
-        spec: &task.spec,
-        plan_cfg: &plan_cfg,
-        gps: &gps,
-        max_iterations: 1,
-    };
+    let fx = Fixture::new("u_shape", 2);
+    let (task, ctx) = (&fx.task, fx.ctx());
     let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
     let hard = task.spec.starts["hard"].pose.xyz;
     assert_eq!(rect.z, hard[2], "z on the table: the hard start's");
@@ -247,17 +272,8 @@ fn linearising_a_policy_gives_its_action_and_its_jacobian() {
 #[test]
 fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     use fitbench::experiment::generalize::DEFAULT_GOAL_BOX;
-    let task = LoadedTask::load("peg").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let plan_cfg = PlanConfig::from_task(&task).unwrap();
-    let gps = GpsConfig::default();
-    let ctx = TrialContext {
-        assets: &assets,
-        spec: &task.spec,
-        plan_cfg: &plan_cfg,
-        gps: &gps,
-        max_iterations: 1,
-    };
+    let fx = Fixture::new("peg", GpsConfig::default().samples);
+    let (task, ctx) = (&fx.task, fx.ctx());
     let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
     let tree = SeedTree::new(21);
     let b = DEFAULT_GOAL_BOX;
@@ -331,25 +347,13 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
     use fitbench::sim::StateLayout;
-    let task = LoadedTask::load("peg").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let plan_cfg = PlanConfig::from_task(&task).unwrap();
-    let gps = GpsConfig {
-        samples: 2,
-        ..GpsConfig::default()
-    };
-    let ctx = TrialContext {
-        assets: &assets,
-        spec: &task.spec,
-        plan_cfg: &plan_cfg,
-        gps: &gps,
-        max_iterations: 1,
-    };
+    let fx = Fixture::new("peg", 2);
+    let (task, ctx) = (&fx.task, fx.ctx());
     let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
     let placements = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(5))
         .unwrap()
         .placements;
-    let layout = StateLayout::new(assets.robot.dof());
+    let layout = StateLayout::new(fx.assets.robot.dof());
     let cancel = AtomicBool::new(false);
     let data = |rollouts: usize, noise_scale: f64| {
         let cfg = DataConfig {
