@@ -233,7 +233,7 @@ fn cholesky_columns(s: &mut [f64], n: usize, j0: usize, j1: usize) -> bool {
 /// read); on success `a = L` with zeros above the diagonal. Returns false (and leaves `a`
 /// partly overwritten) if `a` is not numerically positive definite or holds non-finite values.
 ///
-/// Right-looking by blocks of [`NB`] columns: each block column is factored by the column
+/// Right-looking by blocks of `NB` (24) columns: each block column is factored by the column
 /// loops, then the lower triangle of the trailing matrix is updated by matrix products, one
 /// per block column of it.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
@@ -275,7 +275,7 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
 }
 
 /// The inverse of the lower-triangular `l` (non-zero diagonal) written into `out` (same
-/// shape, lower triangular). Each diagonal block of [`NB`] is inverted by forward
+/// shape, lower triangular). Each diagonal block of `NB` (24) is inverted by forward
 /// substitution on its unit columns; the blocks below the diagonal follow from the rows
 /// above by matrix products: `X_ij = -X_ii (sum_{j<=k<i} L_ik X_kj)`, a row block at a time.
 pub fn lower_triangular_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {

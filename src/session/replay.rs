@@ -1,7 +1,7 @@
 //! Replay: re-execute a recorded session in a fresh workbench and compare every outcome.
 //!
 //! Both sides are compared as `serde_json::Value`: the recorded side exactly as parsed from
-//! the log, the recomputed side serialised from the new [`Outcome`]. serde_json writes the
+//! the log, the recomputed side serialised from the new [`crate::workbench::Outcome`]. serde_json writes the
 //! shortest text that round-trips an f64 and (with `float_roundtrip`) parses it back to the
 //! same bits, so Value equality is bit equality. Wall-clock figures are kept outside the
 //! outcome (`wall_s` of the record), so they are never compared.

@@ -9,7 +9,7 @@
 //! * [`StateLayout`]: where q, qd, the end-effector points and their velocities sit in x.
 //! * [`rollout`] / [`rollouts`]: a [`crate::control::Policy`] for T steps, many in parallel,
 //!   bit-identical on any thread count.
-//! * [`bench`]: the `fitbench bench sim` measurement.
+//! * [`bench`](mod@bench): the `fitbench bench sim` measurement.
 
 pub mod bench;
 mod cell;
