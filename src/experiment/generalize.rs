@@ -804,59 +804,6 @@ fn par_map_counted<T: Sync, R: Send>(
     })
 }
 
-/// [`train_bc`] of every network of `nets` (of `kinds`, in order) on `data` with streams
-/// `tree`, the networks in parallel (cloning is single-threaded per network, so with `--policy
-/// both` the two share the cores instead of queueing; each network's weights are the same bits
-/// as when trained alone), reporting each epoch under `phase` on the calling thread.
-#[allow(clippy::too_many_arguments)]
-fn train_nets(
-    nets: &mut [Net],
-    kinds: &[NetKind],
-    data: &BcData,
-    bc: &BcConfig,
-    tree: &SeedTree,
-    phase: &'static str,
-    cancel: &AtomicBool,
-    progress: &mut dyn FnMut(GeneralizeProgress),
-) -> Result<(), ExperimentError> {
-    let (tx, rx) = std::sync::mpsc::channel::<GeneralizeProgress>();
-    let total = bc.max_epochs as u64;
-    std::thread::scope(|s| {
-        let worker = s.spawn(move || {
-            nets.par_iter_mut()
-                .zip(kinds)
-                .map(|(net, &kind)| {
-                    let tx = tx.clone();
-                    train_bc(net, data, bc, tree, &mut |e| {
-                        let _ = tx.send(GeneralizeProgress {
-                            phase,
-                            done: e.epoch as u64,
-                            total,
-                            message: format!(
-                                "{} epoch {}: val {:.4}",
-                                kind.name(),
-                                e.epoch,
-                                e.val_loss
-                            ),
-                        });
-                        !cancel.load(Ordering::Relaxed)
-                    })
-                    .map(|_| ())
-                    .map_err(nn_err)
-                })
-                .collect::<Result<Vec<()>, _>>()
-        });
-        // The loop ends when the worker is done and every sender dropped.
-        for p in rx.iter() {
-            progress(p);
-        }
-        match worker.join() {
-            Ok(r) => r.map(|_| ()),
-            Err(panic) => std::panic::resume_unwind(panic),
-        }
-    })
-}
-
 /// The cloning data of `placements` (step 1 of the run, and of pre-training): iLQG from each,
 /// in parallel, then the states of its final controller's rollouts drawn as `cfg` says,
 /// labelled with its mean actions and precisions ([`BcRollout::from_teacher`]); rollouts in
@@ -1119,47 +1066,47 @@ pub fn generalize(
     } else {
         None
     };
-    let mut nets = opts
-        .policies
-        .iter()
-        .map(|&kind| {
-            Net::new(
-                &NetConfig {
-                    kind,
-                    ..opts.net.clone()
-                },
-                layout,
-                NetDType::F32,
-                &tree.child(4),
-            )
-            .map_err(nn_err)
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    if let Some(d) = &aux_data {
-        train_nets(
-            &mut nets,
-            &opts.policies,
-            d,
-            &opts.bc,
-            &tree.child(1),
-            "pretrain",
-            cancel,
-            progress,
-        )?;
+    let mut nets = Vec::new();
+    for &kind in &opts.policies {
+        let mut net = Net::new(
+            &NetConfig {
+                kind,
+                ..opts.net.clone()
+            },
+            layout,
+            NetDType::F32,
+            &tree.child(4),
+        )
+        .map_err(nn_err)?;
+        if let Some(d) = &aux_data {
+            train_bc(&mut net, d, &opts.bc, &tree.child(1), &mut |e| {
+                progress(GeneralizeProgress {
+                    phase: "pretrain",
+                    done: e.epoch as u64 + 1,
+                    total: opts.bc.max_epochs as u64,
+                    message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+                });
+                !cancel.load(Ordering::Relaxed)
+            })
+            .map_err(nn_err)?;
+        }
+        nets.push(net);
     }
     timings.pretrain_s = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
-    train_nets(
-        &mut nets,
-        &opts.policies,
-        &train_data,
-        &opts.bc,
-        &tree.child(2),
-        "cloning",
-        cancel,
-        progress,
-    )?;
+    for (net, &kind) in nets.iter_mut().zip(&opts.policies) {
+        train_bc(net, &train_data, &opts.bc, &tree.child(2), &mut |e| {
+            progress(GeneralizeProgress {
+                phase: "cloning",
+                done: e.epoch as u64 + 1,
+                total: opts.bc.max_epochs as u64,
+                message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+            });
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(nn_err)?;
+    }
     timings.cloning_s = t0.elapsed().as_secs_f64();
     check()?;
 

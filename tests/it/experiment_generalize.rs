@@ -178,53 +178,6 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     }
 }
 
-/// With `--policy both` the two networks pre-train and clone side by side on the cores; each
-/// must still come out as the bits it has when it is trained alone on one thread.
-#[test]
-fn networks_trained_side_by_side_are_the_bits_of_one_trained_alone() {
-    let fx = Fixture::new("peg", 2);
-    let ctx = fx.ctx();
-    let opts = |policies| GeneralizeOptions {
-        train: 1,
-        test: 1,
-        policies,
-        max_iterations: 1,
-        pretrain: 1,
-        bc: BcConfig {
-            max_epochs: 3,
-            ..BcConfig::default()
-        },
-        ..GeneralizeOptions::default()
-    };
-    let tree = SeedTree::new(5);
-    let cancel = AtomicBool::new(false);
-    let both = generalize(
-        &ctx,
-        &opts(vec![NetKind::Attention, NetKind::Mlp]),
-        &tree,
-        &cancel,
-        &mut |_| {},
-    )
-    .unwrap();
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let alone = one
-        .install(|| generalize(&ctx, &opts(vec![NetKind::Mlp]), &tree, &cancel, &mut |_| {}))
-        .unwrap();
-    let bits = |r: &fitbench::experiment::generalize::PolicyReport| -> Vec<u64> {
-        r.placements
-            .iter()
-            .map(|p| p.final_distance_mm.to_bits())
-            .collect()
-    };
-    assert_eq!(both.results[1].policy, "mlp");
-    assert_eq!(bits(&both.results[1]), bits(&alone.results[0]));
-    // Not vacuous: the two networks differ.
-    assert_ne!(bits(&both.results[0]), bits(&both.results[1]));
-}
-
 #[test]
 fn the_generalize_command_parses_with_defaults_round_trips_and_names_bad_values() {
     use fitbench::workbench::Action;
