@@ -31,7 +31,8 @@
 //!    insertion stretch (a few cm of a path of a metre or more) then gets few points, which
 //!    is what the paper's reference does too. [`PlanConfig::rest_steps`] > 0 instead stops
 //!    the reference at the top of the approach line for that many points (free motion from
-//!    rest to rest, then the line at constant speed).
+//!    rest to rest, then the line at constant speed, or as [`PlanConfig::line_points`] and
+//!    [`PlanConfig::line_ramp_steps`] shape it).
 
 mod disassembly;
 mod path;
@@ -101,7 +102,8 @@ pub struct PlanConfig {
     /// at full speed. N > 0: the free motion is a smoothstep in arc length (it starts from
     /// rest and comes to rest at the line's top), N points hold there, then the line at
     /// constant speed; the free motion and the line share the remaining `T_traj - N` points
-    /// by arc length, as equal chords would. A tracker then starts the descent settled on the
+    /// by arc length, as equal chords would (or as `line_points` and `line_ramp_steps`
+    /// say). A tracker then starts the descent settled on the
     /// line instead of swinging off it at the turn (6 points, 0.3 s, is about the settling
     /// time of the PD warm start, see `approach`). The built-in gear sets 6: measured with
     /// `fitbench experiment fixed-starts --methods mp-ilqg,mp-pd --trials 5` (seed 0), 6 on
@@ -109,6 +111,21 @@ pub struct PlanConfig {
     /// with a median of 40 on the gear's hard start, 10 gave 25/30; but on the peg 6 was
     /// slower for some trials (seed 1 hard: median 30 against 5), so it is not the default.
     pub rest_steps: usize,
+    /// With `rest_steps` > 0: reference points given to the line after the rest (0, the
+    /// default: its share of the arc length, as equal chords would give it). The line is the
+    /// descent onto and into the fixed part, a few cm of a path of a metre or more in joint
+    /// space, so by arc length it gets few points and a descent speed that depends on the
+    /// start (u_shape: 20 points for 102 mm, 0.1 m/s, from the hard start; 0.17 m/s from some
+    /// placements); a fixed count gives every start the same descent, and leaves the other
+    /// points to the free motion, which then goes faster.
+    pub line_points: usize,
+    /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
+    /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
+    /// Measured on u_shape (issue 7, `cargo run --release --example gen_probe`, seed 0):
+    /// with 30 line points and a ramp of 6 or 8 the iLQG teachers still swung 5-15 mm off
+    /// the line, mostly arriving at the rest from the faster free motion, so the built-in
+    /// tasks do not set it.
+    pub line_ramp_steps: usize,
     /// A start closer than `retreat_margin` to anything is first lifted straight up (world
     /// +z) by this much (m), like the disassembly line, so that random sampling never works
     /// in the sub-millimetre gap above the table. 0 turns it off. Default 0.01.
@@ -140,6 +157,8 @@ impl Default for PlanConfig {
             sampled_directions: 64,
             accel_limit: 2.0,
             rest_steps: 0,
+            line_points: 0,
+            line_ramp_steps: 0,
             lift: 0.01,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
@@ -729,6 +748,7 @@ pub fn plan(
         &spec.grasped.ee_points,
         req,
         cfg.rest_steps,
+        (cfg.line_points, cfg.line_ramp_steps),
     )?;
 
     Ok(Plan {
@@ -761,6 +781,7 @@ fn rest_at_line_points(
     line: usize,
     n: usize,
     rest: usize,
+    (line_points, ramp): (usize, usize),
 ) -> Result<Vec<Vec<f64>>, PlanError> {
     let cum = path::cumulative(path);
     let total = cum[cum.len() - 1];
@@ -778,17 +799,48 @@ fn rest_at_line_points(
         });
     }
     // Points of the free part (its last one the line's top) and of the line (after the rest).
-    let share = if total > 0.0 { s_free / total } else { 0.0 };
-    let n_free = ((moving as f64 * share).round() as usize).clamp(2, moving - 2);
-    let n_line = moving - n_free;
+    let n_line = if line_points > 0 {
+        if line_points > moving - 2 {
+            return Err(PlanError::Config {
+                field: "plan.line_points".into(),
+                value: line_points.to_string(),
+                reason: format!(
+                    "leaves {} of horizon.t_traj = {n} reference points (after {rest} at \
+                     rest) to the free motion; need 2: lower plan.line_points or raise \
+                     horizon.t_traj",
+                    moving.saturating_sub(line_points)
+                ),
+            });
+        }
+        line_points
+    } else {
+        let share = if total > 0.0 { s_free / total } else { 0.0 };
+        moving - ((moving as f64 * share).round() as usize).clamp(2, moving - 2)
+    };
+    let n_free = moving - n_line;
     let mut pos = Vec::with_capacity(n);
     for k in 0..n_free {
         let x = k as f64 / (n_free - 1) as f64;
         pos.push(s_free * x * x * (3.0 - 2.0 * x));
     }
     pos.extend(std::iter::repeat_n(s_free, rest));
-    for k in 1..=n_line {
-        pos.push(s_free + (total - s_free) * k as f64 / n_line as f64);
+    // The line: step k's advance is proportional to the speed profile (a smoothstep ramp
+    // over the first `ramp` steps, taken at mid-step, then 1), normalised to the line.
+    let speed: Vec<f64> = (1..=n_line)
+        .map(|k| {
+            if k <= ramp {
+                let x = (k as f64 - 0.5) / ramp as f64;
+                x * x * (3.0 - 2.0 * x)
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let sum: f64 = speed.iter().sum();
+    let mut acc = 0.0;
+    for v in &speed {
+        acc += v;
+        pos.push(s_free + (total - s_free) * acc / sum);
     }
     let mut out = Vec::with_capacity(n);
     let mut q = vec![0.0; path[0].len()];
@@ -815,12 +867,13 @@ fn make_reference(
     ee: &[[f64; 3]; 3],
     req: &PlanRequest,
     rest_steps: usize,
+    line: (usize, usize),
 ) -> Result<Reference, PlanError> {
     let n = req.t_traj.max(2);
     let mut q = if rest_steps == 0 {
         path::equal_arclength_points(path, n)
     } else {
-        rest_at_line_points(path, insertion_index, n, rest_steps)?
+        rest_at_line_points(path, insertion_index, n, rest_steps, line)?
     };
     for _ in 0..req.t_final {
         q.push(q_taught.to_vec());

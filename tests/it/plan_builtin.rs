@@ -424,3 +424,60 @@ fn the_rest_at_the_line_top_and_equal_chords() {
     assert!(matches!(e, PlanError::Config { .. }), "{e}");
     assert!(e.to_string().contains("plan.rest_steps"), "{e}");
 }
+
+/// `plan.line_points` fixes how many reference points the line gets after the rest, and
+/// `plan.line_ramp_steps` ramps its speed up from rest over the first of them (a smoothstep
+/// of the speed, taken at mid-step), then constant; too many line points name the field.
+#[test]
+fn the_line_gets_its_points_and_its_ramp() {
+    let task = LoadedTask::load("gear").unwrap();
+    let a = load_assets(&task).unwrap();
+    let tree = SeedTree::new(0);
+    let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+    let base = PlanConfig::default();
+    let world = a
+        .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
+        .unwrap();
+    let req = request(&a, "hard", trial);
+    let h = &task.spec.horizon;
+    let (rest, n_line, ramp) = (6, 20, 5);
+    let cfg = PlanConfig {
+        rest_steps: rest,
+        line_points: n_line,
+        line_ramp_steps: ramp,
+        ..base.clone()
+    };
+    let p = plan(&a, &world, &req, &cfg, tree).unwrap();
+    let rf = &p.reference;
+    assert_eq!(rf.q[h.t_traj - 1], p.q_taught);
+    let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
+    let last = (0..h.t_traj).rfind(|&k| &rf.q[k] == top).unwrap();
+    assert_eq!(h.t_traj - 1 - last, n_line, "points after the rest");
+    let mut b = vec![0.0; rf.q[0].len()];
+    let cum = cumulative(&p.offset_path);
+    let pos: Vec<f64> = rf.q[last..h.t_traj]
+        .iter()
+        .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
+        .collect();
+    let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+    // Speeds s((k - 0.5) / ramp), k = 1..ramp, then 1: the chords in that proportion.
+    let cruise = chords[n_line - 1];
+    for (k, c) in chords.iter().enumerate() {
+        let x = (k as f64 + 0.5) / ramp as f64;
+        let want = if k < ramp {
+            x * x * (3.0 - 2.0 * x)
+        } else {
+            1.0
+        };
+        assert!(
+            (c / cruise - want).abs() < 0.02,
+            "chord {k}: {c} against {want} of {cruise}: {chords:?}"
+        );
+    }
+    let bad = PlanConfig {
+        line_points: h.t_traj - rest - 1,
+        ..cfg
+    };
+    let e = plan(&a, &world, &req, &bad, tree).unwrap_err();
+    assert!(e.to_string().contains("plan.line_points"), "{e}");
+}
