@@ -94,6 +94,13 @@ pub enum ExperimentKind {
         /// Weight of the network term in the teachers' cost in those rounds (default 0.01).
         #[arg(long)]
         gps_weight: Option<f64>,
+        /// The placements' pose estimates: `task` (the default) draws each placement's
+        /// estimation error of the fixed part and grasp slip from the task's `[noise]`, as
+        /// every other experiment does; `none` knows both exactly, as the paper's simulated
+        /// Table III may have (it moves the parts and names no estimation error). Measured on
+        /// u_shape, seed 0: attention 6/10 and 1/20 with `task`, 4/10 and 2/20 with `none`.
+        #[arg(long, default_value = "task", value_parser = ["task", "none"])]
+        noise: String,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,

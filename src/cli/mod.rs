@@ -91,6 +91,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 dagger,
                 gps_rounds,
                 gps_weight,
+                noise,
                 json,
             } => session::generalize(
                 cli,
@@ -99,6 +100,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 policy,
                 *seed,
                 (*iterations, *pretrain, *dagger, *gps_rounds, *gps_weight),
+                noise == "none",
                 *json,
             ),
         },

@@ -693,6 +693,7 @@ pub fn generalize(
         u64,
         Option<f64>,
     ),
+    exact_poses: bool,
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -749,6 +750,21 @@ pub fn generalize(
             });
         }
     }
+    // `--noise none`: the poses known exactly (the four estimation-noise parameters at 0,
+    // recorded in the session like any `set`).
+    if exact_poses {
+        for name in [
+            "fixed_pos_mm",
+            "fixed_rot_deg",
+            "grasp_pos_mm",
+            "grasp_rot_deg",
+        ] {
+            actions.push(Action::SetParam {
+                name: name.into(),
+                value: ParamValue::Real(0.0),
+            });
+        }
+    }
     actions.push(Action::Generalize {
         train,
         test,
@@ -773,6 +789,10 @@ pub fn generalize(
             m.insert("session".into(), session.clone().into());
             m.insert("seed".into(), seed.into());
             m.insert("rejected".into(), r.rejected.into());
+            m.insert(
+                "noise".into(),
+                serde_json::to_value(&r.noise).unwrap_or_default(),
+            );
             m.insert(
                 "teacher".into(),
                 serde_json::json!({"successes": r.teacher.successes, "total": r.teacher.total}),

@@ -578,6 +578,10 @@ pub struct GeneralizeReport {
     pub results: Vec<PolicyReport>,
     /// Where the time went (not compared between runs).
     pub timings: GeneralizeTimings,
+    /// The estimation noise every placement's geometry was drawn with (the task's
+    /// `[noise]` as the run saw it; all zero: the poses known exactly, the paper's Table III).
+    #[serde(default)]
+    pub noise: crate::task::NoiseSpec,
 }
 
 /// Progress of [`generalize`].
@@ -1255,6 +1259,7 @@ pub fn generalize(
         teacher_rollouts,
         results,
         timings,
+        noise: ctx.spec.noise.clone(),
     })
 }
 
@@ -1403,6 +1408,15 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         "Table III: generalisation on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
         report.task, report.teacher.successes, report.teacher.total, report.rejected
     );
+    let n = &report.noise;
+    if n.is_zero() {
+        out.push_str("Poses known exactly (no estimation noise, no grasp slip): the paper's simulated Table III\n");
+    } else {
+        out.push_str(&format!(
+            "Estimation noise per placement (std. dev. per axis): fixed part {} mm, {} deg; grasp {} mm, {} deg\n",
+            n.fixed_pos_mm, n.fixed_rot_deg, n.grasp_pos_mm, n.grasp_rot_deg
+        ));
+    }
     let tr = report.teacher_rollouts;
     if tr.total > 0 {
         out.push_str(&format!(

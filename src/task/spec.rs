@@ -422,6 +422,23 @@ pub struct NoiseSpec {
     pub grasp_rot_deg: f64,
 }
 
+impl NoiseSpec {
+    /// No estimation error and no grasp slip: every estimate is the truth.
+    pub fn none() -> NoiseSpec {
+        NoiseSpec {
+            fixed_pos_mm: 0.0,
+            fixed_rot_deg: 0.0,
+            grasp_pos_mm: 0.0,
+            grasp_rot_deg: 0.0,
+        }
+    }
+
+    /// True when every standard deviation is 0.
+    pub fn is_zero(&self) -> bool {
+        *self == NoiseSpec::none()
+    }
+}
+
 impl Default for NoiseSpec {
     fn default() -> Self {
         NoiseSpec {

@@ -391,6 +391,7 @@ fn generalise_report() -> GeneralizeReport {
         },
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
         timings: GeneralizeTimings::default(),
+        noise: fitbench::task::NoiseSpec::none(),
     }
 }
 
