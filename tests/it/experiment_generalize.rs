@@ -425,3 +425,51 @@ fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_regio
     }
     assert_eq!(trusted_prefix(layout, &far_joints, &teacher, 0.1), 10);
 }
+
+/// `experiment generalize --noise none` through the binary: the report says the poses were
+/// exact (every standard deviation 0) and the placements are the ones asked for; a value
+/// other than task or none is exit 2.
+#[test]
+fn the_generalize_command_knows_the_poses_exactly_with_noise_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |noise: &[&str]| {
+        let mut cmd = assert_cmd::Command::cargo_bin("fitbench").unwrap();
+        cmd.args(["--quiet", "--sessions"])
+            .arg(dir.path())
+            .args([
+                "experiment",
+                "generalize",
+                "--task",
+                "peg",
+                "--train",
+                "1",
+                "--test",
+                "1",
+                "--pretrain",
+                "0",
+                "--iterations",
+                "1",
+                "--json",
+            ])
+            .args(noise);
+        cmd.output().unwrap()
+    };
+    let out = run(&["--noise", "none"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for f in [
+        "fixed_pos_mm",
+        "fixed_rot_deg",
+        "grasp_pos_mm",
+        "grasp_rot_deg",
+    ] {
+        assert_eq!(v["noise"][f], 0.0, "{f}: {}", v["noise"]);
+    }
+    assert_eq!(v["train"]["total"], 1);
+    assert_eq!(v["test"]["total"], 1);
+    assert_eq!(run(&["--noise", "some"]).status.code(), Some(2));
+}
