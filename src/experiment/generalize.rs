@@ -679,7 +679,37 @@ fn teacher_data(
     if cancel.load(Ordering::Relaxed) {
         return Err(ExperimentError::Cancelled);
     }
-    let (outcome, states) = teacher_states(ctx, p, &trainer, &[1 << 40], data)?;
+    let (mut outcome, mut states) = teacher_states(ctx, p, &trainer, &[1 << 40], data)?;
+    if outcome.success && data.polish_iterations > 0 {
+        // Polish (DataConfig::polish_iterations): go on iterating, keep the controller
+        // whose noisy rollouts succeed most.
+        let mut best = trainer.clone();
+        for _ in 0..data.polish_iterations {
+            if outcome.rollouts.successes == outcome.rollouts.total
+                || cancel.load(Ordering::Relaxed)
+            {
+                break;
+            }
+            match trainer.iterate() {
+                Ok(row) if row.success => {
+                    let (o, st) = teacher_states(ctx, p, &trainer, &[1 << 40], data)?;
+                    if o.rollouts.successes > outcome.rollouts.successes {
+                        (outcome, states, best) = (o, st, trainer.clone());
+                    }
+                }
+                Ok(_) => {}
+                Err(TrainError::Gps(
+                    crate::gps::GpsError::EtaDiverged { .. }
+                    | crate::gps::GpsError::FitSingular { .. },
+                )) => break,
+                Err(e) => return Err(err(e)),
+            }
+        }
+        trainer = best;
+    }
+    if cancel.load(Ordering::Relaxed) {
+        return Err(ExperimentError::Cancelled);
+    }
     Ok((outcome, states, trainer))
 }
 

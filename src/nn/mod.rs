@@ -200,6 +200,15 @@ pub struct DataConfig {
     /// Scale of the teacher's exploration noise in those rollouts (1 = its covariance as
     /// iLQG left it, the default; 0 = repeats of the noise-free rollout).
     pub noise_scale: f64,
+    /// iLQG iterations a teacher may take after its first noise-free success, to become
+    /// robust: after each one whose noise-free rollout still succeeds, its `rollouts` noisy
+    /// rollouts are run, and the controller whose noisy rollouts succeed most is the one
+    /// cloned (stopping early when they all do). Default 0: the first controller that
+    /// succeeds, as the fixed-start experiments stop. A network drifts off its teacher like
+    /// the noisy rollouts do, so a teacher that succeeds only noise-free cannot be cloned
+    /// into one that succeeds (u_shape, issue 7: about half of the noisy rollouts of the
+    /// first successes failed).
+    pub polish_iterations: usize,
 }
 
 impl Default for DataConfig {
@@ -207,6 +216,7 @@ impl Default for DataConfig {
         DataConfig {
             rollouts: 5,
             noise_scale: 1.0,
+            polish_iterations: 0,
         }
     }
 }
@@ -219,6 +229,13 @@ impl DataConfig {
                 field: "nn.data.rollouts".into(),
                 value: self.rollouts.to_string(),
                 why: "at most 1000 noisy rollouts per teacher (e.g. 5)".into(),
+            });
+        }
+        if self.polish_iterations > 100 {
+            return Err(NnError::Config {
+                field: "nn.data.polish_iterations".into(),
+                value: self.polish_iterations.to_string(),
+                why: "at most 100 iLQG iterations after a teacher's first success (e.g. 5)".into(),
             });
         }
         if !(self.noise_scale.is_finite() && self.noise_scale >= 0.0) {

@@ -359,6 +359,7 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
         let cfg = DataConfig {
             rollouts,
             noise_scale,
+            ..DataConfig::default()
         };
         cloning_data(&ctx, &placements, layout, &cfg, &cancel, &mut |_| {})
             .unwrap()
@@ -391,6 +392,55 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
         assert!(dev(&full, s) > 1e-4, "rollout {s}: the noise moves the arm");
         assert!((0.45..0.55).contains(&ratio), "rollout {s}: ratio {ratio}");
     }
+}
+
+/// `polish_iterations`: after its first success a teacher goes on iterating and the
+/// controller whose noisy rollouts succeed most is cloned, so polishing never lowers that
+/// count, keeps the noise-free success and the data's shape; a value past the range names
+/// the field.
+#[test]
+fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
+    use fitbench::experiment::generalize::cloning_data;
+    use fitbench::nn::DataConfig;
+    use fitbench::sim::StateLayout;
+    let fx = Fixture::new("peg", 5);
+    let task = &fx.task;
+    let ctx = TrialContext {
+        max_iterations: 10,
+        ..fx.ctx()
+    };
+    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let placements = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(5))
+        .unwrap()
+        .placements;
+    let layout = StateLayout::new(fx.assets.robot.dof());
+    let cancel = AtomicBool::new(false);
+    let run = |polish: usize| {
+        let cfg = DataConfig {
+            rollouts: 4,
+            noise_scale: 1.0,
+            polish_iterations: polish,
+        };
+        let (data, outcomes, _) =
+            cloning_data(&ctx, &placements, layout, &cfg, &cancel, &mut |_| {}).unwrap();
+        (data, outcomes[0])
+    };
+    let (plain_data, plain) = run(0);
+    let (polished_data, polished) = run(3);
+    assert!(plain.success, "the peg teacher succeeds: {plain:?}");
+    assert!(polished.success, "{polished:?}");
+    assert!(
+        polished.rollouts.successes >= plain.rollouts.successes,
+        "{polished:?} against {plain:?}"
+    );
+    assert_eq!(polished.rollouts.total, 4);
+    assert_eq!(polished_data.rollouts.len(), plain_data.rollouts.len());
+    let bad = DataConfig {
+        polish_iterations: 101,
+        ..DataConfig::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("nn.data.polish_iterations"), "{e}");
 }
 
 #[test]
