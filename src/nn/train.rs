@@ -53,6 +53,13 @@ pub struct BcConfig {
     /// `precision` (the reference's: each error weighted by its teacher's action precision
     /// at that step, see [`BcLoss`]). Default `mse`.
     pub loss: BcLoss,
+    /// Learning-rate decay on a plateau: after this many epochs without a new best
+    /// validation loss (counted from the best epoch or the last decay), the step size is
+    /// multiplied by `lr_factor`. 0 (the default) keeps it constant, as the paper's "initial
+    /// learning rate 1e-3" leaves open; it should be below `patience`.
+    pub lr_plateau: usize,
+    /// The factor of each decay (default 0.5), in (0, 1).
+    pub lr_factor: f64,
 }
 
 /// The metric of the cloning loss.
@@ -85,6 +92,8 @@ impl Default for BcConfig {
             val_fraction: 0.2,
             std_floor: 1e-3,
             loss: BcLoss::Mse,
+            lr_plateau: 0,
+            lr_factor: 0.5,
         }
     }
 }
@@ -133,6 +142,13 @@ impl BcConfig {
                 "std_floor",
                 self.std_floor.to_string(),
                 "must be > 0 (e.g. 1e-3)",
+            );
+        }
+        if !(self.lr_factor > 0.0 && self.lr_factor < 1.0) {
+            return bad(
+                "lr_factor",
+                self.lr_factor.to_string(),
+                "must be in (0, 1) (e.g. 0.5)",
             );
         }
         Ok(())
@@ -678,6 +694,7 @@ pub fn train_bc(
     let (mut best, mut best_epoch, mut best_snap) = (initial_val_loss, 0, None);
     let (mut train_curve, mut val_curve) = (Vec::new(), Vec::new());
     let mut steps = 0;
+    let mut last_decay = 0;
     let mut stop = BcStop::MaxEpochs;
     let mut perm: Vec<u32> = (0..train.n as u32).collect();
     for epoch in 1..=cfg.max_epochs {
@@ -719,6 +736,9 @@ pub fn train_bc(
             best = val_loss;
             best_epoch = epoch;
             best_snap = Some(net.snapshot()?);
+        } else if cfg.lr_plateau > 0 && epoch - best_epoch.max(last_decay) >= cfg.lr_plateau {
+            last_decay = epoch;
+            opt.set_learning_rate(opt.learning_rate() * cfg.lr_factor);
         }
         let info = BcEpoch {
             epoch,

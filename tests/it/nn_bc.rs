@@ -118,6 +118,45 @@ fn cloning_recovers_a_linear_gaussian_controller_and_fine_tuning_continues() {
     let rel = (err2 / spread2).sqrt();
     assert!(rel < 0.15, "relative RMS error on fresh states {rel}");
 
+    // Learning-rate decay on a plateau: a factor of 1e-9 after the first epoch without a new
+    // best all but stops the weights, so the validation loss stays put from then on.
+    let mut decayed = net.deep_clone().unwrap();
+    let cfg_decay = BcConfig {
+        max_epochs: 12,
+        patience: 100,
+        lr_plateau: 1,
+        lr_factor: 1e-9,
+        ..cfg.clone()
+    };
+    let rd = train_bc(&mut decayed, &data, &cfg_decay, &tree.child(7), &mut |_| {
+        true
+    })
+    .unwrap();
+    let v = &rd.val_loss;
+    let mut best = rd.initial_val_loss;
+    let first_flat = (0..v.len()).find(|&e| {
+        let stalled = v[e] >= best;
+        best = best.min(v[e]);
+        stalled
+    });
+    if let Some(e0) = first_flat.filter(|&e| e + 2 < v.len()) {
+        for e in e0 + 2..v.len() {
+            assert!(
+                (v[e] - v[e0 + 1]).abs() <= 1e-4 * v[e0 + 1],
+                "epoch {e} moved after the decay at {e0}: {v:?}"
+            );
+        }
+    } else {
+        panic!("no plateau to decay on in {v:?}");
+    }
+    let e = BcConfig {
+        lr_factor: 1.0,
+        ..cfg.clone()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("bc.lr_factor"), "{e}");
+
     // Fine-tuning continues from the kept weights with the same scaling: on the same split
     // its initial validation loss is the first run's best, to the bit.
     let norm = net.normalization().clone();
