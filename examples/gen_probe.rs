@@ -2,9 +2,9 @@
 //! noise-free rollout against its reference (and, on a training placement, against its
 //! iLQG teacher) around the entry, to see where and how it misses.
 //! `cargo run --release --example gen_probe -- TASK SEED [NET.safetensors]` (env `W_TRACK`,
-//! `W_TRACK_L2`: the tracking weights of the cost, workbench `w_track_log`, `w_track_l2`): with a network
-//! file, pre-training and cloning are skipped and that network is traced; without, the
-//! trained network is written to /tmp/gen_probe_SEED.safetensors.
+//! `W_TRACK_L2`: the cost's tracking weights, the workbench's `w_track_log`, `w_track_l2`):
+//! with a network file, pre-training and cloning are skipped and that network is traced;
+//! without, the trained network is written to /tmp/gen_probe_SEED.safetensors.
 use std::sync::atomic::AtomicBool;
 
 use fitbench::control::Noise;
