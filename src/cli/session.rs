@@ -678,8 +678,9 @@ pub fn fixed_starts(
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
 /// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--dagger N] [--gps-rounds N]
-/// [--gps-weight W] [--json]`: the paper's
+/// [--gps-weight W] [--noise task|none] [--json]`: the paper's
 /// Table III, as one session.
+#[allow(clippy::too_many_arguments)]
 pub fn generalize(
     cli: &Cli,
     task: &str,
