@@ -342,18 +342,31 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     assert!(plain.placements.iter().all(|q| q.assets.is_none()));
 }
 
+/// One placement of the fixture's task (seed 5) and the arm's state layout.
+fn one_placement(
+    fx: &Fixture,
+    ctx: &TrialContext<'_>,
+) -> (
+    Vec<fitbench::experiment::generalize::Placement>,
+    fitbench::sim::StateLayout,
+) {
+    let rect = PlacementRect::around_hard(&fx.task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let placements = sample_placements(ctx, 1, &rect, None, &SeedTree::new(5))
+        .unwrap()
+        .placements;
+    (
+        placements,
+        fitbench::sim::StateLayout::new(fx.assets.robot.dof()),
+    )
+}
+
 #[test]
 fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise() {
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
-    use fitbench::sim::StateLayout;
     let fx = Fixture::new("peg", 2);
-    let (task, ctx) = (&fx.task, fx.ctx());
-    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
-    let placements = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(5))
-        .unwrap()
-        .placements;
-    let layout = StateLayout::new(fx.assets.robot.dof());
+    let ctx = fx.ctx();
+    let (placements, layout) = one_placement(&fx, &ctx);
     let cancel = AtomicBool::new(false);
     let data = |rollouts: usize, noise_scale: f64| {
         let cfg = DataConfig {
@@ -402,18 +415,12 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
 fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
-    use fitbench::sim::StateLayout;
     let fx = Fixture::new("peg", 5);
-    let task = &fx.task;
     let ctx = TrialContext {
         max_iterations: 10,
         ..fx.ctx()
     };
-    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
-    let placements = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(5))
-        .unwrap()
-        .placements;
-    let layout = StateLayout::new(fx.assets.robot.dof());
+    let (placements, layout) = one_placement(&fx, &ctx);
     let cancel = AtomicBool::new(false);
     let run = |polish: usize| {
         let cfg = DataConfig {
