@@ -579,7 +579,7 @@ pub struct GeneralizeReport {
     /// Where the time went (not compared between runs).
     pub timings: GeneralizeTimings,
     /// The estimation noise every placement's geometry was drawn with (the task's
-    /// `[noise]` as the run saw it; all zero: the poses known exactly, the paper's Table III).
+    /// `[noise]` as the run saw it; all zero: the poses known exactly, `--noise none`).
     #[serde(default)]
     pub noise: crate::task::NoiseSpec,
 }
@@ -1440,7 +1440,7 @@ pub fn render_table(report: &GeneralizeReport) -> String {
     );
     let n = &report.noise;
     if n.is_zero() {
-        out.push_str("Poses known exactly (no estimation noise, no grasp slip): the paper's simulated Table III\n");
+        out.push_str("Poses known exactly (no estimation noise, no grasp slip; --noise none)\n");
     } else {
         out.push_str(&format!(
             "Estimation noise per placement (std. dev. per axis): fixed part {} mm, {} deg; grasp {} mm, {} deg\n",
