@@ -408,8 +408,8 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
 }
 
 /// `polish_iterations`: after its first success a teacher goes on iterating and the
-/// controller whose noisy rollouts succeed most is cloned, so polishing never lowers that
-/// count, keeps the noise-free success and the data's shape; a value past the range names
+/// controller whose noisy rollouts succeed most is cloned: polishing raises that count
+/// here, keeps the noise-free success and the data's shape; a value past the range names
 /// the field.
 #[test]
 fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
@@ -433,11 +433,14 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
         (data, outcomes[0])
     };
     let (plain_data, plain) = run(0);
-    let (polished_data, polished) = run(3);
+    let (polished_data, polished) = run(10);
+    eprintln!("noisy successes: {plain:?} -> {polished:?}");
     assert!(plain.success, "the peg teacher succeeds: {plain:?}");
     assert!(polished.success, "{polished:?}");
+    // Never fewer by construction; on this placement 10 iterations find a controller that
+    // succeeds more (measured: 1 of 4 noisy rollouts before, 2 after), so the polishing ran.
     assert!(
-        polished.rollouts.successes >= plain.rollouts.successes,
+        polished.rollouts.successes > plain.rollouts.successes,
         "{polished:?} against {plain:?}"
     );
     assert_eq!(polished.rollouts.total, 4);
