@@ -140,6 +140,32 @@ fn main() {
                 let tl = ((y[pts] - refp[0]).powi(2) + (y[pts + 1] - refp[1]).powi(2)).sqrt();
                 (l * 1e3, (x[pts + 2] - y[pts + 2]) * 1e3, tl * 1e3)
             });
+            if std::env::var("XY").is_ok() {
+                let np = refp.len() / 3;
+                let mut line = format!("  t {k:3} c{:2} net", r.contacts[k]);
+                for j in 0..np {
+                    line += &format!(
+                        " [{:5.2} {:5.2} {:6.2}]",
+                        (x[pts + 3 * j] - refp[3 * j]) * 1e3,
+                        (x[pts + 3 * j + 1] - refp[3 * j + 1]) * 1e3,
+                        (x[pts + 3 * j + 2] - refp[3 * j + 2]) * 1e3
+                    );
+                }
+                if let Some(tt) = teacher.as_ref() {
+                    let y = &tt.x[k * dx..(k + 1) * dx];
+                    line += " | teacher";
+                    for j in 0..np {
+                        line += &format!(
+                            " [{:5.2} {:5.2} {:6.2}]",
+                            (y[pts + 3 * j] - refp[3 * j]) * 1e3,
+                            (y[pts + 3 * j + 1] - refp[3 * j + 1]) * 1e3,
+                            (y[pts + 3 * j + 2] - refp[3 * j + 2]) * 1e3
+                        );
+                    }
+                }
+                println!("{line}");
+                continue;
+            }
             println!(
                 "  t {k:3} ref z {:6.1} | net lat {lat:5.2} dz {dz:6.2} contacts {:2} dist {:6.1} | vs teacher {}",
                 refp[2] * 1e3,

@@ -4,7 +4,9 @@
 //! 1. start configuration: IK of the start pose, the collision-free solution nearest to the
 //!    middle of the joint ranges;
 //! 2. goal configuration: IK of the estimated goal, the collision-free solution nearest to
-//!    the start (resting contact of the part on the fixed part is allowed);
+//!    the start (resting contact of the part on the fixed part is allowed), or with
+//!    [`PlanConfig::goal_seed`] `mid` the one IK finds from the middle of the joint ranges,
+//!    the same arm configuration from every start;
 //! 3. the narrow passage by disassembly: a straight motion of the part out of the fixed part,
 //!    found in the CAD (the task's goal axis first, then the part's and the fixed part's axes,
 //!    then evenly spread directions), kept when it frees the part by
@@ -126,6 +128,14 @@ pub struct PlanConfig {
     /// the line, mostly arriving at the rest from the faster free motion, so the built-in
     /// tasks do not set it.
     pub line_ramp_steps: usize,
+    /// Which configuration the goal's IK starts from, and so which of the arm's goal
+    /// configurations (a 7-DoF arm has a one-parameter family of them, its self-motion) the
+    /// plan inserts in: `start` (the default) takes the collision-free solution nearest to
+    /// the start configuration, so each start inserts in its own arm configuration; `mid`
+    /// takes the one nearest to the middle of the joint ranges, the same for every start, so
+    /// the approach line and the insertion are the same joint motion from anywhere (what a
+    /// learned insertion needs to transfer between placements).
+    pub goal_seed: GoalSeed,
     /// A start closer than `retreat_margin` to anything is first lifted straight up (world
     /// +z) by this much (m), like the disassembly line, so that random sampling never works
     /// in the sub-millimetre gap above the table. 0 turns it off. Default 0.01.
@@ -134,6 +144,17 @@ pub struct PlanConfig {
     pub ik: IkOptions,
     /// Collision world settings.
     pub world: WorldConfig,
+}
+
+/// Where the goal configuration's IK starts ([`PlanConfig::goal_seed`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GoalSeed {
+    /// The start configuration: the goal solution nearest to it.
+    #[default]
+    Start,
+    /// The middle of the joint ranges: one goal configuration for every start.
+    Mid,
 }
 
 fn default_approach() -> f64 {
@@ -159,6 +180,7 @@ impl Default for PlanConfig {
             rest_steps: 0,
             line_points: 0,
             line_ramp_steps: 0,
+            goal_seed: GoalSeed::Start,
             lift: 0.01,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
@@ -510,12 +532,33 @@ pub fn plan(
     let goal_est = req.trial.goal_est(spec);
     let goal_tip = goal_est * grasp.inverse();
     let mut rng = seed.rng(Purpose::Planning, &[2]);
+    let goal_ik_seed = match cfg.goal_seed {
+        GoalSeed::Start => &q_start,
+        GoalSeed::Mid => &mid,
+    };
     let goal_sols = robot
-        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(&q_start))
+        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(goal_ik_seed))
         .map_err(|e| PlanError::GoalUnreachable {
             pose: pose_spec(&goal_est),
             reason: e.to_string(),
         })?;
+    // From the middle, the first attempt's solution (a deterministic descent from `mid`)
+    // first, then the others by their distance to it: the random restarts' solutions differ
+    // from start to start, the descent from the middle does not.
+    let mut goal_sols = goal_sols;
+    if cfg.goal_seed == GoalSeed::Mid
+        && let Some(first) = goal_sols
+            .iter()
+            .find(|g| g.attempts == 1)
+            .map(|g| g.q.clone())
+    {
+        let d = |q: &[f64]| {
+            q.iter()
+                .zip(&first)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+        };
+        goal_sols.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
+    }
     let free_goals: Vec<&Vec<f64>> = goal_sols
         .iter()
         .map(|g| &g.q)

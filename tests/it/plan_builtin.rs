@@ -4,7 +4,8 @@
 //! bit-for-bit determinism, and errors that name what is wrong.
 
 use fitbench::plan::{
-    PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan, plan_report,
+    GoalSeed, PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan,
+    plan_report,
 };
 use fitbench::scene::{TaskAssets, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
@@ -480,4 +481,65 @@ fn the_line_gets_its_points_and_its_ramp() {
     };
     let e = plan(&a, &world, &req, &bad, tree).unwrap_err();
     assert!(e.to_string().contains("plan.line_points"), "{e}");
+}
+
+/// `plan.goal_seed = "mid"` inserts in one arm configuration from every start: the goal
+/// configuration and the whole approach line are the same from the easy and the hard start
+/// (the same trial, planned with different seed streams), while the default (`start`) takes
+/// the goal solution nearest to each start, which for the 7-DoF arm differs between them.
+#[test]
+fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
+    let task = LoadedTask::load("u_shape").unwrap();
+    let a = load_assets(&task).unwrap();
+    let trial = TrialGeometry::sample(&task.spec, &SeedTree::new(0), 0);
+    let base = PlanConfig::from_task(&task).unwrap();
+    let world = a
+        .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
+        .unwrap();
+    let line = |p: &fitbench::plan::Plan| p.path[p.insertion_start..].to_vec();
+    let spread = |x: &[f64], y: &[f64]| {
+        x.iter()
+            .zip(y)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+    };
+    let mut by_seed = Vec::new();
+    for goal_seed in [GoalSeed::Start, GoalSeed::Mid] {
+        let cfg = PlanConfig {
+            goal_seed,
+            ..base.clone()
+        };
+        let easy = plan(
+            &a,
+            &world,
+            &request(&a, "easy", trial.clone()),
+            &cfg,
+            SeedTree::new(1),
+        )
+        .unwrap();
+        let hard = plan(
+            &a,
+            &world,
+            &request(&a, "hard", trial.clone()),
+            &cfg,
+            SeedTree::new(2),
+        )
+        .unwrap();
+        by_seed.push((spread(&easy.q_goal, &hard.q_goal), easy, hard));
+    }
+    let (start_spread, _, _) = &by_seed[0];
+    assert!(
+        *start_spread > 0.05,
+        "goal_seed start: the two starts' goal configurations differ by only {start_spread} rad"
+    );
+    let (mid_spread, easy, hard) = &by_seed[1];
+    assert_eq!(
+        *mid_spread, 0.0,
+        "goal_seed mid: the goal configurations differ"
+    );
+    assert_eq!(
+        line(easy),
+        line(hard),
+        "goal_seed mid: the approach lines differ"
+    );
+    assert_eq!(easy.q_taught, hard.q_taught);
 }
