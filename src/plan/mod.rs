@@ -119,7 +119,10 @@ pub struct PlanConfig {
     /// space, so by arc length it gets few points and a descent speed that depends on the
     /// start (u_shape: 20 points for 102 mm, 0.1 m/s, from the hard start; 0.17 m/s from some
     /// placements); a fixed count gives every start the same descent, and leaves the other
-    /// points to the free motion, which then goes faster.
+    /// points to the free motion, which then goes faster. The built-in u_shape sets 40 (a
+    /// 0.05 m/s descent) with `goal_seed = "mid"` and `t_traj = 100`: over seeds 0-2 of
+    /// `experiment generalize` it raised the attention network's training placements from
+    /// 17/30 to the figures in README.md.
     pub line_points: usize,
     /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
     /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
