@@ -511,7 +511,7 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
         let easy = plan(
             &a,
             &world,
-            &request(&a, "easy", trial.clone()),
+            &request(&a, "easy", trial),
             &cfg,
             SeedTree::new(1),
         )
@@ -519,7 +519,7 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
         let hard = plan(
             &a,
             &world,
-            &request(&a, "hard", trial.clone()),
+            &request(&a, "hard", trial),
             &cfg,
             SeedTree::new(2),
         )
