@@ -141,27 +141,19 @@ fn main() {
                 (l * 1e3, (x[pts + 2] - y[pts + 2]) * 1e3, tl * 1e3)
             });
             if std::env::var("XY").is_ok() {
-                let np = refp.len() / 3;
-                let mut line = format!("  t {k:3} c{:2} net", r.contacts[k]);
-                for j in 0..np {
-                    line += &format!(
-                        " [{:5.2} {:5.2} {:6.2}]",
-                        (x[pts + 3 * j] - refp[3 * j]) * 1e3,
-                        (x[pts + 3 * j + 1] - refp[3 * j + 1]) * 1e3,
-                        (x[pts + 3 * j + 2] - refp[3 * j + 2]) * 1e3
-                    );
-                }
+                // Every end-effector point's x, y, z offset from the reference (mm).
+                let offsets = |st: &[f64]| {
+                    (0..refp.len() / 3)
+                        .map(|j| {
+                            let o = |c: usize| (st[pts + 3 * j + c] - refp[3 * j + c]) * 1e3;
+                            format!(" [{:5.2} {:5.2} {:6.2}]", o(0), o(1), o(2))
+                        })
+                        .collect::<String>()
+                };
+                let mut line = format!("  t {k:3} c{:2} net{}", r.contacts[k], offsets(x));
                 if let Some(tt) = teacher.as_ref() {
-                    let y = &tt.x[k * dx..(k + 1) * dx];
                     line += " | teacher";
-                    for j in 0..np {
-                        line += &format!(
-                            " [{:5.2} {:5.2} {:6.2}]",
-                            (y[pts + 3 * j] - refp[3 * j]) * 1e3,
-                            (y[pts + 3 * j + 1] - refp[3 * j + 1]) * 1e3,
-                            (y[pts + 3 * j + 2] - refp[3 * j + 2]) * 1e3
-                        );
-                    }
+                    line += &offsets(&tt.x[k * dx..(k + 1) * dx]);
                 }
                 println!("{line}");
                 continue;
