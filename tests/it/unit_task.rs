@@ -20,7 +20,10 @@ fn builtins_load_and_validate() {
     for name in BUILTIN_TASKS {
         let t = LoadedTask::load(name).unwrap();
         assert_eq!(t.spec.name, *name);
-        assert_eq!(t.spec.horizon.steps(), 100);
+        // T = T_traj + T_final: 80 + 20, and 100 + 20 for u_shape (its slow descent, see
+        // its task file).
+        let steps = if *name == "u_shape" { 120 } else { 100 };
+        assert_eq!(t.spec.horizon.steps(), steps, "{name}");
         assert!(t.spec.starts.contains_key("easy") && t.spec.starts.contains_key("hard"));
         assert_eq!(t.spec.controller.kp, 50.0);
         assert_eq!(t.spec.controller.kd, 9.0);
