@@ -98,7 +98,9 @@ pub enum ExperimentKind {
         /// estimation error of the fixed part and grasp slip from the task's `[noise]`, as
         /// every other experiment does; `none` knows both exactly, as the paper's simulated
         /// Table III may have (it moves the parts and names no estimation error). Measured on
-        /// u_shape, seed 0: attention 6/10 and 1/20 with `task`, 4/10 and 2/20 with `none`.
+        /// the built-in u_shape, seeds 0-2, attention: 18/30 training and 19/60 test placements
+        /// with `task`, 26/30 and 23/60 with the poses exact (a copy of the task with `[noise]`
+        /// all 0; README.md).
         #[arg(long, default_value = "task", value_parser = ["task", "none"])]
         noise: String,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).

@@ -121,8 +121,8 @@ pub struct PlanConfig {
     /// placements); a fixed count gives every start the same descent, and leaves the other
     /// points to the free motion, which then goes faster. The built-in u_shape sets 40 (a
     /// 0.05 m/s descent) with `goal_seed = "mid"` and `t_traj = 100`: over seeds 0-2 of
-    /// `experiment generalize` it raised the attention network's training placements from
-    /// 17/30 to the figures in README.md.
+    /// `experiment generalize` the attention network went from 17/30 to 18/30 training and
+    /// from 12/60 to 19/60 test placements (README.md).
     pub line_points: usize,
     /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
     /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
@@ -135,7 +135,8 @@ pub struct PlanConfig {
     /// configurations (a 7-DoF arm has a one-parameter family of them, its self-motion) the
     /// plan inserts in: `start` (the default) takes the collision-free solution nearest to
     /// the start configuration, so each start inserts in its own arm configuration; `mid`
-    /// takes the one nearest to the middle of the joint ranges, the same for every start, so
+    /// takes the one IK's descent from the middle of the joint ranges finds (then the others
+    /// by their distance to it), the same for every start, so
     /// the approach line and the insertion are the same joint motion from anywhere (what a
     /// learned insertion needs to transfer between placements).
     pub goal_seed: GoalSeed,
@@ -535,33 +536,25 @@ pub fn plan(
     let goal_est = req.trial.goal_est(spec);
     let goal_tip = goal_est * grasp.inverse();
     let mut rng = seed.rng(Purpose::Planning, &[2]);
+    let unreachable = |e: crate::robot::RobotError| PlanError::GoalUnreachable {
+        pose: pose_spec(&goal_est),
+        reason: e.to_string(),
+    };
+    // `mid`: IK's descent from the middle of the joint ranges gives the goal configuration,
+    // the same from every start; ik_all from it keeps it first and orders the others by their
+    // distance to it.
     let goal_ik_seed = match cfg.goal_seed {
-        GoalSeed::Start => &q_start,
-        GoalSeed::Mid => &mid,
+        GoalSeed::Start => q_start.clone(),
+        GoalSeed::Mid => {
+            robot
+                .ik(&goal_tip, &cfg.ik, &mut rng, Some(&mid))
+                .map_err(unreachable)?
+                .q
+        }
     };
     let goal_sols = robot
-        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(goal_ik_seed))
-        .map_err(|e| PlanError::GoalUnreachable {
-            pose: pose_spec(&goal_est),
-            reason: e.to_string(),
-        })?;
-    // From the middle, the first attempt's solution (a deterministic descent from `mid`)
-    // first, then the others by their distance to it: the random restarts' solutions differ
-    // from start to start, the descent from the middle does not.
-    let mut goal_sols = goal_sols;
-    if cfg.goal_seed == GoalSeed::Mid
-        && let Some(first) = goal_sols
-            .iter()
-            .find(|g| g.attempts == 1)
-            .map(|g| g.q.clone())
-    {
-        let d = |q: &[f64]| {
-            q.iter()
-                .zip(&first)
-                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-        };
-        goal_sols.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
-    }
+        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(&goal_ik_seed))
+        .map_err(unreachable)?;
     let free_goals: Vec<&Vec<f64>> = goal_sols
         .iter()
         .map(|g| &g.q)

@@ -508,22 +508,17 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
             goal_seed,
             ..base.clone()
         };
-        let easy = plan(
-            &a,
-            &world,
-            &request(&a, "easy", trial),
-            &cfg,
-            SeedTree::new(1),
-        )
-        .unwrap();
-        let hard = plan(
-            &a,
-            &world,
-            &request(&a, "hard", trial),
-            &cfg,
-            SeedTree::new(2),
-        )
-        .unwrap();
+        let from = |start: &str, seed: u64| {
+            plan(
+                &a,
+                &world,
+                &request(&a, start, trial),
+                &cfg,
+                SeedTree::new(seed),
+            )
+            .unwrap()
+        };
+        let (easy, hard) = (from("easy", 1), from("hard", 2));
         by_seed.push((spread(&easy.q_goal, &hard.q_goal), easy, hard));
     }
     let (start_spread, _, _) = &by_seed[0];
