@@ -512,6 +512,15 @@ pub struct PlacementResult {
     pub success: bool,
     /// Its true final distance to the goal (mm).
     pub final_distance_mm: f64,
+    /// How far sideways it reached the approach line (mm): at the first step of the
+    /// insertion stretch (the top of the line, above the parts), the largest distance of an
+    /// end-effector point from its reference point across the insertion direction (the
+    /// reference's from that step to its last), so that lagging behind along the line does
+    /// not count. Measured on u_shape (seeds 1 and 2, attention, README.md): successes and
+    /// failures alike reach it about 5 mm off (medians 5.0 and 5.5 mm), so the fits are won
+    /// or lost on the descent.
+    #[serde(default)]
+    pub entry_offset_mm: f64,
     /// Training placements: whether its iLQG teacher succeeded (a network cloned from a
     /// failed teacher has nothing right to copy there). None for test placements.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1415,6 +1424,14 @@ fn evaluate(
     let t = p.plan.reference.q.len();
     let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+    let reference = &p.plan.reference;
+    let entry_offset_mm = entry_offset_mm(
+        &reference.ee,
+        reference.insertion_start,
+        &r.x,
+        r.dx,
+        cell.layout().points(),
+    );
     Ok(PlacementResult {
         x: p.x,
         y: p.y,
@@ -1427,9 +1444,32 @@ fn evaluate(
         },
         success: r.success,
         final_distance_mm: r.final_distance_mm,
+        entry_offset_mm,
         teacher_success: teacher.map(|o| o.success),
         teacher_rollouts: teacher.map(|o| o.rollouts),
     })
+}
+
+/// The sideways offset at the entry of [`PlacementResult::entry_offset_mm`]: the reference's
+/// points `ee` with its insertion stretch from step `k`, states `x` of `dx` values a step with
+/// the end-effector points from index `pts`. Public for the tests in tests/it only.
+#[doc(hidden)]
+pub fn entry_offset_mm(ee: &[[f64; 9]], k: usize, x: &[f64], dx: usize, pts: usize) -> f64 {
+    let Some(last) = ee.len().checked_sub(1).filter(|last| k <= *last) else {
+        return 0.0;
+    };
+    let Some(state) = x.get(k * dx + pts..k * dx + pts + 9) else {
+        return 0.0;
+    };
+    let axis = nalgebra::Vector3::from_fn(|c, _| ee[last][c] - ee[k][c]);
+    let axis = axis.try_normalize(1e-9);
+    (0..3)
+        .map(|j| {
+            let d = nalgebra::Vector3::from_fn(|c, _| state[3 * j + c] - ee[k][3 * j + c]);
+            let across = axis.map_or(d, |a| d - a * a.dot(&d));
+            across.norm() * 1e3
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Table III as text: train, test and overall successes and rates per policy.

@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 use fitbench::experiment::TrialContext;
 use fitbench::experiment::generalize::{
     DEFAULT_HALF_WIDTH_M, GeneralizeOptions, LINEARISE_STEP, PlacementRect, ROLLS, Split, YAWS,
-    generalize, linearise, sample_placements,
+    entry_offset_mm, generalize, linearise, sample_placements,
 };
 use fitbench::gps::GpsConfig;
 use fitbench::nn::{BcConfig, NetKind};
@@ -532,4 +532,37 @@ fn the_generalize_command_knows_the_poses_exactly_with_noise_none() {
     assert_eq!(v["train"]["total"], 1);
     assert_eq!(v["test"]["total"], 1);
     assert_eq!(run(&["--noise", "some"]).status.code(), Some(2));
+}
+
+/// The entry offset counts only what is across the insertion direction: lagging 5 mm
+/// behind along the line is 0, a 0.3 mm shift sideways of one point is 0.3 mm.
+#[test]
+fn the_entry_offset_is_across_the_insertion_line() {
+    // Three points descending along -z from step 1 (the insertion stretch) to step 3.
+    let at = |z: f64| {
+        let mut p = [0.0; 9];
+        for j in 0..3 {
+            p[3 * j] = 0.01 * j as f64;
+            p[3 * j + 2] = z;
+        }
+        p
+    };
+    let ee = [at(0.2), at(0.1), at(0.05), at(0.0)];
+    // States of 2 + 9 values: two joint values, then the points.
+    let state = |p: [f64; 9]| [&[7.0, -7.0][..], &p[..]].concat();
+    let mut lag = at(0.105);
+    let x: Vec<f64> = [at(0.2), lag, at(0.0), at(0.0)]
+        .into_iter()
+        .flat_map(state)
+        .collect();
+    assert!(entry_offset_mm(&ee, 1, &x, 11, 2).abs() < 1e-9);
+    lag[3] += 3e-4;
+    let x: Vec<f64> = [at(0.2), lag, at(0.0), at(0.0)]
+        .into_iter()
+        .flat_map(state)
+        .collect();
+    assert!((entry_offset_mm(&ee, 1, &x, 11, 2) - 0.3).abs() < 1e-9);
+    // An entry past the reference's end, or states too short: 0, no panic.
+    assert_eq!(entry_offset_mm(&ee, 4, &x, 11, 2), 0.0);
+    assert_eq!(entry_offset_mm(&ee, 1, &x[..15], 11, 2), 0.0);
 }

@@ -348,6 +348,7 @@ fn generalise_report() -> GeneralizeReport {
                     split,
                     success: ok,
                     final_distance_mm: if ok { 0.5 } else { 12.0 },
+                    entry_offset_mm: 0.3,
                     // The teacher of training placement 3 failed (the attention network fails
                     // there too).
                     teacher_success: (i < 10).then_some(i != 3),
