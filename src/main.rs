@@ -94,14 +94,18 @@ pub enum ExperimentKind {
         /// Weight of the network term in the teachers' cost in those rounds (default 0.01).
         #[arg(long)]
         gps_weight: Option<f64>,
-        /// The placements' pose estimates: `task` (the default) draws each placement's
-        /// estimation error of the fixed part and grasp slip from the task's `[noise]`, as
-        /// every other experiment does; `none` knows both exactly, as the paper's simulated
-        /// Table III may have (it moves the parts and names no estimation error). Measured on
-        /// the built-in u_shape, seeds 0-2, attention: 18/30 training and 19/60 test placements
-        /// with `task`, 26/30 and 23/60 with the poses exact (a copy of the task with `[noise]`
-        /// all 0; README.md).
-        #[arg(long, default_value = "task", value_parser = ["task", "none"])]
+        /// The placements' pose estimates: `none` (the default) knows the fixed part's pose
+        /// and the grasp exactly, as the paper's simulated Table III does ("only one rollout
+        /// is taken for each condition because the system is deterministic"); `task` draws
+        /// each placement's estimation error of the fixed part and grasp slip from the task's
+        /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
+        /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
+        /// contact). The TUI's Generalise screen runs with the session's noise parameters
+        /// (`set fixed_pos_mm 0` and the other three for exact poses). Measured on the
+        /// built-in u_shape, seeds 0-2, attention: 25/30 training and 14/60 test placements
+        /// with `none`, 18/30 and 19/60 with `task`, within the spread between runs
+        /// (README.md).
+        #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
         #[arg(long)]

@@ -678,7 +678,7 @@ pub fn fixed_starts(
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
 /// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--dagger N] [--gps-rounds N]
-/// [--gps-weight W] [--noise task|none] [--json]`: the paper's
+/// [--gps-weight W] [--noise none|task] [--json]`: the paper's
 /// Table III, as one session.
 #[allow(clippy::too_many_arguments)]
 pub fn generalize(
@@ -751,8 +751,8 @@ pub fn generalize(
             });
         }
     }
-    // `--noise none`: the poses known exactly (the four estimation-noise parameters at 0,
-    // recorded in the session like any `set`).
+    // `--noise none` (the default): the poses known exactly (the four estimation-noise
+    // parameters at 0, recorded in the session like any `set`).
     if exact_poses {
         for name in [
             "fixed_pos_mm",

@@ -486,11 +486,12 @@ fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_regio
     assert_eq!(trusted_prefix(layout, &far_joints, &teacher, 0.1), 10);
 }
 
-/// `experiment generalize --noise none` through the binary: the report says the poses were
-/// exact (every standard deviation 0) and the placements are the ones asked for; a value
-/// other than task or none is exit 2.
+/// `experiment generalize` through the binary knows the poses exactly by default and with
+/// `--noise none` (every standard deviation 0 in the report, the placements the ones asked
+/// for), draws them with the task's noise with `--noise task`, and a value other than task or
+/// none is exit 2.
 #[test]
-fn the_generalize_command_knows_the_poses_exactly_with_noise_none() {
+fn the_generalize_command_knows_the_poses_exactly_unless_noise_task() {
     let dir = tempfile::tempdir().unwrap();
     let run = |noise: &[&str]| {
         let mut cmd = assert_cmd::Command::cargo_bin("fitbench").unwrap();
@@ -514,23 +515,35 @@ fn the_generalize_command_knows_the_poses_exactly_with_noise_none() {
             .args(noise);
         cmd.output().unwrap()
     };
-    let out = run(&["--noise", "none"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let noise_of = |args: &[&str]| {
+        let out = run(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["train"]["total"], 1);
+        assert_eq!(v["test"]["total"], 1);
+        [
+            "fixed_pos_mm",
+            "fixed_rot_deg",
+            "grasp_pos_mm",
+            "grasp_rot_deg",
+        ]
+        .map(|f| v["noise"][f].as_f64().unwrap())
+    };
+    assert_eq!(
+        noise_of(&[]),
+        [0.0; 4],
+        "the default knows the poses exactly"
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for f in [
-        "fixed_pos_mm",
-        "fixed_rot_deg",
-        "grasp_pos_mm",
-        "grasp_rot_deg",
-    ] {
-        assert_eq!(v["noise"][f], 0.0, "{f}: {}", v["noise"]);
-    }
-    assert_eq!(v["train"]["total"], 1);
-    assert_eq!(v["test"]["total"], 1);
+    assert_eq!(noise_of(&["--noise", "none"]), [0.0; 4]);
+    let task = noise_of(&["--noise", "task"]);
+    assert!(
+        task[0] > 0.0,
+        "--noise task draws the peg's estimation error: {task:?}"
+    );
     assert_eq!(run(&["--noise", "some"]).status.code(), Some(2));
 }
 
