@@ -121,8 +121,8 @@ pub struct PlanConfig {
     /// placements); a fixed count gives every start the same descent, and leaves the other
     /// points to the free motion, which then goes faster. The built-in u_shape sets 40 (a
     /// 0.05 m/s descent) with `goal_seed = "mid"` and `t_traj = 100`: over seeds 0-2 of
-    /// `experiment generalize` the attention network went from 17/30 to 18/30 training and
-    /// from 12/60 to 19/60 test placements (README.md).
+    /// `experiment generalize --noise task` the attention network went from 17/30 to 18/30
+    /// training and from 12/60 to 19/60 test placements (README.md).
     pub line_points: usize,
     /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
     /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
