@@ -4,7 +4,9 @@
 //! the log, the recomputed side serialised from the new [`crate::workbench::Outcome`]. serde_json writes the
 //! shortest text that round-trips an f64 and (with `float_roundtrip`) parses it back to the
 //! same bits, so Value equality is bit equality. Wall-clock figures are kept outside the
-//! outcome (`wall_s` of the record), so they are never compared.
+//! outcome (`wall_s` of the record), so they are never compared; the one exception, the
+//! generalisation run's `timings` (where its time went, kept in the outcome so that a session
+//! shows it), is removed from both sides before the comparison ([`without_wall_clock`]).
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -48,6 +50,17 @@ fn recorded_value(r: &ActionRecord) -> Value {
             "message": e.message, "bad_input": e.bad_input
         })).unwrap_or(Value::Null),
     })
+}
+
+/// `v` (`{"outcome": ..., "error": ...}`) without the wall-clock figures an outcome carries:
+/// the `timings` of a `generalized` outcome.
+pub fn without_wall_clock(mut v: Value) -> Value {
+    if let Some(o) = v.get_mut("outcome").and_then(Value::as_object_mut)
+        && o.get("kind").and_then(Value::as_str) == Some("generalized")
+    {
+        o.remove("timings");
+    }
+    v
 }
 
 /// The first place where `a` and `b` differ, as (path, a's value, b's value).
@@ -127,9 +140,11 @@ pub fn verify(
                 "error": {"message": e.to_string(), "bad_input": e.is_bad_input()},
             }),
         };
-        if let Some((path, recorded, recomputed)) =
-            first_difference("", &recorded_value(r), &recomputed)
-        {
+        if let Some((path, recorded, recomputed)) = first_difference(
+            "",
+            &without_wall_clock(recorded_value(r)),
+            &without_wall_clock(recomputed),
+        ) {
             mismatches.push(Mismatch {
                 index: r.index,
                 line: r.line,

@@ -623,7 +623,8 @@ impl HelpOutcome {
 
 /// The result of an action: the figures that matter and references to artifacts. No
 /// wall-clock figures live here (timings are recorded next to it), so outcomes of a replay
-/// compare bit for bit.
+/// compare bit for bit; the exception is [`Outcome::Generalized`]'s `timings`, which the
+/// replay leaves out of the comparison.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Outcome {

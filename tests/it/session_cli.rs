@@ -423,3 +423,50 @@ fn an_unknown_manifest_format_exits_2_naming_the_field() {
     assert_eq!(o.code, 2);
     assert!(o.stderr.contains("no session"), "{}", o.stderr);
 }
+
+/// A generalisation run (tiny: peg, one training and one test placement, no pre-training, one
+/// iLQG iteration) replays with zero mismatches: its outcome's wall-clock `timings` differ
+/// between the runs and are left out of the comparison, everything else is bit for bit.
+#[test]
+fn a_generalize_session_replays_bit_for_bit_apart_from_its_timings() {
+    let env = Env::new();
+    let mut c = env.cmd();
+    c.args([
+        "experiment",
+        "generalize",
+        "--task",
+        "peg",
+        "--train",
+        "1",
+        "--test",
+        "1",
+        "--pretrain",
+        "0",
+        "--iterations",
+        "1",
+        "--json",
+    ]);
+    let o = run(c);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let v: Value = serde_json::from_str(&o.stdout).unwrap();
+    let id = v["session"].as_str().unwrap().to_string();
+    assert!(v["timings"]["cloning_s"].as_f64().unwrap() > 0.0);
+    let mut c = env.cmd();
+    c.args(["replay", &id, "--verify", "--json"]);
+    let o = run(c);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let r: Value = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(r["mismatches"], Value::Array(vec![]), "{r}");
+    // The comparison still sees the results: a changed success is a difference.
+    let rec = serde_json::json!({"outcome": {"kind": "generalized", "timings": {"cloning_s": 1.0},
+        "results": [{"train": {"successes": 1}}]}});
+    let mut other = rec.clone();
+    other["outcome"]["timings"]["cloning_s"] = 2.0.into();
+    let strip = fitbench::session::replay::without_wall_clock;
+    assert_eq!(
+        fitbench::session::replay::first_difference("", &strip(rec.clone()), &strip(other.clone())),
+        None
+    );
+    other["outcome"]["results"][0]["train"]["successes"] = 0.into();
+    assert!(fitbench::session::replay::first_difference("", &strip(rec), &strip(other)).is_some());
+}
