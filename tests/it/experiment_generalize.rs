@@ -486,6 +486,24 @@ fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_regio
     assert_eq!(trusted_prefix(layout, &far_joints, &teacher, 0.1), 10);
 }
 
+/// The arguments of a tiny generalisation run through the binary (peg, one training and one
+/// test placement, no pre-training, one iLQG iteration, JSON): seconds, not minutes.
+pub const TINY_GENERALIZE: &[&str] = &[
+    "experiment",
+    "generalize",
+    "--task",
+    "peg",
+    "--train",
+    "1",
+    "--test",
+    "1",
+    "--pretrain",
+    "0",
+    "--iterations",
+    "1",
+    "--json",
+];
+
 /// `experiment generalize` through the binary knows the poses exactly by default and with
 /// `--noise none` (every standard deviation 0 in the report, the placements the ones asked
 /// for), draws them with the task's noise with `--noise task`, and a value other than task or
@@ -497,21 +515,7 @@ fn the_generalize_command_knows_the_poses_exactly_unless_noise_task() {
         let mut cmd = assert_cmd::Command::cargo_bin("fitbench").unwrap();
         cmd.args(["--quiet", "--sessions"])
             .arg(dir.path())
-            .args([
-                "experiment",
-                "generalize",
-                "--task",
-                "peg",
-                "--train",
-                "1",
-                "--test",
-                "1",
-                "--pretrain",
-                "0",
-                "--iterations",
-                "1",
-                "--json",
-            ])
+            .args(TINY_GENERALIZE)
             .args(noise);
         cmd.output().unwrap()
     };

@@ -431,21 +431,7 @@ fn an_unknown_manifest_format_exits_2_naming_the_field() {
 fn a_generalize_session_replays_bit_for_bit_apart_from_its_timings() {
     let env = Env::new();
     let mut c = env.cmd();
-    c.args([
-        "experiment",
-        "generalize",
-        "--task",
-        "peg",
-        "--train",
-        "1",
-        "--test",
-        "1",
-        "--pretrain",
-        "0",
-        "--iterations",
-        "1",
-        "--json",
-    ]);
+    c.args(crate::experiment_generalize::TINY_GENERALIZE);
     let o = run(c);
     assert_eq!(o.code, 0, "{}", o.stderr);
     let v: Value = serde_json::from_str(&o.stdout).unwrap();
