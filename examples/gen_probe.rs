@@ -10,7 +10,7 @@ use std::sync::atomic::AtomicBool;
 use fitbench::control::Noise;
 use fitbench::experiment::TrialContext;
 use fitbench::experiment::generalize::{
-    DEFAULT_GOAL_BOX, GeneralizeOptions, PlacementRect, cloning_data, sample_placements,
+    AuxGoals, GeneralizeOptions, PlacementRect, cloning_data, sample_placements,
 };
 use fitbench::gps::trial_cell;
 use fitbench::nn::{Net, NetConfig, NetDType, NetKind, NnSettings, train_bc};
@@ -50,7 +50,7 @@ fn main() {
     let tree = SeedTree::new(seed);
     let cancel = AtomicBool::new(false);
     let rect = PlacementRect::around_hard(spec, opts.half_width_m).unwrap();
-    let split = sample_placements(&ctx, 30, &rect, None, &tree.child(0)).unwrap();
+    let split = sample_placements(&ctx, 30, &rect, AuxGoals::default(), &tree.child(0)).unwrap();
     let layout = StateLayout::new(assets.robot.dof());
     let nn = NnSettings::from_task(spec).unwrap();
     let train_p = &split.placements[..10];
@@ -66,8 +66,12 @@ fn main() {
     let net = if let Some(f) = a.get(3) {
         Net::from_safetensors(&std::fs::read(f).unwrap()).unwrap()
     } else {
-        let aux =
-            sample_placements(&ctx, 16, &rect, Some(&DEFAULT_GOAL_BOX), &tree.child(3)).unwrap();
+        // The run's default auxiliary placements (GeneralizeOptions::default()).
+        let goals = AuxGoals {
+            fixed: opts.pretrain_fixed.as_ref(),
+            goal: opts.pretrain_goals.as_ref(),
+        };
+        let aux = sample_placements(&ctx, 16, &rect, goals, &tree.child(3)).unwrap();
         let (aux_data, _, _) = cloning_data(
             &ctx,
             &aux.placements,

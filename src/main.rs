@@ -78,9 +78,19 @@ pub enum ExperimentKind {
         #[arg(long)]
         iterations: Option<u64>,
         /// Auxiliary placements to pre-train on (default 16; 0 = none): an iLQG teacher each,
-        /// from a random start to a random goal in free space (the paper's auxiliary data).
+        /// from a random start to a random goal (the paper's auxiliary data).
         #[arg(long)]
         pretrain: Option<u64>,
+        /// Where those auxiliary references end: `moved` (the default: the fixed part moved
+        /// on the table, up to 6 cm and 30 degrees, and inserted into, so they end in a fit at
+        /// a goal that is never evaluated), `free` (random goals in free space above the
+        /// fixed part, no insertion) or `task` (the task's goal from random starts: more
+        /// insertions at the goal that is evaluated, training placements in all but name).
+        /// Measured on u_shape, seeds 0-2, attention network: training placements 30/30
+        /// moved, 25/30 free; test placements 17, 18 and 14 of 20 moved (49/60), 8, 4 and 2
+        /// of 20 free (14/60) (README.md).
+        #[arg(long, value_parser = ["free", "task", "moved"])]
+        pretrain_goals: Option<String>,
         /// DAgger rounds after cloning (0 = the paper's single supervised step): the network
         /// drives from each training placement and its iLQG teacher relabels what it visits.
         #[arg(long, default_value_t = 0)]

@@ -677,8 +677,9 @@ pub fn fixed_starts(
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
-/// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--dagger N] [--gps-rounds N]
-/// [--gps-weight W] [--noise none|task] [--json]`: the paper's
+/// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--pretrain-goals
+/// free|task|moved] [--dagger N] [--gps-rounds N] [--gps-weight W] [--noise none|task]
+/// [--json]`: the paper's
 /// Table III, as one session.
 #[allow(clippy::too_many_arguments)]
 pub fn generalize(
@@ -694,6 +695,7 @@ pub fn generalize(
         u64,
         Option<f64>,
     ),
+    pretrain_goals: Option<&str>,
     exact_poses: bool,
     json: bool,
 ) -> Result<(), Exit> {
@@ -742,6 +744,10 @@ pub fn generalize(
             (gps_rounds > 0).then_some(ParamValue::Integer(gps_rounds)),
         ),
         ("gps_weight", gps_weight.map(ParamValue::Real)),
+        (
+            "pretrain_goals",
+            pretrain_goals.map(|g| ParamValue::Choice(g.to_string())),
+        ),
     ];
     for (name, value) in given {
         if let Some(value) = value {
@@ -798,6 +804,15 @@ pub fn generalize(
                 "teacher".into(),
                 serde_json::json!({"successes": r.teacher.successes, "total": r.teacher.total}),
             );
+            for (name, c) in [
+                ("teacher_rollouts", r.teacher_rollouts),
+                ("pretrain_teacher", r.pretrain_teacher),
+            ] {
+                m.insert(
+                    name.into(),
+                    serde_json::json!({"successes": c.successes, "total": c.total}),
+                );
+            }
             m.insert(
                 "timings".into(),
                 serde_json::to_value(r.timings).unwrap_or_default(),

@@ -29,14 +29,21 @@
 //!    `data.noise_scale` (default 5 at 1: the GPS supervised step's samples; a smaller
 //!    scale, DART's, is measured on [`DataConfig`]), each state labelled with the
 //!    controller's mean action there ([`BcRollout::from_teacher`]).
-//! 2. **Pre-training** (auxiliary data, the paper's): the same on `pretrain` extra random
-//!    placements drawn from an independent stream, unrelated to the split, each with a
-//!    random goal in free space above the fixed part ([`GoalBox`], drawn after its start),
-//!    so the auxiliary references start and end anywhere and contain no insertion: a network
-//!    that memorised one goal fits them badly, one that follows its attended direction fits
-//!    them all. Default 16 placements (free-space teachers converge in a few iterations:
-//!    112 s for 16 with their pre-training on peg). `pretrain_goals: None` keeps the task's
-//!    goal (the earlier simplification).
+//! 2. **Pre-training** (auxiliary data, the paper's: "random initial and goal positions
+//!    independent of the task being solved"): the same on `pretrain` extra random
+//!    placements drawn from an independent stream, unrelated to the split, each with its own
+//!    goal drawn after its start. By default ([`FixedBox`], `pretrain_fixed`, `set
+//!    pretrain_goals moved`) the fixed part itself is moved on the table (up to 6 cm, 30
+//!    degrees) and the goal with it, so the auxiliary references start and end anywhere and
+//!    still end in an insertion, at goals that are never evaluated: a network that memorised
+//!    one descent fits them badly, one that descends where its attended direction points
+//!    fits them all. The alternative ([`GoalBox`], `pretrain_goals`, `set pretrain_goals
+//!    free`) lifts the goal into free space above the task's fixed part, so the auxiliary
+//!    references contain no insertion; measured on u_shape it left the network's descents
+//!    to the 10 training placements (test placements 14/60 over seeds 0-2, against 49/60
+//!    moved; README.md). `set pretrain_goals task` keeps the task's
+//!    goal: insertions into the evaluated fit from random starts, training placements in
+//!    all but name (the earlier simplification). Default 16 placements.
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
@@ -272,6 +279,68 @@ fn random_goal(
     out
 }
 
+/// Where the fixed part of an auxiliary (pre-training) placement is moved on the table, its
+/// goal with it (the goal is in the fixed part's frame): x, y offsets uniform in
+/// [-`half_xy`, `half_xy`], a turn about the vertical uniform in [-`yaw`, `yaw`], z kept (the
+/// part stays on the table). The auxiliary references then start and end anywhere, as the
+/// paper's do, and still end in an insertion: the network meets the fit at goals it is not
+/// evaluated on, so it must find where to descend from its attended direction (a fixed goal
+/// would let it memorise one descent). A draw the planner cannot reach, or whose start
+/// collides with the moved part, is rejected like a start. Not the paper's data: its
+/// auxiliary trajectories are only said to have "random initial and goal positions
+/// independent of the task being solved".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FixedBox {
+    /// Half-width of the square of x, y offsets of the fixed part (m).
+    pub half_xy: f64,
+    /// Largest turn of the fixed part about the vertical (rad).
+    pub yaw: f64,
+}
+
+/// The default [`FixedBox`]: offsets within 6 cm, turns within 30 degrees.
+pub const DEFAULT_FIXED_BOX: FixedBox = FixedBox {
+    half_xy: 0.06,
+    yaw: std::f64::consts::FRAC_PI_6,
+};
+
+/// `spec` with its fixed part (and so its goal) moved as [`FixedBox`] says, from `rng`.
+fn random_fixed(
+    spec: &crate::task::TaskSpec,
+    b: &FixedBox,
+    rng: &mut impl rand::Rng,
+) -> crate::task::TaskSpec {
+    let dx = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
+    let dy = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
+    let yaw = b.yaw * (2.0 * rng.random::<f64>() - 1.0);
+    let fixed = spec.fixed.pose.to_isometry();
+    // Turned about the vertical through its own origin, then shifted.
+    let moved = Isometry3::from_parts(
+        Translation3::new(
+            fixed.translation.x + dx,
+            fixed.translation.y + dy,
+            fixed.translation.z,
+        ),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw) * fixed.rotation,
+    );
+    let (r, p, y) = moved.rotation.euler_angles();
+    let t = moved.translation.vector;
+    let mut out = spec.clone();
+    out.fixed.pose = crate::task::PoseSpec {
+        xyz: [t.x, t.y, t.z],
+        rpy: [r, p, y],
+    };
+    out
+}
+
+/// Where the auxiliary placements' goals are: the random parts of [`draw_one`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AuxGoals<'a> {
+    /// Move the fixed part (and the goal with it) first.
+    pub fixed: Option<&'a FixedBox>,
+    /// Then move the goal into free space above it.
+    pub goal: Option<&'a GoalBox>,
+}
+
 /// What [`sample_placements`] gives.
 #[derive(Debug, Clone)]
 pub struct Placements {
@@ -289,7 +358,7 @@ pub fn sample_placements(
     ctx: &TrialContext<'_>,
     n: usize,
     rect: &PlacementRect,
-    goals: Option<&GoalBox>,
+    goals: AuxGoals<'_>,
     tree: &SeedTree,
 ) -> Result<Placements, ExperimentError> {
     let cap = n as u64 * ATTEMPTS_PER_PLACEMENT;
@@ -333,11 +402,12 @@ pub fn sample_placements(
     Ok(out)
 }
 
-/// Draw `a` (and its goal from `goals` after its start) and plan from it.
+/// Draw `a` (and, after its start, its fixed part's pose and its goal from `goals`) and plan
+/// from it.
 fn draw_one(
     ctx: &TrialContext<'_>,
     rect: &PlacementRect,
-    goals: Option<&GoalBox>,
+    goals: AuxGoals<'_>,
     tree: &SeedTree,
     a: u64,
 ) -> Result<Placement, String> {
@@ -352,9 +422,16 @@ fn draw_one(
         UnitQuaternion::from_euler_angles(roll, 0.0, yaw),
     );
     // The task with its own goal: the planner reads the task of the models.
-    let assets = goals.map(|b| {
+    let assets = (goals.fixed.is_some() || goals.goal.is_some()).then(|| {
         let mut own = ctx.assets.clone();
-        own.task.spec = random_goal(ctx.spec, b, &mut rng);
+        let mut spec = ctx.spec.clone();
+        if let Some(b) = goals.fixed {
+            spec = random_fixed(&spec, b, &mut rng);
+        }
+        if let Some(b) = goals.goal {
+            spec = random_goal(&spec, b, &mut rng);
+        }
+        own.task.spec = spec;
         std::sync::Arc::new(own)
     });
     let name = format!("placement{a}");
@@ -405,10 +482,20 @@ pub struct GeneralizeOptions {
     /// gave 4/10 (4 with the task's goal: 3/10); each costs an iLQG run (16: 112 s with
     /// their pre-training).
     pub pretrain: usize,
-    /// The random goals of the pre-training placements (default [`DEFAULT_GOAL_BOX`], the
-    /// paper's random goals); None keeps the task's goal for them.
+    /// Free-space goals of the pre-training placements ([`GoalBox`]: the goal lifted above
+    /// the fixed part, so that the auxiliary references end without an insertion); None (the
+    /// default) keeps the goal in the fit. An options document without the field reads as
+    /// [`DEFAULT_GOAL_BOX`], the default before [`FixedBox`].
     #[serde(default = "default_goal_box")]
     pub pretrain_goals: Option<GoalBox>,
+    /// Where the fixed part of each pre-training placement is moved first ([`FixedBox`],
+    /// its goal with it; default [`DEFAULT_FIXED_BOX`]); None keeps it where the task puts
+    /// it. Measured on u_shape, seeds 0-2 (README.md): with the default the attention
+    /// network reached 30/30 training and 49/60 test placements (17, 18 and 14 of 20),
+    /// against 25/30 and 14/60 with free-space goals (`pretrain_fixed: None`,
+    /// `pretrain_goals: Some(DEFAULT_GOAL_BOX)`).
+    #[serde(default)]
+    pub pretrain_fixed: Option<FixedBox>,
     /// Half-width of the placement square around the hard start (m).
     pub half_width_m: f64,
     /// Cloning settings (pre-training and fine-tuning alike).
@@ -472,7 +559,8 @@ impl Default for GeneralizeOptions {
             policies: vec![NetKind::Attention],
             max_iterations: 20,
             pretrain: DEFAULT_PRETRAIN,
-            pretrain_goals: default_goal_box(),
+            pretrain_goals: None,
+            pretrain_fixed: Some(DEFAULT_FIXED_BOX),
             half_width_m: DEFAULT_HALF_WIDTH_M,
             bc: BcConfig::default(),
             data: DataConfig::default(),
@@ -583,6 +671,9 @@ pub struct GeneralizeReport {
     /// The noisy cloning rollouts of those teachers that succeeded, out of all of them.
     #[serde(default = "no_count")]
     pub teacher_rollouts: SplitCount,
+    /// Auxiliary (pre-training) placements whose iLQG teacher reached its own goal.
+    #[serde(default = "no_count")]
+    pub pretrain_teacher: SplitCount,
     /// Per policy, in the order asked for.
     pub results: Vec<PolicyReport>,
     /// Where the time went (not compared between runs).
@@ -1032,12 +1123,15 @@ pub fn generalize(
             opts.pretrain
         ),
     });
-    let split = sample_placements(ctx, n, &rect, None, &tree.child(0))?;
+    let split = sample_placements(ctx, n, &rect, AuxGoals::default(), &tree.child(0))?;
     let aux = sample_placements(
         ctx,
         opts.pretrain,
         &rect,
-        opts.pretrain_goals.as_ref(),
+        AuxGoals {
+            fixed: opts.pretrain_fixed.as_ref(),
+            goal: opts.pretrain_goals.as_ref(),
+        },
         &tree.child(3),
     )?;
     timings.placements_s = t0.elapsed().as_secs_f64();
@@ -1085,30 +1179,34 @@ pub fn generalize(
             total: opts.pretrain as u64,
             message: format!("iLQG on {} auxiliary placements", opts.pretrain),
         });
-        Some(
-            cloning_data(
-                ctx,
-                &aux.placements,
-                layout,
-                &opts.data,
-                cancel,
-                &mut |done| {
-                    progress(GeneralizeProgress {
-                        phase: "pretrain",
-                        done,
-                        total: opts.pretrain as u64,
-                        message: format!(
-                            "iLQG: {done} of {} auxiliary placements done",
-                            opts.pretrain
-                        ),
-                    })
-                },
-            )?
-            .0,
-        )
+        Some(cloning_data(
+            ctx,
+            &aux.placements,
+            layout,
+            &opts.data,
+            cancel,
+            &mut |done| {
+                progress(GeneralizeProgress {
+                    phase: "pretrain",
+                    done,
+                    total: opts.pretrain as u64,
+                    message: format!(
+                        "iLQG: {done} of {} auxiliary placements done",
+                        opts.pretrain
+                    ),
+                })
+            },
+        )?)
     } else {
         None
     };
+    let pretrain_teacher = SplitCount {
+        successes: aux_data
+            .as_ref()
+            .map_or(0, |d| d.1.iter().filter(|o| o.success).count() as u64),
+        total: opts.pretrain as u64,
+    };
+    let aux_data = aux_data.map(|d| d.0);
     let mut nets = Vec::new();
     for &kind in &opts.policies {
         let mut net = Net::new(
@@ -1296,6 +1394,7 @@ pub fn generalize(
             total: opts.train as u64,
         },
         teacher_rollouts,
+        pretrain_teacher,
         results,
         timings,
         noise: ctx.spec.noise.clone(),
@@ -1485,6 +1584,13 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         out.push_str(&format!(
             "Estimation noise per placement (std. dev. per axis): fixed part {} mm, {} deg; grasp {} mm, {} deg\n",
             n.fixed_pos_mm, n.fixed_rot_deg, n.grasp_pos_mm, n.grasp_rot_deg
+        ));
+    }
+    let pt = report.pretrain_teacher;
+    if pt.total > 0 {
+        out.push_str(&format!(
+            "Pre-trained on {} auxiliary teachers; {} reached their own goals\n",
+            pt.total, pt.successes
         ));
     }
     let tr = report.teacher_rollouts;

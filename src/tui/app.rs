@@ -719,6 +719,8 @@ impl App {
         }
         self.ui.generalise.seed = shown.seed;
         self.ui.generalise.max_iterations = shown.max_iterations;
+        self.ui.generalise.pretrain = shown.pretrain;
+        self.ui.generalise.pretrain_goals = shown.pretrain_goals.name().into();
         self.ui.params = shown;
     }
 

@@ -421,6 +421,10 @@ pub struct GeneraliseSetup {
     pub seed: u64,
     /// iLQG iterations at most per training placement (the workbench's `max_iterations`).
     pub max_iterations: u64,
+    /// Auxiliary pre-training placements (the workbench's `pretrain`).
+    pub pretrain: u64,
+    /// Where their references end (the workbench's `pretrain_goals`).
+    pub pretrain_goals: String,
 }
 
 impl Default for GeneraliseSetup {
@@ -433,6 +437,8 @@ impl Default for GeneraliseSetup {
             policy: "attention".into(),
             seed: 0,
             max_iterations: 20,
+            pretrain: crate::experiment::generalize::DEFAULT_PRETRAIN as u64,
+            pretrain_goals: crate::workbench::PretrainGoals::default().name().into(),
         }
     }
 }

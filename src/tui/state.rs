@@ -766,8 +766,9 @@ fn workbench_row(name: &str) -> &'static ParamInfo {
 }
 
 /// The rows of the Generalise screen's editor, in order: the task, the run's own train, test
-/// and policy, and the workbench's seed and max_iterations (iLQG iterations per placement).
-pub fn generalise_rows() -> [&'static ParamInfo; 6] {
+/// and policy, and the workbench's seed, max_iterations (iLQG iterations per placement),
+/// pretrain (auxiliary placements) and pretrain_goals (where their references end).
+pub fn generalise_rows() -> [&'static ParamInfo; 8] {
     [
         &GEN_TASK,
         &GEN_TRAIN,
@@ -775,6 +776,8 @@ pub fn generalise_rows() -> [&'static ParamInfo; 6] {
         &GEN_POLICY,
         workbench_row("seed"),
         workbench_row("max_iterations"),
+        workbench_row("pretrain"),
+        workbench_row("pretrain_goals"),
     ]
 }
 

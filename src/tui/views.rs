@@ -1209,6 +1209,8 @@ fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor
         "policy" => s.policy.clone(),
         "seed" => s.seed.to_string(),
         "max_iterations" => s.max_iterations.to_string(),
+        "pretrain" => s.pretrain.to_string(),
+        "pretrain_goals" => s.pretrain_goals.clone(),
         _ => String::new(),
     };
     let table_rows = rows.iter().enumerate().map(|(i, p)| {

@@ -1948,6 +1948,12 @@ fn run_generalize(
         policies,
         max_iterations: state.params.max_iterations,
         pretrain: state.params.pretrain as usize,
+        pretrain_goals: match state.params.pretrain_goals {
+            params::PretrainGoals::Free => Some(crate::experiment::generalize::DEFAULT_GOAL_BOX),
+            _ => None,
+        },
+        pretrain_fixed: (state.params.pretrain_goals == params::PretrainGoals::Moved)
+            .then_some(crate::experiment::generalize::DEFAULT_FIXED_BOX),
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,

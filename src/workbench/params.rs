@@ -8,6 +8,51 @@ use super::WorkbenchError;
 /// The method the later stages run (`set method mp-ilqg`): see [`crate::experiment::Method`].
 pub use crate::experiment::Method;
 
+/// Where the auxiliary (pre-training) references of `generalize` end (`set pretrain_goals
+/// free`), see [`crate::experiment::generalize::GoalBox`] and
+/// [`crate::experiment::generalize::FixedBox`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PretrainGoals {
+    /// Random goals in free space above the task's fixed part, no insertion (the earlier
+    /// reading of the paper's auxiliary data, and what generalisation sessions recorded
+    /// before this parameter existed ran; those do not replay: they also lack later report
+    /// fields).
+    Free,
+    /// The task's goal: insertions into the task's fixed part from random starts (more
+    /// training placements in all but name).
+    Task,
+    /// The fixed part moved on the table with its goal: insertions at random goals, never the
+    /// evaluated one. The default (a session without the parameter reads as it, so that
+    /// older sessions' recorded parameters still compare equal).
+    #[default]
+    Moved,
+}
+
+impl PretrainGoals {
+    /// The names `set pretrain_goals` takes.
+    pub const NAMES: &'static [&'static str] = &["free", "task", "moved"];
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PretrainGoals::Free => "free",
+            PretrainGoals::Task => "task",
+            PretrainGoals::Moved => "moved",
+        }
+    }
+
+    /// The value named `s`.
+    pub fn parse(s: &str) -> Option<PretrainGoals> {
+        match s {
+            "free" => Some(PretrainGoals::Free),
+            "task" => Some(PretrainGoals::Task),
+            "moved" => Some(PretrainGoals::Moved),
+            _ => None,
+        }
+    }
+}
+
 /// A parameter's value as the command language and the session log carry it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -356,7 +401,16 @@ pub const PARAMS: &[ParamInfo] = &[
             max: 100,
             default: crate::experiment::generalize::DEFAULT_PRETRAIN as u64,
         },
-        doc: "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal in free space above the fixed part (the paper's auxiliary data; 0 = no pre-training)",
+        doc: "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal (see pretrain_goals; the paper's auxiliary data; 0 = no pre-training)",
+    },
+    ParamInfo {
+        name: "pretrain_goals",
+        unit: "-",
+        kind: ParamKind::Choice {
+            choices: PretrainGoals::NAMES,
+            default: "moved",
+        },
+        doc: "where the auxiliary references of `generalize` end: moved (the fixed part moved on the table, up to 6 cm and 30 deg, and inserted into: random starts and goals that end in a fit), free (random goals in free space above the fixed part, no insertion), task (the task's goal from random starts: extra insertions at the evaluated goal, training placements in all but name)",
     },
     ParamInfo {
         name: "dagger",
@@ -471,6 +525,9 @@ pub struct Params {
     /// Auxiliary pre-training placements of `generalize`.
     #[serde(default = "default_pretrain")]
     pub pretrain: u64,
+    /// Where the auxiliary references of `generalize` end.
+    #[serde(default)]
+    pub pretrain_goals: PretrainGoals,
     /// DAgger rounds of `generalize`.
     #[serde(default)]
     pub dagger: u64,
@@ -535,6 +592,7 @@ impl Default for Params {
             w_torque: default_w_torque(),
             w_final_vel: 0.0,
             pretrain: default_pretrain(),
+            pretrain_goals: PretrainGoals::Moved,
             dagger: 0,
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
@@ -576,6 +634,7 @@ impl Params {
             "gps_rounds" => ParamValue::Integer(self.gps_rounds),
             "gps_weight" => ParamValue::Real(self.gps_weight),
             "seed" => ParamValue::Integer(self.seed),
+            "pretrain_goals" => ParamValue::Choice(self.pretrain_goals.name().to_string()),
             _ => ParamValue::Choice(self.method.name().to_string()),
         })
     }
@@ -619,6 +678,13 @@ impl Params {
             "dagger" => self.dagger = int,
             "gps_rounds" => self.gps_rounds = int,
             "seed" => self.seed = int,
+            "pretrain_goals" => {
+                if let ParamValue::Choice(s) = value
+                    && let Some(g) = PretrainGoals::parse(s)
+                {
+                    self.pretrain_goals = g;
+                }
+            }
             _ => {
                 if let ParamValue::Choice(s) = value {
                     // check() accepted it, so it is one of Method::NAMES.

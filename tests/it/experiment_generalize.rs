@@ -5,8 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use fitbench::experiment::TrialContext;
 use fitbench::experiment::generalize::{
-    DEFAULT_HALF_WIDTH_M, GeneralizeOptions, LINEARISE_STEP, PlacementRect, ROLLS, Split, YAWS,
-    entry_offset_mm, generalize, linearise, sample_placements,
+    AuxGoals, DEFAULT_HALF_WIDTH_M, GeneralizeOptions, LINEARISE_STEP, PlacementRect, ROLLS, Split,
+    YAWS, entry_offset_mm, generalize, linearise, sample_placements,
 };
 use fitbench::gps::GpsConfig;
 use fitbench::nn::{BcConfig, NetKind};
@@ -62,8 +62,8 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     assert!((rect.x[1] - rect.x[0] - 2.0 * DEFAULT_HALF_WIDTH_M).abs() < 1e-12);
 
     let tree = SeedTree::new(11);
-    let a = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
-    let b = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
+    let a = sample_placements(&ctx, 3, &rect, AuxGoals::default(), &tree).unwrap();
+    let b = sample_placements(&ctx, 3, &rect, AuxGoals::default(), &tree).unwrap();
     assert_eq!(a.placements.len(), 3);
     for (p, q) in a.placements.iter().zip(&b.placements) {
         assert_eq!(p.trial, q.trial);
@@ -92,7 +92,7 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
         assert_eq!(p.plan.reference.ee.len(), p.plan.reference.q.len());
     }
     // Another seed gives other placements.
-    let c = sample_placements(&ctx, 1, &rect, None, &SeedTree::new(12)).unwrap();
+    let c = sample_placements(&ctx, 1, &rect, AuxGoals::default(), &SeedTree::new(12)).unwrap();
     assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
 
     // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 guided
@@ -277,9 +277,9 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
     let tree = SeedTree::new(21);
     let b = DEFAULT_GOAL_BOX;
-    let aux = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
-    let again = sample_placements(&ctx, 3, &rect, Some(&b), &tree).unwrap();
-    let plain = sample_placements(&ctx, 3, &rect, None, &tree).unwrap();
+    let aux = sample_placements(&ctx, 3, &rect, free(&b), &tree).unwrap();
+    let again = sample_placements(&ctx, 3, &rect, free(&b), &tree).unwrap();
+    let plain = sample_placements(&ctx, 3, &rect, AuxGoals::default(), &tree).unwrap();
     let g0 = task.spec.goal.pose.xyz;
     let top = g0[2] + task.spec.goal.depth;
     let mut goals = Vec::new();
@@ -342,6 +342,69 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     assert!(plain.placements.iter().all(|q| q.assets.is_none()));
 }
 
+/// Auxiliary goals in free space above the task's fixed part.
+fn free(b: &fitbench::experiment::generalize::GoalBox) -> AuxGoals<'_> {
+    AuxGoals {
+        goal: Some(b),
+        ..AuxGoals::default()
+    }
+}
+
+/// Auxiliary placements with the fixed part moved ([`FixedBox`]): each moved part is on the
+/// table within the box's offsets and turn, the goal moved with it (the same pose in the
+/// part's frame), the draws repeat from the seed, and each plan ends inserted in its own
+/// moved part: the reference's last points are the moved goal's, far from the task's.
+#[test]
+fn auxiliary_placements_with_a_moved_fixed_part_insert_into_it() {
+    use fitbench::experiment::generalize::{DEFAULT_FIXED_BOX, FixedBox};
+    let fx = Fixture::new("peg", GpsConfig::default().samples);
+    let (task, ctx) = (&fx.task, fx.ctx());
+    let rect = PlacementRect::around_hard(&task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
+    let tree = SeedTree::new(23);
+    let b: FixedBox = DEFAULT_FIXED_BOX;
+    let goals = AuxGoals {
+        fixed: Some(&b),
+        goal: None,
+    };
+    let aux = sample_placements(&ctx, 3, &rect, goals, &tree).unwrap();
+    let again = sample_placements(&ctx, 3, &rect, goals, &tree).unwrap();
+    let f0 = task.spec.fixed.pose.to_isometry();
+    let mut moved = Vec::new();
+    for (p, q) in aux.placements.iter().zip(&again.placements) {
+        let spec = &p.assets.as_deref().expect("its own task").task.spec;
+        assert_eq!(
+            spec.fixed.pose.xyz.map(f64::to_bits),
+            q.context(&ctx).spec.fixed.pose.xyz.map(f64::to_bits),
+            "repeats from the seed"
+        );
+        let f = spec.fixed.pose.to_isometry();
+        let d = f.translation.vector - f0.translation.vector;
+        assert!(
+            d.x.abs() <= b.half_xy && d.y.abs() <= b.half_xy,
+            "offset {d:?}"
+        );
+        assert_eq!(d.z, 0.0, "the moved part stays on the table");
+        let turn = (f0.rotation.inverse() * f.rotation).angle();
+        assert!(turn <= b.yaw + 1e-12, "turned {turn} rad");
+        assert_eq!(spec.goal, task.spec.goal, "the goal is in the part's frame");
+        assert_eq!(p.geometry.fixed_true, f, "the physics puts the part there");
+        // The plan ends inserted into the moved part, not the task's.
+        let want = p.geometry.goal_true(spec) * nalgebra::Point3::from(spec.ee_points()[0]);
+        let end = p.plan.reference.ee.last().unwrap();
+        let end = nalgebra::Point3::new(end[0], end[1], end[2]);
+        assert!(
+            (end - want).norm() < 5e-3,
+            "plan ends {:.2} mm from its goal",
+            (end - want).norm() * 1e3
+        );
+        moved.push((f.translation.vector - f0.translation.vector).norm());
+    }
+    assert!(
+        moved.iter().all(|&m| m > 1e-3),
+        "every part moved: {moved:?}"
+    );
+}
+
 /// One placement of the fixture's task (seed 5) and the arm's state layout.
 fn one_placement(
     fx: &Fixture,
@@ -351,7 +414,7 @@ fn one_placement(
     fitbench::sim::StateLayout,
 ) {
     let rect = PlacementRect::around_hard(&fx.task.spec, DEFAULT_HALF_WIDTH_M).unwrap();
-    let placements = sample_placements(ctx, 1, &rect, None, &SeedTree::new(5))
+    let placements = sample_placements(ctx, 1, &rect, AuxGoals::default(), &SeedTree::new(5))
         .unwrap()
         .placements;
     (
@@ -549,6 +612,45 @@ fn the_generalize_command_knows_the_poses_exactly_unless_noise_task() {
         "--noise task draws the peg's estimation error: {task:?}"
     );
     assert_eq!(run(&["--noise", "some"]).status.code(), Some(2));
+}
+
+/// `--pretrain-goals moved` pre-trains on teachers that insert into a moved fixed part: the
+/// report counts the auxiliary teachers asked for and how many reached their goals (at most
+/// all), the default pre-trains too, and a name other than free, task or moved is exit 2.
+#[test]
+fn the_generalize_command_takes_where_the_auxiliary_references_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |goals: &[&str]| {
+        // The tiny run with one auxiliary placement (its only "0" is `--pretrain 0`).
+        let args: Vec<&str> = TINY_GENERALIZE
+            .iter()
+            .copied()
+            .map(|a| if a == "0" { "1" } else { a })
+            .collect();
+        let mut cmd = assert_cmd::Command::cargo_bin("fitbench").unwrap();
+        cmd.args(["--quiet", "--sessions"])
+            .arg(dir.path())
+            .args(&args)
+            .args(goals);
+        cmd.output().unwrap()
+    };
+    for goals in [&[][..], &["--pretrain-goals", "moved"][..]] {
+        let out = run(goals);
+        assert!(
+            out.status.success(),
+            "{goals:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["pretrain_teacher"]["total"], 1, "{goals:?}");
+        assert!(v["pretrain_teacher"]["successes"].as_u64().unwrap() <= 1);
+    }
+    let out = run(&["--pretrain-goals", "somewhere"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("moved"),
+        "the error lists the choices"
+    );
 }
 
 /// The entry offset counts only what is across the insertion direction: lagging 5 mm

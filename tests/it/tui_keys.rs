@@ -495,6 +495,14 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
         on_key(&mut ui, k(KeyCode::Left)),
         [set("max_iterations", ParamValue::Integer(19))]
     );
+    // Where the auxiliary references end is the workbench's too (moved by default; a step
+    // left is the previous name).
+    on_key(&mut ui, k(KeyCode::Down));
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("pretrain_goals", ParamValue::Choice("task".into()))]
+    );
     // The task is the workbench's too: a step loads the next built-in task, a typed path
     // loads that file.
     on_key(&mut ui, k(KeyCode::Home));

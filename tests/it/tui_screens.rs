@@ -107,7 +107,15 @@ fn screens_before_a_plan_say_what_to_press() {
                             && s.contains("no placements yet"),
                         "{s}"
                     );
-                    for row in ["task", "train", "test", "policy", "seed", "max_iterations"] {
+                    for row in [
+                        "task",
+                        "train",
+                        "test",
+                        "policy",
+                        "seed",
+                        "max_iterations",
+                        "pretrain_goals",
+                    ] {
                         assert!(s.contains(row), "{row} missing\n{s}");
                     }
                     assert!(s.contains("peg"), "the workbench's task\n{s}");
@@ -389,6 +397,10 @@ fn generalise_report() -> GeneralizeReport {
         teacher_rollouts: SplitCount {
             successes: 18,
             total: 50,
+        },
+        pretrain_teacher: SplitCount {
+            successes: 14,
+            total: 16,
         },
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
         timings: GeneralizeTimings::default(),

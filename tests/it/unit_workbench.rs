@@ -660,6 +660,24 @@ mod params {
             .unwrap_err()
             .to_string();
         assert!(e.contains("mp-ilqg|ilqg|mp-pd"), "{e}");
+        assert_eq!(
+            p.get("pretrain_goals").unwrap(),
+            ParamValue::Choice("moved".into()),
+            "insertions into a moved fixed part by default"
+        );
+        p.set("pretrain_goals", &ParamValue::Choice("free".into()))
+            .unwrap();
+        assert_eq!(p.pretrain_goals, fitbench::workbench::PretrainGoals::Free);
+        assert_eq!(
+            p.method,
+            Method::MpPd,
+            "a second choice leaves the method be"
+        );
+        let e = p
+            .set("pretrain_goals", &ParamValue::Choice("above".into()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("free|task|moved"), "{e}");
         let e = p
             .set("gain", &ParamValue::Real(1.0))
             .unwrap_err()
