@@ -197,8 +197,8 @@ pub struct Placement {
     /// The seed tree it was drawn from (its trial's streams).
     pub tree: SeedTree,
     /// The task (and its models, whose task the planner reads) with this placement's own
-    /// goal, for an auxiliary placement with a random goal ([`GoalBox`]); None when the goal
-    /// is the task's.
+    /// goal, for an auxiliary placement with a moved fixed part ([`FixedBox`]) or a random
+    /// goal ([`GoalBox`]); None when the fixed part and the goal are the task's.
     pub assets: Option<std::sync::Arc<crate::scene::TaskAssets>>,
 }
 
@@ -230,9 +230,10 @@ fn with_own_goal<'a>(
 /// in [`z[0]`, `z[1]`] above the top of the fit (the goal lifted along its axis by the
 /// insertion depth and that height; x, y are the fixed frame's) so
 /// that the part ends in free space, and turned about the vertical by a yaw from [`YAWS`]. A
-/// draw the planner cannot reach is rejected like a start. This is the paper's auxiliary
-/// data (reference trajectories with random starts and goals, no insertion), which makes the
-/// network follow the directions to its reference rather than memorise one goal.
+/// draw the planner cannot reach is rejected like a start. One reading of the paper's
+/// auxiliary data (reference trajectories with random starts and goals, here with no
+/// insertion), which makes the network follow the directions to its reference rather than
+/// memorise one goal; no longer the default (see [`FixedBox`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GoalBox {
     /// Half-width of the square of x, y offsets (m).
@@ -269,13 +270,8 @@ fn random_goal(
         Translation3::new(dx + up.x, dy + up.y, up.z),
         UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
     ) * goal;
-    let (r, p, y) = lifted.rotation.euler_angles();
-    let t = lifted.translation.vector;
     let mut out = spec.clone();
-    out.goal.pose = crate::task::PoseSpec {
-        xyz: [t.x, t.y, t.z],
-        rpy: [r, p, y],
-    };
+    out.goal.pose = crate::task::PoseSpec::from_isometry(&lifted);
     out
 }
 
@@ -322,13 +318,8 @@ fn random_fixed(
         ),
         UnitQuaternion::from_euler_angles(0.0, 0.0, yaw) * fixed.rotation,
     );
-    let (r, p, y) = moved.rotation.euler_angles();
-    let t = moved.translation.vector;
     let mut out = spec.clone();
-    out.fixed.pose = crate::task::PoseSpec {
-        xyz: [t.x, t.y, t.z],
-        rpy: [r, p, y],
-    };
+    out.fixed.pose = crate::task::PoseSpec::from_isometry(&moved);
     out
 }
 

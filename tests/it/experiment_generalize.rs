@@ -353,7 +353,7 @@ fn free(b: &fitbench::experiment::generalize::GoalBox) -> AuxGoals<'_> {
 /// Auxiliary placements with the fixed part moved ([`FixedBox`]): each moved part is on the
 /// table within the box's offsets and turn, the goal moved with it (the same pose in the
 /// part's frame), the draws repeat from the seed, and each plan ends inserted in its own
-/// moved part: the reference's last points are the moved goal's, far from the task's.
+/// moved part: the reference's last point is within 5 mm of the moved goal's.
 #[test]
 fn auxiliary_placements_with_a_moved_fixed_part_insert_into_it() {
     use fitbench::experiment::generalize::{DEFAULT_FIXED_BOX, FixedBox};
