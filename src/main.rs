@@ -89,7 +89,9 @@ pub enum ExperimentKind {
         /// Measured on u_shape, seeds 0-2, attention network: training placements 30/30
         /// moved, 25/30 free; test placements 17, 18 and 14 of 20 moved (49/60), 8, 4 and 2
         /// of 20 free (14/60) (README.md).
-        #[arg(long, value_parser = ["free", "task", "moved"])]
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+            fitbench::workbench::PretrainGoals::NAMES
+        ))]
         pretrain_goals: Option<String>,
         /// DAgger rounds after cloning (0 = the paper's single supervised step): the network
         /// drives from each training placement and its iLQG teacher relabels what it visits.

@@ -800,11 +800,8 @@ pub fn generalize(
                 "noise".into(),
                 serde_json::to_value(&r.noise).unwrap_or_default(),
             );
-            m.insert(
-                "teacher".into(),
-                serde_json::json!({"successes": r.teacher.successes, "total": r.teacher.total}),
-            );
             for (name, c) in [
+                ("teacher", r.teacher),
                 ("teacher_rollouts", r.teacher_rollouts),
                 ("pretrain_teacher", r.pretrain_teacher),
             ] {

@@ -1939,6 +1939,7 @@ fn run_generalize(
         max_iterations: state.params.max_iterations,
     };
     let nn = crate::nn::NnSettings::from_task(&spec).map_err(|e| input_err(action, e))?;
+    let (pretrain_goals, pretrain_fixed) = state.params.pretrain_goals.boxes();
     let opts = GeneralizeOptions {
         net: nn.net,
         bc: nn.bc,
@@ -1948,12 +1949,8 @@ fn run_generalize(
         policies,
         max_iterations: state.params.max_iterations,
         pretrain: state.params.pretrain as usize,
-        pretrain_goals: match state.params.pretrain_goals {
-            params::PretrainGoals::Free => Some(crate::experiment::generalize::DEFAULT_GOAL_BOX),
-            _ => None,
-        },
-        pretrain_fixed: (state.params.pretrain_goals == params::PretrainGoals::Moved)
-            .then_some(crate::experiment::generalize::DEFAULT_FIXED_BOX),
+        pretrain_goals,
+        pretrain_fixed,
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,

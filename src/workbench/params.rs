@@ -42,6 +42,22 @@ impl PretrainGoals {
         }
     }
 
+    /// The auxiliary placements' goals it stands for: (the free-space goal box, the
+    /// fixed part's box), as [`crate::experiment::generalize::GeneralizeOptions`] takes them.
+    pub fn boxes(
+        self,
+    ) -> (
+        Option<crate::experiment::generalize::GoalBox>,
+        Option<crate::experiment::generalize::FixedBox>,
+    ) {
+        use crate::experiment::generalize::{DEFAULT_FIXED_BOX, DEFAULT_GOAL_BOX};
+        match self {
+            PretrainGoals::Free => (Some(DEFAULT_GOAL_BOX), None),
+            PretrainGoals::Task => (None, None),
+            PretrainGoals::Moved => (None, Some(DEFAULT_FIXED_BOX)),
+        }
+    }
+
     /// The value named `s`.
     pub fn parse(s: &str) -> Option<PretrainGoals> {
         match s {

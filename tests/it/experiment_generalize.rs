@@ -614,19 +614,17 @@ fn the_generalize_command_knows_the_poses_exactly_unless_noise_task() {
     assert_eq!(run(&["--noise", "some"]).status.code(), Some(2));
 }
 
-/// `--pretrain-goals moved` pre-trains on teachers that insert into a moved fixed part: the
-/// report counts the auxiliary teachers asked for and how many reached their goals (at most
-/// all), the default pre-trains too, and a name other than free, task or moved is exit 2.
+/// `--pretrain-goals` reaches the workbench: the session records `moved` by default and
+/// `free` when asked, the report counts the auxiliary teachers asked for and how many reached
+/// their goals (at most all), and a name other than free, task or moved is exit 2 naming them.
 #[test]
 fn the_generalize_command_takes_where_the_auxiliary_references_end() {
     let dir = tempfile::tempdir().unwrap();
+    // The tiny run with one auxiliary placement instead of none.
+    let mut args: Vec<&str> = TINY_GENERALIZE.to_vec();
+    let at = args.iter().position(|&a| a == "--pretrain").unwrap();
+    args[at + 1] = "1";
     let run = |goals: &[&str]| {
-        // The tiny run with one auxiliary placement (its only "0" is `--pretrain 0`).
-        let args: Vec<&str> = TINY_GENERALIZE
-            .iter()
-            .copied()
-            .map(|a| if a == "0" { "1" } else { a })
-            .collect();
         let mut cmd = assert_cmd::Command::cargo_bin("fitbench").unwrap();
         cmd.args(["--quiet", "--sessions"])
             .arg(dir.path())
@@ -634,7 +632,10 @@ fn the_generalize_command_takes_where_the_auxiliary_references_end() {
             .args(goals);
         cmd.output().unwrap()
     };
-    for goals in [&[][..], &["--pretrain-goals", "moved"][..]] {
+    for (goals, recorded) in [
+        (&[][..], "moved"),
+        (&["--pretrain-goals", "free"][..], "free"),
+    ] {
         let out = run(goals);
         assert!(
             out.status.success(),
@@ -644,6 +645,12 @@ fn the_generalize_command_takes_where_the_auxiliary_references_end() {
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(v["pretrain_teacher"]["total"], 1, "{goals:?}");
         assert!(v["pretrain_teacher"]["successes"].as_u64().unwrap() <= 1);
+        let id = v["session"].as_str().unwrap();
+        let m: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(dir.path().join(id).join("manifest.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(m["params"]["pretrain_goals"], recorded, "{goals:?}");
     }
     let out = run(&["--pretrain-goals", "somewhere"]);
     assert_eq!(out.status.code(), Some(2));
