@@ -88,15 +88,20 @@ pub enum ExperimentKind {
         /// insertions at the goal that is evaluated, training placements in all but name).
         /// Measured on u_shape, seeds 0-2, attention network: training placements 30/30
         /// moved, 25/30 free; test placements 17, 18 and 14 of 20 moved (49/60), 8, 4 and 2
-        /// of 20 free (14/60) (README.md).
+        /// of 20 free (14/60), both without DAgger rounds (README.md).
         #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
             fitbench::workbench::PretrainGoals::NAMES
         ))]
         pretrain_goals: Option<String>,
-        /// DAgger rounds after cloning (0 = the paper's single supervised step): the network
-        /// drives from each training placement and its iLQG teacher relabels what it visits.
-        #[arg(long, default_value_t = 0)]
-        dagger: u64,
+        /// DAgger rounds after cloning (default 2; 0 = the paper's single supervised step):
+        /// the network drives from every training and auxiliary placement and that
+        /// placement's iLQG teacher relabels the states it visits near the teacher's own
+        /// trajectory, then the network is fine-tuned on all of it. Measured on u_shape,
+        /// attention network, seeds 0-2 (README.md): training placements 30/30 and test
+        /// placements 19, 20 and 20 of 20 (59/60), against 30/30 and 17, 18 and 14 of 20
+        /// (49/60) with `--dagger 0`.
+        #[arg(long)]
+        dagger: Option<u64>,
         /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
         /// each teacher takes an iLQG step whose cost adds its distance to the network's
         /// action (weight: `set gps_weight`, default 0.01), then the network is fine-tuned on
@@ -114,9 +119,9 @@ pub enum ExperimentKind {
         /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
         /// contact). The TUI's Generalise screen runs with the session's noise parameters
         /// (`set fixed_pos_mm 0` and the other three for exact poses). Measured on the
-        /// built-in u_shape, seeds 0-2, attention: 25/30 training and 14/60 test placements
-        /// with `none`, 18/30 and 19/60 with `task`, within the spread between runs
-        /// (README.md).
+        /// built-in u_shape, seeds 0-2, attention, in session 15 (free auxiliary goals, no
+        /// DAgger rounds): 25/30 training and 14/60 test placements with `none`, 18/30 and
+        /// 19/60 with `task`, within the spread between runs (README.md).
         #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
         /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).

@@ -691,7 +691,7 @@ pub fn generalize(
     (iterations, pretrain, dagger, gps_rounds, gps_weight): (
         Option<u64>,
         Option<u64>,
-        u64,
+        Option<u64>,
         u64,
         Option<f64>,
     ),
@@ -715,11 +715,6 @@ pub fn generalize(
     {
         return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
     }
-    if dagger > 20 {
-        return Err(Exit::bad_input(format!(
-            "--dagger {dagger}: give 0 to 20 rounds"
-        )));
-    }
     let mut actions = vec![
         Action::LoadTask {
             task: task.to_string(),
@@ -729,16 +724,13 @@ pub fn generalize(
             value: ParamValue::Integer(seed),
         },
     ];
-    // The flags given, as parameters; `pretrain`, `gps_rounds` and `gps_weight` are
+    // The flags given, as parameters; `pretrain`, `dagger`, `gps_rounds` and `gps_weight` are
     // range-checked by the parameters themselves (a bad value is exit 2 naming the parameter
     // and its range).
     let given = [
         ("max_iterations", iterations.map(ParamValue::Integer)),
         ("pretrain", pretrain.map(ParamValue::Integer)),
-        (
-            "dagger",
-            (dagger > 0).then_some(ParamValue::Integer(dagger)),
-        ),
+        ("dagger", dagger.map(ParamValue::Integer)),
         (
             "gps_rounds",
             (gps_rounds > 0).then_some(ParamValue::Integer(gps_rounds)),

@@ -47,21 +47,27 @@
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
-//!    one supervised step; off by default, `set dagger N` in the workbench): `dagger` rounds in which the network drives `dagger_rollouts`
-//!    rollouts from every training placement (one noise-free, the others with the teacher's
-//!    exploration noise), every state it visits is labelled with its teacher's mean action
-//!    K_t x + k_t, added to the data, and the network fine-tuned on all of it. A rollout is
-//!    relabelled only up to where it leaves the teacher's trust region (its points more
-//!    than `dagger_radius_mm`, default 5, from the teacher's noise-free rollout at that
-//!    step, [`trusted_prefix`]): farther off, the linear teacher's label extrapolates (an
-//!    unbounded first version flew an arm to 144 mm on peg). Measured on peg, seed 0, no
-//!    pre-training, 2 rounds: 1/10 and 0/20, no arm flying off, against 2/10 on the
-//!    training placements without the rounds. Cloning alone
-//!    only sees the teachers' states; a network that drifts a few millimetres off them meets
-//!    states it never saw and the error compounds, which is what the paper's network avoids
-//!    with its full GPS loop. Streams `tree.child(5).child(net).child(round)`; noise paths
-//!    `[trial, 2^41, round, s]`. Only training placements are used: test placements never
-//!    have a teacher.
+//!    one supervised step; on by default, `dagger` = 2 rounds, `set dagger 0` or `--dagger
+//!    0` for the paper's step alone): in each round the network drives `dagger_rollouts`
+//!    rollouts from every training placement and every auxiliary placement (one
+//!    noise-free, the others with that placement's teacher's exploration noise), every
+//!    state it visits is labelled with that teacher's mean action K_t x + k_t, added to the
+//!    cloning data (an auxiliary placement's reference with it), and the network fine-tuned
+//!    on all of it. A rollout is relabelled only up to where it leaves the teacher's trust
+//!    region (its points more than `dagger_radius_mm`, default 5, from the teacher's
+//!    noise-free rollout at that step, [`trusted_prefix`]): farther off, the linear
+//!    teacher's label extrapolates (an unbounded first version flew an arm to 144 mm on
+//!    peg). Cloning alone only sees the teachers' states; a network that drifts a few
+//!    millimetres off them meets states it never saw and the error compounds on the
+//!    descent, which the paper's network avoids with its full GPS loop. The auxiliary
+//!    placements matter: their teachers end at goals that are never evaluated, so their
+//!    corrections teach the descent into a fit wherever it is rather than at the ten
+//!    training placements' (measured on u_shape, attention, seed 2: 2 rounds over the
+//!    training placements alone 10/10 and 19/20; over both 10/10 and 20/20, against 10/10 and
+//!    14/20 without the rounds; README.md). The relabelled states are counted per policy
+//!    ([`PolicyReport::relabelled`]). Streams `tree.child(5).child(net).child(round)`;
+//!    noise paths `[trial, 2^41, round, s]` of each placement's own tree. Test placements
+//!    never have a teacher and are never relabelled.
 //! 5. **Guided policy search rounds** (off by default, `--gps-rounds N`, `set gps_rounds
 //!    N`; they run after cloning, before the DAgger rounds of 4): the paper trains its network inside guided policy search,
 //!    not by one supervised step. Each round follows the reference's BADMM variant
@@ -482,8 +488,8 @@ pub struct GeneralizeOptions {
     /// Where the fixed part of each pre-training placement is moved first ([`FixedBox`],
     /// its goal with it; default [`DEFAULT_FIXED_BOX`]); None keeps it where the task puts
     /// it. Measured on u_shape, seeds 0-2 (README.md): with the default the attention
-    /// network reached 30/30 training and 49/60 test placements (17, 18 and 14 of 20),
-    /// against 25/30 and 14/60 with free-space goals (`pretrain_fixed: None`,
+    /// network reached 30/30 training and 49/60 test placements (17, 18 and 14 of 20; no
+    /// DAgger rounds), against 25/30 and 14/60 with free-space goals (`pretrain_fixed: None`,
     /// `pretrain_goals: Some(DEFAULT_GOAL_BOX)`).
     #[serde(default)]
     pub pretrain_fixed: Option<FixedBox>,
@@ -497,16 +503,17 @@ pub struct GeneralizeOptions {
     /// The architecture of every network run; its `kind` is replaced by each of `policies`.
     #[serde(default)]
     pub net: NetConfig,
-    /// Data-aggregation rounds after cloning (see the module docs; 0 = the paper's single
-    /// supervised step). Default 0: on u_shape, seed 0, 3 rounds took 224 s and moved the
-    /// attention network from 4/30 to 6/30 successes, within the run-to-run spread; on peg,
-    /// seed 0, they took it from 3/30 to 0/30, with some arms flying off, since far from its
-    /// own trajectory a time-varying linear teacher's label extrapolates rather than corrects
-    /// (both before the trust region of `dagger_radius_mm`).
+    /// Data-aggregation rounds after cloning over the training and the auxiliary
+    /// placements (see the module docs; 0 = the paper's single supervised step). Default 2:
+    /// on u_shape, attention, seeds 0-2: 30/30 training and 59/60 test placements (19, 20
+    /// and 20 of 20), against 30/30 and 49/60 without (README.md). An options document without the
+    /// field ran none. Before the auxiliary placements took part (and before the trust
+    /// region of `dagger_radius_mm`), with free-space auxiliary goals, 3 rounds moved u_shape
+    /// seed 0 from 4/30 to 6/30 and took peg seed 0 from 3/30 to 0/30 with arms flying off.
     #[serde(default)]
     pub dagger: usize,
-    /// Rollouts of the network per training placement and round: one noise-free, the rest
-    /// with the teacher's exploration noise. Default 3.
+    /// Rollouts of the network per placement (training and auxiliary) and round: one
+    /// noise-free, the rest with the teacher's exploration noise. Default 3.
     #[serde(default)]
     pub dagger_rollouts: usize,
     /// The teacher's trust region in those rounds (mm): a network rollout is relabelled only
@@ -556,7 +563,7 @@ impl Default for GeneralizeOptions {
             bc: BcConfig::default(),
             data: DataConfig::default(),
             net: NetConfig::default(),
-            dagger: 0,
+            dagger: 2,
             dagger_rollouts: 3,
             dagger_radius_mm: default_dagger_radius(),
             gps_rounds: 0,
@@ -623,6 +630,19 @@ pub struct PolicyReport {
     pub test: SplitCount,
     /// Every placement, training first.
     pub placements: Vec<PlacementResult>,
+    /// The states its DAgger rounds relabelled (all zero without them).
+    #[serde(default)]
+    pub relabelled: Relabelled,
+}
+
+/// The network's states the DAgger rounds relabelled with a teacher's action, by where the
+/// rollout started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Relabelled {
+    /// From the training placements (their iLQG teachers).
+    pub training: u64,
+    /// From the auxiliary placements (their own iLQG teachers, toward their own goals).
+    pub auxiliary: u64,
 }
 
 /// Wall-clock time per phase (s); not reproducible, kept apart from the results.
@@ -636,8 +656,8 @@ pub struct GeneralizeTimings {
     pub pretrain_s: f64,
     /// Cloning (fine-tuning) of every network.
     pub cloning_s: f64,
-    /// Data-aggregation rounds (network rollouts from the training placements, relabelling
-    /// and fine-tuning) of every network.
+    /// Data-aggregation rounds (network rollouts from the training and auxiliary placements,
+    /// relabelling and fine-tuning) of every network.
     #[serde(default)]
     pub dagger_s: f64,
     /// Guided-policy-search rounds (an iLQG step toward the network on every training
@@ -982,10 +1002,10 @@ impl Policy for NoisyNet<'_> {
     }
 }
 
-/// The states `net` visits from training placement `p` (index `i`) in DAgger round `round`:
-/// `rollouts` rollouts, the first noise-free, each cut at its first step whose end-effector
-/// points are more than `radius_mm` from the teacher's noise-free rollout at that step
-/// (0 = not cut; an empty rollout is dropped).
+/// The states `net` visits from placement `p` (training or auxiliary, `teacher` its own) in
+/// DAgger round `round`: `rollouts` rollouts, the first noise-free, each cut at its first
+/// step whose end-effector points are more than `radius_mm` from the teacher's noise-free
+/// rollout at that step (0 = not cut; an empty rollout is dropped).
 #[allow(clippy::too_many_arguments)]
 fn net_states(
     ctx: &TrialContext<'_>,
@@ -1197,7 +1217,11 @@ pub fn generalize(
             .map_or(0, |d| d.1.iter().filter(|o| o.success).count() as u64),
         total: opts.pretrain as u64,
     };
-    let aux_data = aux_data.map(|d| d.0);
+    let (aux_data, aux_teachers): (Option<BcData>, Vec<LinearGaussian>) = match aux_data {
+        Some((d, _, ts)) => (Some(d), ts.iter().map(|t| t.controller().clone()).collect()),
+        None => (None, Vec::new()),
+    };
+
     let mut nets = Vec::new();
     for &kind in &opts.policies {
         let mut net = Net::new(
@@ -1275,25 +1299,41 @@ pub fn generalize(
     let sim_cfg =
         SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
     let t0 = Instant::now();
+    let mut relabels = Vec::with_capacity(nets.len());
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
         let teachers = &guided[ni];
         let mut data = train_data.clone();
+        // (placement, teacher, index of its reference in `data`): the training placements
+        // (train_data holds their references 0..train, in order), then the auxiliary ones,
+        // whose references are added after them.
+        let mut relabel: Vec<(&Placement, &LinearGaussian, usize)> = train_p
+            .iter()
+            .zip(teachers)
+            .enumerate()
+            .map(|(i, (p, t))| (p, t, i))
+            .collect();
+        if opts.dagger > 0 {
+            for (p, t) in aux.placements.iter().zip(&aux_teachers) {
+                let r = data.add_reference(p.plan.reference.ee.clone());
+                relabel.push((p, t, r));
+            }
+        }
+        let mut relabelled = Relabelled::default();
         for round in 0..opts.dagger {
             progress(GeneralizeProgress {
                 phase: "dagger",
                 done: round as u64,
                 total: opts.dagger as u64,
                 message: format!(
-                    "{} round {}: {} rollouts from each training placement",
+                    "{} round {}: {} rollouts from each training and auxiliary placement",
                     kind.name(),
                     round + 1,
                     opts.dagger_rollouts.max(1)
                 ),
             });
-            let visited: Vec<Vec<Vec<Vec<f64>>>> = train_p
+            let visited: Vec<Vec<Vec<Vec<f64>>>> = relabel
                 .par_iter()
-                .zip(teachers)
-                .map(|(p, teacher)| {
+                .map(|&(p, teacher, _)| {
                     net_states(
                         ctx,
                         net,
@@ -1306,11 +1346,15 @@ pub fn generalize(
                     )
                 })
                 .collect::<Result<_, _>>()?;
-            // train_data holds one reference per training placement, in order.
-            for (i, states) in visited.into_iter().enumerate() {
+            for (states, &(_, teacher, r)) in visited.into_iter().zip(&relabel) {
                 for s in states {
-                    data.rollouts
-                        .push(BcRollout::from_teacher(i, s, &teachers[i]));
+                    let n = s.len() as u64;
+                    if r < opts.train {
+                        relabelled.training += n;
+                    } else {
+                        relabelled.auxiliary += n;
+                    }
+                    data.rollouts.push(BcRollout::from_teacher(r, s, teacher));
                 }
             }
             check()?;
@@ -1332,13 +1376,14 @@ pub fn generalize(
             })
             .map_err(nn_err)?;
         }
+        relabels.push(relabelled);
     }
     timings.dagger_s = t0.elapsed().as_secs_f64();
     check()?;
 
     let t0 = Instant::now();
     let mut results = Vec::new();
-    for (net, &kind) in nets.iter().zip(&opts.policies) {
+    for ((net, &kind), &relabelled) in nets.iter().zip(&opts.policies).zip(&relabels) {
         progress(GeneralizeProgress {
             phase: "evaluation",
             done: 0,
@@ -1372,6 +1417,7 @@ pub fn generalize(
             train: count(Split::Train),
             test: count(Split::Test),
             placements,
+            relabelled,
         });
         check()?;
     }

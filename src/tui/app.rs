@@ -721,6 +721,7 @@ impl App {
         self.ui.generalise.max_iterations = shown.max_iterations;
         self.ui.generalise.pretrain = shown.pretrain;
         self.ui.generalise.pretrain_goals = shown.pretrain_goals.name().into();
+        self.ui.generalise.dagger = shown.dagger;
         self.ui.params = shown;
     }
 

@@ -425,6 +425,8 @@ pub struct GeneraliseSetup {
     pub pretrain: u64,
     /// Where their references end (the workbench's `pretrain_goals`).
     pub pretrain_goals: String,
+    /// DAgger rounds after cloning (the workbench's `dagger`).
+    pub dagger: u64,
 }
 
 impl Default for GeneraliseSetup {
@@ -439,6 +441,7 @@ impl Default for GeneraliseSetup {
             max_iterations: 20,
             pretrain: crate::experiment::generalize::DEFAULT_PRETRAIN as u64,
             pretrain_goals: crate::workbench::PretrainGoals::default().name().into(),
+            dagger: crate::workbench::Params::default().dagger,
         }
     }
 }

@@ -767,8 +767,9 @@ fn workbench_row(name: &str) -> &'static ParamInfo {
 
 /// The rows of the Generalise screen's editor, in order: the task, the run's own train, test
 /// and policy, and the workbench's seed, max_iterations (iLQG iterations per placement),
-/// pretrain (auxiliary placements) and pretrain_goals (where their references end).
-pub fn generalise_rows() -> [&'static ParamInfo; 8] {
+/// pretrain (auxiliary placements), pretrain_goals (where their references end) and dagger
+/// (data-aggregation rounds after cloning).
+pub fn generalise_rows() -> [&'static ParamInfo; 9] {
     [
         &GEN_TASK,
         &GEN_TRAIN,
@@ -778,6 +779,7 @@ pub fn generalise_rows() -> [&'static ParamInfo; 8] {
         workbench_row("max_iterations"),
         workbench_row("pretrain"),
         workbench_row("pretrain_goals"),
+        workbench_row("dagger"),
     ]
 }
 

@@ -1147,7 +1147,7 @@ pub struct GeneraliseEditor<'a> {
 }
 
 /// The phases of a generalisation run in order, as its progress names them.
-/// (`gps` runs only with `set gps_rounds N`, `dagger` only with `set dagger N`, N > 0.)
+/// (`gps` runs only with `set gps_rounds N`, N > 0; `dagger` unless `set dagger 0`.)
 pub const GENERALISE_PHASES: [&str; 7] = [
     "placements",
     "ilqg",
@@ -1188,7 +1188,14 @@ pub fn render_generalise(
         ]),
         Line::styled(p.doc, dim),
     ];
-    let doc_h = if rest.height >= 14 { 5 } else { 3 }.min(rest.height);
+    // The selected row's help shrinks first on a small screen, so that the run's phases
+    // keep their lines.
+    let doc_h = match rest.height {
+        14.. => 5,
+        13 => 3,
+        _ => 2,
+    }
+    .min(rest.height);
     let [doc_area, run_area] =
         Layout::vertical([Constraint::Length(doc_h), Constraint::Min(0)]).areas(rest);
     frame.render_widget(Paragraph::new(doc).wrap(Wrap { trim: true }), doc_area);
@@ -1211,6 +1218,7 @@ fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor
         "max_iterations" => s.max_iterations.to_string(),
         "pretrain" => s.pretrain.to_string(),
         "pretrain_goals" => s.pretrain_goals.clone(),
+        "dagger" => s.dagger.to_string(),
         _ => String::new(),
     };
     let table_rows = rows.iter().enumerate().map(|(i, p)| {

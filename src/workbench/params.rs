@@ -434,9 +434,9 @@ pub const PARAMS: &[ParamInfo] = &[
         kind: ParamKind::Integer {
             min: 0,
             max: 20,
-            default: 0,
+            default: 2,
         },
-        doc: "DAgger rounds of `generalize` after cloning: the network drives from each training placement and its teacher relabels the states it visits (0 = the paper's single supervised step)",
+        doc: "DAgger rounds of `generalize` after cloning: the network drives from every training and auxiliary placement, that placement's teacher relabels the states it visits near its own trajectory, and the network is fine-tuned on all of it (0 = the paper's single supervised step)",
     },
     ParamInfo {
         name: "gps_rounds",
@@ -544,7 +544,7 @@ pub struct Params {
     /// Where the auxiliary references of `generalize` end.
     #[serde(default)]
     pub pretrain_goals: PretrainGoals,
-    /// DAgger rounds of `generalize`.
+    /// DAgger rounds of `generalize` (a session recorded without the field ran none).
     #[serde(default)]
     pub dagger: u64,
     /// Guided-policy-search rounds of `generalize` after cloning.
@@ -609,7 +609,7 @@ impl Default for Params {
             w_final_vel: 0.0,
             pretrain: default_pretrain(),
             pretrain_goals: PretrainGoals::Moved,
-            dagger: 0,
+            dagger: 2,
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
             fixed_pos_mm: 2.0,

@@ -95,14 +95,14 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     let c = sample_placements(&ctx, 1, &rect, AuxGoals::default(), &SeedTree::new(12)).unwrap();
     assert_ne!(c.placements[0].x.to_bits(), a.placements[0].x.to_bits());
 
-    // A tiny end-to-end run: 1 training, 1 test placement, 1 iteration, 2 epochs, 1 guided
-    // policy search round, 1 DAgger round.
+    // A tiny end-to-end run: 1 training, 1 test and 1 auxiliary placement, 1 iteration, 2
+    // epochs, 1 guided policy search round, 1 DAgger round.
     let opts = GeneralizeOptions {
         train: 1,
         test: 1,
         policies: vec![NetKind::Attention, NetKind::Mlp],
         max_iterations: 1,
-        pretrain: 0,
+        pretrain: 1,
         bc: BcConfig {
             max_epochs: 2,
             ..BcConfig::default()
@@ -142,9 +142,22 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
             );
         }
     }
+    assert_eq!(r.pretrain_teacher.total, 1);
+    for pr in &r.results {
+        // The DAgger round relabels 2 rollouts of the network from the training placement
+        // and 2 from the auxiliary one, each kept up to where it leaves its teacher's trust
+        // region: at least the first state (the teacher's own start).
+        assert!(
+            pr.relabelled.training >= 2 && pr.relabelled.auxiliary >= 2,
+            "{}: {:?}",
+            pr.policy,
+            pr.relabelled
+        );
+    }
     for ph in [
         "placements",
         "ilqg",
+        "pretrain",
         "cloning",
         "gps",
         "dagger",
@@ -550,7 +563,8 @@ fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_regio
 }
 
 /// The arguments of a tiny generalisation run through the binary (peg, one training and one
-/// test placement, no pre-training, one iLQG iteration, JSON): seconds, not minutes.
+/// test placement, no pre-training, one iLQG iteration, no DAgger rounds, JSON): seconds, not
+/// minutes. (The DAgger rounds are the library test's, above.)
 pub const TINY_GENERALIZE: &[&str] = &[
     "experiment",
     "generalize",
@@ -564,6 +578,8 @@ pub const TINY_GENERALIZE: &[&str] = &[
     "0",
     "--iterations",
     "1",
+    "--dagger",
+    "0",
     "--json",
 ];
 

@@ -503,6 +503,12 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
         on_key(&mut ui, k(KeyCode::Left)),
         [set("pretrain_goals", ParamValue::Choice("task".into()))]
     );
+    // So are the DAgger rounds (2 by default; a step left is 1).
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(
+        on_key(&mut ui, k(KeyCode::Left)),
+        [set("dagger", ParamValue::Integer(1))]
+    );
     // The task is the workbench's too: a step loads the next built-in task, a typed path
     // loads that file.
     on_key(&mut ui, k(KeyCode::Home));

@@ -115,6 +115,7 @@ fn screens_before_a_plan_say_what_to_press() {
                         "seed",
                         "max_iterations",
                         "pretrain_goals",
+                        "dagger",
                     ] {
                         assert!(s.contains(row), "{row} missing\n{s}");
                     }
@@ -379,6 +380,7 @@ fn generalise_report() -> GeneralizeReport {
             train: count(GSplit::Train),
             test: count(GSplit::Test),
             placements: p,
+            relabelled: Default::default(),
         }
     };
     let mlp_fails: Vec<usize> = [3, 7].into_iter().chain(10..25).collect();

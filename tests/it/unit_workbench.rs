@@ -678,6 +678,16 @@ mod params {
             .unwrap_err()
             .to_string();
         assert!(e.contains("free|task|moved"), "{e}");
+        assert_eq!(
+            p.get("dagger").unwrap(),
+            ParamValue::Integer(2),
+            "two DAgger rounds by default"
+        );
+        let e = p
+            .set("dagger", &ParamValue::Integer(21))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dagger") && e.contains("20"), "{e}");
         let e = p
             .set("gain", &ParamValue::Real(1.0))
             .unwrap_err()
