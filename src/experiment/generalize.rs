@@ -63,8 +63,8 @@
 //!    placements matter: their teachers end at goals that are never evaluated, so their
 //!    corrections teach the descent into a fit wherever it is rather than at the ten
 //!    training placements' (measured on u_shape, attention, seed 2: 2 rounds over the
-//!    training placements alone 10/10 and 19/20; over both 10/10 and 20/20, against 10/10 and
-//!    14/20 without the rounds; README.md). The relabelled states are counted per policy
+//!    training placements alone 10/10 and 19/20; over both 10/10 and 20/20, against 10/10
+//!    and 14/20 without the rounds; README.md). The relabelled states are counted per policy
 //!    ([`PolicyReport::relabelled`]). Streams `tree.child(5).child(net).child(round)`;
 //!    noise paths `[trial, 2^41, round, s]` of each placement's own tree. Test placements
 //!    never have a teacher and are never relabelled.
@@ -506,10 +506,11 @@ pub struct GeneralizeOptions {
     /// Data-aggregation rounds after cloning over the training and the auxiliary
     /// placements (see the module docs; 0 = the paper's single supervised step). Default 2:
     /// on u_shape, attention, seeds 0-2: 30/30 training and 59/60 test placements (19, 20
-    /// and 20 of 20), against 30/30 and 49/60 without (README.md). An options document without the
-    /// field ran none. Before the auxiliary placements took part (and before the trust
-    /// region of `dagger_radius_mm`), with free-space auxiliary goals, 3 rounds moved u_shape
-    /// seed 0 from 4/30 to 6/30 and took peg seed 0 from 3/30 to 0/30 with arms flying off.
+    /// and 20 of 20), against 30/30 and 49/60 without (README.md). An options document
+    /// without the field ran none. Before the auxiliary placements took part (and before the
+    /// trust region of `dagger_radius_mm`), with free-space auxiliary goals, 3 rounds moved
+    /// u_shape seed 0 from 4/30 to 6/30 and took peg seed 0 from 3/30 to 0/30 with arms
+    /// flying off.
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per placement (training and auxiliary) and round: one
@@ -1217,8 +1218,13 @@ pub fn generalize(
             .map_or(0, |d| d.1.iter().filter(|o| o.success).count() as u64),
         total: opts.pretrain as u64,
     };
-    let (aux_data, aux_teachers): (Option<BcData>, Vec<LinearGaussian>) = match aux_data {
-        Some((d, _, ts)) => (Some(d), ts.iter().map(|t| t.controller().clone()).collect()),
+    let controllers = |ts: &[Trainer]| -> Vec<LinearGaussian> {
+        ts.iter().map(|t| t.controller().clone()).collect()
+    };
+    // The auxiliary teachers are kept only for the DAgger rounds.
+    let (aux_data, aux_teachers) = match aux_data {
+        Some((d, _, ts)) if opts.dagger > 0 => (Some(d), controllers(&ts)),
+        Some((d, _, _)) => (Some(d), Vec::new()),
         None => (None, Vec::new()),
     };
 
@@ -1270,9 +1276,6 @@ pub fn generalize(
     // move toward the network they guide).
     // Without rounds every network keeps the original teachers (no copies).
     let t0 = Instant::now();
-    let controllers = |ts: &[Trainer]| -> Vec<LinearGaussian> {
-        ts.iter().map(|t| t.controller().clone()).collect()
-    };
     let mut guided: Vec<Vec<LinearGaussian>> = Vec::with_capacity(nets.len());
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
         if opts.gps_rounds == 0 {
