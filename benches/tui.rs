@@ -159,6 +159,7 @@ fn main() {
         dt: 0.05,
         success_mm: 2.0,
         live: false,
+        repeats: Some((18, 20)),
     };
     let params = Params::default();
     let editor = ParamEditor {

@@ -46,6 +46,7 @@ fn main() {
         plan_cfg: &plan_cfg,
         gps: &gps,
         max_iterations: opts.max_iterations,
+        repeat: fitbench::gps::Repeat::NONE,
     };
     let tree = SeedTree::new(seed);
     let cancel = AtomicBool::new(false);

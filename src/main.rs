@@ -37,7 +37,8 @@ pub enum ExperimentKind {
     /// exploration noise) of each method from each start of each task; successes out of
     /// trials, and the median rollouts to the first success.
     FixedStarts {
-        /// Tasks, comma-separated.
+        /// Tasks, comma-separated: built-in names (peg, gear, u_shape) or paths of task.toml
+        /// files, such as those `new-task` drafts.
         #[arg(long, default_value = "peg,gear,u_shape")]
         tasks: String,
         /// Methods, comma-separated (mp-ilqg, ilqg, mp-pd, mp-cost, pd-warm).
@@ -49,9 +50,21 @@ pub enum ExperimentKind {
         /// Iterations at most per trial (5 rollouts each).
         #[arg(long, default_value_t = 20)]
         iterations: u64,
-        /// The root seed; trial k uses index k of it.
+        /// The root seed; trial k uses index k of it (a development seed; with --reporting,
+        /// a reporting seed).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
+        /// stream: the seeds every documented figure comes from, never tuned on.
+        #[arg(long)]
+        reporting: bool,
+        /// Times each trial's final controller is executed again on a perturbed cell (see
+        /// `train --help`); a cell reports them over its successful trials (default 20).
+        #[arg(long)]
+        repeats: Option<u64>,
+        /// Scale of those executions' perturbations (default 1; 0 = exact repeats).
+        #[arg(long)]
+        perturb: Option<f64>,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -71,9 +84,14 @@ pub enum ExperimentKind {
         /// attention, mlp or both.
         #[arg(long, default_value = "attention")]
         policy: String,
-        /// The root seed of the placements, iLQG and the networks.
+        /// The root seed of the placements, iLQG and the networks (a development seed; with
+        /// --reporting, a reporting seed).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
+        /// stream: the seeds every documented figure comes from, never tuned on.
+        #[arg(long)]
+        reporting: bool,
         /// iLQG iterations at most per placement (default: the task's max_iterations).
         #[arg(long)]
         iterations: Option<u64>,
@@ -221,12 +239,27 @@ pub enum Command {
         /// The method (default: mp-ilqg).
         #[arg(long)]
         method: Option<String>,
-        /// The root seed: estimation noise, planning and exploration streams.
+        /// The root seed: estimation noise, planning and exploration streams (a development
+        /// seed; with --reporting, a reporting seed).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
+        /// stream: the seeds every documented figure comes from, never tuned on.
+        #[arg(long)]
+        reporting: bool,
         /// Iterations at most (default 20; each one 5 rollouts).
         #[arg(long)]
         iterations: Option<u64>,
+        /// Times the final controller is executed again, without exploration noise, on a cell
+        /// perturbed as --perturb says; reported as repeat_successes / repeats (default 20;
+        /// 0 = none).
+        #[arg(long)]
+        repeats: Option<u64>,
+        /// Scale of those executions' perturbations: friction within 20%, the grasp slipping a
+        /// quarter of the task's grasp noise, 1% torque error, 14-bit joint encoders (default
+        /// 1; 0 = an exact repeat of the training cell).
+        #[arg(long)]
+        perturb: Option<f64>,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,

@@ -32,6 +32,19 @@ pub enum Purpose {
     Placement = 7,
     /// Anything else a test or bench needs.
     Misc = 8,
+    /// Perturbations of a trained controller's repeated executions.
+    Execution = 9,
+}
+
+/// Where the reporting seeds begin: root seed `REPORTING_BASE + k` is reporting seed k. Roots
+/// below it are development seeds, for tuning, probing and debugging; every figure fitbench's
+/// documentation reports comes from reporting seeds, which no setting was chosen on.
+pub const REPORTING_BASE: u64 = 1 << 63;
+
+/// The root seed of seed `k` of the development stream (`reporting` false) or of the
+/// reporting stream; `None` when `k` is not below [`REPORTING_BASE`].
+pub fn stream_root(k: u64, reporting: bool) -> Option<u64> {
+    (k < REPORTING_BASE).then_some(if reporting { REPORTING_BASE + k } else { k })
 }
 
 /// The root of all randomness of one session or experiment.

@@ -60,15 +60,18 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             start,
             method,
             seed,
+            reporting,
             iterations,
+            repeats,
+            perturb,
             json,
         }) => session::train(
             cli,
             task,
             start.as_deref(),
             method.as_deref(),
-            *seed,
-            *iterations,
+            root_seed(*seed, *reporting)?,
+            (*iterations, *repeats, *perturb),
             *json,
         ),
         Some(Command::Experiment { which }) => match which {
@@ -78,14 +81,26 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 trials,
                 iterations,
                 seed,
+                reporting,
+                repeats,
+                perturb,
                 json,
-            } => session::fixed_starts(cli, tasks, methods, *trials, *iterations, *seed, *json),
+            } => session::fixed_starts(
+                cli,
+                tasks,
+                methods,
+                (*trials, *iterations),
+                root_seed(*seed, *reporting)?,
+                (*repeats, *perturb),
+                *json,
+            ),
             crate::ExperimentKind::Generalize {
                 task,
                 train,
                 test,
                 policy,
                 seed,
+                reporting,
                 iterations,
                 pretrain,
                 pretrain_goals,
@@ -99,7 +114,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 task,
                 (*train, *test),
                 policy,
-                *seed,
+                root_seed(*seed, *reporting)?,
                 (*iterations, *pretrain, *dagger, *gps_rounds, *gps_weight),
                 pretrain_goals.as_deref(),
                 noise == "none",
@@ -112,6 +127,17 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
         Some(Command::Bench { what, task, json }) => bench::bench(what, task, *json, cli.quiet),
         None => task::tasks(false),
     }
+}
+
+/// The root seed of `--seed K` in the development stream, or with `--reporting` in the
+/// reporting stream; exit 2 for a K that is not below 2^63.
+fn root_seed(k: u64, reporting: bool) -> Result<u64, Exit> {
+    fitbench::seed::stream_root(k, reporting).ok_or_else(|| {
+        Exit::bad_input(format!(
+            "--seed {k}: give a seed below 2^63 = {} (add --reporting for the reporting stream)",
+            fitbench::seed::REPORTING_BASE
+        ))
+    })
 }
 
 /// Print a serialisable value as one pretty JSON document on stdout.

@@ -456,6 +456,8 @@ struct TrainOut {
     depth_mm: f64,
     rollouts: u64,
     rollouts_to_success: Option<u64>,
+    repeats: u64,
+    repeat_successes: u64,
     iterations: Vec<TrainIterOut>,
     wall_s: f64,
 }
@@ -468,7 +470,7 @@ pub fn train(
     start: Option<&str>,
     method: Option<&str>,
     seed: u64,
-    iterations: Option<u64>,
+    (iterations, repeats, perturb): (Option<u64>, Option<u64>, Option<f64>),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -487,7 +489,7 @@ pub fn train(
         return Err(Exit::bad_input(format!("--iterations {n}: give 1 to 1000")));
     }
     let start = start.unwrap_or("easy").to_string();
-    let actions = vec![
+    let mut actions = vec![
         Action::LoadTask {
             task: task.to_string(),
         },
@@ -498,9 +500,9 @@ pub fn train(
             name: "seed".into(),
             value: ParamValue::Integer(seed),
         },
-        Action::Plan,
-        Action::Train { method, iterations },
     ];
+    actions.extend(repeat_params(repeats, perturb));
+    actions.extend([Action::Plan, Action::Train { method, iterations }]);
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, &format!("train {task}"), actions)?;
     let wall_s = t0.elapsed().as_secs_f64();
@@ -522,6 +524,8 @@ pub fn train(
         depth_mm: t.depth_mm,
         rollouts: t.rollouts,
         rollouts_to_success: t.rollouts_to_success,
+        repeats: t.repeats,
+        repeat_successes: t.repeat_successes,
         iterations: t
             .iterations
             .iter()
@@ -572,6 +576,12 @@ pub fn train(
             out.rollouts,
             out.wall_s
         );
+        if out.repeats > 0 {
+            println!(
+                "executed again on a perturbed cell: {}/{} succeeded",
+                out.repeat_successes, out.repeats
+            );
+        }
     }
     if out.success {
         Ok(())
@@ -581,6 +591,25 @@ pub fn train(
             out.task, out.start, out.method, out.rollouts, out.final_distance_mm
         )))
     }
+}
+
+/// The `set repeats` and `set perturb` actions of `--repeats` and `--perturb`, when given.
+fn repeat_params(repeats: Option<u64>, perturb: Option<f64>) -> Vec<fitbench::workbench::Action> {
+    use fitbench::workbench::{Action, ParamValue};
+    let mut out = Vec::new();
+    if let Some(n) = repeats {
+        out.push(Action::SetParam {
+            name: "repeats".into(),
+            value: ParamValue::Integer(n),
+        });
+    }
+    if let Some(p) = perturb {
+        out.push(Action::SetParam {
+            name: "perturb".into(),
+            value: ParamValue::Real(p),
+        });
+    }
+    out
 }
 
 #[derive(Serialize)]
@@ -599,6 +628,8 @@ struct CellOut<'a> {
     successes: u64,
     trials: u64,
     median_rollouts: Option<f64>,
+    repeats: u64,
+    repeat_successes: u64,
     trial_results: &'a [fitbench::experiment::TrialResult],
 }
 
@@ -608,9 +639,9 @@ pub fn fixed_starts(
     cli: &Cli,
     tasks: &str,
     methods: &str,
-    trials: u64,
-    iterations: u64,
+    (trials, iterations): (u64, u64),
     seed: u64,
+    (repeats, perturb): (Option<u64>, Option<f64>),
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -632,18 +663,17 @@ pub fn fixed_starts(
             return Err(Exit::bad_input(format!("{what} {n}: give 1 to 1000")));
         }
     }
-    let actions = vec![
-        Action::SetParam {
-            name: "seed".into(),
-            value: ParamValue::Integer(seed),
-        },
-        Action::FixedStarts {
-            tasks,
-            methods,
-            trials,
-            iterations,
-        },
-    ];
+    let mut actions = vec![Action::SetParam {
+        name: "seed".into(),
+        value: ParamValue::Integer(seed),
+    }];
+    actions.extend(repeat_params(repeats, perturb));
+    actions.push(Action::FixedStarts {
+        tasks,
+        methods,
+        trials,
+        iterations,
+    });
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, "experiment fixed-starts", actions)?;
     let wall_s = t0.elapsed().as_secs_f64();
@@ -664,6 +694,8 @@ pub fn fixed_starts(
                     successes: c.successes,
                     trials: c.trials,
                     median_rollouts: c.median_rollouts,
+                    repeats: c.repeats,
+                    repeat_successes: c.repeat_successes,
                     trial_results: &c.results,
                 })
                 .collect(),

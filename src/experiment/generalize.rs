@@ -1112,6 +1112,7 @@ pub fn generalize(
     opts.bc.validate().map_err(nn_err)?;
     let ctx = &TrialContext {
         max_iterations: opts.max_iterations,
+        repeat: crate::gps::Repeat::NONE,
         ..*ctx
     };
     let check = || {

@@ -21,7 +21,7 @@ use crate::gps::{GpsConfig, TrainError, TrainIteration, Trainer, trial_cell};
 use crate::plan::{Plan, PlanConfig, PlanError, PlanRequest, plan};
 use crate::scene::{TaskAssets, TrialGeometry};
 use crate::seed::SeedTree;
-use crate::sim::{Rollout, SimConfig, rollout_inner};
+use crate::sim::SimConfig;
 use crate::task::{LoadedTask, TaskSpec};
 
 pub mod generalize;
@@ -154,15 +154,7 @@ impl ExperimentError {
     }
 }
 
-/// Gains of the joint-trajectory PD baseline (`mp-pd`), per joint from the same G as the warm
-/// start: Kp_i = omega^2 G_i (N m/rad), Kd_i = 2 omega G_i (N m s/rad): each joint, taken
-/// alone, is a critically damped second-order system of natural frequency omega.
-///
-/// omega = 25 rad/s (about 4 Hz of bandwidth), a stiff but ordinary figure for a position-
-/// controlled arm's trajectory controller (chosen, not taken from a PR2 configuration); at
-/// 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is limited
-/// to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every task).
-pub const MP_PD_OMEGA: f64 = 25.0;
+pub use crate::gps::{MP_PD_OMEGA, mp_pd_rollout};
 
 /// Everything one trial needs that does not change between trials.
 #[derive(Clone, Copy)]
@@ -177,6 +169,8 @@ pub struct TrialContext<'a> {
     pub gps: &'a GpsConfig,
     /// Iterations at most (each one `gps.samples` rollouts).
     pub max_iterations: u64,
+    /// How each trial's final controller is executed again.
+    pub repeat: crate::gps::Repeat,
 }
 
 /// What one trial gives.
@@ -208,6 +202,12 @@ pub struct TrialResult {
     /// not counted), or None.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
+    /// Executions of the final controller with the cell perturbed (see [`crate::sim::perturb`]).
+    #[serde(default)]
+    pub repeats: u64,
+    /// Those that succeeded.
+    #[serde(default)]
+    pub repeat_successes: u64,
 }
 
 /// The trial's geometry and plan: trial `k`'s estimation noise, planned against the estimate
@@ -281,29 +281,22 @@ pub fn train_until_success(
     Ok((None, None))
 }
 
-/// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
-/// (gains [`MP_PD_OMEGA`] on `g`), the reference interpolated linearly between its points.
-pub fn mp_pd_rollout(
-    cell: &crate::sim::Cell,
-    plan: &Plan,
+/// The repeated executions of a trial's final controller (`None`: the `mp-pd` baseline), as
+/// `ctx.repeat` asks; nothing when it asks for none.
+fn repeat_trial(
+    ctx: &TrialContext<'_>,
+    setup: &crate::gps::TrialSetup<'_>,
+    controller: Option<&crate::control::LinearGaussian>,
     g: &[f64],
-) -> Result<Rollout, crate::sim::SimError> {
-    let r = &plan.reference;
-    let t = r.q.len();
-    let n = g.len();
-    let sub = cell.substeps() as f64;
-    let kp: Vec<f64> = g.iter().map(|g| MP_PD_OMEGA * MP_PD_OMEGA * g).collect();
-    let kd: Vec<f64> = g.iter().map(|g| 2.0 * MP_PD_OMEGA * g).collect();
-    rollout_inner(cell, t, &mut |s, v, tau| {
-        let a = &r.q[s];
-        let b = &r.q[(s + 1).min(t - 1)];
-        let f = v.step as f64 / sub;
-        for i in 0..n {
-            let q_ref = a[i] + (b[i] - a[i]) * f;
-            let qd_ref = (b[i] - a[i]) / r.dt;
-            tau[i] = kp[i] * (q_ref - v.q[i]) + kd[i] * (qd_ref - v.qd[i]);
-        }
-    })
+) -> Result<crate::gps::Repeats, TrainError> {
+    if ctx.repeat.executions == 0 {
+        return Ok(crate::gps::Repeats {
+            repeats: 0,
+            successes: 0,
+            final_distance_mm: Vec::new(),
+        });
+    }
+    crate::gps::repeat_executions(setup, controller, g, ctx.repeat)
 }
 
 /// One whole trial of `method` from `start`: plan, then train to success (or run the PD
@@ -339,6 +332,15 @@ pub fn run_trial(
         source: Box::new(source),
     };
     let estimate_error_mm = geometry.fixed_error().0;
+    let setup = crate::gps::TrialSetup {
+        assets: ctx.assets,
+        spec,
+        trial: &geometry,
+        start_pose: &start_pose,
+        plan: &p,
+        tree,
+        trial_index: trial,
+    };
     match method.learning() {
         None => {
             let sim_cfg =
@@ -355,8 +357,9 @@ pub fn run_trial(
             )
             .map_err(err)?;
             let g = crate::gps::warm_start_g(ctx.assets, spec, &cell);
-            let e =
-                mp_pd_rollout(&cell, &p, &g).map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            let e = mp_pd_rollout(&cell, &p, &g, None)
+                .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+            let rep = repeat_trial(ctx, &setup, None, &g).map_err(err)?;
             Ok(TrialResult {
                 method,
                 start: start.to_string(),
@@ -369,6 +372,8 @@ pub fn run_trial(
                 iterations: Vec::new(),
                 estimate_error_mm,
                 stopped: None,
+                repeats: rep.repeats,
+                repeat_successes: rep.successes,
             })
         }
         Some(m) => {
@@ -396,6 +401,8 @@ pub fn run_trial(
                 Some(e) => e,
                 None => trainer.evaluate().map_err(err)?,
             };
+            let g = crate::gps::warm_start_g(ctx.assets, spec, trainer.cell());
+            let rep = repeat_trial(ctx, &setup, Some(trainer.controller()), &g).map_err(err)?;
             Ok(TrialResult {
                 method,
                 start: start.to_string(),
@@ -408,6 +415,8 @@ pub fn run_trial(
                 iterations: trainer.iterations.clone(),
                 estimate_error_mm,
                 stopped,
+                repeats: rep.repeats,
+                repeat_successes: rep.successes,
             })
         }
     }
@@ -424,6 +433,9 @@ pub struct FixedStartsOptions {
     pub trials: u64,
     /// Iterations at most per trial (default 20, i.e. 100 rollouts at 5 samples).
     pub max_iterations: u64,
+    /// How each trial's final controller is executed again (default 20 times, perturbed).
+    #[serde(default)]
+    pub repeat: crate::gps::Repeat,
 }
 
 impl Default for FixedStartsOptions {
@@ -433,6 +445,7 @@ impl Default for FixedStartsOptions {
             methods: vec![Method::MpIlqg, Method::Ilqg, Method::MpPd],
             trials: 5,
             max_iterations: 20,
+            repeat: crate::gps::Repeat::default(),
         }
     }
 }
@@ -452,6 +465,12 @@ pub struct FixedStartsCell {
     pub trials: u64,
     /// Median rollouts to the first success over the successful trials (`None` without any).
     pub median_rollouts: Option<f64>,
+    /// Executions again of the successful trials' controllers, perturbed.
+    #[serde(default)]
+    pub repeats: u64,
+    /// Those that succeeded.
+    #[serde(default)]
+    pub repeat_successes: u64,
     /// Every trial.
     pub results: Vec<TrialResult>,
 }
@@ -540,6 +559,7 @@ pub fn fixed_starts(
                     plan_cfg,
                     gps,
                     max_iterations: opts.max_iterations,
+                    repeat: opts.repeat,
                 };
                 let results: Vec<TrialResult> = (0..opts.trials)
                     .into_par_iter()
@@ -556,6 +576,16 @@ pub fn fixed_starts(
                     successes: results.iter().filter(|r| r.success).count() as u64,
                     trials: opts.trials,
                     median_rollouts: median(&firsts),
+                    repeats: results
+                        .iter()
+                        .filter(|r| r.success)
+                        .map(|r| r.repeats)
+                        .sum(),
+                    repeat_successes: results
+                        .iter()
+                        .filter(|r| r.success)
+                        .map(|r| r.repeat_successes)
+                        .sum(),
                     results,
                 };
                 cells.push(cell);
@@ -605,6 +635,20 @@ pub fn render_tables(report: &FixedStartsReport) -> String {
             out.push_str(&format!(" {v:>12}"));
         }
         out.push('\n');
+    }
+    if report.cells.iter().any(|c| c.repeats > 0) {
+        out.push_str("\nRepeatability: the successful controllers executed again on a perturbed cell (successes / executions)\n");
+        out.push_str(&format!("{:<10}{header}\n", "method"));
+        for &m in &methods {
+            out.push_str(&format!("{:<10}", m.name()));
+            for col in &cols {
+                let v = find(m, col).map_or(String::new(), |c| {
+                    format!("{}/{}", c.repeat_successes, c.repeats)
+                });
+                out.push_str(&format!(" {v:>12}"));
+            }
+            out.push('\n');
+        }
     }
     out.push_str("\nTable II: median rollouts to the first success (successful trials only)\n");
     out.push_str(&format!("{:<10}{header}\n", "method"));

@@ -62,7 +62,9 @@ pub use ilqg::{
     step_mult_update,
 };
 pub use train::{
-    Method, START_LIFT_M, TrainError, TrainIteration, Trainer, trial_cell, warm_start_g,
+    DEFAULT_REPEATS, MP_PD_OMEGA, Method, Repeat, Repeats, START_LIFT_M, TrainError,
+    TrainIteration, Trainer, TrialSetup, mp_pd_rollout, repeat_executions, trial_cell,
+    warm_start_g,
 };
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 

@@ -28,7 +28,7 @@ use crate::control::{LinearGaussian, Noise, add_damping_feedforward, pd_warm_sta
 use crate::plan::Plan;
 use crate::scene::{TaskAssets, TrialGeometry};
 use crate::seed::SeedTree;
-use crate::sim::{Cell, Rollout, SimConfig, rollout, rollouts};
+use crate::sim::{Cell, Rollout, SimConfig, rollout, rollout_inner, rollouts};
 use crate::task::TaskSpec;
 
 /// How far (m) the part is lifted off its start when the true grasp puts it into the table.
@@ -195,6 +195,171 @@ pub fn trial_cell(
             .map_err(|e| TrainError::Sim(format!("{first}; placing by IK: {e}")))
         }
     }
+}
+
+/// Executions of a trained controller by default, each with its own perturbations.
+pub const DEFAULT_REPEATS: u64 = 20;
+
+/// How a trained controller is executed again: how many times, and how hard the cell is
+/// perturbed ([`crate::sim::perturb`]; scale 1 = its documented magnitudes, 0 = none).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Repeat {
+    /// Executions (default [`DEFAULT_REPEATS`]; 0 = none).
+    pub executions: u64,
+    /// Factor on every perturbation magnitude (default 1).
+    pub scale: f64,
+}
+
+impl Repeat {
+    /// No repeated executions.
+    pub const NONE: Repeat = Repeat {
+        executions: 0,
+        scale: 0.0,
+    };
+}
+
+impl Default for Repeat {
+    fn default() -> Self {
+        Repeat {
+            executions: DEFAULT_REPEATS,
+            scale: 1.0,
+        }
+    }
+}
+
+/// What one trial's training was set up with, for executing its controller again.
+#[derive(Clone, Copy)]
+pub struct TrialSetup<'a> {
+    /// The task's models.
+    pub assets: &'a TaskAssets,
+    /// The task as trained.
+    pub spec: &'a TaskSpec,
+    /// The trial's true and estimated geometry.
+    pub trial: &'a TrialGeometry,
+    /// The part's world pose at the start.
+    pub start_pose: &'a nalgebra::Isometry3<f64>,
+    /// The plan trained on.
+    pub plan: &'a Plan,
+    /// The trial's seed tree and its index in it.
+    pub tree: &'a SeedTree,
+    /// The trial's index.
+    pub trial_index: u64,
+}
+
+/// How a controller fared when executed again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Repeats {
+    /// Executions.
+    pub repeats: u64,
+    /// Those that put the part within the success distance.
+    pub successes: u64,
+    /// Each execution's true final distance to the goal (mm).
+    pub final_distance_mm: Vec<f64>,
+}
+
+/// Execute `controller` `m` times without exploration noise, each on a cell perturbed as
+/// [`crate::sim::perturb`] draws it (magnitudes times `scale`), in parallel; bit-identical on
+/// any thread count. `controller: None` executes the 1 kHz joint PD of `mp-pd` with gains on
+/// `g` instead.
+pub fn repeat_executions(
+    setup: &TrialSetup<'_>,
+    controller: Option<&LinearGaussian>,
+    g: &[f64],
+    repeat: Repeat,
+) -> Result<Repeats, TrainError> {
+    let (m, scale) = (repeat.executions, repeat.scale);
+    use crate::sim::perturb::{Perturbation, Perturbed};
+    use rayon::prelude::*;
+    let sim = |e: crate::sim::SimError| TrainError::Sim(e.to_string());
+    let base = SimConfig::from_task(setup.spec).map_err(sim)?;
+    let horizon = setup.plan.reference.q.len();
+    let runs: Vec<Rollout> = (0..m)
+        .into_par_iter()
+        .map(|k| {
+            let effort: Vec<f64> = setup.assets.robot.joints.iter().map(|j| j.effort).collect();
+            let p = Perturbation::draw(
+                scale,
+                &setup.spec.noise,
+                &effort,
+                horizon,
+                setup.tree,
+                setup.trial_index,
+                k,
+            );
+            let mut geometry = *setup.trial;
+            geometry.grasp_true *= p.grasp_slip;
+            let mut cfg = base.clone();
+            cfg.friction *= p.friction_factor;
+            let cell = trial_cell(
+                setup.assets,
+                setup.spec,
+                &geometry,
+                setup.start_pose,
+                setup.plan,
+                &cfg,
+                setup.tree,
+                setup.trial_index,
+            )?;
+            let dof = cell.dof();
+            match controller {
+                Some(c) => {
+                    let policy = Perturbed {
+                        policy: c,
+                        perturbation: &p,
+                        dof,
+                    };
+                    rollout(&cell, &policy, &Noise::zeros(horizon, dof), horizon).map_err(sim)
+                }
+                None => mp_pd_rollout(&cell, setup.plan, g, Some(&p)).map_err(sim),
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Repeats {
+        repeats: m,
+        successes: runs.iter().filter(|r| r.success).count() as u64,
+        final_distance_mm: runs.iter().map(|r| r.final_distance_mm).collect(),
+    })
+}
+
+/// Gains of the joint-trajectory PD baseline (`mp-pd`), per joint from the same G as the warm
+/// start: Kp_i = omega^2 G_i (N m/rad), Kd_i = 2 omega G_i (N m s/rad): each joint, taken
+/// alone, is a critically damped second-order system of natural frequency omega.
+///
+/// omega = 25 rad/s (about 4 Hz of bandwidth), a stiff but ordinary figure for a position-
+/// controlled arm's trajectory controller (chosen, not taken from a PR2 configuration); at
+/// 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is limited
+/// to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every task).
+pub const MP_PD_OMEGA: f64 = 25.0;
+
+/// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
+/// (gains [`MP_PD_OMEGA`] on `g`), the reference interpolated linearly between its points;
+/// with `perturbation`, its encoders and torque errors (see [`crate::sim::perturb`]).
+pub fn mp_pd_rollout(
+    cell: &crate::sim::Cell,
+    plan: &Plan,
+    g: &[f64],
+    perturbation: Option<&crate::sim::perturb::Perturbation>,
+) -> Result<Rollout, crate::sim::SimError> {
+    let r = &plan.reference;
+    let t = r.q.len();
+    let n = g.len();
+    let sub = cell.substeps() as f64;
+    let kp: Vec<f64> = g.iter().map(|g| MP_PD_OMEGA * MP_PD_OMEGA * g).collect();
+    let kd: Vec<f64> = g.iter().map(|g| 2.0 * MP_PD_OMEGA * g).collect();
+    rollout_inner(cell, t, &mut |s, v, tau| {
+        let a = &r.q[s];
+        let b = &r.q[(s + 1).min(t - 1)];
+        let f = v.step as f64 / sub;
+        for i in 0..n {
+            let q_ref = a[i] + (b[i] - a[i]) * f;
+            let qd_ref = (b[i] - a[i]) / r.dt;
+            let (q, err) = match perturbation {
+                Some(p) => (p.read(i, v.q[i]), p.torque_error(s, i, n)),
+                None => (v.q[i], 0.0),
+            };
+            tau[i] = kp[i] * (q_ref - q) + kd[i] * (qd_ref - v.qd[i]) + err;
+        }
+    })
 }
 
 /// G of the PD warm start (kg m^2 per joint): the task's `controller.g` when it gives one,

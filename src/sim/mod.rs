@@ -9,6 +9,7 @@
 //! * [`StateLayout`]: where q, qd, the end-effector points and their velocities sit in x.
 //! * [`rollout`] / [`rollouts`]: a [`crate::control::Policy`] for T steps, many in parallel,
 //!   bit-identical on any thread count.
+//! * [`perturb`]: what differs between two executions of one controller on a real cell.
 //! * [`bench`](mod@bench): the `fitbench bench sim` measurement.
 
 pub mod bench;
@@ -18,6 +19,7 @@ mod dispatch;
 mod error;
 mod layout;
 mod loft;
+pub mod perturb;
 mod rollout;
 
 pub use cell::*;

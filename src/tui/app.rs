@@ -126,13 +126,15 @@ pub fn replay_plots(steps: &[(String, Result<Outcome, String>)]) -> Vec<Option<R
             Outcome::Trained(t) if !t.iterations.is_empty() => {
                 let (method, iterations, curves) = training(i)?;
                 let (dt, success_mm) = task_figures(i);
-                Some(ReplayPlot::Train(TrainData::from_snapshot(
+                let mut d = TrainData::from_snapshot(
                     &TrainSnapshot { iterations, curves },
                     &method,
                     dt,
                     success_mm,
                     false,
-                )))
+                );
+                d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
+                Some(ReplayPlot::Train(d))
             }
             Outcome::Evaluated(e) => {
                 let (_, iterations, _) = training(i).unwrap_or_default();
@@ -728,13 +730,17 @@ impl App {
     /// The Train view's data from a snapshot of a training of `method`.
     fn train_data(&self, snap: &TrainSnapshot, method: &str, live: bool) -> TrainData {
         let st = self.wb.state();
-        TrainData::from_snapshot(
+        let mut d = TrainData::from_snapshot(
             snap,
             method,
             st.task.as_ref().map_or(0.05, |ts| ts.task.spec.horizon.dt),
             st.task.as_ref().map_or(2.0, |ts| ts.task.spec.success_mm),
             live,
-        )
+        );
+        if !live && let Some(Outcome::Trained(t)) = &st.latest {
+            d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
+        }
+        d
     }
 
     /// What the views draw, borrowed from the application.

@@ -274,6 +274,9 @@ pub struct TrainData {
     pub success_mm: f64,
     /// Taken from a job's progress while it runs (not yet committed to the workbench).
     pub live: bool,
+    /// The final controller executed again on a perturbed cell: (successes, executions);
+    /// None before `train` has finished.
+    pub repeats: Option<(u64, u64)>,
 }
 
 impl TrainData {
@@ -295,6 +298,7 @@ impl TrainData {
             dt,
             success_mm,
             live,
+            repeats: None,
         }
     }
 }

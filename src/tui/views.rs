@@ -864,6 +864,13 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
             Style::new().fg(if ok { GOAL } else { Color::Red }),
         ));
     }
+    if let Some((ok, n)) = t.repeats {
+        spans.push(Span::raw(if narrow {
+            format!(" · again {ok}/{n}")
+        } else {
+            format!(" · executed again {ok}/{n}")
+        }));
+    }
     if t.live {
         spans.push(Span::styled(" · running", Style::new().fg(START)));
     }

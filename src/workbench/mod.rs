@@ -484,6 +484,13 @@ pub struct Trained {
     /// plots them without recomputing; absent when nothing was learnt (`mp-pd`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub curves: Option<TrainCurves>,
+    /// Executions again of the final controller on a perturbed cell (`repeats`, `perturb`;
+    /// `train` only).
+    #[serde(default)]
+    pub repeats: u64,
+    /// Those that succeeded.
+    #[serde(default)]
+    pub repeat_successes: u64,
 }
 
 /// What `eval` reports: the noise-free rollout of the current controller.
@@ -1487,6 +1494,7 @@ pub fn execute(
             if method.learning().is_none() {
                 ctx.report("mp-pd", 0, 1, "1 kHz PD tracking the plan");
                 let e = mp_pd_eval(&state, &ts, &plan, action)?;
+                let rep = repeat_outcome(&state, &ts, &plan, None, action, ctx)?;
                 ctx.report("mp-pd", 1, 1, "done");
                 Outcome::Trained(Trained {
                     method: method.name().to_string(),
@@ -1498,6 +1506,8 @@ pub fn execute(
                     depth_mm: e.depth_mm,
                     rollouts_to_success: e.success.then_some(0),
                     curves: None,
+                    repeats: rep.repeats,
+                    repeat_successes: rep.successes,
                 })
             } else {
                 let mut trainer = new_trainer(&state, &ts, &plan, method, action)?;
@@ -1533,8 +1543,12 @@ pub fn execute(
                         break;
                     }
                 }
+                let rep =
+                    repeat_outcome(&state, &ts, &plan, Some(trainer.controller()), action, ctx)?;
                 ctx.report("train", max, max, "done");
-                let out = trained_outcome(&trainer, rows, first);
+                let mut out = trained_outcome(&trainer, rows, first);
+                out.repeats = rep.repeats;
+                out.repeat_successes = rep.successes;
                 state.trainer = Some(Arc::new(trainer));
                 Outcome::Trained(out)
             }
@@ -1843,6 +1857,48 @@ fn new_trainer(
     .map_err(|e| stage_err(action, e))
 }
 
+/// The final controller of `train` (`None`: the `mp-pd` baseline) executed `repeats` times on
+/// a cell perturbed by `perturb`: trial 0 of the seed tree, as `plan` and the trainer used.
+fn repeat_outcome(
+    state: &State,
+    ts: &TaskState,
+    plan: &crate::plan::Plan,
+    controller: Option<&crate::control::LinearGaussian>,
+    action: &Action,
+    ctx: &mut JobCtx<'_>,
+) -> Result<crate::gps::Repeats, WorkbenchError> {
+    let n = state.params.repeats;
+    ctx.check_cancel()?;
+    ctx.report(
+        "repeat",
+        0,
+        n,
+        format!("executing the final controller {n} times on a perturbed cell"),
+    );
+    let spec = effective_spec(state, ts);
+    let tree = SeedTree::new(state.params.seed);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let pose = start_pose(state, ts)?;
+    let setup = crate::gps::TrialSetup {
+        assets: &ts.assets,
+        spec: &spec,
+        trial: &trial,
+        start_pose: &pose,
+        plan,
+        tree: &tree,
+        trial_index: 0,
+    };
+    let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
+    let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
+        .map_err(|e| stage_err(action, e))?;
+    let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
+    let repeat = crate::gps::Repeat {
+        executions: n,
+        scale: state.params.perturb,
+    };
+    crate::gps::repeat_executions(&setup, controller, &g, repeat).map_err(|e| stage_err(action, e))
+}
+
 /// The experiment-level name of a policy-search method.
 fn method_of(m: crate::gps::Method) -> params::Method {
     match m {
@@ -1869,6 +1925,8 @@ fn trained_outcome(
         depth_mm: eval.map_or(f64::NAN, |e| e.depth_mm),
         rollouts_to_success,
         curves: (!trainer.iterations.is_empty()).then(|| TrainCurves::of(trainer)),
+        repeats: 0,
+        repeat_successes: 0,
     }
 }
 
@@ -1899,7 +1957,7 @@ fn mp_pd_eval(
     let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
         .map_err(|e| stage_err(action, e))?;
     let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
-    crate::experiment::mp_pd_rollout(&cell, plan, &g).map_err(|e| stage_err(action, e))
+    crate::gps::mp_pd_rollout(&cell, plan, &g, None).map_err(|e| stage_err(action, e))
 }
 
 /// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
@@ -1937,6 +1995,7 @@ fn run_generalize(
         plan_cfg: &plan_cfg,
         gps: &gps,
         max_iterations: state.params.max_iterations,
+        repeat: crate::gps::Repeat::NONE,
     };
     let nn = crate::nn::NnSettings::from_task(&spec).map_err(|e| input_err(action, e))?;
     let (pretrain_goals, pretrain_fixed) = state.params.pretrain_goals.boxes();
@@ -2010,6 +2069,10 @@ fn run_fixed_starts(
         methods: methods.to_vec(),
         trials,
         max_iterations: iterations,
+        repeat: crate::gps::Repeat {
+            executions: state.params.repeats,
+            scale: state.params.perturb,
+        },
         ..Default::default()
     };
     let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;

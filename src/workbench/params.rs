@@ -290,6 +290,26 @@ pub const PARAMS: &[ParamInfo] = &[
         doc: "iterations `train` runs at most before it gives up (each one `samples` rollouts)",
     },
     ParamInfo {
+        name: "repeats",
+        unit: "executions",
+        kind: ParamKind::Integer {
+            min: 0,
+            max: 1000,
+            default: 20,
+        },
+        doc: "times `train` and `experiment fixed-starts` execute the final controller again, without exploration noise, on a cell perturbed as `perturb` says; each execution counts toward repeat successes (0 = none)",
+    },
+    ParamInfo {
+        name: "perturb",
+        unit: "1",
+        kind: ParamKind::Real {
+            min: 0.0,
+            max: 100.0,
+            default: 1.0,
+        },
+        doc: "scale of the repeated executions' perturbations: friction within 20%, the grasp slipping a quarter of the task's grasp noise, 1% torque error, 14-bit encoders (1 = those, 0 = an exact repeat)",
+    },
+    ParamInfo {
         name: "kl_step",
         unit: "nats/step",
         kind: ParamKind::Real {
@@ -508,6 +528,12 @@ pub struct Params {
     /// Iterations `train` runs at most.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: u64,
+    /// Executions again of a trained controller (`train`, `experiment fixed-starts`).
+    #[serde(default = "default_repeats")]
+    pub repeats: u64,
+    /// Scale of their perturbations.
+    #[serde(default = "default_perturb")]
+    pub perturb: f64,
     /// KL step per time step (nats).
     pub kl_step: f64,
     /// Cost alpha (m^2).
@@ -563,6 +589,14 @@ fn default_max_iterations() -> u64 {
     20
 }
 
+fn default_repeats() -> u64 {
+    crate::gps::DEFAULT_REPEATS
+}
+
+fn default_perturb() -> f64 {
+    1.0
+}
+
 // The cost weights' defaults are the reference's (gps::CostConfig::default); sessions
 // recorded before they were parameters read with these.
 fn default_w_track_log() -> f64 {
@@ -599,6 +633,8 @@ impl Default for Params {
             t_final: 20,
             samples: 5,
             max_iterations: default_max_iterations(),
+            repeats: default_repeats(),
+            perturb: default_perturb(),
             kl_step: 0.5,
             alpha: 1e-5,
             w_track_log: default_w_track_log(),
@@ -633,6 +669,8 @@ impl Params {
             "t_final" => ParamValue::Integer(self.t_final),
             "samples" => ParamValue::Integer(self.samples),
             "max_iterations" => ParamValue::Integer(self.max_iterations),
+            "repeats" => ParamValue::Integer(self.repeats),
+            "perturb" => ParamValue::Real(self.perturb),
             "kl_step" => ParamValue::Real(self.kl_step),
             "alpha" => ParamValue::Real(self.alpha),
             "w_track_log" => ParamValue::Real(self.w_track_log),
@@ -677,6 +715,8 @@ impl Params {
             "t_final" => self.t_final = int,
             "samples" => self.samples = int,
             "max_iterations" => self.max_iterations = int,
+            "repeats" => self.repeats = int,
+            "perturb" => self.perturb = real,
             "kl_step" => self.kl_step = real,
             "gps_weight" => self.gps_weight = real,
             "alpha" => self.alpha = real,

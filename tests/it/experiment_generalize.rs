@@ -48,6 +48,7 @@ impl Fixture {
             plan_cfg: &self.plan_cfg,
             gps: &self.gps,
             max_iterations: 1,
+            repeat: fitbench::gps::Repeat::NONE,
         }
     }
 }
@@ -494,6 +495,7 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     let fx = Fixture::new("peg", 5);
     let ctx = TrialContext {
         max_iterations: 10,
+        repeat: fitbench::gps::Repeat::NONE,
         ..fx.ctx()
     };
     let (placements, layout) = one_placement(&fx, &ctx);

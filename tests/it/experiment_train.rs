@@ -13,6 +13,14 @@ use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 
 fn trial(method: Method, seed: u64) -> fitbench::experiment::TrialResult {
+    repeated(method, seed, fitbench::gps::Repeat::NONE)
+}
+
+fn repeated(
+    method: Method,
+    seed: u64,
+    repeat: fitbench::gps::Repeat,
+) -> fitbench::experiment::TrialResult {
     let task = LoadedTask::load("peg").unwrap();
     let assets = load_assets(&task).unwrap();
     let plan_cfg = PlanConfig::from_task(&task).unwrap();
@@ -23,6 +31,7 @@ fn trial(method: Method, seed: u64) -> fitbench::experiment::TrialResult {
         plan_cfg: &plan_cfg,
         gps: &gps,
         max_iterations: 4,
+        repeat,
     };
     run_trial(
         &ctx,
@@ -117,4 +126,48 @@ fn train_json_has_the_contract_fields_and_exit_code_follows_success() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--method sgd"));
+}
+
+/// A controller that succeeded succeeds in every exact repeat of its cell (scale 0), and fewer
+/// of its executions succeed as the cell's perturbations grow, down to fewer than all: the
+/// repeatability count measures something and can fail.
+#[test]
+fn repeat_successes_fall_as_the_execution_perturbations_grow() {
+    use fitbench::gps::Repeat;
+    let run = |scale: f64| {
+        let r = repeated(
+            Method::MpIlqg,
+            3,
+            Repeat {
+                executions: 8,
+                scale,
+            },
+        );
+        assert!(r.success, "the trained controller succeeds noise-free");
+        assert_eq!(r.repeats, 8);
+        r.repeat_successes
+    };
+    let counts: Vec<u64> = [0.0, 1.0, 8.0].iter().map(|&s| run(s)).collect();
+    eprintln!("peg easy seed 3: repeat successes at scale 0, 1, 8: {counts:?} of 8");
+    assert_eq!(counts[0], 8, "an exact repeat is the noise-free rollout");
+    assert!(counts[1] >= counts[2], "{counts:?}");
+    assert!(
+        counts[2] < 8,
+        "eight times the perturbations still all succeed: {counts:?}"
+    );
+}
+
+/// The PD baseline's executions again: exact repeats reproduce its one noise-free result.
+#[test]
+fn the_pd_baseline_repeats_its_noise_free_result_exactly_at_scale_zero() {
+    let r = repeated(
+        Method::MpPd,
+        4,
+        fitbench::gps::Repeat {
+            executions: 3,
+            scale: 0.0,
+        },
+    );
+    assert_eq!(r.repeats, 3);
+    assert_eq!(r.repeat_successes, if r.success { 3 } else { 0 });
 }

@@ -222,6 +222,7 @@ fn train_data() -> TrainData {
         dt: 0.05,
         success_mm: 2.0,
         live: false,
+        repeats: Some((17, 20)),
     }
 }
 

@@ -30,3 +30,29 @@ fn sim_table_overrides_defaults_and_names_bad_fields() {
     let e = SimConfig::from_task(&spec).unwrap_err().to_string();
     assert!(e.contains("solver_iterations"), "{e}");
 }
+
+/// The execution perturbations: none at scale 0, repeatable from their stream, friction
+/// within its spread, the encoder read within half a count of the angle.
+#[test]
+fn execution_perturbations_are_bounded_and_repeat_from_their_seed() {
+    use fitbench::sim::perturb::{ENCODER_RESOLUTION_RAD, FRICTION_SPREAD, Perturbation};
+    let noise = fitbench::task::NoiseSpec::default();
+    let effort = [30.0, 30.0, 30.0, 30.0, 10.0, 10.0, 10.0];
+    let tree = fitbench::seed::SeedTree::new(5);
+    let none = Perturbation::draw(0.0, &noise, &effort, 10, &tree, 0, 0);
+    assert_eq!(none, Perturbation::none(10, 7));
+    assert_eq!(none.read(2, 0.123456789), 0.123456789);
+    for k in 0..20 {
+        let p = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, k);
+        assert_eq!(p, Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, k));
+        assert!((p.friction_factor - 1.0).abs() <= FRICTION_SPREAD);
+        for j in 0..7 {
+            let q = 0.3 * j as f64 - 1.0 + 1e-3 * k as f64;
+            assert!((p.read(j, q) - q).abs() <= 0.5 * ENCODER_RESOLUTION_RAD + 1e-15);
+        }
+        assert_eq!(p.torque.len(), 70);
+    }
+    let a = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, 1);
+    let b = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, 2);
+    assert_ne!(a, b, "each execution draws its own perturbations");
+}
