@@ -93,7 +93,7 @@ pub struct GeneratedPart {
 
 /// A closed convex loft: layers (z, convex polygon counter-clockwise seen from +z), all with
 /// the same vertex count, at strictly increasing z.
-fn loft(name: String, layers: &[(f64, Vec<[f64; 2]>)]) -> GeneratedPiece {
+pub(crate) fn loft(name: String, layers: &[(f64, Vec<[f64; 2]>)]) -> GeneratedPiece {
     let n = layers.first().map_or(0, |l| l.1.len());
     let mut vertices = Vec::with_capacity(n * layers.len());
     for (z, poly) in layers {
@@ -123,7 +123,7 @@ fn loft(name: String, layers: &[(f64, Vec<[f64; 2]>)]) -> GeneratedPiece {
 }
 
 /// The angle of round-feature vertex `k` (rad).
-fn seg_angle(k: usize) -> f64 {
+pub(crate) fn seg_angle(k: usize) -> f64 {
     2.0 * PI * (k % SEGMENTS) as f64 / SEGMENTS as f64
 }
 
@@ -146,17 +146,17 @@ fn round(r: f64, a: f64) -> [f64; 2] {
 }
 
 /// The regular [`SEGMENTS`]-gon standing for the circle of radius `r`.
-fn ngon(r: f64) -> Vec<[f64; 2]> {
+pub(crate) fn ngon(r: f64) -> Vec<[f64; 2]> {
     (0..SEGMENTS).map(|k| round(r, seg_angle(k))).collect()
 }
 
 /// An axis-aligned rectangle, counter-clockwise.
-fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> Vec<[f64; 2]> {
+pub(crate) fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> Vec<[f64; 2]> {
     vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
 }
 
 /// An axis-aligned box piece.
-fn cuboid(name: &str, x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> GeneratedPiece {
+pub(crate) fn cuboid(name: &str, x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> GeneratedPiece {
     let r = rect(x[0], x[1], y[0], y[1]);
     loft(name.to_string(), &[(z[0], r.clone()), (z[1], r)])
 }
@@ -166,6 +166,72 @@ fn ray_to_rect(a: f64, w: f64, h: f64) -> [f64; 2] {
     let (s, c) = a.sin_cos();
     let t = (0.5 * w / c.abs().max(1e-300)).min(0.5 * h / s.abs().max(1e-300));
     [t * c, t * s]
+}
+
+/// The wall around a prismatic bore through a centred `w` x `d` block, as one convex wedge per
+/// bore edge: wedge `k` runs from the bore's edge `k` (vertices `inner[k]`, `inner[k + 1]`, on
+/// the rays at `angles[k]`, `angles[k + 1]` from the axis) out along those rays to the block's
+/// sides, taking in any block corner between the two rays (so every wedge is convex), from
+/// `bottom` to `top` (mm). With `chamfer` > 0 the wedge's top `chamfer` mm is a 45-degree loft
+/// layer out to `rim` (the bore grown by `chamfer`, vertex for vertex). `inner` and `rim` are
+/// convex, counter-clockwise, and span less than a half turn per edge.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn wedge_ring(
+    prefix: &str,
+    angles: &[f64],
+    inner: &[[f64; 2]],
+    rim: &[[f64; 2]],
+    w: f64,
+    d: f64,
+    bottom: f64,
+    top: f64,
+    chamfer: f64,
+) -> Vec<GeneratedPiece> {
+    let n = angles.len();
+    let corners = [
+        [0.5 * w, 0.5 * d],
+        [-0.5 * w, 0.5 * d],
+        [-0.5 * w, -0.5 * d],
+        [0.5 * w, -0.5 * d],
+    ];
+    let mut pieces = Vec::with_capacity(n);
+    for k in 0..n {
+        let (a0, a1) = (angles[k], angles[(k + 1) % n]);
+        let a1 = if a1 <= a0 { a1 + 2.0 * PI } else { a1 };
+        let mut outer = vec![ray_to_rect(a0, w, d)];
+        // Block corners strictly between the two rays (one on a ray is already a ray's end).
+        let mut inside: Vec<(f64, [f64; 2])> = Vec::new();
+        for c in corners {
+            let ca = c[1].atan2(c[0]).rem_euclid(2.0 * PI);
+            for ca in [ca, ca + 2.0 * PI] {
+                if ca > a0 + 1e-9 && ca < a1 - 1e-9 {
+                    inside.push((ca, c));
+                }
+            }
+        }
+        inside.sort_by(|a, b| a.0.total_cmp(&b.0));
+        outer.extend(inside.iter().map(|(_, c)| *c));
+        outer.push(ray_to_rect(a1, w, d));
+        let j = (k + 1) % n;
+        let layer = |a: [f64; 2], b: [f64; 2]| {
+            let mut p = vec![a];
+            p.extend_from_slice(&outer);
+            p.push(b);
+            p
+        };
+        let base = layer(inner[k], inner[j]);
+        let layers = if chamfer > 0.0 {
+            vec![
+                (bottom, base.clone()),
+                (top - chamfer, base),
+                (top, layer(rim[k], rim[j])),
+            ]
+        } else {
+            vec![(bottom, base.clone()), (top, base)]
+        };
+        pieces.push(loft(format!("{prefix}{k:02}"), &layers));
+    }
+    pieces
 }
 
 /// The peg: one convex piece.
@@ -195,16 +261,18 @@ pub fn hole_block() -> GeneratedPart {
         [-0.5 * d, 0.5 * d],
         [0.0, bottom],
     )];
-    for k in 0..SEGMENTS {
-        let (a0, a1) = (seg_angle(k), seg_angle(k + 1));
-        let (q0, q1) = (ray_to_rect(a0, w, d), ray_to_rect(a1, w, d));
-        let inner = vec![round(r, a0), q0, q1, round(r, a1)];
-        let rim = vec![round(r + CHAMFER_MM, a0), q0, q1, round(r + CHAMFER_MM, a1)];
-        pieces.push(loft(
-            format!("wedge_{k:02}"),
-            &[(bottom, inner.clone()), (h - CHAMFER_MM, inner), (h, rim)],
-        ));
-    }
+    let angles: Vec<f64> = (0..SEGMENTS).map(seg_angle).collect();
+    pieces.extend(wedge_ring(
+        "wedge_",
+        &angles,
+        &ngon(r),
+        &ngon(r + CHAMFER_MM),
+        w,
+        d,
+        bottom,
+        h,
+        CHAMFER_MM,
+    ));
     GeneratedPart {
         name: "hole_block",
         pieces,

@@ -1,9 +1,11 @@
 //! CAD import: STL and OBJ meshes in any unit become meshes in metres, are checked, and are
 //! turned into collision geometry (convex hull, convex pieces, VHACD decomposition, trimesh).
 //! [`generate`] writes the built-in parts (peg, hole block, shaft, gear, the two U's).
+//! [`family`] generates parametrised peg-in-hole assemblies in the assembly frame.
 
 mod collision;
 mod error;
+pub mod family;
 pub mod generate;
 mod import;
 mod measure;
