@@ -9,6 +9,7 @@ pub mod family;
 pub mod generate;
 mod import;
 mod measure;
+mod pair;
 mod report;
 mod types;
 
@@ -21,5 +22,9 @@ pub use import::{
     MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
 };
 pub use measure::{AxialKind, AxialSegment, axial_profile};
+pub use pair::{
+    Candidate, PartPair, PullOut, PullOutConfig, ShapeError, Slide, candidates, find_pull_out,
+    normal_basis, slide,
+};
 pub use report::{GroupReport, MeshReport, mesh_report, signed_volume};
 pub use types::*;

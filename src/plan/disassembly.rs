@@ -1,110 +1,12 @@
 //! The narrow passage, planned backwards: a straight motion that takes the grasped part out of
-//! the fixed one (found in the CAD), followed in joint space by IK along the line.
+//! the fixed one (found in the CAD by [`crate::cad::slide`] over [`crate::cad::candidates`]),
+//! followed in joint space by IK along the line.
 
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 
 use crate::robot::IkOptions;
 use crate::scene::{CollisionWorld, WorldScratch};
 use crate::seed::Rng;
-
-/// A candidate direction and where it came from.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Candidate {
-    pub dir: Unit<Vector3<f64>>,
-    pub source: String,
-}
-
-/// Directions to try, in order: the task's goal axis, the part's axes at the goal, the fixed
-/// part's axes (its opening is along one of them for every built-in task), then `sampled`
-/// directions spread evenly on the sphere (a Fibonacci lattice: deterministic, no randomness).
-pub(crate) fn candidates(
-    goal_axis_fixed: &Vector3<f64>,
-    fixed_pose: &Isometry3<f64>,
-    goal_pose: &Isometry3<f64>,
-    sampled: usize,
-) -> Vec<Candidate> {
-    let mut out: Vec<Candidate> = Vec::new();
-    let mut add = |v: Vector3<f64>, source: String| {
-        if let Some(d) = Unit::try_new(v, 1e-12)
-            && !out.iter().any(|c| c.dir.dot(&d) > 1.0 - 1e-9)
-        {
-            out.push(Candidate { dir: d, source });
-        }
-    };
-    add(fixed_pose.rotation * goal_axis_fixed, "goal.axis".into());
-    let names = ["+x", "-x", "+y", "-y", "+z", "-z"];
-    let axes = [
-        Vector3::x(),
-        -Vector3::x(),
-        Vector3::y(),
-        -Vector3::y(),
-        Vector3::z(),
-        -Vector3::z(),
-    ];
-    for (a, n) in axes.iter().zip(names) {
-        add(goal_pose.rotation * a, format!("grasped part {n} axis"));
-    }
-    for (a, n) in axes.iter().zip(names) {
-        add(fixed_pose.rotation * a, format!("fixed part {n} axis"));
-    }
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    for k in 0..sampled {
-        let z = 1.0 - 2.0 * (k as f64 + 0.5) / sampled as f64;
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        let phi = golden * k as f64;
-        add(
-            Vector3::new(r * phi.cos(), r * phi.sin(), z),
-            format!("sampled direction #{k}"),
-        );
-    }
-    out
-}
-
-/// Outcome of sliding the part (alone, without the arm) along a direction.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Slide {
-    /// Freed by the margin after this travel (m).
-    Freed(f64),
-    /// Penetrates the fixed part after this travel (m).
-    Blocked(f64),
-    /// Still within the margin after the longest travel tried (m).
-    NotFreed(f64),
-}
-
-/// Slide the grasped part (alone, without the arm) from `goal` along `dir` until it is beyond
-/// the fixed part by `margin`: the travel is the slab travel (the part's lowest point along
-/// `dir` passes the fixed part's highest by `margin`, so the distance is at least `margin`),
-/// and the translation is checked by a discrete check at `resolution` (the first step, where
-/// the part may rest on the fixed part) and shape casting for the rest.
-pub(crate) fn slide(
-    world: &CollisionWorld,
-    goal: &Isometry3<f64>,
-    dir: &Unit<Vector3<f64>>,
-    margin: f64,
-    max_travel: f64,
-    resolution: f64,
-) -> Slide {
-    if world.part_fixed_distance(goal, margin).is_none() {
-        return Slide::Blocked(0.0);
-    }
-    let length = (world.part_fixed_slab_travel(goal, dir) + margin).max(resolution);
-    if length > max_travel {
-        return Slide::NotFreed(max_travel);
-    }
-    let first = Translation3::from(dir.into_inner() * resolution) * goal;
-    if world.part_fixed_distance(&first, margin).is_none() {
-        return Slide::Blocked(resolution);
-    }
-    if let Some(t) = world.part_fixed_cast(&first, dir, length - resolution) {
-        return Slide::Blocked(resolution + t);
-    }
-    let end = Translation3::from(dir.into_inner() * length) * goal;
-    match world.part_fixed_distance(&end, margin) {
-        Some(d) if d >= margin * (1.0 - 1e-9) => Slide::Freed(length),
-        Some(_) => Slide::NotFreed(length),
-        None => Slide::Blocked(length),
-    }
-}
 
 /// Why following a line with the arm failed.
 #[derive(Debug, Clone, PartialEq)]

@@ -569,14 +569,18 @@ pub fn plan(
 
     // 3. Disassembly: directions that free the part in the CAD, then the arm along the line.
     let axis = Vector3::from(spec.goal.axis);
-    let cands =
-        disassembly::candidates(&axis, world.fixed_pose(), &goal_est, cfg.sampled_directions);
+    let cands = crate::cad::candidates(
+        &[(axis, "goal.axis".to_string())],
+        world.fixed_pose(),
+        &goal_est,
+        cfg.sampled_directions,
+    );
     let mut tried: Vec<String> = Vec::new();
     let mut chosen = None;
     let mut rng = seed.rng(Purpose::Planning, &[3]);
     'outer: for c in &cands {
-        let slide = disassembly::slide(
-            world,
+        let slide = crate::cad::slide(
+            world.part_pair(),
             &goal_est,
             &c.dir,
             cfg.retreat_margin,
@@ -584,8 +588,8 @@ pub fn plan(
             cfg.verify_resolution,
         );
         let length = match slide {
-            disassembly::Slide::Freed(l) => l,
-            disassembly::Slide::Blocked(l) => {
+            crate::cad::Slide::Freed(l) => l,
+            crate::cad::Slide::Blocked(l) => {
                 tried.push(format!(
                     "{}: blocked by the fixed part after {:.2} mm",
                     c.source,
@@ -593,7 +597,7 @@ pub fn plan(
                 ));
                 continue;
             }
-            disassembly::Slide::NotFreed(l) => {
+            crate::cad::Slide::NotFreed(l) => {
                 tried.push(format!(
                     "{}: still within {:.1} mm of the fixed part after {:.0} mm",
                     c.source,

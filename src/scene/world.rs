@@ -41,10 +41,10 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose, Rot3, Vec3};
-use parry3d_f64::query::{self, ShapeCastOptions};
+use parry3d_f64::query;
 use parry3d_f64::shape::SharedShape;
 
-use crate::cad::PartGeometry;
+use crate::cad::{PartGeometry, PartPair, ShapeError};
 use crate::robot::{Geometry, JointKind, RobotModel};
 use crate::seed::{Purpose, SeedTree};
 use crate::task::TableSpec;
@@ -204,6 +204,8 @@ pub struct CollisionWorld {
     /// Bounding spheres of the moving shapes: (body index, centre in the body frame, radius);
     /// the grasped part is one sphere on the last body.
     spheres: Vec<(usize, Point3<f64>, f64)>,
+    /// The grasped part against the fixed part alone (the disassembly search's queries).
+    pair: PartPair,
 }
 
 /// Converts a nalgebra isometry to parry's pose.
@@ -228,28 +230,16 @@ fn aabb_distance(a: &Aabb, b: &Aabb) -> f64 {
 }
 
 fn part_shapes(object: &str, part: &PartGeometry) -> Result<Vec<SharedShape>, SceneError> {
-    let mut out = Vec::new();
-    for p in &part.pieces {
-        let pts: Vec<Vec3> = p.points.iter().map(to_vec3).collect();
-        let s = SharedShape::convex_mesh(pts.clone(), &p.faces)
-            .or_else(|| SharedShape::convex_hull(&pts))
-            .ok_or_else(|| SceneError::DegenerateShape {
-                object: object.to_string(),
-                what: p.name.clone(),
-                points: pts.len(),
-            })?;
-        out.push(s);
-    }
-    if out.is_empty() {
-        let pts: Vec<Vec3> = part.mesh.vertices.iter().map(to_vec3).collect();
-        let s = SharedShape::trimesh(pts, part.mesh.triangles.clone()).map_err(|_| {
-            SceneError::NoGeometry {
-                object: object.to_string(),
-            }
-        })?;
-        out.push(s);
-    }
-    Ok(out)
+    part.collision_shapes().map_err(|e| match e {
+        ShapeError::Degenerate { what, points } => SceneError::DegenerateShape {
+            object: object.to_string(),
+            what,
+            points,
+        },
+        ShapeError::Empty => SceneError::NoGeometry {
+            object: object.to_string(),
+        },
+    })
 }
 
 impl CollisionWorld {
@@ -328,7 +318,15 @@ impl CollisionWorld {
         }
         let part_obj = objects.len();
         objects.push((ObjKind::Part, format!("grasped part '{grasped_name}'")));
-        for s in part_shapes(grasped_name, grasped)? {
+        let part_pieces = part_shapes(grasped_name, grasped)?;
+        let fixed_pieces = part_shapes(fixed_name, fixed)?;
+        let pair = PartPair::new(
+            part_pieces.clone(),
+            fixed_pieces.clone(),
+            fixed_pose,
+            cfg.touch_tolerance,
+        );
+        for s in part_pieces {
             colliders.push(Collider {
                 shape: s,
                 object: part_obj,
@@ -338,7 +336,7 @@ impl CollisionWorld {
         }
         let fixed_obj = objects.len();
         objects.push((ObjKind::Fixed, format!("fixed part '{fixed_name}'")));
-        for s in part_shapes(fixed_name, fixed)? {
+        for s in fixed_pieces {
             colliders.push(Collider {
                 shape: s,
                 object: fixed_obj,
@@ -445,6 +443,7 @@ impl CollisionWorld {
             part_radius,
             table_top: (table.z, th),
             spheres,
+            pair,
         };
         world.place_table();
         world.build_pairs(cfg.sample_configs);
@@ -638,6 +637,7 @@ impl CollisionWorld {
     /// before must be remade with [`CollisionWorld::scratch`].
     pub fn set_fixed_pose(&mut self, pose: &Isometry3<f64>) {
         self.fixed_pose = *pose;
+        self.pair.set_fixed_pose(pose);
         let p = to_pose(pose);
         let fixed_obj = self
             .objects
@@ -1069,132 +1069,38 @@ impl CollisionWorld {
         Some(steps + 1)
     }
 
+    /// The grasped part against the fixed part alone, the fixed part at its pose in this world.
+    pub fn part_pair(&self) -> &PartPair {
+        &self.pair
+    }
+
     /// Distance between the grasped part at `part_world` and the fixed part (m), ignoring the
-    /// arm, capped at `cap` (pieces whose AABBs are farther apart are skipped); `None` when
-    /// they penetrate deeper than the touch tolerance. Used by the disassembly search.
+    /// arm, capped at `cap`; `None` when they penetrate deeper than the touch tolerance
+    /// ([`PartPair::distance`]). Used by the disassembly search.
     pub fn part_fixed_distance(&self, part_world: &Isometry3<f64>, cap: f64) -> Option<f64> {
-        let pp = to_pose(part_world);
-        let mut best = f64::INFINITY;
-        for ca in self
-            .colliders
-            .iter()
-            .filter(|c| self.objects[c.object].0 == ObjKind::Part)
-        {
-            for cb in self
-                .colliders
-                .iter()
-                .filter(|c| self.objects[c.object].0 == ObjKind::Fixed)
-            {
-                let pa = pp * ca.local;
-                let lb = aabb_distance(
-                    &ca.shape.compute_aabb(&pa),
-                    &cb.shape.compute_aabb(&cb.local),
-                );
-                // Skip pieces provably farther than the closest so far (never overlapping ones:
-                // they may penetrate).
-                if lb > 0.0 && lb >= best.min(cap) {
-                    continue;
-                }
-                let d = query::distance(&pa, &*ca.shape, &cb.local, &*cb.shape)
-                    .map(|d| d.distance)
-                    .unwrap_or(0.0);
-                if d <= 0.0 {
-                    let depth = match query::contact(&pa, &*ca.shape, &cb.local, &*cb.shape, 0.0) {
-                        Ok(Some(c)) => (-c.dist).max(0.0),
-                        Ok(None) => 0.0,
-                        Err(_) => f64::INFINITY,
-                    };
-                    if depth > self.touch_tolerance {
-                        return None;
-                    }
-                }
-                best = best.min(d.max(0.0));
-            }
-        }
-        Some(best.min(cap))
+        self.pair.distance(part_world, cap)
     }
 
     /// The translation along `dir` (world, unit) after which the grasped part, starting at
-    /// `part_world`, lies entirely beyond the fixed part (the two separated by a slab normal to
-    /// `dir`): `max over fixed points of p.dir - min over part points of p.dir` (m; may be
-    /// negative when already beyond). Exact for convex pieces, an upper bound for a trimesh.
+    /// `part_world`, lies entirely beyond the fixed part ([`PartPair::slab_travel`], m).
     pub fn part_fixed_slab_travel(
         &self,
         part_world: &Isometry3<f64>,
         dir: &nalgebra::Unit<nalgebra::Vector3<f64>>,
     ) -> f64 {
-        // A rotation taking `dir` to +z: AABBs in that frame give the projections on `dir`.
-        let rot =
-            nalgebra::UnitQuaternion::rotation_between(&dir.into_inner(), &nalgebra::Vector3::z())
-                .unwrap_or_else(|| {
-                    nalgebra::UnitQuaternion::from_axis_angle(
-                        &nalgebra::Vector3::x_axis(),
-                        std::f64::consts::PI,
-                    )
-                });
-        let r = to_pose(&Isometry3::from_parts(
-            nalgebra::Translation3::identity(),
-            rot,
-        ));
-        let pp = to_pose(part_world);
-        let mut fixed_max = f64::NEG_INFINITY;
-        let mut part_min = f64::INFINITY;
-        for c in &self.colliders {
-            match self.objects[c.object].0 {
-                ObjKind::Fixed => {
-                    fixed_max = fixed_max.max(c.shape.compute_aabb(&(r * c.local)).maxs.z)
-                }
-                ObjKind::Part => {
-                    part_min = part_min.min(c.shape.compute_aabb(&(r * (pp * c.local))).mins.z)
-                }
-                _ => {}
-            }
-        }
-        fixed_max - part_min
+        self.pair.slab_travel(part_world, dir)
     }
 
     /// First contact of the grasped part, translated from `part_world` along `dir` (world,
-    /// unit) by up to `max_travel` (m), with the fixed part: the travel at impact, or `None`
-    /// when the whole translation is free. Shape casting (time of impact) per piece pair;
-    /// contacts at the start that separate along `dir` are not impacts.
+    /// unit) by up to `max_travel` (m), with the fixed part ([`PartPair::cast`]): the travel at
+    /// impact, or `None` when the whole translation is free.
     pub fn part_fixed_cast(
         &self,
         part_world: &Isometry3<f64>,
         dir: &nalgebra::Unit<nalgebra::Vector3<f64>>,
         max_travel: f64,
     ) -> Option<f64> {
-        let pp = to_pose(part_world);
-        let v = Vec3::new(dir.x, dir.y, dir.z);
-        let opts = ShapeCastOptions {
-            max_time_of_impact: max_travel,
-            target_distance: 0.0,
-            stop_at_penetration: false,
-            compute_impact_geometry_on_penetration: false,
-        };
-        let mut first: Option<f64> = None;
-        for ca in self
-            .colliders
-            .iter()
-            .filter(|c| self.objects[c.object].0 == ObjKind::Part)
-        {
-            let pa = pp * ca.local;
-            for cb in self
-                .colliders
-                .iter()
-                .filter(|c| self.objects[c.object].0 == ObjKind::Fixed)
-            {
-                let hit =
-                    query::cast_shapes(&pa, v, &*ca.shape, &cb.local, Vec3::ZERO, &*cb.shape, opts);
-                let t = match hit {
-                    Ok(Some(h)) => h.time_of_impact,
-                    Ok(None) => continue,
-                    // A pair parry cannot cast: treat as blocked at once (never loosen).
-                    Err(_) => 0.0,
-                };
-                first = Some(first.map_or(t, |f: f64| f.min(t)));
-            }
-        }
-        first
+        self.pair.cast(part_world, dir, max_travel)
     }
 }
 
