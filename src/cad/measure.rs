@@ -161,3 +161,60 @@ pub fn axial_profile(
         .map(|(s, _)| s)
         .collect()
 }
+
+/// The diametral clearance of a fit, measured on the collision geometry at the goal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FitClearance {
+    /// The smallest diametral clearance across the axis (mm): over directions normal to the
+    /// axis, the free travel of the grasped part one way plus the other way.
+    pub diametral_mm: f64,
+    /// The direction it was found in (unit, the fixed part's frame).
+    pub direction: [f64; 3],
+    /// The largest over the same directions (mm): a round fit has about the same, a square
+    /// one `sqrt(2)` times the smallest (across its corners).
+    pub widest_mm: f64,
+}
+
+/// Directions across the axis (over half a turn; each is measured both ways).
+const CLEARANCE_DIRECTIONS: usize = 90;
+
+/// The diametral clearance of the grasped part at `goal` (relative to the fixed part, in
+/// `pair`'s frame) across `axis` (the direction it comes out in, unit): the part is lifted
+/// 0.5 mm (at most a quarter of `depth`, m) off its resting contact along `axis`, then for each
+/// of [`CLEARANCE_DIRECTIONS`] directions normal to it (every 2 degrees from the fixed part's x
+/// projected on the normal plane) shape-cast both ways; the two free travels add up to the
+/// diametral clearance in that direction. `None` when the part is free to move 20 mm in some
+/// direction across the axis (it is not held by a fit there) or penetrates at the start.
+pub fn fit_clearance(
+    pair: &super::PartPair,
+    goal: &nalgebra::Isometry3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    depth: f64,
+) -> Option<FitClearance> {
+    let lift = (0.5e-3f64).min(0.25 * depth.max(0.0));
+    let start = nalgebra::Translation3::from(axis.into_inner() * lift) * goal;
+    pair.distance(&start, 1e-3)?;
+    let (e1, e2) = super::normal_basis(axis, &Vector3::x());
+    let reach = 0.02;
+    let mut best: Option<FitClearance> = None;
+    let mut widest = 0.0f64;
+    for i in 0..CLEARANCE_DIRECTIONS {
+        let a = std::f64::consts::PI * i as f64 / CLEARANCE_DIRECTIONS as f64;
+        let d = Unit::new_normalize(e1.into_inner() * a.cos() + e2.into_inner() * a.sin());
+        let plus = pair.cast(&start, &d, reach)?;
+        let minus = pair.cast(&start, &-d, reach)?;
+        let c = (plus + minus) * 1e3;
+        widest = widest.max(c);
+        if best.is_none_or(|b| c < b.diametral_mm) {
+            best = Some(FitClearance {
+                diametral_mm: c,
+                direction: [d.x, d.y, d.z],
+                widest_mm: 0.0,
+            });
+        }
+    }
+    best.map(|b| FitClearance {
+        widest_mm: widest,
+        ..b
+    })
+}

@@ -21,7 +21,7 @@ pub use error::{CadError, MeshWarning};
 pub use import::{
     MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
 };
-pub use measure::{AxialKind, AxialSegment, axial_profile};
+pub use measure::{AxialKind, AxialSegment, FitClearance, axial_profile, fit_clearance};
 pub use pair::{
     Candidate, PartPair, PullOut, PullOutConfig, ShapeError, Slide, candidates, find_pull_out,
     normal_basis, slide,

@@ -2,10 +2,14 @@
 //!
 //! CAD tools export each part of an assembly in the assembly's frame, so the two files already
 //! say where the grasped part sits on the fixed one: the goal is the identity between the two
-//! mesh frames. The draft puts the fixed part on the table in front of the arm, picks a top
-//! grasp over the grasped part that the arm can reach at the goal and at both starts, and writes
-//! an `easy` start (lifted straight up from the goal) and a `hard` start (on the table beside the
-//! fixed part, turned).
+//! mesh frames. The draft finds from the collision geometry the direction in which the grasped
+//! part comes out of the fixed one ([`crate::cad::find_pull_out`]: whichever way it goes in),
+//! measures the insertion depth along it and the fit's clearance across it
+//! ([`crate::cad::fit_clearance`]), puts the fixed part on the table in front of the arm, picks
+//! a grasp with the palm over the part's outer end, pushing along the insertion (the top grasp
+//! for a part that goes in from above), that the arm can reach at the goal and at both starts,
+//! and writes an `easy` start (pulled straight back along the axis from the goal) and a `hard`
+//! start (on the table beside the fixed part, standing on its leading end, turned).
 
 use std::path::{Path, PathBuf};
 
@@ -34,6 +38,18 @@ pub enum DraftError {
         file: String,
         /// Why.
         message: String,
+    },
+    /// No straight motion takes the grasped part out of the fixed part.
+    #[error(
+        "{grasped}: no straight motion takes the grasped part out of {fixed} (tried {tried} directions from the goal, the identity between the two mesh frames); check that both files are exported in the assembly frame and that the parts do not overlap there"
+    )]
+    NoPullOut {
+        /// The grasped part's file.
+        grasped: String,
+        /// The fixed part's file.
+        fixed: String,
+        /// How many directions were tried.
+        tried: usize,
     },
     /// No grasp candidate is reachable at the goal and both starts.
     #[error(
@@ -142,17 +158,64 @@ fn fmt_pose(p: &PoseSpec) -> String {
     )
 }
 
-/// The palm pointing down (tip x = -z of the part), fingers closing along the part's x.
-fn top_grasp(tool_point: &Point3<f64>) -> Isometry3<f64> {
-    // Tip axes in the part frame: x = (0, 0, -1), y = (1, 0, 0), z = (0, -1, 0).
-    let r_part_tip = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
-        0.0, 1.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0.0, 0.0,
-    ));
+/// The palm pointing along `-axis` (the insertion direction, part frame) at `tool_point`,
+/// fingers closing along `e1` (normal to `axis`): tip x = -axis, y = e1, z = -(axis x e1). For
+/// `axis` = +z and `e1` = +x, the top grasp: palm down, fingers closing along the part's x.
+fn axis_grasp(axis: &Vector3<f64>, e1: &Vector3<f64>, tool_point: &Point3<f64>) -> Isometry3<f64> {
+    let r_part_tip =
+        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+            -axis,
+            *e1,
+            -axis.cross(e1),
+        ]));
     let tip_in_part = Isometry3::from_parts(
         Translation3::from(tool_point.coords),
         UnitQuaternion::from_rotation_matrix(&r_part_tip),
     );
     tip_in_part.inverse()
+}
+
+/// Grasp points over the end of `mesh` along `axis`: 6 mm (at most a third of its length)
+/// inside its outermost point, at the centre of its extent across the axis, then half-way and
+/// 0.8 of the way out along `e1` and `e2`, both ways.
+fn grasp_points(
+    mesh: &Mesh,
+    axis: &Vector3<f64>,
+    e1: &Vector3<f64>,
+    e2: &Vector3<f64>,
+) -> Vec<Point3<f64>> {
+    let range = |d: &Vector3<f64>| {
+        mesh.vertices
+            .iter()
+            .map(|p| p.coords.dot(d))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            })
+    };
+    let (s0, s1) = range(axis);
+    let (u0, u1) = range(e1);
+    let (v0, v1) = range(e2);
+    let h = (s1 - s0).max(1e-3);
+    let st = s1 - (0.006f64).min(h / 3.0);
+    let (cu, cv) = ((u0 + u1) / 2.0, (v0 + v1) / 2.0);
+    let (hu, hv) = ((u1 - u0) / 2.0, (v1 - v0) / 2.0);
+    let at = |u: f64, v: f64| Point3::from(e1 * u + e2 * v + axis * st);
+    let mut out = vec![at(cu, cv)];
+    for f in [0.5, 0.8] {
+        for (du, dv) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+            out.push(at(cu + du * f * hu, cv + dv * f * hv));
+        }
+    }
+    out
+}
+
+fn fmt_num(v: f64) -> String {
+    let r = (v * 1e6).round() / 1e6;
+    if r == 0.0 {
+        "0.0".to_string()
+    } else {
+        format!("{r:?}")
+    }
 }
 
 /// Draft a task from two meshes in the assembly frame.
@@ -218,60 +281,6 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         }
     };
 
-    // The fixed part stands on the table (z = 0) with its footprint centred at fixed_xy.
-    let fc = Vector3::new((flo.x + fhi.x) / 2.0, (flo.y + fhi.y) / 2.0, flo.z);
-    let fixed_pose =
-        Isometry3::translation(input.fixed_xy[0] - fc.x, input.fixed_xy[1] - fc.y, -fc.z);
-    // Both meshes are in the assembly frame: the goal is the identity between them.
-    let goal_world = fixed_pose;
-    let depth = (fhi.z - glo.z).clamp(0.005, 0.5);
-    let lift = depth + 0.02;
-    let easy = Isometry3::translation(0.0, 0.0, lift) * goal_world;
-    // Hard: on the table 15 cm towards the robot and 20 cm to the left, turned 1.2 rad about z.
-    let gc = Vector3::new((glo.x + ghi.x) / 2.0, (glo.y + ghi.y) / 2.0, glo.z);
-    let hard = Isometry3::translation(input.fixed_xy[0] - 0.15, input.fixed_xy[1] + 0.20, 0.0005)
-        * Isometry3::rotation(Vector3::z() * 1.2)
-        * Isometry3::translation(-gc.x, -gc.y, -gc.z);
-
-    // Grasp: palm down over the part, 6 mm below its top, the first point the arm reaches at
-    // the goal and both starts; the centre first, then outwards.
-    let h = (ghi.z - glo.z).max(1e-3);
-    let zt = ghi.z - (0.006f64).min(h / 3.0);
-    let (cx, cy) = ((glo.x + ghi.x) / 2.0, (glo.y + ghi.y) / 2.0);
-    let (hx, hy) = ((ghi.x - glo.x) / 2.0, (ghi.y - glo.y) / 2.0);
-    let mut candidates = vec![Point3::new(cx, cy, zt)];
-    for f in [0.5, 0.8] {
-        for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
-            candidates.push(Point3::new(cx + dx * f * hx, cy + dy * f * hy, zt));
-        }
-    }
-    let tree = SeedTree::new(0);
-    let opts = IkOptions::default();
-    let mut chosen = None;
-    for (i, p) in candidates.iter().enumerate() {
-        let grasp = top_grasp(p);
-        let ok = [goal_world, easy, hard]
-            .iter()
-            .enumerate()
-            .all(|(k, pose)| {
-                let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64]);
-                robot
-                    .config_for_part_pose(pose, &grasp, &opts, &mut rng, None)
-                    .is_ok()
-            });
-        if ok {
-            chosen = Some((*p, grasp));
-            break;
-        }
-    }
-    let Some((tool, grasp)) = chosen else {
-        return Err(DraftError::NoGrasp {
-            grasped: input.grasped.display().to_string(),
-            fixed_xy: input.fixed_xy,
-            tried: candidates.len(),
-        });
-    };
-    notes.push(format!("grasp: palm down over [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
     let fk = choose_collision(&fixed);
     let gk = match choose_collision(&grasped) {
         CollisionKind::Trimesh => CollisionKind::Decompose,
@@ -282,6 +291,177 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         fk.name(),
         gk.name()
     ));
+    let geometry = |m: &Mesh, k: CollisionKind, p: &Path| {
+        cad::part_geometry(m.clone(), k, 64).map_err(|e| DraftError::Cad {
+            file: p.display().to_string(),
+            source: Box::new(e),
+        })
+    };
+    let fixed_geom = geometry(&fixed, fk, &input.fixed)?;
+    let grasped_geom = geometry(&grasped, gk, &input.grasped)?;
+    let pair = cad::PartPair::from_geometry(
+        &grasped_geom,
+        &fixed_geom,
+        crate::scene::WorldConfig::default().touch_tolerance,
+    )
+    .map_err(|e| DraftError::Cad {
+        file: input.grasped.display().to_string(),
+        source: Box::new(CadError::Hull {
+            piece: "collision geometry".into(),
+            reason: e.to_string(),
+        }),
+    })?;
+    // Both meshes are in the assembly frame: the goal is the identity between them, and the
+    // axis is found in the fixed part's frame.
+    let goal_rel = Isometry3::identity();
+    let pull_cfg = cad::PullOutConfig::default();
+    let pull = cad::find_pull_out(&pair, &grasped_geom, &goal_rel, &pull_cfg).ok_or_else(|| {
+        DraftError::NoPullOut {
+            grasped: input.grasped.display().to_string(),
+            fixed: input.fixed.display().to_string(),
+            tried: 6 + pull_cfg.sampled,
+        }
+    })?;
+    let axis = pull.axis.into_inner();
+    notes.push(format!(
+        "axis: [{:.4}, {:.4}, {:.4}] (the grasped part slides out this way; refined from {}, {} of {} directions tried freed it; constrained over {:.1} mm)",
+        axis.x,
+        axis.y,
+        axis.z,
+        pull.source,
+        pull.freed,
+        pull.tried,
+        pull.stretch * 1e3
+    ));
+    let depth = pull.depth.clamp(0.005, 0.5);
+    let clearance = cad::fit_clearance(&pair, &goal_rel, &pull.axis, depth);
+    match &clearance {
+        Some(c) => notes.push(format!(
+            "clearance: {:.3} mm diametral, measured on the collision geometry at the goal",
+            c.diametral_mm
+        )),
+        None => notes.push(
+            "clearance: none measured (the grasped part is not held across the axis at the goal)"
+                .into(),
+        ),
+    }
+
+    // The fixed part stands on the table (z = 0) with its footprint centred at fixed_xy.
+    let fc = Vector3::new((flo.x + fhi.x) / 2.0, (flo.y + fhi.y) / 2.0, flo.z);
+    let fixed_pose =
+        Isometry3::translation(input.fixed_xy[0] - fc.x, input.fixed_xy[1] - fc.y, -fc.z);
+    let goal_world = fixed_pose * goal_rel;
+    let lift = depth + 0.02;
+    let axis_world = fixed_pose.rotation * axis;
+    let easy = Translation3::from(axis_world * lift) * goal_world;
+    let from_z = 1.0 - axis.z.clamp(-1.0, 1.0);
+    // Hard: on the table 15 cm towards the robot and 20 cm to the left, turned 1.2 rad about z,
+    // lying so that the grasp's palm points down (a part held over its outer end stands on its
+    // leading end; with the top grasp it lies as at the goal).
+    let hard_for = |palm: &Vector3<f64>| {
+        let down = -Vector3::z();
+        let up = if palm.dot(&down) > 1.0 - 1e-12 {
+            UnitQuaternion::identity()
+        } else {
+            UnitQuaternion::rotation_between(palm, &down).unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            })
+        };
+        let turned = Mesh {
+            vertices: grasped.vertices.iter().map(|p| up * p).collect(),
+            ..Mesh::default()
+        };
+        let (ulo, uhi) = bbox(&turned);
+        let gc = Vector3::new((ulo.x + uhi.x) / 2.0, (ulo.y + uhi.y) / 2.0, ulo.z);
+        Isometry3::translation(input.fixed_xy[0] - 0.15, input.fixed_xy[1] + 0.20, 0.0005)
+            * Isometry3::rotation(Vector3::z() * 1.2)
+            * Isometry3::translation(-gc.x, -gc.y, -gc.z)
+            * Isometry3::from_parts(Translation3::identity(), up)
+    };
+
+    // Grasp: the palm over the part's outer end, pointing along the insertion, 6 mm inside the
+    // end; the centre first, then outwards; then (for a part that does not go in from above)
+    // the top grasp, palm down. The first the arm reaches without collision at the goal and
+    // both starts wins (or, when none does, the first it reaches).
+    let (e1, e2) = cad::normal_basis(&pull.axis, &Vector3::x());
+    let (e1, e2) = (e1.into_inner(), e2.into_inner());
+    // (tool point, grasp, how it holds the part, its palm direction), all in the part frame.
+    type GraspCandidate<'a> = (Point3<f64>, Isometry3<f64>, &'a str, Vector3<f64>);
+    let mut candidates: Vec<GraspCandidate> = grasp_points(&grasped, &axis, &e1, &e2)
+        .into_iter()
+        .map(|p| {
+            (
+                p,
+                axis_grasp(&axis, &e1, &p),
+                "palm over the outer end",
+                -axis,
+            )
+        })
+        .collect();
+    if from_z >= 1e-12 {
+        let (z, x, y) = (Vector3::z(), Vector3::x(), Vector3::y());
+        candidates.extend(
+            grasp_points(&grasped, &z, &x, &y)
+                .into_iter()
+                .map(|p| (p, axis_grasp(&z, &x, &p), "palm down over the part", -z)),
+        );
+    }
+    let robot = std::sync::Arc::new(robot);
+    let tree = SeedTree::new(0);
+    let opts = IkOptions::default();
+    let mut chosen = None;
+    let mut reachable = None;
+    for (i, (p, grasp, how, palm)) in candidates.iter().enumerate() {
+        let hard = hard_for(palm);
+        let poses = [goal_world, easy, hard];
+        let ok = poses.iter().enumerate().all(|(k, pose)| {
+            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64]);
+            robot
+                .config_for_part_pose(pose, grasp, &opts, &mut rng, None)
+                .is_ok()
+        });
+        if !ok {
+            continue;
+        }
+        if reachable.is_none() {
+            reachable = Some((*p, *grasp, *how, hard));
+        }
+        // As `fitbench show` checks: some IK solution at each pose is free of collisions.
+        let Ok(world) = crate::scene::CollisionWorld::new(
+            robot.clone(),
+            &grasped_geom,
+            "grasped",
+            grasp,
+            &fixed_geom,
+            "fixed",
+            &fixed_pose,
+            &crate::task::TableSpec::default(),
+            &crate::scene::WorldConfig::default(),
+        ) else {
+            continue;
+        };
+        let mut scratch = world.scratch();
+        let free = poses.iter().enumerate().all(|(k, pose)| {
+            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64, 1]);
+            robot
+                .ik_all(&(pose * grasp.inverse()), &opts, &mut rng, None)
+                .is_ok_and(|sols| sols.iter().any(|s| world.is_free(&s.q, &mut scratch)))
+        });
+        if free {
+            chosen = Some((*p, *grasp, *how, hard));
+            break;
+        }
+    }
+    let Some((tool, grasp, how, hard)) = chosen.or(reachable) else {
+        return Err(DraftError::NoGrasp {
+            grasped: input.grasped.display().to_string(),
+            fixed_xy: input.fixed_xy,
+            tried: candidates.len(),
+        });
+    };
+    notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
+    let h = (ghi.z - glo.z).max(1e-3);
+    let (cx, cy) = ((glo.x + ghi.x) / 2.0, (glo.y + ghi.y) / 2.0);
     let ee = [
         [cx, cy, glo.z],
         [cx + 0.02, cy, glo.z + h / 2.0],
@@ -294,6 +474,29 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         .unwrap_or_else(|| "my_task".into());
     let p = |iso: &Isometry3<f64>| fmt_pose(&PoseSpec::from_isometry(iso));
     let f = |v: f64| format!("{:?}", (v * 1e6).round() / 1e6);
+    let clearance_line = match &clearance {
+        Some(c) => format!(
+            "# Measured on the collision geometry at the goal (`fitbench show` measures it again):\n# the narrowest diametral clearance across the axis ({:.3} mm at the widest).\nclearance_mm = {}",
+            c.widest_mm,
+            (c.diametral_mm * 1e4).round() / 1e4
+        ),
+        None => "# clearance_mm: none measured (the grasped part is not held across the axis at the goal)".to_string(),
+    };
+    let vertical = from_z < 1e-12;
+    let standing = how == "palm over the outer end" && !vertical;
+    let easy_desc = if vertical {
+        format!("lifted straight up {:.0} mm from the goal", lift * 1e3)
+    } else {
+        format!(
+            "pulled straight back {:.0} mm along the axis from the goal",
+            lift * 1e3
+        )
+    };
+    let hard_desc = if !standing {
+        "on the table beside the fixed part, turned 1.2 rad".to_string()
+    } else {
+        "standing on its leading end on the table beside the fixed part, turned 1.2 rad".to_string()
+    };
     let toml = format!(
         r#"# Drafted by `fitbench new-task` from {fixed_file} and {grasped_file}.
 # Both meshes are in the assembly's frame, so the goal is the identity between them.
@@ -303,6 +506,7 @@ format = 1
 name = "{name}"
 description = "{name}: drafted from CAD"
 success_mm = 2.0
+{clearance_line}
 
 [robot]
 urdf = "{urdf_rel}"
@@ -322,7 +526,7 @@ name = "grasped"
 mesh = "{grasped_rel}"
 unit = "{unit}"
 collision = "{gk}"
-# Palm pointing down over the part (chosen so the arm reaches the goal and both starts).
+# The {how} (chosen so the arm reaches the goal and both starts).
 grasp = {grasp}
 # The part's bottom centre and two points 20 mm out, half-way up.
 ee_points = [[{e00}, {e01}, {e02}], [{e10}, {e11}, {e12}], [{e20}, {e21}, {e22}]]
@@ -330,16 +534,19 @@ ee_points = [[{e00}, {e01}, {e02}], [{e10}, {e11}, {e12}], [{e20}, {e21}, {e22}]
 [goal]
 # Identity: the assembly frame of both CAD files.
 pose = {{ xyz = [0.0, 0.0, 0.0], rpy = [0.0, 0.0, 0.0] }}
-axis = [0.0, 0.0, 1.0]
-# From where the grasped part's bottom meets the fixed part's top down to the goal.
+# Found from the collision geometry: the direction the grasped part slides out of the fixed
+# part in (refined from {axis_source}).
+axis = [{a0}, {a1}, {a2}]
+# Along the axis, from where the grasped part's leading face passes the fixed part's
+# outermost point to the goal.
 depth = {depth}
 
 [starts.easy]
-description = "lifted straight up {lift_mm:.0} mm from the goal"
+description = "{easy_desc}"
 pose = {easy}
 
 [starts.hard]
-description = "on the table beside the fixed part, turned 1.2 rad"
+description = "{hard_desc}"
 pose = {hard}
 "#,
         fixed_file = input.fixed.display(),
@@ -364,7 +571,14 @@ pose = {hard}
         e21 = f(ee[2][1]),
         e22 = f(ee[2][2]),
         depth = f(depth),
-        lift_mm = lift * 1e3,
+        clearance_line = clearance_line,
+        how = how,
+        axis_source = pull.source,
+        a0 = fmt_num(axis.x),
+        a1 = fmt_num(axis.y),
+        a2 = fmt_num(axis.z),
+        easy_desc = easy_desc,
+        hard_desc = hard_desc,
         easy = p(&easy),
         hard = p(&hard),
     );
