@@ -157,30 +157,77 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Write a task from your own CAD: two meshes exported in the assembly's frame.
+    /// Write a task from your own CAD: two meshes exported in the assembly's frame, or a
+    /// generated member of the peg-in-hole family (`--family`).
     ///
-    /// The goal comes from the files themselves (both parts in the assembly frame); the fixed
-    /// part is put on the table in front of the arm; a top grasp the arm can reach, an `easy`
-    /// start (lifted straight up) and a `hard` start (on the table beside it, turned) are chosen
-    /// and checked as `show` does. Edit the commented task.toml to refine it.
+    /// The goal comes from the files themselves (both parts in the assembly frame). The
+    /// direction the grasped part comes out in is found from the collision geometry (whichever
+    /// way it goes in), with the insertion depth along it and the fit's clearance across it;
+    /// the fixed part is put on the table in front of the arm; a grasp over the part's outer
+    /// end the arm can reach, an `easy` start (pulled straight back along the axis) and a
+    /// `hard` start (on the table beside it, turned) are chosen and checked as `show` does.
+    /// Edit the commented task.toml to refine it.
+    ///
+    /// With `--family NAME` the two meshes are generated into DIR (fixed.obj, grasped.obj, in
+    /// mm) and drafted the same way: NAME is a member of the fixed sample (`--family list`
+    /// prints them) or a profile (round, square, hex, flat) with the dimensions below.
     NewTask {
         /// The directory to write task.toml into (created if missing).
         dir: std::path::PathBuf,
-        /// The fixed part's mesh (STL or OBJ), in the assembly frame.
-        #[arg(long)]
-        fixed: std::path::PathBuf,
-        /// The grasped part's mesh (STL or OBJ), in the assembly frame.
-        #[arg(long)]
-        grasped: std::path::PathBuf,
-        /// The unit both meshes are written in: mm, cm, m, in.
+        /// The fixed part's mesh (STL or OBJ), in the assembly frame. Required unless
+        /// `--family` is given.
+        #[arg(long, conflicts_with = "family")]
+        fixed: Option<std::path::PathBuf>,
+        /// The grasped part's mesh (STL or OBJ), in the assembly frame. Required unless
+        /// `--family` is given.
+        #[arg(long, conflicts_with = "family")]
+        grasped: Option<std::path::PathBuf>,
+        /// The unit both meshes are written in: mm, cm, m, in (a family is always mm).
         #[arg(long, default_value = "mm")]
         unit: String,
         /// The robot's URDF (default: fitbench's 7-DoF arm, copied next to the task).
         #[arg(long)]
         robot: Option<std::path::PathBuf>,
-        /// Replace an existing task.toml.
+        /// Replace an existing task.toml (and, with `--family`, fixed.obj and grasped.obj).
         #[arg(long)]
         force: bool,
+        /// Generate the assembly: a sample member (e.g. `square-sharp-c0.5-d30`), `list` to
+        /// print the sample, or a profile (`round`, `square`, `hex`, `flat`) sized by the flags
+        /// below (they also override a sample member's dimensions).
+        #[arg(long, value_name = "NAME")]
+        family: Option<String>,
+        /// Family: the peg's width (mm): diameter, side, across flats, or the flat key's long
+        /// side; 5 to 50. Default 20.
+        #[arg(long, value_name = "MM", requires = "family")]
+        width_mm: Option<f64>,
+        /// Family: the flat key's short side (mm), 2 to the width; other profiles ignore it.
+        /// Default 8.
+        #[arg(long, value_name = "MM", requires = "family")]
+        thickness_mm: Option<f64>,
+        /// Family: diametral clearance, the hole's width minus the peg's (mm); 0.1 to 2.
+        /// Default 0.5.
+        #[arg(long, value_name = "MM", requires = "family")]
+        clearance_mm: Option<f64>,
+        /// Family: depth of the blind hole (mm); 5 to 60. Default 30.
+        #[arg(long, value_name = "MM", requires = "family")]
+        depth_mm: Option<f64>,
+        /// Family: 45-degree chamfer on the peg's bottom edge and the hole's rim (mm); 0 (the
+        /// default) leaves them sharp; at most 2 and a quarter of the peg's narrowest side.
+        #[arg(long, value_name = "MM", requires = "family")]
+        chamfer_mm: Option<f64>,
+        /// Family: the peg's length (mm); at least the depth + 5, at most 150. Default: the
+        /// depth + 10.
+        #[arg(long, value_name = "MM", requires = "family")]
+        peg_length_mm: Option<f64>,
+        /// Family: direction of insertion (deg), the assembly turned about y: 0 (the default)
+        /// goes in from above, 90 sideways along +x; -90 to 90.
+        #[arg(
+            long,
+            value_name = "DEG",
+            requires = "family",
+            allow_hyphen_values = true
+        )]
+        tilt_deg: Option<f64>,
     },
     /// Plan from a start to the goal: RRT-Connect to the free end of a straight disassembly
     /// motion found in the CAD, shortcut, time-parametrised into the reference the controllers

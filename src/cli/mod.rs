@@ -39,7 +39,37 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
             unit,
             robot,
             force,
-        }) => task::new_task(dir, fixed, grasped, unit, robot.as_deref(), *force),
+            family,
+            width_mm,
+            thickness_mm,
+            clearance_mm,
+            depth_mm,
+            chamfer_mm,
+            peg_length_mm,
+            tilt_deg,
+        }) => match family {
+            Some(name) => task::new_family_task(
+                dir,
+                name,
+                &task::FamilyFlags {
+                    width_mm: *width_mm,
+                    thickness_mm: *thickness_mm,
+                    clearance_mm: *clearance_mm,
+                    depth_mm: *depth_mm,
+                    chamfer_mm: *chamfer_mm,
+                    peg_length_mm: *peg_length_mm,
+                    tilt_deg: *tilt_deg,
+                },
+                robot.as_deref(),
+                *force,
+            ),
+            None => match (fixed, grasped) {
+                (Some(f), Some(g)) => task::new_task(dir, f, g, unit, robot.as_deref(), *force),
+                _ => Err(Exit::bad_input(
+                    "new-task: --fixed FILE and --grasped FILE are both required (or --family NAME to generate the two parts; --family list prints the sample)",
+                )),
+            },
+        },
         Some(Command::Plan {
             task,
             start,

@@ -124,7 +124,13 @@ struct ShowOut {
     description: String,
     source: String,
     content_hash: String,
+    /// The designed clearance the task file declares (mm).
     clearance_mm: Option<f64>,
+    /// The diametral clearance measured on the collision geometry at the goal (mm): the
+    /// narrowest over directions across the axis; `null` when the part is not held across it.
+    clearance_measured_mm: Option<f64>,
+    /// The widest over the same directions (mm).
+    clearance_widest_mm: Option<f64>,
     success_mm: f64,
     horizon: fitbench::task::HorizonSpec,
     parts: Vec<PartOut>,
@@ -215,6 +221,13 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
         Point3::origin(),
         Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner()),
     );
+    let measured = fitbench::cad::PartPair::from_geometry(
+        &assets.grasped,
+        &assets.fixed,
+        fitbench::scene::WorldConfig::default().touch_tolerance,
+    )
+    .ok()
+    .and_then(|pair| fitbench::cad::fit_clearance(&pair, &goal_rel, &axis, s.goal.depth));
     let robot = &assets.robot;
     let grasp = s.grasped.grasp.to_isometry();
     let tree = SeedTree::new(0);
@@ -283,6 +296,8 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
         source: t.display(),
         content_hash: t.content_hash().map_err(Exit::bad_input)?,
         clearance_mm: s.clearance_mm,
+        clearance_measured_mm: measured.map(|c| c.diametral_mm),
+        clearance_widest_mm: measured.map(|c| c.widest_mm),
         success_mm: s.success_mm,
         horizon: s.horizon.clone(),
         parts: vec![fixed_out, grasped_out],
@@ -306,9 +321,17 @@ fn print_show(out: &ShowOut) {
         println!("  from {}  (content {})", out.source, out.content_hash);
         if let Some(c) = out.clearance_mm {
             println!(
-                "  clearance {c} mm (diametral); success within {} mm at t = T",
+                "  clearance {c} mm (diametral, declared); success within {} mm at t = T",
                 out.success_mm
             );
+        }
+        match (out.clearance_measured_mm, out.clearance_widest_mm) {
+            (Some(c), Some(w)) => println!(
+                "  clearance measured on the collision geometry at the goal: {c:.3} mm diametral across the axis ({w:.3} mm at the widest)"
+            ),
+            _ => println!(
+                "  clearance measured on the collision geometry at the goal: none (the grasped part is not held across the axis)"
+            ),
         }
         println!(
             "  horizon T = {} + {} steps of {} s (physics {} s)",
@@ -393,12 +416,7 @@ pub fn new_task(
         }
     }
     let file = dir.join("task.toml");
-    if file.exists() && !force {
-        return Err(Exit::bad_input(format!(
-            "{}: already exists; pass --force to replace it",
-            file.display()
-        )));
-    }
+    refuse_overwrite(&file, force)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| Exit::bad_input(format!("{}: cannot create: {e}", dir.display())))?;
     let draft = draft_task(&DraftInput {
@@ -437,4 +455,141 @@ pub fn new_task(
         )));
     }
     Ok(())
+}
+
+/// Exit 2 when `file` exists and `--force` was not given.
+fn refuse_overwrite(file: &Path, force: bool) -> Result<(), Exit> {
+    if file.exists() && !force {
+        return Err(Exit::bad_input(format!(
+            "{}: already exists; pass --force to replace it",
+            file.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The family dimensions given on the command line (mm, deg); `None` keeps the member's or the
+/// default.
+pub struct FamilyFlags {
+    /// `--width-mm`.
+    pub width_mm: Option<f64>,
+    /// `--thickness-mm`.
+    pub thickness_mm: Option<f64>,
+    /// `--clearance-mm`.
+    pub clearance_mm: Option<f64>,
+    /// `--depth-mm`.
+    pub depth_mm: Option<f64>,
+    /// `--chamfer-mm`.
+    pub chamfer_mm: Option<f64>,
+    /// `--peg-length-mm`.
+    pub peg_length_mm: Option<f64>,
+    /// `--tilt-deg`.
+    pub tilt_deg: Option<f64>,
+}
+
+/// `fitbench new-task DIR --family NAME [--width-mm W ...]`: generate the member's two meshes
+/// into DIR (fixed.obj, grasped.obj, mm) and draft the task from them as from any CAD.
+pub fn new_family_task(
+    dir: &Path,
+    name: &str,
+    flags: &FamilyFlags,
+    robot: Option<&Path>,
+    force: bool,
+) -> Result<(), Exit> {
+    use fitbench::cad::family::{FAMILY_SAMPLE, FamilySpec, Profile, family_member};
+    use fitbench::cad::generate::to_obj;
+
+    if name == "list" {
+        println!("the family sample (fitbench new-task DIR --family NAME):");
+        for m in &FAMILY_SAMPLE {
+            let size = match m.profile {
+                Profile::Flat => format!("{} x {}", m.width_mm, m.thickness_mm),
+                _ => format!("{}", m.width_mm),
+            };
+            println!(
+                "  {:32} {} peg {size} mm, {} mm long; clearance {} mm; hole {} mm deep; chamfer {} mm; tilt {} deg",
+                m.name(),
+                m.profile.name(),
+                m.peg_length_mm,
+                m.clearance_mm,
+                m.depth_mm,
+                m.chamfer_mm,
+                m.tilt_deg
+            );
+        }
+        println!(
+            "or a profile ({}) with --width-mm, --thickness-mm, --clearance-mm, --depth-mm, --chamfer-mm, --peg-length-mm, --tilt-deg",
+            Profile::ALL.map(Profile::name).join(", ")
+        );
+        return Ok(());
+    }
+    let mut spec = match Profile::parse(name) {
+        Some(profile) => FamilySpec {
+            profile,
+            width_mm: 20.0,
+            thickness_mm: 8.0,
+            clearance_mm: 0.5,
+            depth_mm: 30.0,
+            chamfer_mm: 0.0,
+            peg_length_mm: f64::NAN,
+            tilt_deg: 0.0,
+        },
+        None => family_member(name).map_err(|e| {
+            Exit::bad_input(format!(
+                "--family {name}: {e}; or a profile: {}",
+                Profile::ALL.map(Profile::name).join(", ")
+            ))
+        })?,
+    };
+    let given_length = flags.peg_length_mm.is_some();
+    let set = |v: &mut f64, f: Option<f64>| {
+        if let Some(x) = f {
+            *v = x;
+        }
+    };
+    set(&mut spec.width_mm, flags.width_mm);
+    set(&mut spec.thickness_mm, flags.thickness_mm);
+    set(&mut spec.clearance_mm, flags.clearance_mm);
+    let sample_extra = spec.peg_length_mm - spec.depth_mm;
+    set(&mut spec.depth_mm, flags.depth_mm);
+    set(&mut spec.chamfer_mm, flags.chamfer_mm);
+    set(&mut spec.peg_length_mm, flags.peg_length_mm);
+    set(&mut spec.tilt_deg, flags.tilt_deg);
+    if !given_length {
+        // The peg stands out of the hole as the member's (or 10 mm by default).
+        let extra = if sample_extra.is_finite() {
+            sample_extra
+        } else {
+            10.0
+        };
+        spec.peg_length_mm = spec.depth_mm + extra;
+    }
+    let (fixed, grasped) = spec.generate().map_err(|e| {
+        let flag = match &e {
+            fitbench::cad::family::FamilyError::OutOfRange { field, .. } => {
+                format!("--{}: ", field.replace('_', "-"))
+            }
+            _ => String::new(),
+        };
+        Exit::bad_input(format!("--family {name}: {flag}{e}"))
+    })?;
+    let file = dir.join("task.toml");
+    let fixed_path = dir.join("fixed.obj");
+    let grasped_path = dir.join("grasped.obj");
+    for p in [&file, &fixed_path, &grasped_path] {
+        refuse_overwrite(p, force)?;
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Exit::bad_input(format!("{}: cannot create: {e}", dir.display())))?;
+    for (p, part) in [(&fixed_path, &fixed), (&grasped_path, &grasped)] {
+        std::fs::write(p, to_obj(part))
+            .map_err(|e| Exit::bad_input(format!("{}: cannot write: {e}", p.display())))?;
+    }
+    println!(
+        "generated family member {} into {} and {}",
+        spec.name(),
+        fixed_path.display(),
+        grasped_path.display()
+    );
+    new_task(dir, &fixed_path, &grasped_path, "mm", robot, true)
 }
