@@ -6,6 +6,7 @@
 //! source area), so that the lib is not compiled a second time as a test harness
 //! (`[lib] test = false`).
 
+mod cad_family;
 mod cad_import;
 mod cad_parts;
 mod cli_show;
