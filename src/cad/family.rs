@@ -122,7 +122,7 @@ const fn member(
 
 /// The fixed sample of the family used for development and reports: every profile sharp and
 /// chamfered (0.5 mm chamfers), clearances 0.2 to 1.0 mm, depths 15 to 40 mm, each peg 10 mm
-/// longer than its hole is deep, and one member going in sideways (its peg 30 mm longer). Names from
+/// longer than its hole is deep, and one member going in sideways. Names from
 /// [`FamilySpec::name`], e.g. `square-sharp-c0.5-d30`.
 pub const FAMILY_SAMPLE: [FamilySpec; 9] = [
     member(Profile::Round, 20.0, 0.0, 0.2, 30.0, 0.5, 0.0),
@@ -133,13 +133,7 @@ pub const FAMILY_SAMPLE: [FamilySpec; 9] = [
     member(Profile::Hex, 20.0, 0.0, 0.6, 30.0, 0.5, 0.0),
     member(Profile::Flat, 20.0, 8.0, 0.3, 15.0, 0.0, 0.0),
     member(Profile::Flat, 20.0, 8.0, 0.8, 40.0, 0.5, 0.0),
-    // Sideways, the peg stands 30 mm out of the block: the arm cannot hold a horizontal peg by
-    // its end 40 mm above the table (its wrist would be in the table), so it is held from above
-    // and its hand must clear the block.
-    FamilySpec {
-        peg_length_mm: 60.0,
-        ..member(Profile::Square, 20.0, 0.0, 0.5, 30.0, 0.5, 90.0)
-    },
+    member(Profile::Square, 20.0, 0.0, 0.5, 30.0, 0.5, 90.0),
 ];
 
 /// The sample member called `name` (see [`FamilySpec::name`]).
