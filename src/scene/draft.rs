@@ -41,15 +41,15 @@ pub enum DraftError {
     },
     /// No straight motion takes the grasped part out of the fixed part.
     #[error(
-        "{grasped}: no straight motion takes the grasped part out of {fixed} (tried {tried} directions from the goal, the identity between the two mesh frames); check that both files are exported in the assembly frame and that the parts do not overlap there"
+        "{grasped}: no straight motion takes the grasped part out of {fixed} (tried the six axes, the grasped part's face normals and principal axes and {sampled} directions over the sphere, from the goal: the identity between the two mesh frames); check that both files are exported in the assembly frame and that the parts do not overlap there"
     )]
     NoPullOut {
         /// The grasped part's file.
         grasped: String,
         /// The fixed part's file.
         fixed: String,
-        /// How many directions were tried.
-        tried: usize,
+        /// How many directions spread over the sphere were tried after the axes and normals.
+        sampled: usize,
     },
     /// No grasp candidate is reachable at the goal and both starts.
     #[error(
@@ -229,7 +229,6 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     let (fixed, _) = load(&input.fixed)?;
     let (grasped, _) = load(&input.grasped)?;
     let (flo, fhi) = bbox(&fixed);
-    let (glo, ghi) = bbox(&grasped);
     let mut notes = Vec::new();
 
     #[allow(clippy::type_complexity)]
@@ -319,7 +318,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         DraftError::NoPullOut {
             grasped: input.grasped.display().to_string(),
             fixed: input.fixed.display().to_string(),
-            tried: 6 + pull_cfg.sampled,
+            sampled: pull_cfg.sampled,
         }
     })?;
     let axis = pull.axis.into_inner();
@@ -460,13 +459,22 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         });
     };
     notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
-    let h = (ghi.z - glo.z).max(1e-3);
-    let (cx, cy) = ((glo.x + ghi.x) / 2.0, (glo.y + ghi.y) / 2.0);
-    let ee = [
-        [cx, cy, glo.z],
-        [cx + 0.02, cy, glo.z + h / 2.0],
-        [cx, cy + 0.02, glo.z + h / 2.0],
-    ];
+    // The centre of the part's leading face (its extent across the axis, at its lowest point
+    // along it) and two points 20 mm out across the axis, half-way along it.
+    let range = |d: &Vector3<f64>| {
+        grasped
+            .vertices
+            .iter()
+            .map(|p| p.coords.dot(d))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            })
+    };
+    let ((s0, s1), (u0, u1), (v0, v1)) = (range(&axis), range(&e1), range(&e2));
+    let h = (s1 - s0).max(1e-3);
+    let lead = e1 * ((u0 + u1) / 2.0) + e2 * ((v0 + v1) / 2.0) + axis * s0;
+    let mid = lead + axis * (h / 2.0);
+    let ee = [lead, mid + e1 * 0.02, mid + e2 * 0.02].map(|p| [p.x, p.y, p.z]);
     let name = input
         .dir
         .file_name()
@@ -528,7 +536,8 @@ unit = "{unit}"
 collision = "{gk}"
 # The {how} (chosen so the arm reaches the goal and both starts).
 grasp = {grasp}
-# The part's bottom centre and two points 20 mm out, half-way up.
+# The centre of the part's leading face and two points 20 mm out across the axis, half-way
+# along it.
 ee_points = [[{e00}, {e01}, {e02}], [{e10}, {e11}, {e12}], [{e20}, {e21}, {e22}]]
 
 [goal]

@@ -2,7 +2,7 @@
 //! exact convex pieces; the clearance measured on the collision geometry is the designed one;
 //! drafting through `fitbench new-task --family` finds the insertion axis whichever way the peg
 //! goes in and leaves every start and the goal reachable without collision; bad parameters
-//! exit 2 naming the field.
+//! exit 2 naming the field, and so do parts with no way out.
 
 use assert_cmd::Command;
 use fitbench::cad::family::{FAMILY_SAMPLE, FamilySpec, Profile, family_member};
@@ -258,6 +258,21 @@ fn bad_family_parameters_exit_2_naming_the_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("--fixed") && err.contains("--family"), "{err}");
+    // Meshes that overlap at the goal (the built-in peg at the block's base, inside its slab)
+    // have no way out: exit 2 saying so.
+    let parts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/parts");
+    let out = new_task(
+        &dir,
+        &[
+            "--fixed",
+            parts.join("hole_block.obj").to_str().unwrap(),
+            "--grasped",
+            parts.join("peg.obj").to_str().unwrap(),
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("no straight motion"), "{err}");
     // `--family list` names every sample member.
     let out = new_task(&dir, &["--family", "list"]);
     assert!(out.status.success());
