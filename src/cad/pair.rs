@@ -356,7 +356,7 @@ pub struct PullOut {
     /// Full insertion depth along `axis` (m): the slab travel, from where the part's leading
     /// face passes the fixed part's outermost point to the goal.
     pub depth: f64,
-    /// Candidates tried, and how many of them freed the part.
+    /// How many candidate directions were tried.
     pub tried: usize,
     /// How many candidates freed the part.
     pub freed: usize,
