@@ -312,7 +312,7 @@ pub enum Split {
     Test,
 }
 
-/// One placement of the parts in a generalisation run (the fields of issue 7's JSON).
+/// One placement of the parts in a generalisation run (as the generalisation report's JSON has it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placement {
     /// Position on the table (m, world).
