@@ -136,13 +136,10 @@ pub enum ExperimentKind {
         /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
         /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
         /// contact). The TUI's Generalise screen runs with the session's noise parameters
-        /// (`set fixed_pos_mm 0` and the other three for exact poses). Measured on the
-        /// built-in u_shape, seeds 0-2, attention, in session 15 (free auxiliary goals, no
-        /// DAgger rounds): 25/30 training and 14/60 test placements with `none`, 18/30 and
-        /// 19/60 with `task`, within the spread between runs (README.md).
+        /// (`set fixed_pos_mm 0` and the other three for exact poses).
         #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
-        /// One JSON document on stdout (issue 7's; `{"results":[...]}` with --policy both).
+        /// One JSON document on stdout (`{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,
     },

@@ -288,22 +288,12 @@ impl FamilySpec {
             [0.0, floor],
         )];
         match self.profile {
-            Profile::Round => {
-                let angles: Vec<f64> = (0..SEGMENTS).map(seg_angle).collect();
-                block.extend(wedge_ring(
-                    "wedge_",
-                    &angles,
-                    &self.section(half),
-                    &self.section(half + ch),
-                    bx,
-                    by,
-                    floor,
-                    top,
-                    ch,
-                ));
-            }
-            Profile::Hex => {
-                let angles: Vec<f64> = (0..6).map(|k| PI / 3.0 * k as f64).collect();
+            Profile::Round | Profile::Hex => {
+                let angles: Vec<f64> = if self.profile == Profile::Round {
+                    (0..SEGMENTS).map(seg_angle).collect()
+                } else {
+                    (0..6).map(|k| PI / 3.0 * k as f64).collect()
+                };
                 block.extend(wedge_ring(
                     "wedge_",
                     &angles,

@@ -808,7 +808,7 @@ pub fn generalize(
         return Err(Exit::failed("experiment generalize: no report"));
     };
     if json {
-        // Issue 7's document(s), plus fields that are not compared between runs.
+        // The report's document(s), plus fields that are not compared between runs.
         let mut doc = if r.results.len() == 1 {
             serde_json::to_value(&r.results[0])
         } else {

@@ -620,7 +620,7 @@ pub struct PlacementResult {
     pub teacher_rollouts: Option<SplitCount>,
 }
 
-/// One policy's results (issue 7's JSON document).
+/// One policy's results (its JSON document in the generalisation report).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyReport {
     /// `attention` or `mlp`.

@@ -281,13 +281,12 @@ pub fn train_until_success(
     Ok((None, None))
 }
 
-/// The repeated executions of a trial's final controller (`None`: the `mp-pd` baseline), as
-/// `ctx.repeat` asks; nothing when it asks for none.
+/// The repeated executions of a trial's final controller or baseline, as `ctx.repeat` asks;
+/// nothing when it asks for none.
 fn repeat_trial(
     ctx: &TrialContext<'_>,
     setup: &crate::gps::TrialSetup<'_>,
-    controller: Option<&crate::control::LinearGaussian>,
-    g: &[f64],
+    what: crate::gps::Executed<'_>,
 ) -> Result<crate::gps::Repeats, TrainError> {
     if ctx.repeat.executions == 0 {
         return Ok(crate::gps::Repeats {
@@ -296,7 +295,7 @@ fn repeat_trial(
             final_distance_mm: Vec::new(),
         });
     }
-    crate::gps::repeat_executions(setup, controller, g, ctx.repeat)
+    crate::gps::repeat_executions(setup, what, ctx.repeat)
 }
 
 /// One whole trial of `method` from `start`: plan, then train to success (or run the PD
@@ -359,7 +358,7 @@ pub fn run_trial(
             let g = crate::gps::warm_start_g(ctx.assets, spec, &cell);
             let e = mp_pd_rollout(&cell, &p, &g, None)
                 .map_err(|e| err(TrainError::Sim(e.to_string())))?;
-            let rep = repeat_trial(ctx, &setup, None, &g).map_err(err)?;
+            let rep = repeat_trial(ctx, &setup, crate::gps::Executed::Pd(&g)).map_err(err)?;
             Ok(TrialResult {
                 method,
                 start: start.to_string(),
@@ -401,8 +400,8 @@ pub fn run_trial(
                 Some(e) => e,
                 None => trainer.evaluate().map_err(err)?,
             };
-            let g = crate::gps::warm_start_g(ctx.assets, spec, trainer.cell());
-            let rep = repeat_trial(ctx, &setup, Some(trainer.controller()), &g).map_err(err)?;
+            let what = crate::gps::Executed::Controller(trainer.controller());
+            let rep = repeat_trial(ctx, &setup, what).map_err(err)?;
             Ok(TrialResult {
                 method,
                 start: start.to_string(),

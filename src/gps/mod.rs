@@ -62,7 +62,7 @@ pub use ilqg::{
     step_mult_update,
 };
 pub use train::{
-    DEFAULT_REPEATS, MP_PD_OMEGA, Method, Repeat, Repeats, START_LIFT_M, TrainError,
+    DEFAULT_REPEATS, Executed, MP_PD_OMEGA, Method, Repeat, Repeats, START_LIFT_M, TrainError,
     TrainIteration, Trainer, TrialSetup, mp_pd_rollout, repeat_executions, trial_cell,
     warm_start_g,
 };

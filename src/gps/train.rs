@@ -257,14 +257,22 @@ pub struct Repeats {
     pub final_distance_mm: Vec<f64>,
 }
 
-/// Execute `controller` `m` times without exploration noise, each on a cell perturbed as
-/// [`crate::sim::perturb`] draws it (magnitudes times `scale`), in parallel; bit-identical on
-/// any thread count. `controller: None` executes the 1 kHz joint PD of `mp-pd` with gains on
-/// `g` instead.
+/// What [`repeat_executions`] executes: a trained controller, or the `mp-pd` baseline's 1 kHz
+/// joint PD with its gains on G (kg m^2 per joint).
+#[derive(Clone, Copy)]
+pub enum Executed<'a> {
+    /// A linear-Gaussian controller, without exploration noise.
+    Controller(&'a LinearGaussian),
+    /// The joint PD tracking the plan ([`mp_pd_rollout`]).
+    Pd(&'a [f64]),
+}
+
+/// Execute `what` `repeat.executions` times, each on a cell perturbed as
+/// [`crate::sim::perturb`] draws it (magnitudes times `repeat.scale`), in parallel;
+/// bit-identical on any thread count.
 pub fn repeat_executions(
     setup: &TrialSetup<'_>,
-    controller: Option<&LinearGaussian>,
-    g: &[f64],
+    what: Executed<'_>,
     repeat: Repeat,
 ) -> Result<Repeats, TrainError> {
     let (m, scale) = (repeat.executions, repeat.scale);
@@ -273,10 +281,10 @@ pub fn repeat_executions(
     let sim = |e: crate::sim::SimError| TrainError::Sim(e.to_string());
     let base = SimConfig::from_task(setup.spec).map_err(sim)?;
     let horizon = setup.plan.reference.q.len();
+    let effort: Vec<f64> = setup.assets.robot.joints.iter().map(|j| j.effort).collect();
     let runs: Vec<Rollout> = (0..m)
         .into_par_iter()
         .map(|k| {
-            let effort: Vec<f64> = setup.assets.robot.joints.iter().map(|j| j.effort).collect();
             let p = Perturbation::draw(
                 scale,
                 &setup.spec.noise,
@@ -301,8 +309,8 @@ pub fn repeat_executions(
                 setup.trial_index,
             )?;
             let dof = cell.dof();
-            match controller {
-                Some(c) => {
+            match what {
+                Executed::Controller(c) => {
                     let policy = Perturbed {
                         policy: c,
                         perturbation: &p,
@@ -310,7 +318,7 @@ pub fn repeat_executions(
                     };
                     rollout(&cell, &policy, &Noise::zeros(horizon, dof), horizon).map_err(sim)
                 }
-                None => mp_pd_rollout(&cell, setup.plan, g, Some(&p)).map_err(sim),
+                Executed::Pd(g) => mp_pd_rollout(&cell, setup.plan, g, Some(&p)).map_err(sim),
             }
         })
         .collect::<Result<_, _>>()?;

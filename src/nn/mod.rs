@@ -206,8 +206,8 @@ pub struct DataConfig {
     /// cloned (stopping early when they all do). Default 0: the first controller that
     /// succeeds, as the fixed-start experiments stop. A network drifts off its teacher like
     /// the noisy rollouts do, so a teacher that succeeds only noise-free cannot be cloned
-    /// into one that succeeds (u_shape, issue 7: about half of the noisy rollouts of the
-    /// first successes failed).
+    /// into one that succeeds (on u_shape about half of the noisy rollouts of the first
+    /// successes fail).
     pub polish_iterations: usize,
 }
 

@@ -126,9 +126,8 @@ pub struct PlanConfig {
     pub line_points: usize,
     /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
     /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
-    /// Measured on u_shape (issue 7, `cargo run --release --example gen_probe`, seed 0):
-    /// with 30 line points and a ramp of 6 or 8 the iLQG teachers still swung 5-15 mm off
-    /// the line, mostly arriving at the rest from the faster free motion, so the built-in
+    /// On u_shape with 30 line points, a ramp of 6 or 8 still left the iLQG teachers 5-15 mm
+    /// off the line (they arrive at the rest from the faster free motion), so the built-in
     /// tasks do not set it.
     pub line_ramp_steps: usize,
     /// Which configuration the goal's IK starts from, and so which of the arm's goal

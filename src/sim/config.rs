@@ -73,8 +73,8 @@ pub struct SimConfig {
     /// 0.23 mm) and peak penetration; every fact of `tests/it/sim_*.rs` holds at 0.01 mm. The
     /// contacts a slow insertion needs are those that can close within one step (7.5 mm/s
     /// moves 0.0075 mm per 1 ms step); faster approaches are covered by
-    /// `soft_ccd_prediction`. (An earlier build measured one `train gear --start hard` failing
-    /// at 0.01 mm; Table I was re-measured with this default, see the note of session 5.)
+    /// `soft_ccd_prediction`. (At 0.01 mm one `train gear --start hard` trial failed; Table I
+    /// is measured with this default.)
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than

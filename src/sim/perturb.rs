@@ -122,6 +122,9 @@ impl Perturbation {
     }
 }
 
+/// State and action sizes served from the stack in [`Perturbed::act`].
+const SMALL: usize = 64;
+
 /// A policy executed on a perturbed cell: it reads the joint angles through the encoders and
 /// its torques reach the joints with the drawn error. No exploration noise.
 pub struct Perturbed<'a> {
@@ -135,12 +138,26 @@ pub struct Perturbed<'a> {
 
 impl Policy for Perturbed<'_> {
     fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]) {
-        let mut seen = x.to_vec();
+        // Stack buffers for the usual sizes (dX 32, dU 7), so a rollout step does not allocate.
+        let (mut xs, zs) = ([0.0; SMALL], [0.0; SMALL]);
+        let (mut xh, mut zh) = (Vec::new(), Vec::new());
+        let seen: &mut [f64] = if x.len() <= SMALL {
+            &mut xs[..x.len()]
+        } else {
+            xh.resize(x.len(), 0.0);
+            &mut xh
+        };
+        seen.copy_from_slice(x);
         for (j, q) in seen.iter_mut().take(self.dof).enumerate() {
             *q = self.perturbation.read(j, *q);
         }
-        let zero = vec![0.0; eps.len()];
-        self.policy.act(t, &seen, &zero, u);
+        let zero: &[f64] = if eps.len() <= SMALL {
+            &zs[..eps.len()]
+        } else {
+            zh.resize(eps.len(), 0.0);
+            &zh
+        };
+        self.policy.act(t, seen, zero, u);
         let du = u.len();
         for (j, uj) in u.iter_mut().enumerate() {
             *uj += self.perturbation.torque_error(t, j, du);

@@ -1888,15 +1888,25 @@ fn repeat_outcome(
         tree: &tree,
         trial_index: 0,
     };
-    let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
-    let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
-        .map_err(|e| stage_err(action, e))?;
-    let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
     let repeat = crate::gps::Repeat {
         executions: n,
         scale: state.params.perturb,
     };
-    crate::gps::repeat_executions(&setup, controller, &g, repeat).map_err(|e| stage_err(action, e))
+    let g;
+    let what = match controller {
+        Some(c) => crate::gps::Executed::Controller(c),
+        None => {
+            // The baseline's gains come from the cell's G, as mp_pd_eval's do.
+            let sim_cfg =
+                crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
+            let cell =
+                crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
+                    .map_err(|e| stage_err(action, e))?;
+            g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
+            crate::gps::Executed::Pd(&g)
+        }
+    };
+    crate::gps::repeat_executions(&setup, what, repeat).map_err(|e| stage_err(action, e))
 }
 
 /// The experiment-level name of a policy-search method.
