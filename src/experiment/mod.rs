@@ -298,8 +298,52 @@ fn repeat_trial(
     crate::gps::repeat_executions(setup, what, ctx.repeat)
 }
 
+/// A trial whose plan failed on its estimate of the cell: a failure, the part left at its
+/// start (its distance to the true goal over the end-effector points, as a rollout measures
+/// it), with the planner's reason in `stopped`.
+fn unplanned_trial(
+    ctx: &TrialContext<'_>,
+    method: Method,
+    start: &str,
+    start_pose: &Isometry3<f64>,
+    tree: &SeedTree,
+    trial: u64,
+    e: &PlanError,
+) -> TrialResult {
+    let geometry = TrialGeometry::sample(ctx.spec, tree, trial);
+    let goal = geometry.goal_true(ctx.spec);
+    let final_distance_mm = ctx
+        .spec
+        .grasped
+        .ee_points
+        .iter()
+        .map(|p| {
+            let p = nalgebra::Point3::new(p[0], p[1], p[2]);
+            ((start_pose * p) - (goal * p)).norm()
+        })
+        .fold(0.0, f64::max)
+        * 1e3;
+    TrialResult {
+        method,
+        start: start.to_string(),
+        trial,
+        success: false,
+        final_distance_mm,
+        depth_mm: 0.0,
+        rollouts: 0,
+        rollouts_to_success: None,
+        iterations: Vec::new(),
+        estimate_error_mm: geometry.fixed_error().0,
+        stopped: Some(format!("no plan: {e}")),
+        repeats: 0,
+        repeat_successes: 0,
+    }
+}
+
 /// One whole trial of `method` from `start`: plan, then train to success (or run the PD
-/// baseline). `tree` is the experiment's root; the trial uses index `trial` of it.
+/// baseline); a trial whose plan fails on its estimate of the cell counts as a failure (see
+/// [`PlanError::depends_on_trial`]). `tree` is the experiment's root; the trial uses index
+/// `trial` of it.
 pub fn run_trial(
     ctx: &TrialContext<'_>,
     method: Method,
@@ -317,13 +361,28 @@ pub fn run_trial(
         ))
     })?;
     let start_pose = s.pose.to_isometry();
-    let (geometry, p) = plan_trial(ctx, start, &start_pose, tree, tree.child(trial), trial)
-        .map_err(|source| ExperimentError::Plan {
-            task: spec.name.clone(),
-            start: start.to_string(),
-            trial,
-            source: Box::new(source),
-        })?;
+    let (geometry, p) = match plan_trial(ctx, start, &start_pose, tree, tree.child(trial), trial) {
+        Ok(gp) => gp,
+        Err(e) if e.depends_on_trial() => {
+            return Ok(unplanned_trial(
+                ctx,
+                method,
+                start,
+                &start_pose,
+                tree,
+                trial,
+                &e,
+            ));
+        }
+        Err(source) => {
+            return Err(ExperimentError::Plan {
+                task: spec.name.clone(),
+                start: start.to_string(),
+                trial,
+                source: Box::new(source),
+            });
+        }
+    };
     let err = |source: TrainError| ExperimentError::Train {
         task: spec.name.clone(),
         start: start.to_string(),

@@ -282,6 +282,8 @@ pub fn repeat_executions(
     let base = SimConfig::from_task(setup.spec).map_err(sim)?;
     let horizon = setup.plan.reference.q.len();
     let effort: Vec<f64> = setup.assets.robot.joints.iter().map(|j| j.effort).collect();
+    let h = &setup.spec.horizon;
+    let substeps = (h.dt / h.physics_dt).round().max(1.0) as usize;
     let runs: Vec<Rollout> = (0..m)
         .into_par_iter()
         .map(|k| {
@@ -289,7 +291,7 @@ pub fn repeat_executions(
                 scale,
                 &setup.spec.noise,
                 &effort,
-                horizon,
+                (horizon, substeps),
                 setup.tree,
                 setup.trial_index,
                 k,

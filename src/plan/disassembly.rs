@@ -22,10 +22,21 @@ pub(crate) enum LineFailure {
     },
 }
 
+/// Which collisions [`follow_line`] checks on every edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LineCheck {
+    /// Every pair.
+    All,
+    /// Every pair but the part against the fixed part (left to the slide along the line).
+    ExceptPartFixed,
+    /// None: a line in the true cell, which the estimated world does not describe.
+    None,
+}
+
 /// Follow the straight line of the part from `goal` along `dir` for `length` (m) with the arm,
 /// from `q_goal`: IK every `step` (m) from the previous solution, each edge checked at
-/// `resolution` (m) of any point's motion (the part against the fixed part left to the slide
-/// when `skip_part_fixed`). Returns the configurations from the goal outwards.
+/// `resolution` (m) of any point's motion as `check` says. Returns the configurations from the
+/// goal outwards.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn follow_line(
     world: &CollisionWorld,
@@ -39,7 +50,7 @@ pub(crate) fn follow_line(
     ik: &IkOptions,
     rng: &mut Rng,
     s: &mut WorldScratch,
-    skip_part_fixed: bool,
+    check: LineCheck,
 ) -> Result<Vec<Vec<f64>>, LineFailure> {
     let robot = world.robot();
     let grasp_inv = world.grasp().inverse();
@@ -78,16 +89,18 @@ pub(crate) fn follow_line(
         // `resolution`; the part against the fixed part was checked by the slide along exactly
         // this translation (the IK waypoints are on it within the IK tolerance, 10 um), and
         // each waypoint is checked with every pair below.
-        let free = if skip_part_fixed {
-            world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf)
-        } else {
-            world.motion_free(&prev, &sol.q, resolution, s, &mut buf)
+        let free = match check {
+            LineCheck::ExceptPartFixed => {
+                world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf)
+            }
+            LineCheck::All => world.motion_free(&prev, &sol.q, resolution, s, &mut buf),
+            LineCheck::None => true,
         };
         if !free {
             let pairs = world.colliding_pairs(&buf.clone(), s);
             return Err(LineFailure::Collision { at: lambda, pairs });
         }
-        if !world.is_free(&sol.q, s) {
+        if check != LineCheck::None && !world.is_free(&sol.q, s) {
             let pairs = world.colliding_pairs(&sol.q, s);
             return Err(LineFailure::Collision { at: lambda, pairs });
         }

@@ -18,13 +18,19 @@
 //!    edge checked so that no point moves more than [`PlanConfig::resolution`] (0.25 mm)
 //!    between checks wherever the clearance is smaller (conservative advancement elsewhere);
 //! 5. random shortcutting of the free-space part (the disassembly stretch stays straight);
-//! 6. the taught-goal offset: the taught goal is the configuration in which the part TRULY
-//!    sits at its goal with the TRUE grasp (IK from the planned goal configuration). Their
-//!    difference `dq = q_taught - q_goal` is added in full over the disassembly stretch (a
-//!    constant joint offset of a few mrad keeps the approach a straight line to first order)
-//!    and ramped in over the free-space part with a smoothstep of the arc length (0 at the
-//!    start, whose configuration is the arm's real one, 1 at the line's free end). The
-//!    reference therefore ends exactly at the taught goal;
+//! 6. the taught goal and its line: the taught goal is the configuration in which the part
+//!    TRULY sits at its goal with the TRUE grasp (IK from the planned goal configuration).
+//!    The insertion line is followed again from it (IK, no collision checks: it lies in the
+//!    true cell, which the estimated world does not describe) with the part's taught
+//!    orientation, along the axis of [`fused_axis`]: the estimated axis turned toward the one
+//!    the taught pose implies through the nominal grasp, by the share of the two estimates'
+//!    variances, so that the line is tilted by less than either error alone (its tilt times
+//!    the depth is what lands a part on the fixed part's face). The difference between that
+//!    line's free end and the planned one is ramped in over the free-space part with a
+//!    smoothstep of the arc length (0 at the start, whose configuration is the arm's real
+//!    one, 1 at the line's free end). When the arm cannot follow the new line, the planned
+//!    line offset by `dq = q_taught - q_goal` is used instead. The reference ends exactly at
+//!    the taught goal;
 //! 7. time parametrisation ([`Trajectory`], trapezoidal within the velocity limits and
 //!    [`PlanConfig::accel_limit`]) and the [`Reference`]: `T_traj` points equally spaced by
 //!    joint-space arc length along the offset path (the first at the start, the last on the
@@ -361,6 +367,21 @@ impl PlanError {
     pub fn is_bad_input(&self) -> bool {
         !matches!(self, PlanError::NoPath { .. } | PlanError::TooFast { .. })
     }
+
+    /// True when the failure comes from the trial's estimate of the cell (the goal, the
+    /// disassembly line, the path or the reference's speed), not from the task's files or
+    /// settings or its start, which are the same in every trial: an experiment counts such a
+    /// trial as failed instead of stopping.
+    pub fn depends_on_trial(&self) -> bool {
+        matches!(
+            self,
+            PlanError::GoalUnreachable { .. }
+                | PlanError::GoalInCollision { .. }
+                | PlanError::NoDisassembly { .. }
+                | PlanError::NoPath { .. }
+                | PlanError::TooFast { .. }
+        )
+    }
 }
 
 fn pairs_text(p: &[(String, String)]) -> String {
@@ -630,7 +651,7 @@ pub fn plan(
                 &cfg.ik,
                 &mut rng,
                 &mut s,
-                true,
+                disassembly::LineCheck::ExceptPartFixed,
             ) {
                 Ok(line) => {
                     chosen = Some((c.clone(), length, line));
@@ -680,7 +701,7 @@ pub fn plan(
             &cfg.ik,
             &mut rng,
             &mut s,
-            false,
+            disassembly::LineCheck::All,
         ) {
             lift_path = l;
         }
@@ -736,13 +757,43 @@ pub fn plan(
             reason: format!("(the true goal, for the taught configuration) {e}"),
         })?;
     let q_taught = taught.q;
-    let dq: Vec<f64> = q_taught.iter().zip(&q_goal).map(|(a, b)| a - b).collect();
+    // The insertion line from the taught goal along the fused axis, when the arm can follow
+    // it; else the estimated line offset by the constant dq.
+    let part_taught = robot.tip_pose(&q_taught) * grasp;
+    let axis_fused = fused_axis(&cand.dir, &goal_est, &part_taught, &spec.noise);
+    let taught_line = disassembly::follow_line(
+        world,
+        &q_taught,
+        &part_taught,
+        &axis_fused,
+        length,
+        cfg.line_step,
+        cfg.verify_resolution,
+        cfg.max_joint_jump,
+        &cfg.ik,
+        &mut rng,
+        &mut s,
+        disassembly::LineCheck::None,
+    )
+    .ok()
+    .filter(|l| l.len() == line.len());
+    let dq: Vec<f64> = match &taught_line {
+        Some(l) => l[l.len() - 1]
+            .iter()
+            .zip(&q_retreat)
+            .map(|(a, b)| a - b)
+            .collect(),
+        None => q_taught.iter().zip(&q_goal).map(|(a, b)| a - b).collect(),
+    };
     let cum = path::cumulative(&full);
     let s_r = cum[insertion_start];
     let mut offset_path: Vec<Vec<f64>> = full
         .iter()
         .enumerate()
         .map(|(k, q)| {
+            if let (Some(l), true) = (&taught_line, k >= insertion_start) {
+                return l[l.len() - 1 - (k - insertion_start)].clone();
+            }
             let w = if k >= insertion_start || s_r <= 0.0 {
                 1.0
             } else {
@@ -812,6 +863,24 @@ pub fn plan(
         rrt_iterations: stats.iterations,
         shortcuts,
     })
+}
+
+/// The insertion axis the reference follows: the estimated one (`dir`, from the fixed part's
+/// estimated pose) turned toward the one the taught goal implies (the part's taught pose with
+/// the nominal grasp, `part_taught`, against its estimated goal pose `goal_est`) by the share
+/// of their rotation errors' variances: `w = s_f^2 / (s_f^2 + s_g^2)` of `[noise]`
+/// fixed_rot_deg and grasp_rot_deg (the minimum-variance mean of two independent estimates).
+fn fused_axis(
+    dir: &nalgebra::Unit<Vector3<f64>>,
+    goal_est: &Isometry3<f64>,
+    part_taught: &Isometry3<f64>,
+    noise: &crate::task::NoiseSpec,
+) -> nalgebra::Unit<Vector3<f64>> {
+    let (vf, vg) = (noise.fixed_rot_deg.powi(2), noise.grasp_rot_deg.powi(2));
+    let w = if vf + vg > 0.0 { vf / (vf + vg) } else { 0.0 };
+    let turn = part_taught.rotation * goal_est.rotation.inverse();
+    let part = nalgebra::UnitQuaternion::from_scaled_axis(turn.scaled_axis() * w);
+    nalgebra::Unit::new_normalize(part * dir.into_inner())
 }
 
 /// The `n` reference configurations of [`PlanConfig::rest_steps`] = `rest` > 0: a smoothstep

@@ -3,10 +3,11 @@
 //!
 //! Each execution draws, from its own seeded stream (`Execution`, `[trial, execution]`):
 //! a friction coefficient within [`FRICTION_SPREAD`] of the task's, a slip of the grasp of
-//! [`GRASP_SLIP_FRACTION`] of the task's grasp noise, a torque error on every joint and control
-//! period of [`TORQUE_NOISE_FRACTION`] of its effort limit, and the zero of each joint encoder
-//! (the controller sees q quantised at [`ENCODER_RESOLUTION_RAD`]). Every magnitude is
-//! multiplied by one `scale` (1 = the defaults, 0 = an exact repeat of the training cell).
+//! [`GRASP_SLIP_FRACTION`] of the task's grasp noise, a torque error on every joint of
+//! [`TORQUE_NOISE_FRACTION`] of its effort limit at every physics step (applied as its mean
+//! over each control period), and the zero of each joint encoder (the controller sees q
+//! quantised at [`ENCODER_RESOLUTION_RAD`]). Every magnitude is multiplied by one `scale`
+//! (1 = the defaults, 0 = an exact repeat of the training cell).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng as _;
@@ -26,9 +27,10 @@ pub const FRICTION_SPREAD: f64 = 0.2;
 /// within a quarter of the first grasp's uncertainty).
 pub const GRASP_SLIP_FRACTION: f64 = 0.25;
 
-/// Standard deviation of the joint torque error per control period, as a fraction of each
+/// Standard deviation of the joint torque error per physics step, as a fraction of each
 /// joint's effort limit (0.01: a motor's torque ripple and current-control error, about 1% of
-/// its rated torque).
+/// its rated torque, white at the servo rate; a control period of n physics steps holds their
+/// mean, of standard deviation 0.01 / sqrt(n)).
 pub const TORQUE_NOISE_FRACTION: f64 = 0.01;
 
 /// Resolution of the joint encoders the controller reads (rad; 2 pi / 2^14, a 14-bit absolute
@@ -63,12 +65,13 @@ impl Perturbation {
     }
 
     /// Draw execution `execution` of trial `trial` from `tree` (stream `Execution`), every
-    /// magnitude times `scale`; `effort` holds the joints' effort limits (N m), `t` the horizon.
+    /// magnitude times `scale`; `effort` holds the joints' effort limits (N m), `t` the horizon
+    /// (control periods) and `substeps` the physics steps of one period.
     pub fn draw(
         scale: f64,
         noise: &NoiseSpec,
         effort: &[f64],
-        t: usize,
+        (t, substeps): (usize, usize),
         tree: &SeedTree,
         trial: u64,
         execution: u64,
@@ -91,10 +94,11 @@ impl Perturbation {
         let friction_factor = 1.0 + spread * (2.0 * rng.random::<f64>() - 1.0);
         let resolution = scale * ENCODER_RESOLUTION_RAD;
         let encoder_zero = (0..du).map(|_| resolution * rng.random::<f64>()).collect();
+        let per_period = scale * TORQUE_NOISE_FRACTION / (substeps.max(1) as f64).sqrt();
         let torque = (0..t * du)
             .map(|k| {
                 let n: f64 = StandardNormal.sample(&mut rng);
-                n * scale * TORQUE_NOISE_FRACTION * effort[k % du]
+                n * per_period * effort[k % du]
             })
             .collect();
         Perturbation {

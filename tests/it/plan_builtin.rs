@@ -538,3 +538,48 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
     );
     assert_eq!(easy.q_taught, hard.q_taught);
 }
+
+/// The reference's insertion line runs from the taught goal along the fused axis: with an
+/// exact grasp the taught pose gives the hole's true axis, so the line (the part as the TRUE
+/// grasp holds it) is on the true axis; with the default noise its tilt from the true axis is
+/// smaller over trials than that of the axis estimated from the fixed part alone.
+#[test]
+fn the_insertion_line_follows_the_fused_axis() {
+    let mut task = LoadedTask::load("peg").unwrap();
+    let cfg = PlanConfig::default();
+    let tilts = |task: &LoadedTask, seeds: u64| -> (f64, f64) {
+        let a = load_assets(task).unwrap();
+        let (mut fused, mut est) = (0.0, 0.0);
+        for seed in 0..seeds {
+            let tree = SeedTree::new(seed);
+            let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+            let world = a
+                .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+                .unwrap();
+            let p = plan(&a, &world, &request(&a, "easy", trial), &cfg, tree).unwrap();
+            let robot = world.robot();
+            let true_axis = trial.goal_true(&task.spec).rotation * Vector3::z();
+            let ins = p.offset_path.len() - (p.path.len() - p.insertion_start);
+            let at = |q: &[f64]| (robot.tip_pose(q) * trial.grasp_true).translation.vector;
+            let line = (at(&p.offset_path[ins]) - at(p.offset_path.last().unwrap())).normalize();
+            let d = Vector3::from(p.disassembly.direction);
+            fused += line.angle(&true_axis).powi(2);
+            est += d.angle(&true_axis).powi(2);
+        }
+        (fused.sqrt(), est.sqrt())
+    };
+    task.spec.noise.grasp_rot_deg = 0.0;
+    task.spec.noise.grasp_pos_mm = 0.0;
+    let (fused, est) = tilts(&task, 3);
+    assert!(
+        fused < 1e-4,
+        "exact grasp: line tilted {fused} rad (estimate {est})"
+    );
+    assert!(est > 1e-3, "the estimate alone is tilted: {est} rad");
+    task.spec.noise = fitbench::task::NoiseSpec::default();
+    let (fused, est) = tilts(&task, 8);
+    assert!(
+        fused < est,
+        "fused tilt {fused} rad against the estimate's {est} rad"
+    );
+}

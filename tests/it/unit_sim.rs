@@ -39,12 +39,15 @@ fn execution_perturbations_are_bounded_and_repeat_from_their_seed() {
     let noise = fitbench::task::NoiseSpec::default();
     let effort = [30.0, 30.0, 30.0, 30.0, 10.0, 10.0, 10.0];
     let tree = fitbench::seed::SeedTree::new(5);
-    let none = Perturbation::draw(0.0, &noise, &effort, 10, &tree, 0, 0);
+    let none = Perturbation::draw(0.0, &noise, &effort, (10, 50), &tree, 0, 0);
     assert_eq!(none, Perturbation::none(10, 7));
     assert_eq!(none.read(2, 0.123456789), 0.123456789);
     for k in 0..20 {
-        let p = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, k);
-        assert_eq!(p, Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, k));
+        let p = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, k);
+        assert_eq!(
+            p,
+            Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, k)
+        );
         assert!((p.friction_factor - 1.0).abs() <= FRICTION_SPREAD);
         for j in 0..7 {
             let q = 0.3 * j as f64 - 1.0 + 1e-3 * k as f64;
@@ -52,7 +55,7 @@ fn execution_perturbations_are_bounded_and_repeat_from_their_seed() {
         }
         assert_eq!(p.torque.len(), 70);
     }
-    let a = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, 1);
-    let b = Perturbation::draw(1.0, &noise, &effort, 10, &tree, 0, 2);
+    let a = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, 1);
+    let b = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, 2);
     assert_ne!(a, b, "each execution draws its own perturbations");
 }
