@@ -447,6 +447,42 @@ impl LoadedTask {
                 return Err(self.invalid(f, v, &format!("a standard deviation in [0, {max}]")));
             }
         }
+        if !(n.taught_pos_mm.is_finite() && (0.0..=10.0).contains(&n.taught_pos_mm)) {
+            return Err(self.invalid(
+                "noise.taught_pos_mm",
+                n.taught_pos_mm,
+                "a standard deviation in [0, 10] mm; 0.1 is the default, 0 teaches the true goal",
+            ));
+        }
+        if !(n.payload_mass_frac.is_finite() && (0.0..=1.0).contains(&n.payload_mass_frac)) {
+            return Err(self.invalid(
+                "noise.payload_mass_frac",
+                n.payload_mass_frac,
+                "a relative standard deviation in [0, 1]; 0.2 is the default, 0 compensates the part's true mass",
+            ));
+        }
+        for (f, v) in [
+            ("noise.joint_friction_frac", n.joint_friction_frac),
+            ("noise.joint_stiction_frac", n.joint_stiction_frac),
+        ] {
+            if !(v.is_finite() && (0.0..=0.5).contains(&v)) {
+                return Err(self.invalid(
+                    f,
+                    v,
+                    "a fraction of each joint's effort limit in [0, 0.5]; the defaults are 0.01 (friction) and 0.015 (stiction), 0 turns it off",
+                ));
+            }
+        }
+        if n.joint_stiction_frac < n.joint_friction_frac {
+            return Err(self.invalid(
+                "noise.joint_stiction_frac",
+                n.joint_stiction_frac,
+                &format!(
+                    "the breakaway friction must be at least the Coulomb friction (noise.joint_friction_frac = {}); raise it or lower joint_friction_frac",
+                    n.joint_friction_frac
+                ),
+            ));
+        }
         if !(s.success_mm.is_finite() && s.success_mm > 0.0 && s.success_mm <= 100.0) {
             return Err(self.invalid(
                 "success_mm",

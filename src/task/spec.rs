@@ -402,9 +402,23 @@ fn d_gpos() -> f64 {
 fn d_grot() -> f64 {
     1.0
 }
+fn d_taught() -> f64 {
+    0.1
+}
+fn d_payload() -> f64 {
+    0.2
+}
+fn d_jfric() -> f64 {
+    0.01
+}
+fn d_jstic() -> f64 {
+    0.015
+}
 
-/// Estimation noise, drawn per trial: standard deviations of the error of the fixed part's
-/// estimated pose and of the true grasp against the nominal one.
+/// What the robot does not know exactly, drawn per trial: the error of the fixed part's
+/// estimated pose, the true grasp against the nominal one, and the cell's systematic errors
+/// (the taught goal, the payload mass the gravity compensation uses, joint friction). Every
+/// rollout and every execution of a trial sees the same draw.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
@@ -420,22 +434,61 @@ pub struct NoiseSpec {
     /// True grasp orientation against nominal, per axis (deg). Default 1.
     #[serde(default = "d_grot")]
     pub grasp_rot_deg: f64,
+    /// The taught goal's position against the true goal, per world axis (mm). Default 0.1,
+    /// chosen: the part's play inside the fit while it is taught plus the arm's repeatability.
+    #[serde(default = "d_taught")]
+    pub taught_pos_mm: f64,
+    /// The grasped part's mass as the gravity compensation knows it, relative standard
+    /// deviation (1). Default 0.2, chosen: the density uncertainty of a printed part's infill.
+    #[serde(default = "d_payload")]
+    pub payload_mass_frac: f64,
+    /// Coulomb friction of each joint as a fraction of its effort limit, each joint's drawn
+    /// uniformly within +-50% (1). Default 0.01, chosen: about 1% of rated torque.
+    #[serde(default = "d_jfric")]
+    pub joint_friction_frac: f64,
+    /// Breakaway (static) friction of each joint as a fraction of its effort limit, drawn like
+    /// `joint_friction_frac` and at least a joint's drawn Coulomb value (1). Default 0.015,
+    /// chosen: 1.5 times the Coulomb value. Must be at least `joint_friction_frac`.
+    #[serde(default = "d_jstic")]
+    pub joint_stiction_frac: f64,
 }
 
 impl NoiseSpec {
-    /// No estimation error and no grasp slip: every estimate is the truth.
+    /// No estimation error, no grasp slip and no systematic error of the cell: every estimate
+    /// is the truth and the cell is ideal.
     pub fn none() -> NoiseSpec {
         NoiseSpec {
             fixed_pos_mm: 0.0,
             fixed_rot_deg: 0.0,
             grasp_pos_mm: 0.0,
             grasp_rot_deg: 0.0,
+            taught_pos_mm: 0.0,
+            payload_mass_frac: 0.0,
+            joint_friction_frac: 0.0,
+            joint_stiction_frac: 0.0,
         }
     }
 
-    /// True when every standard deviation is 0.
+    /// True when every field is 0.
     pub fn is_zero(&self) -> bool {
         *self == NoiseSpec::none()
+    }
+
+    /// True when the pose estimates are exact: the fixed part's estimate and the grasp are
+    /// the truth (the cell's systematic errors may still be present).
+    pub fn poses_exact(&self) -> bool {
+        self.fixed_pos_mm == 0.0
+            && self.fixed_rot_deg == 0.0
+            && self.grasp_pos_mm == 0.0
+            && self.grasp_rot_deg == 0.0
+    }
+
+    /// True when the cell has no systematic error (taught goal, payload mass, joint friction).
+    pub fn cell_exact(&self) -> bool {
+        self.taught_pos_mm == 0.0
+            && self.payload_mass_frac == 0.0
+            && self.joint_friction_frac == 0.0
+            && self.joint_stiction_frac == 0.0
     }
 }
 
@@ -446,6 +499,10 @@ impl Default for NoiseSpec {
             fixed_rot_deg: d_frot(),
             grasp_pos_mm: d_gpos(),
             grasp_rot_deg: d_grot(),
+            taught_pos_mm: d_taught(),
+            payload_mass_frac: d_payload(),
+            joint_friction_frac: d_jfric(),
+            joint_stiction_frac: d_jstic(),
         }
     }
 }
@@ -484,7 +541,7 @@ pub struct TaskSpec {
     /// The PD warm start.
     #[serde(default)]
     pub controller: ControllerSpec,
-    /// Estimation noise.
+    /// Estimation noise and the cell's systematic errors.
     #[serde(default)]
     pub noise: NoiseSpec,
     /// Success: grasped part within this distance of its true goal at t = T (mm). Default 2.
