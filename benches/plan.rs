@@ -26,7 +26,7 @@ fn bench(c: &mut Criterion) {
     let req = |start: &str| PlanRequest {
         start_name: start.into(),
         start_pose: task.start(start).expect("start").pose.to_isometry(),
-        trial: n,
+        trial: n.clone(),
         t_traj: task.spec.horizon.t_traj,
         t_final: task.spec.horizon.t_final,
         dt: task.spec.horizon.dt,

@@ -19,7 +19,7 @@ fn main() {
     let trial = if std::env::var_os("NOISELESS").is_some() {
         TrialGeometry::nominal(spec)
     } else {
-        TrialGeometry::sample(spec, &tree, 0)
+        TrialGeometry::sample(spec, &assets.robot, &tree, 0)
     };
     let cfg = PlanConfig::from_task(&task).unwrap();
     let world = assets
@@ -28,7 +28,7 @@ fn main() {
     let req = PlanRequest {
         start_name: start.into(),
         start_pose: spec.starts[start].pose.to_isometry(),
-        trial,
+        trial: trial.clone(),
         t_traj: spec.horizon.t_traj,
         t_final: spec.horizon.t_final,
         dt: spec.horizon.dt,

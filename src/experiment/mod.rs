@@ -220,7 +220,7 @@ pub fn plan_trial(
     plan_tree: SeedTree,
     trial: u64,
 ) -> Result<(TrialGeometry, Plan), PlanError> {
-    let geometry = TrialGeometry::sample(ctx.spec, trial_tree, trial);
+    let geometry = TrialGeometry::sample(ctx.spec, &ctx.assets.robot, trial_tree, trial);
     let world = ctx
         .assets
         .world(
@@ -239,7 +239,7 @@ pub fn plan_trial(
         dt: h.dt,
     };
     let p = plan(ctx.assets, &world, &req, ctx.plan_cfg, plan_tree)?;
-    Ok((geometry, p))
+    Ok((req.trial, p))
 }
 
 /// Train `trainer` until its noise-free rollout succeeds or `max_iterations` iterations ran;

@@ -294,7 +294,7 @@ pub fn repeat_executions(
                 setup.trial_index,
                 k,
             );
-            let mut geometry = *setup.trial;
+            let mut geometry = setup.trial.clone();
             geometry.grasp_true *= p.grasp_slip;
             let mut cfg = base.clone();
             cfg.friction *= p.friction_factor;

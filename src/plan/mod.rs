@@ -1020,7 +1020,7 @@ pub fn placement_feasible(
         &PlanRequest {
             start_name: "placement".into(),
             start_pose: *start_pose,
-            trial: *trial,
+            trial: trial.clone(),
             t_traj: h.t_traj,
             t_final: h.t_final,
             dt: h.dt,
@@ -1120,7 +1120,7 @@ pub fn plan_report(
     for k in 0..opts.repeat.max(1) {
         let sd = opts.seed.wrapping_add(k as u64);
         let tree = SeedTree::new(sd);
-        let trial = TrialGeometry::sample(spec, &tree, 0);
+        let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
         world.set_fixed_pose(&trial.fixed_est);
         let req = PlanRequest {
             start_name: start_name.clone(),

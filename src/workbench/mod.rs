@@ -1841,7 +1841,7 @@ fn new_trainer(
     };
     let spec = effective_spec(state, ts);
     let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let pose = start_pose(state, ts)?;
     crate::gps::Trainer::new(
         &ts.assets,
@@ -1877,7 +1877,7 @@ fn repeat_outcome(
     );
     let spec = effective_spec(state, ts);
     let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let pose = start_pose(state, ts)?;
     let setup = crate::gps::TrialSetup {
         assets: &ts.assets,
@@ -1961,7 +1961,7 @@ fn mp_pd_eval(
 ) -> Result<crate::sim::Rollout, WorkbenchError> {
     let spec = effective_spec(state, ts);
     let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &tree, 0);
+    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let pose = start_pose(state, ts)?;
     let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
     let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
@@ -2134,7 +2134,7 @@ fn run_plan(
     let start_spec = ts.task.start(&start)?;
     let spec = effective_spec(state, ts);
     let tree = SeedTree::new(state.params.seed);
-    let trial = TrialGeometry::sample(&spec, &tree, 0);
+    let trial = TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let cfg = PlanConfig::from_task(&ts.task).map_err(|e| WorkbenchError::Stage {
         action: "plan".into(),
         reason: e.to_string(),
@@ -2154,7 +2154,7 @@ fn run_plan(
     let req = PlanRequest {
         start_name: start.clone(),
         start_pose: start_spec.pose.to_isometry(),
-        trial,
+        trial: trial.clone(),
         t_traj: spec.horizon.t_traj,
         t_final: spec.horizon.t_final,
         dt: spec.horizon.dt,

@@ -11,7 +11,7 @@ fn trainer(method: Method, seed: u64) -> Trainer {
     let assets = load_assets(&task).unwrap();
     let spec = &task.spec;
     let tree = SeedTree::new(seed);
-    let trial = TrialGeometry::sample(spec, &tree, 0);
+    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
     let cfg = PlanConfig::from_task(&task).unwrap();
     let world = assets
         .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
@@ -19,7 +19,7 @@ fn trainer(method: Method, seed: u64) -> Trainer {
     let req = PlanRequest {
         start_name: "easy".into(),
         start_pose: spec.starts["easy"].pose.to_isometry(),
-        trial,
+        trial: trial.clone(),
         t_traj: spec.horizon.t_traj,
         t_final: spec.horizon.t_final,
         dt: spec.horizon.dt,

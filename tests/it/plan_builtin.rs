@@ -12,12 +12,12 @@ use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
-fn request(a: &TaskAssets, start: &str, trial: TrialGeometry) -> PlanRequest {
+fn request(a: &TaskAssets, start: &str, trial: &TrialGeometry) -> PlanRequest {
     let h = &a.task.spec.horizon;
     PlanRequest {
         start_name: start.into(),
         start_pose: a.task.start(start).unwrap().pose.to_isometry(),
-        trial,
+        trial: trial.clone(),
         t_traj: h.t_traj,
         t_final: h.t_final,
         dt: h.dt,
@@ -36,9 +36,9 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
         .unwrap();
     for seed in 0..seeds {
         let tree = SeedTree::new(seed);
-        let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+        let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
         world.set_fixed_pose(&trial.fixed_est);
-        let req = request(&a, start, trial);
+        let req = request(&a, start, &trial);
         let p = plan(&a, &world, &req, &cfg, tree)
             .unwrap_or_else(|e| panic!("{name} {start} seed {seed}: {e}"));
         let robot = world.robot();
@@ -172,7 +172,7 @@ fn bad_starts_and_goals_name_the_cause() {
     let tree = SeedTree::new(0);
 
     // A start inside the fixed block.
-    let mut req = request(&a, "easy", n);
+    let mut req = request(&a, "easy", &n);
     req.start_pose = Translation3::new(0.03, 0.0, -0.04) * req.start_pose;
     let e = plan(&a, &world, &req, &cfg, tree).unwrap_err();
     match &e {
@@ -189,7 +189,7 @@ fn bad_starts_and_goals_name_the_cause() {
     assert!(e.to_string().contains("fixed part 'block'"));
 
     // A start 3 m away.
-    let mut req = request(&a, "easy", n);
+    let mut req = request(&a, "easy", &n);
     req.start_pose = Translation3::new(3.0, 0.0, 0.0) * req.start_pose;
     match plan(&a, &world, &req, &cfg, tree).unwrap_err() {
         PlanError::StartUnreachable { start, reason, .. } => {
@@ -200,10 +200,10 @@ fn bad_starts_and_goals_name_the_cause() {
     }
 
     // The fixed part (and so the goal) 3 m away.
-    let mut far = n;
+    let mut far = n.clone();
     far.fixed_est = Translation3::new(3.0, 0.0, 0.0) * n.fixed_est;
     world.set_fixed_pose(&far.fixed_est);
-    match plan(&a, &world, &request(&a, "easy", far), &cfg, tree).unwrap_err() {
+    match plan(&a, &world, &request(&a, "easy", &far), &cfg, tree).unwrap_err() {
         PlanError::GoalUnreachable { reason, .. } => assert!(reason.contains("mm"), "{reason}"),
         other => panic!("expected GoalUnreachable, got {other}"),
     }
@@ -396,9 +396,9 @@ fn the_rest_at_the_line_top_and_equal_chords() {
         .world(&n.fixed_est, &n.grasp_nominal, &base.world)
         .unwrap();
     let tree = SeedTree::new(0);
-    let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+    let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
     world.set_fixed_pose(&trial.fixed_est);
-    let req = request(&a, "hard", trial);
+    let req = request(&a, "hard", &trial);
     let h = &task.spec.horizon;
     for rest in [0, 6] {
         let cfg = PlanConfig {
@@ -434,12 +434,12 @@ fn the_line_gets_its_points_and_its_ramp() {
     let task = LoadedTask::load("gear").unwrap();
     let a = load_assets(&task).unwrap();
     let tree = SeedTree::new(0);
-    let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+    let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
     let base = PlanConfig::default();
     let world = a
         .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
         .unwrap();
-    let req = request(&a, "hard", trial);
+    let req = request(&a, "hard", &trial);
     let h = &task.spec.horizon;
     let (rest, n_line, ramp) = (6, 20, 5);
     let cfg = PlanConfig {
@@ -491,7 +491,7 @@ fn the_line_gets_its_points_and_its_ramp() {
 fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
     let task = LoadedTask::load("u_shape").unwrap();
     let a = load_assets(&task).unwrap();
-    let trial = TrialGeometry::sample(&task.spec, &SeedTree::new(0), 0);
+    let trial = TrialGeometry::sample(&task.spec, &a.robot, &SeedTree::new(0), 0);
     let base = PlanConfig::from_task(&task).unwrap();
     let world = a
         .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
@@ -512,7 +512,7 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
             plan(
                 &a,
                 &world,
-                &request(&a, start, trial),
+                &request(&a, start, &trial),
                 &cfg,
                 SeedTree::new(seed),
             )

@@ -8,12 +8,13 @@ use fitbench::task::LoadedTask;
 #[test]
 fn noise_has_the_stated_spread_and_is_seeded() {
     let t = LoadedTask::load("peg").unwrap();
+    let robot = load_assets(&t).unwrap().robot;
     let tree = SeedTree::new(3);
     let n = 2000;
     let (mut sp, mut sr, mut gp) = (0.0, 0.0, 0.0);
     for i in 0..n {
-        let g = TrialGeometry::sample(&t.spec, &tree, i);
-        assert_eq!(g, TrialGeometry::sample(&t.spec, &tree, i));
+        let g = TrialGeometry::sample(&t.spec, &robot, &tree, i);
+        assert_eq!(g, TrialGeometry::sample(&t.spec, &robot, &tree, i));
         let (p, r) = g.fixed_error();
         sp += p * p;
         sr += r * r;
@@ -33,8 +34,8 @@ fn noise_has_the_stated_spread_and_is_seeded() {
         rms(gp)
     );
     assert_ne!(
-        TrialGeometry::sample(&t.spec, &tree, 0),
-        TrialGeometry::sample(&t.spec, &tree, 1)
+        TrialGeometry::sample(&t.spec, &robot, &tree, 0),
+        TrialGeometry::sample(&t.spec, &robot, &tree, 1)
     );
     let z = TrialGeometry::nominal(&t.spec);
     assert_eq!(z.fixed_error(), (0.0, 0.0));
