@@ -18,8 +18,11 @@
 //!    edge checked so that no point moves more than [`PlanConfig::resolution`] (0.25 mm)
 //!    between checks wherever the clearance is smaller (conservative advancement elsewhere);
 //! 5. random shortcutting of the free-space part (the disassembly stretch stays straight);
-//! 6. the taught-goal offset: the taught goal is the configuration in which the part TRULY
-//!    sits at its goal with the TRUE grasp (IK from the planned goal configuration). Their
+//! 6. the taught-goal offset: the taught goal is the configuration in which the part, held
+//!    with the TRUE grasp, sits where the operator taught it: at its TRUE goal displaced by
+//!    the trial's taught-goal error ([`TrialGeometry::taught_offset`], world frame; the part's
+//!    play in the fit while it is taught plus the arm's repeatability), by IK from the planned
+//!    goal configuration. The physics still measures the distance to the true goal. The
 //!    difference `dq = q_taught - q_goal` is added in full over the disassembly stretch (a
 //!    constant joint offset of a few mrad keeps the approach a straight line to first order)
 //!    and ramped in over the free-space part with a smoothstep of the arc length (0 at the
@@ -426,7 +429,8 @@ pub struct Plan {
     pub q_start: Vec<f64>,
     /// Goal configuration against the estimate.
     pub q_goal: Vec<f64>,
-    /// The taught goal: the part truly at its goal with the true grasp.
+    /// The taught goal: the part, with the true grasp, at its true goal displaced by the
+    /// trial's taught-goal error ([`TrialGeometry::goal_taught`]).
     pub q_taught: Vec<f64>,
     /// The planned path against the estimate (start to goal).
     pub path: Vec<Vec<f64>>,
@@ -722,18 +726,19 @@ pub fn plan(
     let insertion_start = full.len() - 1;
     full.extend(line.iter().rev().skip(1).cloned());
 
-    // 6. Taught goal and offset.
-    let goal_true_tip = req.trial.goal_true(spec) * req.trial.grasp_true.inverse();
+    // 6. Taught goal and offset: the true goal displaced by the taught-goal error.
+    let goal_taught = req.trial.goal_taught(spec);
+    let goal_taught_tip = goal_taught * req.trial.grasp_true.inverse();
     let mut rng = seed.rng(Purpose::Planning, &[6]);
     let taught_opts = IkOptions {
         null_space_gain: 0.0,
         ..cfg.ik.clone()
     };
     let taught = robot
-        .ik(&goal_true_tip, &taught_opts, &mut rng, Some(&q_goal))
+        .ik(&goal_taught_tip, &taught_opts, &mut rng, Some(&q_goal))
         .map_err(|e| PlanError::GoalUnreachable {
-            pose: pose_spec(&req.trial.goal_true(spec)),
-            reason: format!("(the true goal, for the taught configuration) {e}"),
+            pose: pose_spec(&goal_taught),
+            reason: format!("(the taught goal, for the taught configuration) {e}"),
         })?;
     let q_taught = taught.q;
     let dq: Vec<f64> = q_taught.iter().zip(&q_goal).map(|(a, b)| a - b).collect();

@@ -95,9 +95,10 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
             assert!(qd.iter().all(|v| *v == 0.0));
         }
         assert_eq!(rf.q[0], p.q_start);
-        // The taught goal is where the part TRULY sits at its goal with the TRUE grasp.
+        // The taught goal is where the part, held with the TRUE grasp, sits at its TRUE goal
+        // displaced by the trial's taught-goal error.
         let truth = robot.tip_pose(rf.q.last().unwrap()) * trial.grasp_true;
-        let gt = trial.goal_true(&task.spec);
+        let gt = trial.goal_taught(&task.spec);
         assert!((truth.translation.vector - gt.translation.vector).norm() < 2e-5);
         assert!((truth.rotation.inverse() * gt.rotation).angle() < 2e-4);
         // End-effector points are FK with the nominal grasp.
