@@ -137,11 +137,28 @@ pub struct Cell {
     /// Joint limits (rad) per joint, None for an unlimited joint. Whether rapier holds a
     /// limit at the moment is its joint's `limit_axes` bit (see [`Cell::gate_limits`]).
     limits: Vec<Option<[f64; 2]>>,
+    /// Mass of the grasped part (kg), part of the tip body's mass.
+    part_mass: f64,
+    /// The grasped part's centre of mass in the tip body's frame (m).
+    part_com_in_body: DVec3,
+    /// e of the trial: the gravity compensation takes the part's mass as (1 + e) m.
+    payload_mass_error: f64,
+    /// Coulomb friction of each joint while it moves (N m); empty: no joint friction.
+    joint_friction: Vec<f64>,
+    /// Breakaway friction of each joint while it is at rest (N m); empty with `joint_friction`.
+    joint_stiction: Vec<f64>,
 }
 
 /// A joint's limit is handed to rapier only when the joint is within this distance (rad), plus
 /// two physics steps of its current velocity, of the limit (see [`Cell::gate_limits`]).
 const LIMIT_GATE_MARGIN: f64 = 0.05;
+
+/// A joint moving slower than this (rad/s) is at rest for its friction: its bound is the
+/// breakaway value, else the Coulomb value (see `Cell::set_joint_friction`). 1e-3, chosen:
+/// below the joint speeds of an insertion (0.01 rad/s and up) and far above the creep of a
+/// stuck joint under rapier's friction constraint (at most a few 1e-6 rad/s measured with the
+/// default two solver sweeps, tests/it/sim_cell_errors.rs).
+pub const JOINT_REST_VELOCITY: f64 = 1e-3;
 
 impl Clone for Cell {
     fn clone(&self) -> Self {
@@ -193,6 +210,11 @@ impl Clone for Cell {
             track_penetration: self.track_penetration,
             max_penetration: self.max_penetration,
             limits: self.limits.clone(),
+            part_mass: self.part_mass,
+            part_com_in_body: self.part_com_in_body,
+            payload_mass_error: self.payload_mass_error,
+            joint_friction: self.joint_friction.clone(),
+            joint_stiction: self.joint_stiction.clone(),
         }
     }
 }
@@ -343,10 +365,12 @@ fn x_to(axis: DVec3) -> DQuat {
 impl Cell {
     /// Build the cell of one trial: the arm of `robot` at configuration `q0` (rad) with the
     /// grasped part welded to its tip at the TRUE grasp of `trial`, the fixed part static at its
-    /// TRUE pose, and the task's table.
+    /// TRUE pose, and the task's table; the gravity compensation takes the part's mass with the
+    /// trial's payload error, and each joint has the trial's Coulomb and breakaway friction.
     ///
     /// Errors: a moving body without valid inertia, a degenerate shape, a `q0` of the wrong
-    /// length, or parts that overlap at the start (penetration above 0.01 mm).
+    /// length, cell errors of `trial` that do not fit the arm, or parts that overlap at the
+    /// start (penetration above 0.01 mm).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         spec: &TaskSpec,
@@ -377,6 +401,35 @@ impl Cell {
                     n
                 ),
             });
+        }
+        for (what, v) in [
+            ("joint_friction", &trial.joint_friction),
+            ("joint_stiction", &trial.joint_stiction),
+        ] {
+            if !(v.is_empty() || v.len() == n) || v.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
+                return Err(SimError::Input(format!(
+                    "the trial's {what} has {} values {v:?} for {n} joints: give none or one finite value >= 0 N m per joint (draw the trial for this robot)",
+                    v.len()
+                )));
+            }
+        }
+        if trial.joint_friction.len() != trial.joint_stiction.len()
+            || trial
+                .joint_friction
+                .iter()
+                .zip(&trial.joint_stiction)
+                .any(|(c, b)| b < c)
+        {
+            return Err(SimError::Input(format!(
+                "the trial's breakaway friction {:?} N m must be at least its Coulomb friction {:?} N m, joint by joint",
+                trial.joint_stiction, trial.joint_friction
+            )));
+        }
+        if !(trial.payload_mass_error.is_finite() && trial.payload_mass_error >= -1.0) {
+            return Err(SimError::Input(format!(
+                "the trial's payload mass error {} must be finite and >= -1 (the compensated mass (1 + e) m is not negative)",
+                trial.payload_mass_error
+            )));
         }
         if robot.bodies.len() != n + 1 {
             return Err(SimError::Load(format!(
@@ -539,6 +592,7 @@ impl Cell {
         );
         let mut grasped_pieces = Vec::new();
         let mut part_colliders = Vec::new();
+        let (mut part_mass, mut part_moment) = (0.0, DVec3::ZERO);
         let tip = links[n];
         for p in &grasped.pieces {
             let shape = piece_shape(&format!("grasped piece '{}'", p.name), &p.points)?;
@@ -561,13 +615,17 @@ impl Cell {
                 cfg.piece_frames,
                 cfg.loft_shapes,
             ) {
+                let at = pose(&part_in_body_true) * DPose3::from_rotation(r);
                 let col = ColliderBuilder::new(shape)
-                    .position(pose(&part_in_body_true) * DPose3::from_rotation(r))
+                    .position(at)
                     .density(cfg.part_density)
                     .contact_skin(cfg.contact_skin)
                     .friction(cfg.friction)
                     .collision_groups(part_groups)
                     .build();
+                let mp = col.mass_properties();
+                part_mass += mp.mass();
+                part_moment += (at * mp.local_com) * mp.mass();
                 part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
             }
         }
@@ -682,6 +740,10 @@ impl Cell {
             for i in 0..n {
                 m.armature_mut()[dof_ids[i]] = cfg.armature_of(i);
                 m.damping_mut()[dof_ids[i]] = robot.joints[i].damping;
+                // At rest at the start: the breakaway value (see `set_joint_friction`).
+                if let Some(&b) = trial.joint_stiction.get(i) {
+                    m.frictions_mut()[dof_ids[i]] = b;
+                }
             }
             let mut disp = vec![0.0; n];
             for i in 0..n {
@@ -754,6 +816,15 @@ impl Cell {
             track_penetration: false,
             max_penetration: 0.0,
             limits,
+            part_mass,
+            part_com_in_body: if part_mass > 0.0 {
+                part_moment / part_mass
+            } else {
+                DVec3::ZERO
+            },
+            payload_mass_error: trial.payload_mass_error,
+            joint_friction: trial.joint_friction.clone(),
+            joint_stiction: trial.joint_stiction.clone(),
         };
         if cfg.ccd {
             for &h in &cell.links[1..] {
@@ -1079,7 +1150,9 @@ impl Cell {
     }
 
     /// Gravity-compensation torques for the current configuration: tau = -sum J_v^T m g, J_v
-    /// the Jacobian of each body's centre of mass (the grasped part's mass included).
+    /// the Jacobian of each body's centre of mass, with the grasped part's mass m_p taken as
+    /// (1 + e) m_p (e the trial's payload mass error): the term -e m_p J_p^T g at the part's
+    /// centre of mass is added to the bodies' exact one.
     pub fn gravity_torques(&self, out: &mut [f64]) {
         out.fill(0.0);
         let m = self
@@ -1094,6 +1167,50 @@ impl Cell {
                 let c = self.dof_ids[i];
                 *o -= j[(0, c)] * f.x + j[(1, c)] * f.y + j[(2, c)] * f.z;
             }
+        }
+        if self.payload_mass_error != 0.0 && self.part_mass > 0.0 {
+            let k = self.links.len() - 1;
+            let tip = &self.bodies[self.links[k]];
+            let r = tip.position() * self.part_com_in_body - tip.center_of_mass();
+            let j = m.body_jacobian(self.link_ids[k]);
+            let f = self.gravity * (self.payload_mass_error * self.part_mass);
+            for (i, o) in out.iter_mut().enumerate() {
+                let c = self.dof_ids[i];
+                let w = DVec3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
+                let v = DVec3::new(j[(0, c)], j[(1, c)], j[(2, c)]) + w.cross(r);
+                *o -= v.dot(f);
+            }
+        }
+    }
+
+    /// The grasped part's mass (kg) and the factor 1 + e on it in the gravity compensation.
+    pub fn payload_mass(&self) -> (f64, f64) {
+        (self.part_mass, 1.0 + self.payload_mass_error)
+    }
+
+    /// Each joint's Coulomb and breakaway friction (N m); empty without joint friction.
+    pub fn joint_friction(&self) -> (&[f64], &[f64]) {
+        (&self.joint_friction, &self.joint_stiction)
+    }
+
+    /// Set each joint's dry friction bound for the next physics step: its breakaway value
+    /// while it is at rest (|qd| below [`JOINT_REST_VELOCITY`]), its Coulomb value while it
+    /// moves. rapier solves the friction implicitly, as a velocity constraint towards qd = 0
+    /// whose impulse is bounded by the friction times the step (MuJoCo's `frictionloss`), so
+    /// it holds a joint exactly at rest below the bound and never reverses a moving one,
+    /// whatever the joint's inertia.
+    fn set_joint_friction(&mut self) {
+        let m = self
+            .multibody_joints
+            .get_multibody_mut(self.mb)
+            .expect("multibody exists");
+        for i in 0..self.joint_friction.len() {
+            let bound = if self.qd[i].abs() < JOINT_REST_VELOCITY {
+                self.joint_stiction[i]
+            } else {
+                self.joint_friction[i]
+            };
+            m.frictions_mut()[self.dof_ids[i]] = bound;
         }
     }
 
@@ -1180,6 +1297,9 @@ impl Cell {
             self.tau[i] += c;
         }
         self.gate_limits();
+        if !self.joint_friction.is_empty() {
+            self.set_joint_friction();
+        }
         for &h in &self.links {
             self.bodies[h].reset_torques(false);
         }
