@@ -30,6 +30,7 @@ mod script_train;
 mod session_cli;
 mod session_crash;
 mod session_reference;
+mod sim_cell_errors;
 mod sim_common;
 mod sim_contact;
 mod sim_dynamics;

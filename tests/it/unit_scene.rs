@@ -40,3 +40,43 @@ fn noise_has_the_stated_spread_and_is_seeded() {
     let z = TrialGeometry::nominal(&t.spec);
     assert_eq!(z.fixed_error(), (0.0, 0.0));
 }
+
+/// The cell's systematic errors have the stated spreads: the taught goal's error per axis
+/// (mm), the payload mass error (relative, clamped at -1), each joint's friction within
+/// +-50% of the task's fraction of its effort limit (breakaway at least the Coulomb value);
+/// `NoiseSpec::none()` gives none of them.
+#[test]
+fn cell_errors_have_the_stated_spread() {
+    let t = LoadedTask::load("peg").unwrap();
+    let robot = load_assets(&t).unwrap().robot;
+    let noise = &t.spec.noise;
+    let tree = SeedTree::new(4);
+    let n = 2000;
+    let (mut taught, mut payload) = (0.0, 0.0);
+    for i in 0..n {
+        let g = TrialGeometry::sample(&t.spec, &robot, &tree, i);
+        taught += (g.taught_offset * 1e3).norm_squared();
+        payload += g.payload_mass_error.powi(2);
+        assert!(g.payload_mass_error >= -1.0);
+        assert_eq!(g.joint_friction.len(), robot.dof());
+        for (k, j) in robot.joints.iter().enumerate() {
+            let (c, b) = (g.joint_friction[k], g.joint_stiction[k]);
+            let f = c / (noise.joint_friction_frac * j.effort);
+            assert!((1.0 - JOINT_FRICTION_SPREAD..=1.0 + JOINT_FRICTION_SPREAD).contains(&f));
+            assert!(
+                b >= c && b <= (1.0 + JOINT_FRICTION_SPREAD) * noise.joint_stiction_frac * j.effort
+            );
+        }
+    }
+    let taught_sd = (taught / n as f64 / 3.0).sqrt();
+    let payload_sd = (payload / n as f64).sqrt();
+    assert!((taught_sd - 0.1).abs() < 0.005, "taught sd {taught_sd} mm");
+    assert!((payload_sd - 0.2).abs() < 0.01, "payload sd {payload_sd}");
+    let mut exact = t.spec.clone();
+    exact.noise = fitbench::task::NoiseSpec::none();
+    let z = TrialGeometry::sample(&exact, &robot, &tree, 0);
+    assert_eq!(z.taught_offset.norm(), 0.0);
+    assert_eq!(z.payload_mass_error, 0.0);
+    assert!(z.joint_friction.is_empty() && z.joint_stiction.is_empty());
+    assert_eq!(z, TrialGeometry::nominal(&t.spec));
+}
