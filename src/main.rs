@@ -136,7 +136,9 @@ pub enum ExperimentKind {
         /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
         /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
         /// contact). The TUI's Generalise screen runs with the session's noise parameters
-        /// (`set fixed_pos_mm 0` and the other three for exact poses).
+        /// (`set fixed_pos_mm 0` and the other three for exact poses). Either way the cell
+        /// has the task's systematic errors (`[noise]` taught_pos_mm, payload_mass_frac,
+        /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
         #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
         /// One JSON document on stdout (`{"results":[...]}` with --policy both).

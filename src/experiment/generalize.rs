@@ -690,8 +690,9 @@ pub struct GeneralizeReport {
     pub results: Vec<PolicyReport>,
     /// Where the time went (not compared between runs).
     pub timings: GeneralizeTimings,
-    /// The estimation noise every placement's geometry was drawn with (the task's
-    /// `[noise]` as the run saw it; all zero: the poses known exactly, `--noise none`).
+    /// The estimation noise and cell errors every placement's geometry was drawn with (the
+    /// task's `[noise]` as the run saw it; the four pose fields zero: the poses known exactly,
+    /// `--noise none`).
     #[serde(default)]
     pub noise: crate::task::NoiseSpec,
 }
@@ -1619,12 +1620,21 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         report.task, report.teacher.successes, report.teacher.total, report.rejected
     );
     let n = &report.noise;
-    if n.is_zero() {
+    if n.poses_exact() {
         out.push_str("Poses known exactly (no estimation noise, no grasp slip; --noise none)\n");
     } else {
         out.push_str(&format!(
             "Estimation noise per placement (std. dev. per axis): fixed part {} mm, {} deg; grasp {} mm, {} deg\n",
             n.fixed_pos_mm, n.fixed_rot_deg, n.grasp_pos_mm, n.grasp_rot_deg
+        ));
+    }
+    if !n.cell_exact() {
+        out.push_str(&format!(
+            "Cell errors per placement: taught goal {} mm per axis, payload mass {}% (std. dev.); joint friction {}% and breakaway {}% of the effort limits, +-50% per joint\n",
+            n.taught_pos_mm,
+            n.payload_mass_frac * 100.0,
+            n.joint_friction_frac * 100.0,
+            n.joint_stiction_frac * 100.0
         ));
     }
     let pt = report.pretrain_teacher;
