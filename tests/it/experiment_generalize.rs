@@ -26,7 +26,19 @@ struct Fixture {
 
 impl Fixture {
     fn new(name: &str, samples: usize) -> Fixture {
-        let task = LoadedTask::load(name).unwrap();
+        Fixture::with_task(LoadedTask::load(name).unwrap(), samples)
+    }
+
+    /// The task without joint friction (`[noise]` joint_friction_frac and
+    /// joint_stiction_frac 0): a joint's velocity then responds linearly to a torque.
+    fn frictionless(name: &str, samples: usize) -> Fixture {
+        let mut task = LoadedTask::load(name).unwrap();
+        task.spec.noise.joint_friction_frac = 0.0;
+        task.spec.noise.joint_stiction_frac = 0.0;
+        Fixture::with_task(task, samples)
+    }
+
+    fn with_task(task: LoadedTask, samples: usize) -> Fixture {
         let assets = load_assets(&task).unwrap();
         let plan_cfg = PlanConfig::from_task(&task).unwrap();
         Fixture {
@@ -441,7 +453,10 @@ fn one_placement(
 fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise() {
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
-    let fx = Fixture::new("peg", 2);
+    // Without joint friction: dry friction absorbs the part of the torque noise below a
+    // joint's breakaway value, so the velocities would not scale with the noise (measured
+    // with the default friction: a ratio of 0.41 for half the noise).
+    let fx = Fixture::frictionless("peg", 2);
     let ctx = fx.ctx();
     let (placements, layout) = one_placement(&fx, &ctx);
     let cancel = AtomicBool::new(false);
