@@ -302,7 +302,7 @@ pub enum Command {
         #[arg(long)]
         repeats: Option<u64>,
         /// Scale of those executions' perturbations: friction within 20%, the grasp slipping a
-        /// quarter of the task's grasp noise, 1% torque error, 14-bit joint encoders (default
+        /// quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit joint encoders (default
         /// 1; 0 = an exact repeat of the training cell).
         #[arg(long)]
         perturb: Option<f64>,

@@ -310,7 +310,7 @@ fn unplanned_trial(
     trial: u64,
     e: &PlanError,
 ) -> TrialResult {
-    let geometry = TrialGeometry::sample(ctx.spec, tree, trial);
+    let geometry = TrialGeometry::sample(ctx.spec, &ctx.assets.robot, tree, trial);
     let goal = geometry.goal_true(ctx.spec);
     let final_distance_mm = ctx
         .spec

@@ -281,7 +281,7 @@ pub fn repeat_executions(
     let sim = |e: crate::sim::SimError| TrainError::Sim(e.to_string());
     let base = SimConfig::from_task(setup.spec).map_err(sim)?;
     let horizon = setup.plan.reference.q.len();
-    let effort: Vec<f64> = setup.assets.robot.joints.iter().map(|j| j.effort).collect();
+    let effort = crate::sim::perturb::arm_torque_scale(&setup.assets.robot, &base);
     let h = &setup.spec.horizon;
     let substeps = (h.dt / h.physics_dt).round().max(1.0) as usize;
     let runs: Vec<Rollout> = (0..m)

@@ -102,10 +102,16 @@ impl TrialGeometry {
         let payload_mass_error = (e * n.payload_mass_frac).max(-1.0);
         let (mut joint_friction, mut joint_stiction) = (Vec::new(), Vec::new());
         if n.joint_friction_frac > 0.0 || n.joint_stiction_frac > 0.0 {
+            // Fractions of each joint's torque scale (its share of the largest effort limit by
+            // inertia); a task whose sim settings do not parse fails when its cell is built.
+            let scale = match crate::sim::SimConfig::from_task(spec) {
+                Ok(sim) => crate::sim::perturb::arm_torque_scale(robot, &sim),
+                Err(_) => robot.joints.iter().map(|j| j.effort).collect(),
+            };
             let mut factor = || 1.0 + JOINT_FRICTION_SPREAD * (2.0 * rng.random::<f64>() - 1.0);
-            for j in &robot.joints {
-                let coulomb = n.joint_friction_frac * factor() * j.effort;
-                let breakaway = n.joint_stiction_frac * factor() * j.effort;
+            for s in &scale {
+                let coulomb = n.joint_friction_frac * factor() * s;
+                let breakaway = n.joint_stiction_frac * factor() * s;
                 joint_friction.push(coulomb);
                 joint_stiction.push(breakaway.max(coulomb));
             }

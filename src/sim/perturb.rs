@@ -4,7 +4,8 @@
 //! Each execution draws, from its own seeded stream (`Execution`, `[trial, execution]`):
 //! a friction coefficient within [`FRICTION_SPREAD`] of the task's, a slip of the grasp of
 //! [`GRASP_SLIP_FRACTION`] of the task's grasp noise, a torque error on every joint of
-//! [`TORQUE_NOISE_FRACTION`] of its effort limit at every physics step (applied as its mean
+//! [`TORQUE_NOISE_FRACTION`] of its torque scale ([`joint_torque_scale`]) at every physics
+//! step (applied as its mean
 //! over each control period), and the zero of each joint encoder (the controller sees q
 //! quantised at [`ENCODER_RESOLUTION_RAD`]). Every magnitude is multiplied by one `scale`
 //! (1 = the defaults, 0 = an exact repeat of the training cell).
@@ -28,14 +29,42 @@ pub const FRICTION_SPREAD: f64 = 0.2;
 pub const GRASP_SLIP_FRACTION: f64 = 0.25;
 
 /// Standard deviation of the joint torque error per physics step, as a fraction of each
-/// joint's effort limit (0.01: a motor's torque ripple and current-control error, about 1% of
-/// its rated torque, white at the servo rate; a control period of n physics steps holds their
-/// mean, of standard deviation 0.01 / sqrt(n)).
+/// joint's torque scale ([`joint_torque_scale`]; 0.01: a motor's torque ripple and
+/// current-control error, about 1% of its rated torque, white at the servo rate; a control
+/// period of n physics steps holds their mean, of standard deviation 0.01 / sqrt(n)).
 pub const TORQUE_NOISE_FRACTION: f64 = 0.01;
 
 /// Resolution of the joint encoders the controller reads (rad; 2 pi / 2^14, a 14-bit absolute
 /// encoder).
 pub const ENCODER_RESOLUTION_RAD: f64 = std::f64::consts::TAU / 16384.0;
+
+/// Each joint's torque scale (N m), what its motor's torque errors and friction are fractions
+/// of: the largest effort limit shared out by the joints' inertias, `max(effort) * G_j /
+/// max(G)`, with `g` the arm's joint-space inertia diagonal with the armature (kg m^2). A
+/// motor is sized for the inertia it moves, while URDF effort limits are often one safety
+/// figure for a whole group of joints (the PR2's: 30 N m on the shoulder and on the forearm
+/// roll, whose inertia is a hundredth of the shoulder's).
+pub fn joint_torque_scale(effort: &[f64], g: &[f64]) -> Vec<f64> {
+    let e = effort.iter().copied().fold(0.0, f64::max);
+    let gmax = g.iter().copied().fold(0.0, f64::max);
+    if gmax <= 0.0 {
+        return effort.to_vec();
+    }
+    g.iter().map(|gj| e * gj / gmax).collect()
+}
+
+/// [`joint_torque_scale`] of `robot` in the cell `sim` describes: G is the joint-space inertia
+/// diagonal at the middle of the joint ranges plus each joint's armature.
+pub fn arm_torque_scale(robot: &crate::robot::RobotModel, sim: &super::SimConfig) -> Vec<f64> {
+    let effort: Vec<f64> = robot.joints.iter().map(|j| j.effort).collect();
+    let g: Vec<f64> = robot
+        .default_g()
+        .iter()
+        .enumerate()
+        .map(|(i, g)| g + sim.armature_of(i))
+        .collect();
+    joint_torque_scale(&effort, &g)
+}
 
 /// The perturbations of one execution.
 #[derive(Debug, Clone, PartialEq)]
@@ -65,7 +94,8 @@ impl Perturbation {
     }
 
     /// Draw execution `execution` of trial `trial` from `tree` (stream `Execution`), every
-    /// magnitude times `scale`; `effort` holds the joints' effort limits (N m), `t` the horizon
+    /// magnitude times `scale`; `effort` holds the joints' torque scales (N m,
+    /// [`joint_torque_scale`]), `t` the horizon
     /// (control periods) and `substeps` the physics steps of one period.
     pub fn draw(
         scale: f64,

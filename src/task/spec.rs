@@ -442,11 +442,12 @@ pub struct NoiseSpec {
     /// deviation (1). Default 0.2, chosen: the density uncertainty of a printed part's infill.
     #[serde(default = "d_payload")]
     pub payload_mass_frac: f64,
-    /// Coulomb friction of each joint as a fraction of its effort limit, each joint's drawn
-    /// uniformly within +-50% (1). Default 0.01, chosen: about 1% of rated torque.
+    /// Coulomb friction of each joint as a fraction of its torque scale (the largest effort
+    /// limit shared out by the joints' inertias), each joint's drawn uniformly within +-50%
+    /// (1). Default 0.01, chosen: about 1% of a motor's rated torque.
     #[serde(default = "d_jfric")]
     pub joint_friction_frac: f64,
-    /// Breakaway (static) friction of each joint as a fraction of its effort limit, drawn like
+    /// Breakaway (static) friction of each joint as a fraction of its torque scale, drawn like
     /// `joint_friction_frac` and at least a joint's drawn Coulomb value (1). Default 0.015,
     /// chosen: 1.5 times the Coulomb value. Must be at least `joint_friction_frac`.
     #[serde(default = "d_jstic")]

@@ -307,7 +307,7 @@ pub const PARAMS: &[ParamInfo] = &[
             max: 100.0,
             default: 1.0,
         },
-        doc: "scale of the repeated executions' perturbations: friction within 20%, the grasp slipping a quarter of the task's grasp noise, 1% torque error, 14-bit encoders (1 = those, 0 = an exact repeat)",
+        doc: "scale of the repeated executions' perturbations: friction within 20%, the grasp slipping a quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit encoders (1 = those, 0 = an exact repeat)",
     },
     ParamInfo {
         name: "kl_step",

@@ -553,11 +553,11 @@ fn the_insertion_line_follows_the_fused_axis() {
         let (mut fused, mut est) = (0.0, 0.0);
         for seed in 0..seeds {
             let tree = SeedTree::new(seed);
-            let trial = TrialGeometry::sample(&task.spec, &tree, 0);
+            let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
             let world = a
                 .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
                 .unwrap();
-            let p = plan(&a, &world, &request(&a, "easy", trial), &cfg, tree).unwrap();
+            let p = plan(&a, &world, &request(&a, "easy", &trial), &cfg, tree).unwrap();
             let robot = world.robot();
             let true_axis = trial.goal_true(&task.spec).rotation * Vector3::z();
             let ins = p.offset_path.len() - (p.path.len() - p.insertion_start);

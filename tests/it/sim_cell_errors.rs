@@ -54,7 +54,7 @@ fn push_joint(cell: &Cell, k: usize, torque: f64, steps: usize) -> (f64, f64) {
 /// solved with the contacts in the cell's two Gauss-Seidel sweeps, leaves a creep of up to
 /// 1e-5 rad in a second, 1e-9 with ten sweeps), while without friction the same torque moves
 /// it by centiradians or more, a thousand times farther; 1.25 of it does move it;
-/// the drawn values are each within +-50% of the task's fraction of the effort limit.
+/// the drawn values are each within +-50% of the task's fraction of the joint's torque scale.
 #[test]
 fn stiction_holds_a_joint_below_breakaway_and_lets_it_go_above() {
     let noise = NoiseSpec {
@@ -67,17 +67,18 @@ fn stiction_holds_a_joint_below_breakaway_and_lets_it_go_above() {
     let n = assets.robot.dof();
     assert_eq!(trial.joint_friction.len(), n);
     assert_eq!(trial.joint_stiction.len(), n);
-    for (i, j) in assets.robot.joints.iter().enumerate() {
+    let sim = fitbench::sim::SimConfig::from_task(&task.spec).unwrap();
+    let scale = fitbench::sim::perturb::arm_torque_scale(&assets.robot, &sim);
+    for (i, s) in scale.iter().enumerate() {
         let (c, b) = (trial.joint_friction[i], trial.joint_stiction[i]);
         let lo = 1.0 - JOINT_FRICTION_SPREAD;
         let hi = 1.0 + JOINT_FRICTION_SPREAD;
         assert!(
-            (lo * noise.joint_friction_frac * j.effort..=hi * noise.joint_friction_frac * j.effort)
-                .contains(&c),
+            (lo * noise.joint_friction_frac * s..=hi * noise.joint_friction_frac * s).contains(&c),
             "joint {i}: Coulomb {c} N m"
         );
         assert!(
-            b >= c && b <= hi * noise.joint_stiction_frac * j.effort,
+            b >= c && b <= hi * noise.joint_stiction_frac * s,
             "joint {i}: breakaway {b} N m, Coulomb {c} N m"
         );
     }

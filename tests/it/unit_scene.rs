@@ -59,13 +59,13 @@ fn cell_errors_have_the_stated_spread() {
         payload += g.payload_mass_error.powi(2);
         assert!(g.payload_mass_error >= -1.0);
         assert_eq!(g.joint_friction.len(), robot.dof());
-        for (k, j) in robot.joints.iter().enumerate() {
+        let sim = fitbench::sim::SimConfig::from_task(&t.spec).unwrap();
+        let scale = fitbench::sim::perturb::arm_torque_scale(&robot, &sim);
+        for (k, s) in scale.iter().enumerate() {
             let (c, b) = (g.joint_friction[k], g.joint_stiction[k]);
-            let f = c / (noise.joint_friction_frac * j.effort);
+            let f = c / (noise.joint_friction_frac * s);
             assert!((1.0 - JOINT_FRICTION_SPREAD..=1.0 + JOINT_FRICTION_SPREAD).contains(&f));
-            assert!(
-                b >= c && b <= (1.0 + JOINT_FRICTION_SPREAD) * noise.joint_stiction_frac * j.effort
-            );
+            assert!(b >= c && b <= (1.0 + JOINT_FRICTION_SPREAD) * noise.joint_stiction_frac * s);
         }
     }
     let taught_sd = (taught / n as f64 / 3.0).sqrt();
