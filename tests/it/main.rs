@@ -18,6 +18,7 @@ mod gps_dynamics;
 mod gps_ilqg;
 mod gps_train;
 mod gps_trajopt;
+mod learn_unseen;
 mod nn_bc;
 mod nn_determinism;
 mod nn_grad;
