@@ -212,10 +212,9 @@ pub struct InitConfig {
     /// Velocity multiplier c (s; default 0.01).
     pub velocity_multiplier: f64,
     /// Initial action variance (N m)^2 of the heaviest joint (default 1; the reference's 10 is
-    /// for the PR2's torque scale). The training loop scales it per joint by (G_j / max G)^2
-    /// (see `gps::train`). Measured with `cargo run --release --example ilqg_probe -- peg easy V 4 1`:
-    /// with 10 the first iLQG update took the peg's PD warm start from 0.01 mm to 30.5 mm (jammed at
-    /// the rim); with 1 and 0.1 it stayed within 0.3 mm over four iterations.
+    /// for the PR2's torque scale, and jams the peg's first update at the rim: see
+    /// docs/decisions.md). The training loop scales it per joint by (G_j / max G)^2 (see
+    /// `gps::train`).
     pub initial_variance: f64,
     /// `init_lqr` position stiffness s (default 0.5, the PR2 example).
     pub lqr_stiffness: f64,
