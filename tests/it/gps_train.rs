@@ -1,7 +1,6 @@
 //! The training loop on the simulated cell: it runs, counts rollouts, and is deterministic.
 
 use fitbench::gps::{GpsConfig, Method, Trainer};
-use fitbench::plan::{PlanConfig, PlanRequest, plan};
 use fitbench::scene::{TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
@@ -12,24 +11,12 @@ fn trainer(method: Method, seed: u64) -> Trainer {
     let spec = &task.spec;
     let tree = SeedTree::new(seed);
     let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
-    let cfg = PlanConfig::from_task(&task).unwrap();
-    let world = assets
-        .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
-        .unwrap();
-    let req = PlanRequest {
-        start_name: "easy".into(),
-        start_pose: spec.starts["easy"].pose.to_isometry(),
-        trial: trial.clone(),
-        t_traj: spec.horizon.t_traj,
-        t_final: spec.horizon.t_final,
-        dt: spec.horizon.dt,
-    };
-    let p = plan(&assets, &world, &req, &cfg, tree).unwrap();
+    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
     Trainer::new(
         &assets,
         spec,
         &trial,
-        &req.start_pose,
+        &spec.starts["easy"].pose.to_isometry(),
         &p,
         method,
         GpsConfig::default(),

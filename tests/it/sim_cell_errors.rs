@@ -5,7 +5,6 @@
 //! taught goal, off the true goal by the drawn error; and a bad field fails to load, naming it.
 
 use assert_cmd::Command;
-use fitbench::plan::{PlanConfig, PlanRequest, plan};
 use fitbench::scene::{JOINT_FRICTION_SPREAD, TaskAssets, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::sim::{Cell, SimConfig};
@@ -194,19 +193,7 @@ fn the_plan_ends_on_the_taught_goal_off_the_true_goal_by_the_draw() {
         for seed in 0..3 {
             let tree = SeedTree::new(seed);
             let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
-            let cfg = PlanConfig::from_task(&task).unwrap();
-            let world = assets
-                .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
-                .unwrap();
-            let req = PlanRequest {
-                start_name: "easy".into(),
-                start_pose: spec.starts["easy"].pose.to_isometry(),
-                trial: trial.clone(),
-                t_traj: spec.horizon.t_traj,
-                t_final: spec.horizon.t_final,
-                dt: spec.horizon.dt,
-            };
-            let p = plan(&assets, &world, &req, &cfg, tree).unwrap();
+            let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
             let last = p.reference.q.last().unwrap();
             assert_eq!(last, &p.q_taught);
             let part = assets.robot.tip_pose(last) * trial.grasp_true;

@@ -207,3 +207,28 @@ pub fn scripted_insertion(
         steps,
     }
 }
+
+/// The plan of `trial` from `start` of `task`, with the task's planner settings and the
+/// planning streams of `tree`.
+pub fn trial_plan(
+    task: &fitbench::task::LoadedTask,
+    assets: &fitbench::scene::TaskAssets,
+    start: &str,
+    trial: &fitbench::scene::TrialGeometry,
+    tree: fitbench::seed::SeedTree,
+) -> fitbench::plan::Plan {
+    let spec = &task.spec;
+    let cfg = fitbench::plan::PlanConfig::from_task(task).unwrap();
+    let world = assets
+        .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+        .unwrap();
+    let req = fitbench::plan::PlanRequest {
+        start_name: start.into(),
+        start_pose: spec.starts[start].pose.to_isometry(),
+        trial: trial.clone(),
+        t_traj: spec.horizon.t_traj,
+        t_final: spec.horizon.t_final,
+        dt: spec.horizon.dt,
+    };
+    fitbench::plan::plan(assets, &world, &req, &cfg, tree).unwrap()
+}
