@@ -94,6 +94,13 @@ pub struct Draft {
 }
 
 /// `to` relative to `dir` when both are under a common ancestor, otherwise absolute.
+/// The file name of `p` for a TOML string (quotes and backslashes dropped).
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().replace(['"', '\\'], ""))
+        .unwrap_or_default()
+}
+
 fn relative(dir: &Path, to: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (d, t) = (abs(dir), abs(to));
@@ -512,7 +519,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
 # Lengths in metres, angles in radians.
 format = 1
 name = "{name}"
-description = "{name}: drafted from CAD"
+description = "{grasped_name} into {fixed_name}, drafted from CAD"
 success_mm = 2.0
 {clearance_line}
 
@@ -560,6 +567,8 @@ pose = {hard}
 "#,
         fixed_file = input.fixed.display(),
         grasped_file = input.grasped.display(),
+        fixed_name = file_name(&input.fixed),
+        grasped_name = file_name(&input.grasped),
         dir = input.dir.display(),
         fixed_rel = relative(&input.dir, &input.fixed),
         grasped_rel = relative(&input.dir, &input.grasped),

@@ -437,11 +437,19 @@ fn command_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
 }
 
 /// A line typed at the `:` prompt: the TUI's own words (`q`, `quit`, `tab NAME`), else a
-/// command of the workbench's language.
+/// command of the workbench's language. The editors' ways to quit work too (`:wq`, `:x`,
+/// `:qa`, `exit`: the session is written as it goes, so they all mean `q`; `:q!` quits without
+/// asking, cancelling a running job).
 fn prompt_line(ui: &mut UiState, text: &str) -> Vec<UiCommand> {
     let lower = text.to_ascii_lowercase();
-    if lower == "q" || lower == "quit" {
+    if matches!(
+        lower.as_str(),
+        "q" | "quit" | "exit" | "wq" | "x" | "qa" | "wqa" | "xa"
+    ) {
         return quit_or_confirm(ui);
+    }
+    if matches!(lower.as_str(), "q!" | "qa!" | "quit!") {
+        return vec![UiCommand::Quit];
     }
     if lower == "cancel" {
         return vec![UiCommand::CancelJob];

@@ -169,6 +169,19 @@ fn quit_asks_first_while_a_job_runs() {
     typed(&mut ui, ":q");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
     assert_eq!(ui.mode, Mode::ConfirmQuit);
+    // The editors' words mean the same (the session is written as it goes); `:q!` does not ask.
+    for word in [":wq", ":x", ":qa", ":exit", ":QUIT"] {
+        on_key(&mut ui, k(KeyCode::Char('n')));
+        typed(&mut ui, word);
+        assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty(), "{word}");
+        assert_eq!(ui.mode, Mode::ConfirmQuit, "{word}");
+    }
+    on_key(&mut ui, k(KeyCode::Char('n')));
+    typed(&mut ui, ":q!");
+    assert_eq!(on_key(&mut ui, k(KeyCode::Enter)), [UiCommand::Quit]);
+    ui.job_running = false;
+    typed(&mut ui, ":wq");
+    assert_eq!(on_key(&mut ui, k(KeyCode::Enter)), [UiCommand::Quit]);
 }
 
 #[test]
