@@ -1630,7 +1630,7 @@ pub fn render_table(report: &GeneralizeReport) -> String {
     }
     if !n.cell_exact() {
         out.push_str(&format!(
-            "Cell errors per placement: taught goal {} mm per axis, payload mass {}% (std. dev.); joint friction {}% and breakaway {}% of the effort limits, +-50% per joint\n",
+            "Cell errors per placement: taught goal {} mm per axis, payload mass {}% (std. dev.); joint friction {}% and breakaway {}% of the joints' torque scales, +-50% per joint\n",
             n.taught_pos_mm,
             n.payload_mass_frac * 100.0,
             n.joint_friction_frac * 100.0,

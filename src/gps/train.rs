@@ -281,16 +281,15 @@ pub fn repeat_executions(
     let sim = |e: crate::sim::SimError| TrainError::Sim(e.to_string());
     let base = SimConfig::from_task(setup.spec).map_err(sim)?;
     let horizon = setup.plan.reference.q.len();
-    let effort = crate::sim::perturb::arm_torque_scale(&setup.assets.robot, &base);
-    let h = &setup.spec.horizon;
-    let substeps = (h.dt / h.physics_dt).round().max(1.0) as usize;
+    let torque_scale = crate::sim::perturb::arm_torque_scale(&setup.assets.robot, &base);
+    let substeps = setup.spec.horizon.substeps();
     let runs: Vec<Rollout> = (0..m)
         .into_par_iter()
         .map(|k| {
             let p = Perturbation::draw(
                 scale,
                 &setup.spec.noise,
-                &effort,
+                &torque_scale,
                 (horizon, substeps),
                 setup.tree,
                 setup.trial_index,

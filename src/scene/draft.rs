@@ -93,7 +93,6 @@ pub struct Draft {
     pub notes: Vec<String>,
 }
 
-/// `to` relative to `dir` when both are under a common ancestor, otherwise absolute.
 /// The file name of `p` for a TOML string (quotes and backslashes dropped).
 fn file_name(p: &Path) -> String {
     p.file_name()
@@ -101,6 +100,7 @@ fn file_name(p: &Path) -> String {
         .unwrap_or_default()
 }
 
+/// `to` relative to `dir` when both are under a common ancestor, otherwise absolute.
 fn relative(dir: &Path, to: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (d, t) = (abs(dir), abs(to));

@@ -94,19 +94,19 @@ impl Perturbation {
     }
 
     /// Draw execution `execution` of trial `trial` from `tree` (stream `Execution`), every
-    /// magnitude times `scale`; `effort` holds the joints' torque scales (N m,
+    /// magnitude times `scale`; `torque_scale` holds the joints' torque scales (N m,
     /// [`joint_torque_scale`]), `t` the horizon
     /// (control periods) and `substeps` the physics steps of one period.
     pub fn draw(
         scale: f64,
         noise: &NoiseSpec,
-        effort: &[f64],
+        torque_scale: &[f64],
         (t, substeps): (usize, usize),
         tree: &SeedTree,
         trial: u64,
         execution: u64,
     ) -> Perturbation {
-        let du = effort.len();
+        let du = torque_scale.len();
         if scale <= 0.0 || !scale.is_finite() {
             return Perturbation::none(t, du);
         }
@@ -128,7 +128,7 @@ impl Perturbation {
         let torque = (0..t * du)
             .map(|k| {
                 let n: f64 = StandardNormal.sample(&mut rng);
-                n * per_period * effort[k % du]
+                n * per_period * torque_scale[k % du]
             })
             .collect();
         Perturbation {

@@ -356,6 +356,11 @@ impl HorizonSpec {
     pub fn steps(&self) -> usize {
         self.t_traj + self.t_final
     }
+
+    /// Physics steps per control period, dt / physics_dt rounded (a valid task makes it whole).
+    pub fn substeps(&self) -> usize {
+        (self.dt / self.physics_dt).round().max(1.0) as usize
+    }
 }
 
 fn d_kp() -> f64 {
@@ -468,11 +473,6 @@ impl NoiseSpec {
             joint_friction_frac: 0.0,
             joint_stiction_frac: 0.0,
         }
-    }
-
-    /// True when every field is 0.
-    pub fn is_zero(&self) -> bool {
-        *self == NoiseSpec::none()
     }
 
     /// True when the pose estimates are exact: the fixed part's estimate and the grasp are

@@ -59,3 +59,19 @@ fn execution_perturbations_are_bounded_and_repeat_from_their_seed() {
     let b = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, 2);
     assert_ne!(a, b, "each execution draws its own perturbations");
 }
+
+/// The torque scale shares the largest effort limit out by inertia: the heaviest joint gets
+/// the whole limit, every other joint the same share of it as of the heaviest inertia, so the
+/// same fraction of it gives every joint the same angular acceleration.
+#[test]
+fn the_torque_scale_gives_every_joint_the_same_acceleration() {
+    use fitbench::sim::perturb::joint_torque_scale;
+    let effort = [30.0, 30.0, 10.0];
+    let g = [3.0, 0.03, 0.012];
+    let s = joint_torque_scale(&effort, &g);
+    assert_eq!(s[0], 30.0);
+    for (si, gi) in s.iter().zip(g) {
+        assert!((si / gi - 10.0).abs() < 1e-12, "{si} N m on {gi} kg m^2");
+    }
+    assert_eq!(joint_torque_scale(&effort, &[0.0; 3]), effort.to_vec());
+}
