@@ -218,3 +218,57 @@ pub fn fit_clearance(
         ..b
     })
 }
+
+/// Directions across the axis in which [`capture_radius`] is measured (over a full turn).
+const CAPTURE_DIRECTIONS: usize = 12;
+
+/// How far (m) below the entry the part must get before it first touches, at an offset, for
+/// that offset to count as captured: it then meets a slope (a chamfer), not the entry's face.
+const CAPTURE_DROP: f64 = 0.05e-3;
+
+/// How far off the axis (m) the grasped part can meet the fixed part's entry and still start
+/// in: for each of [`CAPTURE_DIRECTIONS`] directions across `axis` (unit, `pair`'s frame), the
+/// largest offset at which the part, lowered along the axis from 1 mm above the entry (`depth`
+/// from `goal`), passes [`CAPTURE_DROP`] below the entry before it touches (bisection to 5 um,
+/// up to 5 mm); the smallest over the directions. The clearance per side for sharp edges, about
+/// that plus the chamfers' widths with chamfers. `None` when the part cannot pass the entry on
+/// the axis itself.
+pub fn capture_radius(
+    pair: &super::PartPair,
+    goal: &nalgebra::Isometry3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    depth: f64,
+) -> Option<f64> {
+    let h0 = 1e-3;
+    let travel = h0 + CAPTURE_DROP;
+    let (e1, e2) = super::normal_basis(axis, &Vector3::x());
+    let above = axis.into_inner() * (depth + h0);
+    let down = -*axis;
+    let free = |off: Vector3<f64>| {
+        let start = nalgebra::Translation3::from(above + off) * goal;
+        pair.cast(&start, &down, travel).is_none()
+    };
+    if !free(Vector3::zeros()) {
+        return None;
+    }
+    let r_hi = 5e-3;
+    let mut best = r_hi;
+    for i in 0..CAPTURE_DIRECTIONS {
+        let a = std::f64::consts::TAU * i as f64 / CAPTURE_DIRECTIONS as f64;
+        let d = e1.into_inner() * a.cos() + e2.into_inner() * a.sin();
+        if free(d * best) {
+            continue;
+        }
+        let (mut lo, mut hi) = (0.0, best);
+        while hi - lo > 5e-6 {
+            let mid = 0.5 * (lo + hi);
+            if free(d * mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        best = lo;
+    }
+    Some(best)
+}

@@ -21,7 +21,9 @@ pub use error::{CadError, MeshWarning};
 pub use import::{
     MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
 };
-pub use measure::{AxialKind, AxialSegment, FitClearance, axial_profile, fit_clearance};
+pub use measure::{
+    AxialKind, AxialSegment, FitClearance, axial_profile, capture_radius, fit_clearance,
+};
 pub use pair::{
     Candidate, PartPair, PullOut, PullOutConfig, ShapeError, Slide, candidates, find_pull_out,
     normal_basis, slide,

@@ -131,6 +131,9 @@ struct ShowOut {
     clearance_measured_mm: Option<f64>,
     /// The widest over the same directions (mm).
     clearance_widest_mm: Option<f64>,
+    /// How far off the axis the part can meet the entry and still start in (mm): the
+    /// clearance per side, plus the chamfers' widths; `null` when it cannot pass on the axis.
+    capture_mm: Option<f64>,
     success_mm: f64,
     horizon: fitbench::task::HorizonSpec,
     parts: Vec<PartOut>,
@@ -228,6 +231,7 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     )
     .ok()
     .and_then(|pair| fitbench::cad::fit_clearance(&pair, &goal_rel, &axis, s.goal.depth));
+    let capture = assets.capture_radius();
     let robot = &assets.robot;
     let grasp = s.grasped.grasp.to_isometry();
     let tree = SeedTree::new(0);
@@ -298,6 +302,7 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
         clearance_mm: s.clearance_mm,
         clearance_measured_mm: measured.map(|c| c.diametral_mm),
         clearance_widest_mm: measured.map(|c| c.widest_mm),
+        capture_mm: capture.map(|c| c * 1e3),
         success_mm: s.success_mm,
         horizon: s.horizon.clone(),
         parts: vec![fixed_out, grasped_out],
@@ -331,6 +336,14 @@ fn print_show(out: &ShowOut) {
             ),
             _ => println!(
                 "  clearance measured on the collision geometry at the goal: none (the grasped part is not held across the axis)"
+            ),
+        }
+        match out.capture_mm {
+            Some(c) => println!(
+                "  capture radius at the entry: {c:.3} mm (the part starts in when it meets the entry this close to the axis)"
+            ),
+            None => println!(
+                "  capture radius at the entry: none (the part does not pass the entry on the axis)"
             ),
         }
         println!(

@@ -420,7 +420,6 @@ fn draw_one(
     );
     // The task with its own goal: the planner reads the task of the models.
     let assets = (goals.fixed.is_some() || goals.goal.is_some()).then(|| {
-        let mut own = ctx.assets.clone();
         let mut spec = ctx.spec.clone();
         if let Some(b) = goals.fixed {
             spec = random_fixed(&spec, b, &mut rng);
@@ -428,8 +427,7 @@ fn draw_one(
         if let Some(b) = goals.goal {
             spec = random_goal(&spec, b, &mut rng);
         }
-        own.task.spec = spec;
-        std::sync::Arc::new(own)
+        std::sync::Arc::new(ctx.assets.with_spec(spec))
     });
     let name = format!("placement{a}");
     let pctx = with_own_goal(ctx, assets.as_deref());

@@ -74,6 +74,33 @@ pub struct TaskAssets {
     pub fixed_info: PartInfo,
     /// How the grasped part's mesh loaded.
     pub grasped_info: PartInfo,
+    /// The entry's capture radius, measured on first use ([`TaskAssets::capture_radius`]).
+    capture: std::sync::OnceLock<Option<f64>>,
+}
+
+impl TaskAssets {
+    /// These models with the task's spec replaced by `spec` (a moved goal or fixed part), and
+    /// what is measured at the goal measured again on first use.
+    pub fn with_spec(&self, spec: crate::task::TaskSpec) -> TaskAssets {
+        let mut own = self.clone();
+        own.task.spec = spec;
+        own.capture = std::sync::OnceLock::new();
+        own
+    }
+
+    /// How far off the axis (m) the grasped part can meet the fixed part's entry and still
+    /// start in ([`cad::capture_radius`] at the task's goal, along its `goal.axis`, over its
+    /// `goal.depth`), measured once per loaded task; `None` when the part does not pass the
+    /// entry on the axis or the parts have no collision shapes.
+    pub fn capture_radius(&self) -> Option<f64> {
+        *self.capture.get_or_init(|| {
+            let spec = &self.task.spec;
+            let tol = super::WorldConfig::default().touch_tolerance;
+            let pair = cad::PartPair::from_geometry(&self.grasped, &self.fixed, tol).ok()?;
+            let axis = nalgebra::Unit::try_new(nalgebra::Vector3::from(spec.goal.axis), 1e-9)?;
+            cad::capture_radius(&pair, &spec.goal.pose.to_isometry(), &axis, spec.goal.depth)
+        })
+    }
 }
 
 fn load_part(
@@ -170,5 +197,6 @@ pub fn load_assets(task: &LoadedTask) -> Result<TaskAssets, AssetError> {
         grasped,
         fixed_info,
         grasped_info,
+        capture: std::sync::OnceLock::new(),
     })
 }

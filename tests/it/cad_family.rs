@@ -7,7 +7,9 @@
 use assert_cmd::Command;
 use fitbench::cad::family::{FAMILY_SAMPLE, FamilySpec, Profile, family_member};
 use fitbench::cad::generate::to_obj;
-use fitbench::cad::{PartPair, fit_clearance, load_mesh_bytes, mesh_report, part_geometry};
+use fitbench::cad::{
+    PartPair, capture_radius, fit_clearance, load_mesh_bytes, mesh_report, part_geometry,
+};
 use fitbench::task::{CollisionKind, LengthUnit};
 use nalgebra::{Isometry3, Unit, Vector3};
 use serde_json::Value;
@@ -130,6 +132,29 @@ fn measured_clearance_is_the_designed_one_on_every_sample_member() {
         if matches!(spec.profile, Profile::Square | Profile::Flat) {
             assert!(c.widest_mm > 1.3 * c.diametral_mm, "{}: {c:?}", spec.name());
         }
+    }
+}
+
+/// The capture radius at the entry is the clearance per side with sharp edges; with 45-degree
+/// chamfers of width w on the peg and the rim, their slopes meet 2w - delta below the entry at
+/// an overlap delta, so the part gets the 0.05 mm drop the measure asks for out to
+/// c/2 + 2w - 0.05 mm.
+#[test]
+fn capture_radius_is_the_clearance_per_side_plus_the_chamfers() {
+    for spec in &FAMILY_SAMPLE {
+        let (fixed, grasped) = load(spec);
+        let pair = PartPair::from_geometry(&grasped, &fixed, 1e-6).unwrap();
+        let axis = Unit::new_normalize(Vector3::from(spec.axis()));
+        let r = capture_radius(&pair, &Isometry3::identity(), &axis, spec.depth_mm * 1e-3)
+            .unwrap_or_else(|| panic!("{}: does not pass the entry on the axis", spec.name()))
+            * 1e3;
+        let w = spec.chamfer_mm;
+        let expect = 0.5 * spec.clearance_mm + if w > 0.0 { 2.0 * w - 0.05 } else { 0.0 };
+        assert!(
+            (r - expect).abs() <= 0.02,
+            "{}: capture {r} mm, expected {expect} mm",
+            spec.name()
+        );
     }
 }
 
