@@ -72,6 +72,21 @@ pub fn plan(
                 "  reference       T = {} + {} points of {} s",
                 p.reference.t_traj, p.reference.t_final, p.reference.dt
             );
+            match &p.entry_search {
+                Some(e) => println!(
+                    "  entry search    {} points from t = {}: a spiral out to {:.2} mm ({:.1} sigma of \
+                     {:.2} mm); the entry captures the part within {:.2} mm of the axis",
+                    e.points,
+                    e.start,
+                    e.radius_mm,
+                    e.radius_mm / e.sigma_mm,
+                    e.sigma_mm,
+                    e.capture_mm
+                ),
+                None => println!(
+                    "  entry search    none (the entry captures the offsets the line leaves there)"
+                ),
+            }
         }
         if let Some(path) = out {
             println!("  wrote the reference to {}", path.display());

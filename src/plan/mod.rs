@@ -43,7 +43,11 @@
 //!    is what the paper's reference does too. [`PlanConfig::rest_steps`] > 0 instead stops
 //!    the reference at the top of the approach line for that many points (free motion from
 //!    rest to rest, then the line at constant speed, or as [`PlanConfig::line_points`] and
-//!    [`PlanConfig::line_ramp_steps`] shape it).
+//!    [`PlanConfig::line_ramp_steps`] shape it). Where the line's tilt can leave the part
+//!    further off the hole's axis at the entry than the entry captures (a sharp edge captures
+//!    only the clearance per side), the reference then sweeps a spiral pressed onto the entry
+//!    before it goes on down ([`PlanConfig::search_sigmas`], [`Plan::entry_search`]); its
+//!    points come on top of the `T_traj`.
 
 mod disassembly;
 mod path;
@@ -152,6 +156,19 @@ pub struct PlanConfig {
     /// +z) by this much (m), like the disassembly line, so that random sampling never works
     /// in the sub-millimetre gap above the table. 0 turns it off. Default 0.01.
     pub lift: f64,
+    /// The entry search: how many standard deviations of the part's offset from the hole's
+    /// axis where it meets the entry the reference sweeps there, in a spiral pressed
+    /// `search_press` below the entry, when that is more than the entry's capture radius
+    /// measured on the CAD ([`crate::cad::capture_radius`]: the clearance per side, plus the
+    /// chamfers'). The offset is the insertion line's tilt (`[noise]` fixed_rot_deg and
+    /// grasp_rot_deg, fused) times the depth, with the taught goal's `taught_pos_mm`. The
+    /// spiral's turns are 1.6 capture radii apart and it moves one capture radius per
+    /// reference point, so it passes within the capture radius of every offset it covers; its
+    /// points are added to the reference. 0 turns it off. Default 3 (98.9% of the offsets).
+    pub search_sigmas: f64,
+    /// How far below the entry the search's spiral lies (m): what the tracker presses the
+    /// part onto the entry's face with while it sweeps. Default 1e-3.
+    pub search_press: f64,
     /// Inverse kinematics settings.
     pub ik: IkOptions,
     /// Collision world settings.
@@ -194,6 +211,8 @@ impl Default for PlanConfig {
             line_ramp_steps: 0,
             goal_seed: GoalSeed::Start,
             lift: 0.01,
+            search_sigmas: 3.0,
+            search_press: 1e-3,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
         }
@@ -247,6 +266,25 @@ impl PlanConfig {
         pos("line_step", self.line_step, 0.05)?;
         pos("max_joint_jump", self.max_joint_jump, 1.0)?;
         pos("accel_limit", self.accel_limit, 100.0)?;
+        let range = |field: &str, v: f64, max: f64, unit: &str, off: &str| {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(PlanError::Config {
+                    field: format!("plan.{field}"),
+                    value: v.to_string(),
+                    reason: format!("must be in [0, {max}]{unit} ({off})"),
+                })
+            }
+        };
+        range(
+            "search_sigmas",
+            self.search_sigmas,
+            6.0,
+            "",
+            "0 turns the search off",
+        )?;
+        range("search_press", self.search_press, 0.01, " m", "e.g. 1e-3")?;
         Ok(())
     }
 }
@@ -471,6 +509,24 @@ pub struct Plan {
     pub rrt_iterations: usize,
     /// Shortcuts taken.
     pub shortcuts: usize,
+    /// The reference's search at the entry, when it has one ([`PlanConfig::search_sigmas`]).
+    #[serde(default)]
+    pub entry_search: Option<EntrySearch>,
+}
+
+/// The spiral a reference sweeps at the entry ([`PlanConfig::search_sigmas`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EntrySearch {
+    /// Reference index of its first point (on the insertion line, its centre).
+    pub start: usize,
+    /// Reference points it adds (one per control period).
+    pub points: usize,
+    /// How far off the insertion line it reaches (mm).
+    pub radius_mm: f64,
+    /// The entry's capture radius measured on the CAD (mm).
+    pub capture_mm: f64,
+    /// Standard deviation of the part's offset at the entry it covers (mm, per direction).
+    pub sigma_mm: f64,
 }
 
 /// What a plan starts from.
@@ -829,6 +885,33 @@ pub fn plan(
         offset_path = dense;
     }
     let ins_off = offset_path.len() - (full.len() - insertion_start);
+    let search = match &taught_line {
+        Some(l) if cfg.search_sigmas > 0.0 => {
+            let capture = assets.capture_radius();
+            let on_line = LineFrame {
+                line: l,
+                part_taught: &part_taught,
+                axis: &axis_fused,
+                length,
+            };
+            capture.and_then(|c| {
+                entry_search(
+                    robot,
+                    spec,
+                    cfg,
+                    &on_line,
+                    c,
+                    &grasp,
+                    &taught_opts,
+                    &mut rng,
+                )
+            })
+        }
+        _ => None,
+    };
+    let search_at = search
+        .as_ref()
+        .map(|e| offset_path.len() - 1 - e.line_index);
     if let Some(last) = offset_path.last_mut() {
         // Exactly the taught goal (no rounding from a + (b - a)).
         last.clone_from(&q_taught);
@@ -847,6 +930,7 @@ pub fn plan(
         req,
         cfg.rest_steps,
         (cfg.line_points, cfg.line_ramp_steps),
+        search_at.zip(search.as_ref().map(|e| e.q.as_slice())),
     )?;
 
     Ok(Plan {
@@ -864,9 +948,13 @@ pub fn plan(
             rejected: tried,
         },
         trajectory,
-        reference,
         rrt_iterations: stats.iterations,
         shortcuts,
+        entry_search: search.map(|e| EntrySearch {
+            start: reference.q.iter().position(|q| *q == e.q[0]).unwrap_or(0),
+            ..e.summary
+        }),
+        reference,
     })
 }
 
@@ -886,6 +974,99 @@ fn fused_axis(
     let turn = part_taught.rotation * goal_est.rotation.inverse();
     let part = nalgebra::UnitQuaternion::from_scaled_axis(turn.scaled_axis() * w);
     nalgebra::Unit::new_normalize(part * dir.into_inner())
+}
+
+/// The insertion line as [`entry_search`] needs it: its configurations from the taught goal
+/// out (`line[i]` is `i * length / (line.len() - 1)` m from it along `axis`), and the part's
+/// taught pose.
+struct LineFrame<'a> {
+    line: &'a [Vec<f64>],
+    part_taught: &'a Isometry3<f64>,
+    axis: &'a nalgebra::Unit<Vector3<f64>>,
+    length: f64,
+}
+
+/// The reference's entry search ([`PlanConfig::search_sigmas`]) and where it starts.
+struct EntrySearchPoints {
+    /// Index on the insertion line (from the taught goal) of the spiral's centre.
+    line_index: usize,
+    /// The spiral's configurations, one per reference point.
+    q: Vec<Vec<f64>>,
+    summary: EntrySearch,
+}
+
+/// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, `search_press` below
+/// the entry (`[goal] depth` from the taught goal), out to `search_sigmas` standard deviations
+/// of the part's offset there; `None` when that is within `capture` (m) or the arm cannot
+/// follow the spiral (IK from each point to the next, without the null-space pull).
+#[allow(clippy::too_many_arguments)]
+fn entry_search(
+    robot: &RobotModel,
+    spec: &crate::task::TaskSpec,
+    cfg: &PlanConfig,
+    on_line: &LineFrame,
+    capture: f64,
+    grasp: &Isometry3<f64>,
+    opts: &IkOptions,
+    rng: &mut crate::seed::Rng,
+) -> Option<EntrySearchPoints> {
+    let sigma = entry_offset_sigma(spec);
+    let r_max = cfg.search_sigmas * sigma;
+    if r_max <= capture || capture <= 0.0 {
+        return None;
+    }
+    let h = (spec.goal.depth - cfg.search_press).max(0.0);
+    let spacing = on_line.length / (on_line.line.len() - 1).max(1) as f64;
+    let line_index = ((h / spacing).round() as usize).min(on_line.line.len() - 1);
+    let centre = on_line.axis.into_inner() * h;
+    let (e1, e2) = crate::cad::normal_basis(on_line.axis, &Vector3::x());
+    let mut q: Vec<Vec<f64>> = Vec::new();
+    let mut to = |off: Vector3<f64>| -> Option<()> {
+        let pose = nalgebra::Translation3::from(centre + off) * on_line.part_taught;
+        let from = q.last().unwrap_or(&on_line.line[line_index]);
+        let sol = robot
+            .ik(&(pose * grasp.inverse()), opts, rng, Some(from))
+            .ok()?;
+        q.push(sol.q);
+        Some(())
+    };
+    to(Vector3::zeros())?;
+    // Archimedean spiral r = b theta with b = 1.6 capture / 2 pi, advanced by an arc of one
+    // capture radius per point.
+    let b = 1.6 * capture / std::f64::consts::TAU;
+    let mut theta = capture / b;
+    while b * theta <= r_max {
+        let r = b * theta;
+        to((e1.into_inner() * theta.cos() + e2.into_inner() * theta.sin()) * r)?;
+        theta += capture / (r * r + b * b).sqrt();
+    }
+    Some(EntrySearchPoints {
+        line_index,
+        summary: EntrySearch {
+            start: 0,
+            points: q.len(),
+            radius_mm: r_max * 1e3,
+            capture_mm: capture * 1e3,
+            sigma_mm: sigma * 1e3,
+        },
+        q,
+    })
+}
+
+/// Standard deviation (m, per direction across the axis) of where the part meets the entry,
+/// off the hole's axis: the fused insertion line's tilt (per axis, from `[noise]`
+/// fixed_rot_deg and grasp_rot_deg as [`fused_axis`] weighs them) times the depth, and the
+/// taught goal's error `taught_pos_mm`.
+fn entry_offset_sigma(spec: &crate::task::TaskSpec) -> f64 {
+    let n = &spec.noise;
+    let (vf, vg) = (n.fixed_rot_deg.powi(2), n.grasp_rot_deg.powi(2));
+    let tilt = if vf + vg > 0.0 {
+        (vf * vg / (vf + vg)).sqrt()
+    } else {
+        0.0
+    };
+    let lateral = spec.goal.depth * tilt.to_radians();
+    (lateral.powi(2) + (n.taught_pos_mm * 1e-3).powi(2)).sqrt()
 }
 
 /// The `n` reference configurations of [`PlanConfig::rest_steps`] = `rest` > 0: a smoothstep
@@ -984,13 +1165,26 @@ fn make_reference(
     req: &PlanRequest,
     rest_steps: usize,
     line: (usize, usize),
+    search: Option<(usize, &[Vec<f64>])>,
 ) -> Result<Reference, PlanError> {
-    let n = req.t_traj.max(2);
     let mut q = if rest_steps == 0 {
-        path::equal_arclength_points(path, n)
+        path::equal_arclength_points(path, req.t_traj.max(2))
     } else {
-        rest_at_line_points(path, insertion_index, n, rest_steps, line)?
+        rest_at_line_points(path, insertion_index, req.t_traj.max(2), rest_steps, line)?
     };
+    // The entry search goes in before the first point at or past its place on the path.
+    if let Some((at, qs)) = search {
+        let cum = path::cumulative(path);
+        let s_e = cum[at.min(cum.len() - 1)];
+        let mut buf = vec![0.0; q_taught.len()];
+        let k = (0..q.len())
+            .find(|&k| arclength_of(path, &cum, &q[k], &mut buf) >= s_e - 1e-12)
+            .unwrap_or(q.len() - 1);
+        let tail = q.split_off(k);
+        q.extend(qs.iter().cloned());
+        q.extend(tail);
+    }
+    let n = q.len();
     for _ in 0..req.t_final {
         q.push(q_taught.to_vec());
     }

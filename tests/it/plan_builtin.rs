@@ -79,7 +79,8 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
         );
 
         // The reference: T_traj points along the path (at rest at the line's top for
-        // plan.rest_steps points), T_final on the taught goal.
+        // plan.rest_steps points, with the entry search's points when there is one), T_final
+        // on the taught goal.
         let rf = &p.reference;
         let h = &task.spec.horizon;
         check_timing(
@@ -88,10 +89,10 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
             cfg.rest_steps,
             &format!("{name} {start} seed {seed}"),
         );
-        for q in &rf.q[h.t_traj - 1..] {
+        for q in &rf.q[rf.t_traj - 1..] {
             assert_eq!(q, &p.q_taught);
         }
-        for qd in &rf.qd[h.t_traj..] {
+        for qd in &rf.qd[rf.t_traj..] {
             assert!(qd.iter().all(|v| *v == 0.0));
         }
         assert_eq!(rf.q[0], p.q_start);
@@ -331,13 +332,23 @@ fn check_timing(
     what: &str,
 ) {
     let rf = &p.reference;
-    assert_eq!(rf.q.len(), h.t_traj + h.t_final, "{what}");
+    // The entry search's points (when the entry needs one) come on top of the T_traj points.
+    let (s0, ns) = p
+        .entry_search
+        .as_ref()
+        .map_or((0, 0), |s| (s.start, s.points));
+    assert_eq!(rf.q.len(), h.t_traj + ns + h.t_final, "{what}");
+    assert_eq!(rf.t_traj, h.t_traj + ns, "{what}");
     assert_eq!(rf.ee.len(), rf.q.len());
-    assert_eq!(rf.q[0], p.q_start, "{what}");
-    assert_eq!(rf.q[h.t_traj - 1], p.q_taught, "{what}");
+    let q: Vec<&Vec<f64>> = (0..rf.q.len())
+        .filter(|k| *k < s0 || *k >= s0 + ns)
+        .map(|k| &rf.q[k])
+        .collect();
+    assert_eq!(*q[0], p.q_start, "{what}");
+    assert_eq!(*q[h.t_traj - 1], p.q_taught, "{what}");
     let mut b = vec![0.0; rf.q[0].len()];
     let cum = cumulative(&p.offset_path);
-    let pos: Vec<f64> = rf.q[..h.t_traj]
+    let pos: Vec<f64> = q[..h.t_traj]
         .iter()
         .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
         .collect();
@@ -356,7 +367,11 @@ fn check_timing(
         return;
     }
     let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
-    let at_top: Vec<usize> = (0..h.t_traj).filter(|&k| &rf.q[k] == top).collect();
+    let at_top: Vec<usize> = (0..h.t_traj).filter(|&k| q[k] == top).collect();
+    assert!(
+        ns == 0 || s0 > at_top[at_top.len() - 1],
+        "{what}: search before the rest"
+    );
     assert!(at_top.len() > rest, "{what}: {at_top:?}");
     assert!(
         at_top.windows(2).all(|w| w[1] == w[0] + 1),
@@ -443,10 +458,12 @@ fn the_line_gets_its_points_and_its_ramp() {
     let req = request(&a, "hard", &trial);
     let h = &task.spec.horizon;
     let (rest, n_line, ramp) = (6, 20, 5);
+    // The line's own timing, without the entry search's points in it.
     let cfg = PlanConfig {
         rest_steps: rest,
         line_points: n_line,
         line_ramp_steps: ramp,
+        search_sigmas: 0.0,
         ..base.clone()
     };
     let p = plan(&a, &world, &req, &cfg, tree).unwrap();
