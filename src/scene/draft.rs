@@ -7,7 +7,8 @@
 //! measures the insertion depth along it and the fit's clearance across it
 //! ([`crate::cad::fit_clearance`]), puts the fixed part on the table in front of the arm, picks
 //! a grasp with the palm over the part's outer end, pushing along the insertion (the top grasp
-//! for a part that goes in from above), that the arm can reach at the goal and at both starts,
+//! for a part that goes in from above), that the arm can reach at the goal and at both starts
+//! and that keeps clear of the table wherever the fixed part's estimate may put the goal,
 //! and writes an `easy` start (pulled straight back along the axis from the goal) and a `hard`
 //! start (on the table beside the fixed part, standing on its leading end, turned).
 
@@ -163,6 +164,48 @@ fn fmt_pose(p: &PoseSpec) -> String {
         f(p.rpy[1]),
         f(p.rpy[2])
     )
+}
+
+/// Whether the arm clears the table at the goal wherever the default `[noise]` lets the
+/// planner's estimate of the fixed part put it, to three standard deviations: the fixed part
+/// and the goal lowered by 3 `fixed_pos_mm` and tilted by 3 `fixed_rot_deg` about each
+/// horizontal axis through the fixed part's origin, some IK solution at each of the four with
+/// no arm body in collision (the planner plans against the estimate, so an arm that only just
+/// clears the table at the true goal hits it in some trials; the lowered parts' own contacts,
+/// a part on a thin floor, do not count).
+fn arm_clears_table_lowered(
+    mut world: crate::scene::CollisionWorld,
+    goal: &Isometry3<f64>,
+    grasp: &Isometry3<f64>,
+    rng: &mut crate::seed::Rng,
+) -> bool {
+    let noise = crate::task::NoiseSpec::default();
+    let fixed = *world.fixed_pose();
+    let o = fixed.translation.vector;
+    let down = Translation3::new(0.0, 0.0, -3.0 * noise.fixed_pos_mm * 1e-3);
+    let tilt = 3.0 * noise.fixed_rot_deg.to_radians();
+    let mut s = world.scratch();
+    [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()]
+        .iter()
+        .all(|h| {
+            let turn = Isometry3::from_parts(down, UnitQuaternion::identity())
+                * Isometry3::translation(o.x, o.y, o.z)
+                * Isometry3::rotation(h * tilt)
+                * Isometry3::translation(-o.x, -o.y, -o.z);
+            world.set_fixed_pose(&(turn * fixed));
+            let target = turn * goal * grasp.inverse();
+            world
+                .robot()
+                .ik_all(&target, &IkOptions::default(), rng, None)
+                .is_ok_and(|sols| {
+                    sols.iter().any(|sol| {
+                        world
+                            .colliding_pairs(&sol.q, &mut s)
+                            .iter()
+                            .all(|(a, b)| !a.starts_with("arm body") && !b.starts_with("arm body"))
+                    })
+                })
+        })
 }
 
 /// The palm pointing along `-axis` (the insertion direction, part frame) at `tool_point`,
@@ -387,8 +430,10 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
 
     // Grasp: the palm over the part's outer end, pointing along the insertion, 6 mm inside the
     // end; the centre first, then outwards; then (for a part that does not go in from above)
-    // the top grasp, palm down. The first the arm reaches without collision at the goal and
-    // both starts wins (or, when none does, the first it reaches).
+    // the top grasp, palm down; then the first again turned about the axis. The first the arm
+    // reaches without collision at the goal and both starts, and still clears the table with
+    // the goal where the estimate may put it, wins; else the first without collision (with a
+    // warning); else the first it reaches.
     let (e1, e2) = cad::normal_basis(&pull.axis, &Vector3::x());
     let (e1, e2) = (e1.into_inner(), e2.into_inner());
     // (tool point, grasp, how it holds the part, its palm direction), all in the part frame.
@@ -412,10 +457,32 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
                 .map(|p| (p, axis_grasp(&z, &x, &p), "palm down over the part", -z)),
         );
     }
+    // The hand over the outer end turned about the axis (a quarter, half and three quarters
+    // of a turn): the same hold with the wrist on another side, away from the table.
+    for (k, how) in [
+        (1.0, "palm over the outer end, turned a quarter turn"),
+        (2.0, "palm over the outer end, turned half a turn"),
+        (
+            3.0,
+            "palm over the outer end, turned three quarters of a turn",
+        ),
+    ] {
+        let turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(axis),
+            k * std::f64::consts::FRAC_PI_2,
+        );
+        let e = turn * e1;
+        candidates.extend(
+            grasp_points(&grasped, &axis, &e, &axis.cross(&e))
+                .into_iter()
+                .map(|p| (p, axis_grasp(&axis, &e, &p), how, -axis)),
+        );
+    }
     let robot = std::sync::Arc::new(robot);
     let tree = SeedTree::new(0);
     let opts = IkOptions::default();
     let mut chosen = None;
+    let mut free_at_goal = None;
     let mut reachable = None;
     for (i, (p, grasp, how, palm)) in candidates.iter().enumerate() {
         let hard = hard_for(palm);
@@ -453,18 +520,34 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
                 .ik_all(&(pose * grasp.inverse()), &opts, &mut rng, None)
                 .is_ok_and(|sols| sols.iter().any(|s| world.is_free(&s.q, &mut scratch)))
         });
-        if free {
+        if !free {
+            continue;
+        }
+        if free_at_goal.is_none() {
+            free_at_goal = Some((*p, *grasp, *how, hard));
+        }
+        let mut rng = tree.rng(Purpose::Ik, &[i as u64, 3, 1]);
+        if arm_clears_table_lowered(world, &goal_world, grasp, &mut rng) {
             chosen = Some((*p, *grasp, *how, hard));
             break;
         }
     }
-    let Some((tool, grasp, how, hard)) = chosen.or(reachable) else {
+    let Some((tool, grasp, how, hard)) = chosen.or(free_at_goal).or(reachable) else {
         return Err(DraftError::NoGrasp {
             grasped: input.grasped.display().to_string(),
             fixed_xy: input.fixed_xy,
             tried: candidates.len(),
         });
     };
+    if chosen.is_none() && free_at_goal.is_some() {
+        notes.push(
+            "warning: at the goal the arm clears the table by less than the error of the fixed \
+             part's estimate (3 standard deviations of [noise] fixed_pos_mm and fixed_rot_deg), \
+             so some trials will plan to a goal in collision; stand the fixed part on a fixture \
+             (fixed.pose) or write a grasp that keeps the arm higher"
+                .to_string(),
+        );
+    }
     notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
     // The centre of the part's leading face (its extent across the axis, at its lowest point
     // along it) and two points 20 mm out across the axis, half-way along it.
