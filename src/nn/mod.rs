@@ -132,8 +132,9 @@ pub struct NetConfig {
     /// Hidden layer widths of the attention MLP (directions and pd -> logits). Default
     /// [64, 64]; empty = linear logits. Unused by `mlp`.
     pub attention_hidden: Vec<usize>,
-    /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [128, 128];
-    /// empty = a linear policy.
+    /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [256, 256],
+    /// the width the attention network generalised best with (docs/decisions.md); empty = a
+    /// linear policy.
     pub action_hidden: Vec<usize>,
     /// Nonlinearity of the hidden layers: `relu` (default) or `tanh`.
     pub activation: Activation,
@@ -145,7 +146,7 @@ impl Default for NetConfig {
             kind: NetKind::Attention,
             k: 5,
             attention_hidden: vec![64, 64],
-            action_hidden: vec![128, 128],
+            action_hidden: vec![256, 256],
             activation: Activation::Relu,
         }
     }

@@ -38,9 +38,9 @@ pub struct BcConfig {
     pub epsilon: f64,
     /// Samples per minibatch. Default 64.
     pub batch_size: usize,
-    /// Upper bound on passes over the training split. Default 200.
+    /// Upper bound on passes over the training split. Default 400.
     pub max_epochs: usize,
-    /// Stop after this many epochs without a new best validation loss. Default 20.
+    /// Stop after this many epochs without a new best validation loss. Default 40.
     pub patience: usize,
     /// Fraction of whole rollouts held out for validation (rounded; at least one rollout
     /// when > 0 and there are two or more). 0 = no validation: early stopping then watches
@@ -87,8 +87,8 @@ impl Default for BcConfig {
             beta2: 0.999,
             epsilon: 1e-7,
             batch_size: 64,
-            max_epochs: 200,
-            patience: 20,
+            max_epochs: 400,
+            patience: 40,
             val_fraction: 0.2,
             std_floor: 1e-3,
             loss: BcLoss::Mse,

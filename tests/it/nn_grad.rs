@@ -387,8 +387,8 @@ fn initial_weights_are_seeded() {
         }
     }
     assert_eq!(a.parameter_count(), {
-        // attention 108-64-64-11, action 41-128-128-7
-        108 * 64 + 64 + 64 * 64 + 64 + 64 * 11 + 11 + 41 * 128 + 128 + 128 * 128 + 128 + 128 * 7 + 7
+        // attention 108-64-64-11, action 41-256-256-7
+        108 * 64 + 64 + 64 * 64 + 64 + 64 * 11 + 11 + 41 * 256 + 256 + 256 * 256 + 256 + 256 * 7 + 7
     });
     let bad = NetConfig {
         action_hidden: vec![0],
