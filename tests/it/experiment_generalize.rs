@@ -517,7 +517,7 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     let cancel = AtomicBool::new(false);
     let run = |polish: usize| {
         let cfg = DataConfig {
-            rollouts: 4,
+            rollouts: 8,
             noise_scale: 1.0,
             polish_iterations: polish,
         };
@@ -531,12 +531,12 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     assert!(plain.success, "the peg teacher succeeds: {plain:?}");
     assert!(polished.success, "{polished:?}");
     // Never fewer by construction; on this placement 10 iterations find a controller that
-    // succeeds more (measured: 1 of 4 noisy rollouts before, 2 after), so the polishing ran.
+    // succeeds more (measured: 1 of 8 noisy rollouts before, 4 after), so the polishing ran.
     assert!(
         polished.rollouts.successes > plain.rollouts.successes,
         "{polished:?} against {plain:?}"
     );
-    assert_eq!(polished.rollouts.total, 4);
+    assert_eq!(polished.rollouts.total, 8);
     assert_eq!(polished_data.rollouts.len(), plain_data.rollouts.len());
     let bad = DataConfig {
         polish_iterations: 101,
