@@ -5,7 +5,8 @@
 //! mesh frames. The draft finds from the collision geometry the direction in which the grasped
 //! part comes out of the fixed one ([`crate::cad::find_pull_out`]: whichever way it goes in),
 //! measures the insertion depth along it and the fit's clearance across it
-//! ([`crate::cad::fit_clearance`]), puts the fixed part on the table in front of the arm, picks
+//! ([`crate::cad::fit_clearance`]), puts the fixed part on the table in front of the arm (on a
+//! fixture where the arm would otherwise come too close to the table at the goal), picks
 //! a grasp with the palm over the part's outer end, pushing along the insertion (the top grasp
 //! for a part that goes in from above), that the arm can reach at the goal and at both starts
 //! and that keeps clear of the table wherever the fixed part's estimate may put the goal,
@@ -208,6 +209,95 @@ fn arm_clears_table_lowered(
         })
 }
 
+/// A grasp candidate: the tool point, the grasp, how it holds the part and its palm direction,
+/// all in the part frame.
+type GraspCandidate<'a> = (Point3<f64>, Isometry3<f64>, &'a str, Vector3<f64>);
+
+/// A grasp the draft may write: the tool point, the grasp, how it holds the part, and the hard
+/// start that fits it.
+type GraspChoice<'a> = (Point3<f64>, Isometry3<f64>, &'a str, Isometry3<f64>);
+
+/// The fixture's height steps (m): 20 mm. A part whose goal leaves the arm too close to the
+/// table is raised by these.
+const FIXTURE_STEP_M: f64 = 0.02;
+
+/// The most fixture steps tried: up to 200 mm above the table.
+const FIXTURE_STEPS: usize = 10;
+
+/// The candidates' outcome with the fixed part at one place, each the first in candidate order:
+/// `chosen` reaches the goal and both starts without collision and clears the table with the
+/// goal where the estimate may put it; `free_at_goal` only the first two; `reachable` only
+/// reaches them.
+struct GraspSearch<'a> {
+    chosen: Option<GraspChoice<'a>>,
+    free_at_goal: Option<GraspChoice<'a>>,
+    reachable: Option<GraspChoice<'a>>,
+}
+
+/// Tries the grasp candidates in order with the fixed part at `fixed_pose` (the goal and the
+/// easy start with it); stops at the first that is `chosen`.
+fn choose_grasp<'a>(
+    robot: &std::sync::Arc<RobotModel>,
+    (grasped_geom, fixed_geom): (&crate::cad::PartGeometry, &crate::cad::PartGeometry),
+    candidates: &[GraspCandidate<'a>],
+    hard_for: &dyn Fn(&Vector3<f64>) -> Isometry3<f64>,
+    (fixed_pose, goal_world, easy): (Isometry3<f64>, Isometry3<f64>, Isometry3<f64>),
+) -> GraspSearch<'a> {
+    let tree = SeedTree::new(0);
+    let opts = IkOptions::default();
+    let mut out = GraspSearch {
+        chosen: None,
+        free_at_goal: None,
+        reachable: None,
+    };
+    for (i, (p, grasp, how, palm)) in candidates.iter().enumerate() {
+        let hard = hard_for(palm);
+        let poses = [goal_world, easy, hard];
+        let ok = poses.iter().enumerate().all(|(k, pose)| {
+            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64]);
+            robot
+                .config_for_part_pose(pose, grasp, &opts, &mut rng, None)
+                .is_ok()
+        });
+        if !ok {
+            continue;
+        }
+        let choice = (*p, *grasp, *how, hard);
+        out.reachable.get_or_insert(choice);
+        // As `fitbench show` checks: some IK solution at each pose is free of collisions.
+        let Ok(world) = crate::scene::CollisionWorld::new(
+            robot.clone(),
+            grasped_geom,
+            "grasped",
+            grasp,
+            fixed_geom,
+            "fixed",
+            &fixed_pose,
+            &crate::task::TableSpec::default(),
+            &crate::scene::WorldConfig::default(),
+        ) else {
+            continue;
+        };
+        let mut scratch = world.scratch();
+        let free = poses.iter().enumerate().all(|(k, pose)| {
+            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64, 1]);
+            robot
+                .ik_all(&(pose * grasp.inverse()), &opts, &mut rng, None)
+                .is_ok_and(|sols| sols.iter().any(|s| world.is_free(&s.q, &mut scratch)))
+        });
+        if !free {
+            continue;
+        }
+        out.free_at_goal.get_or_insert(choice);
+        let mut rng = tree.rng(Purpose::Ik, &[i as u64, 3, 1]);
+        if arm_clears_table_lowered(world, &goal_world, grasp, &mut rng) {
+            out.chosen = Some(choice);
+            break;
+        }
+    }
+    out
+}
+
 /// The palm pointing along `-axis` (the insertion direction, part frame) at `tool_point`,
 /// fingers closing along `e1` (normal to `axis`): tip x = -axis, y = e1, z = -(axis x e1). For
 /// `axis` = +z and `e1` = +x, the top grasp: palm down, fingers closing along the part's x.
@@ -395,14 +485,20 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         ),
     }
 
-    // The fixed part stands on the table (z = 0) with its footprint centred at fixed_xy.
+    // The fixed part stands with its footprint centred at fixed_xy, on the table (z = 0) or,
+    // where the arm would otherwise come too close to the table at the goal, on a fixture.
     let fc = Vector3::new((flo.x + fhi.x) / 2.0, (flo.y + fhi.y) / 2.0, flo.z);
-    let fixed_pose =
-        Isometry3::translation(input.fixed_xy[0] - fc.x, input.fixed_xy[1] - fc.y, -fc.z);
-    let goal_world = fixed_pose * goal_rel;
     let lift = depth + 0.02;
-    let axis_world = fixed_pose.rotation * axis;
-    let easy = Translation3::from(axis_world * lift) * goal_world;
+    let placed = |height: f64| {
+        let fixed_pose = Isometry3::translation(
+            input.fixed_xy[0] - fc.x,
+            input.fixed_xy[1] - fc.y,
+            height - fc.z,
+        );
+        let goal_world = fixed_pose * goal_rel;
+        let easy = Translation3::from(fixed_pose.rotation * axis * lift) * goal_world;
+        (fixed_pose, goal_world, easy)
+    };
     let from_z = 1.0 - axis.z.clamp(-1.0, 1.0);
     // Hard: on the table 15 cm towards the robot and 20 cm to the left, turned 1.2 rad about z,
     // lying so that the grasp's palm points down (a part held over its outer end stands on its
@@ -436,8 +532,6 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     // warning); else the first it reaches.
     let (e1, e2) = cad::normal_basis(&pull.axis, &Vector3::x());
     let (e1, e2) = (e1.into_inner(), e2.into_inner());
-    // (tool point, grasp, how it holds the part, its palm direction), all in the part frame.
-    type GraspCandidate<'a> = (Point3<f64>, Isometry3<f64>, &'a str, Vector3<f64>);
     let mut candidates: Vec<GraspCandidate> = grasp_points(&grasped, &axis, &e1, &e2)
         .into_iter()
         .map(|p| {
@@ -479,59 +573,33 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         );
     }
     let robot = std::sync::Arc::new(robot);
-    let tree = SeedTree::new(0);
-    let opts = IkOptions::default();
-    let mut chosen = None;
-    let mut free_at_goal = None;
-    let mut reachable = None;
-    for (i, (p, grasp, how, palm)) in candidates.iter().enumerate() {
-        let hard = hard_for(palm);
-        let poses = [goal_world, easy, hard];
-        let ok = poses.iter().enumerate().all(|(k, pose)| {
-            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64]);
-            robot
-                .config_for_part_pose(pose, grasp, &opts, &mut rng, None)
-                .is_ok()
-        });
-        if !ok {
-            continue;
-        }
-        if reachable.is_none() {
-            reachable = Some((*p, *grasp, *how, hard));
-        }
-        // As `fitbench show` checks: some IK solution at each pose is free of collisions.
-        let Ok(world) = crate::scene::CollisionWorld::new(
-            robot.clone(),
-            &grasped_geom,
-            "grasped",
-            grasp,
-            &fixed_geom,
-            "fixed",
-            &fixed_pose,
-            &crate::task::TableSpec::default(),
-            &crate::scene::WorldConfig::default(),
-        ) else {
-            continue;
-        };
-        let mut scratch = world.scratch();
-        let free = poses.iter().enumerate().all(|(k, pose)| {
-            let mut rng = tree.rng(Purpose::Ik, &[i as u64, k as u64, 1]);
-            robot
-                .ik_all(&(pose * grasp.inverse()), &opts, &mut rng, None)
-                .is_ok_and(|sols| sols.iter().any(|s| world.is_free(&s.q, &mut scratch)))
-        });
-        if !free {
-            continue;
-        }
-        if free_at_goal.is_none() {
-            free_at_goal = Some((*p, *grasp, *how, hard));
-        }
-        let mut rng = tree.rng(Purpose::Ik, &[i as u64, 3, 1]);
-        if arm_clears_table_lowered(world, &goal_world, grasp, &mut rng) {
-            chosen = Some((*p, *grasp, *how, hard));
+    let geoms = (&grasped_geom, &fixed_geom);
+    // The lowest fixture (none first, then FIXTURE_STEP_M steps) at which a grasp clears the
+    // table with the goal where the estimate may put it; else the part on the table.
+    let mut height = 0.0;
+    let mut search = choose_grasp(&robot, geoms, &candidates, &hard_for, placed(0.0));
+    for k in 1..=FIXTURE_STEPS {
+        if search.chosen.is_some() {
             break;
         }
+        let h = k as f64 * FIXTURE_STEP_M;
+        let s = choose_grasp(&robot, geoms, &candidates, &hard_for, placed(h));
+        if s.chosen.is_some() {
+            (height, search) = (h, s);
+        }
     }
+    let (fixed_pose, _, easy) = placed(height);
+    if height > 0.0 {
+        notes.push(format!(
+            "fixed part: on a fixture {:.0} mm high, the lowest at which the arm clears the table at the goal wherever the estimate may put it (edit fixed.pose to change it)",
+            height * 1e3
+        ));
+    }
+    let GraspSearch {
+        chosen,
+        free_at_goal,
+        reachable,
+    } = search;
     let Some((tool, grasp, how, hard)) = chosen.or(free_at_goal).or(reachable) else {
         return Err(DraftError::NoGrasp {
             grasped: input.grasped.display().to_string(),
@@ -616,7 +684,7 @@ name = "fixed"
 mesh = "{fixed_rel}"
 unit = "{unit}"
 collision = "{fk}"
-# On the table (z = 0) with its footprint centred at x = {fx} m, y = {fy} m.
+# {placement} with its footprint centred at x = {fx} m, y = {fy} m.
 pose = {fixed_pose}
 
 [grasped]
@@ -658,6 +726,14 @@ pose = {hard}
         unit = input.unit.name(),
         fk = fk.name(),
         gk = gk.name(),
+        placement = if height > 0.0 {
+            format!(
+                "On a fixture {:.0} mm above the table (so the arm clears the table at the goal),",
+                height * 1e3
+            )
+        } else {
+            "On the table (z = 0)".to_string()
+        },
         fx = input.fixed_xy[0],
         fy = input.fixed_xy[1],
         fixed_pose = p(&fixed_pose),

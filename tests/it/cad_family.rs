@@ -225,13 +225,34 @@ fn sideways_member_drafts_its_true_axis_and_a_free_goal() {
             d.normalize().dot(&true_axis) > 0.9999 && d.norm() > 0.03,
             "{d:?}"
         );
+        // The part that goes in sideways, its hole 40 mm above the table, stands on a
+        // fixture so that the arm holding it at the goal clears the table wherever the
+        // estimate may put it; the one that drops in from above stands on the table.
+        let (fixed, grasped) = load(&family_member(name).unwrap());
+        let fixed_pose = t.spec.fixed.pose.to_isometry();
+        let lowest = fixed
+            .mesh
+            .vertices
+            .iter()
+            .map(|p| (fixed_pose * p).z)
+            .fold(f64::INFINITY, f64::min);
+        let sideways = name.ends_with("-side");
+        let on_fixture = String::from_utf8_lossy(&out.stdout).contains("on a fixture");
+        assert_eq!(on_fixture, sideways, "{name}");
+        if sideways {
+            assert!(
+                lowest > 0.019 && lowest < 0.201,
+                "{name}: lowest at {lowest} m"
+            );
+        } else {
+            assert!(lowest.abs() < 1e-9, "{name}: lowest at {lowest} m");
+        }
         let v = show(&dir.join("task.toml"));
         all_free(&v);
         let m = v["clearance_measured_mm"].as_f64().unwrap();
         assert!((m - 0.5).abs() <= 0.02, "{name}: show measured {m}");
         // The straight pull-out from the goal along the drafted axis is free of the fixed
         // part, and a few degrees off it is blocked: the axis is the fit's.
-        let (fixed, grasped) = load(&family_member(name).unwrap());
         let pair = PartPair::from_geometry(&grasped, &fixed, 1e-6).unwrap();
         let slide = |a: Vector3<f64>| {
             fitbench::cad::slide(
