@@ -327,3 +327,32 @@ fn bad_family_parameters_exit_2_naming_the_field() {
         assert!(text.contains(&m.name()), "{}", m.name());
     }
 }
+
+/// The sideways member trains from both starts: `fitbench train` with the default mp-ilqg
+/// inserts it within the iteration limit from the easy and the hard start, on development
+/// seed 10 (a fixed trial: this pins the behaviour, it does not measure a rate).
+#[test]
+fn sideways_member_trains_from_both_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let name = "square-chamfer-c0.5-d30-side";
+    let dir = tmp.path().join(name);
+    assert!(new_task(&dir, &["--family", name]).status.success());
+    let task = dir.join("task.toml");
+    for start in ["easy", "hard"] {
+        let out = fitbench()
+            .args([
+                "--quiet",
+                "--sessions",
+                tmp.path().join("s").to_str().unwrap(),
+            ])
+            .args(["train", task.to_str().unwrap(), "--start", start])
+            .args(["--seed", "10", "--repeats", "0", "--json"])
+            .output()
+            .unwrap();
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["success"], true, "{start}: {v}");
+        let depth = v["depth_mm"].as_f64().unwrap();
+        assert!(depth > 28.0, "{start}: depth {depth} mm of 30");
+        assert!(out.status.success(), "{start}");
+    }
+}
