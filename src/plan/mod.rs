@@ -120,11 +120,8 @@ pub struct PlanConfig {
     /// by arc length, as equal chords would (or as `line_points` and `line_ramp_steps`
     /// say). A tracker then starts the descent settled on the
     /// line instead of swinging off it at the turn (6 points, 0.3 s, is about the settling
-    /// time of the PD warm start, see `approach`). The built-in gear sets 6: measured with
-    /// `fitbench experiment fixed-starts --methods mp-ilqg,mp-pd --trials 5` (seed 0), 6 on
-    /// every task gave mp-ilqg 29/30 with every median at 10 rollouts or less, 0 gave 28/30
-    /// with a median of 40 on the gear's hard start, 10 gave 25/30; but on the peg 6 was
-    /// slower for some trials (seed 1 hard: median 30 against 5), so it is not the default.
+    /// time of the PD warm start, see `approach`; why it is not the default:
+    /// docs/decisions.md).
     pub rest_steps: usize,
     /// With `rest_steps` > 0: reference points given to the line after the rest (0, the
     /// default: its share of the arc length, as equal chords would give it). The line is the
@@ -132,16 +129,10 @@ pub struct PlanConfig {
     /// space, so by arc length it gets few points and a descent speed that depends on the
     /// start (u_shape: 20 points for 102 mm, 0.1 m/s, from the hard start; 0.17 m/s from some
     /// placements); a fixed count gives every start the same descent, and leaves the other
-    /// points to the free motion, which then goes faster. The built-in u_shape sets 40 (a
-    /// 0.05 m/s descent) with `goal_seed = "mid"` and `t_traj = 100`: over seeds 0-2 of
-    /// `experiment generalize --noise task` the attention network went from 17/30 to 18/30
-    /// training and from 12/60 to 19/60 test placements (README.md).
+    /// points to the free motion, which then goes faster.
     pub line_points: usize,
     /// With `rest_steps` > 0: the line's speed ramps up from rest over its first this many
     /// points (a smoothstep of the speed) instead of starting at full speed (0, the default).
-    /// On u_shape with 30 line points, a ramp of 6 or 8 still left the iLQG teachers 5-15 mm
-    /// off the line (they arrive at the rest from the faster free motion), so the built-in
-    /// tasks do not set it.
     pub line_ramp_steps: usize,
     /// Which configuration the goal's IK starts from, and so which of the arm's goal
     /// configurations (a 7-DoF arm has a one-parameter family of them, its self-motion) the

@@ -317,7 +317,7 @@ pub const PARAMS: &[ParamInfo] = &[
             max: 10.0,
             default: 0.5,
         },
-        doc: "KL step of the trajectory optimisation per time step (times T); default 0.5, not the reference's 0.2: with 0.2 parts jammed at the rim stayed jammed for many iterations (26-27/30 fixed-start trials against 30/30)",
+        doc: "KL step of the trajectory optimisation per time step (times T); default 0.5, not the reference's 0.2: a part jammed at the rim needs a larger change of the mean trajectory per iteration than 0.2 allows (docs/decisions.md)",
     },
     ParamInfo {
         name: "alpha",
