@@ -1,8 +1,9 @@
 //! Simulation settings: the task's optional `[sim]` table.
 //!
 //! Every default below was chosen from measurements of rapier3d-f64 0.36 at sub-millimetre
-//! clearance (`shared/notes/rapier-contact.md`); the reasons are given field by field, and the
-//! tests in `tests/it/sim_*.rs` re-check the facts they rest on.
+//! clearance (`shared/notes/rapier-contact.md`); the reasons are given field by field, the
+//! measurements in docs/decisions.md, and the tests in `tests/it/sim_*.rs` re-check the facts
+//! they rest on.
 
 use serde::{Deserialize, Serialize};
 
@@ -63,25 +64,14 @@ pub struct SimConfig {
     #[serde(default = "d_length_unit")]
     pub length_unit: f64,
     /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
-    /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm). A peg resting on one
-    /// side of its 64-gon hole (0.25 mm radial clearance) has wall facets at every gap from 0
-    /// to 0.5 mm, each a manifold of its own (adjacent facets are 5.6 degrees apart, more than
-    /// the 5.1 degrees under which rapier merges manifolds), and the solver pays a multibody
-    /// Jacobian and an M^-1 solve per point and direction. Measured on the peg bench
-    /// (`fitbench bench sim --task peg`): 0.1 mm gave 61.5 contact points per step, 0.05 mm
-    /// 35, 0.03 mm 23.5, 0.01 mm 9.6, with the same depth (29.97 mm), final distance (0.22 to
-    /// 0.23 mm) and peak penetration; every fact of `tests/it/sim_*.rs` holds at 0.01 mm. The
-    /// contacts a slow insertion needs are those that can close within one step (7.5 mm/s
-    /// moves 0.0075 mm per 1 ms step); faster approaches are covered by
-    /// `soft_ccd_prediction`. (At 0.01 mm one `train gear --start hard` trial failed; Table I
-    /// is measured with this default.)
+    /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm): the contacts a slow
+    /// insertion needs are those that can close within one 1 ms step, and each wall facet in
+    /// range of a bore costs the solver a manifold of its own (docs/decisions.md).
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
-    /// `contact_recycle_distance`. Default true, with a 0.01 mm distance: measured 1.46x faster
-    /// on the peg bench with every physical fact of the tests unchanged. At rapier's own
-    /// distance (0.5 mm at length unit 0.01) stale points let the peg sink 0.09 mm into the
-    /// walls (tests/it/sim_settings.rs), and in the prototype it stopped at the rim.
+    /// `contact_recycle_distance`. Default true: faster, with every physical fact of the
+    /// tests unchanged at the 0.01 mm distance (docs/decisions.md).
     #[serde(default = "d_true")]
     pub contact_recycling: bool,
     /// Largest relative motion (m) under which a contact pair keeps its contact points when
@@ -110,11 +100,7 @@ pub struct SimConfig {
     /// the arm's joint-space mass matrix and its factorisation (a quarter of a peg step in
     /// contact). Default 1, with 2 Gauss-Seidel sweeps inside it (`pgs_iterations`): every
     /// physical fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction
-    /// jam) holds with it, and the peg bench ran about 1.3x faster than with 2 iterations of 1
-    /// sweep (the previous default; the prototype's 4 cost 40% more still). An earlier build
-    /// measured 1 iteration of 1 sweep letting a noisy u_shape rollout penetrate 3.4 mm where 2
-    /// iterations stayed near 0.7 mm; the second sweep is there for the contact convergence that
-    /// the second iteration gave (that rollout was not re-measured).
+    /// jam) holds with it, at less cost than more iterations (docs/decisions.md).
     #[serde(default = "d_iterations")]
     pub solver_iterations: usize,
     /// Projected Gauss-Seidel sweeps inside each solver iteration (rapier's
@@ -156,9 +142,8 @@ pub struct SimConfig {
     /// The hand (the tip body's own collision geometry, not the grasped part) collides with
     /// the fixed part and the table. Default false: the default arm lumps its gripper into one
     /// palm box reaching to the palm frame, while the built-in grasps hold the parts 10-40 mm
-    /// beyond it between the fingers; with the box colliding, the palm was measured to hit the
-    /// fixed U at 10 mm of 45 mm depth and the gear's shaft at 22 mm of 67 mm, which a real
-    /// gripper's fingers would clear.
+    /// beyond it between the fingers, which a real gripper's fingers would clear; the box
+    /// would hit the fixed U and the gear's shaft part way in.
     #[serde(default)]
     pub hand_contacts: bool,
     /// Convex pieces recognised as regular lofts (stacks of regular n-gons around one axis:
@@ -169,15 +154,10 @@ pub struct SimConfig {
     pub loft_shapes: bool,
     /// Number of frames, turned about the insertion axis by multiples of 90°/`piece_frames`,
     /// among which each convex piece of a part takes the one where its bounding box is
-    /// smallest; each frame's pieces form one collider (see `frame_groups` in cell.rs). The
-    /// geometry is unchanged, but parry's box test (in the collider's frame) then skips the
-    /// wedges of a bore that cannot touch: with 16 frames the narrow phase of the peg bench fell
-    /// from 24% to 15% of a step (about 1.2x overall with the 0.01 mm prediction distance).
-    /// Default 1 (one collider per part), because rapier clusters only the manifolds of one
-    /// collider: the chamfer facets of adjacent wedges (normals 4° apart) are merged into one
-    /// manifold with one normal in a single collider, and split over 4, 8 or 16 colliders
-    /// (at the 0.01 mm prediction distance) the arm-held peg at 0.5 mm misalignment then slid
-    /// in at mu 0.8 where the friction test (tests/it/sim_friction.rs) expects a jam.
+    /// smallest; each frame's pieces form one collider (see `frame_groups` in cell.rs), so
+    /// parry's box test skips the wedges of a bore that cannot touch. Default 1 (one collider
+    /// per part): rapier clusters only the manifolds of one collider, and with the chamfer's
+    /// facets split over several the friction test's jam no longer happens (docs/decisions.md).
     #[serde(default = "d_piece_frames")]
     pub piece_frames: usize,
     /// rapier's soft CCD on every arm body (m): a pair's contacts are searched up to
