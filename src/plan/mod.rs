@@ -911,7 +911,7 @@ pub fn plan(
     // 7. Time parametrisation and reference.
     let vel: Vec<f64> = robot.joints.iter().map(|j| j.velocity).collect();
     let trajectory = Trajectory::new(&offset_path, &vel, cfg.accel_limit);
-    let reference = make_reference(
+    let (reference, search_start) = make_reference(
         robot,
         &offset_path,
         ins_off,
@@ -941,10 +941,9 @@ pub fn plan(
         trajectory,
         rrt_iterations: stats.iterations,
         shortcuts,
-        entry_search: search.map(|e| EntrySearch {
-            start: reference.q.iter().position(|q| *q == e.q[0]).unwrap_or(0),
-            ..e.summary
-        }),
+        entry_search: search
+            .zip(search_start)
+            .map(|(e, start)| EntrySearch { start, ..e.summary }),
         reference,
     })
 }
@@ -1145,6 +1144,9 @@ fn rest_at_line_points(
     Ok(out)
 }
 
+/// The reference along `path` (`T_traj` points, the entry search's `search` points inserted
+/// at their place on it, then `T_final` on the taught goal), and the index of the search's
+/// first point when there is one.
 #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 fn make_reference(
     robot: &RobotModel,
@@ -1157,14 +1159,14 @@ fn make_reference(
     rest_steps: usize,
     line: (usize, usize),
     search: Option<(usize, &[Vec<f64>])>,
-) -> Result<Reference, PlanError> {
+) -> Result<(Reference, Option<usize>), PlanError> {
     let mut q = if rest_steps == 0 {
         path::equal_arclength_points(path, req.t_traj.max(2))
     } else {
         rest_at_line_points(path, insertion_index, req.t_traj.max(2), rest_steps, line)?
     };
     // The entry search goes in before the first point at or past its place on the path.
-    if let Some((at, qs)) = search {
+    let search_start = search.map(|(at, qs)| {
         let cum = path::cumulative(path);
         let s_e = cum[at.min(cum.len() - 1)];
         let mut buf = vec![0.0; q_taught.len()];
@@ -1174,7 +1176,8 @@ fn make_reference(
         let tail = q.split_off(k);
         q.extend(qs.iter().cloned());
         q.extend(tail);
-    }
+        k
+    });
     let n = q.len();
     for _ in 0..req.t_final {
         q.push(q_taught.to_vec());
@@ -1218,7 +1221,7 @@ fn make_reference(
             break;
         }
     }
-    Ok(Reference {
+    let reference = Reference {
         dt,
         t_traj: n,
         t_final: req.t_final,
@@ -1226,7 +1229,8 @@ fn make_reference(
         qd,
         ee,
         insertion_start,
-    })
+    };
+    Ok((reference, search_start))
 }
 
 /// Arc length (rad) of the point of `path` nearest to `q` (projection onto every segment);

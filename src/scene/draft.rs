@@ -576,18 +576,17 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     let geoms = (&grasped_geom, &fixed_geom);
     // The lowest fixture (none first, then FIXTURE_STEP_M steps) at which a grasp clears the
     // table with the goal where the estimate may put it; else the part on the table.
-    let mut height = 0.0;
-    let mut search = choose_grasp(&robot, geoms, &candidates, &hard_for, placed(0.0));
-    for k in 1..=FIXTURE_STEPS {
-        if search.chosen.is_some() {
-            break;
-        }
-        let h = k as f64 * FIXTURE_STEP_M;
-        let s = choose_grasp(&robot, geoms, &candidates, &hard_for, placed(h));
-        if s.chosen.is_some() {
-            (height, search) = (h, s);
-        }
-    }
+    let at = |h: f64| choose_grasp(&robot, geoms, &candidates, &hard_for, placed(h));
+    let on_table = at(0.0);
+    let (height, search) = if on_table.chosen.is_some() {
+        (0.0, on_table)
+    } else {
+        (1..=FIXTURE_STEPS)
+            .map(|k| k as f64 * FIXTURE_STEP_M)
+            .map(|h| (h, at(h)))
+            .find(|(_, s)| s.chosen.is_some())
+            .unwrap_or((0.0, on_table))
+    };
     let (fixed_pose, _, easy) = placed(height);
     if height > 0.0 {
         notes.push(format!(
@@ -608,13 +607,13 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         });
     };
     if chosen.is_none() && free_at_goal.is_some() {
-        notes.push(
+        notes.push(format!(
             "warning: at the goal the arm clears the table by less than the error of the fixed \
              part's estimate (3 standard deviations of [noise] fixed_pos_mm and fixed_rot_deg), \
-             so some trials will plan to a goal in collision; stand the fixed part on a fixture \
-             (fixed.pose) or write a grasp that keeps the arm higher"
-                .to_string(),
-        );
+             so some trials will plan to a goal in collision, and no fixture up to {:.0} mm high \
+             helped; move the fixed part (fixed.pose) or write a grasp that keeps the arm higher",
+            FIXTURE_STEPS as f64 * FIXTURE_STEP_M * 1e3
+        ));
     }
     notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
     // The centre of the part's leading face (its extent across the axis, at its lowest point
