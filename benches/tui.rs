@@ -160,6 +160,7 @@ fn main() {
         success_mm: 2.0,
         live: false,
         repeats: Some((18, 20)),
+        polish: None,
     };
     let params = Params::default();
     let editor = ParamEditor {

@@ -35,7 +35,8 @@ pub struct Cli {
 pub enum ExperimentKind {
     /// Tables I and II: TRIALS independent trainings (each with its own estimation and
     /// exploration noise) of each method from each start of each task; successes out of
-    /// trials, and the median rollouts to the first success.
+    /// trials, and the median rollouts to the first success. Each successful trial is then
+    /// polished as `train` polishes, and its kept controller executed again (--repeats).
     FixedStarts {
         /// Tasks, comma-separated: built-in names (peg, gear, u_shape) or paths of task.toml
         /// files, such as those `new-task` drafts.
@@ -104,9 +105,8 @@ pub enum ExperimentKind {
         /// a goal that is never evaluated), `free` (random goals in free space above the
         /// fixed part, no insertion) or `task` (the task's goal from random starts: more
         /// insertions at the goal that is evaluated, training placements in all but name).
-        /// Measured on u_shape, seeds 0-2, attention network: training placements 30/30
-        /// moved, 25/30 free; test placements 17, 18 and 14 of 20 moved (49/60), 8, 4 and 2
-        /// of 20 free (14/60), both without DAgger rounds (README.md).
+        /// `moved` teaches the network insertions without teaching it the evaluated goal
+        /// (docs/results.md compares them).
         #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
             fitbench::workbench::PretrainGoals::NAMES
         ))]
@@ -114,10 +114,9 @@ pub enum ExperimentKind {
         /// DAgger rounds after cloning (default 2; 0 = the paper's single supervised step):
         /// the network drives from every training and auxiliary placement and that
         /// placement's iLQG teacher relabels the states it visits near the teacher's own
-        /// trajectory, then the network is fine-tuned on all of it. Measured on u_shape,
-        /// attention network, seeds 0-2 (README.md): training placements 30/30 and test
-        /// placements 19, 20 and 20 of 20 (59/60), against 30/30 and 17, 18 and 14 of 20
-        /// (49/60) with `--dagger 0`.
+        /// trajectory, then the network is fine-tuned on all of it: it learns to recover
+        /// from the states its own errors lead to, which cloning alone never shows it
+        /// (docs/results.md measures both).
         #[arg(long)]
         dagger: Option<u64>,
         /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
@@ -270,8 +269,11 @@ pub enum Command {
     },
     /// Train a controller for one task from one start: plan against a noisy estimate of the
     /// fixed part, then iLQG policy search until the noise-free rollout puts the part within
-    /// the task's success distance of its true goal (or the iteration limit). Recorded as a
-    /// session; exit 1 when it did not succeed.
+    /// the task's success distance of its true goal (or the iteration limit). Then polishing:
+    /// each controller that succeeds, that one and those of up to `[gps] polish_iterations`
+    /// (default 5) more iterations, is rehearsed 10 times on a perturbed cell (draws apart from
+    /// those it is judged on), and the one rehearsed best is kept. Recorded as a session; exit 1
+    /// when it did not succeed.
     ///
     /// Methods: mp-ilqg (the paper's: plan cost + PD warm start), ilqg (goal cost, default
     /// initialisation), mp-pd (1 kHz joint PD on the plan, no learning), mp-cost and pd-warm

@@ -34,6 +34,9 @@ pub enum Purpose {
     Misc = 8,
     /// Perturbations of a trained controller's repeated executions.
     Execution = 9,
+    /// Perturbations of the rehearsals that choose among a training's successful controllers
+    /// ([`crate::gps::Trainer::polish`]); never those the controller is judged on.
+    Rehearsal = 10,
 }
 
 /// Where the reporting seeds begin: root seed `REPORTING_BASE + k` is reporting seed k. Roots

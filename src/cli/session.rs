@@ -442,6 +442,7 @@ struct TrainIterOut {
     depth_mm: f64,
     success: bool,
     rollouts: u64,
+    samples_successes: u64,
 }
 
 #[derive(Serialize)]
@@ -458,6 +459,8 @@ struct TrainOut {
     rollouts_to_success: Option<u64>,
     repeats: u64,
     repeat_successes: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    polish: Option<fitbench::gps::Polish>,
     iterations: Vec<TrainIterOut>,
     wall_s: f64,
 }
@@ -526,6 +529,7 @@ pub fn train(
         rollouts_to_success: t.rollouts_to_success,
         repeats: t.repeats,
         repeat_successes: t.repeat_successes,
+        polish: t.polish.clone(),
         iterations: t
             .iterations
             .iter()
@@ -538,6 +542,7 @@ pub fn train(
                 depth_mm: i.depth_mm,
                 success: i.success,
                 rollouts: i.rollouts,
+                samples_successes: i.samples_successes,
             })
             .collect(),
         wall_s,
@@ -551,13 +556,13 @@ pub fn train(
         );
         if !out.iterations.is_empty() {
             println!(
-                "{:>4} {:>10} {:>8} {:>9} {:>6} {:>9} {:>8} {:>8}",
-                "it", "cost", "kl", "eta", "mult", "final mm", "depth", "rollouts"
+                "{:>4} {:>10} {:>8} {:>9} {:>6} {:>9} {:>8} {:>8} {:>7}",
+                "it", "cost", "kl", "eta", "mult", "final mm", "depth", "rollouts", "samples"
             );
         }
         for (k, i) in out.iterations.iter().enumerate() {
             println!(
-                "{k:>4} {:>10.3} {:>8.2} {:>9.4} {:>6.2} {:>9.2} {:>8.2} {:>8}{}",
+                "{k:>4} {:>10.3} {:>8.2} {:>9.4} {:>6.2} {:>9.2} {:>8.2} {:>8} {:>7}{}",
                 i.cost,
                 i.kl,
                 i.eta,
@@ -565,7 +570,18 @@ pub fn train(
                 i.final_distance_mm,
                 i.depth_mm,
                 i.rollouts,
+                format!("{} in", i.samples_successes),
                 if i.success { "  success" } else { "" }
+            );
+        }
+        if let Some(p) = &out.polish {
+            println!(
+                "polished: {} iterations after the first success; kept the controller after \
+                 iteration {} ({} of its {} rehearsals on a perturbed cell in)",
+                p.iterations,
+                p.kept_iterations.saturating_sub(1),
+                p.rehearsal_successes,
+                p.rehearsals
             );
         }
         println!(
@@ -628,6 +644,7 @@ struct CellOut<'a> {
     successes: u64,
     trials: u64,
     median_rollouts: Option<f64>,
+    median_polished_rollouts: Option<f64>,
     repeats: u64,
     repeat_successes: u64,
     trial_results: &'a [fitbench::experiment::TrialResult],
@@ -694,6 +711,7 @@ pub fn fixed_starts(
                     successes: c.successes,
                     trials: c.trials,
                     median_rollouts: c.median_rollouts,
+                    median_polished_rollouts: c.median_polished_rollouts,
                     repeats: c.repeats,
                     repeat_successes: c.repeat_successes,
                     trial_results: &c.results,

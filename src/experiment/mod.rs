@@ -188,7 +188,8 @@ pub struct TrialResult {
     pub final_distance_mm: f64,
     /// Its insertion depth (mm).
     pub depth_mm: f64,
-    /// Training rollouts used (to the first success, or all of them).
+    /// Training rollouts used (to the first success and the polishing after it, or all of
+    /// them).
     pub rollouts: u64,
     /// Rollouts when the noise-free rollout first succeeded (0 for a method that succeeds
     /// without learning), or `None`.
@@ -208,6 +209,10 @@ pub struct TrialResult {
     /// Those that succeeded.
     #[serde(default)]
     pub repeat_successes: u64,
+    /// The iterations after the first success and the controller kept
+    /// ([`crate::gps::Trainer::polish`]); `None` without a success or with polishing off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polish: Option<crate::gps::Polish>,
 }
 
 /// The trial's geometry and plan: trial `k`'s estimation noise, planned against the estimate
@@ -337,6 +342,7 @@ fn unplanned_trial(
         stopped: Some(format!("no plan: {e}")),
         repeats: 0,
         repeat_successes: 0,
+        polish: None,
     }
 }
 
@@ -432,6 +438,7 @@ pub fn run_trial(
                 stopped: None,
                 repeats: rep.repeats,
                 repeat_successes: rep.successes,
+                polish: None,
             })
         }
         Some(m) => {
@@ -455,6 +462,16 @@ pub fn run_trial(
             if first.is_none() && cancel.load(Ordering::Relaxed) {
                 return Err(ExperimentError::Cancelled);
             }
+            let polish = trainer
+                .polish(
+                    ctx.gps.polish_iterations,
+                    &mut |t, k| crate::gps::rehearse(&setup, t.controller(), k),
+                    &mut |_| !cancel.load(Ordering::Relaxed),
+                )
+                .map_err(err)?;
+            if cancel.load(Ordering::Relaxed) {
+                return Err(ExperimentError::Cancelled);
+            }
             let e = match trainer.last_eval.clone() {
                 Some(e) => e,
                 None => trainer.evaluate().map_err(err)?,
@@ -468,13 +485,15 @@ pub fn run_trial(
                 success: e.success,
                 final_distance_mm: e.final_distance_mm,
                 depth_mm: e.depth_mm,
-                rollouts: trainer.rollouts(),
+                rollouts: first.unwrap_or(trainer.rollouts())
+                    + polish.as_ref().map_or(0, |p| p.rollouts),
                 rollouts_to_success: first,
                 iterations: trainer.iterations.clone(),
                 estimate_error_mm,
                 stopped,
                 repeats: rep.repeats,
                 repeat_successes: rep.successes,
+                polish,
             })
         }
     }
@@ -523,6 +542,10 @@ pub struct FixedStartsCell {
     pub trials: u64,
     /// Median rollouts to the first success over the successful trials (`None` without any).
     pub median_rollouts: Option<f64>,
+    /// Median rollouts over the successful trials counting polishing too (its iterations and
+    /// rehearsals; `None` without any polished trial).
+    #[serde(default)]
+    pub median_polished_rollouts: Option<f64>,
     /// Executions again of the successful trials' controllers, perturbed.
     #[serde(default)]
     pub repeats: u64,
@@ -627,6 +650,11 @@ pub fn fixed_starts(
                     .iter()
                     .filter_map(|r| r.rollouts_to_success)
                     .collect();
+                let polished: Vec<u64> = results
+                    .iter()
+                    .filter(|r| r.success && r.polish.is_some())
+                    .map(|r| r.rollouts)
+                    .collect();
                 let cell = FixedStartsCell {
                     task: task.spec.name.clone(),
                     start: start.clone(),
@@ -634,6 +662,7 @@ pub fn fixed_starts(
                     successes: results.iter().filter(|r| r.success).count() as u64,
                     trials: opts.trials,
                     median_rollouts: median(&firsts),
+                    median_polished_rollouts: median(&polished),
                     repeats: results
                         .iter()
                         .filter(|r| r.success)
@@ -682,45 +711,51 @@ pub fn render_tables(report: &FixedStartsReport) -> String {
         .iter()
         .map(|(t, s)| format!(" {:>12}", format!("{t} {s}")))
         .collect();
-    let mut out = String::new();
-    out.push_str("Table I: success from fixed starts (successes / trials)\n");
-    out.push_str(&format!("{:<10}{header}\n", "method"));
-    for &m in &methods {
-        out.push_str(&format!("{:<10}", m.name()));
-        for col in &cols {
-            let v =
-                find(m, col).map_or("".to_string(), |c| format!("{}/{}", c.successes, c.trials));
-            out.push_str(&format!(" {v:>12}"));
-        }
-        out.push('\n');
-    }
-    if report.cells.iter().any(|c| c.repeats > 0) {
-        out.push_str("\nRepeatability: the successful controllers executed again on a perturbed cell (successes / executions)\n");
-        out.push_str(&format!("{:<10}{header}\n", "method"));
+    let table = |out: &mut String, title: &str, v: &dyn Fn(Method, &FixedStartsCell) -> String| {
+        out.push_str(title);
+        out.push_str(&format!("\n{:<10}{header}\n", "method"));
         for &m in &methods {
             out.push_str(&format!("{:<10}", m.name()));
             for col in &cols {
-                let v = find(m, col).map_or(String::new(), |c| {
-                    format!("{}/{}", c.repeat_successes, c.repeats)
-                });
-                out.push_str(&format!(" {v:>12}"));
+                let cell = find(m, col).map_or(String::new(), |c| v(m, c));
+                out.push_str(&format!(" {cell:>12}"));
             }
             out.push('\n');
         }
+    };
+    let mut out = String::new();
+    table(
+        &mut out,
+        "Table I: success from fixed starts (successes / trials)",
+        &|_, c| format!("{}/{}", c.successes, c.trials),
+    );
+    if report.cells.iter().any(|c| c.repeats > 0) {
+        table(
+            &mut out,
+            "\nRepeatability: the successful controllers executed again on a perturbed cell (successes / executions)",
+            &|_, c| format!("{}/{}", c.repeat_successes, c.repeats),
+        );
     }
-    out.push_str("\nTable II: median rollouts to the first success (successful trials only)\n");
-    out.push_str(&format!("{:<10}{header}\n", "method"));
-    for &m in &methods {
-        out.push_str(&format!("{:<10}", m.name()));
-        for col in &cols {
-            let v = match find(m, col) {
-                Some(_) if m == Method::MpPd => "-".to_string(),
-                Some(c) => c.median_rollouts.map_or("none".into(), |r| format!("{r}")),
-                None => String::new(),
-            };
-            out.push_str(&format!(" {v:>12}"));
-        }
-        out.push('\n');
+    let rollouts = |m: Method, r: Option<f64>| match r {
+        _ if m == Method::MpPd => "-".to_string(),
+        Some(r) => format!("{r}"),
+        None => "none".into(),
+    };
+    table(
+        &mut out,
+        "\nTable II: median rollouts to the first success (successful trials only)",
+        &|m, c| rollouts(m, c.median_rollouts),
+    );
+    if report
+        .cells
+        .iter()
+        .any(|c| c.median_polished_rollouts.is_some())
+    {
+        table(
+            &mut out,
+            "\nMedian rollouts with polishing: to the first success, the iterations after it and every rehearsal",
+            &|m, c| rollouts(m, c.median_polished_rollouts),
+        );
     }
     out
 }

@@ -18,18 +18,12 @@ pub struct GpsConfig {
     /// iLQG iterations of a training run (default 10).
     pub iterations: usize,
     /// KL step per time step; the bound of an iteration is `kl_step * step_mult * T` (default
-    /// 0.5; the reference's is 0.2). Measured with `fitbench experiment fixed-starts --methods
-    /// mp-ilqg --trials 5`: with 0.2, 26 to 27 of 30 trials succeeded and gear hard needed a
-    /// median of 45 to 55 rollouts, because a part jammed at the rim is freed only by a larger
-    /// change of the mean trajectory than 0.2 nats a step allows per iteration; with 0.5 all
-    /// 30 succeeded with median rollouts 5 to 30 in every cell.
+    /// 0.5, the reference's 0.2: a part jammed at the rim is freed only by a larger change of
+    /// the mean trajectory than 0.2 nats a step allows per iteration).
     pub kl_step: f64,
-    /// Lower bound of the step multiplier (default 0.1; the reference's is 0.01). Measured
-    /// with `fitbench experiment fixed-starts --tasks gear,u_shape --methods mp-ilqg --trials 5`
-    /// (seed 0): with 0.01, a part jammed at the rim drove the multiplier to its floor within
-    /// a few iterations (actual improvement far below the predicted one), after which the
-    /// controller hardly changed and the trial stayed jammed: 17 of 20 succeeded; with 0.1,
-    /// 19 of 20, and the same medians (gear 5 and 40, u_shape 5 and 15).
+    /// Lower bound of the step multiplier (default 0.1, the reference's 0.01: at the rim the
+    /// actual improvement falls far below the predicted one, and at 0.01 the controller then
+    /// hardly changes again).
     pub min_step_mult: f64,
     /// Upper bound of the step multiplier (default 10).
     pub max_step_mult: f64,
@@ -55,6 +49,11 @@ pub struct GpsConfig {
     pub cost: CostConfig,
     /// Initial controller.
     pub init: InitConfig,
+    /// Iterations at most after the first noise-free success, keeping the controller whose
+    /// noisy samples succeed most ([`super::Trainer::polish`]): a controller that succeeds only
+    /// on its one noise-free rollout rarely succeeds when executed again (default 5; 0 = stop
+    /// at the first success).
+    pub polish_iterations: usize,
 }
 
 impl Default for GpsConfig {
@@ -76,6 +75,7 @@ impl Default for GpsConfig {
             dynamics: DynamicsConfig::default(),
             cost: CostConfig::default(),
             init: InitConfig::default(),
+            polish_iterations: 5,
         }
     }
 }

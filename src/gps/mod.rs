@@ -27,7 +27,7 @@
 //! | EM stop test `abs(ll - prev) < 1e-5 prev` never fires when the log-likelihood is negative | relative test `abs(ll - prev) < tol abs(prev)`, and stop when ll decreases (as the reference) except right after a re-seed | otherwise every update runs all 100 iterations |
 //! | EM's initial covariance is `diff diff^T / K` (divided by the number of clusters) | divide by the cluster's point count (the sample covariance) | `1/K` is a unit slip that makes initial clusters K-dependent |
 //! | cold EM assigns every point to a uniformly random cluster | K distinct random points (stream `Purpose::Gmm`) as seeds, each point joins the nearest | random assignment starts all components at the global mean; EM then needs many iterations to break the symmetry (tested: two blobs are found) |
-//! | (speed) EM runs to its tolerance on every update | warm starts stop at a looser relative tolerance (`em_warm_tolerance` 1e-3, cold 1e-5); sparse E-step (Neal & Hinton): a point is re-evaluated only under the components holding more than 1e-10 of it, one gathered matrix product per component; every point under every component at a cold start, every 10th iteration and for a re-seeded component; a warm start keeps the kept trajectories' last responsibilities and evaluates only the new trajectories under every component; components' E- and M-steps and the per-step posterior fits run in parallel, bit-identical on any thread count | the prior is refreshed every iteration; 4-5 instead of 9 warm EM iterations on the 20-trajectory pool; `bench ilqg` iteration 340 ms to about 130 ms (2 cores, loaded machine) |
+//! | (speed) EM runs to its tolerance on every update | warm starts stop at a looser relative tolerance (`em_warm_tolerance` 1e-3, cold 1e-5); sparse E-step (Neal & Hinton): a point is re-evaluated only under the components holding more than 1e-10 of it, one gathered matrix product per component; every point under every component at a cold start, every 10th iteration and for a re-seeded component; a warm start keeps the kept trajectories' last responsibilities and evaluates only the new trajectories under every component; components' E- and M-steps and the per-step posterior fits run in parallel, bit-identical on any thread count | the prior is refreshed every iteration, and most of its EM iterations would otherwise be spent where nothing changes (`fitbench bench ilqg` measures it) |
 //! | clusters that lose all responsibility keep a degenerate covariance | a component with fewer than `min_cluster_points` responsibility is re-seeded at a random pooled point with the pooled covariance (stream `Purpose::Gmm`) | keeps every component meaningful and the fit deterministic |
 //! | the conditional dynamics use the *empirical* mean with the *posterior* covariance | posterior mean `(N m + m0 mu0)/(N + m0)` (config `posterior_mean`) | the NIW posterior is used consistently; tested to be closer with the prior |
 //! | the initial-state prior adds `Phi` undivided (`Sigma0 += Phi + ...`, with `Phi = dX * var`) | NIW posterior `(N S + m0 V + N m0/(N+m0) dd^T)/(N + m0)` with `m0 = strength`, floored by `initial_state_var`; empirical mean | the reference inflates the start covariance by a factor ~dX/N |
@@ -35,9 +35,10 @@
 //! | step-multiplier change clipped to [0.1, 5] hard-coded | configurable (`min_mult_change`, `max_mult_change`, same defaults) | tunable like the other bounds |
 //! | dynamics at the last step are zero matrices | [`LinearDynamics`] holds `T - 1` steps only | there is no transition out of the last step; a zero model would be a silent lie |
 //! | steps where a point term's ramp is 0 still add the constant `0.5 l1 log(alpha)` | such steps add nothing | a constant does not change the optimum but makes reported costs misleading |
-//! | `kl_step` 0.2 nats per step | 0.5 | measured on Table I (`fitbench experiment fixed-starts --methods mp-ilqg --trials 5`): with 0.2, 26-27/30 trials and gear hard at a median of 45-55 rollouts (a part jammed at the rim needs a larger change of the mean trajectory than 0.2 allows per iteration); with 0.5, 30/30 and medians 5-30 |
-//! | step multiplier floored at 0.01 | 0.1 (`min_step_mult`) | measured on gear and u_shape (`fitbench experiment fixed-starts --tasks gear,u_shape --methods mp-ilqg --trials 5`): a part jammed at the rim drives the multiplier to its floor, after which the controller hardly changes and stays jammed; 17/20 with 0.01, 19/20 with 0.1 |
-//! | eta found by geometric bisection in log space | secant steps, then Illinois regula falsi on ln(KL/eps) against ln eta, same bracket and tolerance ([`traj_opt`]) | median 6 to 3 backward + forward rounds per optimisation; the result is another eta within the same 10 % of the KL step |
+//! | `kl_step` 0.2 nats per step | 0.5 | a part jammed at the rim needs a larger change of the mean trajectory than 0.2 allows per iteration (`docs/decisions.md`, "The KL step") |
+//! | step multiplier floored at 0.01 | 0.1 (`min_step_mult`) | a part jammed at the rim drives the multiplier to its floor, after which the controller hardly changes and stays jammed |
+//! | eta found by geometric bisection in log space | secant steps, then Illinois regula falsi on ln(KL/eps) against ln eta, same bracket and tolerance ([`traj_opt`]) | fewer backward + forward rounds per optimisation; the result is another eta within the same 10 % of the KL step |
+//! | training stops at the first noise-free success | the successful controllers of up to `polish_iterations` more iterations are rehearsed on a perturbed cell and the best kept ([`polish`]) | one noise-free success is one execution; an operator means a controller that succeeds again |
 //!
 //! The augmented cost, the backward and forward passes, the KL formula and the
 //! step-size rule follow the reference exactly.
@@ -49,6 +50,7 @@ pub mod dynamics;
 pub mod gmm;
 pub mod ilqg;
 pub mod linalg;
+pub mod polish;
 pub mod train;
 pub mod traj_opt;
 
@@ -61,10 +63,11 @@ pub use ilqg::{
     Fitted, IlqgBenchReport, IlqgState, IterationInfo, SyntheticSystem, bench_ilqg, estimate_cost,
     step_mult_update,
 };
+pub use polish::Polish;
 pub use train::{
-    DEFAULT_REPEATS, Executed, MP_PD_OMEGA, Method, Repeat, Repeats, START_LIFT_M, TrainError,
-    TrainIteration, Trainer, TrialSetup, mp_pd_rollout, repeat_executions, trial_cell,
-    warm_start_g,
+    DEFAULT_REPEATS, Executed, MP_PD_OMEGA, Method, REHEARSALS, Repeat, Repeats, START_LIFT_M,
+    TrainError, TrainIteration, Trainer, TrialSetup, mp_pd_rollout, rehearse, repeat_executions,
+    trial_cell, warm_start_g,
 };
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 

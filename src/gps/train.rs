@@ -96,6 +96,9 @@ pub struct TrainIteration {
     pub rollouts: u64,
     /// Mean true distance of the iteration's samples at t = T (mm).
     pub samples_final_distance_mm: f64,
+    /// The iteration's samples that succeeded (their controller's, the one before the update).
+    #[serde(default)]
+    pub samples_successes: u64,
 }
 
 /// The state of one training run: the trial's cell, the cost, the current controller and the
@@ -275,6 +278,39 @@ pub fn repeat_executions(
     what: Executed<'_>,
     repeat: Repeat,
 ) -> Result<Repeats, TrainError> {
+    let stream = (crate::seed::Purpose::Execution, 0);
+    perturbed_executions(setup, what, repeat, stream)
+}
+
+/// Rehearsals per candidate controller when polishing chooses among them (10: one rehearsal
+/// in ten is a 10% step of the success rate it estimates).
+pub const REHEARSALS: u64 = 10;
+
+/// Rehearse `controller`, candidate `candidate` of a polishing: [`REHEARSALS`] executions on
+/// cells perturbed at the default magnitudes, drawn from the `Rehearsal` stream (executions
+/// `candidate * 2^16 + k`), never from the `Execution` stream the final controller is
+/// judged on.
+pub fn rehearse(
+    setup: &TrialSetup<'_>,
+    controller: &LinearGaussian,
+    candidate: u64,
+) -> Result<Repeats, TrainError> {
+    let repeat = Repeat {
+        executions: REHEARSALS,
+        scale: 1.0,
+    };
+    let stream = (crate::seed::Purpose::Rehearsal, candidate << 16);
+    perturbed_executions(setup, Executed::Controller(controller), repeat, stream)
+}
+
+/// `repeat.executions` executions of `what`, execution k perturbed as drawn at
+/// `(stream.0, trial, stream.1 + k)`.
+fn perturbed_executions(
+    setup: &TrialSetup<'_>,
+    what: Executed<'_>,
+    repeat: Repeat,
+    stream: (crate::seed::Purpose, u64),
+) -> Result<Repeats, TrainError> {
     let (m, scale) = (repeat.executions, repeat.scale);
     use crate::sim::perturb::{Perturbation, Perturbed};
     use rayon::prelude::*;
@@ -286,14 +322,13 @@ pub fn repeat_executions(
     let runs: Vec<Rollout> = (0..m)
         .into_par_iter()
         .map(|k| {
-            let p = Perturbation::draw(
+            let p = Perturbation::draw_from(
                 scale,
                 &setup.spec.noise,
                 &torque_scale,
                 (horizon, substeps),
                 setup.tree,
-                setup.trial_index,
-                k,
+                (stream.0, setup.trial_index, stream.1 + k),
             );
             let mut geometry = setup.trial.clone();
             geometry.grasp_true *= p.grasp_slip;
@@ -562,6 +597,7 @@ impl Trainer {
             rollouts: self.rollouts() + n as u64,
             samples_final_distance_mm: rs.iter().map(|r| r.final_distance_mm).sum::<f64>()
                 / n.max(1) as f64,
+            samples_successes: rs.iter().filter(|r| r.success).count() as u64,
         };
         self.last_eval = Some(eval);
         self.last_samples_distance_mm = rs.iter().map(|r| r.distance_mm.clone()).collect();

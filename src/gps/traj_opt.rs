@@ -295,9 +295,8 @@ fn check_inputs(
 /// at most a factor 10 (the reference's geometric search also moves by at most 10x); once
 /// the root is bracketed it takes Illinois regula-falsi steps, kept 1% of the bracket width
 /// inside it. Same stopping test as the reference (|KL - eps| < tol eps), same warm start
-/// (the previous iteration's eta): only the choice of the next eta differs. Measured on
-/// `fitbench bench ilqg`: the reference's bisection in ln eta took a median of 6 rounds
-/// (backward + forward pass each), this takes 3-4.
+/// (the previous iteration's eta): only the choice of the next eta differs, and it takes
+/// fewer rounds (`docs/decisions.md`).
 #[derive(Debug, Clone, Copy)]
 struct EtaSearch {
     x_min: f64,

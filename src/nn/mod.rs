@@ -175,23 +175,9 @@ pub struct NnSettings {
 /// action.
 ///
 /// The scale is DART's knob (Laskey et al. 2017: inject noise of the size of the student's
-/// own drift, so the data shows the teacher correcting the errors the student will make).
-/// The exploration covariance iLQG ends with is what it explored with, and at that size the
-/// teachers hardly ever succeed: on peg, seed 0, 1 of the 50 noisy rollouts of the 10
-/// teachers reached the fit (they stop on the rim); at 0.3 of it, 24 of 50; at 0.1, 32 of
-/// 50. Measured effect on the attention network (`fitbench experiment generalize`, seed 0):
-///
-/// | task, set-up | 1.0 (default) | 0.3 | 0.3, 10 rollouts | 0.1 |
-/// |---|---|---|---|---|
-/// | peg, no pre-training, train | 2/10 | 5/10 | 6/10 | 2/10 |
-/// | peg, pre-training 16, train | 4/10 | 3/10 | 4/10 (test 2/20) | |
-/// | u_shape seed 0, train / test | 0/10, 2/20 | 0/10, 2/20 | | |
-/// | u_shape seed 1, train / test | 3/10, 3/20 | 0/10, 3/20 | | |
-///
-/// Within the run-to-run spread once pre-training is on, so the default stays the
-/// reference's (the teacher's own samples, scale 1). At 0.1 the network fits its data far
-/// better (validation 0.010 against 0.097) and still fails: the states hardly leave the
-/// noise-free trajectory.
+/// own drift, so the data shows the teacher correcting the errors the student will make); the
+/// default is the reference's, the teacher's own samples at scale 1 (`docs/decisions.md`,
+/// "The cloning data's noise").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DataConfig {

@@ -101,16 +101,30 @@ impl Perturbation {
         scale: f64,
         noise: &NoiseSpec,
         torque_scale: &[f64],
-        (t, substeps): (usize, usize),
+        dims: (usize, usize),
         tree: &SeedTree,
         trial: u64,
         execution: u64,
+    ) -> Perturbation {
+        let at = (Purpose::Execution, trial, execution);
+        Perturbation::draw_from(scale, noise, torque_scale, dims, tree, at)
+    }
+
+    /// [`Perturbation::draw`] from stream `purpose` (`Execution` or `Rehearsal`), at
+    /// `(purpose, trial, execution)`.
+    pub fn draw_from(
+        scale: f64,
+        noise: &NoiseSpec,
+        torque_scale: &[f64],
+        (t, substeps): (usize, usize),
+        tree: &SeedTree,
+        (purpose, trial, execution): (Purpose, u64, u64),
     ) -> Perturbation {
         let du = torque_scale.len();
         if scale <= 0.0 || !scale.is_finite() {
             return Perturbation::none(t, du);
         }
-        let mut rng = tree.rng(Purpose::Execution, &[trial, execution]);
+        let mut rng = tree.rng(purpose, &[trial, execution]);
         let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
         let mut vec3 = |sd: f64| Vector3::new(normal(), normal(), normal()) * sd;
         let slip_pos = vec3(scale * GRASP_SLIP_FRACTION * noise.grasp_pos_mm * 1e-3);
@@ -119,7 +133,7 @@ impl Perturbation {
             Translation3::from(slip_pos),
             UnitQuaternion::from_scaled_axis(slip_rot),
         );
-        let mut rng = tree.rng(Purpose::Execution, &[trial, execution, 1]);
+        let mut rng = tree.rng(purpose, &[trial, execution, 1]);
         let spread = (scale * FRICTION_SPREAD).min(0.95);
         let friction_factor = 1.0 + spread * (2.0 * rng.random::<f64>() - 1.0);
         let resolution = scale * ENCODER_RESOLUTION_RAD;

@@ -134,6 +134,7 @@ pub fn replay_plots(steps: &[(String, Result<Outcome, String>)]) -> Vec<Option<R
                     false,
                 );
                 d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
+                d.polish = t.polish.clone();
                 Some(ReplayPlot::Train(d))
             }
             Outcome::Evaluated(e) => {
@@ -739,6 +740,7 @@ impl App {
         );
         if !live && let Some(Outcome::Trained(t)) = &st.latest {
             d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
+            d.polish = t.polish.clone();
         }
         d
     }

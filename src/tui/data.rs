@@ -277,6 +277,8 @@ pub struct TrainData {
     /// The final controller executed again on a perturbed cell: (successes, executions);
     /// None before `train` has finished.
     pub repeats: Option<(u64, u64)>,
+    /// What polishing after the first success kept; None without it.
+    pub polish: Option<crate::gps::Polish>,
 }
 
 impl TrainData {
@@ -299,6 +301,7 @@ impl TrainData {
             success_mm,
             live,
             repeats: None,
+            polish: None,
         }
     }
 }

@@ -830,14 +830,8 @@ fn decade_labels(lo: i32, hi: i32) -> Vec<Line<'static>> {
 /// the iterations table.
 pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     let table_h = (t.rows.len() as u16 + 3).min(area.height / 3).max(4);
-    let [summary, charts, table] = Layout::vertical([
-        Constraint::Length(1),
-        Constraint::Min(4),
-        Constraint::Length(table_h),
-    ])
-    .areas(area);
+    let narrow = area.width < 70;
     let last = t.rows.last();
-    let narrow = summary.width < 70;
     let mut spans = vec![Span::styled(
         t.method.clone(),
         Style::new().fg(ACCENT).add_modifier(Modifier::BOLD),
@@ -871,10 +865,32 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
             format!(" · executed again {ok}/{n}")
         }));
     }
+    if let Some(p) = &t.polish {
+        spans.push(Span::raw(if narrow {
+            format!(" · rehearsed {}/{}", p.rehearsal_successes, p.rehearsals)
+        } else {
+            format!(
+                " · kept iteration {}, rehearsed {}/{}",
+                p.kept_iterations, p.rehearsal_successes, p.rehearsals
+            )
+        }));
+    }
     if t.live {
         spans.push(Span::styled(" · running", Style::new().fg(START)));
     }
-    frame.render_widget(Paragraph::new(Line::from(spans)), summary);
+    // A summary longer than the width wraps onto a second line rather than losing its end.
+    let line = Line::from(spans);
+    let [summary, charts, table] = Layout::vertical([
+        Constraint::Length(if line.width() > area.width as usize {
+            2
+        } else {
+            1
+        }),
+        Constraint::Min(4),
+        Constraint::Length(table_h),
+    ])
+    .areas(area);
+    frame.render_widget(Paragraph::new(line).wrap(Wrap { trim: true }), summary);
 
     // Wide: the two cost charts stacked beside the distances; narrow: side by side above them.
     let wide_charts = charts.width >= 90;

@@ -491,6 +491,10 @@ pub struct Trained {
     /// Those that succeeded.
     #[serde(default)]
     pub repeat_successes: u64,
+    /// The iterations after the first success and the controller kept (`train`; absent when
+    /// it did not succeed or `[gps] polish_iterations` is 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polish: Option<crate::gps::Polish>,
 }
 
 /// What `eval` reports: the noise-free rollout of the current controller.
@@ -731,18 +735,30 @@ impl Outcome {
                 p.t_traj,
                 p.t_final
             ),
-            Outcome::Trained(t) => format!(
-                "{} iteration{} of {} ({} in all, {} rollouts): cost {:.4}, final distance {:.2} mm, depth {:.1} mm, {}",
-                t.iterations.len(),
-                if t.iterations.len() == 1 { "" } else { "s" },
-                t.method,
-                t.total_iterations,
-                t.rollouts,
-                t.iterations.last().map_or(f64::NAN, |i| i.cost),
-                t.final_distance_mm,
-                t.depth_mm,
-                if t.success { "SUCCESS" } else { "not yet" }
-            ),
+            Outcome::Trained(t) => {
+                let mut s = format!(
+                    "{} iteration{} of {} ({} in all, {} rollouts): cost {:.4}, final distance {:.2} mm, depth {:.1} mm, {}",
+                    t.iterations.len(),
+                    if t.iterations.len() == 1 { "" } else { "s" },
+                    t.method,
+                    t.total_iterations,
+                    t.rollouts,
+                    t.iterations.last().map_or(f64::NAN, |i| i.cost),
+                    t.final_distance_mm,
+                    t.depth_mm,
+                    if t.success { "SUCCESS" } else { "not yet" }
+                );
+                if let Some(p) = &t.polish {
+                    s += &format!(
+                        "; polished {} iterations on, kept iteration {}'s controller (rehearsed {}/{})",
+                        p.iterations, p.kept_iterations, p.rehearsal_successes, p.rehearsals
+                    );
+                }
+                if t.repeats > 0 {
+                    s += &format!("; executed again {}/{}", t.repeat_successes, t.repeats);
+                }
+                s
+            }
             Outcome::Evaluated(e) => format!(
                 "{} after {} iteration{}: final distance {:.2} mm, depth {:.1} mm, {}",
                 e.method,
@@ -1508,6 +1524,7 @@ pub fn execute(
                     curves: None,
                     repeats: rep.repeats,
                     repeat_successes: rep.successes,
+                    polish: None,
                 })
             } else {
                 let mut trainer = new_trainer(&state, &ts, &plan, method, action)?;
@@ -1543,10 +1560,16 @@ pub fn execute(
                         break;
                     }
                 }
+                let polish =
+                    polish_trained(&state, (&ts, &plan), &mut trainer, &mut rows, action, ctx)?;
                 let rep =
                     repeat_outcome(&state, &ts, &plan, Some(trainer.controller()), action, ctx)?;
                 ctx.report("train", max, max, "done");
                 let mut out = trained_outcome(&trainer, rows, first);
+                if let (Some(f), Some(p)) = (first, &polish) {
+                    out.rollouts = f + p.rollouts;
+                }
+                out.polish = polish;
                 out.repeats = rep.repeats;
                 out.repeat_successes = rep.successes;
                 state.trainer = Some(Arc::new(trainer));
@@ -1859,6 +1882,46 @@ fn new_trainer(
 
 /// The final controller of `train` (`None`: the `mp-pd` baseline) executed `repeats` times on
 /// a cell perturbed by `perturb`: trial 0 of the seed tree, as `plan` and the trainer used.
+/// What a [`crate::gps::TrialSetup`] of the workbench's one trial (trial 0 of its seed) refers
+/// to.
+struct SetupParts {
+    spec: crate::task::TaskSpec,
+    tree: SeedTree,
+    trial: crate::scene::TrialGeometry,
+    pose: nalgebra::Isometry3<f64>,
+}
+
+impl SetupParts {
+    fn of(state: &State, ts: &TaskState) -> Result<SetupParts, WorkbenchError> {
+        let spec = effective_spec(state, ts);
+        let tree = SeedTree::new(state.params.seed);
+        let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
+        let pose = start_pose(state, ts)?;
+        Ok(SetupParts {
+            spec,
+            tree,
+            trial,
+            pose,
+        })
+    }
+
+    fn setup<'a>(
+        &'a self,
+        ts: &'a TaskState,
+        plan: &'a crate::plan::Plan,
+    ) -> crate::gps::TrialSetup<'a> {
+        crate::gps::TrialSetup {
+            assets: &ts.assets,
+            spec: &self.spec,
+            trial: &self.trial,
+            start_pose: &self.pose,
+            plan,
+            tree: &self.tree,
+            trial_index: 0,
+        }
+    }
+}
+
 fn repeat_outcome(
     state: &State,
     ts: &TaskState,
@@ -1875,19 +1938,9 @@ fn repeat_outcome(
         n,
         format!("executing the final controller {n} times on a perturbed cell"),
     );
-    let spec = effective_spec(state, ts);
-    let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
-    let pose = start_pose(state, ts)?;
-    let setup = crate::gps::TrialSetup {
-        assets: &ts.assets,
-        spec: &spec,
-        trial: &trial,
-        start_pose: &pose,
-        plan,
-        tree: &tree,
-        trial_index: 0,
-    };
+    let parts = SetupParts::of(state, ts)?;
+    let spec = &parts.spec;
+    let setup = parts.setup(ts, plan);
     let repeat = crate::gps::Repeat {
         executions: n,
         scale: state.params.perturb,
@@ -1898,11 +1951,19 @@ fn repeat_outcome(
         None => {
             // The baseline's gains come from the cell's G, as mp_pd_eval's do.
             let sim_cfg =
-                crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
-            let cell =
-                crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
-                    .map_err(|e| stage_err(action, e))?;
-            g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
+                crate::sim::SimConfig::from_task(spec).map_err(|e| stage_err(action, e))?;
+            let cell = crate::gps::trial_cell(
+                &ts.assets,
+                spec,
+                &parts.trial,
+                &parts.pose,
+                plan,
+                &sim_cfg,
+                &parts.tree,
+                0,
+            )
+            .map_err(|e| stage_err(action, e))?;
+            g = crate::gps::warm_start_g(&ts.assets, spec, &cell);
             crate::gps::Executed::Pd(&g)
         }
     };
@@ -1937,7 +1998,63 @@ fn trained_outcome(
         curves: (!trainer.iterations.is_empty()).then(|| TrainCurves::of(trainer)),
         repeats: 0,
         repeat_successes: 0,
+        polish: None,
     }
+}
+
+/// [`crate::gps::Trainer::polish`] with the task's `[gps] polish_iterations`, rehearsing on
+/// trial 0's cell, with progress and cancellation; every iteration it runs is added to `rows`.
+fn polish_trained(
+    state: &State,
+    (ts, plan): (&TaskState, &crate::plan::Plan),
+    trainer: &mut crate::gps::Trainer,
+    rows: &mut Vec<crate::gps::TrainIteration>,
+    action: &Action,
+    ctx: &mut JobCtx<'_>,
+) -> Result<Option<crate::gps::Polish>, WorkbenchError> {
+    let parts = SetupParts::of(state, ts)?;
+    let max = gps_config(&state.params, &parts.spec)
+        .map_err(|e| input_err(action, e))?
+        .polish_iterations;
+    let setup = parts.setup(ts, plan);
+    if max > 0 && trainer.last_eval.as_ref().is_some_and(|e| e.success) {
+        ctx.report(
+            "polish",
+            0,
+            max as u64,
+            format!(
+                "rehearsing the successful controller {} times on a perturbed cell",
+                crate::gps::REHEARSALS
+            ),
+        );
+    }
+    let mut k = 0;
+    let cancel = ctx.cancel;
+    let polish = trainer
+        .polish(
+            max,
+            &mut |t, candidate| crate::gps::rehearse(&setup, t.controller(), candidate),
+            &mut |t| {
+                k += 1;
+                if let Some(r) = t.iterations.last() {
+                    rows.push(r.clone());
+                    ctx.report(
+                        "polish",
+                        k,
+                        max as u64,
+                        format!(
+                            "after the first success: iteration {k} of at most {max}, {:.2} mm{}",
+                            r.final_distance_mm,
+                            if r.success { ", rehearsing it" } else { "" }
+                        ),
+                    );
+                }
+                !cancel.load(Ordering::Relaxed)
+            },
+        )
+        .map_err(|e| stage_err(action, e))?;
+    ctx.check_cancel()?;
+    Ok(polish)
 }
 
 fn evaluated(method: &str, iterations: u64, e: &crate::sim::Rollout) -> Evaluated {

@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 
 use assert_cmd::Command;
 use fitbench::experiment::{Method, TrialContext, run_trial};
-use fitbench::gps::GpsConfig;
+use fitbench::gps::{GpsConfig, REHEARSALS};
 use fitbench::plan::PlanConfig;
 use fitbench::scene::load_assets;
 use fitbench::seed::SeedTree;
@@ -53,9 +53,19 @@ fn mp_ilqg_inserts_the_peg_from_the_easy_start_and_counts_samples_only() {
     );
     assert!(r.success, "final distance {} mm", r.final_distance_mm);
     assert!(r.depth_mm > 29.0, "depth {} mm of 30", r.depth_mm);
-    // Five samples per iteration; the evaluations are not counted.
-    assert_eq!(r.rollouts, 5 * r.iterations.len() as u64);
-    assert_eq!(r.rollouts_to_success, Some(r.rollouts));
+    // Five samples per iteration, the evaluations not counted; polishing's iterations and
+    // rehearsals counted on top of the first success's.
+    let first = r.rollouts_to_success.expect("a success");
+    assert_eq!(first % 5, 0);
+    let p = r.polish.as_ref().expect("a successful trial is polished");
+    assert_eq!(r.rollouts, first + p.rollouts);
+    let rehearsals = p.rollouts - 5 * p.iterations;
+    assert!(
+        rehearsals >= REHEARSALS && rehearsals.is_multiple_of(REHEARSALS),
+        "{p:?}"
+    );
+    assert_eq!(r.iterations.len() as u64, p.kept_iterations);
+    assert_eq!(r.iterations.last().unwrap().rollouts, 5 * p.kept_iterations);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The training loop on the simulated cell: it runs, counts rollouts, and is deterministic.
 
-use fitbench::gps::{GpsConfig, Method, Trainer};
+use fitbench::gps::{GpsConfig, Method, REHEARSALS, Trainer, TrialSetup, rehearse};
 use fitbench::scene::{TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
@@ -56,4 +56,77 @@ fn iterations_count_rollouts_and_repeat_bit_for_bit() {
     let ca = a.controller();
     let cb = b.controller();
     assert_eq!(ca, cb);
+}
+
+/// Polishing after the first success keeps a controller whose noise-free rollout succeeds,
+/// with the training state that produced it: of the successful controllers it rehearsed, the
+/// one rehearsed best; every rollout it drew, rehearsals too, is counted.
+#[test]
+fn polishing_keeps_the_successful_controller_rehearsed_best() {
+    let task = LoadedTask::load("peg").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let spec = &task.spec;
+    let tree = SeedTree::new(1);
+    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
+    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
+    let pose = spec.starts["easy"].pose.to_isometry();
+    let mut t = Trainer::new(
+        &assets,
+        spec,
+        &trial,
+        &pose,
+        &p,
+        Method::MpIlqg,
+        GpsConfig::default(),
+        tree,
+        0,
+    )
+    .unwrap();
+    let setup = TrialSetup {
+        assets: &assets,
+        spec,
+        trial: &trial,
+        start_pose: &pose,
+        plan: &p,
+        tree: &tree,
+        trial_index: 0,
+    };
+    let first = fitbench::experiment::train_until_success(&mut t, 20, &mut |_| true)
+        .unwrap()
+        .0
+        .expect("the peg's easy start succeeds within 20 iterations");
+    let start = t.iterations.len();
+    // Each candidate rehearsed: its iterations and its successes, in order.
+    let mut scores = Vec::new();
+    let mut rehearse = |tr: &Trainer, k: u64| {
+        let r = rehearse(&setup, tr.controller(), k)?;
+        scores.push((tr.iterations.len(), r.successes));
+        Ok(r)
+    };
+    let polish = t
+        .polish(5, &mut rehearse, &mut |_| true)
+        .unwrap()
+        .expect("a successful controller is polished");
+    assert!(t.last_eval.as_ref().unwrap().success);
+    assert_eq!(t.iterations.len() as u64, polish.kept_iterations);
+    assert_eq!(polish.rehearsals, REHEARSALS);
+    assert!(polish.iterations <= 5);
+    assert_eq!(scores[0].0, start);
+    let best = scores.iter().map(|s| s.1).max().unwrap();
+    assert_eq!(polish.rehearsal_successes, best);
+    let kept = scores.iter().find(|s| s.1 == best).unwrap();
+    assert_eq!(kept.0 as u64, polish.kept_iterations);
+    if best < REHEARSALS {
+        assert_eq!(
+            polish.iterations, 5,
+            "stops early only at a perfect rehearsal"
+        );
+    }
+    assert_eq!(
+        polish.rollouts,
+        5 * polish.iterations + REHEARSALS * scores.len() as u64
+    );
+    assert_eq!(t.rollouts(), first + 5 * (kept.0 - start) as u64);
+    let mut none = |_: &Trainer, _: u64| -> Result<_, fitbench::gps::TrainError> { unreachable!() };
+    assert!(t.polish(0, &mut none, &mut |_| true).unwrap().is_none());
 }

@@ -223,6 +223,13 @@ fn train_data() -> TrainData {
         success_mm: 2.0,
         live: false,
         repeats: Some((17, 20)),
+        polish: Some(fitbench::gps::Polish {
+            iterations: 2,
+            rollouts: 30,
+            kept_iterations: 9,
+            rehearsal_successes: 9,
+            rehearsals: 10,
+        }),
     }
 }
 

@@ -58,6 +58,12 @@ fn execution_perturbations_are_bounded_and_repeat_from_their_seed() {
     let a = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, 1);
     let b = Perturbation::draw(1.0, &noise, &effort, (10, 50), &tree, 0, 2);
     assert_ne!(a, b, "each execution draws its own perturbations");
+    // The rehearsals that choose a controller draw from another stream than the executions
+    // it is judged on.
+    let at = (fitbench::seed::Purpose::Rehearsal, 0, 1);
+    let r = Perturbation::draw_from(1.0, &noise, &effort, (10, 50), &tree, at);
+    assert_ne!(a.torque, r.torque);
+    assert_ne!(a.friction_factor, r.friction_factor);
 }
 
 /// The torque scale shares the largest effort limit out by inertia: the heaviest joint gets
