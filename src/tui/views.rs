@@ -631,6 +631,15 @@ fn axis_labels(lo: f64, hi: f64, fmt: impl Fn(f64) -> String) -> Vec<Line<'stati
     ]
 }
 
+/// Labels of an axis of whole numbers (iterations): both ends, and the middle when it lies
+/// between two of them.
+fn count_labels(lo: f64, hi: f64) -> Vec<Line<'static>> {
+    if hi - lo < 2.0 {
+        return vec![Line::raw(format!("{lo:.0}")), Line::raw(format!("{hi:.0}"))];
+    }
+    axis_labels(lo, hi, |x| format!("{x:.0}"))
+}
+
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v
         .filter(|x| x.is_finite())
@@ -934,7 +943,7 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
             Axis::default()
                 .title("iter")
                 .bounds([1.0, n])
-                .labels(axis_labels(1.0, n, |x| format!("{x:.0}"))),
+                .labels(count_labels(1.0, n)),
         )
         .y_axis(
             Axis::default()
