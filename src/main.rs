@@ -269,11 +269,11 @@ pub enum Command {
     },
     /// Train a controller for one task from one start: plan against a noisy estimate of the
     /// fixed part, then iLQG policy search until the noise-free rollout puts the part within
-    /// the task's success distance of its true goal (or the iteration limit). Then polishing:
-    /// each controller that succeeds, that one and those of up to `[gps] polish_iterations`
-    /// (default 5) more iterations, is rehearsed 10 times on a perturbed cell (draws apart from
-    /// those it is judged on), and the one rehearsed best is kept. Recorded as a session; exit 1
-    /// when it did not succeed.
+    /// the task's success distance of its true goal (or the iteration limit). Then it polishes:
+    /// the first successful controller, and each that succeeds in up to `[gps]
+    /// polish_iterations` (default 5) more iterations, is rehearsed 10 times on a perturbed cell
+    /// (draws apart from those it is then judged on), and the one rehearsed best is kept.
+    /// Recorded as a session; exit 1 when it did not succeed.
     ///
     /// Methods: mp-ilqg (the paper's: plan cost + PD warm start), ilqg (goal cost, default
     /// initialisation), mp-pd (1 kHz joint PD on the plan, no learning), mp-cost and pd-warm
