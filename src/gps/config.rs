@@ -49,10 +49,10 @@ pub struct GpsConfig {
     pub cost: CostConfig,
     /// Initial controller.
     pub init: InitConfig,
-    /// Iterations at most after the first noise-free success, keeping the controller whose
-    /// noisy samples succeed most ([`super::Trainer::polish`]): a controller that succeeds only
-    /// on its one noise-free rollout rarely succeeds when executed again (default 5; 0 = stop
-    /// at the first success).
+    /// Iterations at most after the first noise-free success, each successful controller
+    /// rehearsed on a perturbed cell and the one rehearsed best kept
+    /// ([`super::Trainer::polish`]): a controller that has succeeded once often fails when
+    /// executed again (default 5; 0 = stop at the first success).
     pub polish_iterations: usize,
 }
 

@@ -750,7 +750,7 @@ impl Outcome {
                 );
                 if let Some(p) = &t.polish {
                     s += &format!(
-                        "; polished {} iterations on, kept iteration {}'s controller (rehearsed {}/{})",
+                        "; polished {} iterations on, kept the controller after {} iterations (rehearsed {}/{})",
                         p.iterations, p.kept_iterations, p.rehearsal_successes, p.rehearsals
                     );
                 }
@@ -1880,8 +1880,6 @@ fn new_trainer(
     .map_err(|e| stage_err(action, e))
 }
 
-/// The final controller of `train` (`None`: the `mp-pd` baseline) executed `repeats` times on
-/// a cell perturbed by `perturb`: trial 0 of the seed tree, as `plan` and the trainer used.
 /// What a [`crate::gps::TrialSetup`] of the workbench's one trial (trial 0 of its seed) refers
 /// to.
 struct SetupParts {
@@ -1922,6 +1920,8 @@ impl SetupParts {
     }
 }
 
+/// The final controller of `train` (`None`: the `mp-pd` baseline) executed `repeats` times on
+/// a cell perturbed by `perturb`: trial 0 of the seed tree, as `plan` and the trainer used.
 fn repeat_outcome(
     state: &State,
     ts: &TaskState,
