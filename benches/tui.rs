@@ -78,7 +78,7 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     for i in 0..300 {
         std::thread::sleep(std::time::Duration::from_millis(5));
         if !app.busy() {
-            app.submit(Action::Ilqg { n: 1 });
+            app.submit(Action::ilqg(1));
         }
         let t0 = Instant::now();
         let running = app.busy();

@@ -505,7 +505,7 @@ pub fn train(
         },
     ];
     actions.extend(repeat_params(repeats, perturb));
-    actions.extend([Action::Plan, Action::Train { method, iterations }]);
+    actions.extend([Action::Plan, Action::train(method, iterations)]);
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, &format!("train {task}"), actions)?;
     let wall_s = t0.elapsed().as_secs_f64();

@@ -602,12 +602,9 @@ fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             ui.mode = Mode::EditParam;
         }
         KeyCode::Char('r') => {
-            return vec![UiCommand::Apply(Action::Train {
-                method: None,
-                iterations: None,
-            })];
+            return vec![UiCommand::Apply(Action::train(None, None))];
         }
-        KeyCode::Char('n') => return vec![UiCommand::Apply(Action::Ilqg { n: 1 })],
+        KeyCode::Char('n') => return vec![UiCommand::Apply(Action::ilqg(1))],
         KeyCode::Char('e') => return vec![UiCommand::Apply(Action::Eval)],
         _ => {}
     }

@@ -244,7 +244,7 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
         },
         "ilqg" => match args.as_slice() {
             [n] => match n.parse::<u64>() {
-                Ok(v) if (1..=1000).contains(&v) => Action::Ilqg { n: v },
+                Ok(v) if (1..=1000).contains(&v) => Action::ilqg(v),
                 _ => {
                     return Err(err(
                         line,
@@ -285,7 +285,7 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                     ));
                 }
             }
-            Action::Train { method, iterations }
+            Action::train(method, iterations)
         }
         "eval" => match args.as_slice() {
             [] => Action::Eval,

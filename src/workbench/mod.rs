@@ -315,6 +315,10 @@ pub enum Action {
     Ilqg {
         /// Iterations to run.
         n: u64,
+        /// Where the operator cancelled it (the job's stop point, counted from 0), so that a
+        /// replay keeps exactly the iterations it finished; absent for a job that ran to its end.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cancelled_at: Option<u64>,
     },
     /// `train [METHOD] [N]`: train from scratch on the current plan (planning first when
     /// there is none) until the noise-free rollout succeeds or N iterations ran; `mp-pd` runs
@@ -326,6 +330,9 @@ pub enum Action {
         /// Iterations at most (default: the `max_iterations` parameter).
         #[serde(default)]
         iterations: Option<u64>,
+        /// Where the operator cancelled it, as for `ilqg`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cancelled_at: Option<u64>,
     },
     /// `eval`: the noise-free rollout of the current controller (the method's first
     /// controller when nothing was trained yet).
@@ -365,8 +372,15 @@ impl std::fmt::Display for Action {
             Action::SaveArtifact { name: None } => f.write_str("save"),
             Action::SaveArtifact { name: Some(n) } => write!(f, "save {n}"),
             Action::Plan => f.write_str("plan"),
-            Action::Ilqg { n } => write!(f, "ilqg {n}"),
-            Action::Train { method, iterations } => {
+            Action::Ilqg { n, cancelled_at } => {
+                write!(f, "ilqg {n}")?;
+                cancelled_note(f, *cancelled_at)
+            }
+            Action::Train {
+                method,
+                iterations,
+                cancelled_at,
+            } => {
                 f.write_str("train")?;
                 if let Some(m) = method {
                     write!(f, " {m}")?;
@@ -374,7 +388,7 @@ impl std::fmt::Display for Action {
                 if let Some(n) = iterations {
                     write!(f, " {n}")?;
                 }
-                Ok(())
+                cancelled_note(f, *cancelled_at)
             }
             Action::Eval => f.write_str("eval"),
             Action::FixedStarts {
@@ -398,6 +412,53 @@ impl std::fmt::Display for Action {
                 policy,
             } => write!(f, "generalize train={train} test={test} policy={policy}"),
             Action::Help => f.write_str("help"),
+        }
+    }
+}
+
+/// ` (cancelled)` after an action the operator cancelled (not part of the command language:
+/// such an action comes only from a session's log).
+fn cancelled_note(f: &mut std::fmt::Formatter<'_>, at: Option<u64>) -> std::fmt::Result {
+    match at {
+        Some(_) => f.write_str(" (cancelled)"),
+        None => Ok(()),
+    }
+}
+
+impl Action {
+    /// `ilqg N`.
+    pub fn ilqg(n: u64) -> Action {
+        Action::Ilqg {
+            n,
+            cancelled_at: None,
+        }
+    }
+
+    /// `train [METHOD] [N]`.
+    pub fn train(method: Option<params::Method>, iterations: Option<u64>) -> Action {
+        Action::Train {
+            method,
+            iterations,
+            cancelled_at: None,
+        }
+    }
+
+    /// This action as cancelled at the job's stop point `at` (`ilqg` and `train`, the actions
+    /// that keep what they finished; any other is returned as it is).
+    fn cancelled_at(self, at: u64) -> Action {
+        match self {
+            Action::Ilqg { n, .. } => Action::Ilqg {
+                n,
+                cancelled_at: Some(at),
+            },
+            Action::Train {
+                method, iterations, ..
+            } => Action::Train {
+                method,
+                iterations,
+                cancelled_at: Some(at),
+            },
+            other => other,
         }
     }
 }
@@ -495,6 +556,10 @@ pub struct Trained {
     /// it did not succeed or `[gps] polish_iterations` is 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub polish: Option<crate::gps::Polish>,
+    /// True when the operator cancelled the job: the iterations it finished are kept (and can
+    /// be continued with `ilqg N`), what it had not reached (polishing, executions again) is not.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cancelled: bool,
 }
 
 /// What `eval` reports: the noise-free rollout of the current controller.
@@ -737,7 +802,8 @@ impl Outcome {
             ),
             Outcome::Trained(t) => {
                 let mut s = format!(
-                    "{} iteration{} of {} ({} in all, {} rollouts): cost {:.4}, final distance {:.2} mm, depth {:.1} mm, {}",
+                    "{}{} iteration{} of {} ({} in all, {} rollouts): cost {:.4}, final distance {:.2} mm, depth {:.1} mm, {}",
+                    if t.cancelled { "cancelled after " } else { "" },
                     t.iterations.len(),
                     if t.iterations.len() == 1 { "" } else { "s" },
                     t.method,
@@ -756,6 +822,9 @@ impl Outcome {
                 }
                 if t.repeats > 0 {
                     s += &format!("; executed again {}/{}", t.repeat_successes, t.repeats);
+                }
+                if t.cancelled {
+                    s += "; kept (`ilqg N` continues it)";
                 }
                 s
             }
@@ -905,6 +974,12 @@ pub struct JobCtx<'a> {
     progress: &'a mut dyn FnMut(&Progress),
     cancel: &'a AtomicBool,
     action: String,
+    /// The stop point a recorded cancellation names (replay stops there too).
+    stop_at: Option<u64>,
+    /// Stop points passed so far.
+    points: u64,
+    /// The stop point where the job stopped, once it has.
+    stopped_at: Option<u64>,
 }
 
 impl<'a> JobCtx<'a> {
@@ -920,6 +995,9 @@ impl<'a> JobCtx<'a> {
             progress,
             cancel,
             action,
+            stop_at: None,
+            points: 0,
+            stopped_at: None,
         }
     }
 
@@ -945,6 +1023,21 @@ impl<'a> JobCtx<'a> {
             train: Some(Box::new(TrainSnapshot::of(t))),
         };
         (self.progress)(&p);
+    }
+
+    /// A stop point between two units of work a job keeps when cancelled (iterations, the
+    /// executions again): true once the job is to stop here, because cancellation was asked for
+    /// or the action was recorded as cancelled at this point. The points are counted, so a
+    /// replay of the same action stops at the same one.
+    fn stop_here(&mut self) -> bool {
+        let here = self.points;
+        self.points += 1;
+        if self.stopped_at.is_none()
+            && (self.stop_at == Some(here) || self.cancel.load(Ordering::Relaxed))
+        {
+            self.stopped_at = Some(here);
+        }
+        self.stopped_at.is_some()
     }
 
     /// `Err(Cancelled)` once cancellation was asked for; stages call it between units of work.
@@ -1017,6 +1110,8 @@ pub struct Done {
     state: State,
     outcome: Outcome,
     artifacts: Vec<Artifact>,
+    /// The stop point where the operator cancelled it, keeping what it finished.
+    stopped_at: Option<u64>,
 }
 
 /// A job that has finished (successfully or not), waiting to be committed with
@@ -1029,7 +1124,24 @@ pub struct FinishedJob {
 }
 
 impl FinishedJob {
-    /// The action the job ran.
+    /// A finished job; an action cancelled after it finished some of its work becomes the
+    /// action cancelled there, which is what the session records and a replay runs.
+    fn of(action: Action, generation: u64, result: Result<Done, WorkbenchError>) -> FinishedJob {
+        let action = match &result {
+            Ok(Done {
+                stopped_at: Some(at),
+                ..
+            }) => action.cancelled_at(*at),
+            _ => action,
+        };
+        FinishedJob {
+            action,
+            generation,
+            result,
+        }
+    }
+
+    /// The action the job ran (as cancelled, when it was).
     pub fn action(&self) -> &Action {
         &self.action
     }
@@ -1200,17 +1312,9 @@ impl Workbench {
         on_progress: &mut dyn FnMut(&Progress),
     ) -> Result<Outcome, WorkbenchError> {
         let cancel = AtomicBool::new(false);
-        let mut ctx = JobCtx {
-            progress: on_progress,
-            cancel: &cancel,
-            action: action.to_string(),
-        };
+        let mut ctx = JobCtx::new(on_progress, &cancel, action.to_string());
         let result = execute(self.state.clone(), &action, &mut ctx);
-        self.commit(FinishedJob {
-            action,
-            generation: self.generation,
-            result,
-        })
+        self.commit(FinishedJob::of(action, self.generation, result))
     }
 
     /// Run `action` as a job on a worker thread, against a snapshot of the current state.
@@ -1229,17 +1333,11 @@ impl Workbench {
                 let mut send = move |p: &Progress| {
                     let _ = progress_tx.send(JobEvent::Progress(p.clone()));
                 };
-                let mut ctx = JobCtx {
-                    progress: &mut send,
-                    cancel: &token,
-                    action: job_action.to_string(),
-                };
+                let mut ctx = JobCtx::new(&mut send, &token, job_action.to_string());
                 let result = execute(state, &job_action, &mut ctx);
-                let _ = tx.send(JobEvent::Finished(Box::new(FinishedJob {
-                    action: job_action,
-                    generation,
-                    result,
-                })));
+                let _ = tx.send(JobEvent::Finished(Box::new(FinishedJob::of(
+                    job_action, generation, result,
+                ))));
             });
         match thread {
             Ok(t) => JobHandle {
@@ -1321,6 +1419,9 @@ pub fn execute(
     ctx: &mut JobCtx<'_>,
 ) -> Result<Done, WorkbenchError> {
     let mut artifacts = Vec::new();
+    if let Action::Ilqg { cancelled_at, .. } | Action::Train { cancelled_at, .. } = action {
+        ctx.stop_at = *cancelled_at;
+    }
     let outcome = match action {
         Action::LoadTask { task } => {
             ctx.report("load", 0, 3, format!("reading {task}"));
@@ -1473,7 +1574,7 @@ pub fn execute(
             state.trainer = None;
             Outcome::Planned(out)
         }
-        Action::Ilqg { n } => {
+        Action::Ilqg { n, .. } => {
             let (ts, plan) = task_and_plan(&state, action)?;
             let mut trainer = match state.trainer.take() {
                 Some(t) => Arc::try_unwrap(t).unwrap_or_else(|a| (*a).clone()),
@@ -1481,17 +1582,23 @@ pub fn execute(
             };
             let mut rows = Vec::new();
             for k in 0..*n {
-                ctx.check_cancel()?;
+                if ctx.stop_here() {
+                    break;
+                }
                 ctx.report("ilqg", k, *n, format!("iteration {} of {n}", k + 1));
                 rows.push(trainer.iterate().map_err(|e| stage_err(action, e))?);
                 ctx.report_train("ilqg", k + 1, *n, &trainer);
             }
+            nothing_finished(&rows, ctx)?;
             ctx.report("ilqg", *n, *n, "done");
-            let out = trained_outcome(&trainer, rows, None);
+            let mut out = trained_outcome(&trainer, rows, None);
+            out.cancelled = ctx.stopped_at.is_some();
             state.trainer = Some(Arc::new(trainer));
             Outcome::Trained(out)
         }
-        Action::Train { method, iterations } => {
+        Action::Train {
+            method, iterations, ..
+        } => {
             let method = method.unwrap_or(state.params.method);
             let max = iterations.unwrap_or(state.params.max_iterations);
             if state.plan.is_none() {
@@ -1512,6 +1619,7 @@ pub fn execute(
                 let e = mp_pd_eval(&state, &ts, &plan, action)?;
                 let rep = repeat_outcome(&state, &ts, &plan, None, action, ctx)?;
                 ctx.report("mp-pd", 1, 1, "done");
+                let cancelled = ctx.stopped_at.is_some();
                 Outcome::Trained(Trained {
                     method: method.name().to_string(),
                     iterations: Vec::new(),
@@ -1525,13 +1633,16 @@ pub fn execute(
                     repeats: rep.repeats,
                     repeat_successes: rep.successes,
                     polish: None,
+                    cancelled,
                 })
             } else {
                 let mut trainer = new_trainer(&state, &ts, &plan, method, action)?;
                 let mut rows = Vec::new();
                 let mut first = None;
                 for k in 0..max {
-                    ctx.check_cancel()?;
+                    if ctx.stop_here() {
+                        break;
+                    }
                     ctx.report(
                         "train",
                         k,
@@ -1560,6 +1671,7 @@ pub fn execute(
                         break;
                     }
                 }
+                nothing_finished(&rows, ctx)?;
                 let polish =
                     polish_trained(&state, (&ts, &plan), &mut trainer, &mut rows, action, ctx)?;
                 let rep =
@@ -1572,6 +1684,7 @@ pub fn execute(
                 out.polish = polish;
                 out.repeats = rep.repeats;
                 out.repeat_successes = rep.successes;
+                out.cancelled = ctx.stopped_at.is_some();
                 state.trainer = Some(Arc::new(trainer));
                 Outcome::Trained(out)
             }
@@ -1650,6 +1763,7 @@ pub fn execute(
         state,
         outcome,
         artifacts,
+        stopped_at: ctx.stopped_at,
     })
 }
 
@@ -1931,7 +2045,13 @@ fn repeat_outcome(
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::gps::Repeats, WorkbenchError> {
     let n = state.params.repeats;
-    ctx.check_cancel()?;
+    if ctx.stop_here() {
+        return Ok(crate::gps::Repeats {
+            successes: 0,
+            repeats: 0,
+            final_distance_mm: Vec::new(),
+        });
+    }
     ctx.report(
         "repeat",
         0,
@@ -1999,6 +2119,7 @@ fn trained_outcome(
         repeats: 0,
         repeat_successes: 0,
         polish: None,
+        cancelled: false,
     }
 }
 
@@ -2029,7 +2150,6 @@ fn polish_trained(
         );
     }
     let mut k = 0;
-    let cancel = ctx.cancel;
     let polish = trainer
         .polish(
             max,
@@ -2049,12 +2169,25 @@ fn polish_trained(
                         ),
                     );
                 }
-                !cancel.load(Ordering::Relaxed)
+                !ctx.stop_here()
             },
         )
         .map_err(|e| stage_err(action, e))?;
-    ctx.check_cancel()?;
     Ok(polish)
+}
+
+/// `Err(Cancelled)` when the job was cancelled before it finished an iteration: then it keeps
+/// nothing and is not recorded.
+fn nothing_finished(
+    rows: &[crate::gps::TrainIteration],
+    ctx: &JobCtx<'_>,
+) -> Result<(), WorkbenchError> {
+    match ctx.stopped_at {
+        Some(_) if rows.is_empty() => Err(WorkbenchError::Cancelled {
+            action: ctx.action.clone(),
+        }),
+        _ => Ok(()),
+    }
 }
 
 fn evaluated(method: &str, iterations: u64, e: &crate::sim::Rollout) -> Evaluated {

@@ -201,11 +201,20 @@ fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
     }
     press(&mut app, KeyCode::Char('x'));
     app.wait_idle();
-    // Cancelled: nothing changed (no plan, no training) and nothing recorded.
-    assert!(app.workbench().state().plan.is_none());
-    assert!(app.view().train.is_none());
+    // Cancelled: the plan and the iterations it finished are kept (two at least, since two
+    // were drawn), and the view shows them as committed.
+    assert!(app.workbench().state().plan.is_some());
+    let kept = app.workbench().state().trainer.clone().expect("kept");
+    assert!(
+        (2..20).contains(&kept.iterations.len()),
+        "{}",
+        kept.iterations.len()
+    );
+    let t = app.view().train.expect("the Train view has what was kept");
+    assert!(!t.live);
+    assert_eq!(t.rows.len(), kept.iterations.len());
     let m = app.ui.message.clone().expect("a message");
-    assert!(m.text.contains("cancelled"), "{m:?}");
+    assert!(m.text.contains("cancelled after"), "{m:?}");
     // Two iterations at most, then `e`: the view shows the committed training and the
     // eval's distances are those of the trainer's noise-free rollout.
     app.submit(Action::SetParam {
@@ -243,12 +252,16 @@ fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
             "set t_traj 30",
             "set t_final 10",
             "set kp 0",
+            "train (cancelled)",
             "set max_iterations 2",
             "train",
             "ilqg 1",
             "eval"
         ]
     );
+    // The cancelled training replays to the same iterations, bit for bit.
+    let v = fitbench::session::replay::verify(&s, &mut |_, _| {});
+    assert!(v.mismatches.is_empty(), "{:?}", v.mismatches);
 }
 
 #[test]

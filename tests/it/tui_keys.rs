@@ -230,14 +230,11 @@ fn train_keys_run_step_evaluate_and_cancel() {
     let mut ui = train_ui();
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('r'))),
-        [UiCommand::Apply(Action::Train {
-            method: None,
-            iterations: None
-        })]
+        [UiCommand::Apply(Action::train(None, None))]
     );
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('n'))),
-        [UiCommand::Apply(Action::Ilqg { n: 1 })]
+        [UiCommand::Apply(Action::ilqg(1))]
     );
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('e'))),

@@ -278,8 +278,8 @@ fn train_screen_after_a_few_iterations() {
         });
     }
     app.submit(Action::Plan);
-    app.submit(Action::Ilqg { n: 2 });
-    app.submit(Action::Ilqg { n: 1 });
+    app.submit(Action::ilqg(2));
+    app.submit(Action::ilqg(1));
     app.wait_idle();
     app.ui.tab = Tab::Train;
     let trainer = app.workbench().state().trainer.clone().expect("a training");
@@ -538,8 +538,8 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
         });
     }
     app.submit(Action::Plan);
-    app.submit(Action::Ilqg { n: 2 });
-    app.submit(Action::Ilqg { n: 1 });
+    app.submit(Action::ilqg(2));
+    app.submit(Action::ilqg(1));
     app.submit(Action::Eval);
     app.wait_idle();
     let trainer = app.workbench().state().trainer.clone().expect("trained");

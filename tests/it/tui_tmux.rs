@@ -201,3 +201,107 @@ fn replay_flag_opens_a_session_read_only() {
     assert_eq!(store.list().unwrap().sessions.len(), 1, "no new session");
     assert_eq!(store.read(&id).unwrap().records.len(), 3);
 }
+
+/// A tmux server of its own running `fitbench tui peg` at 120x36, with training made quick
+/// (T = 30 + 10, 2 samples) and kept from succeeding (kp 0), so a job is still running when
+/// it is cancelled.
+fn quick_peg_in_tmux(dir: &Path, name: &str) -> Tmux {
+    let t = Tmux {
+        socket: format!("fitbench-tui-{name}-{}", std::process::id()),
+    };
+    let cmd = format!(
+        "FITBENCH_SESSIONS='{}' '{BIN}' tui peg; echo EXIT=$?; sleep 60",
+        dir.display()
+    );
+    let out = t.run(&[
+        "new-session",
+        "-d",
+        "-x",
+        "120",
+        "-y",
+        "36",
+        "sh",
+        "-c",
+        &cmd,
+    ]);
+    assert!(out.status.success(), "tmux new-session: {out:?}");
+    t.wait_for("clearance 0.5 mm");
+    for (set, shown) in [
+        (":set samples 2", "samples: 5 -> 2"),
+        (":set t_traj 30", "t_traj: 80 -> 30"),
+        (":set t_final 10", "t_final: 20 -> 10"),
+        (":set kp 0", "kp: 50 -> 0"),
+    ] {
+        t.keys(set);
+        t.key("Enter");
+        t.wait_for(shown);
+    }
+    t
+}
+
+/// The one session in `dir`: finished, replaying with 0 mismatches; its records.
+fn the_session_replays(dir: &Path) -> Vec<fitbench::session::ActionRecord> {
+    let store = fitbench::session::Store::new(dir);
+    let listing = store.list().unwrap();
+    assert_eq!(listing.sessions.len(), 1, "{:?}", listing.sessions);
+    assert!(!listing.sessions[0].interrupted);
+    let id = listing.sessions[0].id.clone();
+    let v = fitbench(dir, &["replay", &id, "--verify"]);
+    assert!(v.status.success(), "replay --verify: {v:?}");
+    assert!(String::from_utf8_lossy(&v.stdout).contains("0 mismatches"));
+    store.read(&id).unwrap().records
+}
+
+/// The iterations a recorded training outcome holds.
+fn recorded_iterations(r: &fitbench::session::ActionRecord) -> usize {
+    match r.typed_outcome().unwrap() {
+        Some(fitbench::workbench::Outcome::Trained(t)) => {
+            assert!(t.cancelled, "{t:?}");
+            t.iterations.len()
+        }
+        other => panic!("`{}` recorded {other:?}", r.command),
+    }
+}
+
+#[test]
+fn cancelling_ilqg_and_quitting_during_train_keep_the_finished_iterations() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("skipped: tmux is not installed");
+        return;
+    }
+    // `x` during `ilqg 40`, after some iterations.
+    let dir = tempfile::tempdir().unwrap();
+    let t = quick_peg_in_tmux(dir.path(), "cancel");
+    t.keys(":plan");
+    t.key("Enter");
+    t.wait_for("plan from easy");
+    t.key("3");
+    t.keys(":ilqg 40");
+    t.key("Enter");
+    t.wait_for("ilqg 3/40");
+    t.key("x");
+    t.wait_for("cancelled after");
+    t.key("q");
+    assert!(t.wait_for("EXIT=").contains("EXIT=0"));
+    drop(t);
+    let recs = the_session_replays(dir.path());
+    let last = recs.last().unwrap();
+    assert_eq!(last.command, "ilqg 40 (cancelled)");
+    assert!((2..40).contains(&recorded_iterations(last)));
+
+    // `q`, `y` during `train`: quitting cancels the job the same way.
+    let dir = tempfile::tempdir().unwrap();
+    let t = quick_peg_in_tmux(dir.path(), "quit");
+    t.key("3");
+    t.key("r");
+    t.wait_for("train 3/20");
+    t.key("q");
+    t.wait_for("a job is running");
+    t.key("y");
+    assert!(t.wait_for("EXIT=").contains("EXIT=0"));
+    drop(t);
+    let recs = the_session_replays(dir.path());
+    let last = recs.last().unwrap();
+    assert_eq!(last.command, "train (cancelled)");
+    assert!((2..20).contains(&recorded_iterations(last)));
+}

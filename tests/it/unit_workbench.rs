@@ -717,3 +717,116 @@ fn peg_spec() -> fitbench::task::TaskSpec {
         .unwrap()
         .spec
 }
+
+/// The built-in peg planned with a short horizon (T = 30 + 10) and 2 samples per iteration, so
+/// training is quick; kp 0 keeps it from succeeding in the iterations these tests run.
+fn quick_peg_planned(wb: &mut Workbench) {
+    wb.apply(Action::LoadTask { task: "peg".into() }).unwrap();
+    for (name, v) in [("samples", 2), ("t_traj", 30), ("t_final", 10)] {
+        wb.apply(set(name, ParamValue::Integer(v))).unwrap();
+    }
+    wb.apply(set("kp", ParamValue::Real(0.0))).unwrap();
+    wb.apply(Action::Plan).unwrap();
+}
+
+/// The outcomes of `history` as JSON, for a bit-for-bit comparison.
+fn outcomes(wb: &Workbench) -> Vec<serde_json::Value> {
+    wb.history()
+        .iter()
+        .map(|h| match &h.result {
+            Ok(o) => serde_json::to_value(o).unwrap(),
+            Err(e) => serde_json::Value::String(e.clone()),
+        })
+        .collect()
+}
+
+#[test]
+fn a_cancelled_training_keeps_the_iterations_it_finished_and_replays_them() {
+    let mut wb = Workbench::new(3);
+    quick_peg_planned(&mut wb);
+    // Cancel once the second iteration is reported done: the job stops at its next stop point.
+    let h = wb.spawn(Action::ilqg(40));
+    let token = h.cancel_token();
+    let f = h.wait(&mut |p| {
+        if p.phase == "ilqg" && p.done >= 2 && p.train.is_some() {
+            token.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    let Action::Ilqg {
+        n: 40,
+        cancelled_at: Some(at),
+    } = *f.action()
+    else {
+        panic!("recorded as cancelled: {:?}", f.action());
+    };
+    let Outcome::Trained(t) = wb.finish(f).unwrap() else {
+        panic!("a training outcome");
+    };
+    assert!(t.cancelled);
+    assert!(
+        (2..40).contains(&t.iterations.len()),
+        "{}",
+        t.iterations.len()
+    );
+    assert_eq!(
+        t.iterations.len() as u64,
+        at,
+        "stop point k is before iteration k"
+    );
+    let kept = wb
+        .state()
+        .trainer
+        .clone()
+        .expect("the finished iterations are kept");
+    assert_eq!(kept.iterations.len(), t.iterations.len());
+    // `ilqg N` continues the kept training.
+    wb.apply(Action::ilqg(1)).unwrap();
+    assert_eq!(
+        wb.state().trainer.as_ref().unwrap().iterations.len(),
+        kept.iterations.len() + 1
+    );
+    // Applied again (as replay does), the recorded actions give the same outcomes bit for bit.
+    let mut again = Workbench::new(3);
+    for h in wb.history() {
+        let _ = again.apply(h.action.clone());
+    }
+    assert_eq!(outcomes(&wb), outcomes(&again));
+}
+
+#[test]
+fn train_cancelled_at_a_stop_point_keeps_its_iterations_and_skips_the_executions_again() {
+    let mut wb = Workbench::new(3);
+    quick_peg_planned(&mut wb);
+    let a = Action::Train {
+        method: None,
+        iterations: None,
+        cancelled_at: Some(2),
+    };
+    assert_eq!(a.to_string(), "train (cancelled)");
+    let o = wb.apply(a).unwrap();
+    assert!(
+        o.summary().contains("cancelled after 2 iterations"),
+        "{}",
+        o.summary()
+    );
+    let Outcome::Trained(t) = o else {
+        panic!("a training outcome");
+    };
+    assert!(t.cancelled && !t.success);
+    assert_eq!(t.iterations.len(), 2);
+    assert_eq!(
+        (t.repeats, t.repeat_successes),
+        (0, 0),
+        "not executed again"
+    );
+    assert!(t.polish.is_none());
+    // Cancelled before its first iteration, a job keeps nothing.
+    let e = wb
+        .apply(Action::Ilqg {
+            n: 5,
+            cancelled_at: Some(0),
+        })
+        .unwrap_err();
+    assert!(matches!(e, WorkbenchError::Cancelled { .. }), "{e}");
+    assert_eq!(wb.state().trainer.as_ref().unwrap().iterations.len(), 2);
+}
