@@ -440,7 +440,7 @@ impl App {
             Err(e @ WorkbenchError::Cancelled { .. }) => {
                 self.ui.info(format!("{e} (not recorded in the session)"))
             }
-            Err(e) => self.ui.error(format!("`{action}`: {e}")),
+            Err(e) => self.ui.error(naming_the_action_once(action, e)),
         }
     }
 
@@ -789,6 +789,7 @@ impl App {
             scene_loading: self.loading.is_some(),
             scene_error: self.scene_error.as_deref(),
             plan: self.plan.as_ref(),
+            plan_stale: st.plan_stale(),
             train: self.train_live.as_ref().or(self.train.as_ref()),
             sessions: &self.sessions,
             replay: self.replay.as_ref(),
@@ -824,6 +825,16 @@ impl App {
             }
             None => Ok(None),
         }
+    }
+}
+
+/// An error's message, prefixed with the action unless the message names it already.
+fn naming_the_action_once(action: &Action, e: &WorkbenchError) -> String {
+    let (a, m) = (action.to_string(), e.to_string());
+    if m.starts_with(&a) || m.contains(&format!("`{a}`")) {
+        m
+    } else {
+        format!("`{a}`: {m}")
     }
 }
 

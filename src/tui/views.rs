@@ -56,6 +56,10 @@ pub struct ViewState<'a> {
     pub scene_error: Option<&'a str>,
     /// The plan, once the workbench has one.
     pub plan: Option<&'a PlanData>,
+    /// What changed since the plan was made, when it no longer matches ([`State::plan_stale`]).
+    ///
+    /// [`State::plan_stale`]: crate::workbench::State::plan_stale
+    pub plan_stale: Option<String>,
     /// Policy-search progress, once the workbench has some.
     pub train: Option<&'a TrainData>,
     /// Stored sessions, oldest first.
@@ -77,6 +81,24 @@ const START: Color = Color::Yellow;
 const GOAL: Color = Color::Green;
 const ACCENT: Color = Color::Cyan;
 
+/// The warning over the Plan and Train screens that the plan no longer matches its inputs,
+/// wrapped to at most two lines; returns the area left below it.
+fn render_stale(frame: &mut Frame, area: Rect, why: &str) -> Rect {
+    let text = format!(
+        "⚠ the plan is stale ({why} since it was made): p on the Plan screen plans again (r plans first)"
+    );
+    let w = area.width.max(1) as usize;
+    let h = text.chars().count().div_ceil(w).clamp(1, 2) as u16;
+    let [warn, rest] = Layout::vertical([Constraint::Length(h), Constraint::Min(0)]).areas(area);
+    frame.render_widget(
+        Paragraph::new(text)
+            .style(Style::new().fg(Color::Yellow))
+            .wrap(Wrap { trim: true }),
+        warn,
+    );
+    rest
+}
+
 /// Draw the whole screen.
 pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
     let [head, tabs, body, msg, status] = Layout::vertical([
@@ -89,6 +111,10 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
     .areas(area);
     render_header(frame, head, &v.header);
     render_tabs(frame, tabs, v.ui.tab);
+    let body = match (&v.plan_stale, v.ui.tab) {
+        (Some(why), Tab::Plan | Tab::Train) => render_stale(frame, body, why),
+        _ => body,
+    };
     match v.ui.tab {
         Tab::Task => match v.scene {
             Some(s) => render_task(

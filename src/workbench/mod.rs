@@ -1086,12 +1086,97 @@ pub struct State {
     pub latest: Option<Outcome>,
     /// How many `save`s have run (names the default artifact).
     pub saves: u64,
-    /// The latest plan (cleared when the task, the start or a parameter changes).
+    /// The latest plan (cleared when the task changes; stale, see [`State::plan_stale`], when
+    /// the start or a parameter it was made from changes).
     pub plan: Option<Arc<crate::plan::Plan>>,
+    /// What the latest plan was made from.
+    pub plan_inputs: Option<PlanInputs>,
     /// How many plans have been made (names their artifacts).
     pub plans: u64,
     /// The training in progress on the latest plan (cleared with the plan).
     pub trainer: Option<Arc<crate::gps::Trainer>>,
+}
+
+/// What a plan is made from besides the task: the start, the horizon, the pose estimate's
+/// noise and the seed. A plan made from other inputs than the current ones is stale.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanInputs {
+    start: String,
+    t_traj: u64,
+    t_final: u64,
+    fixed_pos_mm: f64,
+    fixed_rot_deg: f64,
+    grasp_pos_mm: f64,
+    grasp_rot_deg: f64,
+    seed: u64,
+}
+
+impl PlanInputs {
+    /// The inputs a plan made now would have.
+    fn of(state: &State) -> PlanInputs {
+        let p = &state.params;
+        PlanInputs {
+            start: state.start.clone().unwrap_or_else(|| "easy".to_string()),
+            t_traj: p.t_traj,
+            t_final: p.t_final,
+            fixed_pos_mm: p.fixed_pos_mm,
+            fixed_rot_deg: p.fixed_rot_deg,
+            grasp_pos_mm: p.grasp_pos_mm,
+            grasp_rot_deg: p.grasp_rot_deg,
+            seed: p.seed,
+        }
+    }
+
+    /// What differs in `now`, as `name then -> now`, comma-separated (empty when nothing does).
+    fn changes(&self, now: &PlanInputs) -> String {
+        let mut out = Vec::new();
+        if self.start != now.start {
+            out.push(format!("start {} -> {}", self.start, now.start));
+        }
+        // Rust prints a float with the fewest digits that read back as the same value, so
+        // comparing the printed numbers is exact.
+        let numbers = [
+            ("t_traj", self.t_traj.to_string(), now.t_traj.to_string()),
+            ("t_final", self.t_final.to_string(), now.t_final.to_string()),
+            (
+                "fixed_pos_mm",
+                self.fixed_pos_mm.to_string(),
+                now.fixed_pos_mm.to_string(),
+            ),
+            (
+                "fixed_rot_deg",
+                self.fixed_rot_deg.to_string(),
+                now.fixed_rot_deg.to_string(),
+            ),
+            (
+                "grasp_pos_mm",
+                self.grasp_pos_mm.to_string(),
+                now.grasp_pos_mm.to_string(),
+            ),
+            (
+                "grasp_rot_deg",
+                self.grasp_rot_deg.to_string(),
+                now.grasp_rot_deg.to_string(),
+            ),
+            ("seed", self.seed.to_string(), now.seed.to_string()),
+        ];
+        for (name, then, now) in numbers {
+            if then != now {
+                out.push(format!("{name} {then} -> {now}"));
+            }
+        }
+        out.join(", ")
+    }
+}
+
+impl State {
+    /// Why the latest plan no longer matches the start and parameters (`t_final 20 -> 30`,
+    /// ...), or None when it matches or there is none.
+    pub fn plan_stale(&self) -> Option<String> {
+        let made = self.plan_inputs.as_ref()?;
+        let changes = made.changes(&PlanInputs::of(self));
+        (!changes.is_empty()).then_some(changes)
+    }
 }
 
 /// One entry of the workbench's history.
@@ -1266,6 +1351,7 @@ impl Workbench {
                 latest: None,
                 saves: 0,
                 plan: None,
+                plan_inputs: None,
                 plans: 0,
                 trainer: None,
             },
@@ -1466,6 +1552,7 @@ pub fn execute(
             }));
             state.start = None;
             state.plan = None;
+            state.plan_inputs = None;
             state.trainer = None;
             ctx.report("done", 3, 3, format!("loaded {}", out.name));
             Outcome::TaskLoaded(out)
@@ -1484,14 +1571,12 @@ pub fn execute(
                 rpy: spec.pose.rpy,
             };
             state.start = Some(start.clone());
-            state.plan = None;
             state.trainer = None;
             Outcome::StartSet(out)
         }
         Action::SetParam { name, value } => {
             let info = param_info(name)?;
             let old = state.params.set(info.name, value)?;
-            state.plan = None;
             state.trainer = None;
             Outcome::ParamSet(ParamSet {
                 name: info.name.to_string(),
@@ -1571,6 +1656,7 @@ pub fn execute(
             artifacts.push(artifact);
             state.plans += 1;
             state.plan = Some(Arc::new(plan));
+            state.plan_inputs = Some(PlanInputs::of(&state));
             state.trainer = None;
             Outcome::Planned(out)
         }
@@ -1601,7 +1687,7 @@ pub fn execute(
         } => {
             let method = method.unwrap_or(state.params.method);
             let max = iterations.unwrap_or(state.params.max_iterations);
-            if state.plan.is_none() {
+            if state.plan.is_none() || state.plan_stale().is_some() {
                 let Some(ts) = state.task.clone() else {
                     return Err(WorkbenchError::NoTask {
                         action: action.to_string(),
@@ -1611,6 +1697,7 @@ pub fn execute(
                 artifacts.push(artifact);
                 state.plans += 1;
                 state.plan = Some(Arc::new(plan));
+                state.plan_inputs = Some(PlanInputs::of(&state));
             }
             let (ts, plan) = task_and_plan(&state, action)?;
             state.trainer = None;
@@ -1872,6 +1959,15 @@ fn task_and_plan(
             bad_input: true,
         });
     };
+    if let Some(changes) = state.plan_stale() {
+        return Err(WorkbenchError::Stage {
+            action: action.to_string(),
+            reason: format!(
+                "the plan is stale ({changes} since it was made): run `plan` for a new one, or set them back"
+            ),
+            bad_input: true,
+        });
+    }
     Ok((ts, plan))
 }
 

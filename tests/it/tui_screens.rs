@@ -149,6 +149,33 @@ fn plan_screen_with_the_workbench_plan() {
     }
 }
 
+#[test]
+fn a_stale_plan_is_marked_on_the_plan_and_train_screens() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    app.submit(Action::Plan);
+    app.submit(Action::SetParam {
+        name: "t_final".into(),
+        value: ParamValue::Integer(30),
+    });
+    app.wait_idle();
+    for tab in [Tab::Plan, Tab::Train] {
+        app.ui.tab = tab;
+        for (w, h) in SIZES {
+            let s = app_screen(&app, w, h);
+            let flat: String = s.split_whitespace().collect::<Vec<_>>().join(" ");
+            assert!(
+                flat.contains("the plan is stale (t_final 20 -> 30 since it was made)"),
+                "{s}"
+            );
+            insta::assert_snapshot!(format!("stale_{}_{w}x{h}", tab.title()), s);
+        }
+    }
+    // The Task screen does not use the plan and carries no warning.
+    app.ui.tab = Tab::Task;
+    assert!(!app_screen(&app, 80, 24).contains("stale"));
+}
+
 /// A reference trajectory from the easy start straight down to the goal: 80 steps along the
 /// plan, 20 on the goal.
 fn plan_for(s: &TaskInfo) -> PlanData {

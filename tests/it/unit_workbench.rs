@@ -830,3 +830,47 @@ fn train_cancelled_at_a_stop_point_keeps_its_iterations_and_skips_the_executions
     assert!(matches!(e, WorkbenchError::Cancelled { .. }), "{e}");
     assert_eq!(wb.state().trainer.as_ref().unwrap().iterations.len(), 2);
 }
+
+#[test]
+fn a_plan_whose_inputs_changed_is_stale_and_the_actions_that_need_it_say_so() {
+    let mut wb = Workbench::new(3);
+    quick_peg_planned(&mut wb);
+    assert_eq!(wb.state().plan_stale(), None);
+    // A parameter the plan does not read keeps it current.
+    wb.apply(set("kd", ParamValue::Real(8.0))).unwrap();
+    assert!(wb.state().plan.is_some());
+    assert_eq!(wb.state().plan_stale(), None);
+    // One it reads makes it stale, and says what changed.
+    wb.apply(set("t_final", ParamValue::Integer(12))).unwrap();
+    wb.apply(Action::SetStart {
+        start: "hard".into(),
+    })
+    .unwrap();
+    assert!(wb.state().plan.is_some(), "kept, marked stale");
+    let why = wb.state().plan_stale().expect("stale");
+    assert_eq!(why, "start easy -> hard, t_final 10 -> 12");
+    for a in [Action::ilqg(1), Action::Eval] {
+        let e = wb.apply(a).unwrap_err();
+        assert!(e.is_bad_input());
+        let m = e.to_string();
+        assert!(
+            m.contains("the plan is stale (start easy -> hard, t_final 10 -> 12"),
+            "{m}"
+        );
+        assert!(m.contains("run `plan`"), "{m}");
+    }
+    // Set back, it is current again.
+    wb.apply(set("t_final", ParamValue::Integer(10))).unwrap();
+    wb.apply(Action::SetStart {
+        start: "easy".into(),
+    })
+    .unwrap();
+    assert_eq!(wb.state().plan_stale(), None);
+    // `train` plans again when the plan is stale.
+    wb.apply(set("seed", ParamValue::Integer(4))).unwrap();
+    assert_eq!(wb.state().plan_stale().as_deref(), Some("seed 3 -> 4"));
+    let plans = wb.state().plans;
+    wb.apply(Action::train(None, Some(1))).unwrap();
+    assert_eq!(wb.state().plans, plans + 1);
+    assert_eq!(wb.state().plan_stale(), None);
+}
