@@ -18,5 +18,5 @@ pub mod view3d;
 pub mod views;
 
 pub use app::App;
-pub use state::{Mode, Tab, UiCommand, UiState, on_key};
+pub use state::{HelpLine, LOG_CAP, Mode, Tab, UiCommand, UiState, on_key};
 pub use views::{ViewState, render};

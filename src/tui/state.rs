@@ -62,6 +62,8 @@ pub enum Mode {
     Command,
     /// The `?` help overlay is open.
     Help,
+    /// The message log overlay (`m`, `:messages`) is open.
+    Messages,
     /// `q` was pressed while a job runs: `y` quits (cancelling it), anything else stays.
     ConfirmQuit,
     /// Typing a value for the selected parameter of the Train screen's editor.
@@ -118,6 +120,10 @@ pub struct UiState {
     pub camera: Camera,
     /// The message bar.
     pub message: Option<Message>,
+    /// Every message of the session, oldest first (the last [`LOG_CAP`]).
+    pub log: Vec<Message>,
+    /// The first line shown of the help or message overlay (an index into its lines).
+    pub overlay_scroll: usize,
     /// Mirrors the application: a job (workbench action or verification) is running.
     pub job_running: bool,
     /// Mirrors the workbench: the loaded task's starts.
@@ -166,6 +172,8 @@ impl Default for UiState {
             completion_idx: 0,
             camera: Camera::looking_at(Point3::origin(), 0.3),
             message: None,
+            log: Vec::new(),
+            overlay_scroll: 0,
             job_running: false,
             starts: Vec::new(),
             start: None,
@@ -184,6 +192,18 @@ impl Default for UiState {
     }
 }
 
+/// Messages the log keeps (the oldest go first).
+pub const LOG_CAP: usize = 1000;
+
+/// One line of the help overlay: a heading, or a key or command with what it does.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HelpLine {
+    /// A section's title.
+    Heading(String),
+    /// Keys (or a command's usage) and what they do.
+    Entry(String, String),
+}
+
 /// Orbit step of one arrow key (rad).
 pub const ORBIT_STEP: f64 = 0.12;
 /// Zoom factor of one `+`.
@@ -192,25 +212,82 @@ pub const ZOOM_STEP: f64 = 0.8;
 impl UiState {
     /// Set an informational message.
     pub fn info(&mut self, text: impl Into<String>) {
-        self.message = Some(Message {
-            text: text.into(),
-            error: false,
-        });
+        self.say(text.into(), false);
     }
 
     /// Set an error message.
     pub fn error(&mut self, text: impl Into<String>) {
-        self.message = Some(Message {
-            text: text.into(),
-            error: true,
-        });
+        self.say(text.into(), true);
+    }
+
+    fn say(&mut self, text: String, error: bool) {
+        let m = Message { text, error };
+        if self.log.len() == LOG_CAP {
+            self.log.remove(0);
+        }
+        self.log.push(m.clone());
+        self.message = Some(m);
+    }
+
+    /// The help overlay's lines: the keys of the screen shown, those of every screen, the
+    /// commands of the language and the parameters.
+    pub fn help_lines(&self) -> Vec<HelpLine> {
+        let entry = |k: &str, d: &str| HelpLine::Entry(k.to_string(), d.to_string());
+        let mut out = vec![HelpLine::Heading(format!("{} screen", self.tab.title()))];
+        out.extend(self.screen_keys().iter().map(|(k, d)| entry(k, d)));
+        out.push(HelpLine::Heading("every screen".into()));
+        for (k, d) in [
+            (
+                "1-5, Tab",
+                "screens: Task, Plan, Train, Generalise, Sessions",
+            ),
+            (":", "command line (Tab completes, Up/Down history)"),
+            ("x, Esc", "cancel the running job"),
+            ("m, :messages", "every message of the session"),
+            ("?, :help [WORD]", "this help (at a command or parameter)"),
+            ("q, :q", "quit (asks first while a job runs)"),
+        ] {
+            out.push(entry(k, d));
+        }
+        out.push(HelpLine::Heading("commands".into()));
+        out.extend(
+            command::COMMANDS
+                .iter()
+                .map(|c| entry(&format!(":{}", c.usage), c.doc)),
+        );
+        out.push(HelpLine::Heading("parameters (:set NAME VALUE)".into()));
+        out.extend(PARAMS.iter().map(|p| {
+            entry(
+                p.name,
+                &format!(
+                    "{} ({}, {}, default {})",
+                    p.doc,
+                    p.unit,
+                    p.range(),
+                    p.default_value()
+                ),
+            )
+        }));
+        out
+    }
+
+    /// The help's line for `word` (a command or a parameter), if it has one.
+    pub fn help_line_of(&self, word: &str) -> Option<usize> {
+        let w = word.trim().to_ascii_lowercase();
+        self.help_lines().iter().position(|l| match l {
+            HelpLine::Entry(k, _) => {
+                let k = k.trim_start_matches(':');
+                k == w || k.split_whitespace().next() == Some(w.as_str())
+            }
+            HelpLine::Heading(_) => false,
+        })
     }
 
     /// The keys that apply now, for the status line.
     pub fn status_keys(&self) -> &'static str {
         match self.mode {
             Mode::Command => "Enter run  Tab complete  Up/Down history  Esc close",
-            Mode::Help => "any key closes the help",
+            Mode::Help | Mode::Messages => "↑↓ PgUp PgDn Home End scroll  any other key closes",
             Mode::ConfirmQuit => "a job is running: y quit (cancels it)  any other key stays",
             Mode::EditParam | Mode::EditSetup => "type the value  Enter set  Esc leave it as it is",
             Mode::Normal => match self.tab {
@@ -343,7 +420,13 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     }
     match ui.mode {
         Mode::Help => {
-            ui.mode = Mode::Normal;
+            let n = ui.help_lines().len();
+            overlay_key(ui, key, n);
+            Vec::new()
+        }
+        Mode::Messages => {
+            let n = ui.log.len();
+            overlay_key(ui, key, n);
             Vec::new()
         }
         Mode::ConfirmQuit => {
@@ -359,6 +442,48 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         Mode::EditParam => edit_key(ui, key),
         Mode::EditSetup => setup_edit_key(ui, key),
         Mode::Normal => normal_key(ui, key),
+    }
+}
+
+/// A key on the help or the message overlay of `n` lines: the arrows, j and k, the page
+/// keys, Home and End scroll it; any other key closes it.
+fn overlay_key(ui: &mut UiState, key: KeyEvent, n: usize) {
+    let last = n.saturating_sub(1);
+    let s = ui.overlay_scroll.min(last);
+    ui.overlay_scroll = match key.code {
+        KeyCode::Up | KeyCode::Char('k') => s.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => (s + 1).min(last),
+        KeyCode::PageUp => s.saturating_sub(10),
+        KeyCode::PageDown => (s + 10).min(last),
+        KeyCode::Home => 0,
+        KeyCode::End => last,
+        _ => {
+            ui.mode = Mode::Normal;
+            s
+        }
+    };
+}
+
+/// Open the message log at its newest messages.
+fn open_messages(ui: &mut UiState) {
+    ui.mode = Mode::Messages;
+    ui.overlay_scroll = ui.log.len().saturating_sub(1);
+}
+
+/// Open the help, at the line of `word` when it names a command or parameter.
+fn open_help(ui: &mut UiState, word: Option<&str>) {
+    ui.mode = Mode::Help;
+    ui.overlay_scroll = 0;
+    if let Some(w) = word {
+        match ui.help_line_of(w) {
+            Some(i) => ui.overlay_scroll = i,
+            None => {
+                ui.mode = Mode::Normal;
+                ui.error(format!(
+                    "no command or parameter `{w}`: `:help` lists them all"
+                ));
+            }
+        }
     }
 }
 
@@ -454,6 +579,18 @@ fn prompt_line(ui: &mut UiState, text: &str) -> Vec<UiCommand> {
     if lower == "cancel" {
         return vec![UiCommand::CancelJob];
     }
+    if matches!(lower.as_str(), "messages" | "msgs" | "log") {
+        open_messages(ui);
+        return Vec::new();
+    }
+    if lower == "help" || lower.starts_with("help ") {
+        let word = lower
+            .strip_prefix("help")
+            .map(str::trim)
+            .filter(|w| !w.is_empty());
+        open_help(ui, word);
+        return Vec::new();
+    }
     if let Some(name) = lower.strip_prefix("tab ") {
         match Tab::ALL
             .iter()
@@ -493,7 +630,11 @@ fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             return Vec::new();
         }
         KeyCode::Char('?') => {
-            ui.mode = Mode::Help;
+            open_help(ui, None);
+            return Vec::new();
+        }
+        KeyCode::Char('m') => {
+            open_messages(ui);
             return Vec::new();
         }
         KeyCode::Char(':') => {

@@ -19,7 +19,7 @@ use super::app::{ReplayPlot, ReplayView};
 use super::data::{
     GeneraliseData, GeneraliseSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
 };
-use super::state::{Mode, Tab, UiState, generalise_rows};
+use super::state::{HelpLine, Mode, Tab, UiState, generalise_rows};
 use super::view3d::{Camera, Edge};
 use crate::session::SessionSummary;
 use crate::workbench::{Outcome, PARAMS, ParamInfo, ParamKind, Params, Progress, command};
@@ -101,19 +101,21 @@ fn render_stale(frame: &mut Frame, area: Rect, why: &str) -> Rect {
 
 /// Draw the whole screen.
 pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
-    let [head, tabs, body, msg, status] = Layout::vertical([
+    let message = message_text(v);
+    let msg_h = message_rows(&message.0, area.width);
+    let [head, tabs, full_body, msg, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
         Constraint::Min(3),
-        Constraint::Length(1),
+        Constraint::Length(msg_h),
         Constraint::Length(1),
     ])
     .areas(area);
     render_header(frame, head, &v.header);
     render_tabs(frame, tabs, v.ui.tab);
     let body = match (&v.plan_stale, v.ui.tab) {
-        (Some(why), Tab::Plan | Tab::Train) => render_stale(frame, body, why),
-        _ => body,
+        (Some(why), Tab::Plan | Tab::Train) => render_stale(frame, full_body, why),
+        _ => full_body,
     };
     match v.ui.tab {
         Tab::Task => match v.scene {
@@ -165,10 +167,13 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
             None => render_sessions(frame, body, v.sessions, v.ui.session_sel),
         },
     }
-    render_message(frame, msg, v);
+    render_message(frame, msg, message);
     render_status(frame, status, v.ui);
+    if v.ui.mode == Mode::Messages {
+        render_messages(frame, full_body, v.ui);
+    }
     if v.ui.mode == Mode::Help {
-        render_help(frame, body, v.ui);
+        render_help(frame, full_body, v.ui);
     }
 }
 
@@ -247,14 +252,73 @@ fn render_tabs(frame: &mut Frame, area: Rect, tab: Tab) {
     );
 }
 
-fn render_message(frame: &mut Frame, area: Rect, v: &ViewState) {
-    let (text, style) = match (&v.ui.message, v.last) {
+/// Rows the message bar takes at most; a longer message ends in a pointer to the log.
+pub const MESSAGE_ROWS: u16 = 3;
+
+/// The message bar's text and style: the latest message, else the latest outcome's summary.
+fn message_text<'a>(v: &'a ViewState) -> (&'a str, Style) {
+    match (&v.ui.message, v.last) {
         (Some(m), _) if m.error => (m.text.as_str(), Style::new().fg(Color::Red)),
         (Some(m), _) => (m.text.as_str(), Style::new()),
         (None, Some(l)) => (l, Style::new().fg(Color::DarkGray)),
         (None, None) => ("", Style::new()),
-    };
-    frame.render_widget(Paragraph::new(Span::styled(text, style)), area);
+    }
+}
+
+/// The rows `text` wraps to at `width` columns, from 1 to [`MESSAGE_ROWS`].
+fn message_rows(text: &str, width: u16) -> u16 {
+    wrap_words(text, width.max(1) as usize)
+        .len()
+        .clamp(1, MESSAGE_ROWS as usize) as u16
+}
+
+/// `text` broken at spaces into lines of at most `width` columns (a word longer than a line
+/// is broken inside).
+pub fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        let mut word = word.to_string();
+        loop {
+            let (lw, ww) = (line.chars().count(), word.chars().count());
+            let sep = usize::from(lw > 0);
+            if lw + sep + ww <= width {
+                if sep == 1 {
+                    line.push(' ');
+                }
+                line += &word;
+                break;
+            }
+            if lw > 0 {
+                lines.push(std::mem::take(&mut line));
+                continue;
+            }
+            let head: String = word.chars().take(width).collect();
+            word = word.chars().skip(width).collect();
+            lines.push(head);
+        }
+    }
+    if !line.is_empty() || lines.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// The message bar: the message wrapped; when it needs more rows than it has, the last row
+/// ends in `… m: all of it`.
+fn render_message(frame: &mut Frame, area: Rect, (text, style): (&str, Style)) {
+    let w = area.width.max(1) as usize;
+    let mut lines = wrap_words(text, w);
+    let rows = area.height.max(1) as usize;
+    if lines.len() > rows {
+        lines.truncate(rows);
+        let tail = " … m: all of it";
+        let last = lines.last_mut().expect("rows >= 1");
+        let keep = w.saturating_sub(tail.chars().count());
+        *last = last.chars().take(keep).collect::<String>() + tail;
+    }
+    let lines: Vec<Line> = lines.into_iter().map(|l| Line::styled(l, style)).collect();
+    frame.render_widget(Paragraph::new(lines), area);
 }
 
 fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
@@ -310,48 +374,76 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
     }
 }
 
-/// The `?` overlay: the keys of the screen shown, the keys of every screen, and the
-/// commands of the language.
+/// The `?` overlay: the keys of the screen shown, the keys of every screen, the commands of
+/// the language and the parameters, scrolled to `ui.overlay_scroll`.
 fn render_help(frame: &mut Frame, area: Rect, ui: &UiState) {
-    let w = area.width.min(84);
-    let h = area.height;
-    let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, h);
-    let key = |k: &str, d: &str| {
-        Line::from(vec![
-            Span::styled(format!("{k:<16}"), Style::new().fg(ACCENT)),
-            Span::raw(d.to_string()),
-        ])
-    };
     let bold = Style::new().add_modifier(Modifier::BOLD);
-    let mut lines = vec![Line::styled(format!("{} screen", ui.tab.title()), bold)];
-    for (k, d) in ui.screen_keys() {
-        lines.push(key(k, d));
+    let lines: Vec<Line> = ui
+        .help_lines()
+        .into_iter()
+        .map(|l| match l {
+            HelpLine::Heading(h) => Line::styled(h, bold),
+            HelpLine::Entry(k, d) => Line::from(vec![
+                Span::styled(format!("{k:<16} "), Style::new().fg(ACCENT)),
+                Span::raw(d),
+            ]),
+        })
+        .collect();
+    let title = format!(" help: {} screen ", ui.tab.title());
+    render_overlay(frame, area, lines, ui.overlay_scroll, title);
+}
+
+/// The message log overlay: every message of the session, errors in red, scrolled to
+/// `ui.overlay_scroll`.
+fn render_messages(frame: &mut Frame, area: Rect, ui: &UiState) {
+    let mut lines: Vec<Line> = ui
+        .log
+        .iter()
+        .map(|m| {
+            let style = if m.error {
+                Style::new().fg(Color::Red)
+            } else {
+                Style::new()
+            };
+            Line::styled(m.text.clone(), style)
+        })
+        .collect();
+    if lines.is_empty() {
+        lines.push(Line::raw("no messages yet"));
     }
-    lines.push(Line::styled("every screen", bold));
-    for (k, d) in [
-        (
-            "1-5, Tab",
-            "screens: Task, Plan, Train, Generalise, Sessions",
-        ),
-        (":", "command line (Tab completes, Up/Down history)"),
-        ("x, Esc", "cancel the running job"),
-        ("?", "this help"),
-        ("q, :q", "quit (asks first while a job runs)"),
-    ] {
-        lines.push(key(k, d));
+    render_overlay(frame, area, lines, ui.overlay_scroll, " messages ".into());
+}
+
+/// A bordered overlay of `lines`, wrapped, from line `first` on; its title says which lines
+/// show and how to scroll and close it.
+fn render_overlay(frame: &mut Frame, area: Rect, lines: Vec<Line>, first: usize, title: String) {
+    let w = area.width.min(100);
+    let r = Rect::new(area.x + (area.width - w) / 2, area.y, w, area.height);
+    let inner_w = w.saturating_sub(2).max(1) as usize;
+    let inner_h = area.height.saturating_sub(2) as usize;
+    let n = lines.len();
+    let first = first.min(n.saturating_sub(1));
+    // The wrapped rows of the lines before `first`, which the paragraph scrolls past, and the
+    // last line that fits below it.
+    let rows = |l: &Line| l.width().div_ceil(inner_w).max(1);
+    let skip: usize = lines[..first].iter().map(rows).sum();
+    let mut shown = first;
+    let mut used = 0;
+    while shown < n && used + rows(&lines[shown]) <= inner_h.max(1) {
+        used += rows(&lines[shown]);
+        shown += 1;
     }
-    lines.push(Line::styled("commands", bold));
-    for c in command::COMMANDS {
-        lines.push(Line::from(vec![
-            Span::styled(format!(":{}  ", c.usage), Style::new().fg(ACCENT)),
-            Span::raw(c.doc),
-        ]));
-    }
+    let title = format!(
+        "{title}lines {}-{} of {n} (↑↓ PgUp PgDn scroll, Esc closes) ",
+        first + 1,
+        shown.max(first + 1)
+    );
     frame.render_widget(Clear, r);
     frame.render_widget(
         Paragraph::new(lines)
-            .wrap(Wrap { trim: true })
-            .block(Block::bordered().title(format!(" help: {} (any key closes) ", ui.tab.title()))),
+            .wrap(Wrap { trim: false })
+            .scroll((skip.min(u16::MAX as usize) as u16, 0))
+            .block(Block::bordered().title(title)),
         r,
     );
 }

@@ -545,3 +545,73 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
     assert!(keys.contains(&"g") && keys.contains(&"Enter"));
     assert!(ui.status_keys().contains("g generalise"));
 }
+
+#[test]
+fn help_opens_at_a_command_or_parameter_and_scrolls() {
+    let mut ui = peg_ui();
+    typed(&mut ui, ":help set");
+    assert!(
+        on_key(&mut ui, k(KeyCode::Enter)).is_empty(),
+        "the TUI's own"
+    );
+    assert_eq!(ui.mode, Mode::Help);
+    let lines = ui.help_lines();
+    assert!(
+        matches!(&lines[ui.overlay_scroll], fitbench::tui::HelpLine::Entry(k, _) if k.starts_with(":set ")),
+        "{:?}",
+        lines[ui.overlay_scroll]
+    );
+    // A parameter has its line too, with its unit, range and default.
+    on_key(&mut ui, k(KeyCode::Esc));
+    typed(&mut ui, ":help kp");
+    on_key(&mut ui, k(KeyCode::Enter));
+    let fitbench::tui::HelpLine::Entry(key, doc) = &ui.help_lines()[ui.overlay_scroll] else {
+        panic!("an entry");
+    };
+    assert_eq!(key, "kp");
+    assert!(doc.contains("1/s^2") && doc.contains("default 50"), "{doc}");
+    // The arrows and page keys scroll within the lines; any other key closes.
+    let at = ui.overlay_scroll;
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(ui.overlay_scroll, at + 1);
+    on_key(&mut ui, k(KeyCode::PageUp));
+    assert_eq!(ui.overlay_scroll, at + 1 - 10);
+    on_key(&mut ui, k(KeyCode::End));
+    assert_eq!(ui.overlay_scroll, lines.len() - 1);
+    on_key(&mut ui, k(KeyCode::Down));
+    assert_eq!(ui.overlay_scroll, lines.len() - 1, "not past the end");
+    assert_eq!(ui.mode, Mode::Help);
+    on_key(&mut ui, k(KeyCode::Char('z')));
+    assert_eq!(ui.mode, Mode::Normal);
+    // An unknown word is an error, and the help stays closed.
+    typed(&mut ui, ":help frobnicate");
+    on_key(&mut ui, k(KeyCode::Enter));
+    assert_eq!(ui.mode, Mode::Normal);
+    assert!(ui.message.as_ref().unwrap().error);
+}
+
+#[test]
+fn the_message_log_keeps_every_message_and_opens_at_the_newest() {
+    let mut ui = peg_ui();
+    ui.info("first");
+    ui.error("second, an error");
+    ui.info("third");
+    assert_eq!(ui.log.len(), 3);
+    assert!(ui.log[1].error);
+    on_key(&mut ui, k(KeyCode::Char('m')));
+    assert_eq!(ui.mode, Mode::Messages);
+    assert_eq!(ui.overlay_scroll, 2, "at the newest");
+    on_key(&mut ui, k(KeyCode::Home));
+    assert_eq!(ui.overlay_scroll, 0);
+    on_key(&mut ui, k(KeyCode::Esc));
+    assert_eq!(ui.mode, Mode::Normal);
+    typed(&mut ui, ":messages");
+    on_key(&mut ui, k(KeyCode::Enter));
+    assert_eq!(ui.mode, Mode::Messages);
+    // The log keeps the newest LOG_CAP.
+    for i in 0..fitbench::tui::LOG_CAP {
+        ui.info(format!("m{i}"));
+    }
+    assert_eq!(ui.log.len(), fitbench::tui::LOG_CAP);
+    assert_eq!(ui.log[0].text, "m0");
+}

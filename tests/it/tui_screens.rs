@@ -693,3 +693,28 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
         assert_eq!(s.lines().count(), h as usize);
     }
 }
+
+#[test]
+fn long_messages_wrap_and_the_log_shows_them_all() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    let long = "parameter `kp` = 20000: above the maximum; allowed: [0, 10000] (1/s^2), the proportional gain of the PD warm start, whose stiffness the cell's torque limits bound; a value near 50 tracks the plan";
+    app.ui.error(long);
+    for (w, h) in SIZES {
+        let s = app_screen(&app, w, h);
+        let flat: String = s.split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(flat.contains("allowed: [0, 10000] (1/s^2)"), "not cut: {s}");
+        insta::assert_snapshot!(format!("message_wrapped_{w}x{h}"), s);
+    }
+    // Longer than the bar's rows at 80 columns: the end points to the log.
+    app.ui.error(format!("{long}; {long}"));
+    let s = app_screen(&app, 80, 24);
+    assert!(s.contains("… m: all of it"), "{s}");
+    app.ui.mode = Mode::Messages;
+    app.ui.overlay_scroll = 0;
+    for (w, h) in SIZES {
+        let s = app_screen(&app, w, h);
+        assert!(s.contains(" messages lines 1-"), "{s}");
+        insta::assert_snapshot!(format!("messages_{w}x{h}"), s);
+    }
+}
