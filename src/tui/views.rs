@@ -102,7 +102,7 @@ fn render_stale(frame: &mut Frame, area: Rect, why: &str) -> Rect {
 /// Draw the whole screen.
 pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
     let message = message_text(v);
-    let msg_h = message_rows(&message.0, area.width);
+    let msg_h = message_rows(message.0, area.width);
     let [head, tabs, full_body, msg, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
