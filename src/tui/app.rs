@@ -474,10 +474,11 @@ impl App {
         }
     }
 
+    /// Look at the scene's centre from the default direction, fitted; `0` comes back here.
     fn reset_camera(&mut self) {
         if let Some(s) = self.scene() {
-            let (c, hw) = s.framing();
-            self.ui.camera = Camera::looking_at(c, hw);
+            self.ui.camera_home = Camera::looking_at(s.centre());
+            self.ui.camera = self.ui.camera_home;
         }
     }
 

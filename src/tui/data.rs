@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
-use super::view3d::{Edge, feature_edges};
+use super::view3d::{Camera, Edge, feature_edges};
 use crate::cad::{AxialKind, AxialSegment, PartGeometry};
 use crate::scene::TaskAssets;
 
@@ -154,23 +154,48 @@ impl TaskInfo {
         self.ee_points.map(|p| self.goal_pose * Point3::from(p))
     }
 
-    /// A point between the fixed part and the starts, and a half-width (m) that shows them
-    /// all: where the camera looks first.
-    pub fn framing(&self) -> (Point3<f64>, f64) {
-        let mut pts: Vec<Point3<f64>> = vec![
-            Point3::from(self.fixed_pose.translation.vector),
-            Point3::from(self.goal_pose.translation.vector),
+    /// The centre of the box around the fixed part, the grasped part at the goal and at every
+    /// start (m, world): where the camera looks.
+    pub fn centre(&self) -> Point3<f64> {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        let mut add = |edges: &[Edge], pose: &Isometry3<f64>| {
+            for p in edges.iter().flatten() {
+                let w = (pose * p).coords;
+                lo = lo.inf(&w);
+                hi = hi.sup(&w);
+            }
+        };
+        add(&self.fixed_edges, &self.fixed_pose);
+        add(&self.grasped_edges, &self.goal_pose);
+        for (_, _, pose) in &self.starts {
+            add(&self.grasped_edges, pose);
+        }
+        if lo.x.is_finite() {
+            Point3::from((lo + hi) / 2.0)
+        } else {
+            Point3::from(self.goal_pose.translation.vector)
+        }
+    }
+
+    /// The view points of what the Task and Plan screens draw of the parts: the fixed part,
+    /// the grasped part at the goal and at `start`, projected by `camera`.
+    pub fn view_points<'a>(
+        &'a self,
+        start: Option<&'a Isometry3<f64>>,
+        camera: &'a Camera,
+    ) -> impl Iterator<Item = (f64, f64)> + 'a {
+        let placed = [
+            Some((&self.fixed_edges, &self.fixed_pose)),
+            Some((&self.grasped_edges, &self.goal_pose)),
+            start.map(|p| (&self.grasped_edges, p)),
         ];
-        pts.extend(
-            self.starts
+        placed.into_iter().flatten().flat_map(move |(edges, pose)| {
+            edges
                 .iter()
-                .map(|s| Point3::from(s.2.translation.vector)),
-        );
-        let n = pts.len() as f64;
-        let c = Point3::from(pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
-        let r = pts.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
-        let size = self.parts[0].bbox_mm.iter().fold(0.0_f64, |a, b| a.max(*b)) * 1e-3;
-        (c, (r + size).max(0.02) * 1.1)
+                .flatten()
+                .map(move |p| camera.project(&(pose * p)))
+        })
     }
 }
 

@@ -118,6 +118,8 @@ pub struct UiState {
     pub completion_idx: usize,
     /// The 3D camera of the Task and Plan screens.
     pub camera: Camera,
+    /// Where `0` puts the camera back: the loaded scene's centre, fitted.
+    pub camera_home: Camera,
     /// The message bar.
     pub message: Option<Message>,
     /// Every message of the session, oldest first (the last [`LOG_CAP`]).
@@ -170,7 +172,8 @@ impl Default for UiState {
             history_pos: None,
             completions: Vec::new(),
             completion_idx: 0,
-            camera: Camera::looking_at(Point3::origin(), 0.3),
+            camera: Camera::looking_at(Point3::origin()),
+            camera_home: Camera::looking_at(Point3::origin()),
             message: None,
             log: Vec::new(),
             overlay_scroll: 0,
@@ -292,10 +295,10 @@ impl UiState {
             Mode::EditParam | Mode::EditSetup => "type the value  Enter set  Esc leave it as it is",
             Mode::Normal => match self.tab {
                 Tab::Task => {
-                    "1-5/Tab screens  s next start  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
+                    "1-5/Tab screens  s next start  arrows/hjkl orbit  +/- zoom  0 reset  : command  ? help  q quit"
                 }
                 Tab::Plan => {
-                    "1-5/Tab screens  p plan  [ ] time  arrows/hjkl orbit  +/- zoom  : command  ? help  q quit"
+                    "1-5/Tab screens  p plan  [ ] time  arrows/hjkl orbit  +/- zoom  0 reset  : command  ? help  q quit"
                 }
                 Tab::Train => {
                     "↑↓ ←→ Enter edit params  r train  n iterate  e eval  x cancel  ? help  q quit"
@@ -318,8 +321,9 @@ impl UiState {
         match self.tab {
             Tab::Task => &[
                 ("s", "the next start of the task"),
-                ("arrows, hjkl", "orbit the view"),
+                ("arrows, hjkl", "orbit the view about the scene's centre"),
                 ("+ -", "zoom in, out"),
+                ("0", "the view as on load: centred, the whole scene fitted"),
                 (
                     ":task NAME|PATH",
                     "load another task (built-in name or a task.toml)",
@@ -329,7 +333,7 @@ impl UiState {
                 ("p", "plan from the chosen start (a job)"),
                 ("[ ]", "time slider one step back, forward"),
                 ("{ }", "time slider ten steps back, forward"),
-                ("arrows, hjkl", "orbit the view; + and - zoom"),
+                ("arrows, hjkl", "orbit the view; + and - zoom; 0 resets it"),
                 (":set seed N", "then p: replan with another seed"),
             ],
             Tab::Train => &[
@@ -667,6 +671,7 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Down | KeyCode::Char('j') => ui.camera.orbit(0.0, -ORBIT_STEP),
         KeyCode::Char('+') | KeyCode::Char('=') => ui.camera.zoom(ZOOM_STEP),
         KeyCode::Char('-') => ui.camera.zoom(1.0 / ZOOM_STEP),
+        KeyCode::Char('0') => ui.camera = ui.camera_home,
         KeyCode::Char('s') if ui.tab == Tab::Task => {
             if ui.starts.is_empty() {
                 ui.error("no task loaded: `:task NAME` first");

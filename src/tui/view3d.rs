@@ -10,27 +10,32 @@ use crate::cad::Mesh;
 pub type Edge = [Point3<f64>; 2];
 
 /// An orbit camera around a target point: yaw about the world z axis, pitch above the x-y
-/// plane, and a half-width of the view (m) that zooms.
+/// plane, and a zoom over the view that fits the scene in its box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
-    /// Point the camera looks at (m, world).
+    /// Point the camera looks at (m, world): the scene's centre, so orbit and zoom keep it
+    /// in the middle of the box.
     pub target: Point3<f64>,
     /// Rotation about the world z axis (rad).
     pub yaw: f64,
     /// Elevation above the x-y plane (rad), within (-pi/2, pi/2).
     pub pitch: f64,
-    /// Half the width of the view (m): smaller is closer.
-    pub half_width: f64,
+    /// Magnification over the fitted view: 1 shows the whole scene just inside its box, 2
+    /// twice as close. Within [`Camera::ZOOM_RANGE`].
+    pub zoom: f64,
 }
 
 impl Camera {
-    /// A camera looking at `target` from the front-right and above, showing `half_width` m each side.
-    pub fn looking_at(target: Point3<f64>, half_width: f64) -> Camera {
+    /// The zoom's bounds: from ten times farther than the fit to a hundred times closer.
+    pub const ZOOM_RANGE: (f64, f64) = (0.1, 100.0);
+
+    /// A camera looking at `target` from the front-right and above, fitted (zoom 1).
+    pub fn looking_at(target: Point3<f64>) -> Camera {
         Camera {
             target,
             yaw: -0.6,
             pitch: 0.45,
-            half_width,
+            zoom: 1.0,
         }
     }
 
@@ -40,9 +45,39 @@ impl Camera {
         self.pitch = (self.pitch + d_pitch).clamp(-1.48, 1.48);
     }
 
-    /// Zoom by `factor` (< 1 closer), within 5 mm and 5 m.
+    /// Zoom by `factor` (< 1 closer: the view's width is multiplied by it).
     pub fn zoom(&mut self, factor: f64) {
-        self.half_width = (self.half_width * factor).clamp(0.005, 5.0);
+        let (lo, hi) = Self::ZOOM_RANGE;
+        self.zoom = (self.zoom / factor).clamp(lo, hi);
+    }
+
+    /// The canvas bounds (`[x0, x1]`, `[y0, y1]`, m) of a box of `cols` x `rows` cells that
+    /// show the view points `points` (from [`Camera::project`]) centred, with a 10% margin at
+    /// zoom 1: a terminal cell is about twice as tall as wide, so the bounds keep the box's
+    /// aspect and the picture undistorted.
+    pub fn fit(
+        &self,
+        points: impl Iterator<Item = (f64, f64)>,
+        cols: u16,
+        rows: u16,
+    ) -> ([f64; 2], [f64; 2]) {
+        let (mut lo, mut hi) = (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        );
+        for (x, y) in points {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
+        if !lo.0.is_finite() {
+            (lo, hi) = ((0.0, 0.0), (0.0, 0.0));
+        }
+        let (cx, cy) = ((lo.0 + hi.0) / 2.0, (lo.1 + hi.1) / 2.0);
+        let (ex, ey) = ((hi.0 - lo.0) / 2.0, (hi.1 - lo.1) / 2.0);
+        let aspect = cols.max(1) as f64 / (2.0 * rows.max(1) as f64);
+        let yh = (ey * 1.1).max(ex * 1.1 / aspect).max(0.005) / self.zoom;
+        let xh = yh * aspect;
+        ([cx - xh, cx + xh], [cy - yh, cy + yh])
     }
 
     /// Project a world point to view coordinates (x right, y up, in metres from the target).

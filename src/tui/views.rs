@@ -508,20 +508,28 @@ fn draw_edges(
 }
 
 /// The wireframe canvas: the fixed part, the grasped part at `start` and at the goal.
+/// The Task and Plan screens' 3D view: the fixed part, the grasped part at the goal and at
+/// `start`, and `extra` drawn over them, fitted with the points `more` (already projected) to
+/// the box and centred on the camera's target, with a legend of colours and markers below.
 fn parts_canvas<'a>(
     s: &'a TaskInfo,
     start: Option<&'a Isometry3<f64>>,
     cam: &'a Camera,
-    area: Rect,
-    title: String,
+    (area, title, legend): (Rect, String, Line<'a>),
+    more: &[(f64, f64)],
     extra: impl Fn(&mut Context) + 'a,
 ) -> Canvas<'a, impl Fn(&mut Context) + 'a> {
-    let (xh, yh) = bounds(area, cam.half_width);
+    let (cols, rows) = (area.width.saturating_sub(2), area.height.saturating_sub(2));
+    let (xb, yb) = cam.fit(
+        s.view_points(start, cam).chain(more.iter().copied()),
+        cols,
+        rows,
+    );
     Canvas::default()
-        .block(Block::bordered().title(title))
+        .block(Block::bordered().title(title).title_bottom(legend))
         .marker(Marker::Braille)
-        .x_bounds([-xh, xh])
-        .y_bounds([-yh, yh])
+        .x_bounds(xb)
+        .y_bounds(yb)
         .paint(move |ctx| {
             draw_edges(ctx, &s.fixed_edges, &s.fixed_pose, cam, FIXED);
             draw_edges(ctx, &s.grasped_edges, &s.goal_pose, cam, GOAL);
@@ -531,6 +539,16 @@ fn parts_canvas<'a>(
             ctx.layer();
             extra(ctx);
         })
+}
+
+/// A legend of `(marker, what, colour)` entries for a 3D view's bottom border.
+fn legend(entries: &[(&str, &str, Color)]) -> Line<'static> {
+    let mut spans = vec![Span::raw(" ")];
+    for (mark, what, color) in entries {
+        spans.push(Span::styled(mark.to_string(), Style::new().fg(*color)));
+        spans.push(Span::raw(format!(" {what} ")));
+    }
+    Line::from(spans)
 }
 
 fn mm3(b: &[f64; 3]) -> String {
@@ -628,7 +646,12 @@ pub fn render_task(
             None => "no start".into(),
         }
     );
-    frame.render_widget(parts_canvas(s, sp, camera, right, title, |_| {}), right);
+    let mut keys = vec![("━", "fixed", FIXED), ("━", "goal", GOAL)];
+    if sp.is_some() {
+        keys.push(("━", "start", START));
+    }
+    let view = (right, title, legend(&keys));
+    frame.render_widget(parts_canvas(s, sp, camera, view, &[], |_| {}), right);
 }
 
 /// The Plan view: the reference trajectory's three end-effector points over the parts
@@ -660,6 +683,7 @@ pub fn render_plan(
         .get(cursor)
         .map(|tri| tri.iter().map(|p| camera.project(p)).collect())
         .unwrap_or_default();
+    let fit: Vec<(f64, f64)> = path.iter().chain(&goal).copied().collect();
     let extra = move |ctx: &mut Context| {
         for k in 0..3 {
             for w in plan.ee[..t_traj].windows(2) {
@@ -684,19 +708,30 @@ pub fn render_plan(
         t_traj,
         n - t_traj
     );
+    let keys = legend(&[
+        ("━", "fixed", FIXED),
+        ("━", "goal", GOAL),
+        ("·", "plan", ACCENT),
+        ("◆", "on the goal", GOAL),
+        ("●", "this step", Color::Magenta),
+    ]);
     match scene {
         Some(s) => frame.render_widget(
-            parts_canvas(s, None, camera, canvas_area, title, extra),
+            parts_canvas(s, None, camera, (canvas_area, title, keys), &fit, extra),
             canvas_area,
         ),
         None => {
-            let (xh, yh) = bounds(canvas_area, camera.half_width);
+            let (cols, rows) = (
+                canvas_area.width.saturating_sub(2),
+                canvas_area.height.saturating_sub(2),
+            );
+            let (xb, yb) = camera.fit(fit.into_iter(), cols, rows);
             frame.render_widget(
                 Canvas::default()
-                    .block(Block::bordered().title(title))
+                    .block(Block::bordered().title(title).title_bottom(keys))
                     .marker(Marker::Braille)
-                    .x_bounds([-xh, xh])
-                    .y_bounds([-yh, yh])
+                    .x_bounds(xb)
+                    .y_bounds(yb)
                     .paint(extra),
                 canvas_area,
             )

@@ -125,9 +125,12 @@ fn tabs_help_orbit_and_zoom() {
     on_key(&mut ui, k(KeyCode::Char('k')));
     assert!((ui.camera.pitch - (c0.pitch + 0.12)).abs() < 1e-12);
     on_key(&mut ui, k(KeyCode::Char('+')));
-    assert!((ui.camera.half_width - c0.half_width * 0.8).abs() < 1e-12);
+    assert!((ui.camera.zoom - c0.zoom / 0.8).abs() < 1e-12);
     on_key(&mut ui, k(KeyCode::Char('-')));
-    assert!((ui.camera.half_width - c0.half_width).abs() < 1e-12);
+    assert!((ui.camera.zoom - c0.zoom).abs() < 1e-12);
+    on_key(&mut ui, k(KeyCode::Char('+')));
+    on_key(&mut ui, k(KeyCode::Char('0')));
+    assert_eq!(ui.camera, ui.camera_home, "0 resets the view");
 }
 
 #[test]

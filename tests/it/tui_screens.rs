@@ -206,7 +206,7 @@ fn plan_view_with_constructed_data() {
     let plan = plan_for(&scene);
     // Look at the goal from close by, so the path down into the hole fills the view.
     app.ui.camera.target = Point3::from(scene.goal_pose.translation.vector);
-    app.ui.camera.half_width = 0.06;
+    app.ui.camera.zoom = 3.0;
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
             render_plan(f, f.area(), Some(&scene), &plan, &app.ui.camera, 40)
@@ -716,5 +716,81 @@ fn long_messages_wrap_and_the_log_shows_them_all() {
         let s = app_screen(&app, w, h);
         assert!(s.contains(" messages lines 1-"), "{s}");
         insta::assert_snapshot!(format!("messages_{w}x{h}"), s);
+    }
+}
+
+/// The columns and rows of the box titled `title` (its inside) that hold a drawn Braille dot
+/// (U+2801-U+28FF), as (drawn width, inner width, drawn height, inner height).
+fn drawn_span(screen: &str, title: &str) -> (usize, usize, usize, usize) {
+    let rows: Vec<Vec<char>> = screen
+        .lines()
+        .map(|l| l.trim_matches('"').chars().collect())
+        .collect();
+    let top = rows
+        .iter()
+        .position(|r| r.iter().collect::<String>().contains(title))
+        .unwrap_or_else(|| panic!("no box `{title}` in\n{screen}"));
+    let left = rows[top].iter().position(|&c| c == '┌').expect("a corner");
+    let right = left
+        + rows[top][left..]
+            .iter()
+            .position(|&c| c == '┐')
+            .expect("a corner");
+    let bottom = top
+        + rows[top..]
+            .iter()
+            .position(|r| r.get(left) == Some(&'└'))
+            .expect("a corner");
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for (y, r) in rows.iter().enumerate().take(bottom).skip(top + 1) {
+        for (x, &c) in r.iter().enumerate().take(right).skip(left + 1) {
+            if ('\u{2801}'..='\u{28ff}').contains(&c) {
+                xs.push(x);
+                ys.push(y);
+            }
+        }
+    }
+    let span = |v: &[usize]| {
+        v.iter()
+            .max()
+            .map_or(0, |m| m + 1 - v.iter().min().unwrap())
+    };
+    (span(&xs), right - left - 1, span(&ys), bottom - top - 1)
+}
+
+#[test]
+fn the_3d_scene_fills_its_box_after_load_and_after_reset() {
+    let dir = tempfile::tempdir().unwrap();
+    for task in ["peg", "gear", "u_shape"] {
+        let mut app = App::new(Store::new(dir.path()), 0, "test").expect("store");
+        app.submit(Action::LoadTask { task: task.into() });
+        app.submit(Action::SetStart {
+            start: "hard".into(),
+        });
+        app.wait_idle();
+        for reset in [false, true] {
+            if reset {
+                // Orbit and zoom away, then `0`.
+                for c in ['l', 'l', 'k', '+', '+', '+', '0'] {
+                    let cmds = fitbench::tui::on_key(
+                        &mut app.ui,
+                        KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE),
+                    );
+                    app.handle(cmds);
+                }
+            }
+            for (w, h) in [(120, 36), (80, 24)] {
+                let s = app_screen(&app, w, h);
+                let (dw, iw, dh, ih) = drawn_span(&s, "fixed · start hard · goal");
+                assert!(
+                    2 * dw >= iw || 2 * dh >= ih,
+                    "{task} at {w}x{h} (reset {reset}): {dw} of {iw} columns, {dh} of {ih} rows\n{s}"
+                );
+                assert!(
+                    s.contains("fixed") && s.contains("start ") && s.contains("goal"),
+                    "{s}"
+                );
+            }
+        }
     }
 }

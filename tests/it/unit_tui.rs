@@ -67,7 +67,7 @@ mod view3d {
             target: Point3::origin(),
             yaw: 0.0,
             pitch: 0.0,
-            half_width: 1.0,
+            zoom: 1.0,
         };
         // Looking along +y: x is to the right, z is up.
         assert_eq!(c.project(&Point3::new(1.0, 0.0, 0.0)), (1.0, 0.0));
@@ -84,7 +84,22 @@ mod view3d {
         c.orbit(0.0, 1.0);
         assert!(c.pitch <= 1.48);
         c.zoom(1e-9);
-        assert_eq!(c.half_width, 0.005);
+        assert_eq!(c.zoom, Camera::ZOOM_RANGE.1);
+        // The fit keeps the farthest point inside with its margin, and the box's aspect (a
+        // cell is twice as tall as wide): a 40 x 10 box is twice as wide as tall.
+        c.zoom = 1.0;
+        let pts = [(0.3, 0.0), (0.1, -0.02)];
+        let (x, y) = c.fit(pts.into_iter(), 40, 10);
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12;
+        assert!(
+            close(x, [0.09, 0.31]) && close(y, [-0.065, 0.045]),
+            "{x:?} {y:?}"
+        );
+        // Zoom 2 halves the view about the same centre.
+        c.zoom(0.5);
+        let (x2, _) = c.fit(pts.into_iter(), 40, 10);
+        assert!(close(x2, [0.145, 0.255]), "{x2:?}");
     }
 }
 
