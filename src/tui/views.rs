@@ -99,8 +99,31 @@ fn render_stale(frame: &mut Frame, area: Rect, why: &str) -> Rect {
     rest
 }
 
+/// The smallest terminal the screens are laid out for (columns, rows); below it the screen
+/// says so instead of drawing cut boxes.
+pub const MIN_SIZE: (u16, u16) = (80, 24);
+
+/// The screen of a terminal smaller than [`MIN_SIZE`]: its size, the size needed, and that
+/// `q` still quits (the session goes on being recorded).
+fn render_too_small(frame: &mut Frame, area: Rect) {
+    let text = format!(
+        "terminal too small: {}x{}; fitbench needs {}x{}. Enlarge the window (q quits; the session is kept)",
+        area.width, area.height, MIN_SIZE.0, MIN_SIZE.1
+    );
+    frame.render_widget(
+        Paragraph::new(text)
+            .style(Style::new().fg(Color::Yellow))
+            .wrap(Wrap { trim: true }),
+        area,
+    );
+}
+
 /// Draw the whole screen.
 pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
+    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+        render_too_small(frame, area);
+        return;
+    }
     let message = message_text(v);
     let msg_h = message_rows(message.0, area.width);
     let [head, tabs, full_body, msg, status] = Layout::vertical([
@@ -231,7 +254,8 @@ fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
         "session {}",
         h.session.as_deref().unwrap_or("-")
     )));
-    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+    let line = ellipsize_line(Line::from(spans), area.width as usize);
+    frame.render_widget(Paragraph::new(line), area);
 }
 
 fn render_tabs(frame: &mut Frame, area: Rect, tab: Tab) {
@@ -366,12 +390,63 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
     } else {
         frame.render_widget(
             Paragraph::new(Span::styled(
-                ui.status_keys(),
+                keys_that_fit(ui.status_keys(), area.width as usize),
                 Style::new().fg(Color::DarkGray),
             )),
             area,
         );
     }
+}
+
+/// The status line's keys (groups two spaces apart) in `width` columns: the last two groups
+/// (help and quit) always, as many of the others as fit in their order, and the rest dropped
+/// (the `?` help lists them all).
+pub fn keys_that_fit(keys: &str, width: usize) -> String {
+    let groups: Vec<&str> = keys.split("  ").collect();
+    if keys.chars().count() <= width || groups.len() <= 2 {
+        return ellipsize(keys, width);
+    }
+    let (rest, last) = groups.split_at(groups.len() - 2);
+    let tail = last.join("  ");
+    let mut kept: Vec<&str> = Vec::new();
+    for g in rest {
+        let len: usize = kept.iter().chain([g]).map(|k| k.chars().count() + 2).sum();
+        if len + tail.chars().count() > width {
+            break;
+        }
+        kept.push(g);
+    }
+    kept.push(&tail);
+    ellipsize(&kept.join("  "), width)
+}
+
+/// `text` in `width` columns: itself when it fits, else cut to end in `…`.
+pub fn ellipsize(text: &str, width: usize) -> String {
+    if text.chars().count() <= width {
+        return text.to_string();
+    }
+    let mut out: String = text.chars().take(width.saturating_sub(1)).collect();
+    out.push('…');
+    out
+}
+
+/// `line` in `width` columns: as it is when it fits, else its spans cut to end in `…`.
+fn ellipsize_line(line: Line<'_>, width: usize) -> Line<'_> {
+    if line.width() <= width {
+        return line;
+    }
+    let mut left = width.saturating_sub(1);
+    let mut spans = Vec::new();
+    for sp in line.spans {
+        if left == 0 {
+            break;
+        }
+        let text: String = sp.content.chars().take(left).collect();
+        left -= text.chars().count();
+        spans.push(Span::styled(text, sp.style));
+    }
+    spans.push(Span::raw("…"));
+    Line::from(spans).style(line.style)
 }
 
 /// The `?` overlay: the keys of the screen shown, the keys of every screen, the commands of
@@ -634,6 +709,8 @@ pub fn render_task(
         params.seed,
         params.method.name()
     )));
+    let w = left.width.saturating_sub(1) as usize;
+    let lines: Vec<Line> = lines.into_iter().map(|l| ellipsize_line(l, w)).collect();
     frame.render_widget(
         Paragraph::new(lines).block(Block::new().borders(Borders::RIGHT)),
         left,

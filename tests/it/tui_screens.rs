@@ -674,6 +674,9 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
                 app.ui.mode = mode;
                 let s = app_screen(&app, w, h);
                 assert_eq!(s.lines().count(), h as usize);
+                if (w < 80 || h < 24) && w * h >= 200 {
+                    assert!(s.contains("terminal too small"), "{w}x{h}: {s}");
+                }
             }
         }
         let s = screen(w, h, |f| {
@@ -793,4 +796,65 @@ fn the_3d_scene_fills_its_box_after_load_and_after_reset() {
             }
         }
     }
+}
+
+/// The words of `narrow` that run into the screen's edge or a box's border and are not whole
+/// words of `wide` (the same state drawn wider): words cut by a layout. A line that reaches
+/// an edge deliberately ends in `…`; numbers are left out (axis labels differ with the width).
+fn cut_words(narrow: &str, wide: &str) -> Vec<String> {
+    let border = |c: char| "│┌┐└┘─├┤┬┴┼━┃".contains(c);
+    let word_of = |t: &str| t.trim_matches(|c: char| !c.is_alphanumeric()).to_string();
+    let whole: std::collections::HashSet<String> = wide
+        .split(|c: char| c.is_whitespace() || border(c) || c == '"')
+        .map(word_of)
+        .collect();
+    let mut out = Vec::new();
+    for row in narrow.lines().map(|l| l.trim_matches('"')) {
+        for run in row.split(border) {
+            let Some(last) = run.split(' ').next_back() else {
+                continue;
+            };
+            let w = word_of(last);
+            if run.ends_with(' ') || last.ends_with('…') || w.is_empty() {
+                continue;
+            }
+            if w.chars().any(|c| c.is_alphabetic()) && !whole.contains(&w) {
+                out.push(format!("`{w}` in `{run}`"));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_screen_cuts_a_word_at_80x24() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = peg_app(dir.path());
+    app.submit(Action::SetStart {
+        start: "hard".into(),
+    });
+    for (name, v) in [("samples", 2), ("t_traj", 30), ("t_final", 10)] {
+        app.submit(Action::SetParam {
+            name: name.into(),
+            value: ParamValue::Integer(v),
+        });
+    }
+    app.submit(Action::Plan);
+    app.submit(Action::ilqg(2));
+    app.wait_idle();
+    app.refresh_sessions();
+    let mut cuts = Vec::new();
+    for mode in [Mode::Normal, Mode::Help, Mode::Messages] {
+        for tab in Tab::ALL {
+            app.ui.tab = tab;
+            app.ui.mode = mode;
+            app.ui.overlay_scroll = 0;
+            let narrow = app_screen(&app, 80, 24);
+            let wide = app_screen(&app, 160, 48);
+            for c in cut_words(&narrow, &wide) {
+                cuts.push(format!("{} {mode:?}: {c}", tab.title()));
+            }
+        }
+    }
+    assert!(cuts.is_empty(), "cut words:\n{}", cuts.join("\n"));
 }
