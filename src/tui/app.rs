@@ -318,11 +318,35 @@ impl App {
                     self.quit = true;
                 }
                 UiCommand::RefreshSessions => self.refresh_sessions(),
+                UiCommand::ShowQueue => self.show_queue(),
+                UiCommand::ClearQueue => {
+                    let n = self.queue.len();
+                    self.queue.clear();
+                    self.ui.info(match n {
+                        0 => "nothing was queued".to_string(),
+                        n => format!("dropped the {n} queued action(s); the running job goes on"),
+                    });
+                }
                 UiCommand::OpenSession(i) => self.open_index(i),
                 UiCommand::VerifySession(i) => self.verify_index(i),
             }
         }
         self.sync_ui();
+    }
+
+    /// Say what waits behind the running job, in order.
+    fn show_queue(&mut self) {
+        let list: Vec<String> = self.queue.iter().map(|a| format!("`{a}`")).collect();
+        let msg = match (&self.job, list.is_empty()) {
+            (_, true) => "nothing queued: an action starts as soon as it is entered".to_string(),
+            (Some(j), false) => format!(
+                "queued behind `{}`, to run in turn: {} (`:queue clear` drops them)",
+                j.handle.action(),
+                list.join(", ")
+            ),
+            (None, false) => format!("queued: {}", list.join(", ")),
+        };
+        self.ui.info(msg);
     }
 
     fn cancel(&mut self) {
@@ -794,6 +818,17 @@ impl App {
             train: self.train_live.as_ref().or(self.train.as_ref()),
             sessions: &self.sessions,
             replay: self.replay.as_ref(),
+            live_session: self.writer.as_ref().map(|w| SessionSummary {
+                id: w.id().to_string(),
+                task: task.map(|t| t.task.spec.name.clone()),
+                started: self
+                    .sessions
+                    .iter()
+                    .find(|s| s.id == w.id())
+                    .map_or_else(String::new, |s| s.started.clone()),
+                actions: w.actions(),
+                interrupted: false,
+            }),
             last: self.last.as_deref(),
             generalise_setup: self.ui.generalise.clone(),
             generalise: self.generalise.as_ref(),

@@ -96,6 +96,10 @@ pub enum UiCommand {
     VerifySession(usize),
     /// Read the session listing again.
     RefreshSessions,
+    /// Say which actions wait behind the running job.
+    ShowQueue,
+    /// Drop the actions waiting behind the running job.
+    ClearQueue,
 }
 
 /// The TUI's state apart from the workbench. The application keeps the fields that mirror
@@ -247,6 +251,10 @@ impl UiState {
             (":", "command line (Tab completes, Up/Down history)"),
             ("x, Esc", "cancel the running job"),
             ("m, :messages", "every message of the session"),
+            (
+                ":queue [clear]",
+                "the actions waiting behind the running job (in turn; clear drops them)",
+            ),
             ("?, :help [WORD]", "this help (at a command or parameter)"),
             ("q, :q", "quit (asks first while a job runs)"),
         ] {
@@ -582,6 +590,12 @@ fn prompt_line(ui: &mut UiState, text: &str) -> Vec<UiCommand> {
     }
     if lower == "cancel" {
         return vec![UiCommand::CancelJob];
+    }
+    if lower == "queue" {
+        return vec![UiCommand::ShowQueue];
+    }
+    if matches!(lower.as_str(), "queue clear" | "clear") {
+        return vec![UiCommand::ClearQueue];
     }
     if matches!(lower.as_str(), "messages" | "msgs" | "log") {
         open_messages(ui);

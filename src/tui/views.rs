@@ -66,6 +66,8 @@ pub struct ViewState<'a> {
     pub sessions: &'a [SessionSummary],
     /// The opened stored session.
     pub replay: Option<&'a ReplayView>,
+    /// The session being recorded, as its listing row would read now.
+    pub live_session: Option<SessionSummary>,
     /// The latest outcome's summary.
     pub last: Option<&'a str>,
     /// The parameters of a generalisation run.
@@ -187,7 +189,13 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
         ),
         Tab::Sessions => match v.replay {
             Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
-            None => render_sessions(frame, body, v.sessions, v.ui.session_sel),
+            None => render_sessions(
+                frame,
+                body,
+                v.sessions,
+                v.ui.session_sel,
+                v.live_session.as_ref(),
+            ),
         },
     }
     render_message(frame, msg, message);
@@ -243,7 +251,7 @@ fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
                 );
             }
             if h.queued > 0 {
-                s += &format!(" (+{} queued)", h.queued);
+                s += &format!(" (+{} queued: :queue)", h.queued);
             }
             spans.push(Span::styled(s, Style::new().fg(START)));
         }
@@ -958,7 +966,18 @@ pub fn render_params(frame: &mut Frame, area: Rect, ed: &ParamEditor) {
             .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
             .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
             .highlight_symbol("▸")
-            .block(Block::bordered().title(" parameters (Enter edits, ←→ steps) ")),
+            .block(
+                Block::bordered().title(
+                    if PARAMS
+                        .iter()
+                        .any(|p| ed.shown.get(p.name).ok() != ed.committed.get(p.name).ok())
+                    {
+                        " parameters (* queued behind the job: :queue) "
+                    } else {
+                        " parameters (Enter edits, ←→ steps) "
+                    },
+                ),
+            ),
         top,
         &mut st,
     );
@@ -1766,18 +1785,26 @@ fn short_time(rfc: &str) -> String {
 }
 
 /// The Sessions screen: the stored sessions, the selected one highlighted.
-pub fn render_sessions(frame: &mut Frame, area: Rect, sessions: &[SessionSummary], sel: usize) {
+pub fn render_sessions(
+    frame: &mut Frame,
+    area: Rect,
+    sessions: &[SessionSummary],
+    sel: usize,
+    live: Option<&SessionSummary>,
+) {
     let rows = sessions.iter().map(|s| {
+        // The session being recorded has no end record yet: it is live, not interrupted,
+        // and its task and actions are the workbench's now.
+        let (s, state, color) = match live.filter(|l| l.id == s.id) {
+            Some(l) => (l, "live (this)", ACCENT),
+            None if s.interrupted => (s, "interrupted", START),
+            None => (s, "finished", GOAL),
+        };
         Row::new(vec![
             Cell::from(short_time(&s.started)),
             Cell::from(s.task.clone().unwrap_or_else(|| "-".into())),
             Cell::from(format!("{:>7}", s.actions)),
-            Cell::from(if s.interrupted {
-                "interrupted"
-            } else {
-                "finished"
-            })
-            .style(Style::new().fg(if s.interrupted { START } else { GOAL })),
+            Cell::from(state).style(Style::new().fg(color)),
             Cell::from(s.id.clone()),
         ])
     });

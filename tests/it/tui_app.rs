@@ -325,3 +325,52 @@ fn editor_changes_are_recorded_sets_and_bad_values_change_nothing() {
         ]
     );
 }
+
+#[test]
+fn the_queue_is_listed_and_cleared_and_the_live_session_shows_as_live() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = quick_peg(dir.path());
+    app.submit(Action::SetParam {
+        name: "kp".into(),
+        value: ParamValue::Real(0.0),
+    });
+    app.wait_idle();
+    app.submit(Action::train(None, None));
+    app.submit(Action::SetParam {
+        name: "kd".into(),
+        value: ParamValue::Real(7.0),
+    });
+    app.submit(Action::ilqg(1));
+    app.handle(vec![fitbench::tui::UiCommand::ShowQueue]);
+    let m = app.ui.message.clone().unwrap().text;
+    assert!(
+        m.contains("queued behind `train`") && m.contains("`set kd 7`, `ilqg 1`"),
+        "{m}"
+    );
+    app.handle(vec![fitbench::tui::UiCommand::ClearQueue]);
+    assert!(
+        app.ui
+            .message
+            .clone()
+            .unwrap()
+            .text
+            .contains("dropped the 2")
+    );
+    app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
+    app.wait_idle();
+    assert_eq!(app.workbench().params().kd, 9.0, "the queued set never ran");
+    // The Sessions screen lists this session as live, with its task and actions so far.
+    app.refresh_sessions();
+    let live = app.view().live_session.clone().expect("recording");
+    assert_eq!(live.task.as_deref(), Some("peg"));
+    assert!(live.actions >= 5, "{}", live.actions);
+    app.ui.tab = fitbench::tui::Tab::Sessions;
+    let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(120, 30)).unwrap();
+    t.draw(|f| fitbench::tui::render(f, f.area(), &app.view()))
+        .unwrap();
+    let s = t.backend().to_string();
+    assert!(
+        s.contains("live (this)") && !s.contains("interrupted"),
+        "{s}"
+    );
+}
