@@ -1183,14 +1183,17 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
                 .style(Style::new().fg(ACCENT))
                 .data(&cost),
         ])
-        .block(Block::bordered().title(if cost_area.width >= 30 {
-            " cost per iteration "
-        } else {
-            " cost/iter "
-        }))
+        .block(
+            Block::bordered()
+                .title(if cost_area.width >= 30 {
+                    " cost per iteration "
+                } else {
+                    " cost/iter "
+                })
+                .title_bottom(Line::from(" iteration ").right_aligned()),
+        )
         .x_axis(
             Axis::default()
-                .title("iter")
                 .bounds([1.0, n])
                 .labels(count_labels(1.0, n)),
         )
@@ -1245,10 +1248,13 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
                 .style(Style::new().fg(START))
                 .data(&eval_cost),
         ])
-        .block(Block::bordered().title(Line::from(step_title)))
+        .block(
+            Block::bordered()
+                .title(Line::from(step_title))
+                .title_bottom(Line::from(" t (s) ").right_aligned()),
+        )
         .x_axis(
             Axis::default()
-                .title("t (s)")
                 .bounds([0.0, tmax_c])
                 .labels(axis_labels(0.0, tmax_c, |x| format!("{x:.1}"))),
         )
@@ -1317,22 +1323,25 @@ pub fn render_training(frame: &mut Frame, area: Rect, t: &TrainData) {
     );
     frame.render_widget(
         Chart::new(sets)
-            .block(Block::bordered().title(Line::from(vec![
-                Span::raw(if dist_area.width >= 48 {
-                    " to goal (mm, log): "
-                } else {
-                    " to goal: "
-                }),
-                Span::styled("samples", Style::new().fg(Color::Blue)),
-                Span::raw(" "),
-                Span::styled("noise-free", Style::new().fg(START)),
-                Span::raw(" "),
-                Span::styled(format!("{} mm", t.success_mm), Style::new().fg(GOAL)),
-                Span::raw(" "),
-            ])))
+            .block(
+                Block::bordered()
+                    .title(Line::from(vec![
+                        Span::raw(if dist_area.width >= 48 {
+                            " to goal (mm, log): "
+                        } else {
+                            " to goal: "
+                        }),
+                        Span::styled("samples", Style::new().fg(Color::Blue)),
+                        Span::raw(" "),
+                        Span::styled("noise-free", Style::new().fg(START)),
+                        Span::raw(" "),
+                        Span::styled(format!("{} mm", t.success_mm), Style::new().fg(GOAL)),
+                        Span::raw(" "),
+                    ]))
+                    .title_bottom(Line::from(" t (s) ").right_aligned()),
+            )
             .x_axis(
                 Axis::default()
-                    .title("t (s)")
                     .bounds([0.0, tmax])
                     .labels(axis_labels(0.0, tmax, |x| format!("{x:.1}"))),
             )
@@ -1636,10 +1645,10 @@ fn render_generalise_run(
                 Some(d) => {
                     let noisy = match d.teacher_rollouts {
                         (_, 0) => String::new(),
-                        (s, n) => format!(" (their noisy rollouts {s}/{n})"),
+                        (s, n) => format!(", {s}/{n} of their noisy rollouts"),
                     };
                     lines.push(Line::raw(format!(
-                        "latest run: iLQG teachers {}/{}{noisy}, {} draws rejected",
+                        "latest run: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
                         d.teacher.0, d.teacher.1, d.rejected
                     )));
                 }

@@ -478,10 +478,7 @@ fn generalise_view_with_constructed_results() {
         assert!(s.contains("□"), "{s}");
         // The teachers' line (wrapped at either width).
         assert!(
-            s.contains("iLQG teachers")
-                && s.contains("9/10")
-                && s.contains("noisy")
-                && s.contains("18/50"),
+            s.contains("9/10 teachers") && s.contains("18/50 of their"),
             "{s}"
         );
         insta::assert_snapshot!(format!("generalise_{w}x{h}"), s);
