@@ -706,6 +706,66 @@ pub struct GeneralizeProgress {
     pub total: u64,
     /// For a person.
     pub message: String,
+    /// The map so far, when it changed: once the placements are drawn and once their
+    /// teachers are trained.
+    pub map: Option<Box<GeneralizeMap>>,
+}
+
+/// The placements of a run in progress, for a front to draw before the run is over.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeneralizeMap {
+    /// The rectangle they are drawn from.
+    pub rect: PlacementRect,
+    /// The training and test placements in draw order.
+    pub placements: Vec<MapPoint>,
+    /// Draws the planner rejected so far.
+    pub rejected: u64,
+}
+
+/// One placement on the map of a run in progress.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapPoint {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// Roll (rad).
+    pub roll: f64,
+    /// Yaw (rad).
+    pub yaw: f64,
+    /// `train` or `test`.
+    pub split: Split,
+    /// A training placement's iLQG teacher succeeded (None: not trained yet, or a test one).
+    pub teacher_success: Option<bool>,
+}
+
+impl GeneralizeMap {
+    /// The map of `placements` (the first `train` are the training ones) with the teachers'
+    /// outcomes known so far.
+    fn of(
+        rect: &PlacementRect,
+        placements: &Placements,
+        train: usize,
+        teachers: &[TeacherOutcome],
+    ) -> Box<GeneralizeMap> {
+        Box::new(GeneralizeMap {
+            rect: *rect,
+            placements: placements
+                .placements
+                .iter()
+                .enumerate()
+                .map(|(i, p)| MapPoint {
+                    x: p.x,
+                    y: p.y,
+                    roll: p.roll,
+                    yaw: p.yaw,
+                    split: if i < train { Split::Train } else { Split::Test },
+                    teacher_success: teachers.get(i).map(|t| t.success),
+                })
+                .collect(),
+            rejected: placements.rejected.len() as u64,
+        })
+    }
 }
 
 /// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
@@ -1134,6 +1194,7 @@ pub fn generalize(
             "planning {n} placements and {} for pre-training",
             opts.pretrain
         ),
+        map: None,
     });
     let split = sample_placements(ctx, n, &rect, AuxGoals::default(), &tree.child(0))?;
     let aux = sample_placements(
@@ -1148,6 +1209,16 @@ pub fn generalize(
     )?;
     timings.placements_s = t0.elapsed().as_secs_f64();
     check()?;
+    progress(GeneralizeProgress {
+        phase: "placements",
+        done: (n + opts.pretrain) as u64,
+        total: (n + opts.pretrain) as u64,
+        message: format!(
+            "{n} placements drawn ({} unreachable draws redrawn)",
+            split.rejected.len()
+        ),
+        map: Some(GeneralizeMap::of(&rect, &split, opts.train, &[])),
+    });
 
     let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
     let train_p = &split.placements[..opts.train];
@@ -1157,6 +1228,7 @@ pub fn generalize(
         done: 0,
         total: opts.train as u64,
         message: format!("iLQG on {} training placements", opts.train),
+        map: None,
     });
     let (train_data, teacher_success, teachers) =
         cloning_data(ctx, train_p, layout, &opts.data, cancel, &mut |done| {
@@ -1165,6 +1237,7 @@ pub fn generalize(
                 done,
                 total: opts.train as u64,
                 message: format!("iLQG: {done} of {} training placements done", opts.train),
+                map: None,
             })
         })?;
     timings.ilqg_s = t0.elapsed().as_secs_f64();
@@ -1181,6 +1254,12 @@ pub fn generalize(
             "iLQG succeeded on {teacher_ok}/{}; their noisy rollouts on {}/{}",
             opts.train, teacher_rollouts.successes, teacher_rollouts.total
         ),
+        map: Some(GeneralizeMap::of(
+            &rect,
+            &split,
+            opts.train,
+            &teacher_success,
+        )),
     });
 
     let t0 = Instant::now();
@@ -1190,6 +1269,7 @@ pub fn generalize(
             done: 0,
             total: opts.pretrain as u64,
             message: format!("iLQG on {} auxiliary placements", opts.pretrain),
+            map: None,
         });
         Some(cloning_data(
             ctx,
@@ -1206,6 +1286,7 @@ pub fn generalize(
                         "iLQG: {done} of {} auxiliary placements done",
                         opts.pretrain
                     ),
+                    map: None,
                 })
             },
         )?)
@@ -1247,6 +1328,7 @@ pub fn generalize(
                     done: e.epoch as u64 + 1,
                     total: opts.bc.max_epochs as u64,
                     message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+                    map: None,
                 });
                 !cancel.load(Ordering::Relaxed)
             })
@@ -1264,6 +1346,7 @@ pub fn generalize(
                 done: e.epoch as u64 + 1,
                 total: opts.bc.max_epochs as u64,
                 message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+                map: None,
             });
             !cancel.load(Ordering::Relaxed)
         })
@@ -1333,6 +1416,7 @@ pub fn generalize(
                     round + 1,
                     opts.dagger_rollouts.max(1)
                 ),
+                map: None,
             });
             let visited: Vec<Vec<Vec<Vec<f64>>>> = relabel
                 .par_iter()
@@ -1374,6 +1458,7 @@ pub fn generalize(
                         e.epoch,
                         e.val_loss
                     ),
+                    map: None,
                 });
                 !cancel.load(Ordering::Relaxed)
             })
@@ -1392,6 +1477,7 @@ pub fn generalize(
             done: 0,
             total: n as u64,
             message: format!("{} from {n} placements", kind.name()),
+            map: None,
         });
         let indexed: Vec<(usize, &Placement)> = split.placements.iter().enumerate().collect();
         let placements: Vec<PlacementResult> = par_map_counted(
@@ -1403,6 +1489,7 @@ pub fn generalize(
                     done,
                     total: n as u64,
                     message: format!("{} from {done} of {n} placements", kind.name()),
+                    map: None,
                 })
             },
         )
@@ -1483,6 +1570,7 @@ fn gps_rounds(
                 round + 1,
                 train_p.len()
             ),
+            map: None,
         });
         let per: Vec<(TeacherOutcome, RolloutStates)> = train_p
             .par_iter()
@@ -1540,6 +1628,7 @@ fn gps_rounds(
                     e.epoch,
                     e.val_loss
                 ),
+                map: None,
             });
             !cancel.load(Ordering::Relaxed)
         })

@@ -24,6 +24,8 @@ struct Running {
     handle: JobHandle,
     started: Instant,
     progress: Option<Progress>,
+    /// When the phase of the latest progress began (for the estimate of what is left).
+    phase_started: Instant,
 }
 
 /// A `replay --verify` running on a worker thread.
@@ -369,6 +371,7 @@ impl App {
                 handle: self.wb.spawn(a),
                 started: Instant::now(),
                 progress: None,
+                phase_started: Instant::now(),
             });
         }
         self.sync_ui();
@@ -382,6 +385,9 @@ impl App {
             while let Some(ev) = j.handle.try_next() {
                 match ev {
                     JobEvent::Progress(mut p) => {
+                        if let Some(m) = p.map.take() {
+                            self.generalise = Some(GeneraliseData::from_map(&m));
+                        }
                         if let Some(snap) = p.train.take() {
                             let method = match j.handle.action() {
                                 Action::Train {
@@ -390,6 +396,9 @@ impl App {
                                 _ => self.wb.params().method,
                             };
                             live = Some((snap, method));
+                        }
+                        if j.progress.as_ref().is_none_or(|q| q.phase != p.phase) {
+                            j.phase_started = Instant::now();
                         }
                         j.progress = Some(p);
                     }
@@ -786,10 +795,17 @@ impl App {
                         total: v.total as u64,
                         message: String::new(),
                         train: None,
+                        map: None,
                     }),
                 )
             })
         };
+        let elapsed_s = self.job.as_ref().map(|j| {
+            (
+                j.started.elapsed().as_secs_f64(),
+                j.phase_started.elapsed().as_secs_f64(),
+            )
+        });
         ViewState {
             ui: &self.ui,
             header: Header {
@@ -807,6 +823,7 @@ impl App {
                         .map(|r| format!("{} (read-only)", r.id))
                 }),
                 job,
+                elapsed_s,
                 queued: self.queue.len(),
             },
             params: &st.params,

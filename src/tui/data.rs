@@ -438,6 +438,46 @@ impl GeneraliseData {
     }
 }
 
+impl GeneraliseData {
+    /// The Generalise screen's data of a run in progress: its placements, grey until the
+    /// network runs from them, hollow where a teacher failed; no results yet.
+    pub fn from_map(m: &crate::experiment::generalize::GeneralizeMap) -> GeneraliseData {
+        use crate::experiment::generalize::Split as S;
+        GeneraliseData {
+            placements: m
+                .placements
+                .iter()
+                .map(|q| Placement {
+                    x: q.x,
+                    y: q.y,
+                    roll: q.roll,
+                    yaw: q.yaw,
+                    split: if q.split == S::Train {
+                        Split::Train
+                    } else {
+                        Split::Test
+                    },
+                    success: None,
+                    final_distance_mm: None,
+                    teacher_success: q.teacher_success,
+                })
+                .collect(),
+            placements_policy: String::new(),
+            results: Vec::new(),
+            rect: Some([m.rect.x, m.rect.y]),
+            teacher: (
+                m.placements
+                    .iter()
+                    .filter(|q| q.teacher_success == Some(true))
+                    .count() as u64,
+                m.placements.iter().filter(|q| q.split == S::Train).count() as u64,
+            ),
+            teacher_rollouts: (0, 0),
+            rejected: m.rejected,
+        }
+    }
+}
+
 /// The parameters of a generalisation run as the Generalise screen lists them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneraliseSetup {

@@ -36,6 +36,8 @@ pub struct Header {
     pub session: Option<String>,
     /// The running job and its latest progress.
     pub job: Option<(String, Option<Progress>)>,
+    /// How long the running job and its latest phase have run (s; wall clock, shown only).
+    pub elapsed_s: Option<(f64, f64)>,
     /// Actions waiting behind it.
     pub queued: usize,
 }
@@ -218,6 +220,31 @@ fn bar(done: u64, total: u64, width: usize) -> String {
     format!("{}{}", "█".repeat(n), "░".repeat(width - n))
 }
 
+/// `12 s` a job has run, and `~30 s left` in its phase once it has done part of it, at the
+/// phase's rate so far (`phase_s` since it began; an estimate: a phase's units need not take
+/// the same time).
+pub fn elapsed_and_left(elapsed_s: f64, phase_s: f64, p: Option<&Progress>) -> String {
+    let mut s = short_duration(elapsed_s);
+    if let Some(p) = p
+        && p.done > 0
+        && p.total > p.done
+    {
+        let left = phase_s * (p.total - p.done) as f64 / p.done as f64;
+        s += &format!(", ~{} left in {}", short_duration(left), p.phase);
+    }
+    s
+}
+
+/// `42 s`, `3 min 05 s`, `1 h 02 min`.
+fn short_duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {:02} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, (s % 3600) / 60),
+    }
+}
+
 fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
     let sep = Span::styled(" │ ", Style::new().fg(Color::DarkGray));
     let mut spans = Vec::new();
@@ -249,6 +276,9 @@ fn render_header(frame: &mut Frame, area: Rect, h: &Header) {
                     p.total,
                     bar(p.done, p.total, 8)
                 );
+            }
+            if let Some((t, phase)) = h.elapsed_s {
+                s += &format!(" {}", elapsed_and_left(t, phase, p.as_ref()));
             }
             if h.queued > 0 {
                 s += &format!(" (+{} queued: :queue)", h.queued);

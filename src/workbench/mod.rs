@@ -908,6 +908,10 @@ pub struct Progress {
     /// it while the job runs; the state has it only once the job is over).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub train: Option<Box<TrainSnapshot>>,
+    /// The placements of a `generalize` run so far, when they changed (drawn, teachers
+    /// trained), so a front can draw the map while the run goes on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<Box<crate::experiment::generalize::GeneralizeMap>>,
 }
 
 /// The curves over time of a training's latest iteration, one value per time step: what a
@@ -1009,6 +1013,7 @@ impl<'a> JobCtx<'a> {
             total,
             message: message.into(),
             train: None,
+            map: None,
         };
         (self.progress)(&p);
     }
@@ -1021,6 +1026,7 @@ impl<'a> JobCtx<'a> {
             total,
             message: format!("{done} of {total} iterations done"),
             train: Some(Box::new(TrainSnapshot::of(t))),
+            map: None,
         };
         (self.progress)(&p);
     }
@@ -2374,7 +2380,14 @@ fn run_generalize(
     let tree = SeedTree::new(state.params.seed);
     let cancel: &AtomicBool = ctx.cancel;
     generalize(&tctx, &opts, &tree, cancel, &mut |p| {
-        ctx.report(p.phase, p.done, p.total, p.message)
+        (ctx.progress)(&Progress {
+            phase: p.phase.to_string(),
+            done: p.done,
+            total: p.total,
+            message: p.message,
+            train: None,
+            map: p.map,
+        })
     })
     .map_err(|e| match e {
         crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {

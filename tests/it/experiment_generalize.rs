@@ -127,8 +127,43 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     };
     let cancel = AtomicBool::new(false);
     let mut phases = Vec::new();
-    let r = generalize(&ctx, &opts, &tree, &cancel, &mut |p| phases.push(p.phase)).unwrap();
+    let mut maps = Vec::new();
+    let r = generalize(&ctx, &opts, &tree, &cancel, &mut |p| {
+        phases.push(p.phase);
+        maps.extend(p.map.map(|m| (p.phase, *m)));
+    })
+    .unwrap();
     assert_eq!(r.task, task.spec.name);
+    // The map is reported twice before the run is over: once the placements are drawn (no
+    // teacher known), once the teachers are trained; both hold the report's placements.
+    assert_eq!(maps.len(), 2, "{maps:?}");
+    assert_eq!((maps[0].0, maps[1].0), ("placements", "ilqg"));
+    for (_, m) in &maps {
+        assert_eq!(m.rect, r.rect);
+        let xy: Vec<(f64, f64)> = m.placements.iter().map(|q| (q.x, q.y)).collect();
+        let want: Vec<(f64, f64)> = r.results[0]
+            .placements
+            .iter()
+            .filter(|q| q.split != Split::Pretrain)
+            .map(|q| (q.x, q.y))
+            .collect();
+        assert_eq!(xy, want);
+    }
+    assert!(
+        maps[0]
+            .1
+            .placements
+            .iter()
+            .all(|q| q.teacher_success.is_none())
+    );
+    assert_eq!(
+        maps[1].1.placements[0].teacher_success,
+        Some(r.teacher.successes == 1)
+    );
+    assert_eq!(
+        maps[1].1.placements[1].teacher_success, None,
+        "a test placement"
+    );
     assert_eq!(r.results.len(), 2);
     assert_eq!(r.results[0].policy, "attention");
     assert_eq!(r.results[1].policy, "mlp");

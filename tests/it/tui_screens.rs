@@ -502,6 +502,7 @@ fn generalise_view_while_a_run_goes() {
             total: 10,
             message: "iLQG: 3 of 10 training placements done".into(),
             train: None,
+            map: None,
         }),
     );
     for (w, h) in SIZES {

@@ -131,3 +131,36 @@ mod data {
         assert_eq!((p.t_traj, p.dt), (2, 0.05));
     }
 }
+
+/// The header's job time (src/tui/views.rs).
+mod job_time {
+    use fitbench::tui::views::elapsed_and_left;
+    use fitbench::workbench::Progress;
+
+    #[test]
+    fn the_estimate_is_the_phase_rate_so_far() {
+        let p = |done, total| Progress {
+            phase: "ilqg".into(),
+            done,
+            total,
+            message: String::new(),
+            train: None,
+            map: None,
+        };
+        assert_eq!(elapsed_and_left(5.0, 5.0, None), "5 s");
+        assert_eq!(
+            elapsed_and_left(5.0, 5.0, Some(&p(0, 10))),
+            "5 s",
+            "no rate yet"
+        );
+        // 2 of 10 units in 20 s of this phase: 80 s left.
+        assert_eq!(
+            elapsed_and_left(65.0, 20.0, Some(&p(2, 10))),
+            "1 min 05 s, ~1 min 20 s left in ilqg"
+        );
+        assert_eq!(
+            elapsed_and_left(3725.0, 1.0, Some(&p(10, 10))),
+            "1 h 02 min"
+        );
+    }
+}
