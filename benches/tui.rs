@@ -244,6 +244,7 @@ fn main() {
             total: 30,
             message: "attention from 12 of 30 placements".into(),
             train: None,
+            map: None,
         }),
     );
     c.bench_function("frame_generalise_160x48", |b| {
