@@ -40,6 +40,9 @@ pub struct VerifyReport {
     pub actions: usize,
     /// Every action that differed (its first differing field), in order.
     pub mismatches: Vec<Mismatch>,
+    /// The verification was cancelled after `actions` of the session's actions.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cancelled: bool,
 }
 
 /// The recorded result of an action as one Value: `{"outcome": ..., "error": ...}`.
@@ -124,9 +127,33 @@ pub fn verify(
     session: &RecordedSession,
     on_action: &mut dyn FnMut(usize, &ActionRecord),
 ) -> VerifyReport {
+    verify_until(
+        session,
+        &std::sync::atomic::AtomicBool::new(false),
+        on_action,
+    )
+}
+
+/// [`verify`], stopping before the next action once `cancel` is set (the report says how
+/// many actions it checked and that it was cancelled).
+pub fn verify_until(
+    session: &RecordedSession,
+    cancel: &std::sync::atomic::AtomicBool,
+    on_action: &mut dyn FnMut(usize, &ActionRecord),
+) -> VerifyReport {
     let mut wb = Workbench::new(session.manifest.seed);
     let mut mismatches = Vec::new();
+    let mut actions = 0;
     for r in &session.records {
+        if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+            return VerifyReport {
+                session: session.id.clone(),
+                actions,
+                mismatches,
+                cancelled: true,
+            };
+        }
+        actions += 1;
         on_action(r.index, r);
         let result = wb.apply(r.action.clone());
         let _ = wb.take_artifacts();
@@ -157,7 +184,8 @@ pub fn verify(
     }
     VerifyReport {
         session: session.id.clone(),
-        actions: session.records.len(),
+        actions,
         mismatches,
+        cancelled: false,
     }
 }

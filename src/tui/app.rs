@@ -34,6 +34,7 @@ struct Verifying {
     rx: mpsc::Receiver<VerifyEvent>,
     done: usize,
     total: usize,
+    cancel: Arc<std::sync::atomic::AtomicBool>,
 }
 
 enum VerifyEvent {
@@ -74,6 +75,9 @@ pub enum ReplayPlot {
     Train(TrainData),
     /// A `generalize`: the placements and Table III, as the Generalise screen draws them.
     Generalise(GeneraliseData),
+    /// A `plan`: its reference trajectory (read from the session's artifact), as the Plan
+    /// screen draws it.
+    Plan(PlanData),
 }
 
 /// The plots of recorded outcomes `steps`: a training's iterations are gathered back over
@@ -172,13 +176,25 @@ impl ReplayView {
             .map(|r| r.command.clone())
             .zip(outcomes)
             .collect();
+        let mut plots = replay_plots(&steps);
+        for (plot, (_, res)) in plots.iter_mut().zip(&steps) {
+            if let Ok(Outcome::Planned(p)) = res {
+                // The reference the plan wrote; an artifact that is missing or unreadable
+                // leaves the step with its numbers only.
+                let path = s.dir.join("artifacts").join(&p.artifact);
+                *plot = std::fs::read(path)
+                    .ok()
+                    .and_then(|b| serde_json::from_slice::<crate::plan::Reference>(&b).ok())
+                    .map(|r| ReplayPlot::Plan(PlanData::from_reference(&r)));
+            }
+        }
         Ok(ReplayView {
             id: s.id.clone(),
             task: s.manifest.task.clone(),
             front: s.manifest.front.clone(),
             started: s.manifest.started.clone(),
             interrupted: s.interrupted(),
-            plots: replay_plots(&steps),
+            plots,
             steps,
         })
     }
@@ -355,9 +371,12 @@ impl App {
         if let Some(j) = &self.job {
             j.handle.cancel();
             self.ui.info(format!("cancelling `{}`", j.handle.action()));
-        } else if self.verify.is_some() {
-            self.ui
-                .info("verification runs to its end (it cannot be cancelled)");
+        } else if let Some(v) = &self.verify {
+            v.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            self.ui.info(format!(
+                "cancelling the verification of {} (after the action it is replaying)",
+                v.id
+            ));
         } else {
             self.ui.info("no job is running");
         }
@@ -597,11 +616,13 @@ impl App {
         let (tx, rx) = mpsc::channel();
         let id = s.id.clone();
         let total = s.records.len();
+        let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let token = Arc::clone(&cancel);
         let spawned = std::thread::Builder::new()
             .name("fitbench-verify".into())
             .spawn(move || {
                 let step = tx.clone();
-                let r = crate::session::replay::verify(&s, &mut |i, _| {
+                let r = crate::session::replay::verify_until(&s, &token, &mut |i, _| {
                     let _ = step.send(VerifyEvent::Step(i));
                 });
                 let _ = tx.send(VerifyEvent::Done(Ok(r)));
@@ -613,6 +634,7 @@ impl App {
                     rx,
                     done: 0,
                     total,
+                    cancel,
                 })
             }
             Err(e) => self.ui.error(format!("cannot start the verification: {e}")),
@@ -639,9 +661,13 @@ impl App {
             }
         }
         let Some(r) = result else { return };
-        let id = v.id.clone();
+        let (id, v_total) = (v.id.clone(), v.total);
         self.verify = None;
         match r {
+            Ok(rep) if rep.cancelled && rep.mismatches.is_empty() => self.ui.info(format!(
+                "verification of {id} cancelled after {} of {} actions, every one identical so far",
+                rep.actions, v_total
+            )),
             Ok(rep) if rep.mismatches.is_empty() => self.ui.info(format!(
                 "session {id} verified: {} actions replayed, 0 mismatches (every outcome identical)",
                 rep.actions
@@ -809,13 +835,19 @@ impl App {
         ViewState {
             ui: &self.ui,
             header: Header {
-                task: task.map(|t| {
-                    format!(
-                        "{} ({})",
-                        t.task.spec.name,
-                        t.content_hash.get(..8).unwrap_or(&t.content_hash)
-                    )
-                }),
+                task: task
+                    .map(|t| {
+                        format!(
+                            "{} ({})",
+                            t.task.spec.name,
+                            t.content_hash.get(..8).unwrap_or(&t.content_hash)
+                        )
+                    })
+                    .or_else(|| {
+                        // A read-only replay loads no task: the recorded one.
+                        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
+                        Some(format!("{} (recorded)", r.task.as_deref()?))
+                    }),
                 start: st.start.clone(),
                 session: self.session_id().map(str::to_string).or_else(|| {
                     self.replay

@@ -387,13 +387,16 @@ impl UiState {
             Tab::Sessions if self.replay_len > 0 => &[
                 ("Left/Right, h l", "the previous, next recorded action"),
                 ("Home End", "the first, last recorded action"),
-                ("v", "re-verify the session (replay --verify, a job)"),
+                (
+                    "v",
+                    "re-verify the session (replay --verify, a job; x cancels it)",
+                ),
                 ("Esc", "close the session"),
             ],
             Tab::Sessions => &[
                 ("Up/Down, k j", "select a stored session"),
                 ("Enter", "open it: step through its recorded outcomes"),
-                ("v", "re-verify it (replay --verify, a job)"),
+                ("v", "re-verify it (replay --verify, a job; x cancels it)"),
                 ("r", "read the listing again"),
             ],
         }

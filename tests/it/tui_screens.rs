@@ -592,7 +592,24 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
     assert!(
         matches!(&r.plots[7], Some(ReplayPlot::Train(e)) if e.rows.len() == 3 && e.distance_mm.len() == 40)
     );
-    assert!(r.plots[..5].iter().all(Option::is_none));
+    assert!(r.plots[..4].iter().all(Option::is_none));
+    // `plan`: the reference read back from the session's artifact, drawn as the Plan screen
+    // draws it.
+    let Some(ReplayPlot::Plan(p)) = &r.plots[4] else {
+        panic!("a plan plot at `plan`: {:?}", r.plots[4]);
+    };
+    assert_eq!((p.t_traj, p.ee.len()), (30, 40));
+    let mut app = app;
+    app.ui.tab = Tab::Sessions;
+    app.ui.replay_pos = 4;
+    for (w, h) in SIZES {
+        let s = app_screen(&app, w, h);
+        assert!(
+            s.contains("task peg (recorded)"),
+            "the header names the task: {s}"
+        );
+        assert!(s.contains("plan: 30 steps along the plan"), "{s}");
+    }
 }
 
 #[test]

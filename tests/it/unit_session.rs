@@ -105,6 +105,16 @@ fn replay_verifies_bit_for_bit_and_reports_the_first_difference() {
     assert_eq!(r.actions, 6);
     assert_eq!(seen, vec![0, 1, 2, 3, 4, 5]);
     assert!(r.mismatches.is_empty(), "{:?}", r.mismatches);
+    assert!(!r.cancelled);
+    // Cancelled once the third action has started: it stops before the fourth.
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let r = replay::verify_until(&s, &cancel, &mut |i, _| {
+        if i == 2 {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    assert!(r.cancelled && r.mismatches.is_empty());
+    assert_eq!(r.actions, 3);
     // Change one recorded bit: 60 becomes the next f64 up.
     let mut t = s.clone();
     let next = f64::from_bits(60f64.to_bits() + 1);
