@@ -1,6 +1,7 @@
-//! TUI responsiveness: one frame of each screen rendered at 160x48 (target < 10 ms), and the
+//! TUI responsiveness: one frame of each screen rendered at 160x48 (target < 5 ms), and the
 //! latency of handling a key (key handler, app, poll, and the frame it causes) while a
-//! workbench job runs, printed as median and 99th percentile before the criterion runs.
+//! workbench job runs (a plan, iLQG iterations, a generalisation run; target < 50 ms),
+//! printed as median, 99th percentile and maximum before the criterion runs.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -108,12 +109,52 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.ui.tab = Tab::Task;
 }
 
+/// Key latency on the Generalise screen while a generalisation run goes (its teachers' iLQG
+/// on every core): Down and Up in the run's editor and the frame each causes, for 300 keys,
+/// then the run is cancelled.
+fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
+    app.ui.tab = Tab::Generalise;
+    app.submit(Action::Generalize {
+        train: 4,
+        test: 4,
+        policy: "attention".into(),
+    });
+    let keys = [KeyCode::Down, KeyCode::Up].map(|c| KeyEvent::new(c, KeyModifiers::NONE));
+    let mut times = Vec::new();
+    let mut with_job = 0;
+    for i in 0..300 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let t0 = Instant::now();
+        let running = app.busy();
+        let cmds = on_key(&mut app.ui, keys[i % 2]);
+        app.handle(cmds);
+        app.poll();
+        term.draw(|f| render(f, f.area(), &app.view()))
+            .expect("draw");
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        with_job += running as usize;
+    }
+    app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
+    app.wait_idle();
+    times.sort_by(f64::total_cmp);
+    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+    println!(
+        "key latency with generalize running (Generalise screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while it ran)",
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        times.len(),
+    );
+    app.ui.tab = Tab::Task;
+}
+
 fn main() {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut app = peg_app(dir.path());
     let mut term = Terminal::new(TestBackend::new(160, 48)).expect("terminal");
     key_latency(&mut app, &mut term);
     train_key_latency(&mut app, &mut term);
+    generalise_key_latency(&mut app, &mut term);
 
     let scene = app.scene().expect("peg scene").clone();
     let start = *scene.start_pose("easy").expect("easy");
