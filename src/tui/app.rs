@@ -526,6 +526,29 @@ impl App {
         }
     }
 
+    /// In a read-only replay, the latest recorded plot `pick` takes at or before the step
+    /// shown, so the Plan and Train screens draw what the session had by then.
+    fn replayed<'a, T>(&'a self, pick: impl Fn(&'a ReplayPlot) -> Option<&'a T>) -> Option<&'a T> {
+        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
+        let upto = self.ui.replay_pos.min(r.plots.len().checked_sub(1)?);
+        r.plots[..=upto].iter().rev().flatten().find_map(pick)
+    }
+
+    /// In a read-only replay, the training recorded at or before the step shown since the
+    /// latest plan (a plan starts the training afresh).
+    fn replayed_training(&self) -> Option<&TrainData> {
+        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
+        let upto = self.ui.replay_pos.min(r.plots.len().checked_sub(1)?);
+        for p in r.plots[..=upto].iter().rev().flatten() {
+            match p {
+                ReplayPlot::Train(d) => return Some(d),
+                ReplayPlot::Plan(_) => return None,
+                ReplayPlot::Generalise(_) => {}
+            }
+        }
+        None
+    }
+
     /// Look at the scene's centre from the default direction, fitted; `0` comes back here.
     fn reset_camera(&mut self) {
         if let Some(s) = self.scene() {
@@ -862,9 +885,18 @@ impl App {
             scene: self.scene().map(|s| &**s),
             scene_loading: self.loading.is_some(),
             scene_error: self.scene_error.as_deref(),
-            plan: self.plan.as_ref(),
+            plan: self.plan.as_ref().or_else(|| {
+                self.replayed(|p| match p {
+                    ReplayPlot::Plan(d) => Some(d),
+                    _ => None,
+                })
+            }),
             plan_stale: st.plan_stale(),
-            train: self.train_live.as_ref().or(self.train.as_ref()),
+            train: self
+                .train_live
+                .as_ref()
+                .or(self.train.as_ref())
+                .or_else(|| self.replayed_training()),
             sessions: &self.sessions,
             replay: self.replay.as_ref(),
             live_session: self.writer.as_ref().map(|w| SessionSummary {

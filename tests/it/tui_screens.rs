@@ -610,6 +610,17 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
         );
         assert!(s.contains("plan: 30 steps along the plan"), "{s}");
     }
+    // The Plan and Train screens draw what the session had at the step shown.
+    app.ui.tab = Tab::Plan;
+    assert!(app_screen(&app, 80, 24).contains("plan: 30 steps along the plan"));
+    app.ui.tab = Tab::Train;
+    assert!(app.view().train.is_none(), "no training yet at `plan`");
+    app.ui.replay_pos = 6;
+    assert_eq!(
+        app.view().train.expect("the recorded training").rows,
+        live.rows
+    );
+    assert!(app_screen(&app, 160, 48).contains("3 iterations"));
 }
 
 #[test]
