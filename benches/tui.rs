@@ -73,27 +73,13 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.submit(Action::Plan);
     app.wait_idle();
     app.ui.tab = Tab::Train;
-    let keys = [KeyCode::Down, KeyCode::Up].map(|c| KeyEvent::new(c, KeyModifiers::NONE));
-    let mut times = Vec::new();
-    let mut with_job = 0;
-    for i in 0..300 {
-        std::thread::sleep(std::time::Duration::from_millis(5));
+    let (times, with_job) = time_keys(app, term, 300, &mut |app| {
         if !app.busy() {
             app.submit(Action::ilqg(1));
         }
-        let t0 = Instant::now();
-        let running = app.busy();
-        let cmds = on_key(&mut app.ui, keys[i % 2]);
-        app.handle(cmds);
-        app.poll();
-        term.draw(|f| render(f, f.area(), &app.view()))
-            .expect("draw");
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        with_job += running as usize;
-    }
+    });
     app.wait_idle();
-    times.sort_by(f64::total_cmp);
-    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+    let q = quantile(&times);
     println!(
         "key latency with ilqg running (Train screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while a job ran, {} iterations)",
         q(0.5),
@@ -119,11 +105,35 @@ fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
         test: 4,
         policy: "attention".into(),
     });
+    let (times, with_job) = time_keys(app, term, 300, &mut |_| {});
+    app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
+    app.wait_idle();
+    let q = quantile(&times);
+    println!(
+        "key latency with generalize running (Generalise screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while it ran)",
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        times.len(),
+    );
+    app.ui.tab = Tab::Task;
+}
+
+/// Press Down and Up alternately `n` times, 5 ms apart, after `before` each time, and time
+/// each key's handling with the poll and the frame it causes (ms, sorted); also how many keys
+/// came while a job ran.
+fn time_keys(
+    app: &mut App,
+    term: &mut Terminal<TestBackend>,
+    n: usize,
+    before: &mut dyn FnMut(&mut App),
+) -> (Vec<f64>, usize) {
     let keys = [KeyCode::Down, KeyCode::Up].map(|c| KeyEvent::new(c, KeyModifiers::NONE));
     let mut times = Vec::new();
     let mut with_job = 0;
-    for i in 0..300 {
+    for i in 0..n {
         std::thread::sleep(std::time::Duration::from_millis(5));
+        before(app);
         let t0 = Instant::now();
         let running = app.busy();
         let cmds = on_key(&mut app.ui, keys[i % 2]);
@@ -134,18 +144,13 @@ fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         with_job += running as usize;
     }
-    app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
-    app.wait_idle();
     times.sort_by(f64::total_cmp);
-    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
-    println!(
-        "key latency with generalize running (Generalise screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while it ran)",
-        q(0.5),
-        q(0.99),
-        q(1.0),
-        times.len(),
-    );
-    app.ui.tab = Tab::Task;
+    (times, with_job)
+}
+
+/// The `p` quantile of sorted `times`.
+fn quantile(times: &[f64]) -> impl Fn(f64) -> f64 + '_ {
+    move |p: f64| times[((times.len() - 1) as f64 * p) as usize]
 }
 
 fn main() {

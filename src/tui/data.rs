@@ -361,6 +361,34 @@ pub struct Placement {
     pub teacher_success: Option<bool>,
 }
 
+impl Placement {
+    /// A placement at `x`, `y` turned `(roll, yaw)`, of the experiment's `split` (pre-training
+    /// ones draw as training ones), not run yet.
+    fn at(
+        x: f64,
+        y: f64,
+        (roll, yaw): (f64, f64),
+        split: crate::experiment::generalize::Split,
+        teacher_success: Option<bool>,
+    ) -> Placement {
+        use crate::experiment::generalize::Split as S;
+        Placement {
+            x,
+            y,
+            roll,
+            yaw,
+            split: if split == S::Test {
+                Split::Test
+            } else {
+                Split::Train
+            },
+            success: None,
+            final_distance_mm: None,
+            teacher_success,
+        }
+    }
+}
+
 /// Successes of one policy on the training and the test placements: a column pair of the
 /// paper's Table III.
 #[derive(Debug, Clone, PartialEq)]
@@ -405,18 +433,9 @@ impl GeneraliseData {
                     .iter()
                     .filter(|q| q.split != S::Pretrain)
                     .map(|q| Placement {
-                        x: q.x,
-                        y: q.y,
-                        roll: q.roll,
-                        yaw: q.yaw,
-                        split: if q.split == S::Train {
-                            Split::Train
-                        } else {
-                            Split::Test
-                        },
                         success: Some(q.success),
                         final_distance_mm: Some(q.final_distance_mm),
-                        teacher_success: q.teacher_success,
+                        ..Placement::at(q.x, q.y, (q.roll, q.yaw), q.split, q.teacher_success)
                     })
                     .collect()
             }),
@@ -447,20 +466,7 @@ impl GeneraliseData {
             placements: m
                 .placements
                 .iter()
-                .map(|q| Placement {
-                    x: q.x,
-                    y: q.y,
-                    roll: q.roll,
-                    yaw: q.yaw,
-                    split: if q.split == S::Train {
-                        Split::Train
-                    } else {
-                        Split::Test
-                    },
-                    success: None,
-                    final_distance_mm: None,
-                    teacher_success: q.teacher_success,
-                })
+                .map(|q| Placement::at(q.x, q.y, (q.roll, q.yaw), q.split, q.teacher_success))
                 .collect(),
             placements_policy: String::new(),
             results: Vec::new(),
