@@ -27,7 +27,7 @@
 //!    ([`DataConfig`], the task's `[nn.data]`): the final controller's noise-free rollout
 //!    states, plus `data.rollouts` rollouts of it with its exploration noise scaled by
 //!    `data.noise_scale` (default 5 at 1: the GPS supervised step's samples; a smaller
-//!    scale, DART's, is measured on [`DataConfig`]), each state labelled with the
+//!    scale, DART's, is the alternative; `docs/decisions.md`), each state labelled with the
 //!    controller's mean action there ([`BcRollout::from_teacher`]).
 //! 2. **Pre-training** (auxiliary data, the paper's: "random initial and goal positions
 //!    independent of the task being solved"): the same on `pretrain` extra random
@@ -39,11 +39,9 @@
 //!    one descent fits them badly, one that descends where its attended direction points
 //!    fits them all. The alternative ([`GoalBox`], `pretrain_goals`, `set pretrain_goals
 //!    free`) lifts the goal into free space above the task's fixed part, so the auxiliary
-//!    references contain no insertion; measured on u_shape it left the network's descents
-//!    to the 10 training placements (test placements 14/60 over seeds 0-2, against 49/60
-//!    moved; README.md). `set pretrain_goals task` keeps the task's
-//!    goal: insertions into the evaluated fit from random starts, training placements in
-//!    all but name (the earlier simplification). Default 16 placements.
+//!    references contain no insertion (it generalises worse: `docs/decisions.md`). `set
+//!    pretrain_goals task` keeps the task's goal: insertions into the evaluated fit from
+//!    random starts, training placements in all but name. Default 16 placements.
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
@@ -56,15 +54,12 @@
 //!    on all of it. A rollout is relabelled only up to where it leaves the teacher's trust
 //!    region (its points more than `dagger_radius_mm`, default 5, from the teacher's
 //!    noise-free rollout at that step, [`trusted_prefix`]): farther off, the linear
-//!    teacher's label extrapolates (an unbounded first version flew an arm to 144 mm on
-//!    peg). Cloning alone only sees the teachers' states; a network that drifts a few
+//!    teacher's label extrapolates. Cloning alone only sees the teachers' states; a network that drifts a few
 //!    millimetres off them meets states it never saw and the error compounds on the
 //!    descent, which the paper's network avoids with its full GPS loop. The auxiliary
 //!    placements matter: their teachers end at goals that are never evaluated, so their
 //!    corrections teach the descent into a fit wherever it is rather than at the ten
-//!    training placements' (measured on u_shape, attention, seed 2: 2 rounds over the
-//!    training placements alone 10/10 and 19/20; over both 10/10 and 20/20, against 10/10
-//!    and 14/20 without the rounds; README.md). The relabelled states are counted per policy
+//!    training placements' (`docs/decisions.md`). The relabelled states are counted per policy
 //!    ([`PolicyReport::relabelled`]). Streams `tree.child(5).child(net).child(round)`;
 //!    noise paths `[trial, 2^41, round, s]` of each placement's own tree. Test placements
 //!    never have a teacher and are never relabelled.
@@ -80,10 +75,9 @@
 //!    new teachers' rollouts. Simplifications: the network term's metric is the teacher's
 //!    covariance (the reference fits the network's), the weight does not adapt, and the
 //!    teachers sample themselves. Each network guides its own copy of the teachers. Streams
-//!    `tree.child(6).child(net).child(round)`; noise paths `[trial, 3 2^40, round, s]`. A
-//!    first version bounded the KL to the network instead of adding a term (mirror-descent
-//!    GPS): with the network far from its teachers, that bound pulled every teacher onto the
-//!    failing network (u_shape seed 1: teachers 8/10 -> 0/10 after one round).
+//!    `tree.child(6).child(net).child(round)`; noise paths `[trial, 3 2^40, round, s]`. It
+//!    adds a term rather than bounding the KL to the network (mirror-descent GPS), which
+//!    pulls the teachers onto a failing network (`docs/decisions.md`).
 //! 6. **Evaluation**: one noise-free rollout of the network from every placement, in
 //!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
 
@@ -484,11 +478,8 @@ pub struct GeneralizeOptions {
     #[serde(default = "default_goal_box")]
     pub pretrain_goals: Option<GoalBox>,
     /// Where the fixed part of each pre-training placement is moved first ([`FixedBox`],
-    /// its goal with it; default [`DEFAULT_FIXED_BOX`]); None keeps it where the task puts
-    /// it. Measured on u_shape, seeds 0-2 (README.md): with the default the attention
-    /// network reached 30/30 training and 49/60 test placements (17, 18 and 14 of 20; no
-    /// DAgger rounds), against 25/30 and 14/60 with free-space goals (`pretrain_fixed: None`,
-    /// `pretrain_goals: Some(DEFAULT_GOAL_BOX)`).
+    /// its goal with it, so the auxiliary references still end in an insertion; default
+    /// [`DEFAULT_FIXED_BOX`]); None keeps it where the task puts it.
     #[serde(default)]
     pub pretrain_fixed: Option<FixedBox>,
     /// Half-width of the placement square around the hard start (m).
@@ -502,13 +493,9 @@ pub struct GeneralizeOptions {
     #[serde(default)]
     pub net: NetConfig,
     /// Data-aggregation rounds after cloning over the training and the auxiliary
-    /// placements (see the module docs; 0 = the paper's single supervised step). Default 2:
-    /// on u_shape, attention, seeds 0-2: 30/30 training and 59/60 test placements (19, 20
-    /// and 20 of 20), against 30/30 and 49/60 without (README.md). An options document
-    /// without the field ran none. Before the auxiliary placements took part (and before the
-    /// trust region of `dagger_radius_mm`), with free-space auxiliary goals, 3 rounds moved
-    /// u_shape seed 0 from 4/30 to 6/30 and took peg seed 0 from 3/30 to 0/30 with arms
-    /// flying off.
+    /// placements (see the module docs; 0 = the paper's single supervised step). Default 2
+    /// (`docs/decisions.md` has what they gain); an options document without the field ran
+    /// none.
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per placement (training and auxiliary) and round: one
@@ -518,16 +505,15 @@ pub struct GeneralizeOptions {
     /// The teacher's trust region in those rounds (mm): a network rollout is relabelled only
     /// up to its first step whose end-effector points are farther than this from the
     /// teacher's noise-free rollout at that step, since a time-varying linear teacher's
-    /// label is its linearisation's, right only near its own trajectory (unbounded, peg
-    /// seed 0 flew an arm to 144 mm). 0 relabels every state. Default 5.
+    /// label is its linearisation's, right only near its own trajectory. 0 relabels every
+    /// state. Default 5.
     #[serde(default = "default_dagger_radius")]
     pub dagger_radius_mm: f64,
     /// Guided-policy-search rounds after cloning (see the module docs; 0 = the paper's
     /// single supervised step): each training placement's iLQG takes one step whose cost
     /// adds the network term (the network linearised along the teacher's trajectory), then
-    /// the network is fine-tuned on the new teachers' rollouts. Default 0: on u_shape, seed
-    /// 1, 3 rounds (weight 1) took 271 s and gave the attention network 1/10 and 2/20
-    /// against 1/10 and 1/20 without them, within the run-to-run spread.
+    /// the network is fine-tuned on the new teachers' rollouts. Default 0: they cost far
+    /// more than they gained where measured (`docs/decisions.md`).
     #[serde(default)]
     pub gps_rounds: usize,
     /// Weight of the network term in the teachers' cost in those rounds (default 0.01, the
@@ -601,9 +587,8 @@ pub struct PlacementResult {
     /// insertion stretch (the top of the line, above the parts), the largest distance of an
     /// end-effector point from its reference point across the insertion direction (the
     /// reference's from that step to its last), so that lagging behind along the line does
-    /// not count. Measured on u_shape (seeds 1 and 2, attention, README.md): successes and
-    /// failures alike reach it about 5 mm off (medians 5.0 and 5.5 mm), so the fits are won
-    /// or lost on the descent.
+    /// not count: it tells a network that missed the line from one that lost the fit on
+    /// the descent.
     #[serde(default)]
     pub entry_offset_mm: f64,
     /// Training placements: whether its iLQG teacher succeeded (a network cloned from a
@@ -1593,8 +1578,8 @@ fn gps_rounds(
                 let was = (eval.success, eval.final_distance_mm);
                 match trainer.iterate_toward(Some((&anchor, opts.gps_weight))) {
                     // A teacher is a source of labels: a step that loses its success, or
-                    // ends farther from the goal, is not taken (iLQG is not monotone: one
-                    // more step after a success broke 6 of 8 teachers on u_shape, seed 1).
+                    // ends farther from the goal, is not taken (iLQG is not monotone;
+                    // docs/decisions.md).
                     Ok(row) if row.success || (!was.0 && row.final_distance_mm <= was.1) => {}
                     Ok(_) => *trainer = before,
                     Err(TrainError::Gps(
