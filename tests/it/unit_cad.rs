@@ -1,4 +1,4 @@
-//! Axial profiles of the built-in parts (were lib unit tests in src/cad/measure.rs).
+//! Axial profiles of the built-in parts.
 
 use fitbench::cad::*;
 use nalgebra::{Point3, Vector3};

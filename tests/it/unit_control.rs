@@ -1,4 +1,4 @@
-//! Exploration noise and the PD warm start (were lib unit tests in src/control/mod.rs).
+//! Exploration noise and the PD warm start.
 
 use fitbench::control::*;
 use fitbench::seed::SeedTree;

@@ -1,4 +1,4 @@
-//! Experiment helpers (were lib unit tests in src/experiment/mod.rs).
+//! Experiment helpers.
 
 use fitbench::experiment::*;
 

@@ -1,4 +1,4 @@
-//! Policy-search building blocks (were lib unit tests in src/gps).
+//! Policy-search building blocks.
 
 /// Dense kernels (src/gps/linalg.rs).
 mod linalg {

@@ -1,4 +1,4 @@
-//! Path resampling and time-parametrisation (were lib unit tests in src/plan/path.rs).
+//! Path resampling and time-parametrisation.
 
 use fitbench::plan::{
     Trajectory, at_arclength, cumulative, dist, equal_arclength_points, simplify,

@@ -1,4 +1,4 @@
-//! Trial geometry noise (was a lib unit test in src/scene/estimate.rs).
+//! Trial geometry noise.
 
 use fitbench::scene::*;
 use fitbench::seed::SeedTree;

@@ -1,4 +1,4 @@
-//! The seed tree (was a lib unit test in src/seed.rs).
+//! The seed tree.
 
 use fitbench::seed::*;
 use rand::Rng as _;

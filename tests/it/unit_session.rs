@@ -1,4 +1,4 @@
-//! Session recording and replay (were lib unit tests in src/session).
+//! Session recording and replay.
 
 use std::fs;
 use std::path::Path;

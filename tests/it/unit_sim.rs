@@ -1,4 +1,4 @@
-//! The task's sim table (was a lib unit test in src/sim/config.rs).
+//! The task's sim table.
 
 use fitbench::sim::SimConfig;
 

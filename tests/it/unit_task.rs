@@ -1,4 +1,4 @@
-//! Task loading and validation (were lib unit tests in src/task/mod.rs).
+//! Task loading and validation.
 
 use std::path::{Path, PathBuf};
 

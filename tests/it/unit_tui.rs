@@ -1,4 +1,4 @@
-//! The TUI's geometry and data (were lib unit tests in src/tui).
+//! The TUI's geometry and data.
 
 /// Feature edges and the camera (src/tui/view3d.rs).
 mod view3d {

@@ -1,4 +1,4 @@
-//! The workbench's tests (were lib unit tests in src/workbench): commands, parameters, jobs.
+//! The workbench's tests: commands, parameters, jobs.
 
 use std::sync::atomic::AtomicBool;
 
