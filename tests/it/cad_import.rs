@@ -483,8 +483,8 @@ fn collision_approximations() {
     let _ = part_geometry(m, CollisionKind::Decompose, 32);
 }
 
-/// Prints the figures quoted in the report (no timing assertions):
-/// `cargo test --release --test cad_import measure -- --nocapture`.
+/// Prints the import and decomposition figures of the gear (no timing assertions):
+/// `cargo test --release --test it cad_import::measure -- --nocapture`.
 #[test]
 fn measure_import_and_vhacd_on_the_gear() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/parts/gear.obj");

@@ -293,10 +293,10 @@ fn report_counts_runs() {
     }
 }
 
-/// The 20-seed figures of the report (run by hand: `cargo test --release --test plan_builtin
-/// report_figures -- --ignored --nocapture`); times are printed, never asserted.
+/// The planner's figures over 20 seeds (run by hand: `cargo test --release --test it
+/// plan_builtin::report_figures -- --ignored --nocapture`); times are printed, never asserted.
 #[test]
-#[ignore]
+#[ignore = "prints the planner's figures over 20 seeds; run by hand"]
 fn report_figures() {
     let tasks = std::env::var("PLAN_TASKS").unwrap_or_else(|_| "peg,gear,u_shape".into());
     let seeds: usize = std::env::var("PLAN_SEEDS")
