@@ -4,9 +4,8 @@
 //!
 //! [`kill_while_recording`] is the harness. It is pointed at (1) a child process that records
 //! real workbench actions through the session store as fast as it can (this test binary re-run
-//! with `FITBENCH_CRASH_CHILD` set), and (2) `fitbench run` of a long script of short actions.
-//! Once a long action exists (`ilqg 10`), point it also at a script that runs one, killing it
-//! in the middle of the action: `kill_while_recording(fitbench_cmd, &store, 1)`.
+//! with `FITBENCH_CRASH_CHILD` set), (2) `fitbench run` of a long script of short actions, and
+//! (3) a script whose `ilqg 10` is killed in the middle.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -17,12 +16,12 @@ use fitbench::workbench::{Action, ParamValue, Workbench};
 
 const CHILD_ENV: &str = "FITBENCH_CRASH_CHILD";
 
-/// Not a test of its own: the body of the child process (runs only with `FITBENCH_CRASH_CHILD`).
+/// Not a test of its own: the body of the child process, which the test below starts with
+/// `FITBENCH_CRASH_CHILD` naming its store.
 #[test]
+#[ignore = "helper: the child process of a_killed_writer_loses_nothing_but_its_last_line"]
 fn crash_child_appender() {
-    let Some(dir) = std::env::var_os(CHILD_ENV) else {
-        return;
-    };
+    let dir = std::env::var_os(CHILD_ENV).expect("FITBENCH_CRASH_CHILD names the store");
     let store = Store::new(dir);
     let mut wb = Workbench::new(4);
     let mut w = store.create(4, "crash-child").unwrap();
@@ -105,6 +104,7 @@ fn a_killed_writer_loses_nothing_but_its_last_line() {
         cmd.args([
             "session_crash::crash_child_appender",
             "--exact",
+            "--ignored",
             "--nocapture",
             "--test-threads",
             "1",

@@ -1,7 +1,8 @@
 //! End to end in a real terminal: tmux runs the built `fitbench tui peg` with a temporary
 //! session store, keys are sent, the pane is captured and checked for the task's real numbers,
 //! the window is resized, `q` quits, and the session on disk replays with `--verify`.
-//! Skipped (with a message) when tmux is not installed.
+//! Skipped with a message when tmux is not installed, unless `FITBENCH_REQUIRE_TMUX` is set
+//! (as CI sets it): then a missing tmux fails them.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -60,6 +61,20 @@ impl Drop for Tmux {
     }
 }
 
+/// Whether tmux runs here; without it a test skips with a message, or fails when
+/// `FITBENCH_REQUIRE_TMUX` is set.
+fn tmux_here() -> bool {
+    let here = Command::new("tmux").arg("-V").output().is_ok();
+    assert!(
+        here || std::env::var_os("FITBENCH_REQUIRE_TMUX").is_none(),
+        "tmux is not installed and FITBENCH_REQUIRE_TMUX is set"
+    );
+    if !here {
+        eprintln!("skipped: tmux is not installed");
+    }
+    here
+}
+
 fn fitbench(dir: &Path, args: &[&str]) -> Output {
     Command::new(BIN)
         .env("FITBENCH_SESSIONS", dir)
@@ -70,8 +85,7 @@ fn fitbench(dir: &Path, args: &[&str]) -> Output {
 
 #[test]
 fn tui_in_tmux_records_a_session_that_verifies() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("skipped: tmux is not installed");
+    if !tmux_here() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -155,8 +169,7 @@ fn tui_in_tmux_records_a_session_that_verifies() {
 
 #[test]
 fn replay_flag_opens_a_session_read_only() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("skipped: tmux is not installed");
+    if !tmux_here() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -265,8 +278,7 @@ fn recorded_iterations(r: &fitbench::session::ActionRecord) -> usize {
 
 #[test]
 fn cancelling_ilqg_and_quitting_during_train_keep_the_finished_iterations() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("skipped: tmux is not installed");
+    if !tmux_here() {
         return;
     }
     // `x` during `ilqg 40`, after some iterations.
