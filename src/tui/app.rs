@@ -453,9 +453,9 @@ impl App {
         }
     }
 
-    /// Record a finished action in the session, as `fitbench run` does. A cancelled job
-    /// changed nothing and would not recur on replay (which runs every action to its end),
-    /// so it is not recorded.
+    /// Record a finished action in the session, as `fitbench run` does. A job cancelled with
+    /// nothing kept (`Cancelled`) changed nothing and is not recorded; one that kept its
+    /// finished iterations comes as an action cancelled at its stop point, and is.
     fn record(&mut self, action: &Action, result: &Result<Outcome, WorkbenchError>, wall: f64) {
         if matches!(result, Err(WorkbenchError::Cancelled { .. })) {
             return;
