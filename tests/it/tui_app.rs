@@ -164,17 +164,22 @@ fn quick_peg(dir: &std::path::Path) -> App {
     app
 }
 
-#[test]
-fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut app = quick_peg(dir.path());
-    // Without a proportional gain the warm start does not track the plan, so the training
-    // does not reach the goal within a few iterations and runs until cancelled.
+/// [`quick_peg`] without a proportional gain: the warm start does not track the plan, so a
+/// training does not reach the goal within a few iterations and runs until cancelled.
+fn quick_peg_that_does_not_insert(dir: &std::path::Path) -> App {
+    let mut app = quick_peg(dir);
     app.submit(Action::SetParam {
         name: "kp".into(),
         value: ParamValue::Real(0.0),
     });
     app.wait_idle();
+    app
+}
+
+#[test]
+fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut app = quick_peg_that_does_not_insert(dir.path());
     press(&mut app, KeyCode::Char('3'));
     // `r`: train (planning first) for at most max_iterations = 20.
     press(&mut app, KeyCode::Char('r'));
@@ -329,12 +334,7 @@ fn editor_changes_are_recorded_sets_and_bad_values_change_nothing() {
 #[test]
 fn the_queue_is_listed_and_cleared_and_the_live_session_shows_as_live() {
     let dir = tempfile::tempdir().unwrap();
-    let mut app = quick_peg(dir.path());
-    app.submit(Action::SetParam {
-        name: "kp".into(),
-        value: ParamValue::Real(0.0),
-    });
-    app.wait_idle();
+    let mut app = quick_peg_that_does_not_insert(dir.path());
     app.submit(Action::train(None, None));
     app.submit(Action::SetParam {
         name: "kd".into(),
