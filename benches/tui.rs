@@ -22,6 +22,12 @@ use nalgebra::Point3;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 
+/// Down and Up in an editor: the keys the Train and Generalise latencies press.
+const UP_DOWN: [KeyEvent; 2] = [
+    KeyEvent::new(KeyCode::Down, KeyModifiers::NONE),
+    KeyEvent::new(KeyCode::Up, KeyModifiers::NONE),
+];
+
 fn peg_app(dir: &std::path::Path) -> App {
     let mut app = App::new(Store::new(dir), 0, "bench").expect("store");
     app.submit(Action::LoadTask { task: "peg".into() });
@@ -36,27 +42,14 @@ fn peg_app(dir: &std::path::Path) -> App {
 /// key handling plus the next frame, keeping a `plan` job (RRT-Connect and the reference,
 /// about 0.2 s) running behind it.
 fn key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
-    let key = KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE);
-    let mut times = Vec::new();
-    let mut with_job = 0;
-    for _ in 0..400 {
-        std::thread::sleep(std::time::Duration::from_millis(2));
+    let orbit = [KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE)];
+    let (times, with_job) = time_keys(app, term, (&orbit, 400, 2), &mut |app| {
         if !app.busy() {
             app.submit(Action::Plan);
         }
-        let t0 = Instant::now();
-        let running = app.busy();
-        let cmds = on_key(&mut app.ui, key);
-        app.handle(cmds);
-        app.poll();
-        term.draw(|f| render(f, f.area(), &app.view()))
-            .expect("draw");
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        with_job += running as usize;
-    }
+    });
     app.wait_idle();
-    times.sort_by(f64::total_cmp);
-    let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+    let q = quantile(&times);
     println!(
         "key latency with a job running (Task screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while a job ran)",
         q(0.5),
@@ -73,7 +66,7 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.submit(Action::Plan);
     app.wait_idle();
     app.ui.tab = Tab::Train;
-    let (times, with_job) = time_keys(app, term, 300, &mut |app| {
+    let (times, with_job) = time_keys(app, term, (&UP_DOWN, 300, 5), &mut |app| {
         if !app.busy() {
             app.submit(Action::ilqg(1));
         }
@@ -105,7 +98,7 @@ fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
         test: 4,
         policy: "attention".into(),
     });
-    let (times, with_job) = time_keys(app, term, 300, &mut |_| {});
+    let (times, with_job) = time_keys(app, term, (&UP_DOWN, 300, 5), &mut |_| {});
     app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
     app.wait_idle();
     let q = quantile(&times);
@@ -119,24 +112,23 @@ fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.ui.tab = Tab::Task;
 }
 
-/// Press Down and Up alternately `n` times, 5 ms apart, after `before` each time, and time
-/// each key's handling with the poll and the frame it causes (ms, sorted); also how many keys
-/// came while a job ran.
+/// Press `keys` in turn `n` times, `sleep_ms` apart, after `before` each time, and time each
+/// key's handling with the poll and the frame it causes (ms, sorted); also how many keys came
+/// while a job ran.
 fn time_keys(
     app: &mut App,
     term: &mut Terminal<TestBackend>,
-    n: usize,
+    (keys, n, sleep_ms): (&[KeyEvent], usize, u64),
     before: &mut dyn FnMut(&mut App),
 ) -> (Vec<f64>, usize) {
-    let keys = [KeyCode::Down, KeyCode::Up].map(|c| KeyEvent::new(c, KeyModifiers::NONE));
     let mut times = Vec::new();
     let mut with_job = 0;
     for i in 0..n {
-        std::thread::sleep(std::time::Duration::from_millis(5));
+        std::thread::sleep(std::time::Duration::from_millis(sleep_ms));
         before(app);
         let t0 = Instant::now();
         let running = app.busy();
-        let cmds = on_key(&mut app.ui, keys[i % 2]);
+        let cmds = on_key(&mut app.ui, keys[i % keys.len()]);
         app.handle(cmds);
         app.poll();
         term.draw(|f| render(f, f.area(), &app.view()))

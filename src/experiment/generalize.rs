@@ -54,12 +54,12 @@
 //!    on all of it. A rollout is relabelled only up to where it leaves the teacher's trust
 //!    region (its points more than `dagger_radius_mm`, default 5, from the teacher's
 //!    noise-free rollout at that step, [`trusted_prefix`]): farther off, the linear
-//!    teacher's label extrapolates. Cloning alone only sees the teachers' states; a network that drifts a few
-//!    millimetres off them meets states it never saw and the error compounds on the
-//!    descent, which the paper's network avoids with its full GPS loop. The auxiliary
-//!    placements matter: their teachers end at goals that are never evaluated, so their
-//!    corrections teach the descent into a fit wherever it is rather than at the ten
-//!    training placements' (`docs/decisions.md`). The relabelled states are counted per policy
+//!    teacher's label extrapolates. Cloning alone only sees the teachers' states; a network
+//!    that drifts a few millimetres off them meets states it never saw and the error
+//!    compounds on the descent, which the paper's network avoids with its full GPS loop.
+//!    The auxiliary placements matter: their teachers end at goals that are never
+//!    evaluated, so their corrections teach the descent into a fit wherever it is rather
+//!    than at the ten training placements' (`docs/decisions.md`). The relabelled states are counted per policy
 //!    ([`PolicyReport::relabelled`]). Streams `tree.child(5).child(net).child(round)`;
 //!    noise paths `[trial, 2^41, round, s]` of each placement's own tree. Test placements
 //!    never have a teacher and are never relabelled.

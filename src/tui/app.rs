@@ -526,27 +526,34 @@ impl App {
         }
     }
 
-    /// In a read-only replay, the latest recorded plot `pick` takes at or before the step
-    /// shown, so the Plan and Train screens draw what the session had by then.
-    fn replayed<'a, T>(&'a self, pick: impl Fn(&'a ReplayPlot) -> Option<&'a T>) -> Option<&'a T> {
-        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
-        let upto = self.ui.replay_pos.min(r.plots.len().checked_sub(1)?);
-        r.plots[..=upto].iter().rev().flatten().find_map(pick)
+    /// In a read-only replay, the recorded plots at or before the step shown, newest first,
+    /// so the Plan and Train screens draw what the session had by then.
+    fn replayed(&self) -> impl Iterator<Item = &ReplayPlot> {
+        let r = self.replay.as_ref().filter(|_| self.ui.read_only);
+        let plots = r.map_or(&[][..], |r| {
+            &r.plots[..(self.ui.replay_pos + 1).min(r.plots.len())]
+        });
+        plots.iter().rev().flatten()
     }
 
-    /// In a read-only replay, the training recorded at or before the step shown since the
-    /// latest plan (a plan starts the training afresh).
+    /// The recorded plan of [`App::replayed`].
+    fn replayed_plan(&self) -> Option<&PlanData> {
+        self.replayed().find_map(|p| match p {
+            ReplayPlot::Plan(d) => Some(d),
+            _ => None,
+        })
+    }
+
+    /// The recorded training of [`App::replayed`] since its latest plan (a plan starts the
+    /// training afresh).
     fn replayed_training(&self) -> Option<&TrainData> {
-        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
-        let upto = self.ui.replay_pos.min(r.plots.len().checked_sub(1)?);
-        for p in r.plots[..=upto].iter().rev().flatten() {
-            match p {
-                ReplayPlot::Train(d) => return Some(d),
-                ReplayPlot::Plan(_) => return None,
-                ReplayPlot::Generalise(_) => {}
-            }
-        }
-        None
+        self.replayed()
+            .find_map(|p| match p {
+                ReplayPlot::Train(d) => Some(Some(d)),
+                ReplayPlot::Plan(_) => Some(None),
+                ReplayPlot::Generalise(_) => None,
+            })
+            .flatten()
     }
 
     /// Look at the scene's centre from the default direction, fitted; `0` comes back here.
@@ -885,12 +892,7 @@ impl App {
             scene: self.scene().map(|s| &**s),
             scene_loading: self.loading.is_some(),
             scene_error: self.scene_error.as_deref(),
-            plan: self.plan.as_ref().or_else(|| {
-                self.replayed(|p| match p {
-                    ReplayPlot::Plan(d) => Some(d),
-                    _ => None,
-                })
-            }),
+            plan: self.plan.as_ref().or_else(|| self.replayed_plan()),
             plan_stale: st.plan_stale(),
             train: self
                 .train_live

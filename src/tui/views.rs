@@ -91,15 +91,13 @@ fn render_stale(frame: &mut Frame, area: Rect, why: &str) -> Rect {
     let text = format!(
         "⚠ the plan is stale ({why} since it was made): p on the Plan screen plans again (r plans first)"
     );
-    let w = area.width.max(1) as usize;
-    let h = text.chars().count().div_ceil(w).clamp(1, 2) as u16;
+    let mut lines = wrap_words(&text, area.width.max(1) as usize);
+    lines.truncate(2);
+    let h = lines.len() as u16;
     let [warn, rest] = Layout::vertical([Constraint::Length(h), Constraint::Min(0)]).areas(area);
-    frame.render_widget(
-        Paragraph::new(text)
-            .style(Style::new().fg(Color::Yellow))
-            .wrap(Wrap { trim: true }),
-        warn,
-    );
+    let style = Style::new().fg(Color::Yellow);
+    let lines: Vec<Line> = lines.into_iter().map(|l| Line::styled(l, style)).collect();
+    frame.render_widget(Paragraph::new(lines), warn);
     rest
 }
 

@@ -1099,7 +1099,8 @@ pub struct State {
     pub plan_inputs: Option<PlanInputs>,
     /// How many plans have been made (names their artifacts).
     pub plans: u64,
-    /// The training in progress on the latest plan (cleared with the plan).
+    /// The training in progress on the latest plan (cleared when the task, the start, a
+    /// parameter or the plan changes).
     pub trainer: Option<Arc<crate::gps::Trainer>>,
 }
 
@@ -1133,45 +1134,30 @@ impl PlanInputs {
         }
     }
 
+    /// The inputs by name, as printed: Rust prints a float with the fewest digits that read
+    /// back as the same value, so comparing the printed values is exact.
+    fn fields(&self) -> [(&'static str, String); 8] {
+        [
+            ("start", self.start.clone()),
+            ("t_traj", self.t_traj.to_string()),
+            ("t_final", self.t_final.to_string()),
+            ("fixed_pos_mm", self.fixed_pos_mm.to_string()),
+            ("fixed_rot_deg", self.fixed_rot_deg.to_string()),
+            ("grasp_pos_mm", self.grasp_pos_mm.to_string()),
+            ("grasp_rot_deg", self.grasp_rot_deg.to_string()),
+            ("seed", self.seed.to_string()),
+        ]
+    }
+
     /// What differs in `now`, as `name then -> now`, comma-separated (empty when nothing does).
     fn changes(&self, now: &PlanInputs) -> String {
-        let mut out = Vec::new();
-        if self.start != now.start {
-            out.push(format!("start {} -> {}", self.start, now.start));
-        }
-        // Rust prints a float with the fewest digits that read back as the same value, so
-        // comparing the printed numbers is exact.
-        let numbers = [
-            ("t_traj", self.t_traj.to_string(), now.t_traj.to_string()),
-            ("t_final", self.t_final.to_string(), now.t_final.to_string()),
-            (
-                "fixed_pos_mm",
-                self.fixed_pos_mm.to_string(),
-                now.fixed_pos_mm.to_string(),
-            ),
-            (
-                "fixed_rot_deg",
-                self.fixed_rot_deg.to_string(),
-                now.fixed_rot_deg.to_string(),
-            ),
-            (
-                "grasp_pos_mm",
-                self.grasp_pos_mm.to_string(),
-                now.grasp_pos_mm.to_string(),
-            ),
-            (
-                "grasp_rot_deg",
-                self.grasp_rot_deg.to_string(),
-                now.grasp_rot_deg.to_string(),
-            ),
-            ("seed", self.seed.to_string(), now.seed.to_string()),
-        ];
-        for (name, then, now) in numbers {
-            if then != now {
-                out.push(format!("{name} {then} -> {now}"));
-            }
-        }
-        out.join(", ")
+        self.fields()
+            .into_iter()
+            .zip(now.fields())
+            .filter(|((_, then), (_, now))| then != now)
+            .map(|((name, then), (_, now))| format!("{name} {then} -> {now}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
