@@ -93,11 +93,7 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
 /// then the run is cancelled.
 fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.ui.tab = Tab::Generalise;
-    app.submit(Action::Generalize {
-        train: 4,
-        test: 4,
-        policy: "attention".into(),
-    });
+    app.submit(Action::generalize(4, 4, "attention".into()));
     let (times, with_job) = time_keys(app, term, (&UP_DOWN, 300, 5), &mut |_| {});
     app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
     app.wait_idle();
@@ -272,6 +268,7 @@ fn main() {
         teacher: (10, 10),
         teacher_rollouts: (21, 50),
         rejected: 3,
+        cancelled: false,
     };
     let setup = GeneraliseSetup::default();
     let gen_job = (

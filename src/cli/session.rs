@@ -814,11 +814,7 @@ pub fn generalize(
             });
         }
     }
-    actions.push(Action::Generalize {
-        train,
-        test,
-        policy: policy.to_string(),
-    });
+    actions.push(Action::generalize(train, test, policy.to_string()));
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, &format!("experiment generalize {task}"), actions)?;
     let wall_s = t0.elapsed().as_secs_f64();

@@ -520,6 +520,11 @@ pub struct GeneralizeOptions {
     /// reference BADMM's initial `pol_wt`).
     #[serde(default = "default_gps_weight")]
     pub gps_weight: f64,
+    /// Train the teachers of these training placements only (indices) and stop there (the
+    /// replay of a run cancelled after them), reporting them as
+    /// [`GeneralizeReport::cancelled`]; None (the default) runs to the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teachers_only: Option<Vec<usize>>,
 }
 
 fn default_dagger_radius() -> f64 {
@@ -553,6 +558,7 @@ impl Default for GeneralizeOptions {
             dagger_radius_mm: default_dagger_radius(),
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
+            teachers_only: None,
         }
     }
 }
@@ -678,6 +684,20 @@ pub struct GeneralizeReport {
     /// `--noise none`).
     #[serde(default)]
     pub noise: crate::task::NoiseSpec,
+    /// Set when the run stopped after its first training teachers (cancelled, or
+    /// [`GeneralizeOptions::teachers_only`]): what it kept. `results` is then empty and
+    /// `teacher` counts only the teachers kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cancelled: Option<PartialRun>,
+}
+
+/// What a generalisation run stopped after its teachers kept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialRun {
+    /// The training placements (indices, ascending) whose teachers finished.
+    pub teachers: Vec<u64>,
+    /// The placements, with those teachers' outcomes.
+    pub map: GeneralizeMap,
 }
 
 /// Progress of [`generalize`].
@@ -691,8 +711,8 @@ pub struct GeneralizeProgress {
     pub total: u64,
     /// For a person.
     pub message: String,
-    /// The map so far, when it changed: once the placements are drawn and once their
-    /// teachers are trained.
+    /// The map so far, when it changed: once the placements are drawn and as each training
+    /// placement's teacher finishes.
     pub map: Option<Box<GeneralizeMap>>,
 }
 
@@ -726,12 +746,12 @@ pub struct MapPoint {
 
 impl GeneralizeMap {
     /// The map of `placements` (the first `train` are the training ones) with the teachers'
-    /// outcomes known so far.
+    /// outcomes known so far (by placement; None or missing: not trained yet).
     fn of(
         rect: &PlacementRect,
         placements: &Placements,
         train: usize,
-        teachers: &[TeacherOutcome],
+        teachers: &[Option<TeacherOutcome>],
     ) -> Box<GeneralizeMap> {
         Box::new(GeneralizeMap {
             rect: *rect,
@@ -745,7 +765,7 @@ impl GeneralizeMap {
                     roll: p.roll,
                     yaw: p.yaw,
                     split: if i < train { Split::Train } else { Split::Test },
-                    teacher_success: teachers.get(i).map(|t| t.success),
+                    teacher_success: teachers.get(i).copied().flatten().map(|t| t.success),
                 })
                 .collect(),
             rejected: placements.rejected.len() as u64,
@@ -964,28 +984,30 @@ pub fn linearise(
 }
 
 /// `f` over `items` in parallel (in order, as `par_iter` gives them), telling `tick` on the
-/// calling thread how many have finished each time one does: the parallel work runs on a
-/// scoped thread, the calling thread only counts.
-fn par_map_counted<T: Sync, R: Send>(
+/// calling thread, each time one finishes, how many have, which one it was and `note` of its
+/// result: the parallel work runs on a scoped thread, the calling thread only counts.
+fn par_map_counted<T: Sync, R: Send, M: Send>(
     items: &[T],
     f: impl Fn(&T) -> R + Sync + Send,
-    tick: &mut dyn FnMut(u64),
+    note: impl Fn(&R) -> M + Sync + Send,
+    tick: &mut dyn FnMut(u64, usize, M),
 ) -> Vec<R> {
-    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, M)>();
     std::thread::scope(|s| {
         let worker = s.spawn(move || {
             items
                 .par_iter()
-                .map(|x| {
+                .enumerate()
+                .map(|(i, x)| {
                     let r = f(x);
-                    let _ = tx.send(());
+                    let _ = tx.send((i, note(&r)));
                     r
                 })
                 .collect::<Vec<R>>()
         });
         // The loop ends when the worker is done and its sender dropped.
-        for (done, ()) in rx.iter().enumerate() {
-            tick(done as u64 + 1);
+        for (done, (i, m)) in rx.iter().enumerate() {
+            tick(done as u64 + 1, i, m);
         }
         match worker.join() {
             Ok(v) => v,
@@ -994,11 +1016,51 @@ fn par_map_counted<T: Sync, R: Send>(
     })
 }
 
-/// The cloning data of `placements` (step 1 of the run, and of pre-training): iLQG from each,
-/// in parallel, then the states of its final controller's rollouts drawn as `cfg` says,
-/// labelled with its mean actions and precisions ([`BcRollout::from_teacher`]); rollouts in
-/// placement order, the noise-free one first, each placement with its own reference (index
-/// = its position). Also each teacher's success and the trained teachers. `tick` is told
+/// iLQG from each of `placements`, in parallel, and the cloning data of its final controller
+/// ([`teacher_data`]), in placement order; `tick` is told, as each finishes, how many have,
+/// its index and how it fared (None: an error, or cancelled).
+fn teachers(
+    ctx: &TrialContext<'_>,
+    placements: &[Placement],
+    cfg: &DataConfig,
+    cancel: &AtomicBool,
+    tick: &mut dyn FnMut(u64, usize, Option<TeacherOutcome>),
+) -> Vec<Result<Teacher, ExperimentError>> {
+    par_map_counted(
+        placements,
+        |p| teacher_data(ctx, p, cfg, cancel),
+        |r| r.as_ref().ok().map(|t| t.0),
+        tick,
+    )
+}
+
+/// The cloning data of `per`, the teachers of the first `per.len()` of `placements`: their
+/// rollouts in placement order, the noise-free one first, each placement with its own
+/// reference (index = its position), labelled with its mean actions and precisions
+/// ([`BcRollout::from_teacher`]); and each teacher's outcome and trainer.
+fn assemble(
+    placements: &[Placement],
+    per: Vec<Teacher>,
+    layout: StateLayout,
+) -> (BcData, Vec<TeacherOutcome>, Vec<Trainer>) {
+    let mut data = BcData::new(layout);
+    let mut ok = Vec::with_capacity(per.len());
+    let mut trainers = Vec::with_capacity(per.len());
+    for (p, (outcome, states, trainer)) in placements.iter().zip(per) {
+        ok.push(outcome);
+        let r = data.add_reference(p.plan.reference.ee.clone());
+        for s in states {
+            data.rollouts
+                .push(BcRollout::from_teacher(r, s, trainer.controller()));
+        }
+        trainers.push(trainer);
+    }
+    (data, ok, trainers)
+}
+
+/// The cloning data of `placements` (pre-training's, and the tests'): iLQG from each, in
+/// parallel, then the states of its final controller's rollouts drawn as `cfg` says
+/// ([`assemble`]). Also each teacher's success and the trained teachers. `tick` is told
 /// how many teachers are done as each finishes.
 pub fn cloning_data(
     ctx: &TrialContext<'_>,
@@ -1008,23 +1070,10 @@ pub fn cloning_data(
     cancel: &AtomicBool,
     tick: &mut dyn FnMut(u64),
 ) -> Result<(BcData, Vec<TeacherOutcome>, Vec<Trainer>), ExperimentError> {
-    let per: Vec<Teacher> =
-        par_map_counted(placements, |p| teacher_data(ctx, p, cfg, cancel), tick)
-            .into_iter()
-            .collect::<Result<_, _>>()?;
-    let mut data = BcData::new(layout);
-    let mut ok = Vec::with_capacity(per.len());
-    let mut teachers = Vec::with_capacity(per.len());
-    for (p, (outcome, states, trainer)) in placements.iter().zip(per) {
-        ok.push(outcome);
-        let r = data.add_reference(p.plan.reference.ee.clone());
-        for s in states {
-            data.rollouts
-                .push(BcRollout::from_teacher(r, s, trainer.controller()));
-        }
-        teachers.push(trainer);
-    }
-    Ok((data, ok, teachers))
+    let per: Vec<Teacher> = teachers(ctx, placements, cfg, cancel, &mut |done, _, _| tick(done))
+        .into_iter()
+        .collect::<Result<_, _>>()?;
+    Ok(assemble(placements, per, layout))
 }
 
 /// The network acting, with the teacher's exploration noise L_t eps_t added (the teacher's
@@ -1133,9 +1182,30 @@ fn nn_err(e: crate::nn::NnError) -> ExperimentError {
     }
 }
 
+/// The placements of a run: the split (the first `opts.train` are training) and the
+/// auxiliary pre-training ones, drawn from the rectangle `rect`.
+struct Drawn {
+    rect: PlacementRect,
+    split: Placements,
+    aux: Placements,
+}
+
+/// The training placements' iLQG teachers, in placement order: their cloning data, how each
+/// fared, and the trained controllers. Some of the training placements only when the run
+/// stopped after their teachers ([`GeneralizeOptions::teachers_only`], or a cancel).
+struct Taught {
+    /// The training placements they are of (indices, ascending).
+    indices: Vec<usize>,
+    data: BcData,
+    outcomes: Vec<TeacherOutcome>,
+    trainers: Vec<Trainer>,
+}
+
 /// The generalisation run (see the module docs). `progress` is told at every phase, as each
 /// placement's iLQG teacher or evaluation finishes (on the calling thread) and after every
-/// cloning epoch; `cancel` stops it between iterations and epochs.
+/// cloning epoch; `cancel` stops it between iterations and epochs. A run cancelled after some
+/// training teachers finished returns those as a partial report
+/// ([`GeneralizeReport::cancelled`]), which `teachers_only` reproduces.
 pub fn generalize(
     ctx: &TrialContext<'_>,
     opts: &GeneralizeOptions,
@@ -1143,6 +1213,53 @@ pub fn generalize(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(GeneralizeProgress),
 ) -> Result<GeneralizeReport, ExperimentError> {
+    validate(opts)?;
+    let ctx = &TrialContext {
+        max_iterations: opts.max_iterations,
+        repeat: crate::gps::Repeat::NONE,
+        ..*ctx
+    };
+    let mut timings = GeneralizeTimings::default();
+    let drawn = draw(ctx, opts, tree, cancel, progress, &mut timings)?;
+    let t0 = Instant::now();
+    let taught = train_teachers(ctx, opts, &drawn, cancel, progress)?;
+    timings.ilqg_s = t0.elapsed().as_secs_f64();
+    let partial = |timings| {
+        let mut r = report(ctx, &drawn, &taught, Vec::new(), no_count(), timings);
+        r.cancelled = Some(PartialRun {
+            teachers: taught.indices.iter().map(|&i| i as u64).collect(),
+            map: *GeneralizeMap::of(&drawn.rect, &drawn.split, opts.train, &known(&taught)),
+        });
+        r
+    };
+    if opts.teachers_only.is_some() || taught.outcomes.len() < opts.train {
+        return Ok(partial(timings));
+    }
+    match networks(
+        ctx,
+        opts,
+        tree,
+        &drawn,
+        &taught,
+        cancel,
+        progress,
+        &mut timings,
+    ) {
+        Ok((results, pretrain_teacher)) => Ok(report(
+            ctx,
+            &drawn,
+            &taught,
+            results,
+            pretrain_teacher,
+            timings,
+        )),
+        Err(ExperimentError::Cancelled) => Ok(partial(timings)),
+        Err(e) => Err(e),
+    }
+}
+
+/// Refuse options the run cannot start from.
+fn validate(opts: &GeneralizeOptions) -> Result<(), ExperimentError> {
     if opts.train == 0 {
         return Err(ExperimentError::BadInput(
             "train=0: the network needs at least one training placement".into(),
@@ -1153,23 +1270,30 @@ pub fn generalize(
             "no policy to evaluate: attention, mlp or both".into(),
         ));
     }
-    opts.bc.validate().map_err(nn_err)?;
-    let ctx = &TrialContext {
-        max_iterations: opts.max_iterations,
-        repeat: crate::gps::Repeat::NONE,
-        ..*ctx
-    };
-    let check = || {
-        if cancel.load(Ordering::Relaxed) {
-            Err(ExperimentError::Cancelled)
-        } else {
-            Ok(())
-        }
-    };
-    let mut timings = GeneralizeTimings::default();
+    opts.bc.validate().map_err(nn_err)
+}
+
+/// `Err(Cancelled)` once `cancel` is set.
+fn check(cancel: &AtomicBool) -> Result<(), ExperimentError> {
+    if cancel.load(Ordering::Relaxed) {
+        Err(ExperimentError::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
+/// Phase 0: the split placements (`tree.child(0)`) and the auxiliary ones (`tree.child(3)`),
+/// each planned.
+fn draw(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    tree: &SeedTree,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+    timings: &mut GeneralizeTimings,
+) -> Result<Drawn, ExperimentError> {
     let rect = PlacementRect::around_hard(ctx.spec, opts.half_width_m)?;
     let n = opts.train + opts.test;
-
     let t0 = Instant::now();
     progress(GeneralizeProgress {
         phase: "placements",
@@ -1193,7 +1317,7 @@ pub fn generalize(
         &tree.child(3),
     )?;
     timings.placements_s = t0.elapsed().as_secs_f64();
-    check()?;
+    check(cancel)?;
     progress(GeneralizeProgress {
         phase: "placements",
         done: (n + opts.pretrain) as u64,
@@ -1204,50 +1328,263 @@ pub fn generalize(
         ),
         map: Some(GeneralizeMap::of(&rect, &split, opts.train, &[])),
     });
+    Ok(Drawn { rect, split, aux })
+}
 
+/// Phase 1: iLQG on the training placements (those of `teachers_only` when set), in
+/// parallel, the map redrawn as each teacher finishes. Cancelled, it keeps the teachers that
+/// finished, and is `Err(Cancelled)` when there are none.
+fn train_teachers(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    drawn: &Drawn,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<Taught, ExperimentError> {
     let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
-    let train_p = &split.placements[..opts.train];
-    let t0 = Instant::now();
+    let indices: Vec<usize> = match &opts.teachers_only {
+        Some(only) => only.iter().copied().filter(|&i| i < opts.train).collect(),
+        None => (0..opts.train).collect(),
+    };
+    let train_p: Vec<Placement> = indices
+        .iter()
+        .map(|&i| drawn.split.placements[i].clone())
+        .collect();
+    let train = indices.len();
     progress(GeneralizeProgress {
         phase: "ilqg",
         done: 0,
-        total: opts.train as u64,
-        message: format!("iLQG on {} training placements", opts.train),
+        total: train as u64,
+        message: format!("iLQG on {train} training placements"),
         map: None,
     });
-    let (train_data, teacher_success, teachers) =
-        cloning_data(ctx, train_p, layout, &opts.data, cancel, &mut |done| {
+    let mut so_far: Vec<Option<TeacherOutcome>> = vec![None; opts.train];
+    let per = teachers(
+        ctx,
+        &train_p,
+        &opts.data,
+        cancel,
+        &mut |done, i, outcome| {
+            so_far[indices[i]] = outcome;
             progress(GeneralizeProgress {
                 phase: "ilqg",
                 done,
-                total: opts.train as u64,
-                message: format!("iLQG: {done} of {} training placements done", opts.train),
-                map: None,
+                total: train as u64,
+                message: format!("iLQG: {done} of {train} training placements done"),
+                map: Some(GeneralizeMap::of(
+                    &drawn.rect,
+                    &drawn.split,
+                    opts.train,
+                    &so_far,
+                )),
             })
-        })?;
-    timings.ilqg_s = t0.elapsed().as_secs_f64();
-    let teacher_ok = teacher_success.iter().filter(|o| o.success).count() as u64;
-    let teacher_rollouts = SplitCount {
-        successes: teacher_success.iter().map(|o| o.rollouts.successes).sum(),
-        total: teacher_success.iter().map(|o| o.rollouts.total).sum(),
+        },
+    );
+    // The finished teachers: all of them unless cancelled.
+    let (mut kept, mut kept_p, mut kept_i) = (Vec::new(), Vec::new(), Vec::new());
+    for ((r, p), i) in per.into_iter().zip(train_p).zip(indices) {
+        match r {
+            Ok(t) => {
+                kept.push(t);
+                kept_p.push(p);
+                kept_i.push(i);
+            }
+            Err(ExperimentError::Cancelled) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    if kept.is_empty() {
+        check(cancel)?;
+    }
+    let (data, outcomes, trainers) = assemble(&kept_p, kept, layout);
+    let taught = Taught {
+        indices: kept_i,
+        data,
+        outcomes,
+        trainers,
     };
+    let ok = taught.outcomes.iter().filter(|o| o.success).count();
+    let rollouts = teacher_rollouts(&taught.outcomes);
     progress(GeneralizeProgress {
         phase: "ilqg",
-        done: opts.train as u64,
-        total: opts.train as u64,
+        done: taught.outcomes.len() as u64,
+        total: train as u64,
         message: format!(
-            "iLQG succeeded on {teacher_ok}/{}; their noisy rollouts on {}/{}",
-            opts.train, teacher_rollouts.successes, teacher_rollouts.total
+            "iLQG succeeded on {ok}/{}; their noisy rollouts on {}/{}",
+            taught.outcomes.len(),
+            rollouts.successes,
+            rollouts.total
         ),
         map: Some(GeneralizeMap::of(
-            &rect,
-            &split,
+            &drawn.rect,
+            &drawn.split,
             opts.train,
-            &teacher_success,
+            &known(&taught),
         )),
     });
+    Ok(taught)
+}
+
+/// The teachers' noisy cloning rollouts that succeeded, out of all of them.
+fn teacher_rollouts(outcomes: &[TeacherOutcome]) -> SplitCount {
+    SplitCount {
+        successes: outcomes.iter().map(|o| o.rollouts.successes).sum(),
+        total: outcomes.iter().map(|o| o.rollouts.total).sum(),
+    }
+}
+
+/// The teachers' outcomes of `taught`, by training placement, as the map takes them.
+fn known(taught: &Taught) -> Vec<Option<TeacherOutcome>> {
+    let n = taught.indices.last().map_or(0, |&i| i + 1);
+    let mut k = vec![None; n];
+    for (&i, &o) in taught.indices.iter().zip(&taught.outcomes) {
+        k[i] = Some(o);
+    }
+    k
+}
+
+/// The report of a run with the networks' `results` (empty when it stopped after its
+/// teachers; the caller then says so in [`GeneralizeReport::cancelled`]).
+fn report(
+    ctx: &TrialContext<'_>,
+    drawn: &Drawn,
+    taught: &Taught,
+    results: Vec<PolicyReport>,
+    pretrain_teacher: SplitCount,
+    timings: GeneralizeTimings,
+) -> GeneralizeReport {
+    GeneralizeReport {
+        task: ctx.spec.name.clone(),
+        rect: drawn.rect,
+        rejected: (drawn.split.rejected.len() + drawn.aux.rejected.len()) as u64,
+        teacher: SplitCount {
+            successes: taught.outcomes.iter().filter(|o| o.success).count() as u64,
+            total: taught.outcomes.len() as u64,
+        },
+        teacher_rollouts: teacher_rollouts(&taught.outcomes),
+        pretrain_teacher,
+        results,
+        timings,
+        noise: ctx.spec.noise.clone(),
+        cancelled: None,
+    }
+}
+
+/// The networks of the run after its teachers: pre-training, cloning, the guided-policy-search
+/// and DAgger rounds, and the evaluation from every placement. Returns each policy's report
+/// and how the auxiliary teachers fared.
+#[allow(clippy::too_many_arguments)]
+fn networks(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    tree: &SeedTree,
+    drawn: &Drawn,
+    taught: &Taught,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+    timings: &mut GeneralizeTimings,
+) -> Result<(Vec<PolicyReport>, SplitCount), ExperimentError> {
+    let train_p = &drawn.split.placements[..opts.train];
+    let t0 = Instant::now();
+    let (mut nets, aux_teachers, pretrain_teacher) =
+        pretrained_nets(ctx, opts, tree, &drawn.aux, cancel, progress)?;
+    timings.pretrain_s = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
+    for (net, &kind) in nets.iter_mut().zip(&opts.policies) {
+        train_bc(net, &taught.data, &opts.bc, &tree.child(2), &mut |e| {
+            progress(GeneralizeProgress {
+                phase: "cloning",
+                done: e.epoch as u64 + 1,
+                total: opts.bc.max_epochs as u64,
+                message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+                map: None,
+            });
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(nn_err)?;
+    }
+    timings.cloning_s = t0.elapsed().as_secs_f64();
+    check(cancel)?;
+
+    // Guided-policy-search rounds, each network with its own copy of the teachers (they
+    // move toward the network they guide).
+    // Without rounds every network keeps the original teachers (no copies).
+    let t0 = Instant::now();
+    let mut guided: Vec<Vec<LinearGaussian>> = Vec::with_capacity(nets.len());
+    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
+        if opts.gps_rounds == 0 {
+            guided.push(controllers(&taught.trainers));
+            continue;
+        }
+        let mut trainers = taught.trainers.clone();
+        gps_rounds(
+            ctx,
+            opts,
+            net,
+            kind,
+            train_p,
+            &mut trainers,
+            &tree.child(6).child(ni as u64),
+            cancel,
+            progress,
+        )?;
+        guided.push(controllers(&trainers));
+    }
+    timings.gps_s = t0.elapsed().as_secs_f64();
+    check(cancel)?;
+
+    let t0 = Instant::now();
+    let mut relabels = Vec::with_capacity(nets.len());
+    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
+        let dagger = Dagger {
+            opts,
+            train_p,
+            teachers: &guided[ni],
+            aux: &drawn.aux.placements,
+            aux_teachers: &aux_teachers,
+            tree: &tree.child(5).child(ni as u64),
+        };
+        relabels.push(dagger.run(ctx, net, kind, &taught.data, cancel, progress)?);
+    }
+    timings.dagger_s = t0.elapsed().as_secs_f64();
+    check(cancel)?;
+
+    let t0 = Instant::now();
+    let mut results = Vec::new();
+    for ((net, &kind), &relabelled) in nets.iter().zip(&opts.policies).zip(&relabels) {
+        results.push(evaluate_all(
+            ctx,
+            net,
+            kind,
+            &drawn.split.placements,
+            &taught.outcomes,
+            relabelled,
+            progress,
+        )?);
+        check(cancel)?;
+    }
+    timings.evaluation_s = t0.elapsed().as_secs_f64();
+    Ok((results, pretrain_teacher))
+}
+
+/// The controllers of `trainers`, in order.
+fn controllers(trainers: &[Trainer]) -> Vec<LinearGaussian> {
+    trainers.iter().map(|t| t.controller().clone()).collect()
+}
+
+/// Phase 2: the networks (one per policy, `tree.child(4)`), pre-trained (`tree.child(1)`) on
+/// the auxiliary placements' teachers when there are any. Returns them, the auxiliary
+/// teachers' controllers (kept only for the DAgger rounds) and how many reached their goal.
+fn pretrained_nets(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    tree: &SeedTree,
+    aux: &Placements,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<(Vec<Net>, Vec<LinearGaussian>, SplitCount), ExperimentError> {
+    let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
     let aux_data = if opts.pretrain > 0 {
         progress(GeneralizeProgress {
             phase: "pretrain",
@@ -1284,16 +1621,11 @@ pub fn generalize(
             .map_or(0, |d| d.1.iter().filter(|o| o.success).count() as u64),
         total: opts.pretrain as u64,
     };
-    let controllers = |ts: &[Trainer]| -> Vec<LinearGaussian> {
-        ts.iter().map(|t| t.controller().clone()).collect()
-    };
-    // The auxiliary teachers are kept only for the DAgger rounds.
     let (aux_data, aux_teachers) = match aux_data {
         Some((d, _, ts)) if opts.dagger > 0 => (Some(d), controllers(&ts)),
         Some((d, _, _)) => (Some(d), Vec::new()),
         None => (None, Vec::new()),
     };
-
     let mut nets = Vec::new();
     for &kind in &opts.policies {
         let mut net = Net::new(
@@ -1321,70 +1653,52 @@ pub fn generalize(
         }
         nets.push(net);
     }
-    timings.pretrain_s = t0.elapsed().as_secs_f64();
+    Ok((nets, aux_teachers, pretrain_teacher))
+}
 
-    let t0 = Instant::now();
-    for (net, &kind) in nets.iter_mut().zip(&opts.policies) {
-        train_bc(net, &train_data, &opts.bc, &tree.child(2), &mut |e| {
-            progress(GeneralizeProgress {
-                phase: "cloning",
-                done: e.epoch as u64 + 1,
-                total: opts.bc.max_epochs as u64,
-                message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
-                map: None,
-            });
-            !cancel.load(Ordering::Relaxed)
-        })
-        .map_err(nn_err)?;
-    }
-    timings.cloning_s = t0.elapsed().as_secs_f64();
-    check()?;
+/// Phase 4, the DAgger rounds of one network: what it relabels from, and its streams
+/// (`tree.child(round)`).
+struct Dagger<'a> {
+    opts: &'a GeneralizeOptions,
+    train_p: &'a [Placement],
+    /// The training placements' teachers (after the guided rounds), in order.
+    teachers: &'a [LinearGaussian],
+    aux: &'a [Placement],
+    /// The auxiliary placements' teachers, in order (empty without DAgger rounds).
+    aux_teachers: &'a [LinearGaussian],
+    tree: &'a SeedTree,
+}
 
-    // Guided-policy-search rounds, each network with its own copy of the teachers (they
-    // move toward the network they guide).
-    // Without rounds every network keeps the original teachers (no copies).
-    let t0 = Instant::now();
-    let mut guided: Vec<Vec<LinearGaussian>> = Vec::with_capacity(nets.len());
-    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
-        if opts.gps_rounds == 0 {
-            guided.push(controllers(&teachers));
-            continue;
-        }
-        let mut trainers = teachers.clone();
-        gps_rounds(
-            ctx,
-            opts,
-            net,
-            kind,
-            train_p,
-            &mut trainers,
-            &tree.child(6).child(ni as u64),
-            cancel,
-            progress,
-        )?;
-        guided.push(controllers(&trainers));
-    }
-    timings.gps_s = t0.elapsed().as_secs_f64();
-    check()?;
-
-    let sim_cfg =
-        SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
-    let t0 = Instant::now();
-    let mut relabels = Vec::with_capacity(nets.len());
-    for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
-        let teachers = &guided[ni];
+impl Dagger<'_> {
+    /// `opts.dagger` rounds on `net` from the cloning data `train_data`: in each, the network's
+    /// rollouts from every training and auxiliary placement relabelled by its teacher and
+    /// added to the data, then the network fine-tuned on all of it. Returns the states
+    /// relabelled.
+    fn run(
+        &self,
+        ctx: &TrialContext<'_>,
+        net: &mut Net,
+        kind: NetKind,
+        train_data: &BcData,
+        cancel: &AtomicBool,
+        progress: &mut dyn FnMut(GeneralizeProgress),
+    ) -> Result<Relabelled, ExperimentError> {
+        let opts = self.opts;
+        let sim_cfg =
+            SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
         let mut data = train_data.clone();
         // (placement, teacher, index of its reference in `data`): the training placements
         // (train_data holds their references 0..train, in order), then the auxiliary ones,
         // whose references are added after them.
-        let mut relabel: Vec<(&Placement, &LinearGaussian, usize)> = train_p
+        let mut relabel: Vec<(&Placement, &LinearGaussian, usize)> = self
+            .train_p
             .iter()
-            .zip(teachers)
+            .zip(self.teachers)
             .enumerate()
             .map(|(i, (p, t))| (p, t, i))
             .collect();
         if opts.dagger > 0 {
-            for (p, t) in aux.placements.iter().zip(&aux_teachers) {
+            for (p, t) in self.aux.iter().zip(self.aux_teachers) {
                 let r = data.add_reference(p.plan.reference.ee.clone());
                 relabel.push((p, t, r));
             }
@@ -1429,8 +1743,8 @@ pub fn generalize(
                     data.rollouts.push(BcRollout::from_teacher(r, s, teacher));
                 }
             }
-            check()?;
-            let sub = tree.child(5).child(ni as u64).child(round as u64);
+            check(cancel)?;
+            let sub = self.tree.child(round as u64);
             train_bc(net, &data, &opts.bc, &sub, &mut |e| {
                 progress(GeneralizeProgress {
                     phase: "dagger",
@@ -1449,67 +1763,58 @@ pub fn generalize(
             })
             .map_err(nn_err)?;
         }
-        relabels.push(relabelled);
+        Ok(relabelled)
     }
-    timings.dagger_s = t0.elapsed().as_secs_f64();
-    check()?;
+}
 
-    let t0 = Instant::now();
-    let mut results = Vec::new();
-    for ((net, &kind), &relabelled) in nets.iter().zip(&opts.policies).zip(&relabels) {
-        progress(GeneralizeProgress {
-            phase: "evaluation",
-            done: 0,
-            total: n as u64,
-            message: format!("{} from {n} placements", kind.name()),
-            map: None,
-        });
-        let indexed: Vec<(usize, &Placement)> = split.placements.iter().enumerate().collect();
-        let placements: Vec<PlacementResult> = par_map_counted(
-            &indexed,
-            |(i, p)| evaluate(ctx, net, p, &sim_cfg, teacher_success.get(*i).copied()),
-            &mut |done| {
-                progress(GeneralizeProgress {
-                    phase: "evaluation",
-                    done,
-                    total: n as u64,
-                    message: format!("{} from {done} of {n} placements", kind.name()),
-                    map: None,
-                })
-            },
-        )
-        .into_iter()
-        .collect::<Result<_, _>>()?;
-        let count = |s: Split| SplitCount {
-            successes: placements
-                .iter()
-                .filter(|r| r.split == s && r.success)
-                .count() as u64,
-            total: placements.iter().filter(|r| r.split == s).count() as u64,
-        };
-        results.push(PolicyReport {
-            policy: kind.name().to_string(),
-            train: count(Split::Train),
-            test: count(Split::Test),
-            placements,
-            relabelled,
-        });
-        check()?;
-    }
-    timings.evaluation_s = t0.elapsed().as_secs_f64();
-    Ok(GeneralizeReport {
-        task: ctx.spec.name.clone(),
-        rect,
-        rejected: (split.rejected.len() + aux.rejected.len()) as u64,
-        teacher: SplitCount {
-            successes: teacher_ok,
-            total: opts.train as u64,
+/// Phase 6 for one network: its noise-free rollout from every placement of the split, in
+/// parallel (`outcomes` the training placements' teachers, in order).
+fn evaluate_all(
+    ctx: &TrialContext<'_>,
+    net: &Net,
+    kind: NetKind,
+    placements: &[Placement],
+    outcomes: &[TeacherOutcome],
+    relabelled: Relabelled,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<PolicyReport, ExperimentError> {
+    let sim_cfg =
+        SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
+    let n = placements.len();
+    progress(GeneralizeProgress {
+        phase: "evaluation",
+        done: 0,
+        total: n as u64,
+        message: format!("{} from {n} placements", kind.name()),
+        map: None,
+    });
+    let indexed: Vec<(usize, &Placement)> = placements.iter().enumerate().collect();
+    let results: Vec<PlacementResult> = par_map_counted(
+        &indexed,
+        |(i, p)| evaluate(ctx, net, p, &sim_cfg, outcomes.get(*i).copied()),
+        |_| (),
+        &mut |done, _, ()| {
+            progress(GeneralizeProgress {
+                phase: "evaluation",
+                done,
+                total: n as u64,
+                message: format!("{} from {done} of {n} placements", kind.name()),
+                map: None,
+            })
         },
-        teacher_rollouts,
-        pretrain_teacher,
-        results,
-        timings,
-        noise: ctx.spec.noise.clone(),
+    )
+    .into_iter()
+    .collect::<Result<_, _>>()?;
+    let count = |s: Split| SplitCount {
+        successes: results.iter().filter(|r| r.split == s && r.success).count() as u64,
+        total: results.iter().filter(|r| r.split == s).count() as u64,
+    };
+    Ok(PolicyReport {
+        policy: kind.name().to_string(),
+        train: count(Split::Train),
+        test: count(Split::Test),
+        placements: results,
+        relabelled,
     })
 }
 

@@ -213,6 +213,8 @@ pub struct App {
     loading: Option<Loading>,
     scenes: HashMap<String, Arc<TaskInfo>>,
     scene_error: Option<String>,
+    /// The content hash whose models failed to load (not tried again).
+    scene_failed: Option<String>,
     sessions: Vec<SessionSummary>,
     replay: Option<ReplayView>,
     plan: Option<PlanData>,
@@ -268,6 +270,7 @@ impl App {
             loading: None,
             scenes: HashMap::new(),
             scene_error: None,
+            scene_failed: None,
             sessions: Vec::new(),
             replay: None,
             plan: None,
@@ -306,10 +309,30 @@ impl App {
             || !self.queue.is_empty()
     }
 
-    /// The scene of the loaded task, once its models are loaded.
+    /// The scene of the loaded task (in a read-only replay, of the task the step shown had
+    /// loaded), once its models are loaded.
     pub fn scene(&self) -> Option<&Arc<TaskInfo>> {
-        let hash = &self.wb.state().task.as_ref()?.content_hash;
+        let hash = match self.replayed_task() {
+            Some((_, hash)) => hash,
+            None => &self.wb.state().task.as_ref()?.content_hash,
+        };
         self.scenes.get(hash)
+    }
+
+    /// In a read-only replay, the task the step shown had loaded: the `task` command's
+    /// argument and the content hash the session recorded for it.
+    fn replayed_task(&self) -> Option<(&str, &str)> {
+        let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
+        let upto = (self.ui.replay_pos + 1).min(r.steps.len());
+        r.steps[..upto]
+            .iter()
+            .rev()
+            .find_map(|(command, result)| match result {
+                Ok(Outcome::TaskLoaded(t)) => {
+                    Some((command.strip_prefix("task ")?, t.content_hash.as_str()))
+                }
+                _ => None,
+            })
     }
 
     /// Queue an action; it runs as a job after the ones before it.
@@ -440,6 +463,7 @@ impl App {
             self.after(&action, &result);
             self.pump();
         }
+        self.ensure_replayed_scene();
         self.poll_loading();
         self.poll_verify();
         self.sync_ui();
@@ -556,6 +580,35 @@ impl App {
             .flatten()
     }
 
+    /// In a read-only replay, start loading the models of the task the step shown had loaded
+    /// (read again from its file, so the parts are drawn) unless they are cached, loading, or
+    /// failed to load before.
+    fn ensure_replayed_scene(&mut self) {
+        let Some((task, hash)) = self
+            .replayed_task()
+            .map(|(t, h)| (t.to_string(), h.to_string()))
+        else {
+            return;
+        };
+        if self.scenes.contains_key(&hash)
+            || self.loading.is_some()
+            || self.scene_failed.as_deref() == Some(hash.as_str())
+        {
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let want = hash.clone();
+        let spawned = std::thread::Builder::new()
+            .name("fitbench-assets".into())
+            .spawn(move || {
+                let _ = tx.send(load_recorded_scene(&task, &want));
+            });
+        match spawned {
+            Ok(_) => self.loading = Some(Loading { hash, rx }),
+            Err(e) => self.scene_error = Some(format!("cannot start a loader thread: {e}")),
+        }
+    }
+
     /// Look at the scene's centre from the default direction, fitted; `0` comes back here.
     fn reset_camera(&mut self) {
         if let Some(s) = self.scene() {
@@ -575,7 +628,10 @@ impl App {
                         self.scenes.insert(hash, Arc::new(info));
                         self.reset_camera();
                     }
-                    Err(e) => self.scene_error = Some(e),
+                    Err(e) => {
+                        self.scene_error = Some(e);
+                        self.scene_failed = Some(hash);
+                    }
                 }
             }
             Err(mpsc::TryRecvError::Empty) => {}
@@ -960,6 +1016,23 @@ fn naming_the_action_once(action: &Action, e: &WorkbenchError) -> String {
 /// Measure what the Task screen shows from the models the workbench loaded with the task.
 fn load_scene(ts: &TaskState) -> Result<TaskInfo, String> {
     Ok(TaskInfo::from_assets(&ts.assets, &ts.content_hash))
+}
+
+/// The scene of a replayed session's task `task` (a built-in name or a path), read from its
+/// file again; refused when its content no longer hashes to `hash`, the recorded one.
+fn load_recorded_scene(task: &str, hash: &str) -> Result<TaskInfo, String> {
+    let cannot = |e: &dyn std::fmt::Display| format!("cannot draw the recorded task {task}: {e}");
+    let loaded = crate::task::LoadedTask::load(task).map_err(|e| cannot(&e))?;
+    let now = loaded.content_hash().map_err(|e| cannot(&e))?;
+    if now != hash {
+        return Err(format!(
+            "cannot draw the recorded task {task}: its files changed since the session (content hash {} now, {} recorded)",
+            now.get(..8).unwrap_or(&now),
+            hash.get(..8).unwrap_or(hash)
+        ));
+    }
+    let assets = crate::scene::load_assets(&loaded).map_err(|e| cannot(&e))?;
+    Ok(TaskInfo::from_assets(&assets, hash))
 }
 
 /// The command-language name of a policy-search method (`mp-ilqg`).

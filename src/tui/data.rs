@@ -419,6 +419,8 @@ pub struct GeneraliseData {
     pub teacher_rollouts: (u64, u64),
     /// Draws the planner rejected.
     pub rejected: u64,
+    /// The run was cancelled after its first `teacher.1` teachers: no network was trained.
+    pub cancelled: bool,
 }
 
 impl GeneraliseData {
@@ -426,6 +428,15 @@ impl GeneraliseData {
     /// outcome, live or recorded): the placements with the first policy's outcomes.
     pub fn from_report(r: &crate::experiment::generalize::GeneralizeReport) -> GeneraliseData {
         use crate::experiment::generalize::Split as S;
+        if let Some(c) = &r.cancelled {
+            return GeneraliseData {
+                teacher: (r.teacher.successes, r.teacher.total),
+                teacher_rollouts: (r.teacher_rollouts.successes, r.teacher_rollouts.total),
+                rejected: r.rejected,
+                cancelled: true,
+                ..GeneraliseData::from_map(&c.map)
+            };
+        }
         let first = r.results.first();
         GeneraliseData {
             placements: first.map_or_else(Vec::new, |p| {
@@ -453,6 +464,7 @@ impl GeneraliseData {
             teacher: (r.teacher.successes, r.teacher.total),
             teacher_rollouts: (r.teacher_rollouts.successes, r.teacher_rollouts.total),
             rejected: r.rejected,
+            cancelled: false,
         }
     }
 }
@@ -480,6 +492,7 @@ impl GeneraliseData {
             ),
             teacher_rollouts: (0, 0),
             rejected: m.rejected,
+            cancelled: false,
         }
     }
 }

@@ -966,11 +966,11 @@ pub fn generalise_value(ui: &UiState, i: usize) -> ParamValue {
 
 /// The `generalize` action the Generalise screen's editor describes.
 pub fn generalise_action(ui: &UiState) -> Action {
-    Action::Generalize {
-        train: ui.generalise.train,
-        test: ui.generalise.test,
-        policy: ui.generalise.policy.clone(),
-    }
+    Action::generalize(
+        ui.generalise.train,
+        ui.generalise.test,
+        ui.generalise.policy.clone(),
+    )
 }
 
 /// The Generalise screen: the run's editor and `g`.

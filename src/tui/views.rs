@@ -1675,8 +1675,13 @@ fn render_generalise_run(
                         (_, 0) => String::new(),
                         (s, n) => format!(", {s}/{n} of their noisy rollouts"),
                     };
+                    let run = if d.cancelled {
+                        "latest run, cancelled after its first teachers (no network trained)"
+                    } else {
+                        "latest run"
+                    };
                     lines.push(Line::raw(format!(
-                        "latest run: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
+                        "{run}: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
                         d.teacher.0, d.teacher.1, d.rejected
                     )));
                 }

@@ -391,11 +391,7 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                     _ => return Err(err(line, k, "one of train, test, policy")),
                 }
             }
-            Action::Generalize {
-                train,
-                test,
-                policy,
-            }
+            Action::generalize(train, test, policy)
         }
         "plan" => match args.as_slice() {
             [] => Action::Plan,

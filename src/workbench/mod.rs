@@ -356,6 +356,11 @@ pub enum Action {
         test: u64,
         /// `attention`, `mlp` or `both`.
         policy: String,
+        /// Where the operator cancelled it: the training placements (indices) whose teachers
+        /// had finished and were kept, so that a replay trains exactly those; absent for a run
+        /// that went to its end.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        kept_teachers: Option<Vec<u64>>,
     },
     /// `help`: the commands and parameters.
     Help,
@@ -410,7 +415,14 @@ impl std::fmt::Display for Action {
                 train,
                 test,
                 policy,
-            } => write!(f, "generalize train={train} test={test} policy={policy}"),
+                kept_teachers,
+            } => {
+                write!(f, "generalize train={train} test={test} policy={policy}")?;
+                match kept_teachers {
+                    Some(_) => f.write_str(" (cancelled)"),
+                    None => Ok(()),
+                }
+            }
             Action::Help => f.write_str("help"),
         }
     }
@@ -443,8 +455,18 @@ impl Action {
         }
     }
 
+    /// `generalize train=N test=N policy=P`.
+    pub fn generalize(train: u64, test: u64, policy: String) -> Action {
+        Action::Generalize {
+            train,
+            test,
+            policy,
+            kept_teachers: None,
+        }
+    }
+
     /// This action as cancelled at the job's stop point `at` (`ilqg` and `train`, the actions
-    /// that keep what they finished; any other is returned as it is).
+    /// that keep what they finished at a stop point; any other is returned as it is).
     fn cancelled_at(self, at: u64) -> Action {
         match self {
             Action::Ilqg { n, .. } => Action::Ilqg {
@@ -842,6 +864,14 @@ impl Outcome {
                 let n: u64 = r.cells.iter().map(|c| c.trials).sum();
                 format!("{} cells, {ok}/{n} trials succeeded", r.cells.len())
             }
+            Outcome::Generalized(r) if r.cancelled.is_some() => format!(
+                "cancelled after {} training teacher{} ({} succeeded, their noisy rollouts {}/{}); no network trained",
+                r.teacher.total,
+                if r.teacher.total == 1 { "" } else { "s" },
+                r.teacher.successes,
+                r.teacher_rollouts.successes,
+                r.teacher_rollouts.total
+            ),
             Outcome::Generalized(r) => r
                 .results
                 .iter()
@@ -1189,6 +1219,38 @@ pub struct Done {
     artifacts: Vec<Artifact>,
     /// The stop point where the operator cancelled it, keeping what it finished.
     stopped_at: Option<u64>,
+    /// A cancelled `generalize`: the training placements whose teachers it kept.
+    kept_teachers: Option<Vec<u64>>,
+}
+
+impl Done {
+    /// What the action reported.
+    pub fn outcome(&self) -> &Outcome {
+        &self.outcome
+    }
+
+    /// The action as the session records it: cancelled where it stopped, if it did.
+    pub fn recorded(&self, action: &Action) -> Action {
+        match (action, self.stopped_at, &self.kept_teachers) {
+            (_, Some(at), _) => action.clone().cancelled_at(at),
+            (
+                Action::Generalize {
+                    train,
+                    test,
+                    policy,
+                    ..
+                },
+                None,
+                Some(kept),
+            ) => Action::Generalize {
+                train: *train,
+                test: *test,
+                policy: policy.clone(),
+                kept_teachers: Some(kept.clone()),
+            },
+            _ => action.clone(),
+        }
+    }
 }
 
 /// A job that has finished (successfully or not), waiting to be committed with
@@ -1205,10 +1267,7 @@ impl FinishedJob {
     /// action cancelled there, which is what the session records and a replay runs.
     fn of(action: Action, generation: u64, result: Result<Done, WorkbenchError>) -> FinishedJob {
         let action = match &result {
-            Ok(Done {
-                stopped_at: Some(at),
-                ..
-            }) => action.cancelled_at(*at),
+            Ok(done) => done.recorded(&action),
             _ => action,
         };
         FinishedJob {
@@ -1497,6 +1556,7 @@ pub fn execute(
     ctx: &mut JobCtx<'_>,
 ) -> Result<Done, WorkbenchError> {
     let mut artifacts = Vec::new();
+    let mut kept = None;
     if let Action::Ilqg { cancelled_at, .. } | Action::Train { cancelled_at, .. } = action {
         ctx.stop_at = *cancelled_at;
     }
@@ -1810,7 +1870,12 @@ pub fn execute(
             train,
             test,
             policy,
-        } => Outcome::Generalized(run_generalize(&state, *train, *test, policy, action, ctx)?),
+            kept_teachers,
+        } => {
+            let r = run_generalize(&state, (*train, *test, policy), kept_teachers, action, ctx)?;
+            kept = r.cancelled.as_ref().map(|c| c.teachers.clone());
+            Outcome::Generalized(r)
+        }
         Action::Help => Outcome::Help(HelpOutcome {
             commands: command::COMMANDS
                 .iter()
@@ -1843,6 +1908,7 @@ pub fn execute(
         outcome,
         artifacts,
         stopped_at: ctx.stopped_at,
+        kept_teachers: kept,
     })
 }
 
@@ -2309,12 +2375,13 @@ fn mp_pd_eval(
 }
 
 /// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
-/// alpha, max_iterations per placement), the default pre-training and cloning settings.
+/// alpha, max_iterations per placement), the default pre-training and cloning settings;
+/// `(train, test, policy)` as the action gives them; stopped after the teachers of
+/// `teachers_only` when set (the replay of a cancelled run).
 fn run_generalize(
     state: &State,
-    train: u64,
-    test: u64,
-    policy: &str,
+    (train, test, policy): (u64, u64, &str),
+    teachers_only: &Option<Vec<u64>>,
     action: &Action,
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
@@ -2361,6 +2428,9 @@ fn run_generalize(
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,
+        teachers_only: teachers_only
+            .as_ref()
+            .map(|k| k.iter().map(|&i| i as usize).collect()),
         ..GeneralizeOptions::default()
     };
     let tree = SeedTree::new(state.params.seed);

@@ -134,10 +134,15 @@ fn placements_follow_the_rules_repeat_from_the_seed_and_a_tiny_run_reports_them(
     })
     .unwrap();
     assert_eq!(r.task, task.spec.name);
-    // The map is reported twice before the run is over: once the placements are drawn (no
-    // teacher known), once the teachers are trained; both hold the report's placements.
-    assert_eq!(maps.len(), 2, "{maps:?}");
-    assert_eq!((maps[0].0, maps[1].0), ("placements", "ilqg"));
+    // The map is reported before the run is over: once the placements are drawn (no teacher
+    // known), as the one teacher finishes, and once the teachers are trained; all hold the
+    // report's placements.
+    assert_eq!(maps.len(), 3, "{maps:?}");
+    assert_eq!(
+        (maps[0].0, maps[1].0, maps[2].0),
+        ("placements", "ilqg", "ilqg")
+    );
+    assert_eq!(maps[1].1, maps[2].1, "one teacher: known once it finished");
     for (_, m) in &maps {
         assert_eq!(m.rect, r.rect);
         let xy: Vec<(f64, f64)> = m.placements.iter().map(|q| (q.x, q.y)).collect();
@@ -244,14 +249,7 @@ fn the_generalize_command_parses_with_defaults_round_trips_and_names_bad_values(
     use fitbench::workbench::Action;
     use fitbench::workbench::command::parse_line;
     let a = parse_line(1, "generalize").unwrap().unwrap();
-    assert_eq!(
-        a,
-        Action::Generalize {
-            train: 10,
-            test: 20,
-            policy: "attention".into()
-        }
-    );
+    assert_eq!(a, Action::generalize(10, 20, "attention".into()));
     let b = parse_line(1, "generalize train=3 test=0 policy=both")
         .unwrap()
         .unwrap();

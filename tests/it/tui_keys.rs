@@ -396,11 +396,11 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
     // The defaults are the paper's run.
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('g'))),
-        [UiCommand::Apply(Action::Generalize {
-            train: 10,
-            test: 20,
-            policy: "attention".into()
-        })]
+        [UiCommand::Apply(Action::generalize(
+            10,
+            20,
+            "attention".into()
+        ))]
     );
     // train: Right twice, Shift+Left once (10 steps): 10 -> 12 -> 2. The run's own rows
     // change the editor only; no action until `g`.
@@ -427,11 +427,7 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
     // Nothing was issued along the way; `g` issues exactly the edited run, once.
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('g'))),
-        [UiCommand::Apply(Action::Generalize {
-            train: 2,
-            test: 5,
-            policy: "both".into()
-        })]
+        [UiCommand::Apply(Action::generalize(2, 5, "both".into()))]
     );
     // x cancels it.
     ui.job_running = true;

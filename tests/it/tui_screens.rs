@@ -442,6 +442,7 @@ fn generalise_report() -> GeneralizeReport {
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
         timings: GeneralizeTimings::default(),
         noise: fitbench::task::NoiseSpec::none(),
+        cancelled: None,
     }
 }
 
@@ -529,11 +530,7 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
     w.record(
         &mut wb,
         None,
-        &Action::Generalize {
-            train: 10,
-            test: 20,
-            policy: "both".into(),
-        },
+        &Action::generalize(10, 20, "both".into()),
         &Ok(Outcome::Generalized(generalise_report())),
         1.0,
     )
@@ -610,8 +607,14 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
         );
         assert!(s.contains("plan: 30 steps along the plan"), "{s}");
     }
-    // The Plan and Train screens draw what the session had at the step shown.
+    // The Plan and Train screens draw what the session had at the step shown, with the
+    // recorded task's parts, read again from its file.
     app.ui.tab = Tab::Plan;
+    assert!(app.scene().is_none());
+    app.poll();
+    app.wait_idle();
+    let scene = app.scene().expect("the recorded task's parts");
+    assert_eq!(scene.name, "peg");
     assert!(app_screen(&app, 80, 24).contains("plan: 30 steps along the plan"));
     app.ui.tab = Tab::Train;
     assert!(app.view().train.is_none(), "no training yet at `plan`");

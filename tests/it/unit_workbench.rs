@@ -874,3 +874,88 @@ fn a_plan_whose_inputs_changed_is_stale_and_the_actions_that_need_it_say_so() {
     assert_eq!(wb.state().plans, plans + 1);
     assert_eq!(wb.state().plan_stale(), None);
 }
+
+/// A generalisation run small enough for a test: three training placements of the quick
+/// peg, two iLQG iterations each, no pre-training.
+fn quick_generalize(wb: &mut Workbench) {
+    quick_peg_planned(wb);
+    for (name, v) in [("pretrain", 0), ("max_iterations", 2), ("dagger", 0)] {
+        wb.apply(set(name, ParamValue::Integer(v))).unwrap();
+    }
+}
+
+#[test]
+fn a_cancelled_generalisation_keeps_its_first_teachers_and_replays_them() {
+    let mut wb = Workbench::new(3);
+    quick_generalize(&mut wb);
+    // Cancel once the first teacher is reported done (the job's own thread reports it, so
+    // the cancel lands while the others train).
+    let cancel = AtomicBool::new(false);
+    let mut maps = Vec::new();
+    let mut sink = |p: &Progress| {
+        if let Some(m) = &p.map {
+            maps.push(
+                m.placements
+                    .iter()
+                    .filter(|q| q.teacher_success.is_some())
+                    .count(),
+            );
+        }
+        if p.phase == "ilqg" && p.done >= 1 {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    };
+    let action = Action::generalize(3, 1, "attention".into());
+    let mut ctx = JobCtx::new(&mut sink, &cancel, action.to_string());
+    let done = execute(wb.state().clone(), &action, &mut ctx).unwrap();
+    assert!(
+        maps.contains(&0) && maps.contains(&1),
+        "the map as teachers finish: {maps:?}"
+    );
+    let recorded = done.recorded(&action);
+    let Action::Generalize {
+        kept_teachers: Some(kept),
+        ..
+    } = &recorded
+    else {
+        panic!("recorded as cancelled: {recorded:?}");
+    };
+    assert_eq!(
+        recorded.to_string(),
+        "generalize train=3 test=1 policy=attention (cancelled)"
+    );
+    let Outcome::Generalized(r) = done.outcome() else {
+        panic!("a generalisation outcome");
+    };
+    let k = kept.len() as u64;
+    assert!(
+        (1..3).contains(&k),
+        "cancelled while teachers trained: {kept:?}"
+    );
+    let c = r.cancelled.as_ref().expect("a partial report");
+    assert_eq!((&c.teachers, r.teacher.total), (kept, k));
+    assert!(r.results.is_empty(), "no network trained");
+    let trained: Vec<u64> = (0..4)
+        .filter(|&i| c.map.placements[i as usize].teacher_success.is_some())
+        .collect();
+    assert_eq!(&trained, kept, "the map shows the kept teachers");
+    assert!(
+        done.outcome()
+            .summary()
+            .contains(&format!("cancelled after {k} training teacher")),
+        "{}",
+        done.outcome().summary()
+    );
+    // The recorded action, applied as replay does, gives the same report bit for bit.
+    let mut again = Workbench::new(3);
+    for h in wb.history() {
+        again.apply(h.action.clone()).unwrap();
+    }
+    let Outcome::Generalized(mut replayed) = again.apply(recorded).unwrap() else {
+        panic!("a generalisation outcome");
+    };
+    let mut live = r.clone();
+    live.timings = Default::default();
+    replayed.timings = Default::default();
+    assert_eq!(live, replayed);
+}
