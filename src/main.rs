@@ -66,6 +66,16 @@ pub enum ExperimentKind {
         /// Scale of those executions' perturbations (default 1; 0 = exact repeats).
         #[arg(long)]
         perturb: Option<f64>,
+        /// Run only the I-th of N shares of the trials (I from 1; trial k of cell c, counted
+        /// over every cell in order, is shard (c x trials + k) mod N + 1), for one task of a
+        /// cluster's job array; needs --out. `fitbench merge DIR` then prints the whole run's
+        /// report, as this command prints it unsharded (docs/cluster.md).
+        #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "out")]
+        shard: Option<fitbench::experiment::Shard>,
+        /// The directory the shard's results are written into (created if missing), the same
+        /// for every shard of a run: fixed-starts-shard-I-of-N.json.
+        #[arg(long, value_name = "DIR", requires = "shard")]
+        out: Option<std::path::PathBuf>,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -401,6 +411,25 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Put the shards of one `experiment fixed-starts --shard I/N --out DIR` run together and
+    /// print its report as the unsharded command prints it (with --json, the same document;
+    /// the session is the shards' sessions, the time their times added up).
+    ///
+    /// Refuses (exit 2) a directory with a shard missing or there twice, or one run with other
+    /// settings (another fitbench, other tasks or task files, methods, trials, seed), naming
+    /// the file.
+    Merge {
+        /// The directory the shards were written into.
+        dir: std::path::PathBuf,
+        /// One JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// `--shard I/N`.
+fn parse_shard(s: &str) -> Result<fitbench::experiment::Shard, String> {
+    fitbench::experiment::Shard::parse(s)
 }
 
 /// An error that carries its exit code.

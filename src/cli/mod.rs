@@ -17,6 +17,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
         Some(Command::Run { script, json }) => session::run(cli, script, *json),
         Some(Command::Sessions { action, json }) => session::sessions(cli, action, *json),
         Some(Command::Replay { id, verify, json }) => session::replay(cli, id, *verify, *json),
+        Some(Command::Merge { dir, json }) => session::merge(dir, *json),
         Some(Command::Cad {
             file,
             unit,
@@ -114,6 +115,8 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 reporting,
                 repeats,
                 perturb,
+                shard,
+                out,
                 json,
             } => session::fixed_starts(
                 cli,
@@ -122,6 +125,7 @@ pub fn dispatch(cli: &Cli) -> Result<(), Exit> {
                 (*trials, *iterations),
                 root_seed(*seed, *reporting)?,
                 (*repeats, *perturb),
+                shard.zip(out.as_deref()),
                 *json,
             ),
             crate::ExperimentKind::Generalize {

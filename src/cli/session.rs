@@ -651,7 +651,9 @@ struct CellOut<'a> {
 }
 
 /// `fitbench experiment fixed-starts [--tasks a,b] [--methods m,n] [--trials N]
-/// [--iterations N] [--seed N] [--json]`: the paper's Tables I and II, as one session.
+/// [--iterations N] [--seed N] [--shard I/N --out DIR] [--json]`: the paper's Tables I and
+/// II, as one session; with a shard, its share of the trials, also written into DIR.
+#[allow(clippy::too_many_arguments)]
 pub fn fixed_starts(
     cli: &Cli,
     tasks: &str,
@@ -659,6 +661,7 @@ pub fn fixed_starts(
     (trials, iterations): (u64, u64),
     seed: u64,
     (repeats, perturb): (Option<u64>, Option<f64>),
+    shard: Option<(fitbench::experiment::Shard, &std::path::Path)>,
     json: bool,
 ) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
@@ -685,21 +688,101 @@ pub fn fixed_starts(
         value: ParamValue::Integer(seed),
     }];
     actions.extend(repeat_params(repeats, perturb));
-    actions.push(Action::FixedStarts {
-        tasks,
-        methods,
+    let run = |shard| Action::FixedStarts {
+        tasks: tasks.clone(),
+        methods: methods.clone(),
         trials,
         iterations,
-    });
+        shard,
+    };
+    // What every shard of one run shares: the actions as the unsharded run has them.
+    let settings: Vec<String> = actions
+        .iter()
+        .chain(std::iter::once(&run(None)))
+        .map(|a| a.to_string())
+        .collect();
+    actions.push(run(shard.map(|(s, _)| s)));
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, "experiment fixed-starts", actions)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let Some((Outcome::FixedStarts(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment: no report"));
     };
+    if let Some((s, dir)) = shard {
+        let path = write_shard(
+            &tasks,
+            settings,
+            (s, dir),
+            (seed, trials),
+            (&session, wall_s),
+            r,
+        )?;
+        if !cli.quiet {
+            eprintln!(
+                "shard {s}: wrote {}; once every shard is there, `fitbench merge {}`",
+                path.display(),
+                dir.display()
+            );
+        }
+    }
+    print_fixed_starts(r, &session, seed, wall_s, json)
+}
+
+/// Write shard `s` of a fixed-starts run into `dir`: its report `r`, with the settings every
+/// shard of the run shares (`actions`, the fitbench version, the tasks' content hashes).
+fn write_shard(
+    tasks: &[String],
+    actions: Vec<String>,
+    (s, dir): (fitbench::experiment::Shard, &std::path::Path),
+    (seed, trials): (u64, u64),
+    (session, wall_s): (&str, f64),
+    r: &fitbench::experiment::FixedStartsReport,
+) -> Result<std::path::PathBuf, Exit> {
+    use fitbench::experiment::shard::{SHARD_FORMAT, ShardError, ShardFile};
+    let mut hashes = serde_json::Map::new();
+    for t in tasks {
+        let h = fitbench::task::LoadedTask::load(t)
+            .and_then(|l| l.content_hash())
+            .map_err(|e| Exit::bad_input(format!("{t}: {e}")))?;
+        hashes.insert(t.clone(), h.into());
+    }
+    let settings = [
+        ("fitbench", env!("CARGO_PKG_VERSION").into()),
+        ("actions", actions.into()),
+        ("task_hashes", hashes.into()),
+    ]
+    .into_iter()
+    .map(|(k, v): (&str, serde_json::Value)| (k.to_string(), v))
+    .collect();
+    let file = ShardFile {
+        format: SHARD_FORMAT.into(),
+        experiment: "fixed-starts".into(),
+        shard: s,
+        settings,
+        seed,
+        trials,
+        session: session.to_string(),
+        wall_s,
+        report: r.clone(),
+    };
+    file.write(dir).map_err(|e| match e {
+        ShardError::BadInput(m) => Exit::bad_input(m),
+        ShardError::Io(m) => Exit::failed(m),
+    })
+}
+
+/// Tables I and II of `r` on stdout as `experiment fixed-starts` prints them: JSON, or the
+/// tables and a line naming the session(s), the seed and the wall-clock time.
+fn print_fixed_starts(
+    r: &fitbench::experiment::FixedStartsReport,
+    session: &str,
+    seed: u64,
+    wall_s: f64,
+    json: bool,
+) -> Result<(), Exit> {
     if json {
         print_json(&FixedStartsOut {
-            session,
+            session: session.to_string(),
             seed,
             cells: r
                 .cells
@@ -724,6 +807,19 @@ pub fn fixed_starts(
         println!("session {session}, seed {seed}, {wall_s:.0} s");
     }
     Ok(())
+}
+
+/// `fitbench merge DIR [--json]`: the report of the shards in DIR, as the unsharded command
+/// prints it; exit 2 when a shard is missing, doubled or from another run.
+pub fn merge(dir: &std::path::Path, json: bool) -> Result<(), Exit> {
+    use fitbench::experiment::shard::{ShardError, ShardFile, merge_fixed_starts};
+    let err = |e: ShardError| match e {
+        ShardError::BadInput(m) => Exit::bad_input(m),
+        ShardError::Io(m) => Exit::failed(m),
+    };
+    let files = ShardFile::read_dir(dir).map_err(err)?;
+    let m = merge_fixed_starts(dir, &files).map_err(err)?;
+    print_fixed_starts(&m.report, &m.sessions.join(","), m.seed, m.wall_s, json)
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy

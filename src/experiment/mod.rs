@@ -25,6 +25,9 @@ use crate::sim::SimConfig;
 use crate::task::{LoadedTask, TaskSpec};
 
 pub mod generalize;
+pub mod shard;
+
+pub use shard::Shard;
 
 /// The methods compared in the fixed-start tables (`--method`, `set method`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -513,6 +516,10 @@ pub struct FixedStartsOptions {
     /// How each trial's final controller is executed again (default 20 times, perturbed).
     #[serde(default)]
     pub repeat: crate::gps::Repeat,
+    /// Run only this share of the trials (for a cluster; [`Shard`]), counted over every
+    /// cell's trials in order; None (the default) runs them all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
 }
 
 impl Default for FixedStartsOptions {
@@ -523,6 +530,7 @@ impl Default for FixedStartsOptions {
             trials: 5,
             max_iterations: 20,
             repeat: crate::gps::Repeat::default(),
+            shard: None,
         }
     }
 }
@@ -554,6 +562,36 @@ pub struct FixedStartsCell {
     pub repeat_successes: u64,
     /// Every trial.
     pub results: Vec<TrialResult>,
+}
+
+impl FixedStartsCell {
+    /// The cell of `results` (its trials, in trial order) of `method` from `start` of `task`:
+    /// successes and trials over them, and the medians and executions again over the
+    /// successful ones.
+    pub fn of(task: &str, start: &str, method: Method, results: Vec<TrialResult>) -> Self {
+        let firsts: Vec<u64> = results
+            .iter()
+            .filter_map(|r| r.rollouts_to_success)
+            .collect();
+        let polished: Vec<u64> = results
+            .iter()
+            .filter(|r| r.success && r.polish.is_some())
+            .map(|r| r.rollouts)
+            .collect();
+        let ok = || results.iter().filter(|r| r.success);
+        FixedStartsCell {
+            task: task.to_string(),
+            start: start.to_string(),
+            method,
+            successes: ok().count() as u64,
+            trials: results.len() as u64,
+            median_rollouts: median(&firsts),
+            median_polished_rollouts: median(&polished),
+            repeats: ok().map(|r| r.repeats).sum(),
+            repeat_successes: ok().map(|r| r.repeat_successes).sum(),
+            results,
+        }
+    }
 }
 
 /// The fixed-start experiment's report: the cells in (task, start, method) order.
@@ -590,9 +628,10 @@ pub fn median(v: &[u64]) -> Option<f64> {
 }
 
 /// The paper's Tables I and II: `opts.trials` trials of every method from every start of
-/// every task. The trials of one cell run in parallel; `on_cell` is told after each cell.
-/// Trial `k` of every cell uses index `k` of `tree` (the same estimation noise for every
-/// method, so the methods are compared on the same draws).
+/// every task (those of `opts.shard` only, when set: every cell is reported, with the
+/// shard's trials). The trials of one cell run in parallel; `on_cell` is told after each
+/// cell. Trial `k` of every cell uses index `k` of `tree` (the same estimation noise for
+/// every method, so the methods are compared on the same draws).
 pub fn fixed_starts(
     tasks: &[(&LoadedTask, &TaskAssets)],
     plan_cfgs: &[PlanConfig],
@@ -642,40 +681,15 @@ pub fn fixed_starts(
                     max_iterations: opts.max_iterations,
                     repeat: opts.repeat,
                 };
-                let results: Vec<TrialResult> = (0..opts.trials)
+                let first = cells.len() as u64 * opts.trials;
+                let ks: Vec<u64> = (0..opts.trials)
+                    .filter(|k| opts.shard.is_none_or(|s| s.takes(first + k)))
+                    .collect();
+                let results: Vec<TrialResult> = ks
                     .into_par_iter()
                     .map(|k| run_trial(&ctx, method, start, tree, k, cancel))
                     .collect::<Result<_, _>>()?;
-                let firsts: Vec<u64> = results
-                    .iter()
-                    .filter_map(|r| r.rollouts_to_success)
-                    .collect();
-                let polished: Vec<u64> = results
-                    .iter()
-                    .filter(|r| r.success && r.polish.is_some())
-                    .map(|r| r.rollouts)
-                    .collect();
-                let cell = FixedStartsCell {
-                    task: task.spec.name.clone(),
-                    start: start.clone(),
-                    method,
-                    successes: results.iter().filter(|r| r.success).count() as u64,
-                    trials: opts.trials,
-                    median_rollouts: median(&firsts),
-                    median_polished_rollouts: median(&polished),
-                    repeats: results
-                        .iter()
-                        .filter(|r| r.success)
-                        .map(|r| r.repeats)
-                        .sum(),
-                    repeat_successes: results
-                        .iter()
-                        .filter(|r| r.success)
-                        .map(|r| r.repeat_successes)
-                        .sum(),
-                    results,
-                };
-                cells.push(cell);
+                cells.push(FixedStartsCell::of(&task.spec.name, start, method, results));
                 on_cell(CellDone {
                     done: cells.len() as u64,
                     total,

@@ -78,8 +78,8 @@ pub const COMMANDS: &[CommandInfo] = &[
     },
     CommandInfo {
         name: "experiment",
-        usage: "experiment fixed-starts [tasks=a,b] [methods=m,n] [trials=N] [iterations=N]",
-        doc: "the paper's Tables I and II: N independent trials (default 5) of each method (default mp-ilqg,ilqg,mp-pd) from each start of each task (default peg,gear,u_shape), at most `iterations` each (default 20)",
+        usage: "experiment fixed-starts [tasks=a,b] [methods=m,n] [trials=N] [iterations=N] [shard=I/N]",
+        doc: "the paper's Tables I and II: N independent trials (default 5) of each method (default mp-ilqg,ilqg,mp-pd) from each start of each task (default peg,gear,u_shape), at most `iterations` each (default 20); `shard=I/N` runs the I-th of N shares of the trials (for a cluster; `fitbench merge` puts them together)",
     },
     CommandInfo {
         name: "generalize",
@@ -296,12 +296,13 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                 let mut tasks: Vec<String> = vec!["peg".into(), "gear".into(), "u_shape".into()];
                 let mut methods = vec![Method::MpIlqg, Method::Ilqg, Method::MpPd];
                 let (mut trials, mut iterations) = (5u64, 20u64);
+                let mut shard = None;
                 for o in opts {
                     let Some((k, v)) = o.split_once('=') else {
                         return Err(err(
                             line,
                             o,
-                            "KEY=VALUE (tasks, methods, trials, iterations)",
+                            "KEY=VALUE (tasks, methods, trials, iterations, shard)",
                         ));
                     };
                     match k {
@@ -332,8 +333,17 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                                 iterations = n;
                             }
                         }
+                        "shard" => {
+                            shard = Some(
+                                crate::experiment::Shard::parse(v).map_err(|e| err(line, o, e))?,
+                            );
+                        }
                         _ => {
-                            return Err(err(line, k, "one of tasks, methods, trials, iterations"));
+                            return Err(err(
+                                line,
+                                k,
+                                "one of tasks, methods, trials, iterations, shard",
+                            ));
                         }
                     }
                 }
@@ -342,6 +352,7 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                     methods,
                     trials,
                     iterations,
+                    shard,
                 }
             }
             Some((kind, _)) => {

@@ -347,6 +347,9 @@ pub enum Action {
         trials: u64,
         /// Iterations at most per trial.
         iterations: u64,
+        /// Only this share of the trials, for a cluster (`shard=I/N`); absent: all of them.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        shard: Option<crate::experiment::Shard>,
     },
     /// `generalize train=N test=N policy=P`: the paper's Table III on the current task.
     Generalize {
@@ -401,16 +404,23 @@ impl std::fmt::Display for Action {
                 methods,
                 trials,
                 iterations,
-            } => write!(
-                f,
-                "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
-                tasks.join(","),
-                methods
-                    .iter()
-                    .map(|m| m.name())
-                    .collect::<Vec<_>>()
-                    .join(",")
-            ),
+                shard,
+            } => {
+                write!(
+                    f,
+                    "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
+                    tasks.join(","),
+                    methods
+                        .iter()
+                        .map(|m| m.name())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                )?;
+                match shard {
+                    Some(s) => write!(f, " shard={s}"),
+                    None => Ok(()),
+                }
+            }
             Action::Generalize {
                 train,
                 test,
@@ -1858,12 +1868,12 @@ pub fn execute(
             methods,
             trials,
             iterations,
+            shard,
         } => Outcome::FixedStarts(run_fixed_starts(
             &state,
-            tasks,
-            methods,
-            *trials,
-            *iterations,
+            (tasks, methods),
+            (*trials, *iterations),
+            *shard,
             ctx,
         )?),
         Action::Generalize {
@@ -2459,13 +2469,12 @@ fn run_generalize(
 
 /// `experiment fixed-starts`: every task loaded fresh (with the workbench's parameters
 /// applied except those a task file sets per task: kp, kd, horizon and noise come from
-/// each task), the seed from the parameters.
+/// each task), the seed from the parameters; the trials of `shard` only, when set.
 fn run_fixed_starts(
     state: &State,
-    tasks: &[String],
-    methods: &[params::Method],
-    trials: u64,
-    iterations: u64,
+    (tasks, methods): (&[String], &[params::Method]),
+    (trials, iterations): (u64, u64),
+    shard: Option<crate::experiment::Shard>,
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::FixedStartsReport, WorkbenchError> {
     let action = "experiment fixed-starts";
@@ -2498,6 +2507,7 @@ fn run_fixed_starts(
             executions: state.params.repeats,
             scale: state.params.perturb,
         },
+        shard,
         ..Default::default()
     };
     let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;

@@ -9,6 +9,7 @@
 mod cad_family;
 mod cad_import;
 mod cad_parts;
+mod cli_shards;
 mod cli_show;
 mod cli_tasks;
 mod experiment_generalize;

@@ -1,0 +1,131 @@
+//! `experiment fixed-starts --shard I/N --out DIR` and `fitbench merge DIR`, through the real
+//! binary: the shards, run as separate processes, merge into the unsharded report; a
+//! directory with a shard missing, doubled or from another run is refused with exit 2.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+/// The experiment's arguments: two methods of the peg, three trials of one iteration, two
+/// executions again (12 trials in 4 cells, so 3 shards of 4).
+const RUN: [&str; 12] = [
+    "experiment",
+    "fixed-starts",
+    "--tasks",
+    "peg",
+    "--methods",
+    "mp-pd,mp-ilqg",
+    "--trials",
+    "3",
+    "--iterations",
+    "1",
+    "--repeats",
+    "2",
+];
+
+fn fitbench(store: &Path) -> Command {
+    let mut c = Command::cargo_bin("fitbench").unwrap();
+    c.arg("--sessions").arg(store).arg("--quiet");
+    c.env_remove("FITBENCH_SESSIONS");
+    c
+}
+
+/// The JSON document of a run without the fields that differ between runs by construction
+/// (its sessions and wall-clock time).
+fn report(stdout: &[u8]) -> Value {
+    let mut v: Value = serde_json::from_slice(stdout).unwrap();
+    let m = v.as_object_mut().unwrap();
+    assert!(m.remove("session").is_some() && m.remove("wall_s").is_some());
+    v
+}
+
+#[test]
+fn three_shards_merge_into_the_unsharded_report_and_a_broken_set_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (store, out) = (dir.path().join("store"), dir.path().join("shards"));
+    let whole = fitbench(&store).args(RUN).arg("--json").output().unwrap();
+    assert!(whole.status.success(), "{whole:?}");
+    for i in 1..=3 {
+        let o = fitbench(&store)
+            .args(RUN)
+            .args(["--shard", &format!("{i}/3"), "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "shard {i}: {o:?}");
+        assert!(
+            out.join(format!("fixed-starts-shard-{i}-of-3.json"))
+                .exists()
+        );
+    }
+    let merged = fitbench(&store)
+        .arg("merge")
+        .arg(&out)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(merged.status.success(), "{merged:?}");
+    let (w, m) = (report(&whole.stdout), report(&merged.stdout));
+    assert_eq!(
+        serde_json::to_string_pretty(&w).unwrap(),
+        serde_json::to_string_pretty(&m).unwrap(),
+        "byte for byte"
+    );
+    let trials: usize = w["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["trial_results"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(trials, 12);
+    // The tables as text: the same, but for the line naming the session(s) and the time.
+    let text = |c: &mut Command| {
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{o:?}");
+        let s = String::from_utf8(o.stdout).unwrap();
+        s.lines()
+            .filter(|l| !l.starts_with("session"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(
+        text(fitbench(&store).arg("merge").arg(&out)),
+        text(fitbench(&store).args(RUN))
+    );
+
+    // Shard 3 missing: refused, naming the file to run.
+    let refused = |dir: &Path, want: &str| {
+        let o = fitbench(&store).arg("merge").arg(dir).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{o:?}");
+        let e = String::from_utf8(o.stderr).unwrap();
+        assert!(e.contains(want), "{e}");
+    };
+    let part = dir.path().join("part");
+    std::fs::create_dir_all(&part).unwrap();
+    for i in 1..=2 {
+        let name = format!("fixed-starts-shard-{i}-of-3.json");
+        std::fs::copy(out.join(&name), part.join(&name)).unwrap();
+    }
+    refused(&part, "fixed-starts-shard-3-of-3.json not found");
+    // Shard 2 there twice.
+    std::fs::copy(
+        out.join("fixed-starts-shard-2-of-3.json"),
+        part.join("fixed-starts-shard-2-of-3 (copy).json"),
+    )
+    .unwrap();
+    refused(&part, "shard 2/3 is there twice");
+    // Shard 3 run with another iteration limit: not the same run.
+    let o = fitbench(&store)
+        .args(&RUN[..9])
+        .args(["2", "--repeats", "2", "--shard", "3/3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{o:?}");
+    refused(
+        &out,
+        "fixed-starts-shard-3-of-3.json is not a shard of the same run",
+    );
+    refused(&dir.path().join("store"), "holds no shard files");
+}
