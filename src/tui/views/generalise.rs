@@ -1,0 +1,371 @@
+//! The Generalise screen: the run's settings, its phases, the placements' map and Table III.
+
+use super::*;
+
+/// The Generalise screen's editor as the view draws it.
+pub struct GeneraliseEditor<'a> {
+    /// The run's parameters (train, test, policy; the workbench's task, seed, iterations).
+    pub setup: &'a GeneraliseSetup,
+    /// The selected row (an index into [`generalise_rows`]).
+    pub sel: usize,
+    /// The value being typed for the selected row, if one is.
+    pub editing: Option<&'a Input>,
+}
+
+/// The phases of a generalisation run in order, as its progress names them.
+/// (`gps` runs only with `set gps_rounds N`, N > 0; `dagger` unless `set dagger 0`.)
+pub const GENERALISE_PHASES: [&str; 7] = [
+    "placements",
+    "ilqg",
+    "pretrain",
+    "cloning",
+    "gps",
+    "dagger",
+    "evaluation",
+];
+
+/// The Generalise screen: on the left the run's editor and, while it runs, a gauge of the
+/// current phase and the phases done; on the right a top-down map of the placements coloured
+/// by split and outcome, and the results table like the paper's Table III. `job` is the
+/// running `generalize` action and its latest progress.
+pub fn render_generalise(
+    frame: &mut Frame,
+    area: Rect,
+    ed: &GeneraliseEditor,
+    data: Option<&GeneraliseData>,
+    job: Option<&(String, Option<Progress>)>,
+) {
+    let left_w = (area.width * 2 / 5).clamp(30.min(area.width), 48);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
+    let rows = generalise_rows();
+    let table_h = (rows.len() as u16 + 3).min(left.height);
+    let [editor, rest] =
+        Layout::vertical([Constraint::Length(table_h), Constraint::Min(0)]).areas(left);
+    render_generalise_editor(frame, editor, ed);
+
+    let dim = Style::new().fg(Color::DarkGray);
+    let sel = ed.sel.min(rows.len() - 1);
+    let p = rows[sel];
+    let doc = vec![
+        Line::from(vec![
+            Span::styled(p.name, Style::new().fg(ACCENT).add_modifier(Modifier::BOLD)),
+            Span::raw(format!(" in {}", compact_range(p))),
+        ]),
+        Line::styled(p.doc, dim),
+    ];
+    // The selected row's help shrinks first on a small screen, so that the run's phases
+    // keep their lines.
+    let doc_h = match rest.height {
+        14.. => 5,
+        13 => 3,
+        _ => 2,
+    }
+    .min(rest.height);
+    let [doc_area, run_area] =
+        Layout::vertical([Constraint::Length(doc_h), Constraint::Min(0)]).areas(rest);
+    frame.render_widget(Paragraph::new(doc).wrap(Wrap { trim: true }), doc_area);
+    render_generalise_run(frame, run_area, ed.setup, data, job);
+    render_generalise_results(frame, right, data);
+}
+
+/// The rows of the run's editor: name, value (the typed text while editing), unit and range.
+fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor) {
+    let rows = generalise_rows();
+    let sel = ed.sel.min(rows.len() - 1);
+    let wide = area.width >= 44;
+    let s = ed.setup;
+    let value = |name: &str| match name {
+        "task" => s.task.clone(),
+        "train" => s.train.to_string(),
+        "test" => s.test.to_string(),
+        "policy" => s.policy.clone(),
+        "seed" => s.seed.to_string(),
+        "max_iterations" => s.max_iterations.to_string(),
+        "pretrain" => s.pretrain.to_string(),
+        "pretrain_goals" => s.pretrain_goals.clone(),
+        "dagger" => s.dagger.to_string(),
+        _ => String::new(),
+    };
+    let table_rows = rows.iter().enumerate().map(|(i, p)| {
+        let v = match ed.editing {
+            Some(input) if i == sel => Cell::from(format!("{}▏", input.value()))
+                .style(Style::new().fg(Color::Black).bg(START)),
+            _ => Cell::from(value(p.name)),
+        };
+        let mut cells = vec![Cell::from(p.name), v];
+        if wide {
+            cells.push(Cell::from(p.unit).style(Style::new().fg(Color::DarkGray)));
+        }
+        Row::new(cells)
+    });
+    let mut widths = vec![Constraint::Length(14), Constraint::Min(8)];
+    let mut header = vec!["run", "value"];
+    if wide {
+        widths.push(Constraint::Length(10));
+        header.push("unit");
+    }
+    let mut st = TableState::default().with_selected(Some(sel));
+    frame.render_stateful_widget(
+        Table::new(table_rows, widths)
+            .column_spacing(1)
+            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+            .highlight_symbol("▸")
+            .block(Block::bordered().title(if area.width >= 40 {
+                " generalisation run (Enter edits, ←→ steps) "
+            } else {
+                " generalisation run "
+            })),
+        area,
+        &mut st,
+    );
+}
+
+/// The run's state: while it runs, the current phase's gauge and the phases done; else the
+/// command `g` issues and the latest run's teachers.
+fn render_generalise_run(
+    frame: &mut Frame,
+    area: Rect,
+    setup: &GeneraliseSetup,
+    data: Option<&GeneraliseData>,
+    job: Option<&(String, Option<Progress>)>,
+) {
+    if area.height < 3 {
+        return;
+    }
+    let dim = Style::new().fg(Color::DarkGray);
+    let block = Block::bordered().title(" run ");
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let mut lines = Vec::new();
+    match job {
+        Some((action, progress)) => {
+            lines.push(Line::styled(
+                format!("▶ {action}"),
+                Style::new().fg(START).add_modifier(Modifier::BOLD),
+            ));
+            let current = progress
+                .as_ref()
+                .and_then(|p| GENERALISE_PHASES.iter().position(|x| *x == p.phase));
+            let [head, gauge, rest] = Layout::vertical([
+                Constraint::Length(1),
+                Constraint::Length(1),
+                Constraint::Min(0),
+            ])
+            .areas(inner);
+            frame.render_widget(Paragraph::new(lines), head);
+            let (ratio, label) = match progress {
+                Some(p) => (
+                    if p.total == 0 {
+                        0.0
+                    } else {
+                        (p.done as f64 / p.total as f64).clamp(0.0, 1.0)
+                    },
+                    format!("{} {}/{}", p.phase, p.done, p.total),
+                ),
+                None => (0.0, "starting".to_string()),
+            };
+            frame.render_widget(
+                Gauge::default()
+                    .gauge_style(Style::new().fg(ACCENT).bg(Color::DarkGray))
+                    .use_unicode(true)
+                    .ratio(ratio)
+                    .label(label),
+                gauge,
+            );
+            // The two optional phases (`gps`, `dagger`) share a line, so the list keeps to
+            // six lines on the smallest screen.
+            let mark = |i: usize, ph: &'static str| -> Vec<Span<'static>> {
+                match current {
+                    Some(c) if i < c => {
+                        vec![Span::styled("✓ ", Style::new().fg(GOAL)), Span::raw(ph)]
+                    }
+                    Some(c) if i == c => vec![
+                        Span::styled("▶ ", Style::new().fg(START)),
+                        Span::styled(ph, Style::new().add_modifier(Modifier::BOLD)),
+                    ],
+                    _ => vec![Span::styled(format!("· {ph}"), dim)],
+                }
+            };
+            let mut more: Vec<Line> = Vec::with_capacity(GENERALISE_PHASES.len());
+            let mut i = 0;
+            while i < GENERALISE_PHASES.len() {
+                let ph = GENERALISE_PHASES[i];
+                let mut spans = mark(i, ph);
+                if ph == "gps" && GENERALISE_PHASES.get(i + 1) == Some(&"dagger") {
+                    spans.push(Span::raw("  "));
+                    spans.extend(mark(i + 1, "dagger"));
+                    i += 1;
+                }
+                more.push(Line::from(spans));
+                i += 1;
+            }
+            if let Some(p) = progress
+                && !p.message.is_empty()
+            {
+                more.push(Line::styled(p.message.clone(), dim));
+            }
+            frame.render_widget(Paragraph::new(more).wrap(Wrap { trim: true }), rest);
+            return;
+        }
+        None => {
+            lines.push(Line::from(vec![
+                Span::styled("g ", Style::new().fg(ACCENT)),
+                Span::raw(format!(
+                    "generalize train={} test={} policy={}",
+                    setup.train, setup.test, setup.policy
+                )),
+            ]));
+            match data {
+                Some(d) => {
+                    let noisy = match d.teacher_rollouts {
+                        (_, 0) => String::new(),
+                        (s, n) => format!(", {s}/{n} of their noisy rollouts"),
+                    };
+                    let run = if d.cancelled {
+                        "latest run, cancelled after its first teachers (no network trained)"
+                    } else {
+                        "latest run"
+                    };
+                    lines.push(Line::raw(format!(
+                        "{run}: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
+                        d.teacher.0, d.teacher.1, d.rejected
+                    )));
+                }
+                None => lines.push(Line::styled(
+                    "iLQG on the training placements, cloning into the network, then one noise-free rollout from every placement",
+                    dim,
+                )),
+            }
+        }
+    }
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
+}
+
+/// The map of the placements and Table III (the Generalise screen's right side; an opened
+/// session draws a recorded run with it too).
+pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&GeneraliseData>) {
+    let results_h = (data.map_or(1, |d| d.results.len().max(1)) as u16 + 3).min(area.height / 2);
+    let [map, results] =
+        Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(area);
+    let dim = Style::new().fg(Color::DarkGray);
+
+    // The map: x, y of every placement on the table, train ■ (□ where its iLQG teacher
+    // failed: the network had no success to copy there) and test ●, green a success, red a
+    // failure, grey not run yet; the rectangle they were drawn from.
+    let placements = data.map_or(&[][..], |d| &d.placements[..]);
+    let rect = data.and_then(|d| d.rect);
+    if placements.is_empty() && rect.is_none() {
+        frame.render_widget(
+            Paragraph::new(Span::styled("no placements yet: a run draws them (g)", dim))
+                .block(Block::bordered().title(" placements, top-down (x, y) ")),
+            map,
+        );
+    } else {
+        let xs = placements
+            .iter()
+            .map(|p| p.x)
+            .chain(rect.iter().flat_map(|r| r[0]));
+        let ys = placements
+            .iter()
+            .map(|p| p.y)
+            .chain(rect.iter().flat_map(|r| r[1]));
+        let (xlo, xhi) = range(xs);
+        let (ylo, yhi) = range(ys);
+        let (cx, cy) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0);
+        let half = 0.55 * (xhi - xlo).max(yhi - ylo);
+        let inner = Block::bordered().inner(map);
+        let (xh, yh) = bounds(inner, half);
+        let policy = data.map_or("", |d| d.placements_policy.as_str());
+        let title = if map.width >= 60 {
+            format!(" placements, top-down: x {xlo:.2}–{xhi:.2} m, y {ylo:.2}–{yhi:.2} m ")
+        } else {
+            " placements, top-down (x, y) ".to_string()
+        };
+        let any_failed_teacher = placements.iter().any(|p| p.teacher_success == Some(false));
+        let legend = if any_failed_teacher && map.width >= 76 {
+            format!(
+                " ■ train (□ its teacher failed)  ● test  green success, red failure ({policy}) "
+            )
+        } else if map.width >= 56 {
+            format!(" ■ train  ● test  green success, red failure ({policy}) ")
+        } else {
+            " ■ train ● test ".to_string()
+        };
+        frame.render_widget(
+            Canvas::default()
+                .block(Block::bordered().title(title).title_bottom(legend))
+                .marker(Marker::Braille)
+                .x_bounds([cx - xh, cx + xh])
+                .y_bounds([cy - yh, cy + yh])
+                .paint(move |ctx| {
+                    if let Some([[x0, x1], [y0, y1]]) = rect {
+                        for (a, b, c, d) in [
+                            (x0, y0, x1, y0),
+                            (x1, y0, x1, y1),
+                            (x1, y1, x0, y1),
+                            (x0, y1, x0, y0),
+                        ] {
+                            ctx.draw(&CLine::new(a, b, c, d, Color::DarkGray));
+                        }
+                    }
+                    ctx.layer();
+                    for p in placements {
+                        let color = match p.success {
+                            Some(true) => GOAL,
+                            Some(false) => Color::Red,
+                            None => Color::DarkGray,
+                        };
+                        let glyph = match p.split {
+                            Split::Train if p.teacher_success == Some(false) => "□",
+                            Split::Train => "■",
+                            Split::Test => "●",
+                        };
+                        ctx.print(p.x, p.y, Span::styled(glyph, Style::new().fg(color)));
+                    }
+                }),
+            map,
+        );
+    }
+
+    let frac = |(s, n): (u64, u64)| {
+        if n == 0 {
+            "-".to_string()
+        } else {
+            format!("{s}/{n}  {:.2}", s as f64 / n as f64)
+        }
+    };
+    let rows: Vec<Row> = match data {
+        Some(d) if !d.results.is_empty() => d
+            .results
+            .iter()
+            .map(|r| {
+                Row::new(vec![
+                    r.policy.clone(),
+                    frac(r.train),
+                    frac(r.test),
+                    frac((r.train.0 + r.test.0, r.train.1 + r.test.1)),
+                ])
+            })
+            .collect(),
+        _ => vec![Row::new(vec!["-", "-", "-", "-"]).style(dim)],
+    };
+    frame.render_widget(
+        Table::new(
+            rows,
+            [
+                Constraint::Length(10),
+                Constraint::Length(12),
+                Constraint::Length(12),
+                Constraint::Length(12),
+            ],
+        )
+        .header(
+            Row::new(["policy", "train", "test", "overall"])
+                .style(Style::new().add_modifier(Modifier::BOLD)),
+        )
+        .block(Block::bordered().title(" successes and rate (Table III) ")),
+        results,
+    );
+}
