@@ -486,6 +486,51 @@ fn generalise_view_with_constructed_results() {
     }
 }
 
+/// A run cancelled after some of its teachers: the map shows them, the line says so.
+#[test]
+fn generalise_view_of_a_cancelled_run() {
+    use fitbench::experiment::generalize::{GeneralizeMap, MapPoint, PartialRun, Split as S};
+    let mut r = generalise_report();
+    let map = GeneralizeMap {
+        rect: r.rect,
+        placements: (0..30)
+            .map(|i| MapPoint {
+                x: 0.40 + 0.005 * i as f64,
+                y: -0.10 + 0.005 * i as f64,
+                roll: 0.0,
+                yaw: 0.0,
+                split: if i < 10 { S::Train } else { S::Test },
+                teacher_success: [0, 2, 5].contains(&i).then_some(i != 2),
+            })
+            .collect(),
+        rejected: 4,
+    };
+    r.results.clear();
+    r.teacher = SplitCount {
+        successes: 2,
+        total: 3,
+    };
+    r.cancelled = Some(PartialRun {
+        teachers: vec![0, 2, 5],
+        map,
+    });
+    let d = GeneraliseData::from_report(&r);
+    assert!(d.cancelled && d.results.is_empty());
+    assert_eq!(d.placements.len(), 30);
+    let setup = GeneraliseSetup::default();
+    for (w, h) in SIZES {
+        let s = screen(w, h, |f| {
+            render_generalise(f, f.area(), &gen_editor(&setup), Some(&d), None)
+        });
+        assert!(
+            s.contains("cancelled with 3") && s.contains("2 of them"),
+            "{s}"
+        );
+        assert!(s.contains("□") && s.contains("■"), "{s}");
+        insta::assert_snapshot!(format!("generalise_cancelled_{w}x{h}"), s);
+    }
+}
+
 /// While a run goes: the gauge names the phase and its count, the phases before it are done.
 #[test]
 fn generalise_view_while_a_run_goes() {

@@ -223,15 +223,19 @@ fn render_generalise_run(
                         (_, 0) => String::new(),
                         (s, n) => format!(", {s}/{n} of their noisy rollouts"),
                     };
-                    let run = if d.cancelled {
-                        "latest run, cancelled after its first teachers (no network trained)"
+                    let text = if d.cancelled {
+                        let n = d.placements.iter().filter(|p| p.split == Split::Train).count();
+                        format!(
+                            "latest run, cancelled with {} of its {n} teachers trained (no network): {} of them inserted{noisy}; {} unreachable draws redrawn",
+                            d.teacher.1, d.teacher.0, d.rejected
+                        )
                     } else {
-                        "latest run"
+                        format!(
+                            "latest run: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
+                            d.teacher.0, d.teacher.1, d.rejected
+                        )
                     };
-                    lines.push(Line::raw(format!(
-                        "{run}: {}/{} teachers inserted (iLQG on the training placements){noisy}; {} unreachable draws redrawn",
-                        d.teacher.0, d.teacher.1, d.rejected
-                    )));
+                    lines.push(Line::raw(text));
                 }
                 None => lines.push(Line::styled(
                     "iLQG on the training placements, cloning into the network, then one noise-free rollout from every placement",
