@@ -128,6 +128,23 @@ fn strip(text: &str) -> &str {
     }
 }
 
+/// The usage line of command `name` (empty for an unknown one).
+fn usage(name: &str) -> &'static str {
+    COMMANDS
+        .iter()
+        .find(|c| c.name == name)
+        .map(|c| c.usage)
+        .unwrap_or("")
+}
+
+/// One command line split into its words: its number, the line without its comment, and the
+/// words after the command.
+struct Words<'a> {
+    line: usize,
+    body: &'a str,
+    args: Vec<&'a str>,
+}
+
 /// Parse one line (number `line`, 1-based). `Ok(None)` for a blank or comment line.
 pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchError> {
     let body = strip(text);
@@ -140,12 +157,10 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
     };
     let args: Vec<&str> = rest.split_whitespace().collect();
     let cmd = word.to_ascii_lowercase();
-    let usage = |name: &str| {
-        COMMANDS
-            .iter()
-            .find(|c| c.name == name)
-            .map(|c| c.usage)
-            .unwrap_or("")
+    let w = Words {
+        line,
+        body,
+        args: args.clone(),
     };
     let action = match cmd.as_str() {
         "task" => {
@@ -183,65 +198,11 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
                 ));
             }
         },
-        "set" => match args.as_slice() {
-            [name, value] => {
-                let info = param_info(name).map_err(|_| {
-                    err(
-                        line,
-                        name,
-                        format!(
-                            "a parameter name: {}",
-                            PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", ")
-                        ),
-                    )
-                })?;
-                let v = info.parse_value(value).map_err(|e| {
-                    err(
-                        line,
-                        value,
-                        format!(
-                            "a value of `{}` in {} ({}): {e}",
-                            info.name,
-                            info.range(),
-                            info.unit
-                        ),
-                    )
-                })?;
-                Action::SetParam {
-                    name: info.name.to_string(),
-                    value: v,
-                }
-            }
-            [_, _, extra, ..] => {
-                return Err(err(line, extra, "the end of the line: `set PARAM VALUE`"));
-            }
-            _ => return Err(err(line, body, format!("`{}`", usage("set")))),
-        },
+        "set" => parse_set(&w)?,
         "assert" => Action::Assert {
             expr: parse_assert(line, rest)?,
         },
-        "save" => match args.as_slice() {
-            [] => Action::SaveArtifact { name: None },
-            [name] => {
-                let ok = name.len() <= 64
-                    && name
-                        .chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-                if !ok {
-                    return Err(err(
-                        line,
-                        name,
-                        "an artifact name of 1 to 64 letters, digits, `-` or `_`",
-                    ));
-                }
-                Action::SaveArtifact {
-                    name: Some(name.to_string()),
-                }
-            }
-            [_, extra, ..] => {
-                return Err(err(line, extra, "the end of the line: `save [NAME]`"));
-            }
-        },
+        "save" => parse_save(&w)?,
         "ilqg" => match args.as_slice() {
             [n] => match n.parse::<u64>() {
                 Ok(v) if (1..=1000).contains(&v) => Action::ilqg(v),
@@ -256,154 +217,13 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
             [] => return Err(err(line, body, "a number of iterations: `ilqg N`")),
             [_, extra, ..] => return Err(err(line, extra, "the end of the line: `ilqg N`")),
         },
-        "train" => {
-            let mut method = None;
-            let mut iterations = None;
-            for a in &args {
-                if let Ok(v) = a.parse::<u64>() {
-                    if iterations.is_some() || !(1..=1000).contains(&v) {
-                        return Err(err(
-                            line,
-                            a,
-                            "one number of iterations from 1 to 1000: `train [METHOD] [N]`",
-                        ));
-                    }
-                    iterations = Some(v);
-                } else if let Some(m) = Method::parse(&a.to_ascii_lowercase()) {
-                    if method.is_some() {
-                        return Err(err(line, a, "one method: `train [METHOD] [N]`"));
-                    }
-                    method = Some(m);
-                } else {
-                    return Err(err(
-                        line,
-                        a,
-                        format!(
-                            "a method ({}) or a number of iterations: `train [METHOD] [N]`",
-                            Method::NAMES.join(", ")
-                        ),
-                    ));
-                }
-            }
-            Action::train(method, iterations)
-        }
+        "train" => parse_train(&w)?,
         "eval" => match args.as_slice() {
             [] => Action::Eval,
             [extra, ..] => return Err(err(line, extra, "the end of the line: `eval`")),
         },
-        "experiment" => match args.split_first() {
-            Some((kind, opts)) if kind.eq_ignore_ascii_case("fixed-starts") => {
-                let mut tasks: Vec<String> = vec!["peg".into(), "gear".into(), "u_shape".into()];
-                let mut methods = vec![Method::MpIlqg, Method::Ilqg, Method::MpPd];
-                let (mut trials, mut iterations) = (5u64, 20u64);
-                let mut shard = None;
-                for o in opts {
-                    let Some((k, v)) = o.split_once('=') else {
-                        return Err(err(
-                            line,
-                            o,
-                            "KEY=VALUE (tasks, methods, trials, iterations, shard)",
-                        ));
-                    };
-                    match k {
-                        "tasks" => {
-                            tasks = v
-                                .split(',')
-                                .filter(|t| !t.is_empty())
-                                .map(String::from)
-                                .collect();
-                            if tasks.is_empty() {
-                                return Err(err(line, o, "tasks=NAME[,NAME...]"));
-                            }
-                        }
-                        "methods" => {
-                            methods = Method::parse_list(v).map_err(|e| err(line, o, e))?;
-                            if methods.is_empty() {
-                                return Err(err(line, o, "methods=METHOD[,METHOD...]"));
-                            }
-                        }
-                        "trials" | "iterations" => {
-                            let n = v.parse::<u64>().ok().filter(|n| (1..=1000).contains(n));
-                            let Some(n) = n else {
-                                return Err(err(line, o, format!("{k}=N with N from 1 to 1000")));
-                            };
-                            if k == "trials" {
-                                trials = n;
-                            } else {
-                                iterations = n;
-                            }
-                        }
-                        "shard" => {
-                            shard = Some(
-                                crate::experiment::Shard::parse(v).map_err(|e| err(line, o, e))?,
-                            );
-                        }
-                        _ => {
-                            return Err(err(
-                                line,
-                                k,
-                                "one of tasks, methods, trials, iterations, shard",
-                            ));
-                        }
-                    }
-                }
-                Action::FixedStarts {
-                    tasks,
-                    methods,
-                    trials,
-                    iterations,
-                    shard,
-                }
-            }
-            Some((kind, _)) => {
-                return Err(err(line, kind, "an experiment: fixed-starts"));
-            }
-            None => return Err(err(line, body, format!("`{}`", usage("experiment")))),
-        },
-        "generalize" => {
-            let (mut train, mut test) = (10u64, 20u64);
-            let mut policy = "attention".to_string();
-            for o in &args {
-                let Some((k, v)) = o.split_once('=') else {
-                    return Err(err(line, o, "train=N, test=N or policy=attention|mlp|both"));
-                };
-                match k {
-                    "train" | "test" => {
-                        let n = v.parse::<u64>().ok().filter(|n| *n <= 1000);
-                        let n = match (k, n) {
-                            ("train", Some(0)) | (_, None) => {
-                                return Err(err(
-                                    line,
-                                    o,
-                                    format!(
-                                        "{k}=N with N from {} to 1000",
-                                        u64::from(k == "train")
-                                    ),
-                                ));
-                            }
-                            (_, Some(n)) => n,
-                        };
-                        if k == "train" {
-                            train = n;
-                        } else {
-                            test = n;
-                        }
-                    }
-                    "policy" => {
-                        if crate::experiment::generalize::parse_policies(v).is_none() {
-                            return Err(err(
-                                line,
-                                o,
-                                "policy=attention, policy=mlp or policy=both",
-                            ));
-                        }
-                        policy = v.to_string();
-                    }
-                    _ => return Err(err(line, k, "one of train, test, policy")),
-                }
-            }
-            Action::generalize(train, test, policy)
-        }
+        "experiment" => parse_experiment(&w)?,
+        "generalize" => parse_generalize(&w)?,
         "plan" => match args.as_slice() {
             [] => Action::Plan,
             [extra, ..] => {
@@ -427,6 +247,219 @@ pub fn parse_line(line: usize, text: &str) -> Result<Option<Action>, WorkbenchEr
         }
     };
     Ok(Some(action))
+}
+
+/// `set PARAM VALUE`: the words after the command on line `w.line`.
+fn parse_set(w: &Words<'_>) -> Result<Action, WorkbenchError> {
+    let (line, body, args) = (w.line, w.body, &w.args);
+    Ok(match args.as_slice() {
+        [name, value] => {
+            let info = param_info(name).map_err(|_| {
+                err(
+                    line,
+                    name,
+                    format!(
+                        "a parameter name: {}",
+                        PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", ")
+                    ),
+                )
+            })?;
+            let v = info.parse_value(value).map_err(|e| {
+                err(
+                    line,
+                    value,
+                    format!(
+                        "a value of `{}` in {} ({}): {e}",
+                        info.name,
+                        info.range(),
+                        info.unit
+                    ),
+                )
+            })?;
+            Action::SetParam {
+                name: info.name.to_string(),
+                value: v,
+            }
+        }
+        [_, _, extra, ..] => {
+            return Err(err(line, extra, "the end of the line: `set PARAM VALUE`"));
+        }
+        _ => return Err(err(line, body, format!("`{}`", usage("set")))),
+    })
+}
+
+/// `save [NAME]`: the words after the command on line `w.line`.
+fn parse_save(w: &Words<'_>) -> Result<Action, WorkbenchError> {
+    let (line, args) = (w.line, &w.args);
+    Ok(match args.as_slice() {
+        [] => Action::SaveArtifact { name: None },
+        [name] => {
+            let ok = name.len() <= 64
+                && name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !ok {
+                return Err(err(
+                    line,
+                    name,
+                    "an artifact name of 1 to 64 letters, digits, `-` or `_`",
+                ));
+            }
+            Action::SaveArtifact {
+                name: Some(name.to_string()),
+            }
+        }
+        [_, extra, ..] => {
+            return Err(err(line, extra, "the end of the line: `save [NAME]`"));
+        }
+    })
+}
+
+/// `train [METHOD] [N]`: the words after the command on line `w.line`.
+fn parse_train(w: &Words<'_>) -> Result<Action, WorkbenchError> {
+    let (line, args) = (w.line, &w.args);
+    let mut method = None;
+    let mut iterations = None;
+    for a in args {
+        if let Ok(v) = a.parse::<u64>() {
+            if iterations.is_some() || !(1..=1000).contains(&v) {
+                return Err(err(
+                    line,
+                    a,
+                    "one number of iterations from 1 to 1000: `train [METHOD] [N]`",
+                ));
+            }
+            iterations = Some(v);
+        } else if let Some(m) = Method::parse(&a.to_ascii_lowercase()) {
+            if method.is_some() {
+                return Err(err(line, a, "one method: `train [METHOD] [N]`"));
+            }
+            method = Some(m);
+        } else {
+            return Err(err(
+                line,
+                a,
+                format!(
+                    "a method ({}) or a number of iterations: `train [METHOD] [N]`",
+                    Method::NAMES.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(Action::train(method, iterations))
+}
+
+/// `experiment fixed-starts [KEY=VALUE...]`: the words after the command on line `w.line`.
+fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
+    let (line, body, args) = (w.line, w.body, &w.args);
+    Ok(match args.split_first() {
+        Some((kind, opts)) if kind.eq_ignore_ascii_case("fixed-starts") => {
+            let mut tasks: Vec<String> = vec!["peg".into(), "gear".into(), "u_shape".into()];
+            let mut methods = vec![Method::MpIlqg, Method::Ilqg, Method::MpPd];
+            let (mut trials, mut iterations) = (5u64, 20u64);
+            let mut shard = None;
+            for o in opts {
+                let Some((k, v)) = o.split_once('=') else {
+                    return Err(err(
+                        line,
+                        o,
+                        "KEY=VALUE (tasks, methods, trials, iterations, shard)",
+                    ));
+                };
+                match k {
+                    "tasks" => {
+                        tasks = v
+                            .split(',')
+                            .filter(|t| !t.is_empty())
+                            .map(String::from)
+                            .collect();
+                        if tasks.is_empty() {
+                            return Err(err(line, o, "tasks=NAME[,NAME...]"));
+                        }
+                    }
+                    "methods" => {
+                        methods = Method::parse_list(v).map_err(|e| err(line, o, e))?;
+                        if methods.is_empty() {
+                            return Err(err(line, o, "methods=METHOD[,METHOD...]"));
+                        }
+                    }
+                    "trials" | "iterations" => {
+                        let n = v.parse::<u64>().ok().filter(|n| (1..=1000).contains(n));
+                        let Some(n) = n else {
+                            return Err(err(line, o, format!("{k}=N with N from 1 to 1000")));
+                        };
+                        if k == "trials" {
+                            trials = n;
+                        } else {
+                            iterations = n;
+                        }
+                    }
+                    "shard" => {
+                        shard =
+                            Some(crate::experiment::Shard::parse(v).map_err(|e| err(line, o, e))?);
+                    }
+                    _ => {
+                        return Err(err(
+                            line,
+                            k,
+                            "one of tasks, methods, trials, iterations, shard",
+                        ));
+                    }
+                }
+            }
+            Action::FixedStarts {
+                tasks,
+                methods,
+                trials,
+                iterations,
+                shard,
+            }
+        }
+        Some((kind, _)) => {
+            return Err(err(line, kind, "an experiment: fixed-starts"));
+        }
+        None => return Err(err(line, body, format!("`{}`", usage("experiment")))),
+    })
+}
+
+/// `generalize [KEY=VALUE...]`: the words after the command on line `w.line`.
+fn parse_generalize(w: &Words<'_>) -> Result<Action, WorkbenchError> {
+    let (line, args) = (w.line, &w.args);
+    let (mut train, mut test) = (10u64, 20u64);
+    let mut policy = "attention".to_string();
+    for o in args {
+        let Some((k, v)) = o.split_once('=') else {
+            return Err(err(line, o, "train=N, test=N or policy=attention|mlp|both"));
+        };
+        match k {
+            "train" | "test" => {
+                let n = v.parse::<u64>().ok().filter(|n| *n <= 1000);
+                let n = match (k, n) {
+                    ("train", Some(0)) | (_, None) => {
+                        return Err(err(
+                            line,
+                            o,
+                            format!("{k}=N with N from {} to 1000", u64::from(k == "train")),
+                        ));
+                    }
+                    (_, Some(n)) => n,
+                };
+                if k == "train" {
+                    train = n;
+                } else {
+                    test = n;
+                }
+            }
+            "policy" => {
+                if crate::experiment::generalize::parse_policies(v).is_none() {
+                    return Err(err(line, o, "policy=attention, policy=mlp or policy=both"));
+                }
+                policy = v.to_string();
+            }
+            _ => return Err(err(line, k, "one of train, test, policy")),
+        }
+    }
+    Ok(Action::generalize(train, test, policy))
 }
 
 fn is_field_char(c: char) -> bool {
