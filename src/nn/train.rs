@@ -603,6 +603,66 @@ fn eval_loss(net: &Net, s: &Split) -> Result<f64, NnError> {
     Ok(total / (s.n * net.layout.du()).max(1) as f64)
 }
 
+/// The rollouts with steps (indices into `data`), shuffled by the split stream, and the
+/// training and validation rollouts they are split into (each ascending): whole rollouts, a
+/// `val_fraction` of them validation (at least one of each when there are two or more).
+fn split_rollouts(
+    data: &BcData,
+    cfg: &BcConfig,
+    tree: &SeedTree,
+) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..data.rollouts.len())
+        .filter(|&i| !data.rollouts[i].x.is_empty())
+        .collect();
+    order.shuffle(&mut tree.rng(Purpose::Network, &[TAG_SPLIT]));
+    let n_roll = order.len();
+    let n_val = if cfg.val_fraction > 0.0 && n_roll >= 2 {
+        ((cfg.val_fraction * n_roll as f64).round() as usize).clamp(1, n_roll - 1)
+    } else {
+        0
+    };
+    let mut val_ids = order[..n_val].to_vec();
+    let mut train_ids = order[n_val..].to_vec();
+    val_ids.sort_unstable();
+    train_ids.sort_unstable();
+    (order, train_ids, val_ids)
+}
+
+/// One epoch of `net` over `train` in the order `perm`, `batch_size` samples a step: the
+/// optimiser's steps, and the sum over the samples of their batch's mean loss.
+fn run_epoch(
+    net: &mut Net,
+    train: &Split,
+    opt: &mut AdamW,
+    perm: &[u32],
+    batch_size: usize,
+) -> Result<f64, NnError> {
+    let mut sum = 0.0;
+    for batch in perm.chunks(batch_size) {
+        let idx = Tensor::from_slice(batch, batch.len(), &Device::Cpu)?;
+        let inp = super::NetInputs {
+            x: train.x.index_select(&idx, 0)?,
+            d: train
+                .d
+                .as_ref()
+                .map(|d| d.index_select(&idx, 0))
+                .transpose()?,
+        };
+        let target = train.un.index_select(&idx, 0)?;
+        let m = train
+            .m
+            .as_ref()
+            .map(|m| m.index_select(&idx, 0))
+            .transpose()?;
+        let f = net.forward(&inp)?;
+        let loss = (batch_loss_sum(&(f.u_norm - target)?, m.as_ref())?
+            / (batch.len() * net.layout.du()) as f64)?;
+        opt.backward_step(&loss)?;
+        sum += loss.to_dtype(DType::F64)?.to_scalar::<f64>()? * batch.len() as f64;
+    }
+    Ok(sum)
+}
+
 /// Behavioural cloning of `data` into `net`, in place, continuing from its current weights.
 ///
 /// * Split: whole rollouts, `cfg.val_fraction` of them held out for validation, drawn from
@@ -631,21 +691,7 @@ pub fn train_bc(
     cfg.validate()?;
     data.validate(net.layout, net.config.kind)?;
     let started = Instant::now();
-    // Split by whole rollouts (only rollouts with steps count).
-    let mut order: Vec<usize> = (0..data.rollouts.len())
-        .filter(|&i| !data.rollouts[i].x.is_empty())
-        .collect();
-    order.shuffle(&mut tree.rng(Purpose::Network, &[TAG_SPLIT]));
-    let n_roll = order.len();
-    let n_val = if cfg.val_fraction > 0.0 && n_roll >= 2 {
-        ((cfg.val_fraction * n_roll as f64).round() as usize).clamp(1, n_roll - 1)
-    } else {
-        0
-    };
-    let mut val_ids = order[..n_val].to_vec();
-    let mut train_ids = order[n_val..].to_vec();
-    val_ids.sort_unstable();
-    train_ids.sort_unstable();
+    let (order, train_ids, val_ids) = split_rollouts(data, cfg, tree);
 
     let attention = net.config.kind == NetKind::Attention;
     let prc = cfg.loss == BcLoss::Precision;
@@ -700,30 +746,8 @@ pub fn train_bc(
     for epoch in 1..=cfg.max_epochs {
         perm.sort_unstable();
         perm.shuffle(&mut tree.rng(Purpose::Network, &[TAG_SHUFFLE, epoch as u64]));
-        let mut sum = 0.0;
-        for batch in perm.chunks(cfg.batch_size) {
-            let idx = Tensor::from_slice(batch, batch.len(), &Device::Cpu)?;
-            let inp = super::NetInputs {
-                x: train.x.index_select(&idx, 0)?,
-                d: train
-                    .d
-                    .as_ref()
-                    .map(|d| d.index_select(&idx, 0))
-                    .transpose()?,
-            };
-            let target = train.un.index_select(&idx, 0)?;
-            let m = train
-                .m
-                .as_ref()
-                .map(|m| m.index_select(&idx, 0))
-                .transpose()?;
-            let f = net.forward(&inp)?;
-            let loss = (batch_loss_sum(&(f.u_norm - target)?, m.as_ref())?
-                / (batch.len() * net.layout.du()) as f64)?;
-            opt.backward_step(&loss)?;
-            sum += loss.to_dtype(DType::F64)?.to_scalar::<f64>()? * batch.len() as f64;
-            steps += 1;
-        }
+        let sum = run_epoch(net, &train, &mut opt, &perm, cfg.batch_size)?;
+        steps += perm.chunks(cfg.batch_size).count();
         let train_loss = sum / train.n.max(1) as f64;
         let val_loss = if val.n > 0 {
             eval_loss(net, &val)?
