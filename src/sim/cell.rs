@@ -362,6 +362,26 @@ fn x_to(axis: DVec3) -> DQuat {
     DQuat::from_rotation_arc(DVec3::X, axis.normalize())
 }
 
+/// The grasped part as [`Cell::add_grasped`] attaches it: its frame in the last body's
+/// (true and nominal grasp), its pieces and colliders, and their mass (kg) and first moment
+/// (kg m, in the body's frame).
+struct GraspedBuild {
+    in_body_true: Isometry3<f64>,
+    in_body_nominal: Isometry3<f64>,
+    pieces: Vec<Piece>,
+    colliders: Vec<ColliderHandle>,
+    mass: f64,
+    moment: DVec3,
+}
+
+/// The fixed part as [`Cell::add_fixed`] places it: its pieces, its pose and their bounding
+/// boxes there.
+struct FixedBuild {
+    pieces: Vec<Piece>,
+    pose: DPose3,
+    aabbs: Vec<Aabb>,
+}
+
 impl Cell {
     /// Build the cell of one trial: the arm of `robot` at configuration `q0` (rad) with the
     /// grasped part welded to its tip at the TRUE grasp of `trial`, the fixed part static at its
@@ -381,6 +401,141 @@ impl Cell {
         q0: &[f64],
         cfg: &SimConfig,
     ) -> Result<Cell, SimError> {
+        let substeps = Cell::check_inputs(spec, robot, trial, q0, cfg)?;
+        let n = robot.joints.len();
+        let params = Cell::integration_parameters(spec, cfg);
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+        let links = Cell::add_arm(
+            robot,
+            cfg,
+            Cell::arm_groups(cfg),
+            &mut bodies,
+            &mut colliders,
+        )?;
+        let (axes, limits) = Cell::add_joints(robot, &links, &mut multibody_joints)?;
+        let axis_fixed = v3(&Vector3::from(spec.goal.axis));
+        let part = Cell::add_grasped(
+            spec,
+            robot,
+            grasped,
+            trial,
+            cfg,
+            (links[n], axis_fixed),
+            &mut bodies,
+            &mut colliders,
+        )?;
+        let fx = Cell::add_fixed(fixed, trial, cfg, axis_fixed, &mut bodies, &mut colliders)?;
+        Cell::add_table(spec, cfg, &mut bodies, &mut colliders);
+        let (link_ids, mb, dof_ids) = Cell::assemble_multibody(
+            robot,
+            trial,
+            q0,
+            cfg,
+            &links,
+            (&mut bodies, &colliders, &mut multibody_joints),
+        )?;
+
+        let spec_goal = trial.goal_true(spec);
+        let ee_points = spec.ee_points();
+        let goal_points = ee_points.map(|p| (spec_goal * Point3::from(p)).coords);
+        let axis_local = Vector3::from(spec.goal.axis);
+        let goal_axis = trial.fixed_true.rotation * axis_local.normalize();
+
+        let mut cell = Cell {
+            params,
+            gravity: if cfg.gravity {
+                DVec3::new(0.0, 0.0, -9.81)
+            } else {
+                DVec3::ZERO
+            },
+            pipeline: PhysicsPipeline::new(),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::default(),
+            narrow_phase: if cfg.separation_cache {
+                NarrowPhase::with_query_dispatcher(super::SeparationCache)
+            } else {
+                NarrowPhase::new()
+            },
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            ccd: CCDSolver::new(),
+            soft: SoftBodySet::default(),
+            links,
+            link_ids,
+            dof_ids,
+            mb,
+            axes,
+            effort: robot.joints.iter().map(|j| j.effort).collect(),
+            joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+            part_colliders: part.colliders,
+            part_in_body_nominal: part.in_body_nominal,
+            part_in_body_true: part.in_body_true,
+            ee_points,
+            goal_points,
+            goal_origin: spec_goal.translation.vector,
+            goal_axis,
+            depth: spec.goal.depth,
+            success_mm: spec.success_mm,
+            grasped_pieces: part.pieces,
+            fixed_pieces: fx.pieces,
+            fixed_pose: fx.pose,
+            fixed_aabbs: fx.aabbs,
+            gravity_compensation: cfg.gravity_compensation,
+            substeps,
+            dt: spec.horizon.dt,
+            physics_dt: spec.horizon.physics_dt,
+            steps_done: 0,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            tau: vec![0.0; n],
+            tau_cmd: vec![0.0; n],
+            inner_cmd: vec![0.0; n],
+            jac: vec![0.0; 6 * n],
+            prev_points: None,
+            track_penetration: false,
+            max_penetration: 0.0,
+            limits,
+            part_mass: part.mass,
+            part_com_in_body: if part.mass > 0.0 {
+                part.moment / part.mass
+            } else {
+                DVec3::ZERO
+            },
+            payload_mass_error: trial.payload_mass_error,
+            joint_friction: trial.joint_friction.clone(),
+            joint_stiction: trial.joint_stiction.clone(),
+        };
+        if cfg.ccd {
+            for &h in &cell.links[1..] {
+                cell.bodies[h].enable_ccd(true);
+            }
+        }
+        let (depth, gi, fi) = cell.penetration();
+        if depth > START_OVERLAP_TOLERANCE {
+            return Err(SimError::StartOverlap {
+                grasped_piece: cell.grasped_pieces[gi].name.clone(),
+                fixed_piece: cell.fixed_pieces[fi].name.clone(),
+                depth_mm: depth * 1e3,
+            });
+        }
+        cell.read_joints();
+        Ok(cell)
+    }
+
+    /// Refuse inputs the cell cannot be built from: the configuration, `q0`, the trial's cell
+    /// errors against the arm's `n` joints, and a control period that is not a whole number of
+    /// physics steps. Returns the physics steps per control period.
+    fn check_inputs(
+        spec: &TaskSpec,
+        robot: &RobotModel,
+        trial: &TrialGeometry,
+        q0: &[f64],
+        cfg: &SimConfig,
+    ) -> Result<usize, SimError> {
         cfg.validate()?;
         let n = robot.joints.len();
         if q0.len() != n || q0.iter().any(|v| !v.is_finite()) {
@@ -449,7 +604,29 @@ impl Cell {
                 ),
             });
         }
+        Ok(substeps)
+    }
 
+    /// The collision groups of the arm's links and of its last link (the hand): each meets the
+    /// fixed part and the table only where `cfg` lets it (`arm_contacts`, `hand_contacts`).
+    fn arm_groups(cfg: &SimConfig) -> (InteractionGroups, InteractionGroups) {
+        let arm_filter = if cfg.arm_contacts {
+            GROUP_FIXED | GROUP_TABLE
+        } else {
+            Group::NONE
+        };
+        let arm_groups = InteractionGroups::new(GROUP_ARM, arm_filter, InteractionTestMode::And);
+        let hand_filter = if cfg.hand_contacts {
+            GROUP_FIXED | GROUP_TABLE
+        } else {
+            Group::NONE
+        };
+        let hand_groups = InteractionGroups::new(GROUP_ARM, hand_filter, InteractionTestMode::And);
+        (arm_groups, hand_groups)
+    }
+
+    /// rapier's integration parameters of `cfg` at the task's physics step.
+    fn integration_parameters(spec: &TaskSpec, cfg: &SimConfig) -> IntegrationParameters {
         let mut params = IntegrationParameters {
             dt: spec.horizon.physics_dt,
             length_unit: cfg.length_unit,
@@ -465,25 +642,19 @@ impl Cell {
             SpringCoefficients::new(cfg.contact_natural_frequency, cfg.contact_damping_ratio);
         params.static_contact_softness =
             SpringCoefficients::new(cfg.contact_natural_frequency, cfg.contact_damping_ratio);
+        params
+    }
 
-        let mut bodies = RigidBodySet::new();
-        let mut colliders = ColliderSet::new();
-        let mut multibody_joints = MultibodyJointSet::new();
-
-        let arm_filter = if cfg.arm_contacts {
-            GROUP_FIXED | GROUP_TABLE
-        } else {
-            Group::NONE
-        };
-        let arm_groups = InteractionGroups::new(GROUP_ARM, arm_filter, InteractionTestMode::And);
-        let hand_filter = if cfg.hand_contacts {
-            GROUP_FIXED | GROUP_TABLE
-        } else {
-            Group::NONE
-        };
-        let hand_groups = InteractionGroups::new(GROUP_ARM, hand_filter, InteractionTestMode::And);
-
-        // The arm: body 0 fixed at the world origin, bodies 1..=n dynamic.
+    /// The arm's bodies (body 0 fixed at the world origin, bodies 1..=n dynamic) and their
+    /// colliders, the last body's in `hand_groups`, the others' in `arm_groups`.
+    fn add_arm(
+        robot: &RobotModel,
+        cfg: &SimConfig,
+        (arm_groups, hand_groups): (InteractionGroups, InteractionGroups),
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+    ) -> Result<Vec<RigidBodyHandle>, SimError> {
+        let n = robot.joints.len();
         let mut links = Vec::with_capacity(n + 1);
         for (i, body) in robot.bodies.iter().enumerate() {
             let builder = if i == 0 {
@@ -543,12 +714,22 @@ impl Cell {
                     .friction(cfg.friction)
                     .collision_groups(if i == n { hand_groups } else { arm_groups })
                     .build();
-                colliders.insert_with_parent(col, h, &mut bodies);
+                colliders.insert_with_parent(col, h, bodies);
             }
             links.push(h);
         }
+        Ok(links)
+    }
 
-        // The joints.
+    /// The arm's revolute joints between `links` in `multibody_joints`: their axes in the
+    /// child body's frame and their limits (None for an unlimited joint).
+    #[allow(clippy::type_complexity)]
+    fn add_joints(
+        robot: &RobotModel,
+        links: &[RigidBodyHandle],
+        multibody_joints: &mut MultibodyJointSet,
+    ) -> Result<(Vec<DVec3>, Vec<Option<[f64; 2]>>), SimError> {
+        let n = robot.joints.len();
         let mut axes = Vec::with_capacity(n);
         let mut limits = Vec::with_capacity(n);
         for (i, joint) in robot.joints.iter().enumerate() {
@@ -581,8 +762,23 @@ impl Cell {
                 .ok_or_else(|| SimError::Load(format!("joint '{}' closes a loop", joint.name)))?;
             axes.push(a.normalize());
         }
+        Ok((axes, limits))
+    }
 
-        // The grasped part on the last body at the true grasp.
+    /// The grasped part's colliders on the arm's last body `tip` at the trial's true grasp
+    /// (few compounds of its pieces, see `frame_groups`), grouped about the insertion axis
+    /// `axis_fixed` (the fixed part's frame) as it sits at the goal.
+    #[allow(clippy::too_many_arguments)]
+    fn add_grasped(
+        spec: &TaskSpec,
+        robot: &RobotModel,
+        grasped: &PartGeometry,
+        trial: &TrialGeometry,
+        cfg: &SimConfig,
+        (tip, axis_fixed): (RigidBodyHandle, DVec3),
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+    ) -> Result<GraspedBuild, SimError> {
         let part_in_body_true = robot.tip_offset * trial.grasp_true;
         let part_in_body_nominal = robot.tip_offset * trial.grasp_nominal;
         let part_groups = InteractionGroups::new(
@@ -593,7 +789,6 @@ impl Cell {
         let mut grasped_pieces = Vec::new();
         let mut part_colliders = Vec::new();
         let (mut part_mass, mut part_moment) = (0.0, DVec3::ZERO);
-        let tip = links[n];
         for p in &grasped.pieces {
             let shape = piece_shape(&format!("grasped piece '{}'", p.name), &p.points)?;
             grasped_pieces.push(Piece {
@@ -605,7 +800,6 @@ impl Cell {
         // clusters the manifolds of the pieces of one collider sharing a contact normal into
         // one (at most 4 points per contact plane), which keeps contact solving fast.
         // The insertion axis in the grasped part's frame (where it sits at the goal).
-        let axis_fixed = v3(&Vector3::from(spec.goal.axis));
         let goal_rot = pose(&spec.goal.pose.to_isometry()).rotation;
         let axis_grasped = goal_rot.inverse() * axis_fixed;
         if !grasped_pieces.is_empty() {
@@ -626,7 +820,7 @@ impl Cell {
                 let mp = col.mass_properties();
                 part_mass += mp.mass();
                 part_moment += (at * mp.local_com) * mp.mass();
-                part_colliders.push(colliders.insert_with_parent(col, tip, &mut bodies));
+                part_colliders.push(colliders.insert_with_parent(col, tip, bodies));
             }
         }
         if grasped_pieces.is_empty() {
@@ -635,8 +829,26 @@ impl Cell {
                 reason: "it has no convex pieces (a moving part cannot be a trimesh)".into(),
             });
         }
+        Ok(GraspedBuild {
+            in_body_true: part_in_body_true,
+            in_body_nominal: part_in_body_nominal,
+            pieces: grasped_pieces,
+            colliders: part_colliders,
+            mass: part_mass,
+            moment: part_moment,
+        })
+    }
 
-        // The fixed part, static at its true pose.
+    /// The fixed part, static at the trial's true pose: its pieces (one trimesh when it has
+    /// none), their bounding boxes there, and its colliders grouped about `axis_fixed`.
+    fn add_fixed(
+        fixed: &PartGeometry,
+        trial: &TrialGeometry,
+        cfg: &SimConfig,
+        axis_fixed: DVec3,
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+    ) -> Result<FixedBuild, SimError> {
         let fixed_pose = pose(&trial.fixed_true);
         let fixed_body = bodies.insert(RigidBodyBuilder::fixed().pose(fixed_pose).build());
         let fixed_groups = InteractionGroups::new(
@@ -677,10 +889,22 @@ impl Cell {
                 .friction(cfg.friction)
                 .collision_groups(fixed_groups)
                 .build();
-            colliders.insert_with_parent(col, fixed_body, &mut bodies);
+            colliders.insert_with_parent(col, fixed_body, bodies);
         }
+        Ok(FixedBuild {
+            pieces: fixed_pieces,
+            pose: fixed_pose,
+            aabbs: fixed_aabbs,
+        })
+    }
 
-        // The table top: a 5 cm slab whose top face is at table.z.
+    /// The table top: a 5 cm slab whose top face is at the task's `table.z`.
+    fn add_table(
+        spec: &TaskSpec,
+        cfg: &SimConfig,
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+    ) {
         let t = &spec.table;
         let table_body = bodies.insert(
             RigidBodyBuilder::fixed()
@@ -699,13 +923,30 @@ impl Cell {
                 .collision_groups(table_groups)
                 .build(),
             table_body,
-            &mut bodies,
+            bodies,
         );
+    }
 
-        // Multibody bookkeeping.
+    /// The multibody of the arm's `links`: each body's link id, the multibody, each joint's
+    /// degree of freedom; the masses from the colliders, the armature, damping and the trial's
+    /// breakaway friction per joint; the arm put at `q0`.
+    #[allow(clippy::type_complexity)]
+    fn assemble_multibody(
+        robot: &RobotModel,
+        trial: &TrialGeometry,
+        q0: &[f64],
+        cfg: &SimConfig,
+        links: &[RigidBodyHandle],
+        (bodies, colliders, multibody_joints): (
+            &mut RigidBodySet,
+            &ColliderSet,
+            &mut MultibodyJointSet,
+        ),
+    ) -> Result<(Vec<usize>, MultibodyIndex, Vec<usize>), SimError> {
+        let n = robot.joints.len();
         let mut link_ids = Vec::with_capacity(n + 1);
         let mut mb_index = None;
-        for &h in &links {
+        for &h in links {
             let id = multibody_joints
                 .rigid_body_link(h)
                 .ok_or_else(|| SimError::Load("arm body not in the multibody".into()))?;
@@ -713,8 +954,8 @@ impl Cell {
             link_ids.push(id.id);
         }
         let mb = mb_index.ok_or_else(|| SimError::Load("robot has no bodies".into()))?;
-        for h in &links {
-            bodies[*h].recompute_mass_properties_from_colliders(&colliders);
+        for h in links {
+            bodies[*h].recompute_mass_properties_from_colliders(colliders);
         }
         let mut dof_ids = Vec::with_capacity(n);
         {
@@ -723,7 +964,7 @@ impl Cell {
                 .ok_or_else(|| SimError::Load("multibody missing".into()))?;
             // Fix the root before anything else (until the first forward kinematics the root
             // is a free joint and the arm would fall to the origin).
-            m.forward_kinematics(&bodies, true);
+            m.forward_kinematics(bodies, true);
             for i in 0..n {
                 let link = m
                     .link(link_ids[i + 1])
@@ -750,97 +991,10 @@ impl Cell {
                 disp[dof_ids[i]] = q0[i];
             }
             m.apply_displacements(&disp);
-            m.forward_kinematics(&bodies, true);
-            m.update_rigid_bodies(&mut bodies, true);
+            m.forward_kinematics(bodies, true);
+            m.update_rigid_bodies(bodies, true);
         }
-
-        let spec_goal = trial.goal_true(spec);
-        let ee_points = spec.ee_points();
-        let goal_points = ee_points.map(|p| (spec_goal * Point3::from(p)).coords);
-        let axis_local = Vector3::from(spec.goal.axis);
-        let goal_axis = trial.fixed_true.rotation * axis_local.normalize();
-
-        let mut cell = Cell {
-            params,
-            gravity: if cfg.gravity {
-                DVec3::new(0.0, 0.0, -9.81)
-            } else {
-                DVec3::ZERO
-            },
-            pipeline: PhysicsPipeline::new(),
-            islands: IslandManager::new(),
-            broad_phase: DefaultBroadPhase::default(),
-            narrow_phase: if cfg.separation_cache {
-                NarrowPhase::with_query_dispatcher(super::SeparationCache)
-            } else {
-                NarrowPhase::new()
-            },
-            bodies,
-            colliders,
-            impulse_joints: ImpulseJointSet::new(),
-            multibody_joints,
-            ccd: CCDSolver::new(),
-            soft: SoftBodySet::default(),
-            links,
-            link_ids,
-            dof_ids,
-            mb,
-            axes,
-            effort: robot.joints.iter().map(|j| j.effort).collect(),
-            joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
-            part_colliders,
-            part_in_body_nominal,
-            part_in_body_true,
-            ee_points,
-            goal_points,
-            goal_origin: spec_goal.translation.vector,
-            goal_axis,
-            depth: spec.goal.depth,
-            success_mm: spec.success_mm,
-            grasped_pieces,
-            fixed_pieces,
-            fixed_pose,
-            fixed_aabbs,
-            gravity_compensation: cfg.gravity_compensation,
-            substeps,
-            dt: spec.horizon.dt,
-            physics_dt: spec.horizon.physics_dt,
-            steps_done: 0,
-            q: vec![0.0; n],
-            qd: vec![0.0; n],
-            tau: vec![0.0; n],
-            tau_cmd: vec![0.0; n],
-            inner_cmd: vec![0.0; n],
-            jac: vec![0.0; 6 * n],
-            prev_points: None,
-            track_penetration: false,
-            max_penetration: 0.0,
-            limits,
-            part_mass,
-            part_com_in_body: if part_mass > 0.0 {
-                part_moment / part_mass
-            } else {
-                DVec3::ZERO
-            },
-            payload_mass_error: trial.payload_mass_error,
-            joint_friction: trial.joint_friction.clone(),
-            joint_stiction: trial.joint_stiction.clone(),
-        };
-        if cfg.ccd {
-            for &h in &cell.links[1..] {
-                cell.bodies[h].enable_ccd(true);
-            }
-        }
-        let (depth, gi, fi) = cell.penetration();
-        if depth > START_OVERLAP_TOLERANCE {
-            return Err(SimError::StartOverlap {
-                grasped_piece: cell.grasped_pieces[gi].name.clone(),
-                fixed_piece: cell.fixed_pieces[fi].name.clone(),
-                depth_mm: depth * 1e3,
-            });
-        }
-        cell.read_joints();
-        Ok(cell)
+        Ok((link_ids, mb, dof_ids))
     }
 
     /// Build the cell with the arm where inverse kinematics puts the grasped part at
