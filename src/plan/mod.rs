@@ -66,7 +66,8 @@ pub use path::{at_arclength, simplify};
 
 use crate::robot::{IkOptions, RobotModel};
 use crate::scene::{
-    AssetError, CollisionWorld, SceneError, TaskAssets, TrialGeometry, WorldConfig, load_assets,
+    AssetError, CollisionWorld, SceneError, TaskAssets, TrialGeometry, WorldConfig, WorldScratch,
+    load_assets,
 };
 use crate::seed::{Purpose, SeedTree};
 use crate::task::{LoadedTask, PoseSpec, TaskError};
@@ -583,298 +584,54 @@ pub fn plan(
 
     // 1. Start configuration.
     let mid = robot.mid_config();
-    let mut rng = seed.rng(Purpose::Planning, &[1]);
-    let start_tip = req.start_pose * grasp.inverse();
-    let sols = robot
-        .ik_all(&start_tip, &cfg.ik, &mut rng, Some(&mid))
-        .map_err(|e| PlanError::StartUnreachable {
-            start: req.start_name.clone(),
-            pose: pose_spec(&req.start_pose),
-            reason: e.to_string(),
-        })?;
-    let q_start = match sols.iter().find(|sl| world.is_free(&sl.q, &mut s)) {
-        Some(sl) => sl.q.clone(),
-        None => {
-            return Err(PlanError::StartInCollision {
-                start: req.start_name.clone(),
-                solutions: sols.len(),
-                pairs: world.colliding_pairs(&sols[0].q, &mut s),
-            });
-        }
-    };
+    let q_start = start_configuration(world, req, cfg, (&seed, &mid), &mut s)?;
 
     // 2. Goal configurations (estimated goal, nominal grasp), nearest to the start first.
-    let goal_est = req.trial.goal_est(spec);
-    let goal_tip = goal_est * grasp.inverse();
-    let mut rng = seed.rng(Purpose::Planning, &[2]);
-    let unreachable = |e: crate::robot::RobotError| PlanError::GoalUnreachable {
-        pose: pose_spec(&goal_est),
-        reason: e.to_string(),
-    };
-    // `mid`: IK's descent from the middle of the joint ranges gives the goal configuration,
-    // the same from every start; ik_all from it keeps it first and orders the others by their
-    // distance to it.
-    let goal_ik_seed = match cfg.goal_seed {
-        GoalSeed::Start => q_start.clone(),
-        GoalSeed::Mid => {
-            robot
-                .ik(&goal_tip, &cfg.ik, &mut rng, Some(&mid))
-                .map_err(unreachable)?
-                .q
-        }
-    };
-    let goal_sols = robot
-        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(&goal_ik_seed))
-        .map_err(unreachable)?;
-    let free_goals: Vec<&Vec<f64>> = goal_sols
-        .iter()
-        .map(|g| &g.q)
-        .filter(|q| world.is_free(q, &mut s))
-        .collect();
-    if free_goals.is_empty() {
-        return Err(PlanError::GoalInCollision {
-            solutions: goal_sols.len(),
-            pairs: world.colliding_pairs(&goal_sols[0].q, &mut s),
-        });
-    }
+    let (goal_est, free_goals) =
+        goal_configurations(world, req, cfg, (spec, &seed, &mid, &q_start), &mut s)?;
 
     // 3. Disassembly: directions that free the part in the CAD, then the arm along the line.
-    let axis = Vector3::from(spec.goal.axis);
-    let cands = crate::cad::candidates(
-        &[(axis, "goal.axis".to_string())],
-        world.fixed_pose(),
-        &goal_est,
-        cfg.sampled_directions,
-    );
-    let mut tried: Vec<String> = Vec::new();
-    let mut chosen = None;
-    let mut rng = seed.rng(Purpose::Planning, &[3]);
-    'outer: for c in &cands {
-        let slide = crate::cad::slide(
-            world.part_pair(),
-            &goal_est,
-            &c.dir,
-            cfg.retreat_margin,
-            cfg.max_retreat,
-            cfg.verify_resolution,
-        );
-        let length = match slide {
-            crate::cad::Slide::Freed(l) => l,
-            crate::cad::Slide::Blocked(l) => {
-                tried.push(format!(
-                    "{}: blocked by the fixed part after {:.2} mm",
-                    c.source,
-                    l * 1e3
-                ));
-                continue;
-            }
-            crate::cad::Slide::NotFreed(l) => {
-                tried.push(format!(
-                    "{}: still within {:.1} mm of the fixed part after {:.0} mm",
-                    c.source,
-                    cfg.retreat_margin * 1e3,
-                    l * 1e3
-                ));
-                continue;
-            }
-        };
-        // With the approach first, then without it (an arm that cannot follow the longer
-        // line, or a part that would hit something on it, still gets the shorter one).
-        let mut lengths = vec![length];
-        if cfg.approach > 0.0 && length + cfg.approach <= cfg.max_retreat {
-            lengths.insert(0, length + cfg.approach);
-        }
-        for (gi, (qg, length)) in free_goals
-            .iter()
-            .flat_map(|q| lengths.iter().map(move |l| (q, *l)))
-            .enumerate()
-        {
-            let gi = gi / lengths.len();
-            match disassembly::follow_line(
-                world,
-                qg,
-                &goal_est,
-                &c.dir,
-                length,
-                cfg.line_step,
-                cfg.verify_resolution,
-                cfg.max_joint_jump,
-                &cfg.ik,
-                &mut rng,
-                &mut s,
-                disassembly::LineCheck::ExceptPartFixed,
-            ) {
-                Ok(line) => {
-                    chosen = Some((c.clone(), length, line));
-                    break 'outer;
-                }
-                Err(f) => tried.push(format!(
-                    "{} ({:.1} mm) from goal solution {gi}: {}",
-                    c.source,
-                    length * 1e3,
-                    match f {
-                        disassembly::LineFailure::Ik { at, reason } =>
-                            format!("IK failed {:.1} mm out: {reason}", at * 1e3),
-                        disassembly::LineFailure::Jump { at, by } =>
-                            format!("IK jumped by {by:.3} rad {:.1} mm out", at * 1e3),
-                        disassembly::LineFailure::Collision { at, pairs } =>
-                            format!("collision {:.2} mm out: {}", at * 1e3, pairs_text(&pairs)),
-                    }
-                )),
-            }
-        }
-    }
-    let Some((cand, length, line)) = chosen else {
-        let n = tried.len();
-        if n > 12 {
-            tried.truncate(12);
-            tried.push(format!("{} more candidates failed the same ways", n - 12));
-        }
-        return Err(PlanError::NoDisassembly { tried });
-    };
+    let Chosen {
+        cand,
+        length,
+        line,
+        tried,
+    } = find_disassembly(world, spec, cfg, (&seed, &goal_est, &free_goals), &mut s)?;
     let q_goal = line[0].clone();
     let q_retreat = line[line.len() - 1].clone();
 
     // 3b. Lift a start that sits (almost) on something straight up.
-    let mut lift_path: Vec<Vec<f64>> = vec![q_start.clone()];
-    if cfg.lift > 0.0 && world.clearance_mm(&q_start, &mut s) * 1e-3 < cfg.retreat_margin {
-        let up = nalgebra::Unit::new_normalize(Vector3::z());
-        let mut rng = seed.rng(Purpose::Planning, &[7]);
-        if let Ok(l) = disassembly::follow_line(
-            world,
-            &q_start,
-            &req.start_pose,
-            &up,
-            cfg.lift,
-            cfg.line_step,
-            cfg.resolution,
-            cfg.max_joint_jump,
-            &cfg.ik,
-            &mut rng,
-            &mut s,
-            disassembly::LineCheck::All,
-        ) {
-            lift_path = l;
-        }
-    }
+    let lift_path = lift_start(world, req, cfg, (&seed, &q_start), &mut s);
     let q_lifted = lift_path[lift_path.len() - 1].clone();
 
-    // 4. RRT-Connect from the (lifted) start to the line's free end.
-    let r = rrt::Rrt {
-        world,
-        step: cfg.step,
-        resolution: cfg.resolution,
-        max_iterations: cfg.max_iterations,
-        max_time_s: cfg.max_time_s,
-        limits: robot.sampling_limits(),
-    };
-    let mut rng = seed.rng(Purpose::Planning, &[4]);
-    let (mut free_path, stats) =
-        r.solve(&q_lifted, &q_retreat, &mut rng)
-            .map_err(|st| PlanError::NoPath {
-                start: req.start_name.clone(),
-                iterations: st.iterations,
-                elapsed_s: st.elapsed_s,
-                nodes: st.nodes,
-            })?;
-
-    // 5. Shortcutting (free-space part only).
-    let mut rng = seed.rng(Purpose::Planning, &[5]);
-    let shortcuts = path::shortcut(
-        &mut free_path,
-        world,
-        cfg.resolution,
-        cfg.shortcut_iterations,
-        &mut rng,
-        &mut s,
-    );
-    path::simplify(&mut free_path, 1e-9);
+    // 4. and 5. RRT-Connect from the (lifted) start to the line's free end, shortcut.
+    let (free_path, rrt_iterations, shortcuts) =
+        free_space_path(world, req, cfg, (&seed, &q_lifted, &q_retreat), &mut s)?;
     let mut full = lift_path;
     full.extend(free_path.into_iter().skip(1));
     let insertion_start = full.len() - 1;
     full.extend(line.iter().rev().skip(1).cloned());
 
     // 6. Taught goal and offset: the true goal displaced by the taught-goal error.
-    let goal_taught = req.trial.goal_taught(spec);
-    let goal_taught_tip = goal_taught * req.trial.grasp_true.inverse();
     let mut rng = seed.rng(Purpose::Planning, &[6]);
     let taught_opts = IkOptions {
         null_space_gain: 0.0,
         ..cfg.ik.clone()
     };
-    let taught = robot
-        .ik(&goal_taught_tip, &taught_opts, &mut rng, Some(&q_goal))
-        .map_err(|e| PlanError::GoalUnreachable {
-            pose: pose_spec(&goal_taught),
-            reason: format!("(the taught goal, for the taught configuration) {e}"),
-        })?;
-    let q_taught = taught.q;
-    // The insertion line from the taught goal along the fused axis, when the arm can follow
-    // it; else the estimated line offset by the constant dq.
-    let part_taught = robot.tip_pose(&q_taught) * grasp;
-    let axis_fused = fused_axis(&cand.dir, &goal_est, &part_taught, &spec.noise);
-    let taught_line = disassembly::follow_line(
+    let Taught {
+        q_taught,
+        part_taught,
+        axis_fused,
+        line: taught_line,
+        dq,
+    } = taught_goal(
         world,
-        &q_taught,
-        &part_taught,
-        &axis_fused,
-        length,
-        cfg.line_step,
-        cfg.verify_resolution,
-        cfg.max_joint_jump,
-        &cfg.ik,
+        (req, spec, cfg, &taught_opts),
+        (&cand, length, &line, &goal_est),
         &mut rng,
         &mut s,
-        disassembly::LineCheck::None,
-    )
-    .ok()
-    .filter(|l| l.len() == line.len());
-    let dq: Vec<f64> = match &taught_line {
-        Some(l) => l[l.len() - 1]
-            .iter()
-            .zip(&q_retreat)
-            .map(|(a, b)| a - b)
-            .collect(),
-        None => q_taught.iter().zip(&q_goal).map(|(a, b)| a - b).collect(),
-    };
-    let cum = path::cumulative(&full);
-    let s_r = cum[insertion_start];
-    let mut offset_path: Vec<Vec<f64>> = full
-        .iter()
-        .enumerate()
-        .map(|(k, q)| {
-            if let (Some(l), true) = (&taught_line, k >= insertion_start) {
-                return l[l.len() - 1 - (k - insertion_start)].clone();
-            }
-            let w = if k >= insertion_start || s_r <= 0.0 {
-                1.0
-            } else {
-                let x = cum[k] / s_r;
-                x * x * (3.0 - 2.0 * x)
-            };
-            q.iter().zip(&dq).map(|(a, d)| a + d * w).collect()
-        })
-        .collect();
-    // The ramp is evaluated at waypoints only: subdivide long free-space edges so that the
-    // blended path follows the smoothstep (8 pieces per edge).
-    if dq.iter().any(|d| *d != 0.0) && insertion_start > 0 {
-        let mut dense: Vec<Vec<f64>> = Vec::new();
-        for k in 0..insertion_start {
-            for j in 0..8 {
-                let t = j as f64 / 8.0;
-                let sk = cum[k] + (cum[k + 1] - cum[k]) * t;
-                let x = (sk / s_r).clamp(0.0, 1.0);
-                let w = x * x * (3.0 - 2.0 * x);
-                dense.push(
-                    (0..dof)
-                        .map(|i| full[k][i] + (full[k + 1][i] - full[k][i]) * t + dq[i] * w)
-                        .collect(),
-                );
-            }
-        }
-        dense.extend(offset_path.drain(insertion_start..));
-        offset_path = dense;
-    }
+    )?;
+    let mut offset_path = offset_toward_taught(&full, insertion_start, taught_line.as_ref(), &dq);
     let ins_off = offset_path.len() - (full.len() - insertion_start);
     let search = match &taught_line {
         Some(l) if cfg.search_sigmas > 0.0 => {
@@ -939,13 +696,416 @@ pub fn plan(
             rejected: tried,
         },
         trajectory,
-        rrt_iterations: stats.iterations,
+        rrt_iterations,
         shortcuts,
         entry_search: search
             .zip(search_start)
             .map(|(e, start)| EntrySearch { start, ..e.summary }),
         reference,
     })
+}
+
+/// The taught goal's side of [`plan`] (phase 6): the taught configuration, the part's pose
+/// there, the insertion axis fused from both estimates, the insertion line from the taught
+/// goal along it (None when the arm cannot follow it), and the offset `dq` from the estimated
+/// line's free end (from the estimated goal without a taught line).
+struct Taught {
+    q_taught: Vec<f64>,
+    part_taught: Isometry3<f64>,
+    axis_fused: nalgebra::Unit<Vector3<f64>>,
+    line: Option<Vec<Vec<f64>>>,
+    dq: Vec<f64>,
+}
+
+/// [`Taught`]: the true goal displaced by the taught-goal error, reached by IK from the
+/// estimated goal's configuration (`line[0]`) with `taught_opts`.
+fn taught_goal(
+    world: &CollisionWorld,
+    (req, spec, cfg, taught_opts): (
+        &PlanRequest,
+        &crate::task::TaskSpec,
+        &PlanConfig,
+        &IkOptions,
+    ),
+    (cand, length, line, goal_est): (&crate::cad::Candidate, f64, &[Vec<f64>], &Isometry3<f64>),
+    rng: &mut crate::seed::Rng,
+    s: &mut WorldScratch,
+) -> Result<Taught, PlanError> {
+    let robot = world.robot();
+    let grasp = *world.grasp();
+    let (q_goal, q_retreat) = (&line[0], &line[line.len() - 1]);
+    let goal_taught = req.trial.goal_taught(spec);
+    let goal_taught_tip = goal_taught * req.trial.grasp_true.inverse();
+    let taught = robot
+        .ik(&goal_taught_tip, taught_opts, rng, Some(q_goal))
+        .map_err(|e| PlanError::GoalUnreachable {
+            pose: pose_spec(&goal_taught),
+            reason: format!("(the taught goal, for the taught configuration) {e}"),
+        })?;
+    let q_taught = taught.q;
+    // The insertion line from the taught goal along the fused axis, when the arm can follow
+    // it; else the estimated line offset by the constant dq.
+    let part_taught = robot.tip_pose(&q_taught) * grasp;
+    let axis_fused = fused_axis(&cand.dir, goal_est, &part_taught, &spec.noise);
+    let taught_line = disassembly::follow_line(
+        world,
+        &q_taught,
+        &part_taught,
+        &axis_fused,
+        length,
+        cfg.line_step,
+        cfg.verify_resolution,
+        cfg.max_joint_jump,
+        &cfg.ik,
+        rng,
+        s,
+        disassembly::LineCheck::None,
+    )
+    .ok()
+    .filter(|l| l.len() == line.len());
+    let dq: Vec<f64> = match &taught_line {
+        Some(l) => l[l.len() - 1]
+            .iter()
+            .zip(q_retreat)
+            .map(|(a, b)| a - b)
+            .collect(),
+        None => q_taught.iter().zip(q_goal).map(|(a, b)| a - b).collect(),
+    };
+    Ok(Taught {
+        q_taught,
+        part_taught,
+        axis_fused,
+        line: taught_line,
+        dq,
+    })
+}
+
+/// Phases 4 and 5 of [`plan`]: RRT-Connect through free space from `q_lifted` to the
+/// disassembly line's free end `q_retreat` (stream `[4]`), then shortcut and simplified
+/// (stream `[5]`). Returns the path, the RRT's iterations and the shortcuts taken.
+fn free_space_path(
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    cfg: &PlanConfig,
+    (seed, q_lifted, q_retreat): (&SeedTree, &[f64], &[f64]),
+    s: &mut WorldScratch,
+) -> Result<(Vec<Vec<f64>>, usize, usize), PlanError> {
+    let robot = world.robot();
+    // 4. RRT-Connect from the (lifted) start to the line's free end.
+    let r = rrt::Rrt {
+        world,
+        step: cfg.step,
+        resolution: cfg.resolution,
+        max_iterations: cfg.max_iterations,
+        max_time_s: cfg.max_time_s,
+        limits: robot.sampling_limits(),
+    };
+    let mut rng = seed.rng(Purpose::Planning, &[4]);
+    let (mut free_path, stats) =
+        r.solve(q_lifted, q_retreat, &mut rng)
+            .map_err(|st| PlanError::NoPath {
+                start: req.start_name.clone(),
+                iterations: st.iterations,
+                elapsed_s: st.elapsed_s,
+                nodes: st.nodes,
+            })?;
+
+    // 5. Shortcutting (free-space part only).
+    let mut rng = seed.rng(Purpose::Planning, &[5]);
+    let shortcuts = path::shortcut(
+        &mut free_path,
+        world,
+        cfg.resolution,
+        cfg.shortcut_iterations,
+        &mut rng,
+        s,
+    );
+    path::simplify(&mut free_path, 1e-9);
+    Ok((free_path, stats.iterations, shortcuts))
+}
+
+/// Phase 1 of [`plan`]: the start configuration, the first collision-free IK solution of the
+/// start pose from the middle of the joint ranges `mid` (stream `[1]`).
+fn start_configuration(
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    cfg: &PlanConfig,
+    (seed, mid): (&SeedTree, &[f64]),
+    s: &mut WorldScratch,
+) -> Result<Vec<f64>, PlanError> {
+    let robot = world.robot();
+    let grasp = *world.grasp();
+    let mut rng = seed.rng(Purpose::Planning, &[1]);
+    let start_tip = req.start_pose * grasp.inverse();
+    let sols = robot
+        .ik_all(&start_tip, &cfg.ik, &mut rng, Some(mid))
+        .map_err(|e| PlanError::StartUnreachable {
+            start: req.start_name.clone(),
+            pose: pose_spec(&req.start_pose),
+            reason: e.to_string(),
+        })?;
+    match sols.iter().find(|sl| world.is_free(&sl.q, s)) {
+        Some(sl) => Ok(sl.q.clone()),
+        None => Err(PlanError::StartInCollision {
+            start: req.start_name.clone(),
+            solutions: sols.len(),
+            pairs: world.colliding_pairs(&sols[0].q, s),
+        }),
+    }
+}
+
+/// Phase 2 of [`plan`]: the estimated goal (the trial's estimate, nominal grasp) and its
+/// collision-free IK solutions, nearest to the IK seed `cfg.goal_seed` names first (stream
+/// `[2]`).
+fn goal_configurations(
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    cfg: &PlanConfig,
+    (spec, seed, mid, q_start): (&crate::task::TaskSpec, &SeedTree, &[f64], &[f64]),
+    s: &mut WorldScratch,
+) -> Result<(Isometry3<f64>, Vec<Vec<f64>>), PlanError> {
+    let robot = world.robot();
+    let grasp = *world.grasp();
+    let goal_est = req.trial.goal_est(spec);
+    let goal_tip = goal_est * grasp.inverse();
+    let mut rng = seed.rng(Purpose::Planning, &[2]);
+    let unreachable = |e: crate::robot::RobotError| PlanError::GoalUnreachable {
+        pose: pose_spec(&goal_est),
+        reason: e.to_string(),
+    };
+    // `mid`: IK's descent from the middle of the joint ranges gives the goal configuration,
+    // the same from every start; ik_all from it keeps it first and orders the others by their
+    // distance to it.
+    let goal_ik_seed = match cfg.goal_seed {
+        GoalSeed::Start => q_start.to_vec(),
+        GoalSeed::Mid => {
+            robot
+                .ik(&goal_tip, &cfg.ik, &mut rng, Some(mid))
+                .map_err(unreachable)?
+                .q
+        }
+    };
+    let goal_sols = robot
+        .ik_all(&goal_tip, &cfg.ik, &mut rng, Some(&goal_ik_seed))
+        .map_err(unreachable)?;
+    let free_goals: Vec<Vec<f64>> = goal_sols
+        .iter()
+        .map(|g| &g.q)
+        .filter(|q| world.is_free(q, s))
+        .cloned()
+        .collect();
+    if free_goals.is_empty() {
+        return Err(PlanError::GoalInCollision {
+            solutions: goal_sols.len(),
+            pairs: world.colliding_pairs(&goal_sols[0].q, s),
+        });
+    }
+    Ok((goal_est, free_goals))
+}
+
+/// The disassembly [`find_disassembly`] chose: the direction, the line's length (m), the
+/// arm's configurations along it from the goal, and why the candidates before it failed.
+struct Chosen {
+    cand: crate::cad::Candidate,
+    length: f64,
+    line: Vec<Vec<f64>>,
+    tried: Vec<String>,
+}
+
+/// Phase 3 of [`plan`]: the first direction that frees the part from the estimated goal in
+/// the CAD (the task's axis, the parts' axes, sampled ones) along which the arm can follow
+/// the line from one of `free_goals`, with the approach added where it fits (stream `[3]`).
+fn find_disassembly(
+    world: &CollisionWorld,
+    spec: &crate::task::TaskSpec,
+    cfg: &PlanConfig,
+    (seed, goal_est, free_goals): (&SeedTree, &Isometry3<f64>, &[Vec<f64>]),
+    s: &mut WorldScratch,
+) -> Result<Chosen, PlanError> {
+    let axis = Vector3::from(spec.goal.axis);
+    let cands = crate::cad::candidates(
+        &[(axis, "goal.axis".to_string())],
+        world.fixed_pose(),
+        goal_est,
+        cfg.sampled_directions,
+    );
+    let mut tried: Vec<String> = Vec::new();
+    let mut chosen = None;
+    let mut rng = seed.rng(Purpose::Planning, &[3]);
+    'outer: for c in &cands {
+        let slide = crate::cad::slide(
+            world.part_pair(),
+            goal_est,
+            &c.dir,
+            cfg.retreat_margin,
+            cfg.max_retreat,
+            cfg.verify_resolution,
+        );
+        let length = match slide {
+            crate::cad::Slide::Freed(l) => l,
+            crate::cad::Slide::Blocked(l) => {
+                tried.push(format!(
+                    "{}: blocked by the fixed part after {:.2} mm",
+                    c.source,
+                    l * 1e3
+                ));
+                continue;
+            }
+            crate::cad::Slide::NotFreed(l) => {
+                tried.push(format!(
+                    "{}: still within {:.1} mm of the fixed part after {:.0} mm",
+                    c.source,
+                    cfg.retreat_margin * 1e3,
+                    l * 1e3
+                ));
+                continue;
+            }
+        };
+        // With the approach first, then without it (an arm that cannot follow the longer
+        // line, or a part that would hit something on it, still gets the shorter one).
+        let mut lengths = vec![length];
+        if cfg.approach > 0.0 && length + cfg.approach <= cfg.max_retreat {
+            lengths.insert(0, length + cfg.approach);
+        }
+        for (gi, (qg, length)) in free_goals
+            .iter()
+            .flat_map(|q| lengths.iter().map(move |l| (q, *l)))
+            .enumerate()
+        {
+            let gi = gi / lengths.len();
+            match disassembly::follow_line(
+                world,
+                qg,
+                goal_est,
+                &c.dir,
+                length,
+                cfg.line_step,
+                cfg.verify_resolution,
+                cfg.max_joint_jump,
+                &cfg.ik,
+                &mut rng,
+                s,
+                disassembly::LineCheck::ExceptPartFixed,
+            ) {
+                Ok(line) => {
+                    chosen = Some((c.clone(), length, line));
+                    break 'outer;
+                }
+                Err(f) => tried.push(format!(
+                    "{} ({:.1} mm) from goal solution {gi}: {}",
+                    c.source,
+                    length * 1e3,
+                    match f {
+                        disassembly::LineFailure::Ik { at, reason } =>
+                            format!("IK failed {:.1} mm out: {reason}", at * 1e3),
+                        disassembly::LineFailure::Jump { at, by } =>
+                            format!("IK jumped by {by:.3} rad {:.1} mm out", at * 1e3),
+                        disassembly::LineFailure::Collision { at, pairs } =>
+                            format!("collision {:.2} mm out: {}", at * 1e3, pairs_text(&pairs)),
+                    }
+                )),
+            }
+        }
+    }
+    let Some((cand, length, line)) = chosen else {
+        let n = tried.len();
+        if n > 12 {
+            tried.truncate(12);
+            tried.push(format!("{} more candidates failed the same ways", n - 12));
+        }
+        return Err(PlanError::NoDisassembly { tried });
+    };
+    Ok(Chosen {
+        cand,
+        length,
+        line,
+        tried,
+    })
+}
+
+/// Phase 3b of [`plan`]: the start lifted straight up by `cfg.lift` when it sits (almost) on
+/// something, as the path from `q_start` (just `q_start` otherwise; stream `[7]`).
+fn lift_start(
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    cfg: &PlanConfig,
+    (seed, q_start): (&SeedTree, &[f64]),
+    s: &mut WorldScratch,
+) -> Vec<Vec<f64>> {
+    let mut lift_path: Vec<Vec<f64>> = vec![q_start.to_vec()];
+    if cfg.lift > 0.0 && world.clearance_mm(q_start, s) * 1e-3 < cfg.retreat_margin {
+        let up = nalgebra::Unit::new_normalize(Vector3::z());
+        let mut rng = seed.rng(Purpose::Planning, &[7]);
+        if let Ok(l) = disassembly::follow_line(
+            world,
+            q_start,
+            &req.start_pose,
+            &up,
+            cfg.lift,
+            cfg.line_step,
+            cfg.resolution,
+            cfg.max_joint_jump,
+            &cfg.ik,
+            &mut rng,
+            s,
+            disassembly::LineCheck::All,
+        ) {
+            lift_path = l;
+        }
+    }
+    lift_path
+}
+
+/// The path offset by `dq` toward the taught goal (phase 6 of [`plan`]): the insertion stretch
+/// of `full` (from `insertion_start`) replaced by `taught_line` reversed when there is one,
+/// else offset by the whole `dq`; the free-space part offset by a smoothstep of its arc length,
+/// its edges subdivided (8 pieces each) so that the blended path follows the smoothstep.
+fn offset_toward_taught(
+    full: &[Vec<f64>],
+    insertion_start: usize,
+    taught_line: Option<&Vec<Vec<f64>>>,
+    dq: &[f64],
+) -> Vec<Vec<f64>> {
+    let dof = dq.len();
+    let cum = path::cumulative(full);
+    let s_r = cum[insertion_start];
+    let mut offset_path: Vec<Vec<f64>> = full
+        .iter()
+        .enumerate()
+        .map(|(k, q)| {
+            if let (Some(l), true) = (taught_line, k >= insertion_start) {
+                return l[l.len() - 1 - (k - insertion_start)].clone();
+            }
+            let w = if k >= insertion_start || s_r <= 0.0 {
+                1.0
+            } else {
+                let x = cum[k] / s_r;
+                x * x * (3.0 - 2.0 * x)
+            };
+            q.iter().zip(dq).map(|(a, d)| a + d * w).collect()
+        })
+        .collect();
+    // The ramp is evaluated at waypoints only: subdivide long free-space edges so that the
+    // blended path follows the smoothstep (8 pieces per edge).
+    if dq.iter().any(|d| *d != 0.0) && insertion_start > 0 {
+        let mut dense: Vec<Vec<f64>> = Vec::new();
+        for k in 0..insertion_start {
+            for j in 0..8 {
+                let t = j as f64 / 8.0;
+                let sk = cum[k] + (cum[k + 1] - cum[k]) * t;
+                let x = (sk / s_r).clamp(0.0, 1.0);
+                let w = x * x * (3.0 - 2.0 * x);
+                dense.push(
+                    (0..dof)
+                        .map(|i| full[k][i] + (full[k + 1][i] - full[k][i]) * t + dq[i] * w)
+                        .collect(),
+                );
+            }
+        }
+        dense.extend(offset_path.drain(insertion_start..));
+        offset_path = dense;
+    }
+    offset_path
 }
 
 /// The insertion axis the reference follows: the estimated one (`dir`, from the fixed part's
