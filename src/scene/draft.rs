@@ -371,55 +371,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     let (flo, fhi) = bbox(&fixed);
     let mut notes = Vec::new();
 
-    #[allow(clippy::type_complexity)]
-    let (robot, urdf_rel, base, tip, files): (
-        RobotModel,
-        String,
-        String,
-        String,
-        Vec<(PathBuf, Vec<u8>)>,
-    ) = match &input.robot {
-        None => {
-            let r = default_robot().map_err(|e| DraftError::Robot {
-                file: "tasks/robots/fitarm.urdf (built in)".into(),
-                message: e.to_string(),
-            })?;
-            notes.push(
-                "robot: fitbench's default arm, written as fitarm.urdf next to the task".into(),
-            );
-            (
-                r,
-                "fitarm.urdf".into(),
-                crate::robot::DEFAULT_BASE_LINK.into(),
-                crate::robot::DEFAULT_TIP_LINK.into(),
-                vec![(
-                    PathBuf::from("fitarm.urdf"),
-                    crate::robot::DEFAULT_ROBOT_URDF.as_bytes().to_vec(),
-                )],
-            )
-        }
-        Some(p) => {
-            let file = p.display().to_string();
-            let xml = std::fs::read_to_string(p).map_err(|e| DraftError::Robot {
-                file: file.clone(),
-                message: format!("cannot read: {e}"),
-            })?;
-            let (b, t) = guess_chain(&xml).map_err(|e| DraftError::Robot {
-                file: file.clone(),
-                message: e.to_string(),
-            })?;
-            let (r, _) =
-                RobotModel::from_urdf_file(p, &b, &t, &Default::default()).map_err(|e| {
-                    DraftError::Robot {
-                        file: file.clone(),
-                        message: e.to_string(),
-                    }
-                })?;
-            notes.push(format!("robot: {file}, chain {b} -> {t} (guessed; edit robot.base_link / robot.tip_link to change it)"));
-            (r, relative(&input.dir, p), b, t, Vec::new())
-        }
-    };
-
+    let (robot, urdf_rel, base, tip, files) = draft_robot(input, &mut notes)?;
     let fk = choose_collision(&fixed);
     let gk = match choose_collision(&grasped) {
         CollisionKind::Trimesh => CollisionKind::Decompose,
@@ -453,37 +405,8 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     // Both meshes are in the assembly frame: the goal is the identity between them, and the
     // axis is found in the fixed part's frame.
     let goal_rel = Isometry3::identity();
-    let pull_cfg = cad::PullOutConfig::default();
-    let pull = cad::find_pull_out(&pair, &grasped_geom, &goal_rel, &pull_cfg).ok_or_else(|| {
-        DraftError::NoPullOut {
-            grasped: input.grasped.display().to_string(),
-            fixed: input.fixed.display().to_string(),
-            sampled: pull_cfg.sampled,
-        }
-    })?;
+    let (pull, depth, clearance) = pull_out(input, (&pair, &grasped_geom), &mut notes)?;
     let axis = pull.axis.into_inner();
-    notes.push(format!(
-        "axis: [{:.4}, {:.4}, {:.4}] (the grasped part slides out this way; refined from {}, {} of {} directions tried freed it; constrained over {:.1} mm)",
-        axis.x,
-        axis.y,
-        axis.z,
-        pull.source,
-        pull.freed,
-        pull.tried,
-        pull.stretch * 1e3
-    ));
-    let depth = pull.depth.clamp(0.005, 0.5);
-    let clearance = cad::fit_clearance(&pair, &goal_rel, &pull.axis, depth);
-    match &clearance {
-        Some(c) => notes.push(format!(
-            "clearance: {:.3} mm diametral, measured on the collision geometry at the goal",
-            c.diametral_mm
-        )),
-        None => notes.push(
-            "clearance: none measured (the grasped part is not held across the axis at the goal)"
-                .into(),
-        ),
-    }
 
     // The fixed part stands with its footprint centred at fixed_xy, on the table (z = 0) or,
     // where the arm would otherwise come too close to the table at the goal, on a fixture.
@@ -503,26 +426,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     // Hard: on the table 15 cm towards the robot and 20 cm to the left, turned 1.2 rad about z,
     // lying so that the grasp's palm points down (a part held over its outer end stands on its
     // leading end; with the top grasp it lies as at the goal).
-    let hard_for = |palm: &Vector3<f64>| {
-        let down = -Vector3::z();
-        let up = if palm.dot(&down) > 1.0 - 1e-12 {
-            UnitQuaternion::identity()
-        } else {
-            UnitQuaternion::rotation_between(palm, &down).unwrap_or_else(|| {
-                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-            })
-        };
-        let turned = Mesh {
-            vertices: grasped.vertices.iter().map(|p| up * p).collect(),
-            ..Mesh::default()
-        };
-        let (ulo, uhi) = bbox(&turned);
-        let gc = Vector3::new((ulo.x + uhi.x) / 2.0, (ulo.y + uhi.y) / 2.0, ulo.z);
-        Isometry3::translation(input.fixed_xy[0] - 0.15, input.fixed_xy[1] + 0.20, 0.0005)
-            * Isometry3::rotation(Vector3::z() * 1.2)
-            * Isometry3::translation(-gc.x, -gc.y, -gc.z)
-            * Isometry3::from_parts(Translation3::identity(), up)
-    };
+    let hard_for = |palm: &Vector3<f64>| hard_start(&grasped, input.fixed_xy, palm);
 
     // Grasp: the palm over the part's outer end, pointing along the insertion, 6 mm inside the
     // end; the centre first, then outwards; then (for a part that does not go in from above)
@@ -532,46 +436,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     // warning); else the first it reaches.
     let (e1, e2) = cad::normal_basis(&pull.axis, &Vector3::x());
     let (e1, e2) = (e1.into_inner(), e2.into_inner());
-    let mut candidates: Vec<GraspCandidate> = grasp_points(&grasped, &axis, &e1, &e2)
-        .into_iter()
-        .map(|p| {
-            (
-                p,
-                axis_grasp(&axis, &e1, &p),
-                "palm over the outer end",
-                -axis,
-            )
-        })
-        .collect();
-    if from_z >= 1e-12 {
-        let (z, x, y) = (Vector3::z(), Vector3::x(), Vector3::y());
-        candidates.extend(
-            grasp_points(&grasped, &z, &x, &y)
-                .into_iter()
-                .map(|p| (p, axis_grasp(&z, &x, &p), "palm down over the part", -z)),
-        );
-    }
-    // The hand over the outer end turned about the axis (a quarter, half and three quarters
-    // of a turn): the same hold with the wrist on another side, away from the table.
-    for (k, how) in [
-        (1.0, "palm over the outer end, turned a quarter turn"),
-        (2.0, "palm over the outer end, turned half a turn"),
-        (
-            3.0,
-            "palm over the outer end, turned three quarters of a turn",
-        ),
-    ] {
-        let turn = UnitQuaternion::from_axis_angle(
-            &nalgebra::Unit::new_normalize(axis),
-            k * std::f64::consts::FRAC_PI_2,
-        );
-        let e = turn * e1;
-        candidates.extend(
-            grasp_points(&grasped, &axis, &e, &axis.cross(&e))
-                .into_iter()
-                .map(|p| (p, axis_grasp(&axis, &e, &p), how, -axis)),
-        );
-    }
+    let candidates = grasp_candidates(&grasped, &axis, (e1, e2), from_z);
     let robot = std::sync::Arc::new(robot);
     let geoms = (&grasped_geom, &fixed_geom);
     // The lowest fixture (none first, then FIXTURE_STEP_M steps) at which a grasp clears the
@@ -616,8 +481,209 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         ));
     }
     notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
-    // The centre of the part's leading face (its extent across the axis, at its lowest point
-    // along it) and two points 20 mm out across the axis, half-way along it.
+    let ee = draft_ee_points(&grasped, &axis, (e1, e2));
+    let toml = task_toml(&Drafted {
+        input,
+        robot: (&urdf_rel, &base, &tip),
+        collision: (fk, gk),
+        height,
+        fixed_pose,
+        grasp,
+        how,
+        ee,
+        axis,
+        axis_source: &pull.source,
+        depth,
+        lift,
+        clearance: &clearance,
+        easy,
+        hard,
+    });
+    Ok(Draft {
+        task_toml: toml,
+        files,
+        notes,
+    })
+}
+
+/// The direction the grasped part slides out of the fixed part in at the goal (the assembly
+/// frame's identity), the insertion depth along it (m, within 5 to 500 mm) and the clearance
+/// measured there, each noted in `notes`.
+fn pull_out(
+    input: &DraftInput,
+    (pair, grasped_geom): (&cad::PartPair, &cad::PartGeometry),
+    notes: &mut Vec<String>,
+) -> Result<(cad::PullOut, f64, Option<cad::FitClearance>), DraftError> {
+    let goal_rel = Isometry3::identity();
+    let pull_cfg = cad::PullOutConfig::default();
+    let pull = cad::find_pull_out(pair, grasped_geom, &goal_rel, &pull_cfg).ok_or_else(|| {
+        DraftError::NoPullOut {
+            grasped: input.grasped.display().to_string(),
+            fixed: input.fixed.display().to_string(),
+            sampled: pull_cfg.sampled,
+        }
+    })?;
+    let axis = pull.axis.into_inner();
+    notes.push(format!(
+        "axis: [{:.4}, {:.4}, {:.4}] (the grasped part slides out this way; refined from {}, {} of {} directions tried freed it; constrained over {:.1} mm)",
+        axis.x,
+        axis.y,
+        axis.z,
+        pull.source,
+        pull.freed,
+        pull.tried,
+        pull.stretch * 1e3
+    ));
+    let depth = pull.depth.clamp(0.005, 0.5);
+    let clearance = cad::fit_clearance(pair, &goal_rel, &pull.axis, depth);
+    match &clearance {
+        Some(c) => notes.push(format!(
+            "clearance: {:.3} mm diametral, measured on the collision geometry at the goal",
+            c.diametral_mm
+        )),
+        None => notes.push(
+            "clearance: none measured (the grasped part is not held across the axis at the goal)"
+                .into(),
+        ),
+    }
+    Ok((pull, depth, clearance))
+}
+
+/// The hard start of a grasp whose palm points along `palm` (in the part's frame): the part
+/// on the table 15 cm towards the robot and 20 cm to the left of `fixed_xy`, turned 1.2 rad
+/// about z, lying so that the palm points down.
+fn hard_start(grasped: &Mesh, fixed_xy: [f64; 2], palm: &Vector3<f64>) -> Isometry3<f64> {
+    let down = -Vector3::z();
+    let up = if palm.dot(&down) > 1.0 - 1e-12 {
+        UnitQuaternion::identity()
+    } else {
+        UnitQuaternion::rotation_between(palm, &down).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        })
+    };
+    let turned = Mesh {
+        vertices: grasped.vertices.iter().map(|p| up * p).collect(),
+        ..Mesh::default()
+    };
+    let (ulo, uhi) = bbox(&turned);
+    let gc = Vector3::new((ulo.x + uhi.x) / 2.0, (ulo.y + uhi.y) / 2.0, ulo.z);
+    Isometry3::translation(fixed_xy[0] - 0.15, fixed_xy[1] + 0.20, 0.0005)
+        * Isometry3::rotation(Vector3::z() * 1.2)
+        * Isometry3::translation(-gc.x, -gc.y, -gc.z)
+        * Isometry3::from_parts(Translation3::identity(), up)
+}
+
+/// The robot of a draft: `input.robot`'s URDF with its chain guessed, or fitbench's default
+/// arm (written next to the task); its model, the URDF's path from the task, the chain's base
+/// and tip links, and the files to write.
+#[allow(clippy::type_complexity)]
+fn draft_robot(
+    input: &DraftInput,
+    notes: &mut Vec<String>,
+) -> Result<(RobotModel, String, String, String, Vec<(PathBuf, Vec<u8>)>), DraftError> {
+    match &input.robot {
+        None => {
+            let r = default_robot().map_err(|e| DraftError::Robot {
+                file: "tasks/robots/fitarm.urdf (built in)".into(),
+                message: e.to_string(),
+            })?;
+            notes.push(
+                "robot: fitbench's default arm, written as fitarm.urdf next to the task".into(),
+            );
+            Ok((
+                r,
+                "fitarm.urdf".into(),
+                crate::robot::DEFAULT_BASE_LINK.into(),
+                crate::robot::DEFAULT_TIP_LINK.into(),
+                vec![(
+                    PathBuf::from("fitarm.urdf"),
+                    crate::robot::DEFAULT_ROBOT_URDF.as_bytes().to_vec(),
+                )],
+            ))
+        }
+        Some(p) => {
+            let file = p.display().to_string();
+            let xml = std::fs::read_to_string(p).map_err(|e| DraftError::Robot {
+                file: file.clone(),
+                message: format!("cannot read: {e}"),
+            })?;
+            let (b, t) = guess_chain(&xml).map_err(|e| DraftError::Robot {
+                file: file.clone(),
+                message: e.to_string(),
+            })?;
+            let (r, _) =
+                RobotModel::from_urdf_file(p, &b, &t, &Default::default()).map_err(|e| {
+                    DraftError::Robot {
+                        file: file.clone(),
+                        message: e.to_string(),
+                    }
+                })?;
+            notes.push(format!("robot: {file}, chain {b} -> {t} (guessed; edit robot.base_link / robot.tip_link to change it)"));
+            Ok((r, relative(&input.dir, p), b, t, Vec::new()))
+        }
+    }
+}
+
+/// The grasps a draft tries, in order: the palm over the part's outer end along the axis
+/// (`e1`, `e2` across it), the top grasp for a part that does not go in from above
+/// (`from_z` > 0), then the first turned about the axis.
+fn grasp_candidates(
+    grasped: &Mesh,
+    axis: &Vector3<f64>,
+    (e1, e2): (Vector3<f64>, Vector3<f64>),
+    from_z: f64,
+) -> Vec<GraspCandidate<'static>> {
+    let mut candidates: Vec<GraspCandidate> = grasp_points(grasped, axis, &e1, &e2)
+        .into_iter()
+        .map(|p| {
+            (
+                p,
+                axis_grasp(axis, &e1, &p),
+                "palm over the outer end",
+                -axis,
+            )
+        })
+        .collect();
+    if from_z >= 1e-12 {
+        let (z, x, y) = (Vector3::z(), Vector3::x(), Vector3::y());
+        candidates.extend(
+            grasp_points(grasped, &z, &x, &y)
+                .into_iter()
+                .map(|p| (p, axis_grasp(&z, &x, &p), "palm down over the part", -z)),
+        );
+    }
+    // The hand over the outer end turned about the axis (a quarter, half and three quarters
+    // of a turn): the same hold with the wrist on another side, away from the table.
+    for (k, how) in [
+        (1.0, "palm over the outer end, turned a quarter turn"),
+        (2.0, "palm over the outer end, turned half a turn"),
+        (
+            3.0,
+            "palm over the outer end, turned three quarters of a turn",
+        ),
+    ] {
+        let turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(*axis),
+            k * std::f64::consts::FRAC_PI_2,
+        );
+        let e = turn * e1;
+        candidates.extend(
+            grasp_points(grasped, axis, &e, &axis.cross(&e))
+                .into_iter()
+                .map(|p| (p, axis_grasp(axis, &e, &p), how, -axis)),
+        );
+    }
+    candidates
+}
+
+/// The end-effector points of a draft: the centre of the part's leading face (its extent
+/// across the axis, at its lowest point along it) and two points 20 mm out across the axis,
+/// half-way along it.
+fn draft_ee_points(
+    grasped: &Mesh,
+    axis: &Vector3<f64>,
+    (e1, e2): (Vector3<f64>, Vector3<f64>),
+) -> [[f64; 3]; 3] {
     let range = |d: &Vector3<f64>| {
         grasped
             .vertices
@@ -627,11 +693,58 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
                 (a.min(v), b.max(v))
             })
     };
-    let ((s0, s1), (u0, u1), (v0, v1)) = (range(&axis), range(&e1), range(&e2));
+    let ((s0, s1), (u0, u1), (v0, v1)) = (range(axis), range(&e1), range(&e2));
     let h = (s1 - s0).max(1e-3);
     let lead = e1 * ((u0 + u1) / 2.0) + e2 * ((v0 + v1) / 2.0) + axis * s0;
     let mid = lead + axis * (h / 2.0);
-    let ee = [lead, mid + e1 * 0.02, mid + e2 * 0.02].map(|p| [p.x, p.y, p.z]);
+    [lead, mid + e1 * 0.02, mid + e2 * 0.02].map(|p| [p.x, p.y, p.z])
+}
+
+/// What a drafted task.toml says, computed from the CAD by [`draft_task`].
+struct Drafted<'a> {
+    input: &'a DraftInput,
+    /// The URDF's path from the task, and the chain's base and tip links.
+    robot: (&'a str, &'a str, &'a str),
+    /// The fixed and grasped parts' collision geometry.
+    collision: (CollisionKind, CollisionKind),
+    /// The fixture's height under the fixed part (m; 0 on the table).
+    height: f64,
+    fixed_pose: Isometry3<f64>,
+    grasp: Isometry3<f64>,
+    /// How the grasp holds the part.
+    how: &'a str,
+    ee: [[f64; 3]; 3],
+    axis: Vector3<f64>,
+    axis_source: &'a str,
+    /// Insertion depth (m) and how far the easy start is pulled back (m).
+    depth: f64,
+    lift: f64,
+    clearance: &'a Option<cad::FitClearance>,
+    easy: Isometry3<f64>,
+    hard: Isometry3<f64>,
+}
+
+/// The task.toml of a draft `d`, each field with the line that says where it came from.
+fn task_toml(d: &Drafted<'_>) -> String {
+    let Drafted {
+        input,
+        robot: (urdf_rel, base, tip),
+        collision: (fk, gk),
+        height,
+        fixed_pose,
+        grasp,
+        how,
+        ee,
+        axis,
+        axis_source,
+        depth,
+        lift,
+        clearance,
+        easy,
+        hard,
+    } = d;
+    let (height, depth, lift) = (*height, *depth, *lift);
+    let from_z = 1.0 - axis.z.clamp(-1.0, 1.0);
     let name = input
         .dir
         .file_name()
@@ -639,7 +752,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         .unwrap_or_else(|| "my_task".into());
     let p = |iso: &Isometry3<f64>| fmt_pose(&PoseSpec::from_isometry(iso));
     let f = |v: f64| format!("{:?}", (v * 1e6).round() / 1e6);
-    let clearance_line = match &clearance {
+    let clearance_line = match clearance {
         Some(c) => format!(
             "# Measured on the collision geometry at the goal (`fitbench show` measures it again):\n# the narrowest diametral clearance across the axis ({:.3} mm at the widest).\nclearance_mm = {}",
             c.widest_mm,
@@ -648,7 +761,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         None => "# clearance_mm: none measured (the grasped part is not held across the axis at the goal)".to_string(),
     };
     let vertical = from_z < 1e-12;
-    let standing = how == "palm over the outer end" && !vertical;
+    let standing = *how == "palm over the outer end" && !vertical;
     let easy_desc = if vertical {
         format!("lifted straight up {:.0} mm from the goal", lift * 1e3)
     } else {
@@ -662,7 +775,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     } else {
         "standing on its leading end on the table beside the fixed part, turned 1.2 rad".to_string()
     };
-    let toml = format!(
+    format!(
         r#"# Drafted by `fitbench new-task` from {fixed_file} and {grasped_file}.
 # Both meshes are in the assembly's frame, so the goal is the identity between them.
 # Check it with `fitbench show {dir}`; every field is explained in fitbench's tasks/README.md.
@@ -735,8 +848,8 @@ pose = {hard}
         },
         fx = input.fixed_xy[0],
         fy = input.fixed_xy[1],
-        fixed_pose = p(&fixed_pose),
-        grasp = p(&grasp),
+        fixed_pose = p(fixed_pose),
+        grasp = p(grasp),
         e00 = f(ee[0][0]),
         e01 = f(ee[0][1]),
         e02 = f(ee[0][2]),
@@ -749,18 +862,13 @@ pose = {hard}
         depth = f(depth),
         clearance_line = clearance_line,
         how = how,
-        axis_source = pull.source,
+        axis_source = axis_source,
         a0 = fmt_num(axis.x),
         a1 = fmt_num(axis.y),
         a2 = fmt_num(axis.z),
         easy_desc = easy_desc,
         hard_desc = hard_desc,
-        easy = p(&easy),
-        hard = p(&hard),
-    );
-    Ok(Draft {
-        task_toml: toml,
-        files,
-        notes,
-    })
+        easy = p(easy),
+        hard = p(hard),
+    )
 }
