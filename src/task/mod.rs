@@ -288,6 +288,16 @@ impl LoadedTask {
 
     /// Check every value's range and the consistency of the task (the parser checked types).
     pub fn validate(&self) -> Result<(), TaskError> {
+        self.validate_names()?;
+        self.validate_geometry()?;
+        self.validate_horizon()?;
+        self.validate_controller()?;
+        self.validate_noise()?;
+        self.validate_cell()
+    }
+
+    /// The format, the name, the robot chain, the grasped part's collision kind and the decomposition resolutions.
+    fn validate_names(&self) -> Result<(), TaskError> {
         let s = &self.spec;
         if s.format != TASK_FORMAT {
             return Err(self.invalid(
@@ -328,6 +338,12 @@ impl LoadedTask {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The poses, the end-effector points, the starts, the goal's axis and depth.
+    fn validate_geometry(&self) -> Result<(), TaskError> {
+        let s = &self.spec;
         let poses: Vec<(String, &PoseSpec)> = [
             ("fixed.pose".to_string(), &s.fixed.pose),
             ("grasped.grasp".into(), &s.grasped.grasp),
@@ -387,6 +403,12 @@ impl LoadedTask {
                 "the insertion depth is in metres, in (0, 1)",
             ));
         }
+        Ok(())
+    }
+
+    /// The horizon: its steps, the control period and the physics step within it.
+    fn validate_horizon(&self) -> Result<(), TaskError> {
+        let s = &self.spec;
         let h = &s.horizon;
         if !(1..=2000).contains(&h.t_traj) {
             return Err(self.invalid("horizon.t_traj", h.t_traj, "must be 1 to 2000 steps"));
@@ -412,6 +434,12 @@ impl LoadedTask {
                 "the control period must be a whole number of physics steps",
             ));
         }
+        Ok(())
+    }
+
+    /// The warm start's gains.
+    fn validate_controller(&self) -> Result<(), TaskError> {
+        let s = &self.spec;
         let c = &s.controller;
         if !(c.kp.is_finite() && c.kp >= 0.0 && c.kp <= 1e4) {
             return Err(self.invalid(
@@ -436,6 +464,12 @@ impl LoadedTask {
                 "every gain must be positive and finite",
             ));
         }
+        Ok(())
+    }
+
+    /// The estimation noise and the cell's errors.
+    fn validate_noise(&self) -> Result<(), TaskError> {
+        let s = &self.spec;
         let n = &s.noise;
         for (f, v, max) in [
             ("noise.fixed_pos_mm", n.fixed_pos_mm, 50.0),
@@ -483,6 +517,12 @@ impl LoadedTask {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The success distance and the table.
+    fn validate_cell(&self) -> Result<(), TaskError> {
+        let s = &self.spec;
         if !(s.success_mm.is_finite() && s.success_mm > 0.0 && s.success_mm <= 100.0) {
             return Err(self.invalid(
                 "success_mm",
