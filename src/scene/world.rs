@@ -242,6 +242,141 @@ fn part_shapes(object: &str, part: &PartGeometry) -> Result<Vec<SharedShape>, Sc
     })
 }
 
+/// The arm's bodies as objects of the world and their URDF collision geometry as colliders
+/// (a mesh as its convex hull; parry's cylinder turned from its y axis to URDF's z).
+fn add_arm_colliders(
+    robot: &RobotModel,
+    objects: &mut Vec<(ObjKind, String)>,
+    colliders: &mut Vec<Collider>,
+) -> Result<(), SceneError> {
+    for (bi, body) in robot.bodies.iter().enumerate() {
+        let obj = objects.len();
+        objects.push((ObjKind::Body(bi), format!("arm body '{}'", body.name)));
+        for c in &body.collisions {
+            let (shape, extra) = match &c.geometry {
+                Geometry::Box { half_extents: h } => {
+                    (SharedShape::cuboid(h.x, h.y, h.z), Pose::IDENTITY)
+                }
+                Geometry::Cylinder { radius, length } => (
+                    SharedShape::cylinder(0.5 * length, *radius),
+                    // parry's cylinder runs along y, URDF's along z.
+                    Pose::from_rotation(Rot3::from_rotation_x(std::f64::consts::FRAC_PI_2)),
+                ),
+                Geometry::Sphere { radius } => (SharedShape::ball(*radius), Pose::IDENTITY),
+                Geometry::Capsule { radius, length } => (
+                    SharedShape::capsule_z(0.5 * length, *radius),
+                    Pose::IDENTITY,
+                ),
+                Geometry::Mesh(m) => {
+                    let pts: Vec<Vec3> = m.vertices.iter().map(to_vec3).collect();
+                    let s = SharedShape::convex_hull(&pts).ok_or_else(|| {
+                        SceneError::DegenerateShape {
+                            object: format!("arm body '{}'", body.name),
+                            what: m.source.clone(),
+                            points: pts.len(),
+                        }
+                    })?;
+                    (s, Pose::IDENTITY)
+                }
+            };
+            colliders.push(Collider {
+                shape,
+                object: obj,
+                frame: bi,
+                local: to_pose(&c.origin) * extra,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Levers: per joint, a bound of the distance from its axis to any collider point it moves,
+/// over all colliders and over the grasped part's (in the tip frame at `grasp`, frame
+/// `part_frame`); and the part's radius about the tip.
+fn levers(
+    robot: &RobotModel,
+    colliders: &[Collider],
+    grasp: &Isometry3<f64>,
+    part_frame: usize,
+) -> (Vec<f64>, Vec<f64>, f64) {
+    let link_len: Vec<f64> = robot
+        .joints
+        .iter()
+        .map(|j| j.origin.translation.vector.norm())
+        .collect();
+    let dof = robot.dof();
+    let tip_part = robot.tip_offset * grasp;
+    let mut lever = vec![0.0f64; dof];
+    let mut lever_part = vec![0.0f64; dof];
+    let mut part_radius = 0.0f64;
+    for c in colliders {
+        let (body, local) = if c.frame == part_frame {
+            (dof, to_pose(&tip_part) * c.local)
+        } else if c.frame <= dof {
+            (c.frame, c.local)
+        } else {
+            continue;
+        };
+        let bs = c.shape.compute_bounding_sphere(&local);
+        let rad = bs.center().length() + bs.radius();
+        if c.frame == part_frame {
+            let bs_t = c.shape.compute_bounding_sphere(&to_pose(grasp));
+            part_radius = part_radius.max(bs_t.center().length() + bs_t.radius());
+        }
+        for i in 0..body.min(dof) {
+            let chain: f64 = link_len[i + 1..body].iter().sum();
+            let l = match robot.joints[i].kind {
+                JointKind::Prismatic => 1.0,
+                _ => chain + rad,
+            };
+            lever[i] = lever[i].max(l);
+            if c.frame == part_frame {
+                lever_part[i] = lever_part[i].max(l);
+            }
+        }
+    }
+    (lever, lever_part, part_radius)
+}
+
+/// Bounding spheres for the configuration-dependent motion bound of `motion_free`: one per
+/// arm collider on its body, and one about all of the grasped part's on the last body
+/// (`tip_part`: the part's pose in it).
+fn motion_spheres(
+    colliders: &[Collider],
+    dof: usize,
+    part_frame: usize,
+    tip_part: &Isometry3<f64>,
+) -> Vec<(usize, Point3<f64>, f64)> {
+    let mut spheres = Vec::new();
+    let mut part_pts: Vec<(Point3<f64>, f64)> = Vec::new();
+    for c in colliders {
+        let bs = c.shape.compute_bounding_sphere(&c.local);
+        let ctr = bs.center();
+        let ctr = Point3::new(ctr.x, ctr.y, ctr.z);
+        if c.frame == part_frame {
+            part_pts.push((ctr, bs.radius()));
+        } else if c.frame <= dof {
+            spheres.push((c.frame, ctr, bs.radius()));
+        }
+    }
+    if !part_pts.is_empty() {
+        let n = part_pts.len() as f64;
+        let centre = Point3::from(
+            part_pts
+                .iter()
+                .map(|(p, _)| p.coords)
+                .sum::<nalgebra::Vector3<f64>>()
+                / n,
+        );
+        let r = part_pts
+            .iter()
+            .map(|(p, r)| (p - centre).norm() + r)
+            .fold(0.0, f64::max);
+        spheres.push((dof, tip_part * centre, r));
+    }
+    spheres
+}
+
 impl CollisionWorld {
     /// Builds the world for `robot` holding `grasped` at `grasp` (the part's pose in the tip
     /// frame; the NOMINAL grasp for planning), with `fixed` at `fixed_pose` (the ESTIMATED pose)
@@ -278,44 +413,7 @@ impl CollisionWorld {
         let world_frame = dof + 2;
         let mut objects = Vec::new();
         let mut colliders = Vec::new();
-        for (bi, body) in robot.bodies.iter().enumerate() {
-            let obj = objects.len();
-            objects.push((ObjKind::Body(bi), format!("arm body '{}'", body.name)));
-            for c in &body.collisions {
-                let (shape, extra) = match &c.geometry {
-                    Geometry::Box { half_extents: h } => {
-                        (SharedShape::cuboid(h.x, h.y, h.z), Pose::IDENTITY)
-                    }
-                    Geometry::Cylinder { radius, length } => (
-                        SharedShape::cylinder(0.5 * length, *radius),
-                        // parry's cylinder runs along y, URDF's along z.
-                        Pose::from_rotation(Rot3::from_rotation_x(std::f64::consts::FRAC_PI_2)),
-                    ),
-                    Geometry::Sphere { radius } => (SharedShape::ball(*radius), Pose::IDENTITY),
-                    Geometry::Capsule { radius, length } => (
-                        SharedShape::capsule_z(0.5 * length, *radius),
-                        Pose::IDENTITY,
-                    ),
-                    Geometry::Mesh(m) => {
-                        let pts: Vec<Vec3> = m.vertices.iter().map(to_vec3).collect();
-                        let s = SharedShape::convex_hull(&pts).ok_or_else(|| {
-                            SceneError::DegenerateShape {
-                                object: format!("arm body '{}'", body.name),
-                                what: m.source.clone(),
-                                points: pts.len(),
-                            }
-                        })?;
-                        (s, Pose::IDENTITY)
-                    }
-                };
-                colliders.push(Collider {
-                    shape,
-                    object: obj,
-                    frame: bi,
-                    local: to_pose(&c.origin) * extra,
-                });
-            }
-        }
+        add_arm_colliders(&robot, &mut objects, &mut colliders)?;
         let part_obj = objects.len();
         objects.push((ObjKind::Part, format!("grasped part '{grasped_name}'")));
         let part_pieces = part_shapes(grasped_name, grasped)?;
@@ -361,71 +459,10 @@ impl CollisionWorld {
             .filter(|&i| colliders[i].frame == world_frame)
             .collect();
 
-        // Levers: bound of the distance from joint i's axis to any collider point it moves.
-        let link_len: Vec<f64> = robot
-            .joints
-            .iter()
-            .map(|j| j.origin.translation.vector.norm())
-            .collect();
         let tip_part = robot.tip_offset * grasp;
-        let mut lever = vec![0.0f64; dof];
-        let mut lever_part = vec![0.0f64; dof];
-        let mut part_radius = 0.0f64;
-        for c in &colliders {
-            let (body, local) = if c.frame == part_frame {
-                (dof, to_pose(&tip_part) * c.local)
-            } else if c.frame <= dof {
-                (c.frame, c.local)
-            } else {
-                continue;
-            };
-            let bs = c.shape.compute_bounding_sphere(&local);
-            let rad = bs.center().length() + bs.radius();
-            if c.frame == part_frame {
-                let bs_t = c.shape.compute_bounding_sphere(&to_pose(grasp));
-                part_radius = part_radius.max(bs_t.center().length() + bs_t.radius());
-            }
-            for i in 0..body.min(dof) {
-                let chain: f64 = link_len[i + 1..body].iter().sum();
-                let l = match robot.joints[i].kind {
-                    JointKind::Prismatic => 1.0,
-                    _ => chain + rad,
-                };
-                lever[i] = lever[i].max(l);
-                if c.frame == part_frame {
-                    lever_part[i] = lever_part[i].max(l);
-                }
-            }
-        }
+        let (lever, lever_part, part_radius) = levers(&robot, &colliders, grasp, part_frame);
 
-        // Bounding spheres for the configuration-dependent motion bound of `motion_free`.
-        let mut spheres = Vec::new();
-        let mut part_pts: Vec<(Point3<f64>, f64)> = Vec::new();
-        for c in &colliders {
-            let bs = c.shape.compute_bounding_sphere(&c.local);
-            let ctr = bs.center();
-            let ctr = Point3::new(ctr.x, ctr.y, ctr.z);
-            if c.frame == part_frame {
-                part_pts.push((ctr, bs.radius()));
-            } else if c.frame <= dof {
-                spheres.push((c.frame, ctr, bs.radius()));
-            }
-        }
-        if !part_pts.is_empty() {
-            let n = part_pts.len() as f64;
-            let centre = Point3::from(
-                part_pts
-                    .iter()
-                    .map(|(p, _)| p.coords)
-                    .sum::<nalgebra::Vector3<f64>>()
-                    / n,
-            );
-            let r = part_pts
-                .iter()
-                .map(|(p, r)| (p - centre).norm() + r)
-                .fold(0.0, f64::max);
-            spheres.push((dof, tip_part * centre, r));
-        }
+        let spheres = motion_spheres(&colliders, dof, part_frame, &tip_part);
         let mut world = CollisionWorld {
             robot,
             objects,
