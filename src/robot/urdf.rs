@@ -321,6 +321,106 @@ fn positive(x: f64) -> bool {
     x.is_finite() && x > 0.0
 }
 
+/// The links below the base link `base_i` in pre-order; each one not on the chain joins the
+/// body of its parent in `body_of` (its joints held at zero) at its pose in that body.
+#[allow(clippy::type_complexity)]
+fn join_side_branches(
+    robot: &urdf_rs::Robot,
+    tree: &Tree,
+    base_i: usize,
+    body_of: &mut [Option<(usize, Isometry3<f64>)>],
+) -> Vec<usize> {
+    let mut stack: Vec<usize> = vec![base_i];
+    let mut order = Vec::new();
+    while let Some(l) = stack.pop() {
+        order.push(l);
+        for &j in &tree.child_joints[l] {
+            stack.push(tree.child_link(j));
+        }
+    }
+    for &l in &order {
+        if body_of[l].is_some() {
+            continue;
+        }
+        // The parent was visited before (pre-order), so it has its body.
+        let (Some(j), Some(p)) = (tree.parent_joint[l], tree.parent_link(l)) else {
+            continue;
+        };
+        if let Some((b, t)) = body_of[p] {
+            body_of[l] = Some((b, t * pose(&robot.joints[j].origin)));
+        }
+    }
+    order
+}
+
+/// The joints (indices) from the base link `base_i` down to the tip link `tip_i` of the
+/// URDF's tree, in order; an error naming the tip's ancestors when it is not below the base.
+fn chain_path(
+    robot: &urdf_rs::Robot,
+    tree: &Tree,
+    (base_i, tip_i): (usize, usize),
+    (base, tip): (&str, &str),
+    source: &str,
+) -> Result<Vec<usize>, RobotError> {
+    let mut path = Vec::new();
+    let mut cur = tip_i;
+    let mut ancestors = Vec::new();
+    while cur != base_i {
+        match tree.parent_joint[cur] {
+            Some(j) => {
+                path.push(j);
+                cur = tree.link_index[robot.joints[j].parent.link.as_str()];
+                ancestors.push(robot.links[cur].name.clone());
+            }
+            None => {
+                return Err(RobotError::TipNotDownstream {
+                    source_name: source.to_string(),
+                    base: base.to_string(),
+                    tip: tip.to_string(),
+                    tip_ancestors: ancestors,
+                });
+            }
+        }
+    }
+    path.reverse();
+    Ok(path)
+}
+
+/// The geometry of one URDF collision element, a mesh read through `files` once per file
+/// and scale (`cache`); a mesh that cannot be read is `Err((file, why))`.
+fn collision_geometry(
+    geometry: &urdf_rs::Geometry,
+    cache: &mut MeshCache,
+    files: &dyn Fn(&str) -> Result<Vec<u8>, String>,
+) -> Result<Geometry, (String, String)> {
+    Ok(match geometry {
+        urdf_rs::Geometry::Box { size } => Geometry::Box {
+            half_extents: Vector3::new(size[0], size[1], size[2]) * 0.5,
+        },
+        urdf_rs::Geometry::Cylinder { radius, length } => Geometry::Cylinder {
+            radius: *radius,
+            length: *length,
+        },
+        urdf_rs::Geometry::Capsule { radius, length } => Geometry::Capsule {
+            radius: *radius,
+            length: *length,
+        },
+        urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
+        urdf_rs::Geometry::Mesh { filename, scale } => {
+            let s = scale.map(|s| s.0).unwrap_or([1.0; 3]);
+            let key = (filename.clone(), s.map(f64::to_bits));
+            let loaded = cache
+                .entry(key)
+                .or_insert_with(|| load_mesh(filename, s, files))
+                .clone();
+            match loaded {
+                Ok(m) => Geometry::Mesh(m),
+                Err(reason) => return Err((filename.clone(), reason)),
+            }
+        }
+    })
+}
+
 impl RobotModel {
     /// Builds the serial chain from `base` to `tip` of the URDF text `xml` (`source` names it in
     /// messages). `files` reads a mesh filename as written in the URDF (see
@@ -339,28 +439,7 @@ impl RobotModel {
         let tip_i = tree.find(tip, "tip", source)?;
         let src = || source.to_string();
 
-        // Path from tip up to base (joint indices), then reversed.
-        let mut path = Vec::new();
-        let mut cur = tip_i;
-        let mut ancestors = Vec::new();
-        while cur != base_i {
-            match tree.parent_joint[cur] {
-                Some(j) => {
-                    path.push(j);
-                    cur = tree.link_index[robot.joints[j].parent.link.as_str()];
-                    ancestors.push(robot.links[cur].name.clone());
-                }
-                None => {
-                    return Err(RobotError::TipNotDownstream {
-                        source_name: src(),
-                        base: base.to_string(),
-                        tip: tip.to_string(),
-                        tip_ancestors: ancestors,
-                    });
-                }
-            }
-        }
-        path.reverse();
+        let path = chain_path(&robot, &tree, (base_i, tip_i), (base, tip), source)?;
 
         // Which body each link of the base's subtree belongs to, and its pose in that body.
         let mut body_of: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; robot.links.len()];
@@ -413,26 +492,7 @@ impl RobotModel {
 
         // Side branches: every other link below the base joins the body of its chain ancestor,
         // with its joints held at zero.
-        let mut stack: Vec<usize> = vec![base_i];
-        let mut order = Vec::new();
-        while let Some(l) = stack.pop() {
-            order.push(l);
-            for &j in &tree.child_joints[l] {
-                stack.push(tree.child_link(j));
-            }
-        }
-        for &l in &order {
-            if body_of[l].is_some() {
-                continue;
-            }
-            // The parent was visited before (pre-order), so it has its body.
-            let (Some(j), Some(p)) = (tree.parent_joint[l], tree.parent_link(l)) else {
-                continue;
-            };
-            if let Some((b, t)) = body_of[p] {
-                body_of[l] = Some((b, t * pose(&robot.joints[j].origin)));
-            }
-        }
+        let order = join_side_branches(&robot, &tree, base_i, &mut body_of);
 
         // Bodies: merged inertia and collision geometry.
         let mut sums: Vec<InertiaSum> = (0..body_links.len())
@@ -449,37 +509,15 @@ impl RobotModel {
             sums[b].add(&t, &link.inertial);
             for c in &link.collision {
                 let origin = t * pose(&c.origin);
-                let geometry = match &c.geometry {
-                    urdf_rs::Geometry::Box { size } => Geometry::Box {
-                        half_extents: Vector3::new(size[0], size[1], size[2]) * 0.5,
-                    },
-                    urdf_rs::Geometry::Cylinder { radius, length } => Geometry::Cylinder {
-                        radius: *radius,
-                        length: *length,
-                    },
-                    urdf_rs::Geometry::Capsule { radius, length } => Geometry::Capsule {
-                        radius: *radius,
-                        length: *length,
-                    },
-                    urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
-                    urdf_rs::Geometry::Mesh { filename, scale } => {
-                        let s = scale.map(|s| s.0).unwrap_or([1.0; 3]);
-                        let key = (filename.clone(), s.map(f64::to_bits));
-                        let loaded = cache
-                            .entry(key)
-                            .or_insert_with(|| load_mesh(filename, s, files))
-                            .clone();
-                        match loaded {
-                            Ok(m) => Geometry::Mesh(m),
-                            Err(reason) => {
-                                warnings.push(RobotWarning::MissingMesh {
-                                    link: link.name.clone(),
-                                    file: filename.clone(),
-                                    reason,
-                                });
-                                continue;
-                            }
-                        }
+                let geometry = match collision_geometry(&c.geometry, &mut cache, files) {
+                    Ok(g) => g,
+                    Err((file, reason)) => {
+                        warnings.push(RobotWarning::MissingMesh {
+                            link: link.name.clone(),
+                            file,
+                            reason,
+                        });
+                        continue;
                     }
                 };
                 collisions[b].push(CollisionGeom {
