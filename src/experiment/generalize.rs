@@ -1492,17 +1492,14 @@ fn networks(
 
     let t0 = Instant::now();
     for (net, &kind) in nets.iter_mut().zip(&opts.policies) {
-        train_bc(net, &taught.data, &opts.bc, &tree.child(2), &mut |e| {
-            progress(GeneralizeProgress {
-                phase: "cloning",
-                done: e.epoch as u64 + 1,
-                total: opts.bc.max_epochs as u64,
-                message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
-                map: None,
-            });
-            !cancel.load(Ordering::Relaxed)
-        })
-        .map_err(nn_err)?;
+        fit_net(
+            (net, kind),
+            &taught.data,
+            (&opts.bc, &tree.child(2)),
+            "cloning",
+            cancel,
+            progress,
+        )?;
     }
     timings.cloning_s = t0.elapsed().as_secs_f64();
     check(cancel)?;
@@ -1566,6 +1563,30 @@ fn networks(
     }
     timings.evaluation_s = t0.elapsed().as_secs_f64();
     Ok((results, pretrain_teacher))
+}
+
+/// [`train_bc`] of `net` (of `kind`) on `data` with `bc` from the stream `tree`, each epoch
+/// reported as phase `phase`; `cancel` stops it between epochs.
+fn fit_net(
+    (net, kind): (&mut Net, NetKind),
+    data: &BcData,
+    (bc, tree): (&BcConfig, &SeedTree),
+    phase: &'static str,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<(), ExperimentError> {
+    train_bc(net, data, bc, tree, &mut |e| {
+        progress(GeneralizeProgress {
+            phase,
+            done: e.epoch as u64 + 1,
+            total: bc.max_epochs as u64,
+            message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
+            map: None,
+        });
+        !cancel.load(Ordering::Relaxed)
+    })
+    .map_err(nn_err)?;
+    Ok(())
 }
 
 /// The controllers of `trainers`, in order.
@@ -1639,17 +1660,14 @@ fn pretrained_nets(
         )
         .map_err(nn_err)?;
         if let Some(d) = &aux_data {
-            train_bc(&mut net, d, &opts.bc, &tree.child(1), &mut |e| {
-                progress(GeneralizeProgress {
-                    phase: "pretrain",
-                    done: e.epoch as u64 + 1,
-                    total: opts.bc.max_epochs as u64,
-                    message: format!("{} epoch {}: val {:.4}", kind.name(), e.epoch, e.val_loss),
-                    map: None,
-                });
-                !cancel.load(Ordering::Relaxed)
-            })
-            .map_err(nn_err)?;
+            fit_net(
+                (&mut net, kind),
+                d,
+                (&opts.bc, &tree.child(1)),
+                "pretrain",
+                cancel,
+                progress,
+            )?;
         }
         nets.push(net);
     }
