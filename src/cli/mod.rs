@@ -131,8 +131,7 @@ fn experiment(cli: &Cli, which: &crate::ExperimentKind) -> Result<(), Exit> {
             json,
         } => session::fixed_starts(
             cli,
-            tasks,
-            methods,
+            (tasks, methods),
             (*trials, *iterations),
             root_seed(*seed, *reporting)?,
             (*repeats, *perturb),

@@ -653,11 +653,9 @@ struct CellOut<'a> {
 /// `fitbench experiment fixed-starts [--tasks a,b] [--methods m,n] [--trials N]
 /// [--iterations N] [--seed N] [--shard I/N --out DIR] [--json]`: the paper's Tables I and
 /// II, as one session; with a shard, its share of the trials, also written into DIR.
-#[allow(clippy::too_many_arguments)]
 pub fn fixed_starts(
     cli: &Cli,
-    tasks: &str,
-    methods: &str,
+    (tasks, methods): (&str, &str),
     (trials, iterations): (u64, u64),
     seed: u64,
     (repeats, perturb): (Option<u64>, Option<f64>),

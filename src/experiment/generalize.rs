@@ -1239,8 +1239,7 @@ pub fn generalize(
         ctx,
         opts,
         tree,
-        &drawn,
-        &taught,
+        (&drawn, &taught),
         cancel,
         progress,
         &mut timings,
@@ -1473,13 +1472,11 @@ fn report(
 /// The networks of the run after its teachers: pre-training, cloning, the guided-policy-search
 /// and DAgger rounds, and the evaluation from every placement. Returns each policy's report
 /// and how the auxiliary teachers fared.
-#[allow(clippy::too_many_arguments)]
 fn networks(
     ctx: &TrialContext<'_>,
     opts: &GeneralizeOptions,
     tree: &SeedTree,
-    drawn: &Drawn,
-    taught: &Taught,
+    (drawn, taught): (&Drawn, &Taught),
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(GeneralizeProgress),
     timings: &mut GeneralizeTimings,

@@ -423,8 +423,7 @@ impl Cell {
             trial,
             cfg,
             (links[n], axis_fixed),
-            &mut bodies,
-            &mut colliders,
+            (&mut bodies, &mut colliders),
         )?;
         let fx = Cell::add_fixed(fixed, trial, cfg, axis_fixed, &mut bodies, &mut colliders)?;
         Cell::add_table(spec, cfg, &mut bodies, &mut colliders);
@@ -768,7 +767,6 @@ impl Cell {
     /// The grasped part's colliders on the arm's last body `tip` at the trial's true grasp
     /// (few compounds of its pieces, see `frame_groups`), grouped about the insertion axis
     /// `axis_fixed` (the fixed part's frame) as it sits at the goal.
-    #[allow(clippy::too_many_arguments)]
     fn add_grasped(
         spec: &TaskSpec,
         robot: &RobotModel,
@@ -776,8 +774,7 @@ impl Cell {
         trial: &TrialGeometry,
         cfg: &SimConfig,
         (tip, axis_fixed): (RigidBodyHandle, DVec3),
-        bodies: &mut RigidBodySet,
-        colliders: &mut ColliderSet,
+        (bodies, colliders): (&mut RigidBodySet, &mut ColliderSet),
     ) -> Result<GraspedBuild, SimError> {
         let part_in_body_true = robot.tip_offset * trial.grasp_true;
         let part_in_body_nominal = robot.tip_offset * trial.grasp_nominal;
