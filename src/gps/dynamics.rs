@@ -377,6 +377,20 @@ pub fn fit_dynamics(
         out.cov.push(cov);
     }
     // Initial state.
+    (out.x0_mean, out.x0_cov) = initial_state(samples, prior, cfg);
+    Ok(out)
+}
+
+/// The initial state's mean and diagonal covariance over `samples`, with the prior's initial
+/// state at `cfg.prior_strength` when it has one, each variance at least
+/// `cfg.initial_state_var`.
+fn initial_state(
+    samples: &Samples,
+    prior: Option<&DynamicsPrior>,
+    cfg: &DynamicsConfig,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let (n, dx) = (samples.n, samples.dx);
+    let nf = n as f64;
     let mut m = DVector::zeros(dx);
     for s in 0..n {
         m += DVector::from_column_slice(samples.x(s, 0));
@@ -404,7 +418,5 @@ pub fn fit_dynamics(
             c[(i, i)] = cfg.initial_state_var;
         }
     }
-    out.x0_mean = m;
-    out.x0_cov = c;
-    Ok(out)
+    (m, c)
 }
