@@ -657,6 +657,13 @@ pub fn fixed_starts(
             }
         }
     }
+    if let Some(s) = opts.shard
+        && (s.index == 0 || s.index > s.count)
+    {
+        return Err(ExperimentError::BadInput(format!(
+            "shard {s}: give I/N with 1 <= I <= N"
+        )));
+    }
     let total = (tasks.len() * opts.starts.len() * opts.methods.len()) as u64;
     let mut cells = Vec::new();
     if plan_cfgs.len() != tasks.len() || gps_cfgs.len() != tasks.len() {

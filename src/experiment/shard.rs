@@ -174,6 +174,16 @@ pub fn merge_fixed_starts(
         )));
     };
     let count = first.shard.count;
+    for (path, f) in files {
+        if f.shard.index == 0 || f.shard.index > f.shard.count || f.trials == 0 {
+            return Err(bad(format!(
+                "{}: shard {} of {} trials is not one a run writes (I from 1 to N, at least one trial); run it again",
+                path.display(),
+                f.shard,
+                f.trials
+            )));
+        }
+    }
     let mut by_index: Vec<Option<(&PathBuf, &ShardFile)>> = vec![None; count as usize];
     for (path, f) in files {
         same_run(first_path, first, path, f)?;

@@ -534,12 +534,22 @@ impl App {
             self.reset_camera();
             return;
         }
-        let (tx, rx) = mpsc::channel();
         let hash = ts.content_hash.clone();
+        self.start_loading(hash, move || load_scene(&ts));
+    }
+
+    /// Load the scene of content hash `hash` with `load` on a thread of its own; `poll` picks
+    /// it up.
+    fn start_loading(
+        &mut self,
+        hash: String,
+        load: impl FnOnce() -> Result<TaskInfo, String> + Send + 'static,
+    ) {
+        let (tx, rx) = mpsc::channel();
         let spawned = std::thread::Builder::new()
             .name("fitbench-assets".into())
             .spawn(move || {
-                let _ = tx.send(load_scene(&ts));
+                let _ = tx.send(load());
             });
         match spawned {
             Ok(_) => {
@@ -596,17 +606,8 @@ impl App {
         {
             return;
         }
-        let (tx, rx) = mpsc::channel();
         let want = hash.clone();
-        let spawned = std::thread::Builder::new()
-            .name("fitbench-assets".into())
-            .spawn(move || {
-                let _ = tx.send(load_recorded_scene(&task, &want));
-            });
-        match spawned {
-            Ok(_) => self.loading = Some(Loading { hash, rx }),
-            Err(e) => self.scene_error = Some(format!("cannot start a loader thread: {e}")),
-        }
+        self.start_loading(hash, move || load_recorded_scene(&task, &want));
     }
 
     /// Look at the scene's centre from the default direction, fitted; `0` comes back here.

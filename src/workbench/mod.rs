@@ -1230,8 +1230,6 @@ pub struct Done {
     artifacts: Vec<Artifact>,
     /// The stop point where the operator cancelled it, keeping what it finished.
     stopped_at: Option<u64>,
-    /// A cancelled `generalize`: the training placements whose teachers it kept.
-    kept_teachers: Option<Vec<u64>>,
 }
 
 impl Done {
@@ -1242,7 +1240,11 @@ impl Done {
 
     /// The action as the session records it: cancelled where it stopped, if it did.
     pub fn recorded(&self, action: &Action) -> Action {
-        match (action, self.stopped_at, &self.kept_teachers) {
+        let kept = match &self.outcome {
+            Outcome::Generalized(r) => r.cancelled.as_ref().map(|c| &c.teachers),
+            _ => None,
+        };
+        match (action, self.stopped_at, kept) {
             (_, Some(at), _) => action.clone().cancelled_at(at),
             (
                 Action::Generalize {
@@ -1571,10 +1573,6 @@ pub fn execute(
         ctx.stop_at = *cancelled_at;
     }
     let outcome = actions::run(&mut state, action, ctx, &mut artifacts)?;
-    let kept = match &outcome {
-        Outcome::Generalized(r) => r.cancelled.as_ref().map(|c| c.teachers.clone()),
-        _ => None,
-    };
     if outcome.is_subject() {
         state.latest = Some(outcome.clone());
     }
@@ -1583,7 +1581,6 @@ pub fn execute(
         outcome,
         artifacts,
         stopped_at: ctx.stopped_at,
-        kept_teachers: kept,
     })
 }
 
