@@ -154,10 +154,14 @@ pub struct PlanConfig {
     /// measured on the CAD ([`crate::cad::capture_radius`]: the clearance per side, plus the
     /// chamfers'). The offset is the insertion line's tilt (`[noise]` fixed_rot_deg and
     /// grasp_rot_deg, fused) times the depth, with the taught goal's `taught_pos_mm`. The
-    /// spiral's turns are 1.6 capture radii apart and it moves one capture radius per
-    /// reference point, so it passes within the capture radius of every offset it covers; its
-    /// points are added to the reference. 0 turns it off. Default 3 (98.9% of the offsets).
+    /// spiral's turns are `search_pitch` capture radii apart and it moves one capture radius
+    /// per reference point, so it passes within the capture radius of every offset it covers;
+    /// its points are added to the reference. 0 turns it off. Default 3 (98.9% of the offsets).
     pub search_sigmas: f64,
+    /// Distance between the search spiral's turns, in capture radii: at most 2 leaves no
+    /// offset between turns further than a capture radius from the spiral; less sweeps each
+    /// offset with more margin, on more reference points. Default 1.6.
+    pub search_pitch: f64,
     /// How far below the entry the search's spiral lies (m): what the tracker presses the
     /// part onto the entry's face with while it sweeps. Default 1e-3.
     pub search_press: f64,
@@ -205,6 +209,7 @@ impl Default for PlanConfig {
             lift: 0.01,
             search_sigmas: 3.0,
             search_press: 1e-3,
+            search_pitch: 1.6,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
         }
@@ -277,6 +282,13 @@ impl PlanConfig {
             "0 turns the search off",
         )?;
         range("search_press", self.search_press, 0.01, " m", "e.g. 1e-3")?;
+        if !(self.search_pitch.is_finite() && (0.25..=2.0).contains(&self.search_pitch)) {
+            return Err(PlanError::Config {
+                field: "plan.search_pitch".into(),
+                value: self.search_pitch.to_string(),
+                reason: "must be in [0.25, 2] capture radii (e.g. 1.6)".into(),
+            });
+        }
         Ok(())
     }
 }
@@ -1181,9 +1193,9 @@ fn entry_search(
         Some(())
     };
     to(Vector3::zeros())?;
-    // Archimedean spiral r = b theta with b = 1.6 capture / 2 pi, advanced by an arc of one
+    // Archimedean spiral r = b theta with b = pitch capture / 2 pi, advanced by an arc of one
     // capture radius per point.
-    let b = 1.6 * capture / std::f64::consts::TAU;
+    let b = cfg.search_pitch * capture / std::f64::consts::TAU;
     let mut theta = capture / b;
     while b * theta <= r_max {
         let r = b * theta;
