@@ -150,6 +150,18 @@ pub enum ExperimentKind {
         /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
         #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
+        /// Train only the I-th of N shares of the run's teachers (I from 1; training
+        /// placement i is unit i, auxiliary placement j unit train + j, and unit u goes to
+        /// shard u mod N + 1), for one task of a cluster's job array; no network. Needs
+        /// --out, and --gps-rounds 0 (the rounds go on training the teachers). `fitbench
+        /// merge DIR` then clones, runs the DAgger rounds and evaluates, and prints the
+        /// report this command prints unsharded (docs/cluster.md).
+        #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "out")]
+        shard: Option<fitbench::experiment::Shard>,
+        /// The directory the shard's teachers are written into (created if missing), the
+        /// same for every shard of a run: generalize-shard-I-of-N.json.
+        #[arg(long, value_name = "DIR", requires = "shard")]
+        out: Option<std::path::PathBuf>,
         /// One JSON document on stdout (`{"results":[...]}` with --policy both).
         #[arg(long)]
         json: bool,
@@ -411,13 +423,15 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Put the shards of one `experiment fixed-starts --shard I/N --out DIR` run together and
-    /// print its report as the unsharded command prints it (with --json, the same document;
-    /// the session is the shards' sessions, the time their times added up).
+    /// Put the shards of one `experiment fixed-starts` or `experiment generalize` run (with
+    /// `--shard I/N --out DIR`) together and print its report as the unsharded command prints
+    /// it (with --json, the same document). For fixed-starts the session is the shards'
+    /// sessions and the time their times added up; for generalize the merge clones from the
+    /// shards' teachers, runs the DAgger rounds and evaluates, as a session of its own.
     ///
     /// Refuses (exit 2) a directory with a shard missing or there twice, or one run with other
-    /// settings (another fitbench, other tasks or task files, methods, trials, seed), naming
-    /// the file.
+    /// settings (another fitbench, other tasks or task files, methods, trials, seed, or a
+    /// task file changed since), naming the file.
     Merge {
         /// The directory the shards were written into.
         dir: std::path::PathBuf,

@@ -418,7 +418,13 @@ fn run_actions(
                 rep.done();
                 let bad = e.is_bad_input();
                 let _ = writer.finish();
-                let msg = format!("{head}: {e} (session {id})");
+                // A stage error names its action already.
+                let e = e.to_string();
+                let msg = if e.starts_with(&head) {
+                    format!("{e} (session {id})")
+                } else {
+                    format!("{head}: {e} (session {id})")
+                };
                 return Err(if bad {
                     Exit::bad_input(msg)
                 } else {
@@ -709,11 +715,13 @@ pub fn fixed_starts(
     if let Some((s, dir)) = shard {
         let path = write_shard(
             &tasks,
-            settings,
+            settings.into_iter().map(serde_json::Value::from).collect(),
             (s, dir),
-            (seed, trials),
-            (&session, wall_s),
-            r,
+            (seed, &session, wall_s),
+            fitbench::experiment::shard::ShardWork::FixedStarts {
+                trials,
+                report: r.clone(),
+            },
         )?;
         if !cli.quiet {
             eprintln!(
@@ -726,17 +734,8 @@ pub fn fixed_starts(
     print_fixed_starts(r, &session, seed, wall_s, json)
 }
 
-/// Write shard `s` of a fixed-starts run into `dir`: its report `r`, with the settings every
-/// shard of the run shares (`actions`, the fitbench version, the tasks' content hashes).
-fn write_shard(
-    tasks: &[String],
-    actions: Vec<String>,
-    (s, dir): (fitbench::experiment::Shard, &std::path::Path),
-    (seed, trials): (u64, u64),
-    (session, wall_s): (&str, f64),
-    r: &fitbench::experiment::FixedStartsReport,
-) -> Result<std::path::PathBuf, Exit> {
-    use fitbench::experiment::shard::{SHARD_FORMAT, ShardError, ShardFile};
+/// The content hash of each of `tasks` (built-in names or task files), by name.
+fn task_hashes(tasks: &[String]) -> Result<serde_json::Map<String, serde_json::Value>, Exit> {
     let mut hashes = serde_json::Map::new();
     for t in tasks {
         let h = fitbench::task::LoadedTask::load(t)
@@ -744,6 +743,20 @@ fn write_shard(
             .map_err(|e| Exit::bad_input(format!("{t}: {e}")))?;
         hashes.insert(t.clone(), h.into());
     }
+    Ok(hashes)
+}
+
+/// Write shard `s` of a run into `dir`: its `work`, with the settings every shard of the run
+/// shares (`actions`, the fitbench version, the tasks' content hashes).
+fn write_shard(
+    tasks: &[String],
+    actions: Vec<serde_json::Value>,
+    (s, dir): (fitbench::experiment::Shard, &std::path::Path),
+    (seed, session, wall_s): (u64, &str, f64),
+    work: fitbench::experiment::shard::ShardWork,
+) -> Result<std::path::PathBuf, Exit> {
+    use fitbench::experiment::shard::{SHARD_FORMAT, ShardError, ShardFile};
+    let hashes = task_hashes(tasks)?;
     let settings = [
         ("fitbench", env!("CARGO_PKG_VERSION").into()),
         ("actions", actions.into()),
@@ -754,14 +767,12 @@ fn write_shard(
     .collect();
     let file = ShardFile {
         format: SHARD_FORMAT.into(),
-        experiment: "fixed-starts".into(),
         shard: s,
         settings,
         seed,
-        trials,
         session: session.to_string(),
         wall_s,
-        report: r.clone(),
+        work,
     };
     file.write(dir).map_err(|e| match e {
         ShardError::BadInput(m) => Exit::bad_input(m),
@@ -809,41 +820,128 @@ fn print_fixed_starts(
 
 /// `fitbench merge DIR [--json]`: the report of the shards in DIR, as the unsharded command
 /// prints it; exit 2 when a shard is missing, doubled or from another run.
-pub fn merge(dir: &std::path::Path, json: bool) -> Result<(), Exit> {
+pub fn merge(cli: &Cli, dir: &std::path::Path, json: bool) -> Result<(), Exit> {
     use fitbench::experiment::shard::{ShardError, ShardFile, merge_fixed_starts};
     let err = |e: ShardError| match e {
         ShardError::BadInput(m) => Exit::bad_input(m),
         ShardError::Io(m) => Exit::failed(m),
     };
     let files = ShardFile::read_dir(dir).map_err(err)?;
+    if files.first().map(|(_, f)| f.work.experiment()) == Some("generalize") {
+        return merge_generalize(cli, dir, &files, json);
+    }
     let m = merge_fixed_starts(dir, &files).map_err(err)?;
     print_fixed_starts(&m.report, &m.sessions.join(","), m.seed, m.wall_s, json)
+}
+
+/// The merge of a generalisation run's shards `files` (in `dir`): the run's actions as its
+/// shards recorded them, the run cloning from the shards' teachers, as a session of its own.
+fn merge_generalize(
+    cli: &Cli,
+    dir: &std::path::Path,
+    files: &[(std::path::PathBuf, fitbench::experiment::shard::ShardFile)],
+    json: bool,
+) -> Result<(), Exit> {
+    use fitbench::workbench::Action;
+    let m = fitbench::experiment::shard::merge_generalize(dir, files)
+        .map_err(|e| Exit::bad_input(e.to_string()))?;
+    let shard_file = &files[0].0;
+    let recorded: Vec<Action> = m
+        .settings
+        .get("actions")
+        .cloned()
+        .and_then(|v| serde_json::from_value(v).ok())
+        .ok_or_else(|| {
+            Exit::bad_input(format!(
+                "{}: its settings hold no actions this fitbench reads; run the shards again",
+                shard_file.display()
+            ))
+        })?;
+    let recorded_hashes = m.settings.get("task_hashes").and_then(|v| v.as_object());
+    for (task, hash) in recorded_hashes.into_iter().flatten() {
+        let now = task_hashes(std::slice::from_ref(task))?;
+        if now.get(task) != Some(hash) {
+            return Err(Exit::bad_input(format!(
+                "{task}: its content hash is {} now, the shards in {} were run with {hash}; \
+                 merge with the task file they ran",
+                now.get(task).cloned().unwrap_or_default(),
+                dir.display()
+            )));
+        }
+    }
+    let mut actions = recorded;
+    match actions.last_mut() {
+        Some(Action::Generalize { teachers, .. }) => {
+            *teachers = Some(dir.display().to_string());
+        }
+        _ => {
+            return Err(Exit::bad_input(format!(
+                "{}: its actions do not end in a generalisation; run the shards again",
+                shard_file.display()
+            )));
+        }
+    }
+    let t0 = std::time::Instant::now();
+    let (session, outs) = run_actions(cli, "merge generalize", actions)?;
+    let wall_s = m.wall_s + t0.elapsed().as_secs_f64();
+    let Some((Outcome::Generalized(r), _)) = outs.last() else {
+        return Err(Exit::failed("merge: no report"));
+    };
+    print_generalize(r, &session, m.seed, wall_s, json)
+}
+
+/// What `fitbench experiment generalize` was asked for: the flags, as given.
+pub struct GeneralizeRun<'a> {
+    /// `--task`.
+    pub task: &'a str,
+    /// `--train`.
+    pub train: u64,
+    /// `--test`.
+    pub test: u64,
+    /// `--policy`.
+    pub policy: &'a str,
+    /// The root seed (`--seed`, `--reporting`).
+    pub seed: u64,
+    /// `--iterations`.
+    pub iterations: Option<u64>,
+    /// `--pretrain`.
+    pub pretrain: Option<u64>,
+    /// `--dagger`.
+    pub dagger: Option<u64>,
+    /// `--gps-rounds`.
+    pub gps_rounds: u64,
+    /// `--gps-weight`.
+    pub gps_weight: Option<f64>,
+    /// `--pretrain-goals`.
+    pub pretrain_goals: Option<&'a str>,
+    /// `--noise none`.
+    pub exact_poses: bool,
+    /// `--shard I/N --out DIR`.
+    pub shard: Option<(fitbench::experiment::Shard, &'a std::path::Path)>,
 }
 
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
 /// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--pretrain-goals
 /// free|task|moved] [--dagger N] [--gps-rounds N] [--gps-weight W] [--noise none|task]
-/// [--json]`: the paper's
-/// Table III, as one session.
-#[allow(clippy::too_many_arguments)]
-pub fn generalize(
-    cli: &Cli,
-    task: &str,
-    (train, test): (u64, u64),
-    policy: &str,
-    seed: u64,
-    (iterations, pretrain, dagger, gps_rounds, gps_weight): (
-        Option<u64>,
-        Option<u64>,
-        Option<u64>,
-        u64,
-        Option<f64>,
-    ),
-    pretrain_goals: Option<&str>,
-    exact_poses: bool,
-    json: bool,
-) -> Result<(), Exit> {
+/// [--shard I/N --out DIR] [--json]`: the paper's Table III, as one session; with a shard,
+/// its share of the teachers, written into DIR.
+pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
+    let GeneralizeRun {
+        task,
+        train,
+        test,
+        policy,
+        seed,
+        iterations,
+        pretrain,
+        dagger,
+        gps_rounds,
+        gps_weight,
+        pretrain_goals,
+        exact_poses,
+        shard,
+    } = *run;
     if fitbench::experiment::generalize::parse_policies(policy).is_none() {
         return Err(Exit::bad_input(format!(
             "--policy {policy}: attention, mlp or both"
@@ -909,12 +1007,94 @@ pub fn generalize(
         }
     }
     actions.push(Action::generalize(train, test, policy.to_string()));
+    // What every shard of one run shares: the actions as the unsharded run has them.
+    let settings: Vec<serde_json::Value> = actions
+        .iter()
+        .map(|a| serde_json::to_value(a).unwrap_or_default())
+        .collect();
+    if let (Some((s, _)), Some(Action::Generalize { shard, .. })) = (shard, actions.last_mut()) {
+        *shard = Some(s);
+    }
     let t0 = std::time::Instant::now();
     let (session, outs) = run_actions(cli, &format!("experiment generalize {task}"), actions)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let Some((Outcome::Generalized(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment generalize: no report"));
     };
+    if let Some((s, dir)) = shard {
+        let path = write_shard(
+            &[task.to_string()],
+            settings,
+            (s, dir),
+            (seed, &session, wall_s),
+            fitbench::experiment::shard::ShardWork::Generalize {
+                units: r.shard.as_ref().map_or(0, |p| p.of),
+                teachers: r.shard_teachers.clone(),
+            },
+        )?;
+        if !cli.quiet {
+            eprintln!(
+                "shard {s}: wrote {}; once every shard is there, `fitbench merge {}`",
+                path.display(),
+                dir.display()
+            );
+        }
+        return print_generalize_shard(r, &session, seed, wall_s, json);
+    }
+    print_generalize(r, &session, seed, wall_s, json)
+}
+
+/// What a generalisation shard `r` trained, on stdout: JSON, or a line.
+fn print_generalize_shard(
+    r: &fitbench::experiment::generalize::GeneralizeReport,
+    session: &str,
+    seed: u64,
+    wall_s: f64,
+    json: bool,
+) -> Result<(), Exit> {
+    let Some(part) = &r.shard else {
+        return Err(Exit::failed(
+            "experiment generalize: the shard's run reports no shard",
+        ));
+    };
+    if json {
+        return print_json(&serde_json::json!({
+            "task": r.task,
+            "session": session,
+            "seed": seed,
+            "shard": part.shard.to_string(),
+            "units": part.units,
+            "of": part.of,
+            "teacher": r.teacher,
+            "teacher_rollouts": r.teacher_rollouts,
+            "pretrain_teacher": r.pretrain_teacher,
+            "wall_s": wall_s,
+        }));
+    }
+    println!(
+        "shard {}: {} of the run's {} teachers: training {}/{} succeeded, auxiliary {}/{}",
+        part.shard,
+        part.units.len(),
+        part.of,
+        r.teacher.successes,
+        r.teacher.total,
+        r.pretrain_teacher.successes,
+        r.pretrain_teacher.total
+    );
+    println!("session {session}, seed {seed}, {wall_s:.0} s");
+    Ok(())
+}
+
+/// The report `r` on stdout as `experiment generalize` prints it: JSON (the report's
+/// document(s) plus fields that are not compared between runs), or the table and a line
+/// naming the session, the seed and the wall-clock time.
+fn print_generalize(
+    r: &fitbench::experiment::generalize::GeneralizeReport,
+    session: &str,
+    seed: u64,
+    wall_s: f64,
+    json: bool,
+) -> Result<(), Exit> {
     if json {
         // The report's document(s), plus fields that are not compared between runs.
         let mut doc = if r.results.len() == 1 {
@@ -925,7 +1105,7 @@ pub fn generalize(
         .map_err(|e| Exit::failed(format!("cannot serialise output: {e}")))?;
         if let Some(m) = doc.as_object_mut() {
             m.insert("task".into(), r.task.clone().into());
-            m.insert("session".into(), session.clone().into());
+            m.insert("session".into(), session.into());
             m.insert("seed".into(), seed.into());
             m.insert("rejected".into(), r.rejected.into());
             m.insert(

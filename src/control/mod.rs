@@ -56,7 +56,7 @@ pub enum ControlError {
 /// The action is u = K_t x + k_t + L_t eps with L_t the lower Cholesky factor (Sigma_t = L_t
 /// L_t^T), which is the reference's `chol(Sigma)^T eps` with its upper factor. The inverse
 /// covariance is kept per step for the KL terms of policy search.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinearGaussian {
     /// Horizon T.
     pub t: usize,

@@ -525,6 +525,14 @@ pub struct GeneralizeOptions {
     /// [`GeneralizeReport::cancelled`]; None (the default) runs to the end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub teachers_only: Option<Vec<usize>>,
+    /// Train only this shard's teachers and stop there ([`GeneralizeReport::shard`]); the
+    /// units are the training placements (0 to train - 1), then the auxiliary ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<super::Shard>,
+    /// Every teacher of the run, as its shards trained them: the run clones from these
+    /// instead of training any.
+    #[serde(skip)]
+    pub teachers_given: Option<std::sync::Arc<Vec<TeacherRecord>>>,
 }
 
 fn default_dagger_radius() -> f64 {
@@ -559,6 +567,8 @@ impl Default for GeneralizeOptions {
             gps_rounds: 0,
             gps_weight: default_gps_weight(),
             teachers_only: None,
+            shard: None,
+            teachers_given: None,
         }
     }
 }
@@ -689,6 +699,38 @@ pub struct GeneralizeReport {
     /// `teacher` counts only the teachers kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cancelled: Option<PartialRun>,
+    /// Set for a shard's run ([`GeneralizeOptions::shard`]): the units it trained. `results`
+    /// is then empty, and `teacher` and `pretrain_teacher` count its teachers only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardPart>,
+    /// A shard's teachers, for its shard file; not recorded in a session.
+    #[serde(skip)]
+    pub shard_teachers: Vec<TeacherRecord>,
+}
+
+/// What a shard of a generalisation run trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardPart {
+    /// Which shard.
+    pub shard: super::Shard,
+    /// Its units: training placement i is unit i, auxiliary placement j is unit train + j.
+    pub units: Vec<u64>,
+    /// The run's units in all (training and auxiliary placements).
+    pub of: u64,
+}
+
+/// One teacher as a shard writes it: what cloning and relabelling need of it, not its iLQG
+/// state (so a sharded run cannot take guided-policy-search rounds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeacherRecord {
+    /// Its unit ([`ShardPart::units`]).
+    pub unit: u64,
+    /// How it fared.
+    pub outcome: TeacherOutcome,
+    /// The states of its cloning rollouts, the noise-free one first (T rows of dX each).
+    pub states: RolloutStates,
+    /// Its final controller.
+    pub controller: LinearGaussian,
 }
 
 /// What a generalisation run stopped after its teachers kept.
@@ -775,12 +817,13 @@ impl GeneralizeMap {
 
 /// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
 /// The states of some rollouts: per rollout, per step, the state vector.
-type RolloutStates = Vec<Vec<Vec<f64>>>;
+/// The states of a teacher's rollouts: per rollout, T rows of dX.
+pub type RolloutStates = Vec<Vec<Vec<f64>>>;
 
 type Teacher = (TeacherOutcome, RolloutStates, Trainer);
 
 /// How a teacher fared: its noise-free rollout, and its noisy cloning rollouts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TeacherOutcome {
     /// Its noise-free rollout succeeded.
     pub success: bool,
@@ -1034,28 +1077,62 @@ fn teachers(
     )
 }
 
-/// The cloning data of `per`, the teachers of the first `per.len()` of `placements`: their
-/// rollouts in placement order, the noise-free one first, each placement with its own
-/// reference (index = its position), labelled with its mean actions and precisions
-/// ([`BcRollout::from_teacher`]); and each teacher's outcome and trainer.
+/// The cloning data of `per`, the teachers of the first `per.len()` of `placements` (each
+/// its outcome, rollout states and controller): their rollouts in placement order, the
+/// noise-free one first, each placement with its own reference (index = its position),
+/// labelled with its mean actions and precisions ([`BcRollout::from_teacher`]); and each
+/// teacher's outcome and controller.
 fn assemble(
     placements: &[Placement],
-    per: Vec<Teacher>,
+    per: Vec<(TeacherOutcome, RolloutStates, LinearGaussian)>,
     layout: StateLayout,
-) -> (BcData, Vec<TeacherOutcome>, Vec<Trainer>) {
+) -> (BcData, Vec<TeacherOutcome>, Vec<LinearGaussian>) {
     let mut data = BcData::new(layout);
     let mut ok = Vec::with_capacity(per.len());
-    let mut trainers = Vec::with_capacity(per.len());
-    for (p, (outcome, states, trainer)) in placements.iter().zip(per) {
+    let mut controllers = Vec::with_capacity(per.len());
+    for (p, (outcome, states, controller)) in placements.iter().zip(per) {
         ok.push(outcome);
         let r = data.add_reference(p.plan.reference.ee.clone());
         for s in states {
             data.rollouts
-                .push(BcRollout::from_teacher(r, s, trainer.controller()));
+                .push(BcRollout::from_teacher(r, s, &controller));
         }
-        trainers.push(trainer);
+        controllers.push(controller);
     }
-    (data, ok, trainers)
+    (data, ok, controllers)
+}
+
+/// The trainers of `per` apart, and the rest as [`assemble`] takes it.
+fn split_trainers(
+    per: Vec<Teacher>,
+) -> (
+    Vec<(TeacherOutcome, RolloutStates, LinearGaussian)>,
+    Vec<Trainer>,
+) {
+    per.into_iter()
+        .map(|(o, s, t)| ((o, s, t.controller().clone()), t))
+        .unzip()
+}
+
+/// The records of `units` from `given` (each unit once, as the merge checked), in order, as
+/// [`assemble`] takes them.
+fn from_records(
+    given: &[TeacherRecord],
+    units: std::ops::Range<u64>,
+) -> Result<Vec<(TeacherOutcome, RolloutStates, LinearGaussian)>, ExperimentError> {
+    units
+        .map(|u| {
+            given
+                .iter()
+                .find(|r| r.unit == u)
+                .map(|r| (r.outcome, r.states.clone(), r.controller.clone()))
+                .ok_or_else(|| {
+                    ExperimentError::BadInput(format!(
+                        "the shards hold no teacher of unit {u}; run every shard of the run"
+                    ))
+                })
+        })
+        .collect()
 }
 
 /// The cloning data of `placements` (pre-training's, and the tests'): iLQG from each, in
@@ -1073,7 +1150,9 @@ pub fn cloning_data(
     let per: Vec<Teacher> = teachers(ctx, placements, cfg, cancel, &mut |done, _, _| tick(done))
         .into_iter()
         .collect::<Result<_, _>>()?;
-    Ok(assemble(placements, per, layout))
+    let (per, trainers) = split_trainers(per);
+    let (data, outcomes, _) = assemble(placements, per, layout);
+    Ok((data, outcomes, trainers))
 }
 
 /// The network acting, with the teacher's exploration noise L_t eps_t added (the teacher's
@@ -1198,6 +1277,8 @@ struct Taught {
     indices: Vec<usize>,
     data: BcData,
     outcomes: Vec<TeacherOutcome>,
+    controllers: Vec<LinearGaussian>,
+    /// Their iLQG state (empty when they came from shards).
     trainers: Vec<Trainer>,
 }
 
@@ -1222,7 +1303,16 @@ pub fn generalize(
     let mut timings = GeneralizeTimings::default();
     let drawn = draw(ctx, opts, tree, cancel, progress, &mut timings)?;
     let t0 = Instant::now();
-    let taught = train_teachers(ctx, opts, &drawn, cancel, progress)?;
+    if let Some(shard) = opts.shard {
+        let mut r = shard_teachers(ctx, opts, &drawn, shard, cancel, progress)?;
+        timings.ilqg_s = t0.elapsed().as_secs_f64();
+        r.timings = timings;
+        return Ok(r);
+    }
+    let taught = match &opts.teachers_given {
+        Some(given) => given_teachers(ctx, opts, &drawn, given)?,
+        None => train_teachers(ctx, opts, &drawn, cancel, progress)?,
+    };
     timings.ilqg_s = t0.elapsed().as_secs_f64();
     let partial = |timings| {
         let mut r = report(ctx, &drawn, &taught, Vec::new(), no_count(), timings);
@@ -1269,7 +1359,172 @@ fn validate(opts: &GeneralizeOptions) -> Result<(), ExperimentError> {
             "no policy to evaluate: attention, mlp or both".into(),
         ));
     }
+    let sharded = opts.shard.is_some() || opts.teachers_given.is_some();
+    if sharded && opts.gps_rounds > 0 {
+        return Err(ExperimentError::BadInput(format!(
+            "gps_rounds {}: the guided rounds go on training the teachers, whose iLQG state a \
+             shard does not keep; shard a run with gps_rounds 0",
+            opts.gps_rounds
+        )));
+    }
+    if sharded && opts.teachers_only.is_some() {
+        return Err(ExperimentError::BadInput(
+            "a shard trains its own share of the teachers; it cannot also replay a cancelled \
+             run's"
+                .into(),
+        ));
+    }
     opts.bc.validate().map_err(nn_err)
+}
+
+/// A shard's run: the teachers of its units (training placements, then auxiliary ones, as
+/// [`super::Shard::takes`] picks them), in parallel, reported with their records
+/// ([`GeneralizeReport::shard_teachers`]) and no network.
+fn shard_teachers(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    drawn: &Drawn,
+    shard: super::Shard,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(GeneralizeProgress),
+) -> Result<GeneralizeReport, ExperimentError> {
+    let train = opts.train as u64;
+    let units: Vec<u64> = (0..train + opts.pretrain as u64)
+        .filter(|&u| shard.takes(u))
+        .collect();
+    let placements: Vec<Placement> = units
+        .iter()
+        .map(|&u| match u.checked_sub(train) {
+            None => drawn.split.placements[u as usize].clone(),
+            Some(j) => drawn.aux.placements[j as usize].clone(),
+        })
+        .collect();
+    let n = units.len() as u64;
+    progress(GeneralizeProgress {
+        phase: "ilqg",
+        done: 0,
+        total: n,
+        message: format!("shard {shard}: iLQG on {n} of the run's teachers"),
+        map: None,
+    });
+    let per = teachers(ctx, &placements, &opts.data, cancel, &mut |done, _, _| {
+        progress(GeneralizeProgress {
+            phase: "ilqg",
+            done,
+            total: n,
+            message: format!("shard {shard}: iLQG: {done} of {n} teachers done"),
+            map: None,
+        })
+    });
+    let mut records = Vec::with_capacity(units.len());
+    for (&unit, r) in units.iter().zip(per) {
+        let (outcome, states, trainer) = r?;
+        records.push(TeacherRecord {
+            unit,
+            outcome,
+            states,
+            controller: trainer.controller().clone(),
+        });
+    }
+    let count = |aux: bool| {
+        let of: Vec<&TeacherRecord> = records
+            .iter()
+            .filter(|r| (r.unit >= train) == aux)
+            .collect();
+        SplitCount {
+            successes: of.iter().filter(|r| r.outcome.success).count() as u64,
+            total: of.len() as u64,
+        }
+    };
+    let outcomes: Vec<TeacherOutcome> = records
+        .iter()
+        .filter(|r| r.unit < train)
+        .map(|r| r.outcome)
+        .collect();
+    Ok(GeneralizeReport {
+        task: ctx.spec.name.clone(),
+        rect: drawn.rect,
+        rejected: (drawn.split.rejected.len() + drawn.aux.rejected.len()) as u64,
+        teacher: count(false),
+        teacher_rollouts: teacher_rollouts(&outcomes),
+        pretrain_teacher: count(true),
+        results: Vec::new(),
+        timings: GeneralizeTimings::default(),
+        noise: ctx.spec.noise.clone(),
+        cancelled: None,
+        shard: Some(ShardPart {
+            shard,
+            units,
+            of: train + opts.pretrain as u64,
+        }),
+        shard_teachers: records,
+    })
+}
+
+/// Refuse a teacher record (read from a shard file) whose controller or states are not of
+/// this arm's sizes (dX = `dx`, dU = `du`) or not of one horizon.
+fn check_record(r: &TeacherRecord, dx: usize, du: usize) -> Result<(), ExperimentError> {
+    let c = &r.controller;
+    let square = |m: &[nalgebra::DMatrix<f64>]| {
+        m.len() == c.t && m.iter().all(|m| m.shape() == (du, du))
+    };
+    let ok = (c.dx, c.du) == (dx, du)
+        && c.t > 0
+        && c.k_mat.len() == c.t
+        && c.k_mat.iter().all(|k| k.shape() == (du, dx))
+        && c.k_vec.len() == c.t
+        && c.k_vec.iter().all(|k| k.len() == du)
+        && square(&c.cov)
+        && square(&c.chol)
+        && square(&c.inv_cov)
+        && !r.states.is_empty()
+        && r
+            .states
+            .iter()
+            .all(|s| !s.is_empty() && s.len() <= c.t && s.iter().all(|x| x.len() == dx));
+    if ok {
+        Ok(())
+    } else {
+        Err(ExperimentError::BadInput(format!(
+            "the shards' teacher of unit {} is not of this arm (dX {dx}, dU {du}) or not of one \
+             horizon; run its shard again",
+            r.unit
+        )))
+    }
+}
+
+/// The training placements' teachers as the run's shards trained them (`given`, every unit
+/// once).
+fn given_teachers(
+    ctx: &TrialContext<'_>,
+    opts: &GeneralizeOptions,
+    drawn: &Drawn,
+    given: &[TeacherRecord],
+) -> Result<Taught, ExperimentError> {
+    let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
+    let expected = (opts.train + opts.pretrain) as u64;
+    if given.len() as u64 != expected {
+        return Err(ExperimentError::BadInput(format!(
+            "the shards hold {} teachers, the run has {expected} ({} training, {} auxiliary \
+             placements); merge the shards of this run",
+            given.len(),
+            opts.train,
+            opts.pretrain
+        )));
+    }
+    for r in given {
+        check_record(r, layout.dx(), layout.dof)?;
+    }
+    let per = from_records(given, 0..opts.train as u64)?;
+    let (data, outcomes, controllers) =
+        assemble(&drawn.split.placements[..opts.train], per, layout);
+    Ok(Taught {
+        indices: (0..opts.train).collect(),
+        data,
+        outcomes,
+        controllers,
+        trainers: Vec::new(),
+    })
 }
 
 /// `Err(Cancelled)` once `cancel` is set.
@@ -1395,11 +1650,13 @@ fn train_teachers(
     if kept.is_empty() {
         check(cancel)?;
     }
-    let (data, outcomes, trainers) = assemble(&kept_p, kept, layout);
+    let (per, trainers) = split_trainers(kept);
+    let (data, outcomes, controllers) = assemble(&kept_p, per, layout);
     let taught = Taught {
         indices: kept_i,
         data,
         outcomes,
+        controllers,
         trainers,
     };
     let ok = taught.outcomes.iter().filter(|o| o.success).count();
@@ -1466,6 +1723,8 @@ fn report(
         timings,
         noise: ctx.spec.noise.clone(),
         cancelled: None,
+        shard: None,
+        shard_teachers: Vec::new(),
     }
 }
 
@@ -1508,7 +1767,7 @@ fn networks(
     let mut guided: Vec<Vec<LinearGaussian>> = Vec::with_capacity(nets.len());
     for (ni, (net, &kind)) in nets.iter_mut().zip(&opts.policies).enumerate() {
         if opts.gps_rounds == 0 {
-            guided.push(controllers(&taught.trainers));
+            guided.push(taught.controllers.clone());
             continue;
         }
         let mut trainers = taught.trainers.clone();
@@ -1603,7 +1862,11 @@ fn pretrained_nets(
     progress: &mut dyn FnMut(GeneralizeProgress),
 ) -> Result<(Vec<Net>, Vec<LinearGaussian>, SplitCount), ExperimentError> {
     let layout = crate::sim::StateLayout::new(ctx.assets.robot.dof());
-    let aux_data = if opts.pretrain > 0 {
+    let aux_data = if let (Some(given), true) = (&opts.teachers_given, opts.pretrain > 0) {
+        let (train, pretrain) = (opts.train as u64, opts.pretrain as u64);
+        let per = from_records(given, train..train + pretrain)?;
+        Some(assemble(&aux.placements, per, layout))
+    } else if opts.pretrain > 0 {
         progress(GeneralizeProgress {
             phase: "pretrain",
             done: 0,
@@ -1611,13 +1874,12 @@ fn pretrained_nets(
             message: format!("iLQG on {} auxiliary placements", opts.pretrain),
             map: None,
         });
-        Some(cloning_data(
+        let per: Vec<Teacher> = teachers(
             ctx,
             &aux.placements,
-            layout,
             &opts.data,
             cancel,
-            &mut |done| {
+            &mut |done, _, _| {
                 progress(GeneralizeProgress {
                     phase: "pretrain",
                     done,
@@ -1629,7 +1891,10 @@ fn pretrained_nets(
                     map: None,
                 })
             },
-        )?)
+        )
+        .into_iter()
+        .collect::<Result<_, _>>()?;
+        Some(assemble(&aux.placements, split_trainers(per).0, layout))
     } else {
         None
     };
@@ -1640,7 +1905,7 @@ fn pretrained_nets(
         total: opts.pretrain as u64,
     };
     let (aux_data, aux_teachers) = match aux_data {
-        Some((d, _, ts)) if opts.dagger > 0 => (Some(d), controllers(&ts)),
+        Some((d, _, ts)) if opts.dagger > 0 => (Some(d), ts),
         Some((d, _, _)) => (Some(d), Vec::new()),
         None => (None, Vec::new()),
     };

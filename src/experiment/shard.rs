@@ -6,13 +6,15 @@
 //! [`ShardFile::name`]) in one directory; [`merge_fixed_starts`] reads them all back and
 //! assembles the report the unsharded run gives, after checking that no shard is missing,
 //! doubled or run with other settings. A unit's result depends only on its own seed streams,
-//! so the merged report is the unsharded one bit for bit.
+//! so the merged report is the unsharded one bit for bit. A generalisation run's units are its
+//! teachers; [`merge_generalize`] gathers them for the run that clones from them.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::generalize::TeacherRecord;
 use super::{FixedStartsCell, FixedStartsReport, TrialResult};
 
 /// Shard `index` of `count` (from 1): `--shard I/N`.
@@ -50,15 +52,13 @@ impl std::fmt::Display for Shard {
 }
 
 /// The document format a shard file declares.
-pub const SHARD_FORMAT: &str = "fitbench-shard/1";
+pub const SHARD_FORMAT: &str = "fitbench-shard/2";
 
 /// One shard's results, as `--shard I/N --out DIR` writes them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShardFile {
     /// [`SHARD_FORMAT`].
     pub format: String,
-    /// The experiment (`fixed-starts`).
-    pub experiment: String,
     /// Which shard.
     pub shard: Shard,
     /// What every shard of one run must share (the fitbench version, the actions run, the
@@ -66,14 +66,51 @@ pub struct ShardFile {
     pub settings: BTreeMap<String, serde_json::Value>,
     /// The root seed.
     pub seed: u64,
-    /// Trials per cell of the whole run.
-    pub trials: u64,
     /// The session the shard was recorded as.
     pub session: String,
     /// Its wall-clock time (s).
     pub wall_s: f64,
-    /// Its cells, each with the shard's trials only.
-    pub report: FixedStartsReport,
+    /// What it did.
+    pub work: ShardWork,
+}
+
+/// A shard's share of its experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShardWork {
+    /// Of `experiment fixed-starts`.
+    FixedStarts {
+        /// Trials per cell of the whole run.
+        trials: u64,
+        /// Its cells, each with the shard's trials only.
+        report: FixedStartsReport,
+    },
+    /// Of `experiment generalize`.
+    Generalize {
+        /// The whole run's units (training placements, then auxiliary ones).
+        units: u64,
+        /// The shard's teachers.
+        teachers: Vec<TeacherRecord>,
+    },
+}
+
+impl ShardWork {
+    /// The experiment's name, as the command and the file name have it.
+    pub fn experiment(&self) -> &'static str {
+        match self {
+            ShardWork::FixedStarts { .. } => "fixed-starts",
+            ShardWork::Generalize { .. } => "generalize",
+        }
+    }
+
+    /// The whole run's units in all, when they are not counted per cell (`generalize`), or
+    /// trials per cell.
+    fn size(&self) -> u64 {
+        match self {
+            ShardWork::FixedStarts { trials, .. } => *trials,
+            ShardWork::Generalize { units, .. } => *units,
+        }
+    }
 }
 
 /// Why shards cannot be written or merged; every message names the file.
@@ -98,8 +135,8 @@ impl ShardFile {
     pub fn write(&self, dir: &Path) -> Result<PathBuf, ShardError> {
         let io = |e: &dyn std::fmt::Display| ShardError::Io(format!("{}: {e}", dir.display()));
         std::fs::create_dir_all(dir).map_err(|e| io(&e))?;
-        let path = dir.join(ShardFile::name(&self.experiment, self.shard));
-        let bytes = serde_json::to_vec_pretty(self).map_err(|e| io(&e))?;
+        let path = dir.join(ShardFile::name(self.work.experiment(), self.shard));
+        let bytes = serde_json::to_vec(self).map_err(|e| io(&e))?;
         std::fs::write(&path, bytes)
             .map_err(|e| ShardError::Io(format!("{}: {e}", path.display())))?;
         Ok(path)
@@ -157,30 +194,31 @@ pub struct Merged {
     pub wall_s: f64,
 }
 
-/// The fixed-starts report of the shards `files` (of one directory, `dir`): refused when
-/// there are none, when one was run with other settings or another shard count, when a
-/// shard is there twice or missing, or when a cell's trials are not each there once.
-pub fn merge_fixed_starts(
+/// The shards of one run in `files` (of one directory, `dir`), shard 1 first: refused when
+/// there are none, when one was run with other settings or another shard count, or when a
+/// shard is there twice or missing.
+fn complete<'a>(
     dir: &Path,
-    files: &[(PathBuf, ShardFile)],
-) -> Result<Merged, ShardError> {
+    files: &'a [(PathBuf, ShardFile)],
+    experiment: &str,
+) -> Result<Vec<&'a ShardFile>, ShardError> {
     let bad = ShardError::BadInput;
     let Some((first_path, first)) = files.first() else {
         return Err(bad(format!(
-            "{} holds no shard files (such as {}): write them with `fitbench experiment fixed-starts ... --shard I/N --out {}`",
+            "{} holds no shard files (such as {}): write them with `fitbench experiment {experiment} ... --shard I/N --out {}`",
             dir.display(),
-            ShardFile::name("fixed-starts", Shard { index: 1, count: 1 }),
+            ShardFile::name(experiment, Shard { index: 1, count: 1 }),
             dir.display()
         )));
     };
     let count = first.shard.count;
     for (path, f) in files {
-        if f.shard.index == 0 || f.shard.index > f.shard.count || f.trials == 0 {
+        if f.shard.index == 0 || f.shard.index > f.shard.count || f.work.size() == 0 {
             return Err(bad(format!(
-                "{}: shard {} of {} trials is not one a run writes (I from 1 to N, at least one trial); run it again",
+                "{}: shard {} of {} units is not one a run writes (I from 1 to N, at least one unit); run it again",
                 path.display(),
                 f.shard,
-                f.trials
+                f.work.size()
             )));
         }
     }
@@ -207,33 +245,50 @@ pub fn merge_fixed_starts(
         let Some((_, f)) = slot else {
             return Err(bad(format!(
                 "shard {shard} is missing: {} not found; run it with `--shard {shard} --out {}`",
-                dir.join(ShardFile::name(&first.experiment, shard))
+                dir.join(ShardFile::name(first.work.experiment(), shard))
                     .display(),
                 dir.display()
             )));
         };
         shards.push(f);
     }
-    let cells = first
-        .report
+    Ok(shards)
+}
+
+/// The fixed-starts report of the shards `files` (of one directory, `dir`): refused as
+/// [`complete`] says, and when a cell's trials are not each there once.
+pub fn merge_fixed_starts(
+    dir: &Path,
+    files: &[(PathBuf, ShardFile)],
+) -> Result<Merged, ShardError> {
+    let shards = complete(dir, files, "fixed-starts")?;
+    let parts: Vec<&FixedStartsReport> = shards
+        .iter()
+        .map(|f| match &f.work {
+            ShardWork::FixedStarts { report, .. } => Ok(report),
+            other => Err(not_of(dir, "fixed-starts", other)),
+        })
+        .collect::<Result<_, _>>()?;
+    let trials = shards[0].work.size();
+    let cells = parts[0]
         .cells
         .iter()
         .enumerate()
         .map(|(ci, c)| {
-            let mut results: Vec<TrialResult> = shards
+            let mut results: Vec<TrialResult> = parts
                 .iter()
-                .flat_map(|f| f.report.cells[ci].results.iter().cloned())
+                .flat_map(|r| r.cells[ci].results.iter().cloned())
                 .collect();
             results.sort_by_key(|r| r.trial);
-            let trials: Vec<u64> = results.iter().map(|r| r.trial).collect();
-            if trials != (0..first.trials).collect::<Vec<_>>() {
-                return Err(bad(format!(
-                    "{}: cell {} {} {} has trials {trials:?}, not 0 to {} once each",
+            let got: Vec<u64> = results.iter().map(|r| r.trial).collect();
+            if got != (0..trials).collect::<Vec<_>>() {
+                return Err(ShardError::BadInput(format!(
+                    "{}: cell {} {} {} has trials {got:?}, not 0 to {} once each",
                     dir.display(),
                     c.task,
                     c.start,
                     c.method,
-                    first.trials - 1
+                    trials - 1
                 )));
             }
             Ok(FixedStartsCell::of(&c.task, &c.start, c.method, results))
@@ -241,10 +296,68 @@ pub fn merge_fixed_starts(
         .collect::<Result<_, _>>()?;
     Ok(Merged {
         report: FixedStartsReport { cells },
-        seed: first.seed,
+        seed: shards[0].seed,
         sessions: shards.iter().map(|f| f.session.clone()).collect(),
         wall_s: shards.iter().map(|f| f.wall_s).sum(),
     })
+}
+
+/// What merging a generalisation run's shards gives: every teacher of the run, in unit
+/// order, and what the run that clones from them needs to be the run the shards were of.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedTeachers {
+    /// The teachers, unit 0 first.
+    pub teachers: Vec<TeacherRecord>,
+    /// The settings the shards share ([`ShardFile::settings`]).
+    pub settings: BTreeMap<String, serde_json::Value>,
+    /// The root seed.
+    pub seed: u64,
+    /// The shards' sessions, shard 1 first.
+    pub sessions: Vec<String>,
+    /// The shards' wall-clock times added up (s).
+    pub wall_s: f64,
+}
+
+/// The teachers of a generalisation run's shards `files` (of one directory, `dir`): refused
+/// as [`complete`] says, and when a unit is not there exactly once.
+pub fn merge_generalize(
+    dir: &Path,
+    files: &[(PathBuf, ShardFile)],
+) -> Result<MergedTeachers, ShardError> {
+    let shards = complete(dir, files, "generalize")?;
+    let units = shards[0].work.size();
+    let mut teachers: Vec<TeacherRecord> = Vec::with_capacity(units as usize);
+    for f in &shards {
+        match &f.work {
+            ShardWork::Generalize { teachers: t, .. } => teachers.extend(t.iter().cloned()),
+            other => return Err(not_of(dir, "generalize", other)),
+        }
+    }
+    teachers.sort_by_key(|t| t.unit);
+    let got: Vec<u64> = teachers.iter().map(|t| t.unit).collect();
+    if got != (0..units).collect::<Vec<_>>() {
+        return Err(ShardError::BadInput(format!(
+            "{}: the shards hold teachers of units {got:?}, not 0 to {} once each; run the shards again",
+            dir.display(),
+            units - 1
+        )));
+    }
+    Ok(MergedTeachers {
+        teachers,
+        settings: shards[0].settings.clone(),
+        seed: shards[0].seed,
+        sessions: shards.iter().map(|f| f.session.clone()).collect(),
+        wall_s: shards.iter().map(|f| f.wall_s).sum(),
+    })
+}
+
+/// A shard of another experiment than the one merged.
+fn not_of(dir: &Path, experiment: &str, work: &ShardWork) -> ShardError {
+    ShardError::BadInput(format!(
+        "{} holds {} shards, not {experiment} ones",
+        dir.display(),
+        work.experiment()
+    ))
 }
 
 /// Refuse `f` (at `path`) unless it is a shard of the same run as `first` (at `first_path`):
@@ -262,10 +375,11 @@ fn same_run(
             first_path.display()
         )))
     };
-    if f.experiment != first.experiment {
+    if f.work.experiment() != first.work.experiment() {
         return differs(format!(
             "experiment {} against {}",
-            f.experiment, first.experiment
+            f.work.experiment(),
+            first.work.experiment()
         ));
     }
     if f.shard.count != first.shard.count {
@@ -281,19 +395,26 @@ fn same_run(
             return differs(format!("{key} {} against {}", show(b), show(a)));
         }
     }
-    if (f.seed, f.trials) != (first.seed, first.trials) {
+    if (f.seed, f.work.size()) != (first.seed, first.work.size()) {
         return differs(format!(
-            "seed {} and {} trials against seed {} and {}",
-            f.seed, f.trials, first.seed, first.trials
+            "seed {} and {} units against seed {} and {}",
+            f.seed,
+            f.work.size(),
+            first.seed,
+            first.work.size()
         ));
     }
-    let cells = |r: &FixedStartsReport| -> Vec<(String, String, String)> {
-        r.cells
-            .iter()
-            .map(|c| (c.task.clone(), c.start.clone(), c.method.name().to_string()))
-            .collect()
+    let cells = |w: &ShardWork| -> Vec<(String, String, String)> {
+        match w {
+            ShardWork::FixedStarts { report, .. } => report
+                .cells
+                .iter()
+                .map(|c| (c.task.clone(), c.start.clone(), c.method.name().to_string()))
+                .collect(),
+            ShardWork::Generalize { .. } => Vec::new(),
+        }
     };
-    if cells(&f.report) != cells(&first.report) {
+    if cells(&f.work) != cells(&first.work) {
         return differs("other cells (tasks, starts or methods)".into());
     }
     Ok(())

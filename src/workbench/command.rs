@@ -83,8 +83,8 @@ pub const COMMANDS: &[CommandInfo] = &[
     },
     CommandInfo {
         name: "generalize",
-        usage: "generalize [train=N] [test=N] [policy=attention|mlp|both]",
-        doc: "the paper's Table III on the current task: iLQG on N training placements (default 10), cloning into the network, then its noise-free rollout from every training and test placement (default 20 test); policy attention (default), mlp or both; iterations from max_iterations",
+        usage: "generalize [train=N] [test=N] [policy=attention|mlp|both] [shard=I/N | teachers=DIR]",
+        doc: "the paper's Table III on the current task: iLQG on N training placements (default 10), cloning into the network, then its noise-free rollout from every training and test placement (default 20 test); policy attention (default), mlp or both; iterations from max_iterations; `shard=I/N` trains only the I-th of N shares of the teachers (training and auxiliary placements, for a cluster), `teachers=DIR` clones from the teachers of the shard files in DIR instead of training any",
     },
     CommandInfo {
         name: "help",
@@ -427,9 +427,14 @@ fn parse_generalize(w: &Words<'_>) -> Result<Action, WorkbenchError> {
     let (line, args) = (w.line, &w.args);
     let (mut train, mut test) = (10u64, 20u64);
     let mut policy = "attention".to_string();
+    let (mut shard, mut teachers) = (None, None);
     for o in args {
         let Some((k, v)) = o.split_once('=') else {
-            return Err(err(line, o, "train=N, test=N or policy=attention|mlp|both"));
+            return Err(err(
+                line,
+                o,
+                "train=N, test=N, policy=attention|mlp|both, shard=I/N or teachers=DIR",
+            ));
         };
         match k {
             "train" | "test" => {
@@ -456,10 +461,36 @@ fn parse_generalize(w: &Words<'_>) -> Result<Action, WorkbenchError> {
                 }
                 policy = v.to_string();
             }
-            _ => return Err(err(line, k, "one of train, test, policy")),
+            "shard" => {
+                shard = Some(crate::experiment::Shard::parse(v).map_err(|e| err(line, o, e))?);
+            }
+            "teachers" if !v.is_empty() => teachers = Some(v.to_string()),
+            _ => {
+                return Err(err(
+                    line,
+                    k,
+                    "one of train, test, policy, shard, teachers (teachers=DIR)",
+                ));
+            }
         }
     }
-    Ok(Action::generalize(train, test, policy))
+    if shard.is_some() && teachers.is_some() {
+        return Err(err(
+            line,
+            "teachers",
+            "shard=I/N trains a share of the teachers, teachers=DIR merges them: give one",
+        ));
+    }
+    let mut a = Action::generalize(train, test, policy);
+    if let Action::Generalize {
+        shard: s,
+        teachers: t,
+        ..
+    } = &mut a
+    {
+        (*s, *t) = (shard, teachers);
+    }
+    Ok(a)
 }
 
 fn is_field_char(c: char) -> bool {

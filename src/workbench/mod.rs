@@ -365,6 +365,13 @@ pub enum Action {
         /// that went to its end.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         kept_teachers: Option<Vec<u64>>,
+        /// Only this share of the teachers, for a cluster (`shard=I/N`); no network.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        shard: Option<crate::experiment::Shard>,
+        /// The directory of the run's shard files (`teachers=DIR`): clone from their teachers
+        /// instead of training any (what `fitbench merge` runs).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        teachers: Option<String>,
     },
     /// `help`: the commands and parameters.
     Help,
@@ -427,8 +434,16 @@ impl std::fmt::Display for Action {
                 test,
                 policy,
                 kept_teachers,
+                shard,
+                teachers,
             } => {
                 write!(f, "generalize train={train} test={test} policy={policy}")?;
+                if let Some(s) = shard {
+                    write!(f, " shard={s}")?;
+                }
+                if let Some(d) = teachers {
+                    write!(f, " teachers={d}")?;
+                }
                 match kept_teachers {
                     Some(_) => f.write_str(" (cancelled)"),
                     None => Ok(()),
@@ -473,6 +488,8 @@ impl Action {
             test,
             policy,
             kept_teachers: None,
+            shard: None,
+            teachers: None,
         }
     }
 
@@ -1244,25 +1261,15 @@ impl Done {
             Outcome::Generalized(r) => r.cancelled.as_ref().map(|c| &c.teachers),
             _ => None,
         };
-        match (action, self.stopped_at, kept) {
-            (_, Some(at), _) => action.clone().cancelled_at(at),
-            (
-                Action::Generalize {
-                    train,
-                    test,
-                    policy,
-                    ..
-                },
-                None,
-                Some(kept),
-            ) => Action::Generalize {
-                train: *train,
-                test: *test,
-                policy: policy.clone(),
-                kept_teachers: Some(kept.clone()),
-            },
-            _ => action.clone(),
+        let mut recorded = action.clone();
+        match (&mut recorded, self.stopped_at, kept) {
+            (_, Some(at), _) => return recorded.cancelled_at(at),
+            (Action::Generalize { kept_teachers, .. }, None, Some(kept)) => {
+                *kept_teachers = Some(kept.clone());
+            }
+            _ => {}
         }
+        recorded
     }
 }
 

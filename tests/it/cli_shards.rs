@@ -1,6 +1,7 @@
-//! `experiment fixed-starts --shard I/N --out DIR` and `fitbench merge DIR`, through the real
-//! binary: the shards, run as separate processes, merge into the unsharded report; a
-//! directory with a shard missing, doubled or from another run is refused with exit 2.
+//! `experiment fixed-starts` and `experiment generalize` with `--shard I/N --out DIR`, and
+//! `fitbench merge DIR`, through the real binary: the shards, run as separate processes, merge
+//! into the unsharded report; a directory with a shard missing, doubled or from another run is
+//! refused with exit 2.
 
 use std::path::Path;
 
@@ -128,4 +129,87 @@ fn three_shards_merge_into_the_unsharded_report_and_a_broken_set_is_refused() {
         "fixed-starts-shard-3-of-3.json is not a shard of the same run",
     );
     refused(&dir.path().join("store"), "holds no shard files");
+}
+
+/// A tiny generalisation run: two training placements, one test placement and one auxiliary
+/// placement (three teachers, so one a shard), one iLQG iteration, one DAgger round (which
+/// relabels with the auxiliary teacher too).
+const GENERALIZE: [&str; 15] = [
+    "experiment",
+    "generalize",
+    "--task",
+    "peg",
+    "--train",
+    "2",
+    "--test",
+    "1",
+    "--pretrain",
+    "1",
+    "--iterations",
+    "1",
+    "--dagger",
+    "1",
+    "--json",
+];
+
+#[test]
+fn three_generalisation_shards_merge_into_the_unsharded_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let (store, out) = (dir.path().join("store"), dir.path().join("shards"));
+    let whole = fitbench(&store).args(GENERALIZE).output().unwrap();
+    assert!(whole.status.success(), "{whole:?}");
+    for i in 1..=3 {
+        let o = fitbench(&store)
+            .args(GENERALIZE)
+            .args(["--shard", &format!("{i}/3"), "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "shard {i}: {o:?}");
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(
+            v["units"],
+            serde_json::json!([i - 1]),
+            "unit i - 1 is shard i's"
+        );
+    }
+    let merged = fitbench(&store)
+        .arg("merge")
+        .arg(&out)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(merged.status.success(), "{merged:?}");
+    let strip = |stdout: &[u8]| {
+        let mut v = report(stdout);
+        assert!(v.as_object_mut().unwrap().remove("timings").is_some());
+        serde_json::to_string_pretty(&v).unwrap()
+    };
+    assert_eq!(strip(&whole.stdout), strip(&merged.stdout), "byte for byte");
+    let w: Value = serde_json::from_slice(&whole.stdout).unwrap();
+    assert_eq!(
+        (w["train"]["total"].as_u64(), w["test"]["total"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert_eq!(w["pretrain_teacher"]["total"], 1);
+
+    // Shard 2 missing: refused, naming the file to run.
+    std::fs::remove_file(out.join("generalize-shard-2-of-3.json")).unwrap();
+    let o = fitbench(&store).arg("merge").arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let e = String::from_utf8(o.stderr).unwrap();
+    assert!(e.contains("generalize-shard-2-of-3.json not found"), "{e}");
+    // The guided rounds go on training the teachers, which a shard does not keep.
+    let o = fitbench(&store)
+        .args(GENERALIZE)
+        .args(["--gps-rounds", "1", "--shard", "2/3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    assert!(
+        String::from_utf8(o.stderr)
+            .unwrap()
+            .contains("gps_rounds 1")
+    );
 }

@@ -443,6 +443,8 @@ fn generalise_report() -> GeneralizeReport {
         timings: GeneralizeTimings::default(),
         noise: fitbench::task::NoiseSpec::none(),
         cancelled: None,
+        shard: None,
+        shard_teachers: Vec::new(),
     }
 }
 

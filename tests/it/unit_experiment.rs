@@ -46,4 +46,16 @@ fn shards_partition_the_units_and_parse_only_i_of_n() {
         "{a}"
     );
     assert!(parse("experiment fixed-starts shard=3/2").is_err());
+    for line in [
+        "generalize train=2 test=1 policy=attention shard=2/3",
+        "generalize train=2 test=1 policy=attention teachers=out/shards",
+    ] {
+        let a = parse(line).unwrap().unwrap();
+        assert_eq!(a.to_string(), line, "the command language round-trips");
+    }
+    assert!(
+        parse("generalize shard=1/2 teachers=out").is_err(),
+        "one or the other"
+    );
+    assert!(parse("generalize shard=0/2").is_err());
 }

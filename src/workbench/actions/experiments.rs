@@ -4,14 +4,23 @@ use std::sync::atomic::AtomicBool;
 
 use super::super::*;
 
+/// Which part of a generalisation run an action runs: all of it unless one is set.
+pub(super) struct Restrict<'a> {
+    /// Stop after these training placements' teachers (the replay of a cancelled run).
+    pub teachers_only: &'a Option<Vec<u64>>,
+    /// Train only this shard's teachers.
+    pub shard: Option<crate::experiment::Shard>,
+    /// Clone from the teachers of the shard files in this directory.
+    pub teachers: Option<&'a str>,
+}
+
 /// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
 /// alpha, max_iterations per placement), the default pre-training and cloning settings;
-/// `(train, test, policy)` as the action gives them; stopped after the teachers of
-/// `teachers_only` when set (the replay of a cancelled run).
+/// `(train, test, policy)` as the action gives them; the part of the run `restrict` says.
 pub(super) fn run_generalize(
     state: &State,
     (train, test, policy): (u64, u64, &str),
-    teachers_only: &Option<Vec<u64>>,
+    restrict: Restrict<'_>,
     action: &Action,
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
@@ -58,9 +67,15 @@ pub(super) fn run_generalize(
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,
-        teachers_only: teachers_only
+        teachers_only: restrict
+            .teachers_only
             .as_ref()
             .map(|k| k.iter().map(|&i| i as usize).collect()),
+        shard: restrict.shard,
+        teachers_given: match restrict.teachers {
+            Some(dir) => Some(std::sync::Arc::new(shard_teachers(dir, action)?)),
+            None => None,
+        },
         ..GeneralizeOptions::default()
     };
     let tree = SeedTree::new(state.params.seed);
@@ -85,6 +100,23 @@ pub(super) fn run_generalize(
             reason: e.to_string(),
         },
     })
+}
+
+/// The teachers of the generalisation shards in `dir`, every unit once.
+fn shard_teachers(
+    dir: &str,
+    action: &Action,
+) -> Result<Vec<crate::experiment::generalize::TeacherRecord>, WorkbenchError> {
+    use crate::experiment::shard::{ShardError, ShardFile, merge_generalize};
+    let path = std::path::Path::new(dir);
+    ShardFile::read_dir(path)
+        .and_then(|files| merge_generalize(path, &files))
+        .map(|m| m.teachers)
+        .map_err(|e| WorkbenchError::Stage {
+            action: action.to_string(),
+            bad_input: matches!(e, ShardError::BadInput(_)),
+            reason: e.to_string(),
+        })
 }
 
 /// `experiment fixed-starts`: every task loaded fresh (with the workbench's parameters

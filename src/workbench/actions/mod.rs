@@ -49,10 +49,16 @@ pub(super) fn run(
             test,
             policy,
             kept_teachers,
+            shard,
+            teachers,
         } => Ok(Outcome::Generalized(experiments::run_generalize(
             state,
             (*train, *test, policy),
-            kept_teachers,
+            experiments::Restrict {
+                teachers_only: kept_teachers,
+                shard: *shard,
+                teachers: teachers.as_deref(),
+            },
             action,
             ctx,
         )?)),
