@@ -12,6 +12,9 @@ use crate::Exit;
 struct BenchOut {
     #[serde(skip_serializing_if = "Option::is_none")]
     sim: Option<fitbench::sim::bench::SimBenchReport>,
+    /// The same rollout with the part pressed against the hole's wall.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sim_wall: Option<fitbench::sim::bench::SimBenchReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     plan: Option<fitbench::plan::PlanReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -36,33 +39,20 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
         }
     };
     if all || what == "sim" {
+        use fitbench::sim::bench::{BENCH_REPEATS, Scenario, WALL_FORCE_N};
         note(&format!(
-            "sim: a 5 s rollout of a PD controller pushing the part into contact, {} times (the fastest counts) ...",
-            fitbench::sim::bench::BENCH_REPEATS
+            "sim: a 5 s rollout of a PD controller pushing the part into contact, {BENCH_REPEATS} times (the fastest counts), then the same pressed against the hole's wall ({WALL_FORCE_N} N sideways once it is in) ..."
         ));
-        let r = fitbench::sim::bench::run(&t).map_err(Exit::bad_input)?;
-        if !json {
-            println!(
-                "sim ({}): {:.0} physics steps/s, {:.1}x realtime (wall), {} (CPU); 5 s rollout {:.0} ms (runs: {}); {:.1} contacts per step, in contact {:.0}% of steps; clone {:.0} us; state hash {:016x}",
-                r.task,
-                r.steps_per_s,
-                r.realtime_factor,
-                r.realtime_factor_cpu
-                    .map(|f| format!("{f:.1}x"))
-                    .unwrap_or_else(|| "-".into()),
-                r.rollout_ms,
-                r.rollout_ms_all
-                    .iter()
-                    .map(|m| format!("{m:.0}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                r.contacts_mean,
-                r.contact_fraction * 100.0,
-                r.clone_us,
-                r.final_state_hash
-            );
+        for scenario in [Scenario::Aligned, Scenario::Wall] {
+            let r = fitbench::sim::bench::run(&t, scenario).map_err(Exit::bad_input)?;
+            if !json {
+                print_sim(&r);
+            }
+            match scenario {
+                Scenario::Aligned => out.sim = Some(r),
+                Scenario::Wall => out.sim_wall = Some(r),
+            }
         }
-        out.sim = Some(r);
     }
     if all || what == "plan" {
         note("plan: 20 runs from the hard start ...");
@@ -128,4 +118,30 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
         print_json(&out)?;
     }
     Ok(())
+}
+
+/// One line of `bench sim`.
+fn print_sim(r: &fitbench::sim::bench::SimBenchReport) {
+    println!(
+        "sim ({}, {}): {:.0} physics steps/s, {:.1}x realtime (wall), {} (CPU); 5 s rollout {:.0} ms (runs: {}); {:.1} contacts per step, in contact {:.0}% of steps; depth {:.1} of {:.1} mm; clone {:.0} us; state hash {:016x}",
+        r.task,
+        r.scenario.name(),
+        r.steps_per_s,
+        r.realtime_factor,
+        r.realtime_factor_cpu
+            .map(|f| format!("{f:.1}x"))
+            .unwrap_or_else(|| "-".into()),
+        r.rollout_ms,
+        r.rollout_ms_all
+            .iter()
+            .map(|m| format!("{m:.0}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        r.contacts_mean,
+        r.contact_fraction * 100.0,
+        r.depth_mm.0,
+        r.depth_mm.1,
+        r.clone_us,
+        r.final_state_hash
+    );
 }

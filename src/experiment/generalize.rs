@@ -1465,9 +1465,8 @@ fn shard_teachers(
 /// this arm's sizes (dX = `dx`, dU = `du`) or not of one horizon.
 fn check_record(r: &TeacherRecord, dx: usize, du: usize) -> Result<(), ExperimentError> {
     let c = &r.controller;
-    let square = |m: &[nalgebra::DMatrix<f64>]| {
-        m.len() == c.t && m.iter().all(|m| m.shape() == (du, du))
-    };
+    let square =
+        |m: &[nalgebra::DMatrix<f64>]| m.len() == c.t && m.iter().all(|m| m.shape() == (du, du));
     let ok = (c.dx, c.du) == (dx, du)
         && c.t > 0
         && c.k_mat.len() == c.t
@@ -1478,8 +1477,7 @@ fn check_record(r: &TeacherRecord, dx: usize, du: usize) -> Result<(), Experimen
         && square(&c.chol)
         && square(&c.inv_cov)
         && !r.states.is_empty()
-        && r
-            .states
+        && r.states
             .iter()
             .all(|s| !s.is_empty() && s.len() <= c.t && s.iter().all(|x| x.len() == dx));
     if ok {

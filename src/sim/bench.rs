@@ -4,7 +4,8 @@
 //! above the goal, on the true axis), and the PD warm start tracks a joint reference (inverse
 //! kinematics of the part lowered along the axis) that ends 3 mm below the goal, so the last
 //! part of the 5 s is spent pushing the part into the fixed part: contact solving is measured,
-//! not free motion.
+//! not free motion. In the wall scenario ([`Scenario::Wall`]) a sideways force besides presses
+//! the part against the hole's wall once it is in, as the MuJoCo anchor's 'wall' scenario does.
 
 use std::time::Instant;
 
@@ -17,13 +18,44 @@ use crate::scene::TrialGeometry;
 use crate::seed::{Purpose, SeedTree};
 use crate::task::LoadedTask;
 
-use super::{Cell, Rollout, SimConfig, SimError, rollout};
+use super::{Cell, Rollout, SimConfig, SimError, rollout, rollout_pushed};
+
+/// What the bench's rollout does in the hole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Scenario {
+    /// The part pushed straight in along the hole's axis.
+    #[default]
+    Aligned,
+    /// The same, with [`WALL_FORCE_N`] across the axis pressing it against the hole's wall,
+    /// ramped in between [`WALL_RAMP_MM`] of depth.
+    Wall,
+}
+
+impl Scenario {
+    /// Its name in the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Aligned => "aligned",
+            Scenario::Wall => "wall",
+        }
+    }
+}
+
+/// The wall scenario's sideways force on the part (N): the MuJoCo anchor's `WALL_FORCE`.
+pub const WALL_FORCE_N: f64 = 3.0;
+
+/// The depths (mm) between which that force ramps in from 0, the anchor's 3 to 6 mm.
+pub const WALL_RAMP_MM: (f64, f64) = (3.0, 6.0);
 
 /// The outcome of one bench run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SimBenchReport {
     /// Task name.
     pub task: String,
+    /// What the rollout does in the hole.
+    #[serde(default)]
+    pub scenario: Scenario,
     /// Control steps of the rollout.
     pub control_steps: usize,
     /// Physics steps of the rollout.
@@ -55,6 +87,11 @@ pub struct SimBenchReport {
     pub depth_mm: (f64, f64),
     /// Final true distance to the goal (mm).
     pub final_distance_mm: f64,
+    /// How far the part's three end-effector points moved across the axis, toward the wall
+    /// scenario's push, from the start on the axis to the end (mm, their mean): about 0 when
+    /// aligned, about the clearance per side when pressed against the wall.
+    #[serde(default)]
+    pub lateral_mm: f64,
     /// FNV-1a hash of every state and action bit of the rollout (equal across runs of the
     /// same build on the same machine).
     pub final_state_hash: u64,
@@ -78,6 +115,8 @@ pub struct BenchSetup {
     pub t: usize,
     /// Piece counts (grasped, fixed).
     pub pieces: (usize, usize),
+    /// A unit vector across the hole's axis (world): the wall scenario's push.
+    pub side: Vector3<f64>,
 }
 
 /// Build the bench's cell and policy for `task` (5 s horizon at the task's dt).
@@ -159,6 +198,9 @@ pub fn setup_with(task: &LoadedTask, cfg: &SimConfig) -> Result<BenchSetup, SimE
         cell,
         policy,
         t,
+        side: crate::cad::normal_basis(&nalgebra::Unit::new_normalize(axis), &Vector3::x())
+            .0
+            .into_inner(),
     })
 }
 
@@ -172,13 +214,33 @@ pub fn rollout_hash(r: &Rollout) -> u64 {
 }
 
 /// Run the bench on `task`: a 5 s rollout of the PD warm start pushing the part into
-/// contact, timed on the calling thread ([`BENCH_REPEATS`] times; the fastest is reported).
-pub fn run(task: &LoadedTask) -> Result<SimBenchReport, SimError> {
-    run_with(task, &SimConfig::from_task(&task.spec)?)
+/// contact in `scenario`, timed on the calling thread ([`BENCH_REPEATS`] times; the fastest
+/// is reported).
+pub fn run(task: &LoadedTask, scenario: Scenario) -> Result<SimBenchReport, SimError> {
+    run_with(task, &SimConfig::from_task(&task.spec)?, scenario)
+}
+
+/// The bench's rollout of `s` in `scenario`.
+fn bench_rollout(s: &BenchSetup, scenario: Scenario) -> Result<Rollout, SimError> {
+    match scenario {
+        Scenario::Aligned => rollout(&s.cell, &s.policy, &s.noise, s.t),
+        Scenario::Wall => {
+            let (d0, d1) = WALL_RAMP_MM;
+            let push = |c: &Cell| {
+                let ramp = ((c.depth_mm() - d0) / (d1 - d0)).clamp(0.0, 1.0);
+                s.side * (WALL_FORCE_N * ramp)
+            };
+            rollout_pushed(&s.cell, &s.policy, &s.noise, s.t, &push)
+        }
+    }
 }
 
 /// [`run`] with explicit settings.
-pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, SimError> {
+pub fn run_with(
+    task: &LoadedTask,
+    cfg: &SimConfig,
+    scenario: Scenario,
+) -> Result<SimBenchReport, SimError> {
     let s = setup_with(task, cfg)?;
     let c0 = Instant::now();
     let clone = s.cell.clone();
@@ -190,7 +252,7 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
     for _ in 0..BENCH_REPEATS {
         let cpu0 = thread_cpu_seconds();
         let t0 = Instant::now();
-        let r = rollout(&s.cell, &s.policy, &s.noise, s.t)?;
+        let r = bench_rollout(&s, scenario)?;
         walls.push(t0.elapsed().as_secs_f64());
         if let (Some(a), Some(b)) = (cpu0, thread_cpu_seconds()) {
             cpus.push(b - a);
@@ -219,6 +281,7 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
     let contact_fraction = r.contacts.iter().filter(|&&c| c > 0).count() as f64 / s.t as f64;
     Ok(SimBenchReport {
         task: task.spec.name.clone(),
+        scenario,
         control_steps: s.t,
         physics_steps,
         sim_time_s: sim_time,
@@ -234,8 +297,24 @@ pub fn run_with(task: &LoadedTask, cfg: &SimConfig) -> Result<SimBenchReport, Si
         pieces: s.pieces,
         depth_mm: (r.depth_mm, s.cell.goal_depth_mm()),
         final_distance_mm: r.final_distance_mm,
+        lateral_mm: lateral_mm(&r, &s),
         final_state_hash: hash,
     })
+}
+
+/// [`SimBenchReport::lateral_mm`] of rollout `r` of `s`.
+fn lateral_mm(r: &Rollout, s: &BenchSetup) -> f64 {
+    let p = s.cell.layout().points();
+    let (first, last) = (&r.x_row(0)[p..p + 9], &r.x_final[p..p + 9]);
+    (0..3)
+        .map(|k| {
+            (0..3)
+                .map(|i| (last[3 * k + i] - first[3 * k + i]) * s.side[i])
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / 3.0
+        * 1e3
 }
 
 /// CPU time (user + system, s) of the calling thread, from `/proc/thread-self/stat` (Linux,

@@ -28,4 +28,4 @@ pub use dispatch::SeparationCache;
 pub use error::SimError;
 pub use layout::StateLayout;
 pub use loft::{LOFT_MIN_SEGMENTS, LOFT_TOLERANCE, RegularLoft};
-pub use rollout::{Rollout, rollout, rollout_inner, rollouts};
+pub use rollout::{Rollout, rollout, rollout_inner, rollout_pushed, rollouts};

@@ -101,6 +101,53 @@ pub fn rollout(
     Ok(r)
 }
 
+/// [`rollout`] with a force on the grasped part besides: `force(cell)` (N, world frame),
+/// evaluated before each control step and applied for the whole period at the believed part
+/// frame through its Jacobian (tau = J_v^T f, recomputed every physics step), as a hand pushing
+/// on the part would. The bench's wall scenario presses the part against the hole's wall so.
+pub fn rollout_pushed(
+    template: &Cell,
+    policy: &dyn Policy,
+    noise: &Noise,
+    t: usize,
+    force: &dyn Fn(&Cell) -> nalgebra::Vector3<f64>,
+) -> Result<Rollout, SimError> {
+    let mut cell = template.clone();
+    let layout = cell.layout();
+    let (dx, du) = (layout.dx(), layout.du());
+    if noise.du != du || noise.t < t {
+        return Err(SimError::Input(format!(
+            "noise is {} x {}, the rollout needs at least {t} x {du}",
+            noise.t, noise.du
+        )));
+    }
+    let substeps = cell.substeps();
+    cell.reset_observation();
+    let mut r = Rollout::zeroed(t, dx, du);
+    for s in 0..t {
+        let (xs, us) = (
+            &mut r.x[s * dx..(s + 1) * dx],
+            &mut r.u[s * du..(s + 1) * du],
+        );
+        cell.observe(xs);
+        r.distance_mm[s] = cell.true_distance_mm();
+        policy.act(s, xs, noise.row(s), us);
+        let f = force(&cell);
+        let us = &*us;
+        let info = cell.step_with_inner(substeps, &mut |v, tau| {
+            for (i, o) in tau.iter_mut().enumerate() {
+                *o = us[i]
+                    + (0..3)
+                        .map(|k| v.part_jacobian[k * du + i] * f[k])
+                        .sum::<f64>();
+            }
+        })?;
+        r.contacts[s] = info.contacts as u32;
+    }
+    r.finish(&mut cell);
+    Ok(r)
+}
+
 /// Run one rollout per noise in parallel (rayon), each from its own clone of `template`.
 /// Results are in the order of `noises` and bit-identical on any number of threads.
 pub fn rollouts(

@@ -5,7 +5,7 @@ use fitbench::control::Noise;
 use fitbench::scene::TrialGeometry;
 use fitbench::scene::load_assets;
 use fitbench::seed::{Purpose, SeedTree};
-use fitbench::sim::bench::{rollout_hash, run, setup};
+use fitbench::sim::bench::{Scenario, rollout_hash, run, setup};
 use fitbench::sim::{Cell, SimConfig, SimError, rollout, rollouts};
 use fitbench::task::LoadedTask;
 use nalgebra::Translation3;
@@ -111,7 +111,7 @@ fn unreachable_start_is_an_ik_error() {
 #[test]
 fn bench_rollout_pushes_into_contact() {
     let task = LoadedTask::load("peg").unwrap();
-    let r = run(&task).unwrap();
+    let r = run(&task, Scenario::Aligned).unwrap();
     eprintln!("{r:?}");
     assert!(
         r.contact_fraction > 0.3,
@@ -121,6 +121,27 @@ fn bench_rollout_pushes_into_contact() {
     assert!(r.contacts_mean > 0.0);
     assert_eq!(r.physics_steps, 5000);
     assert!(r.steps_per_s.is_finite() && r.steps_per_s > 0.0);
+    assert!(
+        r.lateral_mm.abs() < 0.1,
+        "aligned: {} mm across the axis",
+        r.lateral_mm
+    );
+}
+
+/// Pressed sideways once it is in, the peg (0.5 mm of diametral clearance) still goes in, and
+/// ends against the wall: moved across the axis by about its clearance per side, 0.25 mm.
+#[test]
+fn the_wall_scenario_presses_the_part_against_the_wall_as_it_goes_in() {
+    let task = LoadedTask::load("peg").unwrap();
+    let r = run(&task, Scenario::Wall).unwrap();
+    eprintln!("{r:?}");
+    assert!(
+        (0.15..0.6).contains(&r.lateral_mm),
+        "{} mm across the axis",
+        r.lateral_mm
+    );
+    assert!(r.depth_mm.0 > 0.9 * r.depth_mm.1, "depth {:?}", r.depth_mm);
+    assert!(r.contacts_mean > 0.0);
 }
 
 #[test]
