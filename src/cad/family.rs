@@ -299,10 +299,8 @@ impl FamilySpec {
                     &angles,
                     &self.section(half),
                     &self.section(half + ch),
-                    bx,
-                    by,
-                    floor,
-                    top,
+                    (bx, by),
+                    (floor, top),
                     ch,
                 ));
             }

@@ -172,19 +172,16 @@ fn ray_to_rect(a: f64, w: f64, h: f64) -> [f64; 2] {
 /// bore edge: wedge `k` runs from the bore's edge `k` (vertices `inner[k]`, `inner[k + 1]`, on
 /// the rays at `angles[k]`, `angles[k + 1]` from the axis) out along those rays to the block's
 /// sides, taking in any block corner between the two rays (so every wedge is convex), from
-/// `bottom` to `top` (mm). With `chamfer` > 0 the wedge's top `chamfer` mm is a 45-degree loft
+/// `bottom` to `top` (mm; `(w, d)` the block, `(bottom, top)` its height span). With `chamfer` > 0 the wedge's top `chamfer` mm is a 45-degree loft
 /// layer out to `rim` (the bore grown by `chamfer`, vertex for vertex). `inner` and `rim` are
 /// convex, counter-clockwise, and span less than a half turn per edge.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn wedge_ring(
     prefix: &str,
     angles: &[f64],
     inner: &[[f64; 2]],
     rim: &[[f64; 2]],
-    w: f64,
-    d: f64,
-    bottom: f64,
-    top: f64,
+    (w, d): (f64, f64),
+    (bottom, top): (f64, f64),
     chamfer: f64,
 ) -> Vec<GeneratedPiece> {
     let n = angles.len();
@@ -267,10 +264,8 @@ pub fn hole_block() -> GeneratedPart {
         &angles,
         &ngon(r),
         &ngon(r + CHAMFER_MM),
-        w,
-        d,
-        bottom,
-        h,
+        (w, d),
+        (bottom, h),
         CHAMFER_MM,
     ));
     GeneratedPart {

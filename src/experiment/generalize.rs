@@ -208,6 +208,19 @@ impl Placement {
     pub fn context<'a>(&'a self, ctx: &TrialContext<'a>) -> TrialContext<'a> {
         with_own_goal(ctx, self.assets.as_deref())
     }
+
+    /// This placement's trial as training takes it, in `ctx` (already [`Placement::context`]).
+    pub fn setup<'a>(&'a self, ctx: &TrialContext<'a>) -> crate::gps::TrialSetup<'a> {
+        crate::gps::TrialSetup {
+            assets: ctx.assets,
+            spec: ctx.spec,
+            trial: &self.geometry,
+            start_pose: &self.pose,
+            plan: &self.plan,
+            tree: &self.tree,
+            trial_index: self.trial,
+        }
+    }
 }
 
 /// `ctx` with the task and models `own` (a placement's own goal), or `ctx` itself.
@@ -855,17 +868,7 @@ fn placement_cell(
     sim_cfg: &SimConfig,
 ) -> Result<crate::sim::Cell, ExperimentError> {
     let ctx = &p.context(ctx);
-    trial_cell(
-        ctx.assets,
-        ctx.spec,
-        &p.geometry,
-        &p.pose,
-        &p.plan,
-        sim_cfg,
-        &p.tree,
-        p.trial,
-    )
-    .map_err(|e| placement_err(ctx, p, e))
+    trial_cell(&p.setup(ctx), sim_cfg).map_err(|e| placement_err(ctx, p, e))
 }
 
 /// iLQG from one placement and its cloning data (one noise-free and `data.rollouts` noisy
@@ -879,18 +882,7 @@ fn teacher_data(
 ) -> Result<Teacher, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let ctx = &p.context(ctx);
-    let mut trainer = Trainer::new(
-        ctx.assets,
-        ctx.spec,
-        &p.geometry,
-        &p.pose,
-        &p.plan,
-        Method::MpIlqg,
-        ctx.gps.clone(),
-        p.tree,
-        p.trial,
-    )
-    .map_err(err)?;
+    let mut trainer = Trainer::new(&p.setup(ctx), Method::MpIlqg, ctx.gps.clone()).map_err(err)?;
     train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
         !cancel.load(Ordering::Relaxed)
     })
@@ -1179,16 +1171,13 @@ impl Policy for NoisyNet<'_> {
 /// DAgger round `round`: `rollouts` rollouts, the first noise-free, each cut at its first
 /// step whose end-effector points are more than `radius_mm` from the teacher's noise-free
 /// rollout at that step (0 = not cut; an empty rollout is dropped).
-#[allow(clippy::too_many_arguments)]
 fn net_states(
     ctx: &TrialContext<'_>,
     net: &Net,
-    p: &Placement,
-    teacher: &LinearGaussian,
+    (p, teacher): (&Placement, &LinearGaussian),
     sim_cfg: &SimConfig,
     round: usize,
-    n_rollouts: usize,
-    radius_mm: f64,
+    (n_rollouts, radius_mm): (usize, f64),
 ) -> Result<Vec<Vec<Vec<f64>>>, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
@@ -1772,10 +1761,8 @@ fn networks(
         gps_rounds(
             ctx,
             opts,
-            net,
-            kind,
-            train_p,
-            &mut trainers,
+            (net, kind),
+            (train_p, &mut trainers),
             &tree.child(6).child(ni as u64),
             cancel,
             progress,
@@ -2001,12 +1988,10 @@ impl Dagger<'_> {
                     net_states(
                         ctx,
                         net,
-                        p,
-                        teacher,
+                        (p, teacher),
                         &sim_cfg,
                         round,
-                        opts.dagger_rollouts.max(1),
-                        opts.dagger_radius_mm,
+                        (opts.dagger_rollouts.max(1), opts.dagger_radius_mm),
                     )
                 })
                 .collect::<Result<_, _>>()?;
@@ -2108,14 +2093,11 @@ fn evaluate_all(
 /// taken (the teacher stays as it was). Then the network is fine-tuned (streams
 /// `tree.child(round)`) on the new teachers' rollouts (noise paths `[trial, 3 2^40, round,
 /// s]`), continuing from its weights.
-#[allow(clippy::too_many_arguments)]
 fn gps_rounds(
     ctx: &TrialContext<'_>,
     opts: &GeneralizeOptions,
-    net: &mut Net,
-    kind: NetKind,
-    train_p: &[Placement],
-    trainers: &mut [Trainer],
+    (net, kind): (&mut Net, NetKind),
+    (train_p, trainers): (&[Placement], &mut [Trainer]),
     tree: &SeedTree,
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(GeneralizeProgress),

@@ -412,17 +412,7 @@ pub fn run_trial(
         None => {
             let sim_cfg =
                 SimConfig::from_task(spec).map_err(|e| err(TrainError::Sim(e.to_string())))?;
-            let cell = trial_cell(
-                ctx.assets,
-                spec,
-                &geometry,
-                &start_pose,
-                &p,
-                &sim_cfg,
-                tree,
-                trial,
-            )
-            .map_err(err)?;
+            let cell = trial_cell(&setup, &sim_cfg).map_err(err)?;
             let g = crate::gps::warm_start_g(ctx.assets, spec, &cell);
             let e = mp_pd_rollout(&cell, &p, &g, None)
                 .map_err(|e| err(TrainError::Sim(e.to_string())))?;
@@ -445,18 +435,7 @@ pub fn run_trial(
             })
         }
         Some(m) => {
-            let mut trainer = Trainer::new(
-                ctx.assets,
-                spec,
-                &geometry,
-                &start_pose,
-                &p,
-                m,
-                ctx.gps.clone(),
-                *tree,
-                trial,
-            )
-            .map_err(err)?;
+            let mut trainer = Trainer::new(&setup, m, ctx.gps.clone()).map_err(err)?;
             let (first, stopped) =
                 train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
                     !cancel.load(Ordering::Relaxed)

@@ -156,17 +156,16 @@ fn scale_exploration(
 /// point). Only when the true grasp puts the part into the table or the fixed part there is
 /// the arm placed by IK instead (see [`START_LIFT_M`]). Used by training and by the
 /// joint-trajectory PD baseline alike.
-#[allow(clippy::too_many_arguments)]
-pub fn trial_cell(
-    assets: &TaskAssets,
-    spec: &TaskSpec,
-    trial: &TrialGeometry,
-    start_pose: &nalgebra::Isometry3<f64>,
-    plan: &Plan,
-    sim_cfg: &SimConfig,
-    tree: &SeedTree,
-    trial_index: u64,
-) -> Result<Cell, TrainError> {
+pub fn trial_cell(setup: &TrialSetup<'_>, sim_cfg: &SimConfig) -> Result<Cell, TrainError> {
+    let TrialSetup {
+        assets,
+        spec,
+        trial,
+        start_pose,
+        plan,
+        tree,
+        trial_index,
+    } = *setup;
     let placed = Cell::new(
         spec,
         &assets.robot,
@@ -335,14 +334,11 @@ fn perturbed_executions(
             let mut cfg = base.clone();
             cfg.friction *= p.friction_factor;
             let cell = trial_cell(
-                setup.assets,
-                setup.spec,
-                &geometry,
-                setup.start_pose,
-                setup.plan,
+                &TrialSetup {
+                    trial: &geometry,
+                    ..*setup
+                },
                 &cfg,
-                setup.tree,
-                setup.trial_index,
             )?;
             let dof = cell.dof();
             match what {
@@ -435,30 +431,22 @@ impl Trainer {
     /// Set up training of `method` for a trial: the cell at the start (`start_pose`, the part's
     /// world pose the plan started from; see [`trial_cell`]) with the trial's true geometry, the cost and the first controller from `plan`. `kp`, `kd` are the PD warm
     /// start's gains; G is the arm's joint-space inertia diagonal plus the simulated armature.
-    #[allow(clippy::too_many_arguments)]
     pub fn new(
-        assets: &TaskAssets,
-        spec: &TaskSpec,
-        trial: &TrialGeometry,
-        start_pose: &nalgebra::Isometry3<f64>,
-        plan: &Plan,
+        setup: &TrialSetup<'_>,
         method: Method,
         cfg: GpsConfig,
-        tree: SeedTree,
-        trial_index: u64,
     ) -> Result<Trainer, TrainError> {
-        cfg.validate()?;
-        let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
-        let cell = trial_cell(
+        let TrialSetup {
             assets,
             spec,
-            trial,
-            start_pose,
             plan,
-            &sim_cfg,
-            &tree,
             trial_index,
-        )?;
+            ..
+        } = *setup;
+        let tree = *setup.tree;
+        cfg.validate()?;
+        let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
+        let cell = trial_cell(setup, &sim_cfg)?;
         let r = &plan.reference;
         let horizon = r.q.len();
         let layout = StateLayout::from_sim(cell.layout());

@@ -33,25 +33,53 @@ pub(crate) enum LineCheck {
     None,
 }
 
-/// Follow the straight line of the part from `goal` along `dir` for `length` (m) with the arm,
-/// from `q_goal`: IK every `step` (m) from the previous solution, each edge checked at
-/// `resolution` (m) of any point's motion as `check` says. Returns the configurations from the
-/// goal outwards.
-#[allow(clippy::too_many_arguments)]
+/// A straight line of the part: from `goal` along `dir` for `length` (m).
+pub(crate) struct PartLine<'a> {
+    pub goal: &'a Isometry3<f64>,
+    pub dir: &'a Unit<Vector3<f64>>,
+    pub length: f64,
+}
+
+/// How [`follow_line`] follows a line: IK every `step` (m) from the previous solution with
+/// `ik`, each edge checked at `resolution` (m) of any point's motion, no joint jumping more
+/// than `max_jump` (rad) from one solution to the next.
+pub(crate) struct LineSteps<'a> {
+    pub step: f64,
+    pub resolution: f64,
+    pub max_jump: f64,
+    pub ik: &'a IkOptions,
+}
+
+impl<'a> LineSteps<'a> {
+    /// The planner's steps (`line_step`, `max_joint_jump`, `ik`) at `resolution`.
+    pub fn of(cfg: &'a super::PlanConfig, resolution: f64) -> LineSteps<'a> {
+        LineSteps {
+            step: cfg.line_step,
+            resolution,
+            max_jump: cfg.max_joint_jump,
+            ik: &cfg.ik,
+        }
+    }
+}
+
+/// Follow `line` with the arm from `q_goal` as `steps` say, each edge checked as `check`
+/// says. Returns the configurations from the goal outwards.
 pub(crate) fn follow_line(
     world: &CollisionWorld,
     q_goal: &[f64],
-    goal: &Isometry3<f64>,
-    dir: &Unit<Vector3<f64>>,
-    length: f64,
-    step: f64,
-    resolution: f64,
-    max_jump: f64,
-    ik: &IkOptions,
+    line: &PartLine<'_>,
+    steps: &LineSteps<'_>,
     rng: &mut Rng,
     s: &mut WorldScratch,
     check: LineCheck,
 ) -> Result<Vec<Vec<f64>>, LineFailure> {
+    let PartLine { goal, dir, length } = *line;
+    let LineSteps {
+        step,
+        resolution,
+        max_jump,
+        ik,
+    } = *steps;
     let robot = world.robot();
     let grasp_inv = world.grasp().inverse();
     let n = ((length / step).ceil() as usize).max(1);

@@ -656,13 +656,11 @@ pub fn plan(
             };
             capture.and_then(|c| {
                 entry_search(
-                    robot,
+                    (robot, &taught_opts),
                     spec,
                     cfg,
                     &on_line,
-                    c,
-                    &grasp,
-                    &taught_opts,
+                    (c, &grasp),
                     &mut rng,
                 )
             })
@@ -762,13 +760,12 @@ fn taught_goal(
     let taught_line = disassembly::follow_line(
         world,
         &q_taught,
-        &part_taught,
-        &axis_fused,
-        length,
-        cfg.line_step,
-        cfg.verify_resolution,
-        cfg.max_joint_jump,
-        &cfg.ik,
+        &disassembly::PartLine {
+            goal: &part_taught,
+            dir: &axis_fused,
+            length,
+        },
+        &disassembly::LineSteps::of(cfg, cfg.verify_resolution),
         rng,
         s,
         disassembly::LineCheck::None,
@@ -988,13 +985,12 @@ fn find_disassembly(
             match disassembly::follow_line(
                 world,
                 qg,
-                goal_est,
-                &c.dir,
-                length,
-                cfg.line_step,
-                cfg.verify_resolution,
-                cfg.max_joint_jump,
-                &cfg.ik,
+                &disassembly::PartLine {
+                    goal: goal_est,
+                    dir: &c.dir,
+                    length,
+                },
+                &disassembly::LineSteps::of(cfg, cfg.verify_resolution),
                 &mut rng,
                 s,
                 disassembly::LineCheck::ExceptPartFixed,
@@ -1051,13 +1047,12 @@ fn lift_start(
         if let Ok(l) = disassembly::follow_line(
             world,
             q_start,
-            &req.start_pose,
-            &up,
-            cfg.lift,
-            cfg.line_step,
-            cfg.resolution,
-            cfg.max_joint_jump,
-            &cfg.ik,
+            &disassembly::PartLine {
+                goal: &req.start_pose,
+                dir: &up,
+                length: cfg.lift,
+            },
+            &disassembly::LineSteps::of(cfg, cfg.resolution),
             &mut rng,
             s,
             disassembly::LineCheck::All,
@@ -1160,16 +1155,14 @@ struct EntrySearchPoints {
 /// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, `search_press` below
 /// the entry (`[goal] depth` from the taught goal), out to `search_sigmas` standard deviations
 /// of the part's offset there; `None` when that is within `capture` (m) or the arm cannot
-/// follow the spiral (IK from each point to the next, without the null-space pull).
-#[allow(clippy::too_many_arguments)]
+/// follow the spiral (IK with `opts` from each point to the next, without the null-space
+/// pull, the part held with `grasp`).
 fn entry_search(
-    robot: &RobotModel,
+    (robot, opts): (&RobotModel, &IkOptions),
     spec: &crate::task::TaskSpec,
     cfg: &PlanConfig,
     on_line: &LineFrame,
-    capture: f64,
-    grasp: &Isometry3<f64>,
-    opts: &IkOptions,
+    (capture, grasp): (f64, &Isometry3<f64>),
     rng: &mut crate::seed::Rng,
 ) -> Option<EntrySearchPoints> {
     let sigma = entry_offset_sigma(spec);

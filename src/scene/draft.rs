@@ -267,11 +267,9 @@ fn choose_grasp<'a>(
         // As `fitbench show` checks: some IK solution at each pose is free of collisions.
         let Ok(world) = crate::scene::CollisionWorld::new(
             robot.clone(),
-            grasped_geom,
-            "grasped",
+            (grasped_geom, "grasped"),
             grasp,
-            fixed_geom,
-            "fixed",
+            (fixed_geom, "fixed"),
             &fixed_pose,
             &crate::task::TableSpec::default(),
             &crate::scene::WorldConfig::default(),

@@ -378,18 +378,16 @@ fn motion_spheres(
 }
 
 impl CollisionWorld {
-    /// Builds the world for `robot` holding `grasped` at `grasp` (the part's pose in the tip
-    /// frame; the NOMINAL grasp for planning), with `fixed` at `fixed_pose` (the ESTIMATED pose)
-    /// on `table`. Samples `cfg.sample_configs` configurations (a fixed stream, independent of
-    /// any plan seed) to find always-colliding pairs.
-    #[allow(clippy::too_many_arguments)]
+    /// Builds the world for `robot` holding `grasped` (its geometry and name) at `grasp` (the
+    /// part's pose in the tip frame; the NOMINAL grasp for planning), with `fixed` at
+    /// `fixed_pose` (the ESTIMATED pose) on `table`. Samples `cfg.sample_configs`
+    /// configurations (a fixed stream, independent of any plan seed) to find always-colliding
+    /// pairs.
     pub fn new(
         robot: Arc<RobotModel>,
-        grasped: &PartGeometry,
-        grasped_name: &str,
+        (grasped, grasped_name): (&PartGeometry, &str),
         grasp: &Isometry3<f64>,
-        fixed: &PartGeometry,
-        fixed_name: &str,
+        (fixed, fixed_name): (&PartGeometry, &str),
         fixed_pose: &Isometry3<f64>,
         table: &TableSpec,
         cfg: &WorldConfig,
@@ -1153,11 +1151,9 @@ impl super::TaskAssets {
         let spec = &self.task.spec;
         CollisionWorld::new(
             self.robot.clone(),
-            &self.grasped,
-            &spec.grasped.name,
+            (&self.grasped, &spec.grasped.name),
             grasp,
-            &self.fixed,
-            &spec.fixed.name,
+            (&self.fixed, &spec.fixed.name),
             fixed_pose,
             &spec.table,
             cfg,

@@ -391,7 +391,6 @@ impl Cell {
     /// Errors: a moving body without valid inertia, a degenerate shape, a `q0` of the wrong
     /// length, cell errors of `trial` that do not fit the arm, or parts that overlap at the
     /// start (penetration above 0.01 mm).
-    #[allow(clippy::too_many_arguments)]
     pub fn new(
         spec: &TaskSpec,
         robot: &RobotModel,
@@ -997,7 +996,6 @@ impl Cell {
     /// Build the cell with the arm where inverse kinematics puts the grasped part at
     /// `part_world` (world pose of the part frame) with the TRUE grasp of `trial`. The IK starts
     /// from `q_seed` when given, then from random configurations drawn from `rng`.
-    #[allow(clippy::too_many_arguments)]
     pub fn at_part_pose(
         spec: &TaskSpec,
         models: &crate::scene::TaskAssets,

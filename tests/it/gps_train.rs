@@ -13,15 +13,17 @@ fn trainer(method: Method, seed: u64) -> Trainer {
     let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
     let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
     Trainer::new(
-        &assets,
-        spec,
-        &trial,
-        &spec.starts["easy"].pose.to_isometry(),
-        &p,
+        &fitbench::gps::TrialSetup {
+            assets: &assets,
+            spec,
+            trial: &trial,
+            start_pose: &spec.starts["easy"].pose.to_isometry(),
+            plan: &p,
+            tree: &tree,
+            trial_index: 0,
+        },
         method,
         GpsConfig::default(),
-        tree,
-        0,
     )
     .unwrap()
 }
@@ -71,15 +73,17 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
     let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
     let pose = spec.starts["easy"].pose.to_isometry();
     let mut t = Trainer::new(
-        &assets,
-        spec,
-        &trial,
-        &pose,
-        &p,
+        &fitbench::gps::TrialSetup {
+            assets: &assets,
+            spec,
+            trial: &trial,
+            start_pose: &pose,
+            plan: &p,
+            tree: &tree,
+            trial_index: 0,
+        },
         Method::MpIlqg,
         GpsConfig::default(),
-        tree,
-        0,
     )
     .unwrap();
     let setup = TrialSetup {

@@ -30,15 +30,17 @@ fn train_with_offset(
     let p = crate::sim_common::trial_plan(task, &assets, start, &trial, tree.child(0));
     let gps = GpsConfig::from_task(spec).unwrap();
     let mut t = Trainer::new(
-        &assets,
-        spec,
-        &trial,
-        &spec.starts[start].pose.to_isometry(),
-        &p,
+        &fitbench::gps::TrialSetup {
+            assets: &assets,
+            spec,
+            trial: &trial,
+            start_pose: &spec.starts[start].pose.to_isometry(),
+            plan: &p,
+            tree: &tree,
+            trial_index: 0,
+        },
         Method::MpIlqg,
         gps,
-        tree,
-        0,
     )
     .unwrap();
     train_until_success(&mut t, 20, &mut |_| true).unwrap().0

@@ -200,15 +200,17 @@ fn new_trainer(
     let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let pose = start_pose(state, ts)?;
     crate::gps::Trainer::new(
-        &ts.assets,
-        &spec,
-        &trial,
-        &pose,
-        plan,
+        &crate::gps::TrialSetup {
+            assets: &ts.assets,
+            spec: &spec,
+            trial: &trial,
+            start_pose: &pose,
+            plan,
+            tree: &tree,
+            trial_index: 0,
+        },
         m,
         gps_config(&state.params, &spec).map_err(|e| input_err(action, e))?,
-        tree,
-        0,
     )
     .map_err(|e| stage_err(action, e))
 }
@@ -292,14 +294,16 @@ fn repeat_outcome(
             let sim_cfg =
                 crate::sim::SimConfig::from_task(spec).map_err(|e| stage_err(action, e))?;
             let cell = crate::gps::trial_cell(
-                &ts.assets,
-                spec,
-                &parts.trial,
-                &parts.pose,
-                plan,
+                &crate::gps::TrialSetup {
+                    assets: &ts.assets,
+                    spec,
+                    trial: &parts.trial,
+                    start_pose: &parts.pose,
+                    plan,
+                    tree: &parts.tree,
+                    trial_index: 0,
+                },
                 &sim_cfg,
-                &parts.tree,
-                0,
             )
             .map_err(|e| stage_err(action, e))?;
             g = crate::gps::warm_start_g(&ts.assets, spec, &cell);
@@ -433,8 +437,19 @@ fn mp_pd_eval(
     let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
     let pose = start_pose(state, ts)?;
     let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
-    let cell = crate::gps::trial_cell(&ts.assets, &spec, &trial, &pose, plan, &sim_cfg, &tree, 0)
-        .map_err(|e| stage_err(action, e))?;
+    let cell = crate::gps::trial_cell(
+        &crate::gps::TrialSetup {
+            assets: &ts.assets,
+            spec: &spec,
+            trial: &trial,
+            start_pose: &pose,
+            plan,
+            tree: &tree,
+            trial_index: 0,
+        },
+        &sim_cfg,
+    )
+    .map_err(|e| stage_err(action, e))?;
     let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
     crate::gps::mp_pd_rollout(&cell, plan, &g, None).map_err(|e| stage_err(action, e))
 }
