@@ -45,10 +45,12 @@ pub struct TrialGeometry {
     /// mass (>= -1). Zero: the part's true mass.
     #[serde(default)]
     pub payload_mass_error: f64,
-    /// Coulomb friction of each joint while it moves (N m), one per joint; empty: none.
+    /// Coulomb friction of each joint while it moves, as a fraction of the joint's torque scale
+    /// (the cell's [`crate::sim::perturb::arm_torque_scale`], so the simulation sets it in
+    /// N m), one per joint; empty: none.
     #[serde(default)]
     pub joint_friction: Vec<f64>,
-    /// Breakaway friction of each joint while it is at rest (N m, at least its
+    /// Breakaway friction of each joint while it is at rest, the same way (at least its
     /// `joint_friction`), one per joint; empty: none.
     #[serde(default)]
     pub joint_stiction: Vec<f64>,
@@ -103,15 +105,11 @@ impl TrialGeometry {
         let (mut joint_friction, mut joint_stiction) = (Vec::new(), Vec::new());
         if n.joint_friction_frac > 0.0 || n.joint_stiction_frac > 0.0 {
             // Fractions of each joint's torque scale (its share of the largest effort limit by
-            // inertia); a task whose sim settings do not parse fails when its cell is built.
-            let scale = match crate::sim::SimConfig::from_task(spec) {
-                Ok(sim) => crate::sim::perturb::arm_torque_scale(robot, &sim),
-                Err(_) => robot.joints.iter().map(|j| j.effort).collect(),
-            };
+            // inertia), which the cell knows.
             let mut factor = || 1.0 + JOINT_FRICTION_SPREAD * (2.0 * rng.random::<f64>() - 1.0);
-            for s in &scale {
-                let coulomb = n.joint_friction_frac * factor() * s;
-                let breakaway = n.joint_stiction_frac * factor() * s;
+            for _ in &robot.joints {
+                let coulomb = n.joint_friction_frac * factor();
+                let breakaway = n.joint_stiction_frac * factor();
                 joint_friction.push(coulomb);
                 joint_stiction.push(breakaway.max(coulomb));
             }

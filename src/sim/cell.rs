@@ -403,6 +403,10 @@ impl Cell {
         let substeps = Cell::check_inputs(spec, robot, trial, q0, cfg)?;
         let n = robot.joints.len();
         let params = Cell::integration_parameters(spec, cfg);
+        // The trial's joint friction, fractions of each joint's torque scale, in N m.
+        let scale = super::perturb::arm_torque_scale(robot, cfg);
+        let in_torque =
+            |fracs: &[f64]| -> Vec<f64> { fracs.iter().zip(&scale).map(|(f, s)| f * s).collect() };
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let mut multibody_joints = MultibodyJointSet::new();
@@ -504,8 +508,8 @@ impl Cell {
                 DVec3::ZERO
             },
             payload_mass_error: trial.payload_mass_error,
-            joint_friction: trial.joint_friction.clone(),
-            joint_stiction: trial.joint_stiction.clone(),
+            joint_friction: in_torque(&trial.joint_friction),
+            joint_stiction: in_torque(&trial.joint_stiction),
         };
         if cfg.ccd {
             for &h in &cell.links[1..] {
@@ -561,7 +565,7 @@ impl Cell {
         ] {
             if !(v.is_empty() || v.len() == n) || v.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
                 return Err(SimError::Input(format!(
-                    "the trial's {what} has {} values {v:?} for {n} joints: give none or one finite value >= 0 N m per joint (draw the trial for this robot)",
+                    "the trial's {what} has {} values {v:?} for {n} joints: give none or one finite fraction >= 0 of the joint's torque scale per joint (draw the trial for this robot)",
                     v.len()
                 )));
             }
@@ -574,7 +578,7 @@ impl Cell {
                 .any(|(c, b)| b < c)
         {
             return Err(SimError::Input(format!(
-                "the trial's breakaway friction {:?} N m must be at least its Coulomb friction {:?} N m, joint by joint",
+                "the trial's breakaway friction {:?} must be at least its Coulomb friction {:?} (fractions of each joint's torque scale), joint by joint",
                 trial.joint_stiction, trial.joint_friction
             )));
         }

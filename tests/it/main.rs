@@ -53,6 +53,7 @@ mod unit_scene;
 mod unit_seed;
 mod unit_session;
 mod unit_sim;
+mod unit_stages;
 mod unit_task;
 mod unit_tui;
 mod unit_workbench;

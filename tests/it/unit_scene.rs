@@ -59,13 +59,12 @@ fn cell_errors_have_the_stated_spread() {
         payload += g.payload_mass_error.powi(2);
         assert!(g.payload_mass_error >= -1.0);
         assert_eq!(g.joint_friction.len(), robot.dof());
-        let sim = fitbench::sim::SimConfig::from_task(&t.spec).unwrap();
-        let scale = fitbench::sim::perturb::arm_torque_scale(&robot, &sim);
-        for (k, s) in scale.iter().enumerate() {
+        // Fractions of each joint's torque scale (the cell sets them in N m).
+        for k in 0..robot.dof() {
             let (c, b) = (g.joint_friction[k], g.joint_stiction[k]);
-            let f = c / (noise.joint_friction_frac * s);
+            let f = c / noise.joint_friction_frac;
             assert!((1.0 - JOINT_FRICTION_SPREAD..=1.0 + JOINT_FRICTION_SPREAD).contains(&f));
-            assert!(b >= c && b <= (1.0 + JOINT_FRICTION_SPREAD) * noise.joint_stiction_frac * s);
+            assert!(b >= c && b <= (1.0 + JOINT_FRICTION_SPREAD) * noise.joint_stiction_frac);
         }
     }
     let taught_sd = (taught / n as f64 / 3.0).sqrt();
