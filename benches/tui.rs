@@ -1,6 +1,6 @@
 //! TUI responsiveness: one frame of each screen rendered at 160x48 (target < 5 ms), and the
 //! latency of handling a key (key handler, app, poll, and the frame it causes) while a
-//! workbench job runs (a plan, iLQG iterations, a generalisation run; target < 50 ms),
+//! workbench job runs (a plan, iLQG iterations, a generalization run; target < 50 ms),
 //! printed as median, 99th percentile and maximum before the criterion runs.
 
 use std::hint::black_box;
@@ -10,10 +10,10 @@ use criterion::Criterion;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use fitbench::session::Store;
 use fitbench::tui::data::{
-    GeneraliseData, GeneraliseSetup, IterRow, Placement, PlanData, PolicyResult, Split, TrainData,
+    GeneralizeData, GeneralizeSetup, IterRow, Placement, PlanData, PolicyResult, Split, TrainData,
 };
 use fitbench::tui::views::{
-    GeneraliseEditor, ParamEditor, render_generalise, render_plan, render_train,
+    GeneralizeEditor, ParamEditor, render_generalize, render_plan, render_train,
 };
 use fitbench::tui::{App, Tab, on_key, render};
 use fitbench::workbench::Progress;
@@ -22,7 +22,7 @@ use nalgebra::Point3;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 
-/// Down and Up in an editor: the keys the Train and Generalise latencies press.
+/// Down and Up in an editor: the keys the Train and Generalize latencies press.
 const UP_DOWN: [KeyEvent; 2] = [
     KeyEvent::new(KeyCode::Down, KeyModifiers::NONE),
     KeyEvent::new(KeyCode::Up, KeyModifiers::NONE),
@@ -88,18 +88,18 @@ fn train_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
     app.ui.tab = Tab::Task;
 }
 
-/// Key latency on the Generalise screen while a generalisation run goes (its teachers' iLQG
+/// Key latency on the Generalize screen while a generalization run goes (its teachers' iLQG
 /// on every core): Down and Up in the run's editor and the frame each causes, for 300 keys,
 /// then the run is cancelled.
-fn generalise_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
-    app.ui.tab = Tab::Generalise;
+fn generalize_key_latency(app: &mut App, term: &mut Terminal<TestBackend>) {
+    app.ui.tab = Tab::Generalize;
     app.submit(Action::generalize(4, 4, "attention".into()));
     let (times, with_job) = time_keys(app, term, (&UP_DOWN, 300, 5), &mut |_| {});
     app.handle(vec![fitbench::tui::UiCommand::CancelJob]);
     app.wait_idle();
     let q = quantile(&times);
     println!(
-        "key latency with generalize running (Generalise screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while it ran)",
+        "key latency with generalize running (Generalize screen, 160x48): median {:.3} ms, p99 {:.3} ms, max {:.3} ms ({with_job}/{} keys while it ran)",
         q(0.5),
         q(0.99),
         q(1.0),
@@ -147,7 +147,7 @@ fn main() {
     let mut term = Terminal::new(TestBackend::new(160, 48)).expect("terminal");
     key_latency(&mut app, &mut term);
     train_key_latency(&mut app, &mut term);
-    generalise_key_latency(&mut app, &mut term);
+    generalize_key_latency(&mut app, &mut term);
 
     let scene = app.scene().expect("peg scene").clone();
     let start = *scene.start_pose("easy").expect("easy");
@@ -241,8 +241,8 @@ fn main() {
                 .expect("draw");
         })
     });
-    // The Generalise screen with the paper's 30 placements and two policies, mid-run.
-    let gen_data = GeneraliseData {
+    // The Generalize screen with the paper's 30 placements and two policies, mid-run.
+    let gen_data = GeneralizeData {
         placements: (0..30)
             .map(|i| Placement {
                 x: 0.4 + 0.005 * i as f64,
@@ -270,7 +270,7 @@ fn main() {
         rejected: 3,
         cancelled: false,
     };
-    let setup = GeneraliseSetup::default();
+    let setup = GeneralizeSetup::default();
     let gen_job = (
         "generalize train=10 test=20 policy=both".to_string(),
         Some(Progress {
@@ -282,13 +282,13 @@ fn main() {
             map: None,
         }),
     );
-    c.bench_function("frame_generalise_160x48", |b| {
+    c.bench_function("frame_generalize_160x48", |b| {
         b.iter(|| {
             term.draw(|f| {
-                render_generalise(
+                render_generalize(
                     f,
                     f.area(),
-                    &GeneraliseEditor {
+                    &GeneralizeEditor {
                         setup: &setup,
                         sel: 1,
                         editing: None,

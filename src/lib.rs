@@ -4,7 +4,7 @@
 //! *Learning Robotic Assembly from CAD*: a geometric motion plan computed from the CAD guides
 //! iLQG policy search (a cost that tracks the plan and a PD tracking controller as the warm
 //! start) in a contact-rich physics simulation, and a network with soft attention over the
-//! plan generalises the learned controllers to new part placements.
+//! plan generalizes the learned controllers to new part placements.
 //!
 //! ## The pipeline
 //!

@@ -144,7 +144,7 @@ pub enum ExperimentKind {
         /// each placement's estimation error of the fixed part and grasp slip from the task's
         /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
         /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
-        /// contact). The TUI's Generalise screen runs with the session's noise parameters
+        /// contact). The TUI's Generalize screen runs with the session's noise parameters
         /// (`set fixed_pos_mm 0` and the other three for exact poses). Either way the cell
         /// has the task's systematic errors (`[noise]` taught_pos_mm, payload_mass_frac,
         /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
@@ -172,7 +172,7 @@ pub enum ExperimentKind {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// The interactive workbench (the default with no subcommand): task, plan, train,
-    /// generalise and sessions screens; every change is recorded as a session.
+    /// generalize and sessions screens; every change is recorded as a session.
     Tui {
         /// A built-in task (peg, gear, u_shape) or the path of a task.toml (default: peg).
         task: Option<String>,

@@ -28,7 +28,7 @@ pub enum Purpose {
     Gmm = 5,
     /// Neural network initialisation and minibatch order.
     Network = 6,
-    /// Placement sampling for generalisation runs.
+    /// Placement sampling for generalization runs.
     Placement = 7,
     /// Anything else a test or bench needs.
     Misc = 8,

@@ -834,7 +834,7 @@ pub fn merge(cli: &Cli, dir: &std::path::Path, json: bool) -> Result<(), Exit> {
     print_fixed_starts(&m.report, &m.sessions.join(","), m.seed, m.wall_s, json)
 }
 
-/// The merge of a generalisation run's shards `files` (in `dir`): the run's actions as its
+/// The merge of a generalization run's shards `files` (in `dir`): the run's actions as its
 /// shards recorded them, the run cloning from the shards' teachers, as a session of its own.
 fn merge_generalize(
     cli: &Cli,
@@ -876,7 +876,7 @@ fn merge_generalize(
         }
         _ => {
             return Err(Exit::bad_input(format!(
-                "{}: its actions do not end in a generalisation; run the shards again",
+                "{}: its actions do not end in a generalization; run the shards again",
                 shard_file.display()
             )));
         }
@@ -1044,7 +1044,7 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
     print_generalize(r, &session, seed, wall_s, json)
 }
 
-/// What a generalisation shard `r` trained, on stdout: JSON, or a line.
+/// What a generalization shard `r` trained, on stdout: JSON, or a line.
 fn print_generalize_shard(
     r: &fitbench::experiment::generalize::GeneralizeReport,
     session: &str,

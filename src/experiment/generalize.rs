@@ -1,4 +1,4 @@
-//! The generalisation run (the paper's Table III): iLQG on a few training placements of the
+//! The generalization run (the paper's Table III): iLQG on a few training placements of the
 //! grasped part, behavioural cloning into a network, then one noise-free rollout of the
 //! network from every placement, training and test, with that placement's plan as its input.
 //!
@@ -39,7 +39,7 @@
 //!    one descent fits them badly, one that descends where its attended direction points
 //!    fits them all. The alternative ([`GoalBox`], `pretrain_goals`, `set pretrain_goals
 //!    free`) lifts the goal into free space above the task's fixed part, so the auxiliary
-//!    references contain no insertion (it generalises worse: `docs/decisions.md`). `set
+//!    references contain no insertion (it generalizes worse: `docs/decisions.md`). `set
 //!    pretrain_goals task` keeps the task's goal: insertions into the evaluated fit from
 //!    random starts, training placements in all but name. Default 16 placements.
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
@@ -632,7 +632,7 @@ pub struct PlacementResult {
     pub teacher_rollouts: Option<SplitCount>,
 }
 
-/// One policy's results (its JSON document in the generalisation report).
+/// One policy's results (its JSON document in the generalization report).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyReport {
     /// `attention` or `mlp`.
@@ -721,7 +721,7 @@ pub struct GeneralizeReport {
     pub shard_teachers: Vec<TeacherRecord>,
 }
 
-/// What a shard of a generalisation run trained.
+/// What a shard of a generalization run trained.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShardPart {
     /// Which shard.
@@ -746,7 +746,7 @@ pub struct TeacherRecord {
     pub controller: LinearGaussian,
 }
 
-/// What a generalisation run stopped after its teachers kept.
+/// What a generalization run stopped after its teachers kept.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PartialRun {
     /// The training placements (indices, ascending) whose teachers finished.
@@ -1271,7 +1271,7 @@ struct Taught {
     trainers: Vec<Trainer>,
 }
 
-/// The generalisation run (see the module docs). `progress` is told at every phase, as each
+/// The generalization run (see the module docs). `progress` is told at every phase, as each
 /// placement's iLQG teacher or evaluation finishes (on the calling thread) and after every
 /// cloning epoch; `cancel` stops it between iterations and epochs. A run cancelled after some
 /// training teachers finished returns those as a partial report
@@ -2253,7 +2253,7 @@ pub fn entry_offset_mm(ee: &[[f64; 9]], k: usize, x: &[f64], dx: usize, pts: usi
 /// Table III as text: train, test and overall successes and rates per policy.
 pub fn render_table(report: &GeneralizeReport) -> String {
     let mut out = format!(
-        "Table III: generalisation on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
+        "Table III: generalization on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
         report.task, report.teacher.successes, report.teacher.total, report.rejected
     );
     let n = &report.noise;

@@ -6,7 +6,7 @@
 //! [`ShardFile::name`]) in one directory; [`merge_fixed_starts`] reads them all back and
 //! assembles the report the unsharded run gives, after checking that no shard is missing,
 //! doubled or run with other settings. A unit's result depends only on its own seed streams,
-//! so the merged report is the unsharded one bit for bit. A generalisation run's units are its
+//! so the merged report is the unsharded one bit for bit. A generalization run's units are its
 //! teachers; [`merge_generalize`] gathers them for the run that clones from them.
 
 use std::collections::BTreeMap;
@@ -302,7 +302,7 @@ pub fn merge_fixed_starts(
     })
 }
 
-/// What merging a generalisation run's shards gives: every teacher of the run, in unit
+/// What merging a generalization run's shards gives: every teacher of the run, in unit
 /// order, and what the run that clones from them needs to be the run the shards were of.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MergedTeachers {
@@ -318,7 +318,7 @@ pub struct MergedTeachers {
     pub wall_s: f64,
 }
 
-/// The teachers of a generalisation run's shards `files` (of one directory, `dir`): refused
+/// The teachers of a generalization run's shards `files` (of one directory, `dir`): refused
 /// as [`complete`] says, and when a unit is not there exactly once.
 pub fn merge_generalize(
     dir: &Path,

@@ -133,7 +133,7 @@ pub struct NetConfig {
     /// [64, 64]; empty = linear logits. Unused by `mlp`.
     pub attention_hidden: Vec<usize>,
     /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [256, 256],
-    /// the width the attention network generalised best with (docs/decisions.md); empty = a
+    /// the width the attention network generalized best with (docs/decisions.md); empty = a
     /// linear policy.
     pub action_hidden: Vec<usize>,
     /// Nonlinearity of the hidden layers: `relu` (default) or `tanh`.

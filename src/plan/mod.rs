@@ -1430,7 +1430,7 @@ pub fn arclength_of(path: &[Vec<f64>], cum: &[f64], q: &[f64], buf: &mut [f64]) 
 /// Plan a placement: the fixed part (estimate) at `trial.fixed_est`, the part starting at
 /// `start_pose`. `Ok(plan)` means the placement is feasible; a bad-input error
 /// ([`PlanError::is_bad_input`]) means it is not (unreachable, in collision, no disassembly).
-/// Used by the generalisation run to accept or reject sampled placements. `world` is moved to
+/// Used by the generalization run to accept or reject sampled placements. `world` is moved to
 /// the trial's estimated fixed pose first.
 pub fn placement_feasible(
     assets: &TaskAssets,

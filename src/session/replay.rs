@@ -5,7 +5,7 @@
 //! shortest text that round-trips an f64 and (with `float_roundtrip`) parses it back to the
 //! same bits, so Value equality is bit equality. Wall-clock figures are kept outside the
 //! outcome (`wall_s` of the record), so they are never compared; the one exception, the
-//! generalisation run's `timings` (where its time went, kept in the outcome so that a session
+//! generalization run's `timings` (where its time went, kept in the outcome so that a session
 //! shows it), is removed from both sides before the comparison ([`without_wall_clock`]).
 
 use serde::{Deserialize, Serialize};

@@ -97,7 +97,7 @@ pub struct Cell {
     links: Vec<RigidBodyHandle>,
     /// Multibody link id of each body of `links`.
     link_ids: Vec<usize>,
-    /// Assembly id (generalised coordinate index) of each joint.
+    /// Assembly id (generalized coordinate index) of each joint.
     dof_ids: Vec<usize>,
     mb: MultibodyIndex,
     /// Joint axes in the child body frame.

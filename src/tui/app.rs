@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use super::data::{GeneraliseData, PlanData, TaskInfo, TrainData};
+use super::data::{GeneralizeData, PlanData, TaskInfo, TrainData};
 use super::state::{Mode, UiCommand, UiState};
 use super::view3d::Camera;
 use super::views::{Header, ViewState};
@@ -73,8 +73,8 @@ pub enum ReplayPlot {
     /// A `train`, `ilqg` or `eval`: the training's iterations up to it and the latest
     /// iteration's curves, as the Train screen draws them.
     Train(TrainData),
-    /// A `generalize`: the placements and Table III, as the Generalise screen draws them.
-    Generalise(GeneraliseData),
+    /// A `generalize`: the placements and Table III, as the Generalize screen draws them.
+    Generalize(GeneralizeData),
     /// A `plan`: its reference trajectory (read from the session's artifact), as the Plan
     /// screen draws it.
     Plan(PlanData),
@@ -160,7 +160,7 @@ pub fn replay_plots(steps: &[(String, Result<Outcome, String>)]) -> Vec<Option<R
                     false,
                 )))
             }
-            Outcome::Generalized(r) => Some(ReplayPlot::Generalise(GeneraliseData::from_report(r))),
+            Outcome::Generalized(r) => Some(ReplayPlot::Generalize(GeneralizeData::from_report(r))),
             _ => None,
         })
         .collect()
@@ -228,8 +228,8 @@ pub struct App {
     eval: Option<(String, Vec<f64>)>,
     /// The Train view's data must be rebuilt (a new `eval`, a new plan).
     train_dirty: bool,
-    /// The latest `generalize` outcome, as the Generalise screen draws it.
-    generalise: Option<GeneraliseData>,
+    /// The latest `generalize` outcome, as the Generalize screen draws it.
+    generalize: Option<GeneralizeData>,
     last: Option<String>,
     quit: bool,
 }
@@ -280,7 +280,7 @@ impl App {
             train_live: None,
             eval: None,
             train_dirty: false,
-            generalise: None,
+            generalize: None,
             last: None,
             quit: false,
         }
@@ -428,7 +428,7 @@ impl App {
                 match ev {
                     JobEvent::Progress(mut p) => {
                         if let Some(m) = p.map.take() {
-                            self.generalise = Some(GeneraliseData::from_map(&m));
+                            self.generalize = Some(GeneralizeData::from_map(&m));
                         }
                         if let Some(snap) = p.train.take() {
                             let method = match j.handle.action() {
@@ -510,7 +510,7 @@ impl App {
                     self.train_dirty = true;
                 }
                 if let Outcome::Generalized(r) = o {
-                    self.generalise = Some(GeneraliseData::from_report(r));
+                    self.generalize = Some(GeneralizeData::from_report(r));
                 }
             }
             Err(e @ WorkbenchError::Cancelled { .. }) => {
@@ -585,7 +585,7 @@ impl App {
             .find_map(|p| match p {
                 ReplayPlot::Train(d) => Some(Some(d)),
                 ReplayPlot::Plan(_) => Some(None),
-                ReplayPlot::Generalise(_) => None,
+                ReplayPlot::Generalize(_) => None,
             })
             .flatten()
     }
@@ -865,13 +865,13 @@ impl App {
             }
         }
         if let Some(t) = task {
-            self.ui.generalise.task = t;
+            self.ui.generalize.task = t;
         }
-        self.ui.generalise.seed = shown.seed;
-        self.ui.generalise.max_iterations = shown.max_iterations;
-        self.ui.generalise.pretrain = shown.pretrain;
-        self.ui.generalise.pretrain_goals = shown.pretrain_goals.name().into();
-        self.ui.generalise.dagger = shown.dagger;
+        self.ui.generalize.seed = shown.seed;
+        self.ui.generalize.max_iterations = shown.max_iterations;
+        self.ui.generalize.pretrain = shown.pretrain;
+        self.ui.generalize.pretrain_goals = shown.pretrain_goals.name().into();
+        self.ui.generalize.dagger = shown.dagger;
         self.ui.params = shown;
     }
 
@@ -970,9 +970,9 @@ impl App {
                 interrupted: false,
             }),
             last: self.last.as_deref(),
-            generalise_setup: self.ui.generalise.clone(),
-            generalise: self.generalise.as_ref(),
-            generalise_job: self.job.as_ref().and_then(|j| match j.handle.action() {
+            generalize_setup: self.ui.generalize.clone(),
+            generalize: self.generalize.as_ref(),
+            generalize_job: self.job.as_ref().and_then(|j| match j.handle.action() {
                 Action::Generalize { .. } => {
                     Some((j.handle.action().to_string(), j.progress.clone()))
                 }

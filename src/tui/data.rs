@@ -331,7 +331,7 @@ impl TrainData {
     }
 }
 
-/// Which set a placement of a generalisation run belongs to.
+/// Which set a placement of a generalization run belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Split {
     /// An iLQG controller was trained there and the network cloned it.
@@ -340,7 +340,7 @@ pub enum Split {
     Test,
 }
 
-/// One placement of the parts in a generalisation run (as the generalisation report's JSON has it).
+/// One placement of the parts in a generalization run (as the generalization report's JSON has it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placement {
     /// Position on the table (m, world).
@@ -401,9 +401,9 @@ pub struct PolicyResult {
     pub test: (u64, u64),
 }
 
-/// What the Generalise screen shows of a run: the placements (map) and the results table.
+/// What the Generalize screen shows of a run: the placements (map) and the results table.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct GeneraliseData {
+pub struct GeneralizeData {
     /// Every placement of the run, coloured by the outcome of the first policy's rollout.
     pub placements: Vec<Placement>,
     /// The policy the placements' outcomes are of.
@@ -423,22 +423,22 @@ pub struct GeneraliseData {
     pub cancelled: bool,
 }
 
-impl GeneraliseData {
-    /// The Generalise screen's data from a run's report (the workbench's `generalized`
+impl GeneralizeData {
+    /// The Generalize screen's data from a run's report (the workbench's `generalized`
     /// outcome, live or recorded): the placements with the first policy's outcomes.
-    pub fn from_report(r: &crate::experiment::generalize::GeneralizeReport) -> GeneraliseData {
+    pub fn from_report(r: &crate::experiment::generalize::GeneralizeReport) -> GeneralizeData {
         use crate::experiment::generalize::Split as S;
         if let Some(c) = &r.cancelled {
-            return GeneraliseData {
+            return GeneralizeData {
                 teacher: (r.teacher.successes, r.teacher.total),
                 teacher_rollouts: (r.teacher_rollouts.successes, r.teacher_rollouts.total),
                 rejected: r.rejected,
                 cancelled: true,
-                ..GeneraliseData::from_map(&c.map)
+                ..GeneralizeData::from_map(&c.map)
             };
         }
         let first = r.results.first();
-        GeneraliseData {
+        GeneralizeData {
             placements: first.map_or_else(Vec::new, |p| {
                 p.placements
                     .iter()
@@ -469,12 +469,12 @@ impl GeneraliseData {
     }
 }
 
-impl GeneraliseData {
-    /// The Generalise screen's data of a run in progress: its placements, grey until the
+impl GeneralizeData {
+    /// The Generalize screen's data of a run in progress: its placements, grey until the
     /// network runs from them, hollow where a teacher failed; no results yet.
-    pub fn from_map(m: &crate::experiment::generalize::GeneralizeMap) -> GeneraliseData {
+    pub fn from_map(m: &crate::experiment::generalize::GeneralizeMap) -> GeneralizeData {
         use crate::experiment::generalize::Split as S;
-        GeneraliseData {
+        GeneralizeData {
             placements: m
                 .placements
                 .iter()
@@ -497,9 +497,9 @@ impl GeneraliseData {
     }
 }
 
-/// The parameters of a generalisation run as the Generalise screen lists them.
+/// The parameters of a generalization run as the Generalize screen lists them.
 #[derive(Debug, Clone, PartialEq)]
-pub struct GeneraliseSetup {
+pub struct GeneralizeSetup {
     /// The task (built-in name or path): the workbench's loaded task.
     pub task: String,
     /// Training placements.
@@ -520,10 +520,10 @@ pub struct GeneraliseSetup {
     pub dagger: u64,
 }
 
-impl Default for GeneraliseSetup {
+impl Default for GeneralizeSetup {
     /// The paper's: U-shape, 10 training and 20 test placements, the attention network.
     fn default() -> Self {
-        GeneraliseSetup {
+        GeneralizeSetup {
             task: "u_shape".into(),
             train: 10,
             test: 20,

@@ -7,7 +7,7 @@ use nalgebra::Point3;
 use tui_input::Input;
 use tui_input::backend::crossterm::EventHandler;
 
-use super::data::GeneraliseSetup;
+use super::data::GeneralizeSetup;
 use super::view3d::Camera;
 use crate::workbench::{Action, PARAMS, ParamInfo, ParamKind, ParamValue, Params, command};
 
@@ -20,8 +20,8 @@ pub enum Tab {
     Plan,
     /// Policy search (iLQG).
     Train,
-    /// Generalisation to new placements.
-    Generalise,
+    /// Generalization to new placements.
+    Generalize,
     /// Stored sessions and replay.
     Sessions,
 }
@@ -32,7 +32,7 @@ impl Tab {
         Tab::Task,
         Tab::Plan,
         Tab::Train,
-        Tab::Generalise,
+        Tab::Generalize,
         Tab::Sessions,
     ];
 
@@ -42,7 +42,7 @@ impl Tab {
             Tab::Task => "Task",
             Tab::Plan => "Plan",
             Tab::Train => "Train",
-            Tab::Generalise => "Generalise",
+            Tab::Generalize => "Generalize",
             Tab::Sessions => "Sessions",
         }
     }
@@ -68,7 +68,7 @@ pub enum Mode {
     ConfirmQuit,
     /// Typing a value for the selected parameter of the Train screen's editor.
     EditParam,
-    /// Typing a value for the selected row of the Generalise screen's editor.
+    /// Typing a value for the selected row of the Generalize screen's editor.
     EditSetup,
 }
 
@@ -156,13 +156,13 @@ pub struct UiState {
     pub params: Params,
     /// The selected row of the parameter editor (an index into [`PARAMS`]).
     pub param_sel: usize,
-    /// The generalisation run as the Generalise screen's editor shows it: `train`, `test`
+    /// The generalization run as the Generalize screen's editor shows it: `train`, `test`
     /// and `policy` are the editor's own (they become the `generalize` action's arguments
     /// when `g` issues it); the application mirrors `task`, `seed` and `max_iterations` from
     /// the workbench (with the queued `set`s applied).
-    pub generalise: GeneraliseSetup,
-    /// The selected row of the Generalise screen's editor (an index into
-    /// [`generalise_rows`]).
+    pub generalize: GeneralizeSetup,
+    /// The selected row of the Generalize screen's editor (an index into
+    /// [`generalize_rows`]).
     pub gen_sel: usize,
 }
 
@@ -193,7 +193,7 @@ impl Default for UiState {
             read_only: false,
             params: Params::default(),
             param_sel: 0,
-            generalise: GeneraliseSetup::default(),
+            generalize: GeneralizeSetup::default(),
             gen_sel: 0,
         }
     }
@@ -246,7 +246,7 @@ impl UiState {
         for (k, d) in [
             (
                 "1-5, Tab",
-                "screens: Task, Plan, Train, Generalise, Sessions",
+                "screens: Task, Plan, Train, Generalize, Sessions",
             ),
             (":", "command line (Tab completes, Up/Down history)"),
             ("x, Esc", "cancel the running job"),
@@ -311,8 +311,8 @@ impl UiState {
                 Tab::Train => {
                     "↑↓ ←→ Enter edit params  r train  n iterate  e eval  x cancel  ? help  q quit"
                 }
-                Tab::Generalise => {
-                    "↑↓ ←→ Enter edit the run  g generalise  x cancel  1-5 screens  ? help  q quit"
+                Tab::Generalize => {
+                    "↑↓ ←→ Enter edit the run  g generalize  x cancel  1-5 screens  ? help  q quit"
                 }
                 Tab::Sessions if self.replay_len > 0 => {
                     "Left/Right step  Home/End  Esc close  v verify  : command  ? help  q quit"
@@ -364,7 +364,7 @@ impl UiState {
                     "eval: the noise-free rollout of the current controller",
                 ),
             ],
-            Tab::Generalise => &[
+            Tab::Generalize => &[
                 ("Up/Down, k j", "select a row of the run's editor"),
                 (
                     "Left/Right, h l",
@@ -619,7 +619,7 @@ fn prompt_line(ui: &mut UiState, text: &str) -> Vec<UiCommand> {
         {
             Some(t) => ui.tab = *t,
             None => ui.error(format!(
-                "no tab `{}`: task, plan, train, generalise, sessions",
+                "no tab `{}`: task, plan, train, generalize, sessions",
                 name.trim()
             )),
         }
@@ -675,7 +675,7 @@ fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     match ui.tab {
         Tab::Task | Tab::Plan => view_key(ui, key),
         Tab::Train => train_key(ui, key),
-        Tab::Generalise => generalise_key(ui, key),
+        Tab::Generalize => generalize_key(ui, key),
         Tab::Sessions => sessions_key(ui, key),
     }
 }
@@ -881,7 +881,7 @@ fn real_step(x: f64, min: f64, max: f64, up: bool) -> f64 {
     }
 }
 
-/// The task row of the Generalise screen's editor: a built-in task (a path is typed with
+/// The task row of the Generalize screen's editor: a built-in task (a path is typed with
 /// Enter). The workbench's: a change loads the task with `task NAME`.
 pub const GEN_TASK: ParamInfo = ParamInfo {
     name: "task",
@@ -893,7 +893,7 @@ pub const GEN_TASK: ParamInfo = ParamInfo {
     doc: "the task the run is on: the workbench's (a change loads it with `task NAME`); Enter types a built-in name or the path of a task.toml",
 };
 
-/// The training placements row of the Generalise screen's editor (the range of the
+/// The training placements row of the Generalize screen's editor (the range of the
 /// command language's `generalize train=N`).
 pub const GEN_TRAIN: ParamInfo = ParamInfo {
     name: "train",
@@ -906,7 +906,7 @@ pub const GEN_TRAIN: ParamInfo = ParamInfo {
     doc: "training placements: an iLQG teacher on each, cloned into the network (the paper: 10)",
 };
 
-/// The test placements row of the Generalise screen's editor (`generalize test=N`).
+/// The test placements row of the Generalize screen's editor (`generalize test=N`).
 pub const GEN_TEST: ParamInfo = ParamInfo {
     name: "test",
     unit: "placements",
@@ -918,7 +918,7 @@ pub const GEN_TEST: ParamInfo = ParamInfo {
     doc: "test placements: unseen in training, only the network runs there (the paper: 20)",
 };
 
-/// The policy row of the Generalise screen's editor (`generalize policy=P`).
+/// The policy row of the Generalize screen's editor (`generalize policy=P`).
 pub const GEN_POLICY: ParamInfo = ParamInfo {
     name: "policy",
     unit: "-",
@@ -933,11 +933,11 @@ fn workbench_row(name: &str) -> &'static ParamInfo {
     PARAMS.iter().find(|p| p.name == name).unwrap_or(&PARAMS[0])
 }
 
-/// The rows of the Generalise screen's editor, in order: the task, the run's own train, test
+/// The rows of the Generalize screen's editor, in order: the task, the run's own train, test
 /// and policy, and the workbench's seed, max_iterations (iLQG iterations per placement),
 /// pretrain (auxiliary placements), pretrain_goals (where their references end) and dagger
 /// (data-aggregation rounds after cloning).
-pub fn generalise_rows() -> [&'static ParamInfo; 9] {
+pub fn generalize_rows() -> [&'static ParamInfo; 9] {
     [
         &GEN_TASK,
         &GEN_TRAIN,
@@ -951,10 +951,10 @@ pub fn generalise_rows() -> [&'static ParamInfo; 9] {
     ]
 }
 
-/// The value row `i` of the Generalise screen's editor shows.
-pub fn generalise_value(ui: &UiState, i: usize) -> ParamValue {
-    let rows = generalise_rows();
-    let g = &ui.generalise;
+/// The value row `i` of the Generalize screen's editor shows.
+pub fn generalize_value(ui: &UiState, i: usize) -> ParamValue {
+    let rows = generalize_rows();
+    let g = &ui.generalize;
     match rows[i.min(rows.len() - 1)].name {
         "task" => ParamValue::Choice(g.task.clone()),
         "train" => ParamValue::Integer(g.train),
@@ -964,19 +964,19 @@ pub fn generalise_value(ui: &UiState, i: usize) -> ParamValue {
     }
 }
 
-/// The `generalize` action the Generalise screen's editor describes.
-pub fn generalise_action(ui: &UiState) -> Action {
+/// The `generalize` action the Generalize screen's editor describes.
+pub fn generalize_action(ui: &UiState) -> Action {
     Action::generalize(
-        ui.generalise.train,
-        ui.generalise.test,
-        ui.generalise.policy.clone(),
+        ui.generalize.train,
+        ui.generalize.test,
+        ui.generalize.policy.clone(),
     )
 }
 
-/// The Generalise screen: the run's editor and `g`.
-fn generalise_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+/// The Generalize screen: the run's editor and `g`.
+fn generalize_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     let shift = key.modifiers.contains(KeyModifiers::SHIFT);
-    let rows = generalise_rows();
+    let rows = generalize_rows();
     let sel = ui.gen_sel.min(rows.len() - 1);
     match key.code {
         KeyCode::Up | KeyCode::Char('k') => ui.gen_sel = sel.saturating_sub(1),
@@ -986,7 +986,7 @@ fn generalise_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
             let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
             let info = rows[sel];
-            let current = generalise_value(ui, sel);
+            let current = generalize_value(ui, sel);
             let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
             if next == current {
                 ui.info(format!(
@@ -997,24 +997,24 @@ fn generalise_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
                 ));
                 return Vec::new();
             }
-            return set_generalise(ui, info.name, next);
+            return set_generalize(ui, info.name, next);
         }
         KeyCode::Enter => {
-            let text = generalise_value(ui, sel).to_string();
+            let text = generalize_value(ui, sel).to_string();
             ui.set_input(&text);
             ui.mode = Mode::EditSetup;
         }
-        KeyCode::Char('g') => return vec![UiCommand::Apply(generalise_action(ui))],
+        KeyCode::Char('g') => return vec![UiCommand::Apply(generalize_action(ui))],
         _ => {}
     }
     Vec::new()
 }
 
-/// A new value for a row of the Generalise screen's editor: the run's own rows change the
+/// A new value for a row of the Generalize screen's editor: the run's own rows change the
 /// editor (the action `g` issues carries them); the task and the workbench's parameters
 /// issue `task NAME` or `set NAME VALUE`.
-fn set_generalise(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
-    let g = &mut ui.generalise;
+fn set_generalize(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
+    let g = &mut ui.generalize;
     match (name, value) {
         ("task", ParamValue::Choice(task)) => {
             g.task = task.clone();
@@ -1032,14 +1032,14 @@ fn set_generalise(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiComm
         }
         ("policy", ParamValue::Choice(p)) => {
             ui.info(format!("the run: policy {p} (g starts it)"));
-            ui.generalise.policy = p;
+            ui.generalize.policy = p;
             Vec::new()
         }
         (name, value) => set_param(ui, name, value),
     }
 }
 
-/// Typing a value for a row of the Generalise screen's editor: Enter checks its range and
+/// Typing a value for a row of the Generalize screen's editor: Enter checks its range and
 /// applies it (a task is any name or path: the workbench checks it when it loads it).
 fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     match key.code {
@@ -1049,7 +1049,7 @@ fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             Vec::new()
         }
         KeyCode::Enter => {
-            let rows = generalise_rows();
+            let rows = generalize_rows();
             let sel = ui.gen_sel.min(rows.len() - 1);
             let info = rows[sel];
             let text = ui.input.value().trim().to_string();
@@ -1066,11 +1066,11 @@ fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
                 Ok(v) => {
                     ui.mode = Mode::Normal;
                     ui.input.reset();
-                    if generalise_value(ui, sel) == v {
+                    if generalize_value(ui, sel) == v {
                         ui.info(format!("{} is {v} already", info.name));
                         return Vec::new();
                     }
-                    set_generalise(ui, info.name, v)
+                    set_generalize(ui, info.name, v)
                 }
                 Err(e) => {
                     ui.error(e.to_string());

@@ -15,7 +15,7 @@ pub use crate::experiment::Method;
 #[serde(rename_all = "lowercase")]
 pub enum PretrainGoals {
     /// Random goals in free space above the task's fixed part, no insertion (the earlier
-    /// reading of the paper's auxiliary data, and what generalisation sessions recorded
+    /// reading of the paper's auxiliary data, and what generalization sessions recorded
     /// before this parameter existed ran; those do not replay: they also lack later report
     /// fields).
     Free,

@@ -131,7 +131,7 @@ fn three_shards_merge_into_the_unsharded_report_and_a_broken_set_is_refused() {
     refused(&dir.path().join("store"), "holds no shard files");
 }
 
-/// A tiny generalisation run: two training placements, one test placement and one auxiliary
+/// A tiny generalization run: two training placements, one test placement and one auxiliary
 /// placement (three teachers, so one a shard), one iLQG iteration, one DAgger round (which
 /// relabels with the auxiliary teacher too).
 const GENERALIZE: [&str; 15] = [
@@ -153,7 +153,7 @@ const GENERALIZE: [&str; 15] = [
 ];
 
 #[test]
-fn three_generalisation_shards_merge_into_the_unsharded_report() {
+fn three_generalization_shards_merge_into_the_unsharded_report() {
     let dir = tempfile::tempdir().unwrap();
     let (store, out) = (dir.path().join("store"), dir.path().join("shards"));
     let whole = fitbench(&store).args(GENERALIZE).output().unwrap();

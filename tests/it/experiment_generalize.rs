@@ -1,4 +1,4 @@
-//! The generalisation run: placements follow the paper's sampling rules and repeat bit for bit
+//! The generalization run: placements follow the paper's sampling rules and repeat bit for bit
 //! from the seed; a tiny end-to-end run gives a consistent report.
 
 use std::sync::atomic::AtomicBool;
@@ -612,7 +612,7 @@ fn dagger_relabels_a_rollout_only_while_it_stays_within_the_teachers_trust_regio
     assert_eq!(trusted_prefix(layout, &far_joints, &teacher, 0.1), 10);
 }
 
-/// The arguments of a tiny generalisation run through the binary (peg, one training and one
+/// The arguments of a tiny generalization run through the binary (peg, one training and one
 /// test placement, no pre-training, one iLQG iteration, no DAgger rounds, JSON): seconds, not
 /// minutes. (The DAgger rounds are the library test's, above.)
 pub const TINY_GENERALIZE: &[&str] = &[

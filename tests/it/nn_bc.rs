@@ -1,6 +1,6 @@
 //! Behavioural cloning recovers known functions: a linear-Gaussian controller's mean actions,
 //! and a target that depends on the reference (u proportional to the direction to s_{t+1}),
-//! which the attention network learns to generalise to unseen references and the plain MLP
+//! which the attention network learns to generalize to unseen references and the plain MLP
 //! cannot. Also: cancelling leaves the network unchanged; fine-tuning continues.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -273,7 +273,7 @@ impl Task {
 
 /// The paper's point, small: train on 40 references, test on 20 others.
 #[test]
-fn attention_generalises_to_unseen_references_where_the_mlp_cannot() {
+fn attention_generalizes_to_unseen_references_where_the_mlp_cannot() {
     let layout = StateLayout::new(7);
     let horizon = 30;
     let tree = SeedTree::new(41);

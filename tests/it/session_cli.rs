@@ -424,7 +424,7 @@ fn an_unknown_manifest_format_exits_2_naming_the_field() {
     assert!(o.stderr.contains("no session"), "{}", o.stderr);
 }
 
-/// A generalisation run (tiny: peg, one training and one test placement, no pre-training, one
+/// A generalization run (tiny: peg, one training and one test placement, no pre-training, one
 /// iLQG iteration) replays with zero mismatches: its outcome's wall-clock `timings` differ
 /// between the runs and are left out of the comparison, everything else is bit for bit.
 #[test]

@@ -383,16 +383,16 @@ fn help_lists_the_keys_of_the_screen_shown() {
     assert!(keys.contains(&"p") && !keys.contains(&"r"));
 }
 
-fn generalise_ui() -> UiState {
+fn generalize_ui() -> UiState {
     let mut ui = peg_ui();
     on_key(&mut ui, k(KeyCode::Char('4')));
-    assert_eq!(ui.tab, Tab::Generalise);
+    assert_eq!(ui.tab, Tab::Generalize);
     ui
 }
 
 #[test]
 fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
-    let mut ui = generalise_ui();
+    let mut ui = generalize_ui();
     // The defaults are the paper's run.
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('g'))),
@@ -408,7 +408,7 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
     assert!(on_key(&mut ui, k(KeyCode::Right)).is_empty());
     assert!(on_key(&mut ui, k(KeyCode::Char('l'))).is_empty());
     assert!(on_key(&mut ui, KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)).is_empty());
-    assert_eq!(ui.generalise.train, 2);
+    assert_eq!(ui.generalize.train, 2);
     // test: typed.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
@@ -418,12 +418,12 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
     on_key(&mut ui, k(KeyCode::Backspace));
     assert!(typed(&mut ui, "5").is_empty());
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    assert_eq!((ui.mode, ui.generalise.test), (Mode::Normal, 5));
+    assert_eq!((ui.mode, ui.generalize.test), (Mode::Normal, 5));
     // policy cycles attention -> mlp -> both.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Right));
     on_key(&mut ui, k(KeyCode::Right));
-    assert_eq!(ui.generalise.policy, "both");
+    assert_eq!(ui.generalize.policy, "both");
     // Nothing was issued along the way; `g` issues exactly the edited run, once.
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('g'))),
@@ -441,14 +441,14 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
 }
 
 #[test]
-fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
-    let mut ui = generalise_ui();
+fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
+    let mut ui = generalize_ui();
     // train is 1..=1000: Left from 1 stays and says so; a typed 0 is the range error, the
     // prompt stays open, Esc leaves the value.
     on_key(&mut ui, k(KeyCode::Down));
-    ui.generalise.train = 1;
+    ui.generalize.train = 1;
     assert!(on_key(&mut ui, k(KeyCode::Left)).is_empty());
-    assert_eq!(ui.generalise.train, 1);
+    assert_eq!(ui.generalize.train, 1);
     assert!(
         ui.message
             .as_ref()
@@ -469,7 +469,7 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
     assert!(ui.message.as_ref().is_some_and(|m| m.error));
     on_key(&mut ui, k(KeyCode::Esc));
-    assert_eq!((ui.mode, ui.generalise.train), (Mode::Normal, 1));
+    assert_eq!((ui.mode, ui.generalize.train), (Mode::Normal, 1));
     // test is 0..=1000: 0 is a run without test placements.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
@@ -477,7 +477,7 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
     on_key(&mut ui, k(KeyCode::Backspace));
     typed(&mut ui, "0");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    assert_eq!(ui.generalise.test, 0);
+    assert_eq!(ui.generalize.test, 0);
     // policy takes its three names only.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
@@ -492,7 +492,7 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
             .is_some_and(|m| m.error && m.text.contains("attention|mlp|both"))
     );
     on_key(&mut ui, k(KeyCode::Esc));
-    assert_eq!(ui.generalise.policy, "attention");
+    assert_eq!(ui.generalize.policy, "attention");
     // The seed and the iterations are the workbench's: a change is a `set` (recorded).
     on_key(&mut ui, k(KeyCode::Down));
     assert_eq!(
@@ -521,7 +521,7 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
     // The task is the workbench's too: a step loads the next built-in task, a typed path
     // loads that file.
     on_key(&mut ui, k(KeyCode::Home));
-    ui.generalise.task = "peg".into();
+    ui.generalize.task = "peg".into();
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Right)),
         [UiCommand::Apply(Action::LoadTask {
@@ -542,7 +542,7 @@ fn the_generalise_editor_validates_ranges_and_issues_workbench_actions() {
     // The help and the status line name the keys.
     let keys: Vec<&str> = ui.screen_keys().iter().map(|(k, _)| *k).collect();
     assert!(keys.contains(&"g") && keys.contains(&"Enter"));
-    assert!(ui.status_keys().contains("g generalise"));
+    assert!(ui.status_keys().contains("g generalize"));
 }
 
 #[test]

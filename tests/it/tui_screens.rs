@@ -1,7 +1,7 @@
 //! Snapshots of every screen through ratatui's TestBackend, at 80x24 and 160x48: the Task
 //! screen with peg loaded through the app (so the figures are the real ones), the Plan and
 //! Train screens with the workbench's plan and iterations (a short horizon and 2 samples
-//! keep them quick) and with constructed data, the Generalise screen without and with
+//! keep them quick) and with constructed data, the Generalize screen without and with
 //! results, the Sessions screen over a temporary store.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -12,10 +12,10 @@ use fitbench::experiment::generalize::{
 use fitbench::session::Store;
 use fitbench::tui::app::ReplayPlot;
 use fitbench::tui::data::{
-    GeneraliseData, GeneraliseSetup, IterRow, PlanData, TaskInfo, TrainData,
+    GeneralizeData, GeneralizeSetup, IterRow, PlanData, TaskInfo, TrainData,
 };
 use fitbench::tui::views::{
-    GeneraliseEditor, ParamEditor, render_generalise, render_plan, render_train,
+    GeneralizeEditor, ParamEditor, render_generalize, render_plan, render_train,
 };
 use fitbench::tui::{App, Mode, Tab, render};
 use fitbench::workbench::{Action, Outcome, ParamValue, Params, Progress, Workbench};
@@ -74,7 +74,7 @@ fn task_screen_with_peg() {
 fn screens_before_a_plan_say_what_to_press() {
     let dir = tempfile::tempdir().unwrap();
     let mut app = peg_app(dir.path());
-    for tab in [Tab::Plan, Tab::Train, Tab::Generalise] {
+    for tab in [Tab::Plan, Tab::Train, Tab::Generalize] {
         app.ui.tab = tab;
         for (w, h) in SIZES {
             let s = app_screen(&app, w, h);
@@ -369,7 +369,7 @@ fn train_screen_after_a_few_iterations() {
 /// on two rows, inside the rectangle they were drawn from; one training and two test
 /// placements fail for the attention network (the training one where its iLQG teacher
 /// failed too), the MLP does worse.
-fn generalise_report() -> GeneralizeReport {
+fn generalize_report() -> GeneralizeReport {
     let placements = |fails: &[usize]| -> Vec<PlacementResult> {
         (0..30)
             .map(|i| {
@@ -448,12 +448,12 @@ fn generalise_report() -> GeneralizeReport {
     }
 }
 
-fn generalise_data() -> GeneraliseData {
-    GeneraliseData::from_report(&generalise_report())
+fn generalize_data() -> GeneralizeData {
+    GeneralizeData::from_report(&generalize_report())
 }
 
-fn gen_editor(setup: &GeneraliseSetup) -> GeneraliseEditor<'_> {
-    GeneraliseEditor {
+fn gen_editor(setup: &GeneralizeSetup) -> GeneralizeEditor<'_> {
+    GeneralizeEditor {
         setup,
         sel: 1,
         editing: None,
@@ -461,14 +461,14 @@ fn gen_editor(setup: &GeneraliseSetup) -> GeneraliseEditor<'_> {
 }
 
 #[test]
-fn generalise_view_with_constructed_results() {
-    let d = generalise_data();
+fn generalize_view_with_constructed_results() {
+    let d = generalize_data();
     assert_eq!(d.placements.len(), 30);
     assert_eq!(d.placements_policy, "attention");
-    let setup = GeneraliseSetup::default();
+    let setup = GeneralizeSetup::default();
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &gen_editor(&setup), Some(&d), None)
+            render_generalize(f, f.area(), &gen_editor(&setup), Some(&d), None)
         });
         // Table III: 9/10 and 18/20, 27/30 overall, 0.90 each; the MLP 8/10 and 5/20.
         assert!(s.contains("9/10  0.90") && s.contains("18/20  0.90"), "{s}");
@@ -484,15 +484,15 @@ fn generalise_view_with_constructed_results() {
             s.contains("9/10 teachers") && s.contains("18/50 of their"),
             "{s}"
         );
-        insta::assert_snapshot!(format!("generalise_{w}x{h}"), s);
+        insta::assert_snapshot!(format!("generalize_{w}x{h}"), s);
     }
 }
 
 /// A run cancelled after some of its teachers: the map shows them, the line says so.
 #[test]
-fn generalise_view_of_a_cancelled_run() {
+fn generalize_view_of_a_cancelled_run() {
     use fitbench::experiment::generalize::{GeneralizeMap, MapPoint, PartialRun, Split as S};
-    let mut r = generalise_report();
+    let mut r = generalize_report();
     let map = GeneralizeMap {
         rect: r.rect,
         placements: (0..30)
@@ -516,31 +516,31 @@ fn generalise_view_of_a_cancelled_run() {
         teachers: vec![0, 2, 5],
         map,
     });
-    let d = GeneraliseData::from_report(&r);
+    let d = GeneralizeData::from_report(&r);
     assert!(d.cancelled && d.results.is_empty());
     assert_eq!(d.placements.len(), 30);
-    let setup = GeneraliseSetup::default();
+    let setup = GeneralizeSetup::default();
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &gen_editor(&setup), Some(&d), None)
+            render_generalize(f, f.area(), &gen_editor(&setup), Some(&d), None)
         });
         assert!(
             s.contains("cancelled with 3") && s.contains("2 of them"),
             "{s}"
         );
         assert!(s.contains("□") && s.contains("■"), "{s}");
-        insta::assert_snapshot!(format!("generalise_cancelled_{w}x{h}"), s);
+        insta::assert_snapshot!(format!("generalize_cancelled_{w}x{h}"), s);
     }
 }
 
 /// While a run goes: the gauge names the phase and its count, the phases before it are done.
 #[test]
-fn generalise_view_while_a_run_goes() {
-    let setup = GeneraliseSetup {
+fn generalize_view_while_a_run_goes() {
+    let setup = GeneralizeSetup {
         task: "peg".into(),
         train: 10,
         test: 20,
-        ..GeneraliseSetup::default()
+        ..GeneralizeSetup::default()
     };
     let job = (
         "generalize train=10 test=20 policy=attention".to_string(),
@@ -555,12 +555,12 @@ fn generalise_view_while_a_run_goes() {
     );
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &gen_editor(&setup), None, Some(&job))
+            render_generalize(f, f.area(), &gen_editor(&setup), None, Some(&job))
         });
         assert!(s.contains("ilqg 3/10"), "{s}");
         assert!(s.contains("✓ placements") && s.contains("▶ ilqg"), "{s}");
         assert!(s.contains("· evaluation"), "{s}");
-        insta::assert_snapshot!(format!("generalise_running_{w}x{h}"), s);
+        insta::assert_snapshot!(format!("generalize_running_{w}x{h}"), s);
     }
 }
 
@@ -568,17 +568,17 @@ fn generalise_view_while_a_run_goes() {
 /// and its recorded training (iterations, cost per step, distances) from the records alone;
 /// `fitbench tui --replay ID` is [`App::replay_only`].
 #[test]
-fn an_opened_session_plots_its_recorded_training_and_generalisation() {
+fn an_opened_session_plots_its_recorded_training_and_generalization() {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::new(dir.path());
-    // A session with a recorded generalisation (the outcome as the workbench records it).
+    // A session with a recorded generalization (the outcome as the workbench records it).
     let mut w = store.create(0, "test").unwrap();
     let mut wb = Workbench::new(0);
     w.record(
         &mut wb,
         None,
         &Action::generalize(10, 20, "both".into()),
-        &Ok(Outcome::Generalized(generalise_report())),
+        &Ok(Outcome::Generalized(generalize_report())),
         1.0,
     )
     .unwrap();
@@ -587,7 +587,7 @@ fn an_opened_session_plots_its_recorded_training_and_generalisation() {
     let app = App::replay_only(Store::new(dir.path()), &gen_id).unwrap();
     assert_eq!(app.ui.tab, Tab::Sessions);
     let r = app.view().replay.expect("opened").clone();
-    assert!(matches!(&r.plots[0], Some(ReplayPlot::Generalise(g)) if g.placements.len() == 30));
+    assert!(matches!(&r.plots[0], Some(ReplayPlot::Generalize(g)) if g.placements.len() == 30));
     let s = app_screen(&app, 160, 48).replace(&gen_id, "YYYYMMDD-HHMMSS-xxxx");
     let s = s.replace(&r.started[..19].replace('T', " "), "2026-01-01 00:00:00");
     assert!(
@@ -764,10 +764,10 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
             render_train(f, f.area(), Some(&train), &editor(&p))
         });
         assert_eq!(s.lines().count(), h as usize);
-        let g = generalise_data();
-        let setup = GeneraliseSetup::default();
+        let g = generalize_data();
+        let setup = GeneralizeSetup::default();
         let s = screen(w, h, |f| {
-            render_generalise(f, f.area(), &gen_editor(&setup), Some(&g), None)
+            render_generalize(f, f.area(), &gen_editor(&setup), Some(&g), None)
         });
         assert_eq!(s.lines().count(), h as usize);
     }

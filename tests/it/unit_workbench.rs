@@ -875,7 +875,7 @@ fn a_plan_whose_inputs_changed_is_stale_and_the_actions_that_need_it_say_so() {
     assert_eq!(wb.state().plan_stale(), None);
 }
 
-/// A generalisation run small enough for a test: three training placements of the quick
+/// A generalization run small enough for a test: three training placements of the quick
 /// peg, two iLQG iterations each, no pre-training.
 fn quick_generalize(wb: &mut Workbench) {
     quick_peg_planned(wb);
@@ -885,7 +885,7 @@ fn quick_generalize(wb: &mut Workbench) {
 }
 
 #[test]
-fn a_cancelled_generalisation_keeps_its_first_teachers_and_replays_them() {
+fn a_cancelled_generalization_keeps_its_first_teachers_and_replays_them() {
     let mut wb = Workbench::new(3);
     quick_generalize(&mut wb);
     // Cancel once the first teacher is reported done (the job's own thread reports it, so
@@ -925,7 +925,7 @@ fn a_cancelled_generalisation_keeps_its_first_teachers_and_replays_them() {
         "generalize train=3 test=1 policy=attention (cancelled)"
     );
     let Outcome::Generalized(r) = done.outcome() else {
-        panic!("a generalisation outcome");
+        panic!("a generalization outcome");
     };
     let k = kept.len() as u64;
     assert!(
@@ -952,7 +952,7 @@ fn a_cancelled_generalisation_keeps_its_first_teachers_and_replays_them() {
         again.apply(h.action.clone()).unwrap();
     }
     let Outcome::Generalized(mut replayed) = again.apply(recorded).unwrap() else {
-        panic!("a generalisation outcome");
+        panic!("a generalization outcome");
     };
     let mut live = r.clone();
     live.timings = Default::default();

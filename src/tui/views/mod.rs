@@ -1,6 +1,6 @@
 //! The views: read-only functions of plain data. [`render`] draws the whole screen from a
 //! [`ViewState`]; the screen views, one module each ([`render_task`], [`render_plan`],
-//! [`render_train`], [`render_generalise`], [`render_sessions`]), take only the data they
+//! [`render_train`], [`render_generalize`], [`render_sessions`]), take only the data they
 //! draw, so a later stage is wired in by filling that data. This module holds the frame
 //! around them (header, tabs, messages, status line, overlays) and what they share.
 
@@ -18,21 +18,21 @@ use ratatui::widgets::{
 
 use super::app::{ReplayPlot, ReplayView};
 use super::data::{
-    GeneraliseData, GeneraliseSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
+    GeneralizeData, GeneralizeSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
 };
-use super::state::{HelpLine, Mode, Tab, UiState, generalise_rows};
+use super::state::{HelpLine, Mode, Tab, UiState, generalize_rows};
 use super::view3d::{Camera, Edge};
 use crate::session::SessionSummary;
 use crate::workbench::{Outcome, PARAMS, ParamInfo, ParamKind, Params, Progress, command};
 use tui_input::Input;
 
-mod generalise;
+mod generalize;
 mod plan;
 mod sessions;
 mod task;
 mod train;
 
-pub use generalise::*;
+pub use generalize::*;
 pub use plan::*;
 pub use sessions::*;
 pub use task::*;
@@ -85,12 +85,12 @@ pub struct ViewState<'a> {
     pub live_session: Option<SessionSummary>,
     /// The latest outcome's summary.
     pub last: Option<&'a str>,
-    /// The parameters of a generalisation run.
-    pub generalise_setup: GeneraliseSetup,
-    /// A generalisation run's results, once the workbench has some.
-    pub generalise: Option<&'a GeneraliseData>,
+    /// The parameters of a generalization run.
+    pub generalize_setup: GeneralizeSetup,
+    /// A generalization run's results, once the workbench has some.
+    pub generalize: Option<&'a GeneralizeData>,
     /// The running `generalize` action and its latest progress.
-    pub generalise_job: Option<(String, Option<Progress>)>,
+    pub generalize_job: Option<(String, Option<Progress>)>,
 }
 
 const FIXED: Color = Color::Gray;
@@ -192,16 +192,16 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
                 editing: (v.ui.mode == Mode::EditParam).then_some(&v.ui.input),
             },
         ),
-        Tab::Generalise => render_generalise(
+        Tab::Generalize => render_generalize(
             frame,
             body,
-            &GeneraliseEditor {
-                setup: &v.generalise_setup,
+            &GeneralizeEditor {
+                setup: &v.generalize_setup,
                 sel: v.ui.gen_sel,
                 editing: (v.ui.mode == Mode::EditSetup).then_some(&v.ui.input),
             },
-            v.generalise,
-            v.generalise_job.as_ref(),
+            v.generalize,
+            v.generalize_job.as_ref(),
         ),
         Tab::Sessions => match v.replay {
             Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
@@ -407,7 +407,7 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
                 edit_prefix.as_str()
             }
             Mode::EditSetup => {
-                let rows = generalise_rows();
+                let rows = generalize_rows();
                 let info = rows[ui.gen_sel.min(rows.len() - 1)];
                 edit_prefix = match info.name {
                     "task" => "task ".to_string(),

@@ -159,7 +159,7 @@ pub fn render_replay(frame: &mut Frame, area: Rect, r: &ReplayView, pos: usize) 
             frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), head);
             match plot {
                 ReplayPlot::Train(t) => render_training(frame, body, t),
-                ReplayPlot::Generalise(g) => render_generalise_results(frame, body, Some(g)),
+                ReplayPlot::Generalize(g) => render_generalize_results(frame, body, Some(g)),
                 ReplayPlot::Plan(p) => {
                     let cam = Camera::looking_at(nalgebra::Point3::origin());
                     render_plan(frame, body, None, p, &cam, p.t_traj.saturating_sub(1))

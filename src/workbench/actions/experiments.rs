@@ -4,7 +4,7 @@ use std::sync::atomic::AtomicBool;
 
 use super::super::*;
 
-/// Which part of a generalisation run an action runs: all of it unless one is set.
+/// Which part of a generalization run an action runs: all of it unless one is set.
 pub(super) struct Restrict<'a> {
     /// Stop after these training placements' teachers (the replay of a cancelled run).
     pub teachers_only: &'a Option<Vec<u64>>,
@@ -102,7 +102,7 @@ pub(super) fn run_generalize(
     })
 }
 
-/// The teachers of the generalisation shards in `dir`, every unit once.
+/// The teachers of the generalization shards in `dir`, every unit once.
 fn shard_teachers(
     dir: &str,
     action: &Action,

@@ -1,20 +1,20 @@
-//! The Generalise screen: the run's settings, its phases, the placements' map and Table III.
+//! The Generalize screen: the run's settings, its phases, the placements' map and Table III.
 
 use super::*;
 
-/// The Generalise screen's editor as the view draws it.
-pub struct GeneraliseEditor<'a> {
+/// The Generalize screen's editor as the view draws it.
+pub struct GeneralizeEditor<'a> {
     /// The run's parameters (train, test, policy; the workbench's task, seed, iterations).
-    pub setup: &'a GeneraliseSetup,
-    /// The selected row (an index into [`generalise_rows`]).
+    pub setup: &'a GeneralizeSetup,
+    /// The selected row (an index into [`generalize_rows`]).
     pub sel: usize,
     /// The value being typed for the selected row, if one is.
     pub editing: Option<&'a Input>,
 }
 
-/// The phases of a generalisation run in order, as its progress names them.
+/// The phases of a generalization run in order, as its progress names them.
 /// (`gps` runs only with `set gps_rounds N`, N > 0; `dagger` unless `set dagger 0`.)
-pub const GENERALISE_PHASES: [&str; 7] = [
+pub const GENERALIZE_PHASES: [&str; 7] = [
     "placements",
     "ilqg",
     "pretrain",
@@ -24,25 +24,25 @@ pub const GENERALISE_PHASES: [&str; 7] = [
     "evaluation",
 ];
 
-/// The Generalise screen: on the left the run's editor and, while it runs, a gauge of the
+/// The Generalize screen: on the left the run's editor and, while it runs, a gauge of the
 /// current phase and the phases done; on the right a top-down map of the placements coloured
 /// by split and outcome, and the results table like the paper's Table III. `job` is the
 /// running `generalize` action and its latest progress.
-pub fn render_generalise(
+pub fn render_generalize(
     frame: &mut Frame,
     area: Rect,
-    ed: &GeneraliseEditor,
-    data: Option<&GeneraliseData>,
+    ed: &GeneralizeEditor,
+    data: Option<&GeneralizeData>,
     job: Option<&(String, Option<Progress>)>,
 ) {
     let left_w = (area.width * 2 / 5).clamp(30.min(area.width), 48);
     let [left, right] =
         Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(area);
-    let rows = generalise_rows();
+    let rows = generalize_rows();
     let table_h = (rows.len() as u16 + 3).min(left.height);
     let [editor, rest] =
         Layout::vertical([Constraint::Length(table_h), Constraint::Min(0)]).areas(left);
-    render_generalise_editor(frame, editor, ed);
+    render_generalize_editor(frame, editor, ed);
 
     let dim = Style::new().fg(Color::DarkGray);
     let sel = ed.sel.min(rows.len() - 1);
@@ -65,13 +65,13 @@ pub fn render_generalise(
     let [doc_area, run_area] =
         Layout::vertical([Constraint::Length(doc_h), Constraint::Min(0)]).areas(rest);
     frame.render_widget(Paragraph::new(doc).wrap(Wrap { trim: true }), doc_area);
-    render_generalise_run(frame, run_area, ed.setup, data, job);
-    render_generalise_results(frame, right, data);
+    render_generalize_run(frame, run_area, ed.setup, data, job);
+    render_generalize_results(frame, right, data);
 }
 
 /// The rows of the run's editor: name, value (the typed text while editing), unit and range.
-fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor) {
-    let rows = generalise_rows();
+fn render_generalize_editor(frame: &mut Frame, area: Rect, ed: &GeneralizeEditor) {
+    let rows = generalize_rows();
     let sel = ed.sel.min(rows.len() - 1);
     let wide = area.width >= 44;
     let s = ed.setup;
@@ -113,9 +113,9 @@ fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor
             .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
             .highlight_symbol("▸")
             .block(Block::bordered().title(if area.width >= 40 {
-                " generalisation run (Enter edits, ←→ steps) "
+                " generalization run (Enter edits, ←→ steps) "
             } else {
-                " generalisation run "
+                " generalization run "
             })),
         area,
         &mut st,
@@ -124,11 +124,11 @@ fn render_generalise_editor(frame: &mut Frame, area: Rect, ed: &GeneraliseEditor
 
 /// The run's state: while it runs, the current phase's gauge and the phases done; else the
 /// command `g` issues and the latest run's teachers.
-fn render_generalise_run(
+fn render_generalize_run(
     frame: &mut Frame,
     area: Rect,
-    setup: &GeneraliseSetup,
-    data: Option<&GeneraliseData>,
+    setup: &GeneralizeSetup,
+    data: Option<&GeneralizeData>,
     job: Option<&(String, Option<Progress>)>,
 ) {
     if area.height < 3 {
@@ -147,7 +147,7 @@ fn render_generalise_run(
             ));
             let current = progress
                 .as_ref()
-                .and_then(|p| GENERALISE_PHASES.iter().position(|x| *x == p.phase));
+                .and_then(|p| GENERALIZE_PHASES.iter().position(|x| *x == p.phase));
             let [head, gauge, rest] = Layout::vertical([
                 Constraint::Length(1),
                 Constraint::Length(1),
@@ -188,12 +188,12 @@ fn render_generalise_run(
                     _ => vec![Span::styled(format!("· {ph}"), dim)],
                 }
             };
-            let mut more: Vec<Line> = Vec::with_capacity(GENERALISE_PHASES.len());
+            let mut more: Vec<Line> = Vec::with_capacity(GENERALIZE_PHASES.len());
             let mut i = 0;
-            while i < GENERALISE_PHASES.len() {
-                let ph = GENERALISE_PHASES[i];
+            while i < GENERALIZE_PHASES.len() {
+                let ph = GENERALIZE_PHASES[i];
                 let mut spans = mark(i, ph);
-                if ph == "gps" && GENERALISE_PHASES.get(i + 1) == Some(&"dagger") {
+                if ph == "gps" && GENERALIZE_PHASES.get(i + 1) == Some(&"dagger") {
                     spans.push(Span::raw("  "));
                     spans.extend(mark(i + 1, "dagger"));
                     i += 1;
@@ -247,9 +247,9 @@ fn render_generalise_run(
     frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
 }
 
-/// The map of the placements and Table III (the Generalise screen's right side; an opened
+/// The map of the placements and Table III (the Generalize screen's right side; an opened
 /// session draws a recorded run with it too).
-pub fn render_generalise_results(frame: &mut Frame, area: Rect, data: Option<&GeneraliseData>) {
+pub fn render_generalize_results(frame: &mut Frame, area: Rect, data: Option<&GeneralizeData>) {
     let results_h = (data.map_or(1, |d| d.results.len().max(1)) as u16 + 3).min(area.height / 2);
     let [map, results] =
         Layout::vertical([Constraint::Min(3), Constraint::Length(results_h)]).areas(area);
