@@ -150,6 +150,15 @@ pub enum ExperimentKind {
         /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
         #[arg(long, default_value = "none", value_parser = ["none", "task"])]
         noise: String,
+        /// The settings of a named protocol, reported by name: `paper` (section V-B of the
+        /// paper: auxiliary goals in free space, one supervised step, i.e. `--pretrain-goals
+        /// free --dagger 0`) or `fitbench` (the defaults: auxiliary placements with the fixed
+        /// part moved, two DAgger rounds). Either knows the poses exactly, and neither goes
+        /// with the flags it sets. Without it, the report still names the protocol its
+        /// settings make (`custom` when they are neither).
+        #[arg(long, value_parser = ["paper", "fitbench"],
+              conflicts_with_all = ["dagger", "pretrain_goals", "gps_rounds", "noise"])]
+        protocol: Option<String>,
         /// Train only the I-th of N shares of the run's teachers (I from 1; training
         /// placement i is unit i, auxiliary placement j unit train + j, and unit u goes to
         /// shard u mod N + 1), for one task of a cluster's job array; no network. Needs

@@ -916,6 +916,8 @@ pub struct GeneralizeRun<'a> {
     pub pretrain_goals: Option<&'a str>,
     /// `--noise none`.
     pub exact_poses: bool,
+    /// `--protocol`: `paper` or `fitbench`.
+    pub protocol: Option<&'a str>,
     /// `--shard I/N --out DIR`.
     pub shard: Option<(fitbench::experiment::Shard, &'a std::path::Path)>,
 }
@@ -940,8 +942,18 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
         gps_weight,
         pretrain_goals,
         exact_poses,
+        protocol,
         shard,
     } = *run;
+    // A named protocol's settings (clap refuses them given beside it).
+    let (dagger, pretrain_goals) = match protocol {
+        Some("paper") => (Some(0), Some("free")),
+        Some("fitbench") => (
+            Some(fitbench::experiment::generalize::DEFAULT_DAGGER as u64),
+            Some("moved"),
+        ),
+        _ => (dagger, pretrain_goals),
+    };
     if fitbench::experiment::generalize::parse_policies(policy).is_none() {
         return Err(Exit::bad_input(format!(
             "--policy {policy}: attention, mlp or both"
@@ -1108,6 +1120,7 @@ fn print_generalize(
             m.insert("session".into(), session.into());
             m.insert("seed".into(), seed.into());
             m.insert("rejected".into(), r.rejected.into());
+            m.insert("protocol".into(), r.protocol.name().into());
             m.insert(
                 "noise".into(),
                 serde_json::to_value(&r.noise).unwrap_or_default(),

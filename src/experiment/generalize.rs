@@ -574,7 +574,7 @@ impl Default for GeneralizeOptions {
             bc: BcConfig::default(),
             data: DataConfig::default(),
             net: NetConfig::default(),
-            dagger: 2,
+            dagger: DEFAULT_DAGGER,
             dagger_rollouts: 3,
             dagger_radius_mm: default_dagger_radius(),
             gps_rounds: 0,
@@ -612,6 +612,10 @@ pub struct PlacementResult {
     pub success: bool,
     /// Its true final distance to the goal (mm).
     pub final_distance_mm: f64,
+    /// How deep the part was in the fit at the end (mm, along the insertion axis from the
+    /// entry; 0 outside it).
+    #[serde(default)]
+    pub depth_mm: f64,
     /// How far sideways it reached the approach line (mm): at the first step of the
     /// insertion stretch (the top of the line, above the parts), the largest distance of an
     /// end-effector point from its reference point across the insertion direction (the
@@ -707,6 +711,9 @@ pub struct GeneralizeReport {
     /// `--noise none`).
     #[serde(default)]
     pub noise: crate::task::NoiseSpec,
+    /// The protocol the run followed ([`Protocol::of`] its settings).
+    #[serde(default)]
+    pub protocol: Protocol,
     /// Set when the run stopped after its first training teachers (cancelled, or
     /// [`GeneralizeOptions::teachers_only`]): what it kept. `results` is then empty and
     /// `teacher` counts only the teachers kept.
@@ -720,6 +727,48 @@ pub struct GeneralizeReport {
     #[serde(skip)]
     pub shard_teachers: Vec<TeacherRecord>,
 }
+
+/// The protocol a generalization run followed, named from its settings so that a report
+/// cannot be mistaken for the other's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    /// The paper's section V-B: auxiliary data with free-space goals, one supervised step (no
+    /// DAgger or guided rounds), the poses known exactly.
+    Paper,
+    /// fitbench's default: auxiliary placements with the fixed part moved (their references
+    /// end in insertions), [`DEFAULT_DAGGER`] DAgger rounds, the poses known exactly.
+    Fitbench,
+    /// Any other combination of those settings.
+    #[default]
+    Custom,
+}
+
+impl Protocol {
+    /// The protocol of a run with `opts`, its placements drawn with `noise`.
+    pub fn of(opts: &GeneralizeOptions, noise: &crate::task::NoiseSpec) -> Protocol {
+        let common = opts.pretrain > 0 && opts.gps_rounds == 0 && noise.poses_exact();
+        let free = opts.pretrain_goals.is_some() && opts.pretrain_fixed.is_none();
+        let moved = opts.pretrain_goals.is_none() && opts.pretrain_fixed == Some(DEFAULT_FIXED_BOX);
+        match (common, opts.dagger) {
+            (true, 0) if free => Protocol::Paper,
+            (true, DEFAULT_DAGGER) if moved => Protocol::Fitbench,
+            _ => Protocol::Custom,
+        }
+    }
+
+    /// Its name in the report and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Paper => "paper",
+            Protocol::Fitbench => "fitbench",
+            Protocol::Custom => "custom",
+        }
+    }
+}
+
+/// DAgger rounds of a generalization run by default ([`GeneralizeOptions::dagger`]).
+pub const DEFAULT_DAGGER: usize = 2;
 
 /// What a shard of a generalization run trained.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -1304,7 +1353,14 @@ pub fn generalize(
     };
     timings.ilqg_s = t0.elapsed().as_secs_f64();
     let partial = |timings| {
-        let mut r = report(ctx, &drawn, &taught, Vec::new(), no_count(), timings);
+        let mut r = report(
+            (ctx, opts),
+            &drawn,
+            &taught,
+            Vec::new(),
+            no_count(),
+            timings,
+        );
         r.cancelled = Some(PartialRun {
             teachers: taught.indices.iter().map(|&i| i as u64).collect(),
             map: *GeneralizeMap::of(&drawn.rect, &drawn.split, opts.train, &known(&taught)),
@@ -1324,7 +1380,7 @@ pub fn generalize(
         &mut timings,
     ) {
         Ok((results, pretrain_teacher)) => Ok(report(
-            ctx,
+            (ctx, opts),
             &drawn,
             &taught,
             results,
@@ -1440,6 +1496,7 @@ fn shard_teachers(
         results: Vec::new(),
         timings: GeneralizeTimings::default(),
         noise: ctx.spec.noise.clone(),
+        protocol: Protocol::of(opts, &ctx.spec.noise),
         cancelled: None,
         shard: Some(ShardPart {
             shard,
@@ -1689,7 +1746,7 @@ fn known(taught: &Taught) -> Vec<Option<TeacherOutcome>> {
 /// The report of a run with the networks' `results` (empty when it stopped after its
 /// teachers; the caller then says so in [`GeneralizeReport::cancelled`]).
 fn report(
-    ctx: &TrialContext<'_>,
+    (ctx, opts): (&TrialContext<'_>, &GeneralizeOptions),
     drawn: &Drawn,
     taught: &Taught,
     results: Vec<PolicyReport>,
@@ -1709,6 +1766,7 @@ fn report(
         results,
         timings,
         noise: ctx.spec.noise.clone(),
+        protocol: Protocol::of(opts, &ctx.spec.noise),
         cancelled: None,
         shard: None,
         shard_teachers: Vec::new(),
@@ -2222,10 +2280,38 @@ fn evaluate(
         },
         success: r.success,
         final_distance_mm: r.final_distance_mm,
+        depth_mm: r.depth_mm,
         entry_offset_mm,
         teacher_success: teacher.map(|o| o.success),
         teacher_rollouts: teacher.map(|o| o.rollouts),
     })
+}
+
+/// The placements policy `r` failed, a line each: where it was and where it ended.
+fn failures(r: &PolicyReport) -> String {
+    let mut out = String::new();
+    for (i, p) in r.placements.iter().enumerate().filter(|(_, p)| !p.success) {
+        let split = match p.split {
+            Split::Train => "training",
+            Split::Test => "test",
+            Split::Pretrain => "auxiliary",
+        };
+        let teacher = match p.teacher_success {
+            Some(false) => ", its teacher failed too",
+            _ => "",
+        };
+        out.push_str(&format!(
+            "{} failed placement {i} ({split}) at x {:.3} m, y {:.3} m, yaw {:.0} deg: reached the line {:.1} mm off, ended {:.1} mm from the goal, {:.1} mm deep{teacher}\n",
+            r.policy,
+            p.x,
+            p.y,
+            p.yaw.to_degrees(),
+            p.entry_offset_mm,
+            p.final_distance_mm,
+            p.depth_mm,
+        ));
+    }
+    out
 }
 
 /// The sideways offset at the entry of [`PlacementResult::entry_offset_mm`]: the reference's
@@ -2256,6 +2342,11 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         "Table III: generalization on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
         report.task, report.teacher.successes, report.teacher.total, report.rejected
     );
+    out.push_str(match report.protocol {
+        Protocol::Paper => "Protocol: the paper's (auxiliary goals in free space, one supervised step)\n",
+        Protocol::Fitbench => "Protocol: fitbench's (auxiliary placements with the fixed part moved, cloning, then DAgger rounds)\n",
+        Protocol::Custom => "Protocol: custom (neither the paper's nor fitbench's default settings)\n",
+    });
     let n = &report.noise;
     if n.poses_exact() {
         out.push_str("Poses known exactly (no estimation noise, no grasp slip; --noise none)\n");
@@ -2309,6 +2400,9 @@ pub fn render_table(report: &GeneralizeReport) -> String {
                 r.train.total + r.test.total
             )
         ));
+    }
+    for r in &report.results {
+        out.push_str(&failures(r));
     }
     let t = &report.timings;
     out.push_str(&format!(

@@ -758,3 +758,85 @@ fn the_entry_offset_is_across_the_insertion_line() {
     assert_eq!(entry_offset_mm(&ee, 4, &x, 11, 2), 0.0);
     assert_eq!(entry_offset_mm(&ee, 1, &x[..15], 11, 2), 0.0);
 }
+
+/// A tiny run on a task drafted by `new-task` names its protocol: the paper's with
+/// `--protocol paper` (no state relabelled: one supervised step), fitbench's by default (the
+/// DAgger rounds relabel), custom for anything else; and each placement the network fails is
+/// listed with where it ended.
+#[test]
+fn a_tiny_run_on_a_drafted_task_reports_both_protocols() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = || {
+        let mut c = assert_cmd::Command::cargo_bin("fitbench").unwrap();
+        c.args(["--quiet", "--sessions"])
+            .arg(dir.path().join("store"));
+        c
+    };
+    let task = dir.path().join("square");
+    let o = bin()
+        .args(["new-task"])
+        .arg(&task)
+        .args(["--family", "square-sharp-c0.5-d30"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{o:?}");
+    let task = task.join("task.toml");
+    let run = |extra: &[&str], json: bool| {
+        let mut c = bin();
+        c.args(["experiment", "generalize", "--task"])
+            .arg(&task)
+            .args([
+                "--train",
+                "1",
+                "--test",
+                "1",
+                "--pretrain",
+                "1",
+                "--iterations",
+                "1",
+            ])
+            .args(extra);
+        if json {
+            c.arg("--json");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{extra:?}: {o:?}");
+        o.stdout
+    };
+    let doc = |extra: &[&str]| -> serde_json::Value {
+        serde_json::from_slice(&run(extra, true)).unwrap()
+    };
+    let relabelled = |v: &serde_json::Value| {
+        v["relabelled"]["training"].as_u64().unwrap()
+            + v["relabelled"]["auxiliary"].as_u64().unwrap()
+    };
+    let paper = doc(&["--protocol", "paper"]);
+    assert_eq!(paper["protocol"], "paper");
+    assert_eq!(
+        relabelled(&paper),
+        0,
+        "one supervised step relabels nothing"
+    );
+    let ours = doc(&[]);
+    assert_eq!(ours["protocol"], "fitbench");
+    assert!(relabelled(&ours) > 0, "the DAgger rounds relabel");
+    assert_eq!(doc(&["--dagger", "1"])["protocol"], "custom");
+    for p in ours["placements"].as_array().unwrap() {
+        assert!(p["depth_mm"].as_f64().unwrap() >= 0.0);
+    }
+    let text = String::from_utf8(run(&["--protocol", "paper"], false)).unwrap();
+    assert!(text.contains("Protocol: the paper's"), "{text}");
+    let failed = paper["placements"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["success"] == false)
+        .count();
+    assert_eq!(
+        text.lines()
+            .filter(|l| l.contains(" failed placement "))
+            .count(),
+        failed,
+        "{text}"
+    );
+}

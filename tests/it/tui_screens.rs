@@ -392,6 +392,7 @@ fn generalize_report() -> GeneralizeReport {
                     split,
                     success: ok,
                     final_distance_mm: if ok { 0.5 } else { 12.0 },
+                    depth_mm: if ok { 44.5 } else { 33.0 },
                     entry_offset_mm: 0.3,
                     // The teacher of training placement 3 failed (the attention network fails
                     // there too).
@@ -442,6 +443,7 @@ fn generalize_report() -> GeneralizeReport {
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
         timings: GeneralizeTimings::default(),
         noise: fitbench::task::NoiseSpec::none(),
+        protocol: fitbench::experiment::generalize::Protocol::Fitbench,
         cancelled: None,
         shard: None,
         shard_teachers: Vec::new(),
