@@ -34,28 +34,91 @@ use crate::task::TaskSpec;
 /// How far (m) the part is lifted off its start when the true grasp puts it into the table.
 pub const START_LIFT_M: f64 = 0.001;
 
-/// The learning methods fitbench compares.
+/// The methods fitbench compares (`--method`, `set method`, the fixed-start tables): four that
+/// learn a controller by policy search and the plan-tracking PD baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Plan-tracking cost and PD warm start: the paper's method.
+    /// Plan-tracking cost and PD warm start: the paper's method. Default.
+    #[serde(rename = "mp-ilqg")]
     MpIlqg,
-    /// Standard cost to the goal and the reference's default initialisation.
+    /// Standard distance-to-goal cost and the reference's default initialisation.
+    #[serde(rename = "ilqg")]
     Ilqg,
-    /// Ablation: plan-tracking cost, default initialisation.
+    /// The plan tracked by a 1 kHz joint-trajectory PD controller (as MoveIt's controllers
+    /// do on a robot), no learning.
+    #[serde(rename = "mp-pd")]
+    MpPd,
+    /// Ablation: plan-tracking cost with the default initialisation.
+    #[serde(rename = "mp-cost")]
     MpCost,
-    /// Ablation: standard cost, PD warm start.
+    /// Ablation: standard cost with the PD warm start.
+    #[serde(rename = "pd-warm")]
     PdWarm,
 }
 
 impl Method {
+    /// Every method's name, default first.
+    pub const NAMES: &'static [&'static str] = &["mp-ilqg", "ilqg", "mp-pd", "mp-cost", "pd-warm"];
+
+    /// The name used in the command language, the CLI and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::MpIlqg => "mp-ilqg",
+            Method::Ilqg => "ilqg",
+            Method::MpPd => "mp-pd",
+            Method::MpCost => "mp-cost",
+            Method::PdWarm => "pd-warm",
+        }
+    }
+
+    /// Parse a method name (one of [`Method::NAMES`]).
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "mp-ilqg" => Some(Method::MpIlqg),
+            "ilqg" => Some(Method::Ilqg),
+            "mp-pd" => Some(Method::MpPd),
+            "mp-cost" => Some(Method::MpCost),
+            "pd-warm" => Some(Method::PdWarm),
+            _ => None,
+        }
+    }
+
+    /// Parse a comma-separated list of method names, naming the bad one and the choices.
+    pub fn parse_list(s: &str) -> Result<Vec<Method>, String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|m| !m.is_empty())
+            .map(|m| {
+                Method::parse(m).ok_or_else(|| {
+                    format!(
+                        "unknown method '{m}' (methods: {})",
+                        Method::NAMES.join(", ")
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// The method itself when it learns a controller, `None` for the PD baseline
+    /// (`mp-pd`), which tracks the plan with fixed gains.
+    pub fn learning(self) -> Option<Method> {
+        (self != Method::MpPd).then_some(self)
+    }
+
     /// Whether the cost tracks the plan (else it pulls to the goal at every step).
     pub fn plan_cost(self) -> bool {
         matches!(self, Method::MpIlqg | Method::MpCost)
     }
+
     /// Whether the first controller is the PD tracker of the plan (else init_pd).
     pub fn pd_warm_start(self) -> bool {
         matches!(self, Method::MpIlqg | Method::PdWarm)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -444,6 +507,11 @@ impl Trainer {
             ..
         } = *setup;
         let tree = *setup.tree;
+        if method.learning().is_none() {
+            return Err(TrainError::Control(format!(
+                "{method} tracks the plan with fixed gains: it has no controller to train"
+            )));
+        }
         cfg.validate()?;
         let sim_cfg = SimConfig::from_task(spec).map_err(|e| TrainError::Sim(e.to_string()))?;
         let cell = trial_cell(setup, &sim_cfg)?;

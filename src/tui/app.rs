@@ -830,7 +830,7 @@ impl App {
                     {
                         snap.curves.eval_distance_mm = d.clone();
                     }
-                    Some(self.train_data(&snap, gps_method_name(t.method), false))
+                    Some(self.train_data(&snap, t.method.name(), false))
                 }
                 (None, Some((method, d))) => Some(self.train_data(
                     &TrainSnapshot {
@@ -1034,13 +1034,4 @@ fn load_recorded_scene(task: &str, hash: &str) -> Result<TaskInfo, String> {
     }
     let assets = crate::scene::load_assets(&loaded).map_err(|e| cannot(&e))?;
     Ok(TaskInfo::from_assets(&assets, hash))
-}
-
-/// The command-language name of a policy-search method (`mp-ilqg`).
-fn gps_method_name(m: crate::gps::Method) -> &'static str {
-    crate::workbench::Method::NAMES
-        .iter()
-        .find(|n| crate::workbench::Method::parse(n).and_then(|x| x.learning()) == Some(m))
-        .copied()
-        .unwrap_or("?")
 }

@@ -174,7 +174,7 @@ pub(super) fn eval(
                 Some(e) => e.clone(),
                 None => trainer.evaluate().map_err(|e| stage_err(action, e))?,
             };
-            let name = method_of(trainer.method).name();
+            let name = trainer.method.name();
             Outcome::Evaluated(evaluated(name, trainer.iterations.len() as u64, &e))
         },
     )
@@ -313,16 +313,6 @@ fn repeat_outcome(
     crate::gps::repeat_executions(&setup, what, repeat).map_err(|e| stage_err(action, e))
 }
 
-/// The experiment-level name of a policy-search method.
-fn method_of(m: crate::gps::Method) -> params::Method {
-    match m {
-        crate::gps::Method::MpIlqg => params::Method::MpIlqg,
-        crate::gps::Method::Ilqg => params::Method::Ilqg,
-        crate::gps::Method::MpCost => params::Method::MpCost,
-        crate::gps::Method::PdWarm => params::Method::PdWarm,
-    }
-}
-
 fn trained_outcome(
     trainer: &crate::gps::Trainer,
     rows: Vec<crate::gps::TrainIteration>,
@@ -330,7 +320,7 @@ fn trained_outcome(
 ) -> Trained {
     let eval = trainer.last_eval.as_ref();
     Trained {
-        method: method_of(trainer.method).name().to_string(),
+        method: trainer.method.name().to_string(),
         iterations: rows,
         total_iterations: trainer.iterations.len() as u64,
         rollouts: trainer.rollouts(),
