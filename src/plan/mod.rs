@@ -1427,37 +1427,6 @@ pub fn arclength_of(path: &[Vec<f64>], cum: &[f64], q: &[f64], buf: &mut [f64]) 
     best.1
 }
 
-/// Plan a placement: the fixed part (estimate) at `trial.fixed_est`, the part starting at
-/// `start_pose`. `Ok(plan)` means the placement is feasible; a bad-input error
-/// ([`PlanError::is_bad_input`]) means it is not (unreachable, in collision, no disassembly).
-/// Used by the generalization run to accept or reject sampled placements. `world` is moved to
-/// the trial's estimated fixed pose first.
-pub fn placement_feasible(
-    assets: &TaskAssets,
-    world: &mut CollisionWorld,
-    trial: &TrialGeometry,
-    start_pose: &Isometry3<f64>,
-    cfg: &PlanConfig,
-    seed: SeedTree,
-) -> Result<Plan, PlanError> {
-    world.set_fixed_pose(&trial.fixed_est);
-    let h = &assets.task.spec.horizon;
-    plan(
-        assets,
-        world,
-        &PlanRequest {
-            start_name: "placement".into(),
-            start_pose: *start_pose,
-            trial: trial.clone(),
-            t_traj: h.t_traj,
-            t_final: h.t_final,
-            dt: h.dt,
-        },
-        cfg,
-        seed,
-    )
-}
-
 /// Options of [`plan_report`] (`fitbench plan TASK [--start S] [--seed N] [--repeat N]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReportOptions {

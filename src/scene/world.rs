@@ -728,11 +728,6 @@ impl CollisionWorld {
         &self.sample_fractions
     }
 
-    /// Number of shape pairs checked per configuration (before the AABB broad phase).
-    pub fn checked_pairs(&self) -> usize {
-        self.pairs.len()
-    }
-
     /// Bound of the distance from each joint's axis to any point it moves (m per rad, 1 for
     /// prismatic joints): no point moves more than `sum_i |dq_i| * lever[i]` for a straight
     /// joint-space motion by `dq`.
@@ -740,19 +735,9 @@ impl CollisionWorld {
         &self.lever
     }
 
-    /// The same bound as [`CollisionWorld::levers`] for the grasped part's points only.
-    pub fn part_levers(&self) -> &[f64] {
-        &self.lever_part
-    }
-
     /// Farthest point of the grasped part's collision geometry from the tip origin (m).
     pub fn part_radius(&self) -> f64 {
         self.part_radius
-    }
-
-    /// Upper bound of the motion of any collider point for the joint-space motion `dq` (m).
-    pub fn motion_bound(&self, dq: &[f64]) -> f64 {
-        dq.iter().zip(&self.lever).map(|(d, l)| d.abs() * l).sum()
     }
 
     /// Upper bound of the motion of any grasped-part point for the joint-space motion `dq` (m).
@@ -891,12 +876,6 @@ impl CollisionWorld {
         query::distance(&s.poses[a], &*ca.shape, &s.poses[b], &*cb.shape)
             .map(|d| d.distance)
             .unwrap_or(0.0)
-    }
-
-    /// Clearance at `q` split by kind, each capped at `cap` (m), or `None` when `q` collides.
-    /// The cap lets the query skip pairs whose AABBs are farther apart than it.
-    pub fn clearance_capped(&self, q: &[f64], cap: f64, s: &mut WorldScratch) -> Option<Clearance> {
-        self.clearance_filtered(q, cap, s, false)
     }
 
     fn clearance_filtered(

@@ -1135,11 +1135,6 @@ impl Cell {
         self.tip_pose() * self.part_in_body_true
     }
 
-    /// The pose of arm body `i` (0 = base) in the world.
-    pub fn body_pose(&self, i: usize) -> Option<Isometry3<f64>> {
-        self.links.get(i).map(|h| iso(self.bodies[*h].position()))
-    }
-
     /// The three end-effector points as the robot believes them (world, m), point-major.
     pub fn believed_points(&self) -> [f64; 9] {
         let p = self.part_pose_believed();
@@ -1179,11 +1174,6 @@ impl Cell {
     /// Success threshold (mm).
     pub fn success_mm(&self) -> f64 {
         self.success_mm
-    }
-
-    /// The true goal pose's origin (world, m) and the goal axis (world, unit).
-    pub fn goal_frame(&self) -> (Vector3<f64>, Vector3<f64>) {
-        (self.goal_origin, self.goal_axis)
     }
 
     /// Write the state x (layout [`StateLayout`]) into `x` and remember the points for the next
@@ -1260,46 +1250,6 @@ impl Cell {
             }
         }
         count
-    }
-
-    /// Every active contact pair now: (description of each collider, contact points), for
-    /// diagnosis.
-    pub fn contact_report(&self) -> Vec<(String, String, usize)> {
-        let mut out = Vec::new();
-        let name = |h: ColliderHandle| -> String {
-            let Some(c) = self.colliders.get(h) else {
-                return "?".into();
-            };
-            let Some(b) = c.parent() else {
-                return "static".into();
-            };
-            if let Some(i) = self.links.iter().position(|&l| l == b) {
-                if self.part_colliders.contains(&h) {
-                    return "grasped part".into();
-                }
-                return format!("arm body {i}");
-            }
-            if c.collision_groups().memberships == GROUP_FIXED {
-                "fixed part".into()
-            } else {
-                "table".into()
-            }
-        };
-        for pair in self.narrow_phase.contact_pairs() {
-            if let PairContacts::Rigid(r) = &pair.contacts {
-                // The manifolds the solver sees (rapier's clusters when it merged the pair's
-                // manifolds: the plain manifolds then hold no solver contacts).
-                let k: usize = r
-                    .solver_manifolds()
-                    .iter()
-                    .map(|m| m.data.solver_contacts.len())
-                    .sum();
-                if k > 0 {
-                    out.push((name(pair.collider1), name(pair.collider2), k));
-                }
-            }
-        }
-        out
     }
 
     /// Gravity-compensation torques for the current configuration: tau = -sum J_v^T m g, J_v

@@ -122,11 +122,6 @@ pub fn embedded_file(rel: &str) -> Option<&'static [u8]> {
         .map(|(_, v)| *v)
 }
 
-/// Every embedded file (path relative to `tasks/`, bytes).
-pub fn embedded_files() -> &'static [(&'static str, &'static [u8])] {
-    embedded::EMBEDDED
-}
-
 impl LoadedTask {
     /// Load a task by built-in name or by path. A path that exists wins over a built-in name.
     pub fn load(name_or_path: &str) -> Result<LoadedTask, TaskError> {

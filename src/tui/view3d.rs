@@ -2,7 +2,7 @@
 //! feature edges of a mesh (edges between faces that meet at an angle, plus boundary edges),
 //! so a hole block reads as a block with a hole and not as a cloud of triangles.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 
 use crate::cad::Mesh;
 
@@ -168,22 +168,4 @@ pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<Edge> {
         .collect();
     out.sort_by_key(|(k, _)| *k);
     out.into_iter().map(|(_, e)| e).collect()
-}
-
-/// Edges placed in the world by `pose` and projected by `camera`: line segments in view
-/// coordinates, ready for a canvas whose bounds are `[-half_width, half_width]` (scaled by the
-/// aspect ratio of the area).
-pub fn project_edges(
-    edges: &[[Point3<f64>; 2]],
-    pose: &Isometry3<f64>,
-    camera: &Camera,
-) -> Vec<(f64, f64, f64, f64)> {
-    edges
-        .iter()
-        .map(|[a, b]| {
-            let (x1, y1) = camera.project(&(pose * a));
-            let (x2, y2) = camera.project(&(pose * b));
-            (x1, y1, x2, y2)
-        })
-        .collect()
 }

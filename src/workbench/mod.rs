@@ -1442,11 +1442,6 @@ impl Workbench {
         &self.state.params
     }
 
-    /// The seed tree of the current `seed` parameter.
-    pub fn seed_tree(&self) -> SeedTree {
-        SeedTree::new(self.state.params.seed)
-    }
-
     /// Every action applied so far with its outcome or error, oldest first.
     pub fn history(&self) -> &[HistoryEntry] {
         &self.history
