@@ -713,7 +713,8 @@ pub fn fixed_starts(
         return Err(Exit::failed("experiment: no report"));
     };
     if let Some((s, dir)) = shard {
-        let path = write_shard(
+        write_shard(
+            cli,
             &tasks,
             settings.into_iter().map(serde_json::Value::from).collect(),
             (s, dir),
@@ -723,13 +724,6 @@ pub fn fixed_starts(
                 report: r.clone(),
             },
         )?;
-        if !cli.quiet {
-            eprintln!(
-                "shard {s}: wrote {}; once every shard is there, `fitbench merge {}`",
-                path.display(),
-                dir.display()
-            );
-        }
     }
     print_fixed_starts(r, &session, seed, wall_s, json)
 }
@@ -747,8 +741,9 @@ fn task_hashes(tasks: &[String]) -> Result<serde_json::Map<String, serde_json::V
 }
 
 /// Write shard `s` of a run into `dir`: its `work`, with the settings every shard of the run
-/// shares (`actions`, the fitbench version, the tasks' content hashes).
+/// shares (`actions`, the fitbench version, the tasks' content hashes), and say so on stderr.
 fn write_shard(
+    cli: &Cli,
     tasks: &[String],
     actions: Vec<serde_json::Value>,
     (s, dir): (fitbench::experiment::Shard, &std::path::Path),
@@ -774,10 +769,18 @@ fn write_shard(
         wall_s,
         work,
     };
-    file.write(dir).map_err(|e| match e {
+    let path = file.write(dir).map_err(|e| match e {
         ShardError::BadInput(m) => Exit::bad_input(m),
         ShardError::Io(m) => Exit::failed(m),
-    })
+    })?;
+    if !cli.quiet {
+        eprintln!(
+            "shard {s}: wrote {}; once every shard is there, `fitbench merge {}`",
+            path.display(),
+            dir.display()
+        );
+    }
+    Ok(path)
 }
 
 /// Tables I and II of `r` on stdout as `experiment fixed-starts` prints them: JSON, or the
@@ -1034,7 +1037,8 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
         return Err(Exit::failed("experiment generalize: no report"));
     };
     if let Some((s, dir)) = shard {
-        let path = write_shard(
+        write_shard(
+            cli,
             &[task.to_string()],
             settings,
             (s, dir),
@@ -1044,13 +1048,6 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
                 teachers: r.shard_teachers.clone(),
             },
         )?;
-        if !cli.quiet {
-            eprintln!(
-                "shard {s}: wrote {}; once every shard is there, `fitbench merge {}`",
-                path.display(),
-                dir.display()
-            );
-        }
         return print_generalize_shard(r, &session, seed, wall_s, json);
     }
     print_generalize(r, &session, seed, wall_s, json)

@@ -75,30 +75,7 @@ pub fn rollout(
     noise: &Noise,
     t: usize,
 ) -> Result<Rollout, SimError> {
-    let mut cell = template.clone();
-    let layout = cell.layout();
-    let (dx, du) = (layout.dx(), layout.du());
-    if noise.du != du || noise.t < t {
-        return Err(SimError::Input(format!(
-            "noise is {} x {}, the rollout needs at least {t} x {du}",
-            noise.t, noise.du
-        )));
-    }
-    cell.reset_observation();
-    let mut r = Rollout::zeroed(t, dx, du);
-    for s in 0..t {
-        let (xs, us) = (
-            &mut r.x[s * dx..(s + 1) * dx],
-            &mut r.u[s * du..(s + 1) * du],
-        );
-        cell.observe(xs);
-        r.distance_mm[s] = cell.true_distance_mm();
-        policy.act(s, xs, noise.row(s), us);
-        let info = cell.step(us)?;
-        r.contacts[s] = info.contacts as u32;
-    }
-    r.finish(&mut cell);
-    Ok(r)
+    rollout_stepped(template, policy, noise, t, &mut |cell, u| cell.step(u))
 }
 
 /// [`rollout`] with a force on the grasped part besides: `force(cell)` (N, world frame),
@@ -112,6 +89,32 @@ pub fn rollout_pushed(
     t: usize,
     force: &dyn Fn(&Cell) -> nalgebra::Vector3<f64>,
 ) -> Result<Rollout, SimError> {
+    let substeps = template.substeps();
+    let du = template.layout().du();
+    rollout_stepped(template, policy, noise, t, &mut |cell, us| {
+        let f = force(cell);
+        cell.step_with_inner(substeps, &mut |v, tau| {
+            for (i, o) in tau.iter_mut().enumerate() {
+                *o = us[i]
+                    + (0..3)
+                        .map(|k| v.part_jacobian[k * du + i] * f[k])
+                        .sum::<f64>();
+            }
+        })
+    })
+}
+
+/// How [`rollout_stepped`] advances the cell by one control period with an action.
+type Step<'a> = dyn FnMut(&mut Cell, &[f64]) -> Result<super::StepInfo, SimError> + 'a;
+
+/// The rollout loop of [`rollout`]: observe, act, then `step` the cell with the action.
+fn rollout_stepped(
+    template: &Cell,
+    policy: &dyn Policy,
+    noise: &Noise,
+    t: usize,
+    step: &mut Step<'_>,
+) -> Result<Rollout, SimError> {
     let mut cell = template.clone();
     let layout = cell.layout();
     let (dx, du) = (layout.dx(), layout.du());
@@ -121,7 +124,6 @@ pub fn rollout_pushed(
             noise.t, noise.du
         )));
     }
-    let substeps = cell.substeps();
     cell.reset_observation();
     let mut r = Rollout::zeroed(t, dx, du);
     for s in 0..t {
@@ -132,16 +134,7 @@ pub fn rollout_pushed(
         cell.observe(xs);
         r.distance_mm[s] = cell.true_distance_mm();
         policy.act(s, xs, noise.row(s), us);
-        let f = force(&cell);
-        let us = &*us;
-        let info = cell.step_with_inner(substeps, &mut |v, tau| {
-            for (i, o) in tau.iter_mut().enumerate() {
-                *o = us[i]
-                    + (0..3)
-                        .map(|k| v.part_jacobian[k * du + i] * f[k])
-                        .sum::<f64>();
-            }
-        })?;
+        let info = step(&mut cell, us)?;
         r.contacts[s] = info.contacts as u32;
     }
     r.finish(&mut cell);

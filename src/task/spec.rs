@@ -395,67 +395,34 @@ impl Default for ControllerSpec {
     }
 }
 
-fn d_fpos() -> f64 {
-    2.0
-}
-fn d_frot() -> f64 {
-    1.0
-}
-fn d_gpos() -> f64 {
-    0.5
-}
-fn d_grot() -> f64 {
-    1.0
-}
-fn d_taught() -> f64 {
-    0.1
-}
-fn d_payload() -> f64 {
-    0.2
-}
-fn d_jfric() -> f64 {
-    0.01
-}
-fn d_jstic() -> f64 {
-    0.015
-}
-
 /// What the robot does not know exactly, drawn per trial: the error of the fixed part's
 /// estimated pose, the true grasp against the nominal one, and the cell's systematic errors
 /// (the taught goal, the payload mass the gravity compensation uses, joint friction). Every
 /// rollout and every execution of a trial sees the same draw.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct NoiseSpec {
     /// Fixed-part position estimate, per axis (mm). Default 2.
-    #[serde(default = "d_fpos")]
     pub fixed_pos_mm: f64,
     /// Fixed-part orientation estimate, per axis (deg). Default 1.
-    #[serde(default = "d_frot")]
     pub fixed_rot_deg: f64,
     /// True grasp position against nominal, per axis (mm). Default 0.5.
-    #[serde(default = "d_gpos")]
     pub grasp_pos_mm: f64,
     /// True grasp orientation against nominal, per axis (deg). Default 1.
-    #[serde(default = "d_grot")]
     pub grasp_rot_deg: f64,
     /// The taught goal's position against the true goal, per world axis (mm). Default 0.1,
     /// chosen: the part's play inside the fit while it is taught plus the arm's repeatability.
-    #[serde(default = "d_taught")]
     pub taught_pos_mm: f64,
     /// The grasped part's mass as the gravity compensation knows it, relative standard
     /// deviation (1). Default 0.2, chosen: the density uncertainty of a printed part's infill.
-    #[serde(default = "d_payload")]
     pub payload_mass_frac: f64,
     /// Coulomb friction of each joint as a fraction of its torque scale (the largest effort
     /// limit shared out by the joints' inertias), each joint's drawn uniformly within +-50%
     /// (1). Default 0.01, chosen: about 1% of a motor's rated torque.
-    #[serde(default = "d_jfric")]
     pub joint_friction_frac: f64,
     /// Breakaway (static) friction of each joint as a fraction of its torque scale, drawn like
     /// `joint_friction_frac` and at least a joint's drawn Coulomb value (1). Default 0.015,
     /// chosen: 1.5 times the Coulomb value. Must be at least `joint_friction_frac`.
-    #[serde(default = "d_jstic")]
     pub joint_stiction_frac: f64,
 }
 
@@ -496,14 +463,14 @@ impl NoiseSpec {
 impl Default for NoiseSpec {
     fn default() -> Self {
         NoiseSpec {
-            fixed_pos_mm: d_fpos(),
-            fixed_rot_deg: d_frot(),
-            grasp_pos_mm: d_gpos(),
-            grasp_rot_deg: d_grot(),
-            taught_pos_mm: d_taught(),
-            payload_mass_frac: d_payload(),
-            joint_friction_frac: d_jfric(),
-            joint_stiction_frac: d_jstic(),
+            fixed_pos_mm: 2.0,
+            fixed_rot_deg: 1.0,
+            grasp_pos_mm: 0.5,
+            grasp_rot_deg: 1.0,
+            taught_pos_mm: 0.1,
+            payload_mass_frac: 0.2,
+            joint_friction_frac: 0.01,
+            joint_stiction_frac: 0.015,
         }
     }
 }
