@@ -298,68 +298,7 @@ impl Gmm {
                 g.n_points = n;
                 g
             }
-            _ => {
-                let mut g = Gmm {
-                    mu: vec![mean.clone(); k],
-                    sigma: vec![pooled().clone(); k],
-                    logmass: vec![-(k as f64).ln(); k],
-                    n_points: n,
-                    em_iterations: 0,
-                    reseeded: 0,
-                    linv: DMatrix::zeros(k * d, d),
-                    linv_mu: DVector::zeros(k * d),
-                    logdet: vec![0.0; k],
-                    resp: DMatrix::zeros(0, 0),
-                    table: MomentTable::default(),
-                    resp_current: false,
-                };
-                // K distinct random points as seeds; every point joins its nearest seed
-                // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
-                // the symmetry between components from the start.
-                let mut seeds: Vec<usize> = Vec::with_capacity(k);
-                while seeds.len() < k.min(n) {
-                    let i = rng.random_range(0..n);
-                    if !seeds.contains(&i) {
-                        seeds.push(i);
-                    }
-                }
-                let assign: Vec<usize> = (0..n)
-                    .map(|i| {
-                        let mut best = (f64::INFINITY, 0);
-                        for (c, &j) in seeds.iter().enumerate() {
-                            let dist: f64 = data
-                                .column(i)
-                                .iter()
-                                .zip(data.column(j).iter())
-                                .map(|(a, b)| (a - b) * (a - b))
-                                .sum();
-                            if dist < best.0 {
-                                best = (dist, c);
-                            }
-                        }
-                        best.1
-                    })
-                    .collect();
-                for c in 0..k {
-                    let idx: Vec<usize> = (0..n).filter(|&i| assign[i] == c).collect();
-                    if idx.is_empty() {
-                        continue;
-                    }
-                    let mut m = DVector::zeros(d);
-                    for &i in &idx {
-                        m += data.column(i);
-                    }
-                    m /= idx.len() as f64;
-                    let mut s = DMatrix::identity(d, d) * reg;
-                    for &i in &idx {
-                        let diff = data.column(i) - &m;
-                        s.ger(1.0 / idx.len() as f64, &diff, &diff, 1.0);
-                    }
-                    g.mu[c] = m;
-                    g.sigma[c] = s;
-                }
-                g
-            }
+            _ => Gmm::seeded(data, k, (&mean, pooled()), reg, rng),
         };
         g.reseeded = 0;
         g.refactor_all();
@@ -394,62 +333,144 @@ impl Gmm {
             g.estep_sparse(data, &mut logobs, &full, full_from);
             full.fill(false);
             full_from = n;
-            let mut ll = 0.0;
-            for i in 0..n {
-                let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
-                ll += lse;
-                for c in 0..k {
-                    logobs[(i, c)] = (logobs[(i, c)] - lse).exp(); // responsibilities
-                }
-            }
+            let ll = to_responsibilities(&mut logobs);
             if (!just_reseeded && ll < prev_ll) || (ll - prev_ll).abs() < tol * prev_ll.abs() {
                 ended_on_estep = true;
                 break;
             }
             prev_ll = ll;
-            just_reseeded = false;
-            // M-step: the re-seeds in component order (they draw from `rng`), then the other
-            // components' moments in parallel.
-            let mut refit = vec![false; k];
-            for c in 0..k {
-                let nk: f64 = logobs.column(c).sum();
-                if nk < cfg.min_cluster_points.max(1e-12) {
-                    let i = rng.random_range(0..n.max(1));
-                    if n > 0 {
-                        g.mu[c] = data.column(i).into_owned();
-                    }
-                    g.sigma[c].copy_from(pooled());
-                    g.logmass[c] = -(k as f64).ln();
-                    g.reseeded += 1;
-                    full[c] = true;
-                    just_reseeded = true;
-                } else {
-                    refit[c] = true;
-                }
-            }
-            let resp = logobs.as_slice();
-            g.sigma
-                .par_iter_mut()
-                .zip(g.mu.par_iter_mut())
-                .zip(g.logmass.par_iter_mut())
-                .enumerate()
-                .filter(|(c, _)| refit[*c])
-                .for_each(|(c, ((sigma, mu), logmass))| {
-                    let (m, lm) = weighted_moments(data, &resp[c * n..(c + 1) * n], reg, sigma);
-                    *mu = m;
-                    *logmass = lm;
-                });
-            g.refactor_all();
-            let lse = logsumexp(g.logmass.iter().copied());
-            for lm in &mut g.logmass {
-                *lm -= lse;
-            }
+            just_reseeded = g.mstep(data, &logobs, cfg, pooled, &mut full, rng);
         }
         g.em_iterations = iters;
         g.resp = logobs;
         g.table = MomentTable::new(&g.mu, &g.sigma);
         g.resp_current = ended_on_estep;
         g
+    }
+
+    /// A cold start of K components on `data` (D x N): every component at the pooled moments
+    /// `(mean, pooled)`, then re-estimated from the points nearest each of K distinct random
+    /// points (Euclidean).
+    fn seeded(
+        data: &DMatrix<f64>,
+        k: usize,
+        (mean, pooled): (&DVector<f64>, &DMatrix<f64>),
+        reg: f64,
+        rng: &mut Rng,
+    ) -> Gmm {
+        let (d, n) = data.shape();
+        let mut g = Gmm {
+            mu: vec![mean.clone(); k],
+            sigma: vec![pooled.clone(); k],
+            logmass: vec![-(k as f64).ln(); k],
+            n_points: n,
+            em_iterations: 0,
+            reseeded: 0,
+            linv: DMatrix::zeros(k * d, d),
+            linv_mu: DVector::zeros(k * d),
+            logdet: vec![0.0; k],
+            resp: DMatrix::zeros(0, 0),
+            table: MomentTable::default(),
+            resp_current: false,
+        };
+        // K distinct random points as seeds; every point joins its nearest seed
+        // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
+        // the symmetry between components from the start.
+        let mut seeds: Vec<usize> = Vec::with_capacity(k);
+        while seeds.len() < k.min(n) {
+            let i = rng.random_range(0..n);
+            if !seeds.contains(&i) {
+                seeds.push(i);
+            }
+        }
+        let assign: Vec<usize> = (0..n)
+            .map(|i| {
+                let mut best = (f64::INFINITY, 0);
+                for (c, &j) in seeds.iter().enumerate() {
+                    let dist: f64 = data
+                        .column(i)
+                        .iter()
+                        .zip(data.column(j).iter())
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    if dist < best.0 {
+                        best = (dist, c);
+                    }
+                }
+                best.1
+            })
+            .collect();
+        for c in 0..k {
+            let idx: Vec<usize> = (0..n).filter(|&i| assign[i] == c).collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let mut m = DVector::zeros(d);
+            for &i in &idx {
+                m += data.column(i);
+            }
+            m /= idx.len() as f64;
+            let mut s = DMatrix::identity(d, d) * reg;
+            for &i in &idx {
+                let diff = data.column(i) - &m;
+                s.ger(1.0 / idx.len() as f64, &diff, &diff, 1.0);
+            }
+            g.mu[c] = m;
+            g.sigma[c] = s;
+        }
+        g
+    }
+
+    /// One M-step from the responsibilities `resp` (N x K): a component holding less than
+    /// `cfg.min_cluster_points` is re-seeded at a random point with the `pooled` covariance
+    /// (in component order: they draw from `rng`) and marked in `full`; the others' moments
+    /// are refitted in parallel. Returns whether any was re-seeded.
+    fn mstep<'a>(
+        &mut self,
+        data: &DMatrix<f64>,
+        resp: &DMatrix<f64>,
+        cfg: &DynamicsConfig,
+        pooled: impl Fn() -> &'a DMatrix<f64>,
+        full: &mut [bool],
+        rng: &mut Rng,
+    ) -> bool {
+        let (k, n, reg) = (self.k(), data.ncols(), cfg.regularization);
+        let mut reseeded = false;
+        let mut refit = vec![false; k];
+        for c in 0..k {
+            let nk: f64 = resp.column(c).sum();
+            if nk < cfg.min_cluster_points.max(1e-12) {
+                let i = rng.random_range(0..n.max(1));
+                if n > 0 {
+                    self.mu[c] = data.column(i).into_owned();
+                }
+                self.sigma[c].copy_from(pooled());
+                self.logmass[c] = -(k as f64).ln();
+                self.reseeded += 1;
+                full[c] = true;
+                reseeded = true;
+            } else {
+                refit[c] = true;
+            }
+        }
+        let resp = resp.as_slice();
+        self.sigma
+            .par_iter_mut()
+            .zip(self.mu.par_iter_mut())
+            .zip(self.logmass.par_iter_mut())
+            .enumerate()
+            .filter(|(c, _)| refit[*c])
+            .for_each(|(c, ((sigma, mu), logmass))| {
+                let (m, lm) = weighted_moments(data, &resp[c * n..(c + 1) * n], reg, sigma);
+                *mu = m;
+                *logmass = lm;
+            });
+        self.refactor_all();
+        let lse = logsumexp(self.logmass.iter().copied());
+        for lm in &mut self.logmass {
+            *lm -= lse;
+        }
+        reseeded
     }
 
     /// Log density of each point (column of `data`) under each component, plus its log mass,
@@ -613,4 +634,19 @@ impl Gmm {
         let w: Vec<f64> = (0..self.k()).map(|c| r.column(c).sum() / n).collect();
         self.moments(&w, mu0, phi)
     }
+}
+
+/// Each row of `logobs` (N x K: a point's log density under each component plus its log
+/// mass) turned into the point's responsibilities; returns the data's log-likelihood.
+fn to_responsibilities(logobs: &mut DMatrix<f64>) -> f64 {
+    let (n, k) = logobs.shape();
+    let mut ll = 0.0;
+    for i in 0..n {
+        let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
+        ll += lse;
+        for c in 0..k {
+            logobs[(i, c)] = (logobs[(i, c)] - lse).exp();
+        }
+    }
+    ll
 }
