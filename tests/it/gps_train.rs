@@ -72,20 +72,6 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
     let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
     let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
     let pose = spec.starts["easy"].pose.to_isometry();
-    let mut t = Trainer::new(
-        &fitbench::gps::TrialSetup {
-            assets: &assets,
-            spec,
-            trial: &trial,
-            start_pose: &pose,
-            plan: &p,
-            tree: &tree,
-            trial_index: 0,
-        },
-        Method::MpIlqg,
-        GpsConfig::default(),
-    )
-    .unwrap();
     let setup = TrialSetup {
         assets: &assets,
         spec,
@@ -95,6 +81,7 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
         tree: &tree,
         trial_index: 0,
     };
+    let mut t = Trainer::new(&setup, Method::MpIlqg, GpsConfig::default()).unwrap();
     let first = fitbench::experiment::train_until_success(&mut t, 20, &mut |_| true)
         .unwrap()
         .0
