@@ -86,6 +86,13 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
                 r.rounds,
                 r.em_iterations
             );
+            println!(
+                "ilqg: EM {:.1} ms at {:.1} GFLOP/s, {:.0}% of this machine's f64 matrix-product rate ({:.1} GFLOP/s, same kernels, one thread)",
+                r.em_ms,
+                r.em_gflops,
+                100.0 * r.em_gflops / r.machine_gflops.max(1e-9),
+                r.machine_gflops
+            );
         }
         out.ilqg = Some(r);
     }

@@ -26,6 +26,10 @@ pub struct Gmm {
     pub em_iterations: usize,
     /// Components re-seeded during the last fit.
     pub reseeded: usize,
+    /// Floating-point operations of the last fit's E-steps, M-steps and factorisations, as
+    /// executed (a matrix product of m x k by k x n counts 2 m k n): what `bench ilqg` divides
+    /// by the EM's time for its achieved rate.
+    pub em_flops: u64,
     /// The inverse Cholesky factors L_k^-1 stacked (K D x D).
     linv: DMatrix<f64>,
     /// L_k^-1 mu_k stacked (K D).
@@ -143,6 +147,38 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R
     })
 }
 
+/// Flops of one (point, component) pair of the E-step: the row blocks of `L^-1 x` (row block
+/// r of `NB` rows against the columns up to its end) and the squared distance.
+fn estep_flops_per_point(d: usize) -> u64 {
+    let mut f = 3 * d;
+    let mut rb = 0;
+    while rb < d {
+        let h = NB.min(d - rb);
+        f += 2 * h * (rb + h);
+        rb += h;
+    }
+    f as u64
+}
+
+/// Flops of one point in one component's M-step: its share of the mean, its scaled centred
+/// copy and its part of the lower-triangular block product `Y Y^T` (see `weighted_moments`).
+fn mstep_flops_per_point(d: usize) -> u64 {
+    let mut f = 4 * d;
+    let mut jb = 0;
+    while jb < d {
+        let w = NB.min(d - jb);
+        f += 2 * (d - jb) * w;
+        jb += w;
+    }
+    f as u64
+}
+
+/// Flops of one component's factorisation: Cholesky (d^3 / 3), the triangular inverse
+/// (d^3 / 3) and `L^-1 mu` (d^2).
+fn factor_flops(d: usize) -> u64 {
+    (2 * d * d * d / 3 + d * d) as u64
+}
+
 /// The whitening of one component: `(L^-1, L^-1 mu, log det Sigma)` with `Sigma = L L^T`
 /// (jittered in place if it does not factor).
 fn factor(sigma: &mut DMatrix<f64>, mu: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>, f64) {
@@ -156,7 +192,8 @@ fn factor(sigma: &mut DMatrix<f64>, mu: &DVector<f64>) -> (DMatrix<f64>, DVector
 }
 
 /// The weighted mean and covariance (+ `reg` I) of the points of `data` (D x N) with
-/// responsibilities `resp` (N) and their log share of the N points. Points with a negligible
+/// responsibilities `resp` (N), their log share of the N points and how many points were
+/// used. Points with a negligible
 /// responsibility (< 1e-10 of the largest) are skipped: they change the moments by less than
 /// rounding.
 fn weighted_moments(
@@ -164,7 +201,7 @@ fn weighted_moments(
     resp: &[f64],
     reg: f64,
     sigma: &mut DMatrix<f64>,
-) -> (DVector<f64>, f64) {
+) -> (DVector<f64>, f64, usize) {
     let (d, n) = data.shape();
     let rmax = resp.iter().copied().fold(0.0, f64::max);
     let idx: Vec<usize> = (0..n).filter(|&i| resp[i] > 1e-10 * rmax).collect();
@@ -216,7 +253,7 @@ fn weighted_moments(
     for r in 0..d {
         sigma[(r, r)] += reg;
     }
-    (m, (nk / n as f64).ln())
+    (m, (nk / n as f64).ln(), idx.len())
 }
 
 impl Gmm {
@@ -234,6 +271,7 @@ impl Gmm {
     /// on any thread count) and stack the whitening factors for [`Gmm::estep`].
     fn refactor_all(&mut self) {
         let d = self.dim();
+        self.em_flops += self.k() as u64 * factor_flops(d);
         let factors: Vec<(DMatrix<f64>, DVector<f64>, f64)> = self
             .sigma
             .par_iter_mut()
@@ -301,6 +339,7 @@ impl Gmm {
             _ => Gmm::seeded(data, k, (&mean, pooled()), reg, rng),
         };
         g.reseeded = 0;
+        g.em_flops = 0;
         g.refactor_all();
         let mut logobs = DMatrix::zeros(n, k);
         // Points known from the warm fit keep their responsibilities for the first E-step.
@@ -330,7 +369,8 @@ impl Gmm {
             if iters % 10 == 0 {
                 full.fill(true);
             }
-            g.estep_sparse(data, &mut logobs, &full, full_from);
+            let evaluated = g.estep_sparse(data, &mut logobs, &full, full_from);
+            g.em_flops += evaluated as u64 * estep_flops_per_point(d);
             full.fill(false);
             full_from = n;
             let ll = to_responsibilities(&mut logobs);
@@ -366,6 +406,7 @@ impl Gmm {
             n_points: n,
             em_iterations: 0,
             reseeded: 0,
+            em_flops: 0,
             linv: DMatrix::zeros(k * d, d),
             linv_mu: DVector::zeros(k * d),
             logdet: vec![0.0; k],
@@ -454,17 +495,22 @@ impl Gmm {
             }
         }
         let resp = resp.as_slice();
-        self.sigma
+        let d = self.dim();
+        let moment_points: usize = self
+            .sigma
             .par_iter_mut()
             .zip(self.mu.par_iter_mut())
             .zip(self.logmass.par_iter_mut())
             .enumerate()
             .filter(|(c, _)| refit[*c])
-            .for_each(|(c, ((sigma, mu), logmass))| {
-                let (m, lm) = weighted_moments(data, &resp[c * n..(c + 1) * n], reg, sigma);
+            .map(|(c, ((sigma, mu), logmass))| {
+                let (m, lm, used) = weighted_moments(data, &resp[c * n..(c + 1) * n], reg, sigma);
                 *mu = m;
                 *logmass = lm;
-            });
+                used
+            })
+            .sum();
+        self.em_flops += moment_points as u64 * mstep_flops_per_point(d);
         self.refactor_all();
         let lse = logsumexp(self.logmass.iter().copied());
         for lm in &mut self.logmass {
@@ -485,14 +531,14 @@ impl Gmm {
     /// `full`, and to every component for the points from `full_from` on; the other pairs get
     /// log density -inf. Components run in parallel (each one's column is the same on any
     /// thread count); a component's points are gathered so that their whitening is one matrix
-    /// product per block.
+    /// product per block. Returns the number of (point, component) pairs evaluated.
     fn estep_sparse(
         &self,
         data: &DMatrix<f64>,
         logobs: &mut DMatrix<f64>,
         full: &[bool],
         full_from: usize,
-    ) {
+    ) -> usize {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
         let xs = data.as_slice();
@@ -501,7 +547,7 @@ impl Gmm {
             .as_mut_slice()
             .par_chunks_mut(n)
             .enumerate()
-            .for_each(|(c, col)| {
+            .map(|(c, col)| {
                 let lmu = &self.linv_mu.as_slice()[c * d..(c + 1) * d];
                 let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
                 let idx: Vec<usize> = if full[c] {
@@ -543,7 +589,9 @@ impl Gmm {
                         }
                     }
                 });
-            });
+                idx.len()
+            })
+            .sum()
     }
 
     /// Total log-likelihood of `data` (D x N).

@@ -88,6 +88,9 @@ pub struct Fitted {
     pub quad: QuadCost,
     /// EM iterations of the prior update.
     pub em_iterations: usize,
+    /// The prior update's work: its EM's floating-point operations ([`super::gmm::Gmm::em_flops`]) and
+    /// its wall-clock time (s), for `bench ilqg`'s achieved rate.
+    pub em_work: (u64, f64),
     /// The step-size estimates that need only the previous iteration, made during the fit.
     estimates: Option<PrevEstimates>,
 }
@@ -224,9 +227,14 @@ impl IlqgState {
         // any thread count).
         let (fitted, (quad, estimates)) = rayon::join(
             || -> Result<_, GpsError> {
+                let start = Instant::now();
                 prior.update(samples)?;
-                let em_iterations = prior.gmm().map_or(0, |g| g.em_iterations);
-                Ok((fit_dynamics(samples, Some(prior), dyn_cfg)?, em_iterations))
+                let em_seconds = start.elapsed().as_secs_f64();
+                let (em_iterations, em_flops) = prior
+                    .gmm()
+                    .map_or((0, 0), |g| (g.em_iterations, g.em_flops));
+                let dynamics = fit_dynamics(samples, Some(prior), dyn_cfg)?;
+                Ok((dynamics, em_iterations, (em_flops, em_seconds)))
             },
             || {
                 rayon::join(
@@ -247,12 +255,13 @@ impl IlqgState {
                 )
             },
         );
-        let (dynamics, em_iterations) = fitted?;
+        let (dynamics, em_iterations, em_work) = fitted?;
         let quad = quad?;
         Ok(Fitted {
             dynamics,
             quad,
             em_iterations,
+            em_work,
             estimates,
         })
     }
@@ -269,6 +278,7 @@ impl IlqgState {
             quad,
             em_iterations,
             estimates,
+            ..
         } = fitted;
         let horizon = controller.t;
         let (dx, du) = (controller.dx, controller.du);
@@ -472,6 +482,39 @@ pub struct IlqgBenchReport {
     pub iteration_cpu_ms: Option<f64>,
     /// Median on-CPU time of the fit (ms, all threads), as `iteration_cpu_ms`.
     pub fit_cpu_ms: Option<f64>,
+    /// Median wall-clock time of the prior's EM (ms), part of `fit_ms`.
+    pub em_ms: f64,
+    /// The EM's achieved rate (GFLOP/s): its floating-point operations as executed over its
+    /// wall-clock time, median over the timed iterations.
+    pub em_gflops: f64,
+    /// This machine's f64 matrix-product rate by the same kernels (GFLOP/s, one thread, best
+    /// of [`MACHINE_RATE_RUNS`] products of [`MACHINE_RATE_DIM`]-square matrices).
+    pub machine_gflops: f64,
+}
+
+/// Side of the square matrices whose product measures the machine's f64 rate: large enough
+/// for the kernels' peak, small enough (1.5 MB for the three) to stay in cache.
+pub const MACHINE_RATE_DIM: usize = 256;
+/// Timed products of the machine-rate measurement; the fastest counts.
+pub const MACHINE_RATE_RUNS: usize = 20;
+
+/// The f64 matrix-product rate (GFLOP/s) of the kernels the EM uses (nalgebra's `gemm`,
+/// `matrixmultiply`) on this thread: the best of [`MACHINE_RATE_RUNS`] products of
+/// [`MACHINE_RATE_DIM`]-square matrices after one untimed product.
+pub fn machine_gflops() -> f64 {
+    let n = MACHINE_RATE_DIM;
+    let a = DMatrix::from_fn(n, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
+    let b = DMatrix::from_fn(n, n, |i, j| ((i + j * n) as f64 * 0.11).cos());
+    let mut c = DMatrix::zeros(n, n);
+    c.gemm(1.0, &a, &b, 0.0);
+    let best = (0..MACHINE_RATE_RUNS)
+        .map(|_| {
+            let t = Instant::now();
+            c.gemm(1.0, &a, &b, 0.0);
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min);
+    2.0 * (n * n * n) as f64 / best.max(1e-12) * 1e-9
 }
 
 /// On-CPU nanoseconds of all the process's threads so far (Linux schedstat, summed over
@@ -512,6 +555,7 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
     let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init)?;
     let (mut fit, mut opt, mut it, mut rounds, mut em) = (vec![], vec![], vec![], vec![], vec![]);
     let (mut cpu_it, mut cpu_fit) = (vec![], vec![]);
+    let (mut em_ms, mut em_rate) = (vec![], vec![]);
     for i in 0..=iterations {
         let samples = sys.rollouts(&ctrl, cfg.samples, seed, i as u64)?;
         let c0 = process_cpu_ns();
@@ -520,6 +564,7 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
         let t1 = Instant::now();
         let c1 = process_cpu_ns();
         let em_its = fitted.em_iterations as f64;
+        let (em_flops, em_s) = fitted.em_work;
         let (new, info) = state.update(fitted, &ctrl)?;
         let t2 = Instant::now();
         let c2 = process_cpu_ns();
@@ -533,6 +578,8 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
             it.push((t2 - t0).as_secs_f64() * 1e3);
             rounds.push(info.rounds as f64);
             em.push(em_its);
+            em_ms.push(em_s * 1e3);
+            em_rate.push(em_flops as f64 / em_s.max(1e-12) * 1e-9);
         }
         ctrl = new;
     }
@@ -551,5 +598,8 @@ pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, 
         em_iterations: median(&mut em) as usize,
         iteration_cpu_ms: (!cpu_it.is_empty()).then(|| median(&mut cpu_it)),
         fit_cpu_ms: (!cpu_fit.is_empty()).then(|| median(&mut cpu_fit)),
+        em_ms: median(&mut em_ms),
+        em_gflops: median(&mut em_rate),
+        machine_gflops: machine_gflops(),
     })
 }

@@ -177,8 +177,13 @@ mod gmm {
             g.em_iterations < cfg.em_iterations,
             "relative stop test must fire"
         );
+        // Every E-step of a cold fit evaluates each point under each component: at least
+        // 2 (D = 2) multiply-adds of the whitening per pair and iteration are counted.
+        let pairs = (data.ncols() * 2 * g.em_iterations) as u64;
+        assert!(g.em_flops >= 2 * 2 * pairs, "{} flops", g.em_flops);
         // A warm start from the fit converges at once and keeps the likelihood.
         let g2 = Gmm::fit(&data, 2, Some((&g, 0)), &cfg, &mut erng);
+        assert!(g2.em_flops < g.em_flops, "a warm fit does less work");
         assert!(g2.em_iterations <= 3, "{}", g2.em_iterations);
         assert!(
             g2.log_likelihood(&data)
