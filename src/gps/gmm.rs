@@ -611,12 +611,7 @@ impl Gmm {
         let k = self.k();
         let mut logobs = DMatrix::zeros(n, k);
         self.estep(pts, &mut logobs);
-        for i in 0..n {
-            let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
-            for c in 0..k {
-                logobs[(i, c)] = (logobs[(i, c)] - lse).exp();
-            }
-        }
+        to_responsibilities(&mut logobs);
         logobs
     }
 
@@ -685,15 +680,45 @@ impl Gmm {
 }
 
 /// Each row of `logobs` (N x K: a point's log density under each component plus its log
-/// mass) turned into the point's responsibilities; returns the data's log-likelihood.
+/// mass) turned into the point's responsibilities; returns the data's log-likelihood. The
+/// matrix is walked column by column with a running maximum and sum per point, each point's
+/// terms taken in component order as [`logsumexp`] takes them; a pair the sparse E-step
+/// skipped (-inf) would add exp(-inf) = 0 and is passed over, its responsibility 0.
 fn to_responsibilities(logobs: &mut DMatrix<f64>) -> f64 {
-    let (n, k) = logobs.shape();
+    let n = logobs.nrows();
+    if n == 0 {
+        return 0.0;
+    }
+    let mut top = vec![f64::NEG_INFINITY; n];
+    for col in logobs.as_slice().chunks_exact(n) {
+        for (m, &x) in top.iter_mut().zip(col) {
+            *m = m.max(x);
+        }
+    }
+    let mut sum = vec![-0.0f64; n];
+    for col in logobs.as_slice().chunks_exact(n) {
+        for ((s, &m), &x) in sum.iter_mut().zip(&top).zip(col) {
+            if x != f64::NEG_INFINITY {
+                *s += (x - m).exp();
+            }
+        }
+    }
+    let lse: Vec<f64> = top
+        .iter()
+        .zip(&sum)
+        .map(|(&m, &s)| if m.is_finite() { m + s.ln() } else { m })
+        .collect();
     let mut ll = 0.0;
-    for i in 0..n {
-        let lse = logsumexp((0..k).map(|c| logobs[(i, c)]));
-        ll += lse;
-        for c in 0..k {
-            logobs[(i, c)] = (logobs[(i, c)] - lse).exp();
+    for &l in &lse {
+        ll += l;
+    }
+    for col in logobs.as_mut_slice().chunks_exact_mut(n) {
+        for (x, &l) in col.iter_mut().zip(&lse) {
+            *x = if *x == f64::NEG_INFINITY && l.is_finite() {
+                0.0
+            } else {
+                (*x - l).exp()
+            };
         }
     }
     ll
