@@ -16,6 +16,61 @@ pub trait Policy: Send + Sync {
     /// Write the action of step `t` into `u` (length dU). `eps` has length dU (zeros for a
     /// noise-free action).
     fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]);
+
+    /// The joint servo whose torques the actions are added to at every physics step (None:
+    /// the actions are the joint torques).
+    fn servo(&self) -> Option<&JointServo> {
+        None
+    }
+
+    /// Joint angle `j` as this controller's sensors read it (rad) from the true `q`: the
+    /// servo reads through the same encoders.
+    fn read_joint(&self, _j: usize, q: f64) -> f64 {
+        q
+    }
+}
+
+/// A joint PD closed at the physics rate around a reference trajectory: the servo of a
+/// position-controlled arm. A controller that carries one commands torque corrections on top
+/// of it at the control rate, and the servo gives the arm the stiffness a 20 Hz loop cannot.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JointServo {
+    /// Reference joint angles per control step (rad), T rows of n, interpolated linearly
+    /// within a period (the last row held).
+    pub q: Vec<Vec<f64>>,
+    /// Control period of the reference (s).
+    pub dt: f64,
+    /// Position gains per joint (N m/rad).
+    pub kp: Vec<f64>,
+    /// Velocity gains per joint (N m s/rad).
+    pub kd: Vec<f64>,
+}
+
+impl JointServo {
+    /// The servo of natural frequency `omega` (rad/s) on each joint's inertia `g` (kg m^2):
+    /// Kp = omega^2 G, Kd = 2 omega G, so each joint alone is critically damped.
+    pub fn on_inertia(q: Vec<Vec<f64>>, dt: f64, g: &[f64], omega: f64) -> JointServo {
+        JointServo {
+            q,
+            dt,
+            kp: g.iter().map(|g| omega * omega * g).collect(),
+            kd: g.iter().map(|g| 2.0 * omega * g).collect(),
+        }
+    }
+
+    /// The torque of joint `i` (N m) at fraction `f` (0 to 1) of control step `s`, at the
+    /// read angle `q` (rad) and velocity `qd` (rad/s).
+    pub fn torque(&self, s: usize, f: f64, i: usize, q: f64, qd: f64) -> f64 {
+        let t = self.q.len();
+        if t == 0 {
+            return 0.0;
+        }
+        let a = &self.q[s.min(t - 1)];
+        let b = &self.q[(s + 1).min(t - 1)];
+        let q_ref = a[i] + (b[i] - a[i]) * f;
+        let qd_ref = (b[i] - a[i]) / self.dt;
+        self.kp[i] * (q_ref - q) + self.kd[i] * (qd_ref - qd)
+    }
 }
 
 /// Errors of building controllers.
@@ -74,6 +129,9 @@ pub struct LinearGaussian {
     pub chol: Vec<DMatrix<f64>>,
     /// Inverse covariances Sigma_t^-1.
     pub inv_cov: Vec<DMatrix<f64>>,
+    /// The joint servo the actions are added to (None: the actions are the joint torques).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo: Option<JointServo>,
 }
 
 impl LinearGaussian {
@@ -126,6 +184,7 @@ impl LinearGaussian {
             cov,
             chol,
             inv_cov,
+            servo: None,
         })
     }
 }
@@ -144,6 +203,10 @@ impl Policy for LinearGaussian {
             }
             u[i] = a;
         }
+    }
+
+    fn servo(&self) -> Option<&JointServo> {
+        self.servo.as_ref()
     }
 }
 

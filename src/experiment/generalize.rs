@@ -911,6 +911,23 @@ fn placement_err(ctx: &TrialContext<'_>, p: &Placement, source: TrainError) -> E
 }
 
 /// The simulated cell of placement `p` (its trial's estimation noise and geometry).
+/// The joint servo of placement `p` when the teachers ran on one (`gps.init.servo_omega`
+/// above 0): its plan tracked on `cell`'s G, as [`crate::gps::Trainer::new`] builds it, so
+/// that the network's actions are the corrections its teachers' were.
+fn placement_servo(
+    ctx: &TrialContext<'_>,
+    p: &Placement,
+    cell: &crate::sim::Cell,
+) -> Option<crate::control::JointServo> {
+    let omega = ctx.gps.init.servo_omega;
+    (omega > 0.0).then(|| {
+        let ctx = &p.context(ctx);
+        let g = crate::gps::warm_start_g(ctx.assets, ctx.spec, cell);
+        let r = &p.plan.reference;
+        crate::control::JointServo::on_inertia(r.q.clone(), r.dt, &g, omega)
+    })
+}
+
 fn placement_cell(
     ctx: &TrialContext<'_>,
     p: &Placement,
@@ -1204,6 +1221,10 @@ struct NoisyNet<'a> {
 }
 
 impl Policy for NoisyNet<'_> {
+    fn servo(&self) -> Option<&crate::control::JointServo> {
+        self.net.servo()
+    }
+
     fn act(&self, t: usize, x: &[f64], eps: &[f64], u: &mut [f64]) {
         let du = u.len();
         self.net.act(t, x, eps, u);
@@ -1231,10 +1252,11 @@ fn net_states(
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
     let du = cell.layout().du();
-    let policy = net
+    let mut policy = net
         .policy(p.plan.reference.ee.clone())
         .and_then(|p| p.with_noise_std(vec![0.0; du]))
         .map_err(nn_err)?;
+    policy.servo = placement_servo(ctx, p, &cell);
     let noisy = NoisyNet {
         net: &policy,
         teacher,
@@ -2256,7 +2278,8 @@ fn evaluate(
 ) -> Result<PlacementResult, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
-    let policy = net.policy(p.plan.reference.ee.clone()).map_err(nn_err)?;
+    let mut policy = net.policy(p.plan.reference.ee.clone()).map_err(nn_err)?;
+    policy.servo = placement_servo(ctx, p, &cell);
     let t = p.plan.reference.q.len();
     let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;

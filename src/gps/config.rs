@@ -224,7 +224,17 @@ pub struct InitConfig {
     pub lqr_final_weight: f64,
     /// `init_lqr` cost divisor, i.e. the action variance scale (default 1).
     pub lqr_variance: f64,
+    /// Natural frequency (rad/s) of the joint servo the PD warm start runs as: a 1 kHz PD on
+    /// G tracking the plan (Kp = omega^2 G, Kd = 2 omega G), under which the learned 20 Hz
+    /// controller commands torque corrections, starting from none. 0 (default): no servo,
+    /// the warm start is the 20 Hz PD itself. At most [`MAX_SERVO_OMEGA`].
+    pub servo_omega: f64,
 }
+
+/// The stiffest joint servo `init.servo_omega` allows (rad/s): 100, a tenth of where a
+/// critically damped PD on one joint stops being stable at the 1 kHz physics step (about
+/// 1 / dt), the rest a margin for the arm's coupled joints and its contacts.
+pub const MAX_SERVO_OMEGA: f64 = 100.0;
 
 impl Default for InitConfig {
     fn default() -> Self {
@@ -236,6 +246,7 @@ impl Default for InitConfig {
             lqr_stiffness_vel: 0.25,
             lqr_final_weight: 50.0,
             lqr_variance: 1.0,
+            servo_omega: 0.0,
         }
     }
 }
@@ -378,6 +389,12 @@ impl GpsConfig {
             "init.initial_variance",
             self.init.initial_variance,
             "must be positive",
+        )?;
+        check(
+            (0.0..=MAX_SERVO_OMEGA).contains(&self.init.servo_omega),
+            "init.servo_omega",
+            self.init.servo_omega,
+            "must be from 0 (no servo) to 100 rad/s",
         )?;
         Ok(())
     }

@@ -25,6 +25,7 @@ pub fn zero_controller(horizon: usize, dx: usize, du: usize) -> LinearGaussian {
         cov: vec![DMatrix::identity(du, du); horizon],
         chol: vec![DMatrix::identity(du, du); horizon],
         inv_cov: vec![DMatrix::identity(du, du); horizon],
+        servo: None,
     }
 }
 

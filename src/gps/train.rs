@@ -24,7 +24,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd};
-use crate::control::{LinearGaussian, Noise, add_damping_feedforward, pd_warm_start};
+use crate::control::{JointServo, LinearGaussian, Noise, add_damping_feedforward, pd_warm_start};
 use crate::plan::Plan;
 use crate::scene::{TaskAssets, TrialGeometry};
 use crate::seed::SeedTree;
@@ -210,7 +210,25 @@ fn scale_exploration(
         (0..c.du).map(|j| variance * (g.get(j).copied().unwrap_or(gmax) / gmax).powi(2)),
     );
     let cov = vec![nalgebra::DMatrix::from_diagonal(&diag); c.t];
-    LinearGaussian::new(c.k_mat, c.k_vec, cov).map_err(|e| TrainError::Control(e.to_string()))
+    let mut out = LinearGaussian::new(c.k_mat, c.k_vec, cov)
+        .map_err(|e| TrainError::Control(e.to_string()))?;
+    out.servo = c.servo;
+    Ok(out)
+}
+
+/// The PD warm start `c` run as `servo`: the servo tracks the plan at the physics rate, so the
+/// 20 Hz controller starts with no torque of its own (K and k zero) and keeps `c`'s exploration.
+/// Its exploration variance is then scaled by (Kp_servo / Kp_warm)^2 (see `Trainer::new`), so
+/// that a torque draw moves a joint as far against the servo as it did against the warm start.
+fn on_servo(mut c: LinearGaussian, servo: JointServo) -> LinearGaussian {
+    for k in &mut c.k_mat {
+        k.fill(0.0);
+    }
+    for k in &mut c.k_vec {
+        k.fill(0.0);
+    }
+    c.servo = Some(servo);
+    c
 }
 
 /// The trial's cell at its start: the arm where the plan starts (the robot plans from the
@@ -447,20 +465,15 @@ pub fn mp_pd_rollout(
     let t = r.q.len();
     let n = g.len();
     let sub = cell.substeps() as f64;
-    let kp: Vec<f64> = g.iter().map(|g| MP_PD_OMEGA * MP_PD_OMEGA * g).collect();
-    let kd: Vec<f64> = g.iter().map(|g| 2.0 * MP_PD_OMEGA * g).collect();
+    let servo = JointServo::on_inertia(r.q.clone(), r.dt, g, MP_PD_OMEGA);
     rollout_inner(cell, t, &mut |s, v, tau| {
-        let a = &r.q[s];
-        let b = &r.q[(s + 1).min(t - 1)];
         let f = v.step as f64 / sub;
-        for i in 0..n {
-            let q_ref = a[i] + (b[i] - a[i]) * f;
-            let qd_ref = (b[i] - a[i]) / r.dt;
+        for (i, tau) in tau.iter_mut().enumerate().take(n) {
             let (q, err) = match perturbation {
                 Some(p) => (p.read(i, v.q[i]), p.torque_error(s, i, n)),
                 None => (v.q[i], 0.0),
             };
-            tau[i] = kp[i] * (q_ref - q) + kd[i] * (qd_ref - v.qd[i]) + err;
+            *tau = servo.torque(s, f, i, q, v.qd[i]) + err;
         }
     })
 }
@@ -550,7 +563,20 @@ impl Trainer {
             add_damping_feedforward(&mut controller, &r.qd, &damping)
                 .map_err(|e| TrainError::Control(e.to_string()))?;
         }
-        let controller = scale_exploration(controller, &g, cfg.init.initial_variance)?;
+        let omega = cfg.init.servo_omega;
+        let (controller, variance) = if method.pd_warm_start() && omega > 0.0 {
+            let c = on_servo(
+                controller,
+                JointServo::on_inertia(r.q.clone(), r.dt, &g, omega),
+            );
+            // A warm start with no stiffness of its own (kp 0) leaves the variance as it is.
+            let kp = spec.controller.kp;
+            let stiffer = if kp > 0.0 { omega * omega / kp } else { 1.0 };
+            (c, cfg.init.initial_variance * stiffer * stiffer)
+        } else {
+            (controller, cfg.init.initial_variance)
+        };
+        let controller = scale_exploration(controller, &g, variance)?;
         let ilqg = IlqgState::new(cfg.clone(), tree.child(trial_index))?;
         Ok(Trainer {
             method,
@@ -637,8 +663,9 @@ impl Trainer {
         if let Some((policy, weight)) = penalty {
             fitted.quad.add_policy_penalty(policy, weight)?;
         }
-        let (next, info): (LinearGaussian, IterationInfo) =
+        let (mut next, info): (LinearGaussian, IterationInfo) =
             self.ilqg.update(fitted, &self.controller)?;
+        next.servo = self.controller.servo.clone();
         self.controller = next;
         let eval = self.evaluate()?;
         let row = TrainIteration {

@@ -295,6 +295,9 @@ pub struct NetPolicy {
     pub reference: Vec<[f64; 9]>,
     /// Scale of the exploration noise per joint (N m).
     pub noise_std: Vec<f64>,
+    /// The joint servo the actions are added to, as its teachers' were (None: the actions
+    /// are the joint torques).
+    pub servo: Option<crate::control::JointServo>,
 }
 
 impl NetPolicy {
@@ -311,6 +314,7 @@ impl NetPolicy {
             net,
             reference,
             noise_std: vec![1.0; du],
+            servo: None,
         })
     }
 
@@ -341,6 +345,10 @@ impl Policy for NetPolicy {
         for ((ui, e), s) in u.iter_mut().zip(eps).zip(&self.noise_std) {
             *ui += s * e;
         }
+    }
+
+    fn servo(&self) -> Option<&crate::control::JointServo> {
+        self.servo.as_ref()
     }
 }
 

@@ -1494,6 +1494,40 @@ impl Cell {
         Ok(info)
     }
 
+    /// [`Cell::step`] under `servo`: at every physics step of control step `s` the joint
+    /// torques are `torques` plus the servo's, the servo reading each joint angle through
+    /// `read` (joint, true angle) -> read angle.
+    pub fn step_servoed(
+        &mut self,
+        torques: &[f64],
+        servo: &crate::control::JointServo,
+        s: usize,
+        read: &dyn Fn(usize, f64) -> f64,
+    ) -> Result<StepInfo, SimError> {
+        self.check_torques(torques)?;
+        let n = self.dof();
+        if servo.kp.len() != n || servo.kd.len() != n || servo.q.iter().any(|r| r.len() != n) {
+            return Err(SimError::Input(format!(
+                "the joint servo has {} gains and {}-joint reference rows; the arm has {n} joints",
+                servo.kp.len(),
+                servo.q.first().map_or(0, |r| r.len())
+            )));
+        }
+        let mut info = StepInfo::default();
+        for k in 0..self.substeps {
+            let f = k as f64 / self.substeps as f64;
+            for i in 0..n {
+                let q = read(i, self.q[i]);
+                self.tau_cmd[i] = torques[i] + servo.torque(s, f, i, q, self.qd[i]);
+            }
+            self.check_torques(&self.tau_cmd)?;
+            info.saturated |= self.physics_step()?;
+            info.contacts = info.contacts.max(self.part_contacts());
+            info.physics_steps += 1;
+        }
+        Ok(info)
+    }
+
     /// Run `physics_steps` physics steps with an inner-loop controller: before each step `f`
     /// sees the joint state and the believed part frame with its Jacobian and writes the joint
     /// torques (N m; gravity compensation is added on top when on), as a 1 kHz joint or

@@ -211,4 +211,12 @@ impl Policy for Perturbed<'_> {
             *uj += self.perturbation.torque_error(t, j, du);
         }
     }
+
+    fn servo(&self) -> Option<&crate::control::JointServo> {
+        self.policy.servo()
+    }
+
+    fn read_joint(&self, j: usize, q: f64) -> f64 {
+        self.perturbation.read(j, q)
+    }
 }

@@ -75,7 +75,16 @@ pub fn rollout(
     noise: &Noise,
     t: usize,
 ) -> Result<Rollout, SimError> {
-    rollout_stepped(template, policy, noise, t, &mut |cell, u| cell.step(u))
+    rollout_stepped(
+        template,
+        policy,
+        noise,
+        t,
+        &mut |cell, s, u| match policy.servo() {
+            Some(servo) => cell.step_servoed(u, servo, s, &|j, q| policy.read_joint(j, q)),
+            None => cell.step(u),
+        },
+    )
 }
 
 /// [`rollout`] with a force on the grasped part besides: `force(cell)` (N, world frame),
@@ -91,7 +100,7 @@ pub fn rollout_pushed(
 ) -> Result<Rollout, SimError> {
     let substeps = template.substeps();
     let du = template.layout().du();
-    rollout_stepped(template, policy, noise, t, &mut |cell, us| {
+    rollout_stepped(template, policy, noise, t, &mut |cell, _, us| {
         let f = force(cell);
         cell.step_with_inner(substeps, &mut |v, tau| {
             for (i, o) in tau.iter_mut().enumerate() {
@@ -104,8 +113,8 @@ pub fn rollout_pushed(
     })
 }
 
-/// How [`rollout_stepped`] advances the cell by one control period with an action.
-type Step<'a> = dyn FnMut(&mut Cell, &[f64]) -> Result<super::StepInfo, SimError> + 'a;
+/// How [`rollout_stepped`] advances the cell by control period s with an action.
+type Step<'a> = dyn FnMut(&mut Cell, usize, &[f64]) -> Result<super::StepInfo, SimError> + 'a;
 
 /// The rollout loop of [`rollout`]: observe, act, then `step` the cell with the action.
 fn rollout_stepped(
@@ -134,7 +143,7 @@ fn rollout_stepped(
         cell.observe(xs);
         r.distance_mm[s] = cell.true_distance_mm();
         policy.act(s, xs, noise.row(s), us);
-        let info = step(&mut cell, us)?;
+        let info = step(&mut cell, s, us)?;
         r.contacts[s] = info.contacts as u32;
     }
     r.finish(&mut cell);

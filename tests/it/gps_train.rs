@@ -121,3 +121,54 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
     let mut none = |_: &Trainer, _: u64| -> Result<_, fitbench::gps::TrainError> { unreachable!() };
     assert!(t.polish(0, &mut none, &mut |_| true).unwrap().is_none());
 }
+
+/// The warm start run as a joint servo (`init.servo_omega` at the mp-pd baseline's stiffness)
+/// adds no torque of its own until it learns: its noise-free rollout is the baseline's state
+/// for state, bit for bit; the iterations' controllers keep the servo, and an exploration
+/// draw moves the arm as the warm start's does (the variance scaled by the servo's stiffness).
+#[test]
+fn a_servoed_warm_start_is_the_joint_pd_until_it_learns() {
+    use fitbench::gps::{MP_PD_OMEGA, mp_pd_rollout, warm_start_g};
+    let task = LoadedTask::load("peg").unwrap();
+    let assets = load_assets(&task).unwrap();
+    let spec = &task.spec;
+    let tree = SeedTree::new(3);
+    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
+    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
+    let pose = spec.starts["easy"].pose.to_isometry();
+    let setup = TrialSetup {
+        assets: &assets,
+        spec,
+        trial: &trial,
+        start_pose: &pose,
+        plan: &p,
+        tree: &tree,
+        trial_index: 0,
+    };
+    let mut cfg = GpsConfig::default();
+    cfg.init.servo_omega = MP_PD_OMEGA;
+    let mut t = Trainer::new(&setup, Method::MpIlqg, cfg.clone()).unwrap();
+    let c = t.controller();
+    let servo = c.servo.clone();
+    assert!(servo.is_some());
+    assert!(c.k_mat.iter().all(|k| k.iter().all(|v| *v == 0.0)));
+    assert!(c.k_vec.iter().all(|k| k.iter().all(|v| *v == 0.0)));
+    let plain = Trainer::new(&setup, Method::MpIlqg, GpsConfig::default()).unwrap();
+    let ratio = (MP_PD_OMEGA * MP_PD_OMEGA / spec.controller.kp).powi(2);
+    let (a, b) = (c.cov[0][(0, 0)], plain.controller().cov[0][(0, 0)]);
+    assert!((a / b - ratio).abs() < 1e-9 * ratio, "{a} / {b}");
+    let e = t.evaluate().unwrap();
+    let g = warm_start_g(&assets, spec, t.cell());
+    let pd = mp_pd_rollout(t.cell(), &p, &g, None).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&e.x), bits(&pd.x));
+    assert_eq!(
+        e.final_distance_mm.to_bits(),
+        pd.final_distance_mm.to_bits()
+    );
+    t.iterate().unwrap();
+    assert_eq!(t.controller().servo, servo);
+    // The ablations without the PD warm start get no servo.
+    let ilqg = Trainer::new(&setup, Method::Ilqg, cfg).unwrap();
+    assert!(ilqg.controller().servo.is_none());
+}

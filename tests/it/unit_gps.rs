@@ -131,6 +131,20 @@ mod config {
                 ..
             })
         ));
+        let servo: GpsConfig = toml::from_str("[init]\nservo_omega = 12\n").unwrap();
+        assert_eq!(servo.init.servo_omega, 12.0);
+        servo.validate().unwrap();
+        for omega in [-1.0, MAX_SERVO_OMEGA + 1.0, f64::NAN] {
+            let mut bad = GpsConfig::default();
+            bad.init.servo_omega = omega;
+            assert!(matches!(
+                bad.validate(),
+                Err(GpsError::Config {
+                    field: "init.servo_omega",
+                    ..
+                })
+            ));
+        }
     }
 }
 
