@@ -27,10 +27,8 @@ pub(super) fn ilqg(
     }
     nothing_finished(&rows, ctx)?;
     ctx.report("ilqg", *n, *n, "done");
-    let mut out = trained_outcome(&trainer, rows, None);
-    out.cancelled = ctx.stopped_at.is_some();
-    state.trainer = Some(Arc::new(trainer));
-    Ok(Outcome::Trained(out))
+    let out = trained_outcome(&trainer, rows, None);
+    Ok(keep_trained(state, trainer, out, ctx))
 }
 
 /// `train [METHOD] [N]`: from scratch on the current plan (planned first when there is none
@@ -147,9 +145,20 @@ fn train_learning(
     out.polish = polish;
     out.repeats = rep.repeats;
     out.repeat_successes = rep.successes;
+    Ok(keep_trained(state, trainer, out, ctx))
+}
+
+/// The outcome of a training job, marked cancelled when the job was stopped, and its trainer
+/// kept as the workbench's current one.
+fn keep_trained(
+    state: &mut State,
+    trainer: crate::gps::Trainer,
+    mut out: Trained,
+    ctx: &JobCtx<'_>,
+) -> Outcome {
     out.cancelled = ctx.stopped_at.is_some();
     state.trainer = Some(Arc::new(trainer));
-    Ok(Outcome::Trained(out))
+    Outcome::Trained(out)
 }
 
 /// `eval`: the noise-free rollout of the current controller (the method's first one when
@@ -195,22 +204,11 @@ fn new_trainer(
             bad_input: true,
         });
     };
-    let spec = effective_spec(state, ts);
-    let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
-    let pose = start_pose(state, ts)?;
+    let parts = SetupParts::of(state, ts)?;
     crate::gps::Trainer::new(
-        &crate::gps::TrialSetup {
-            assets: &ts.assets,
-            spec: &spec,
-            trial: &trial,
-            start_pose: &pose,
-            plan,
-            tree: &tree,
-            trial_index: 0,
-        },
+        &parts.setup(ts, plan),
         m,
-        gps_config(&state.params, &spec).map_err(|e| input_err(action, e))?,
+        gps_config(&state.params, &parts.spec).map_err(|e| input_err(action, e))?,
     )
     .map_err(|e| stage_err(action, e))
 }
@@ -280,7 +278,6 @@ fn repeat_outcome(
         format!("executing the final controller {n} times on a perturbed cell"),
     );
     let parts = SetupParts::of(state, ts)?;
-    let spec = &parts.spec;
     let setup = parts.setup(ts, plan);
     let repeat = crate::gps::Repeat {
         executions: n,
@@ -290,23 +287,7 @@ fn repeat_outcome(
     let what = match controller {
         Some(c) => crate::gps::Executed::Controller(c),
         None => {
-            // The baseline's gains come from the cell's G, as mp_pd_eval's do.
-            let sim_cfg =
-                crate::sim::SimConfig::from_task(spec).map_err(|e| stage_err(action, e))?;
-            let cell = crate::gps::trial_cell(
-                &crate::gps::TrialSetup {
-                    assets: &ts.assets,
-                    spec,
-                    trial: &parts.trial,
-                    start_pose: &parts.pose,
-                    plan,
-                    tree: &parts.tree,
-                    trial_index: 0,
-                },
-                &sim_cfg,
-            )
-            .map_err(|e| stage_err(action, e))?;
-            g = crate::gps::warm_start_g(&ts.assets, spec, &cell);
+            g = pd_baseline(ts, &setup, action)?.1;
             crate::gps::Executed::Pd(&g)
         }
     };
@@ -422,24 +403,20 @@ fn mp_pd_eval(
     plan: &crate::plan::Plan,
     action: &Action,
 ) -> Result<crate::sim::Rollout, WorkbenchError> {
-    let spec = effective_spec(state, ts);
-    let tree = SeedTree::new(state.params.seed);
-    let trial = crate::scene::TrialGeometry::sample(&spec, &ts.assets.robot, &tree, 0);
-    let pose = start_pose(state, ts)?;
-    let sim_cfg = crate::sim::SimConfig::from_task(&spec).map_err(|e| stage_err(action, e))?;
-    let cell = crate::gps::trial_cell(
-        &crate::gps::TrialSetup {
-            assets: &ts.assets,
-            spec: &spec,
-            trial: &trial,
-            start_pose: &pose,
-            plan,
-            tree: &tree,
-            trial_index: 0,
-        },
-        &sim_cfg,
-    )
-    .map_err(|e| stage_err(action, e))?;
-    let g = crate::gps::warm_start_g(&ts.assets, &spec, &cell);
+    let parts = SetupParts::of(state, ts)?;
+    let (cell, g) = pd_baseline(ts, &parts.setup(ts, plan), action)?;
     crate::gps::mp_pd_rollout(&cell, plan, &g, None).map_err(|e| stage_err(action, e))
+}
+
+/// The cell of `setup` and the 1 kHz PD baseline's gains on it (the task's G, or the cell's
+/// default), as the baseline's rollout and its executions again use them.
+fn pd_baseline(
+    ts: &TaskState,
+    setup: &crate::gps::TrialSetup<'_>,
+    action: &Action,
+) -> Result<(crate::sim::Cell, Vec<f64>), WorkbenchError> {
+    let sim_cfg = crate::sim::SimConfig::from_task(setup.spec).map_err(|e| stage_err(action, e))?;
+    let cell = crate::gps::trial_cell(setup, &sim_cfg).map_err(|e| stage_err(action, e))?;
+    let g = crate::gps::warm_start_g(&ts.assets, setup.spec, &cell);
+    Ok((cell, g))
 }
