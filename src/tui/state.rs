@@ -728,7 +728,6 @@ fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
 
 /// The Train screen: the parameter editor and the training keys.
 fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
     match key.code {
         KeyCode::Up | KeyCode::Char('k') => ui.param_sel = ui.param_sel.saturating_sub(1),
         KeyCode::Down | KeyCode::Char('j') => {
@@ -737,22 +736,11 @@ fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Home => ui.param_sel = 0,
         KeyCode::End => ui.param_sel = PARAMS.len() - 1,
         KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
-            let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
             let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
             let Ok(current) = ui.params.get(info.name) else {
                 return Vec::new();
             };
-            let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
-            if next == current {
-                ui.info(format!(
-                    "{} is at the {} of {}",
-                    info.name,
-                    if up { "top" } else { "bottom" },
-                    info.range()
-                ));
-                return Vec::new();
-            }
-            return set_param(ui, info.name, next);
+            return step_row(ui, key, (info, current), set_param);
         }
         KeyCode::Enter => {
             let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
@@ -776,38 +764,75 @@ fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
 
 /// Typing a parameter value: Enter checks it as the workbench does and issues the `set`.
 fn edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let parse = |ui: &UiState, text: &str| {
+        let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+        // The workbench's own message (name, value, range, unit) on a bad value.
+        let v = info.parse_value(text).map_err(|e| e.to_string())?;
+        Ok((info.name, v, ui.params.get(info.name).ok()))
+    };
+    value_prompt_key(ui, key, parse, set_param)
+}
+
+/// A value typed at a prompt: the name of what it sets, the value, and the current value if
+/// there is one.
+type PromptValue = (&'static str, ParamValue, Option<ParamValue>);
+
+/// Typing a value at a prompt: Esc leaves it as it is; Enter reads the text with `parse`,
+/// closes the prompt and `apply`s the value unless it is the current one already; a message
+/// from `parse` is shown and the prompt stays open to correct it.
+fn value_prompt_key(
+    ui: &mut UiState,
+    key: KeyEvent,
+    parse: impl FnOnce(&UiState, &str) -> Result<PromptValue, String>,
+    apply: fn(&mut UiState, &str, ParamValue) -> Vec<UiCommand>,
+) -> Vec<UiCommand> {
     match key.code {
         KeyCode::Esc => {
             ui.mode = Mode::Normal;
             ui.input.reset();
-            Vec::new()
         }
         KeyCode::Enter => {
-            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
             let text = ui.input.value().trim().to_string();
-            match info.parse_value(&text) {
-                Ok(v) => {
+            match parse(ui, &text) {
+                Ok((name, v, current)) => {
                     ui.mode = Mode::Normal;
                     ui.input.reset();
-                    if ui.params.get(info.name).ok().as_ref() == Some(&v) {
-                        ui.info(format!("{} is {v} already", info.name));
-                        return Vec::new();
+                    if current.as_ref() != Some(&v) {
+                        return apply(ui, name, v);
                     }
-                    set_param(ui, info.name, v)
+                    ui.info(format!("{name} is {v} already"));
                 }
-                // The workbench's own message (name, value, range, unit); the prompt stays
-                // open to correct it.
-                Err(e) => {
-                    ui.error(e.to_string());
-                    Vec::new()
-                }
+                Err(e) => ui.error(e),
             }
         }
         _ => {
             ui.input.handle_event(&Event::Key(key));
-            Vec::new()
         }
     }
+    Vec::new()
+}
+
+/// Left or Right (h, l) on an editor row holding `current`: one step of its value (ten with
+/// Shift) `apply`d, or a message when it is at that end of its range already.
+fn step_row(
+    ui: &mut UiState,
+    key: KeyEvent,
+    (info, current): (&ParamInfo, ParamValue),
+    apply: fn(&mut UiState, &str, ParamValue) -> Vec<UiCommand>,
+) -> Vec<UiCommand> {
+    let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
+    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+    let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
+    if next == current {
+        ui.info(format!(
+            "{} is at the {} of {}",
+            info.name,
+            if up { "top" } else { "bottom" },
+            info.range()
+        ));
+        return Vec::new();
+    }
+    apply(ui, info.name, next)
 }
 
 /// Issue `set NAME VALUE` and show the value at once (the application confirms or reverts
@@ -975,7 +1000,6 @@ pub fn generalize_action(ui: &UiState) -> Action {
 
 /// The Generalize screen: the run's editor and `g`.
 fn generalize_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
     let rows = generalize_rows();
     let sel = ui.gen_sel.min(rows.len() - 1);
     match key.code {
@@ -984,20 +1008,8 @@ fn generalize_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         KeyCode::Home => ui.gen_sel = 0,
         KeyCode::End => ui.gen_sel = rows.len() - 1,
         KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
-            let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
-            let info = rows[sel];
             let current = generalize_value(ui, sel);
-            let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
-            if next == current {
-                ui.info(format!(
-                    "{} is at the {} of {}",
-                    info.name,
-                    if up { "top" } else { "bottom" },
-                    info.range()
-                ));
-                return Vec::new();
-            }
-            return set_generalize(ui, info.name, next);
+            return step_row(ui, key, (rows[sel], current), set_generalize);
         }
         KeyCode::Enter => {
             let text = generalize_value(ui, sel).to_string();
@@ -1042,47 +1054,22 @@ fn set_generalize(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiComm
 /// Typing a value for a row of the Generalize screen's editor: Enter checks its range and
 /// applies it (a task is any name or path: the workbench checks it when it loads it).
 fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    match key.code {
-        KeyCode::Esc => {
-            ui.mode = Mode::Normal;
-            ui.input.reset();
-            Vec::new()
-        }
-        KeyCode::Enter => {
-            let rows = generalize_rows();
-            let sel = ui.gen_sel.min(rows.len() - 1);
-            let info = rows[sel];
-            let text = ui.input.value().trim().to_string();
-            let parsed = if info.name == "task" {
-                if text.is_empty() {
-                    ui.error("task: type a built-in name (peg, gear, u_shape) or a task.toml path");
-                    return Vec::new();
-                }
-                Ok(ParamValue::Choice(text))
-            } else {
-                info.parse_value(&text)
-            };
-            match parsed {
-                Ok(v) => {
-                    ui.mode = Mode::Normal;
-                    ui.input.reset();
-                    if generalize_value(ui, sel) == v {
-                        ui.info(format!("{} is {v} already", info.name));
-                        return Vec::new();
-                    }
-                    set_generalize(ui, info.name, v)
-                }
-                Err(e) => {
-                    ui.error(e.to_string());
-                    Vec::new()
-                }
-            }
-        }
-        _ => {
-            ui.input.handle_event(&Event::Key(key));
-            Vec::new()
-        }
-    }
+    let parse = |ui: &UiState, text: &str| {
+        let rows = generalize_rows();
+        let sel = ui.gen_sel.min(rows.len() - 1);
+        let info = rows[sel];
+        let v = if info.name != "task" {
+            info.parse_value(text).map_err(|e| e.to_string())?
+        } else if text.is_empty() {
+            return Err(
+                "task: type a built-in name (peg, gear, u_shape) or a task.toml path".to_string(),
+            );
+        } else {
+            ParamValue::Choice(text.to_string())
+        };
+        Ok((info.name, v, Some(generalize_value(ui, sel))))
+    };
+    value_prompt_key(ui, key, parse, set_generalize)
 }
 
 fn sessions_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
