@@ -389,13 +389,15 @@ pub fn replay(cli: &Cli, id: &str, verify: bool, json: bool) -> Result<(), Exit>
 }
 
 /// Run `actions` as one recorded session (named `what` in the manifest), with progress on
-/// stderr; the outcomes in order and the session id. A failing action stops the run with its
-/// error (exit 2 for bad input, 1 otherwise).
+/// stderr: the session id, the outcomes in order (each with its wall-clock time, s) and the
+/// whole run's wall-clock time (s). A failing action stops the run with its error (exit 2 for
+/// bad input, 1 otherwise).
 fn run_actions(
     cli: &Cli,
     what: &str,
     actions: Vec<fitbench::workbench::Action>,
-) -> Result<(String, Vec<(Outcome, f64)>), Exit> {
+) -> Result<(String, Vec<(Outcome, f64)>, f64), Exit> {
+    let start = std::time::Instant::now();
     let store = store(cli)?;
     let mut wb = Workbench::new(0);
     let mut writer = store
@@ -435,7 +437,7 @@ fn run_actions(
     }
     rep.done();
     writer.finish().map_err(Exit::bad_input)?;
-    Ok((id, out))
+    Ok((id, out, start.elapsed().as_secs_f64()))
 }
 
 #[derive(Serialize)]
@@ -512,9 +514,7 @@ pub fn train(
     ];
     actions.extend(repeat_params(repeats, perturb));
     actions.extend([Action::Plan, Action::train(method, iterations)]);
-    let t0 = std::time::Instant::now();
-    let (session, outs) = run_actions(cli, &format!("train {task}"), actions)?;
-    let wall_s = t0.elapsed().as_secs_f64();
+    let (session, outs, wall_s) = run_actions(cli, &format!("train {task}"), actions)?;
     let Some((Outcome::Trained(t), _)) = outs.last() else {
         return Err(Exit::failed("train: no training outcome"));
     };
@@ -706,9 +706,7 @@ pub fn fixed_starts(
         .map(|a| a.to_string())
         .collect();
     actions.push(run(shard.map(|(s, _)| s)));
-    let t0 = std::time::Instant::now();
-    let (session, outs) = run_actions(cli, "experiment fixed-starts", actions)?;
-    let wall_s = t0.elapsed().as_secs_f64();
+    let (session, outs, wall_s) = run_actions(cli, "experiment fixed-starts", actions)?;
     let Some((Outcome::FixedStarts(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment: no report"));
     };
@@ -884,9 +882,8 @@ fn merge_generalize(
             )));
         }
     }
-    let t0 = std::time::Instant::now();
-    let (session, outs) = run_actions(cli, "merge generalize", actions)?;
-    let wall_s = m.wall_s + t0.elapsed().as_secs_f64();
+    let (session, outs, merge_s) = run_actions(cli, "merge generalize", actions)?;
+    let wall_s = m.wall_s + merge_s;
     let Some((Outcome::Generalized(r), _)) = outs.last() else {
         return Err(Exit::failed("merge: no report"));
     };
@@ -1030,9 +1027,8 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
     if let (Some((s, _)), Some(Action::Generalize { shard, .. })) = (shard, actions.last_mut()) {
         *shard = Some(s);
     }
-    let t0 = std::time::Instant::now();
-    let (session, outs) = run_actions(cli, &format!("experiment generalize {task}"), actions)?;
-    let wall_s = t0.elapsed().as_secs_f64();
+    let (session, outs, wall_s) =
+        run_actions(cli, &format!("experiment generalize {task}"), actions)?;
     let Some((Outcome::Generalized(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment generalize: no report"));
     };
