@@ -147,8 +147,7 @@ fn part_out(
     geometry: &fitbench::cad::PartGeometry,
     info: &fitbench::scene::PartInfo,
     spec: &fitbench::task::MeshSpec,
-    origin: nalgebra::Point3<f64>,
-    axis: nalgebra::Unit<nalgebra::Vector3<f64>>,
+    profile: Vec<fitbench::cad::AxialSegment>,
 ) -> PartOut {
     PartOut {
         name: info.name.clone(),
@@ -161,7 +160,7 @@ fn part_out(
         bbox_mm: info.report.bbox_mm,
         watertight: info.report.watertight,
         volume_mm3: info.report.volume_mm3,
-        profile: fitbench::cad::axial_profile(geometry, &origin, &axis, 0.0005),
+        profile,
         warnings: info.warnings.iter().map(|w| w.to_string()).collect(),
     }
 }
@@ -202,27 +201,26 @@ fn check_reachable(t: &LoadedTask, out: &ShowOut) -> Result<(), Exit> {
 fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     use fitbench::robot::IkOptions;
     use fitbench::seed::{Purpose, SeedTree};
-    use nalgebra::{Point3, Unit, Vector3};
+    use nalgebra::{Unit, Vector3};
 
     let assets = fitbench::scene::load_assets(t).map_err(Exit::bad_input)?;
     let s = &t.spec;
     let goal_rel = s.goal.pose.to_isometry();
     let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
+    let [fixed_profile, grasped_profile] = assets.axial_profiles();
     let fixed_out = part_out(
         "fixed",
         &assets.fixed,
         &assets.fixed_info,
         &s.fixed.mesh_spec(),
-        Point3::from(goal_rel.translation.vector),
-        axis,
+        fixed_profile,
     );
     let grasped_out = part_out(
         "grasped",
         &assets.grasped,
         &assets.grasped_info,
         &s.grasped.mesh_spec(),
-        Point3::origin(),
-        Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner()),
+        grasped_profile,
     );
     let measured = fitbench::cad::PartPair::from_geometry(
         &assets.grasped,

@@ -101,6 +101,22 @@ impl TaskAssets {
             cad::capture_radius(&pair, &spec.goal.pose.to_isometry(), &axis, spec.goal.depth)
         })
     }
+
+    /// The fixed and the grasped part's axial profiles ([`cad::axial_profile`], sampled every
+    /// 0.5 mm) along the task's `goal.axis`: the fixed part's through the goal position, the
+    /// grasped part's through its own origin, the axis in its frame at the goal.
+    pub fn axial_profiles(&self) -> [Vec<cad::AxialSegment>; 2] {
+        use nalgebra::{Point3, Unit, Vector3};
+        let goal = &self.task.spec.goal;
+        let goal_rel = goal.pose.to_isometry();
+        let axis = Unit::new_normalize(Vector3::from(goal.axis));
+        let grasped_axis = Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner());
+        [
+            (&self.fixed, Point3::from(goal_rel.translation.vector), axis),
+            (&self.grasped, Point3::origin(), grasped_axis),
+        ]
+        .map(|(part, origin, axis)| cad::axial_profile(part, &origin, &axis, 0.0005))
+    }
 }
 
 fn load_part(

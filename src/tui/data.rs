@@ -2,7 +2,7 @@
 //! and the shapes the Plan and Train views take (a reference trajectory, an iteration table),
 //! so wiring a later stage into the TUI is a conversion into these types.
 
-use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::view3d::{Camera, Edge, feature_edges};
 use crate::cad::{AxialKind, AxialSegment, PartGeometry};
@@ -80,8 +80,7 @@ fn summary(
     role: &'static str,
     g: &PartGeometry,
     info: &crate::scene::PartInfo,
-    origin: Point3<f64>,
-    axis: Unit<Vector3<f64>>,
+    profile: Vec<crate::cad::AxialSegment>,
 ) -> PartSummary {
     PartSummary {
         role,
@@ -91,7 +90,7 @@ fn summary(
         pieces: g.piece_count(),
         collision: g.kind.name(),
         bbox_mm: info.report.bbox_mm,
-        profile: crate::cad::axial_profile(g, &origin, &axis, 0.0005),
+        profile,
     }
 }
 
@@ -100,22 +99,9 @@ impl TaskInfo {
     /// as `fitbench show`). `content_hash` is the workbench's hash of the task.
     pub fn from_assets(a: &TaskAssets, content_hash: &str) -> TaskInfo {
         let s = &a.task.spec;
-        let goal_rel = s.goal.pose.to_isometry();
-        let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
-        let fixed = summary(
-            "fixed",
-            &a.fixed,
-            &a.fixed_info,
-            Point3::from(goal_rel.translation.vector),
-            axis,
-        );
-        let grasped = summary(
-            "grasped",
-            &a.grasped,
-            &a.grasped_info,
-            Point3::origin(),
-            Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner()),
-        );
+        let [fixed_profile, grasped_profile] = a.axial_profiles();
+        let fixed = summary("fixed", &a.fixed, &a.fixed_info, fixed_profile);
+        let grasped = summary("grasped", &a.grasped, &a.grasped_info, grasped_profile);
         let fixed_pose = s.fixed.pose.to_isometry();
         TaskInfo {
             name: s.name.clone(),
