@@ -138,6 +138,34 @@ pub struct TrialResult {
     pub polish: Option<crate::gps::Polish>,
 }
 
+impl TrialResult {
+    /// Trial `trial` of `method` from `start` as a method that learns nothing reports it: its
+    /// final rollout `e` (a success counts at 0 rollouts), executed again as `rep` says.
+    fn unlearnt(
+        (method, start, trial): (Method, &str, u64),
+        e: &crate::sim::Rollout,
+        estimate_error_mm: f64,
+        rep: &crate::gps::Repeats,
+    ) -> TrialResult {
+        TrialResult {
+            method,
+            start: start.to_string(),
+            trial,
+            success: e.success,
+            final_distance_mm: e.final_distance_mm,
+            depth_mm: e.depth_mm,
+            rollouts: 0,
+            rollouts_to_success: e.success.then_some(0),
+            iterations: Vec::new(),
+            estimate_error_mm,
+            stopped: None,
+            repeats: rep.repeats,
+            repeat_successes: rep.successes,
+            polish: None,
+        }
+    }
+}
+
 /// The trial's geometry and plan: trial `k`'s estimation noise, planned against the estimate
 /// from `start_pose` with the planning streams of `plan_tree`.
 pub fn plan_trial(
@@ -337,22 +365,12 @@ pub fn run_trial(
             let e = mp_pd_rollout(&cell, &p, &g, None)
                 .map_err(|e| err(TrainError::Sim(e.to_string())))?;
             let rep = repeat_trial(ctx, &setup, crate::gps::Executed::Pd(&g)).map_err(err)?;
-            Ok(TrialResult {
-                method,
-                start: start.to_string(),
-                trial,
-                success: e.success,
-                final_distance_mm: e.final_distance_mm,
-                depth_mm: e.depth_mm,
-                rollouts: 0,
-                rollouts_to_success: e.success.then_some(0),
-                iterations: Vec::new(),
+            Ok(TrialResult::unlearnt(
+                (method, start, trial),
+                &e,
                 estimate_error_mm,
-                stopped: None,
-                repeats: rep.repeats,
-                repeat_successes: rep.successes,
-                polish: None,
-            })
+                &rep,
+            ))
         }
         Some(m) => {
             let mut trainer = Trainer::new(&setup, m, ctx.gps.clone()).map_err(err)?;
@@ -381,21 +399,13 @@ pub fn run_trial(
             let what = crate::gps::Executed::Controller(trainer.controller());
             let rep = repeat_trial(ctx, &setup, what).map_err(err)?;
             Ok(TrialResult {
-                method,
-                start: start.to_string(),
-                trial,
-                success: e.success,
-                final_distance_mm: e.final_distance_mm,
-                depth_mm: e.depth_mm,
                 rollouts: first.unwrap_or(trainer.rollouts())
                     + polish.as_ref().map_or(0, |p| p.rollouts),
                 rollouts_to_success: first,
                 iterations: trainer.iterations.clone(),
-                estimate_error_mm,
                 stopped,
-                repeats: rep.repeats,
-                repeat_successes: rep.successes,
                 polish,
+                ..TrialResult::unlearnt((method, start, trial), &e, estimate_error_mm, &rep)
             })
         }
     }
