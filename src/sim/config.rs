@@ -229,85 +229,85 @@ impl SimConfig {
             field: format!("sim.{field}"),
             message: format!("{value}: {why}"),
         };
-        if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
-            return Err(bad(
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        // Each value, whether it is in range, and the rule: the first out of range is the error.
+        let checks: [(&str, f64, bool, &str); 12] = [
+            (
                 "length_unit",
                 self.length_unit,
+                positive(self.length_unit),
                 "must be > 0 (m), e.g. 0.01",
-            ));
-        }
-        if !(self.prediction_distance.is_finite() && self.prediction_distance > 0.0) {
-            return Err(bad(
+            ),
+            (
                 "prediction_distance",
                 self.prediction_distance,
+                positive(self.prediction_distance),
                 "must be > 0 m, e.g. 1e-4",
-            ));
-        }
-        if !(self.contact_recycle_distance.is_finite() && self.contact_recycle_distance >= 0.0) {
-            return Err(bad(
+            ),
+            (
                 "contact_recycle_distance",
                 self.contact_recycle_distance,
+                non_negative(self.contact_recycle_distance),
                 "must be >= 0 m, e.g. 1e-5",
-            ));
-        }
-        if !(self.contact_natural_frequency.is_finite() && self.contact_natural_frequency > 0.0) {
-            return Err(bad(
+            ),
+            (
                 "contact_natural_frequency",
                 self.contact_natural_frequency,
+                positive(self.contact_natural_frequency),
                 "must be > 0 Hz, e.g. 200",
-            ));
-        }
-        if !(self.contact_damping_ratio.is_finite() && self.contact_damping_ratio > 0.0) {
-            return Err(bad(
+            ),
+            (
                 "contact_damping_ratio",
                 self.contact_damping_ratio,
+                positive(self.contact_damping_ratio),
                 "must be > 0, e.g. 10",
-            ));
-        }
-        if !(self.contact_skin.is_finite() && self.contact_skin >= 0.0) {
-            return Err(bad(
+            ),
+            (
                 "contact_skin",
                 self.contact_skin,
+                non_negative(self.contact_skin),
                 "must be >= 0 m, e.g. 0",
-            ));
-        }
-        if self.solver_iterations == 0 || self.solver_iterations > 100 {
-            return Err(bad(
+            ),
+            (
                 "solver_iterations",
                 self.solver_iterations as f64,
+                (1..=100).contains(&self.solver_iterations),
                 "must be 1..=100, e.g. 4",
-            ));
-        }
-        if self.pgs_iterations == 0 || self.pgs_iterations > 100 {
-            return Err(bad(
+            ),
+            (
                 "pgs_iterations",
                 self.pgs_iterations as f64,
+                (1..=100).contains(&self.pgs_iterations),
                 "must be 1..=100, e.g. 1",
-            ));
-        }
-        if self.stabilization_iterations > 100 {
-            return Err(bad(
+            ),
+            (
                 "stabilization_iterations",
                 self.stabilization_iterations as f64,
+                self.stabilization_iterations <= 100,
                 "must be 0..=100, e.g. 1",
-            ));
-        }
-        if !(self.soft_ccd_prediction.is_finite() && self.soft_ccd_prediction >= 0.0) {
-            return Err(bad(
+            ),
+            (
                 "soft_ccd_prediction",
                 self.soft_ccd_prediction,
+                non_negative(self.soft_ccd_prediction),
                 "must be >= 0 m, e.g. 0.002 (0: off)",
-            ));
-        }
-        if self.piece_frames == 0 || self.piece_frames > 360 {
-            return Err(bad(
+            ),
+            (
                 "piece_frames",
                 self.piece_frames as f64,
+                (1..=360).contains(&self.piece_frames),
                 "must be 1..=360, e.g. 16 (1: one collider per part)",
-            ));
-        }
-        if !(self.friction.is_finite() && self.friction >= 0.0) {
-            return Err(bad("friction", self.friction, "must be >= 0, e.g. 0.3"));
+            ),
+            (
+                "friction",
+                self.friction,
+                non_negative(self.friction),
+                "must be >= 0, e.g. 0.3",
+            ),
+        ];
+        if let Some(&(field, value, _, why)) = checks.iter().find(|c| !c.2) {
+            return Err(bad(field, value, why));
         }
         if self.armature.is_empty() {
             return Err(SimError::Config {
@@ -316,11 +316,11 @@ impl SimConfig {
             });
         }
         for &a in &self.armature {
-            if !(a.is_finite() && a >= 0.0) {
+            if !non_negative(a) {
                 return Err(bad("armature", a, "must be >= 0 kg m^2, e.g. 0.01"));
             }
         }
-        if !(self.part_density.is_finite() && self.part_density > 0.0) {
+        if !positive(self.part_density) {
             return Err(bad(
                 "part_density",
                 self.part_density,
