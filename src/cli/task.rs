@@ -208,20 +208,23 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     let goal_rel = s.goal.pose.to_isometry();
     let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
     let [fixed_profile, grasped_profile] = assets.axial_profiles();
-    let fixed_out = part_out(
-        "fixed",
-        &assets.fixed,
-        &assets.fixed_info,
-        &s.fixed.mesh_spec(),
-        fixed_profile,
-    );
-    let grasped_out = part_out(
-        "grasped",
-        &assets.grasped,
-        &assets.grasped_info,
-        &s.grasped.mesh_spec(),
-        grasped_profile,
-    );
+    let [fixed_out, grasped_out] = [
+        (
+            "fixed",
+            &assets.fixed,
+            &assets.fixed_info,
+            s.fixed.mesh_spec(),
+            fixed_profile,
+        ),
+        (
+            "grasped",
+            &assets.grasped,
+            &assets.grasped_info,
+            s.grasped.mesh_spec(),
+            grasped_profile,
+        ),
+    ]
+    .map(|(role, geometry, info, mesh, profile)| part_out(role, geometry, info, &mesh, profile));
     let measured = fitbench::cad::PartPair::from_geometry(
         &assets.grasped,
         &assets.fixed,
