@@ -90,16 +90,7 @@ pub(super) fn run_generalize(
             map: p.map,
         })
     })
-    .map_err(|e| match e {
-        crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {
-            action: action.to_string(),
-        },
-        e => WorkbenchError::Stage {
-            action: action.to_string(),
-            bad_input: e.is_bad_input(),
-            reason: e.to_string(),
-        },
-    })
+    .map_err(|e| experiment_err(&action.to_string(), e))
 }
 
 /// The teachers of the generalization shards in `dir`, every unit once.
@@ -187,14 +178,20 @@ pub(super) fn run_fixed_starts(
             ),
         )
     })
-    .map_err(|e| match e {
+    .map_err(|e| experiment_err(action, e))
+}
+
+/// The workbench's error for experiment `action` failing with `e`: cancelled, or a stage error
+/// with the experiment's reason (bad input when the experiment says so).
+fn experiment_err(action: &str, e: crate::experiment::ExperimentError) -> WorkbenchError {
+    match e {
         crate::experiment::ExperimentError::Cancelled => WorkbenchError::Cancelled {
-            action: action.into(),
+            action: action.to_string(),
         },
         e => WorkbenchError::Stage {
-            action: action.into(),
+            action: action.to_string(),
             bad_input: e.is_bad_input(),
             reason: e.to_string(),
         },
-    })
+    }
 }
