@@ -279,9 +279,7 @@ pub fn merge_fixed_starts(
                 .iter()
                 .flat_map(|r| r.cells[ci].results.iter().cloned())
                 .collect();
-            results.sort_by_key(|r| r.trial);
-            let got: Vec<u64> = results.iter().map(|r| r.trial).collect();
-            if got != (0..trials).collect::<Vec<_>>() {
+            if let Err(got) = sort_once_each(&mut results, |r| r.trial, trials) {
                 return Err(ShardError::BadInput(format!(
                     "{}: cell {} {} {} has trials {got:?}, not 0 to {} once each",
                     dir.display(),
@@ -333,9 +331,7 @@ pub fn merge_generalize(
             other => return Err(not_of(dir, "generalize", other)),
         }
     }
-    teachers.sort_by_key(|t| t.unit);
-    let got: Vec<u64> = teachers.iter().map(|t| t.unit).collect();
-    if got != (0..units).collect::<Vec<_>>() {
+    if let Err(got) = sort_once_each(&mut teachers, |t| t.unit, units) {
         return Err(ShardError::BadInput(format!(
             "{}: the shards hold teachers of units {got:?}, not 0 to {} once each; run the shards again",
             dir.display(),
@@ -349,6 +345,18 @@ pub fn merge_generalize(
         sessions: shards.iter().map(|f| f.session.clone()).collect(),
         wall_s: shards.iter().map(|f| f.wall_s).sum(),
     })
+}
+
+/// Sort `items` by `key` and check that the keys are 0 to `n - 1`, once each; `Err` with the
+/// keys found otherwise.
+fn sort_once_each<T>(items: &mut [T], key: impl Fn(&T) -> u64, n: u64) -> Result<(), Vec<u64>> {
+    items.sort_by_key(&key);
+    let got: Vec<u64> = items.iter().map(key).collect();
+    if got == (0..n).collect::<Vec<_>>() {
+        Ok(())
+    } else {
+        Err(got)
+    }
 }
 
 /// A shard of another experiment than the one merged.
