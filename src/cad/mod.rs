@@ -18,6 +18,7 @@ pub use collision::{
     piece_volume,
 };
 pub use error::{CadError, MeshWarning};
+pub(crate) use import::bbox;
 pub use import::{
     MAX_PLAUSIBLE_DIAGONAL_M, MIN_PLAUSIBLE_DIAGONAL_M, load_mesh_bytes, load_mesh_file,
 };

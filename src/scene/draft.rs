@@ -123,18 +123,6 @@ fn relative(dir: &Path, to: &Path) -> String {
     out.display().to_string().replace('\\', "/")
 }
 
-fn bbox(m: &Mesh) -> (Point3<f64>, Point3<f64>) {
-    let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
-    let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for v in &m.vertices {
-        for k in 0..3 {
-            lo[k] = lo[k].min(v[k]);
-            hi[k] = hi[k].max(v[k]);
-        }
-    }
-    (lo, hi)
-}
-
 /// The collision approximation that keeps a part's shape: its OBJ pieces when it has several,
 /// one hull when it is convex, VHACD otherwise.
 fn choose_collision(mesh: &Mesh) -> CollisionKind {
@@ -366,7 +354,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     };
     let (fixed, _) = load(&input.fixed)?;
     let (grasped, _) = load(&input.grasped)?;
-    let (flo, fhi) = bbox(&fixed);
+    let (flo, fhi) = cad::bbox(&fixed);
     let mut notes = Vec::new();
 
     let (robot, urdf_rel, base, tip, files) = draft_robot(input, &mut notes)?;
@@ -563,7 +551,7 @@ fn hard_start(grasped: &Mesh, fixed_xy: [f64; 2], palm: &Vector3<f64>) -> Isomet
         vertices: grasped.vertices.iter().map(|p| up * p).collect(),
         ..Mesh::default()
     };
-    let (ulo, uhi) = bbox(&turned);
+    let (ulo, uhi) = cad::bbox(&turned);
     let gc = Vector3::new((ulo.x + uhi.x) / 2.0, (ulo.y + uhi.y) / 2.0, ulo.z);
     Isometry3::translation(fixed_xy[0] - 0.15, fixed_xy[1] + 0.20, 0.0005)
         * Isometry3::rotation(Vector3::z() * 1.2)
