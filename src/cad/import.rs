@@ -260,25 +260,23 @@ fn read_stl(bytes: &[u8], name: &str, soup: &mut Soup) -> Result<(), CadError> {
     if looks_ascii(bytes) {
         return read_stl_ascii(bytes, name, soup);
     }
+    let truncated = |detail: String| CadError::Truncated {
+        name: name.to_string(),
+        detail,
+    };
     if bytes.len() < STL_HEADER {
-        return Err(CadError::Truncated {
-            name: name.to_string(),
-            detail: format!(
-                "a binary STL needs an {STL_HEADER}-byte header, the file has {} bytes",
-                bytes.len()
-            ),
-        });
+        return Err(truncated(format!(
+            "a binary STL needs an {STL_HEADER}-byte header, the file has {} bytes",
+            bytes.len()
+        )));
     }
     let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
     let expected = binary_len(n).unwrap_or(usize::MAX);
     if bytes.len() < expected {
-        return Err(CadError::Truncated {
-            name: name.to_string(),
-            detail: format!(
-                "the header announces {n} triangles ({expected} bytes), the file has {} bytes",
-                bytes.len()
-            ),
-        });
+        return Err(truncated(format!(
+            "the header announces {n} triangles ({expected} bytes), the file has {} bytes",
+            bytes.len()
+        )));
     }
     soup.corners.reserve(3 * n);
     let f = |o: usize| f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
