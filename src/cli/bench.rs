@@ -80,9 +80,7 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
                 r.fit_ms,
                 r.optimise_ms,
                 r.iteration_ms,
-                r.iteration_cpu_ms
-                    .map(|v| format!("{v:.1} ms"))
-                    .unwrap_or_else(|| "-".into()),
+                or_dash(r.iteration_cpu_ms, |v| format!("{v:.1} ms")),
                 r.rounds,
                 r.em_iterations
             );
@@ -113,9 +111,7 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
                     k.candle_batch_row_us,
                     r.train_batch,
                     k.train_step_ms,
-                    k.train_step_cpu_ms
-                        .map(|v| format!("{v:.2} ms"))
-                        .unwrap_or_else(|| "-".into()),
+                    or_dash(k.train_step_cpu_ms, |v| format!("{v:.2} ms")),
                 );
             }
         }
@@ -127,6 +123,11 @@ pub fn bench(what: &str, task: &str, json: bool, quiet: bool) -> Result<(), Exit
     Ok(())
 }
 
+/// `v` formatted by `f`, or `-` where it is unavailable (CPU time where the platform has none).
+fn or_dash(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "-".into())
+}
+
 /// One line of `bench sim`.
 fn print_sim(r: &fitbench::sim::bench::SimBenchReport) {
     println!(
@@ -135,9 +136,7 @@ fn print_sim(r: &fitbench::sim::bench::SimBenchReport) {
         r.scenario.name(),
         r.steps_per_s,
         r.realtime_factor,
-        r.realtime_factor_cpu
-            .map(|f| format!("{f:.1}x"))
-            .unwrap_or_else(|| "-".into()),
+        or_dash(r.realtime_factor_cpu, |f| format!("{f:.1}x")),
         r.rollout_ms,
         r.rollout_ms_all
             .iter()
