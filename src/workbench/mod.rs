@@ -1674,16 +1674,19 @@ fn stage_err(action: &Action, e: impl std::fmt::Display) -> WorkbenchError {
     }
 }
 
+/// The loaded task, or the error that `action` needs one.
+fn current_task(state: &State, action: &Action) -> Result<Arc<TaskState>, WorkbenchError> {
+    state.task.clone().ok_or_else(|| WorkbenchError::NoTask {
+        action: action.to_string(),
+    })
+}
+
 /// The loaded task and the current plan, or the error saying which is missing.
 fn task_and_plan(
     state: &State,
     action: &Action,
 ) -> Result<(Arc<TaskState>, Arc<crate::plan::Plan>), WorkbenchError> {
-    let Some(ts) = state.task.clone() else {
-        return Err(WorkbenchError::NoTask {
-            action: action.to_string(),
-        });
-    };
+    let ts = current_task(state, action)?;
     let Some(plan) = state.plan.clone() else {
         return Err(WorkbenchError::Stage {
             action: action.to_string(),

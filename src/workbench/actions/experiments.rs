@@ -25,11 +25,7 @@ pub(super) fn run_generalize(
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
     use crate::experiment::generalize::{GeneralizeOptions, generalize, parse_policies};
-    let Some(ts) = state.task.clone() else {
-        return Err(WorkbenchError::NoTask {
-            action: action.to_string(),
-        });
-    };
+    let ts = current_task(state, action)?;
     let policies = parse_policies(policy).ok_or_else(|| WorkbenchError::Stage {
         action: action.to_string(),
         reason: format!("policy '{policy}': attention, mlp or both"),

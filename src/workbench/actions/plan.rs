@@ -11,11 +11,7 @@ pub(super) fn plan(
     ctx: &mut JobCtx<'_>,
     artifacts: &mut Vec<Artifact>,
 ) -> Result<Outcome, WorkbenchError> {
-    let Some(ts) = state.task.clone() else {
-        return Err(WorkbenchError::NoTask {
-            action: action.to_string(),
-        });
-    };
+    let ts = current_task(state, action)?;
     let out = make_plan(state, &ts, ctx, artifacts)?;
     state.trainer = None;
     Ok(Outcome::Planned(out))

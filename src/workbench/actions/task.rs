@@ -66,11 +66,7 @@ pub(super) fn set_start(
     action: &Action,
     start: &str,
 ) -> Result<Outcome, WorkbenchError> {
-    let Some(ts) = &state.task else {
-        return Err(WorkbenchError::NoTask {
-            action: action.to_string(),
-        });
-    };
+    let ts = current_task(state, action)?;
     let spec = ts.task.start(start)?;
     let out = StartSet {
         name: start.to_string(),
@@ -107,11 +103,7 @@ pub(super) fn save_artifact(
     name: &Option<String>,
     artifacts: &mut Vec<Artifact>,
 ) -> Result<Outcome, WorkbenchError> {
-    let Some(ts) = &state.task else {
-        return Err(WorkbenchError::NoTask {
-            action: action.to_string(),
-        });
-    };
+    let ts = current_task(state, action)?;
     let base = match name {
         Some(n) => {
             let ok = !n.is_empty()

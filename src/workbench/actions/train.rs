@@ -44,11 +44,7 @@ pub(super) fn train(
     let method = method.unwrap_or(state.params.method);
     let max = iterations.unwrap_or(state.params.max_iterations);
     if state.plan.is_none() || state.plan_stale().is_some() {
-        let Some(ts) = state.task.clone() else {
-            return Err(WorkbenchError::NoTask {
-                action: action.to_string(),
-            });
-        };
+        let ts = current_task(state, action)?;
         super::plan::make_plan(state, &ts, ctx, artifacts)?;
     }
     let (ts, plan) = task_and_plan(state, action)?;
