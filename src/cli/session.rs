@@ -710,20 +710,21 @@ pub fn fixed_starts(
     let Some((Outcome::FixedStarts(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment: no report"));
     };
+    let run = RunInfo::new(&session, seed, wall_s);
     if let Some((s, dir)) = shard {
         write_shard(
             cli,
             &tasks,
             settings.into_iter().map(serde_json::Value::from).collect(),
             (s, dir),
-            (seed, &session, wall_s),
+            &run,
             fitbench::experiment::shard::ShardWork::FixedStarts {
                 trials,
                 report: r.clone(),
             },
         )?;
     }
-    print_fixed_starts(r, &session, seed, wall_s, json)
+    print_fixed_starts(r, &run, json)
 }
 
 /// The content hash of each of `tasks` (built-in names or task files), by name.
@@ -738,6 +739,33 @@ fn task_hashes(tasks: &[String]) -> Result<serde_json::Map<String, serde_json::V
     Ok(hashes)
 }
 
+/// The session(s) a report comes from, its root seed and its wall-clock time (s): what a
+/// printed report names besides its results.
+#[derive(Clone, Copy)]
+struct RunInfo<'a> {
+    session: &'a str,
+    seed: u64,
+    wall_s: f64,
+}
+
+impl<'a> RunInfo<'a> {
+    fn new(session: &'a str, seed: u64, wall_s: f64) -> RunInfo<'a> {
+        RunInfo {
+            session,
+            seed,
+            wall_s,
+        }
+    }
+
+    /// The line that ends a report printed as text.
+    fn line(&self) -> String {
+        format!(
+            "session {}, seed {}, {:.0} s",
+            self.session, self.seed, self.wall_s
+        )
+    }
+}
+
 /// Write shard `s` of a run into `dir`: its `work`, with the settings every shard of the run
 /// shares (`actions`, the fitbench version, the tasks' content hashes), and say so on stderr.
 fn write_shard(
@@ -745,7 +773,7 @@ fn write_shard(
     tasks: &[String],
     actions: Vec<serde_json::Value>,
     (s, dir): (fitbench::experiment::Shard, &std::path::Path),
-    (seed, session, wall_s): (u64, &str, f64),
+    run: &RunInfo<'_>,
     work: fitbench::experiment::shard::ShardWork,
 ) -> Result<std::path::PathBuf, Exit> {
     use fitbench::experiment::shard::{SHARD_FORMAT, ShardError, ShardFile};
@@ -762,9 +790,9 @@ fn write_shard(
         format: SHARD_FORMAT.into(),
         shard: s,
         settings,
-        seed,
-        session: session.to_string(),
-        wall_s,
+        seed: run.seed,
+        session: run.session.to_string(),
+        wall_s: run.wall_s,
         work,
     };
     let path = file.write(dir).map_err(|e| match e {
@@ -785,11 +813,14 @@ fn write_shard(
 /// tables and a line naming the session(s), the seed and the wall-clock time.
 fn print_fixed_starts(
     r: &fitbench::experiment::FixedStartsReport,
-    session: &str,
-    seed: u64,
-    wall_s: f64,
+    run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
+    let RunInfo {
+        session,
+        seed,
+        wall_s,
+    } = *run;
     if json {
         print_json(&FixedStartsOut {
             session: session.to_string(),
@@ -814,7 +845,7 @@ fn print_fixed_starts(
         })?;
     } else {
         print!("{}", fitbench::experiment::render_tables(r));
-        println!("session {session}, seed {seed}, {wall_s:.0} s");
+        println!("{}", run.line());
     }
     Ok(())
 }
@@ -832,7 +863,8 @@ pub fn merge(cli: &Cli, dir: &std::path::Path, json: bool) -> Result<(), Exit> {
         return merge_generalize(cli, dir, &files, json);
     }
     let m = merge_fixed_starts(dir, &files).map_err(err)?;
-    print_fixed_starts(&m.report, &m.sessions.join(","), m.seed, m.wall_s, json)
+    let sessions = m.sessions.join(",");
+    print_fixed_starts(&m.report, &RunInfo::new(&sessions, m.seed, m.wall_s), json)
 }
 
 /// The merge of a generalization run's shards `files` (in `dir`): the run's actions as its
@@ -887,7 +919,7 @@ fn merge_generalize(
     let Some((Outcome::Generalized(r), _)) = outs.last() else {
         return Err(Exit::failed("merge: no report"));
     };
-    print_generalize(r, &session, m.seed, wall_s, json)
+    print_generalize(r, &RunInfo::new(&session, m.seed, wall_s), json)
 }
 
 /// What `fitbench experiment generalize` was asked for: the flags, as given.
@@ -1032,31 +1064,35 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
     let Some((Outcome::Generalized(r), _)) = outs.last() else {
         return Err(Exit::failed("experiment generalize: no report"));
     };
+    let run = RunInfo::new(&session, seed, wall_s);
     if let Some((s, dir)) = shard {
         write_shard(
             cli,
             &[task.to_string()],
             settings,
             (s, dir),
-            (seed, &session, wall_s),
+            &run,
             fitbench::experiment::shard::ShardWork::Generalize {
                 units: r.shard.as_ref().map_or(0, |p| p.of),
                 teachers: r.shard_teachers.clone(),
             },
         )?;
-        return print_generalize_shard(r, &session, seed, wall_s, json);
+        return print_generalize_shard(r, &run, json);
     }
-    print_generalize(r, &session, seed, wall_s, json)
+    print_generalize(r, &run, json)
 }
 
 /// What a generalization shard `r` trained, on stdout: JSON, or a line.
 fn print_generalize_shard(
     r: &fitbench::experiment::generalize::GeneralizeReport,
-    session: &str,
-    seed: u64,
-    wall_s: f64,
+    run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
+    let RunInfo {
+        session,
+        seed,
+        wall_s,
+    } = *run;
     let Some(part) = &r.shard else {
         return Err(Exit::failed(
             "experiment generalize: the shard's run reports no shard",
@@ -1086,7 +1122,7 @@ fn print_generalize_shard(
         r.pretrain_teacher.successes,
         r.pretrain_teacher.total
     );
-    println!("session {session}, seed {seed}, {wall_s:.0} s");
+    println!("{}", run.line());
     Ok(())
 }
 
@@ -1095,11 +1131,14 @@ fn print_generalize_shard(
 /// naming the session, the seed and the wall-clock time.
 fn print_generalize(
     r: &fitbench::experiment::generalize::GeneralizeReport,
-    session: &str,
-    seed: u64,
-    wall_s: f64,
+    run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
+    let RunInfo {
+        session,
+        seed,
+        wall_s,
+    } = *run;
     if json {
         // The report's document(s), plus fields that are not compared between runs.
         let mut doc = if r.results.len() == 1 {
@@ -1137,7 +1176,7 @@ fn print_generalize(
         print_json(&doc)?;
     } else {
         print!("{}", fitbench::experiment::generalize::render_table(r));
-        println!("session {session}, seed {seed}, {wall_s:.0} s");
+        println!("{}", run.line());
     }
     Ok(())
 }
