@@ -319,11 +319,7 @@ fn render_iteration_costs(frame: &mut Frame, cost_area: Rect, t: &TrainData) {
                 .bounds([1.0, n])
                 .labels(count_labels(1.0, n)),
         )
-        .y_axis(
-            Axis::default()
-                .bounds([clo, chi])
-                .labels(axis_labels(clo, chi, |x| format!("{x:.2}"))),
-        ),
+        .y_axis(value_axis(clo, chi, |x| format!("{x:.2}"))),
         cost_area,
     );
 }
@@ -343,50 +339,22 @@ fn render_step_costs(frame: &mut Frame, step_area: Rect, t: &TrainData) {
     let steps_c = t.cost_per_step.len().max(t.eval_cost_per_step.len());
     let tmax_c = (steps_c.max(2) - 1) as f64 * t.dt;
     let step_title = match step_area.width {
-        58.. => vec![
-            Span::raw(" cost per step, latest iteration: "),
-            Span::styled("samples", Style::new().fg(Color::Blue)),
-            Span::raw(" "),
-            Span::styled("noise-free", Style::new().fg(START)),
-            Span::raw(" "),
-        ],
-        37.. => vec![
-            Span::raw(" cost per step: "),
-            Span::styled("samples", Style::new().fg(Color::Blue)),
-            Span::raw(" "),
-            Span::styled("noise-free", Style::new().fg(START)),
-            Span::raw(" "),
-        ],
+        58.. => series_title(" cost per step, latest iteration: "),
+        37.. => series_title(" cost per step: "),
         _ => vec![Span::raw(" cost/step ")],
     };
     frame.render_widget(
         Chart::new(vec![
-            Dataset::default()
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(Color::Blue))
-                .data(&samples_cost),
-            Dataset::default()
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(START))
-                .data(&eval_cost),
+            line_series(&samples_cost, Color::Blue),
+            line_series(&eval_cost, START),
         ])
         .block(
             Block::bordered()
                 .title(Line::from(step_title))
                 .title_bottom(Line::from(" t (s) ").right_aligned()),
         )
-        .x_axis(
-            Axis::default()
-                .bounds([0.0, tmax_c])
-                .labels(axis_labels(0.0, tmax_c, |x| format!("{x:.1}"))),
-        )
-        .y_axis(
-            Axis::default()
-                .bounds([slo, shi])
-                .labels(axis_labels(slo, shi, |x| format!("{x:.2}"))),
-        ),
+        .x_axis(value_axis(0.0, tmax_c, |x| format!("{x:.1}")))
+        .y_axis(value_axis(slo, shi, |x| format!("{x:.2}"))),
         step_area,
     );
 }
@@ -426,52 +394,27 @@ fn render_distances(frame: &mut Frame, dist_area: Rect, t: &TrainData) {
     let line = [(0.0, lg(t.success_mm)), (tmax, lg(t.success_mm))];
     let mut sets: Vec<Dataset> = samples
         .iter()
-        .map(|s| {
-            Dataset::default()
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(Color::Blue))
-                .data(s)
-        })
+        .map(|s| line_series(s, Color::Blue))
         .collect();
-    sets.push(
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(Style::new().fg(GOAL))
-            .data(&line),
-    );
-    sets.push(
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(Style::new().fg(START))
-            .data(&eval),
-    );
+    sets.push(line_series(&line, GOAL));
+    sets.push(line_series(&eval, START));
+    let mut title = series_title(if dist_area.width >= 48 {
+        " to goal (mm, log): "
+    } else {
+        " to goal: "
+    });
+    title.extend([
+        Span::styled(format!("{} mm", t.success_mm), Style::new().fg(GOAL)),
+        Span::raw(" "),
+    ]);
     frame.render_widget(
         Chart::new(sets)
             .block(
                 Block::bordered()
-                    .title(Line::from(vec![
-                        Span::raw(if dist_area.width >= 48 {
-                            " to goal (mm, log): "
-                        } else {
-                            " to goal: "
-                        }),
-                        Span::styled("samples", Style::new().fg(Color::Blue)),
-                        Span::raw(" "),
-                        Span::styled("noise-free", Style::new().fg(START)),
-                        Span::raw(" "),
-                        Span::styled(format!("{} mm", t.success_mm), Style::new().fg(GOAL)),
-                        Span::raw(" "),
-                    ]))
+                    .title(Line::from(title))
                     .title_bottom(Line::from(" t (s) ").right_aligned()),
             )
-            .x_axis(
-                Axis::default()
-                    .bounds([0.0, tmax])
-                    .labels(axis_labels(0.0, tmax, |x| format!("{x:.1}"))),
-            )
+            .x_axis(value_axis(0.0, tmax, |x| format!("{x:.1}")))
             .y_axis(
                 Axis::default()
                     .bounds([ylo as f64, yhi as f64])
@@ -511,47 +454,63 @@ fn render_iterations(frame: &mut Frame, table: Rect, t: &TrainData) {
             ])
         }
     });
-    let (widths, header): (Vec<Constraint>, Vec<&str>) = if wide {
-        (
-            vec![
-                Constraint::Length(4),
-                Constraint::Length(10),
-                Constraint::Length(8),
-                Constraint::Length(9),
-                Constraint::Length(5),
-                Constraint::Length(9),
-                Constraint::Length(10),
-                Constraint::Length(8),
-                Constraint::Length(7),
-            ],
-            vec![
-                "iter",
-                "cost",
-                "kl",
-                "eta",
-                "step",
-                "final mm",
-                "samples mm",
-                "rollouts",
-                "success",
-            ],
-        )
+    // Each column's width and header.
+    let columns: &[(u16, &str)] = if wide {
+        &[
+            (4, "iter"),
+            (10, "cost"),
+            (8, "kl"),
+            (9, "eta"),
+            (5, "step"),
+            (9, "final mm"),
+            (10, "samples mm"),
+            (8, "rollouts"),
+            (7, "success"),
+        ]
     } else {
-        (
-            vec![
-                Constraint::Length(4),
-                Constraint::Length(8),
-                Constraint::Length(5),
-                Constraint::Length(8),
-                Constraint::Length(4),
-            ],
-            vec!["iter", "cost", "kl", "final mm", "ok"],
-        )
+        &[
+            (4, "iter"),
+            (8, "cost"),
+            (5, "kl"),
+            (8, "final mm"),
+            (4, "ok"),
+        ]
     };
+    let (widths, header): (Vec<Constraint>, Vec<&str>) = columns
+        .iter()
+        .map(|&(w, h)| (Constraint::Length(w), h))
+        .unzip();
     frame.render_widget(
         Table::new(rows, widths)
             .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
             .block(Block::bordered().title(" iterations ")),
         table,
     );
+}
+
+/// A line series of `data` in `color`, drawn in Braille dots.
+fn line_series(data: &[(f64, f64)], color: Color) -> Dataset<'_> {
+    Dataset::default()
+        .marker(Marker::Braille)
+        .graph_type(GraphType::Line)
+        .style(Style::new().fg(color))
+        .data(data)
+}
+
+/// An axis over `[lo, hi]` labelled at both ends and the middle, each label formatted by `fmt`.
+fn value_axis(lo: f64, hi: f64, fmt: impl Fn(f64) -> String) -> Axis<'static> {
+    Axis::default()
+        .bounds([lo, hi])
+        .labels(axis_labels(lo, hi, fmt))
+}
+
+/// A chart title: `lead`, then the legend of the samples (blue) and the noise-free rollout.
+fn series_title(lead: &'static str) -> Vec<Span<'static>> {
+    vec![
+        Span::raw(lead),
+        Span::styled("samples", Style::new().fg(Color::Blue)),
+        Span::raw(" "),
+        Span::styled("noise-free", Style::new().fg(START)),
+        Span::raw(" "),
+    ]
 }
