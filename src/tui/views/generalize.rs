@@ -105,20 +105,17 @@ fn render_generalize_editor(frame: &mut Frame, area: Rect, ed: &GeneralizeEditor
         widths.push(Constraint::Length(10));
         header.push("unit");
     }
-    let mut st = TableState::default().with_selected(Some(sel));
-    frame.render_stateful_widget(
-        Table::new(table_rows, widths)
-            .column_spacing(1)
-            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
-            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
-            .highlight_symbol("▸")
-            .block(Block::bordered().title(if area.width >= 40 {
-                " generalization run (Enter edits, ←→ steps) "
-            } else {
-                " generalization run "
-            })),
+    let title = if area.width >= 40 {
+        " generalization run (Enter edits, ←→ steps) "
+    } else {
+        " generalization run "
+    };
+    render_editor(
+        frame,
         area,
-        &mut st,
+        Table::new(table_rows, widths),
+        (header, sel),
+        title,
     );
 }
 

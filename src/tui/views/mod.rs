@@ -224,6 +224,28 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
     }
 }
 
+/// An editor's `table` of rows to choose from in a block titled `title`: a bold `header`, one
+/// space between columns, the selected row `sel` reversed behind `▸`.
+fn render_editor(
+    frame: &mut Frame,
+    area: Rect,
+    table: Table<'_>,
+    (header, sel): (Vec<&str>, usize),
+    title: &str,
+) {
+    let mut st = TableState::default().with_selected(Some(sel));
+    frame.render_stateful_widget(
+        table
+            .column_spacing(1)
+            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
+            .highlight_symbol("▸")
+            .block(Block::bordered().title(title)),
+        area,
+        &mut st,
+    );
+}
+
 fn bar(done: u64, total: u64, width: usize) -> String {
     let f = if total == 0 {
         0.0

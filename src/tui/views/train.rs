@@ -68,28 +68,15 @@ pub fn render_params(frame: &mut Frame, area: Rect, ed: &ParamEditor) {
         widths.push(Constraint::Min(8));
         header.push("range");
     }
-    let mut st = TableState::default().with_selected(Some(sel));
-    frame.render_stateful_widget(
-        Table::new(rows, widths)
-            .column_spacing(1)
-            .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
-            .row_highlight_style(Style::new().add_modifier(Modifier::REVERSED))
-            .highlight_symbol("▸")
-            .block(
-                Block::bordered().title(
-                    if PARAMS
-                        .iter()
-                        .any(|p| ed.shown.get(p.name).ok() != ed.committed.get(p.name).ok())
-                    {
-                        " parameters (* queued behind the job: :queue) "
-                    } else {
-                        " parameters (Enter edits, ←→ steps) "
-                    },
-                ),
-            ),
-        top,
-        &mut st,
-    );
+    let title = if PARAMS
+        .iter()
+        .any(|p| ed.shown.get(p.name).ok() != ed.committed.get(p.name).ok())
+    {
+        " parameters (* queued behind the job: :queue) "
+    } else {
+        " parameters (Enter edits, ←→ steps) "
+    };
+    render_editor(frame, top, Table::new(rows, widths), (header, sel), title);
     let p = &PARAMS[sel];
     let mut lines = vec![Line::from(vec![
         Span::styled(p.name, Style::new().fg(ACCENT).add_modifier(Modifier::BOLD)),
