@@ -112,6 +112,16 @@ fn err(line: usize, token: &str, expected: impl Into<String>) -> WorkbenchError 
     }
 }
 
+/// Word `o` of line `line` split at its first `=` into key and value, or the error that
+/// `expected` was expected there.
+fn key_value<'a>(
+    line: usize,
+    o: &'a str,
+    expected: &str,
+) -> Result<(&'a str, &'a str), WorkbenchError> {
+    o.split_once('=').ok_or_else(|| err(line, o, expected))
+}
+
 fn command_names() -> String {
     COMMANDS
         .iter()
@@ -359,13 +369,11 @@ fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
             let (mut trials, mut iterations) = (5u64, 20u64);
             let mut shard = None;
             for o in opts {
-                let Some((k, v)) = o.split_once('=') else {
-                    return Err(err(
-                        line,
-                        o,
-                        "KEY=VALUE (tasks, methods, trials, iterations, shard)",
-                    ));
-                };
+                let (k, v) = key_value(
+                    line,
+                    o,
+                    "KEY=VALUE (tasks, methods, trials, iterations, shard)",
+                )?;
                 match k {
                     "tasks" => {
                         tasks = v
@@ -429,13 +437,11 @@ fn parse_generalize(w: &Words<'_>) -> Result<Action, WorkbenchError> {
     let mut policy = "attention".to_string();
     let (mut shard, mut teachers) = (None, None);
     for o in args {
-        let Some((k, v)) = o.split_once('=') else {
-            return Err(err(
-                line,
-                o,
-                "train=N, test=N, policy=attention|mlp|both, shard=I/N or teachers=DIR",
-            ));
-        };
+        let (k, v) = key_value(
+            line,
+            o,
+            "train=N, test=N, policy=attention|mlp|both, shard=I/N or teachers=DIR",
+        )?;
         match k {
             "train" | "test" => {
                 let n = v.parse::<u64>().ok().filter(|n| *n <= 1000);
