@@ -816,15 +816,10 @@ fn print_fixed_starts(
     run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
-    let RunInfo {
-        session,
-        seed,
-        wall_s,
-    } = *run;
     if json {
         print_json(&FixedStartsOut {
-            session: session.to_string(),
-            seed,
+            session: run.session.to_string(),
+            seed: run.seed,
             cells: r
                 .cells
                 .iter()
@@ -841,7 +836,7 @@ fn print_fixed_starts(
                     trial_results: &c.results,
                 })
                 .collect(),
-            wall_s,
+            wall_s: run.wall_s,
         })?;
     } else {
         print!("{}", fitbench::experiment::render_tables(r));
@@ -1088,11 +1083,6 @@ fn print_generalize_shard(
     run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
-    let RunInfo {
-        session,
-        seed,
-        wall_s,
-    } = *run;
     let Some(part) = &r.shard else {
         return Err(Exit::failed(
             "experiment generalize: the shard's run reports no shard",
@@ -1101,15 +1091,15 @@ fn print_generalize_shard(
     if json {
         return print_json(&serde_json::json!({
             "task": r.task,
-            "session": session,
-            "seed": seed,
+            "session": run.session,
+            "seed": run.seed,
             "shard": part.shard.to_string(),
             "units": part.units,
             "of": part.of,
             "teacher": r.teacher,
             "teacher_rollouts": r.teacher_rollouts,
             "pretrain_teacher": r.pretrain_teacher,
-            "wall_s": wall_s,
+            "wall_s": run.wall_s,
         }));
     }
     println!(
@@ -1134,11 +1124,6 @@ fn print_generalize(
     run: &RunInfo<'_>,
     json: bool,
 ) -> Result<(), Exit> {
-    let RunInfo {
-        session,
-        seed,
-        wall_s,
-    } = *run;
     if json {
         // The report's document(s), plus fields that are not compared between runs.
         let mut doc = if r.results.len() == 1 {
@@ -1149,8 +1134,8 @@ fn print_generalize(
         .map_err(|e| Exit::failed(format!("cannot serialise output: {e}")))?;
         if let Some(m) = doc.as_object_mut() {
             m.insert("task".into(), r.task.clone().into());
-            m.insert("session".into(), session.into());
-            m.insert("seed".into(), seed.into());
+            m.insert("session".into(), run.session.into());
+            m.insert("seed".into(), run.seed.into());
             m.insert("rejected".into(), r.rejected.into());
             m.insert("protocol".into(), r.protocol.name().into());
             m.insert(
@@ -1171,7 +1156,7 @@ fn print_generalize(
                 "timings".into(),
                 serde_json::to_value(r.timings).unwrap_or_default(),
             );
-            m.insert("wall_s".into(), wall_s.into());
+            m.insert("wall_s".into(), run.wall_s.into());
         }
         print_json(&doc)?;
     } else {
