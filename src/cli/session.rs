@@ -388,6 +388,10 @@ pub fn replay(cli: &Cli, id: &str, verify: bool, json: bool) -> Result<(), Exit>
     Ok(())
 }
 
+/// What [`run_actions`] returns: the session id, the outcomes with their wall-clock times (s)
+/// and the whole run's wall-clock time (s).
+type RunOutcomes = (String, Vec<(Outcome, f64)>, f64);
+
 /// Run `actions` as one recorded session (named `what` in the manifest), with progress on
 /// stderr: the session id, the outcomes in order (each with its wall-clock time, s) and the
 /// whole run's wall-clock time (s). A failing action stops the run with its error (exit 2 for
@@ -396,7 +400,7 @@ fn run_actions(
     cli: &Cli,
     what: &str,
     actions: Vec<fitbench::workbench::Action>,
-) -> Result<(String, Vec<(Outcome, f64)>, f64), Exit> {
+) -> Result<RunOutcomes, Exit> {
     let start = std::time::Instant::now();
     let store = store(cli)?;
     let mut wb = Workbench::new(0);
