@@ -58,6 +58,31 @@ impl JointServo {
         }
     }
 
+    /// Whether the servo drives `n` joints at control step `s`: n gains each, and the two
+    /// reference rows that step interpolates between of n angles (what [`JointServo::torque`]
+    /// indexes; checked per step, so a servo read from a file cannot index past its rows).
+    pub fn fits(&self, n: usize, s: usize) -> bool {
+        let t = self.q.len();
+        let row = |k: usize| self.q.get(k.min(t.saturating_sub(1))).map(Vec::len);
+        self.kp.len() == n
+            && self.kd.len() == n
+            && (t == 0 || (row(s) == Some(n) && row(s + 1) == Some(n)))
+    }
+
+    /// The error of a servo that does not [`JointServo::fits`] `n` joints at step `s`.
+    pub fn misfit(&self, n: usize, s: usize) -> String {
+        let row = self.q.get(s.min(self.q.len().saturating_sub(1)));
+        format!(
+            "the joint servo has {} position gains, {} velocity gains and {} reference rows \
+             ({} angles in control step {s}'s), the arm {n} joints: build it from a plan of \
+             this arm (JointServo::on_inertia)",
+            self.kp.len(),
+            self.kd.len(),
+            self.q.len(),
+            row.map_or(0, Vec::len)
+        )
+    }
+
     /// The torque of joint `i` (N m) at fraction `f` (0 to 1) of control step `s`, at the
     /// read angle `q` (rad) and velocity `qd` (rad/s).
     pub fn torque(&self, s: usize, f: f64, i: usize, q: f64, qd: f64) -> f64 {

@@ -23,7 +23,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd};
+use super::{
+    Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd,
+    zero_controller,
+};
 use crate::control::{JointServo, LinearGaussian, Noise, add_damping_feedforward, pd_warm_start};
 use crate::plan::Plan;
 use crate::scene::{TaskAssets, TrialGeometry};
@@ -214,21 +217,6 @@ fn scale_exploration(
         .map_err(|e| TrainError::Control(e.to_string()))?;
     out.servo = c.servo;
     Ok(out)
-}
-
-/// The PD warm start `c` run as `servo`: the servo tracks the plan at the physics rate, so the
-/// 20 Hz controller starts with no torque of its own (K and k zero) and keeps `c`'s exploration.
-/// Its exploration variance is then scaled by (Kp_servo / Kp_warm)^2 (see `Trainer::new`), so
-/// that a torque draw moves a joint as far against the servo as it did against the warm start.
-fn on_servo(mut c: LinearGaussian, servo: JointServo) -> LinearGaussian {
-    for k in &mut c.k_mat {
-        k.fill(0.0);
-    }
-    for k in &mut c.k_vec {
-        k.fill(0.0);
-    }
-    c.servo = Some(servo);
-    c
 }
 
 /// The trial's cell at its start: the arm where the plan starts (the robot plans from the
@@ -539,7 +527,15 @@ impl Trainer {
             Cost::standard(layout, &cfg.cost, &goal, horizon)?
         };
         let g = warm_start_g(assets, spec, &cell);
-        let controller = if method.pd_warm_start() {
+        let omega = cfg.init.servo_omega;
+        let servoed = method.pd_warm_start() && omega > 0.0;
+        let controller = if servoed {
+            // The PD warm start run as the servo: the 20 Hz controller starts with no torque
+            // of its own.
+            let mut c = zero_controller(horizon, layout.dx, layout.du);
+            c.servo = Some(JointServo::on_inertia(r.q.clone(), r.dt, &g, omega));
+            c
+        } else if method.pd_warm_start() {
             let (kp, kd) = (spec.controller.kp, spec.controller.kd);
             pd_warm_start(
                 &r.q,
@@ -558,24 +554,21 @@ impl Trainer {
             init_pd(&x0, layout.du, horizon, &cfg.init)?
         };
         let mut controller = controller;
-        if method.pd_warm_start() {
+        if method.pd_warm_start() && !servoed {
             let (_, damping) = cell.armature_damping();
             add_damping_feedforward(&mut controller, &r.qd, &damping)
                 .map_err(|e| TrainError::Control(e.to_string()))?;
         }
-        let omega = cfg.init.servo_omega;
-        let (controller, variance) = if method.pd_warm_start() && omega > 0.0 {
-            let c = on_servo(
-                controller,
-                JointServo::on_inertia(r.q.clone(), r.dt, &g, omega),
-            );
-            // A warm start with no stiffness of its own (kp 0) leaves the variance as it is.
-            let kp = spec.controller.kp;
-            let stiffer = if kp > 0.0 { omega * omega / kp } else { 1.0 };
-            (c, cfg.init.initial_variance * stiffer * stiffer)
+        // On the servo the exploration variance is scaled by (Kp_servo / Kp_warm)^2, so that a
+        // torque draw moves a joint as far against the servo as against the 20 Hz warm start
+        // (a warm start with no stiffness of its own, kp 0, leaves it as it is).
+        let kp = spec.controller.kp;
+        let stiffer = if servoed && kp > 0.0 {
+            omega * omega / kp
         } else {
-            (controller, cfg.init.initial_variance)
+            1.0
         };
+        let variance = cfg.init.initial_variance * stiffer * stiffer;
         let controller = scale_exploration(controller, &g, variance)?;
         let ilqg = IlqgState::new(cfg.clone(), tree.child(trial_index))?;
         Ok(Trainer {

@@ -1506,12 +1506,8 @@ impl Cell {
     ) -> Result<StepInfo, SimError> {
         self.check_torques(torques)?;
         let n = self.dof();
-        if servo.kp.len() != n || servo.kd.len() != n || servo.q.iter().any(|r| r.len() != n) {
-            return Err(SimError::Input(format!(
-                "the joint servo has {} gains and {}-joint reference rows; the arm has {n} joints",
-                servo.kp.len(),
-                servo.q.first().map_or(0, |r| r.len())
-            )));
+        if !servo.fits(n, s) {
+            return Err(SimError::Input(servo.misfit(n, s)));
         }
         let mut info = StepInfo::default();
         for k in 0..self.substeps {

@@ -90,7 +90,8 @@ pub fn rollout(
 /// [`rollout`] with a force on the grasped part besides: `force(cell)` (N, world frame),
 /// evaluated before each control step and applied for the whole period at the believed part
 /// frame through its Jacobian (tau = J_v^T f, recomputed every physics step), as a hand pushing
-/// on the part would. The bench's wall scenario presses the part against the hole's wall so.
+/// on the part would (on top of the policy's servo, if it has one). The bench's wall scenario
+/// presses the part against the hole's wall so.
 pub fn rollout_pushed(
     template: &Cell,
     policy: &dyn Policy,
@@ -100,14 +101,22 @@ pub fn rollout_pushed(
 ) -> Result<Rollout, SimError> {
     let substeps = template.substeps();
     let du = template.layout().du();
-    rollout_stepped(template, policy, noise, t, &mut |cell, _, us| {
+    let servo = policy.servo();
+    rollout_stepped(template, policy, noise, t, &mut |cell, s, us| {
+        if let Some(sv) = servo.filter(|sv| !sv.fits(du, s)) {
+            return Err(SimError::Input(sv.misfit(du, s)));
+        }
         let f = force(cell);
         cell.step_with_inner(substeps, &mut |v, tau| {
+            let frac = v.step as f64 / substeps as f64;
             for (i, o) in tau.iter_mut().enumerate() {
                 *o = us[i]
                     + (0..3)
                         .map(|k| v.part_jacobian[k * du + i] * f[k])
                         .sum::<f64>();
+                if let Some(sv) = servo {
+                    *o += sv.torque(s, frac, i, policy.read_joint(i, v.q[i]), v.qd[i]);
+                }
             }
         })
     })

@@ -1,31 +1,55 @@
 //! The training loop on the simulated cell: it runs, counts rollouts, and is deterministic.
 
 use fitbench::gps::{GpsConfig, Method, REHEARSALS, Trainer, TrialSetup, rehearse};
-use fitbench::scene::{TrialGeometry, load_assets};
+use fitbench::plan::Plan;
+use fitbench::scene::{TaskAssets, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 
-fn trainer(method: Method, seed: u64) -> Trainer {
-    let task = LoadedTask::load("peg").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let spec = &task.spec;
-    let tree = SeedTree::new(seed);
-    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
-    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
-    Trainer::new(
-        &fitbench::gps::TrialSetup {
-            assets: &assets,
-            spec,
-            trial: &trial,
-            start_pose: &spec.starts["easy"].pose.to_isometry(),
-            plan: &p,
-            tree: &tree,
+/// Trial 0 of the built-in peg from its easy start on root seed `seed`: what a
+/// [`TrialSetup`] borrows.
+struct PegTrial {
+    task: LoadedTask,
+    assets: TaskAssets,
+    trial: TrialGeometry,
+    plan: Plan,
+    pose: nalgebra::Isometry3<f64>,
+    tree: SeedTree,
+}
+
+impl PegTrial {
+    fn new(seed: u64) -> PegTrial {
+        let task = LoadedTask::load("peg").unwrap();
+        let assets = load_assets(&task).unwrap();
+        let tree = SeedTree::new(seed);
+        let trial = TrialGeometry::sample(&task.spec, &assets.robot, &tree, 0);
+        let plan = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
+        let pose = task.spec.starts["easy"].pose.to_isometry();
+        PegTrial {
+            task,
+            assets,
+            trial,
+            plan,
+            pose,
+            tree,
+        }
+    }
+
+    fn setup(&self) -> TrialSetup<'_> {
+        TrialSetup {
+            assets: &self.assets,
+            spec: &self.task.spec,
+            trial: &self.trial,
+            start_pose: &self.pose,
+            plan: &self.plan,
+            tree: &self.tree,
             trial_index: 0,
-        },
-        method,
-        GpsConfig::default(),
-    )
-    .unwrap()
+        }
+    }
+}
+
+fn trainer(method: Method, seed: u64) -> Trainer {
+    Trainer::new(&PegTrial::new(seed).setup(), method, GpsConfig::default()).unwrap()
 }
 
 #[test]
@@ -65,22 +89,8 @@ fn iterations_count_rollouts_and_repeat_bit_for_bit() {
 /// one rehearsed best; every rollout it drew, rehearsals too, is counted.
 #[test]
 fn polishing_keeps_the_successful_controller_rehearsed_best() {
-    let task = LoadedTask::load("peg").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let spec = &task.spec;
-    let tree = SeedTree::new(1);
-    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
-    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
-    let pose = spec.starts["easy"].pose.to_isometry();
-    let setup = TrialSetup {
-        assets: &assets,
-        spec,
-        trial: &trial,
-        start_pose: &pose,
-        plan: &p,
-        tree: &tree,
-        trial_index: 0,
-    };
+    let peg = PegTrial::new(1);
+    let setup = peg.setup();
     let mut t = Trainer::new(&setup, Method::MpIlqg, GpsConfig::default()).unwrap();
     let first = fitbench::experiment::train_until_success(&mut t, 20, &mut |_| true)
         .unwrap()
@@ -128,23 +138,13 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
 /// draw moves the arm as the warm start's does (the variance scaled by the servo's stiffness).
 #[test]
 fn a_servoed_warm_start_is_the_joint_pd_until_it_learns() {
+    use fitbench::control::Noise;
     use fitbench::gps::{MP_PD_OMEGA, mp_pd_rollout, warm_start_g};
-    let task = LoadedTask::load("peg").unwrap();
-    let assets = load_assets(&task).unwrap();
-    let spec = &task.spec;
-    let tree = SeedTree::new(3);
-    let trial = TrialGeometry::sample(spec, &assets.robot, &tree, 0);
-    let p = crate::sim_common::trial_plan(&task, &assets, "easy", &trial, tree);
-    let pose = spec.starts["easy"].pose.to_isometry();
-    let setup = TrialSetup {
-        assets: &assets,
-        spec,
-        trial: &trial,
-        start_pose: &pose,
-        plan: &p,
-        tree: &tree,
-        trial_index: 0,
-    };
+    use fitbench::sim::{SimError, rollout, rollout_pushed};
+    use nalgebra::Vector3;
+    let peg = PegTrial::new(3);
+    let setup = peg.setup();
+    let spec = &peg.task.spec;
     let mut cfg = GpsConfig::default();
     cfg.init.servo_omega = MP_PD_OMEGA;
     let mut t = Trainer::new(&setup, Method::MpIlqg, cfg.clone()).unwrap();
@@ -158,14 +158,32 @@ fn a_servoed_warm_start_is_the_joint_pd_until_it_learns() {
     let (a, b) = (c.cov[0][(0, 0)], plain.controller().cov[0][(0, 0)]);
     assert!((a / b - ratio).abs() < 1e-9 * ratio, "{a} / {b}");
     let e = t.evaluate().unwrap();
-    let g = warm_start_g(&assets, spec, t.cell());
-    let pd = mp_pd_rollout(t.cell(), &p, &g, None).unwrap();
+    let g = warm_start_g(&peg.assets, spec, t.cell());
+    let pd = mp_pd_rollout(t.cell(), &peg.plan, &g, None).unwrap();
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&e.x), bits(&pd.x));
     assert_eq!(
         e.final_distance_mm.to_bits(),
         pd.final_distance_mm.to_bits()
     );
+    // Pushed by no force, the servoed controller runs as it does unpushed; a servo of another
+    // arm's size is an error, not a panic.
+    let (c, horizon) = (t.controller().clone(), peg.plan.reference.q.len());
+    let quiet = Noise::zeros(horizon, c.du);
+    let pushed = rollout_pushed(t.cell(), &c, &quiet, horizon, &|_| Vector3::zeros()).unwrap();
+    assert_eq!(bits(&pushed.x), bits(&e.x));
+    let mut wrong = c.clone();
+    if let Some(sv) = wrong.servo.as_mut() {
+        sv.kp.pop();
+    }
+    assert!(matches!(
+        rollout(t.cell(), &wrong, &quiet, horizon),
+        Err(SimError::Input(_))
+    ));
+    assert!(matches!(
+        rollout_pushed(t.cell(), &wrong, &quiet, horizon, &|_| Vector3::zeros()),
+        Err(SimError::Input(_))
+    ));
     t.iterate().unwrap();
     assert_eq!(t.controller().servo, servo);
     // The ablations without the PD warm start get no servo.
