@@ -88,8 +88,8 @@ pub struct Fitted {
     pub quad: QuadCost,
     /// EM iterations of the prior update.
     pub em_iterations: usize,
-    /// The prior update's work: its EM's floating-point operations ([`super::gmm::Gmm::em_flops`]) and
-    /// its wall-clock time (s), for `bench ilqg`'s achieved rate.
+    /// The prior update's work: its EM's floating-point operations
+    /// ([`super::gmm::Gmm::em_flops`]) and its wall-clock time (s), for `bench ilqg`'s rate.
     pub em_work: (u64, f64),
     /// The step-size estimates that need only the previous iteration, made during the fit.
     estimates: Option<PrevEstimates>,
@@ -493,7 +493,7 @@ pub struct IlqgBenchReport {
 }
 
 /// Side of the square matrices whose product measures the machine's f64 rate: large enough
-/// for the kernels' peak, small enough (1.5 MB for the three) to stay in cache.
+/// for the kernels' peak, small enough (1.5 MB for the three) to stay in the L3 cache.
 pub const MACHINE_RATE_DIM: usize = 256;
 /// Timed products of the machine-rate measurement; the fastest counts.
 pub const MACHINE_RATE_RUNS: usize = 20;
