@@ -39,10 +39,11 @@ pub const START_LIFT_M: f64 = 0.001;
 
 /// The methods fitbench compares (`--method`, `set method`, the fixed-start tables): four that
 /// learn a controller by policy search and the plan-tracking PD baseline.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 pub enum Method {
     /// Plan-tracking cost and PD warm start: the paper's method. Default.
     #[serde(rename = "mp-ilqg")]
+    #[default]
     MpIlqg,
     /// Standard distance-to-goal cost and the reference's default initialisation.
     #[serde(rename = "ilqg")]

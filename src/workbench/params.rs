@@ -1,5 +1,6 @@
-//! The workbench's tunable parameters: one struct ([`Params`]) and one table ([`PARAMS`]) of
-//! name, unit, range, default and meaning that `help`, validation, completion and the TUI share.
+//! The workbench's tunable parameters, declared once (`params!`): the struct ([`Params`]) and
+//! the table ([`PARAMS`]) of name, unit, range, default and meaning that `help`, validation,
+//! completion and the TUI share.
 
 use serde::{Deserialize, Serialize};
 
@@ -227,277 +228,230 @@ fn short(x: f64) -> String {
     }
 }
 
-/// The parameter table, in the order `help` and the TUI list it.
-pub const PARAMS: &[ParamInfo] = &[
-    ParamInfo {
-        name: "kp",
-        unit: "1/s^2",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 10000.0,
-            default: 50.0,
-        },
-        doc: "proportional gain Kp of the PD warm start u = G[Kp(q*-q) + Kd(qd*-qd)]; a task load sets it from controller.kp",
-    },
-    ParamInfo {
-        name: "kd",
-        unit: "1/s",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 1000.0,
-            default: 9.0,
-        },
-        doc: "derivative gain Kd of the PD warm start; a task load sets it from controller.kd",
-    },
-    ParamInfo {
-        name: "t_traj",
-        unit: "steps",
-        kind: ParamKind::Integer {
-            min: 1,
-            max: 2000,
-            default: 80,
-        },
-        doc: "reference points along the motion plan (T = t_traj + t_final); a task load sets it from horizon.t_traj",
-    },
-    ParamInfo {
-        name: "t_final",
-        unit: "steps",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: 2000,
-            default: 20,
-        },
-        doc: "reference points on the goal after the plan; a task load sets it from horizon.t_final",
-    },
-    ParamInfo {
-        name: "samples",
-        unit: "rollouts",
-        kind: ParamKind::Integer {
-            min: 1,
-            max: 100,
-            default: 5,
-        },
-        doc: "rollouts per iLQG iteration (N)",
-    },
-    ParamInfo {
-        name: "max_iterations",
-        unit: "iterations",
-        kind: ParamKind::Integer {
-            min: 1,
-            max: 1000,
-            default: 20,
-        },
-        doc: "iterations `train` runs at most before it gives up (each one `samples` rollouts)",
-    },
-    ParamInfo {
-        name: "repeats",
-        unit: "executions",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: 1000,
-            default: 20,
-        },
-        doc: "times `train` and `experiment fixed-starts` execute the final controller again, without exploration noise, on a cell perturbed as `perturb` says; each execution counts toward repeat successes (0 = none)",
-    },
-    ParamInfo {
-        name: "perturb",
-        unit: "1",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 100.0,
-            default: 1.0,
-        },
-        doc: "scale of the repeated executions' perturbations: friction within 20%, the grasp slipping a quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit encoders (1 = those, 0 = an exact repeat)",
-    },
-    ParamInfo {
-        name: "kl_step",
-        unit: "nats/step",
-        kind: ParamKind::Real {
-            min: 0.001,
-            max: 10.0,
-            default: 0.5,
-        },
-        doc: "KL step of the trajectory optimisation per time step (times T); default 0.5, not the reference's 0.2: a part jammed at the rim needs a larger change of the mean trajectory per iteration than 0.2 allows (docs/decisions.md)",
-    },
-    ParamInfo {
-        name: "alpha",
-        unit: "m^2",
-        kind: ParamKind::Real {
-            min: 1e-12,
-            max: 1.0,
-            default: 1e-5,
-        },
-        doc: "alpha of the cost l(d) = |d|^2 + log(alpha + |d|^2)",
-    },
-    ParamInfo {
-        name: "w_track_log",
-        unit: "-",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 1000.0,
-            default: 0.1,
-        },
-        doc: "weight of log(alpha + |d|^2) in the tracking term (ramped linearly over time; d = points - reference, or - goal for the standard cost)",
-    },
-    ParamInfo {
-        name: "w_track_l2",
-        unit: "1/m^2",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 1e6,
-            default: 1e-4,
-        },
-        doc: "weight of |d|^2 in the tracking term (ramped linearly over time)",
-    },
-    ParamInfo {
-        name: "w_final_log",
-        unit: "-",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 1000.0,
-            default: 1.0,
-        },
-        doc: "weight of log(alpha + |d|^2) at the last step only (the goal term)",
-    },
-    ParamInfo {
-        name: "final_mult",
-        unit: "-",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 10000.0,
-            default: 10.0,
-        },
-        doc: "multiplier of the goal term at the last step",
-    },
-    ParamInfo {
-        name: "w_torque",
-        unit: "-",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 10000.0,
-            default: 1.0,
-        },
-        doc: "scale of the torque cost 0.5 u^T diag(wu) u (wu = 5e-3 / the PR2 per-joint scale, as the reference)",
-    },
-    ParamInfo {
-        name: "w_final_vel",
-        unit: "s^2/m^2",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 1e6,
-            default: 0.0,
-        },
-        doc: "weight of 0.5 |p_dot|^2 of the end-effector point velocities at the last step (the reference: 0)",
-    },
-    ParamInfo {
-        name: "fixed_pos_mm",
-        unit: "mm",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 50.0,
-            default: 2.0,
-        },
-        doc: "std. dev. of the fixed part's estimated position, per axis; a task load sets it from noise.fixed_pos_mm",
-    },
-    ParamInfo {
-        name: "fixed_rot_deg",
-        unit: "deg",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 30.0,
-            default: 1.0,
-        },
-        doc: "std. dev. of the fixed part's estimated orientation, per axis; a task load sets it from noise.fixed_rot_deg",
-    },
-    ParamInfo {
-        name: "grasp_pos_mm",
-        unit: "mm",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 50.0,
-            default: 0.5,
-        },
-        doc: "std. dev. of the true grasp position against nominal, per axis; a task load sets it from noise.grasp_pos_mm",
-    },
-    ParamInfo {
-        name: "grasp_rot_deg",
-        unit: "deg",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 30.0,
-            default: 1.0,
-        },
-        doc: "std. dev. of the true grasp orientation against nominal, per axis; a task load sets it from noise.grasp_rot_deg",
-    },
-    ParamInfo {
-        name: "pretrain",
-        unit: "placements",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: 100,
-            default: crate::experiment::generalize::DEFAULT_PRETRAIN as u64,
-        },
-        doc: "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal (see pretrain_goals; the paper's auxiliary data; 0 = no pre-training)",
-    },
-    ParamInfo {
-        name: "pretrain_goals",
-        unit: "-",
-        kind: ParamKind::Choice {
-            choices: PretrainGoals::NAMES,
-            default: "moved",
-        },
-        doc: "where the auxiliary references of `generalize` end: moved (the fixed part moved on the table, up to 6 cm and 30 deg, and inserted into: random starts and goals that end in a fit), free (random goals in free space above the fixed part, no insertion), task (the task's goal from random starts: extra insertions at the evaluated goal, training placements in all but name)",
-    },
-    ParamInfo {
-        name: "dagger",
-        unit: "rounds",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: 20,
-            default: 2,
-        },
-        doc: "DAgger rounds of `generalize` after cloning: the network drives from every training and auxiliary placement, that placement's teacher relabels the states it visits near its own trajectory, and the network is fine-tuned on all of it (0 = the paper's single supervised step)",
-    },
-    ParamInfo {
-        name: "gps_rounds",
-        unit: "rounds",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: 20,
-            default: 0,
-        },
-        doc: "guided-policy-search rounds of `generalize` after cloning: each teacher takes an iLQG step whose cost adds gps_weight times its squared distance to the network's action (in the teacher's exploration metric), then the network is fine-tuned on the new teachers (0 = the paper's single supervised step)",
-    },
-    ParamInfo {
-        name: "gps_weight",
-        unit: "1",
-        kind: ParamKind::Real {
-            min: 0.0,
-            max: 100.0,
-            default: 0.01,
-        },
-        doc: "weight of the network term in the teachers' cost in `gps_rounds` (the reference BADMM's initial pol_wt, 0.01)",
-    },
-    ParamInfo {
-        name: "seed",
-        unit: "-",
-        kind: ParamKind::Integer {
-            min: 0,
-            max: u64::MAX,
-            default: 0,
-        },
-        doc: "root of every random stream of the later stages (the seed tree)",
-    },
-    ParamInfo {
-        name: "method",
-        unit: "-",
-        kind: ParamKind::Choice {
-            choices: Method::NAMES,
-            default: "mp-ilqg",
-        },
-        doc: "method: mp-ilqg (plan cost + PD warm start, the paper's), ilqg (goal cost, default init), mp-pd (1 kHz PD on the plan, no learning), mp-cost and pd-warm (the ablations)",
-    },
-];
+/// A real parameter in `[min, max]` (its row in [`PARAMS`]).
+const fn real(min: f64, max: f64, default: f64) -> ParamKind {
+    ParamKind::Real { min, max, default }
+}
+
+/// A whole-number parameter in `min..=max`.
+const fn integer(min: u64, max: u64, default: u64) -> ParamKind {
+    ParamKind::Integer { min, max, default }
+}
+
+/// A parameter that is one of `choices`.
+const fn choice(choices: &'static [&'static str], default: &'static str) -> ParamKind {
+    ParamKind::Choice { choices, default }
+}
+
+/// A type a parameter holds: how it reads as a [`ParamValue`] and back.
+trait ParamField: Sized {
+    fn to_value(&self) -> ParamValue;
+    /// `v` as this type, `None` when it is the wrong kind (the range is checked before).
+    fn from_value(v: &ParamValue) -> Option<Self>;
+}
+
+impl ParamField for f64 {
+    fn to_value(&self) -> ParamValue {
+        ParamValue::Real(*self)
+    }
+    fn from_value(v: &ParamValue) -> Option<f64> {
+        match v {
+            ParamValue::Real(x) => Some(*x),
+            // JSON writes 50.0 as 50 sometimes.
+            ParamValue::Integer(i) => Some(*i as f64),
+            ParamValue::Choice(_) => None,
+        }
+    }
+}
+
+impl ParamField for u64 {
+    fn to_value(&self) -> ParamValue {
+        ParamValue::Integer(*self)
+    }
+    fn from_value(v: &ParamValue) -> Option<u64> {
+        match v {
+            ParamValue::Integer(i) => Some(*i),
+            _ => None,
+        }
+    }
+}
+
+impl ParamField for Method {
+    fn to_value(&self) -> ParamValue {
+        ParamValue::Choice(self.name().to_string())
+    }
+    fn from_value(v: &ParamValue) -> Option<Method> {
+        match v {
+            ParamValue::Choice(s) => Method::parse(s),
+            _ => None,
+        }
+    }
+}
+
+impl ParamField for PretrainGoals {
+    fn to_value(&self) -> ParamValue {
+        ParamValue::Choice(self.name().to_string())
+    }
+    fn from_value(v: &ParamValue) -> Option<PretrainGoals> {
+        match v {
+            ParamValue::Choice(s) => PretrainGoals::parse(s),
+            _ => None,
+        }
+    }
+}
+
+/// The table's default of parameter `name` as its field's type.
+fn table_default<T: ParamField + Default>(name: &str) -> T {
+    PARAMS
+        .iter()
+        .find(|p| p.name == name)
+        .and_then(|p| T::from_value(&p.default_value()))
+        .unwrap_or_default()
+}
+
+/// Declares the parameters once: each row gives the field's doc and serde attributes, its
+/// name and type, unit, kind (range and default) and the one-line meaning `help` prints. From
+/// it come [`PARAMS`], [`Params`], its `Default` and [`Params::get`] / [`Params::set`].
+macro_rules! params {
+    ($(
+        $(#[$attr:meta])*
+        $name:ident: $ty:ty, $unit:literal, $kind:expr,
+            $doc:literal;
+    )*) => {
+        /// The parameter table, in the order `help` and the TUI list it.
+        pub const PARAMS: &[ParamInfo] = &[$(
+            ParamInfo { name: stringify!($name), unit: $unit, kind: $kind, doc: $doc },
+        )*];
+
+        /// Every parameter of a working session, in SI units except where the name says
+        /// otherwise. A session recorded before a parameter existed reads it as its default.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields, default)]
+        pub struct Params {
+            $( $(#[$attr])* pub $name: $ty, )*
+        }
+
+        impl Default for Params {
+            /// The table's defaults.
+            fn default() -> Self {
+                Params { $( $name: table_default(stringify!($name)), )* }
+            }
+        }
+
+        impl Params {
+            /// The current value of parameter `name` (a name from [`PARAMS`]).
+            pub fn get(&self, name: &str) -> Result<ParamValue, WorkbenchError> {
+                let info = param_info(name)?;
+                $( if info.name == stringify!($name) {
+                    return Ok(self.$name.to_value());
+                } )*
+                Err(unknown_param(name))
+            }
+
+            /// Set parameter `name` to `value` after checking it against the table; returns
+            /// the value it had before. On error nothing changes.
+            pub fn set(
+                &mut self,
+                name: &str,
+                value: &ParamValue,
+            ) -> Result<ParamValue, WorkbenchError> {
+                let info = param_info(name)?;
+                info.check(value)?;
+                let old = self.get(info.name)?;
+                $( if info.name == stringify!($name) {
+                    self.$name = ParamField::from_value(value)
+                        .ok_or_else(|| info.bad(&value.to_string(), "it is the wrong kind of value"))?;
+                } )*
+                Ok(old)
+            }
+        }
+    };
+}
+
+params! {
+    /// Proportional gain of the PD warm start (1/s^2).
+    kp: f64, "1/s^2", real(0.0, 10000.0, 50.0),
+        "proportional gain Kp of the PD warm start u = G[Kp(q*-q) + Kd(qd*-qd)]; a task load sets it from controller.kp";
+    /// Derivative gain of the PD warm start (1/s).
+    kd: f64, "1/s", real(0.0, 1000.0, 9.0),
+        "derivative gain Kd of the PD warm start; a task load sets it from controller.kd";
+    /// Reference points along the plan (steps).
+    t_traj: u64, "steps", integer(1, 2000, 80),
+        "reference points along the motion plan (T = t_traj + t_final); a task load sets it from horizon.t_traj";
+    /// Reference points on the goal after the plan (steps).
+    t_final: u64, "steps", integer(0, 2000, 20),
+        "reference points on the goal after the plan; a task load sets it from horizon.t_final";
+    /// Rollouts per iLQG iteration.
+    samples: u64, "rollouts", integer(1, 100, 5),
+        "rollouts per iLQG iteration (N)";
+    /// Iterations `train` runs at most.
+    max_iterations: u64, "iterations", integer(1, 1000, 20),
+        "iterations `train` runs at most before it gives up (each one `samples` rollouts)";
+    /// Executions again of a trained controller (`train`, `experiment fixed-starts`).
+    repeats: u64, "executions", integer(0, 1000, 20),
+        "times `train` and `experiment fixed-starts` execute the final controller again, without exploration noise, on a cell perturbed as `perturb` says; each execution counts toward repeat successes (0 = none)";
+    /// Scale of their perturbations.
+    perturb: f64, "1", real(0.0, 100.0, 1.0),
+        "scale of the repeated executions' perturbations: friction within 20%, the grasp slipping a quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit encoders (1 = those, 0 = an exact repeat)";
+    /// KL step per time step (nats).
+    kl_step: f64, "nats/step", real(0.001, 10.0, 0.5),
+        "KL step of the trajectory optimisation per time step (times T); default 0.5, not the reference's 0.2: a part jammed at the rim needs a larger change of the mean trajectory per iteration than 0.2 allows (docs/decisions.md)";
+    /// Cost alpha (m^2).
+    alpha: f64, "m^2", real(1e-12, 1.0, 1e-5),
+        "alpha of the cost l(d) = |d|^2 + log(alpha + |d|^2)";
+    /// Weight of the log term of the ramped tracking term.
+    w_track_log: f64, "-", real(0.0, 1000.0, 0.1),
+        "weight of log(alpha + |d|^2) in the tracking term (ramped linearly over time; d = points - reference, or - goal for the standard cost)";
+    /// Weight of the squared term of the ramped tracking term (1/m^2).
+    w_track_l2: f64, "1/m^2", real(0.0, 1e6, 1e-4),
+        "weight of |d|^2 in the tracking term (ramped linearly over time)";
+    /// Weight of the log term at the last step.
+    w_final_log: f64, "-", real(0.0, 1000.0, 1.0),
+        "weight of log(alpha + |d|^2) at the last step only (the goal term)";
+    /// Multiplier of the last-step term.
+    final_mult: f64, "-", real(0.0, 10000.0, 10.0),
+        "multiplier of the goal term at the last step";
+    /// Scale of the per-joint torque weights.
+    w_torque: f64, "-", real(0.0, 10000.0, 1.0),
+        "scale of the torque cost 0.5 u^T diag(wu) u (wu = 5e-3 / the PR2 per-joint scale, as the reference)";
+    /// Weight of the end-effector point velocities at the last step (s^2/m^2).
+    w_final_vel: f64, "s^2/m^2", real(0.0, 1e6, 0.0),
+        "weight of 0.5 |p_dot|^2 of the end-effector point velocities at the last step (the reference: 0)";
+    /// Fixed-part position estimate std. dev. (mm).
+    fixed_pos_mm: f64, "mm", real(0.0, 50.0, 2.0),
+        "std. dev. of the fixed part's estimated position, per axis; a task load sets it from noise.fixed_pos_mm";
+    /// Fixed-part orientation estimate std. dev. (deg).
+    fixed_rot_deg: f64, "deg", real(0.0, 30.0, 1.0),
+        "std. dev. of the fixed part's estimated orientation, per axis; a task load sets it from noise.fixed_rot_deg";
+    /// Grasp position std. dev. (mm).
+    grasp_pos_mm: f64, "mm", real(0.0, 50.0, 0.5),
+        "std. dev. of the true grasp position against nominal, per axis; a task load sets it from noise.grasp_pos_mm";
+    /// Grasp orientation std. dev. (deg).
+    grasp_rot_deg: f64, "deg", real(0.0, 30.0, 1.0),
+        "std. dev. of the true grasp orientation against nominal, per axis; a task load sets it from noise.grasp_rot_deg";
+    /// Auxiliary pre-training placements of `generalize`.
+    pretrain: u64, "placements", integer(0, 100, crate::experiment::generalize::DEFAULT_PRETRAIN as u64),
+        "auxiliary placements of `generalize` to pre-train on: an iLQG teacher each, from a random start to a random goal (see pretrain_goals; the paper's auxiliary data; 0 = no pre-training)";
+    /// Where the auxiliary references of `generalize` end.
+    pretrain_goals: PretrainGoals, "-", choice(PretrainGoals::NAMES, "moved"),
+        "where the auxiliary references of `generalize` end: moved (the fixed part moved on the table, up to 6 cm and 30 deg, and inserted into: random starts and goals that end in a fit), free (random goals in free space above the fixed part, no insertion), task (the task's goal from random starts: extra insertions at the evaluated goal, training placements in all but name)";
+    /// DAgger rounds of `generalize` (a session recorded without the field ran none).
+    #[serde(default)]
+    dagger: u64, "rounds", integer(0, 20, 2),
+        "DAgger rounds of `generalize` after cloning: the network drives from every training and auxiliary placement, that placement's teacher relabels the states it visits near its own trajectory, and the network is fine-tuned on all of it (0 = the paper's single supervised step)";
+    /// Guided-policy-search rounds of `generalize` after cloning.
+    gps_rounds: u64, "rounds", integer(0, 20, 0),
+        "guided-policy-search rounds of `generalize` after cloning: each teacher takes an iLQG step whose cost adds gps_weight times its squared distance to the network's action (in the teacher's exploration metric), then the network is fine-tuned on the new teachers (0 = the paper's single supervised step)";
+    /// Weight of the network term in the teachers' cost in guided-policy-search rounds.
+    gps_weight: f64, "1", real(0.0, 100.0, 0.01),
+        "weight of the network term in the teachers' cost in `gps_rounds` (the reference BADMM's initial pol_wt, 0.01)";
+    /// Root seed of the seed tree.
+    seed: u64, "-", integer(0, u64::MAX, 0),
+        "root of every random stream of the later stages (the seed tree)";
+    /// Policy-search method.
+    method: Method, "-", choice(Method::NAMES, "mp-ilqg"),
+        "method: mp-ilqg (plan cost + PD warm start, the paper's), ilqg (goal cost, default init), mp-pd (1 kHz PD on the plan, no learning), mp-cost and pd-warm (the ablations)";
+}
 
 /// The row of parameter `name` (case-insensitive), or an error listing the names there are.
 pub fn param_info(name: &str) -> Result<&'static ParamInfo, WorkbenchError> {
@@ -505,251 +459,13 @@ pub fn param_info(name: &str) -> Result<&'static ParamInfo, WorkbenchError> {
     PARAMS
         .iter()
         .find(|p| p.name == lower)
-        .ok_or_else(|| WorkbenchError::UnknownParam {
-            name: name.to_string(),
-            known: PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
-        })
+        .ok_or_else(|| unknown_param(name))
 }
 
-/// Every parameter of a working session, in SI units except where the name says otherwise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Params {
-    /// Proportional gain of the PD warm start (1/s^2).
-    pub kp: f64,
-    /// Derivative gain of the PD warm start (1/s).
-    pub kd: f64,
-    /// Reference points along the plan (steps).
-    pub t_traj: u64,
-    /// Reference points on the goal after the plan (steps).
-    pub t_final: u64,
-    /// Rollouts per iLQG iteration.
-    pub samples: u64,
-    /// Iterations `train` runs at most.
-    #[serde(default = "default_max_iterations")]
-    pub max_iterations: u64,
-    /// Executions again of a trained controller (`train`, `experiment fixed-starts`).
-    #[serde(default = "default_repeats")]
-    pub repeats: u64,
-    /// Scale of their perturbations.
-    #[serde(default = "default_perturb")]
-    pub perturb: f64,
-    /// KL step per time step (nats).
-    pub kl_step: f64,
-    /// Cost alpha (m^2).
-    pub alpha: f64,
-    /// Weight of the log term of the ramped tracking term.
-    #[serde(default = "default_w_track_log")]
-    pub w_track_log: f64,
-    /// Weight of the squared term of the ramped tracking term (1/m^2).
-    #[serde(default = "default_w_track_l2")]
-    pub w_track_l2: f64,
-    /// Weight of the log term at the last step.
-    #[serde(default = "default_w_final_log")]
-    pub w_final_log: f64,
-    /// Multiplier of the last-step term.
-    #[serde(default = "default_final_mult")]
-    pub final_mult: f64,
-    /// Scale of the per-joint torque weights.
-    #[serde(default = "default_w_torque")]
-    pub w_torque: f64,
-    /// Weight of the end-effector point velocities at the last step (s^2/m^2).
-    #[serde(default)]
-    pub w_final_vel: f64,
-    /// Fixed-part position estimate std. dev. (mm).
-    pub fixed_pos_mm: f64,
-    /// Fixed-part orientation estimate std. dev. (deg).
-    pub fixed_rot_deg: f64,
-    /// Grasp position std. dev. (mm).
-    pub grasp_pos_mm: f64,
-    /// Grasp orientation std. dev. (deg).
-    pub grasp_rot_deg: f64,
-    /// Auxiliary pre-training placements of `generalize`.
-    #[serde(default = "default_pretrain")]
-    pub pretrain: u64,
-    /// Where the auxiliary references of `generalize` end.
-    #[serde(default)]
-    pub pretrain_goals: PretrainGoals,
-    /// DAgger rounds of `generalize` (a session recorded without the field ran none).
-    #[serde(default)]
-    pub dagger: u64,
-    /// Guided-policy-search rounds of `generalize` after cloning.
-    #[serde(default)]
-    pub gps_rounds: u64,
-    /// Weight of the network term in the teachers' cost in guided-policy-search rounds.
-    #[serde(default = "default_gps_weight")]
-    pub gps_weight: f64,
-    /// Root seed of the seed tree.
-    pub seed: u64,
-    /// Policy-search method.
-    pub method: Method,
-}
-
-fn default_max_iterations() -> u64 {
-    20
-}
-
-fn default_repeats() -> u64 {
-    crate::gps::DEFAULT_REPEATS
-}
-
-fn default_perturb() -> f64 {
-    1.0
-}
-
-// The cost weights' defaults are the reference's (gps::CostConfig::default); sessions
-// recorded before they were parameters read with these.
-fn default_w_track_log() -> f64 {
-    0.1
-}
-fn default_w_track_l2() -> f64 {
-    1e-4
-}
-fn default_w_final_log() -> f64 {
-    1.0
-}
-fn default_final_mult() -> f64 {
-    10.0
-}
-fn default_pretrain() -> u64 {
-    crate::experiment::generalize::DEFAULT_PRETRAIN as u64
-}
-
-fn default_gps_weight() -> f64 {
-    0.01
-}
-
-fn default_w_torque() -> f64 {
-    1.0
-}
-
-impl Default for Params {
-    /// The table's defaults.
-    fn default() -> Self {
-        Params {
-            kp: 50.0,
-            kd: 9.0,
-            t_traj: 80,
-            t_final: 20,
-            samples: 5,
-            max_iterations: default_max_iterations(),
-            repeats: default_repeats(),
-            perturb: default_perturb(),
-            kl_step: 0.5,
-            alpha: 1e-5,
-            w_track_log: default_w_track_log(),
-            w_track_l2: default_w_track_l2(),
-            w_final_log: default_w_final_log(),
-            final_mult: default_final_mult(),
-            w_torque: default_w_torque(),
-            w_final_vel: 0.0,
-            pretrain: default_pretrain(),
-            pretrain_goals: PretrainGoals::Moved,
-            dagger: 2,
-            gps_rounds: 0,
-            gps_weight: default_gps_weight(),
-            fixed_pos_mm: 2.0,
-            fixed_rot_deg: 1.0,
-            grasp_pos_mm: 0.5,
-            grasp_rot_deg: 1.0,
-            seed: 0,
-            method: Method::MpIlqg,
-        }
-    }
-}
-
-impl Params {
-    /// The current value of parameter `name` (a name from [`PARAMS`]).
-    pub fn get(&self, name: &str) -> Result<ParamValue, WorkbenchError> {
-        let info = param_info(name)?;
-        Ok(match info.name {
-            "kp" => ParamValue::Real(self.kp),
-            "kd" => ParamValue::Real(self.kd),
-            "t_traj" => ParamValue::Integer(self.t_traj),
-            "t_final" => ParamValue::Integer(self.t_final),
-            "samples" => ParamValue::Integer(self.samples),
-            "max_iterations" => ParamValue::Integer(self.max_iterations),
-            "repeats" => ParamValue::Integer(self.repeats),
-            "perturb" => ParamValue::Real(self.perturb),
-            "kl_step" => ParamValue::Real(self.kl_step),
-            "alpha" => ParamValue::Real(self.alpha),
-            "w_track_log" => ParamValue::Real(self.w_track_log),
-            "w_track_l2" => ParamValue::Real(self.w_track_l2),
-            "w_final_log" => ParamValue::Real(self.w_final_log),
-            "final_mult" => ParamValue::Real(self.final_mult),
-            "w_torque" => ParamValue::Real(self.w_torque),
-            "w_final_vel" => ParamValue::Real(self.w_final_vel),
-            "fixed_pos_mm" => ParamValue::Real(self.fixed_pos_mm),
-            "fixed_rot_deg" => ParamValue::Real(self.fixed_rot_deg),
-            "grasp_pos_mm" => ParamValue::Real(self.grasp_pos_mm),
-            "grasp_rot_deg" => ParamValue::Real(self.grasp_rot_deg),
-            "pretrain" => ParamValue::Integer(self.pretrain),
-            "dagger" => ParamValue::Integer(self.dagger),
-            "gps_rounds" => ParamValue::Integer(self.gps_rounds),
-            "gps_weight" => ParamValue::Real(self.gps_weight),
-            "seed" => ParamValue::Integer(self.seed),
-            "pretrain_goals" => ParamValue::Choice(self.pretrain_goals.name().to_string()),
-            _ => ParamValue::Choice(self.method.name().to_string()),
-        })
-    }
-
-    /// Set parameter `name` to `value` after checking it against the table; returns the
-    /// value it had before. On error nothing changes.
-    pub fn set(&mut self, name: &str, value: &ParamValue) -> Result<ParamValue, WorkbenchError> {
-        let info = param_info(name)?;
-        info.check(value)?;
-        let old = self.get(info.name)?;
-        let real = match value {
-            ParamValue::Real(x) => *x,
-            ParamValue::Integer(i) => *i as f64,
-            ParamValue::Choice(_) => f64::NAN,
-        };
-        let int = match value {
-            ParamValue::Integer(i) => *i,
-            _ => 0,
-        };
-        match info.name {
-            "kp" => self.kp = real,
-            "kd" => self.kd = real,
-            "t_traj" => self.t_traj = int,
-            "t_final" => self.t_final = int,
-            "samples" => self.samples = int,
-            "max_iterations" => self.max_iterations = int,
-            "repeats" => self.repeats = int,
-            "perturb" => self.perturb = real,
-            "kl_step" => self.kl_step = real,
-            "gps_weight" => self.gps_weight = real,
-            "alpha" => self.alpha = real,
-            "w_track_log" => self.w_track_log = real,
-            "w_track_l2" => self.w_track_l2 = real,
-            "w_final_log" => self.w_final_log = real,
-            "final_mult" => self.final_mult = real,
-            "w_torque" => self.w_torque = real,
-            "w_final_vel" => self.w_final_vel = real,
-            "fixed_pos_mm" => self.fixed_pos_mm = real,
-            "fixed_rot_deg" => self.fixed_rot_deg = real,
-            "grasp_pos_mm" => self.grasp_pos_mm = real,
-            "grasp_rot_deg" => self.grasp_rot_deg = real,
-            "pretrain" => self.pretrain = int,
-            "dagger" => self.dagger = int,
-            "gps_rounds" => self.gps_rounds = int,
-            "seed" => self.seed = int,
-            "pretrain_goals" => {
-                if let ParamValue::Choice(s) = value
-                    && let Some(g) = PretrainGoals::parse(s)
-                {
-                    self.pretrain_goals = g;
-                }
-            }
-            _ => {
-                if let ParamValue::Choice(s) = value {
-                    // check() accepted it, so it is one of Method::NAMES.
-                    if let Some(m) = Method::parse(s) {
-                        self.method = m;
-                    }
-                }
-            }
-        }
-        Ok(old)
+/// The error for a parameter name there is not, listing the names there are.
+fn unknown_param(name: &str) -> WorkbenchError {
+    WorkbenchError::UnknownParam {
+        name: name.to_string(),
+        known: PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
     }
 }

@@ -622,7 +622,7 @@ mod params {
             );
             info.check(&info.default_value()).unwrap();
         }
-        // Every field of Params is in the table (the struct has 20 fields).
+        // Every field of Params is in the table.
         let v = serde_json::to_value(&p).unwrap();
         assert_eq!(v.as_object().unwrap().len(), PARAMS.len());
         for info in PARAMS {
@@ -632,6 +632,22 @@ mod params {
                 info.name
             );
         }
+    }
+
+    #[test]
+    fn a_recorded_params_without_a_field_reads_its_default() {
+        // A session recorded before `dagger` existed ran no rounds; the others read the table's.
+        let mut v = serde_json::to_value(Params::default()).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.remove("dagger");
+        o.remove("max_iterations");
+        o.insert("kp".into(), serde_json::json!(60.0));
+        let p: Params = serde_json::from_value(v).unwrap();
+        assert_eq!(p.dagger, 0);
+        assert_eq!(p.max_iterations, 20);
+        assert_eq!(p.kp, 60.0);
+        let unknown = serde_json::json!({"kp": 1.0, "k_p": 2.0});
+        assert!(serde_json::from_value::<Params>(unknown).is_err());
     }
 
     #[test]
