@@ -236,6 +236,9 @@ pub struct InitConfig {
 /// 1 / dt), the rest a margin for the arm's coupled joints and its contacts.
 pub const MAX_SERVO_OMEGA: f64 = 100.0;
 
+/// The default of `init.servo_omega` (rad/s): 0, no servo.
+pub const DEFAULT_SERVO_OMEGA: f64 = 0.0;
+
 impl Default for InitConfig {
     fn default() -> Self {
         InitConfig {
@@ -246,7 +249,7 @@ impl Default for InitConfig {
             lqr_stiffness_vel: 0.25,
             lqr_final_weight: 50.0,
             lqr_variance: 1.0,
-            servo_omega: 0.0,
+            servo_omega: DEFAULT_SERVO_OMEGA,
         }
     }
 }

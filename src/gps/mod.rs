@@ -54,7 +54,10 @@ pub mod polish;
 pub mod train;
 pub mod traj_opt;
 
-pub use config::{CostConfig, DynamicsConfig, GpsConfig, InitConfig, PointTermConfig};
+pub use config::{
+    CostConfig, DEFAULT_SERVO_OMEGA, DynamicsConfig, GpsConfig, InitConfig, MAX_SERVO_OMEGA,
+    PointTermConfig,
+};
 pub use controller::{init_lqr, init_pd, is_finite, zero_controller};
 pub use cost::{Cost, CostDerivatives, QuadCost, Ramp, StateLayout, quadratise};
 pub use dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};

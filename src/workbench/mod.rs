@@ -1707,7 +1707,7 @@ fn task_and_plan(
 }
 
 /// The policy-search settings of `spec`: its `[gps]` table over the defaults, then the
-/// parameters that mirror gps fields on top (samples, kl_step, the cost weights; a task load
+/// parameters that mirror gps fields on top (samples, kl_step, the servo, the cost weights; a task load
 /// sets those parameters from the table when it names them, so `set` after the load wins).
 /// Public for the tests in tests/it only.
 #[doc(hidden)]
@@ -1718,6 +1718,7 @@ pub fn gps_config(
     let mut cfg = crate::gps::GpsConfig::from_task(spec)?;
     cfg.samples = p.samples as usize;
     cfg.kl_step = p.kl_step;
+    cfg.init.servo_omega = p.servo_omega;
     let c = &mut cfg.cost;
     c.alpha = p.alpha;
     // CostConfig::default has the ramped tracking term first and the last-step term second.
@@ -1755,6 +1756,10 @@ fn params_from_gps_table(p: &mut Params, spec: &crate::task::TaskSpec) -> Result
     }
     if table.contains_key("kl_step") {
         named.push(("kl_step", ParamValue::Real(cfg.kl_step)));
+    }
+    let init = table.get("init").and_then(|c| c.as_table());
+    if init.is_some_and(|t| t.contains_key("servo_omega")) {
+        named.push(("servo_omega", ParamValue::Real(cfg.init.servo_omega)));
     }
     if in_cost("alpha") {
         named.push(("alpha", ParamValue::Real(c.alpha)));

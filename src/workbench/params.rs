@@ -375,6 +375,9 @@ params! {
     /// Derivative gain of the PD warm start (1/s).
     kd: f64, "1/s", real(0.0, 1000.0, 9.0),
         "derivative gain Kd of the PD warm start; a task load sets it from controller.kd";
+    /// Natural frequency of the joint servo the PD warm start runs as (rad/s; 0 = none).
+    servo_omega: f64, "rad/s", real(0.0, crate::gps::MAX_SERVO_OMEGA, crate::gps::DEFAULT_SERVO_OMEGA),
+        "natural frequency omega of the 1 kHz joint servo the PD warm start of mp-ilqg and pd-warm runs as (Kp = omega^2 G, Kd = 2 omega G on the plan), the learned 20 Hz controller adding torque corrections on top; 0 = no servo, the warm start is the 20 Hz PD of kp and kd; a task load sets it from gps.init.servo_omega";
     /// Reference points along the plan (steps).
     t_traj: u64, "steps", integer(1, 2000, 80),
         "reference points along the motion plan (T = t_traj + t_final); a task load sets it from horizon.t_traj";

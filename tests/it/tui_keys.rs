@@ -280,8 +280,8 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
         on_key(&mut ui, k(KeyCode::Left)),
         [set("kp", ParamValue::Real(9.5))]
     );
-    // Down to samples (the 5th row): whole numbers step by one.
-    for _ in 0..4 {
+    // Down to samples (the 6th row): whole numbers step by one.
+    for _ in 0..5 {
         assert!(on_key(&mut ui, k(KeyCode::Down)).is_empty());
     }
     assert_eq!(
