@@ -415,6 +415,27 @@ fn cost_weight_parameters_reach_the_cost_and_default_to_the_reference() {
     assert_eq!(p.w_torque, 2.0);
 }
 
+#[test]
+fn the_servo_parameter_comes_from_the_task_file_and_reaches_training() {
+    let (_d, path) = fixture();
+    let mut wb = Workbench::new(0);
+    wb.apply(Action::LoadTask { task: path.clone() }).unwrap();
+    assert_eq!(wb.params().servo_omega, fitbench::gps::DEFAULT_SERVO_OMEGA);
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, format!("{text}\n[gps.init]\nservo_omega = 12\n")).unwrap();
+    wb.apply(Action::LoadTask { task: path.clone() }).unwrap();
+    assert_eq!(wb.params().servo_omega, 12.0);
+    let mut p = wb.params().clone();
+    p.set("servo_omega", &ParamValue::Real(30.0)).unwrap();
+    assert_eq!(gps_config(&p, &peg_spec()).unwrap().init.servo_omega, 30.0);
+    // Beyond the stable range, in the file or typed, it is refused, naming the field.
+    let err = p.set("servo_omega", &ParamValue::Real(500.0)).unwrap_err();
+    assert!(err.to_string().contains("servo_omega"), "{err}");
+    std::fs::write(&path, format!("{text}\n[gps.init]\nservo_omega = 500\n")).unwrap();
+    let err = wb.apply(Action::LoadTask { task: path }).unwrap_err();
+    assert!(err.to_string().contains("servo_omega"), "{err}");
+}
+
 /// The command parser (src/workbench/command.rs).
 mod command_parse {
     use fitbench::workbench::command::*;
