@@ -226,8 +226,9 @@ pub struct InitConfig {
     pub lqr_variance: f64,
     /// Natural frequency (rad/s) of the joint servo the PD warm start runs as: a 1 kHz PD on
     /// G tracking the plan (Kp = omega^2 G, Kd = 2 omega G), under which the learned 20 Hz
-    /// controller commands torque corrections, starting from none. 0 (default): no servo,
-    /// the warm start is the 20 Hz PD itself. At most [`MAX_SERVO_OMEGA`].
+    /// controller commands torque corrections, starting from none. Default
+    /// [`DEFAULT_SERVO_OMEGA`] (25); 0: no servo, the warm start is the 20 Hz PD itself. At
+    /// most [`MAX_SERVO_OMEGA`].
     pub servo_omega: f64,
 }
 
@@ -236,8 +237,10 @@ pub struct InitConfig {
 /// 1 / dt), the rest a margin for the arm's coupled joints and its contacts.
 pub const MAX_SERVO_OMEGA: f64 = 100.0;
 
-/// The default of `init.servo_omega` (rad/s): 0, no servo.
-pub const DEFAULT_SERVO_OMEGA: f64 = 0.0;
+/// The default of `init.servo_omega` (rad/s): the `mp-pd` baseline's servo
+/// ([`super::train::MP_PD_OMEGA`], 25), so the untrained controller executes as the baseline
+/// does and learning starts from it.
+pub const DEFAULT_SERVO_OMEGA: f64 = super::train::MP_PD_OMEGA;
 
 impl Default for InitConfig {
     fn default() -> Self {

@@ -371,13 +371,13 @@ macro_rules! params {
 params! {
     /// Proportional gain of the PD warm start (1/s^2).
     kp: f64, "1/s^2", real(0.0, 10000.0, 50.0),
-        "proportional gain Kp of the PD warm start u = G[Kp(q*-q) + Kd(qd*-qd)]; a task load sets it from controller.kp";
+        "proportional gain Kp of the 20 Hz PD warm start u = G[Kp(q*-q) + Kd(qd*-qd)], the warm start when servo_omega is 0; with the servo it sets the exploration: the variance is scaled by (servo_omega^2 / kp)^2; a task load sets it from controller.kp";
     /// Derivative gain of the PD warm start (1/s).
     kd: f64, "1/s", real(0.0, 1000.0, 9.0),
-        "derivative gain Kd of the PD warm start; a task load sets it from controller.kd";
+        "derivative gain Kd of the 20 Hz PD warm start (when servo_omega is 0); a task load sets it from controller.kd";
     /// Natural frequency of the joint servo the PD warm start runs as (rad/s; 0 = none).
     servo_omega: f64, "rad/s", real(0.0, crate::gps::MAX_SERVO_OMEGA, crate::gps::DEFAULT_SERVO_OMEGA),
-        "natural frequency omega of the 1 kHz joint servo the PD warm start of mp-ilqg and pd-warm runs as (Kp = omega^2 G, Kd = 2 omega G on the plan), the learned 20 Hz controller adding torque corrections on top; 0 = no servo, the warm start is the 20 Hz PD of kp and kd; a task load sets it from gps.init.servo_omega";
+        "natural frequency omega of the 1 kHz joint servo the PD warm start of mp-ilqg and pd-warm runs as (Kp = omega^2 G, Kd = 2 omega G on the plan), the learned 20 Hz controller adding torque corrections on top; default 25, the mp-pd baseline's servo, so learning starts from the baseline; 0 = no servo, the warm start is the 20 Hz PD of kp and kd; a task load sets it from gps.init.servo_omega";
     /// Reference points along the plan (steps).
     t_traj: u64, "steps", integer(1, 2000, 80),
         "reference points along the motion plan (T = t_traj + t_final); a task load sets it from horizon.t_traj";

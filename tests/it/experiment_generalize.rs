@@ -541,7 +541,11 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
     let fx = Fixture::new("peg", 5);
+    // On the 20 Hz warm start (no servo), whose noisy rollouts mostly fail on the peg.
+    let mut gps = fx.gps.clone();
+    gps.init.servo_omega = 0.0;
     let ctx = TrialContext {
+        gps: &gps,
         max_iterations: 10,
         repeat: fitbench::gps::Repeat::NONE,
         ..fx.ctx()

@@ -153,7 +153,9 @@ fn a_servoed_warm_start_is_the_joint_pd_until_it_learns() {
     assert!(servo.is_some());
     assert!(c.k_mat.iter().all(|k| k.iter().all(|v| *v == 0.0)));
     assert!(c.k_vec.iter().all(|k| k.iter().all(|v| *v == 0.0)));
-    let plain = Trainer::new(&setup, Method::MpIlqg, GpsConfig::default()).unwrap();
+    let mut unservoed = GpsConfig::default();
+    unservoed.init.servo_omega = 0.0;
+    let plain = Trainer::new(&setup, Method::MpIlqg, unservoed).unwrap();
     let ratio = (MP_PD_OMEGA * MP_PD_OMEGA / spec.controller.kp).powi(2);
     let (a, b) = (c.cov[0][(0, 0)], plain.controller().cov[0][(0, 0)]);
     assert!((a / b - ratio).abs() < 1e-9 * ratio, "{a} / {b}");

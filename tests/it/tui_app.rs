@@ -164,12 +164,17 @@ fn quick_peg(dir: &std::path::Path) -> App {
     app
 }
 
-/// [`quick_peg`] without a proportional gain: the warm start does not track the plan, so a
-/// training does not reach the goal within a few iterations and runs until cancelled.
+/// [`quick_peg`] without a proportional gain and without the servo: the warm start does not
+/// track the plan, so a training does not reach the goal within a few iterations and runs
+/// until cancelled.
 fn quick_peg_that_does_not_insert(dir: &std::path::Path) -> App {
     let mut app = quick_peg(dir);
     app.submit(Action::SetParam {
         name: "kp".into(),
+        value: ParamValue::Real(0.0),
+    });
+    app.submit(Action::SetParam {
+        name: "servo_omega".into(),
         value: ParamValue::Real(0.0),
     });
     app.wait_idle();
@@ -257,6 +262,7 @@ fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
             "set t_traj 30",
             "set t_final 10",
             "set kp 0",
+            "set servo_omega 0",
             "train (cancelled)",
             "set max_iterations 2",
             "train",

@@ -244,6 +244,7 @@ fn quick_peg_in_tmux(dir: &Path, name: &str) -> Tmux {
         (":set t_traj 30", "t_traj: 80 -> 30"),
         (":set t_final 10", "t_final: 20 -> 10"),
         (":set kp 0", "kp: 50 -> 0"),
+        (":set servo_omega 0", "servo_omega: 25 -> 0"),
     ] {
         t.keys(set);
         t.key("Enter");

@@ -762,7 +762,9 @@ fn quick_peg_planned(wb: &mut Workbench) {
     for (name, v) in [("samples", 2), ("t_traj", 30), ("t_final", 10)] {
         wb.apply(set(name, ParamValue::Integer(v))).unwrap();
     }
+    // No gain and no servo: the warm start does not track the plan, so training runs on.
     wb.apply(set("kp", ParamValue::Real(0.0))).unwrap();
+    wb.apply(set("servo_omega", ParamValue::Real(0.0))).unwrap();
     wb.apply(Action::Plan).unwrap();
 }
 
