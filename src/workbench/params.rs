@@ -276,29 +276,24 @@ impl ParamField for u64 {
     }
 }
 
-impl ParamField for Method {
-    fn to_value(&self) -> ParamValue {
-        ParamValue::Choice(self.name().to_string())
-    }
-    fn from_value(v: &ParamValue) -> Option<Method> {
-        match v {
-            ParamValue::Choice(s) => Method::parse(s),
-            _ => None,
+/// [`ParamField`] for enums of named choices, each with `name(self)` and `parse(&str)`.
+macro_rules! choice_field {
+    ($($t:ty),*) => {$(
+        impl ParamField for $t {
+            fn to_value(&self) -> ParamValue {
+                ParamValue::Choice(self.name().to_string())
+            }
+            fn from_value(v: &ParamValue) -> Option<$t> {
+                match v {
+                    ParamValue::Choice(s) => <$t>::parse(s),
+                    _ => None,
+                }
+            }
         }
-    }
+    )*};
 }
 
-impl ParamField for PretrainGoals {
-    fn to_value(&self) -> ParamValue {
-        ParamValue::Choice(self.name().to_string())
-    }
-    fn from_value(v: &ParamValue) -> Option<PretrainGoals> {
-        match v {
-            ParamValue::Choice(s) => PretrainGoals::parse(s),
-            _ => None,
-        }
-    }
-}
+choice_field!(Method, PretrainGoals);
 
 /// The table's default of parameter `name` as its field's type.
 fn table_default<T: ParamField + Default>(name: &str) -> T {
