@@ -75,12 +75,16 @@ pub fn plan(
             match &p.entry_search {
                 Some(e) => println!(
                     "  entry search    {} points from t = {}: a spiral out to {:.2} mm ({:.1} sigma of \
-                     {:.2} mm); the entry captures the part within {:.2} mm of the axis",
+                     {:.2} mm), {} passes {:.2} mm apart from {:.2} mm below the entry; the \
+                     entry captures the part within {:.2} mm of the axis",
                     e.points,
                     e.start,
                     e.radius_mm,
                     e.radius_mm / e.sigma_mm,
                     e.sigma_mm,
+                    e.passes,
+                    e.press_mm,
+                    e.press_mm,
                     e.capture_mm
                 ),
                 None => println!(

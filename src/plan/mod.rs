@@ -45,9 +45,9 @@
 //!    rest to rest, then the line at constant speed, or as [`PlanConfig::line_points`] and
 //!    [`PlanConfig::line_ramp_steps`] shape it). Where the line's tilt can leave the part
 //!    further off the hole's axis at the entry than the entry captures (a sharp edge captures
-//!    only the clearance per side), the reference then sweeps a spiral pressed onto the entry
-//!    before it goes on down ([`PlanConfig::search_sigmas`], [`Plan::entry_search`]); its
-//!    points come on top of the `T_traj`.
+//!    only the clearance per side), the reference then sweeps a spiral pressed onto the entry,
+//!    out and back in a press deeper, before it goes on down ([`PlanConfig::search_sigmas`],
+//!    [`Plan::entry_search`]); its points come on top of the `T_traj`.
 
 mod disassembly;
 mod path;
@@ -163,8 +163,16 @@ pub struct PlanConfig {
     /// offset with more margin, on more reference points. Default 1.6.
     pub search_pitch: f64,
     /// How far below the entry the search's spiral lies (m): what the tracker presses the
-    /// part onto the entry's face with while it sweeps. Default 1e-3.
-    pub search_press: f64,
+    /// part onto the entry's face with while it sweeps. Default (unset): the entry's capture
+    /// radius, deep enough to hold a part that has dropped in, and light enough that the
+    /// friction of the press (mu times the tracker's force) lags the part behind the spiral by
+    /// a fraction of the capture radius, not by more than it.
+    pub search_press: Option<f64>,
+    /// Passes of the spiral, pass k at k times `search_press` below the entry, out and back in
+    /// by turns: a part whose grasp has slipped along the axis by a fraction of the press
+    /// meets the face too lightly or too hard in one pass, and right in another; a part that
+    /// has dropped in stays in, each pass lying deeper. Default 2.
+    pub search_passes: usize,
     /// Inverse kinematics settings.
     pub ik: IkOptions,
     /// Collision world settings.
@@ -208,7 +216,8 @@ impl Default for PlanConfig {
             goal_seed: GoalSeed::Start,
             lift: 0.01,
             search_sigmas: 3.0,
-            search_press: 1e-3,
+            search_press: None,
+            search_passes: 2,
             search_pitch: 1.6,
             ik: IkOptions::default(),
             world: WorldConfig::default(),
@@ -281,7 +290,22 @@ impl PlanConfig {
             "",
             "0 turns the search off",
         )?;
-        range("search_press", self.search_press, 0.01, " m", "e.g. 1e-3")?;
+        if !(1..=4).contains(&self.search_passes) {
+            return Err(PlanError::Config {
+                field: "plan.search_passes".into(),
+                value: self.search_passes.to_string(),
+                reason: "must be 1 to 4 (e.g. 2)".into(),
+            });
+        }
+        if let Some(press) = self.search_press {
+            range(
+                "search_press",
+                press,
+                0.01,
+                " m",
+                "leave it out for the capture radius",
+            )?;
+        }
         if !(self.search_pitch.is_finite() && (0.25..=2.0).contains(&self.search_pitch)) {
             return Err(PlanError::Config {
                 field: "plan.search_pitch".into(),
@@ -531,6 +555,12 @@ pub struct EntrySearch {
     pub capture_mm: f64,
     /// Standard deviation of the part's offset at the entry it covers (mm, per direction).
     pub sigma_mm: f64,
+    /// How far below the entry its first pass lies (mm; [`PlanConfig::search_press`]).
+    #[serde(default)]
+    pub press_mm: f64,
+    /// Its passes ([`PlanConfig::search_passes`]).
+    #[serde(default)]
+    pub passes: usize,
 }
 
 /// What a plan starts from.
@@ -667,9 +697,10 @@ pub fn plan(
         }
         _ => None,
     };
-    let search_at = search
-        .as_ref()
-        .map(|e| offset_path.len() - 1 - e.line_index);
+    let search_at = search.as_ref().map(|e| {
+        let last = offset_path.len() - 1;
+        (last - e.line_index, last - e.resume_index)
+    });
     if let Some(last) = offset_path.last_mut() {
         // Exactly the taught goal (no rounding from a + (b - a)).
         last.clone_from(&q_taught);
@@ -688,7 +719,13 @@ pub fn plan(
         req,
         cfg.rest_steps,
         (cfg.line_points, cfg.line_ramp_steps),
-        search_at.zip(search.as_ref().map(|e| e.q.as_slice())),
+        search_at
+            .zip(search.as_ref())
+            .map(|((at, resume), e)| SearchSplice {
+                at,
+                resume,
+                q: &e.q,
+            }),
     )?;
 
     Ok(Plan {
@@ -1147,13 +1184,15 @@ struct LineFrame<'a> {
 struct EntrySearchPoints {
     /// Index on the insertion line (from the taught goal) of the spiral's centre.
     line_index: usize,
+    /// The same of its last pass's centre, where the reference goes on down the line.
+    resume_index: usize,
     /// The spiral's configurations, one per reference point.
     q: Vec<Vec<f64>>,
     summary: EntrySearch,
 }
 
-/// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, `search_press` below
-/// the entry (`[goal] depth` from the taught goal), out to `search_sigmas` standard deviations
+/// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, `search_press` (or
+/// `capture`) below the entry (`[goal] depth` from the taught goal), out to `search_sigmas` standard deviations
 /// of the part's offset there; `None` when that is within `capture` (m) or the arm cannot
 /// follow the spiral (IK with `opts` from each point to the next, without the null-space
 /// pull, the part held with `grasp`).
@@ -1170,39 +1209,57 @@ fn entry_search(
     if r_max <= capture || capture <= 0.0 {
         return None;
     }
-    let h = (spec.goal.depth - cfg.search_press).max(0.0);
+    let press = cfg.search_press.unwrap_or(capture);
     let spacing = on_line.length / (on_line.line.len() - 1).max(1) as f64;
-    let line_index = ((h / spacing).round() as usize).min(on_line.line.len() - 1);
-    let centre = on_line.axis.into_inner() * h;
+    let index = |presses: usize| {
+        let h = (spec.goal.depth - presses as f64 * press).max(0.0);
+        ((h / spacing).round() as usize).min(on_line.line.len() - 1)
+    };
+    let (line_index, resume_index) = (index(1), index(cfg.search_passes));
+    let axis = on_line.axis.into_inner();
     let (e1, e2) = crate::cad::normal_basis(on_line.axis, &Vector3::x());
+    // Archimedean spiral r = b theta with b = pitch capture / 2 pi, advanced by an arc of one
+    // capture radius per point.
+    let b = cfg.search_pitch * capture / std::f64::consts::TAU;
+    let mut spiral = vec![Vector3::zeros()];
+    let mut theta = capture / b;
+    while b * theta <= r_max {
+        let r = b * theta;
+        spiral.push((e1.into_inner() * theta.cos() + e2.into_inner() * theta.sin()) * r);
+        theta += capture / (r * r + b * b).sqrt();
+    }
+    // Pass k (from 1) k presses below the entry, out and back in by turns.
+    let offsets: Vec<Vector3<f64>> = (1..=cfg.search_passes)
+        .flat_map(|k| {
+            let below = axis * (spec.goal.depth - k as f64 * press).max(0.0);
+            let pass: Vec<Vector3<f64>> = if k % 2 == 1 {
+                spiral.iter().map(|o| below + o).collect()
+            } else {
+                spiral.iter().rev().map(|o| below + o).collect()
+            };
+            pass
+        })
+        .collect();
     let mut q: Vec<Vec<f64>> = Vec::new();
-    let mut to = |off: Vector3<f64>| -> Option<()> {
-        let pose = nalgebra::Translation3::from(centre + off) * on_line.part_taught;
+    for off in offsets {
+        let pose = nalgebra::Translation3::from(off) * on_line.part_taught;
         let from = q.last().unwrap_or(&on_line.line[line_index]);
         let sol = robot
             .ik(&(pose * grasp.inverse()), opts, rng, Some(from))
             .ok()?;
         q.push(sol.q);
-        Some(())
-    };
-    to(Vector3::zeros())?;
-    // Archimedean spiral r = b theta with b = pitch capture / 2 pi, advanced by an arc of one
-    // capture radius per point.
-    let b = cfg.search_pitch * capture / std::f64::consts::TAU;
-    let mut theta = capture / b;
-    while b * theta <= r_max {
-        let r = b * theta;
-        to((e1.into_inner() * theta.cos() + e2.into_inner() * theta.sin()) * r)?;
-        theta += capture / (r * r + b * b).sqrt();
     }
     Some(EntrySearchPoints {
         line_index,
+        resume_index,
         summary: EntrySearch {
             start: 0,
             points: q.len(),
             radius_mm: r_max * 1e3,
             capture_mm: capture * 1e3,
             sigma_mm: sigma * 1e3,
+            press_mm: press * 1e3,
+            passes: cfg.search_passes,
         },
         q,
     })
@@ -1309,6 +1366,14 @@ fn rest_at_line_points(
     Ok(out)
 }
 
+/// Where the entry search goes into the reference: before path index `at`, the reference
+/// resuming at path index `resume` after its configurations `q`.
+struct SearchSplice<'a> {
+    at: usize,
+    resume: usize,
+    q: &'a [Vec<f64>],
+}
+
 /// The reference along `path` (`T_traj` points, the entry search's `search` points inserted
 /// at their place on it, then `T_final` on the taught goal), and the index of the search's
 /// first point when there is one.
@@ -1323,22 +1388,32 @@ fn make_reference(
     req: &PlanRequest,
     rest_steps: usize,
     line: (usize, usize),
-    search: Option<(usize, &[Vec<f64>])>,
+    search: Option<SearchSplice<'_>>,
 ) -> Result<(Reference, Option<usize>), PlanError> {
     let mut q = if rest_steps == 0 {
         path::equal_arclength_points(path, req.t_traj.max(2))
     } else {
         rest_at_line_points(path, insertion_index, req.t_traj.max(2), rest_steps, line)?
     };
-    // The entry search goes in before the first point at or past its place on the path.
-    let search_start = search.map(|(at, qs)| {
+    // The entry search goes in before the first point at or past its place on the path; the
+    // points after it that lie above its last pass hold at its end (the length stays
+    // t_traj plus its points, the same for every placement).
+    let search_start = search.map(|SearchSplice { at, resume, q: qs }| {
         let cum = path::cumulative(path);
-        let s_e = cum[at.min(cum.len() - 1)];
         let mut buf = vec![0.0; q_taught.len()];
-        let k = (0..q.len())
-            .find(|&k| arclength_of(path, &cum, &q[k], &mut buf) >= s_e - 1e-12)
-            .unwrap_or(q.len() - 1);
-        let tail = q.split_off(k);
+        let mut first_past = |i: usize| {
+            let s_e = cum[i.min(cum.len() - 1)];
+            (0..q.len())
+                .find(|&k| arclength_of(path, &cum, &q[k], &mut buf) >= s_e - 1e-12)
+                .unwrap_or(q.len() - 1)
+        };
+        let (k, k_resume) = (first_past(at), first_past(resume));
+        let mut tail = q.split_off(k);
+        if let Some(end) = qs.last() {
+            for p in tail.iter_mut().take(k_resume.saturating_sub(k)) {
+                p.clone_from(end);
+            }
+        }
         q.extend(qs.iter().cloned());
         q.extend(tail);
         k

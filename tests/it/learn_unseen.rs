@@ -64,7 +64,8 @@ fn draft(tmp: &std::path::Path, name: &str) -> LoadedTask {
 
 /// A sharp entry captures the part only within its clearance per side, less than the
 /// offset the insertion line's tilt leaves there, so the reference sweeps a spiral at the
-/// entry: its points lie `search_press` below the entry, out to the radius it reports, each
+/// entry: its first pass lies a capture radius below the entry (the default press) and its
+/// second one a press deeper, out to the radius it reports and back, each
 /// within a capture radius of the last, and they lengthen the reference. The built-in peg's
 /// chamfers capture the same offsets, so its reference has no search.
 #[test]
@@ -90,16 +91,22 @@ fn a_sharp_entry_gets_a_spiral_search_and_a_chamfered_one_does_not() {
     let axis = taught.rotation * Vector3::from(spec.goal.axis);
     let at = |k: usize| (robot.tip_pose(&r.q[k]) * grasp).translation.vector;
     let along = |k: usize| (at(k) - taught.translation.vector).dot(&axis);
-    let press = fitbench::plan::PlanConfig::default().search_press;
+    assert_eq!(fitbench::plan::PlanConfig::default().search_press, None);
+    assert_eq!(s.press_mm, s.capture_mm, "{s:?}");
+    let press = s.press_mm * 1e-3;
+    assert_eq!(s.passes, 2);
     let spiral = s.start..s.start + s.points;
+    let per_pass = s.points / s.passes;
     let mut widest = 0.0f64;
     for k in spiral.clone() {
+        let pass = 1 + (k - s.start) / per_pass;
         assert!(
-            (along(k) - (spec.goal.depth - press)).abs() < 0.05e-3,
+            (along(k) - (spec.goal.depth - pass as f64 * press)).abs() < 0.05e-3,
             "point {k} at {} m along the axis",
             along(k)
         );
-        widest = widest.max((at(k) - at(s.start)).norm());
+        let off = at(k) - at(s.start);
+        widest = widest.max((off - axis * off.dot(&axis)).norm());
         if k > s.start {
             let step = (at(k) - at(k - 1)).norm();
             assert!(step < 1.5 * s.capture_mm * 1e-3, "step {step} m at {k}");
@@ -110,9 +117,16 @@ fn a_sharp_entry_gets_a_spiral_search_and_a_chamfered_one_does_not() {
         "reaches {widest} m, reports {} mm",
         s.radius_mm
     );
-    // Before it the reference comes down the line to it; after it, on down to the goal.
-    assert!(along(s.start - 1) > along(s.start));
+    // Before it the reference comes down the line to it (within a line step, the splice's
+    // resolution); after it, on down to the goal, never back up.
+    let line_step = fitbench::plan::PlanConfig::default().line_step;
+    assert!(along(s.start - 2) > along(s.start));
+    assert!(along(s.start - 1) > along(s.start) - line_step);
     assert!(along(spiral.end) < along(s.start));
+    assert!(
+        along(spiral.end) <= along(spiral.end - 1) + 1e-6,
+        "back up after the search"
+    );
     let peg = LoadedTask::load("peg").unwrap();
     let assets = load_assets(&peg).unwrap();
     let trial = TrialGeometry::sample(&peg.spec, &assets.robot, &tree, 0);
