@@ -348,11 +348,30 @@ fn check_timing(
     assert_eq!(*q[h.t_traj - 1], p.q_taught, "{what}");
     let mut b = vec![0.0; rf.q[0].len()];
     let cum = cumulative(&p.offset_path);
-    let pos: Vec<f64> = q[..h.t_traj]
-        .iter()
-        .map(|q| arclength_of(&p.offset_path, &cum, q, &mut b))
-        .collect();
-    let chords: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+    // Points after the search that lie above its last pass hold at its end (bit for bit); a
+    // chord over m of them spans m + 1 of the others.
+    let held = if ns == 0 {
+        0
+    } else {
+        (s0 + ns..rf.q.len())
+            .take_while(|&k| rf.q[k] == rf.q[s0 + ns - 1])
+            .count()
+    };
+    let mut gap = 0usize;
+    let mut pos: Vec<(f64, f64)> = Vec::new();
+    for (i, q) in q[..h.t_traj].iter().enumerate() {
+        if ns > 0 && i >= s0 && i < s0 + held {
+            gap += 1;
+            continue;
+        }
+        pos.push((
+            (gap + 1) as f64,
+            arclength_of(&p.offset_path, &cum, q, &mut b),
+        ));
+        gap = 0;
+    }
+    assert!(held <= 2, "{what}: {held} points held after the search");
+    let chords: Vec<f64> = pos.windows(2).map(|w| (w[1].1 - w[0].1) / w[1].0).collect();
     let even = |c: &[f64], part: &str| {
         let (lo, hi) = c
             .iter()
