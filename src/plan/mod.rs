@@ -555,12 +555,23 @@ pub struct EntrySearch {
     pub capture_mm: f64,
     /// Standard deviation of the part's offset at the entry it covers (mm, per direction).
     pub sigma_mm: f64,
-    /// How far below the entry its first pass lies (mm; [`PlanConfig::search_press`]).
-    #[serde(default)]
+    /// How far below the entry its first pass lies (mm; [`PlanConfig::search_press`]); a plan
+    /// recorded without it swept 1 mm below.
+    #[serde(default = "one")]
     pub press_mm: f64,
-    /// Its passes ([`PlanConfig::search_passes`]).
-    #[serde(default)]
+    /// Its passes ([`PlanConfig::search_passes`]); a plan recorded without it swept once.
+    #[serde(default = "one_pass")]
     pub passes: usize,
+}
+
+/// 1.0, the serde default of [`EntrySearch::press_mm`].
+fn one() -> f64 {
+    1.0
+}
+
+/// 1, the serde default of [`EntrySearch::passes`].
+fn one_pass() -> usize {
+    1
 }
 
 /// What a plan starts from.
@@ -1191,9 +1202,10 @@ struct EntrySearchPoints {
     summary: EntrySearch,
 }
 
-/// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, `search_press` (or
-/// `capture`) below the entry (`[goal] depth` from the taught goal), out to `search_sigmas` standard deviations
-/// of the part's offset there; `None` when that is within `capture` (m) or the arm cannot
+/// The spiral of [`PlanConfig::search_sigmas`] around the insertion line, out to
+/// `search_sigmas` standard deviations of the part's offset at the entry (`[goal] depth` from
+/// the taught goal), in `search_passes` passes, pass k k times `search_press` (default
+/// `capture`) below the entry; `None` when that radius is within `capture` (m) or the arm cannot
 /// follow the spiral (IK with `opts` from each point to the next, without the null-space
 /// pull, the part held with `grasp`).
 fn entry_search(
@@ -1211,10 +1223,10 @@ fn entry_search(
     }
     let press = cfg.search_press.unwrap_or(capture);
     let spacing = on_line.length / (on_line.line.len() - 1).max(1) as f64;
-    let index = |presses: usize| {
-        let h = (spec.goal.depth - presses as f64 * press).max(0.0);
-        ((h / spacing).round() as usize).min(on_line.line.len() - 1)
-    };
+    // Pass k (from 1) lies k presses below the entry: its height above the taught goal, and
+    // the index of the nearest point of the line there.
+    let height = |k: usize| (spec.goal.depth - k as f64 * press).max(0.0);
+    let index = |k: usize| ((height(k) / spacing).round() as usize).min(on_line.line.len() - 1);
     let (line_index, resume_index) = (index(1), index(cfg.search_passes));
     let axis = on_line.axis.into_inner();
     let (e1, e2) = crate::cad::normal_basis(on_line.axis, &Vector3::x());
@@ -1228,19 +1240,17 @@ fn entry_search(
         spiral.push((e1.into_inner() * theta.cos() + e2.into_inner() * theta.sin()) * r);
         theta += capture / (r * r + b * b).sqrt();
     }
-    // Pass k (from 1) k presses below the entry, out and back in by turns.
-    let offsets: Vec<Vector3<f64>> = (1..=cfg.search_passes)
-        .flat_map(|k| {
-            let below = axis * (spec.goal.depth - k as f64 * press).max(0.0);
-            let pass: Vec<Vector3<f64>> = if k % 2 == 1 {
-                spiral.iter().map(|o| below + o).collect()
-            } else {
-                spiral.iter().rev().map(|o| below + o).collect()
-            };
-            pass
-        })
-        .collect();
-    let mut q: Vec<Vec<f64>> = Vec::new();
+    // The passes out and back in by turns.
+    let mut offsets = Vec::with_capacity(cfg.search_passes * spiral.len());
+    for k in 1..=cfg.search_passes {
+        let below = axis * height(k);
+        if k % 2 == 1 {
+            offsets.extend(spiral.iter().map(|o| below + o));
+        } else {
+            offsets.extend(spiral.iter().rev().map(|o| below + o));
+        }
+    }
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(offsets.len());
     for off in offsets {
         let pose = nalgebra::Translation3::from(off) * on_line.part_taught;
         let from = q.last().unwrap_or(&on_line.line[line_index]);

@@ -360,7 +360,7 @@ fn check_timing(
     let mut gap = 0usize;
     let mut pos: Vec<(f64, f64)> = Vec::new();
     for (i, q) in q[..h.t_traj].iter().enumerate() {
-        if ns > 0 && i >= s0 && i < s0 + held {
+        if i >= s0 && i < s0 + held {
             gap += 1;
             continue;
         }
