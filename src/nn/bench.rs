@@ -4,12 +4,13 @@
 
 use std::time::Instant;
 
-use candle_core::{Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_core::Tensor;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::{Net, NetConfig, NetDType, NetInputs, NetKind, NetPolicy, NnError};
+use super::{
+    BcConfig, BcData, BcRollout, Net, NetConfig, NetDType, NetInputs, NetKind, NetPolicy, NnError,
+};
 use crate::control::Policy;
 use crate::seed::{Purpose, SeedTree};
 use crate::sim::StateLayout;
@@ -128,50 +129,34 @@ impl Setup {
 
 /// One Adam step on a [`TRAIN_BATCH`] minibatch, as [`super::train_bc`] takes it.
 pub struct TrainStep {
-    net: Net,
-    opt: AdamW,
-    inputs: NetInputs,
-    target: Tensor,
+    inner: super::train::StepBench,
 }
 
 impl TrainStep {
     /// From a [`Setup`]'s first [`TRAIN_BATCH`] rows, with zero targets.
     pub fn new(setup: &Setup) -> Result<TrainStep, NnError> {
-        let net = setup.net.deep_clone()?;
-        let vars = net.vars().into_iter().map(|(_, v)| v).collect();
-        let opt = AdamW::new(
-            vars,
-            ParamsAdamW {
-                lr: 1e-3,
-                beta1: 0.9,
-                beta2: 0.999,
-                eps: 1e-7,
-                weight_decay: 0.0,
-            },
-        )?;
-        let inputs = NetInputs {
-            x: setup.inputs.x.narrow(0, 0, TRAIN_BATCH)?,
-            d: setup
-                .inputs
-                .d
-                .as_ref()
-                .map(|d| d.narrow(0, 0, TRAIN_BATCH))
-                .transpose()?,
+        let layout = setup.net.layout();
+        let mut data = BcData::new(layout);
+        let r = data.add_reference(setup.reference.clone());
+        let n = TRAIN_BATCH.min(setup.states.len());
+        data.rollouts.push(BcRollout {
+            reference: r,
+            x: setup.states[..n].to_vec(),
+            u: vec![vec![0.0; layout.du()]; n],
+            prc: Vec::new(),
+        });
+        let cfg = BcConfig {
+            batch_size: TRAIN_BATCH,
+            ..BcConfig::default()
         };
-        let target = Tensor::zeros((TRAIN_BATCH, 7), net.dtype().candle(), &Device::Cpu)?;
         Ok(TrainStep {
-            net,
-            opt,
-            inputs,
-            target,
+            inner: super::train::StepBench::new(&setup.net, &data, &cfg)?,
         })
     }
 
     /// Forward, loss, backward, Adam update.
     pub fn step(&mut self) -> Result<(), NnError> {
-        let f = self.net.forward(&self.inputs)?;
-        let loss = (f.u_norm - &self.target)?.sqr()?.mean_all()?;
-        self.opt.backward_step(&loss)?;
+        self.inner.step();
         Ok(())
     }
 }

@@ -38,21 +38,24 @@
 //!
 //! Initial weights are drawn from the [`crate::seed::SeedTree`] (Glorot-uniform weights, zero
 //! biases, as TensorFlow's dense layers), never from candle's unseeded initialisers; the
-//! validation split and the minibatch order too. The matrix products are fitbench's own
-//! single-threaded candle op (candle's asks for the thread count on every call, which costs
-//! 0.1-0.5 ms without `RAYON_NUM_THREADS` set, and may split work over threads); the other
-//! ops on these sizes run on the calling thread, elementwise. So training gives bit-identical
-//! weights on any thread count (`RAYON_NUM_THREADS` or `--threads`);
-//! `tests/it/nn_determinism.rs` checks it in subprocesses.
+//! validation split and the minibatch order too. Training runs on flat buffers on the calling
+//! thread (the forward and backward passes and Adam of `backprop.rs`, every sum in a fixed
+//! order), and the candle forward's matrix products are fitbench's own single-threaded op. So
+//! training gives bit-identical weights on any thread count (`RAYON_NUM_THREADS` or
+//! `--threads`); `tests/it/nn_determinism.rs` checks it in subprocesses.
 //!
 //! ## Speed
 //!
 //! Rollouts call the policy 100 times each from rayon threads: [`NetPolicy`] runs a plain-Rust
 //! f64 forward pass on weights extracted once ([`PlainNet`]), which equals the candle forward
-//! to rounding and is much faster than a candle call per action (`fitbench bench nn`).
+//! to rounding and is much faster than a candle call per action. Training does not use candle's
+//! autograd either, whose step on these sizes goes mostly to allocating tensors and waking its
+//! worker pool (`docs/decisions.md`, "Training without autograd"; `fitbench bench nn` times
+//! the step).
 
 #![allow(clippy::needless_range_loop)]
 
+mod backprop;
 pub mod bench;
 mod io;
 mod net;
@@ -62,7 +65,10 @@ mod train;
 
 pub use net::{Net, NetDType, NetForward, NetInputs, Normalization, window_directions};
 pub use plain::{NetPolicy, PlainNet};
-pub use train::{BcConfig, BcData, BcEpoch, BcLoss, BcReport, BcRollout, BcStop, train_bc};
+pub use train::{
+    BcConfig, BcData, BcEpoch, BcLoss, BcReport, BcRollout, BcStop, NamedGradients,
+    cloning_gradient, train_bc,
+};
 
 use serde::{Deserialize, Serialize};
 

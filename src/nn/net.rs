@@ -397,22 +397,6 @@ impl Net {
         })
     }
 
-    /// Snapshot of every parameter's current value (detached copies), in [`Net::vars`] order.
-    pub(crate) fn snapshot(&self) -> Result<Vec<Tensor>, NnError> {
-        self.vars()
-            .iter()
-            .map(|(_, v)| Ok(v.as_tensor().copy()?.detach()))
-            .collect()
-    }
-
-    /// Restore a [`Net::snapshot`].
-    pub(crate) fn restore(&self, snap: &[Tensor]) -> Result<(), NnError> {
-        for ((_, v), t) in self.vars().iter().zip(snap) {
-            v.set(t)?;
-        }
-        Ok(())
-    }
-
     /// Build the input tensors of a batch: row j is the state `xs[j]` (dX) at step `ts[j]`
     /// following `references[j]` (T points; ignored by the MLP, required non-empty by the
     /// attention network).

@@ -2,14 +2,12 @@
 
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+use super::backprop::{Adam, Arch, Batch, Params, Real, Work, gradient, loss_sum};
 use super::net::{Net, Normalization, window_directions};
-use super::ops::tensor;
-use super::{NetKind, NnError};
+use super::{NetDType, NetKind, NnError};
 use crate::control::Policy;
 use crate::seed::{Purpose, SeedTree};
 use crate::sim::StateLayout;
@@ -22,9 +20,8 @@ const TAG_SHUFFLE: u64 = 0x5407;
 const EVAL_CHUNK: usize = 256;
 
 /// Settings of [`train_bc`] (serde, to nest as `[bc]` in a task file). The optimiser is Adam with
-/// TensorFlow's defaults, as the paper's (candle's AdamW with weight decay 0; candle adds
-/// epsilon to sqrt(v_hat), TensorFlow to sqrt(v) before bias correction, a difference of
-/// order epsilon).
+/// TensorFlow's defaults, as the paper's (epsilon added to sqrt(v_hat), where TensorFlow adds
+/// it to sqrt(v) before bias correction: a difference of order epsilon).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BcConfig {
@@ -495,15 +492,69 @@ fn fit_normalization(tb: &Table, layout: StateLayout, w: usize, floor: f64) -> N
     }
 }
 
-/// A split as tensors: raw states, raw directions, normalised targets.
-struct Split {
+/// A split's rows in the network's number type, normalised as the network normalises its
+/// inputs: states (n x dX), window directions (n x w x 9, attention only), target actions (n x
+/// dU), and each row's loss metric in the normalised action space (n x dU x dU,
+/// [`BcLoss::Precision`] only).
+struct Split<T> {
     n: usize,
-    x: Tensor,
-    d: Option<Tensor>,
-    un: Tensor,
-    /// The loss metric of each row in the normalised action space (n, dU, dU), for
-    /// [`BcLoss::Precision`].
-    m: Option<Tensor>,
+    x: Vec<T>,
+    d: Vec<T>,
+    u: Vec<T>,
+    m: Option<Vec<T>>,
+}
+
+impl<T: Real> Split<T> {
+    /// Rows `start..start + len` as a batch.
+    fn batch(&self, a: &Arch, start: usize, len: usize) -> Batch<'_, T> {
+        let (dx, dw, du) = (a.dx, 9 * a.w, a.du);
+        let d: &[T] = if self.d.is_empty() {
+            &[]
+        } else {
+            &self.d[start * dw..(start + len) * dw]
+        };
+        Batch {
+            n: len,
+            x: &self.x[start * dx..(start + len) * dx],
+            d,
+            u: &self.u[start * du..(start + len) * du],
+            m: self
+                .m
+                .as_ref()
+                .map(|m| &m[start * du * du..(start + len) * du * du]),
+        }
+    }
+
+    /// Rows `idx` copied into `out`, in that order.
+    fn gather(&self, a: &Arch, idx: &[u32], out: &mut Split<T>) {
+        let copy = |src: &[T], dst: &mut Vec<T>, width: usize| {
+            dst.clear();
+            for &i in idx {
+                let i = i as usize;
+                dst.extend_from_slice(&src[i * width..(i + 1) * width]);
+            }
+        };
+        copy(&self.x, &mut out.x, a.dx);
+        if !self.d.is_empty() {
+            copy(&self.d, &mut out.d, 9 * a.w);
+        }
+        copy(&self.u, &mut out.u, a.du);
+        if let (Some(m), Some(om)) = (&self.m, &mut out.m) {
+            copy(m, om, a.du * a.du);
+        }
+        out.n = idx.len();
+    }
+
+    /// An empty split shaped like this one (for [`Split::gather`]).
+    fn empty_like(&self) -> Split<T> {
+        Split {
+            n: 0,
+            x: Vec::new(),
+            d: Vec::new(),
+            u: Vec::new(),
+            m: self.m.as_ref().map(|_| Vec::new()),
+        }
+    }
 }
 
 /// The mean diagonal entry of D P D over a table's precisions, D = diag(u_std): what
@@ -525,82 +576,56 @@ fn precision_scale(tb: &Table, norm: &Normalization) -> f64 {
     if s.is_finite() && s > 0.0 { s } else { 1.0 }
 }
 
-fn split_tensors(tb: &Table, net: &Net, scale: f64) -> Result<Split, NnError> {
-    let l = net.layout;
-    let dt = net.dtype.candle();
-    let w = net.config.window();
-    let norm = &net.norm;
-    let un: Vec<f64> =
-        tb.u.chunks_exact(l.du())
-            .flat_map(|row| {
-                row.iter()
-                    .enumerate()
-                    .map(|(j, u)| (u - norm.u_mean[j]) / norm.u_std[j])
+/// A table's rows normalised by `norm` (in f64, then rounded to `T`); precisions scaled by
+/// 1 / `scale`.
+fn split_rows<T: Real>(tb: &Table, norm: &Normalization, scale: f64) -> Split<T> {
+    let (dx, du) = (norm.x_mean.len(), norm.u_mean.len());
+    let x_inv: Vec<f64> = norm.x_std.iter().map(|s| 1.0 / s).collect();
+    let d_inv: Vec<f64> = norm.d_rms.iter().map(|s| 1.0 / s).collect();
+    let x = tb.x.chunks_exact(dx).flat_map(|row| {
+        row.iter()
+            .enumerate()
+            .map(|(j, v)| T::of((v - norm.x_mean[j]) * x_inv[j]))
+    });
+    let d =
+        tb.d.iter()
+            .enumerate()
+            .map(|(i, v)| T::of(v * d_inv[i % 9]));
+    let u = tb.u.chunks_exact(du).flat_map(|row| {
+        row.iter()
+            .enumerate()
+            .map(|(j, v)| T::of((v - norm.u_mean[j]) / norm.u_std[j]))
+    });
+    let m = (!tb.p.is_empty()).then(|| {
+        let sd = &norm.u_std;
+        tb.p.chunks_exact(du * du)
+            .flat_map(|p| {
+                (0..du * du).map(move |ij| {
+                    let (i, j) = (ij / du, ij % du);
+                    T::of(p[ij] * sd[i] * sd[j] / scale)
+                })
             })
-            .collect();
-    Ok(Split {
+            .collect()
+    });
+    Split {
         n: tb.n,
-        x: tensor(&tb.x, &[tb.n, l.dx()], dt)?,
-        d: if tb.d.is_empty() {
-            None
-        } else {
-            Some(tensor(&tb.d, &[tb.n, w, 9], dt)?)
-        },
-        un: tensor(&un, &[tb.n, l.du()], dt)?,
-        m: if tb.p.is_empty() {
-            None
-        } else {
-            let du = l.du();
-            let sd = &norm.u_std;
-            let m: Vec<f64> =
-                tb.p.chunks_exact(du * du)
-                    .flat_map(|p| {
-                        (0..du * du).map(move |ij| {
-                            let (i, j) = (ij / du, ij % du);
-                            p[ij] * sd[i] * sd[j] / scale
-                        })
-                    })
-                    .collect();
-            Some(tensor(&m, &[tb.n, du, du], dt)?)
-        },
-    })
+        x: x.collect(),
+        d: d.collect(),
+        u: u.collect(),
+        m,
+    }
 }
 
-/// The loss of a batch (summed over rows, not averaged): sum of squared normalised errors,
-/// or of `r^T M r` with the rows' metrics `m` (B, dU, dU).
-fn batch_loss_sum(diff: &Tensor, m: Option<&Tensor>) -> Result<Tensor, NnError> {
-    Ok(match m {
-        None => diff.sqr()?.sum_all()?,
-        Some(m) => {
-            // (r^T M)_j = sum_i r_i M_ij, then times r_j.
-            let rm = diff.unsqueeze(2)?.broadcast_mul(m)?.sum(1)?;
-            (rm * diff)?.sum_all()?
-        }
-    })
-}
-
-fn rows(s: &Split, start: usize, len: usize) -> Result<super::NetInputs, NnError> {
-    Ok(super::NetInputs {
-        x: s.x.narrow(0, start, len)?,
-        d: s.d.as_ref().map(|d| d.narrow(0, start, len)).transpose()?,
-    })
-}
-
-/// Mean squared normalised error over a split (chunked, no optimiser).
-fn eval_loss(net: &Net, s: &Split) -> Result<f64, NnError> {
+/// Mean loss per joint and row over a split (chunked, no optimiser).
+fn eval_loss<T: Real>(a: &Arch, p: &Params<T>, s: &Split<T>, work: &mut Work<T>) -> f64 {
     let mut total = 0.0;
     let mut start = 0;
     while start < s.n {
         let len = EVAL_CHUNK.min(s.n - start);
-        let f = net.forward(&rows(s, start, len)?)?;
-        let diff = (f.u_norm - s.un.narrow(0, start, len)?)?;
-        let m = s.m.as_ref().map(|m| m.narrow(0, start, len)).transpose()?;
-        total += batch_loss_sum(&diff, m.as_ref())?
-            .to_dtype(DType::F64)?
-            .to_scalar::<f64>()?;
+        total += loss_sum(a, p, &s.batch(a, start, len), work);
         start += len;
     }
-    Ok(total / (s.n * net.layout.du()).max(1) as f64)
+    total / (s.n * a.du).max(1) as f64
 }
 
 /// The rollouts with steps (indices into `data`), shuffled by the split stream, and the
@@ -628,39 +653,48 @@ fn split_rollouts(
     (order, train_ids, val_ids)
 }
 
-/// One epoch of `net` over `train` in the order `perm`, `batch_size` samples a step: the
-/// optimiser's steps, and the sum over the samples of their batch's mean loss.
-fn run_epoch(
-    net: &mut Net,
-    train: &Split,
-    opt: &mut AdamW,
-    perm: &[u32],
-    batch_size: usize,
-) -> Result<f64, NnError> {
-    let mut sum = 0.0;
-    for batch in perm.chunks(batch_size) {
-        let idx = Tensor::from_slice(batch, batch.len(), &Device::Cpu)?;
-        let inp = super::NetInputs {
-            x: train.x.index_select(&idx, 0)?,
-            d: train
-                .d
-                .as_ref()
-                .map(|d| d.index_select(&idx, 0))
-                .transpose()?,
-        };
-        let target = train.un.index_select(&idx, 0)?;
-        let m = train
-            .m
-            .as_ref()
-            .map(|m| m.index_select(&idx, 0))
-            .transpose()?;
-        let f = net.forward(&inp)?;
-        let loss = (batch_loss_sum(&(f.u_norm - target)?, m.as_ref())?
-            / (batch.len() * net.layout.du()) as f64)?;
-        opt.backward_step(&loss)?;
-        sum += loss.to_dtype(DType::F64)?.to_scalar::<f64>()? * batch.len() as f64;
+/// The optimiser's state and the buffers of one training run.
+struct Fit<T> {
+    arch: Arch,
+    p: Params<T>,
+    grad: Params<T>,
+    adam: Adam<T>,
+    work: Work<T>,
+    scratch: Split<T>,
+}
+
+impl<T: Real> Fit<T> {
+    /// Adam from `net`'s current weights, buffers for `cfg`'s batches of `train`'s rows.
+    fn new(net: &Net, cfg: &BcConfig, train: &Split<T>) -> Result<Fit<T>, NnError> {
+        let arch = Arch::of(net);
+        let p = Params::<T>::of(net)?;
+        Ok(Fit {
+            grad: p.clone(),
+            adam: Adam::new(&p, cfg.learning_rate, cfg.beta1, cfg.beta2, cfg.epsilon),
+            work: Work::new(&arch, cfg.batch_size.max(EVAL_CHUNK)),
+            scratch: train.empty_like(),
+            p,
+            arch,
+        })
     }
-    Ok(sum)
+
+    /// One epoch over `train` in the order `perm`, `batch_size` samples a step: the sum over
+    /// the samples of their batch's mean loss.
+    fn epoch(&mut self, train: &Split<T>, perm: &[u32], batch_size: usize) -> f64 {
+        let mut sum = 0.0;
+        for batch in perm.chunks(batch_size) {
+            train.gather(&self.arch, batch, &mut self.scratch);
+            let b = self.scratch.batch(&self.arch, 0, batch.len());
+            let loss = gradient(&self.arch, &self.p, &b, &mut self.work, &mut self.grad);
+            self.adam.step(&mut self.p, &self.grad);
+            sum += loss * batch.len() as f64;
+        }
+        sum
+    }
+
+    fn loss(&mut self, s: &Split<T>) -> f64 {
+        eval_loss(&self.arch, &self.p, s, &mut self.work)
+    }
 }
 
 /// Behavioural cloning of `data` into `net`, in place, continuing from its current weights.
@@ -714,30 +748,72 @@ pub fn train_bc(
         net.set_normalization(fit_normalization(&train_tb, net.layout, w, cfg.std_floor))?;
     }
     let scale = precision_scale(&train_tb, &net.norm);
-    let train = split_tensors(&train_tb, net, scale)?;
-    let val = split_tensors(&val_tb, net, scale)?;
-    drop((train_tb, val_tb));
+    let run = match net.dtype {
+        NetDType::F32 => fit_loop::<f32>(net, &train_tb, &val_tb, scale, cfg, tree, progress),
+        NetDType::F64 => fit_loop::<f64>(net, &train_tb, &val_tb, scale, cfg, tree, progress),
+    };
+    let run = match run {
+        Err(e) => {
+            net.set_normalization(entry_norm)?;
+            return Err(e);
+        }
+        Ok(run) => run,
+    };
+    Ok(BcReport {
+        epochs: run.train_loss.len(),
+        best_epoch: run.best_epoch,
+        stop: run.stop,
+        steps: run.steps,
+        initial_train_loss: run.initial_train_loss,
+        initial_val_loss: run.initial_val_loss,
+        best_val_loss: run.best_val_loss,
+        final_train_loss: run.final_train_loss,
+        train_loss: run.train_loss,
+        val_loss: run.val_loss,
+        train_rollouts: train_ids.len(),
+        train_samples: train_tb.n,
+        val_rollouts: val_ids.len(),
+        val_samples: val_tb.n,
+        fitted_normalization,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
 
-    let entry = net.snapshot()?;
-    let vars: Vec<_> = net.vars().into_iter().map(|(_, v)| v).collect();
-    let mut opt = AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr: cfg.learning_rate,
-            beta1: cfg.beta1,
-            beta2: cfg.beta2,
-            eps: cfg.epsilon,
-            weight_decay: 0.0,
-        },
-    )?;
+/// What [`fit_loop`] measured.
+struct LoopReport {
+    best_epoch: usize,
+    stop: BcStop,
+    steps: usize,
+    initial_train_loss: f64,
+    initial_val_loss: f64,
+    best_val_loss: f64,
+    final_train_loss: f64,
+    train_loss: Vec<f64>,
+    val_loss: Vec<f64>,
+}
 
-    let initial_train_loss = eval_loss(net, &train)?;
+/// The epochs of [`train_bc`] in the number type `T` of `net`'s parameters: Adam on the
+/// training split until early stopping, then the best weights written into `net` (on
+/// cancellation, or an error, `net`'s weights are left as they were on entry).
+fn fit_loop<T: Real>(
+    net: &Net,
+    train_tb: &Table,
+    val_tb: &Table,
+    scale: f64,
+    cfg: &BcConfig,
+    tree: &SeedTree,
+    progress: &mut dyn FnMut(&BcEpoch) -> bool,
+) -> Result<LoopReport, NnError> {
+    let train = split_rows::<T>(train_tb, &net.norm, scale);
+    let val = split_rows::<T>(val_tb, &net.norm, scale);
+    let mut fit = Fit::new(net, cfg, &train)?;
+    let initial_train_loss = fit.loss(&train);
     let initial_val_loss = if val.n > 0 {
-        eval_loss(net, &val)?
+        fit.loss(&val)
     } else {
         initial_train_loss
     };
-    let (mut best, mut best_epoch, mut best_snap) = (initial_val_loss, 0, None);
+    let (mut best, mut best_epoch, mut best_p) = (initial_val_loss, 0, None);
     let (mut train_curve, mut val_curve) = (Vec::new(), Vec::new());
     let mut steps = 0;
     let mut last_decay = 0;
@@ -746,11 +822,11 @@ pub fn train_bc(
     for epoch in 1..=cfg.max_epochs {
         perm.sort_unstable();
         perm.shuffle(&mut tree.rng(Purpose::Network, &[TAG_SHUFFLE, epoch as u64]));
-        let sum = run_epoch(net, &train, &mut opt, &perm, cfg.batch_size)?;
+        let sum = fit.epoch(&train, &perm, cfg.batch_size);
         steps += perm.chunks(cfg.batch_size).count();
         let train_loss = sum / train.n.max(1) as f64;
         let val_loss = if val.n > 0 {
-            eval_loss(net, &val)?
+            fit.loss(&val)
         } else {
             train_loss
         };
@@ -759,10 +835,10 @@ pub fn train_bc(
         if val_loss < best {
             best = val_loss;
             best_epoch = epoch;
-            best_snap = Some(net.snapshot()?);
+            best_p = Some(fit.p.clone());
         } else if cfg.lr_plateau > 0 && epoch - best_epoch.max(last_decay) >= cfg.lr_plateau {
             last_decay = epoch;
-            opt.set_learning_rate(opt.learning_rate() * cfg.lr_factor);
+            fit.adam.lr *= cfg.lr_factor;
         }
         let info = BcEpoch {
             epoch,
@@ -772,8 +848,6 @@ pub fn train_bc(
             best_epoch,
         };
         if !progress(&info) {
-            net.restore(&entry)?;
-            net.set_normalization(entry_norm)?;
             return Err(NnError::Cancelled { epoch });
         }
         if epoch - best_epoch >= cfg.patience.max(1) {
@@ -781,10 +855,16 @@ pub fn train_bc(
             break;
         }
     }
-    net.restore(best_snap.as_deref().unwrap_or(&entry))?;
-    let final_train_loss = eval_loss(net, &train)?;
-    Ok(BcReport {
-        epochs: train_curve.len(),
+    if let Some(bp) = best_p {
+        fit.p = bp;
+        fit.p.store(net)?;
+    }
+    let final_train_loss = if best_epoch == 0 {
+        initial_train_loss
+    } else {
+        fit.loss(&train)
+    };
+    Ok(LoopReport {
         best_epoch,
         stop,
         steps,
@@ -794,11 +874,89 @@ pub fn train_bc(
         final_train_loss,
         train_loss: train_curve,
         val_loss: val_curve,
-        train_rollouts: train_ids.len(),
-        train_samples: train.n,
-        val_rollouts: val_ids.len(),
-        val_samples: val.n,
-        fitted_normalization,
-        wall_s: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Every parameter's gradient, named as [`Net::vars`].
+pub type NamedGradients = Vec<(String, Vec<f64>)>;
+
+/// The cloning loss of `net` over every sample of `data` (the mean over samples and joints
+/// that [`train_bc`] minimises, with the metric `loss`, in `net`'s normalisation) and its
+/// gradient in every parameter, named and ordered as [`Net::vars`]: the training's own
+/// backward pass, exposed so that it can be checked against autograd and finite differences.
+pub fn cloning_gradient(
+    net: &Net,
+    data: &BcData,
+    loss: BcLoss,
+) -> Result<(f64, NamedGradients), NnError> {
+    data.validate(net.layout, net.config.kind)?;
+    let all: Vec<usize> = (0..data.rollouts.len()).collect();
+    let attention = net.config.kind == NetKind::Attention;
+    let tb = table(
+        data,
+        &all,
+        net.config.k,
+        attention,
+        loss == BcLoss::Precision,
+    );
+    if tb.n == 0 || (loss == BcLoss::Precision && tb.p.len() != tb.n * net.layout.du().pow(2)) {
+        return Err(NnError::Data {
+            what: "data".into(),
+            why: "no samples, or a rollout without precisions under the precision loss".into(),
+        });
+    }
+    let scale = precision_scale(&tb, &net.norm);
+    let (l, g) = match net.dtype {
+        NetDType::F32 => gradient_of::<f32>(net, &tb, scale)?,
+        NetDType::F64 => gradient_of::<f64>(net, &tb, scale)?,
+    };
+    let names = net.vars().into_iter().map(|(n, _)| n);
+    Ok((l, names.zip(g).collect()))
+}
+
+fn gradient_of<T: Real>(
+    net: &Net,
+    tb: &Table,
+    scale: f64,
+) -> Result<(f64, Vec<Vec<f64>>), NnError> {
+    let arch = Arch::of(net);
+    let s = split_rows::<T>(tb, &net.norm, scale);
+    let p = Params::<T>::of(net)?;
+    let mut grad = p.clone();
+    let mut work = Work::new(&arch, s.n);
+    let l = gradient(&arch, &p, &s.batch(&arch, 0, s.n), &mut work, &mut grad);
+    let g = grad.t.iter().map(|v| v.iter().map(|x| x.f64()).collect());
+    Ok((l, g.collect()))
+}
+
+/// One optimiser step of [`train_bc`] (f32) on the first `cfg.batch_size` samples of a data
+/// set, repeated: what `fitbench bench nn` times.
+pub(crate) struct StepBench {
+    fit: Fit<f32>,
+    rows: Split<f32>,
+    idx: Vec<u32>,
+    batch_size: usize,
+}
+
+impl StepBench {
+    /// From `net`'s weights and normalisation, on `data`'s samples (at least one).
+    pub(crate) fn new(net: &Net, data: &BcData, cfg: &BcConfig) -> Result<StepBench, NnError> {
+        data.validate(net.layout, net.config.kind)?;
+        let all: Vec<usize> = (0..data.rollouts.len()).collect();
+        let attention = net.config.kind == NetKind::Attention;
+        let tb = table(data, &all, net.config.k, attention, false);
+        let rows = split_rows::<f32>(&tb, &net.norm, 1.0);
+        let batch_size = cfg.batch_size.min(rows.n).max(1);
+        Ok(StepBench {
+            fit: Fit::new(net, cfg, &rows)?,
+            idx: (0..batch_size as u32).collect(),
+            rows,
+            batch_size,
+        })
+    }
+
+    /// Forward, loss, backward, Adam update; the batch's mean loss.
+    pub(crate) fn step(&mut self) -> f64 {
+        self.fit.epoch(&self.rows, &self.idx, self.batch_size) / self.batch_size as f64
+    }
 }

@@ -1,11 +1,13 @@
 //! The network as a function: autograd against central finite differences (weights and input
-//! directions, f64), attention weights on the simplex, a hand-set attention that looks ahead
+//! directions, f64), the training's own backward pass against autograd and finite differences
+//! (both losses), attention weights on the simplex, a hand-set attention that looks ahead
 //! along the velocity, the plain-Rust policy path equal to the candle forward, seeded init.
 
 use candle_core::{DType, Device, Tensor, Var};
 use fitbench::control::Policy;
 use fitbench::nn::{
-    Activation, Net, NetConfig, NetDType, NetInputs, NetKind, Normalization, PlainNet,
+    Activation, BcData, BcLoss, BcRollout, Net, NetConfig, NetDType, NetInputs, NetKind,
+    Normalization, PlainNet, cloning_gradient,
 };
 use fitbench::seed::{Purpose, SeedTree};
 use fitbench::sim::StateLayout;
@@ -191,6 +193,130 @@ fn attention_gradients_match_finite_differences() {
 #[test]
 fn mlp_gradients_match_finite_differences() {
     check_gradients(NetKind::Mlp, Activation::Tanh);
+}
+
+/// One rollout of `b` random states along a reference with random target torques and, for the
+/// precision loss, random symmetric positive-definite precisions.
+fn cloning_data(layout: StateLayout, b: usize, seed: u64) -> BcData {
+    let (mut xs, _, reference) = batch(layout, b, seed);
+    let mut rng = SeedTree::new(seed).rng(Purpose::Misc, &[4]);
+    for (t, x) in xs.iter_mut().enumerate() {
+        for c in 0..9 {
+            x[layout.points() + c] = reference[t.min(19)][c] + uniform(&mut rng, 0.02);
+        }
+    }
+    let du = layout.du();
+    let u = (0..b)
+        .map(|_| (0..du).map(|_| uniform(&mut rng, 20.0)).collect())
+        .collect();
+    let prc = (0..b)
+        .map(|_| {
+            let a: Vec<f64> = (0..du * du).map(|_| uniform(&mut rng, 1.0)).collect();
+            // A A^T + I.
+            (0..du * du)
+                .map(|ij| {
+                    let (i, j) = (ij / du, ij % du);
+                    (0..du).map(|k| a[i * du + k] * a[j * du + k]).sum::<f64>()
+                        + if i == j { 1.0 } else { 0.0 }
+                })
+                .collect()
+        })
+        .collect();
+    let mut data = BcData::new(layout);
+    let r = data.add_reference(reference);
+    data.rollouts.push(BcRollout {
+        reference: r,
+        x: xs,
+        u,
+        prc,
+    });
+    data
+}
+
+/// The gradient `cloning_gradient` computes equals candle's autograd of the same mean squared
+/// normalised error (to rounding), and central finite differences of its own loss under both
+/// metrics (so the precision loss's gradient, which autograd does not check, is right too).
+fn check_cloning_gradient(kind: NetKind, activation: Activation) {
+    let layout = StateLayout::new(2);
+    let cfg = small_config(kind, activation);
+    let net = Net::new(&cfg, layout, NetDType::F64, &SeedTree::new(21)).unwrap();
+    let mut net = net;
+    let norm = random_norm(layout, 6);
+    net.set_normalization(norm.clone()).unwrap();
+    let data = cloning_data(layout, 9, 7);
+    let r = &data.rollouts[0];
+    let xr: Vec<&[f64]> = r.x.iter().map(Vec::as_slice).collect();
+    let ts: Vec<usize> = (0..r.x.len()).collect();
+    let refs = vec![data.references[0].as_slice(); r.x.len()];
+    let inp = net.inputs(&xr, &ts, &refs).unwrap();
+    let un: Vec<f64> =
+        r.u.iter()
+            .flat_map(|u| {
+                u.iter()
+                    .enumerate()
+                    .map(|(j, v)| (v - norm.u_mean[j]) / norm.u_std[j])
+            })
+            .collect();
+    let target = Tensor::from_vec(un, (r.x.len(), layout.du()), &Device::Cpu).unwrap();
+    let f = net.forward(&inp).unwrap();
+    let l = (f.u_norm - &target)
+        .unwrap()
+        .sqr()
+        .unwrap()
+        .mean_all()
+        .unwrap();
+    let grads = l.backward().unwrap();
+    let (loss, ours) = cloning_gradient(&net, &data, BcLoss::Mse).unwrap();
+    assert!((loss - scalar(&l)).abs() < 1e-12 * scalar(&l).max(1.0));
+    let mut checked = 0;
+    for ((name, var), (oname, g)) in net.vars().iter().zip(&ours) {
+        assert_eq!(name, oname);
+        let ad = grads.get(var.as_tensor()).unwrap().flatten_all().unwrap();
+        for (i, (a, b)) in ad.to_vec1::<f64>().unwrap().iter().zip(g).enumerate() {
+            let err = (a - b).abs() / a.abs().max(b.abs()).max(1e-3);
+            assert!(
+                err < 1e-10,
+                "{kind:?} {name}[{i}]: autograd {a:e}, ours {b:e}"
+            );
+            checked += 1;
+        }
+    }
+    for metric in [BcLoss::Mse, BcLoss::Precision] {
+        let (_, g) = cloning_gradient(&net, &data, metric).unwrap();
+        for ((name, var), (_, g)) in net.vars().iter().zip(&g) {
+            let shape = var.as_tensor().dims().to_vec();
+            let base = var
+                .as_tensor()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f64>()
+                .unwrap();
+            let h = 1e-6;
+            for i in (0..base.len()).step_by((base.len() / 6).max(1)) {
+                let eval = |v: f64| {
+                    set_entry(var, &base, &shape, i, v);
+                    cloning_gradient(&net, &data, metric).unwrap().0
+                };
+                let fd = (eval(base[i] + h) - eval(base[i] - h)) / (2.0 * h);
+                set_entry(var, &base, &shape, i, base[i]);
+                let err = (g[i] - fd).abs() / g[i].abs().max(fd.abs()).max(1e-2);
+                assert!(
+                    err < 1e-6,
+                    "{metric:?} {name}[{i}]: ours {:e}, differences {fd:e}",
+                    g[i]
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 100, "checked {checked} partial derivatives");
+}
+
+#[test]
+fn the_trainings_gradient_matches_autograd_and_finite_differences() {
+    check_cloning_gradient(NetKind::Attention, Activation::Tanh);
+    check_cloning_gradient(NetKind::Attention, Activation::Relu);
+    check_cloning_gradient(NetKind::Mlp, Activation::Relu);
 }
 
 #[test]
