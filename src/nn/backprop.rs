@@ -419,18 +419,20 @@ pub(crate) fn loss_sum<T: Real>(
     loss(arch, b, work, None)
 }
 
-/// The mean loss of the batch (its sum over rows and joints divided by n dU) and its gradient
-/// in every parameter, written into `grad` (same shapes as `p`).
+/// The batch's loss summed over its rows and joints and divided by `rows` dU (`rows` = b.n
+/// gives its mean; a batch split in parts passes the whole batch's rows), and its gradient in
+/// every parameter, written into `grad` (same shapes as `p`).
 pub(crate) fn gradient<T: Real>(
     arch: &Arch,
     p: &Params<T>,
     b: &Batch<T>,
     work: &mut Work<T>,
     grad: &mut Params<T>,
+    rows: usize,
 ) -> f64 {
     let (n, dx, w) = (b.n, arch.dx, arch.w);
     forward(arch, p, b, work);
-    let scale = 1.0 / (n * arch.du) as f64;
+    let scale = 1.0 / (rows * arch.du) as f64;
     let total = loss(arch, b, work, Some(scale));
     grad.t.iter_mut().for_each(|g| g.fill(T::default()));
     let n_att = 2 * arch.att.len();

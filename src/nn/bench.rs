@@ -180,7 +180,8 @@ pub struct NnKindBench {
     pub candle_batch_row_us: f64,
     /// One training step (forward, backward, Adam) on [`TRAIN_BATCH`] rows, milliseconds.
     pub train_step_ms: f64,
-    /// On-CPU time of one training step (ms, Linux schedstat; excludes waiting for a core).
+    /// On-CPU time of one training step on the calling thread (ms, Linux schedstat; excludes
+    /// waiting for a core, and the half of the minibatch another thread of the pool computes).
     pub train_step_cpu_ms: Option<f64>,
 }
 

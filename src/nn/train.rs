@@ -616,18 +616,6 @@ fn split_rows<T: Real>(tb: &Table, norm: &Normalization, scale: f64) -> Split<T>
     }
 }
 
-/// Mean loss per joint and row over a split (chunked, no optimiser).
-fn eval_loss<T: Real>(a: &Arch, p: &Params<T>, s: &Split<T>, work: &mut Work<T>) -> f64 {
-    let mut total = 0.0;
-    let mut start = 0;
-    while start < s.n {
-        let len = EVAL_CHUNK.min(s.n - start);
-        total += loss_sum(a, p, &s.batch(a, start, len), work);
-        start += len;
-    }
-    total / (s.n * a.du).max(1) as f64
-}
-
 /// The rollouts with steps (indices into `data`), shuffled by the split stream, and the
 /// training and validation rollouts they are split into (each ascending): whole rollouts, a
 /// `val_fraction` of them validation (at least one of each when there are two or more).
@@ -653,13 +641,17 @@ fn split_rollouts(
     (order, train_ids, val_ids)
 }
 
-/// The optimiser's state and the buffers of one training run.
+/// Minibatches of at least this many rows are split in two halves whose gradients are
+/// computed in parallel and summed in a fixed order (the same bits on one thread or two).
+const SPLIT_ROWS: usize = 32;
+
+/// The optimiser's state and the buffers of one training run (two of each for the halves).
 struct Fit<T> {
     arch: Arch,
     p: Params<T>,
-    grad: Params<T>,
+    grad: [Params<T>; 2],
     adam: Adam<T>,
-    work: Work<T>,
+    work: [Work<T>; 2],
     scratch: Split<T>,
 }
 
@@ -668,10 +660,11 @@ impl<T: Real> Fit<T> {
     fn new(net: &Net, cfg: &BcConfig, train: &Split<T>) -> Result<Fit<T>, NnError> {
         let arch = Arch::of(net);
         let p = Params::<T>::of(net)?;
+        let cap = cfg.batch_size.max(EVAL_CHUNK);
         Ok(Fit {
-            grad: p.clone(),
+            grad: [p.clone(), p.clone()],
             adam: Adam::new(&p, cfg.learning_rate, cfg.beta1, cfg.beta2, cfg.epsilon),
-            work: Work::new(&arch, cfg.batch_size.max(EVAL_CHUNK)),
+            work: [Work::new(&arch, cap), Work::new(&arch, cap)],
             scratch: train.empty_like(),
             p,
             arch,
@@ -684,16 +677,61 @@ impl<T: Real> Fit<T> {
         let mut sum = 0.0;
         for batch in perm.chunks(batch_size) {
             train.gather(&self.arch, batch, &mut self.scratch);
-            let b = self.scratch.batch(&self.arch, 0, batch.len());
-            let loss = gradient(&self.arch, &self.p, &b, &mut self.work, &mut self.grad);
-            self.adam.step(&mut self.p, &self.grad);
+            let loss = self.gradient(batch.len());
+            self.adam.step(&mut self.p, &self.grad[0]);
             sum += loss * batch.len() as f64;
         }
         sum
     }
 
+    /// The mean loss of the `n` rows in `scratch` and its gradient, into `grad[0]`.
+    fn gradient(&mut self, n: usize) -> f64 {
+        let Fit {
+            arch,
+            p,
+            grad: [g0, g1],
+            work: [w0, w1],
+            scratch,
+            ..
+        } = self;
+        if n < SPLIT_ROWS {
+            return gradient(arch, p, &scratch.batch(arch, 0, n), w0, g0, n);
+        }
+        let h = n / 2;
+        let (b0, b1) = (scratch.batch(arch, 0, h), scratch.batch(arch, h, n - h));
+        let (l0, l1) = rayon::join(
+            || gradient(arch, p, &b0, w0, g0, n),
+            || gradient(arch, p, &b1, w1, g1, n),
+        );
+        for (a, b) in g0.t.iter_mut().zip(&g1.t) {
+            for (x, &y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        l0 + l1
+    }
+
+    /// Mean loss per joint and row over a split: its chunks alternately on two workspaces
+    /// in parallel, the chunks' sums added in order.
     fn loss(&mut self, s: &Split<T>) -> f64 {
-        eval_loss(&self.arch, &self.p, s, &mut self.work)
+        let Fit {
+            arch,
+            p,
+            work: [w0, w1],
+            ..
+        } = self;
+        let chunks: Vec<usize> = (0..s.n).step_by(EVAL_CHUNK).collect();
+        let run = |parity: usize, w: &mut Work<T>| -> Vec<f64> {
+            let mine = chunks.iter().skip(parity).step_by(2);
+            mine.map(|&c| loss_sum(arch, p, &s.batch(arch, c, EVAL_CHUNK.min(s.n - c)), w))
+                .collect()
+        };
+        let (even, odd) = rayon::join(|| run(0, w0), || run(1, w1));
+        let mut total = 0.0;
+        for i in 0..chunks.len() {
+            total += if i % 2 == 0 { even[i / 2] } else { odd[i / 2] };
+        }
+        total / (s.n * arch.du).max(1) as f64
     }
 }
 
@@ -711,8 +749,8 @@ impl<T: Real> Fit<T> {
 /// * `progress` is called after every epoch; returning false cancels: the network is
 ///   restored to its state on entry and [`NnError::Cancelled`] is returned.
 ///
-/// Single-threaded (see [`super`] on determinism): the weights do not depend on the caller's
-/// thread count.
+/// Each minibatch's two halves run on two threads of the rayon pool when it has them; the
+/// weights do not depend on the thread count (see [`super`] on determinism).
 /// A second call with the same `tree` reuses the same shuffles: give pre-training and
 /// fine-tuning different children (`tree.child(..)`).
 pub fn train_bc(
@@ -924,7 +962,14 @@ fn gradient_of<T: Real>(
     let p = Params::<T>::of(net)?;
     let mut grad = p.clone();
     let mut work = Work::new(&arch, s.n);
-    let l = gradient(&arch, &p, &s.batch(&arch, 0, s.n), &mut work, &mut grad);
+    let l = gradient(
+        &arch,
+        &p,
+        &s.batch(&arch, 0, s.n),
+        &mut work,
+        &mut grad,
+        s.n,
+    );
     let g = grad.t.iter().map(|v| v.iter().map(|x| x.f64()).collect());
     Ok((l, g.collect()))
 }
