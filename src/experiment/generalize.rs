@@ -336,6 +336,48 @@ fn random_fixed(
     out
 }
 
+/// Placement `p` with the fixed part (and the goal with it) moved on the table by `dx`, `dy`
+/// (m), planned again from the same start with the same streams.
+pub fn with_fixed_moved(
+    ctx: &TrialContext<'_>,
+    p: &Placement,
+    dx: f64,
+    dy: f64,
+) -> Result<Placement, ExperimentError> {
+    let base = p.context(ctx);
+    let mut spec = base.spec.clone();
+    let f = spec.fixed.pose.to_isometry();
+    let moved = Isometry3::from_parts(
+        Translation3::new(f.translation.x + dx, f.translation.y + dy, f.translation.z),
+        f.rotation,
+    );
+    spec.fixed.pose = crate::task::PoseSpec::from_isometry(&moved);
+    let assets = std::sync::Arc::new(base.assets.with_spec(spec));
+    let pctx = with_own_goal(ctx, Some(&assets));
+    let name = format!("placement{}", p.trial);
+    let (geometry, plan) = plan_trial(
+        &pctx,
+        &name,
+        &p.pose,
+        &p.tree,
+        p.tree.child(p.trial),
+        p.trial,
+    )
+    .map_err(|e| {
+        ExperimentError::BadInput(format!(
+            "task '{}': placement {} with the fixed part moved by ({dx}, {dy}) m has no plan: \
+                 {e}; move it less",
+            ctx.spec.name, p.trial
+        ))
+    })?;
+    Ok(Placement {
+        geometry,
+        plan,
+        assets: Some(assets.clone()),
+        ..p.clone()
+    })
+}
+
 /// Where the auxiliary placements' goals are: the random parts of [`draw_one`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct AuxGoals<'a> {
@@ -2276,14 +2318,30 @@ fn evaluate(
     sim_cfg: &SimConfig,
     teacher: Option<TeacherOutcome>,
 ) -> Result<PlacementResult, ExperimentError> {
+    evaluate_on_plan(ctx, net, p, p, sim_cfg, teacher)
+}
+
+/// One noise-free rollout of `net` in placement `p`'s cell, given the plan of `input` (its
+/// reference as the network's input and, with a servo, as the servo's; `p` itself is the
+/// evaluation's): what the network does when the plan it is given is another placement's.
+pub fn evaluate_on_plan(
+    ctx: &TrialContext<'_>,
+    net: &Net,
+    p: &Placement,
+    input: &Placement,
+    sim_cfg: &SimConfig,
+    teacher: Option<TeacherOutcome>,
+) -> Result<PlacementResult, ExperimentError> {
     let err = |source| placement_err(ctx, p, source);
     let cell = placement_cell(ctx, p, sim_cfg)?;
-    let mut policy = net.policy(p.plan.reference.ee.clone()).map_err(nn_err)?;
-    policy.servo = placement_servo(ctx, p, &cell);
-    let t = p.plan.reference.q.len();
+    let mut policy = net
+        .policy(input.plan.reference.ee.clone())
+        .map_err(nn_err)?;
+    policy.servo = placement_servo(ctx, input, &cell);
+    let t = input.plan.reference.q.len();
     let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;
-    let reference = &p.plan.reference;
+    let reference = &input.plan.reference;
     let entry_offset_mm = entry_offset_mm(
         &reference.ee,
         reference.insertion_start,

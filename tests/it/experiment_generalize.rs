@@ -844,3 +844,58 @@ fn a_tiny_run_on_a_drafted_task_reports_both_protocols() {
         "{text}"
     );
 }
+
+/// A network trained on one placement's data follows the plan it is given: in a cell whose
+/// fixed part is moved 10 cm, given the plan of the placement it was trained on, it ends about
+/// 10 cm from the goal; given the moved placement's own plan, it ends where that plan does.
+/// So a network (or an evaluation) that ignored the plan input would fail this test.
+#[test]
+fn a_network_given_the_old_plan_misses_a_fixed_part_moved_10_cm() {
+    use fitbench::experiment::generalize::{cloning_data, evaluate_on_plan, with_fixed_moved};
+    use fitbench::nn::{DataConfig, Net, NetConfig, NetDType, train_bc};
+    use fitbench::sim::SimConfig;
+    let mut fx = Fixture::new("peg", 5);
+    // Exact poses, as the generalization run knows them by default.
+    fx.task.spec.noise.fixed_pos_mm = 0.0;
+    fx.task.spec.noise.fixed_rot_deg = 0.0;
+    fx.task.spec.noise.grasp_pos_mm = 0.0;
+    fx.task.spec.noise.grasp_rot_deg = 0.0;
+    let ctx = fx.ctx();
+    let (placements, layout) = one_placement(&fx, &ctx);
+    let cancel = AtomicBool::new(false);
+    let (data, _, _) = cloning_data(
+        &ctx,
+        &placements,
+        layout,
+        &DataConfig::default(),
+        &cancel,
+        &mut |_| {},
+    )
+    .unwrap();
+    let cfg = NetConfig {
+        attention_hidden: vec![32],
+        action_hidden: vec![64, 64],
+        ..NetConfig::of_kind(NetKind::Attention)
+    };
+    let mut net = Net::new(&cfg, layout, NetDType::F32, &SeedTree::new(3)).unwrap();
+    let bc = BcConfig {
+        max_epochs: 60,
+        ..BcConfig::default()
+    };
+    train_bc(&mut net, &data, &bc, &SeedTree::new(4), &mut |_| true).unwrap();
+    let a = &placements[0];
+    let b = with_fixed_moved(&ctx, a, 0.0, 0.10).unwrap();
+    let sim = SimConfig::default();
+    let run = |at, input| evaluate_on_plan(&ctx, &net, at, input, &sim, None).unwrap();
+    let (own, old, new) = (run(a, a), run(&b, a), run(&b, &b));
+    eprintln!(
+        "trained placement {:.1} mm; moved 10 cm, old plan {:.1} mm, its own plan {:.1} mm",
+        own.final_distance_mm, old.final_distance_mm, new.final_distance_mm
+    );
+    assert!(own.success, "the trained placement: {own:?}");
+    assert!(
+        !old.success && old.final_distance_mm > 80.0,
+        "the old plan leads to the old goal, 10 cm away: {old:?}"
+    );
+    assert!(new.success, "the moved placement's own plan: {new:?}");
+}
