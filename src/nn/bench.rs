@@ -180,8 +180,8 @@ pub struct NnKindBench {
     pub candle_batch_row_us: f64,
     /// One training step (forward, backward, Adam) on [`TRAIN_BATCH`] rows, milliseconds.
     pub train_step_ms: f64,
-    /// On-CPU time of one training step on the calling thread (ms, Linux schedstat; excludes
-    /// waiting for a core, and the half of the minibatch another thread of the pool computes).
+    /// CPU time of one training step over every thread of the process (ms, getrusage;
+    /// excludes waiting for a core).
     pub train_step_cpu_ms: Option<f64>,
 }
 
@@ -201,27 +201,40 @@ fn thread_cpu_ns() -> Option<u64> {
     s.split_whitespace().next()?.parse().ok()
 }
 
+/// The CPU time of every thread of the process (user and system), ns.
+fn process_cpu_ns() -> Option<u64> {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return None;
+    }
+    let ns = |t: libc::timeval| t.tv_sec as u64 * 1_000_000_000 + t.tv_usec as u64 * 1000;
+    Some(ns(ru.ru_utime) + ns(ru.ru_stime))
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
-/// Median over `rounds` of the mean time per call (us) of `reps` calls; with CPU time.
+/// Median over `rounds` of the mean time per call (us) of `reps` calls; with the CPU time
+/// `clock` reads (ns).
 fn time<F: FnMut() -> Result<(), NnError>>(
     rounds: usize,
     reps: usize,
+    clock: fn() -> Option<u64>,
     mut f: F,
 ) -> Result<(f64, Option<f64>), NnError> {
     f()?;
     let (mut wall, mut cpu) = (Vec::new(), Vec::new());
     for _ in 0..rounds {
-        let c0 = thread_cpu_ns();
+        let c0 = clock();
         let t0 = Instant::now();
         for _ in 0..reps {
             f()?;
         }
         let dt = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
-        if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
+        if let (Some(a), Some(b)) = (c0, clock()) {
             cpu.push((b - a) as f64 * 1e-3 / reps as f64);
         }
         wall.push(dt);
@@ -238,19 +251,21 @@ pub fn run(seed: SeedTree, scale: usize) -> Result<NnBenchReport, NnError> {
         let s = Setup::new(kind, seed)?;
         let mut u = [0.0; 7];
         let mut j = 0;
-        let (act_us, act_cpu) = time(9, 2000 * scale, || {
+        let (act_us, act_cpu) = time(9, 2000 * scale, thread_cpu_ns, || {
             s.act(j, &mut u);
             j += 1;
             Ok(())
         })?;
-        let (candle_one_us, _) = time(5, 100 * scale, || {
+        let (candle_one_us, _) = time(5, 100 * scale, thread_cpu_ns, || {
             s.forward_one_candle(j)?;
             j += 1;
             Ok(())
         })?;
-        let (batch_us, _) = time(5, 10 * scale, || s.forward_batch().map(|_| ()))?;
+        let (batch_us, _) = time(5, 10 * scale, thread_cpu_ns, || {
+            s.forward_batch().map(|_| ())
+        })?;
         let mut step = TrainStep::new(&s)?;
-        let (step_us, step_cpu) = time(5, 20 * scale, || step.step())?;
+        let (step_us, step_cpu) = time(5, 20 * scale, process_cpu_ns, || step.step())?;
         kinds.push(NnKindBench {
             kind: kind.name().into(),
             parameters: s.net.parameter_count(),
