@@ -68,6 +68,16 @@ fn small_config(kind: NetKind, activation: Activation) -> NetConfig {
     }
 }
 
+/// A tensor's values, flattened, as f64.
+fn flat(t: &Tensor) -> Vec<f64> {
+    t.flatten_all()
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap()
+        .to_vec1::<f64>()
+        .unwrap()
+}
+
 fn scalar(t: &Tensor) -> f64 {
     t.to_dtype(DType::F64).unwrap().to_scalar::<f64>().unwrap()
 }
@@ -155,12 +165,7 @@ fn check_gradients(kind: NetKind, activation: Activation) {
             .to_vec1::<f64>()
             .unwrap();
         let shape = dv.as_tensor().dims().to_vec();
-        let base = dv
-            .as_tensor()
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f64>()
-            .unwrap();
+        let base = flat(dv.as_tensor());
         // Directions are in metres: a smaller step.
         let h = 1e-7;
         for i in (0..base.len()).step_by(3) {
@@ -271,8 +276,8 @@ fn check_cloning_gradient(kind: NetKind, activation: Activation) {
     let mut checked = 0;
     for ((name, var), (oname, g)) in net.vars().iter().zip(&ours) {
         assert_eq!(name, oname);
-        let ad = grads.get(var.as_tensor()).unwrap().flatten_all().unwrap();
-        for (i, (a, b)) in ad.to_vec1::<f64>().unwrap().iter().zip(g).enumerate() {
+        let ad = flat(grads.get(var.as_tensor()).unwrap());
+        for (i, (a, b)) in ad.iter().zip(g).enumerate() {
             let err = (a - b).abs() / a.abs().max(b.abs()).max(1e-3);
             assert!(
                 err < 1e-10,
@@ -285,12 +290,7 @@ fn check_cloning_gradient(kind: NetKind, activation: Activation) {
         let (_, g) = cloning_gradient(&net, &data, metric).unwrap();
         for ((name, var), (_, g)) in net.vars().iter().zip(&g) {
             let shape = var.as_tensor().dims().to_vec();
-            let base = var
-                .as_tensor()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f64>()
-                .unwrap();
+            let base = flat(var.as_tensor());
             let h = 1e-6;
             for i in (0..base.len()).step_by((base.len() / 6).max(1)) {
                 let eval = |v: f64| {
