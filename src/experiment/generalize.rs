@@ -321,8 +321,13 @@ fn random_fixed(
     let dx = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
     let dy = b.half_xy * (2.0 * rng.random::<f64>() - 1.0);
     let yaw = b.yaw * (2.0 * rng.random::<f64>() - 1.0);
+    fixed_moved(spec, dx, dy, yaw)
+}
+
+/// `spec` with its fixed part turned by `yaw` (rad) about the vertical through its own origin,
+/// then shifted by `dx`, `dy` (m) on the table; the goal, in its frame, moves with it.
+fn fixed_moved(spec: &crate::task::TaskSpec, dx: f64, dy: f64, yaw: f64) -> crate::task::TaskSpec {
     let fixed = spec.fixed.pose.to_isometry();
-    // Turned about the vertical through its own origin, then shifted.
     let moved = Isometry3::from_parts(
         Translation3::new(
             fixed.translation.x + dx,
@@ -345,13 +350,7 @@ pub fn with_fixed_moved(
     dy: f64,
 ) -> Result<Placement, ExperimentError> {
     let base = p.context(ctx);
-    let mut spec = base.spec.clone();
-    let f = spec.fixed.pose.to_isometry();
-    let moved = Isometry3::from_parts(
-        Translation3::new(f.translation.x + dx, f.translation.y + dy, f.translation.z),
-        f.rotation,
-    );
-    spec.fixed.pose = crate::task::PoseSpec::from_isometry(&moved);
+    let spec = fixed_moved(base.spec, dx, dy, 0.0);
     let assets = std::sync::Arc::new(base.assets.with_spec(spec));
     let pctx = with_own_goal(ctx, Some(&assets));
     let name = format!("placement{}", p.trial);
@@ -373,7 +372,7 @@ pub fn with_fixed_moved(
     Ok(Placement {
         geometry,
         plan,
-        assets: Some(assets.clone()),
+        assets: Some(assets),
         ..p.clone()
     })
 }

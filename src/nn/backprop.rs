@@ -30,52 +30,41 @@ pub(crate) trait Real:
     fn tanh(self) -> Self;
 }
 
-impl Real for f32 {
-    fn of(v: f64) -> Self {
-        v as f32
-    }
-    fn f64(self) -> f64 {
-        self as f64
-    }
-    fn exp(self) -> Self {
-        f32::exp(self)
-    }
-    fn sqrt(self) -> Self {
-        f32::sqrt(self)
-    }
-    fn tanh(self) -> Self {
-        f32::tanh(self)
-    }
+/// [`Real`] for a primitive float, by its own methods.
+macro_rules! real {
+    ($t:ty) => {
+        impl Real for $t {
+            fn of(v: f64) -> Self {
+                v as $t
+            }
+            fn f64(self) -> f64 {
+                self as f64
+            }
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            fn tanh(self) -> Self {
+                <$t>::tanh(self)
+            }
+        }
+    };
 }
+real!(f32);
+real!(f64);
 
-impl Real for f64 {
-    fn of(v: f64) -> Self {
-        v
-    }
-    fn f64(self) -> f64 {
-        self
-    }
-    fn exp(self) -> Self {
-        f64::exp(self)
-    }
-    fn sqrt(self) -> Self {
-        f64::sqrt(self)
-    }
-    fn tanh(self) -> Self {
-        f64::tanh(self)
-    }
-}
-
-/// A row-major matrix operand of [`gemm`]: its values from `off` and its row and column strides.
+/// A matrix operand of [`gemm`]: its values (element (r, c) at `r rs + c cs`) and strides.
 #[derive(Clone, Copy)]
-struct View<'a, T> {
-    v: &'a [T],
-    rs: usize,
-    cs: usize,
+pub(crate) struct View<'a, T> {
+    pub(crate) v: &'a [T],
+    pub(crate) rs: usize,
+    pub(crate) cs: usize,
 }
 
 /// dst (m x n, row-major) = [dst +] a (m x k) b (k x n), on the calling thread.
-fn gemm<T: Real>(
+pub(crate) fn gemm<T: Real>(
     dst: &mut [T],
     a: View<T>,
     b: View<T>,
@@ -201,7 +190,7 @@ impl<T: Real> Work<T> {
     }
 }
 
-/// z = a W^T + b for the n rows of `a`, then the activation unless `last`.
+/// z = a W^T + b for the n rows of `a` (W is (out, in), row-major).
 fn dense<T: Real>(p: &[Vec<T>], (i, o): (usize, usize), a: &[T], z: &mut [T], n: usize) {
     let (w, b) = (&p[0], &p[1]);
     let wt = View { v: w, rs: 1, cs: i };

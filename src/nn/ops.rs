@@ -8,6 +8,8 @@
 
 use candle_core::{CpuStorage, CustomOp2, DType, Device, Layout, Result, Shape, Tensor};
 
+use super::backprop::{Real, View, gemm};
+
 struct MatMul;
 
 fn dims2(l: &Layout, which: &str) -> Result<(usize, usize)> {
@@ -27,8 +29,17 @@ fn extent(l: &Layout, rows: usize, cols: usize) -> usize {
     l.start_offset() + (rows - 1) * l.stride()[0] + (cols - 1) * l.stride()[1] + 1
 }
 
+/// A 2-D operand's values from its start and its strides.
+fn view<'a, T>(v: &'a [T], l: &Layout) -> View<'a, T> {
+    View {
+        v: &v[l.start_offset().min(v.len())..],
+        rs: l.stride()[0],
+        cs: l.stride()[1],
+    }
+}
+
 /// C (m x n) = A (m x k) B (k x n) with A, B at any strides, by gemm on the calling thread.
-fn kernel<T: 'static + Copy + Default + FromF64>(
+fn kernel<T: Real>(
     a: &[T],
     la: &Layout,
     b: &[T],
@@ -41,53 +52,8 @@ fn kernel<T: 'static + Copy + Default + FromF64>(
         ));
     }
     let mut c = vec![T::default(); m * n];
-    if m == 0 || n == 0 || k == 0 {
-        return Ok(c);
-    }
-    let (ars, acs) = (la.stride()[0] as isize, la.stride()[1] as isize);
-    let (brs, bcs) = (lb.stride()[0] as isize, lb.stride()[1] as isize);
-    // SAFETY: c holds m x n row-major values; every (row, col) index of A and B that gemm
-    // reads lies within the storage (checked by `extent` above); Parallelism::None keeps
-    // gemm on this thread, and read_dst = false means c is only written.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr().add(la.start_offset()),
-            acs,
-            ars,
-            b.as_ptr().add(lb.start_offset()),
-            bcs,
-            brs,
-            T::from_f64(0.0),
-            T::from_f64(1.0),
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
+    gemm(&mut c, view(a, la), view(b, lb), (m, k, n), false);
     Ok(c)
-}
-
-/// The two float types the kernel takes.
-trait FromF64 {
-    fn from_f64(v: f64) -> Self;
-}
-impl FromF64 for f32 {
-    fn from_f64(v: f64) -> Self {
-        v as f32
-    }
-}
-impl FromF64 for f64 {
-    fn from_f64(v: f64) -> Self {
-        v
-    }
 }
 
 impl CustomOp2 for MatMul {

@@ -641,17 +641,18 @@ fn split_rollouts(
     (order, train_ids, val_ids)
 }
 
-/// Minibatches of at least this many rows are split in two halves whose gradients are
-/// computed in parallel and summed in a fixed order (the same bits on one thread or two).
+/// Minibatches of at least this many rows are computed as two halves whose gradients are
+/// summed, the second's onto the first's (the arithmetic the documented networks were trained
+/// with; `docs/decisions.md`, "Training without autograd").
 const SPLIT_ROWS: usize = 32;
 
-/// The optimiser's state and the buffers of one training run (two of each for the halves).
+/// The optimiser's state and the buffers of one training run (a gradient for each half).
 struct Fit<T> {
     arch: Arch,
     p: Params<T>,
     grad: [Params<T>; 2],
     adam: Adam<T>,
-    work: [Work<T>; 2],
+    work: Work<T>,
     scratch: Split<T>,
 }
 
@@ -660,11 +661,10 @@ impl<T: Real> Fit<T> {
     fn new(net: &Net, cfg: &BcConfig, train: &Split<T>) -> Result<Fit<T>, NnError> {
         let arch = Arch::of(net);
         let p = Params::<T>::of(net)?;
-        let cap = cfg.batch_size.max(EVAL_CHUNK);
         Ok(Fit {
             grad: [p.clone(), p.clone()],
             adam: Adam::new(&p, cfg.learning_rate, cfg.beta1, cfg.beta2, cfg.epsilon),
-            work: [Work::new(&arch, cap), Work::new(&arch, cap)],
+            work: Work::new(&arch, cfg.batch_size.max(EVAL_CHUNK)),
             scratch: train.empty_like(),
             p,
             arch,
@@ -690,19 +690,16 @@ impl<T: Real> Fit<T> {
             arch,
             p,
             grad: [g0, g1],
-            work: [w0, w1],
+            work,
             scratch,
             ..
         } = self;
         if n < SPLIT_ROWS {
-            return gradient(arch, p, &scratch.batch(arch, 0, n), w0, g0, n);
+            return gradient(arch, p, &scratch.batch(arch, 0, n), work, g0, n);
         }
         let h = n / 2;
-        let (b0, b1) = (scratch.batch(arch, 0, h), scratch.batch(arch, h, n - h));
-        let (l0, l1) = rayon::join(
-            || gradient(arch, p, &b0, w0, g0, n),
-            || gradient(arch, p, &b1, w1, g1, n),
-        );
+        let l0 = gradient(arch, p, &scratch.batch(arch, 0, h), work, g0, n);
+        let l1 = gradient(arch, p, &scratch.batch(arch, h, n - h), work, g1, n);
         for (a, b) in g0.t.iter_mut().zip(&g1.t) {
             for (x, &y) in a.iter_mut().zip(b) {
                 *x += y;
@@ -711,27 +708,14 @@ impl<T: Real> Fit<T> {
         l0 + l1
     }
 
-    /// Mean loss per joint and row over a split: its chunks alternately on two workspaces
-    /// in parallel, the chunks' sums added in order.
+    /// Mean loss per joint and row over a split, in chunks of [`EVAL_CHUNK`] rows.
     fn loss(&mut self, s: &Split<T>) -> f64 {
-        let Fit {
-            arch,
-            p,
-            work: [w0, w1],
-            ..
-        } = self;
-        let chunks: Vec<usize> = (0..s.n).step_by(EVAL_CHUNK).collect();
-        let run = |parity: usize, w: &mut Work<T>| -> Vec<f64> {
-            let mine = chunks.iter().skip(parity).step_by(2);
-            mine.map(|&c| loss_sum(arch, p, &s.batch(arch, c, EVAL_CHUNK.min(s.n - c)), w))
-                .collect()
-        };
-        let (even, odd) = rayon::join(|| run(0, w0), || run(1, w1));
         let mut total = 0.0;
-        for i in 0..chunks.len() {
-            total += if i % 2 == 0 { even[i / 2] } else { odd[i / 2] };
+        for c in (0..s.n).step_by(EVAL_CHUNK) {
+            let b = s.batch(&self.arch, c, EVAL_CHUNK.min(s.n - c));
+            total += loss_sum(&self.arch, &self.p, &b, &mut self.work);
         }
-        total / (s.n * arch.du).max(1) as f64
+        total / (s.n * self.arch.du).max(1) as f64
     }
 }
 
@@ -749,8 +733,8 @@ impl<T: Real> Fit<T> {
 /// * `progress` is called after every epoch; returning false cancels: the network is
 ///   restored to its state on entry and [`NnError::Cancelled`] is returned.
 ///
-/// Each minibatch's two halves run on two threads of the rayon pool when it has them; the
-/// weights do not depend on the thread count (see [`super`] on determinism).
+/// Single-threaded (see [`super`] on determinism): the weights do not depend on the caller's
+/// thread count.
 /// A second call with the same `tree` reuses the same shuffles: give pre-training and
 /// fine-tuning different children (`tree.child(..)`).
 pub fn train_bc(
@@ -767,14 +751,8 @@ pub fn train_bc(
 
     let attention = net.config.kind == NetKind::Attention;
     let prc = cfg.loss == BcLoss::Precision;
-    if prc && let Some(ri) = order.iter().find(|&&i| data.rollouts[i].prc.is_empty()) {
-        return Err(NnError::Data {
-            what: format!("data: rollout {ri} precisions"),
-            why: "none, and bc.loss = \"precision\" weights every step by its teacher's \
-                  precision; build the rollouts with BcRollout::from_teacher, or set bc.loss = \
-                  \"mse\""
-                .into(),
-        });
+    if prc {
+        check_precisions(data, &order)?;
     }
     let (k, w) = (net.config.k, net.config.window());
     let train_tb = table(data, &train_ids, k, attention, prc);
@@ -915,6 +893,41 @@ fn fit_loop<T: Real>(
     })
 }
 
+/// Under the precision loss every one of the rollouts `ids` must carry its precisions.
+fn check_precisions(data: &BcData, ids: &[usize]) -> Result<(), NnError> {
+    match ids.iter().find(|&&i| data.rollouts[i].prc.is_empty()) {
+        None => Ok(()),
+        Some(ri) => Err(NnError::Data {
+            what: format!("data: rollout {ri} precisions"),
+            why: "none, and bc.loss = \"precision\" weights every step by its teacher's \
+                  precision; build the rollouts with BcRollout::from_teacher, or set bc.loss = \
+                  \"mse\""
+                .into(),
+        }),
+    }
+}
+
+/// Every sample of `data` (its rollouts with steps) as one table for `net`, with the
+/// precisions when `prc`; an error when there is none, or a rollout lacks its precisions.
+fn all_samples(net: &Net, data: &BcData, prc: bool) -> Result<Table, NnError> {
+    data.validate(net.layout, net.config.kind)?;
+    let ids: Vec<usize> = (0..data.rollouts.len())
+        .filter(|&i| !data.rollouts[i].x.is_empty())
+        .collect();
+    if prc {
+        check_precisions(data, &ids)?;
+    }
+    let attention = net.config.kind == NetKind::Attention;
+    let tb = table(data, &ids, net.config.k, attention, prc);
+    if tb.n == 0 {
+        return Err(NnError::Data {
+            what: "data".into(),
+            why: "no samples: every rollout is empty".into(),
+        });
+    }
+    Ok(tb)
+}
+
 /// Every parameter's gradient, named as [`Net::vars`].
 pub type NamedGradients = Vec<(String, Vec<f64>)>;
 
@@ -927,22 +940,7 @@ pub fn cloning_gradient(
     data: &BcData,
     loss: BcLoss,
 ) -> Result<(f64, NamedGradients), NnError> {
-    data.validate(net.layout, net.config.kind)?;
-    let all: Vec<usize> = (0..data.rollouts.len()).collect();
-    let attention = net.config.kind == NetKind::Attention;
-    let tb = table(
-        data,
-        &all,
-        net.config.k,
-        attention,
-        loss == BcLoss::Precision,
-    );
-    if tb.n == 0 || (loss == BcLoss::Precision && tb.p.len() != tb.n * net.layout.du().pow(2)) {
-        return Err(NnError::Data {
-            what: "data".into(),
-            why: "no samples, or a rollout without precisions under the precision loss".into(),
-        });
-    }
+    let tb = all_samples(net, data, loss == BcLoss::Precision)?;
     let scale = precision_scale(&tb, &net.norm);
     let (l, g) = match net.dtype {
         NetDType::F32 => gradient_of::<f32>(net, &tb, scale)?,
@@ -984,14 +982,11 @@ pub(crate) struct StepBench {
 }
 
 impl StepBench {
-    /// From `net`'s weights and normalisation, on `data`'s samples (at least one).
+    /// From `net`'s weights and normalisation, on `data`'s samples (an error when it has none).
     pub(crate) fn new(net: &Net, data: &BcData, cfg: &BcConfig) -> Result<StepBench, NnError> {
-        data.validate(net.layout, net.config.kind)?;
-        let all: Vec<usize> = (0..data.rollouts.len()).collect();
-        let attention = net.config.kind == NetKind::Attention;
-        let tb = table(data, &all, net.config.k, attention, false);
+        let tb = all_samples(net, data, false)?;
         let rows = split_rows::<f32>(&tb, &net.norm, 1.0);
-        let batch_size = cfg.batch_size.min(rows.n).max(1);
+        let batch_size = cfg.batch_size.min(rows.n);
         Ok(StepBench {
             fit: Fit::new(net, cfg, &rows)?,
             idx: (0..batch_size as u32).collect(),

@@ -310,6 +310,11 @@ fn check_cloning_gradient(kind: NetKind, activation: Activation) {
         }
     }
     assert!(checked > 100, "checked {checked} partial derivatives");
+    // Without precisions the precision loss is an error naming them, not a panic.
+    let mut bare = data.clone();
+    bare.rollouts[0].prc.clear();
+    let e = cloning_gradient(&net, &bare, BcLoss::Precision).unwrap_err();
+    assert!(e.to_string().contains("precisions"), "{e}");
 }
 
 #[test]
