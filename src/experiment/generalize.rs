@@ -918,11 +918,10 @@ impl GeneralizeMap {
     }
 }
 
-/// A teacher's success, its rollouts' states (each T rows of dX) and the trained controller.
-/// The states of some rollouts: per rollout, per step, the state vector.
 /// The states of a teacher's rollouts: per rollout, T rows of dX.
 pub type RolloutStates = Vec<Vec<Vec<f64>>>;
 
+/// A teacher's outcome, its cloning rollouts' states and the trained controller.
 type Teacher = (TeacherOutcome, RolloutStates, Trainer);
 
 /// How a teacher fared: its noise-free rollout, and its noisy cloning rollouts.
