@@ -1142,6 +1142,13 @@ fn print_generalize(
             m.insert("seed".into(), run.seed.into());
             m.insert("rejected".into(), r.rejected.into());
             m.insert("protocol".into(), r.protocol.name().into());
+            m.insert("warm_teachers".into(), r.warm_teachers.into());
+            if let Some(mp_pd) = &r.mp_pd {
+                m.insert(
+                    "mp_pd".into(),
+                    serde_json::to_value(mp_pd).unwrap_or_default(),
+                );
+            }
             m.insert(
                 "noise".into(),
                 serde_json::to_value(&r.noise).unwrap_or_default(),

@@ -23,7 +23,8 @@
 //! `tree.child(2)`.
 //!
 //! 1. **iLQG** (`mp-ilqg`: plan cost, PD warm start) per training placement, in parallel,
-//!    until its noise-free rollout succeeds or `max_iterations` ran. Its data
+//!    until its noise-free rollout succeeds or `max_iterations` ran; a warm start that
+//!    already succeeds is the teacher as it is (`data.warm_teachers`). Its data
 //!    ([`DataConfig`], the task's `[nn.data]`): the final controller's noise-free rollout
 //!    states, plus `data.rollouts` rollouts of it with its exploration noise scaled by
 //!    `data.noise_scale` (default 5 at 1: the GPS supervised step's samples; a smaller
@@ -79,7 +80,9 @@
 //!    adds a term rather than bounding the KL to the network (mirror-descent GPS), which
 //!    pulls the teachers onto a failing network (`docs/decisions.md`).
 //! 6. **Evaluation**: one noise-free rollout of the network from every placement, in
-//!    parallel; success = the rollout's success (within the task's threshold, 2 mm).
+//!    parallel; success = the rollout's success (within the task's threshold, 2 mm). The
+//!    `mp-pd` baseline (the plan tracked by the joint PD, no network) from the same
+//!    placements beside it, so that what the networks add to their plans shows.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -675,6 +678,10 @@ pub struct PlacementResult {
     /// test placements.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub teacher_rollouts: Option<SplitCount>,
+    /// Training placements: the iLQG iterations its teacher took (0: the warm start alone,
+    /// which already succeeded). None for test placements.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_iterations: Option<u64>,
 }
 
 /// One policy's results (its JSON document in the generalization report).
@@ -737,6 +744,10 @@ pub struct GeneralizeReport {
     pub rejected: u64,
     /// Training placements whose iLQG teacher succeeded.
     pub teacher: SplitCount,
+    /// Of those teachers, how many are the warm start alone, which already succeeded
+    /// ([`DataConfig::warm_teachers`]).
+    #[serde(default)]
+    pub warm_teachers: u64,
     /// The noisy cloning rollouts of those teachers that succeeded, out of all of them.
     #[serde(default = "no_count")]
     pub teacher_rollouts: SplitCount,
@@ -745,6 +756,10 @@ pub struct GeneralizeReport {
     pub pretrain_teacher: SplitCount,
     /// Per policy, in the order asked for.
     pub results: Vec<PolicyReport>,
+    /// The mp-pd baseline from the same placements (the plan tracked by the joint PD, no
+    /// network): what the networks add to their plans. None when the run made no networks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mp_pd: Option<Box<PolicyReport>>,
     /// Where the time went (not compared between runs).
     pub timings: GeneralizeTimings,
     /// The estimation noise and cell errors every placement's geometry was drawn with (the
@@ -931,6 +946,9 @@ pub struct TeacherOutcome {
     pub success: bool,
     /// Of its noisy cloning rollouts, how many succeeded.
     pub rollouts: SplitCount,
+    /// The iLQG iterations it took (0: the warm start alone, [`DataConfig::warm_teachers`]).
+    #[serde(default)]
+    pub iterations: u64,
 }
 
 fn no_count() -> SplitCount {
@@ -989,6 +1007,10 @@ fn teacher_data(
     let err = |source| placement_err(ctx, p, source);
     let ctx = &p.context(ctx);
     let mut trainer = Trainer::new(&p.setup(ctx), Method::MpIlqg, ctx.gps.clone()).map_err(err)?;
+    if data.warm_teachers {
+        // A warm start that succeeds ends training before its first iteration.
+        trainer.last_eval = Some(trainer.evaluate().map_err(err)?);
+    }
     train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
         !cancel.load(Ordering::Relaxed)
     })
@@ -1065,6 +1087,7 @@ fn teacher_states(
         .map(|r| (0..r.t).map(|s| r.x_row(s).to_vec()).collect())
         .collect();
     let outcome = TeacherOutcome {
+        iterations: trainer.iterations.len() as u64,
         success: eval.success,
         rollouts: SplitCount {
             successes: noisy.iter().filter(|r| r.success).count() as u64,
@@ -1441,14 +1464,21 @@ pub fn generalize(
         progress,
         &mut timings,
     ) {
-        Ok((results, pretrain_teacher)) => Ok(report(
-            (ctx, opts),
-            &drawn,
-            &taught,
-            results,
-            pretrain_teacher,
-            timings,
-        )),
+        Ok((results, pretrain_teacher)) => {
+            let t0 = Instant::now();
+            let mp_pd = mp_pd_all(ctx, &drawn.split.placements, &taught.outcomes)?;
+            timings.evaluation_s += t0.elapsed().as_secs_f64();
+            let mut r = report(
+                (ctx, opts),
+                &drawn,
+                &taught,
+                results,
+                pretrain_teacher,
+                timings,
+            );
+            r.mp_pd = Some(Box::new(mp_pd));
+            Ok(r)
+        }
         Err(ExperimentError::Cancelled) => Ok(partial(timings)),
         Err(e) => Err(e),
     }
@@ -1554,8 +1584,10 @@ fn shard_teachers(
         rejected: (drawn.split.rejected.len() + drawn.aux.rejected.len()) as u64,
         teacher: count(false),
         teacher_rollouts: teacher_rollouts(&outcomes),
+        warm_teachers: warm_teachers(&outcomes),
         pretrain_teacher: count(true),
         results: Vec::new(),
+        mp_pd: None,
         timings: GeneralizeTimings::default(),
         noise: ctx.spec.noise.clone(),
         protocol: Protocol::of(opts, &ctx.spec.noise),
@@ -1795,6 +1827,14 @@ fn teacher_rollouts(outcomes: &[TeacherOutcome]) -> SplitCount {
     }
 }
 
+/// The successful teachers that are the warm start alone.
+fn warm_teachers(outcomes: &[TeacherOutcome]) -> u64 {
+    outcomes
+        .iter()
+        .filter(|o| o.success && o.iterations == 0)
+        .count() as u64
+}
+
 /// The teachers' outcomes of `taught`, by training placement, as the map takes them.
 fn known(taught: &Taught) -> Vec<Option<TeacherOutcome>> {
     let n = taught.indices.last().map_or(0, |&i| i + 1);
@@ -1824,8 +1864,10 @@ fn report(
             total: taught.outcomes.len() as u64,
         },
         teacher_rollouts: teacher_rollouts(&taught.outcomes),
+        warm_teachers: warm_teachers(&taught.outcomes),
         pretrain_teacher,
         results,
+        mp_pd: None,
         timings,
         noise: ctx.spec.noise.clone(),
         protocol: Protocol::of(opts, &ctx.spec.noise),
@@ -2188,17 +2230,26 @@ fn evaluate_all(
     )
     .into_iter()
     .collect::<Result<_, _>>()?;
+    Ok(policy_report(kind.name(), results, relabelled))
+}
+
+/// The report of `policy` from its placements' `results`.
+fn policy_report(
+    policy: &str,
+    results: Vec<PlacementResult>,
+    relabelled: Relabelled,
+) -> PolicyReport {
     let count = |s: Split| SplitCount {
         successes: results.iter().filter(|r| r.split == s && r.success).count() as u64,
         total: results.iter().filter(|r| r.split == s).count() as u64,
     };
-    Ok(PolicyReport {
-        policy: kind.name().to_string(),
+    PolicyReport {
+        policy: policy.to_string(),
         train: count(Split::Train),
         test: count(Split::Test),
         placements: results,
         relabelled,
-    })
+    }
 }
 
 /// `opts.gps_rounds` rounds of guided policy search for `net` (of `kind`) from the training
@@ -2339,6 +2390,42 @@ pub fn evaluate_on_plan(
     let t = input.plan.reference.q.len();
     let r = rollout(&cell, &policy, &Noise::zeros(t, cell.layout().du()), t)
         .map_err(|e| err(TrainError::Sim(e.to_string())))?;
+    Ok(placement_result(&r, &cell, p, input, teacher))
+}
+
+/// The mp-pd baseline from every placement (`outcomes` the training placements' teachers,
+/// in order): the plan tracked by the 1 kHz joint PD, no network, in the same cell as the
+/// networks' evaluation; what the networks add to it.
+fn mp_pd_all(
+    ctx: &TrialContext<'_>,
+    placements: &[Placement],
+    outcomes: &[TeacherOutcome],
+) -> Result<PolicyReport, ExperimentError> {
+    let sim_cfg =
+        SimConfig::from_task(ctx.spec).map_err(|e| ExperimentError::BadInput(e.to_string()))?;
+    let indexed: Vec<(usize, &Placement)> = placements.iter().enumerate().collect();
+    let results: Vec<PlacementResult> = indexed
+        .par_iter()
+        .map(|&(i, p)| {
+            let cell = placement_cell(ctx, p, &sim_cfg)?;
+            let pctx = &p.context(ctx);
+            let g = crate::gps::warm_start_g(pctx.assets, pctx.spec, &cell);
+            let r = crate::gps::mp_pd_rollout(&cell, &p.plan, &g, None)
+                .map_err(|e| placement_err(ctx, p, TrainError::Sim(e.to_string())))?;
+            Ok(placement_result(&r, &cell, p, p, outcomes.get(i).copied()))
+        })
+        .collect::<Result<_, ExperimentError>>()?;
+    Ok(policy_report("mp-pd", results, Relabelled::default()))
+}
+
+/// Placement `p`'s result of rollout `r` in `cell`, given the plan of `input`.
+fn placement_result(
+    r: &crate::sim::Rollout,
+    cell: &crate::sim::Cell,
+    p: &Placement,
+    input: &Placement,
+    teacher: Option<TeacherOutcome>,
+) -> PlacementResult {
     let reference = &input.plan.reference;
     let entry_offset_mm = entry_offset_mm(
         &reference.ee,
@@ -2347,7 +2434,7 @@ pub fn evaluate_on_plan(
         r.dx,
         cell.layout().points(),
     );
-    Ok(PlacementResult {
+    PlacementResult {
         x: p.x,
         y: p.y,
         roll: p.roll,
@@ -2363,7 +2450,8 @@ pub fn evaluate_on_plan(
         entry_offset_mm,
         teacher_success: teacher.map(|o| o.success),
         teacher_rollouts: teacher.map(|o| o.rollouts),
-    })
+        teacher_iterations: teacher.map(|o| o.iterations),
+    }
 }
 
 /// The placements policy `r` failed, a line each: where it was and where it ended.
@@ -2418,8 +2506,12 @@ pub fn entry_offset_mm(ee: &[[f64; 9]], k: usize, x: &[f64], dx: usize, pts: usi
 /// Table III as text: train, test and overall successes and rates per policy.
 pub fn render_table(report: &GeneralizeReport) -> String {
     let mut out = format!(
-        "Table III: generalization on {} (iLQG teachers {}/{} on the training placements; {} draws rejected by the planner)\n",
-        report.task, report.teacher.successes, report.teacher.total, report.rejected
+        "Table III: generalization on {} (iLQG teachers {}/{} on the training placements, {} of them the warm start alone; {} draws rejected by the planner)\n",
+        report.task,
+        report.teacher.successes,
+        report.teacher.total,
+        report.warm_teachers,
+        report.rejected
     );
     out.push_str(match report.protocol {
         Protocol::Paper => "Protocol: the paper's (auxiliary goals in free space, one supervised step)\n",
@@ -2468,7 +2560,7 @@ pub fn render_table(report: &GeneralizeReport) -> String {
         let rate = if n == 0 { 0.0 } else { s as f64 / n as f64 };
         format!("{s}/{n} ({rate:.2})")
     };
-    for r in &report.results {
+    for r in report.results.iter().chain(report.mp_pd.as_deref()) {
         out.push_str(&format!(
             "{:<10} {:>14} {:>14} {:>14}\n",
             r.policy,
@@ -2480,7 +2572,7 @@ pub fn render_table(report: &GeneralizeReport) -> String {
             )
         ));
     }
-    for r in &report.results {
+    for r in report.results.iter().chain(report.mp_pd.as_deref()) {
         out.push_str(&failures(r));
     }
     let t = &report.timings;

@@ -202,6 +202,11 @@ pub struct DataConfig {
     /// into one that succeeds (on u_shape about half of the noisy rollouts of the first
     /// successes fail).
     pub polish_iterations: usize,
+    /// Whether a placement whose warm start already inserts the part (with the joint servo:
+    /// the plan tracked, no correction; its noise-free rollout succeeds) keeps the warm start
+    /// as its teacher instead of iLQG's first success. Default true: a correction the
+    /// placement does not need is one more thing the network can copy wrongly.
+    pub warm_teachers: bool,
 }
 
 impl Default for DataConfig {
@@ -210,6 +215,7 @@ impl Default for DataConfig {
             rollouts: 5,
             noise_scale: 1.0,
             polish_iterations: 0,
+            warm_teachers: true,
         }
     }
 }

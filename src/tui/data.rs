@@ -394,7 +394,7 @@ pub struct GeneralizeData {
     pub placements: Vec<Placement>,
     /// The policy the placements' outcomes are of.
     pub placements_policy: String,
-    /// One row per policy evaluated.
+    /// One row per policy evaluated, then the mp-pd baseline from the same placements.
     pub results: Vec<PolicyResult>,
     /// The rectangle the placements were drawn from: x [lo, hi], y [lo, hi] (m, world).
     pub rect: Option<[[f64; 2]; 2]>,
@@ -440,6 +440,7 @@ impl GeneralizeData {
             results: r
                 .results
                 .iter()
+                .chain(r.mp_pd.as_deref())
                 .map(|p| PolicyResult {
                     policy: p.policy.clone(),
                     train: (p.train.successes, p.train.total),

@@ -536,6 +536,50 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
 /// controller whose noisy rollouts succeed most is cloned: polishing raises that count
 /// here, keeps the noise-free success and the data's shape; a value past the range names
 /// the field.
+/// A placement whose warm start already inserts the part keeps it as its teacher: no iLQG
+/// iteration, and on the joint servo its labels are the warm start's zero corrections, at
+/// every state its rollouts visit; without `warm_teachers`, iLQG takes at least one
+/// iteration and its corrections are not zero.
+#[test]
+fn a_warm_start_that_succeeds_is_its_placements_teacher() {
+    use fitbench::experiment::generalize::cloning_data;
+    use fitbench::nn::DataConfig;
+    let mut fx = Fixture::new("peg", 5);
+    // Exact poses, as the generalization run knows them by default.
+    fx.task.spec.noise.fixed_pos_mm = 0.0;
+    fx.task.spec.noise.fixed_rot_deg = 0.0;
+    fx.task.spec.noise.grasp_pos_mm = 0.0;
+    fx.task.spec.noise.grasp_rot_deg = 0.0;
+    let ctx = fx.ctx();
+    let (placements, layout) = one_placement(&fx, &ctx);
+    let cancel = AtomicBool::new(false);
+    let run = |warm_teachers: bool| {
+        let cfg = DataConfig {
+            warm_teachers,
+            ..DataConfig::default()
+        };
+        let (data, outcomes, _) =
+            cloning_data(&ctx, &placements, layout, &cfg, &cancel, &mut |_| {}).unwrap();
+        let largest = data
+            .rollouts
+            .iter()
+            .flat_map(|r| r.u.iter().flatten())
+            .fold(0.0f64, |m, u| m.max(u.abs()));
+        (outcomes[0], largest)
+    };
+    let (warm, warm_u) = run(true);
+    let (ilqg, ilqg_u) = run(false);
+    eprintln!("warm start {warm:?}, largest label {warm_u}; iLQG {ilqg:?}, {ilqg_u}");
+    assert!(
+        ctx.gps.init.servo_omega > 0.0,
+        "the default teachers run on the servo"
+    );
+    assert!(warm.success && warm.iterations == 0, "{warm:?}");
+    assert_eq!(warm_u, 0.0, "the servo alone: no correction anywhere");
+    assert!(ilqg.iterations >= 1, "{ilqg:?}");
+    assert!(ilqg_u > 0.0, "iLQG's teacher corrects");
+}
+
 #[test]
 fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     use fitbench::experiment::generalize::cloning_data;
@@ -557,6 +601,7 @@ fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
             rollouts: 8,
             noise_scale: 1.0,
             polish_iterations: polish,
+            warm_teachers: false,
         };
         let (data, outcomes, _) =
             cloning_data(&ctx, &placements, layout, &cfg, &cancel, &mut |_| {}).unwrap();
@@ -823,6 +868,11 @@ fn a_tiny_run_on_a_drafted_task_reports_both_protocols() {
     );
     let ours = doc(&[]);
     assert_eq!(ours["protocol"], "fitbench");
+    assert_eq!(
+        ours["mp_pd"]["placements"].as_array().unwrap().len(),
+        ours["placements"].as_array().unwrap().len(),
+        "the mp-pd baseline from the same placements"
+    );
     assert!(relabelled(&ours) > 0, "the DAgger rounds relabel");
     assert_eq!(doc(&["--dagger", "1"])["protocol"], "custom");
     for p in ours["placements"].as_array().unwrap() {
@@ -830,10 +880,10 @@ fn a_tiny_run_on_a_drafted_task_reports_both_protocols() {
     }
     let text = String::from_utf8(run(&["--protocol", "paper"], false)).unwrap();
     assert!(text.contains("Protocol: the paper's"), "{text}");
-    let failed = paper["placements"]
-        .as_array()
-        .unwrap()
+    assert!(text.lines().any(|l| l.starts_with("mp-pd ")), "{text}");
+    let failed = [&paper["placements"], &paper["mp_pd"]["placements"]]
         .iter()
+        .flat_map(|p| p.as_array().unwrap())
         .filter(|p| p["success"] == false)
         .count();
     assert_eq!(

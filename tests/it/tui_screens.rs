@@ -401,6 +401,7 @@ fn generalize_report() -> GeneralizeReport {
                         successes: if i == 3 { 0 } else { 2 },
                         total: 5,
                     }),
+                    teacher_iterations: (i < 10).then_some(if i == 3 { 20 } else { 1 }),
                 }
             })
             .collect()
@@ -440,7 +441,9 @@ fn generalize_report() -> GeneralizeReport {
             successes: 14,
             total: 16,
         },
+        warm_teachers: 0,
         results: vec![policy("attention", &[3, 17, 25]), policy("mlp", &mlp_fails)],
+        mp_pd: Some(Box::new(policy("mp-pd", &[3, 12, 17, 25]))),
         timings: GeneralizeTimings::default(),
         noise: fitbench::task::NoiseSpec::none(),
         protocol: fitbench::experiment::generalize::Protocol::Fitbench,
