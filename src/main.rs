@@ -81,7 +81,8 @@ pub enum ExperimentKind {
         json: bool,
     },
     /// Table III: iLQG on TRAIN placements of the part, cloning into the network, then its
-    /// noise-free rollout from every training and TEST placement with a plan as its input.
+    /// noise-free rollout from every training and TEST placement with a plan as its input,
+    /// beside the mp-pd baseline's (the plan tracked by the joint PD, no network).
     Generalize {
         /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
         #[arg(long, default_value = "u_shape")]

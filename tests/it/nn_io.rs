@@ -169,12 +169,8 @@ fn a_task_files_nn_table_sets_the_architecture_and_the_cloning() {
     let mut spec = fitbench::task::LoadedTask::load_builtin("u_shape")
         .unwrap()
         .spec;
-    // The built-in task keeps only its cloning data's setting; the rest are the defaults.
-    let shipped = fitbench::nn::NnSettings::from_task(&spec).unwrap();
-    assert_eq!(shipped.net, fitbench::nn::NetConfig::default());
-    assert_eq!(shipped.bc, fitbench::nn::BcConfig::default());
-    assert_eq!((shipped.data.rollouts, shipped.data.noise_scale), (10, 0.3));
-    spec.nn = None;
+    // The built-in task sets no network table: its settings are the defaults.
+    assert!(spec.nn.is_none());
     assert_eq!(
         fitbench::nn::NnSettings::from_task(&spec).unwrap(),
         fitbench::nn::NnSettings::default()
