@@ -465,6 +465,16 @@ fn auxiliary_placements_with_a_moved_fixed_part_insert_into_it() {
 }
 
 /// One placement of the fixture's task (seed 5) and the arm's state layout.
+/// The peg with its poses known exactly, as the generalization run knows them by default.
+fn exact_peg() -> Fixture {
+    let mut fx = Fixture::new("peg", 5);
+    fx.task.spec.noise.fixed_pos_mm = 0.0;
+    fx.task.spec.noise.fixed_rot_deg = 0.0;
+    fx.task.spec.noise.grasp_pos_mm = 0.0;
+    fx.task.spec.noise.grasp_rot_deg = 0.0;
+    fx
+}
+
 fn one_placement(
     fx: &Fixture,
     ctx: &TrialContext<'_>,
@@ -532,10 +542,6 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
     }
 }
 
-/// `polish_iterations`: after its first success a teacher goes on iterating and the
-/// controller whose noisy rollouts succeed most is cloned: polishing raises that count
-/// here, keeps the noise-free success and the data's shape; a value past the range names
-/// the field.
 /// A placement whose warm start already inserts the part keeps it as its teacher: no iLQG
 /// iteration, and on the joint servo its labels are the warm start's zero corrections, at
 /// every state its rollouts visit; without `warm_teachers`, iLQG takes at least one
@@ -544,12 +550,7 @@ fn cloning_data_draws_its_rollouts_at_the_configured_share_of_the_teachers_noise
 fn a_warm_start_that_succeeds_is_its_placements_teacher() {
     use fitbench::experiment::generalize::cloning_data;
     use fitbench::nn::DataConfig;
-    let mut fx = Fixture::new("peg", 5);
-    // Exact poses, as the generalization run knows them by default.
-    fx.task.spec.noise.fixed_pos_mm = 0.0;
-    fx.task.spec.noise.fixed_rot_deg = 0.0;
-    fx.task.spec.noise.grasp_pos_mm = 0.0;
-    fx.task.spec.noise.grasp_rot_deg = 0.0;
+    let fx = exact_peg();
     let ctx = fx.ctx();
     let (placements, layout) = one_placement(&fx, &ctx);
     let cancel = AtomicBool::new(false);
@@ -580,6 +581,10 @@ fn a_warm_start_that_succeeds_is_its_placements_teacher() {
     assert!(ilqg_u > 0.0, "iLQG's teacher corrects");
 }
 
+/// `polish_iterations`: after its first success a teacher goes on iterating and the
+/// controller whose noisy rollouts succeed most is cloned: polishing raises that count
+/// here, keeps the noise-free success and the data's shape; a value past the range names
+/// the field.
 #[test]
 fn a_polished_teacher_succeeds_at_least_as_often_under_its_noise() {
     use fitbench::experiment::generalize::cloning_data;
@@ -904,12 +909,7 @@ fn a_network_given_the_old_plan_misses_a_fixed_part_moved_10_cm() {
     use fitbench::experiment::generalize::{cloning_data, evaluate_on_plan, with_fixed_moved};
     use fitbench::nn::{DataConfig, Net, NetConfig, NetDType, train_bc};
     use fitbench::sim::SimConfig;
-    let mut fx = Fixture::new("peg", 5);
-    // Exact poses, as the generalization run knows them by default.
-    fx.task.spec.noise.fixed_pos_mm = 0.0;
-    fx.task.spec.noise.fixed_rot_deg = 0.0;
-    fx.task.spec.noise.grasp_pos_mm = 0.0;
-    fx.task.spec.noise.grasp_rot_deg = 0.0;
+    let fx = exact_peg();
     let ctx = fx.ctx();
     let (placements, layout) = one_placement(&fx, &ctx);
     let cancel = AtomicBool::new(false);
