@@ -2407,11 +2407,11 @@ fn mp_pd_all(
     let results: Vec<PlacementResult> = indexed
         .par_iter()
         .map(|&(i, p)| {
-            let cell = placement_cell(ctx, p, &sim_cfg)?;
-            let pctx = &p.context(ctx);
-            let g = crate::gps::warm_start_g(pctx.assets, pctx.spec, &cell);
+            let err = |source| placement_err(ctx, p, source);
+            let (cell, g) =
+                crate::gps::pd_baseline(&p.setup(&p.context(ctx)), &sim_cfg).map_err(err)?;
             let r = crate::gps::mp_pd_rollout(&cell, &p.plan, &g, None)
-                .map_err(|e| placement_err(ctx, p, TrainError::Sim(e.to_string())))?;
+                .map_err(|e| err(TrainError::Sim(e.to_string())))?;
             Ok(placement_result(&r, &cell, p, p, outcomes.get(i).copied()))
         })
         .collect::<Result<_, ExperimentError>>()?;

@@ -17,7 +17,7 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::gps::{GpsConfig, TrainError, TrainIteration, Trainer, trial_cell};
+use crate::gps::{GpsConfig, TrainError, TrainIteration, Trainer};
 use crate::plan::{Plan, PlanConfig, PlanError, PlanRequest, plan};
 use crate::scene::{TaskAssets, TrialGeometry};
 use crate::seed::SeedTree;
@@ -360,8 +360,7 @@ pub fn run_trial(
         None => {
             let sim_cfg =
                 SimConfig::from_task(spec).map_err(|e| err(TrainError::Sim(e.to_string())))?;
-            let cell = trial_cell(&setup, &sim_cfg).map_err(err)?;
-            let g = crate::gps::warm_start_g(ctx.assets, spec, &cell);
+            let (cell, g) = crate::gps::pd_baseline(&setup, &sim_cfg).map_err(err)?;
             let e = mp_pd_rollout(&cell, &p, &g, None)
                 .map_err(|e| err(TrainError::Sim(e.to_string())))?;
             let rep = repeat_trial(ctx, &setup, crate::gps::Executed::Pd(&g)).map_err(err)?;

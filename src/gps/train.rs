@@ -467,6 +467,17 @@ pub fn mp_pd_rollout(
     })
 }
 
+/// The cell of `setup` and the PD warm start's G on it ([`warm_start_g`]): what the `mp-pd`
+/// baseline's rollout ([`mp_pd_rollout`]) and its executions again take.
+pub fn pd_baseline(
+    setup: &TrialSetup<'_>,
+    sim_cfg: &SimConfig,
+) -> Result<(Cell, Vec<f64>), TrainError> {
+    let cell = trial_cell(setup, sim_cfg)?;
+    let g = warm_start_g(setup.assets, setup.spec, &cell);
+    Ok((cell, g))
+}
+
 /// G of the PD warm start (kg m^2 per joint): the task's `controller.g` when it gives one,
 /// else the arm's joint-space inertia diagonal plus the simulated armature.
 pub fn warm_start_g(assets: &TaskAssets, spec: &TaskSpec, cell: &Cell) -> Vec<f64> {

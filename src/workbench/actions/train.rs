@@ -283,7 +283,7 @@ fn repeat_outcome(
     let what = match controller {
         Some(c) => crate::gps::Executed::Controller(c),
         None => {
-            g = pd_baseline(ts, &setup, action)?.1;
+            g = pd_baseline(&setup, action)?.1;
             crate::gps::Executed::Pd(&g)
         }
     };
@@ -400,19 +400,16 @@ fn mp_pd_eval(
     action: &Action,
 ) -> Result<crate::sim::Rollout, WorkbenchError> {
     let parts = SetupParts::of(state, ts)?;
-    let (cell, g) = pd_baseline(ts, &parts.setup(ts, plan), action)?;
+    let (cell, g) = pd_baseline(&parts.setup(ts, plan), action)?;
     crate::gps::mp_pd_rollout(&cell, plan, &g, None).map_err(|e| stage_err(action, e))
 }
 
 /// The cell of `setup` and the 1 kHz PD baseline's gains on it (the task's G, or the cell's
 /// default), as the baseline's rollout and its executions again use them.
 fn pd_baseline(
-    ts: &TaskState,
     setup: &crate::gps::TrialSetup<'_>,
     action: &Action,
 ) -> Result<(crate::sim::Cell, Vec<f64>), WorkbenchError> {
     let sim_cfg = crate::sim::SimConfig::from_task(setup.spec).map_err(|e| stage_err(action, e))?;
-    let cell = crate::gps::trial_cell(setup, &sim_cfg).map_err(|e| stage_err(action, e))?;
-    let g = crate::gps::warm_start_g(&ts.assets, setup.spec, &cell);
-    Ok((cell, g))
+    crate::gps::pd_baseline(setup, &sim_cfg).map_err(|e| stage_err(action, e))
 }
