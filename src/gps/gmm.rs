@@ -42,6 +42,10 @@ pub struct Gmm {
     table: MomentTable,
     /// Whether `resp` is of the final parameters (the fit ended on an E-step).
     resp_current: bool,
+    /// The log densities plus log masses (N x K, -inf where skipped) of that last E-step:
+    /// with `resp_current`, what a warm fit's first E-step would compute again for the points
+    /// it keeps, so it copies them.
+    logdens: DMatrix<f64>,
 }
 
 /// Each component's moments about one common centre `c` (the components' mean): `a_k = mu_k -
@@ -336,15 +340,22 @@ impl Gmm {
                 g.n_points = n;
                 g
             }
-            _ => Gmm::seeded(data, k, (&mean, pooled()), reg, rng),
+            _ => {
+                let mut g = Gmm::seeded(data, k, (&mean, pooled()), reg, rng);
+                g.refactor_all();
+                g
+            }
         };
+        // (A warm start's factors are its parameters' already: every fit ends factored.)
         g.reseeded = 0;
         g.em_flops = 0;
-        g.refactor_all();
         let mut logobs = DMatrix::zeros(n, k);
-        // Points known from the warm fit keep their responsibilities for the first E-step.
+        // Points known from the warm fit keep their responsibilities for the first E-step,
+        // and their log densities too when these are of the warm start's parameters.
         let mut full = vec![true; k];
         let mut full_from = n;
+        let mut logdens = std::mem::take(&mut g.logdens);
+        let mut reuse = None;
         if warm_ok && g.resp.ncols() == k && g.resp.nrows() > dropped {
             let known = (g.resp.nrows() - dropped).min(n);
             logobs
@@ -352,6 +363,9 @@ impl Gmm {
                 .copy_from(&g.resp.rows(dropped, known));
             full.fill(false);
             full_from = known;
+            if g.resp_current && logdens.shape() == g.resp.shape() {
+                reuse = Some(dropped);
+            }
         }
         let mut prev_ll = f64::NEG_INFINITY;
         let mut just_reseeded = false;
@@ -369,10 +383,15 @@ impl Gmm {
             if iters % 10 == 0 {
                 full.fill(true);
             }
-            let evaluated = g.estep_sparse(data, &mut logobs, &full, full_from);
+            let known = reuse.take().map(|offset| (&logdens, offset));
+            let evaluated = g.estep_sparse(data, &mut logobs, &full, full_from, known);
             g.em_flops += evaluated as u64 * estep_flops_per_point(d);
             full.fill(false);
             full_from = n;
+            if logdens.shape() != logobs.shape() {
+                logdens = DMatrix::zeros(n, k);
+            }
+            logdens.copy_from(&logobs);
             let ll = to_responsibilities(&mut logobs);
             if (!just_reseeded && ll < prev_ll) || (ll - prev_ll).abs() < tol * prev_ll.abs() {
                 ended_on_estep = true;
@@ -383,6 +402,7 @@ impl Gmm {
         }
         g.em_iterations = iters;
         g.resp = logobs;
+        g.logdens = logdens;
         g.table = MomentTable::new(&g.mu, &g.sigma);
         g.resp_current = ended_on_estep;
         g
@@ -413,6 +433,7 @@ impl Gmm {
             resp: DMatrix::zeros(0, 0),
             table: MomentTable::default(),
             resp_current: false,
+            logdens: DMatrix::zeros(0, 0),
         };
         // K distinct random points as seeds; every point joins its nearest seed
         // (Euclidean). Unlike the reference's uniformly random assignment, this breaks
@@ -523,7 +544,7 @@ impl Gmm {
     /// into `logobs` (N x K).
     fn estep(&self, data: &DMatrix<f64>, logobs: &mut DMatrix<f64>) {
         debug_assert_eq!(data.nrows(), self.dim());
-        self.estep_sparse(data, logobs, &vec![true; self.k()], data.ncols());
+        self.estep_sparse(data, logobs, &vec![true; self.k()], data.ncols(), None);
     }
 
     /// [`Gmm::estep`] restricted to the (point, component) pairs whose responsibility in
@@ -531,13 +552,17 @@ impl Gmm {
     /// `full`, and to every component for the points from `full_from` on; the other pairs get
     /// log density -inf. Components run in parallel (each one's column is the same on any
     /// thread count); a component's points are gathered so that their whitening is one matrix
-    /// product per block. Returns the number of (point, component) pairs evaluated.
+    /// product per block. `known`: log densities (and the row of point 0 in them) of the
+    /// points before `full_from` under these very parameters, copied instead of evaluated
+    /// for the components not in `full`. Returns the number of (point, component) pairs
+    /// evaluated.
     fn estep_sparse(
         &self,
         data: &DMatrix<f64>,
         logobs: &mut DMatrix<f64>,
         full: &[bool],
         full_from: usize,
+        known: Option<(&DMatrix<f64>, usize)>,
     ) -> usize {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
@@ -552,19 +577,40 @@ impl Gmm {
                 let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
                 let idx: Vec<usize> = if full[c] {
                     (0..n).collect()
+                } else if known.is_some() {
+                    (full_from..n).collect()
                 } else {
                     (0..n)
                         .filter(|&i| i >= full_from || col[i] > 1e-10)
                         .collect()
                 };
-                col.fill(f64::NEG_INFINITY);
+                let copied = known.filter(|_| !full[c]).map(|(prev, offset)| {
+                    let p = prev.nrows();
+                    &prev.as_slice()[c * p + offset..c * p + offset + full_from]
+                });
+                match copied {
+                    Some(prev) => {
+                        for (x, &p) in col[..full_from].iter_mut().zip(prev) {
+                            *x = if *x > 1e-10 { p } else { f64::NEG_INFINITY };
+                        }
+                        col[full_from..].fill(f64::NEG_INFINITY);
+                    }
+                    None => col.fill(f64::NEG_INFINITY),
+                }
                 // Blocks of points (see BLOCK).
                 with_scratch(d * BLOCK.min(idx.len()), |gathered, z| {
                     for chunk in idx.chunks(BLOCK) {
                         let m = chunk.len();
-                        for (g, &i) in gathered.chunks_exact_mut(d).zip(chunk) {
-                            g.copy_from_slice(&xs[i * d..(i + 1) * d]);
-                        }
+                        // Consecutive points (new trajectories, a whole component) are read
+                        // where they are; others are gathered.
+                        let points: &[f64] = if chunk[m - 1] - chunk[0] == m - 1 {
+                            &xs[chunk[0] * d..(chunk[0] + m) * d]
+                        } else {
+                            for (g, &i) in gathered.chunks_exact_mut(d).zip(chunk) {
+                                g.copy_from_slice(&xs[i * d..(i + 1) * d]);
+                            }
+                            &gathered[..m * d]
+                        };
                         // z = L^-1 x on the block, a row block of NB at a time: L^-1 is
                         // lower triangular, so row block r needs only the columns up to its
                         // end.
@@ -577,7 +623,7 @@ impl Gmm {
                                 (&mut z[rb..], h, m, d),
                                 1.0,
                                 (&linv_all[loff + rb..], h, cols, k_d),
-                                (&*gathered, cols, m, d),
+                                (points, cols, m, d),
                                 false,
                                 0.0,
                             );
