@@ -7,7 +7,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fitbench::plan::{PlanConfig, PlanRequest, plan};
-use fitbench::scene::{TrialGeometry, load_assets};
+use fitbench::scene::{Pairs, TrialGeometry, load_assets};
 use fitbench::seed::{Purpose, SeedTree};
 use fitbench::task::LoadedTask;
 
@@ -62,6 +62,7 @@ fn bench(c: &mut Criterion) {
                 &p.path[0],
                 &p.path[p.insertion_start],
                 cfg.resolution,
+                Pairs::All,
                 &mut s,
                 &mut buf,
             ))

@@ -37,6 +37,8 @@ pub enum ExperimentKind {
     /// exploration noise) of each method from each start of each task; successes out of
     /// trials, and the median rollouts to the first success. Each successful trial is then
     /// polished as `train` polishes, and its kept controller executed again (--repeats).
+    /// Trial k of a cell draws from index k of the root seed. A shard's share: trial k of
+    /// cell c, counted over every cell in order, is in shard (c x trials + k) mod N + 1.
     FixedStarts {
         /// Tasks, comma-separated: built-in names (peg, gear, u_shape) or paths of task.toml
         /// files, such as those `new-task` drafts.
@@ -51,14 +53,8 @@ pub enum ExperimentKind {
         /// Iterations at most per trial (5 rollouts each).
         #[arg(long, default_value_t = 20)]
         iterations: u64,
-        /// The root seed; trial k uses index k of it (a development seed; with --reporting,
-        /// a reporting seed).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
-        /// stream: the seeds every documented figure comes from, never tuned on.
-        #[arg(long)]
-        reporting: bool,
+        #[command(flatten)]
+        seed: SeedArgs,
         /// Times each trial's final controller is executed again on a perturbed cell (see
         /// `train --help`); a cell reports them over its successful trials (default 20).
         #[arg(long)]
@@ -66,116 +62,128 @@ pub enum ExperimentKind {
         /// Scale of those executions' perturbations (default 1; 0 = exact repeats).
         #[arg(long)]
         perturb: Option<f64>,
-        /// Run only the I-th of N shares of the trials (I from 1; trial k of cell c, counted
-        /// over every cell in order, is shard (c x trials + k) mod N + 1), for one task of a
-        /// cluster's job array; needs --out. `fitbench merge DIR` then prints the whole run's
-        /// report, as this command prints it unsharded (docs/cluster.md).
-        #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "out")]
-        shard: Option<fitbench::experiment::Shard>,
-        /// The directory the shard's results are written into (created if missing), the same
-        /// for every shard of a run: fixed-starts-shard-I-of-N.json.
-        #[arg(long, value_name = "DIR", requires = "shard")]
-        out: Option<std::path::PathBuf>,
+        #[command(flatten)]
+        shard: ShardArgs,
         /// One JSON document on stdout.
         #[arg(long)]
         json: bool,
     },
     /// Table III: iLQG on TRAIN placements of the part, cloning into the network, then its
     /// noise-free rollout from every training and TEST placement with a plan as its input,
-    /// beside the mp-pd baseline's (the plan tracked by the joint PD, no network).
-    Generalize {
-        /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
-        #[arg(long, default_value = "u_shape")]
-        task: String,
-        /// Training placements.
-        #[arg(long, default_value_t = 10)]
-        train: u64,
-        /// Test placements.
-        #[arg(long, default_value_t = 20)]
-        test: u64,
-        /// attention, mlp or both.
-        #[arg(long, default_value = "attention")]
-        policy: String,
-        /// The root seed of the placements, iLQG and the networks (a development seed; with
-        /// --reporting, a reporting seed).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
-        /// stream: the seeds every documented figure comes from, never tuned on.
-        #[arg(long)]
-        reporting: bool,
-        /// iLQG iterations at most per placement (default: the task's max_iterations).
-        #[arg(long)]
-        iterations: Option<u64>,
-        /// Auxiliary placements to pre-train on (default 16; 0 = none): an iLQG teacher each,
-        /// from a random start to a random goal (the paper's auxiliary data).
-        #[arg(long)]
-        pretrain: Option<u64>,
-        /// Where those auxiliary references end: `moved` (the default: the fixed part moved
-        /// on the table, up to 6 cm and 30 degrees, and inserted into, so they end in a fit at
-        /// a goal that is never evaluated), `free` (random goals in free space above the
-        /// fixed part, no insertion) or `task` (the task's goal from random starts: more
-        /// insertions at the goal that is evaluated, training placements in all but name).
-        /// `moved` teaches the network insertions without teaching it the evaluated goal
-        /// (docs/results.md compares them).
-        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
-            fitbench::workbench::PretrainGoals::NAMES
-        ))]
-        pretrain_goals: Option<String>,
-        /// DAgger rounds after cloning (default 2; 0 = the paper's single supervised step):
-        /// the network drives from every training and auxiliary placement and that
-        /// placement's iLQG teacher relabels the states it visits near the teacher's own
-        /// trajectory, then the network is fine-tuned on all of it: it learns to recover
-        /// from the states its own errors lead to, which cloning alone never shows it
-        /// (docs/results.md measures both).
-        #[arg(long)]
-        dagger: Option<u64>,
-        /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
-        /// each teacher takes an iLQG step whose cost adds its distance to the network's
-        /// action (weight: `set gps_weight`, default 0.01), then the network is fine-tuned on
-        /// the new teachers.
-        #[arg(long, default_value_t = 0)]
-        gps_rounds: u64,
-        /// Weight of the network term in the teachers' cost in those rounds (default 0.01).
-        #[arg(long)]
-        gps_weight: Option<f64>,
-        /// The placements' pose estimates: `none` (the default) knows the fixed part's pose
-        /// and the grasp exactly, as the paper's simulated Table III does ("only one rollout
-        /// is taken for each condition because the system is deterministic"); `task` draws
-        /// each placement's estimation error of the fixed part and grasp slip from the task's
-        /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
-        /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
-        /// contact). The TUI's Generalize screen runs with the session's noise parameters
-        /// (`set fixed_pos_mm 0` and the other three for exact poses). Either way the cell
-        /// has the task's systematic errors (`[noise]` taught_pos_mm, payload_mass_frac,
-        /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
-        #[arg(long, default_value = "none", value_parser = ["none", "task"])]
-        noise: String,
-        /// The settings of a named protocol, reported by name: `paper` (section V-B of the
-        /// paper: auxiliary goals in free space, one supervised step, i.e. `--pretrain-goals
-        /// free --dagger 0`) or `fitbench` (the defaults: auxiliary placements with the fixed
-        /// part moved, two DAgger rounds). Either knows the poses exactly, and neither goes
-        /// with the flags it sets. Without it, the report still names the protocol its
-        /// settings make (`custom` when they are neither).
-        #[arg(long, value_parser = ["paper", "fitbench"],
-              conflicts_with_all = ["dagger", "pretrain_goals", "gps_rounds", "noise"])]
-        protocol: Option<String>,
-        /// Train only the I-th of N shares of the run's teachers (I from 1; training
-        /// placement i is unit i, auxiliary placement j unit train + j, and unit u goes to
-        /// shard u mod N + 1), for one task of a cluster's job array; no network. Needs
-        /// --out, and --gps-rounds 0 (the rounds go on training the teachers). `fitbench
-        /// merge DIR` then clones, runs the DAgger rounds and evaluates, and prints the
-        /// report this command prints unsharded (docs/cluster.md).
-        #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "out")]
-        shard: Option<fitbench::experiment::Shard>,
-        /// The directory the shard's teachers are written into (created if missing), the
-        /// same for every shard of a run: generalize-shard-I-of-N.json.
-        #[arg(long, value_name = "DIR", requires = "shard")]
-        out: Option<std::path::PathBuf>,
-        /// One JSON document on stdout (`{"results":[...]}` with --policy both).
-        #[arg(long)]
-        json: bool,
-    },
+    /// beside the mp-pd baseline's (the plan tracked by the joint PD, no network). The root
+    /// seed draws the placements, iLQG's noise and the networks. A shard trains only its
+    /// share of the teachers, no network: training placement i is unit i, auxiliary
+    /// placement j unit train + j, and unit u is in shard u mod N + 1; it needs
+    /// --gps-rounds 0 (those rounds go on training the teachers), and `merge` then clones,
+    /// runs the DAgger rounds and evaluates.
+    Generalize(GeneralizeArgs),
+}
+
+/// The flags of `experiment generalize`.
+#[derive(clap::Args, Debug)]
+pub struct GeneralizeArgs {
+    /// A built-in task (peg, gear, u_shape) or the path of a task.toml.
+    #[arg(long, default_value = "u_shape")]
+    pub task: String,
+    /// Training placements.
+    #[arg(long, default_value_t = 10)]
+    pub train: u64,
+    /// Test placements.
+    #[arg(long, default_value_t = 20)]
+    pub test: u64,
+    /// attention, mlp or both.
+    #[arg(long, default_value = "attention")]
+    pub policy: String,
+    #[command(flatten)]
+    pub seed: SeedArgs,
+    /// iLQG iterations at most per placement (default: the task's max_iterations).
+    #[arg(long)]
+    pub iterations: Option<u64>,
+    /// Auxiliary placements to pre-train on (default 16; 0 = none): an iLQG teacher each,
+    /// from a random start to a random goal (the paper's auxiliary data).
+    #[arg(long)]
+    pub pretrain: Option<u64>,
+    /// Where those auxiliary references end: `moved` (the default: the fixed part moved
+    /// on the table, up to 6 cm and 30 degrees, and inserted into, so they end in a fit at
+    /// a goal that is never evaluated), `free` (random goals in free space above the
+    /// fixed part, no insertion) or `task` (the task's goal from random starts: more
+    /// insertions at the goal that is evaluated, training placements in all but name).
+    /// `moved` teaches the network insertions without teaching it the evaluated goal
+    /// (docs/results.md compares them).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+        fitbench::workbench::PretrainGoals::NAMES
+    ))]
+    pub pretrain_goals: Option<String>,
+    /// DAgger rounds after cloning (default 2; 0 = the paper's single supervised step):
+    /// the network drives from every training and auxiliary placement and that
+    /// placement's iLQG teacher relabels the states it visits near the teacher's own
+    /// trajectory, then the network is fine-tuned on all of it: it learns to recover
+    /// from the states its own errors lead to, which cloning alone never shows it
+    /// (docs/results.md measures both).
+    #[arg(long)]
+    pub dagger: Option<u64>,
+    /// Guided-policy-search rounds after cloning (0 = the paper's single supervised step):
+    /// each teacher takes an iLQG step whose cost adds its distance to the network's
+    /// action (weight: `set gps_weight`, default 0.01), then the network is fine-tuned on
+    /// the new teachers.
+    #[arg(long, default_value_t = 0)]
+    pub gps_rounds: u64,
+    /// Weight of the network term in the teachers' cost in those rounds (default 0.01).
+    #[arg(long)]
+    pub gps_weight: Option<f64>,
+    /// The placements' pose estimates: `none` (the default) knows the fixed part's pose
+    /// and the grasp exactly, as the paper's simulated Table III does ("only one rollout
+    /// is taken for each condition because the system is deterministic"); `task` draws
+    /// each placement's estimation error of the fixed part and grasp slip from the task's
+    /// `[noise]`, as every other experiment does (u_shape: the fixed part's position 2 mm
+    /// off, 4 times its 0.5 mm clearance, which a network given that plan can only find by
+    /// contact). The TUI's Generalize screen runs with the session's noise parameters
+    /// (`set fixed_pos_mm 0` and the other three for exact poses). Either way the cell
+    /// has the task's systematic errors (`[noise]` taught_pos_mm, payload_mass_frac,
+    /// joint_friction_frac, joint_stiction_frac), the same in every rollout of a placement.
+    #[arg(long, default_value = "none", value_parser = ["none", "task"])]
+    pub noise: String,
+    /// The settings of a named protocol, reported by name: `paper` (section V-B of the
+    /// paper: auxiliary goals in free space, one supervised step, i.e. `--pretrain-goals
+    /// free --dagger 0`) or `fitbench` (the defaults: auxiliary placements with the fixed
+    /// part moved, two DAgger rounds). Either knows the poses exactly, and neither goes
+    /// with the flags it sets. Without it, the report still names the protocol its
+    /// settings make (`custom` when they are neither).
+    #[arg(long, value_parser = ["paper", "fitbench"],
+          conflicts_with_all = ["dagger", "pretrain_goals", "gps_rounds", "noise"])]
+    pub protocol: Option<String>,
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    /// One JSON document on stdout (`{"results":[...]}` with --policy both).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The seed of an experiment: which stream, and the root in it.
+#[derive(clap::Args, Debug)]
+pub struct SeedArgs {
+    /// The root seed of the run's draws (a development seed; with --reporting, a reporting
+    /// seed).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run --seed N of the reporting stream (root 2^63 + N) instead of the development
+    /// stream: the seeds every documented figure comes from, never tuned on.
+    #[arg(long)]
+    pub reporting: bool,
+}
+
+/// One share of an experiment, for one job of a cluster's array, and where it goes.
+#[derive(clap::Args, Debug)]
+pub struct ShardArgs {
+    /// Run only the I-th of N shares of the run (I from 1; the command's description says
+    /// what a share holds); needs --out. `fitbench merge DIR` then prints the whole run's
+    /// report, as the command prints it unsharded (docs/cluster.md).
+    #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "out")]
+    pub shard: Option<fitbench::experiment::Shard>,
+    /// The directory the shard's results are written into (created if missing), the same
+    /// for every shard of a run: COMMAND-shard-I-of-N.json.
+    #[arg(long, value_name = "DIR", requires = "shard")]
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// The subcommands.

@@ -123,65 +123,26 @@ fn experiment(cli: &Cli, which: &crate::ExperimentKind) -> Result<(), Exit> {
             trials,
             iterations,
             seed,
-            reporting,
             repeats,
             perturb,
             shard,
-            out,
             json,
         } => session::fixed_starts(
             cli,
             (tasks, methods),
             (*trials, *iterations),
-            root_seed(*seed, *reporting)?,
+            root_seed(seed.seed, seed.reporting)?,
             (*repeats, *perturb),
-            shard.zip(out.as_deref()),
+            shard.shard.zip(shard.out.as_deref()),
             *json,
         ),
-        crate::ExperimentKind::Generalize {
-            task,
-            train,
-            test,
-            policy,
-            seed,
-            reporting,
-            iterations,
-            pretrain,
-            pretrain_goals,
-            dagger,
-            gps_rounds,
-            gps_weight,
-            noise,
-            protocol,
-            shard,
-            out,
-            json,
-        } => session::generalize(
-            cli,
-            &session::GeneralizeRun {
-                task,
-                train: *train,
-                test: *test,
-                policy,
-                seed: root_seed(*seed, *reporting)?,
-                iterations: *iterations,
-                pretrain: *pretrain,
-                dagger: *dagger,
-                gps_rounds: *gps_rounds,
-                gps_weight: *gps_weight,
-                pretrain_goals: pretrain_goals.as_deref(),
-                exact_poses: noise == "none",
-                protocol: protocol.as_deref(),
-                shard: shard.zip(out.as_deref()),
-            },
-            *json,
-        ),
+        crate::ExperimentKind::Generalize(args) => session::generalize(cli, args),
     }
 }
 
 /// The root seed of `--seed K` in the development stream, or with `--reporting` in the
 /// reporting stream; exit 2 for a K that is not below 2^63.
-fn root_seed(k: u64, reporting: bool) -> Result<u64, Exit> {
+pub(crate) fn root_seed(k: u64, reporting: bool) -> Result<u64, Exit> {
     fitbench::seed::stream_root(k, reporting).ok_or_else(|| {
         Exit::bad_input(format!(
             "--seed {k}: give a seed below 2^63 = {} (add --reporting for the reporting stream)",

@@ -672,7 +672,7 @@ pub fn fixed_starts(
     shard: Option<(fitbench::experiment::Shard, &std::path::Path)>,
     json: bool,
 ) -> Result<(), Exit> {
-    use fitbench::workbench::{Action, ParamValue};
+    use fitbench::workbench::{Action, FixedStartsJob, ParamValue};
     let methods = fitbench::experiment::Method::parse_list(methods)
         .map_err(|e| Exit::bad_input(format!("--methods: {e}")))?;
     let tasks: Vec<String> = tasks
@@ -696,12 +696,14 @@ pub fn fixed_starts(
         value: ParamValue::Integer(seed),
     }];
     actions.extend(repeat_params(repeats, perturb));
-    let run = |shard| Action::FixedStarts {
-        tasks: tasks.clone(),
-        methods: methods.clone(),
-        trials,
-        iterations,
-        shard,
+    let run = |shard| {
+        Action::FixedStarts(FixedStartsJob {
+            tasks: tasks.clone(),
+            methods: methods.clone(),
+            trials,
+            iterations,
+            shard,
+        })
     };
     // What every shard of one run shares: the actions as the unsharded run has them.
     let settings: Vec<String> = actions
@@ -903,8 +905,8 @@ fn merge_generalize(
     }
     let mut actions = recorded;
     match actions.last_mut() {
-        Some(Action::Generalize { teachers, .. }) => {
-            *teachers = Some(dir.display().to_string());
+        Some(Action::Generalize(job)) => {
+            job.teachers = Some(dir.display().to_string());
         }
         _ => {
             return Err(Exit::bad_input(format!(
@@ -921,63 +923,21 @@ fn merge_generalize(
     print_generalize(r, &RunInfo::new(&session, m.seed, wall_s), json)
 }
 
-/// What `fitbench experiment generalize` was asked for: the flags, as given.
-pub struct GeneralizeRun<'a> {
-    /// `--task`.
-    pub task: &'a str,
-    /// `--train`.
-    pub train: u64,
-    /// `--test`.
-    pub test: u64,
-    /// `--policy`.
-    pub policy: &'a str,
-    /// The root seed (`--seed`, `--reporting`).
-    pub seed: u64,
-    /// `--iterations`.
-    pub iterations: Option<u64>,
-    /// `--pretrain`.
-    pub pretrain: Option<u64>,
-    /// `--dagger`.
-    pub dagger: Option<u64>,
-    /// `--gps-rounds`.
-    pub gps_rounds: u64,
-    /// `--gps-weight`.
-    pub gps_weight: Option<f64>,
-    /// `--pretrain-goals`.
-    pub pretrain_goals: Option<&'a str>,
-    /// `--noise none`.
-    pub exact_poses: bool,
-    /// `--protocol`: `paper` or `fitbench`.
-    pub protocol: Option<&'a str>,
-    /// `--shard I/N --out DIR`.
-    pub shard: Option<(fitbench::experiment::Shard, &'a std::path::Path)>,
-}
-
 /// `fitbench experiment generalize [--task u_shape] [--train 10] [--test 20] [--policy
 /// attention|mlp|both] [--seed N] [--iterations N] [--pretrain N] [--pretrain-goals
 /// free|task|moved] [--dagger N] [--gps-rounds N] [--gps-weight W] [--noise none|task]
 /// [--shard I/N --out DIR] [--json]`: the paper's Table III, as one session; with a shard,
 /// its share of the teachers, written into DIR.
-pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), Exit> {
+pub fn generalize(cli: &Cli, args: &crate::GeneralizeArgs) -> Result<(), Exit> {
     use fitbench::workbench::{Action, ParamValue};
-    let GeneralizeRun {
-        task,
-        train,
-        test,
-        policy,
-        seed,
-        iterations,
-        pretrain,
-        dagger,
-        gps_rounds,
-        gps_weight,
-        pretrain_goals,
-        exact_poses,
-        protocol,
-        shard,
-    } = *run;
+    let seed = super::root_seed(args.seed.seed, args.seed.reporting)?;
+    let (task, train, test, policy) = (&args.task, args.train, args.test, args.policy.as_str());
+    let (iterations, pretrain, gps_rounds) = (args.iterations, args.pretrain, args.gps_rounds);
+    let (json, exact_poses) = (args.json, args.noise == "none");
+    let shard = args.shard.shard.zip(args.shard.out.as_deref());
+    let (dagger, pretrain_goals) = (args.dagger, args.pretrain_goals.as_deref());
     // A named protocol's settings (clap refuses them given beside it).
-    let (dagger, pretrain_goals) = match protocol {
+    let (dagger, pretrain_goals) = match args.protocol.as_deref() {
         Some("paper") => (Some(0), Some("free")),
         Some("fitbench") => (
             Some(fitbench::experiment::generalize::DEFAULT_DAGGER as u64),
@@ -1020,7 +980,7 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
             "gps_rounds",
             (gps_rounds > 0).then_some(ParamValue::Integer(gps_rounds)),
         ),
-        ("gps_weight", gps_weight.map(ParamValue::Real)),
+        ("gps_weight", args.gps_weight.map(ParamValue::Real)),
         (
             "pretrain_goals",
             pretrain_goals.map(|g| ParamValue::Choice(g.to_string())),
@@ -1055,8 +1015,8 @@ pub fn generalize(cli: &Cli, run: &GeneralizeRun<'_>, json: bool) -> Result<(), 
         .iter()
         .map(|a| serde_json::to_value(a).unwrap_or_default())
         .collect();
-    if let (Some((s, _)), Some(Action::Generalize { shard, .. })) = (shard, actions.last_mut()) {
-        *shard = Some(s);
+    if let (Some((s, _)), Some(Action::Generalize(job))) = (shard, actions.last_mut()) {
+        job.shard = Some(s);
     }
     let (session, outs, wall_s) =
         run_actions(cli, &format!("experiment generalize {task}"), actions)?;

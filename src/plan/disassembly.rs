@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 
 use crate::robot::IkOptions;
-use crate::scene::{CollisionWorld, WorldScratch};
+use crate::scene::{CollisionWorld, Pairs, WorldScratch};
 use crate::seed::Rng;
 
 /// Why following a line with the arm failed.
@@ -118,10 +118,15 @@ pub(crate) fn follow_line(
         // this translation (the IK waypoints are on it within the IK tolerance, 10 um), and
         // each waypoint is checked with every pair below.
         let free = match check {
-            LineCheck::ExceptPartFixed => {
-                world.motion_free_except_part_fixed(&prev, &sol.q, resolution, s, &mut buf)
-            }
-            LineCheck::All => world.motion_free(&prev, &sol.q, resolution, s, &mut buf),
+            LineCheck::ExceptPartFixed => world.motion_free(
+                &prev,
+                &sol.q,
+                resolution,
+                Pairs::ExceptPartFixed,
+                s,
+                &mut buf,
+            ),
+            LineCheck::All => world.motion_free(&prev, &sol.q, resolution, Pairs::All, s, &mut buf),
             LineCheck::None => true,
         };
         if !free {

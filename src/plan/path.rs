@@ -3,7 +3,7 @@
 
 use rand::Rng as _;
 
-use crate::scene::{CollisionWorld, WorldScratch};
+use crate::scene::{CollisionWorld, Pairs, WorldScratch};
 use crate::seed::Rng;
 
 /// Euclidean distance of two joint vectors (rad).
@@ -92,7 +92,7 @@ pub fn shortcut(
         if kb <= ka {
             continue; // same segment: already straight
         }
-        if !world.motion_free(&qa, &qb, resolution, s, &mut buf) {
+        if !world.motion_free(&qa, &qb, resolution, Pairs::All, s, &mut buf) {
             continue;
         }
         // path[..=ka], qa, qb, path[kb+1..]

@@ -6,7 +6,7 @@ use std::time::Instant;
 use kiddo::{MutableKdTree, SquaredEuclidean};
 use rand::Rng as _;
 
-use crate::scene::{CollisionWorld, WorldScratch};
+use crate::scene::{CollisionWorld, Pairs, WorldScratch};
 use crate::seed::Rng;
 
 /// Dimension of the k-d tree points: joint vectors are padded up to it.
@@ -149,7 +149,10 @@ impl Rrt<'_> {
             newq.extend(nq.iter().zip(target).map(|(a, b)| a + (b - a) * f));
         }
         let nq = tree.node(near).to_vec();
-        if !self.world.motion_free(&nq, newq, self.resolution, s, buf) {
+        if !self
+            .world
+            .motion_free(&nq, newq, self.resolution, Pairs::All, s, buf)
+        {
             return Extend::Trapped;
         }
         let i = tree.push(newq, near as u32);
@@ -183,7 +186,7 @@ impl Rrt<'_> {
         // Direct connection first.
         if self
             .world
-            .motion_free(start, goal, self.resolution, &mut s, &mut buf)
+            .motion_free(start, goal, self.resolution, Pairs::All, &mut s, &mut buf)
         {
             return Ok((vec![start.to_vec(), goal.to_vec()], stats(0, &ta, &tb)));
         }

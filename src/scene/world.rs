@@ -377,6 +377,17 @@ fn motion_spheres(
     spheres
 }
 
+/// Which object pairs a motion check covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pairs {
+    /// Every checked pair.
+    All,
+    /// Every pair but the grasped part against the fixed part: for motions whose part
+    /// trajectory was checked against the fixed part on its own (see
+    /// [`CollisionWorld::is_free_except_part_fixed`]).
+    ExceptPartFixed,
+}
+
 impl CollisionWorld {
     /// Builds the world for `robot` holding `grasped` (its geometry and name) at `grasp` (the
     /// part's pose in the tip frame; the NOMINAL grasp for planning), with `fixed` at
@@ -920,45 +931,22 @@ impl CollisionWorld {
         Some(c)
     }
 
-    /// True when the straight joint-space motion from `qa` to `qb` is collision-free, checked
-    /// so that no point of any moving shape (grasped part included) travels more than
-    /// `resolution` (m) between checks where the clearance is smaller than that; where the
-    /// clearance `d` is larger, the check advances by the motion that `d` provably allows
-    /// (conservative advancement: a point moves at most `sum_i |dq_i| lever_i`, and two moving
-    /// shapes approach each other at most twice as fast).
+    /// True when the straight joint-space motion from `qa` to `qb` is collision-free for the
+    /// `pairs` asked, checked so that no point of any moving shape (grasped part included)
+    /// travels more than `resolution` (m) between checks where the clearance is smaller than
+    /// that; where the clearance `d` is larger, the check advances by the motion that `d`
+    /// provably allows (conservative advancement: a point moves at most `sum_i |dq_i|
+    /// lever_i`, and two moving shapes approach each other at most twice as fast).
     pub fn motion_free(
         &self,
         qa: &[f64],
         qb: &[f64],
         resolution: f64,
+        pairs: Pairs,
         s: &mut WorldScratch,
         qbuf: &mut Vec<f64>,
     ) -> bool {
-        self.motion_free_filtered(qa, qb, resolution, s, qbuf, false)
-    }
-
-    /// [`CollisionWorld::motion_free`] without the grasped-part-against-fixed-part pairs (see
-    /// [`CollisionWorld::is_free_except_part_fixed`]).
-    pub fn motion_free_except_part_fixed(
-        &self,
-        qa: &[f64],
-        qb: &[f64],
-        resolution: f64,
-        s: &mut WorldScratch,
-        qbuf: &mut Vec<f64>,
-    ) -> bool {
-        self.motion_free_filtered(qa, qb, resolution, s, qbuf, true)
-    }
-
-    fn motion_free_filtered(
-        &self,
-        qa: &[f64],
-        qb: &[f64],
-        resolution: f64,
-        s: &mut WorldScratch,
-        qbuf: &mut Vec<f64>,
-        skip_part_fixed: bool,
-    ) -> bool {
+        let skip_part_fixed = pairs == Pairs::ExceptPartFixed;
         let n = qa.len();
         qbuf.resize(n, 0.0);
         // Motion bound over t in [0, 1] from the current t0 (see `step_bound`):

@@ -177,69 +177,61 @@ pub struct RobotSpec {
     pub packages: BTreeMap<String, PathBuf>,
 }
 
-/// The part mounted on the table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FixedPartSpec {
-    /// A short name ("block", "shaft").
-    pub name: String,
-    /// Mesh file (STL or OBJ), relative to the task file.
-    pub mesh: PathBuf,
-    /// Unit of the mesh file. Default `mm`.
-    #[serde(default)]
-    pub unit: LengthUnit,
-    /// Collision approximation.
-    pub collision: CollisionKind,
-    /// VHACD resolution for `decompose` (default 64).
-    #[serde(default = "default_resolution")]
-    pub decompose_resolution: u32,
-    /// True pose of the part's mesh frame in the world (robot base) frame.
-    pub pose: PoseSpec,
-}
-
-/// The part held in the robot's hand.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GraspedPartSpec {
-    /// A short name ("peg", "gear").
-    pub name: String,
-    /// Mesh file (STL or OBJ), relative to the task file.
-    pub mesh: PathBuf,
-    /// Unit of the mesh file. Default `mm`.
-    #[serde(default)]
-    pub unit: LengthUnit,
-    /// Collision approximation (`trimesh` is not allowed for a moving part).
-    pub collision: CollisionKind,
-    /// VHACD resolution for `decompose` (default 64).
-    #[serde(default = "default_resolution")]
-    pub decompose_resolution: u32,
-    /// Nominal pose of the part's mesh frame in the tip link frame.
-    pub grasp: PoseSpec,
-    /// The three end-effector points in the part's mesh frame (m); the state and the cost use them.
-    pub ee_points: [[f64; 3]; 3],
-}
-
-impl FixedPartSpec {
-    /// The mesh part of the spec.
-    pub fn mesh_spec(&self) -> MeshSpec {
-        MeshSpec {
-            mesh: self.mesh.clone(),
-            unit: self.unit,
-            collision: self.collision,
-            decompose_resolution: self.decompose_resolution,
+/// Declares a part spec: a name and the mesh fields every part has (with `mesh_spec`), then
+/// the part's own fields. A macro because serde's `deny_unknown_fields`, which turns a
+/// misspelt key into an error naming it, cannot be combined with a flattened `MeshSpec`.
+macro_rules! part_spec {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident: $ty:ty,)* }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// A short name ("block", "peg").
+            pub name: String,
+            /// Mesh file (STL or OBJ), relative to the task file.
+            pub mesh: PathBuf,
+            /// Unit of the mesh file. Default `mm`.
+            #[serde(default)]
+            pub unit: LengthUnit,
+            /// Collision approximation (`trimesh` only for the fixed part: a moving one needs
+            /// convex pieces).
+            pub collision: CollisionKind,
+            /// VHACD resolution for `decompose` (default 64).
+            #[serde(default = "default_resolution")]
+            pub decompose_resolution: u32,
+            $($(#[$fdoc])* pub $field: $ty,)*
         }
+
+        impl $name {
+            /// The mesh part of the spec.
+            pub fn mesh_spec(&self) -> MeshSpec {
+                MeshSpec {
+                    mesh: self.mesh.clone(),
+                    unit: self.unit,
+                    collision: self.collision,
+                    decompose_resolution: self.decompose_resolution,
+                }
+            }
+        }
+    };
+}
+
+part_spec! {
+    /// The part mounted on the table.
+    FixedPartSpec {
+        /// True pose of the part's mesh frame in the world (robot base) frame.
+        pose: PoseSpec,
     }
 }
 
-impl GraspedPartSpec {
-    /// The mesh part of the spec.
-    pub fn mesh_spec(&self) -> MeshSpec {
-        MeshSpec {
-            mesh: self.mesh.clone(),
-            unit: self.unit,
-            collision: self.collision,
-            decompose_resolution: self.decompose_resolution,
-        }
+part_spec! {
+    /// The part held in the robot's hand.
+    GraspedPartSpec {
+        /// Nominal pose of the part's mesh frame in the tip link frame.
+        grasp: PoseSpec,
+        /// The three end-effector points in the part's mesh frame (m); the state and the cost
+        /// use them.
+        ee_points: [[f64; 3]; 3],
     }
 }
 

@@ -973,9 +973,7 @@ impl App {
             generalize_setup: self.ui.generalize.clone(),
             generalize: self.generalize.as_ref(),
             generalize_job: self.job.as_ref().and_then(|j| match j.handle.action() {
-                Action::Generalize { .. } => {
-                    Some((j.handle.action().to_string(), j.progress.clone()))
-                }
+                Action::Generalize(_) => Some((j.handle.action().to_string(), j.progress.clone())),
                 _ => None,
             }),
         }

@@ -15,7 +15,10 @@
 //! and what was expected there.
 
 use super::params::Method;
-use super::{Action, AssertExpr, CmpOp, Literal, PARAMS, ParamKind, WorkbenchError, param_info};
+use super::{
+    Action, AssertExpr, CmpOp, FixedStartsJob, GeneralizeJob, Literal, PARAMS, ParamKind,
+    WorkbenchError, param_info,
+};
 use crate::task::BUILTIN_TASKS;
 
 /// One command of the language.
@@ -364,10 +367,13 @@ fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
     let (line, body, args) = (w.line, w.body, &w.args);
     Ok(match args.split_first() {
         Some((kind, opts)) if kind.eq_ignore_ascii_case("fixed-starts") => {
-            let mut tasks: Vec<String> = vec!["peg".into(), "gear".into(), "u_shape".into()];
-            let mut methods = vec![Method::MpIlqg, Method::Ilqg, Method::MpPd];
-            let (mut trials, mut iterations) = (5u64, 20u64);
-            let mut shard = None;
+            let mut job = FixedStartsJob {
+                tasks: vec!["peg".into(), "gear".into(), "u_shape".into()],
+                methods: vec![Method::MpIlqg, Method::Ilqg, Method::MpPd],
+                trials: 5,
+                iterations: 20,
+                shard: None,
+            };
             for o in opts {
                 let (k, v) = key_value(
                     line,
@@ -376,18 +382,18 @@ fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
                 )?;
                 match k {
                     "tasks" => {
-                        tasks = v
+                        job.tasks = v
                             .split(',')
                             .filter(|t| !t.is_empty())
                             .map(String::from)
                             .collect();
-                        if tasks.is_empty() {
+                        if job.tasks.is_empty() {
                             return Err(err(line, o, "tasks=NAME[,NAME...]"));
                         }
                     }
                     "methods" => {
-                        methods = Method::parse_list(v).map_err(|e| err(line, o, e))?;
-                        if methods.is_empty() {
+                        job.methods = Method::parse_list(v).map_err(|e| err(line, o, e))?;
+                        if job.methods.is_empty() {
                             return Err(err(line, o, "methods=METHOD[,METHOD...]"));
                         }
                     }
@@ -397,13 +403,13 @@ fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
                             return Err(err(line, o, format!("{k}=N with N from 1 to 1000")));
                         };
                         if k == "trials" {
-                            trials = n;
+                            job.trials = n;
                         } else {
-                            iterations = n;
+                            job.iterations = n;
                         }
                     }
                     "shard" => {
-                        shard =
+                        job.shard =
                             Some(crate::experiment::Shard::parse(v).map_err(|e| err(line, o, e))?);
                     }
                     _ => {
@@ -415,13 +421,7 @@ fn parse_experiment(w: &Words<'_>) -> Result<Action, WorkbenchError> {
                     }
                 }
             }
-            Action::FixedStarts {
-                tasks,
-                methods,
-                trials,
-                iterations,
-                shard,
-            }
+            Action::FixedStarts(job)
         }
         Some((kind, _)) => {
             return Err(err(line, kind, "an experiment: fixed-starts"));
@@ -487,16 +487,11 @@ fn parse_generalize(w: &Words<'_>) -> Result<Action, WorkbenchError> {
             "shard=I/N trains a share of the teachers, teachers=DIR merges them: give one",
         ));
     }
-    let mut a = Action::generalize(train, test, policy);
-    if let Action::Generalize {
-        shard: s,
-        teachers: t,
-        ..
-    } = &mut a
-    {
-        (*s, *t) = (shard, teachers);
-    }
-    Ok(a)
+    Ok(Action::Generalize(GeneralizeJob {
+        shard,
+        teachers,
+        ..GeneralizeJob::new(train, test, policy)
+    }))
 }
 
 fn is_field_char(c: char) -> bool {

@@ -275,6 +275,59 @@ impl std::fmt::Display for AssertExpr {
     }
 }
 
+/// What `experiment fixed-starts` runs: the paper's Tables I and II.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedStartsJob {
+    /// Tasks (built-in names or paths).
+    pub tasks: Vec<String>,
+    /// Methods.
+    pub methods: Vec<params::Method>,
+    /// Trials per cell.
+    pub trials: u64,
+    /// Iterations at most per trial.
+    pub iterations: u64,
+    /// Only this share of the trials, for a cluster (`shard=I/N`); absent: all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<crate::experiment::Shard>,
+}
+
+/// What `generalize` runs: the paper's Table III on the current task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeneralizeJob {
+    /// Training placements.
+    pub train: u64,
+    /// Test placements.
+    pub test: u64,
+    /// `attention`, `mlp` or `both`.
+    pub policy: String,
+    /// Where the operator cancelled it: the training placements (indices) whose teachers
+    /// had finished and were kept, so that a replay trains exactly those; absent for a run
+    /// that went to its end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept_teachers: Option<Vec<u64>>,
+    /// Only this share of the teachers, for a cluster (`shard=I/N`); no network.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<crate::experiment::Shard>,
+    /// The directory of the run's shard files (`teachers=DIR`): clone from their teachers
+    /// instead of training any (what `fitbench merge` runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teachers: Option<String>,
+}
+
+impl GeneralizeJob {
+    /// The whole run of `train` and `test` placements with `policy`.
+    pub fn new(train: u64, test: u64, policy: String) -> GeneralizeJob {
+        GeneralizeJob {
+            train,
+            test,
+            policy,
+            kept_teachers: None,
+            shard: None,
+            teachers: None,
+        }
+    }
+}
+
 /// Every change of workbench state, and every query whose answer belongs in the session log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "action", rename_all = "snake_case")]
@@ -339,40 +392,9 @@ pub enum Action {
     /// controller when nothing was trained yet).
     Eval,
     /// `experiment fixed-starts ...`: the paper's Tables I and II.
-    FixedStarts {
-        /// Tasks (built-in names or paths).
-        tasks: Vec<String>,
-        /// Methods.
-        methods: Vec<params::Method>,
-        /// Trials per cell.
-        trials: u64,
-        /// Iterations at most per trial.
-        iterations: u64,
-        /// Only this share of the trials, for a cluster (`shard=I/N`); absent: all of them.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        shard: Option<crate::experiment::Shard>,
-    },
+    FixedStarts(FixedStartsJob),
     /// `generalize train=N test=N policy=P`: the paper's Table III on the current task.
-    Generalize {
-        /// Training placements.
-        train: u64,
-        /// Test placements.
-        test: u64,
-        /// `attention`, `mlp` or `both`.
-        policy: String,
-        /// Where the operator cancelled it: the training placements (indices) whose teachers
-        /// had finished and were kept, so that a replay trains exactly those; absent for a run
-        /// that went to its end.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        kept_teachers: Option<Vec<u64>>,
-        /// Only this share of the teachers, for a cluster (`shard=I/N`); no network.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        shard: Option<crate::experiment::Shard>,
-        /// The directory of the run's shard files (`teachers=DIR`): clone from their teachers
-        /// instead of training any (what `fitbench merge` runs).
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        teachers: Option<String>,
-    },
+    Generalize(GeneralizeJob),
     /// `help`: the commands and parameters.
     Help,
 }
@@ -407,13 +429,13 @@ impl std::fmt::Display for Action {
                 cancelled_note(f, *cancelled_at)
             }
             Action::Eval => f.write_str("eval"),
-            Action::FixedStarts {
+            Action::FixedStarts(FixedStartsJob {
                 tasks,
                 methods,
                 trials,
                 iterations,
                 shard,
-            } => {
+            }) => {
                 write!(
                     f,
                     "experiment fixed-starts tasks={} methods={} trials={trials} iterations={iterations}",
@@ -429,14 +451,14 @@ impl std::fmt::Display for Action {
                     None => Ok(()),
                 }
             }
-            Action::Generalize {
+            Action::Generalize(GeneralizeJob {
                 train,
                 test,
                 policy,
                 kept_teachers,
                 shard,
                 teachers,
-            } => {
+            }) => {
                 write!(f, "generalize train={train} test={test} policy={policy}")?;
                 if let Some(s) = shard {
                     write!(f, " shard={s}")?;
@@ -483,14 +505,7 @@ impl Action {
 
     /// `generalize train=N test=N policy=P`.
     pub fn generalize(train: u64, test: u64, policy: String) -> Action {
-        Action::Generalize {
-            train,
-            test,
-            policy,
-            kept_teachers: None,
-            shard: None,
-            teachers: None,
-        }
+        Action::Generalize(GeneralizeJob::new(train, test, policy))
     }
 
     /// This action as cancelled at the job's stop point `at` (`ilqg` and `train`, the actions
@@ -1264,8 +1279,8 @@ impl Done {
         let mut recorded = action.clone();
         match (&mut recorded, self.stopped_at, kept) {
             (_, Some(at), _) => return recorded.cancelled_at(at),
-            (Action::Generalize { kept_teachers, .. }, None, Some(kept)) => {
-                *kept_teachers = Some(kept.clone());
+            (Action::Generalize(job), None, Some(kept)) => {
+                job.kept_teachers = Some(kept.clone());
             }
             _ => {}
         }

@@ -7,7 +7,7 @@ use fitbench::plan::{
     GoalSeed, PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan,
     plan_report,
 };
-use fitbench::scene::{TaskAssets, TrialGeometry, load_assets};
+use fitbench::scene::{Pairs, TaskAssets, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
@@ -121,7 +121,7 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
         if seed == verify_seed {
             let r = cfg.verify_resolution;
             for w in p.path[..=p.insertion_start].windows(2) {
-                assert!(world.motion_free(&w[0], &w[1], r, &mut s, &mut buf));
+                assert!(world.motion_free(&w[0], &w[1], r, Pairs::All, &mut s, &mut buf));
             }
             for w in line.windows(2) {
                 assert!(

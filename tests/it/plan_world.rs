@@ -1,7 +1,7 @@
 //! The collision world's guarantees: the motion bound of conservative advancement holds, and
 //! conservative advancement never passes an edge that brute-force checks find colliding.
 
-use fitbench::scene::{TrialGeometry, load_assets};
+use fitbench::scene::{Pairs, TrialGeometry, load_assets};
 use fitbench::seed::{Purpose, SeedTree};
 use fitbench::task::LoadedTask;
 use rand::Rng as _;
@@ -41,7 +41,7 @@ fn motion_bound_holds_and_advancement_agrees_with_brute_force() {
             );
         }
         // Conservative advancement at 0.25 mm against brute force at 0.25 mm.
-        let ca_free = world.motion_free(&qa, &qb, 0.25e-3, &mut s, &mut buf);
+        let ca_free = world.motion_free(&qa, &qb, 0.25e-3, Pairs::All, &mut s, &mut buf);
         let brute = world
             .motion_free_discrete(&qa, &qb, 0.25e-3, &mut s, &mut buf)
             .is_some();

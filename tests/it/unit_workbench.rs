@@ -952,10 +952,10 @@ fn a_cancelled_generalization_keeps_its_first_teachers_and_replays_them() {
         "the map as teachers finish: {maps:?}"
     );
     let recorded = done.recorded(&action);
-    let Action::Generalize {
+    let Action::Generalize(GeneralizeJob {
         kept_teachers: Some(kept),
         ..
-    } = &recorded
+    }) = &recorded
     else {
         panic!("recorded as cancelled: {recorded:?}");
     };

@@ -4,28 +4,18 @@ use std::sync::atomic::AtomicBool;
 
 use super::super::*;
 
-/// Which part of a generalization run an action runs: all of it unless one is set.
-pub(super) struct Restrict<'a> {
-    /// Stop after these training placements' teachers (the replay of a cancelled run).
-    pub teachers_only: &'a Option<Vec<u64>>,
-    /// Train only this shard's teachers.
-    pub shard: Option<crate::experiment::Shard>,
-    /// Clone from the teachers of the shard files in this directory.
-    pub teachers: Option<&'a str>,
-}
-
 /// `generalize`: the current task with the parameters applied (seed, samples, kl_step,
 /// alpha, max_iterations per placement), the default pre-training and cloning settings;
-/// `(train, test, policy)` as the action gives them; the part of the run `restrict` says.
+/// the placements, policies and part of the run as `job` gives them.
 pub(super) fn run_generalize(
     state: &State,
-    (train, test, policy): (u64, u64, &str),
-    restrict: Restrict<'_>,
+    job: &GeneralizeJob,
     action: &Action,
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::generalize::GeneralizeReport, WorkbenchError> {
     use crate::experiment::generalize::{GeneralizeOptions, generalize, parse_policies};
     let ts = current_task(state, action)?;
+    let policy = &job.policy;
     let policies = parse_policies(policy).ok_or_else(|| WorkbenchError::Stage {
         action: action.to_string(),
         reason: format!("policy '{policy}': attention, mlp or both"),
@@ -53,8 +43,8 @@ pub(super) fn run_generalize(
         net: nn.net,
         bc: nn.bc,
         data: nn.data,
-        train: train as usize,
-        test: test as usize,
+        train: job.train as usize,
+        test: job.test as usize,
         policies,
         max_iterations: state.params.max_iterations,
         pretrain: state.params.pretrain as usize,
@@ -63,12 +53,12 @@ pub(super) fn run_generalize(
         dagger: state.params.dagger as usize,
         gps_rounds: state.params.gps_rounds as usize,
         gps_weight: state.params.gps_weight,
-        teachers_only: restrict
-            .teachers_only
+        teachers_only: job
+            .kept_teachers
             .as_ref()
             .map(|k| k.iter().map(|&i| i as usize).collect()),
-        shard: restrict.shard,
-        teachers_given: match restrict.teachers {
+        shard: job.shard,
+        teachers_given: match job.teachers.as_deref() {
             Some(dir) => Some(std::sync::Arc::new(shard_teachers(dir, action)?)),
             None => None,
         },
@@ -111,11 +101,10 @@ fn shard_teachers(
 /// each task), the seed from the parameters; the trials of `shard` only, when set.
 pub(super) fn run_fixed_starts(
     state: &State,
-    (tasks, methods): (&[String], &[params::Method]),
-    (trials, iterations): (u64, u64),
-    shard: Option<crate::experiment::Shard>,
+    job: &FixedStartsJob,
     ctx: &mut JobCtx<'_>,
 ) -> Result<crate::experiment::FixedStartsReport, WorkbenchError> {
+    let (tasks, methods, trials) = (&job.tasks, &job.methods, job.trials);
     let action = "experiment fixed-starts";
     let mut loaded = Vec::new();
     for t in tasks {
@@ -141,12 +130,12 @@ pub(super) fn run_fixed_starts(
     let opts = crate::experiment::FixedStartsOptions {
         methods: methods.to_vec(),
         trials,
-        max_iterations: iterations,
+        max_iterations: job.iterations,
         repeat: crate::gps::Repeat {
             executions: state.params.repeats,
             scale: state.params.perturb,
         },
-        shard,
+        shard: job.shard,
         ..Default::default()
     };
     let total = (tasks.len() * opts.starts.len() * methods.len()) as u64;

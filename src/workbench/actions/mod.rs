@@ -31,36 +31,11 @@ pub(super) fn run(
             method, iterations, ..
         } => train::train(state, action, (method, iterations), ctx, artifacts),
         Action::Eval => train::eval(state, action, ctx),
-        Action::FixedStarts {
-            tasks,
-            methods,
-            trials,
-            iterations,
-            shard,
-        } => Ok(Outcome::FixedStarts(experiments::run_fixed_starts(
-            state,
-            (tasks, methods),
-            (*trials, *iterations),
-            *shard,
-            ctx,
+        Action::FixedStarts(job) => Ok(Outcome::FixedStarts(experiments::run_fixed_starts(
+            state, job, ctx,
         )?)),
-        Action::Generalize {
-            train,
-            test,
-            policy,
-            kept_teachers,
-            shard,
-            teachers,
-        } => Ok(Outcome::Generalized(experiments::run_generalize(
-            state,
-            (*train, *test, policy),
-            experiments::Restrict {
-                teachers_only: kept_teachers,
-                shard: *shard,
-                teachers: teachers.as_deref(),
-            },
-            action,
-            ctx,
+        Action::Generalize(job) => Ok(Outcome::Generalized(experiments::run_generalize(
+            state, job, action, ctx,
         )?)),
         Action::Help => help::help(state),
     }
