@@ -383,8 +383,8 @@ pub enum Pairs {
     /// Every checked pair.
     All,
     /// Every pair but the grasped part against the fixed part: for motions whose part
-    /// trajectory was checked against the fixed part on its own (see
-    /// [`CollisionWorld::is_free_except_part_fixed`]).
+    /// trajectory was checked against the fixed part on its own (the disassembly line, an
+    /// exact translation checked by [`CollisionWorld::part_fixed_distance`]).
     ExceptPartFixed,
 }
 
@@ -813,21 +813,9 @@ impl CollisionWorld {
         }
     }
 
-    /// True when configuration `q` is free of collisions (resting contact of the part allowed).
+    /// True when configuration `q` is free of collisions (resting contact of the part allowed):
+    /// every group whose broad phase overlaps, every pair in it.
     pub fn is_free(&self, q: &[f64], s: &mut WorldScratch) -> bool {
-        self.free_at(q, s, false)
-    }
-
-    /// Like [`CollisionWorld::is_free`] without the grasped-part-against-fixed-part pairs: for
-    /// motions whose part trajectory was checked against the fixed part on its own (the
-    /// disassembly line, an exact translation checked by [`CollisionWorld::part_fixed_distance`]).
-    pub fn is_free_except_part_fixed(&self, q: &[f64], s: &mut WorldScratch) -> bool {
-        self.free_at(q, s, true)
-    }
-
-    /// The check behind both `is_free` variants: every group whose broad phase overlaps,
-    /// every pair in it (optionally without the part-against-fixed-part pairs).
-    fn free_at(&self, q: &[f64], s: &mut WorldScratch, skip_part_fixed: bool) -> bool {
         self.update(q, s);
         for g in &self.groups {
             if let Some(bb) = &g.static_aabb
@@ -837,7 +825,7 @@ impl CollisionWorld {
             }
             if self.pairs[g.start as usize..g.end as usize]
                 .iter()
-                .any(|p| !(skip_part_fixed && p.part_fixed) && self.pair_colliding(p, s))
+                .any(|p| self.pair_colliding(p, s))
             {
                 return false;
             }

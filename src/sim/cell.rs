@@ -79,20 +79,19 @@ struct Piece {
 }
 
 /// The simulated robot cell. `Clone` branches a rollout from the current state (the clone
-/// continues bit-identically).
+/// continues bit-identically): it shares the model and copies the physics state.
+#[derive(Clone)]
 pub struct Cell {
+    model: std::sync::Arc<CellModel>,
+    state: PhysicsState,
+    scratch: StepBuffers,
+}
+
+/// What a cell is, fixed once it is built: the timing, the arm's joint map, the parts, the
+/// goal and the trial's cell errors. Shared by every clone of the cell.
+struct CellModel {
     params: IntegrationParameters,
     gravity: DVec3,
-    pipeline: PhysicsPipeline,
-    islands: IslandManager,
-    broad_phase: DefaultBroadPhase,
-    narrow_phase: NarrowPhase,
-    bodies: RigidBodySet,
-    colliders: ColliderSet,
-    impulse_joints: ImpulseJointSet,
-    multibody_joints: MultibodyJointSet,
-    ccd: CCDSolver,
-    soft: SoftBodySet,
     /// Rigid bodies of the arm: [base, body 1, ..., body n].
     links: Vec<RigidBodyHandle>,
     /// Multibody link id of each body of `links`.
@@ -123,17 +122,6 @@ pub struct Cell {
     substeps: usize,
     dt: f64,
     physics_dt: f64,
-    steps_done: u64,
-    // Scratch buffers (no allocation in the physics loop).
-    q: Vec<f64>,
-    qd: Vec<f64>,
-    tau: Vec<f64>,
-    tau_cmd: Vec<f64>,
-    inner_cmd: Vec<f64>,
-    jac: Vec<f64>,
-    prev_points: Option<[f64; 9]>,
-    track_penetration: bool,
-    max_penetration: f64,
     /// Joint limits (rad) per joint, None for an unlimited joint. Whether rapier holds a
     /// limit at the moment is its joint's `limit_axes` bit (see [`Cell::gate_limits`]).
     limits: Vec<Option<[f64; 2]>>,
@@ -149,6 +137,45 @@ pub struct Cell {
     joint_stiction: Vec<f64>,
 }
 
+/// The cell's physics state: rapier's sets and what the cell tracks across steps.
+#[derive(Clone)]
+struct PhysicsState {
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    ccd: CCDSolver,
+    soft: SoftBodySet,
+    steps_done: u64,
+    prev_points: Option<[f64; 9]>,
+    track_penetration: bool,
+    max_penetration: f64,
+}
+
+/// Buffers of the physics loop, so that a step allocates nothing.
+#[derive(Clone)]
+struct StepBuffers {
+    pipeline: Pipeline,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
+    tau_cmd: Vec<f64>,
+    inner_cmd: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+/// rapier's pipeline: caches and scratch of its step, no state, so a clone starts a new one.
+struct Pipeline(PhysicsPipeline);
+
+impl Clone for Pipeline {
+    fn clone(&self) -> Self {
+        Pipeline(PhysicsPipeline::new())
+    }
+}
+
 /// A joint's limit is handed to rapier only when the joint is within this distance (rad), plus
 /// two physics steps of its current velocity, of the limit (see [`Cell::gate_limits`]).
 const LIMIT_GATE_MARGIN: f64 = 0.05;
@@ -159,65 +186,6 @@ const LIMIT_GATE_MARGIN: f64 = 0.05;
 /// stuck joint under rapier's friction constraint (at most a few 1e-6 rad/s measured with the
 /// default two solver sweeps, tests/it/sim_cell_errors.rs).
 pub const JOINT_REST_VELOCITY: f64 = 1e-3;
-
-impl Clone for Cell {
-    fn clone(&self) -> Self {
-        Cell {
-            params: self.params,
-            gravity: self.gravity,
-            pipeline: PhysicsPipeline::new(),
-            islands: self.islands.clone(),
-            broad_phase: self.broad_phase.clone(),
-            narrow_phase: self.narrow_phase.clone(),
-            bodies: self.bodies.clone(),
-            colliders: self.colliders.clone(),
-            impulse_joints: self.impulse_joints.clone(),
-            multibody_joints: self.multibody_joints.clone(),
-            ccd: self.ccd.clone(),
-            soft: self.soft.clone(),
-            links: self.links.clone(),
-            link_ids: self.link_ids.clone(),
-            dof_ids: self.dof_ids.clone(),
-            mb: self.mb,
-            axes: self.axes.clone(),
-            effort: self.effort.clone(),
-            joint_names: self.joint_names.clone(),
-            part_colliders: self.part_colliders.clone(),
-            part_in_body_nominal: self.part_in_body_nominal,
-            part_in_body_true: self.part_in_body_true,
-            ee_points: self.ee_points,
-            goal_points: self.goal_points,
-            goal_origin: self.goal_origin,
-            goal_axis: self.goal_axis,
-            depth: self.depth,
-            success_mm: self.success_mm,
-            grasped_pieces: self.grasped_pieces.clone(),
-            fixed_pieces: self.fixed_pieces.clone(),
-            fixed_pose: self.fixed_pose,
-            fixed_aabbs: self.fixed_aabbs.clone(),
-            gravity_compensation: self.gravity_compensation,
-            substeps: self.substeps,
-            dt: self.dt,
-            physics_dt: self.physics_dt,
-            steps_done: self.steps_done,
-            q: self.q.clone(),
-            qd: self.qd.clone(),
-            tau: self.tau.clone(),
-            tau_cmd: self.tau_cmd.clone(),
-            inner_cmd: self.inner_cmd.clone(),
-            jac: self.jac.clone(),
-            prev_points: self.prev_points,
-            track_penetration: self.track_penetration,
-            max_penetration: self.max_penetration,
-            limits: self.limits.clone(),
-            part_mass: self.part_mass,
-            part_com_in_body: self.part_com_in_body,
-            payload_mass_error: self.payload_mass_error,
-            joint_friction: self.joint_friction.clone(),
-            joint_stiction: self.joint_stiction.clone(),
-        }
-    }
-}
 
 fn piece_shape(what: &str, points: &[Point3<f64>]) -> Result<SharedShape, SimError> {
     let pts: Vec<DVec3> = points.iter().map(p3).collect();
@@ -446,81 +414,87 @@ impl Cell {
         let goal_axis = trial.fixed_true.rotation * axis_local.normalize();
 
         let mut cell = Cell {
-            params,
-            gravity: if cfg.gravity {
-                DVec3::new(0.0, 0.0, -9.81)
-            } else {
-                DVec3::ZERO
+            model: std::sync::Arc::new(CellModel {
+                params,
+                gravity: if cfg.gravity {
+                    DVec3::new(0.0, 0.0, -9.81)
+                } else {
+                    DVec3::ZERO
+                },
+                links,
+                link_ids,
+                dof_ids,
+                mb,
+                axes,
+                effort: robot.joints.iter().map(|j| j.effort).collect(),
+                joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+                part_colliders: part.colliders,
+                part_in_body_nominal: part.in_body_nominal,
+                part_in_body_true: part.in_body_true,
+                ee_points,
+                goal_points,
+                goal_origin: spec_goal.translation.vector,
+                goal_axis,
+                depth: spec.goal.depth,
+                success_mm: spec.success_mm,
+                grasped_pieces: part.pieces,
+                fixed_pieces: fx.pieces,
+                fixed_pose: fx.pose,
+                fixed_aabbs: fx.aabbs,
+                gravity_compensation: cfg.gravity_compensation,
+                substeps,
+                dt: spec.horizon.dt,
+                physics_dt: spec.horizon.physics_dt,
+                limits,
+                part_mass: part.mass,
+                part_com_in_body: if part.mass > 0.0 {
+                    part.moment / part.mass
+                } else {
+                    DVec3::ZERO
+                },
+                payload_mass_error: trial.payload_mass_error,
+                joint_friction: in_torque(&trial.joint_friction),
+                joint_stiction: in_torque(&trial.joint_stiction),
+            }),
+            state: PhysicsState {
+                islands: IslandManager::new(),
+                broad_phase: DefaultBroadPhase::default(),
+                narrow_phase: if cfg.separation_cache {
+                    NarrowPhase::with_query_dispatcher(super::SeparationCache)
+                } else {
+                    NarrowPhase::new()
+                },
+                bodies,
+                colliders,
+                impulse_joints: ImpulseJointSet::new(),
+                multibody_joints,
+                ccd: CCDSolver::new(),
+                soft: SoftBodySet::default(),
+                steps_done: 0,
+                prev_points: None,
+                track_penetration: false,
+                max_penetration: 0.0,
             },
-            pipeline: PhysicsPipeline::new(),
-            islands: IslandManager::new(),
-            broad_phase: DefaultBroadPhase::default(),
-            narrow_phase: if cfg.separation_cache {
-                NarrowPhase::with_query_dispatcher(super::SeparationCache)
-            } else {
-                NarrowPhase::new()
+            scratch: StepBuffers {
+                pipeline: Pipeline(PhysicsPipeline::new()),
+                q: vec![0.0; n],
+                qd: vec![0.0; n],
+                tau: vec![0.0; n],
+                tau_cmd: vec![0.0; n],
+                inner_cmd: vec![0.0; n],
+                jac: vec![0.0; 6 * n],
             },
-            bodies,
-            colliders,
-            impulse_joints: ImpulseJointSet::new(),
-            multibody_joints,
-            ccd: CCDSolver::new(),
-            soft: SoftBodySet::default(),
-            links,
-            link_ids,
-            dof_ids,
-            mb,
-            axes,
-            effort: robot.joints.iter().map(|j| j.effort).collect(),
-            joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
-            part_colliders: part.colliders,
-            part_in_body_nominal: part.in_body_nominal,
-            part_in_body_true: part.in_body_true,
-            ee_points,
-            goal_points,
-            goal_origin: spec_goal.translation.vector,
-            goal_axis,
-            depth: spec.goal.depth,
-            success_mm: spec.success_mm,
-            grasped_pieces: part.pieces,
-            fixed_pieces: fx.pieces,
-            fixed_pose: fx.pose,
-            fixed_aabbs: fx.aabbs,
-            gravity_compensation: cfg.gravity_compensation,
-            substeps,
-            dt: spec.horizon.dt,
-            physics_dt: spec.horizon.physics_dt,
-            steps_done: 0,
-            q: vec![0.0; n],
-            qd: vec![0.0; n],
-            tau: vec![0.0; n],
-            tau_cmd: vec![0.0; n],
-            inner_cmd: vec![0.0; n],
-            jac: vec![0.0; 6 * n],
-            prev_points: None,
-            track_penetration: false,
-            max_penetration: 0.0,
-            limits,
-            part_mass: part.mass,
-            part_com_in_body: if part.mass > 0.0 {
-                part.moment / part.mass
-            } else {
-                DVec3::ZERO
-            },
-            payload_mass_error: trial.payload_mass_error,
-            joint_friction: in_torque(&trial.joint_friction),
-            joint_stiction: in_torque(&trial.joint_stiction),
         };
         if cfg.ccd {
-            for &h in &cell.links[1..] {
-                cell.bodies[h].enable_ccd(true);
+            for &h in &cell.model.links[1..] {
+                cell.state.bodies[h].enable_ccd(true);
             }
         }
         let (depth, gi, fi) = cell.penetration();
         if depth > START_OVERLAP_TOLERANCE {
             return Err(SimError::StartOverlap {
-                grasped_piece: cell.grasped_pieces[gi].name.clone(),
-                fixed_piece: cell.fixed_pieces[fi].name.clone(),
+                grasped_piece: cell.model.grasped_pieces[gi].name.clone(),
+                fixed_piece: cell.model.fixed_pieces[fi].name.clone(),
                 depth_mm: depth * 1e3,
             });
         }
@@ -1065,7 +1039,7 @@ impl Cell {
 
     /// Degrees of freedom n.
     pub fn dof(&self) -> usize {
-        self.links.len() - 1
+        self.model.links.len() - 1
     }
 
     /// The state layout of this cell.
@@ -1075,71 +1049,72 @@ impl Cell {
 
     /// Control period (s).
     pub fn dt(&self) -> f64 {
-        self.dt
+        self.model.dt
     }
 
     /// Physics step (s).
     pub fn physics_dt(&self) -> f64 {
-        self.physics_dt
+        self.model.physics_dt
     }
 
     /// Physics steps per control period.
     pub fn substeps(&self) -> usize {
-        self.substeps
+        self.model.substeps
     }
 
     /// Physics steps taken since the cell was built.
     pub fn physics_steps(&self) -> u64 {
-        self.steps_done
+        self.state.steps_done
     }
 
     /// Joint effort limits (N m).
     pub fn effort_limits(&self) -> &[f64] {
-        &self.effort
+        &self.model.effort
     }
 
     /// The joint angles (rad) as measured.
     pub fn q(&self) -> &[f64] {
-        &self.q
+        &self.scratch.q
     }
 
     /// The joint velocities (rad/s) as measured.
     pub fn qd(&self) -> &[f64] {
-        &self.qd
+        &self.scratch.qd
     }
 
     fn read_joints(&mut self) {
         let m = &self
+            .state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(self.model.mb)
             .expect("multibody exists");
         let v = m.generalized_velocity();
-        for i in 0..self.q.len() {
-            let link = m.link(self.link_ids[i + 1]).expect("link exists");
-            self.q[i] = link.joint().coords()[3];
-            self.qd[i] = v[self.dof_ids[i]];
+        for i in 0..self.scratch.q.len() {
+            let link = m.link(self.model.link_ids[i + 1]).expect("link exists");
+            self.scratch.q[i] = link.joint().coords()[3];
+            self.scratch.qd[i] = v[self.model.dof_ids[i]];
         }
     }
 
     fn tip_pose(&self) -> Isometry3<f64> {
-        iso(self.bodies[self.links[self.links.len() - 1]].position())
+        iso(self.state.bodies[self.model.links[self.model.links.len() - 1]].position())
     }
 
     /// The believed pose of the grasped part (forward kinematics of q with the nominal grasp).
     pub fn part_pose_believed(&self) -> Isometry3<f64> {
-        self.tip_pose() * self.part_in_body_nominal
+        self.tip_pose() * self.model.part_in_body_nominal
     }
 
     /// The true pose of the grasped part (with the true grasp).
     pub fn part_pose_true(&self) -> Isometry3<f64> {
-        self.tip_pose() * self.part_in_body_true
+        self.tip_pose() * self.model.part_in_body_true
     }
 
     /// The three end-effector points as the robot believes them (world, m), point-major.
     pub fn believed_points(&self) -> [f64; 9] {
         let p = self.part_pose_believed();
         let mut out = [0.0; 9];
-        for (k, e) in self.ee_points.iter().enumerate() {
+        for (k, e) in self.model.ee_points.iter().enumerate() {
             let w = p * Point3::from(*e);
             out[3 * k..3 * k + 3].copy_from_slice(&[w.x, w.y, w.z]);
         }
@@ -1150,9 +1125,10 @@ impl Cell {
     /// true goal point| (mm).
     pub fn true_distance_mm(&self) -> f64 {
         let p = self.part_pose_true();
-        self.ee_points
+        self.model
+            .ee_points
             .iter()
-            .zip(&self.goal_points)
+            .zip(&self.model.goal_points)
             .map(|(e, g)| ((p * Point3::from(*e)).coords - g).norm())
             .fold(0.0, f64::max)
             * 1e3
@@ -1161,19 +1137,19 @@ impl Cell {
     /// Insertion depth (mm): goal depth minus the part's remaining distance to its true goal
     /// along the goal axis, clamped to [0, depth].
     pub fn depth_mm(&self) -> f64 {
-        let rem =
-            (self.part_pose_true().translation.vector - self.goal_origin).dot(&self.goal_axis);
-        (self.depth - rem).clamp(0.0, self.depth) * 1e3
+        let rem = (self.part_pose_true().translation.vector - self.model.goal_origin)
+            .dot(&self.model.goal_axis);
+        (self.model.depth - rem).clamp(0.0, self.model.depth) * 1e3
     }
 
     /// Full insertion depth of the task (mm).
     pub fn goal_depth_mm(&self) -> f64 {
-        self.depth * 1e3
+        self.model.depth * 1e3
     }
 
     /// Success threshold (mm).
     pub fn success_mm(&self) -> f64 {
-        self.success_mm
+        self.model.success_mm
     }
 
     /// Write the state x (layout [`StateLayout`]) into `x` and remember the points for the next
@@ -1181,20 +1157,20 @@ impl Cell {
     pub fn observe(&mut self, x: &mut [f64]) {
         let l = self.layout();
         let n = self.dof();
-        x[l.q()..l.q() + n].copy_from_slice(&self.q);
-        x[l.qd()..l.qd() + n].copy_from_slice(&self.qd);
+        x[l.q()..l.q() + n].copy_from_slice(&self.scratch.q);
+        x[l.qd()..l.qd() + n].copy_from_slice(&self.scratch.qd);
         let p = self.believed_points();
         x[l.points()..l.points() + 9].copy_from_slice(&p);
         let v = &mut x[l.point_vels()..l.point_vels() + 9];
-        match self.prev_points {
+        match self.state.prev_points {
             None => v.fill(0.0),
             Some(prev) => {
                 for k in 0..9 {
-                    v[k] = (p[k] - prev[k]) / self.dt;
+                    v[k] = (p[k] - prev[k]) / self.model.dt;
                 }
             }
         }
-        self.prev_points = Some(p);
+        self.state.prev_points = Some(p);
     }
 
     /// Largest geometric penetration (m) between the grasped part (true pose) and the fixed
@@ -1203,16 +1179,16 @@ impl Cell {
     pub fn penetration(&self) -> (f64, usize, usize) {
         let part = pose(&self.part_pose_true());
         let mut best = (0.0, 0, 0);
-        for (gi, g) in self.grasped_pieces.iter().enumerate() {
+        for (gi, g) in self.model.grasped_pieces.iter().enumerate() {
             let ga = g.shape.compute_aabb(&part);
-            for (fi, f) in self.fixed_pieces.iter().enumerate() {
-                if !ga.intersects(&self.fixed_aabbs[fi]) {
+            for (fi, f) in self.model.fixed_pieces.iter().enumerate() {
+                if !ga.intersects(&self.model.fixed_aabbs[fi]) {
                     continue;
                 }
                 if let Ok(Some(c)) = query::contact(
                     &part,
                     g.shape.as_ref(),
-                    &self.fixed_pose,
+                    &self.model.fixed_pose,
                     f.shape.as_ref(),
                     0.0,
                 ) && -c.dist > best.0
@@ -1226,20 +1202,20 @@ impl Cell {
 
     /// Track the largest penetration after every physics step (costs a query per step).
     pub fn set_penetration_tracking(&mut self, on: bool) {
-        self.track_penetration = on;
-        self.max_penetration = 0.0;
+        self.state.track_penetration = on;
+        self.state.max_penetration = 0.0;
     }
 
     /// Largest penetration (m) seen since tracking was switched on.
     pub fn max_penetration(&self) -> f64 {
-        self.max_penetration
+        self.state.max_penetration
     }
 
     /// Active contact points on the grasped part now.
     pub fn part_contacts(&self) -> usize {
         let mut count = 0;
-        for &c in &self.part_colliders {
-            for pair in self.narrow_phase.contact_pairs_with(c) {
+        for &c in &self.model.part_colliders {
+            for pair in self.state.narrow_phase.contact_pairs_with(c) {
                 if let PairContacts::Rigid(r) = &pair.contacts {
                     count += r
                         .solver_manifolds()
@@ -1259,26 +1235,27 @@ impl Cell {
     pub fn gravity_torques(&self, out: &mut [f64]) {
         out.fill(0.0);
         let m = self
+            .state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(self.model.mb)
             .expect("multibody exists");
-        for k in 1..self.links.len() {
-            let mass = self.bodies[self.links[k]].mass();
-            let j = m.body_jacobian(self.link_ids[k]);
-            let f = self.gravity * mass;
+        for k in 1..self.model.links.len() {
+            let mass = self.state.bodies[self.model.links[k]].mass();
+            let j = m.body_jacobian(self.model.link_ids[k]);
+            let f = self.model.gravity * mass;
             for (i, o) in out.iter_mut().enumerate() {
-                let c = self.dof_ids[i];
+                let c = self.model.dof_ids[i];
                 *o -= j[(0, c)] * f.x + j[(1, c)] * f.y + j[(2, c)] * f.z;
             }
         }
-        if self.payload_mass_error != 0.0 && self.part_mass > 0.0 {
-            let k = self.links.len() - 1;
-            let tip = &self.bodies[self.links[k]];
-            let r = tip.position() * self.part_com_in_body - tip.center_of_mass();
-            let j = m.body_jacobian(self.link_ids[k]);
-            let f = self.gravity * (self.payload_mass_error * self.part_mass);
+        if self.model.payload_mass_error != 0.0 && self.model.part_mass > 0.0 {
+            let k = self.model.links.len() - 1;
+            let tip = &self.state.bodies[self.model.links[k]];
+            let r = tip.position() * self.model.part_com_in_body - tip.center_of_mass();
+            let j = m.body_jacobian(self.model.link_ids[k]);
+            let f = self.model.gravity * (self.model.payload_mass_error * self.model.part_mass);
             for (i, o) in out.iter_mut().enumerate() {
-                let c = self.dof_ids[i];
+                let c = self.model.dof_ids[i];
                 let w = DVec3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
                 let v = DVec3::new(j[(0, c)], j[(1, c)], j[(2, c)]) + w.cross(r);
                 *o -= v.dot(f);
@@ -1288,12 +1265,12 @@ impl Cell {
 
     /// The grasped part's mass (kg) and the factor 1 + e on it in the gravity compensation.
     pub fn payload_mass(&self) -> (f64, f64) {
-        (self.part_mass, 1.0 + self.payload_mass_error)
+        (self.model.part_mass, 1.0 + self.model.payload_mass_error)
     }
 
     /// Each joint's Coulomb and breakaway friction (N m); empty without joint friction.
     pub fn joint_friction(&self) -> (&[f64], &[f64]) {
-        (&self.joint_friction, &self.joint_stiction)
+        (&self.model.joint_friction, &self.model.joint_stiction)
     }
 
     /// Set each joint's dry friction bound for the next physics step: its breakaway value
@@ -1304,16 +1281,17 @@ impl Cell {
     /// whatever the joint's inertia.
     fn set_joint_friction(&mut self) {
         let m = self
+            .state
             .multibody_joints
-            .get_multibody_mut(self.mb)
+            .get_multibody_mut(self.model.mb)
             .expect("multibody exists");
-        for i in 0..self.joint_friction.len() {
-            let bound = if self.qd[i].abs() < JOINT_REST_VELOCITY {
-                self.joint_stiction[i]
+        for i in 0..self.model.joint_friction.len() {
+            let bound = if self.scratch.qd[i].abs() < JOINT_REST_VELOCITY {
+                self.model.joint_stiction[i]
             } else {
-                self.joint_friction[i]
+                self.model.joint_friction[i]
             };
-            m.frictions_mut()[self.dof_ids[i]] = bound;
+            m.frictions_mut()[self.model.dof_ids[i]] = bound;
         }
     }
 
@@ -1323,20 +1301,21 @@ impl Cell {
         let n = self.dof();
         let mut out = vec![0.0; n * n];
         let m = self
+            .state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(self.model.mb)
             .expect("multibody exists");
-        for k in 1..self.links.len() {
-            let rb = &self.bodies[self.links[k]];
+        for k in 1..self.model.links.len() {
+            let rb = &self.state.bodies[self.model.links[k]];
             let mass = rb.mass();
             let inertia = rb.mass_properties().effective_angular_inertia();
-            let j = m.body_jacobian(self.link_ids[k]);
+            let j = m.body_jacobian(self.model.link_ids[k]);
             for a in 0..n {
-                let ca = self.dof_ids[a];
+                let ca = self.model.dof_ids[a];
                 let wa = DVec3::new(j[(3, ca)], j[(4, ca)], j[(5, ca)]);
                 let iwa = inertia * wa;
                 for b in 0..n {
-                    let cb = self.dof_ids[b];
+                    let cb = self.model.dof_ids[b];
                     let lin = (0..3).map(|r| j[(r, ca)] * j[(r, cb)]).sum::<f64>() * mass;
                     let wb = DVec3::new(j[(3, cb)], j[(4, cb)], j[(5, cb)]);
                     out[a * n + b] += lin + iwa.dot(wb);
@@ -1349,12 +1328,17 @@ impl Cell {
     /// Armature and viscous damping per joint as the multibody holds them.
     pub fn armature_damping(&self) -> (Vec<f64>, Vec<f64>) {
         let m = self
+            .state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(self.model.mb)
             .expect("multibody exists");
         (
-            self.dof_ids.iter().map(|&c| m.armature()[c]).collect(),
-            self.dof_ids.iter().map(|&c| m.damping()[c]).collect(),
+            self.model
+                .dof_ids
+                .iter()
+                .map(|&c| m.armature()[c])
+                .collect(),
+            self.model.dof_ids.iter().map(|&c| m.damping()[c]).collect(),
         )
     }
 
@@ -1368,7 +1352,7 @@ impl Cell {
         for (i, &v) in torques.iter().enumerate() {
             if !v.is_finite() {
                 return Err(SimError::NonFiniteTorque {
-                    joint: self.joint_names[i].clone(),
+                    joint: self.model.joint_names[i].clone(),
                     index: i,
                     value: v,
                 });
@@ -1377,71 +1361,73 @@ impl Cell {
         Ok(())
     }
 
-    /// One physics step with the commanded torques in `self.tau_cmd`: add gravity
+    /// One physics step with the commanded torques in `self.scratch.tau_cmd`: add gravity
     /// compensation, clamp to the effort limits, apply as body torques, step, read joints.
     fn physics_step(&mut self) -> Result<bool, SimError> {
         let n = self.dof();
-        if self.gravity_compensation {
-            let mut g = std::mem::take(&mut self.tau);
+        if self.model.gravity_compensation {
+            let mut g = std::mem::take(&mut self.scratch.tau);
             self.gravity_torques(&mut g);
-            self.tau = g;
+            self.scratch.tau = g;
         } else {
-            self.tau.fill(0.0);
+            self.scratch.tau.fill(0.0);
         }
         // The effort limit bounds the commanded (motor) torque; the gravity-compensation term
         // is added on top, as the PR2-like arm's passive counterbalance carries its own weight
         // (its shoulder's gravity load exceeds the 30 N m motor limit when stretched out).
         let mut saturated = false;
         for i in 0..n {
-            let t = self.tau_cmd[i];
-            let e = self.effort[i];
+            let t = self.scratch.tau_cmd[i];
+            let e = self.model.effort[i];
             let c = t.clamp(-e, e);
             saturated |= c != t;
-            self.tau[i] += c;
+            self.scratch.tau[i] += c;
         }
         self.gate_limits();
-        if !self.joint_friction.is_empty() {
+        if !self.model.joint_friction.is_empty() {
             self.set_joint_friction();
         }
-        for &h in &self.links {
-            self.bodies[h].reset_torques(false);
+        for &h in &self.model.links {
+            self.state.bodies[h].reset_torques(false);
         }
         for i in 0..n {
-            let child = self.links[i + 1];
-            let a = self.bodies[child].rotation() * self.axes[i];
-            let t = a * self.tau[i];
-            self.bodies[child].add_torque(t, false);
+            let child = self.model.links[i + 1];
+            let a = self.state.bodies[child].rotation() * self.model.axes[i];
+            let t = a * self.scratch.tau[i];
+            self.state.bodies[child].add_torque(t, false);
             if i > 0 {
-                self.bodies[self.links[i]].add_torque(-t, false);
+                self.state.bodies[self.model.links[i]].add_torque(-t, false);
             }
         }
-        self.pipeline.step(
-            self.gravity,
-            &self.params,
-            &mut self.islands,
-            &mut self.broad_phase,
-            &mut self.narrow_phase,
-            &mut self.bodies,
-            &mut self.colliders,
-            &mut self.impulse_joints,
-            &mut self.multibody_joints,
-            &mut self.soft,
-            &mut self.ccd,
+        self.scratch.pipeline.0.step(
+            self.model.gravity,
+            &self.model.params,
+            &mut self.state.islands,
+            &mut self.state.broad_phase,
+            &mut self.state.narrow_phase,
+            &mut self.state.bodies,
+            &mut self.state.colliders,
+            &mut self.state.impulse_joints,
+            &mut self.state.multibody_joints,
+            &mut self.state.soft,
+            &mut self.state.ccd,
             &(),
             &(),
         );
-        self.steps_done += 1;
+        self.state.steps_done += 1;
         self.read_joints();
-        if let Some(i) = (0..n).find(|&i| !(self.q[i].is_finite() && self.qd[i].is_finite())) {
+        if let Some(i) =
+            (0..n).find(|&i| !(self.scratch.q[i].is_finite() && self.scratch.qd[i].is_finite()))
+        {
             return Err(SimError::Diverged {
-                step: self.steps_done,
-                what: format!("joint '{}'", self.joint_names[i]),
+                step: self.state.steps_done,
+                what: format!("joint '{}'", self.model.joint_names[i]),
             });
         }
-        if self.track_penetration {
+        if self.state.track_penetration {
             let d = self.penetration().0;
-            if d > self.max_penetration {
-                self.max_penetration = d;
+            if d > self.state.max_penetration {
+                self.state.max_penetration = d;
             }
         }
         Ok(saturated)
@@ -1457,18 +1443,19 @@ impl Cell {
     /// the limit, and rapier then enforces it as before.
     fn gate_limits(&mut self) {
         let m = self
+            .state
             .multibody_joints
-            .get_multibody_mut(self.mb)
+            .get_multibody_mut(self.model.mb)
             .expect("multibody exists");
-        for (i, limits) in self.limits.iter().enumerate() {
+        for (i, limits) in self.model.limits.iter().enumerate() {
             let Some([lo, hi]) = *limits else {
                 continue;
             };
-            let margin = LIMIT_GATE_MARGIN + 2.0 * self.qd[i].abs() * self.physics_dt;
-            let q = self.q[i];
+            let margin = LIMIT_GATE_MARGIN + 2.0 * self.scratch.qd[i].abs() * self.model.physics_dt;
+            let q = self.scratch.q[i];
             let near = !(q > lo + margin && q < hi - margin);
             let axes = &mut m
-                .link_mut(self.link_ids[i + 1])
+                .link_mut(self.model.link_ids[i + 1])
                 .expect("link exists")
                 .joint
                 .data
@@ -1484,9 +1471,9 @@ impl Cell {
     /// compensation (when on) recomputed every physics step. NaN or infinite torques are rejected before anything moves.
     pub fn step(&mut self, torques: &[f64]) -> Result<StepInfo, SimError> {
         self.check_torques(torques)?;
-        self.tau_cmd.copy_from_slice(torques);
+        self.scratch.tau_cmd.copy_from_slice(torques);
         let mut info = StepInfo::default();
-        for _ in 0..self.substeps {
+        for _ in 0..self.model.substeps {
             info.saturated |= self.physics_step()?;
             info.contacts = info.contacts.max(self.part_contacts());
             info.physics_steps += 1;
@@ -1510,13 +1497,13 @@ impl Cell {
             return Err(SimError::Input(servo.misfit(n, s)));
         }
         let mut info = StepInfo::default();
-        for k in 0..self.substeps {
-            let f = k as f64 / self.substeps as f64;
+        for k in 0..self.model.substeps {
+            let f = k as f64 / self.model.substeps as f64;
             for i in 0..n {
-                let q = read(i, self.q[i]);
-                self.tau_cmd[i] = torques[i] + servo.torque(s, f, i, q, self.qd[i]);
+                let q = read(i, self.scratch.q[i]);
+                self.scratch.tau_cmd[i] = torques[i] + servo.torque(s, f, i, q, self.scratch.qd[i]);
             }
-            self.check_torques(&self.tau_cmd)?;
+            self.check_torques(&self.scratch.tau_cmd)?;
             info.saturated |= self.physics_step()?;
             info.contacts = info.contacts.max(self.part_contacts());
             info.physics_steps += 1;
@@ -1534,24 +1521,24 @@ impl Cell {
         f: &mut dyn FnMut(&InnerView<'_>, &mut [f64]),
     ) -> Result<StepInfo, SimError> {
         let mut info = StepInfo::default();
-        let mut cmd = std::mem::take(&mut self.inner_cmd);
+        let mut cmd = std::mem::take(&mut self.scratch.inner_cmd);
         let mut result = Ok(());
         for s in 0..physics_steps {
             self.part_jacobian_into();
             let view = InnerView {
                 step: s,
-                time: self.steps_done as f64 * self.physics_dt,
-                q: &self.q,
-                qd: &self.qd,
+                time: self.state.steps_done as f64 * self.model.physics_dt,
+                q: &self.scratch.q,
+                qd: &self.scratch.qd,
                 part_pose: self.part_pose_believed(),
-                part_jacobian: &self.jac,
+                part_jacobian: &self.scratch.jac,
             };
             f(&view, &mut cmd);
             if let Err(e) = self.check_torques(&cmd) {
                 result = Err(e);
                 break;
             }
-            self.tau_cmd.copy_from_slice(&cmd);
+            self.scratch.tau_cmd.copy_from_slice(&cmd);
             match self.physics_step() {
                 Ok(sat) => info.saturated |= sat,
                 Err(e) => {
@@ -1562,28 +1549,29 @@ impl Cell {
             info.contacts = info.contacts.max(self.part_contacts());
             info.physics_steps += 1;
         }
-        self.inner_cmd = cmd;
+        self.scratch.inner_cmd = cmd;
         result.map(|_| info)
     }
 
-    /// Fill `self.jac` with the Jacobian of the believed part frame (see [`InnerView`]).
+    /// Fill `self.scratch.jac` with the Jacobian of the believed part frame (see [`InnerView`]).
     fn part_jacobian_into(&mut self) {
         let n = self.dof();
         let m = self
+            .state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(self.model.mb)
             .expect("multibody exists");
-        let last = self.links.len() - 1;
-        let j = m.body_jacobian(self.link_ids[last]);
-        let com = nv(self.bodies[self.links[last]].center_of_mass());
+        let last = self.model.links.len() - 1;
+        let j = m.body_jacobian(self.model.link_ids[last]);
+        let com = nv(self.state.bodies[self.model.links[last]].center_of_mass());
         let r = self.part_pose_believed().translation.vector - com;
         for i in 0..n {
-            let c = self.dof_ids[i];
+            let c = self.model.dof_ids[i];
             let w = Vector3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
             let v = Vector3::new(j[(0, c)], j[(1, c)], j[(2, c)]) + w.cross(&r);
             for k in 0..3 {
-                self.jac[k * n + i] = v[k];
-                self.jac[(3 + k) * n + i] = w[k];
+                self.scratch.jac[k * n + i] = v[k];
+                self.scratch.jac[(3 + k) * n + i] = w[k];
             }
         }
     }
@@ -1597,39 +1585,40 @@ impl Cell {
             });
         }
         let m = self
+            .state
             .multibody_joints
-            .get_multibody_mut(self.mb)
+            .get_multibody_mut(self.model.mb)
             .expect("multibody exists");
         let mut disp = vec![0.0; n];
         for i in 0..n {
-            disp[self.dof_ids[i]] = q[i] - self.q[i];
+            disp[self.model.dof_ids[i]] = q[i] - self.scratch.q[i];
         }
         m.apply_displacements(&disp);
         {
             let mut v = m.generalized_velocity_mut();
             for i in 0..n {
-                v[self.dof_ids[i]] = qd[i];
+                v[self.model.dof_ids[i]] = qd[i];
             }
         }
-        m.forward_kinematics(&self.bodies, false);
-        m.update_rigid_bodies(&mut self.bodies, true);
+        m.forward_kinematics(&self.state.bodies, false);
+        m.update_rigid_bodies(&mut self.state.bodies, true);
         self.read_joints();
-        self.prev_points = None;
+        self.state.prev_points = None;
         Ok(())
     }
 
     /// Forget the previous points, so the next observation has zero point velocities (the
     /// start of a rollout).
     pub fn reset_observation(&mut self) {
-        self.prev_points = None;
+        self.state.prev_points = None;
     }
 
     /// A hash of the full dynamic state (every body pose and joint velocity, by bits), to
     /// compare runs for bit-identity.
     pub fn state_hash(&self) -> u64 {
         let mut h = crate::task::FNV_OFFSET;
-        for &b in &self.links {
-            let p = self.bodies[b].position();
+        for &b in &self.model.links {
+            let p = self.state.bodies[b].position();
             for v in [
                 p.translation.x,
                 p.translation.y,
@@ -1642,7 +1631,7 @@ impl Cell {
                 h = crate::task::fnv1a64(&v.to_bits().to_le_bytes(), h);
             }
         }
-        for v in &self.qd {
+        for v in &self.scratch.qd {
             h = crate::task::fnv1a64(&v.to_bits().to_le_bytes(), h);
         }
         h
