@@ -12,12 +12,12 @@ use fitbench::seed::SeedTree;
 
 fn bench(c: &mut Criterion) {
     let tree = SeedTree::new(1);
-    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
+    let sys = SyntheticSystem::new(7, 0.05, 1e-3, tree);
     let horizon = 100;
     let cfg = GpsConfig::default();
     let goal: Vec<f64> = sys
         .x0
-        .rows(sys.layout.points, 9)
+        .rows(sys.layout.points(), 9)
         .iter()
         .map(|v| v + 0.05)
         .collect();

@@ -19,6 +19,7 @@
 //! The exact Hessian is indefinite far from the target (the log is concave there); the KL
 //! term of the trajectory optimisation keeps Q_uu positive definite (see `traj_opt`).
 
+use crate::sim::StateLayout;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -68,65 +69,6 @@ impl Ramp {
     }
 }
 
-/// Where the end-effector points sit in the state vector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct StateLayout {
-    /// State dimension dX.
-    pub dx: usize,
-    /// Action dimension dU.
-    pub du: usize,
-    /// Offset of the point block (x[points..points + point_dims] = the points, m).
-    pub points: usize,
-    /// Number of point coordinates (3 per point).
-    pub point_dims: usize,
-    /// Offset of the point-velocity block (m/s), `point_dims` long.
-    pub point_velocities: usize,
-}
-
-impl StateLayout {
-    /// The fitbench arm layout: x = [q (dof), qd (dof), points (3n), point velocities (3n)],
-    /// u = torques (dof). `arm(7, 3)` gives dX = 32, dU = 7.
-    pub fn arm(dof: usize, n_points: usize) -> StateLayout {
-        StateLayout {
-            dx: 2 * dof + 6 * n_points,
-            du: dof,
-            points: 2 * dof,
-            point_dims: 3 * n_points,
-            point_velocities: 2 * dof + 3 * n_points,
-        }
-    }
-
-    /// The layout of the simulator's state (`sim::StateLayout`: 3 points after q and qd).
-    pub fn from_sim(sim: crate::sim::StateLayout) -> StateLayout {
-        StateLayout {
-            dx: sim.dx(),
-            du: sim.du(),
-            points: sim.points(),
-            point_dims: 9,
-            point_velocities: sim.point_vels(),
-        }
-    }
-
-    /// Check that both blocks lie inside the state.
-    pub fn validate(&self) -> Result<(), GpsError> {
-        if self.points + self.point_dims > self.dx
-            || self.point_velocities + self.point_dims > self.dx
-        {
-            return Err(GpsError::Layout {
-                why: format!(
-                    "point block {}..{} or velocity block {}..{} exceeds dX = {}",
-                    self.points,
-                    self.points + self.point_dims,
-                    self.point_velocities,
-                    self.point_velocities + self.point_dims,
-                    self.dx
-                ),
-            });
-        }
-        Ok(())
-    }
-}
-
 #[derive(Debug, Clone, PartialEq)]
 struct PointTerm {
     l1: f64,
@@ -169,11 +111,11 @@ impl CostDerivatives {
     /// Zeroed buffers for a layout.
     pub fn new(layout: &StateLayout) -> Self {
         CostDerivatives {
-            lx: DVector::zeros(layout.dx),
-            lu: DVector::zeros(layout.du),
-            lxx: DMatrix::zeros(layout.dx, layout.dx),
-            luu: DMatrix::zeros(layout.du, layout.du),
-            lux: DMatrix::zeros(layout.du, layout.dx),
+            lx: DVector::zeros(layout.dx()),
+            lu: DVector::zeros(layout.du()),
+            lxx: DMatrix::zeros(layout.dx(), layout.dx()),
+            luu: DMatrix::zeros(layout.du(), layout.du()),
+            lux: DMatrix::zeros(layout.du(), layout.dx()),
         }
     }
 }
@@ -186,11 +128,11 @@ impl Cost {
         goal: &[f64],
         horizon: usize,
     ) -> Result<Cost, GpsError> {
-        if goal.len() != layout.point_dims {
+        if goal.len() != layout.point_dims() {
             return Err(GpsError::Dimension {
                 what: "goal points",
                 got: goal.len(),
-                expected: layout.point_dims,
+                expected: layout.point_dims(),
             });
         }
         let targets: Vec<f64> = (0..horizon).flat_map(|_| goal.iter().copied()).collect();
@@ -205,11 +147,11 @@ impl Cost {
         refs: &[f64],
         horizon: usize,
     ) -> Result<Cost, GpsError> {
-        if refs.len() != horizon * layout.point_dims {
+        if refs.len() != horizon * layout.point_dims() {
             return Err(GpsError::Dimension {
                 what: "reference points (T x point_dims)",
                 got: refs.len(),
-                expected: horizon * layout.point_dims,
+                expected: horizon * layout.point_dims(),
             });
         }
         Cost::build(layout, cfg, refs.to_vec(), horizon)
@@ -221,7 +163,6 @@ impl Cost {
         targets: Vec<f64>,
         horizon: usize,
     ) -> Result<Cost, GpsError> {
-        layout.validate()?;
         if horizon == 0 {
             return Err(GpsError::Dimension {
                 what: "horizon T",
@@ -229,18 +170,18 @@ impl Cost {
                 expected: 1,
             });
         }
-        if cfg.torque_weights.len() != layout.du {
+        if cfg.torque_weights.len() != layout.du() {
             return Err(GpsError::Dimension {
                 what: "cost.torque_weights",
                 got: cfg.torque_weights.len(),
-                expected: layout.du,
+                expected: layout.du(),
             });
         }
-        if cfg.point_weights.len() != layout.point_dims {
+        if cfg.point_weights.len() != layout.point_dims() {
             return Err(GpsError::Dimension {
                 what: "cost.point_weights",
                 got: cfg.point_weights.len(),
-                expected: layout.point_dims,
+                expected: layout.point_dims(),
             });
         }
         if let Some(bad) = targets.iter().find(|v| !v.is_finite()) {
@@ -287,7 +228,7 @@ impl Cost {
 
     /// The target points of step t (m).
     pub fn target(&self, t: usize) -> &[f64] {
-        let pd = self.layout.point_dims;
+        let pd = self.layout.point_dims();
         &self.targets[t * pd..(t + 1) * pd]
     }
 
@@ -317,7 +258,7 @@ impl Cost {
             }
         }
         let tgt = self.target(t);
-        let p0 = lay.points;
+        let p0 = lay.points();
         for term in &self.terms {
             let m = term.mult[t];
             if m == 0.0 {
@@ -326,7 +267,7 @@ impl Cost {
             // s = alpha + sum (w d)^2
             let mut s = self.alpha;
             let mut sq = 0.0;
-            for i in 0..lay.point_dims {
+            for i in 0..lay.point_dims() {
                 let w = self.point_weights[i] * m;
                 let di = x[p0 + i] - tgt[i];
                 s += (w * di) * (w * di);
@@ -334,13 +275,13 @@ impl Cost {
             }
             l += 0.5 * term.l2 * sq + 0.5 * term.l1 * s.ln();
             if let Some(d) = der.as_deref_mut() {
-                for i in 0..lay.point_dims {
+                for i in 0..lay.point_dims() {
                     let wi = self.point_weights[i] * m;
                     let di = x[p0 + i] - tgt[i];
                     let gi = wi * wi * di;
                     d.lx[p0 + i] += term.l2 * wi * di + term.l1 * gi / s;
                     d.lxx[(p0 + i, p0 + i)] += term.l2 * wi + term.l1 * wi * wi / s;
-                    for j in 0..lay.point_dims {
+                    for j in 0..lay.point_dims() {
                         let wj = self.point_weights[j] * m;
                         let gj = wj * wj * (x[p0 + j] - tgt[j]);
                         d.lxx[(p0 + i, p0 + j)] -= 2.0 * term.l1 * gi * gj / (s * s);
@@ -349,9 +290,9 @@ impl Cost {
             }
         }
         if self.final_velocity_weight != 0.0 && t + 1 == self.horizon {
-            let v0 = lay.point_velocities;
+            let v0 = lay.point_vels();
             let wv = self.final_velocity_weight;
-            for i in 0..lay.point_dims {
+            for i in 0..lay.point_dims() {
                 let v = x[v0 + i];
                 l += 0.5 * wv * v * v;
                 if let Some(d) = der.as_deref_mut() {
@@ -449,7 +390,7 @@ impl QuadCost {
 /// `C = H`, `c = g - H y`, `cc = l - g.y + 0.5 y.H.y` with `y` the sample's (x_t, u_t).
 pub fn quadratise(cost: &Cost, samples: &Samples) -> Result<QuadCost, GpsError> {
     let lay = cost.layout();
-    samples.check_dims(lay.dx, lay.du)?;
+    samples.check_dims(lay.dx(), lay.du())?;
     if samples.t != cost.horizon() {
         return Err(GpsError::Dimension {
             what: "sample horizon T vs cost horizon",
@@ -457,7 +398,7 @@ pub fn quadratise(cost: &Cost, samples: &Samples) -> Result<QuadCost, GpsError> 
             expected: cost.horizon(),
         });
     }
-    let (dx, du) = (lay.dx, lay.du);
+    let (dx, du) = (lay.dx(), lay.du());
     let n = dx + du;
     let inv_n = 1.0 / samples.n as f64;
     let mut out = QuadCost {

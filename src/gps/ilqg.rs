@@ -8,12 +8,13 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::config::GpsConfig;
 use super::controller::init_pd;
-use super::cost::{Cost, QuadCost, StateLayout, quadratise};
+use super::cost::{Cost, QuadCost, quadratise};
 use super::dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 use super::traj_opt::{TrajOptWorkspace, forward_pass, optimise_overlapped};
 use super::{GpsError, Samples};
 use crate::control::{LinearGaussian, Policy};
 use crate::seed::{Purpose, SeedTree};
+use crate::sim::StateLayout;
 
 /// The Laplace estimate of the expected total cost of `ctrl` under `dynamics`, with the cost
 /// model `quad`: `sum_t cc_t + 0.5 tr(C_t S_t) + 0.5 mu_t^T C_t mu_t + mu_t^T c_t` over the
@@ -353,7 +354,7 @@ impl IlqgState {
 /// the same map of qd, plus small process noise.
 #[derive(Debug, Clone)]
 pub struct SyntheticSystem {
-    /// State layout (`StateLayout::arm(dof, n_points)`).
+    /// State layout (the arm's, with `dof` joints).
     pub layout: StateLayout,
     /// x_{t+1} = a x_t + b u_t + noise.
     pub a: DMatrix<f64>,
@@ -366,18 +367,12 @@ pub struct SyntheticSystem {
 }
 
 impl SyntheticSystem {
-    /// The system with `dof` joints and `n_points` end-effector points; the point map and the
-    /// start come from `seed` (`Purpose::Misc`).
-    pub fn new(
-        dof: usize,
-        n_points: usize,
-        dt: f64,
-        noise: f64,
-        seed: SeedTree,
-    ) -> SyntheticSystem {
-        let lay = StateLayout::arm(dof, n_points);
+    /// The system with `dof` joints and the three end-effector points of the arm's state; the
+    /// point map and the start come from `seed` (`Purpose::Misc`).
+    pub fn new(dof: usize, dt: f64, noise: f64, seed: SeedTree) -> SyntheticSystem {
+        let lay = StateLayout::new(dof);
         let mut rng = seed.rng(Purpose::Misc, &[0x5157]);
-        let pd = lay.point_dims;
+        let pd = lay.point_dims();
         let cmap = DMatrix::from_fn(pd, dof, |_, _| {
             0.3 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng)
         });
@@ -388,7 +383,7 @@ impl SyntheticSystem {
             .copied()
             .collect();
         // q' = q + dt qd + dt^2 u/I, qd' = qd + dt u/I, p' = C q', pv' = C qd'.
-        let mut aq = DMatrix::zeros(2 * dof, lay.dx);
+        let mut aq = DMatrix::zeros(2 * dof, lay.dx());
         let mut bq = DMatrix::zeros(2 * dof, dof);
         for i in 0..dof {
             aq[(i, i)] = 1.0;
@@ -397,26 +392,25 @@ impl SyntheticSystem {
             bq[(i, i)] = dt * dt / inertia[i];
             bq[(dof + i, i)] = dt / inertia[i];
         }
-        let mut a = DMatrix::zeros(lay.dx, lay.dx);
-        let mut b = DMatrix::zeros(lay.dx, dof);
-        a.view_mut((0, 0), (2 * dof, lay.dx)).copy_from(&aq);
+        let mut a = DMatrix::zeros(lay.dx(), lay.dx());
+        let mut b = DMatrix::zeros(lay.dx(), dof);
+        a.view_mut((0, 0), (2 * dof, lay.dx())).copy_from(&aq);
         b.view_mut((0, 0), (2 * dof, dof)).copy_from(&bq);
         let ca = &cmap * aq.rows(0, dof);
         let cb = &cmap * bq.rows(0, dof);
-        a.view_mut((lay.points, 0), (pd, lay.dx)).copy_from(&ca);
-        b.view_mut((lay.points, 0), (pd, dof)).copy_from(&cb);
+        a.view_mut((lay.points(), 0), (pd, lay.dx())).copy_from(&ca);
+        b.view_mut((lay.points(), 0), (pd, dof)).copy_from(&cb);
         let cav = &cmap * aq.rows(dof, dof);
         let cbv = &cmap * bq.rows(dof, dof);
-        a.view_mut((lay.point_velocities, 0), (pd, lay.dx))
+        a.view_mut((lay.point_vels(), 0), (pd, lay.dx()))
             .copy_from(&cav);
-        b.view_mut((lay.point_velocities, 0), (pd, dof))
-            .copy_from(&cbv);
+        b.view_mut((lay.point_vels(), 0), (pd, dof)).copy_from(&cbv);
         let q0 = DVector::from_fn(dof, |_, _| {
             0.5 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng)
         });
-        let mut x0 = DVector::zeros(lay.dx);
+        let mut x0 = DVector::zeros(lay.dx());
         x0.rows_mut(0, dof).copy_from(&q0);
-        x0.rows_mut(lay.points, pd).copy_from(&(&cmap * &q0));
+        x0.rows_mut(lay.points(), pd).copy_from(&(&cmap * &q0));
         SyntheticSystem {
             layout: lay,
             a,
@@ -435,7 +429,7 @@ impl SyntheticSystem {
         seed: SeedTree,
         iteration: u64,
     ) -> Result<Samples, GpsError> {
-        let (dx, du, tt) = (self.layout.dx, self.layout.du, ctrl.t);
+        let (dx, du, tt) = (self.layout.dx(), self.layout.du(), ctrl.t);
         let mut xs = Vec::with_capacity(n * tt * dx);
         let mut us = Vec::with_capacity(n * tt * du);
         let mut x = DVector::zeros(dx);
@@ -541,12 +535,12 @@ fn median(v: &mut [f64]) -> f64 {
 /// T = 100, N = 5 (the [`SyntheticSystem`], seeded), `iterations` timed iLQG iterations after
 /// one warm-up iteration; rollouts are generated outside the timed sections.
 pub fn bench_ilqg(seed: SeedTree, iterations: usize) -> Result<IlqgBenchReport, GpsError> {
-    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, seed);
+    let sys = SyntheticSystem::new(7, 0.05, 1e-3, seed);
     let horizon = 100;
     let cfg = GpsConfig::default();
     let goal: Vec<f64> = sys
         .x0
-        .rows(sys.layout.points, 9)
+        .rows(sys.layout.points(), 9)
         .iter()
         .map(|v| v + 0.05)
         .collect();

@@ -60,7 +60,7 @@ pub use config::{
     PointTermConfig,
 };
 pub use controller::{init_lqr, init_pd, is_finite, zero_controller};
-pub use cost::{Cost, CostDerivatives, QuadCost, Ramp, StateLayout, quadratise};
+pub use cost::{Cost, CostDerivatives, QuadCost, Ramp, quadratise};
 pub use dynamics::{DynamicsPrior, LinearDynamics, fit_dynamics};
 pub use gmm::Gmm;
 pub use ilqg::{

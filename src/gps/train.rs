@@ -24,8 +24,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{
-    Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, StateLayout, init_pd,
-    zero_controller,
+    Cost, GpsConfig, GpsError, IlqgState, IterationInfo, Samples, init_pd, zero_controller,
 };
 use crate::control::{JointServo, LinearGaussian, Noise, add_damping_feedforward, pd_warm_start};
 use crate::plan::Plan;
@@ -530,7 +529,7 @@ impl Trainer {
         let cell = trial_cell(setup, &sim_cfg)?;
         let r = &plan.reference;
         let horizon = r.q.len();
-        let layout = StateLayout::from_sim(cell.layout());
+        let layout = cell.layout();
         let refs: Vec<f64> = r.ee.iter().flat_map(|p| p.iter().copied()).collect();
         let cost = if method.plan_cost() {
             Cost::motion_plan(layout, &cfg.cost, &refs, horizon)?
@@ -544,7 +543,7 @@ impl Trainer {
         let controller = if servoed {
             // The PD warm start run as the servo: the 20 Hz controller starts with no torque
             // of its own.
-            let mut c = zero_controller(horizon, layout.dx, layout.du);
+            let mut c = zero_controller(horizon, layout.dx(), layout.du());
             c.servo = Some(JointServo::on_inertia(r.q.clone(), r.dt, &g, omega));
             c
         } else if method.pd_warm_start() {
@@ -561,9 +560,9 @@ impl Trainer {
             .map_err(|e| TrainError::Control(e.to_string()))?
         } else {
             let mut c = cell.clone();
-            let mut x0 = vec![0.0; layout.dx];
+            let mut x0 = vec![0.0; layout.dx()];
             c.observe(&mut x0);
-            init_pd(&x0, layout.du, horizon, &cfg.init)?
+            init_pd(&x0, layout.du(), horizon, &cfg.init)?
         };
         let mut controller = controller;
         if method.pd_warm_start() && !servoed {

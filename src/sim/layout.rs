@@ -38,6 +38,10 @@ impl StateLayout {
     pub const fn points(&self) -> usize {
         2 * self.dof
     }
+    /// Coordinates of the points (3 points x 3), and of their velocities.
+    pub const fn point_dims(&self) -> usize {
+        9
+    }
     /// Offset of the point velocities (same order as the points).
     pub const fn point_vels(&self) -> usize {
         2 * self.dof + 9

@@ -10,11 +10,11 @@ use nalgebra::DVector;
 /// The synthetic 7-joint system, the default configuration and the standard cost to a goal
 /// 5 cm off its start points, over `horizon` steps.
 fn synthetic_problem(tree: SeedTree, horizon: usize) -> (SyntheticSystem, GpsConfig, Cost) {
-    let sys = SyntheticSystem::new(7, 3, 0.05, 1e-3, tree);
+    let sys = SyntheticSystem::new(7, 0.05, 1e-3, tree);
     let cfg = GpsConfig::default();
     let goal: Vec<f64> = sys
         .x0
-        .rows(sys.layout.points, 9)
+        .rows(sys.layout.points(), 9)
         .iter()
         .map(|v| v + 0.05)
         .collect();
