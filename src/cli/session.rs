@@ -473,6 +473,9 @@ struct TrainOut {
     repeat_successes: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     polish: Option<fitbench::gps::Polish>,
+    /// Why the policy search gave out before a success, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stopped: Option<String>,
     iterations: Vec<TrainIterOut>,
     wall_s: f64,
 }
@@ -540,6 +543,7 @@ pub fn train(
         repeats: t.repeats,
         repeat_successes: t.repeat_successes,
         polish: t.polish.clone(),
+        stopped: t.stopped.clone(),
         iterations: t
             .iterations
             .iter()
@@ -582,6 +586,11 @@ pub fn train(
                 i.rollouts,
                 format!("{} in", i.samples_successes),
                 if i.success { "  success" } else { "" }
+            );
+        }
+        if let Some(why) = &out.stopped {
+            println!(
+                "the policy search gave out at {why}: the training failed at its last controller"
             );
         }
         if let Some(p) = &out.polish {

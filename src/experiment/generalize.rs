@@ -1011,7 +1011,7 @@ fn teacher_data(
         // A warm start that succeeds ends training before its first iteration.
         trainer.last_eval = Some(trainer.evaluate().map_err(err)?);
     }
-    train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
+    train_until_success(&mut trainer, ctx.max_iterations, &mut |_, _| {
         !cancel.load(Ordering::Relaxed)
     })
     .map_err(err)?;

@@ -199,7 +199,8 @@ pub fn plan_trial(
 }
 
 /// Train `trainer` until its noise-free rollout succeeds or `max_iterations` iterations ran;
-/// `on_iteration` sees every iteration and returns false to stop early (cancellation).
+/// `on_iteration` sees the trainer after every iteration and the iteration's row, and returns
+/// false to stop early (cancellation).
 /// Returns the rollouts at the first success, and why training stopped early when the policy
 /// search itself gave out: an eta search that found no positive-definite Q_uu below its limit
 /// ([`crate::gps::GpsError::EtaDiverged`]) or a singular dynamics fit
@@ -209,7 +210,7 @@ pub fn plan_trial(
 pub fn train_until_success(
     trainer: &mut Trainer,
     max_iterations: u64,
-    on_iteration: &mut dyn FnMut(&TrainIteration) -> bool,
+    on_iteration: &mut dyn FnMut(&Trainer, &TrainIteration) -> bool,
 ) -> Result<(Option<u64>, Option<String>), TrainError> {
     use crate::gps::GpsError;
     if trainer.last_eval.as_ref().is_some_and(|e| e.success) {
@@ -226,7 +227,7 @@ pub fn train_until_success(
             }
             Err(e) => return Err(e),
         };
-        let go_on = on_iteration(&row);
+        let go_on = on_iteration(trainer, &row);
         if row.success {
             return Ok((Some(row.rollouts), None));
         }
@@ -374,7 +375,7 @@ pub fn run_trial(
         Some(m) => {
             let mut trainer = Trainer::new(&setup, m, ctx.gps.clone()).map_err(err)?;
             let (first, stopped) =
-                train_until_success(&mut trainer, ctx.max_iterations, &mut |_| {
+                train_until_success(&mut trainer, ctx.max_iterations, &mut |_, _| {
                     !cancel.load(Ordering::Relaxed)
                 })
                 .map_err(err)?;

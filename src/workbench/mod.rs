@@ -625,6 +625,11 @@ pub struct Trained {
     /// be continued with `ilqg N`), what it had not reached (polishing, executions again) is not.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cancelled: bool,
+    /// Why `train` ended before a success and its iteration limit when the policy search gave
+    /// out (no positive-definite Q_uu below the eta limit, a singular dynamics fit): the
+    /// training failed at its last controller, as a trial of the experiments does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// What `eval` reports: the noise-free rollout of the current controller.
@@ -890,6 +895,9 @@ impl Outcome {
                 }
                 if t.cancelled {
                     s += "; kept (`ilqg N` continues it)";
+                }
+                if let Some(why) = &t.stopped {
+                    s += &format!("; stopped at {why}");
                 }
                 s
             }

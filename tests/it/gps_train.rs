@@ -92,7 +92,7 @@ fn polishing_keeps_the_successful_controller_rehearsed_best() {
     let peg = PegTrial::new(1);
     let setup = peg.setup();
     let mut t = Trainer::new(&setup, Method::MpIlqg, GpsConfig::default()).unwrap();
-    let first = fitbench::experiment::train_until_success(&mut t, 20, &mut |_| true)
+    let first = fitbench::experiment::train_until_success(&mut t, 20, &mut |_, _| true)
         .unwrap()
         .0
         .expect("the peg's easy start succeeds within 20 iterations");

@@ -43,7 +43,7 @@ fn train_with_offset(
         gps,
     )
     .unwrap();
-    train_until_success(&mut t, 20, &mut |_| true).unwrap().0
+    train_until_success(&mut t, 20, &mut |_, _| true).unwrap().0
 }
 
 /// The family member `name` drafted by `new-task` into `tmp`.

@@ -83,6 +83,7 @@ fn train_mp_pd(
         repeat_successes: rep.successes,
         polish: None,
         cancelled,
+        stopped: None,
     }))
 }
 
@@ -96,39 +97,32 @@ fn train_learning(
     ctx: &mut JobCtx<'_>,
 ) -> Result<Outcome, WorkbenchError> {
     let mut trainer = new_trainer(state, ts, plan, method, action)?;
-    let mut rows = Vec::new();
-    let mut first = None;
-    for k in 0..max {
-        if ctx.stop_here() {
-            break;
-        }
-        ctx.report(
-            "train",
-            k,
-            max,
-            match rows.last() {
-                None => format!("{method}: iteration 1 of at most {max}"),
-                Some(r) => {
-                    let r: &crate::gps::TrainIteration = r;
-                    format!(
-                        "{method}: iteration {} of at most {max} (last: cost {:.2}, {:.2} mm)",
-                        k + 1,
-                        r.cost,
-                        r.final_distance_mm
-                    )
+    let mut rows: Vec<crate::gps::TrainIteration> = Vec::new();
+    let (mut first, mut stopped) = (None, None);
+    let progress = |k: u64, last: Option<&crate::gps::TrainIteration>| match last {
+        None => format!("{method}: iteration 1 of at most {max}"),
+        Some(r) => format!(
+            "{method}: iteration {} of at most {max} (last: cost {:.2}, {:.2} mm)",
+            k + 1,
+            r.cost,
+            r.final_distance_mm
+        ),
+    };
+    // A stop point before each iteration, as `ilqg N` has them.
+    if max > 0 && !ctx.stop_here() {
+        ctx.report("train", 0, max, progress(0, None));
+        (first, stopped) =
+            crate::experiment::train_until_success(&mut trainer, max, &mut |t, row| {
+                rows.push(row.clone());
+                let k = rows.len() as u64;
+                ctx.report_train("train", k, max, t);
+                if row.success || k >= max || ctx.stop_here() {
+                    return false;
                 }
-            },
-        );
-        let row = trainer.iterate().map_err(|e| stage_err(action, e))?;
-        let ok = row.success;
-        if ok {
-            first = Some(row.rollouts);
-        }
-        rows.push(row);
-        ctx.report_train("train", k + 1, max, &trainer);
-        if ok {
-            break;
-        }
+                ctx.report("train", k, max, progress(k, Some(row)));
+                true
+            })
+            .map_err(|e| stage_err(action, e))?;
     }
     nothing_finished(&rows, ctx)?;
     let polish = polish_trained(state, (ts, plan), &mut trainer, &mut rows, action, ctx)?;
@@ -141,6 +135,7 @@ fn train_learning(
     out.polish = polish;
     out.repeats = rep.repeats;
     out.repeat_successes = rep.successes;
+    out.stopped = stopped;
     Ok(keep_trained(state, trainer, out, ctx))
 }
 
@@ -310,6 +305,7 @@ fn trained_outcome(
         repeat_successes: 0,
         polish: None,
         cancelled: false,
+        stopped: None,
     }
 }
 
