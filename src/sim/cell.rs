@@ -1474,11 +1474,17 @@ impl Cell {
         self.scratch.tau_cmd.copy_from_slice(torques);
         let mut info = StepInfo::default();
         for _ in 0..self.model.substeps {
-            info.saturated |= self.physics_step()?;
-            info.contacts = info.contacts.max(self.part_contacts());
-            info.physics_steps += 1;
+            self.counted_physics_step(&mut info)?;
         }
         Ok(info)
+    }
+
+    /// One physics step, counted in `info` with its saturation and contacts.
+    fn counted_physics_step(&mut self, info: &mut StepInfo) -> Result<(), SimError> {
+        info.saturated |= self.physics_step()?;
+        info.contacts = info.contacts.max(self.part_contacts());
+        info.physics_steps += 1;
+        Ok(())
     }
 
     /// [`Cell::step`] under `servo`: at every physics step of control step `s` the joint
@@ -1504,9 +1510,7 @@ impl Cell {
                 self.scratch.tau_cmd[i] = torques[i] + servo.torque(s, f, i, q, self.scratch.qd[i]);
             }
             self.check_torques(&self.scratch.tau_cmd)?;
-            info.saturated |= self.physics_step()?;
-            info.contacts = info.contacts.max(self.part_contacts());
-            info.physics_steps += 1;
+            self.counted_physics_step(&mut info)?;
         }
         Ok(info)
     }
@@ -1539,15 +1543,10 @@ impl Cell {
                 break;
             }
             self.scratch.tau_cmd.copy_from_slice(&cmd);
-            match self.physics_step() {
-                Ok(sat) => info.saturated |= sat,
-                Err(e) => {
-                    result = Err(e);
-                    break;
-                }
+            if let Err(e) = self.counted_physics_step(&mut info) {
+                result = Err(e);
+                break;
             }
-            info.contacts = info.contacts.max(self.part_contacts());
-            info.physics_steps += 1;
         }
         self.scratch.inner_cmd = cmd;
         result.map(|_| info)
