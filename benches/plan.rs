@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
     let cfg = PlanConfig::default();
     let n = TrialGeometry::nominal(&task.spec);
     let world = a
-        .world(&n.fixed_est, &n.grasp_nominal, &cfg.world)
+        .world(&task.spec, &n.fixed_est, &n.grasp_nominal, &cfg.world)
         .expect("world");
     let robot = world.robot();
     let mut rng = SeedTree::new(42).rng(Purpose::Misc, &[0]);
@@ -30,8 +30,10 @@ fn bench(c: &mut Criterion) {
         t_traj: task.spec.horizon.t_traj,
         t_final: task.spec.horizon.t_final,
         dt: task.spec.horizon.dt,
+        noise: task.spec.noise.clone(),
     };
-    let p = plan(&a, &world, &req("easy"), &cfg, SeedTree::new(0)).expect("peg easy plan");
+    let p =
+        plan(&a, &task.spec, &world, &req("easy"), &cfg, SeedTree::new(0)).expect("peg easy plan");
     let near: Vec<Vec<f64>> = p.path[p.insertion_start..].to_vec();
     qs.truncate(32);
     qs.extend(near.iter().take(32).cloned());
@@ -87,7 +89,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("peg_{start}"), |b| {
             b.iter(|| {
                 seed += 1;
-                black_box(plan(&a, &world, &r, &cfg, SeedTree::new(seed)).is_ok())
+                black_box(plan(&a, &task.spec, &world, &r, &cfg, SeedTree::new(seed)).is_ok())
             })
         });
     }

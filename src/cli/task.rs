@@ -207,7 +207,7 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     let s = &t.spec;
     let goal_rel = s.goal.pose.to_isometry();
     let axis = Unit::new_normalize(Vector3::from(s.goal.axis));
-    let [fixed_profile, grasped_profile] = assets.axial_profiles();
+    let [fixed_profile, grasped_profile] = assets.axial_profiles(&s.goal);
     let [fixed_out, grasped_out] = [
         (
             "fixed",
@@ -232,14 +232,19 @@ fn inspect(t: &LoadedTask) -> Result<ShowOut, Exit> {
     )
     .ok()
     .and_then(|pair| fitbench::cad::fit_clearance(&pair, &goal_rel, &axis, s.goal.depth));
-    let capture = assets.capture_radius();
+    let capture = assets.capture_radius(&s.goal);
     let robot = &assets.robot;
     let grasp = s.grasped.grasp.to_isometry();
     let tree = SeedTree::new(0);
     let nominal = fitbench::scene::TrialGeometry::nominal(s);
     let plan_cfg = fitbench::plan::PlanConfig::from_task(t).map_err(Exit::bad_input)?;
     let world = assets
-        .world(&nominal.fixed_est, &nominal.grasp_nominal, &plan_cfg.world)
+        .world(
+            s,
+            &nominal.fixed_est,
+            &nominal.grasp_nominal,
+            &plan_cfg.world,
+        )
         .map_err(Exit::bad_input)?;
     let mut scratch = world.scratch();
     let mut check =

@@ -86,6 +86,9 @@ pub struct TrialContext<'a> {
     pub assets: &'a TaskAssets,
     /// The task as trained (parameters applied).
     pub spec: &'a TaskSpec,
+    /// The pose errors the planner allows for (the task file's `[noise]`, whatever errors the
+    /// trials are drawn with; a placement with a goal of its own, its spec's).
+    pub plan_noise: &'a crate::task::NoiseSpec,
     /// Planner settings.
     pub plan_cfg: &'a PlanConfig,
     /// Policy-search settings.
@@ -180,6 +183,7 @@ pub fn plan_trial(
     let world = ctx
         .assets
         .world(
+            ctx.spec,
             &geometry.fixed_est,
             &geometry.grasp_nominal,
             &ctx.plan_cfg.world,
@@ -193,8 +197,9 @@ pub fn plan_trial(
         t_traj: h.t_traj,
         t_final: h.t_final,
         dt: h.dt,
+        noise: ctx.plan_noise.clone(),
     };
-    let p = plan(ctx.assets, &world, &req, ctx.plan_cfg, plan_tree)?;
+    let p = plan(ctx.assets, ctx.spec, &world, &req, ctx.plan_cfg, plan_tree)?;
     Ok((req.trial, p))
 }
 
@@ -592,6 +597,7 @@ pub fn fixed_starts(
                 let ctx = TrialContext {
                     assets,
                     spec: &task.spec,
+                    plan_noise: &task.spec.noise,
                     plan_cfg,
                     gps,
                     max_iterations: opts.max_iterations,

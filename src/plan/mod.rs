@@ -589,6 +589,9 @@ pub struct PlanRequest {
     pub t_final: usize,
     /// Control period (s).
     pub dt: f64,
+    /// The pose errors the plan allows for: they weigh the fused insertion axis and size the
+    /// entry search (the task's `[noise]`; see `docs/decisions.md` on why not the trial's).
+    pub noise: crate::task::NoiseSpec,
 }
 
 fn pose_spec(iso: &Isometry3<f64>) -> PoseSpec {
@@ -617,6 +620,7 @@ pub fn ee_points(
 /// grasp), deterministically from `seed`.
 pub fn plan(
     assets: &TaskAssets,
+    spec: &crate::task::TaskSpec,
     world: &CollisionWorld,
     req: &PlanRequest,
     cfg: &PlanConfig,
@@ -631,7 +635,6 @@ pub fn plan(
             max: rrt::KD_DIM,
         });
     }
-    let spec = &assets.task.spec;
     let grasp = *world.grasp();
     let mut s = world.scratch();
 
@@ -688,7 +691,7 @@ pub fn plan(
     let ins_off = offset_path.len() - (full.len() - insertion_start);
     let search = match &taught_line {
         Some(l) if cfg.search_sigmas > 0.0 => {
-            let capture = assets.capture_radius();
+            let capture = assets.capture_radius(&spec.goal);
             let on_line = LineFrame {
                 line: l,
                 part_taught: &part_taught,
@@ -698,7 +701,7 @@ pub fn plan(
             capture.and_then(|c| {
                 entry_search(
                     (robot, &taught_opts),
-                    spec,
+                    (&req.noise, spec.goal.depth),
                     cfg,
                     &on_line,
                     (c, &grasp),
@@ -804,7 +807,7 @@ fn taught_goal(
     // The insertion line from the taught goal along the fused axis, when the arm can follow
     // it; else the estimated line offset by the constant dq.
     let part_taught = robot.tip_pose(&q_taught) * grasp;
-    let axis_fused = fused_axis(&cand.dir, goal_est, &part_taught, &spec.noise);
+    let axis_fused = fused_axis(&cand.dir, goal_est, &part_taught, &req.noise);
     let taught_line = disassembly::follow_line(
         world,
         &q_taught,
@@ -1210,13 +1213,13 @@ struct EntrySearchPoints {
 /// pull, the part held with `grasp`).
 fn entry_search(
     (robot, opts): (&RobotModel, &IkOptions),
-    spec: &crate::task::TaskSpec,
+    (noise, depth): (&crate::task::NoiseSpec, f64),
     cfg: &PlanConfig,
     on_line: &LineFrame,
     (capture, grasp): (f64, &Isometry3<f64>),
     rng: &mut crate::seed::Rng,
 ) -> Option<EntrySearchPoints> {
-    let sigma = entry_offset_sigma(spec);
+    let sigma = entry_offset_sigma(noise, depth);
     let r_max = cfg.search_sigmas * sigma;
     if r_max <= capture || capture <= 0.0 {
         return None;
@@ -1225,7 +1228,7 @@ fn entry_search(
     let spacing = on_line.length / (on_line.line.len() - 1).max(1) as f64;
     // Pass k (from 1) lies k presses below the entry: its height above the taught goal, and
     // the index of the nearest point of the line there.
-    let height = |k: usize| (spec.goal.depth - k as f64 * press).max(0.0);
+    let height = |k: usize| (depth - k as f64 * press).max(0.0);
     let index = |k: usize| ((height(k) / spacing).round() as usize).min(on_line.line.len() - 1);
     let (line_index, resume_index) = (index(1), index(cfg.search_passes));
     let axis = on_line.axis.into_inner();
@@ -1279,15 +1282,14 @@ fn entry_search(
 /// off the hole's axis: the fused insertion line's tilt (per axis, from `[noise]`
 /// fixed_rot_deg and grasp_rot_deg as [`fused_axis`] weighs them) times the depth, and the
 /// taught goal's error `taught_pos_mm`.
-fn entry_offset_sigma(spec: &crate::task::TaskSpec) -> f64 {
-    let n = &spec.noise;
+fn entry_offset_sigma(n: &crate::task::NoiseSpec, depth: f64) -> f64 {
     let (vf, vg) = (n.fixed_rot_deg.powi(2), n.grasp_rot_deg.powi(2));
     let tilt = if vf + vg > 0.0 {
         (vf * vg / (vf + vg)).sqrt()
     } else {
         0.0
     };
-    let lateral = spec.goal.depth * tilt.to_radians();
+    let lateral = depth * tilt.to_radians();
     (lateral.powi(2) + (n.taught_pos_mm * 1e-3).powi(2)).sqrt()
 }
 
@@ -1591,7 +1593,7 @@ pub fn plan_report(
     let start_pose = task.start(&start_name)?.pose.to_isometry();
     let t0 = Instant::now();
     let nominal = TrialGeometry::nominal(spec);
-    let mut world = assets.world(&nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)?;
+    let mut world = assets.world(spec, &nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)?;
     let world_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut times = Vec::new();
     let mut lengths = Vec::new();
@@ -1611,9 +1613,10 @@ pub fn plan_report(
             t_traj: opts.t_traj.unwrap_or(spec.horizon.t_traj),
             t_final: opts.t_final.unwrap_or(spec.horizon.t_final),
             dt: spec.horizon.dt,
+            noise: spec.noise.clone(),
         };
         let t = Instant::now();
-        match plan(&assets, &world, &req, &cfg, tree) {
+        match plan(&assets, spec, &world, &req, &cfg, tree) {
             Ok(p) => {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 lengths.push(p.path_length_rad);

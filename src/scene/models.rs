@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use crate::cad::{self, CadError, MeshReport, MeshWarning, PartGeometry};
 use crate::robot::{PackageResolver, RobotError, RobotModel, RobotWarning};
-use crate::task::{LoadedTask, MeshSpec, TaskError};
+use crate::task::{GoalSpec, LoadedTask, MeshSpec, TaskError};
 
 /// Errors of loading a task's models. Each names the file and what would fix it.
 #[derive(Debug, thiserror::Error)]
@@ -59,11 +59,11 @@ pub struct PartInfo {
     pub warnings: Vec<MeshWarning>,
 }
 
-/// A task's models, loaded once: the robot and both parts' collision geometry.
-#[derive(Debug, Clone)]
+/// A task's models, loaded once: the robot and both parts' collision geometry. Geometry only:
+/// every stage is given the spec it works with (the task's, or a placement's with the goal
+/// or the fixed part moved) beside these.
+#[derive(Debug)]
 pub struct TaskAssets {
-    /// The task file.
-    pub task: LoadedTask,
     /// The robot chain named by the task.
     pub robot: Arc<RobotModel>,
     /// The fixed part's geometry (part frame, m).
@@ -74,40 +74,50 @@ pub struct TaskAssets {
     pub fixed_info: PartInfo,
     /// How the grasped part's mesh loaded.
     pub grasped_info: PartInfo,
-    /// The entry's capture radius, measured on first use ([`TaskAssets::capture_radius`]).
-    capture: std::sync::OnceLock<Option<f64>>,
+    /// Capture radii measured so far, by goal ([`TaskAssets::capture_radius`]; at most
+    /// [`CAPTURE_CACHE`], the oldest dropped first).
+    capture: std::sync::Mutex<Vec<(GoalSpec, Option<f64>)>>,
 }
 
+/// Goals whose capture radius [`TaskAssets`] keeps: the task's own and those of a
+/// generalization run's moved goals.
+pub const CAPTURE_CACHE: usize = 64;
+
 impl TaskAssets {
-    /// These models with the task's spec replaced by `spec` (a moved goal or fixed part), and
-    /// what is measured at the goal measured again on first use.
-    pub fn with_spec(&self, spec: crate::task::TaskSpec) -> TaskAssets {
-        let mut own = self.clone();
-        own.task.spec = spec;
-        own.capture = std::sync::OnceLock::new();
-        own
+    /// How far off the axis (m) the grasped part can meet the fixed part's entry and still
+    /// start in ([`cad::capture_radius`] at `goal`, along its `axis`, over its `depth`),
+    /// measured once per goal; `None` when the part does not pass the entry on the axis or
+    /// the parts have no collision shapes.
+    pub fn capture_radius(&self, goal: &GoalSpec) -> Option<f64> {
+        let cached =
+            |c: &Vec<(GoalSpec, Option<f64>)>| c.iter().find(|(g, _)| g == goal).map(|(_, r)| *r);
+        if let Some(r) = self.capture.lock().ok().and_then(|c| cached(&c)) {
+            return r;
+        }
+        let r = self.measure_capture_radius(goal);
+        if let Ok(mut c) = self.capture.lock()
+            && cached(&c).is_none()
+        {
+            if c.len() >= CAPTURE_CACHE {
+                c.remove(0);
+            }
+            c.push((goal.clone(), r));
+        }
+        r
     }
 
-    /// How far off the axis (m) the grasped part can meet the fixed part's entry and still
-    /// start in ([`cad::capture_radius`] at the task's goal, along its `goal.axis`, over its
-    /// `goal.depth`), measured once per loaded task; `None` when the part does not pass the
-    /// entry on the axis or the parts have no collision shapes.
-    pub fn capture_radius(&self) -> Option<f64> {
-        *self.capture.get_or_init(|| {
-            let spec = &self.task.spec;
-            let tol = super::WorldConfig::default().touch_tolerance;
-            let pair = cad::PartPair::from_geometry(&self.grasped, &self.fixed, tol).ok()?;
-            let axis = nalgebra::Unit::try_new(nalgebra::Vector3::from(spec.goal.axis), 1e-9)?;
-            cad::capture_radius(&pair, &spec.goal.pose.to_isometry(), &axis, spec.goal.depth)
-        })
+    fn measure_capture_radius(&self, goal: &GoalSpec) -> Option<f64> {
+        let tol = super::WorldConfig::default().touch_tolerance;
+        let pair = cad::PartPair::from_geometry(&self.grasped, &self.fixed, tol).ok()?;
+        let axis = nalgebra::Unit::try_new(nalgebra::Vector3::from(goal.axis), 1e-9)?;
+        cad::capture_radius(&pair, &goal.pose.to_isometry(), &axis, goal.depth)
     }
 
     /// The fixed and the grasped part's axial profiles ([`cad::axial_profile`], sampled every
-    /// 0.5 mm) along the task's `goal.axis`: the fixed part's through the goal position, the
-    /// grasped part's through its own origin, the axis in its frame at the goal.
-    pub fn axial_profiles(&self) -> [Vec<cad::AxialSegment>; 2] {
+    /// 0.5 mm) along `goal.axis`: the fixed part's through the goal position, the grasped
+    /// part's through its own origin, the axis in its frame at the goal.
+    pub fn axial_profiles(&self, goal: &GoalSpec) -> [Vec<cad::AxialSegment>; 2] {
         use nalgebra::{Point3, Unit, Vector3};
-        let goal = &self.task.spec.goal;
         let goal_rel = goal.pose.to_isometry();
         let axis = Unit::new_normalize(Vector3::from(goal.axis));
         let grasped_axis = Unit::new_normalize(goal_rel.rotation.inverse() * axis.into_inner());
@@ -207,12 +217,11 @@ pub fn load_assets(task: &LoadedTask) -> Result<TaskAssets, AssetError> {
     let (grasped, grasped_info) =
         load_part(task, "grasped", &s.grasped.name, &s.grasped.mesh_spec())?;
     Ok(TaskAssets {
-        task: task.clone(),
         robot: Arc::new(robot),
         fixed,
         grasped,
         fixed_info,
         grasped_info,
-        capture: std::sync::OnceLock::new(),
+        capture: std::sync::Mutex::new(Vec::new()),
     })
 }

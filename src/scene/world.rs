@@ -47,7 +47,7 @@ use parry3d_f64::shape::SharedShape;
 use crate::cad::{PartGeometry, PartPair, ShapeError};
 use crate::robot::{Geometry, JointKind, RobotModel};
 use crate::seed::{Purpose, SeedTree};
-use crate::task::TableSpec;
+use crate::task::{TableSpec, TaskSpec};
 
 /// Settings of the collision world.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1095,15 +1095,16 @@ impl CollisionWorld {
 }
 
 impl super::TaskAssets {
-    /// The collision world of this task with the fixed part at `fixed_pose` (the estimate)
-    /// and the grasped part held at `grasp` (the nominal grasp).
+    /// The collision world of these models in the cell of `spec` (its table, the parts'
+    /// names) with the fixed part at `fixed_pose` (the estimate) and the grasped part held at
+    /// `grasp` (the nominal grasp).
     pub fn world(
         &self,
+        spec: &TaskSpec,
         fixed_pose: &Isometry3<f64>,
         grasp: &Isometry3<f64>,
         cfg: &WorldConfig,
     ) -> Result<CollisionWorld, SceneError> {
-        let spec = &self.task.spec;
         CollisionWorld::new(
             self.robot.clone(),
             (&self.grasped, &spec.grasped.name),

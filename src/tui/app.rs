@@ -1014,7 +1014,7 @@ fn naming_the_action_once(action: &Action, e: &WorkbenchError) -> String {
 
 /// Measure what the Task screen shows from the models the workbench loaded with the task.
 fn load_scene(ts: &TaskState) -> Result<TaskInfo, String> {
-    Ok(TaskInfo::from_assets(&ts.assets, &ts.content_hash))
+    Ok(TaskInfo::from_task(&ts.task, &ts.assets, &ts.content_hash))
 }
 
 /// The scene of a replayed session's task `task` (a built-in name or a path), read from its
@@ -1031,5 +1031,5 @@ fn load_recorded_scene(task: &str, hash: &str) -> Result<TaskInfo, String> {
         ));
     }
     let assets = crate::scene::load_assets(&loaded).map_err(|e| cannot(&e))?;
-    Ok(TaskInfo::from_assets(&assets, hash))
+    Ok(TaskInfo::from_task(&loaded, &assets, hash))
 }

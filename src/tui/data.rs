@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::view3d::{Camera, Edge, feature_edges};
 use crate::cad::{AxialKind, AxialSegment, PartGeometry};
 use crate::scene::TaskAssets;
+use crate::task::LoadedTask;
 
 /// One part of a task as the Task screen lists it.
 #[derive(Debug, Clone, PartialEq)]
@@ -95,18 +96,18 @@ fn summary(
 }
 
 impl TaskInfo {
-    /// Everything the Task screen shows, from a task's loaded models (the same measurements
-    /// as `fitbench show`). `content_hash` is the workbench's hash of the task.
-    pub fn from_assets(a: &TaskAssets, content_hash: &str) -> TaskInfo {
-        let s = &a.task.spec;
-        let [fixed_profile, grasped_profile] = a.axial_profiles();
+    /// Everything the Task screen shows, from a task and its loaded models (the same
+    /// measurements as `fitbench show`). `content_hash` is the workbench's hash of the task.
+    pub fn from_task(task: &LoadedTask, a: &TaskAssets, content_hash: &str) -> TaskInfo {
+        let s = &task.spec;
+        let [fixed_profile, grasped_profile] = a.axial_profiles(&s.goal);
         let fixed = summary("fixed", &a.fixed, &a.fixed_info, fixed_profile);
         let grasped = summary("grasped", &a.grasped, &a.grasped_info, grasped_profile);
         let fixed_pose = s.fixed.pose.to_isometry();
         TaskInfo {
             name: s.name.clone(),
             description: s.description.clone(),
-            origin: a.task.display(),
+            origin: task.display(),
             content_hash: content_hash.to_string(),
             clearance_mm: s.clearance_mm,
             success_mm: s.success_mm,

@@ -20,6 +20,9 @@ use fitbench::task::LoadedTask;
 struct Fixture {
     task: LoadedTask,
     assets: fitbench::scene::TaskAssets,
+    /// The pose errors the planner allows for: the task's as loaded, whatever a test then
+    /// sets in `task.spec.noise` for the trials.
+    plan_noise: fitbench::task::NoiseSpec,
     plan_cfg: PlanConfig,
     gps: GpsConfig,
 }
@@ -42,6 +45,7 @@ impl Fixture {
         let assets = load_assets(&task).unwrap();
         let plan_cfg = PlanConfig::from_task(&task).unwrap();
         Fixture {
+            plan_noise: task.spec.noise.clone(),
             task,
             assets,
             plan_cfg,
@@ -57,6 +61,7 @@ impl Fixture {
         TrialContext {
             assets: &self.assets,
             spec: &self.task.spec,
+            plan_noise: &self.plan_noise,
             plan_cfg: &self.plan_cfg,
             gps: &self.gps,
             max_iterations: 1,
@@ -343,12 +348,10 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
     let top = g0[2] + task.spec.goal.depth;
     let mut goals = Vec::new();
     for (p, q) in aux.placements.iter().zip(&again.placements) {
-        let spec = &p
-            .assets
+        let spec = p
+            .spec
             .as_deref()
-            .expect("an auxiliary placement has its own goal")
-            .task
-            .spec;
+            .expect("an auxiliary placement has its own goal");
         let g = spec.goal.pose.xyz;
         assert_eq!(
             g.map(f64::to_bits),
@@ -398,7 +401,7 @@ fn auxiliary_placements_have_random_free_space_goals_their_plans_reach() {
         }
     }
     assert!(same > 0, "no draw kept both with and without a goal");
-    assert!(plain.placements.iter().all(|q| q.assets.is_none()));
+    assert!(plain.placements.iter().all(|q| q.spec.is_none()));
 }
 
 /// Auxiliary goals in free space above the task's fixed part.
@@ -430,7 +433,7 @@ fn auxiliary_placements_with_a_moved_fixed_part_insert_into_it() {
     let f0 = task.spec.fixed.pose.to_isometry();
     let mut moved = Vec::new();
     for (p, q) in aux.placements.iter().zip(&again.placements) {
-        let spec = &p.assets.as_deref().expect("its own task").task.spec;
+        let spec = p.spec.as_deref().expect("its own spec");
         assert_eq!(
             spec.fixed.pose.xyz.map(f64::to_bits),
             q.context(&ctx).spec.fixed.pose.xyz.map(f64::to_bits),

@@ -28,6 +28,7 @@ fn repeated(
     let ctx = TrialContext {
         assets: &assets,
         spec: &task.spec,
+        plan_noise: &task.spec.noise,
         plan_cfg: &plan_cfg,
         gps: &gps,
         max_iterations: 4,

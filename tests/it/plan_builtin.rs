@@ -7,20 +7,21 @@ use fitbench::plan::{
     GoalSeed, PlanConfig, PlanError, PlanRequest, ReportOptions, arclength_of, cumulative, plan,
     plan_report,
 };
-use fitbench::scene::{Pairs, TaskAssets, TrialGeometry, load_assets};
+use fitbench::scene::{Pairs, TrialGeometry, load_assets};
 use fitbench::seed::SeedTree;
 use fitbench::task::LoadedTask;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
-fn request(a: &TaskAssets, start: &str, trial: &TrialGeometry) -> PlanRequest {
-    let h = &a.task.spec.horizon;
+fn request(task: &LoadedTask, start: &str, trial: &TrialGeometry) -> PlanRequest {
+    let h = &task.spec.horizon;
     PlanRequest {
         start_name: start.into(),
-        start_pose: a.task.start(start).unwrap().pose.to_isometry(),
+        start_pose: task.start(start).unwrap().pose.to_isometry(),
         trial: trial.clone(),
         t_traj: h.t_traj,
         t_final: h.t_final,
         dt: h.dt,
+        noise: task.spec.noise.clone(),
     }
 }
 
@@ -32,14 +33,19 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
     let cfg = PlanConfig::default();
     let nominal = TrialGeometry::nominal(&task.spec);
     let mut world = a
-        .world(&nominal.fixed_est, &nominal.grasp_nominal, &cfg.world)
+        .world(
+            &task.spec,
+            &nominal.fixed_est,
+            &nominal.grasp_nominal,
+            &cfg.world,
+        )
         .unwrap();
     for seed in 0..seeds {
         let tree = SeedTree::new(seed);
         let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
         world.set_fixed_pose(&trial.fixed_est);
-        let req = request(&a, start, &trial);
-        let p = plan(&a, &world, &req, &cfg, tree)
+        let req = request(&task, start, &trial);
+        let p = plan(&a, &task.spec, &world, &req, &cfg, tree)
             .unwrap_or_else(|e| panic!("{name} {start} seed {seed}: {e}"));
         let robot = world.robot();
         let mut s = world.scratch();
@@ -109,7 +115,7 @@ fn check_task(task: &LoadedTask, start: &str, seeds: u64, verify_seed: u64) {
         assert!((w.coords - Vector3::new(rf.ee[5][3], rf.ee[5][4], rf.ee[5][5])).norm() < 1e-12);
 
         // Same seed, same plan, bit for bit.
-        let again = plan(&a, &world, &req, &cfg, tree).unwrap();
+        let again = plan(&a, &task.spec, &world, &req, &cfg, tree).unwrap();
         assert_eq!(
             serde_json::to_string(&again).unwrap(),
             serde_json::to_string(&p).unwrap()
@@ -170,13 +176,15 @@ fn bad_starts_and_goals_name_the_cause() {
     let a = load_assets(&task).unwrap();
     let cfg = PlanConfig::default();
     let n = TrialGeometry::nominal(&task.spec);
-    let mut world = a.world(&n.fixed_est, &n.grasp_nominal, &cfg.world).unwrap();
+    let mut world = a
+        .world(&task.spec, &n.fixed_est, &n.grasp_nominal, &cfg.world)
+        .unwrap();
     let tree = SeedTree::new(0);
 
     // A start inside the fixed block.
-    let mut req = request(&a, "easy", &n);
+    let mut req = request(&task, "easy", &n);
     req.start_pose = Translation3::new(0.03, 0.0, -0.04) * req.start_pose;
-    let e = plan(&a, &world, &req, &cfg, tree).unwrap_err();
+    let e = plan(&a, &task.spec, &world, &req, &cfg, tree).unwrap_err();
     match &e {
         PlanError::StartInCollision { pairs, .. } => {
             assert!(
@@ -191,9 +199,9 @@ fn bad_starts_and_goals_name_the_cause() {
     assert!(e.to_string().contains("fixed part 'block'"));
 
     // A start 3 m away.
-    let mut req = request(&a, "easy", &n);
+    let mut req = request(&task, "easy", &n);
     req.start_pose = Translation3::new(3.0, 0.0, 0.0) * req.start_pose;
-    match plan(&a, &world, &req, &cfg, tree).unwrap_err() {
+    match plan(&a, &task.spec, &world, &req, &cfg, tree).unwrap_err() {
         PlanError::StartUnreachable { start, reason, .. } => {
             assert_eq!(start, "easy");
             assert!(reason.contains("mm"), "{reason}");
@@ -205,7 +213,16 @@ fn bad_starts_and_goals_name_the_cause() {
     let mut far = n.clone();
     far.fixed_est = Translation3::new(3.0, 0.0, 0.0) * n.fixed_est;
     world.set_fixed_pose(&far.fixed_est);
-    match plan(&a, &world, &request(&a, "easy", &far), &cfg, tree).unwrap_err() {
+    match plan(
+        &a,
+        &task.spec,
+        &world,
+        &request(&task, "easy", &far),
+        &cfg,
+        tree,
+    )
+    .unwrap_err()
+    {
         PlanError::GoalUnreachable { reason, .. } => assert!(reason.contains("mm"), "{reason}"),
         other => panic!("expected GoalUnreachable, got {other}"),
     }
@@ -217,7 +234,12 @@ fn world_distances_match_the_geometry() {
     let a = load_assets(&task).unwrap();
     let n = TrialGeometry::nominal(&task.spec);
     let world = a
-        .world(&n.fixed_est, &n.grasp_nominal, &Default::default())
+        .world(
+            &task.spec,
+            &n.fixed_est,
+            &n.grasp_nominal,
+            &Default::default(),
+        )
         .unwrap();
     let goal = n.goal_est(&task.spec);
     // At the goal the peg rests on the bottom of the hole: touching, not colliding.
@@ -428,19 +450,19 @@ fn the_rest_at_the_line_top_and_equal_chords() {
     let n = TrialGeometry::nominal(&task.spec);
     let base = PlanConfig::default();
     let mut world = a
-        .world(&n.fixed_est, &n.grasp_nominal, &base.world)
+        .world(&task.spec, &n.fixed_est, &n.grasp_nominal, &base.world)
         .unwrap();
     let tree = SeedTree::new(0);
     let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
     world.set_fixed_pose(&trial.fixed_est);
-    let req = request(&a, "hard", &trial);
+    let req = request(&task, "hard", &trial);
     let h = &task.spec.horizon;
     for rest in [0, 6] {
         let cfg = PlanConfig {
             rest_steps: rest,
             ..base.clone()
         };
-        let p = plan(&a, &world, &req, &cfg, tree).unwrap();
+        let p = plan(&a, &task.spec, &world, &req, &cfg, tree).unwrap();
         check_timing(&p, h, rest, &format!("rest {rest}"));
         if rest > 0 {
             let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
@@ -456,7 +478,7 @@ fn the_rest_at_the_line_top_and_equal_chords() {
         rest_steps: h.t_traj - 2,
         ..base
     };
-    let e = plan(&a, &world, &req, &bad, tree).unwrap_err();
+    let e = plan(&a, &task.spec, &world, &req, &bad, tree).unwrap_err();
     assert!(matches!(e, PlanError::Config { .. }), "{e}");
     assert!(e.to_string().contains("plan.rest_steps"), "{e}");
 }
@@ -472,9 +494,14 @@ fn the_line_gets_its_points_and_its_ramp() {
     let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
     let base = PlanConfig::default();
     let world = a
-        .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
+        .world(
+            &task.spec,
+            &trial.fixed_est,
+            &trial.grasp_nominal,
+            &base.world,
+        )
         .unwrap();
-    let req = request(&a, "hard", &trial);
+    let req = request(&task, "hard", &trial);
     let h = &task.spec.horizon;
     let (rest, n_line, ramp) = (6, 20, 5);
     // The line's own timing, without the entry search's points in it.
@@ -485,7 +512,7 @@ fn the_line_gets_its_points_and_its_ramp() {
         search_sigmas: 0.0,
         ..base.clone()
     };
-    let p = plan(&a, &world, &req, &cfg, tree).unwrap();
+    let p = plan(&a, &task.spec, &world, &req, &cfg, tree).unwrap();
     let rf = &p.reference;
     assert_eq!(rf.q[h.t_traj - 1], p.q_taught);
     let top = &p.offset_path[p.offset_path.len() - (p.path.len() - p.insertion_start)];
@@ -516,7 +543,7 @@ fn the_line_gets_its_points_and_its_ramp() {
         line_points: h.t_traj - rest - 1,
         ..cfg
     };
-    let e = plan(&a, &world, &req, &bad, tree).unwrap_err();
+    let e = plan(&a, &task.spec, &world, &req, &bad, tree).unwrap_err();
     assert!(e.to_string().contains("plan.line_points"), "{e}");
 }
 
@@ -531,7 +558,12 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
     let trial = TrialGeometry::sample(&task.spec, &a.robot, &SeedTree::new(0), 0);
     let base = PlanConfig::from_task(&task).unwrap();
     let world = a
-        .world(&trial.fixed_est, &trial.grasp_nominal, &base.world)
+        .world(
+            &task.spec,
+            &trial.fixed_est,
+            &trial.grasp_nominal,
+            &base.world,
+        )
         .unwrap();
     let line = |p: &fitbench::plan::Plan| p.path[p.insertion_start..].to_vec();
     let spread = |x: &[f64], y: &[f64]| {
@@ -548,8 +580,9 @@ fn a_goal_seeded_at_the_middle_is_the_same_from_every_start() {
         let from = |start: &str, seed: u64| {
             plan(
                 &a,
+                &task.spec,
                 &world,
-                &request(&a, start, &trial),
+                &request(&task, start, &trial),
                 &cfg,
                 SeedTree::new(seed),
             )
@@ -591,9 +624,22 @@ fn the_insertion_line_follows_the_fused_axis() {
             let tree = SeedTree::new(seed);
             let trial = TrialGeometry::sample(&task.spec, &a.robot, &tree, 0);
             let world = a
-                .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+                .world(
+                    &task.spec,
+                    &trial.fixed_est,
+                    &trial.grasp_nominal,
+                    &cfg.world,
+                )
                 .unwrap();
-            let p = plan(&a, &world, &request(&a, "easy", &trial), &cfg, tree).unwrap();
+            let p = plan(
+                &a,
+                &task.spec,
+                &world,
+                &request(task, "easy", &trial),
+                &cfg,
+                tree,
+            )
+            .unwrap();
             let robot = world.robot();
             let true_axis = trial.goal_true(&task.spec).rotation * Vector3::z();
             let ins = p.offset_path.len() - (p.path.len() - p.insertion_start);

@@ -12,7 +12,12 @@ fn motion_bound_holds_and_advancement_agrees_with_brute_force() {
     let a = load_assets(&task).unwrap();
     let n = TrialGeometry::nominal(&task.spec);
     let world = a
-        .world(&n.fixed_est, &n.grasp_nominal, &Default::default())
+        .world(
+            &task.spec,
+            &n.fixed_est,
+            &n.grasp_nominal,
+            &Default::default(),
+        )
         .unwrap();
     let robot = world.robot();
     let mut s = world.scratch();

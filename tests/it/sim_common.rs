@@ -220,7 +220,7 @@ pub fn trial_plan(
     let spec = &task.spec;
     let cfg = fitbench::plan::PlanConfig::from_task(task).unwrap();
     let world = assets
-        .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+        .world(spec, &trial.fixed_est, &trial.grasp_nominal, &cfg.world)
         .unwrap();
     let req = fitbench::plan::PlanRequest {
         start_name: start.into(),
@@ -229,6 +229,7 @@ pub fn trial_plan(
         t_traj: spec.horizon.t_traj,
         t_final: spec.horizon.t_final,
         dt: spec.horizon.dt,
+        noise: spec.noise.clone(),
     };
-    fitbench::plan::plan(assets, &world, &req, &cfg, tree).unwrap()
+    fitbench::plan::plan(assets, spec, &world, &req, &cfg, tree).unwrap()
 }

@@ -96,17 +96,16 @@ pub struct Placement {
     pub plan: Plan,
     /// The seed tree it was drawn from (its trial's streams).
     pub tree: SeedTree,
-    /// The task (and its models, whose task the planner reads) with this placement's own
-    /// goal, for an auxiliary placement with a moved fixed part ([`FixedBox`]) or a random
-    /// goal ([`GoalBox`]); None when the fixed part and the goal are the task's.
-    pub assets: Option<std::sync::Arc<crate::scene::TaskAssets>>,
+    /// The spec with this placement's own goal, for an auxiliary placement with a moved
+    /// fixed part ([`FixedBox`]) or a random goal ([`GoalBox`]); None when the fixed part and
+    /// the goal are the run's.
+    pub spec: Option<std::sync::Arc<crate::task::TaskSpec>>,
 }
 
 impl Placement {
-    /// The context of this placement: `ctx` with its own task and models when its goal is
-    /// its own.
+    /// The context of this placement: `ctx` with its own spec when its goal is its own.
     pub fn context<'a>(&'a self, ctx: &TrialContext<'a>) -> TrialContext<'a> {
-        with_own_goal(ctx, self.assets.as_deref())
+        with_own_goal(ctx, self.spec.as_deref())
     }
 
     /// This placement's trial as training takes it, in `ctx` (already [`Placement::context`]).
@@ -123,15 +122,16 @@ impl Placement {
     }
 }
 
-/// `ctx` with the task and models `own` (a placement's own goal), or `ctx` itself.
+/// `ctx` with the spec `own` (a placement's own goal), or `ctx` itself: the planner then
+/// allows for the pose errors of that spec.
 pub(super) fn with_own_goal<'a>(
     ctx: &TrialContext<'a>,
-    own: Option<&'a crate::scene::TaskAssets>,
+    own: Option<&'a crate::task::TaskSpec>,
 ) -> TrialContext<'a> {
     match own {
-        Some(a) => TrialContext {
-            assets: a,
-            spec: &a.task.spec,
+        Some(spec) => TrialContext {
+            spec,
+            plan_noise: &spec.noise,
             ..*ctx
         },
         None => *ctx,
@@ -256,8 +256,8 @@ pub fn with_fixed_moved(
 ) -> Result<Placement, ExperimentError> {
     let base = p.context(ctx);
     let spec = fixed_moved(base.spec, dx, dy, 0.0);
-    let assets = std::sync::Arc::new(base.assets.with_spec(spec));
-    let pctx = with_own_goal(ctx, Some(&assets));
+    let spec = std::sync::Arc::new(spec);
+    let pctx = with_own_goal(ctx, Some(&spec));
     let name = format!("placement{}", p.trial);
     let (geometry, plan) = plan_trial(
         &pctx,
@@ -277,7 +277,7 @@ pub fn with_fixed_moved(
     Ok(Placement {
         geometry,
         plan,
-        assets: Some(assets),
+        spec: Some(spec),
         ..p.clone()
     })
 }
@@ -371,8 +371,8 @@ pub(super) fn draw_one(
         Translation3::new(x, y, z),
         UnitQuaternion::from_euler_angles(roll, 0.0, yaw),
     );
-    // The task with its own goal: the planner reads the task of the models.
-    let assets = (goals.fixed.is_some() || goals.goal.is_some()).then(|| {
+    // The spec with the placement's own goal.
+    let own = (goals.fixed.is_some() || goals.goal.is_some()).then(|| {
         let mut spec = ctx.spec.clone();
         if let Some(b) = goals.fixed {
             spec = random_fixed(&spec, b, &mut rng);
@@ -380,10 +380,10 @@ pub(super) fn draw_one(
         if let Some(b) = goals.goal {
             spec = random_goal(&spec, b, &mut rng);
         }
-        std::sync::Arc::new(ctx.assets.with_spec(spec))
+        std::sync::Arc::new(spec)
     });
     let name = format!("placement{a}");
-    let pctx = with_own_goal(ctx, assets.as_deref());
+    let pctx = with_own_goal(ctx, own.as_deref());
     match plan_trial(&pctx, &name, &pose, tree, tree.child(a), a) {
         Ok((geometry, plan)) => Ok(Placement {
             trial: a,
@@ -396,7 +396,7 @@ pub(super) fn draw_one(
             geometry,
             plan,
             tree: *tree,
-            assets,
+            spec: own,
         }),
         Err(e) => Err(format!(
             "draw {a} (x {x:.3}, y {y:.3}, roll {roll:.2}, yaw {yaw:.2}): {e}"

@@ -32,6 +32,7 @@ pub(super) fn run_generalize(
     let tctx = crate::experiment::TrialContext {
         assets: &ts.assets,
         spec: &spec,
+        plan_noise: &ts.task.spec.noise,
         plan_cfg: &plan_cfg,
         gps: &gps,
         max_iterations: state.params.max_iterations,

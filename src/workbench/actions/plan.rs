@@ -53,7 +53,7 @@ fn run_plan(
     ctx.report("world", 0, 2, "building the collision world");
     let world = ts
         .assets
-        .world(&trial.fixed_est, &trial.grasp_nominal, &cfg.world)
+        .world(&spec, &trial.fixed_est, &trial.grasp_nominal, &cfg.world)
         .map_err(|e| WorkbenchError::Stage {
             action: "plan".into(),
             reason: e.to_string(),
@@ -68,12 +68,14 @@ fn run_plan(
         t_traj: spec.horizon.t_traj,
         t_final: spec.horizon.t_final,
         dt: spec.horizon.dt,
+        noise: ts.task.spec.noise.clone(),
     };
-    let p = plan(&ts.assets, &world, &req, &cfg, tree).map_err(|e| WorkbenchError::Stage {
-        action: "plan".into(),
-        reason: e.to_string(),
-        bad_input: e.is_bad_input(),
-    })?;
+    let p =
+        plan(&ts.assets, &spec, &world, &req, &cfg, tree).map_err(|e| WorkbenchError::Stage {
+            action: "plan".into(),
+            reason: e.to_string(),
+            bad_input: e.is_bad_input(),
+        })?;
     let mut scratch = world.scratch();
     let min_clearance_mm = p.path[..p.insertion_start]
         .iter()
