@@ -944,7 +944,6 @@ pub fn generalize(cli: &Cli, args: &crate::GeneralizeArgs) -> Result<(), Exit> {
     let (iterations, pretrain, gps_rounds) = (args.iterations, args.pretrain, args.gps_rounds);
     let (json, exact_poses) = (args.json, args.noise == "none");
     let shard = args.shard.shard.zip(args.shard.out.as_deref());
-    let (dagger, pretrain_goals) = (args.dagger, args.pretrain_goals.as_deref());
     // A named protocol's settings (clap refuses them given beside it).
     let (dagger, pretrain_goals) = match args.protocol.as_deref() {
         Some("paper") => (Some(0), Some("free")),
@@ -952,7 +951,7 @@ pub fn generalize(cli: &Cli, args: &crate::GeneralizeArgs) -> Result<(), Exit> {
             Some(fitbench::experiment::generalize::DEFAULT_DAGGER as u64),
             Some("moved"),
         ),
-        _ => (dagger, pretrain_goals),
+        _ => (args.dagger, args.pretrain_goals.as_deref()),
     };
     if fitbench::experiment::generalize::parse_policies(policy).is_none() {
         return Err(Exit::bad_input(format!(

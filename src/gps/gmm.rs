@@ -388,12 +388,15 @@ impl Gmm {
             g.em_flops += evaluated as u64 * estep_flops_per_point(d);
             full.fill(false);
             full_from = n;
-            if logdens.shape() != logobs.shape() {
-                logdens = DMatrix::zeros(n, k);
+            let (lse, ll) = row_log_sums(&logobs);
+            let done =
+                (!just_reseeded && ll < prev_ll) || (ll - prev_ll).abs() < tol * prev_ll.abs();
+            if done {
+                // The final parameters' log densities, for the next warm fit's first E-step.
+                logdens = logobs.clone();
             }
-            logdens.copy_from(&logobs);
-            let ll = to_responsibilities(&mut logobs);
-            if (!just_reseeded && ll < prev_ll) || (ll - prev_ll).abs() < tol * prev_ll.abs() {
+            normalise_rows(&mut logobs, &lse);
+            if done {
                 ended_on_estep = true;
                 break;
             }
@@ -731,9 +734,17 @@ impl Gmm {
 /// terms taken in component order as [`logsumexp`] takes them; a pair the sparse E-step
 /// skipped (-inf) would add exp(-inf) = 0 and is passed over, its responsibility 0.
 fn to_responsibilities(logobs: &mut DMatrix<f64>) -> f64 {
+    let (lse, ll) = row_log_sums(logobs);
+    normalise_rows(logobs, &lse);
+    ll
+}
+
+/// Each row's log-sum-exp of `logobs` (N x K) and their sum, the data's log-likelihood (see
+/// [`to_responsibilities`]).
+fn row_log_sums(logobs: &DMatrix<f64>) -> (Vec<f64>, f64) {
     let n = logobs.nrows();
     if n == 0 {
-        return 0.0;
+        return (Vec::new(), 0.0);
     }
     let mut top = vec![f64::NEG_INFINITY; n];
     for col in logobs.as_slice().chunks_exact(n) {
@@ -758,8 +769,17 @@ fn to_responsibilities(logobs: &mut DMatrix<f64>) -> f64 {
     for &l in &lse {
         ll += l;
     }
+    (lse, ll)
+}
+
+/// `logobs` turned into responsibilities, row by row, with the rows' log-sum-exp `lse`.
+fn normalise_rows(logobs: &mut DMatrix<f64>, lse: &[f64]) {
+    let n = logobs.nrows();
+    if n == 0 {
+        return;
+    }
     for col in logobs.as_mut_slice().chunks_exact_mut(n) {
-        for (x, &l) in col.iter_mut().zip(&lse) {
+        for (x, &l) in col.iter_mut().zip(lse) {
             *x = if *x == f64::NEG_INFINITY && l.is_finite() {
                 0.0
             } else {
@@ -767,5 +787,4 @@ fn to_responsibilities(logobs: &mut DMatrix<f64>) -> f64 {
             };
         }
     }
-    ll
 }

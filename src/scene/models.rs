@@ -81,7 +81,7 @@ pub struct TaskAssets {
 
 /// Goals whose capture radius [`TaskAssets`] keeps: the task's own and those of a
 /// generalization run's moved goals.
-pub const CAPTURE_CACHE: usize = 64;
+const CAPTURE_CACHE: usize = 64;
 
 impl TaskAssets {
     /// How far off the axis (m) the grasped part can meet the fixed part's entry and still

@@ -407,18 +407,7 @@ fn generalize_report() -> GeneralizeReport {
             .collect()
     };
     let policy = |name: &str, fails: &[usize]| {
-        let p = placements(fails);
-        let count = |s: GSplit| SplitCount {
-            successes: p.iter().filter(|r| r.split == s && r.success).count() as u64,
-            total: p.iter().filter(|r| r.split == s).count() as u64,
-        };
-        PolicyReport {
-            policy: name.into(),
-            train: count(GSplit::Train),
-            test: count(GSplit::Test),
-            placements: p,
-            relabelled: Default::default(),
-        }
+        PolicyReport::new(name, placements(fails), Default::default())
     };
     let mlp_fails: Vec<usize> = [3, 7].into_iter().chain(10..25).collect();
     GeneralizeReport {

@@ -73,6 +73,27 @@ pub struct PolicyReport {
     pub relabelled: Relabelled,
 }
 
+impl PolicyReport {
+    /// The report of `policy` from its placements' `results`: the successes counted per split.
+    pub fn new(
+        policy: &str,
+        results: Vec<PlacementResult>,
+        relabelled: Relabelled,
+    ) -> PolicyReport {
+        let count = |s: Split| SplitCount {
+            successes: results.iter().filter(|r| r.split == s && r.success).count() as u64,
+            total: results.iter().filter(|r| r.split == s).count() as u64,
+        };
+        PolicyReport {
+            policy: policy.to_string(),
+            train: count(Split::Train),
+            test: count(Split::Test),
+            placements: results,
+            relabelled,
+        }
+    }
+}
+
 /// The network's states the DAgger rounds relabelled with a teacher's action, by where the
 /// rollout started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -311,26 +332,7 @@ pub(super) fn evaluate_all(
     )
     .into_iter()
     .collect::<Result<_, _>>()?;
-    Ok(policy_report(kind.name(), results, relabelled))
-}
-
-/// The report of `policy` from its placements' `results`.
-pub(super) fn policy_report(
-    policy: &str,
-    results: Vec<PlacementResult>,
-    relabelled: Relabelled,
-) -> PolicyReport {
-    let count = |s: Split| SplitCount {
-        successes: results.iter().filter(|r| r.split == s && r.success).count() as u64,
-        total: results.iter().filter(|r| r.split == s).count() as u64,
-    };
-    PolicyReport {
-        policy: policy.to_string(),
-        train: count(Split::Train),
-        test: count(Split::Test),
-        placements: results,
-        relabelled,
-    }
+    Ok(PolicyReport::new(kind.name(), results, relabelled))
 }
 
 /// One noise-free rollout of `net` from `p` with its plan as the input; `teacher` is how
@@ -390,7 +392,7 @@ pub(super) fn mp_pd_all(
             Ok(placement_result(&r, &cell, p, p, outcomes.get(i).copied()))
         })
         .collect::<Result<_, ExperimentError>>()?;
-    Ok(policy_report("mp-pd", results, Relabelled::default()))
+    Ok(PolicyReport::new("mp-pd", results, Relabelled::default()))
 }
 
 /// Placement `p`'s result of rollout `r` in `cell`, given the plan of `input`.
