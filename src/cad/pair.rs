@@ -284,18 +284,18 @@ pub enum Slide {
 }
 
 /// Slide the grasped part from `goal` along `dir` until it is beyond the fixed part by
-/// `margin`: the travel is the slab travel (the part's lowest point along `dir` passes the
-/// fixed part's highest by `margin`, so the distance is at least `margin`), and the translation
-/// is checked by a discrete check at `resolution` (the first step, where the part may rest on
-/// the fixed part) and shape casting for the rest.
+/// `cfg.margin`, travelling at most `cfg.max_travel` (`cfg.sampled` is not read): the travel
+/// is the slab travel (the part's lowest point along `dir` passes the fixed part's highest by
+/// the margin, so the distance is at least the margin), and the translation is checked by a
+/// discrete check at `cfg.resolution` (the first step, where the part may rest on the fixed
+/// part) and shape casting for the rest.
 pub fn slide(
     pair: &PartPair,
     goal: &Isometry3<f64>,
     dir: &Unit<Vector3<f64>>,
-    margin: f64,
-    max_travel: f64,
-    resolution: f64,
+    cfg: &PullOutConfig,
 ) -> Slide {
+    let (margin, max_travel, resolution) = (cfg.margin, cfg.max_travel, cfg.resolution);
     if pair.distance(goal, margin).is_none() {
         return Slide::Blocked(0.0);
     }
@@ -473,23 +473,11 @@ pub fn find_pull_out(
             seen.push(c);
         }
     }
-    let free = |d: &Unit<Vector3<f64>>| {
-        matches!(
-            slide(pair, goal, d, cfg.margin, cfg.max_travel, cfg.resolution),
-            Slide::Freed(_)
-        )
-    };
+    let free = |d: &Unit<Vector3<f64>>| matches!(slide(pair, goal, d, cfg), Slide::Freed(_));
     let mut best: Option<(f64, Candidate)> = None;
     let mut freed = 0;
     for c in &seen {
-        if let Slide::Freed(length) = slide(
-            pair,
-            goal,
-            &c.dir,
-            cfg.margin,
-            cfg.max_travel,
-            cfg.resolution,
-        ) {
+        if let Slide::Freed(length) = slide(pair, goal, &c.dir, cfg) {
             freed += 1;
             let s = constrained_stretch(pair, goal, &c.dir, cfg.margin, length, 0.5e-3);
             if best.as_ref().is_none_or(|(b, _)| s > *b + 1e-9) {
@@ -532,14 +520,7 @@ pub fn find_pull_out(
     if axis.dot(&chosen.dir) > (1e-5f64).cos() {
         axis = chosen.dir;
     }
-    let length = match slide(
-        pair,
-        goal,
-        &axis,
-        cfg.margin,
-        cfg.max_travel,
-        cfg.resolution,
-    ) {
+    let length = match slide(pair, goal, &axis, cfg) {
         Slide::Freed(l) => l,
         _ => {
             axis = chosen.dir;

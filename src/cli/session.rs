@@ -469,10 +469,8 @@ struct TrainOut {
     depth_mm: f64,
     rollouts: u64,
     rollouts_to_success: Option<u64>,
-    repeats: u64,
-    repeat_successes: u64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    polish: Option<fitbench::gps::Polish>,
+    #[serde(flatten)]
+    kept: fitbench::gps::Kept,
     /// Why the policy search gave out before a success, if it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     stopped: Option<String>,
@@ -540,9 +538,7 @@ pub fn train(
         depth_mm: t.depth_mm,
         rollouts: t.rollouts,
         rollouts_to_success: t.rollouts_to_success,
-        repeats: t.repeats,
-        repeat_successes: t.repeat_successes,
-        polish: t.polish.clone(),
+        kept: t.kept.clone(),
         stopped: t.stopped.clone(),
         iterations: t
             .iterations
@@ -593,7 +589,7 @@ pub fn train(
                 "the policy search gave out at {why}: the training failed at its last controller"
             );
         }
-        if let Some(p) = &out.polish {
+        if let Some(p) = &out.kept.polish {
             println!(
                 "polished: {} iterations after the first success; kept the controller after \
                  iteration {} ({} of its {} rehearsals on a perturbed cell in)",
@@ -611,10 +607,10 @@ pub fn train(
             out.rollouts,
             out.wall_s
         );
-        if out.repeats > 0 {
+        if out.kept.repeats > 0 {
             println!(
                 "executed again on a perturbed cell: {}/{} succeeded",
-                out.repeat_successes, out.repeats
+                out.kept.repeat_successes, out.kept.repeats
             );
         }
     }

@@ -129,16 +129,10 @@ pub struct TrialResult {
     /// not counted), or None.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
-    /// Executions of the final controller with the cell perturbed (see [`crate::sim::perturb`]).
-    #[serde(default)]
-    pub repeats: u64,
-    /// Those that succeeded.
-    #[serde(default)]
-    pub repeat_successes: u64,
-    /// The iterations after the first success and the controller kept
-    /// ([`crate::gps::Trainer::polish`]); `None` without a success or with polishing off.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub polish: Option<crate::gps::Polish>,
+    /// The final controller's polishing and its executions with the cell perturbed (see
+    /// [`crate::sim::perturb`]).
+    #[serde(flatten)]
+    pub kept: crate::gps::Kept,
 }
 
 impl TrialResult {
@@ -162,9 +156,7 @@ impl TrialResult {
             iterations: Vec::new(),
             estimate_error_mm,
             stopped: None,
-            repeats: rep.repeats,
-            repeat_successes: rep.successes,
-            polish: None,
+            kept: crate::gps::Kept::new(None, rep),
         }
     }
 }
@@ -297,9 +289,7 @@ fn unplanned_trial(
         iterations: Vec::new(),
         estimate_error_mm: geometry.fixed_error().0,
         stopped: Some(format!("no plan: {e}")),
-        repeats: 0,
-        repeat_successes: 0,
-        polish: None,
+        kept: crate::gps::Kept::default(),
     }
 }
 
@@ -409,7 +399,7 @@ pub fn run_trial(
                 rollouts_to_success: first,
                 iterations: trainer.iterations.clone(),
                 stopped,
-                polish,
+                kept: crate::gps::Kept::new(polish, &rep),
                 ..TrialResult::unlearnt((method, start, trial), &e, estimate_error_mm, &rep)
             })
         }
@@ -489,7 +479,7 @@ impl FixedStartsCell {
             .collect();
         let polished: Vec<u64> = results
             .iter()
-            .filter(|r| r.success && r.polish.is_some())
+            .filter(|r| r.success && r.kept.polish.is_some())
             .map(|r| r.rollouts)
             .collect();
         let ok = || results.iter().filter(|r| r.success);
@@ -501,8 +491,8 @@ impl FixedStartsCell {
             trials: results.len() as u64,
             median_rollouts: median(&firsts),
             median_polished_rollouts: median(&polished),
-            repeats: ok().map(|r| r.repeats).sum(),
-            repeat_successes: ok().map(|r| r.repeat_successes).sum(),
+            repeats: ok().map(|r| r.kept.repeats).sum(),
+            repeat_successes: ok().map(|r| r.kept.repeat_successes).sum(),
             results,
         }
     }

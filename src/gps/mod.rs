@@ -69,9 +69,9 @@ pub use ilqg::{
 };
 pub use polish::Polish;
 pub use train::{
-    DEFAULT_REPEATS, Executed, MP_PD_OMEGA, Method, REHEARSALS, Repeat, Repeats, START_LIFT_M,
-    TrainError, TrainIteration, Trainer, TrialSetup, mp_pd_rollout, pd_baseline, rehearse,
-    repeat_executions, trial_cell, warm_start_g,
+    DEFAULT_REPEATS, Executed, Kept, MP_PD_OMEGA, Method, REHEARSALS, Repeat, Repeats,
+    START_LIFT_M, TrainError, TrainIteration, Trainer, TrialSetup, mp_pd_rollout, pd_baseline,
+    rehearse, repeat_executions, trial_cell, warm_start_g,
 };
 pub use traj_opt::{OptInfo, TrajOptWorkspace, optimise};
 

@@ -328,6 +328,34 @@ pub struct Repeats {
     pub final_distance_mm: Vec<f64>,
 }
 
+/// What became of a training's final controller: the polishing that chose it and how it fared
+/// executed again on a perturbed cell. Reported by a trial and by the workbench's `train`,
+/// whose JSON carries these fields inline.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Kept {
+    /// Executions again of the final controller (0: none).
+    #[serde(default)]
+    pub repeats: u64,
+    /// Those that succeeded.
+    #[serde(default)]
+    pub repeat_successes: u64,
+    /// The iterations after the first success and the controller kept
+    /// ([`Trainer::polish`]); None without a success or with polishing off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polish: Option<crate::gps::Polish>,
+}
+
+impl Kept {
+    /// The controller `polish` kept (None: no polishing), executed again as `rep` says.
+    pub fn new(polish: Option<crate::gps::Polish>, rep: &Repeats) -> Kept {
+        Kept {
+            repeats: rep.repeats,
+            repeat_successes: rep.successes,
+            polish,
+        }
+    }
+}
+
 /// What [`repeat_executions`] executes: a trained controller, or the `mp-pd` baseline's 1 kHz
 /// joint PD with its gains on G (kg m^2 per joint).
 #[derive(Clone, Copy)]

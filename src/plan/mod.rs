@@ -992,15 +992,14 @@ fn find_disassembly(
     let mut tried: Vec<String> = Vec::new();
     let mut chosen = None;
     let mut rng = seed.rng(Purpose::Planning, &[3]);
+    let slide_cfg = crate::cad::PullOutConfig {
+        margin: cfg.retreat_margin,
+        max_travel: cfg.max_retreat,
+        resolution: cfg.verify_resolution,
+        sampled: cfg.sampled_directions,
+    };
     'outer: for c in &cands {
-        let slide = crate::cad::slide(
-            world.part_pair(),
-            goal_est,
-            &c.dir,
-            cfg.retreat_margin,
-            cfg.max_retreat,
-            cfg.verify_resolution,
-        );
+        let slide = crate::cad::slide(world.part_pair(), goal_est, &c.dir, &slide_cfg);
         let length = match slide {
             crate::cad::Slide::Freed(l) => l,
             crate::cad::Slide::Blocked(l) => {

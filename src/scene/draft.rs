@@ -712,24 +712,8 @@ struct Drafted<'a> {
 
 /// The task.toml of a draft `d`, each field with the line that says where it came from.
 fn task_toml(d: &Drafted<'_>) -> String {
-    let Drafted {
-        input,
-        robot: (urdf_rel, base, tip),
-        collision: (fk, gk),
-        height,
-        fixed_pose,
-        grasp,
-        how,
-        ee,
-        axis,
-        axis_source,
-        depth,
-        lift,
-        clearance,
-        easy,
-        hard,
-    } = d;
-    let (height, depth, lift) = (*height, *depth, *lift);
+    let (input, (urdf_rel, base, tip)) = (d.input, d.robot);
+    let (height, depth, lift, axis, how) = (d.height, d.depth, d.lift, d.axis, d.how);
     let from_z = 1.0 - axis.z.clamp(-1.0, 1.0);
     let name = input
         .dir
@@ -738,7 +722,7 @@ fn task_toml(d: &Drafted<'_>) -> String {
         .unwrap_or_else(|| "my_task".into());
     let p = |iso: &Isometry3<f64>| fmt_pose(&PoseSpec::from_isometry(iso));
     let f = |v: f64| format!("{:?}", (v * 1e6).round() / 1e6);
-    let clearance_line = match clearance {
+    let clearance_line = match d.clearance {
         Some(c) => format!(
             "# Measured on the collision geometry at the goal (`fitbench show` measures it again):\n# the narrowest diametral clearance across the axis ({:.3} mm at the widest).\nclearance_mm = {}",
             c.widest_mm,
@@ -747,7 +731,7 @@ fn task_toml(d: &Drafted<'_>) -> String {
         None => "# clearance_mm: none measured (the grasped part is not held across the axis at the goal)".to_string(),
     };
     let vertical = from_z < 1e-12;
-    let standing = *how == "palm over the outer end" && !vertical;
+    let standing = how == "palm over the outer end" && !vertical;
     let easy_desc = if vertical {
         format!("lifted straight up {:.0} mm from the goal", lift * 1e3)
     } else {
@@ -822,8 +806,8 @@ pose = {hard}
         fixed_rel = relative(&input.dir, &input.fixed),
         grasped_rel = relative(&input.dir, &input.grasped),
         unit = input.unit.name(),
-        fk = fk.name(),
-        gk = gk.name(),
+        fk = d.collision.0.name(),
+        gk = d.collision.1.name(),
         placement = if height > 0.0 {
             format!(
                 "On a fixture {:.0} mm above the table (so the arm clears the table at the goal),",
@@ -834,27 +818,27 @@ pose = {hard}
         },
         fx = input.fixed_xy[0],
         fy = input.fixed_xy[1],
-        fixed_pose = p(fixed_pose),
-        grasp = p(grasp),
-        e00 = f(ee[0][0]),
-        e01 = f(ee[0][1]),
-        e02 = f(ee[0][2]),
-        e10 = f(ee[1][0]),
-        e11 = f(ee[1][1]),
-        e12 = f(ee[1][2]),
-        e20 = f(ee[2][0]),
-        e21 = f(ee[2][1]),
-        e22 = f(ee[2][2]),
+        fixed_pose = p(&d.fixed_pose),
+        grasp = p(&d.grasp),
+        e00 = f(d.ee[0][0]),
+        e01 = f(d.ee[0][1]),
+        e02 = f(d.ee[0][2]),
+        e10 = f(d.ee[1][0]),
+        e11 = f(d.ee[1][1]),
+        e12 = f(d.ee[1][2]),
+        e20 = f(d.ee[2][0]),
+        e21 = f(d.ee[2][1]),
+        e22 = f(d.ee[2][2]),
         depth = f(depth),
         clearance_line = clearance_line,
         how = how,
-        axis_source = axis_source,
+        axis_source = d.axis_source,
         a0 = fmt_num(axis.x),
         a1 = fmt_num(axis.y),
         a2 = fmt_num(axis.z),
         easy_desc = easy_desc,
         hard_desc = hard_desc,
-        easy = p(easy),
-        hard = p(hard),
+        easy = p(&d.easy),
+        hard = p(&d.hard),
     )
 }

@@ -279,6 +279,43 @@ fn compound_of(pieces: &[Piece], lofts: bool) -> SharedShape {
 /// box is smallest, and each non-empty group becomes one compound collider. The geometry is
 /// unchanged (the same pieces at the same place); only the boxes are tighter. `frames` 1, or a
 /// part of at most `frames` pieces, gives one compound in the part's frame.
+/// A part's convex pieces as rapier shapes; `what` ("grasped", "fixed") names a degenerate
+/// piece in the error.
+fn convex_pieces(what: &str, part: &PartGeometry) -> Result<Vec<Piece>, SimError> {
+    part.pieces
+        .iter()
+        .map(|p| {
+            Ok(Piece {
+                name: p.name.clone(),
+                shape: piece_shape(&format!("{what} piece '{}'", p.name), &p.points)?,
+            })
+        })
+        .collect()
+}
+
+/// A part's colliders: few compounds of its `pieces` grouped about `axis` (see
+/// `frame_groups`), each with the cell's contact skin and friction and the part's collision
+/// `groups`, as (rotation in the part's frame, builder). Rapier clusters the manifolds of the
+/// pieces of one collider sharing a contact normal into one (at most 4 points per contact
+/// plane), which keeps contact solving fast.
+fn grouped_colliders(
+    pieces: &[Piece],
+    axis: DVec3,
+    cfg: &SimConfig,
+    groups: InteractionGroups,
+) -> Vec<(DQuat, ColliderBuilder)> {
+    frame_groups(pieces, axis, cfg.piece_frames, cfg.loft_shapes)
+        .into_iter()
+        .map(|(r, shape)| {
+            let builder = ColliderBuilder::new(shape)
+                .contact_skin(cfg.contact_skin)
+                .friction(cfg.friction)
+                .collision_groups(groups);
+            (r, builder)
+        })
+        .collect()
+}
+
 fn frame_groups(
     pieces: &[Piece],
     axis: DVec3,
@@ -760,48 +797,25 @@ impl Cell {
             GROUP_FIXED | GROUP_TABLE,
             InteractionTestMode::And,
         );
-        let mut grasped_pieces = Vec::new();
-        let mut part_colliders = Vec::new();
-        let (mut part_mass, mut part_moment) = (0.0, DVec3::ZERO);
-        for p in &grasped.pieces {
-            let shape = piece_shape(&format!("grasped piece '{}'", p.name), &p.points)?;
-            grasped_pieces.push(Piece {
-                name: p.name.clone(),
-                shape,
-            });
-        }
-        // Few colliders for the whole part (compounds of pieces, see `frame_groups`): rapier
-        // clusters the manifolds of the pieces of one collider sharing a contact normal into
-        // one (at most 4 points per contact plane), which keeps contact solving fast.
-        // The insertion axis in the grasped part's frame (where it sits at the goal).
-        let goal_rot = pose(&spec.goal.pose.to_isometry()).rotation;
-        let axis_grasped = goal_rot.inverse() * axis_fixed;
-        if !grasped_pieces.is_empty() {
-            for (r, shape) in frame_groups(
-                &grasped_pieces,
-                axis_grasped,
-                cfg.piece_frames,
-                cfg.loft_shapes,
-            ) {
-                let at = pose(&part_in_body_true) * DPose3::from_rotation(r);
-                let col = ColliderBuilder::new(shape)
-                    .position(at)
-                    .density(cfg.part_density)
-                    .contact_skin(cfg.contact_skin)
-                    .friction(cfg.friction)
-                    .collision_groups(part_groups)
-                    .build();
-                let mp = col.mass_properties();
-                part_mass += mp.mass();
-                part_moment += (at * mp.local_com) * mp.mass();
-                part_colliders.push(colliders.insert_with_parent(col, tip, bodies));
-            }
-        }
+        let grasped_pieces = convex_pieces("grasped", grasped)?;
         if grasped_pieces.is_empty() {
             return Err(SimError::Shape {
                 what: "grasped part".into(),
                 reason: "it has no convex pieces (a moving part cannot be a trimesh)".into(),
             });
+        }
+        // The insertion axis in the grasped part's frame (where it sits at the goal).
+        let goal_rot = pose(&spec.goal.pose.to_isometry()).rotation;
+        let axis_grasped = goal_rot.inverse() * axis_fixed;
+        let mut part_colliders = Vec::new();
+        let (mut part_mass, mut part_moment) = (0.0, DVec3::ZERO);
+        for (r, builder) in grouped_colliders(&grasped_pieces, axis_grasped, cfg, part_groups) {
+            let at = pose(&part_in_body_true) * DPose3::from_rotation(r);
+            let col = builder.position(at).density(cfg.part_density).build();
+            let mp = col.mass_properties();
+            part_mass += mp.mass();
+            part_moment += (at * mp.local_com) * mp.mass();
+            part_colliders.push(colliders.insert_with_parent(col, tip, bodies));
         }
         Ok(GraspedBuild {
             in_body_true: part_in_body_true,
@@ -830,9 +844,7 @@ impl Cell {
             GROUP_ARM | GROUP_PART,
             InteractionTestMode::And,
         );
-        let mut fixed_pieces = Vec::new();
-        let mut fixed_aabbs = Vec::new();
-        if fixed.pieces.is_empty() {
+        let fixed_pieces = if fixed.pieces.is_empty() {
             let pts: Vec<DVec3> = fixed.mesh.vertices.iter().map(p3).collect();
             let shape = SharedShape::trimesh(pts, fixed.mesh.triangles.clone()).map_err(|e| {
                 SimError::Shape {
@@ -840,29 +852,19 @@ impl Cell {
                     reason: e.to_string(),
                 }
             })?;
-            fixed_pieces.push(Piece {
+            vec![Piece {
                 name: "trimesh".into(),
                 shape,
-            });
+            }]
         } else {
-            for p in &fixed.pieces {
-                fixed_pieces.push(Piece {
-                    name: p.name.clone(),
-                    shape: piece_shape(&format!("fixed piece '{}'", p.name), &p.points)?,
-                });
-            }
-        }
-        for p in &fixed_pieces {
-            fixed_aabbs.push(p.shape.compute_aabb(&fixed_pose));
-        }
-        for (r, shape) in frame_groups(&fixed_pieces, axis_fixed, cfg.piece_frames, cfg.loft_shapes)
-        {
-            let col = ColliderBuilder::new(shape)
-                .position(DPose3::from_rotation(r))
-                .contact_skin(cfg.contact_skin)
-                .friction(cfg.friction)
-                .collision_groups(fixed_groups)
-                .build();
+            convex_pieces("fixed", fixed)?
+        };
+        let fixed_aabbs = fixed_pieces
+            .iter()
+            .map(|p| p.shape.compute_aabb(&fixed_pose))
+            .collect();
+        for (r, builder) in grouped_colliders(&fixed_pieces, axis_fixed, cfg, fixed_groups) {
+            let col = builder.position(DPose3::from_rotation(r)).build();
             colliders.insert_with_parent(col, fixed_body, bodies);
         }
         Ok(FixedBuild {

@@ -139,8 +139,9 @@ pub fn replay_plots(steps: &[(String, Result<Outcome, String>)]) -> Vec<Option<R
                     success_mm,
                     false,
                 );
-                d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
-                d.polish = t.polish.clone();
+                let k = &t.kept;
+                d.repeats = (k.repeats > 0).then_some((k.repeat_successes, k.repeats));
+                d.polish = k.polish.clone();
                 Some(ReplayPlot::Train(d))
             }
             Outcome::Evaluated(e) => {
@@ -886,8 +887,9 @@ impl App {
             live,
         );
         if !live && let Some(Outcome::Trained(t)) = &st.latest {
-            d.repeats = (t.repeats > 0).then_some((t.repeat_successes, t.repeats));
-            d.polish = t.polish.clone();
+            let k = &t.kept;
+            d.repeats = (k.repeats > 0).then_some((k.repeat_successes, k.repeats));
+            d.polish = k.polish.clone();
         }
         d
     }

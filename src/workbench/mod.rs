@@ -610,17 +610,10 @@ pub struct Trained {
     /// plots them without recomputing; absent when nothing was learnt (`mp-pd`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub curves: Option<TrainCurves>,
-    /// Executions again of the final controller on a perturbed cell (`repeats`, `perturb`;
-    /// `train` only).
-    #[serde(default)]
-    pub repeats: u64,
-    /// Those that succeeded.
-    #[serde(default)]
-    pub repeat_successes: u64,
-    /// The iterations after the first success and the controller kept (`train`; absent when
-    /// it did not succeed or `[gps] polish_iterations` is 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub polish: Option<crate::gps::Polish>,
+    /// The final controller's polishing and its executions again on a perturbed cell
+    /// (`repeats`, `perturb`; `train` only: empty for `ilqg N`).
+    #[serde(flatten)]
+    pub kept: crate::gps::Kept,
     /// True when the operator cancelled the job: the iterations it finished are kept (and can
     /// be continued with `ilqg N`), what it had not reached (polishing, executions again) is not.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
@@ -884,14 +877,15 @@ impl Outcome {
                     t.depth_mm,
                     if t.success { "SUCCESS" } else { "not yet" }
                 );
-                if let Some(p) = &t.polish {
+                if let Some(p) = &t.kept.polish {
                     s += &format!(
                         "; polished {} iterations on, kept the controller after {} iterations (rehearsed {}/{})",
                         p.iterations, p.kept_iterations, p.rehearsal_successes, p.rehearsals
                     );
                 }
-                if t.repeats > 0 {
-                    s += &format!("; executed again {}/{}", t.repeat_successes, t.repeats);
+                if t.kept.repeats > 0 {
+                    let k = &t.kept;
+                    s += &format!("; executed again {}/{}", k.repeat_successes, k.repeats);
                 }
                 if t.cancelled {
                     s += "; kept (`ilqg N` continues it)";

@@ -259,9 +259,7 @@ fn sideways_member_drafts_its_true_axis_and_a_free_goal() {
                 &pair,
                 &Isometry3::identity(),
                 &Unit::new_normalize(a),
-                5e-3,
-                0.3,
-                5e-5,
+                &fitbench::cad::PullOutConfig::default(),
             )
         };
         assert!(matches!(slide(axis), fitbench::cad::Slide::Freed(_)));

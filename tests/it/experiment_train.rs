@@ -58,7 +58,11 @@ fn mp_ilqg_inserts_the_peg_from_the_easy_start_and_counts_samples_only() {
     // rehearsals counted on top of the first success's.
     let first = r.rollouts_to_success.expect("a success");
     assert_eq!(first % 5, 0);
-    let p = r.polish.as_ref().expect("a successful trial is polished");
+    let p = r
+        .kept
+        .polish
+        .as_ref()
+        .expect("a successful trial is polished");
     assert_eq!(r.rollouts, first + p.rollouts);
     let rehearsals = p.rollouts - 5 * p.iterations;
     assert!(
@@ -155,8 +159,8 @@ fn repeat_successes_fall_as_the_execution_perturbations_grow() {
             },
         );
         assert!(r.success, "the trained controller succeeds noise-free");
-        assert_eq!(r.repeats, 8);
-        r.repeat_successes
+        assert_eq!(r.kept.repeats, 8);
+        r.kept.repeat_successes
     };
     let counts: Vec<u64> = [0.0, 1.0, 8.0].iter().map(|&s| run(s)).collect();
     eprintln!("peg easy seed 3: repeat successes at scale 0, 1, 8: {counts:?} of 8");
@@ -179,6 +183,6 @@ fn the_pd_baseline_repeats_its_noise_free_result_exactly_at_scale_zero() {
             scale: 0.0,
         },
     );
-    assert_eq!(r.repeats, 3);
-    assert_eq!(r.repeat_successes, if r.success { 3 } else { 0 });
+    assert_eq!(r.kept.repeats, 3);
+    assert_eq!(r.kept.repeat_successes, if r.success { 3 } else { 0 });
 }

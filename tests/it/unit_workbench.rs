@@ -854,11 +854,11 @@ fn train_cancelled_at_a_stop_point_keeps_its_iterations_and_skips_the_executions
     assert!(t.cancelled && !t.success);
     assert_eq!(t.iterations.len(), 2);
     assert_eq!(
-        (t.repeats, t.repeat_successes),
+        (t.kept.repeats, t.kept.repeat_successes),
         (0, 0),
         "not executed again"
     );
-    assert!(t.polish.is_none());
+    assert!(t.kept.polish.is_none());
     // Cancelled before its first iteration, a job keeps nothing.
     let e = wb
         .apply(Action::Ilqg {

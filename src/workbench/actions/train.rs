@@ -79,9 +79,7 @@ fn train_mp_pd(
         depth_mm: e.depth_mm,
         rollouts_to_success: e.success.then_some(0),
         curves: None,
-        repeats: rep.repeats,
-        repeat_successes: rep.successes,
-        polish: None,
+        kept: crate::gps::Kept::new(None, &rep),
         cancelled,
         stopped: None,
     }))
@@ -132,9 +130,7 @@ fn train_learning(
     if let (Some(f), Some(p)) = (first, &polish) {
         out.rollouts = f + p.rollouts;
     }
-    out.polish = polish;
-    out.repeats = rep.repeats;
-    out.repeat_successes = rep.successes;
+    out.kept = crate::gps::Kept::new(polish, &rep);
     out.stopped = stopped;
     Ok(keep_trained(state, trainer, out, ctx))
 }
@@ -301,9 +297,7 @@ fn trained_outcome(
         depth_mm: eval.map_or(f64::NAN, |e| e.depth_mm),
         rollouts_to_success,
         curves: (!trainer.iterations.is_empty()).then(|| TrainCurves::of(trainer)),
-        repeats: 0,
-        repeat_successes: 0,
-        polish: None,
+        kept: crate::gps::Kept::default(),
         cancelled: false,
         stopped: None,
     }
