@@ -155,6 +155,22 @@ struct PhysicsState {
     max_penetration: f64,
 }
 
+impl PhysicsState {
+    /// The arm's multibody `mb`, built with the cell and never removed.
+    fn arm(&self, mb: MultibodyIndex) -> &Multibody {
+        self.multibody_joints
+            .get_multibody(mb)
+            .expect("the arm's multibody exists")
+    }
+
+    /// [`PhysicsState::arm`], mutable.
+    fn arm_mut(&mut self, mb: MultibodyIndex) -> &mut Multibody {
+        self.multibody_joints
+            .get_multibody_mut(mb)
+            .expect("the arm's multibody exists")
+    }
+}
+
 /// Buffers of the physics loop, so that a step allocates nothing.
 #[derive(Clone)]
 struct StepBuffers {
@@ -1085,11 +1101,7 @@ impl Cell {
     }
 
     fn read_joints(&mut self) {
-        let m = &self
-            .state
-            .multibody_joints
-            .get_multibody(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm(self.model.mb);
         let v = m.generalized_velocity();
         for i in 0..self.scratch.q.len() {
             let link = m.link(self.model.link_ids[i + 1]).expect("link exists");
@@ -1236,11 +1248,7 @@ impl Cell {
     /// centre of mass is added to the bodies' exact one.
     pub fn gravity_torques(&self, out: &mut [f64]) {
         out.fill(0.0);
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm(self.model.mb);
         for k in 1..self.model.links.len() {
             let mass = self.state.bodies[self.model.links[k]].mass();
             let j = m.body_jacobian(self.model.link_ids[k]);
@@ -1282,11 +1290,7 @@ impl Cell {
     /// it holds a joint exactly at rest below the bound and never reverses a moving one,
     /// whatever the joint's inertia.
     fn set_joint_friction(&mut self) {
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody_mut(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm_mut(self.model.mb);
         for i in 0..self.model.joint_friction.len() {
             let bound = if self.scratch.qd[i].abs() < JOINT_REST_VELOCITY {
                 self.model.joint_stiction[i]
@@ -1302,11 +1306,7 @@ impl Cell {
     pub fn mass_matrix(&self) -> Vec<f64> {
         let n = self.dof();
         let mut out = vec![0.0; n * n];
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm(self.model.mb);
         for k in 1..self.model.links.len() {
             let rb = &self.state.bodies[self.model.links[k]];
             let mass = rb.mass();
@@ -1329,11 +1329,7 @@ impl Cell {
 
     /// Armature and viscous damping per joint as the multibody holds them.
     pub fn armature_damping(&self) -> (Vec<f64>, Vec<f64>) {
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm(self.model.mb);
         (
             self.model
                 .dof_ids
@@ -1444,11 +1440,7 @@ impl Cell {
     /// of its velocity from both ends changes nothing; it is back before the joint can reach
     /// the limit, and rapier then enforces it as before.
     fn gate_limits(&mut self) {
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody_mut(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm_mut(self.model.mb);
         for (i, limits) in self.model.limits.iter().enumerate() {
             let Some([lo, hi]) = *limits else {
                 continue;
@@ -1557,11 +1549,7 @@ impl Cell {
     /// Fill `self.scratch.jac` with the Jacobian of the believed part frame (see [`InnerView`]).
     fn part_jacobian_into(&mut self) {
         let n = self.dof();
-        let m = self
-            .state
-            .multibody_joints
-            .get_multibody(self.model.mb)
-            .expect("multibody exists");
+        let m = self.state.arm(self.model.mb);
         let last = self.model.links.len() - 1;
         let j = m.body_jacobian(self.model.link_ids[last]);
         let com = nv(self.state.bodies[self.model.links[last]].center_of_mass());
@@ -1585,11 +1573,12 @@ impl Cell {
                 reason: format!("set_state needs {n} finite angles and velocities"),
             });
         }
+        // The multibody set and the bodies are borrowed apart (the kinematics write both).
         let m = self
             .state
             .multibody_joints
             .get_multibody_mut(self.model.mb)
-            .expect("multibody exists");
+            .expect("the arm's multibody exists");
         let mut disp = vec![0.0; n];
         for i in 0..n {
             disp[self.model.dof_ids[i]] = q[i] - self.scratch.q[i];
