@@ -151,10 +151,10 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R
     })
 }
 
-/// Flops of one (point, component) pair of the E-step: the row blocks of `L^-1 x` (row block
-/// r of `NB` rows against the columns up to its end) and the squared distance.
-fn estep_flops_per_point(d: usize) -> u64 {
-    let mut f = 3 * d;
+/// Flops of the whitening `L^-1 x` of one point: row block r of `NB` rows against the columns
+/// up to its end.
+fn whiten_flops_per_point(d: usize) -> u64 {
+    let mut f = 0;
     let mut rb = 0;
     while rb < d {
         let h = NB.min(d - rb);
@@ -384,8 +384,8 @@ impl Gmm {
                 full.fill(true);
             }
             let known = reuse.take().map(|offset| (&logdens, offset));
-            let evaluated = g.estep_sparse(data, &mut logobs, &full, full_from, known);
-            g.em_flops += evaluated as u64 * estep_flops_per_point(d);
+            let (pairs, whitened) = g.estep_sparse(data, &mut logobs, &full, full_from, known);
+            g.em_flops += (3 * d * pairs) as u64 + whitened as u64 * whiten_flops_per_point(d);
             full.fill(false);
             full_from = n;
             let (lse, ll) = row_log_sums(&logobs);
@@ -555,10 +555,11 @@ impl Gmm {
     /// `full`, and to every component for the points from `full_from` on; the other pairs get
     /// log density -inf. Components run in parallel (each one's column is the same on any
     /// thread count); a component's points are gathered so that their whitening is one matrix
-    /// product per block. `known`: log densities (and the row of point 0 in them) of the
-    /// points before `full_from` under these very parameters, copied instead of evaluated
-    /// for the components not in `full`. Returns the number of (point, component) pairs
-    /// evaluated.
+    /// product per block, and components in `full` with the same factor (those re-seeded
+    /// together at the pooled covariance) share one whitening of every point. `known`: log
+    /// densities (and the row of point 0 in them) of the points before `full_from` under
+    /// these very parameters, copied instead of evaluated for the components not in `full`.
+    /// Returns the number of (point, component) pairs evaluated and of points whitened.
     fn estep_sparse(
         &self,
         data: &DMatrix<f64>,
@@ -566,18 +567,27 @@ impl Gmm {
         full: &[bool],
         full_from: usize,
         known: Option<(&DMatrix<f64>, usize)>,
-    ) -> usize {
+    ) -> (usize, usize) {
         let (d, n) = data.shape();
         let c0 = 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln();
         let xs = data.as_slice();
-        let (linv_all, k_d) = (self.linv.as_slice(), self.linv.nrows());
-        logobs
+        let (group, shared) = self.shared_whitenings(data, full);
+        let (pairs, whitened) = logobs
             .as_mut_slice()
             .par_chunks_mut(n)
             .enumerate()
             .map(|(c, col)| {
                 let lmu = &self.linv_mu.as_slice()[c * d..(c + 1) * d];
                 let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
+                let sq = |zc: &[f64]| -> f64 {
+                    zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum()
+                };
+                if let Some(g) = group[c] {
+                    for (x, zc) in col.iter_mut().zip(shared[g].chunks_exact(d)) {
+                        *x = base(sq(zc));
+                    }
+                    return (n, 0);
+                }
                 let idx: Vec<usize> = if full[c] {
                     (0..n).collect()
                 } else if known.is_some() {
@@ -614,33 +624,86 @@ impl Gmm {
                             }
                             &gathered[..m * d]
                         };
-                        // z = L^-1 x on the block, a row block of NB at a time: L^-1 is
-                        // lower triangular, so row block r needs only the columns up to its
-                        // end.
-                        let loff = c * d;
-                        let mut rb = 0;
-                        while rb < d {
-                            let h = NB.min(d - rb);
-                            let cols = rb + h;
-                            gemm_blocks(
-                                (&mut z[rb..], h, m, d),
-                                1.0,
-                                (&linv_all[loff + rb..], h, cols, k_d),
-                                (points, cols, m, d),
-                                false,
-                                0.0,
-                            );
-                            rb += h;
-                        }
+                        self.whiten(c, points, &mut z[..m * d]);
                         for (zc, &i) in z.chunks_exact(d).zip(chunk) {
-                            let sq: f64 = zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum();
-                            col[i] = base(sq);
+                            col[i] = base(sq(zc));
                         }
                     }
                 });
-                idx.len()
+                (idx.len(), idx.len())
             })
-            .sum()
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        (pairs, whitened + shared.len() * n)
+    }
+
+    /// `z = L_c^-1 x` for the points `points` (D each, one after another) into `z`, a row
+    /// block of NB at a time: L^-1 is lower triangular, so row block r needs only the columns
+    /// up to its end.
+    fn whiten(&self, c: usize, points: &[f64], z: &mut [f64]) {
+        let d = self.dim();
+        let m = points.len() / d.max(1);
+        let (linv_all, k_d) = (self.linv.as_slice(), self.linv.nrows());
+        let loff = c * d;
+        let mut rb = 0;
+        while rb < d {
+            let h = NB.min(d - rb);
+            let cols = rb + h;
+            gemm_blocks(
+                (&mut z[rb..], h, m, d),
+                1.0,
+                (&linv_all[loff + rb..], h, cols, k_d),
+                (points, cols, m, d),
+                false,
+                0.0,
+            );
+            rb += h;
+        }
+    }
+
+    /// The components marked in `full` whose factor is another full component's to the bit
+    /// (same log determinant, same `L^-1`): for each component, the index of its group's
+    /// whitening of every point of `data` (None: not shared), and those whitenings, each
+    /// computed once in the same blocks of BLOCK consecutive points as
+    /// [`Gmm::estep_sparse`] computes a component's own.
+    fn shared_whitenings(
+        &self,
+        data: &DMatrix<f64>,
+        full: &[bool],
+    ) -> (Vec<Option<usize>>, Vec<Vec<f64>>) {
+        let (d, k) = (self.dim(), self.k());
+        let bits = |c: usize| self.linv.view((c * d, 0), (d, d));
+        let same = |a: usize, b: usize| {
+            self.logdet[a].to_bits() == self.logdet[b].to_bits()
+                && bits(a)
+                    .iter()
+                    .zip(bits(b).iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        let mut group: Vec<Option<usize>> = vec![None; k];
+        let mut leads: Vec<usize> = Vec::new();
+        for c in (0..k).filter(|&c| full[c]) {
+            // The first equal component is its group's first: equality is transitive.
+            if let Some(lead) = (0..c).find(|&p| full[p] && same(p, c)) {
+                let g = group[lead].unwrap_or_else(|| {
+                    leads.push(lead);
+                    leads.len() - 1
+                });
+                group[lead] = Some(g);
+                group[c] = Some(g);
+            }
+        }
+        let xs = data.as_slice();
+        let whitened = leads
+            .iter()
+            .map(|&lead| {
+                let mut z = vec![0.0; xs.len()];
+                z.par_chunks_mut(d * BLOCK)
+                    .zip(xs.par_chunks(d * BLOCK))
+                    .for_each(|(zc, xc)| self.whiten(lead, xc, zc));
+                z
+            })
+            .collect();
+        (group, whitened)
     }
 
     /// Total log-likelihood of `data` (D x N).

@@ -264,4 +264,81 @@ mod gmm {
         let shifted = data.columns(300, 600).into_owned();
         assert!(w1.log_likelihood(&shifted) >= c1.log_likelihood(&shifted));
     }
+
+    /// A warm fit whose dropped points were the only ones of some components re-seeds those
+    /// together at the pooled covariance, and an E-step whitens the points once for all of
+    /// them. Their log densities still differ as their means say: for a common covariance S,
+    /// log N(x; a, S) - log N(x; b, S) = ((x-b)' S^-1 (x-b) - (x-a)' S^-1 (x-a)) / 2. The fit
+    /// stays the same bit for bit on 1 and 2 threads.
+    #[test]
+    fn components_reseeded_together_keep_their_own_densities() {
+        let mut rng = SeedTree::new(6).rng(Purpose::Misc, &[3]);
+        let (d, n) = (9, 900);
+        // Points 0..300 in two clusters far from the two of points 300..900.
+        let data = DMatrix::from_fn(d, n, |i, j| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            let centre = if j < 300 {
+                40.0 + 20.0 * (j % 2) as f64
+            } else {
+                -5.0 * (j % 2) as f64
+            };
+            centre * ((i % 3) as f64 - 1.0) + z
+        });
+        let later = data.columns(300, 600).into_owned();
+        // One EM iteration: the fit ends on the M-step that re-seeds.
+        let one = DynamicsConfig {
+            em_iterations: 1,
+            ..DynamicsConfig::default()
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut erng = SeedTree::new(4).rng(Purpose::Gmm, &[0]);
+                let cfg = DynamicsConfig::default();
+                let cold = Gmm::fit(&data.columns(0, 600).into_owned(), 8, None, &cfg, &mut erng);
+                let warm = Gmm::fit(&later, 8, Some((&cold, 300)), &one, &mut erng);
+                let resp = warm.responsibilities(&later);
+                (warm, resp)
+            })
+        };
+        let (w1, r1) = run(1);
+        let (w2, r2) = run(2);
+        let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&r1), bits(&r2), "the same on any thread count");
+        assert_eq!(w1.mu, w2.mu);
+        // Two components at one covariance and different means.
+        let (a, b) = (0..w1.k())
+            .flat_map(|a| (a + 1..w1.k()).map(move |b| (a, b)))
+            .find(|&(a, b)| w1.sigma[a] == w1.sigma[b] && w1.mu[a] != w1.mu[b])
+            .unwrap_or_else(|| {
+                panic!(
+                    "no two components share a covariance ({} re-seeded)",
+                    w1.reseeded
+                )
+            });
+        let chol = w1.sigma[a].clone().cholesky().expect("positive definite");
+        let mahal = |x: &DVector<f64>, m: &DVector<f64>| {
+            let r = chol.solve(&(x - m));
+            (x - m).dot(&r)
+        };
+        let mut checked = 0;
+        for i in 0..later.ncols() {
+            let (ra, rb) = (r1[(i, a)], r1[(i, b)]);
+            if ra < 1e-200 || rb < 1e-200 {
+                continue;
+            }
+            let x = later.column(i).into_owned();
+            let want = 0.5 * (mahal(&x, &w1.mu[b]) - mahal(&x, &w1.mu[a]));
+            let got = (ra / rb).ln() - (w1.logmass[a] - w1.logmass[b]);
+            assert!(
+                (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "point {i}: log density difference {got}, expected {want}"
+            );
+            checked += 1;
+        }
+        assert!(checked >= 10, "{checked} points held by both components");
+    }
 }
