@@ -157,6 +157,15 @@ mod gmm {
     use fitbench::seed::{Purpose, SeedTree};
     use rand_distr::{Distribution, StandardNormal};
 
+    /// `f` run on a pool of `threads` threads.
+    fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        pool.install(f)
+    }
+
     /// Two well-separated 2-D blobs: EM recovers their means, weights and covariances.
     #[test]
     fn em_recovers_two_separated_blobs() {
@@ -226,11 +235,7 @@ mod gmm {
         });
         let cfg = DynamicsConfig::default();
         let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
+            on_threads(threads, || {
                 let mut erng = SeedTree::new(9).rng(Purpose::Gmm, &[0]);
                 let cold = Gmm::fit(&data.columns(0, 600).into_owned(), 6, None, &cfg, &mut erng);
                 let warm = Gmm::fit(
@@ -291,11 +296,7 @@ mod gmm {
             ..DynamicsConfig::default()
         };
         let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
+            on_threads(threads, || {
                 let mut erng = SeedTree::new(4).rng(Purpose::Gmm, &[0]);
                 let cfg = DynamicsConfig::default();
                 let cold = Gmm::fit(&data.columns(0, 600).into_owned(), 8, None, &cfg, &mut erng);
