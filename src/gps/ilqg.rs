@@ -26,8 +26,14 @@ pub fn estimate_cost(
     ws: &mut TrajOptWorkspace,
 ) -> f64 {
     forward_pass(ctrl, dynamics, ws);
+    expected_cost(quad, ws)
+}
+
+/// The Laplace estimate of [`estimate_cost`] over the moments of the last forward pass in
+/// `ws`.
+fn expected_cost(quad: &QuadCost, ws: &TrajOptWorkspace) -> f64 {
     let mut total = 0.0;
-    for t in 0..ctrl.t {
+    for t in 0..quad.c_mat.len().min(ws.mu.len()) {
         let (c, cv, mu, s) = (&quad.c_mat[t], &quad.c_vec[t], &ws.mu[t], &ws.sigma[t]);
         let tr = super::linalg::dot(c.as_slice(), s.as_slice());
         let n = mu.len();
@@ -136,6 +142,40 @@ struct PrevIteration {
     ctrl: LinearGaussian,
     dynamics: LinearDynamics,
     quad: QuadCost,
+    /// The Laplace estimate of `ctrl` under `dynamics` and `quad`, when the update made it
+    /// (from the second iteration): the next iteration's `prev_obj`.
+    obj: Option<f64>,
+    /// The [`fingerprint`] and Laplace estimate under `dynamics` and `quad` of the controller
+    /// the update returned, from the eta search's last forward pass: the next iteration's
+    /// `new_pred` when that controller drew its samples.
+    next: Option<(u64, f64)>,
+}
+
+impl PrevIteration {
+    /// The two estimates under this iteration's fit for `controller`, the controller after
+    /// it: each one the update already made is taken, the others are computed (in
+    /// parallel, in `ws_a` and `ws_b`).
+    fn estimates(
+        &self,
+        controller: &LinearGaussian,
+        ws_a: &mut TrajOptWorkspace,
+        ws_b: &mut TrajOptWorkspace,
+    ) -> PrevEstimates {
+        let fingerprint = fingerprint(controller);
+        let pred = self.next.filter(|n| n.0 == fingerprint).map(|n| n.1);
+        let prev_obj = || {
+            self.obj
+                .unwrap_or_else(|| estimate_cost(&self.ctrl, &self.dynamics, &self.quad, ws_a))
+        };
+        let new_pred =
+            || pred.unwrap_or_else(|| estimate_cost(controller, &self.dynamics, &self.quad, ws_b));
+        let (prev_obj, new_pred) = rayon::join(prev_obj, new_pred);
+        PrevEstimates {
+            prev_obj,
+            new_pred,
+            fingerprint,
+        }
+    }
 }
 
 /// Everything an iLQG run carries from one iteration to the next: eta, the step multiplier,
@@ -240,19 +280,7 @@ impl IlqgState {
             || {
                 rayon::join(
                     || quadratise(cost, samples),
-                    || {
-                        prev.map(|p| {
-                            let (prev_obj, new_pred) = rayon::join(
-                                || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws_a),
-                                || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
-                            );
-                            PrevEstimates {
-                                prev_obj,
-                                new_pred,
-                                fingerprint: fingerprint(controller),
-                            }
-                        })
-                    },
+                    || prev.map(|p| p.estimates(controller, ws_a, ws_b)),
                 )
             },
         );
@@ -298,14 +326,10 @@ impl IlqgState {
         // eta search, which does not depend on the bound.
         let target = move || {
             let (mut predicted, mut actual, mut step_mult) = (None, None, step_mult0);
+            let mut obj = None;
             if let Some(p) = prev {
-                let (prev_obj, new_pred) = match known {
-                    Some(e) => (e.prev_obj, e.new_pred),
-                    None => rayon::join(
-                        || estimate_cost(&p.ctrl, &p.dynamics, &p.quad, ws_a),
-                        || estimate_cost(controller, &p.dynamics, &p.quad, ws_b),
-                    ),
-                };
+                let e = known.unwrap_or_else(|| p.estimates(controller, ws_a, ws_b));
+                let (prev_obj, new_pred) = (e.prev_obj, e.new_pred);
                 let new_act = estimate_cost(controller, dyn_ref, quad_ref, ws_a);
                 let (pi, ai) = (prev_obj - new_pred, prev_obj - new_act);
                 if pi.is_finite() && ai.is_finite() {
@@ -313,16 +337,19 @@ impl IlqgState {
                 }
                 predicted = Some(pi);
                 actual = Some(ai);
+                obj = Some(new_act);
             }
             (
                 cfg.kl_step * step_mult * horizon as f64,
-                (predicted, actual, step_mult),
+                (predicted, actual, step_mult, obj),
             )
         };
         let mut eta = self.eta;
-        let (new, oi, (predicted, actual, step_mult)) = optimise_overlapped(
+        let (new, oi, (predicted, actual, step_mult, obj)) = optimise_overlapped(
             &quad, &dynamics, controller, &mut eta, target, &self.cfg, ws,
         )?;
+        // The search's last forward pass was of `new`, under this fit.
+        let next = Some((fingerprint(&new), expected_cost(&quad, ws)));
         self.step_mult = step_mult;
         let kl_target = oi.kl_target;
         self.eta = eta;
@@ -341,6 +368,8 @@ impl IlqgState {
         };
         self.prev = Some(PrevIteration {
             ctrl: controller.clone(),
+            obj,
+            next,
             dynamics,
             quad,
         });

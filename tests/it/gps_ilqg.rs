@@ -265,6 +265,46 @@ fn a_step_with_the_policy_term_moves_toward_the_policy_within_its_kl_bound() {
     assert!(kt < 0.5 * kp, "with the term {kt}, plain {kp}");
 }
 
+/// The predicted and actual improvements of every iteration are their definitions: the
+/// previous controller's Laplace estimate under the previous fit less the sampling
+/// controller's under the previous fit (predicted), and less the sampling controller's under
+/// the new fit (actual), each computed afresh here, bit for bit, though the state takes
+/// them from the estimates its earlier updates already made.
+#[test]
+fn improvements_are_the_estimates_of_their_definition() {
+    use fitbench::gps::{TrajOptWorkspace, estimate_cost};
+    let tree = SeedTree::new(13);
+    let horizon = 30;
+    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
+    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
+    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let mut ws = TrajOptWorkspace::new(horizon, 32, 7);
+    let mut prev: Option<(fitbench::control::LinearGaussian, fitbench::gps::Fitted)> = None;
+    let mut checked = 0;
+    for i in 0..5 {
+        let samples = sys.rollouts(&ctrl, 5, tree, i).unwrap();
+        let fitted = state.fit(&samples, &cost, &ctrl).unwrap();
+        let expected = prev.as_ref().map(|(pc, pf)| {
+            let prev_obj = estimate_cost(pc, &pf.dynamics, &pf.quad, &mut ws);
+            let new_pred = estimate_cost(&ctrl, &pf.dynamics, &pf.quad, &mut ws);
+            let new_act = estimate_cost(&ctrl, &fitted.dynamics, &fitted.quad, &mut ws);
+            (prev_obj - new_pred, prev_obj - new_act)
+        });
+        let kept = fitted.clone();
+        let (next, info) = state.update(fitted, &ctrl).unwrap();
+        let got = info.predicted_improvement.zip(info.actual_improvement);
+        assert_eq!(
+            got.map(|(p, a)| (p.to_bits(), a.to_bits())),
+            expected.map(|(p, a)| (p.to_bits(), a.to_bits())),
+            "iteration {i}: {got:?} against {expected:?}"
+        );
+        checked += usize::from(got.is_some());
+        prev = Some((ctrl, kept));
+        ctrl = next;
+    }
+    assert_eq!(checked, 4);
+}
+
 /// The step-size estimates made during the fit (beside the EM) and the bound computed beside
 /// the first round of the eta search give the same step as computing everything in order:
 /// an update given another controller than the fit's recomputes the estimates, and equals
