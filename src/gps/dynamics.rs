@@ -14,7 +14,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{DMatrix, DMatrixView, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 use rayon::prelude::*;
 
 use super::config::DynamicsConfig;
@@ -241,6 +241,72 @@ impl StepScratch {
     }
 }
 
+/// One step's normal-inverse-Wishart prior: the mean `mu0`, the scale matrix `Phi` and the
+/// strengths `(m0, n0)`.
+struct StepPrior<'a> {
+    mu0: DVectorView<'a, f64>,
+    phi: DMatrixView<'a, f64>,
+    m0: f64,
+    n0: f64,
+}
+
+/// Rows of [`step_covariance`] kept in registers at once.
+const COV_ROWS: usize = 8;
+
+/// The step's joint covariance into `sigma` (before symmetrising): the 1/N covariance S of
+/// the N points (columns of `pts`, centred on their `mean` in place), and with a prior
+/// `[N S + Phi + (N m0 / (N + m0)) (m - mu0)(m - mu0)^T] / (N + n0)` (`diff` receives
+/// `m - mu0`). One pass over the matrix, each element's operations in the order of one
+/// rank-one update per point followed by the prior's terms, so the bits are those of
+/// [`DMatrix::ger`] per point and the prior's updates one after another.
+fn step_covariance(
+    pts: &mut DMatrix<f64>,
+    mean: &DVector<f64>,
+    prior: Option<&StepPrior<'_>>,
+    diff: &mut DVector<f64>,
+    sigma: &mut DMatrix<f64>,
+) {
+    let (d, n) = pts.shape();
+    let nf = n as f64;
+    for mut c in pts.column_iter_mut() {
+        c -= mean;
+    }
+    if let Some(p) = prior {
+        diff.copy_from(mean);
+        *diff -= &p.mu0;
+    }
+    let (w, ps) = (1.0 / nf, pts.as_slice());
+    let pc = prior.map(|p| nf * p.m0 / (nf + p.m0));
+    // The value of element (i, j) from its accumulated sample term.
+    let finish = |acc: f64, i: usize, j: usize, a: f64| match prior {
+        Some(p) => (a * diff[i] + (acc * nf + p.phi[(i, j)])) / (nf + p.n0),
+        None => acc,
+    };
+    let mut coefs = vec![0.0; n];
+    for j in 0..d {
+        for (c, s) in coefs.iter_mut().zip(0..n) {
+            *c = w * ps[s * d + j];
+        }
+        let a = pc.map_or(0.0, |c| c * diff[j]);
+        let col = &mut sigma.as_mut_slice()[j * d..(j + 1) * d];
+        let mut i0 = 0;
+        for chunk in col.chunks_mut(COV_ROWS) {
+            let mut acc = [0.0; COV_ROWS];
+            let len = chunk.len();
+            for (s, &c) in coefs.iter().enumerate() {
+                let x = &ps[s * d + i0..s * d + i0 + len];
+                for (v, &xi) in acc.iter_mut().zip(x) {
+                    *v += c * xi;
+                }
+            }
+            for (r, (y, &v)) in chunk.iter_mut().zip(&acc).enumerate() {
+                *y = finish(v, i0 + r, j, a);
+            }
+            i0 += len;
+        }
+    }
+}
+
 /// Fit the per-step dynamics of `samples` (N >= 2) with the mixture prior (None: plain
 /// ridge-regularised least squares on the samples alone).
 pub fn fit_dynamics(
@@ -324,27 +390,20 @@ pub fn fit_dynamics(
                     c.rows_mut(nxu, dx).copy_from_slice(samples.x(s, t + 1));
                 }
                 mean.copy_from(&pts.column_mean());
-                sigma.fill(0.0);
-                for s in 0..n {
-                    diff.copy_from(&pts.column(s));
-                    *diff -= &*mean;
-                    sigma.ger(1.0 / nf, diff, diff, 1.0);
-                }
-                if let Some((mus, phis, m0, n0)) = &priors {
-                    let (m0, n0) = (*m0, *n0);
-                    let mu0 = mus.column(t);
-                    let phi =
-                        DMatrixView::from_slice(&phis.as_slice()[t * d * d..(t + 1) * d * d], d, d);
-                    diff.copy_from(mean);
-                    *diff -= &mu0;
-                    *sigma *= nf;
-                    *sigma += &phi;
-                    sigma.ger(nf * m0 / (nf + m0), diff, diff, 1.0);
-                    *sigma /= nf + n0;
-                    if cfg.posterior_mean {
-                        *mean *= nf / (nf + m0);
-                        mean.axpy(m0 / (nf + m0), &mu0, 1.0);
-                    }
+                let prior = priors.as_ref().map(|(mus, phis, m0, n0)| StepPrior {
+                    mu0: mus.column(t),
+                    phi: DMatrixView::from_slice(
+                        &phis.as_slice()[t * d * d..(t + 1) * d * d],
+                        d,
+                        d,
+                    ),
+                    m0: *m0,
+                    n0: *n0,
+                });
+                step_covariance(pts, mean, prior.as_ref(), diff, sigma);
+                if let Some(p) = prior.filter(|_| cfg.posterior_mean) {
+                    *mean *= nf / (nf + p.m0);
+                    mean.axpy(p.m0 / (nf + p.m0), &p.mu0, 1.0);
                 }
                 symmetrize(sigma);
                 for i in 0..nxu {

@@ -406,36 +406,54 @@ pub fn cholesky_solve_right_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     // Y L^T = B: column j of Y = (B_j - sum_{k<j} L_jk Y_k) / L_jj, forward in j.
     for j in 0..n {
         let (done, rest) = bs.split_at_mut(j * m);
-        let col = &mut rest[..m];
-        for k in 0..j {
-            let ljk = ls[k * n + j];
-            if ljk != 0.0 {
-                for (x, y) in col.iter_mut().zip(&done[k * m..(k + 1) * m]) {
-                    *x -= ljk * y;
-                }
-            }
-        }
-        let inv = 1.0 / ls[j * n + j];
-        for x in col.iter_mut() {
-            *x *= inv;
-        }
+        let terms = (0..j).map(|k| (ls[k * n + j], &done[k * m..(k + 1) * m]));
+        subtract_scaled(&mut rest[..m], terms, 1.0 / ls[j * n + j]);
     }
     // Z L = Y: column j of Z = (Y_j - sum_{k>j} L_kj Z_k) / L_jj, backward in j.
     for j in (0..n).rev() {
         let (head, later) = bs.split_at_mut((j + 1) * m);
-        let col = &mut head[j * m..];
-        for k in j + 1..n {
-            let lkj = ls[j * n + k];
-            if lkj != 0.0 {
-                for (x, z) in col.iter_mut().zip(&later[(k - j - 1) * m..(k - j) * m]) {
-                    *x -= lkj * z;
+        let terms = (j + 1..n).map(|k| (ls[j * n + k], &later[(k - j - 1) * m..(k - j) * m]));
+        subtract_scaled(&mut head[j * m..], terms, 1.0 / ls[j * n + j]);
+    }
+}
+
+/// Rows that [`subtract_scaled`] keeps in registers at once.
+const ROWS: usize = 8;
+
+/// `x_i = (x_i - c_1 s_1i - c_2 s_2i - ...) * scale` over the terms `(c, s)` in their order,
+/// each subtracted on its own and a term with `c = 0` skipped: the same bits as one
+/// `x -= c s` pass over `x` per term then `x *= scale`, with [`ROWS`] elements of `x` held
+/// in registers across the terms instead of loaded and stored once per term.
+fn subtract_scaled<'a>(
+    x: &mut [f64],
+    terms: impl Iterator<Item = (f64, &'a [f64])> + Clone,
+    scale: f64,
+) {
+    let mut chunks = x.chunks_exact_mut(ROWS);
+    let mut i0 = 0;
+    for chunk in &mut chunks {
+        let mut acc = [0.0; ROWS];
+        acc.copy_from_slice(chunk);
+        for (c, s) in terms.clone() {
+            if c != 0.0 {
+                for (a, v) in acc.iter_mut().zip(&s[i0..i0 + ROWS]) {
+                    *a -= c * v;
                 }
             }
         }
-        let inv = 1.0 / ls[j * n + j];
-        for x in col.iter_mut() {
-            *x *= inv;
+        for (y, a) in chunk.iter_mut().zip(acc) {
+            *y = a * scale;
         }
+        i0 += ROWS;
+    }
+    for (r, y) in chunks.into_remainder().iter_mut().enumerate() {
+        let mut a = *y;
+        for (c, s) in terms.clone() {
+            if c != 0.0 {
+                a -= c * s[i0 + r];
+            }
+        }
+        *y = a * scale;
     }
 }
 

@@ -38,10 +38,11 @@ mod linalg {
     }
 
     /// The right-hand solve `X A = B` against the explicit inverse, on the dynamics fit's
-    /// shape (32 x 39) and on degenerate ones; and the left solve agrees with it transposed.
+    /// shape (32 x 39), on one whose rows are not a whole number of register blocks (13 x 9)
+    /// and on degenerate ones; and the left solve agrees with it transposed.
     #[test]
     fn right_cholesky_solve_equals_the_inverse_and_the_transposed_left_solve() {
-        for (m, n) in [(32, 39), (1, 7), (7, 1), (5, 5)] {
+        for (m, n) in [(32, 39), (13, 9), (1, 7), (7, 1), (5, 5)] {
             let g = DMatrix::from_fn(n, n, |i, j| ((i * 5 + 2 * j) as f64).sin());
             let a = &g * g.transpose() + DMatrix::identity(n, n) * 0.3;
             let mut l = a.clone();
