@@ -151,6 +151,37 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R
     })
 }
 
+/// Points whose distances [`squared_distances`] sums side by side.
+const LANES: usize = 4;
+
+/// The squared distance `|z_p - lmu|^2` of each whitened point `z_p` (`z`: points of
+/// `lmu.len()` values, one after another), handed to `out` with the point's index. Each is
+/// summed over the coordinates in order from -0, the bits of `Iterator::sum`; [`LANES`]
+/// points at a time, so that their chains of dependent additions overlap.
+fn squared_distances(z: &[f64], lmu: &[f64], mut out: impl FnMut(usize, f64)) {
+    let d = lmu.len();
+    let n = if d == 0 { 0 } else { z.len() / d };
+    let mut p = 0;
+    while p + LANES <= n {
+        let pts: [&[f64]; LANES] = std::array::from_fn(|q| &z[(p + q) * d..(p + q + 1) * d]);
+        let mut acc = [-0.0f64; LANES];
+        for (i, &m) in lmu.iter().enumerate() {
+            for (a, pt) in acc.iter_mut().zip(&pts) {
+                let v = pt[i] - m;
+                *a += v * v;
+            }
+        }
+        for (q, a) in acc.into_iter().enumerate() {
+            out(p + q, a);
+        }
+        p += LANES;
+    }
+    for q in p..n {
+        let pt = &z[q * d..(q + 1) * d];
+        out(q, pt.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum());
+    }
+}
+
 /// Flops of the whitening `L^-1 x` of one point: row block r of `NB` rows against the columns
 /// up to its end.
 fn whiten_flops_per_point(d: usize) -> u64 {
@@ -579,13 +610,8 @@ impl Gmm {
             .map(|(c, col)| {
                 let lmu = &self.linv_mu.as_slice()[c * d..(c + 1) * d];
                 let base = |sq: f64| -0.5 * sq - 0.5 * self.logdet[c] - c0 + self.logmass[c];
-                let sq = |zc: &[f64]| -> f64 {
-                    zc.iter().zip(lmu).map(|(a, b)| (a - b) * (a - b)).sum()
-                };
                 if let Some(g) = group[c] {
-                    for (x, zc) in col.iter_mut().zip(shared[g].chunks_exact(d)) {
-                        *x = base(sq(zc));
-                    }
+                    squared_distances(&shared[g], lmu, |p, sq| col[p] = base(sq));
                     return (n, 0);
                 }
                 let idx: Vec<usize> = if full[c] {
@@ -625,9 +651,7 @@ impl Gmm {
                             &gathered[..m * d]
                         };
                         self.whiten(c, points, &mut z[..m * d]);
-                        for (zc, &i) in z.chunks_exact(d).zip(chunk) {
-                            col[i] = base(sq(zc));
-                        }
+                        squared_distances(&z[..m * d], lmu, |p, sq| col[chunk[p]] = base(sq));
                     }
                 });
                 (idx.len(), idx.len())
