@@ -160,7 +160,7 @@ const LANES: usize = 4;
 /// points at a time, so that their chains of dependent additions overlap.
 fn squared_distances(z: &[f64], lmu: &[f64], mut out: impl FnMut(usize, f64)) {
     let d = lmu.len();
-    let n = if d == 0 { 0 } else { z.len() / d };
+    let n = z.len().checked_div(d).unwrap_or(0);
     let mut p = 0;
     while p + LANES <= n {
         let pts: [&[f64]; LANES] = std::array::from_fn(|q| &z[(p + q) * d..(p + q + 1) * d]);
