@@ -348,7 +348,7 @@ impl Gmm {
         let k = k.max(1);
         let reg = cfg.regularization;
         // Pooled moments, for a cold start and for re-seeded components (computed on first
-        // use: a warm fit rarely re-seeds, and the covariance is a D x D x N product).
+        // use: a fit that re-seeds nothing does not need the D x D x N product).
         let mean = data.column_mean();
         let pooled_cell = std::cell::OnceCell::new();
         let pooled = || {
