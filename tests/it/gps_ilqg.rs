@@ -1,6 +1,6 @@
 //! The iLQG iteration on a synthetic arm-like linear system, and the initial controllers.
 
-use fitbench::control::Policy;
+use fitbench::control::{LinearGaussian, Policy};
 use fitbench::gps::{
     Cost, GpsConfig, IlqgState, InitConfig, SyntheticSystem, bench_ilqg, init_lqr, init_pd,
 };
@@ -22,12 +22,21 @@ fn synthetic_problem(tree: SeedTree, horizon: usize) -> (SyntheticSystem, GpsCon
     (sys, cfg, cost)
 }
 
+/// [`synthetic_problem`] with a fresh iLQG state and the PD warm start holding the start.
+fn fresh_run(
+    tree: SeedTree,
+    horizon: usize,
+) -> (SyntheticSystem, GpsConfig, Cost, IlqgState, LinearGaussian) {
+    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
+    let state = IlqgState::new(cfg.clone(), tree).unwrap();
+    let ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    (sys, cfg, cost, state, ctrl)
+}
+
 fn run(seed: u64, iterations: usize) -> Vec<fitbench::gps::IterationInfo> {
     let tree = SeedTree::new(seed);
     let horizon = 40;
-    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
-    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
-    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let (sys, cfg, cost, mut state, mut ctrl) = fresh_run(tree, horizon);
     let mut infos = vec![];
     for i in 0..iterations {
         let samples = sys.rollouts(&ctrl, cfg.samples, tree, i as u64).unwrap();
@@ -275,11 +284,9 @@ fn improvements_are_the_estimates_of_their_definition() {
     use fitbench::gps::{TrajOptWorkspace, estimate_cost};
     let tree = SeedTree::new(13);
     let horizon = 30;
-    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
-    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
-    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let (sys, _, cost, mut state, mut ctrl) = fresh_run(tree, horizon);
     let mut ws = TrajOptWorkspace::new(horizon, 32, 7);
-    let mut prev: Option<(fitbench::control::LinearGaussian, fitbench::gps::Fitted)> = None;
+    let mut prev: Option<(LinearGaussian, fitbench::gps::Fitted)> = None;
     let mut checked = 0;
     for i in 0..5 {
         let samples = sys.rollouts(&ctrl, 5, tree, i).unwrap();
@@ -316,9 +323,7 @@ fn overlapped_estimates_and_bound_give_the_sequential_step() {
     use fitbench::gps::traj_opt::{optimise, optimise_overlapped};
     let tree = SeedTree::new(9);
     let horizon = 30;
-    let (sys, cfg, cost) = synthetic_problem(tree, horizon);
-    let mut state = IlqgState::new(cfg.clone(), tree).unwrap();
-    let mut ctrl = init_pd(sys.x0.as_slice(), 7, horizon, &cfg.init).unwrap();
+    let (sys, cfg, cost, mut state, mut ctrl) = fresh_run(tree, horizon);
     for i in 0..2 {
         let s = sys.rollouts(&ctrl, 5, tree, i).unwrap();
         ctrl = state.iterate(&s, &cost, &ctrl).unwrap().0;
