@@ -224,16 +224,28 @@ mod gmm {
         assert!((phi[(0, 0)] - 0.25).abs() < 0.1);
     }
 
+    /// A D x N matrix of points (`(d, n)`): entry (i, j) is `mean(i, j)` plus a standard
+    /// normal draw from `rng`, drawn column by column.
+    fn noisy_points(
+        mut rng: fitbench::seed::Rng,
+        (d, n): (usize, usize),
+        mean: impl Fn(usize, usize) -> f64,
+    ) -> DMatrix<f64> {
+        DMatrix::from_fn(d, n, |i, j| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            mean(i, j) + z
+        })
+    }
+
     /// The parallel E- and M-steps give the same mixture bit for bit on 1 and 2 threads, cold
     /// and warm-started with dropped points (the incremental first E-step).
     #[test]
     fn fit_is_bit_identical_on_any_thread_count() {
-        let mut rng = SeedTree::new(5).rng(Purpose::Misc, &[2]);
-        let (d, n) = (9, 900);
-        let data = DMatrix::from_fn(d, n, |i, j| {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            (j % 4) as f64 * 3.0 * ((i + j % 4) % 3) as f64 + z
-        });
+        let data = noisy_points(
+            SeedTree::new(5).rng(Purpose::Misc, &[2]),
+            (9, 900),
+            |i, j| (j % 4) as f64 * 3.0 * ((i + j % 4) % 3) as f64,
+        );
         let cfg = DynamicsConfig::default();
         let run = |threads: usize| {
             on_threads(threads, || {
@@ -278,18 +290,19 @@ mod gmm {
     /// stays the same bit for bit on 1 and 2 threads.
     #[test]
     fn components_reseeded_together_keep_their_own_densities() {
-        let mut rng = SeedTree::new(6).rng(Purpose::Misc, &[3]);
-        let (d, n) = (9, 900);
         // Points 0..300 in two clusters far from the two of points 300..900.
-        let data = DMatrix::from_fn(d, n, |i, j| {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            let centre = if j < 300 {
-                40.0 + 20.0 * (j % 2) as f64
-            } else {
-                -5.0 * (j % 2) as f64
-            };
-            centre * ((i % 3) as f64 - 1.0) + z
-        });
+        let data = noisy_points(
+            SeedTree::new(6).rng(Purpose::Misc, &[3]),
+            (9, 900),
+            |i, j| {
+                let centre = if j < 300 {
+                    40.0 + 20.0 * (j % 2) as f64
+                } else {
+                    -5.0 * (j % 2) as f64
+                };
+                centre * ((i % 3) as f64 - 1.0)
+            },
+        );
         let later = data.columns(300, 600).into_owned();
         // One EM iteration: the fit ends on the M-step that re-seeds.
         let one = DynamicsConfig {
