@@ -226,6 +226,8 @@ struct StepScratch {
     mean: DVector<f64>,
     sigma: DMatrix<f64>,
     diff: DVector<f64>,
+    /// One coefficient per point for [`step_covariance`].
+    coefs: Vec<f64>,
     a: DMatrix<f64>,
 }
 
@@ -236,6 +238,7 @@ impl StepScratch {
             mean: DVector::zeros(d),
             sigma: DMatrix::zeros(d, d),
             diff: DVector::zeros(d),
+            coefs: vec![0.0; n],
             a: DMatrix::zeros(nxu, nxu),
         }
     }
@@ -256,7 +259,7 @@ const COV_ROWS: usize = 8;
 /// The step's joint covariance into `sigma` (before symmetrising): the 1/N covariance S of
 /// the N points (columns of `pts`, centred on their `mean` in place), and with a prior
 /// `[N S + Phi + (N m0 / (N + m0)) (m - mu0)(m - mu0)^T] / (N + n0)` (`diff` receives
-/// `m - mu0`). One pass over the matrix, each element's operations in the order of one
+/// `m - mu0`; `coefs` is scratch of N values). One pass over the matrix, each element's operations in the order of one
 /// rank-one update per point followed by the prior's terms, so the bits are those of
 /// [`DMatrix::ger`] per point and the prior's updates one after another.
 fn step_covariance(
@@ -264,10 +267,12 @@ fn step_covariance(
     mean: &DVector<f64>,
     prior: Option<&StepPrior<'_>>,
     diff: &mut DVector<f64>,
+    coefs: &mut [f64],
     sigma: &mut DMatrix<f64>,
 ) {
     let (d, n) = pts.shape();
     let nf = n as f64;
+    let coefs = &mut coefs[..n];
     for mut c in pts.column_iter_mut() {
         c -= mean;
     }
@@ -282,7 +287,6 @@ fn step_covariance(
         Some(p) => (a * diff[i] + (acc * nf + p.phi[(i, j)])) / (nf + p.n0),
         None => acc,
     };
-    let mut coefs = vec![0.0; n];
     for j in 0..d {
         for (c, s) in coefs.iter_mut().zip(0..n) {
             *c = w * ps[s * d + j];
@@ -381,6 +385,7 @@ pub fn fit_dynamics(
                     mean,
                     sigma,
                     diff,
+                    coefs,
                     a,
                 } = ws;
                 for s in 0..n {
@@ -400,7 +405,7 @@ pub fn fit_dynamics(
                     m0: *m0,
                     n0: *n0,
                 });
-                step_covariance(pts, mean, prior.as_ref(), diff, sigma);
+                step_covariance(pts, mean, prior.as_ref(), diff, coefs, sigma);
                 if let Some(p) = prior.filter(|_| cfg.posterior_mean) {
                     *mean *= nf / (nf + p.m0);
                     mean.axpy(p.m0 / (nf + p.m0), &p.mu0, 1.0);
