@@ -147,7 +147,12 @@ impl ShardFile {
         let bad =
             |e: &dyn std::fmt::Display| ShardError::BadInput(format!("{}: {e}", dir.display()));
         let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map_err(|e| bad(&e))?
+            .map_err(|e| {
+                bad(&format_args!(
+                    "cannot read the shard directory ({e}); give the `--out DIR` the shards were \
+                     written to"
+                ))
+            })?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 p.file_name()

@@ -103,6 +103,7 @@ fn three_shards_merge_into_the_unsharded_report_and_a_broken_set_is_refused() {
         assert!(e.contains(want), "{e}");
     };
     let part = dir.path().join("part");
+    refused(&part, "give the `--out DIR` the shards were written to");
     std::fs::create_dir_all(&part).unwrap();
     for i in 1..=2 {
         let name = format!("fixed-starts-shard-{i}-of-3.json");
