@@ -344,8 +344,8 @@ pub enum Command {
         #[arg(long)]
         repeats: Option<u64>,
         /// Scale of those executions' perturbations: friction within 20%, the grasp slipping a
-        /// quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit joint encoders (default
-        /// 1; 0 = an exact repeat of the training cell).
+        /// quarter of the task's grasp noise, 1% torque error at the servo rate, 14-bit joint
+        /// encoders (default 1; 0 = an exact repeat of the training cell).
         #[arg(long)]
         perturb: Option<f64>,
         /// One JSON document on stdout.
@@ -358,8 +358,8 @@ pub enum Command {
         which: ExperimentKind,
     },
     /// Measure the hot paths on this machine: the simulation in contact, the planner, one
-    /// iLQG iteration, the networks' forward pass and training step. Figures are wall-clock and, where the OS gives it, CPU time (which a
-    /// loaded machine does not inflate).
+    /// iLQG iteration, the networks' forward pass and training step. Figures are wall-clock
+    /// and, where the OS gives it, CPU time (which a loaded machine does not inflate).
     Bench {
         /// What to measure: sim, plan, ilqg, nn or all.
         #[arg(default_value = "all")]
@@ -434,7 +434,8 @@ pub enum Command {
     Replay {
         /// Session id (or the path of a session folder).
         id: String,
-        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a difference.
+        /// Re-execute from the recorded seed and compare outcomes bit for bit; exit 1 on a
+        /// difference.
         #[arg(long)]
         verify: bool,
         /// One JSON document on stdout.

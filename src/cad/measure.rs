@@ -181,7 +181,7 @@ const CLEARANCE_DIRECTIONS: usize = 90;
 /// The diametral clearance of the grasped part at `goal` (relative to the fixed part, in
 /// `pair`'s frame) across `axis` (the direction it comes out in, unit): the part is lifted
 /// 0.5 mm (at most a quarter of `depth`, m) off its resting contact along `axis`, then for each
-/// of [`CLEARANCE_DIRECTIONS`] directions normal to it (every 2 degrees from the fixed part's x
+/// of `CLEARANCE_DIRECTIONS` directions normal to it (every 2 degrees from the fixed part's x
 /// projected on the normal plane) shape-cast both ways; the two free travels add up to the
 /// diametral clearance in that direction. `None` when the part is free to move 20 mm in some
 /// direction across the axis (it is not held by a fit there) or penetrates at the start.
@@ -227,9 +227,9 @@ const CAPTURE_DIRECTIONS: usize = 12;
 const CAPTURE_DROP: f64 = 0.05e-3;
 
 /// How far off the axis (m) the grasped part can meet the fixed part's entry and still start
-/// in: for each of [`CAPTURE_DIRECTIONS`] directions across `axis` (unit, `pair`'s frame), the
+/// in: for each of `CAPTURE_DIRECTIONS` directions across `axis` (unit, `pair`'s frame), the
 /// largest offset at which the part, lowered along the axis from 1 mm above the entry (`depth`
-/// from `goal`), passes [`CAPTURE_DROP`] below the entry before it touches (bisection to 5 um,
+/// from `goal`), passes `CAPTURE_DROP` below the entry before it touches (bisection to 5 um,
 /// up to 5 mm); the smallest over the directions. The clearance per side for sharp edges, about
 /// that plus the chamfers' widths with chamfers. `None` when the part cannot pass the entry on
 /// the axis itself.

@@ -299,11 +299,11 @@ pub fn pd_warm_start(
 /// k_t += D qd*_t, so that u_t = G [Kp (q*_t - q) + Kd (qd*_t - qd)] + D qd*_t.
 ///
 /// Why: the arm's joints have viscous damping (the PR2's URDF: 10 N m s/rad on the shoulder
-/// pan and lift), and the 20 Hz PD alone then lags by D qd* / (G Kp): measured 7 mm of the
-/// part on the peg's hard start, mostly sideways because the lag is in the two shoulder joints,
-/// so the part reached the hole 5-10 mm off. The robot knows its damping from its model as it
-/// knows gravity (which the inner loop compensates); with the feed-forward the free-space
-/// tracking error fell to 0.6 mm. `damping` is one value per joint (N m s/rad).
+/// pan and lift), and the 20 Hz PD alone then lags by D qd* / (G Kp), mostly sideways because
+/// the lag is in the two shoulder joints, so the part reaches the hole off the line. The robot
+/// knows its damping from its model as it knows gravity (which the inner loop compensates), so
+/// it feeds it forward (`docs/decisions.md`, "The damping feed-forward"). `damping` is one value
+/// per joint (N m s/rad).
 pub fn add_damping_feedforward(
     c: &mut LinearGaussian,
     qd_ref: &[Vec<f64>],

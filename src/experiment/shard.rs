@@ -261,7 +261,7 @@ fn complete<'a>(
 }
 
 /// The fixed-starts report of the shards `files` (of one directory, `dir`): refused as
-/// [`complete`] says, and when a cell's trials are not each there once.
+/// `complete` says, and when a cell's trials are not each there once.
 pub fn merge_fixed_starts(
     dir: &Path,
     files: &[(PathBuf, ShardFile)],
@@ -322,7 +322,7 @@ pub struct MergedTeachers {
 }
 
 /// The teachers of a generalization run's shards `files` (of one directory, `dir`): refused
-/// as [`complete`] says, and when a unit is not there exactly once.
+/// as `complete` says, and when a unit is not there exactly once.
 pub fn merge_generalize(
     dir: &Path,
     files: &[(PathBuf, ShardFile)],

@@ -99,8 +99,9 @@ pub struct DynamicsConfig {
     /// magnitude (default 1e-5).
     pub em_tolerance: f64,
     /// The same for EM warm-started from the previous fit (default 1e-3: the prior is a
-    /// regulariser refreshed every iteration, and each EM iteration on the full pool costs
-    /// ~20 ms at dX = 32).
+    /// regulariser refreshed every iteration, and an EM iteration on the full pool is a large
+    /// share of an iLQG iteration; `docs/decisions.md`, "The step multiplier's floor, the warm
+    /// EM and the eta search").
     pub em_warm_tolerance: f64,
     /// A component whose responsibilities sum to fewer points than this is re-seeded (default 1).
     pub min_cluster_points: f64,
@@ -212,9 +213,9 @@ pub struct InitConfig {
     /// Velocity multiplier c (s; default 0.01).
     pub velocity_multiplier: f64,
     /// Initial action variance (N m)^2 of the heaviest joint (default 1; the reference's 10 is
-    /// for the PR2's torque scale, and jams the peg's first update at the rim: see
-    /// docs/decisions.md). The training loop scales it per joint by (G_j / max G)^2 (see
-    /// `gps::train`).
+    /// for the PR2's torque scale, and jams the peg's first update at the rim:
+    /// `docs/decisions.md`, "The initial exploration variance"). The training loop scales it
+    /// per joint by (G_j / max G)^2 (see `gps::train`).
     pub initial_variance: f64,
     /// `init_lqr` position stiffness s (default 0.5, the PR2 example).
     pub lqr_stiffness: f64,

@@ -259,9 +259,9 @@ const COV_ROWS: usize = 8;
 /// The step's joint covariance into `sigma` (before symmetrising): the 1/N covariance S of
 /// the N points (columns of `pts`, centred on their `mean` in place), and with a prior
 /// `[N S + Phi + (N m0 / (N + m0)) (m - mu0)(m - mu0)^T] / (N + n0)` (`diff` receives
-/// `m - mu0`; `coefs` is scratch of N values). One pass over the matrix, each element's operations in the order of one
-/// rank-one update per point followed by the prior's terms, so the bits are those of
-/// [`DMatrix::ger`] per point and the prior's updates one after another.
+/// `m - mu0`; `coefs` is scratch of N values). One pass over the matrix, each element's
+/// operations in the order of one rank-one update per point followed by the prior's terms, so
+/// the bits are those of [`DMatrix::ger`] per point and the prior's updates one after another.
 fn step_covariance(
     pts: &mut DMatrix<f64>,
     mean: &DVector<f64>,

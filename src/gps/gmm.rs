@@ -122,14 +122,15 @@ fn robust_chol(s: &mut DMatrix<f64>) -> DMatrix<f64> {
 }
 
 /// Points per block of the E-step and M-step products: large enough that `matrixmultiply`
-/// runs near its peak (measured, interleaved best of 15: 18 GFlop/s at 71 x 71 x 128, 29 at
-/// 71 x 71 x 1024), and a D x BLOCK block (580 kB at D = 71) stays in the 2 MB L2 cache.
+/// runs near its peak on the 71-dimensional products, and a D x BLOCK block (580 kB at
+/// D = 71) stays in the 2 MB L2 cache (`docs/decisions.md`, "The prior's EM: what its time
+/// is").
 const BLOCK: usize = 1024;
 
 thread_local! {
     /// Each thread's two block buffers for the E-step and the M-step, reused from call to
-    /// call (a fresh D x BLOCK buffer per component and step cost its allocation and zeroing:
-    /// 4% of `bench ilqg` in memset alone).
+    /// call, so that no component or step allocates and zeroes a D x BLOCK buffer of its own
+    /// (`docs/decisions.md`, "The prior's EM: what its time is").
     static SCRATCH: std::cell::RefCell<[Vec<f64>; 2]> =
         const { std::cell::RefCell::new([Vec::new(), Vec::new()]) };
 }

@@ -8,11 +8,9 @@
 //! [`gemm_bt`], which use them only on the `matrixmultiply` path and plain loops otherwise.
 //! The Cholesky routines work in place on caller buffers, blocked so that large factors do
 //! most of their work in `matrixmultiply` products, and the hot loops of the trajectory
-//! optimiser never allocate. (The `gemm` crate's kernels were measured against
-//! `matrixmultiply` on this project's shapes, 71 x 71 x 1024 down to 39 x 32 x 32, by
-//! interleaved best-of-15 timings on the 2-core AVX-512 machine: `matrixmultiply` was faster
-//! on 7 of 9 shapes, by up to 50%, as gemm 0.19 uses AVX2 kernels without its nightly
-//! feature.)
+//! optimiser never allocate. The products are `matrixmultiply`'s, not the `gemm` crate's,
+//! which without its `nightly` feature has AVX2 kernels only and is the slower of the two on
+//! most of these shapes (`docs/decisions.md`, "The products' kernels").
 
 use nalgebra::{DMatrix, Dyn, Matrix, MatrixView, MatrixViewMut, Storage, StorageMut};
 
@@ -145,9 +143,9 @@ pub fn symmetrize(a: &mut DMatrix<f64>) {
 }
 
 /// Block size of [`cholesky_in_place`] and [`lower_triangular_inverse`]: matrices up to this
-/// size use the unblocked loops alone (so the small factors of the trajectory optimiser are
-/// computed exactly as before); larger ones do most of their work in matrix products
-/// (`matrixmultiply`, several times the speed of the column loops on the mixture's 71 x 71
+/// size use the unblocked loops alone (so the small factors of the trajectory optimiser have
+/// the bits of the plain column loops); larger ones do most of their work in matrix products
+/// (`matrixmultiply`, much faster than the column loops on the mixture's 71 x 71
 /// covariances).
 pub(crate) const NB: usize = 24;
 

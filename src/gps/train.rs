@@ -465,7 +465,7 @@ fn perturbed_executions(
 /// omega = 25 rad/s (about 4 Hz of bandwidth), a stiff but ordinary figure for a position-
 /// controlled arm's trajectory controller (chosen, not taken from a PR2 configuration); at
 /// 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is limited
-/// to about 7 rad/s (measured: 2.5x G already made the 20 Hz PD unstable on every task).
+/// to about 7 rad/s (`docs/decisions.md`, "A joint servo under the learned torques").
 pub const MP_PD_OMEGA: f64 = 25.0;
 
 /// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
@@ -532,8 +532,9 @@ impl std::fmt::Debug for Trainer {
 
 impl Trainer {
     /// Set up training of `method` for a trial: the cell at the start (`start_pose`, the part's
-    /// world pose the plan started from; see [`trial_cell`]) with the trial's true geometry, the cost and the first controller from `plan`. `kp`, `kd` are the PD warm
-    /// start's gains; G is the arm's joint-space inertia diagonal plus the simulated armature.
+    /// world pose the plan started from; see [`trial_cell`]) with the trial's true geometry,
+    /// the cost and the first controller from `plan`. `kp`, `kd` are the PD warm start's
+    /// gains; G is the arm's joint-space inertia diagonal plus the simulated armature.
     pub fn new(
         setup: &TrialSetup<'_>,
         method: Method,

@@ -296,7 +296,8 @@ fn check_inputs(
 /// the root is bracketed it takes Illinois regula-falsi steps, kept 1% of the bracket width
 /// inside it. Same stopping test as the reference (|KL - eps| < tol eps), same warm start
 /// (the previous iteration's eta): only the choice of the next eta differs, and it takes
-/// fewer rounds (`docs/decisions.md`).
+/// fewer rounds (`docs/decisions.md`, "The step multiplier's floor, the warm EM and the eta
+/// search").
 #[derive(Debug, Clone, Copy)]
 struct EtaSearch {
     x_min: f64,

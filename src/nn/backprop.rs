@@ -3,9 +3,10 @@
 //!
 //! [`super::train_bc`] runs on this instead of candle's autograd: on these sizes (64 rows, a
 //! few hundred units) candle spends most of a step allocating tensors and waking its worker
-//! pool, not multiplying. Here every buffer is allocated once, the products are the same gemm
-//! kernels on the calling thread, and every sum runs in a fixed order, so a step gives the same
-//! bits on any thread count. `tests/it/nn_grad.rs` checks the gradients against candle's.
+//! pool, not multiplying (`docs/decisions.md`, "Training without autograd"). Here every
+//! buffer is allocated once, the products are the same gemm kernels on the calling thread,
+//! and every sum runs in a fixed order, so a step gives the same bits on any thread count.
+//! `tests/it/nn_grad.rs` checks the gradients against candle's.
 
 use super::{Activation, NetKind};
 

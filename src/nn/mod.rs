@@ -14,8 +14,8 @@
 //! 4. Attended direction d_a = sum_i w_i d^i (9, m).
 //! 5. Action MLP on (q, qd, p, pd, d_a) (2n + 27 inputs) -> u (n, N m).
 //!
-//! The plain MLP baseline (what earlier guided policy search used) is the action MLP on the
-//! state alone (2n + 18 inputs); it sees neither the plan nor t.
+//! The plain MLP baseline (the policy of guided policy search before the paper) is the action
+//! MLP on the state alone (2n + 18 inputs); it sees neither the plan nor t.
 //!
 //! ## Normalisation
 //!
@@ -121,9 +121,8 @@ impl Activation {
 /// Sizes, and why: the action MLP maps 41 inputs (7 DoF: q, qd 7 each, p, pd, d_a 9 each) to
 /// 7 torques. The controllers it imitates are time-varying linear (u = K_t x + k_t) per
 /// condition, so the function is close to piecewise-linear in the state with a gain schedule
-/// set by the attended direction; two ReLU layers of 128 give ~22k parameters, about 4x the
-/// 5 000 samples of one iLQG iteration over 10 conditions, and still fit in the L1 cache for a
-/// ~10 us action. The attention MLP maps 108 inputs (11 directions x 9 + pd) to 11 logits; it
+/// set by the attended direction, for which two ReLU layers suffice (their width:
+/// `action_hidden`). The attention MLP maps 108 inputs (11 directions x 9 + pd) to 11 logits; it
 /// only has to rank window points by how far ahead they are along the velocity, so two layers
 /// of 64 (~12k parameters) suffice. Torques of up to ~30 N m and directions of millimetres are
 /// brought to unit scale by the [`Normalization`], not by the layer sizes.
@@ -138,8 +137,8 @@ pub struct NetConfig {
     /// Hidden layer widths of the attention MLP (directions and pd -> logits). Default
     /// [64, 64]; empty = linear logits. Unused by `mlp`.
     pub attention_hidden: Vec<usize>,
-    /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [256, 256],
-    /// the width the attention network generalized best with (docs/decisions.md); empty = a
+    /// Hidden layer widths of the action MLP (state and d_a -> torques). Default [256, 256]:
+    /// [128, 128] generalized worse (`docs/decisions.md`, "The action MLP's width"); empty = a
     /// linear policy.
     pub action_hidden: Vec<usize>,
     /// Nonlinearity of the hidden layers: `relu` (default) or `tanh`.
@@ -196,11 +195,10 @@ pub struct DataConfig {
     /// iLQG iterations a teacher may take after its first noise-free success, to become
     /// robust: after each one whose noise-free rollout still succeeds, its `rollouts` noisy
     /// rollouts are run, and the controller whose noisy rollouts succeed most is the one
-    /// cloned (stopping early when they all do). Default 0: the first controller that
-    /// succeeds, as the fixed-start experiments stop. A network drifts off its teacher like
-    /// the noisy rollouts do, so a teacher that succeeds only noise-free cannot be cloned
-    /// into one that succeeds (on u_shape about half of the noisy rollouts of the first
-    /// successes fail).
+    /// cloned (stopping early when they all do). Default 0: the teacher is the first
+    /// controller that succeeds. A network drifts off its teacher like the noisy rollouts do,
+    /// so a teacher that succeeds only noise-free cannot be cloned into one that succeeds
+    /// (`docs/decisions.md`, "The cloning data's noise").
     pub polish_iterations: usize,
     /// Whether a placement whose warm start already inserts the part (with the joint servo:
     /// the plan tracked, no correction; its noise-free rollout succeeds) keeps the warm start

@@ -1,8 +1,9 @@
 //! The network's matrix product: a single-threaded candle custom op with its own backward.
 //!
 //! candle's CPU matmul asks for the thread count on every call, and without
-//! `RAYON_NUM_THREADS` in the environment that lookup reads `/proc/cpuinfo` (about 0.1-0.5 ms
-//! per product, measured: 0.3-0.7 ms for one row through the network instead of 0.05 ms).
+//! `RAYON_NUM_THREADS` in the environment that lookup reads `/proc/cpuinfo`, which on these
+//! small products costs far more than the product itself (`docs/decisions.md`, "The
+//! products' kernels").
 //! This op calls the same gemm kernels directly with `Parallelism::None`: no lookup, never a
 //! thread, so products are bit-identical on any thread count and under any environment.
 

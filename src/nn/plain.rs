@@ -46,7 +46,8 @@ fn axpys_avx2<W: Copy + Into<f64>>(wt: &[W], a: &[f64], y: &mut [f64]) {
     axpys(wt, a, y)
 }
 
-/// [`axpys`] with AVX2 where the CPU has it (measured about 2x the baseline x86-64 build).
+/// [`axpys`] with AVX2 where the CPU has it (the default x86-64 target compiles for SSE2
+/// only; the bits are the same, see [`axpys`]).
 #[inline]
 fn axpys_best<W: Copy + Into<f64>>(wt: &[W], a: &[f64], y: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
@@ -105,7 +106,8 @@ impl Dense {
 
 /// The network in plain Rust for single actions: the same function as [`Net::forward`]
 /// (to rounding: 1e-12 relative from f64 parameters; from f32 ones, f64 sums of the f32
-/// weights, within 1e-5 of candle's f32 arithmetic), without tensor allocations. Immutable, `Send + Sync`; scratch memory is per thread.
+/// weights, within 1e-5 of candle's f32 arithmetic), without tensor allocations. Immutable,
+/// `Send + Sync`; scratch memory is per thread.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlainNet {
     config: NetConfig,

@@ -25,7 +25,7 @@
 //!    planned goal configuration. The physics still measures the distance to the true goal.
 //!    The insertion line is followed again from it (IK, no collision checks: it lies in the
 //!    true cell, which the estimated world does not describe) with the part's taught
-//!    orientation, along the axis of [`fused_axis`]: the estimated axis turned toward the one
+//!    orientation, along the axis of `fused_axis`: the estimated axis turned toward the one
 //!    the taught pose implies through the nominal grasp, by the share of the two estimates'
 //!    variances, so that the line is tilted by less than either error alone (its tilt times
 //!    the depth is what lands a part on the fixed part's face). The difference between that
@@ -97,10 +97,9 @@ pub struct PlanConfig {
     /// The approach (m): the straight disassembly line is continued this far past the point
     /// where it frees the part (when the arm can follow it there without collision), so that
     /// the reference comes down a straight line onto the fixed part. Default 0.04. A tracker
-    /// lags behind a reference that turns a corner (measured: the 20 Hz PD warm start swings
-    /// 5-10 mm off the path at the turn onto the line and needs about 0.3 s, some 20 mm of
-    /// descent, to settle); with the line ending 5 mm above the rim the part arrived there
-    /// still 5-10 mm off and landed on the rim on every hard start.
+    /// lags behind a reference that turns a corner; the straight approach gives it the
+    /// distance to settle back onto the line before the part reaches the rim
+    /// (`docs/decisions.md`, "The approach line").
     #[serde(default = "default_approach")]
     pub approach: f64,
     /// Spacing of the IK waypoints along the disassembly line (m). Default 1e-3.
@@ -119,10 +118,9 @@ pub struct PlanConfig {
     /// rest and comes to rest at the line's top), N points hold there, then the line at
     /// constant speed; the free motion and the line share the remaining `T_traj - N` points
     /// by arc length, as equal chords would (or as `line_points` and `line_ramp_steps`
-    /// say). A tracker then starts the descent settled on the
-    /// line instead of swinging off it at the turn (6 points, 0.3 s, is about the settling
-    /// time of the PD warm start, see `approach`; why it is not the default:
-    /// docs/decisions.md).
+    /// say). A tracker then starts the descent settled on the line instead of swinging off it
+    /// at the turn (a rest of about the PD warm start's settling time, see `approach`; why it
+    /// is not the default: `docs/decisions.md`, "The built-in tasks' own settings").
     pub rest_steps: usize,
     /// With `rest_steps` > 0: reference points given to the line after the rest (0, the
     /// default: its share of the arc length, as equal chords would give it). The line is the
@@ -556,10 +554,11 @@ pub struct EntrySearch {
     /// Standard deviation of the part's offset at the entry it covers (mm, per direction).
     pub sigma_mm: f64,
     /// How far below the entry its first pass lies (mm; [`PlanConfig::search_press`]); a plan
-    /// recorded without it swept 1 mm below.
+    /// document without the field reads as 1 mm.
     #[serde(default = "one")]
     pub press_mm: f64,
-    /// Its passes ([`PlanConfig::search_passes`]); a plan recorded without it swept once.
+    /// Its passes ([`PlanConfig::search_passes`]); a plan document without the field reads
+    /// as one pass.
     #[serde(default = "one_pass")]
     pub passes: usize,
 }
@@ -590,7 +589,8 @@ pub struct PlanRequest {
     /// Control period (s).
     pub dt: f64,
     /// The pose errors the plan allows for: they weigh the fused insertion axis and size the
-    /// entry search (the task's `[noise]`; see `docs/decisions.md` on why not the trial's).
+    /// entry search (the task's `[noise]`, not the trial's: `docs/decisions.md`, "The
+    /// planner's noise is the task's, not the run's").
     pub noise: crate::task::NoiseSpec,
 }
 

@@ -33,7 +33,8 @@ pub struct TrialGeometry {
     pub fixed_true: Isometry3<f64>,
     /// Estimated pose of the fixed part (what the planner sees).
     pub fixed_est: Isometry3<f64>,
-    /// Nominal grasp: the part's pose in the tip frame as the task states it (what the robot believes).
+    /// Nominal grasp: the part's pose in the tip frame as the task states it (what the robot
+    /// believes).
     pub grasp_nominal: Isometry3<f64>,
     /// True grasp: where the part really sits in the hand (what the physics uses).
     pub grasp_true: Isometry3<f64>,

@@ -18,9 +18,9 @@
 //!   shoulder, elbow and wrist). Body `i + 1` is then only a joint housing and the two bodies
 //!   turn about a common point: whether they may touch is set by the URDF's joint limits, and
 //!   primitive collision shapes that reach into the joint (cylinders ending at the elbow)
-//!   would otherwise collide in a quarter of all configurations, including every one that
-//!   reaches the table. MoveIt treats such links as adjacent in the same way when the middle
-//!   link has no geometry;
+//!   would otherwise collide in many configurations, including every one that reaches the
+//!   table (`docs/decisions.md`, "The collision world's knuckle pairs"). MoveIt treats such
+//!   links as adjacent in the same way when the middle link has no geometry;
 //! * the grasped part against the arm bodies except the hand (the body it is held by), and
 //!   except bodies it overlaps in every sample (a part held deep in the fingers).
 //!
@@ -1031,10 +1031,10 @@ impl CollisionWorld {
         best
     }
 
-    /// Like [`CollisionWorld::motion_free`] but with plain discrete checks ([`CollisionWorld::is_free`])
-    /// every `resolution` (m) of the motion bound, no advancement by clearance: the brute-force
-    /// check used to verify final paths. Returns the number of checks made, or `None` at the
-    /// first colliding check.
+    /// Like [`CollisionWorld::motion_free`] but with plain discrete checks
+    /// ([`CollisionWorld::is_free`]) every `resolution` (m) of the motion bound, no advancement
+    /// by clearance: the brute-force check that verifies final paths. Returns the number of
+    /// checks made, or `None` at the first colliding check.
     pub fn motion_free_discrete(
         &self,
         qa: &[f64],

@@ -9,7 +9,7 @@
 //!                      started (RFC 3339 UTC), params
 //! <id>/log.jsonl       one {"action": ...} record per action with its outcome or error and its
 //!                      wall time, then one {"end": ...} record on a clean finish
-//! <id>/artifacts/      files the actions produced (saved parameters, later controllers, weights)
+//! <id>/artifacts/      files the actions produced (saved parameters, plans' references)
 //! ```
 //!
 //! **Crash safety.** Each log line is written, flushed and fsynced before the next action

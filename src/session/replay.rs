@@ -1,12 +1,13 @@
 //! Replay: re-execute a recorded session in a fresh workbench and compare every outcome.
 //!
 //! Both sides are compared as `serde_json::Value`: the recorded side exactly as parsed from
-//! the log, the recomputed side serialised from the new [`crate::workbench::Outcome`]. serde_json writes the
-//! shortest text that round-trips an f64 and (with `float_roundtrip`) parses it back to the
-//! same bits, so Value equality is bit equality. Wall-clock figures are kept outside the
-//! outcome (`wall_s` of the record), so they are never compared; the one exception, the
-//! generalization run's `timings` (where its time went, kept in the outcome so that a session
-//! shows it), is removed from both sides before the comparison ([`without_wall_clock`]).
+//! the log, the recomputed side serialised from the new [`crate::workbench::Outcome`].
+//! serde_json writes the shortest text that round-trips an f64 and (with `float_roundtrip`)
+//! parses it back to the same bits, so Value equality is bit equality. Wall-clock figures are
+//! kept outside the outcome (`wall_s` of the record), so they are never compared; the one
+//! exception, the generalization run's `timings` (where its time went, kept in the outcome so
+//! that a session shows it), is removed from both sides before the comparison
+//! ([`without_wall_clock`]).
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;

@@ -98,9 +98,8 @@ pub struct SimBenchReport {
 }
 
 /// Identical rollouts the bench times; it reports the fastest. Other processes on a shared
-/// machine only ever slow a run down (on this 2-core VM the same binary measured 1.5x apart
-/// from run to run), so the minimum is the estimate of the code's own speed; the runs must
-/// also give bit-identical states, which the bench checks.
+/// machine only ever slow a run down, so the minimum is the estimate of the code's own speed;
+/// the runs must also give bit-identical states, which the bench checks.
 pub const BENCH_REPEATS: usize = 3;
 
 /// Everything the bench rollout needs, built outside the timed part.

@@ -199,8 +199,8 @@ const LIMIT_GATE_MARGIN: f64 = 0.05;
 /// A joint moving slower than this (rad/s) is at rest for its friction: its bound is the
 /// breakaway value, else the Coulomb value (see `Cell::set_joint_friction`). 1e-3, chosen:
 /// below the joint speeds of an insertion (0.01 rad/s and up) and far above the creep of a
-/// stuck joint under rapier's friction constraint (at most a few 1e-6 rad/s measured with the
-/// default two solver sweeps, tests/it/sim_cell_errors.rs).
+/// stuck joint under rapier's friction constraint with the default two solver sweeps
+/// (tests/it/sim_cell_errors.rs; `docs/decisions.md`, "The cell's systematic errors").
 pub const JOINT_REST_VELOCITY: f64 = 1e-3;
 
 fn piece_shape(what: &str, points: &[Point3<f64>]) -> Result<SharedShape, SimError> {
@@ -283,18 +283,6 @@ fn compound_of(pieces: &[Piece], lofts: bool) -> SharedShape {
     )
 }
 
-/// The physics shapes of a part's pieces, grouped into compounds each expressed in its own frame
-/// (returned with the frame's rotation in the part's frame).
-///
-/// parry tests a compound against the other part piece by piece wherever their bounding boxes
-/// overlap, and both boxes are taken in the compound's frame. The pieces of a bore or ring (thin
-/// wedges around the axis) have boxes many times their volume in the part's frame except near
-/// its x and y axes, and a peg's square box reaches into the wedges around its diagonals: 56 of
-/// the hole's 65 pieces were tested every step. Here the candidate frames are the part's frame
-/// turned about `axis` by multiples of 90°/`frames`; each piece goes to the frame in which its
-/// box is smallest, and each non-empty group becomes one compound collider. The geometry is
-/// unchanged (the same pieces at the same place); only the boxes are tighter. `frames` 1, or a
-/// part of at most `frames` pieces, gives one compound in the part's frame.
 /// A part's convex pieces as rapier shapes; `what` ("grasped", "fixed") names a degenerate
 /// piece in the error.
 fn convex_pieces(what: &str, part: &PartGeometry) -> Result<Vec<Piece>, SimError> {
@@ -332,6 +320,18 @@ fn grouped_colliders(
         .collect()
 }
 
+/// The physics shapes of a part's pieces, grouped into compounds each expressed in its own frame
+/// (returned with the frame's rotation in the part's frame).
+///
+/// parry tests a compound against the other part piece by piece wherever their bounding boxes
+/// overlap, and both boxes are taken in the compound's frame. The pieces of a bore or ring (thin
+/// wedges around the axis) have boxes many times their volume in the part's frame except near
+/// its x and y axes, and a peg's square box reaches into the wedges around its diagonals, so
+/// most of a bore's pieces are tested every step. Here the candidate frames are the part's frame
+/// turned about `axis` by multiples of 90°/`frames`; each piece goes to the frame in which its
+/// box is smallest, and each non-empty group becomes one compound collider. The geometry is
+/// unchanged (the same pieces at the same place); only the boxes are tighter. `frames` 1, or a
+/// part of at most `frames` pieces, gives one compound in the part's frame.
 fn frame_groups(
     pieces: &[Piece],
     axis: DVec3,
@@ -1434,11 +1434,12 @@ impl Cell {
     /// Hand each joint limit to rapier only while the joint is near it.
     ///
     /// rapier builds a limit constraint for every limited joint at every step, each with an
-    /// M^-1 solve, and solves it with impulse bounds [0, 0] while the joint is inside its range
-    /// (measured at ~5% of a peg step in contact). Such a constraint applies exactly zero
-    /// impulse, so dropping it while the joint is more than [`LIMIT_GATE_MARGIN`] plus two steps
-    /// of its velocity from both ends changes nothing; it is back before the joint can reach
-    /// the limit, and rapier then enforces it as before.
+    /// M^-1 solve, and solves it with impulse bounds [0, 0] while the joint is inside its range:
+    /// a cost on every step for no effect (`docs/decisions.md`, "Joint limits handed to rapier
+    /// only near them"). Such a constraint applies exactly zero impulse, so dropping it while
+    /// the joint is more than [`LIMIT_GATE_MARGIN`] plus two steps of its velocity from both
+    /// ends changes nothing; it is back before the joint can reach the limit, and rapier then
+    /// enforces it as usual.
     fn gate_limits(&mut self) {
         let m = self.state.arm_mut(self.model.mb);
         for (i, limits) in self.model.limits.iter().enumerate() {

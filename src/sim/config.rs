@@ -1,9 +1,8 @@
 //! Simulation settings: the task's optional `[sim]` table.
 //!
-//! Every default below was chosen from measurements of rapier3d-f64 0.36 at sub-millimetre
-//! clearance (`shared/notes/rapier-contact.md`); the reasons are given field by field, the
-//! measurements in docs/decisions.md, and the tests in `tests/it/sim_*.rs` re-check the facts
-//! they rest on.
+//! Every default below is chosen for rapier3d-f64 0.36 at sub-millimetre clearance; the
+//! reasons are given field by field, the measurements in docs/decisions.md ("The simulation's
+//! settings"), and the tests in `tests/it/sim_*.rs` re-check the facts they rest on.
 
 use serde::{Deserialize, Serialize};
 
@@ -66,12 +65,13 @@ pub struct SimConfig {
     /// Contact prediction distance (m): contacts are generated for gaps below it (more for a
     /// fast arm body, see `soft_ccd_prediction`). Default 1e-5 (0.01 mm): the contacts a slow
     /// insertion needs are those that can close within one 1 ms step, and each wall facet in
-    /// range of a bore costs the solver a manifold of its own (docs/decisions.md).
+    /// range of a bore costs the solver a manifold of its own (docs/decisions.md, "The
+    /// simulation's settings").
     #[serde(default = "d_prediction")]
     pub prediction_distance: f64,
     /// Reuse a pair's contact points while the pair moved less than
     /// `contact_recycle_distance`. Default true: faster, with every physical fact of the
-    /// tests unchanged at the 0.01 mm distance (docs/decisions.md).
+    /// tests unchanged at the 0.01 mm distance (docs/decisions.md, "The simulation's settings").
     #[serde(default = "d_true")]
     pub contact_recycling: bool,
     /// Largest relative motion (m) under which a contact pair keeps its contact points when
@@ -80,12 +80,13 @@ pub struct SimConfig {
     #[serde(default = "d_recycle")]
     pub contact_recycle_distance: f64,
     /// Natural frequency of the contact constraint's softness (Hz), for contacts between two
-    /// moving bodies and against static ones alike. Default 200: rapier's 30/60 Hz let a 10-70 N
-    /// push sink 0.1-0.4 mm into a part.
+    /// moving bodies and against static ones alike. Default 200: rapier's 30/60 Hz are too soft
+    /// for sub-mm clearances, a part pushed into another sinks into it by a sizeable fraction of
+    /// the clearance (docs/decisions.md, "The simulation's settings").
     #[serde(default = "d_softness_hz")]
     pub contact_natural_frequency: f64,
-    /// Damping ratio of the contact softness (rapier's default 10, kept: it was the measured
-    /// setting).
+    /// Damping ratio of the contact softness. Default 10, rapier's own: the setting the other
+    /// defaults were chosen with.
     #[serde(default = "d_damping_ratio")]
     pub contact_damping_ratio: f64,
     /// Contact skin of every collider (m). Default 0: a 0.05 mm skin per collider closes a 0.2 mm
@@ -97,10 +98,11 @@ pub struct SimConfig {
     #[serde(default)]
     pub ccd: bool,
     /// Solver iterations per physics step; in rapier 0.36 each is a substep that also rebuilds
-    /// the arm's joint-space mass matrix and its factorisation (a quarter of a peg step in
+    /// the arm's joint-space mass matrix and its factorisation (a large share of a peg step in
     /// contact). Default 1, with 2 Gauss-Seidel sweeps inside it (`pgs_iterations`): every
     /// physical fact of the tests (full insertions, penetration < 0.05 mm, rim stop, friction
-    /// jam) holds with it, at less cost than more iterations (docs/decisions.md).
+    /// jam) holds with it, at less cost than more iterations (docs/decisions.md, "The
+    /// simulation's settings").
     #[serde(default = "d_iterations")]
     pub solver_iterations: usize,
     /// Projected Gauss-Seidel sweeps inside each solver iteration (rapier's
@@ -123,13 +125,13 @@ pub struct SimConfig {
     pub gravity: bool,
     /// Add gravity-compensation torques (computed every physics step from the body Jacobians:
     /// tau = -sum J_v^T m g) to the commanded torques. Default on, as on the real arm's
-    /// controller; without it the arm falls 1.4 rad in 0.5 s.
+    /// controller; without it the arm falls under its own weight.
     #[serde(default = "d_true")]
     pub gravity_compensation: bool,
     /// Armature per joint (kg m^2): reflected rotor inertia added to the diagonal of the joint
     /// space mass matrix. One value for every joint, or one per joint. Default 0.01: it keeps the
     /// light wrist links (inertia 2e-4 kg m^2) stable under stiff feedback at 1 kHz, where
-    /// explicit damping torques were measured to blow up.
+    /// explicit damping torques blow up (docs/decisions.md, "The cell's systematic errors").
     #[serde(default = "d_armature")]
     pub armature: Vec<f64>,
     /// Density of the grasped part (kg/m^3) for its mass and inertia in the hand. Default 1240
@@ -148,8 +150,8 @@ pub struct SimConfig {
     pub hand_contacts: bool,
     /// Convex pieces recognised as regular lofts (stacks of regular n-gons around one axis:
     /// the peg, the shaft) use [`crate::sim::RegularLoft`]: the same vertices with O(1) support
-    /// functions instead of parry's scan of every vertex and face (measured at 18% of a peg
-    /// rollout). Default true; false gives parry's plain hull.
+    /// functions instead of parry's scan of every vertex and face (docs/decisions.md, "The
+    /// regular loft's support functions"). Default true; false gives parry's plain hull.
     #[serde(default = "d_true")]
     pub loft_shapes: bool,
     /// Number of frames, turned about the insertion axis by multiples of 90°/`piece_frames`,
@@ -157,7 +159,8 @@ pub struct SimConfig {
     /// smallest; each frame's pieces form one collider (see `frame_groups` in cell.rs), so
     /// parry's box test skips the wedges of a bore that cannot touch. Default 1 (one collider
     /// per part): rapier clusters only the manifolds of one collider, and with the chamfer's
-    /// facets split over several the friction test's jam no longer happens (docs/decisions.md).
+    /// facets split over several the friction test's jam does not happen (docs/decisions.md,
+    /// "The simulation's settings").
     #[serde(default = "d_piece_frames")]
     pub piece_frames: usize,
     /// rapier's soft CCD on every arm body (m): a pair's contacts are searched up to
@@ -165,8 +168,8 @@ pub struct SimConfig {
     /// kept when they can close within the step, so the small prediction distance does not let
     /// a fast part tunnel into the fixed one. Default 2e-3: the travel of a body at 2 m/s in a
     /// 1 ms step, above what the arm reaches (joint velocity limits of a few rad/s at < 1 m
-    /// reach). At the bench's speeds it changes nothing (bit-identical rollout with 0); it was
-    /// not measured on fast impacts. 0 turns it off.
+    /// reach). At an insertion's speeds it changes nothing; it is there for fast impacts
+    /// (docs/decisions.md, "The simulation's settings"). 0 turns it off.
     #[serde(default = "d_soft_ccd")]
     pub soft_ccd_prediction: f64,
     /// Test a convex piece pair's last separating axis before running GJK on it

@@ -1,16 +1,17 @@
 //! The narrow phase's query dispatcher: parry's own, plus a cached separating axis.
 //!
 //! A part inside a bore lies within the bounding box of most of the bore's convex pieces, so
-//! parry runs GJK every physics step for dozens of piece pairs that are millimetres apart
-//! (measured: the narrow phase was 30% of a peg step in contact, most of it GJK on separated
-//! pairs). When GJK finds a pair separated it stores the separating direction in the pair's
-//! manifold (`local_n1`). [`SeparationCache`] tests that direction first: two support points
-//! and a dot product. If the gap along it still exceeds the prediction distance, the pair is
-//! provably farther apart than that (a separating axis bounds the distance from below), so
-//! GJK would return "no contact" too, and the manifold is left as it is: empty, with the
-//! cached direction. Otherwise parry's own code runs unchanged. Contacts are therefore the ones
-//! parry computes; only the direction GJK starts from on a later step can differ (the old
-//! separating axis instead of the newest), which changes nothing but rounding.
+//! parry runs GJK every physics step for dozens of piece pairs that are millimetres apart, and
+//! GJK on those separated pairs is most of the narrow phase in contact (`docs/decisions.md`,
+//! "The narrow phase's separation cache"). When GJK finds a pair separated it stores the
+//! separating direction in the pair's manifold (`local_n1`). [`SeparationCache`] tests that
+//! direction first: two support points and a dot product. If the gap along it still exceeds
+//! the prediction distance, the pair is provably farther apart than that (a separating axis
+//! bounds the distance from below), so GJK would return "no contact" too, and the manifold is
+//! left as it is: empty, with the cached direction. Otherwise parry's own code runs unchanged.
+//! Contacts are therefore the ones parry computes; only the direction GJK starts from on a
+//! later step can differ (the cached separating axis instead of the newest), which changes
+//! nothing but rounding.
 
 use rapier3d_f64::geometry::{ContactData, ContactManifoldData};
 use rapier3d_f64::glamx::DVec3;

@@ -4,12 +4,13 @@
 //!
 //! parry's `ConvexPolyhedron` finds its support point by scanning every vertex and its support
 //! face by scanning every face: for the 192-vertex peg against the 64 wedges of the bore that
-//! scan was measured at 18% of a peg rollout. [`RegularLoft`] holds the SAME vertices (the
-//! hull's own points, not an idealisation): the azimuth of the direction picks the vertex (or
-//! face) index, and its neighbours are checked by their true dot product, so the support point
-//! is the exact maximiser over the hull's vertices. Recognition only accepts pieces whose
-//! vertices lie within [`LOFT_TOLERANCE`] of the ideal regular stack, far inside the margin
-//! that guarantees the neighbour check is exact (checked in `recognise`).
+//! scan is a large share of a peg rollout (`docs/decisions.md`, "The regular loft's support
+//! functions"). [`RegularLoft`] holds the SAME vertices (the hull's own points, not an
+//! idealisation): the azimuth of the direction picks the vertex (or face) index, and its
+//! neighbours are checked by their true dot product, so the support point is the exact
+//! maximiser over the hull's vertices. Recognition only accepts pieces whose vertices lie within
+//! [`LOFT_TOLERANCE`] of the ideal regular stack, far inside the margin that guarantees the
+//! neighbour check is exact (checked in `recognise`).
 //!
 //! Point queries, ray casts and mass properties are delegated to the piece's
 //! `ConvexPolyhedron`. Caps (faces with n > 4 vertices) are offered to the contact clipping as

@@ -2,7 +2,7 @@
 //! joint torques, the grasped part welded to its hand at the true grasp, the fixed part static
 //! at its true pose, and the table.
 //!
-//! * [`SimConfig`]: the task's `[sim]` table, with the measured reasons for each default.
+//! * [`SimConfig`]: the task's `[sim]` table, with the reason for each default.
 //! * [`Cell`]: the world of one trial; [`Cell::step`] holds joint torques for one control
 //!   period (1 kHz physics under a 20 Hz zero-order hold), [`Cell::step_with_inner`] runs a
 //!   1 kHz inner-loop controller; `Clone` branches from a state.

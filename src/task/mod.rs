@@ -291,7 +291,8 @@ impl LoadedTask {
         self.validate_cell()
     }
 
-    /// The format, the name, the robot chain, the grasped part's collision kind and the decomposition resolutions.
+    /// The format, the name, the robot chain, the grasped part's collision kind and the
+    /// decomposition resolutions.
     fn validate_names(&self) -> Result<(), TaskError> {
         let s = &self.spec;
         if s.format != TASK_FORMAT {

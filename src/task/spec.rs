@@ -239,7 +239,8 @@ part_spec! {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalSpec {
-    /// Pose of the grasped part's mesh frame relative to the fixed part's mesh frame when assembled.
+    /// Pose of the grasped part's mesh frame relative to the fixed part's mesh frame when
+    /// assembled.
     pub pose: PoseSpec,
     /// Direction in which the assembled part comes out, in the fixed part's frame (unit after
     /// normalisation). Default +z. The planner tries it first when it searches for a disassembly

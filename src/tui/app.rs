@@ -1,8 +1,9 @@
 //! The application behind the TUI: it owns the [`Workbench`], runs every action as a job
 //! (one at a time, in the order asked), records each finished one through the session store
 //! exactly as `fitbench run` does ([`SessionWriter::record`]), measures a task's models (the
-//! workbench loads them with the task) once per content hash on a worker thread, and verifies stored sessions as jobs. Nothing here blocks
-//! on a job or touches the terminal: [`App::poll`] takes what is ready, every frame.
+//! workbench loads them with the task) once per content hash on a worker thread, and verifies
+//! stored sessions as jobs. Nothing here blocks on a job or touches the terminal:
+//! [`App::poll`] takes what is ready, every frame.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;

@@ -971,7 +971,7 @@ fn collect_scalars(
 /// A progress event of a running action.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
-    /// What is being done (`load`, `hash`, later `rollouts`, `iteration`).
+    /// What is being done (`load`, `hash`, `plan`, `ilqg`, `train`, `dagger`, ...).
     pub phase: String,
     /// Units done.
     pub done: u64,
@@ -1724,8 +1724,9 @@ fn task_and_plan(
 }
 
 /// The policy-search settings of `spec`: its `[gps]` table over the defaults, then the
-/// parameters that mirror gps fields on top (samples, kl_step, the servo, the cost weights; a task load
-/// sets those parameters from the table when it names them, so `set` after the load wins).
+/// parameters that mirror gps fields on top (samples, kl_step, the servo, the cost weights; a
+/// task load sets those parameters from the table when it names them, so `set` after the load
+/// wins).
 /// Public for the tests in tests/it only.
 #[doc(hidden)]
 pub fn gps_config(

@@ -15,17 +15,15 @@ pub use crate::experiment::Method;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum PretrainGoals {
-    /// Random goals in free space above the task's fixed part, no insertion (the earlier
-    /// reading of the paper's auxiliary data, and what generalization sessions recorded
-    /// before this parameter existed ran; those do not replay: they also lack later report
-    /// fields).
+    /// Random goals in free space above the task's fixed part, no insertion (the paper's
+    /// auxiliary data as section V-B describes it; `--protocol paper`).
     Free,
     /// The task's goal: insertions into the task's fixed part from random starts (more
     /// training placements in all but name).
     Task,
     /// The fixed part moved on the table with its goal: insertions at random goals, never the
-    /// evaluated one. The default (a session without the parameter reads as it, so that
-    /// older sessions' recorded parameters still compare equal).
+    /// evaluated one. The default, and what a session without the parameter reads as
+    /// (`docs/decisions.md`, "The generalization run's defaults, measured").
     #[default]
     Moved,
 }
@@ -319,7 +317,7 @@ macro_rules! params {
         )*];
 
         /// Every parameter of a working session, in SI units except where the name says
-        /// otherwise. A session recorded before a parameter existed reads it as its default.
+        /// otherwise. A session that lacks a parameter reads it as its default.
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
         #[serde(deny_unknown_fields, default)]
         pub struct Params {
@@ -433,7 +431,7 @@ params! {
     /// Where the auxiliary references of `generalize` end.
     pretrain_goals: PretrainGoals, "-", choice(PretrainGoals::NAMES, "moved"),
         "where the auxiliary references of `generalize` end: moved (the fixed part moved on the table, up to 6 cm and 30 deg, and inserted into: random starts and goals that end in a fit), free (random goals in free space above the fixed part, no insertion), task (the task's goal from random starts: extra insertions at the evaluated goal, training placements in all but name)";
-    /// DAgger rounds of `generalize` (a session recorded without the field ran none).
+    /// DAgger rounds of `generalize` (a session without the field reads it as 0: none).
     #[serde(default)]
     dagger: u64, "rounds", integer(0, 20, 2),
         "DAgger rounds of `generalize` after cloning: the network drives from every training and auxiliary placement, that placement's teacher relabels the states it visits near its own trajectory, and the network is fine-tuned on all of it (0 = the paper's single supervised step)";

@@ -5,7 +5,7 @@ use super::*;
 
 /// The cloning data of `placements` (pre-training's, and the tests'): iLQG from each, in
 /// parallel, then the states of its final controller's rollouts drawn as `cfg` says
-/// ([`assemble`]). Also each teacher's success and the trained teachers. `tick` is told
+/// (`assemble`). Also each teacher's success and the trained teachers. `tick` is told
 /// how many teachers are done as each finishes.
 pub fn cloning_data(
     ctx: &TrialContext<'_>,
@@ -509,7 +509,7 @@ pub(super) fn gps_rounds(
                 match trainer.iterate_toward(Some((&anchor, opts.gps_weight))) {
                     // A teacher is a source of labels: a step that loses its success, or
                     // ends farther from the goal, is not taken (iLQG is not monotone;
-                    // docs/decisions.md).
+                    // docs/decisions.md, "The generalization run's defaults, measured").
                     Ok(row) if row.success || (!was.0 && row.final_distance_mm <= was.1) => {}
                     Ok(_) => *trainer = before,
                     Err(TrainError::Gps(

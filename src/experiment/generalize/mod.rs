@@ -28,8 +28,9 @@
 //!    ([`DataConfig`], the task's `[nn.data]`): the final controller's noise-free rollout
 //!    states, plus `data.rollouts` rollouts of it with its exploration noise scaled by
 //!    `data.noise_scale` (default 5 at 1: the GPS supervised step's samples; a smaller
-//!    scale, DART's, is the alternative; `docs/decisions.md`), each state labelled with the
-//!    controller's mean action there ([`BcRollout::from_teacher`]).
+//!    scale, DART's, is the alternative; `docs/decisions.md`, "The cloning data's noise"),
+//!    each state labelled with the controller's mean action there
+//!    ([`BcRollout::from_teacher`]).
 //! 2. **Pre-training** (auxiliary data, the paper's: "random initial and goal positions
 //!    independent of the task being solved"): the same on `pretrain` extra random
 //!    placements drawn from an independent stream, unrelated to the split, each with its own
@@ -40,9 +41,10 @@
 //!    one descent fits them badly, one that descends where its attended direction points
 //!    fits them all. The alternative ([`GoalBox`], `pretrain_goals`, `set pretrain_goals
 //!    free`) lifts the goal into free space above the task's fixed part, so the auxiliary
-//!    references contain no insertion (it generalizes worse: `docs/decisions.md`). `set
-//!    pretrain_goals task` keeps the task's goal: insertions into the evaluated fit from
-//!    random starts, training placements in all but name. Default 16 placements.
+//!    references contain no insertion (it generalizes worse: `docs/decisions.md`, "The
+//!    generalization run's defaults, measured"). `set pretrain_goals task` keeps the task's
+//!    goal: insertions into the evaluated fit from random starts, training placements in all
+//!    but name. Default 16 placements.
 //! 3. **Cloning**: [`train_bc`] on the training placements' data, continuing from the
 //!    pre-trained weights (and their normalisation).
 //! 4. **Data aggregation** (DAgger, Ross et al. 2011; not in the paper, which stops after
@@ -60,25 +62,27 @@
 //!    compounds on the descent, which the paper's network avoids with its full GPS loop.
 //!    The auxiliary placements matter: their teachers end at goals that are never
 //!    evaluated, so their corrections teach the descent into a fit wherever it is rather
-//!    than at the ten training placements' (`docs/decisions.md`). The relabelled states are counted per policy
+//!    than at the ten training placements' (`docs/decisions.md`, "The generalization run's
+//!    defaults, measured"). The relabelled states are counted per policy
 //!    ([`PolicyReport::relabelled`]). Streams `tree.child(5).child(net).child(round)`;
 //!    noise paths `[trial, 2^41, round, s]` of each placement's own tree. Test placements
 //!    never have a teacher and are never relabelled.
 //! 5. **Guided policy search rounds** (off by default, `--gps-rounds N`, `set gps_rounds
-//!    N`; they run after cloning, before the DAgger rounds of 4): the paper trains its network inside guided policy search,
-//!    not by one supervised step. Each round follows the reference's BADMM variant
-//!    (`algorithm_badmm`) with a fixed policy weight `gps_weight` (its initial `pol_wt`,
-//!    0.01): per training placement, in parallel, the network is linearised along its
-//!    teacher's noise-free trajectory ([`linearise`], central differences) and the teacher
-//!    takes one iLQG step from fresh samples on its cost plus `gps_weight/2 (u -
-//!    pi(x))^T Sigma^-1 (u - pi(x))` (its KL bound to itself unchanged), so it keeps its cost
-//!    while moving to where the network can follow; the network is then fine-tuned on the
-//!    new teachers' rollouts. Simplifications: the network term's metric is the teacher's
-//!    covariance (the reference fits the network's), the weight does not adapt, and the
-//!    teachers sample themselves. Each network guides its own copy of the teachers. Streams
-//!    `tree.child(6).child(net).child(round)`; noise paths `[trial, 3 2^40, round, s]`. It
-//!    adds a term rather than bounding the KL to the network (mirror-descent GPS), which
-//!    pulls the teachers onto a failing network (`docs/decisions.md`).
+//!    N`; they run after cloning, before the DAgger rounds of 4): the paper trains its
+//!    network inside guided policy search, not by one supervised step. Each round follows
+//!    the reference's BADMM variant (`algorithm_badmm`) with a fixed policy weight
+//!    `gps_weight` (its initial `pol_wt`, 0.01): per training placement, in parallel, the
+//!    network is linearised along its teacher's noise-free trajectory ([`linearise`],
+//!    central differences) and the teacher takes one iLQG step from fresh samples on its
+//!    cost plus `gps_weight/2 (u - pi(x))^T Sigma^-1 (u - pi(x))` (its KL bound to itself
+//!    unchanged), so it keeps its cost while moving to where the network can follow; the
+//!    network is then fine-tuned on the new teachers' rollouts. Simplifications: the network
+//!    term's metric is the teacher's covariance (the reference fits the network's), the
+//!    weight does not adapt, and the teachers sample themselves. Each network guides its own
+//!    copy of the teachers. Streams `tree.child(6).child(net).child(round)`; noise paths
+//!    `[trial, 3 2^40, round, s]`. It adds a term rather than bounding the KL to the network
+//!    (mirror-descent GPS), which pulls the teachers onto a failing network
+//!    (`docs/decisions.md`, "The generalization run's defaults, measured").
 //! 6. **Evaluation**: one noise-free rollout of the network from every placement, in
 //!    parallel; success = the rollout's success (within the task's threshold, 2 mm). The
 //!    `mp-pd` baseline (the plan tracked by the joint PD, no network) from the same
@@ -137,15 +141,13 @@ pub struct GeneralizeOptions {
     pub policies: Vec<NetKind>,
     /// iLQG iterations at most per placement.
     pub max_iterations: u64,
-    /// Auxiliary pre-training placements (default 16; 0 skips pre-training). On peg, seed
-    /// 0, training placements only: 4 with random goals gave the attention network 1/10, 16
-    /// gave 4/10 (4 with the task's goal: 3/10); each costs an iLQG run (16: 112 s with
-    /// their pre-training).
+    /// Auxiliary pre-training placements (default 16; 0 skips pre-training); each costs an
+    /// iLQG run (why 16: `docs/decisions.md`, "The generalization run's defaults, measured").
     pub pretrain: usize,
     /// Free-space goals of the pre-training placements ([`GoalBox`]: the goal lifted above
     /// the fixed part, so that the auxiliary references end without an insertion); None (the
     /// default) keeps the goal in the fit. An options document without the field reads as
-    /// [`DEFAULT_GOAL_BOX`], the default before [`FixedBox`].
+    /// [`DEFAULT_GOAL_BOX`]: such a document describes a run with free-space goals.
     #[serde(default = "default_goal_box")]
     pub pretrain_goals: Option<GoalBox>,
     /// Where the fixed part of each pre-training placement is moved first ([`FixedBox`],
@@ -165,8 +167,8 @@ pub struct GeneralizeOptions {
     pub net: NetConfig,
     /// Data-aggregation rounds after cloning over the training and the auxiliary
     /// placements (see the module docs; 0 = the paper's single supervised step). Default 2
-    /// (`docs/decisions.md` has what they gain); an options document without the field ran
-    /// none.
+    /// (what they gain: `docs/decisions.md`, "The generalization run's defaults, measured");
+    /// an options document without the field reads as 0.
     #[serde(default)]
     pub dagger: usize,
     /// Rollouts of the network per placement (training and auxiliary) and round: one
@@ -184,7 +186,8 @@ pub struct GeneralizeOptions {
     /// single supervised step): each training placement's iLQG takes one step whose cost
     /// adds the network term (the network linearised along the teacher's trajectory), then
     /// the network is fine-tuned on the new teachers' rollouts. Default 0: they cost far
-    /// more than they gained where measured (`docs/decisions.md`).
+    /// more than they gain (`docs/decisions.md`, "The generalization run's defaults,
+    /// measured").
     #[serde(default)]
     pub gps_rounds: usize,
     /// Weight of the network term in the teachers' cost in those rounds (default 0.01, the

@@ -146,7 +146,7 @@ pub(super) fn with_own_goal<'a>(
 /// draw the planner cannot reach is rejected like a start. One reading of the paper's
 /// auxiliary data (reference trajectories with random starts and goals, here with no
 /// insertion), which makes the network follow the directions to its reference rather than
-/// memorise one goal; no longer the default (see [`FixedBox`]).
+/// memorise one goal; not the default (see [`FixedBox`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GoalBox {
     /// Half-width of the square of x, y offsets (m).
@@ -282,7 +282,7 @@ pub fn with_fixed_moved(
     })
 }
 
-/// Where the auxiliary placements' goals are: the random parts of [`draw_one`].
+/// Where the auxiliary placements' goals are: the random parts of `draw_one`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct AuxGoals<'a> {
     /// Move the fixed part (and the goal with it) first.

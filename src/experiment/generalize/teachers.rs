@@ -50,7 +50,6 @@ pub(super) fn placement_err(
     }
 }
 
-/// The simulated cell of placement `p` (its trial's estimation noise and geometry).
 /// The joint servo of placement `p` when the teachers ran on one (`gps.init.servo_omega`
 /// above 0): its plan tracked on `cell`'s G, as [`crate::gps::Trainer::new`] builds it, so
 /// that the network's actions are the corrections its teachers' were.
@@ -68,6 +67,7 @@ pub(super) fn placement_servo(
     })
 }
 
+/// The simulated cell of placement `p` (its trial's estimation noise and geometry).
 pub(super) fn placement_cell(
     ctx: &TrialContext<'_>,
     p: &Placement,
