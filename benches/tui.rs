@@ -207,7 +207,7 @@ fn main() {
     let mut c = Criterion::default().configure_from_args();
     c.bench_function("frame_task_160x48", |b| {
         b.iter(|| {
-            app.ui.camera.orbit(0.01, 0.0);
+            app.ui.view3d.camera.orbit(0.01, 0.0);
             term.draw(|f| render(f, f.area(), &app.view()))
                 .expect("draw");
             black_box(term.backend().buffer().area);
@@ -220,7 +220,7 @@ fn main() {
                 .expect("draw");
         })
     });
-    let cam = app.ui.camera;
+    let cam = app.ui.view3d.camera;
     c.bench_function("frame_plan_160x48", |b| {
         b.iter(|| {
             term.draw(|f| render_plan(f, f.area(), Some(&scene), &plan, &cam, 40))

@@ -254,7 +254,7 @@ impl App {
         let mut app = App::blank(Workbench::new(s.manifest.seed), None, Some(store));
         app.ui.read_only = true;
         app.refresh_sessions();
-        app.ui.session_sel = app.sessions.iter().position(|x| x.id == s.id).unwrap_or(0);
+        app.ui.sessions.sel = app.sessions.iter().position(|x| x.id == s.id).unwrap_or(0);
         app.open(&s)?;
         app.ui.tab = super::state::Tab::Sessions;
         Ok(app)
@@ -325,7 +325,7 @@ impl App {
     /// argument and the content hash the session recorded for it.
     fn replayed_task(&self) -> Option<(&str, &str)> {
         let r = self.replay.as_ref().filter(|_| self.ui.read_only)?;
-        let upto = (self.ui.replay_pos + 1).min(r.steps.len());
+        let upto = (self.ui.sessions.replay_pos + 1).min(r.steps.len());
         r.steps[..upto]
             .iter()
             .rev()
@@ -567,7 +567,7 @@ impl App {
     fn replayed(&self) -> impl Iterator<Item = &ReplayPlot> {
         let r = self.replay.as_ref().filter(|_| self.ui.read_only);
         let plots = r.map_or(&[][..], |r| {
-            &r.plots[..(self.ui.replay_pos + 1).min(r.plots.len())]
+            &r.plots[..(self.ui.sessions.replay_pos + 1).min(r.plots.len())]
         });
         plots.iter().rev().flatten()
     }
@@ -615,8 +615,8 @@ impl App {
     /// Look at the scene's centre from the default direction, fitted; `0` comes back here.
     fn reset_camera(&mut self) {
         if let Some(s) = self.scene() {
-            self.ui.camera_home = Camera::looking_at(s.centre());
-            self.ui.camera = self.ui.camera_home;
+            self.ui.view3d.home = Camera::looking_at(s.centre());
+            self.ui.view3d.camera = self.ui.view3d.home;
         }
     }
 
@@ -658,10 +658,11 @@ impl App {
             }
             Err(e) => self.ui.error(e.to_string()),
         }
-        self.ui.session_count = self.sessions.len();
-        self.ui.session_sel = self
+        self.ui.sessions.count = self.sessions.len();
+        self.ui.sessions.sel = self
             .ui
-            .session_sel
+            .sessions
+            .sel
             .min(self.sessions.len().saturating_sub(1));
     }
 
@@ -679,8 +680,8 @@ impl App {
 
     fn open(&mut self, s: &RecordedSession) -> Result<(), SessionError> {
         let r = ReplayView::from_recorded(s)?;
-        self.ui.replay_len = r.steps.len();
-        self.ui.replay_pos = 0;
+        self.ui.sessions.replay_len = r.steps.len();
+        self.ui.sessions.replay_pos = 0;
         if r.steps.is_empty() {
             self.ui.info(format!("session {} has no actions", r.id));
         }
@@ -795,7 +796,7 @@ impl App {
             }
             None => self.ui.starts.clear(),
         }
-        if self.replay.is_some() && self.ui.replay_len == 0 {
+        if self.replay.is_some() && self.ui.sessions.replay_len == 0 {
             self.replay = None;
         }
         // The Plan view's data follows the workbench's latest plan.
@@ -809,12 +810,12 @@ impl App {
                 .plan
                 .as_ref()
                 .map(|p| PlanData::from_reference(&p.reference));
-            self.ui.plan_cursor = 0;
+            self.ui.plan.cursor = 0;
             // An `eval` belongs to the plan it ran on.
             self.eval = None;
             self.train_dirty = true;
         }
-        self.ui.plan_len = self.plan.as_ref().map_or(0, |p| p.ee.len());
+        self.ui.plan.len = self.plan.as_ref().map_or(0, |p| p.ee.len());
         // The Train view follows the workbench's training in progress.
         let same = match (&st.trainer, &self.train_src) {
             (Some(a), Some(b)) => Arc::ptr_eq(a, b),
@@ -867,14 +868,14 @@ impl App {
             }
         }
         if let Some(t) = task {
-            self.ui.generalize.task = t;
+            self.ui.generalize.setup.task = t;
         }
-        self.ui.generalize.seed = shown.seed;
-        self.ui.generalize.max_iterations = shown.max_iterations;
-        self.ui.generalize.pretrain = shown.pretrain;
-        self.ui.generalize.pretrain_goals = shown.pretrain_goals.name().into();
-        self.ui.generalize.dagger = shown.dagger;
-        self.ui.params = shown;
+        self.ui.generalize.setup.seed = shown.seed;
+        self.ui.generalize.setup.max_iterations = shown.max_iterations;
+        self.ui.generalize.setup.pretrain = shown.pretrain;
+        self.ui.generalize.setup.pretrain_goals = shown.pretrain_goals.name().into();
+        self.ui.generalize.setup.dagger = shown.dagger;
+        self.ui.train.params = shown;
     }
 
     /// The Train view's data from a snapshot of a training of `method`.
@@ -973,7 +974,7 @@ impl App {
                 interrupted: false,
             }),
             last: self.last.as_deref(),
-            generalize_setup: self.ui.generalize.clone(),
+            generalize_setup: self.ui.generalize.setup.clone(),
             generalize: self.generalize.as_ref(),
             generalize_job: self.job.as_ref().and_then(|j| match j.handle.action() {
                 Action::Generalize(_) => Some((j.handle.action().to_string(), j.progress.clone())),

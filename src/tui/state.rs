@@ -1,15 +1,19 @@
-//! The TUI's own state (tab, mode, prompt, camera, selections) and the pure key handler:
-//! [`on_key`] turns a key into [`UiCommand`]s without touching a terminal or the workbench,
-//! so every key sequence can be tested.
+//! The TUI's own state (tab, mode, the prompt, the messages, and one field per screen whose
+//! type its module in [`super::views`] holds) and the pure key handler: [`on_key`] turns a key
+//! into [`UiCommand`]s without touching a terminal or the workbench, so every key sequence can
+//! be tested. It handles the keys every screen shares and hands the rest to the screen's
+//! module.
 
 use crossterm::event::{Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use nalgebra::Point3;
 use tui_input::Input;
 use tui_input::backend::crossterm::EventHandler;
 
-use super::data::GeneralizeSetup;
-use super::view3d::Camera;
-use crate::workbench::{Action, PARAMS, ParamInfo, ParamKind, ParamValue, Params, command};
+use super::view3d::View3d;
+use super::views::{
+    GeneralizeState, PlanState, SessionsState, TrainState, edit_key, generalize_key, plan_key,
+    sessions_key, setup_edit_key, task_key, train_key,
+};
+use crate::workbench::{Action, PARAMS, ParamValue, command};
 
 /// The screens, in tab order (number keys 1 to 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,68 +106,71 @@ pub enum UiCommand {
     ClearQueue,
 }
 
-/// The TUI's state apart from the workbench. The application keeps the fields that mirror
-/// the workbench (`job_running`, `starts`, `start`, `session_count`, ...) up to date.
+/// The `:` prompt, which the editors' value prompts share: the line typed, its history and
+/// its Tab completions.
+#[derive(Debug, Clone, Default)]
+pub struct Prompt {
+    /// The line being typed.
+    pub input: Input,
+    /// Prompt lines entered, oldest first.
+    pub history: Vec<String>,
+    /// Position while browsing the history with Up / Down (`None`: not browsing).
+    pub history_pos: Option<usize>,
+    /// Completions of the prompt being cycled with Tab.
+    pub completions: Vec<String>,
+    /// Index into `completions` of the one shown.
+    pub completion_idx: usize,
+}
+
+impl Prompt {
+    /// Put `text` on the prompt, the cursor at its end.
+    pub fn set_text(&mut self, text: &str) {
+        self.input = Input::new(text.to_string());
+    }
+}
+
+/// The messages: the bar under the screen, the session's log and the overlays' scroll.
+#[derive(Debug, Clone, Default)]
+pub struct Messages {
+    /// The message bar (`None`: empty).
+    pub current: Option<Message>,
+    /// Every message of the session, oldest first (the last [`LOG_CAP`]).
+    pub log: Vec<Message>,
+    /// The first line shown of the help or message overlay (an index into its lines).
+    pub overlay_scroll: usize,
+}
+
+/// The TUI's state apart from the workbench: what every screen shares, and one field per
+/// screen for that screen's own. The application keeps the fields that mirror the workbench
+/// (`job_running`, `starts`, `start`, `sessions.count`, ...) up to date.
 #[derive(Debug, Clone)]
 pub struct UiState {
     /// The screen shown.
     pub tab: Tab,
     /// What keys mean now.
     pub mode: Mode,
-    /// The `:` prompt.
-    pub input: Input,
-    /// Prompt lines entered, oldest first.
-    pub history: Vec<String>,
-    /// Position while browsing the history with Up / Down.
-    pub history_pos: Option<usize>,
-    /// Completions of the prompt being cycled with Tab, and the one shown.
-    pub completions: Vec<String>,
-    /// Index into `completions` of the one shown.
-    pub completion_idx: usize,
-    /// The 3D camera of the Task and Plan screens.
-    pub camera: Camera,
-    /// Where `0` puts the camera back: the loaded scene's centre, fitted.
-    pub camera_home: Camera,
-    /// The message bar.
-    pub message: Option<Message>,
-    /// Every message of the session, oldest first (the last [`LOG_CAP`]).
-    pub log: Vec<Message>,
-    /// The first line shown of the help or message overlay (an index into its lines).
-    pub overlay_scroll: usize,
     /// Mirrors the application: a job (workbench action or verification) is running.
     pub job_running: bool,
     /// Mirrors the workbench: the loaded task's starts.
     pub starts: Vec<String>,
     /// Mirrors the workbench: the chosen start.
     pub start: Option<String>,
-    /// Mirrors the listing: how many stored sessions there are.
-    pub session_count: usize,
-    /// The selected row of the session listing.
-    pub session_sel: usize,
-    /// Mirrors the application: records of the opened session (0: none opened).
-    pub replay_len: usize,
-    /// The record of the opened session shown.
-    pub replay_pos: usize,
-    /// Mirrors the plan: its steps (0: no plan).
-    pub plan_len: usize,
-    /// The step the Plan view's time slider is on.
-    pub plan_cursor: usize,
     /// No actions: a stored session opened with `--replay`.
     pub read_only: bool,
-    /// The parameters as the editor shows them: the workbench's, with the `set`s that are
-    /// queued or running applied (the application keeps it up to date; a key that issues a
-    /// `set` applies it here at once, so repeated steps add up).
-    pub params: Params,
-    /// The selected row of the parameter editor (an index into [`PARAMS`]).
-    pub param_sel: usize,
-    /// The generalization run as the Generalize screen's editor shows it: `train`, `test`
-    /// and `policy` are the editor's own (they become the `generalize` action's arguments
-    /// when `g` issues it); the application mirrors `task`, `seed` and `max_iterations` from
-    /// the workbench (with the queued `set`s applied).
-    pub generalize: GeneralizeSetup,
-    /// The selected row of the Generalize screen's editor (an index into
-    /// [`generalize_rows`]).
-    pub gen_sel: usize,
+    /// The `:` prompt.
+    pub prompt: Prompt,
+    /// The message bar and log.
+    pub messages: Messages,
+    /// The 3D camera of the Task and Plan screens.
+    pub view3d: View3d,
+    /// The Plan screen's time slider.
+    pub plan: PlanState,
+    /// The Train screen's parameter editor.
+    pub train: TrainState,
+    /// The Generalize screen's editor.
+    pub generalize: GeneralizeState,
+    /// The Sessions screen's listing and opened session.
+    pub sessions: SessionsState,
 }
 
 impl Default for UiState {
@@ -171,30 +178,17 @@ impl Default for UiState {
         UiState {
             tab: Tab::Task,
             mode: Mode::Normal,
-            input: Input::default(),
-            history: Vec::new(),
-            history_pos: None,
-            completions: Vec::new(),
-            completion_idx: 0,
-            camera: Camera::looking_at(Point3::origin()),
-            camera_home: Camera::looking_at(Point3::origin()),
-            message: None,
-            log: Vec::new(),
-            overlay_scroll: 0,
             job_running: false,
             starts: Vec::new(),
             start: None,
-            session_count: 0,
-            session_sel: 0,
-            replay_len: 0,
-            replay_pos: 0,
-            plan_len: 0,
-            plan_cursor: 0,
             read_only: false,
-            params: Params::default(),
-            param_sel: 0,
-            generalize: GeneralizeSetup::default(),
-            gen_sel: 0,
+            prompt: Prompt::default(),
+            messages: Messages::default(),
+            view3d: View3d::default(),
+            plan: PlanState::default(),
+            train: TrainState::default(),
+            generalize: GeneralizeState::default(),
+            sessions: SessionsState::default(),
         }
     }
 }
@@ -211,11 +205,6 @@ pub enum HelpLine {
     Entry(String, String),
 }
 
-/// Orbit step of one arrow key (rad).
-pub const ORBIT_STEP: f64 = 0.12;
-/// Zoom factor of one `+`.
-pub const ZOOM_STEP: f64 = 0.8;
-
 impl UiState {
     /// Set an informational message.
     pub fn info(&mut self, text: impl Into<String>) {
@@ -229,11 +218,11 @@ impl UiState {
 
     fn say(&mut self, text: String, error: bool) {
         let m = Message { text, error };
-        if self.log.len() == LOG_CAP {
-            self.log.remove(0);
+        if self.messages.log.len() == LOG_CAP {
+            self.messages.log.remove(0);
         }
-        self.log.push(m.clone());
-        self.message = Some(m);
+        self.messages.log.push(m.clone());
+        self.messages.current = Some(m);
     }
 
     /// The help overlay's lines: the keys of the screen shown, those of every screen, the
@@ -314,7 +303,7 @@ impl UiState {
                 Tab::Generalize => {
                     "↑↓ ←→ Enter edit the run  g generalize  x cancel  1-5 screens  ? help  q quit"
                 }
-                Tab::Sessions if self.replay_len > 0 => {
+                Tab::Sessions if self.sessions.replay_len > 0 => {
                     "Left/Right step  Home/End  Esc close  v verify  : command  ? help  q quit"
                 }
                 Tab::Sessions => {
@@ -384,7 +373,7 @@ impl UiState {
                     "are the workbench's: changing one issues task or set",
                 ),
             ],
-            Tab::Sessions if self.replay_len > 0 => &[
+            Tab::Sessions if self.sessions.replay_len > 0 => &[
                 ("Left/Right, h l", "the previous, next recorded action"),
                 ("Home End", "the first, last recorded action"),
                 (
@@ -418,10 +407,6 @@ impl UiState {
         }
         command::complete(value)
     }
-
-    fn set_input(&mut self, text: &str) {
-        self.input = Input::new(text.to_string());
-    }
 }
 
 /// Handle one key: update the UI state and say what the application must do.
@@ -440,7 +425,7 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
             Vec::new()
         }
         Mode::Messages => {
-            let n = ui.log.len();
+            let n = ui.messages.log.len();
             overlay_key(ui, key, n);
             Vec::new()
         }
@@ -464,8 +449,8 @@ pub fn on_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
 /// keys, Home and End scroll it; any other key closes it.
 fn overlay_key(ui: &mut UiState, key: KeyEvent, n: usize) {
     let last = n.saturating_sub(1);
-    let s = ui.overlay_scroll.min(last);
-    ui.overlay_scroll = match key.code {
+    let s = ui.messages.overlay_scroll.min(last);
+    ui.messages.overlay_scroll = match key.code {
         KeyCode::Up | KeyCode::Char('k') => s.saturating_sub(1),
         KeyCode::Down | KeyCode::Char('j') => (s + 1).min(last),
         KeyCode::PageUp => s.saturating_sub(10),
@@ -482,16 +467,16 @@ fn overlay_key(ui: &mut UiState, key: KeyEvent, n: usize) {
 /// Open the message log at its newest messages.
 fn open_messages(ui: &mut UiState) {
     ui.mode = Mode::Messages;
-    ui.overlay_scroll = ui.log.len().saturating_sub(1);
+    ui.messages.overlay_scroll = ui.messages.log.len().saturating_sub(1);
 }
 
 /// Open the help, at the line of `word` when it names a command or parameter.
 fn open_help(ui: &mut UiState, word: Option<&str>) {
     ui.mode = Mode::Help;
-    ui.overlay_scroll = 0;
+    ui.messages.overlay_scroll = 0;
     if let Some(w) = word {
         match ui.help_line_of(w) {
-            Some(i) => ui.overlay_scroll = i,
+            Some(i) => ui.messages.overlay_scroll = i,
             None => {
                 ui.mode = Mode::Normal;
                 ui.error(format!(
@@ -515,62 +500,65 @@ fn command_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
     match key.code {
         KeyCode::Esc => {
             ui.mode = Mode::Normal;
-            ui.completions.clear();
+            ui.prompt.completions.clear();
             Vec::new()
         }
         KeyCode::Enter => {
-            let text = ui.input.value().trim().to_string();
-            ui.input.reset();
+            let text = ui.prompt.input.value().trim().to_string();
+            ui.prompt.input.reset();
             ui.mode = Mode::Normal;
-            ui.completions.clear();
-            ui.history_pos = None;
+            ui.prompt.completions.clear();
+            ui.prompt.history_pos = None;
             if text.is_empty() {
                 return Vec::new();
             }
-            if ui.history.last() != Some(&text) {
-                ui.history.push(text.clone());
+            if ui.prompt.history.last() != Some(&text) {
+                ui.prompt.history.push(text.clone());
             }
             prompt_line(ui, &text)
         }
         KeyCode::Tab => {
-            let current = ui.input.value().to_string();
-            let cycling = ui.completions.get(ui.completion_idx) == Some(&current);
-            if cycling && ui.completions.len() > 1 {
-                ui.completion_idx = (ui.completion_idx + 1) % ui.completions.len();
+            let current = ui.prompt.input.value().to_string();
+            let cycling = ui.prompt.completions.get(ui.prompt.completion_idx) == Some(&current);
+            if cycling && ui.prompt.completions.len() > 1 {
+                ui.prompt.completion_idx =
+                    (ui.prompt.completion_idx + 1) % ui.prompt.completions.len();
             } else {
-                ui.completions = ui.completions_for(&current);
-                ui.completion_idx = 0;
+                ui.prompt.completions = ui.completions_for(&current);
+                ui.prompt.completion_idx = 0;
             }
-            match ui.completions.get(ui.completion_idx).cloned() {
-                Some(c) => ui.set_input(&c),
+            match ui.prompt.completions.get(ui.prompt.completion_idx).cloned() {
+                Some(c) => ui.prompt.set_text(&c),
                 None => ui.info(format!("no completion of `{}`", current.trim())),
             }
             Vec::new()
         }
         KeyCode::Up | KeyCode::Down => {
-            if ui.history.is_empty() {
+            if ui.prompt.history.is_empty() {
                 return Vec::new();
             }
-            let last = ui.history.len() - 1;
-            let pos = match (ui.history_pos, key.code == KeyCode::Up) {
+            let last = ui.prompt.history.len() - 1;
+            let pos = match (ui.prompt.history_pos, key.code == KeyCode::Up) {
                 (None, true) => Some(last),
                 (None, false) => None,
                 (Some(p), true) => Some(p.saturating_sub(1)),
                 (Some(p), false) if p < last => Some(p + 1),
                 (Some(_), false) => None,
             };
-            ui.history_pos = pos;
-            let text = pos.map(|p| ui.history[p].clone()).unwrap_or_default();
-            ui.set_input(&text);
+            ui.prompt.history_pos = pos;
+            let text = pos
+                .map(|p| ui.prompt.history[p].clone())
+                .unwrap_or_default();
+            ui.prompt.set_text(&text);
             Vec::new()
         }
-        KeyCode::Backspace if ui.input.value().is_empty() => {
+        KeyCode::Backspace if ui.prompt.input.value().is_empty() => {
             ui.mode = Mode::Normal;
             Vec::new()
         }
         _ => {
-            ui.input.handle_event(&Event::Key(key));
-            ui.completions.clear();
+            ui.prompt.input.handle_event(&Event::Key(key));
+            ui.prompt.completions.clear();
             Vec::new()
         }
     }
@@ -636,7 +624,7 @@ fn prompt_line(ui: &mut UiState, text: &str) -> Vec<UiCommand> {
 }
 
 fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    ui.message = None;
+    ui.messages.current = None;
     match key.code {
         KeyCode::Char(c @ '1'..='5') => {
             ui.tab = Tab::ALL[(c as u8 - b'1') as usize];
@@ -660,127 +648,37 @@ fn normal_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
         }
         KeyCode::Char(':') => {
             ui.mode = Mode::Command;
-            ui.input.reset();
-            ui.completions.clear();
-            ui.history_pos = None;
+            ui.prompt.input.reset();
+            ui.prompt.completions.clear();
+            ui.prompt.history_pos = None;
             return Vec::new();
         }
         KeyCode::Char('q') => return quit_or_confirm(ui),
-        KeyCode::Esc if ui.job_running && !(ui.tab == Tab::Sessions && ui.replay_len > 0) => {
+        KeyCode::Esc
+            if ui.job_running && !(ui.tab == Tab::Sessions && ui.sessions.replay_len > 0) =>
+        {
             return vec![UiCommand::CancelJob];
         }
         KeyCode::Char('x') => return vec![UiCommand::CancelJob],
         _ => {}
     }
     match ui.tab {
-        Tab::Task | Tab::Plan => view_key(ui, key),
+        Tab::Task => task_key(ui, key),
+        Tab::Plan => plan_key(ui, key),
         Tab::Train => train_key(ui, key),
         Tab::Generalize => generalize_key(ui, key),
         Tab::Sessions => sessions_key(ui, key),
     }
 }
 
-fn view_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    match key.code {
-        KeyCode::Left | KeyCode::Char('h') => ui.camera.orbit(-ORBIT_STEP, 0.0),
-        KeyCode::Right | KeyCode::Char('l') => ui.camera.orbit(ORBIT_STEP, 0.0),
-        KeyCode::Up | KeyCode::Char('k') => ui.camera.orbit(0.0, ORBIT_STEP),
-        KeyCode::Down | KeyCode::Char('j') => ui.camera.orbit(0.0, -ORBIT_STEP),
-        KeyCode::Char('+') | KeyCode::Char('=') => ui.camera.zoom(ZOOM_STEP),
-        KeyCode::Char('-') => ui.camera.zoom(1.0 / ZOOM_STEP),
-        KeyCode::Char('0') => ui.camera = ui.camera_home,
-        KeyCode::Char('s') if ui.tab == Tab::Task => {
-            if ui.starts.is_empty() {
-                ui.error("no task loaded: `:task NAME` first");
-                return Vec::new();
-            }
-            let next = match ui
-                .start
-                .as_ref()
-                .and_then(|s| ui.starts.iter().position(|x| x == s))
-            {
-                Some(i) => (i + 1) % ui.starts.len(),
-                None => 0,
-            };
-            return vec![UiCommand::Apply(Action::SetStart {
-                start: ui.starts[next].clone(),
-            })];
-        }
-        KeyCode::Char('p') if ui.tab == Tab::Plan => {
-            return vec![UiCommand::Apply(Action::Plan)];
-        }
-        KeyCode::Char('{') if ui.tab == Tab::Plan => {
-            ui.plan_cursor = ui.plan_cursor.saturating_sub(10)
-        }
-        KeyCode::Char('}') if ui.tab == Tab::Plan => {
-            ui.plan_cursor = (ui.plan_cursor + 10).min(ui.plan_len.saturating_sub(1))
-        }
-        KeyCode::Char('[') if ui.tab == Tab::Plan => {
-            ui.plan_cursor = ui.plan_cursor.saturating_sub(1)
-        }
-        KeyCode::Char(']') if ui.tab == Tab::Plan => {
-            ui.plan_cursor = (ui.plan_cursor + 1).min(ui.plan_len.saturating_sub(1))
-        }
-        _ => {}
-    }
-    Vec::new()
-}
-
-/// The Train screen: the parameter editor and the training keys.
-fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    match key.code {
-        KeyCode::Up | KeyCode::Char('k') => ui.param_sel = ui.param_sel.saturating_sub(1),
-        KeyCode::Down | KeyCode::Char('j') => {
-            ui.param_sel = (ui.param_sel + 1).min(PARAMS.len() - 1)
-        }
-        KeyCode::Home => ui.param_sel = 0,
-        KeyCode::End => ui.param_sel = PARAMS.len() - 1,
-        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
-            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
-            let Ok(current) = ui.params.get(info.name) else {
-                return Vec::new();
-            };
-            return step_row(ui, key, (info, current), set_param);
-        }
-        KeyCode::Enter => {
-            let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
-            let text = ui
-                .params
-                .get(info.name)
-                .map(|v| v.to_string())
-                .unwrap_or_default();
-            ui.set_input(&text);
-            ui.mode = Mode::EditParam;
-        }
-        KeyCode::Char('r') => {
-            return vec![UiCommand::Apply(Action::train(None, None))];
-        }
-        KeyCode::Char('n') => return vec![UiCommand::Apply(Action::ilqg(1))],
-        KeyCode::Char('e') => return vec![UiCommand::Apply(Action::Eval)],
-        _ => {}
-    }
-    Vec::new()
-}
-
-/// Typing a parameter value: Enter checks it as the workbench does and issues the `set`.
-fn edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    let parse = |ui: &UiState, text: &str| {
-        let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
-        // The workbench's own message (name, value, range, unit) on a bad value.
-        let v = info.parse_value(text).map_err(|e| e.to_string())?;
-        Ok((info.name, v, ui.params.get(info.name).ok()))
-    };
-    value_prompt_key(ui, key, parse, set_param)
-}
-
 /// A value typed at a prompt: the name of what it sets, the value, and the current value if
 /// there is one.
-type PromptValue = (&'static str, ParamValue, Option<ParamValue>);
+pub(crate) type PromptValue = (&'static str, ParamValue, Option<ParamValue>);
 
 /// Typing a value at a prompt: Esc leaves it as it is; Enter reads the text with `parse`,
 /// closes the prompt and `apply`s the value unless it is the current one already; a message
 /// from `parse` is shown and the prompt stays open to correct it.
-fn value_prompt_key(
+pub(crate) fn value_prompt_key(
     ui: &mut UiState,
     key: KeyEvent,
     parse: impl FnOnce(&UiState, &str) -> Result<PromptValue, String>,
@@ -789,14 +687,14 @@ fn value_prompt_key(
     match key.code {
         KeyCode::Esc => {
             ui.mode = Mode::Normal;
-            ui.input.reset();
+            ui.prompt.input.reset();
         }
         KeyCode::Enter => {
-            let text = ui.input.value().trim().to_string();
+            let text = ui.prompt.input.value().trim().to_string();
             match parse(ui, &text) {
                 Ok((name, v, current)) => {
                     ui.mode = Mode::Normal;
-                    ui.input.reset();
+                    ui.prompt.input.reset();
                     if current.as_ref() != Some(&v) {
                         return apply(ui, name, v);
                     }
@@ -806,309 +704,8 @@ fn value_prompt_key(
             }
         }
         _ => {
-            ui.input.handle_event(&Event::Key(key));
+            ui.prompt.input.handle_event(&Event::Key(key));
         }
-    }
-    Vec::new()
-}
-
-/// Left or Right (h, l) on an editor row holding `current`: one step of its value (ten with
-/// Shift) `apply`d, or a message when it is at that end of its range already.
-fn step_row(
-    ui: &mut UiState,
-    key: KeyEvent,
-    (info, current): (&ParamInfo, ParamValue),
-    apply: fn(&mut UiState, &str, ParamValue) -> Vec<UiCommand>,
-) -> Vec<UiCommand> {
-    let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
-    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
-    let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
-    if next == current {
-        ui.info(format!(
-            "{} is at the {} of {}",
-            info.name,
-            if up { "top" } else { "bottom" },
-            info.range()
-        ));
-        return Vec::new();
-    }
-    apply(ui, info.name, next)
-}
-
-/// Issue `set NAME VALUE` and show the value at once (the application confirms or reverts
-/// it when the workbench has run the action).
-fn set_param(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
-    // A value out of range is not shown (the workbench says why, and records the error).
-    let _ = ui.params.set(name, &value);
-    vec![UiCommand::Apply(Action::SetParam {
-        name: name.to_string(),
-        value,
-    })]
-}
-
-/// One step of a parameter's value, `times` steps at once, kept in its range. Whole numbers
-/// step by 1; real numbers by half of their decade (50 -> 55, 0.2 -> 0.25, 1e-5 -> 1.5e-5),
-/// rounded to that step so repeated steps land on round values; a choice cycles.
-pub fn step_value(kind: &ParamKind, v: &ParamValue, up: bool, times: u32) -> ParamValue {
-    match (kind, v) {
-        (ParamKind::Integer { min, max, .. }, ParamValue::Integer(i)) => {
-            let t = times as u64;
-            ParamValue::Integer(if up {
-                i.saturating_add(t).min(*max)
-            } else {
-                i.saturating_sub(t).max(*min)
-            })
-        }
-        (ParamKind::Real { min, max, .. }, ParamValue::Real(x)) => {
-            let mut x = *x;
-            for _ in 0..times {
-                x = real_step(x, *min, *max, up);
-            }
-            ParamValue::Real(x)
-        }
-        (ParamKind::Real { .. }, ParamValue::Integer(i)) => {
-            step_value(kind, &ParamValue::Real(*i as f64), up, times)
-        }
-        (ParamKind::Choice { choices, .. }, ParamValue::Choice(c)) => {
-            let n = choices.len();
-            let i = choices.iter().position(|x| x == c).unwrap_or(0);
-            let j = if up {
-                (i + times as usize) % n
-            } else {
-                (i + n * times as usize - times as usize) % n
-            };
-            ParamValue::Choice(choices[j].to_string())
-        }
-        _ => v.clone(),
-    }
-}
-
-fn real_step(x: f64, min: f64, max: f64, up: bool) -> f64 {
-    // The step is half the decade of the value (of the value just below it going down, so
-    // 10 steps down to 9.5, not to 5); from 0 it is a hundredth of the range's top decade.
-    let probe = if up { x } else { x * (1.0 - 1e-9) };
-    let step = if probe.abs() > 0.0 && probe.is_finite() {
-        10f64.powf(probe.abs().log10().floor()) / 2.0
-    } else {
-        10f64.powf((max.abs().max(min.abs()) / 100.0).log10().floor())
-    };
-    let next = if up { x + step } else { x - step };
-    let digits = (-(step.log10().floor()) as i32 + 1).clamp(0, 15) as usize;
-    let rounded = format!("{:.*}", digits, (next / step).round() * step)
-        .parse::<f64>()
-        .unwrap_or(next);
-    if rounded < min {
-        // Going below the range: its bottom, unless that is where the value is (then 0 is
-        // not a step for a range that starts above it).
-        min
-    } else {
-        rounded.min(max)
-    }
-}
-
-/// The task row of the Generalize screen's editor: a built-in task (a path is typed with
-/// Enter). The workbench's: a change loads the task with `task NAME`.
-pub const GEN_TASK: ParamInfo = ParamInfo {
-    name: "task",
-    unit: "-",
-    kind: ParamKind::Choice {
-        choices: crate::task::BUILTIN_TASKS,
-        default: "u_shape",
-    },
-    doc: "the task the run is on: the workbench's (a change loads it with `task NAME`); Enter types a built-in name or the path of a task.toml",
-};
-
-/// The training placements row of the Generalize screen's editor (the range of the
-/// command language's `generalize train=N`).
-pub const GEN_TRAIN: ParamInfo = ParamInfo {
-    name: "train",
-    unit: "placements",
-    kind: ParamKind::Integer {
-        min: 1,
-        max: 1000,
-        default: 10,
-    },
-    doc: "training placements: an iLQG teacher on each, cloned into the network (the paper: 10)",
-};
-
-/// The test placements row of the Generalize screen's editor (`generalize test=N`).
-pub const GEN_TEST: ParamInfo = ParamInfo {
-    name: "test",
-    unit: "placements",
-    kind: ParamKind::Integer {
-        min: 0,
-        max: 1000,
-        default: 20,
-    },
-    doc: "test placements: unseen in training, only the network runs there (the paper: 20)",
-};
-
-/// The policy row of the Generalize screen's editor (`generalize policy=P`).
-pub const GEN_POLICY: ParamInfo = ParamInfo {
-    name: "policy",
-    unit: "-",
-    kind: ParamKind::Choice {
-        choices: &["attention", "mlp", "both"],
-        default: "attention",
-    },
-    doc: "the network cloned and evaluated: the attention network, the MLP, or both (Table III's columns)",
-};
-
-fn workbench_row(name: &str) -> &'static ParamInfo {
-    PARAMS.iter().find(|p| p.name == name).unwrap_or(&PARAMS[0])
-}
-
-/// The rows of the Generalize screen's editor, in order: the task, the run's own train, test
-/// and policy, and the workbench's seed, max_iterations (iLQG iterations per placement),
-/// pretrain (auxiliary placements), pretrain_goals (where their references end) and dagger
-/// (data-aggregation rounds after cloning).
-pub fn generalize_rows() -> [&'static ParamInfo; 9] {
-    [
-        &GEN_TASK,
-        &GEN_TRAIN,
-        &GEN_TEST,
-        &GEN_POLICY,
-        workbench_row("seed"),
-        workbench_row("max_iterations"),
-        workbench_row("pretrain"),
-        workbench_row("pretrain_goals"),
-        workbench_row("dagger"),
-    ]
-}
-
-/// The value row `i` of the Generalize screen's editor shows.
-pub fn generalize_value(ui: &UiState, i: usize) -> ParamValue {
-    let rows = generalize_rows();
-    let g = &ui.generalize;
-    match rows[i.min(rows.len() - 1)].name {
-        "task" => ParamValue::Choice(g.task.clone()),
-        "train" => ParamValue::Integer(g.train),
-        "test" => ParamValue::Integer(g.test),
-        "policy" => ParamValue::Choice(g.policy.clone()),
-        name => ui.params.get(name).unwrap_or(ParamValue::Integer(0)),
-    }
-}
-
-/// The `generalize` action the Generalize screen's editor describes.
-pub fn generalize_action(ui: &UiState) -> Action {
-    Action::generalize(
-        ui.generalize.train,
-        ui.generalize.test,
-        ui.generalize.policy.clone(),
-    )
-}
-
-/// The Generalize screen: the run's editor and `g`.
-fn generalize_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    let rows = generalize_rows();
-    let sel = ui.gen_sel.min(rows.len() - 1);
-    match key.code {
-        KeyCode::Up | KeyCode::Char('k') => ui.gen_sel = sel.saturating_sub(1),
-        KeyCode::Down | KeyCode::Char('j') => ui.gen_sel = (sel + 1).min(rows.len() - 1),
-        KeyCode::Home => ui.gen_sel = 0,
-        KeyCode::End => ui.gen_sel = rows.len() - 1,
-        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
-            let current = generalize_value(ui, sel);
-            return step_row(ui, key, (rows[sel], current), set_generalize);
-        }
-        KeyCode::Enter => {
-            let text = generalize_value(ui, sel).to_string();
-            ui.set_input(&text);
-            ui.mode = Mode::EditSetup;
-        }
-        KeyCode::Char('g') => return vec![UiCommand::Apply(generalize_action(ui))],
-        _ => {}
-    }
-    Vec::new()
-}
-
-/// A new value for a row of the Generalize screen's editor: the run's own rows change the
-/// editor (the action `g` issues carries them); the task and the workbench's parameters
-/// issue `task NAME` or `set NAME VALUE`.
-fn set_generalize(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
-    let g = &mut ui.generalize;
-    match (name, value) {
-        ("task", ParamValue::Choice(task)) => {
-            g.task = task.clone();
-            vec![UiCommand::Apply(Action::LoadTask { task })]
-        }
-        ("train", ParamValue::Integer(n)) => {
-            g.train = n;
-            ui.info(format!("the run: {n} training placements (g starts it)"));
-            Vec::new()
-        }
-        ("test", ParamValue::Integer(n)) => {
-            g.test = n;
-            ui.info(format!("the run: {n} test placements (g starts it)"));
-            Vec::new()
-        }
-        ("policy", ParamValue::Choice(p)) => {
-            ui.info(format!("the run: policy {p} (g starts it)"));
-            ui.generalize.policy = p;
-            Vec::new()
-        }
-        (name, value) => set_param(ui, name, value),
-    }
-}
-
-/// Typing a value for a row of the Generalize screen's editor: Enter checks its range and
-/// applies it (a task is any name or path: the workbench checks it when it loads it).
-fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    let parse = |ui: &UiState, text: &str| {
-        let rows = generalize_rows();
-        let sel = ui.gen_sel.min(rows.len() - 1);
-        let info = rows[sel];
-        let v = if info.name != "task" {
-            info.parse_value(text).map_err(|e| e.to_string())?
-        } else if text.is_empty() {
-            return Err(
-                "task: type a built-in name (peg, gear, u_shape) or a task.toml path".to_string(),
-            );
-        } else {
-            ParamValue::Choice(text.to_string())
-        };
-        Ok((info.name, v, Some(generalize_value(ui, sel))))
-    };
-    value_prompt_key(ui, key, parse, set_generalize)
-}
-
-fn sessions_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
-    if ui.replay_len > 0 {
-        match key.code {
-            KeyCode::Left | KeyCode::Char('h') | KeyCode::Up | KeyCode::Char('k') => {
-                ui.replay_pos = ui.replay_pos.saturating_sub(1)
-            }
-            KeyCode::Right | KeyCode::Char('l') | KeyCode::Down | KeyCode::Char('j') => {
-                ui.replay_pos = (ui.replay_pos + 1).min(ui.replay_len - 1)
-            }
-            KeyCode::Home => ui.replay_pos = 0,
-            KeyCode::End => ui.replay_pos = ui.replay_len - 1,
-            KeyCode::Esc | KeyCode::Backspace => {
-                ui.replay_len = 0;
-                ui.replay_pos = 0;
-            }
-            KeyCode::Char('v') if ui.session_count > 0 => {
-                return vec![UiCommand::VerifySession(ui.session_sel)];
-            }
-            _ => {}
-        }
-        return Vec::new();
-    }
-    match key.code {
-        KeyCode::Up | KeyCode::Char('k') => ui.session_sel = ui.session_sel.saturating_sub(1),
-        KeyCode::Down | KeyCode::Char('j') => {
-            ui.session_sel = (ui.session_sel + 1).min(ui.session_count.saturating_sub(1))
-        }
-        KeyCode::Home => ui.session_sel = 0,
-        KeyCode::End => ui.session_sel = ui.session_count.saturating_sub(1),
-        KeyCode::Enter if ui.session_count > 0 => {
-            return vec![UiCommand::OpenSession(ui.session_sel)];
-        }
-        KeyCode::Char('v') if ui.session_count > 0 => {
-            return vec![UiCommand::VerifySession(ui.session_sel)];
-        }
-        KeyCode::Char('r') => return vec![UiCommand::RefreshSessions],
-        _ => {}
     }
     Vec::new()
 }

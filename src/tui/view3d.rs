@@ -2,6 +2,7 @@
 //! feature edges of a mesh (edges between faces that meet at an angle, plus boundary edges),
 //! so a hole block reads as a block with a hole and not as a cloud of triangles.
 
+use crossterm::event::{KeyCode, KeyEvent};
 use nalgebra::{Point3, Vector3};
 
 use crate::cad::Mesh;
@@ -90,6 +91,46 @@ impl Camera {
         let fwd = Vector3::new(-sy, cy, 0.0);
         let up = Vector3::new(0.0, 0.0, 1.0) * cp + fwd * sp;
         (d.dot(&right), d.dot(&up))
+    }
+}
+
+/// Orbit step of one arrow key (rad).
+pub const ORBIT_STEP: f64 = 0.12;
+/// Zoom factor of one `+`.
+pub const ZOOM_STEP: f64 = 0.8;
+
+/// The 3D view of the Task and Plan screens: the camera shown and where `0` puts it back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View3d {
+    /// The camera the wireframes are drawn with (default: looking at the origin, fitted).
+    pub camera: Camera,
+    /// Where `0` puts the camera back: the loaded scene's centre, fitted.
+    pub home: Camera,
+}
+
+impl Default for View3d {
+    fn default() -> Self {
+        View3d {
+            camera: Camera::looking_at(Point3::origin()),
+            home: Camera::looking_at(Point3::origin()),
+        }
+    }
+}
+
+impl View3d {
+    /// The camera's keys: the arrows and hjkl orbit it by [`ORBIT_STEP`], `+` (`=`) and `-`
+    /// zoom by [`ZOOM_STEP`], `0` puts it home; any other key leaves it.
+    pub fn key(&mut self, key: KeyEvent) {
+        match key.code {
+            KeyCode::Left | KeyCode::Char('h') => self.camera.orbit(-ORBIT_STEP, 0.0),
+            KeyCode::Right | KeyCode::Char('l') => self.camera.orbit(ORBIT_STEP, 0.0),
+            KeyCode::Up | KeyCode::Char('k') => self.camera.orbit(0.0, ORBIT_STEP),
+            KeyCode::Down | KeyCode::Char('j') => self.camera.orbit(0.0, -ORBIT_STEP),
+            KeyCode::Char('+') | KeyCode::Char('=') => self.camera.zoom(ZOOM_STEP),
+            KeyCode::Char('-') => self.camera.zoom(1.0 / ZOOM_STEP),
+            KeyCode::Char('0') => self.camera = self.home,
+            _ => {}
+        }
     }
 }
 

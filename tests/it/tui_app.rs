@@ -22,14 +22,14 @@ fn keys_are_handled_while_jobs_run_and_every_action_is_recorded() {
     });
     // The job runs on its own thread: the key is handled now, not after it.
     assert!(app.busy());
-    let yaw = app.ui.camera.yaw;
+    let yaw = app.ui.view3d.camera.yaw;
     let cmds = on_key(
         &mut app.ui,
         KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE),
     );
     app.handle(cmds);
     assert!(app.ui.job_running);
-    assert_ne!(app.ui.camera.yaw, yaw);
+    assert_ne!(app.ui.view3d.camera.yaw, yaw);
     app.wait_idle();
     assert_eq!(app.workbench().state().start.as_deref(), Some("hard"));
     assert_eq!(app.workbench().params().kp, 60.0);
@@ -77,7 +77,7 @@ fn a_bad_task_is_an_error_message_and_a_recorded_error() {
         task: "/nonexistent/task.toml".into(),
     });
     app.wait_idle();
-    let m = app.ui.message.clone().expect("a message");
+    let m = app.ui.messages.current.clone().expect("a message");
     assert!(
         m.error && m.text.contains("/nonexistent/task.toml"),
         "{m:?}"
@@ -223,7 +223,7 @@ fn train_key_runs_in_the_background_draws_live_and_x_cancels() {
     let t = app.view().train.expect("the Train view has what was kept");
     assert!(!t.live);
     assert_eq!(t.rows.len(), kept.iterations.len());
-    let m = app.ui.message.clone().expect("a message");
+    let m = app.ui.messages.current.clone().expect("a message");
     assert!(m.text.contains("cancelled after"), "{m:?}");
     // Two iterations at most, then `e`: the view shows the committed training and the
     // eval's distances are those of the trainer's noise-free rollout.
@@ -308,7 +308,7 @@ fn editor_changes_are_recorded_sets_and_bad_values_change_nothing() {
         press(&mut app, KeyCode::Char(c));
     }
     press(&mut app, KeyCode::Enter);
-    let m = app.ui.message.clone().expect("an error");
+    let m = app.ui.messages.current.clone().expect("an error");
     assert!(
         m.error && m.text.contains("kd") && m.text.contains("[0, 1000]"),
         "{m:?}"
@@ -316,11 +316,11 @@ fn editor_changes_are_recorded_sets_and_bad_values_change_nothing() {
     press(&mut app, KeyCode::Esc);
     app.wait_idle();
     assert_eq!(app.workbench().params().kd, 4.5);
-    assert_eq!(app.ui.params, *app.workbench().params());
+    assert_eq!(app.ui.train.params, *app.workbench().params());
     let id = app.close().unwrap().expect("a session");
     let s = Store::new(dir.path()).read(&id).unwrap();
     let cmds: Vec<String> = s.records.iter().map(|r| r.command.clone()).collect();
-    let step1 = fitbench::tui::state::step_value(
+    let step1 = fitbench::tui::views::step_value(
         &fitbench::workbench::param_info("kp").unwrap().kind,
         &ParamValue::Real(kp),
         true,
@@ -348,7 +348,7 @@ fn the_queue_is_listed_and_cleared_and_the_live_session_shows_as_live() {
     });
     app.submit(Action::ilqg(1));
     app.handle(vec![fitbench::tui::UiCommand::ShowQueue]);
-    let m = app.ui.message.clone().unwrap().text;
+    let m = app.ui.messages.current.clone().unwrap().text;
     assert!(
         m.contains("queued behind `train`") && m.contains("`set kd 7`, `ilqg 1`"),
         "{m}"
@@ -356,7 +356,8 @@ fn the_queue_is_listed_and_cleared_and_the_live_session_shows_as_live() {
     app.handle(vec![fitbench::tui::UiCommand::ClearQueue]);
     assert!(
         app.ui
-            .message
+            .messages
+            .current
             .clone()
             .unwrap()
             .text

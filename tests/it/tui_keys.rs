@@ -28,7 +28,7 @@ fn command_line_issues_the_parsed_action() {
     let mut ui = peg_ui();
     assert!(typed(&mut ui, ":set kp 60").is_empty());
     assert_eq!(ui.mode, Mode::Command);
-    assert_eq!(ui.input.value(), "set kp 60");
+    assert_eq!(ui.prompt.input.value(), "set kp 60");
     let cmds = on_key(&mut ui, k(KeyCode::Enter));
     assert_eq!(
         cmds,
@@ -38,12 +38,13 @@ fn command_line_issues_the_parsed_action() {
         })]
     );
     assert_eq!(ui.mode, Mode::Normal);
-    assert_eq!(ui.history, ["set kp 60"]);
+    assert_eq!(ui.prompt.history, ["set kp 60"]);
     // A bad line is an error message, not an action.
     typed(&mut ui, ":set kp banana");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
     assert!(
-        ui.message
+        ui.messages
+            .current
             .as_ref()
             .is_some_and(|m| m.error && m.text.contains("kp"))
     );
@@ -81,25 +82,25 @@ fn tab_completes_and_cycles_and_history_recalls() {
     let mut ui = peg_ui();
     typed(&mut ui, ":st");
     on_key(&mut ui, k(KeyCode::Tab));
-    assert_eq!(ui.input.value(), "start ");
+    assert_eq!(ui.prompt.input.value(), "start ");
     on_key(&mut ui, k(KeyCode::Tab));
-    assert_eq!(ui.input.value(), "start easy");
+    assert_eq!(ui.prompt.input.value(), "start easy");
     on_key(&mut ui, k(KeyCode::Tab));
-    assert_eq!(ui.input.value(), "start hard");
+    assert_eq!(ui.prompt.input.value(), "start hard");
     on_key(&mut ui, k(KeyCode::Tab));
-    assert_eq!(ui.input.value(), "start easy");
+    assert_eq!(ui.prompt.input.value(), "start easy");
     on_key(&mut ui, k(KeyCode::Enter));
     typed(&mut ui, ":set kd 4");
     on_key(&mut ui, k(KeyCode::Enter));
     on_key(&mut ui, k(KeyCode::Char(':')));
     on_key(&mut ui, k(KeyCode::Up));
-    assert_eq!(ui.input.value(), "set kd 4");
+    assert_eq!(ui.prompt.input.value(), "set kd 4");
     on_key(&mut ui, k(KeyCode::Up));
-    assert_eq!(ui.input.value(), "start easy");
+    assert_eq!(ui.prompt.input.value(), "start easy");
     on_key(&mut ui, k(KeyCode::Down));
-    assert_eq!(ui.input.value(), "set kd 4");
+    assert_eq!(ui.prompt.input.value(), "set kd 4");
     on_key(&mut ui, k(KeyCode::Down));
-    assert_eq!(ui.input.value(), "");
+    assert_eq!(ui.prompt.input.value(), "");
     on_key(&mut ui, k(KeyCode::Esc));
     assert_eq!(ui.mode, Mode::Normal);
 }
@@ -118,19 +119,21 @@ fn tabs_help_orbit_and_zoom() {
     assert_eq!(ui.mode, Mode::Help);
     on_key(&mut ui, k(KeyCode::Char('x')));
     assert_eq!(ui.mode, Mode::Normal);
-    let c0 = ui.camera;
+    let c0 = ui.view3d.camera;
     on_key(&mut ui, k(KeyCode::Char('l')));
     on_key(&mut ui, k(KeyCode::Right));
-    assert!((ui.camera.yaw - (c0.yaw + 0.24).rem_euclid(std::f64::consts::TAU)).abs() < 1e-12);
+    assert!(
+        (ui.view3d.camera.yaw - (c0.yaw + 0.24).rem_euclid(std::f64::consts::TAU)).abs() < 1e-12
+    );
     on_key(&mut ui, k(KeyCode::Char('k')));
-    assert!((ui.camera.pitch - (c0.pitch + 0.12)).abs() < 1e-12);
+    assert!((ui.view3d.camera.pitch - (c0.pitch + 0.12)).abs() < 1e-12);
     on_key(&mut ui, k(KeyCode::Char('+')));
-    assert!((ui.camera.zoom - c0.zoom / 0.8).abs() < 1e-12);
+    assert!((ui.view3d.camera.zoom - c0.zoom / 0.8).abs() < 1e-12);
     on_key(&mut ui, k(KeyCode::Char('-')));
-    assert!((ui.camera.zoom - c0.zoom).abs() < 1e-12);
+    assert!((ui.view3d.camera.zoom - c0.zoom).abs() < 1e-12);
     on_key(&mut ui, k(KeyCode::Char('+')));
     on_key(&mut ui, k(KeyCode::Char('0')));
-    assert_eq!(ui.camera, ui.camera_home, "0 resets the view");
+    assert_eq!(ui.view3d.camera, ui.view3d.home, "0 resets the view");
 }
 
 #[test]
@@ -141,16 +144,16 @@ fn plan_key_and_time_slider() {
         on_key(&mut ui, k(KeyCode::Char('p'))),
         [UiCommand::Apply(Action::Plan)]
     );
-    ui.plan_len = 100;
+    ui.plan.len = 100;
     on_key(&mut ui, k(KeyCode::Char('}')));
     on_key(&mut ui, k(KeyCode::Char(']')));
-    assert_eq!(ui.plan_cursor, 11);
+    assert_eq!(ui.plan.cursor, 11);
     for _ in 0..20 {
         on_key(&mut ui, k(KeyCode::Char('}')));
     }
-    assert_eq!(ui.plan_cursor, 99);
+    assert_eq!(ui.plan.cursor, 99);
     on_key(&mut ui, k(KeyCode::Char('[')));
-    assert_eq!(ui.plan_cursor, 98);
+    assert_eq!(ui.plan.cursor, 98);
     // `p` elsewhere is not a plan.
     on_key(&mut ui, k(KeyCode::Char('1')));
     assert!(on_key(&mut ui, k(KeyCode::Char('p'))).is_empty());
@@ -190,12 +193,12 @@ fn quit_asks_first_while_a_job_runs() {
 #[test]
 fn sessions_select_open_step_and_verify() {
     let mut ui = peg_ui();
-    ui.session_count = 3;
+    ui.sessions.count = 3;
     on_key(&mut ui, k(KeyCode::Char('5')));
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Down));
-    assert_eq!(ui.session_sel, 2);
+    assert_eq!(ui.sessions.sel, 2);
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Enter)),
         [UiCommand::OpenSession(2)]
@@ -205,13 +208,13 @@ fn sessions_select_open_step_and_verify() {
         [UiCommand::VerifySession(2)]
     );
     // The app opens it: 4 records; step through them.
-    ui.replay_len = 4;
+    ui.sessions.replay_len = 4;
     on_key(&mut ui, k(KeyCode::End));
-    assert_eq!(ui.replay_pos, 3);
+    assert_eq!(ui.sessions.replay_pos, 3);
     on_key(&mut ui, k(KeyCode::Left));
-    assert_eq!(ui.replay_pos, 2);
+    assert_eq!(ui.sessions.replay_pos, 2);
     on_key(&mut ui, k(KeyCode::Esc));
-    assert_eq!(ui.replay_len, 0);
+    assert_eq!(ui.sessions.replay_len, 0);
 }
 
 fn train_ui() -> UiState {
@@ -262,7 +265,7 @@ fn train_keys_run_step_evaluate_and_cancel() {
 fn the_editor_issues_set_with_the_stepped_or_typed_value() {
     let mut ui = train_ui();
     // kp 50: Right steps by half its decade, twice adds up before the workbench answers.
-    assert_eq!(ui.params.kp, 50.0);
+    assert_eq!(ui.train.params.kp, 50.0);
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Right)),
         [set("kp", ParamValue::Real(55.0))]
@@ -291,7 +294,7 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
     // Enter types a value: what is there is replaced, Enter issues the set.
     on_key(&mut ui, k(KeyCode::Enter));
     assert_eq!(ui.mode, Mode::EditParam);
-    assert_eq!(ui.input.value(), "4");
+    assert_eq!(ui.prompt.input.value(), "4");
     on_key(&mut ui, k(KeyCode::Backspace));
     assert!(typed(&mut ui, "12").is_empty());
     assert_eq!(
@@ -299,7 +302,7 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
         [set("samples", ParamValue::Integer(12))]
     );
     assert_eq!(ui.mode, Mode::Normal);
-    assert_eq!(ui.params.samples, 12);
+    assert_eq!(ui.train.params.samples, 12);
     // A bad value is the workbench's error (name, value, range), no action, and the prompt
     // stays open to correct it; Esc leaves the value as it was.
     on_key(&mut ui, k(KeyCode::Enter));
@@ -307,7 +310,7 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
     on_key(&mut ui, k(KeyCode::Backspace));
     typed(&mut ui, "500");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    let m = ui.message.clone().expect("an error");
+    let m = ui.messages.current.clone().expect("an error");
     assert!(
         m.error
             && m.text.contains("samples")
@@ -318,7 +321,7 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
     assert_eq!(ui.mode, Mode::EditParam);
     on_key(&mut ui, k(KeyCode::Esc));
     assert_eq!(ui.mode, Mode::Normal);
-    assert_eq!(ui.params.samples, 12);
+    assert_eq!(ui.train.params.samples, 12);
     // The method cycles through its choices; End is the last row.
     on_key(&mut ui, k(KeyCode::End));
     assert_eq!(
@@ -335,14 +338,19 @@ fn the_editor_issues_set_with_the_stepped_or_typed_value() {
     );
     // A value at the end of its range goes no further and says so.
     on_key(&mut ui, k(KeyCode::Home));
-    ui.params.kp = 10000.0;
+    ui.train.params.kp = 10000.0;
     assert!(on_key(&mut ui, k(KeyCode::Right)).is_empty());
-    assert!(ui.message.as_ref().is_some_and(|m| m.text.contains("top")));
+    assert!(
+        ui.messages
+            .current
+            .as_ref()
+            .is_some_and(|m| m.text.contains("top"))
+    );
 }
 
 #[test]
 fn real_steps_land_on_round_values_and_stay_in_range() {
-    use fitbench::tui::state::step_value;
+    use fitbench::tui::views::step_value;
     use fitbench::workbench::param_info;
     let step = |name: &str, x: f64, up: bool| match step_value(
         &param_info(name).unwrap().kind,
@@ -408,22 +416,22 @@ fn g_issues_exactly_the_generalize_action_with_the_edited_run() {
     assert!(on_key(&mut ui, k(KeyCode::Right)).is_empty());
     assert!(on_key(&mut ui, k(KeyCode::Char('l'))).is_empty());
     assert!(on_key(&mut ui, KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)).is_empty());
-    assert_eq!(ui.generalize.train, 2);
+    assert_eq!(ui.generalize.setup.train, 2);
     // test: typed.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
     assert_eq!(ui.mode, Mode::EditSetup);
-    assert_eq!(ui.input.value(), "20");
+    assert_eq!(ui.prompt.input.value(), "20");
     on_key(&mut ui, k(KeyCode::Backspace));
     on_key(&mut ui, k(KeyCode::Backspace));
     assert!(typed(&mut ui, "5").is_empty());
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    assert_eq!((ui.mode, ui.generalize.test), (Mode::Normal, 5));
+    assert_eq!((ui.mode, ui.generalize.setup.test), (Mode::Normal, 5));
     // policy cycles attention -> mlp -> both.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Right));
     on_key(&mut ui, k(KeyCode::Right));
-    assert_eq!(ui.generalize.policy, "both");
+    assert_eq!(ui.generalize.setup.policy, "both");
     // Nothing was issued along the way; `g` issues exactly the edited run, once.
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Char('g'))),
@@ -446,11 +454,12 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     // train is 1..=1000: Left from 1 stays and says so; a typed 0 is the range error, the
     // prompt stays open, Esc leaves the value.
     on_key(&mut ui, k(KeyCode::Down));
-    ui.generalize.train = 1;
+    ui.generalize.setup.train = 1;
     assert!(on_key(&mut ui, k(KeyCode::Left)).is_empty());
-    assert_eq!(ui.generalize.train, 1);
+    assert_eq!(ui.generalize.setup.train, 1);
     assert!(
-        ui.message
+        ui.messages
+            .current
             .as_ref()
             .is_some_and(|m| m.text.contains("bottom") && m.text.contains("1..=1000"))
     );
@@ -458,7 +467,7 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     on_key(&mut ui, k(KeyCode::Backspace));
     typed(&mut ui, "0");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    let m = ui.message.clone().expect("an error");
+    let m = ui.messages.current.clone().expect("an error");
     assert!(
         m.error && m.text.contains("train") && m.text.contains("1..=1000"),
         "{m:?}"
@@ -467,9 +476,9 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     on_key(&mut ui, k(KeyCode::Backspace));
     typed(&mut ui, "1001");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    assert!(ui.message.as_ref().is_some_and(|m| m.error));
+    assert!(ui.messages.current.as_ref().is_some_and(|m| m.error));
     on_key(&mut ui, k(KeyCode::Esc));
-    assert_eq!((ui.mode, ui.generalize.train), (Mode::Normal, 1));
+    assert_eq!((ui.mode, ui.generalize.setup.train), (Mode::Normal, 1));
     // test is 0..=1000: 0 is a run without test placements.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
@@ -477,7 +486,7 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     on_key(&mut ui, k(KeyCode::Backspace));
     typed(&mut ui, "0");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
-    assert_eq!(ui.generalize.test, 0);
+    assert_eq!(ui.generalize.setup.test, 0);
     // policy takes its three names only.
     on_key(&mut ui, k(KeyCode::Down));
     on_key(&mut ui, k(KeyCode::Enter));
@@ -487,12 +496,13 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     typed(&mut ui, "cnn");
     assert!(on_key(&mut ui, k(KeyCode::Enter)).is_empty());
     assert!(
-        ui.message
+        ui.messages
+            .current
             .as_ref()
             .is_some_and(|m| m.error && m.text.contains("attention|mlp|both"))
     );
     on_key(&mut ui, k(KeyCode::Esc));
-    assert_eq!(ui.generalize.policy, "attention");
+    assert_eq!(ui.generalize.setup.policy, "attention");
     // The seed and the iterations are the workbench's: a change is a `set` (recorded).
     on_key(&mut ui, k(KeyCode::Down));
     assert_eq!(
@@ -521,7 +531,7 @@ fn the_generalize_editor_validates_ranges_and_issues_workbench_actions() {
     // The task is the workbench's too: a step loads the next built-in task, a typed path
     // loads that file.
     on_key(&mut ui, k(KeyCode::Home));
-    ui.generalize.task = "peg".into();
+    ui.generalize.setup.task = "peg".into();
     assert_eq!(
         on_key(&mut ui, k(KeyCode::Right)),
         [UiCommand::Apply(Action::LoadTask {
@@ -556,29 +566,34 @@ fn help_opens_at_a_command_or_parameter_and_scrolls() {
     assert_eq!(ui.mode, Mode::Help);
     let lines = ui.help_lines();
     assert!(
-        matches!(&lines[ui.overlay_scroll], fitbench::tui::HelpLine::Entry(k, _) if k.starts_with(":set ")),
+        matches!(&lines[ui.messages.overlay_scroll], fitbench::tui::HelpLine::Entry(k, _) if k.starts_with(":set ")),
         "{:?}",
-        lines[ui.overlay_scroll]
+        lines[ui.messages.overlay_scroll]
     );
     // A parameter has its line too, with its unit, range and default.
     on_key(&mut ui, k(KeyCode::Esc));
     typed(&mut ui, ":help kp");
     on_key(&mut ui, k(KeyCode::Enter));
-    let fitbench::tui::HelpLine::Entry(key, doc) = &ui.help_lines()[ui.overlay_scroll] else {
+    let fitbench::tui::HelpLine::Entry(key, doc) = &ui.help_lines()[ui.messages.overlay_scroll]
+    else {
         panic!("an entry");
     };
     assert_eq!(key, "kp");
     assert!(doc.contains("1/s^2") && doc.contains("default 50"), "{doc}");
     // The arrows and page keys scroll within the lines; any other key closes.
-    let at = ui.overlay_scroll;
+    let at = ui.messages.overlay_scroll;
     on_key(&mut ui, k(KeyCode::Down));
-    assert_eq!(ui.overlay_scroll, at + 1);
+    assert_eq!(ui.messages.overlay_scroll, at + 1);
     on_key(&mut ui, k(KeyCode::PageUp));
-    assert_eq!(ui.overlay_scroll, at + 1 - 10);
+    assert_eq!(ui.messages.overlay_scroll, at + 1 - 10);
     on_key(&mut ui, k(KeyCode::End));
-    assert_eq!(ui.overlay_scroll, lines.len() - 1);
+    assert_eq!(ui.messages.overlay_scroll, lines.len() - 1);
     on_key(&mut ui, k(KeyCode::Down));
-    assert_eq!(ui.overlay_scroll, lines.len() - 1, "not past the end");
+    assert_eq!(
+        ui.messages.overlay_scroll,
+        lines.len() - 1,
+        "not past the end"
+    );
     assert_eq!(ui.mode, Mode::Help);
     on_key(&mut ui, k(KeyCode::Char('z')));
     assert_eq!(ui.mode, Mode::Normal);
@@ -586,7 +601,7 @@ fn help_opens_at_a_command_or_parameter_and_scrolls() {
     typed(&mut ui, ":help frobnicate");
     on_key(&mut ui, k(KeyCode::Enter));
     assert_eq!(ui.mode, Mode::Normal);
-    assert!(ui.message.as_ref().unwrap().error);
+    assert!(ui.messages.current.as_ref().unwrap().error);
 }
 
 #[test]
@@ -595,13 +610,13 @@ fn the_message_log_keeps_every_message_and_opens_at_the_newest() {
     ui.info("first");
     ui.error("second, an error");
     ui.info("third");
-    assert_eq!(ui.log.len(), 3);
-    assert!(ui.log[1].error);
+    assert_eq!(ui.messages.log.len(), 3);
+    assert!(ui.messages.log[1].error);
     on_key(&mut ui, k(KeyCode::Char('m')));
     assert_eq!(ui.mode, Mode::Messages);
-    assert_eq!(ui.overlay_scroll, 2, "at the newest");
+    assert_eq!(ui.messages.overlay_scroll, 2, "at the newest");
     on_key(&mut ui, k(KeyCode::Home));
-    assert_eq!(ui.overlay_scroll, 0);
+    assert_eq!(ui.messages.overlay_scroll, 0);
     on_key(&mut ui, k(KeyCode::Esc));
     assert_eq!(ui.mode, Mode::Normal);
     typed(&mut ui, ":messages");
@@ -611,6 +626,6 @@ fn the_message_log_keeps_every_message_and_opens_at_the_newest() {
     for i in 0..fitbench::tui::LOG_CAP {
         ui.info(format!("m{i}"));
     }
-    assert_eq!(ui.log.len(), fitbench::tui::LOG_CAP);
-    assert_eq!(ui.log[0].text, "m0");
+    assert_eq!(ui.messages.log.len(), fitbench::tui::LOG_CAP);
+    assert_eq!(ui.messages.log[0].text, "m0");
 }

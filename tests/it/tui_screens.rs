@@ -137,7 +137,7 @@ fn plan_screen_with_the_workbench_plan() {
     app.submit(Action::Plan);
     app.wait_idle();
     app.ui.tab = Tab::Plan;
-    app.ui.plan_cursor = 30;
+    app.ui.plan.cursor = 30;
     for (w, h) in SIZES {
         let s = app_screen(&app, w, h);
         assert!(
@@ -205,11 +205,11 @@ fn plan_view_with_constructed_data() {
     let scene = app.scene().expect("scene").clone();
     let plan = plan_for(&scene);
     // Look at the goal from close by, so the path down into the hole fills the view.
-    app.ui.camera.target = Point3::from(scene.goal_pose.translation.vector);
-    app.ui.camera.zoom = 3.0;
+    app.ui.view3d.camera.target = Point3::from(scene.goal_pose.translation.vector);
+    app.ui.view3d.camera.zoom = 3.0;
     for (w, h) in SIZES {
         let s = screen(w, h, |f| {
-            render_plan(f, f.area(), Some(&scene), &plan, &app.ui.camera, 40)
+            render_plan(f, f.area(), Some(&scene), &plan, &app.ui.view3d.camera, 40)
         });
         // Step 41 of 100 at 0.05 s per step.
         assert!(s.contains("t = 2.00 s  step 41/100"), "{s}");
@@ -351,7 +351,7 @@ fn train_screen_after_a_few_iterations() {
     }
     // The parameter editor typing a value: the row shows what is typed, the status line
     // the prompt.
-    app.ui.param_sel = 1;
+    app.ui.train.sel = 1;
     for k in [KeyCode::Enter, KeyCode::Backspace, KeyCode::Char('4')] {
         let cmds = fitbench::tui::on_key(&mut app.ui, KeyEvent::new(k, KeyModifiers::NONE));
         assert!(cmds.is_empty());
@@ -639,7 +639,7 @@ fn an_opened_session_plots_its_recorded_training_and_generalization() {
     assert_eq!((p.t_traj, p.ee.len()), (30, 40));
     let mut app = app;
     app.ui.tab = Tab::Sessions;
-    app.ui.replay_pos = 4;
+    app.ui.sessions.replay_pos = 4;
     for (w, h) in SIZES {
         let s = app_screen(&app, w, h);
         assert!(
@@ -659,7 +659,7 @@ fn an_opened_session_plots_its_recorded_training_and_generalization() {
     assert!(app_screen(&app, 80, 24).contains("plan: 30 steps along the plan"));
     app.ui.tab = Tab::Train;
     assert!(app.view().train.is_none(), "no training yet at `plan`");
-    app.ui.replay_pos = 6;
+    app.ui.sessions.replay_pos = 6;
     assert_eq!(
         app.view().train.expect("the recorded training").rows,
         live.rows
@@ -705,9 +705,9 @@ fn sessions_screen_over_a_temporary_store() {
         insta::assert_snapshot!(format!("sessions_{w}x{h}"), mask(app_screen(&app, w, h)));
     }
     // Open the second one and step to its `set`: the recorded outcome, not recomputed.
-    app.ui.session_sel = 1;
+    app.ui.sessions.sel = 1;
     app.handle(vec![fitbench::tui::UiCommand::OpenSession(1)]);
-    app.ui.replay_pos = 1;
+    app.ui.sessions.replay_pos = 1;
     let s = mask(app_screen(&app, 160, 48));
     assert!(s.contains("kp: 50 -> 60 1/s^2"), "{s}");
     insta::assert_snapshot!("replay_160x48", s);
@@ -750,7 +750,7 @@ fn every_screen_draws_at_any_size_from_tiny_to_wide() {
             }
         }
         let s = screen(w, h, |f| {
-            render_plan(f, f.area(), Some(&scene), &plan, &app.ui.camera, 99)
+            render_plan(f, f.area(), Some(&scene), &plan, &app.ui.view3d.camera, 99)
         });
         assert_eq!(s.lines().count(), h as usize);
         let p = Params::default();
@@ -784,7 +784,7 @@ fn long_messages_wrap_and_the_log_shows_them_all() {
     let s = app_screen(&app, 80, 24);
     assert!(s.contains("… m: all of it"), "{s}");
     app.ui.mode = Mode::Messages;
-    app.ui.overlay_scroll = 0;
+    app.ui.messages.overlay_scroll = 0;
     for (w, h) in SIZES {
         let s = app_screen(&app, w, h);
         assert!(s.contains(" messages lines 1-"), "{s}");
@@ -918,7 +918,7 @@ fn no_screen_cuts_a_word_at_80x24() {
         for tab in Tab::ALL {
             app.ui.tab = tab;
             app.ui.mode = mode;
-            app.ui.overlay_scroll = 0;
+            app.ui.messages.overlay_scroll = 0;
             let narrow = app_screen(&app, 80, 24);
             let wide = app_screen(&app, 160, 48);
             for c in cut_words(&narrow, &wide) {

@@ -2,6 +2,23 @@
 
 use super::*;
 
+use crossterm::event::{KeyCode, KeyEvent};
+
+use crate::tui::state::{UiCommand, value_prompt_key};
+use crate::workbench::{Action, ParamValue};
+
+/// The Generalize screen's editor: the run it describes and its selected row.
+#[derive(Debug, Clone, Default)]
+pub struct GeneralizeState {
+    /// The generalization run as the editor shows it: `train`, `test` and `policy` are the
+    /// editor's own (they become the `generalize` action's arguments when `g` issues it); the
+    /// application mirrors `task`, `seed` and `max_iterations` from the workbench (with the
+    /// queued `set`s applied).
+    pub setup: GeneralizeSetup,
+    /// The selected row (an index into [`generalize_rows`]; default 0, the task).
+    pub sel: usize,
+}
+
 /// The Generalize screen's editor as the view draws it.
 pub struct GeneralizeEditor<'a> {
     /// The run's parameters (train, test, policy; the workbench's task, seed, iterations).
@@ -369,4 +386,170 @@ pub fn render_generalize_results(frame: &mut Frame, area: Rect, data: Option<&Ge
         .block(Block::bordered().title(" successes and rate (Table III) ")),
         results,
     );
+}
+
+/// The task row of the Generalize screen's editor: a built-in task (a path is typed with
+/// Enter). The workbench's: a change loads the task with `task NAME`.
+pub const GEN_TASK: ParamInfo = ParamInfo {
+    name: "task",
+    unit: "-",
+    kind: ParamKind::Choice {
+        choices: crate::task::BUILTIN_TASKS,
+        default: "u_shape",
+    },
+    doc: "the task the run is on: the workbench's (a change loads it with `task NAME`); Enter types a built-in name or the path of a task.toml",
+};
+
+/// The training placements row of the Generalize screen's editor (the range of the
+/// command language's `generalize train=N`).
+pub const GEN_TRAIN: ParamInfo = ParamInfo {
+    name: "train",
+    unit: "placements",
+    kind: ParamKind::Integer {
+        min: 1,
+        max: 1000,
+        default: 10,
+    },
+    doc: "training placements: an iLQG teacher on each, cloned into the network (the paper: 10)",
+};
+
+/// The test placements row of the Generalize screen's editor (`generalize test=N`).
+pub const GEN_TEST: ParamInfo = ParamInfo {
+    name: "test",
+    unit: "placements",
+    kind: ParamKind::Integer {
+        min: 0,
+        max: 1000,
+        default: 20,
+    },
+    doc: "test placements: unseen in training, only the network runs there (the paper: 20)",
+};
+
+/// The policy row of the Generalize screen's editor (`generalize policy=P`).
+pub const GEN_POLICY: ParamInfo = ParamInfo {
+    name: "policy",
+    unit: "-",
+    kind: ParamKind::Choice {
+        choices: &["attention", "mlp", "both"],
+        default: "attention",
+    },
+    doc: "the network cloned and evaluated: the attention network, the MLP, or both (Table III's columns)",
+};
+
+fn workbench_row(name: &str) -> &'static ParamInfo {
+    PARAMS.iter().find(|p| p.name == name).unwrap_or(&PARAMS[0])
+}
+
+/// The rows of the Generalize screen's editor, in order: the task, the run's own train, test
+/// and policy, and the workbench's seed, max_iterations (iLQG iterations per placement),
+/// pretrain (auxiliary placements), pretrain_goals (where their references end) and dagger
+/// (data-aggregation rounds after cloning).
+pub fn generalize_rows() -> [&'static ParamInfo; 9] {
+    [
+        &GEN_TASK,
+        &GEN_TRAIN,
+        &GEN_TEST,
+        &GEN_POLICY,
+        workbench_row("seed"),
+        workbench_row("max_iterations"),
+        workbench_row("pretrain"),
+        workbench_row("pretrain_goals"),
+        workbench_row("dagger"),
+    ]
+}
+
+/// The value row `i` of the Generalize screen's editor shows.
+pub fn generalize_value(ui: &UiState, i: usize) -> ParamValue {
+    let rows = generalize_rows();
+    let g = &ui.generalize.setup;
+    match rows[i.min(rows.len() - 1)].name {
+        "task" => ParamValue::Choice(g.task.clone()),
+        "train" => ParamValue::Integer(g.train),
+        "test" => ParamValue::Integer(g.test),
+        "policy" => ParamValue::Choice(g.policy.clone()),
+        name => ui.train.params.get(name).unwrap_or(ParamValue::Integer(0)),
+    }
+}
+
+/// The `generalize` action the Generalize screen's editor describes.
+pub fn generalize_action(ui: &UiState) -> Action {
+    Action::generalize(
+        ui.generalize.setup.train,
+        ui.generalize.setup.test,
+        ui.generalize.setup.policy.clone(),
+    )
+}
+
+/// The Generalize screen: the run's editor and `g`.
+pub(crate) fn generalize_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let rows = generalize_rows();
+    let sel = ui.generalize.sel.min(rows.len() - 1);
+    match key.code {
+        KeyCode::Up | KeyCode::Char('k') => ui.generalize.sel = sel.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => ui.generalize.sel = (sel + 1).min(rows.len() - 1),
+        KeyCode::Home => ui.generalize.sel = 0,
+        KeyCode::End => ui.generalize.sel = rows.len() - 1,
+        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
+            let current = generalize_value(ui, sel);
+            return step_row(ui, key, (rows[sel], current), set_generalize);
+        }
+        KeyCode::Enter => {
+            let text = generalize_value(ui, sel).to_string();
+            ui.prompt.set_text(&text);
+            ui.mode = Mode::EditSetup;
+        }
+        KeyCode::Char('g') => return vec![UiCommand::Apply(generalize_action(ui))],
+        _ => {}
+    }
+    Vec::new()
+}
+
+/// A new value for a row of the Generalize screen's editor: the run's own rows change the
+/// editor (the action `g` issues carries them); the task and the workbench's parameters
+/// issue `task NAME` or `set NAME VALUE`.
+fn set_generalize(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
+    let g = &mut ui.generalize.setup;
+    match (name, value) {
+        ("task", ParamValue::Choice(task)) => {
+            g.task = task.clone();
+            vec![UiCommand::Apply(Action::LoadTask { task })]
+        }
+        ("train", ParamValue::Integer(n)) => {
+            g.train = n;
+            ui.info(format!("the run: {n} training placements (g starts it)"));
+            Vec::new()
+        }
+        ("test", ParamValue::Integer(n)) => {
+            g.test = n;
+            ui.info(format!("the run: {n} test placements (g starts it)"));
+            Vec::new()
+        }
+        ("policy", ParamValue::Choice(p)) => {
+            ui.info(format!("the run: policy {p} (g starts it)"));
+            ui.generalize.setup.policy = p;
+            Vec::new()
+        }
+        (name, value) => set_param(ui, name, value),
+    }
+}
+
+/// Typing a value for a row of the Generalize screen's editor: Enter checks its range and
+/// applies it (a task is any name or path: the workbench checks it when it loads it).
+pub(crate) fn setup_edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let parse = |ui: &UiState, text: &str| {
+        let rows = generalize_rows();
+        let sel = ui.generalize.sel.min(rows.len() - 1);
+        let info = rows[sel];
+        let v = if info.name != "task" {
+            info.parse_value(text).map_err(|e| e.to_string())?
+        } else if text.is_empty() {
+            return Err(
+                "task: type a built-in name (peg, gear, u_shape) or a task.toml path".to_string(),
+            );
+        } else {
+            ParamValue::Choice(text.to_string())
+        };
+        Ok((info.name, v, Some(generalize_value(ui, sel))))
+    };
+    value_prompt_key(ui, key, parse, set_generalize)
 }

@@ -1,8 +1,9 @@
-//! The views: read-only functions of plain data. [`render`] draws the whole screen from a
-//! [`ViewState`]; the screen views, one module each ([`render_task`], [`render_plan`],
-//! [`render_train`], [`render_generalize`], [`render_sessions`]), take only the data they
-//! draw, so a later stage is wired in by filling that data. This module holds the frame
-//! around them (header, tabs, messages, status line, overlays) and what they share.
+//! The screens, one module each: the screen's own state (such as [`TrainState`]), its keys,
+//! and its view ([`render_task`], [`render_plan`], [`render_train`], [`render_generalize`],
+//! [`render_sessions`]). The views are read-only functions of plain data: [`render`] draws the
+//! whole screen from a [`ViewState`], and each screen view takes only the data it draws, so a
+//! later stage is wired in by filling that data. This module holds the frame around them
+//! (header, tabs, messages, status line, overlays) and what they share.
 
 use nalgebra::{Isometry3, Point3};
 use ratatui::Frame;
@@ -20,7 +21,7 @@ use super::app::{ReplayPlot, ReplayView};
 use super::data::{
     GeneralizeData, GeneralizeSetup, PlanData, Split, TaskInfo, TrainData, profile_line,
 };
-use super::state::{HelpLine, Mode, Tab, UiState, generalize_rows};
+use super::state::{HelpLine, Mode, Tab, UiState};
 use super::view3d::{Camera, Edge};
 use crate::session::SessionSummary;
 use crate::workbench::{Outcome, PARAMS, ParamInfo, ParamKind, Params, Progress, command};
@@ -166,12 +167,12 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
                 s,
                 v.params,
                 v.ui.start.as_deref(),
-                &v.ui.camera,
+                &v.ui.view3d.camera,
             ),
             None => render_no_task(frame, body, v),
         },
         Tab::Plan => match (v.plan, v.scene) {
-            (Some(p), s) => render_plan(frame, body, s, p, &v.ui.camera, v.ui.plan_cursor),
+            (Some(p), s) => render_plan(frame, body, s, p, &v.ui.view3d.camera, v.ui.plan.cursor),
             (None, _) => render_missing(
                 frame,
                 body,
@@ -186,10 +187,10 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
             body,
             v.train,
             &ParamEditor {
-                shown: &v.ui.params,
+                shown: &v.ui.train.params,
                 committed: v.params,
-                sel: v.ui.param_sel,
-                editing: (v.ui.mode == Mode::EditParam).then_some(&v.ui.input),
+                sel: v.ui.train.sel,
+                editing: (v.ui.mode == Mode::EditParam).then_some(&v.ui.prompt.input),
             },
         ),
         Tab::Generalize => render_generalize(
@@ -197,19 +198,19 @@ pub fn render(frame: &mut Frame, area: Rect, v: &ViewState) {
             body,
             &GeneralizeEditor {
                 setup: &v.generalize_setup,
-                sel: v.ui.gen_sel,
-                editing: (v.ui.mode == Mode::EditSetup).then_some(&v.ui.input),
+                sel: v.ui.generalize.sel,
+                editing: (v.ui.mode == Mode::EditSetup).then_some(&v.ui.prompt.input),
             },
             v.generalize,
             v.generalize_job.as_ref(),
         ),
         Tab::Sessions => match v.replay {
-            Some(r) => render_replay(frame, body, r, v.ui.replay_pos),
+            Some(r) => render_replay(frame, body, r, v.ui.sessions.replay_pos),
             None => render_sessions(
                 frame,
                 body,
                 v.sessions,
-                v.ui.session_sel,
+                v.ui.sessions.sel,
                 v.live_session.as_ref(),
             ),
         },
@@ -355,7 +356,7 @@ pub const MESSAGE_ROWS: u16 = 3;
 
 /// The message bar's text and style: the latest message, else the latest outcome's summary.
 fn message_text<'a>(v: &'a ViewState) -> (&'a str, Style) {
-    match (&v.ui.message, v.last) {
+    match (&v.ui.messages.current, v.last) {
         (Some(m), _) if m.error => (m.text.as_str(), Style::new().fg(Color::Red)),
         (Some(m), _) => (m.text.as_str(), Style::new()),
         (None, Some(l)) => (l, Style::new().fg(Color::DarkGray)),
@@ -424,13 +425,13 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
         let edit_prefix;
         let prefix = match ui.mode {
             Mode::EditParam => {
-                let info = &PARAMS[ui.param_sel.min(PARAMS.len() - 1)];
+                let info = &PARAMS[ui.train.sel.min(PARAMS.len() - 1)];
                 edit_prefix = format!("set {} = ", info.name);
                 edit_prefix.as_str()
             }
             Mode::EditSetup => {
                 let rows = generalize_rows();
-                let info = rows[ui.gen_sel.min(rows.len() - 1)];
+                let info = rows[ui.generalize.sel.min(rows.len() - 1)];
                 edit_prefix = match info.name {
                     "task" => "task ".to_string(),
                     "train" | "test" | "policy" => format!("generalize {}=", info.name),
@@ -442,24 +443,24 @@ fn render_status(frame: &mut Frame, area: Rect, ui: &UiState) {
         };
         let plen = prefix.chars().count() as u16;
         let width = area.width.saturating_sub(plen) as usize;
-        let scroll = ui.input.visual_scroll(width);
-        let value: String = ui.input.value().chars().skip(scroll).collect();
+        let scroll = ui.prompt.input.visual_scroll(width);
+        let value: String = ui.prompt.input.value().chars().skip(scroll).collect();
         let mut spans = vec![
             Span::styled(prefix, Style::new().fg(ACCENT)),
             Span::raw(value),
         ];
-        if ui.completions.len() > 1 {
+        if ui.prompt.completions.len() > 1 {
             spans.push(Span::styled(
                 format!(
                     "   ({}/{} completions)",
-                    ui.completion_idx + 1,
-                    ui.completions.len()
+                    ui.prompt.completion_idx + 1,
+                    ui.prompt.completions.len()
                 ),
                 Style::new().fg(Color::DarkGray),
             ));
         }
         frame.render_widget(Paragraph::new(Line::from(spans)), area);
-        let x = area.x + plen + (ui.input.visual_cursor().saturating_sub(scroll)) as u16;
+        let x = area.x + plen + (ui.prompt.input.visual_cursor().saturating_sub(scroll)) as u16;
         frame.set_cursor_position((x.min(area.right().saturating_sub(1)), area.y));
     } else {
         frame.render_widget(
@@ -524,7 +525,7 @@ fn ellipsize_line(line: Line<'_>, width: usize) -> Line<'_> {
 }
 
 /// The `?` overlay: the keys of the screen shown, the keys of every screen, the commands of
-/// the language and the parameters, scrolled to `ui.overlay_scroll`.
+/// the language and the parameters, scrolled to `ui.messages.overlay_scroll`.
 fn render_help(frame: &mut Frame, area: Rect, ui: &UiState) {
     let bold = Style::new().add_modifier(Modifier::BOLD);
     let lines: Vec<Line> = ui
@@ -539,13 +540,14 @@ fn render_help(frame: &mut Frame, area: Rect, ui: &UiState) {
         })
         .collect();
     let title = format!(" help: {} screen ", ui.tab.title());
-    render_overlay(frame, area, lines, ui.overlay_scroll, title);
+    render_overlay(frame, area, lines, ui.messages.overlay_scroll, title);
 }
 
 /// The message log overlay: every message of the session, errors in red, scrolled to
-/// `ui.overlay_scroll`.
+/// `ui.messages.overlay_scroll`.
 fn render_messages(frame: &mut Frame, area: Rect, ui: &UiState) {
     let mut lines: Vec<Line> = ui
+        .messages
         .log
         .iter()
         .map(|m| {
@@ -560,7 +562,13 @@ fn render_messages(frame: &mut Frame, area: Rect, ui: &UiState) {
     if lines.is_empty() {
         lines.push(Line::raw("no messages yet"));
     }
-    render_overlay(frame, area, lines, ui.overlay_scroll, " messages ".into());
+    render_overlay(
+        frame,
+        area,
+        lines,
+        ui.messages.overlay_scroll,
+        " messages ".into(),
+    );
 }
 
 /// A bordered overlay of `lines`, wrapped, from line `first` on; its title says which lines

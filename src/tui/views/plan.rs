@@ -2,6 +2,20 @@
 
 use super::*;
 
+use crossterm::event::{KeyCode, KeyEvent};
+
+use crate::tui::state::UiCommand;
+use crate::workbench::Action;
+
+/// The Plan screen's time slider.
+#[derive(Debug, Clone, Default)]
+pub struct PlanState {
+    /// Mirrors the plan: its steps (0: no plan).
+    pub len: usize,
+    /// The step the slider is on (default 0, the start).
+    pub cursor: usize,
+}
+
 /// The Plan view: the reference trajectory's three end-effector points over the parts
 /// (plan points as dots, the T_final goal points marked `◆`, the slider's step `●`), and a
 /// time slider.
@@ -122,4 +136,23 @@ pub fn time_slider(cursor: usize, n: usize, t_traj: usize, dt: f64, width: usize
         })
         .collect();
     format!("{head}[{track}]")
+}
+
+/// The Plan screen: `p` plans, the time slider's keys, and the camera's.
+pub(crate) fn plan_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    match key.code {
+        KeyCode::Char('p') => return vec![UiCommand::Apply(Action::Plan)],
+        KeyCode::Char('{') => ui.plan.cursor = ui.plan.cursor.saturating_sub(10),
+        KeyCode::Char('}') => {
+            ui.plan.cursor = (ui.plan.cursor + 10).min(ui.plan.len.saturating_sub(1))
+        }
+        KeyCode::Char('[') => ui.plan.cursor = ui.plan.cursor.saturating_sub(1),
+        KeyCode::Char(']') => {
+            ui.plan.cursor = (ui.plan.cursor + 1).min(ui.plan.len.saturating_sub(1))
+        }
+        _ => {
+            ui.view3d.key(key);
+        }
+    }
+    Vec::new()
 }

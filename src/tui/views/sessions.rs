@@ -2,6 +2,23 @@
 
 use super::*;
 
+use crossterm::event::{KeyCode, KeyEvent};
+
+use crate::tui::state::UiCommand;
+
+/// The Sessions screen: the listing's selected row and the opened session's position.
+#[derive(Debug, Clone, Default)]
+pub struct SessionsState {
+    /// Mirrors the listing: how many stored sessions there are.
+    pub count: usize,
+    /// The selected row of the listing (default 0, the oldest).
+    pub sel: usize,
+    /// Mirrors the application: records of the opened session (0: none opened).
+    pub replay_len: usize,
+    /// The record of the opened session shown (default 0, the first).
+    pub replay_pos: usize,
+}
+
 fn short_time(rfc: &str) -> String {
     rfc.get(..19).unwrap_or(rfc).replace('T', " ")
 }
@@ -201,4 +218,48 @@ fn outcome_fields(o: &Outcome) -> Vec<Line<'static>> {
         i += 1;
     }
     out
+}
+
+/// The Sessions screen: the listing's selection, opening, verifying and refreshing it, and
+/// stepping through an opened session.
+pub(crate) fn sessions_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    if ui.sessions.replay_len > 0 {
+        match key.code {
+            KeyCode::Left | KeyCode::Char('h') | KeyCode::Up | KeyCode::Char('k') => {
+                ui.sessions.replay_pos = ui.sessions.replay_pos.saturating_sub(1)
+            }
+            KeyCode::Right | KeyCode::Char('l') | KeyCode::Down | KeyCode::Char('j') => {
+                ui.sessions.replay_pos =
+                    (ui.sessions.replay_pos + 1).min(ui.sessions.replay_len - 1)
+            }
+            KeyCode::Home => ui.sessions.replay_pos = 0,
+            KeyCode::End => ui.sessions.replay_pos = ui.sessions.replay_len - 1,
+            KeyCode::Esc | KeyCode::Backspace => {
+                ui.sessions.replay_len = 0;
+                ui.sessions.replay_pos = 0;
+            }
+            KeyCode::Char('v') if ui.sessions.count > 0 => {
+                return vec![UiCommand::VerifySession(ui.sessions.sel)];
+            }
+            _ => {}
+        }
+        return Vec::new();
+    }
+    match key.code {
+        KeyCode::Up | KeyCode::Char('k') => ui.sessions.sel = ui.sessions.sel.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => {
+            ui.sessions.sel = (ui.sessions.sel + 1).min(ui.sessions.count.saturating_sub(1))
+        }
+        KeyCode::Home => ui.sessions.sel = 0,
+        KeyCode::End => ui.sessions.sel = ui.sessions.count.saturating_sub(1),
+        KeyCode::Enter if ui.sessions.count > 0 => {
+            return vec![UiCommand::OpenSession(ui.sessions.sel)];
+        }
+        KeyCode::Char('v') if ui.sessions.count > 0 => {
+            return vec![UiCommand::VerifySession(ui.sessions.sel)];
+        }
+        KeyCode::Char('r') => return vec![UiCommand::RefreshSessions],
+        _ => {}
+    }
+    Vec::new()
 }

@@ -2,6 +2,11 @@
 
 use super::*;
 
+use crossterm::event::{KeyCode, KeyEvent};
+
+use crate::tui::state::UiCommand;
+use crate::workbench::Action;
+
 pub(super) fn render_no_task(frame: &mut Frame, area: Rect, v: &ViewState) {
     let text = if let Some(e) = v.scene_error {
         Span::styled(
@@ -124,4 +129,31 @@ pub fn render_task(
     }
     let view = (right, title, legend(&keys));
     frame.render_widget(parts_canvas(s, sp, camera, view, &[], |_| {}), right);
+}
+
+/// The Task screen: `s` the next start, and the camera's keys.
+pub(crate) fn task_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    match key.code {
+        KeyCode::Char('s') => {
+            if ui.starts.is_empty() {
+                ui.error("no task loaded: `:task NAME` first");
+                return Vec::new();
+            }
+            let next = match ui
+                .start
+                .as_ref()
+                .and_then(|s| ui.starts.iter().position(|x| x == s))
+            {
+                Some(i) => (i + 1) % ui.starts.len(),
+                None => 0,
+            };
+            return vec![UiCommand::Apply(Action::SetStart {
+                start: ui.starts[next].clone(),
+            })];
+        }
+        _ => {
+            ui.view3d.key(key);
+        }
+    }
+    Vec::new()
 }

@@ -2,6 +2,22 @@
 
 use super::*;
 
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+use crate::tui::state::{UiCommand, value_prompt_key};
+use crate::workbench::{Action, ParamValue};
+
+/// The Train screen's parameter editor: the values it shows and its selected row.
+#[derive(Debug, Clone, Default)]
+pub struct TrainState {
+    /// The parameters as the editor shows them: the workbench's, with the `set`s that are
+    /// queued or running applied (the application keeps it up to date; a key that issues a
+    /// `set` applies it here at once, so repeated steps add up).
+    pub params: Params,
+    /// The selected row (an index into [`PARAMS`]; default 0, the first).
+    pub sel: usize,
+}
+
 /// The parameter editor as the Train screen draws it.
 pub struct ParamEditor<'a> {
     /// The values shown: the workbench's with the queued `set`s applied.
@@ -500,4 +516,146 @@ fn series_title(lead: &'static str) -> Vec<Span<'static>> {
         Span::styled("noise-free", Style::new().fg(START)),
         Span::raw(" "),
     ]
+}
+
+/// The Train screen: the parameter editor and the training keys.
+pub(crate) fn train_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    match key.code {
+        KeyCode::Up | KeyCode::Char('k') => ui.train.sel = ui.train.sel.saturating_sub(1),
+        KeyCode::Down | KeyCode::Char('j') => {
+            ui.train.sel = (ui.train.sel + 1).min(PARAMS.len() - 1)
+        }
+        KeyCode::Home => ui.train.sel = 0,
+        KeyCode::End => ui.train.sel = PARAMS.len() - 1,
+        KeyCode::Left | KeyCode::Char('h') | KeyCode::Right | KeyCode::Char('l') => {
+            let info = &PARAMS[ui.train.sel.min(PARAMS.len() - 1)];
+            let Ok(current) = ui.train.params.get(info.name) else {
+                return Vec::new();
+            };
+            return step_row(ui, key, (info, current), set_param);
+        }
+        KeyCode::Enter => {
+            let info = &PARAMS[ui.train.sel.min(PARAMS.len() - 1)];
+            let text = ui
+                .train
+                .params
+                .get(info.name)
+                .map(|v| v.to_string())
+                .unwrap_or_default();
+            ui.prompt.set_text(&text);
+            ui.mode = Mode::EditParam;
+        }
+        KeyCode::Char('r') => {
+            return vec![UiCommand::Apply(Action::train(None, None))];
+        }
+        KeyCode::Char('n') => return vec![UiCommand::Apply(Action::ilqg(1))],
+        KeyCode::Char('e') => return vec![UiCommand::Apply(Action::Eval)],
+        _ => {}
+    }
+    Vec::new()
+}
+
+/// Typing a parameter value: Enter checks it as the workbench does and issues the `set`.
+pub(crate) fn edit_key(ui: &mut UiState, key: KeyEvent) -> Vec<UiCommand> {
+    let parse = |ui: &UiState, text: &str| {
+        let info = &PARAMS[ui.train.sel.min(PARAMS.len() - 1)];
+        // The workbench's own message (name, value, range, unit) on a bad value.
+        let v = info.parse_value(text).map_err(|e| e.to_string())?;
+        Ok((info.name, v, ui.train.params.get(info.name).ok()))
+    };
+    value_prompt_key(ui, key, parse, set_param)
+}
+
+/// Left or Right (h, l) on an editor row holding `current`: one step of its value (ten with
+/// Shift) `apply`d, or a message when it is at that end of its range already.
+pub(crate) fn step_row(
+    ui: &mut UiState,
+    key: KeyEvent,
+    (info, current): (&ParamInfo, ParamValue),
+    apply: fn(&mut UiState, &str, ParamValue) -> Vec<UiCommand>,
+) -> Vec<UiCommand> {
+    let up = matches!(key.code, KeyCode::Right | KeyCode::Char('l'));
+    let shift = key.modifiers.contains(KeyModifiers::SHIFT);
+    let next = step_value(&info.kind, &current, up, if shift { 10 } else { 1 });
+    if next == current {
+        ui.info(format!(
+            "{} is at the {} of {}",
+            info.name,
+            if up { "top" } else { "bottom" },
+            info.range()
+        ));
+        return Vec::new();
+    }
+    apply(ui, info.name, next)
+}
+
+/// Issue `set NAME VALUE` and show the value at once (the application confirms or reverts
+/// it when the workbench has run the action).
+pub(crate) fn set_param(ui: &mut UiState, name: &str, value: ParamValue) -> Vec<UiCommand> {
+    // A value out of range is not shown (the workbench says why, and records the error).
+    let _ = ui.train.params.set(name, &value);
+    vec![UiCommand::Apply(Action::SetParam {
+        name: name.to_string(),
+        value,
+    })]
+}
+
+/// One step of a parameter's value, `times` steps at once, kept in its range. Whole numbers
+/// step by 1; real numbers by half of their decade (50 -> 55, 0.2 -> 0.25, 1e-5 -> 1.5e-5),
+/// rounded to that step so repeated steps land on round values; a choice cycles.
+pub fn step_value(kind: &ParamKind, v: &ParamValue, up: bool, times: u32) -> ParamValue {
+    match (kind, v) {
+        (ParamKind::Integer { min, max, .. }, ParamValue::Integer(i)) => {
+            let t = times as u64;
+            ParamValue::Integer(if up {
+                i.saturating_add(t).min(*max)
+            } else {
+                i.saturating_sub(t).max(*min)
+            })
+        }
+        (ParamKind::Real { min, max, .. }, ParamValue::Real(x)) => {
+            let mut x = *x;
+            for _ in 0..times {
+                x = real_step(x, *min, *max, up);
+            }
+            ParamValue::Real(x)
+        }
+        (ParamKind::Real { .. }, ParamValue::Integer(i)) => {
+            step_value(kind, &ParamValue::Real(*i as f64), up, times)
+        }
+        (ParamKind::Choice { choices, .. }, ParamValue::Choice(c)) => {
+            let n = choices.len();
+            let i = choices.iter().position(|x| x == c).unwrap_or(0);
+            let j = if up {
+                (i + times as usize) % n
+            } else {
+                (i + n * times as usize - times as usize) % n
+            };
+            ParamValue::Choice(choices[j].to_string())
+        }
+        _ => v.clone(),
+    }
+}
+
+fn real_step(x: f64, min: f64, max: f64, up: bool) -> f64 {
+    // The step is half the decade of the value (of the value just below it going down, so
+    // 10 steps down to 9.5, not to 5); from 0 it is a hundredth of the range's top decade.
+    let probe = if up { x } else { x * (1.0 - 1e-9) };
+    let step = if probe.abs() > 0.0 && probe.is_finite() {
+        10f64.powf(probe.abs().log10().floor()) / 2.0
+    } else {
+        10f64.powf((max.abs().max(min.abs()) / 100.0).log10().floor())
+    };
+    let next = if up { x + step } else { x - step };
+    let digits = (-(step.log10().floor()) as i32 + 1).clamp(0, 15) as usize;
+    let rounded = format!("{:.*}", digits, (next / step).round() * step)
+        .parse::<f64>()
+        .unwrap_or(next);
+    if rounded < min {
+        // Going below the range: its bottom, unless that is where the value is (then 0 is
+        // not a step for a range that starts above it).
+        min
+    } else {
+        rounded.min(max)
+    }
 }
