@@ -635,7 +635,6 @@ pub fn plan(
             max: rrt::KD_DIM,
         });
     }
-    let grasp = *world.grasp();
     let mut s = world.scratch();
 
     // 1. Start configuration.
@@ -647,14 +646,9 @@ pub fn plan(
         goal_configurations(world, req, cfg, (spec, &seed, &mid, &q_start), &mut s)?;
 
     // 3. Disassembly: directions that free the part in the CAD, then the arm along the line.
-    let Chosen {
-        cand,
-        length,
-        line,
-        tried,
-    } = find_disassembly(world, spec, cfg, (&seed, &goal_est, &free_goals), &mut s)?;
-    let q_goal = line[0].clone();
-    let q_retreat = line[line.len() - 1].clone();
+    let chosen = find_disassembly(world, spec, cfg, (&seed, &goal_est, &free_goals), &mut s)?;
+    let q_goal = chosen.line[0].clone();
+    let q_retreat = chosen.line[chosen.line.len() - 1].clone();
 
     // 3b. Lift a start that sits (almost) on something straight up.
     let lift_path = lift_start(world, req, cfg, (&seed, &q_start), &mut s);
@@ -666,104 +660,188 @@ pub fn plan(
     let mut full = lift_path;
     full.extend(free_path.into_iter().skip(1));
     let insertion_start = full.len() - 1;
-    full.extend(line.iter().rev().skip(1).cloned());
+    full.extend(chosen.line.iter().rev().skip(1).cloned());
 
     // 6. Taught goal and offset: the true goal displaced by the taught-goal error.
+    let taught = taught_path(
+        assets,
+        world,
+        (req, spec, cfg),
+        &seed,
+        (&chosen, &goal_est),
+        (&full, insertion_start),
+        &mut s,
+    )?;
+
+    // 7. Time parametrisation and reference.
+    let (trajectory, reference, search_start) = time_and_reference(world, req, spec, cfg, &taught)?;
+
+    Ok(Plan {
+        path_length_rad: path::path_length(&full),
+        q_start,
+        q_goal,
+        q_taught: taught.q_taught,
+        path: full,
+        insertion_start,
+        offset_path: taught.offset_path,
+        disassembly: Disassembly {
+            direction: [chosen.cand.dir.x, chosen.cand.dir.y, chosen.cand.dir.z],
+            source: chosen.cand.source,
+            length: chosen.length,
+            rejected: chosen.tried,
+        },
+        trajectory,
+        rrt_iterations,
+        shortcuts,
+        entry_search: taught
+            .search
+            .zip(search_start)
+            .map(|(e, start)| EntrySearch { start, ..e.summary }),
+        reference,
+    })
+}
+
+/// The path toward the taught goal (phase 6 of [`plan`]): the taught goal, the path offset
+/// toward it, and the entry search along its insertion line.
+struct TaughtPath {
+    /// The taught configuration, the path's last point.
+    q_taught: Vec<f64>,
+    /// The path offset toward `q_taught`.
+    offset_path: Vec<Vec<f64>>,
+    /// Index on `offset_path` where the insertion stretch starts.
+    ins_off: usize,
+    /// The entry search, when there is one.
+    search: Option<EntrySearchPoints>,
+    /// The entry search's place on `offset_path`: the indices of its centre and where the
+    /// path resumes after it.
+    search_at: Option<(usize, usize)>,
+}
+
+/// Phase 6 of [`plan`]: the taught goal reached from the `chosen` disassembly (its line from
+/// the estimated goal `goal_est`), `full` offset toward it from `insertion_start`, and the
+/// entry search on the taught line (stream `[6]`).
+fn taught_path(
+    assets: &TaskAssets,
+    world: &CollisionWorld,
+    (req, spec, cfg): (&PlanRequest, &crate::task::TaskSpec, &PlanConfig),
+    seed: &SeedTree,
+    (chosen, goal_est): (&Chosen, &Isometry3<f64>),
+    (full, insertion_start): (&[Vec<f64>], usize),
+    s: &mut WorldScratch,
+) -> Result<TaughtPath, PlanError> {
     let mut rng = seed.rng(Purpose::Planning, &[6]);
     let taught_opts = IkOptions {
         null_space_gain: 0.0,
         ..cfg.ik.clone()
     };
-    let Taught {
-        q_taught,
-        part_taught,
-        axis_fused,
-        line: taught_line,
-        dq,
-    } = taught_goal(
+    let taught = taught_goal(
         world,
         (req, spec, cfg, &taught_opts),
-        (&cand, length, &line, &goal_est),
+        (&chosen.cand, chosen.length, &chosen.line, goal_est),
         &mut rng,
-        &mut s,
+        s,
     )?;
-    let mut offset_path = offset_toward_taught(&full, insertion_start, taught_line.as_ref(), &dq);
+    let mut offset_path =
+        offset_toward_taught(full, insertion_start, taught.line.as_ref(), &taught.dq);
     let ins_off = offset_path.len() - (full.len() - insertion_start);
-    let search = match &taught_line {
-        Some(l) if cfg.search_sigmas > 0.0 => {
-            let capture = assets.capture_radius(&spec.goal);
-            let on_line = LineFrame {
-                line: l,
-                part_taught: &part_taught,
-                axis: &axis_fused,
-                length,
-            };
-            capture.and_then(|c| {
-                entry_search(
-                    (robot, &taught_opts),
-                    (&req.noise, spec.goal.depth),
-                    cfg,
-                    &on_line,
-                    (c, &grasp),
-                    &mut rng,
-                )
-            })
-        }
-        _ => None,
-    };
+    let search = taught_entry_search(
+        assets,
+        world,
+        (req, spec, cfg, &taught_opts),
+        &taught,
+        chosen.length,
+        &mut rng,
+    );
     let search_at = search.as_ref().map(|e| {
         let last = offset_path.len() - 1;
         (last - e.line_index, last - e.resume_index)
     });
     if let Some(last) = offset_path.last_mut() {
         // Exactly the taught goal (no rounding from a + (b - a)).
-        last.clone_from(&q_taught);
+        last.clone_from(&taught.q_taught);
     }
+    Ok(TaughtPath {
+        q_taught: taught.q_taught,
+        offset_path,
+        ins_off,
+        search,
+        search_at,
+    })
+}
 
-    // 7. Time parametrisation and reference.
+/// The entry search along the taught goal's insertion line (of `length` m), when the arm can
+/// follow that line, [`PlanConfig::search_sigmas`] asks for one and the goal has a capture
+/// radius.
+fn taught_entry_search(
+    assets: &TaskAssets,
+    world: &CollisionWorld,
+    (req, spec, cfg, taught_opts): (
+        &PlanRequest,
+        &crate::task::TaskSpec,
+        &PlanConfig,
+        &IkOptions,
+    ),
+    taught: &Taught,
+    length: f64,
+    rng: &mut crate::seed::Rng,
+) -> Option<EntrySearchPoints> {
+    match &taught.line {
+        Some(l) if cfg.search_sigmas > 0.0 => {
+            let capture = assets.capture_radius(&spec.goal);
+            let on_line = LineFrame {
+                line: l,
+                part_taught: &taught.part_taught,
+                axis: &taught.axis_fused,
+                length,
+            };
+            capture.and_then(|c| {
+                entry_search(
+                    (world.robot(), taught_opts),
+                    (&req.noise, spec.goal.depth),
+                    cfg,
+                    &on_line,
+                    (c, world.grasp()),
+                    rng,
+                )
+            })
+        }
+        _ => None,
+    }
+}
+
+/// Phase 7 of [`plan`]: the offset path timed under the joints' velocity limits and
+/// `cfg.accel_limit`, the reference along it with the entry search spliced in, and the index
+/// of the search's first reference point.
+fn time_and_reference(
+    world: &CollisionWorld,
+    req: &PlanRequest,
+    spec: &crate::task::TaskSpec,
+    cfg: &PlanConfig,
+    taught: &TaughtPath,
+) -> Result<(Trajectory, Reference, Option<usize>), PlanError> {
+    let robot = world.robot();
     let vel: Vec<f64> = robot.joints.iter().map(|j| j.velocity).collect();
-    let trajectory = Trajectory::new(&offset_path, &vel, cfg.accel_limit);
+    let trajectory = Trajectory::new(&taught.offset_path, &vel, cfg.accel_limit);
     let (reference, search_start) = make_reference(
         robot,
-        &offset_path,
-        ins_off,
-        &q_taught,
-        &grasp,
+        &taught.offset_path,
+        taught.ins_off,
+        &taught.q_taught,
+        world.grasp(),
         &spec.grasped.ee_points,
         req,
         cfg.rest_steps,
         (cfg.line_points, cfg.line_ramp_steps),
-        search_at
-            .zip(search.as_ref())
+        taught
+            .search_at
+            .zip(taught.search.as_ref())
             .map(|((at, resume), e)| SearchSplice {
                 at,
                 resume,
                 q: &e.q,
             }),
     )?;
-
-    Ok(Plan {
-        path_length_rad: path::path_length(&full),
-        q_start,
-        q_goal,
-        q_taught,
-        path: full,
-        insertion_start,
-        offset_path,
-        disassembly: Disassembly {
-            direction: [cand.dir.x, cand.dir.y, cand.dir.z],
-            source: cand.source,
-            length,
-            rejected: tried,
-        },
-        trajectory,
-        rrt_iterations,
-        shortcuts,
-        entry_search: search
-            .zip(search_start)
-            .map(|(e, start)| EntrySearch { start, ..e.summary }),
-        reference,
-    })
+    Ok((trajectory, reference, search_start))
 }
 
 /// The taught goal's side of [`plan`] (phase 6): the taught configuration, the part's pose
