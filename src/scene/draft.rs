@@ -346,67 +346,24 @@ fn fmt_num(v: f64) -> String {
 
 /// Draft a task from two meshes in the assembly frame.
 pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
-    let load = |p: &Path| {
-        cad::load_mesh_file(p, input.unit).map_err(|e| DraftError::Cad {
-            file: p.display().to_string(),
-            source: Box::new(e),
-        })
-    };
-    let (fixed, _) = load(&input.fixed)?;
-    let (grasped, _) = load(&input.grasped)?;
+    let (fixed, grasped) = load_parts(input)?;
     let (flo, fhi) = cad::bbox(&fixed);
     let mut notes = Vec::new();
 
     let (robot, urdf_rel, base, tip, files) = draft_robot(input, &mut notes)?;
-    let fk = choose_collision(&fixed);
-    let gk = match choose_collision(&grasped) {
-        CollisionKind::Trimesh => CollisionKind::Decompose,
-        k => k,
-    };
-    notes.push(format!(
-        "collision: fixed {}, grasped {}",
-        fk.name(),
-        gk.name()
-    ));
-    let geometry = |m: &Mesh, k: CollisionKind, p: &Path| {
-        cad::part_geometry(m.clone(), k, 64).map_err(|e| DraftError::Cad {
-            file: p.display().to_string(),
-            source: Box::new(e),
-        })
-    };
-    let fixed_geom = geometry(&fixed, fk, &input.fixed)?;
-    let grasped_geom = geometry(&grasped, gk, &input.grasped)?;
-    let pair = cad::PartPair::from_geometry(
-        &grasped_geom,
-        &fixed_geom,
-        crate::scene::WorldConfig::default().touch_tolerance,
-    )
-    .map_err(|e| DraftError::Cad {
-        file: input.grasped.display().to_string(),
-        source: Box::new(CadError::Hull {
-            piece: "collision geometry".into(),
-            reason: e.to_string(),
-        }),
-    })?;
+    let col = draft_collision(input, (&fixed, &grasped), &mut notes)?;
     // Both meshes are in the assembly frame: the goal is the identity between them, and the
     // axis is found in the fixed part's frame.
-    let goal_rel = Isometry3::identity();
-    let (pull, depth, clearance) = pull_out(input, (&pair, &grasped_geom), &mut notes)?;
+    let (pull, depth, clearance) = pull_out(input, (&col.pair, &col.grasped), &mut notes)?;
     let axis = pull.axis.into_inner();
 
     // The fixed part stands with its footprint centred at fixed_xy, on the table (z = 0) or,
     // where the arm would otherwise come too close to the table at the goal, on a fixture.
-    let fc = Vector3::new((flo.x + fhi.x) / 2.0, (flo.y + fhi.y) / 2.0, flo.z);
-    let lift = depth + 0.02;
-    let placed = |height: f64| {
-        let fixed_pose = Isometry3::translation(
-            input.fixed_xy[0] - fc.x,
-            input.fixed_xy[1] - fc.y,
-            height - fc.z,
-        );
-        let goal_world = fixed_pose * goal_rel;
-        let easy = Translation3::from(fixed_pose.rotation * axis * lift) * goal_world;
-        (fixed_pose, goal_world, easy)
+    let placement = Placement {
+        fixed_xy: input.fixed_xy,
+        fc: Vector3::new((flo.x + fhi.x) / 2.0, (flo.y + fhi.y) / 2.0, flo.z),
+        axis,
+        lift: depth + 0.02,
     };
     let from_z = 1.0 - axis.z.clamp(-1.0, 1.0);
     // Hard: on the table 15 cm towards the robot and 20 cm to the left, turned 1.2 rad about z,
@@ -424,10 +381,146 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
     let (e1, e2) = (e1.into_inner(), e2.into_inner());
     let candidates = grasp_candidates(&grasped, &axis, (e1, e2), from_z);
     let robot = std::sync::Arc::new(robot);
-    let geoms = (&grasped_geom, &fixed_geom);
-    // The lowest fixture (none first, then FIXTURE_STEP_M steps) at which a grasp clears the
-    // table with the goal where the estimate may put it; else the part on the table.
-    let at = |h: f64| choose_grasp(&robot, geoms, &candidates, &hard_for, placed(h));
+    let geoms = (&col.grasped, &col.fixed);
+    let (height, search) = grasp_at_lowest_fixture(
+        &robot,
+        geoms,
+        &candidates,
+        &hard_for,
+        &placement,
+        &mut notes,
+    );
+    let (fixed_pose, _, easy) = placement.at(height);
+    let (_, grasp, how, hard) = pick_grasp(input, search, candidates.len(), &mut notes)?;
+    let ee = draft_ee_points(&grasped, &axis, (e1, e2));
+    let toml = task_toml(&Drafted {
+        input,
+        robot: (&urdf_rel, &base, &tip),
+        collision: col.kinds,
+        height,
+        fixed_pose,
+        grasp,
+        how,
+        ee,
+        axis,
+        axis_source: &pull.source,
+        depth,
+        lift: placement.lift,
+        clearance: &clearance,
+        easy,
+        hard,
+    });
+    Ok(Draft {
+        task_toml: toml,
+        files,
+        notes,
+    })
+}
+
+/// The fixed and grasped meshes of `input`, in metres.
+fn load_parts(input: &DraftInput) -> Result<(Mesh, Mesh), DraftError> {
+    let load = |p: &Path| {
+        cad::load_mesh_file(p, input.unit).map_err(|e| DraftError::Cad {
+            file: p.display().to_string(),
+            source: Box::new(e),
+        })
+    };
+    let (fixed, _) = load(&input.fixed)?;
+    let (grasped, _) = load(&input.grasped)?;
+    Ok((fixed, grasped))
+}
+
+/// A draft's collision geometry: the kinds chosen for the fixed and grasped parts, their
+/// geometry, and the pair the CAD checks run on.
+struct DraftCollision {
+    kinds: (CollisionKind, CollisionKind),
+    fixed: cad::PartGeometry,
+    grasped: cad::PartGeometry,
+    pair: cad::PartPair,
+}
+
+/// [`DraftCollision`] of the `fixed` and `grasped` meshes (a grasped part that would be a
+/// trimesh is decomposed instead), the kinds noted in `notes`.
+fn draft_collision(
+    input: &DraftInput,
+    (fixed, grasped): (&Mesh, &Mesh),
+    notes: &mut Vec<String>,
+) -> Result<DraftCollision, DraftError> {
+    let fk = choose_collision(fixed);
+    let gk = match choose_collision(grasped) {
+        CollisionKind::Trimesh => CollisionKind::Decompose,
+        k => k,
+    };
+    notes.push(format!(
+        "collision: fixed {}, grasped {}",
+        fk.name(),
+        gk.name()
+    ));
+    let geometry = |m: &Mesh, k: CollisionKind, p: &Path| {
+        cad::part_geometry(m.clone(), k, 64).map_err(|e| DraftError::Cad {
+            file: p.display().to_string(),
+            source: Box::new(e),
+        })
+    };
+    let fixed_geom = geometry(fixed, fk, &input.fixed)?;
+    let grasped_geom = geometry(grasped, gk, &input.grasped)?;
+    let pair = cad::PartPair::from_geometry(
+        &grasped_geom,
+        &fixed_geom,
+        crate::scene::WorldConfig::default().touch_tolerance,
+    )
+    .map_err(|e| DraftError::Cad {
+        file: input.grasped.display().to_string(),
+        source: Box::new(CadError::Hull {
+            piece: "collision geometry".into(),
+            reason: e.to_string(),
+        }),
+    })?;
+    Ok(DraftCollision {
+        kinds: (fk, gk),
+        fixed: fixed_geom,
+        grasped: grasped_geom,
+        pair,
+    })
+}
+
+/// Where a draft puts the fixed part: its footprint's centre `fc` (bottom centre of its
+/// bounding box, assembly frame) over `fixed_xy`, and the easy start `lift` m out along `axis`.
+struct Placement {
+    fixed_xy: [f64; 2],
+    fc: Vector3<f64>,
+    axis: Vector3<f64>,
+    lift: f64,
+}
+
+impl Placement {
+    /// The fixed part's pose standing `height` m above the table, the goal in the world
+    /// there, and the easy start.
+    fn at(&self, height: f64) -> (Isometry3<f64>, Isometry3<f64>, Isometry3<f64>) {
+        let goal_rel = Isometry3::identity();
+        let fixed_pose = Isometry3::translation(
+            self.fixed_xy[0] - self.fc.x,
+            self.fixed_xy[1] - self.fc.y,
+            height - self.fc.z,
+        );
+        let goal_world = fixed_pose * goal_rel;
+        let easy = Translation3::from(fixed_pose.rotation * self.axis * self.lift) * goal_world;
+        (fixed_pose, goal_world, easy)
+    }
+}
+
+/// The lowest fixture height (none first, then [`FIXTURE_STEP_M`] steps) at which a grasp
+/// clears the table with the goal where the estimate may put it, and the grasp search there;
+/// else the part on the table. A fixture is noted in `notes`.
+fn grasp_at_lowest_fixture<'a>(
+    robot: &std::sync::Arc<RobotModel>,
+    geoms: (&cad::PartGeometry, &cad::PartGeometry),
+    candidates: &[GraspCandidate<'a>],
+    hard_for: &dyn Fn(&Vector3<f64>) -> Isometry3<f64>,
+    placement: &Placement,
+    notes: &mut Vec<String>,
+) -> (f64, GraspSearch<'a>) {
+    let at = |h: f64| choose_grasp(robot, geoms, candidates, hard_for, placement.at(h));
     let on_table = at(0.0);
     let (height, search) = if on_table.chosen.is_some() {
         (0.0, on_table)
@@ -438,13 +531,24 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
             .find(|(_, s)| s.chosen.is_some())
             .unwrap_or((0.0, on_table))
     };
-    let (fixed_pose, _, easy) = placed(height);
     if height > 0.0 {
         notes.push(format!(
             "fixed part: on a fixture {:.0} mm high, the lowest at which the arm clears the table at the goal wherever the estimate may put it (edit fixed.pose to change it)",
             height * 1e3
         ));
     }
+    (height, search)
+}
+
+/// The grasp a draft writes from `search`: the one chosen, else the first free at the goal
+/// (with a warning in `notes`), else the first reachable; an error naming the `tried`
+/// candidates when there is none. The grasp is noted in `notes`.
+fn pick_grasp<'a>(
+    input: &DraftInput,
+    search: GraspSearch<'a>,
+    tried: usize,
+    notes: &mut Vec<String>,
+) -> Result<GraspChoice<'a>, DraftError> {
     let GraspSearch {
         chosen,
         free_at_goal,
@@ -454,7 +558,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         return Err(DraftError::NoGrasp {
             grasped: input.grasped.display().to_string(),
             fixed_xy: input.fixed_xy,
-            tried: candidates.len(),
+            tried,
         });
     };
     if chosen.is_none() && free_at_goal.is_some() {
@@ -467,29 +571,7 @@ pub fn draft_task(input: &DraftInput) -> Result<Draft, DraftError> {
         ));
     }
     notes.push(format!("grasp: {how}, at [{:.1}, {:.1}, {:.1}] mm of the grasped part (edit grasped.grasp to change it)", tool.x * 1e3, tool.y * 1e3, tool.z * 1e3));
-    let ee = draft_ee_points(&grasped, &axis, (e1, e2));
-    let toml = task_toml(&Drafted {
-        input,
-        robot: (&urdf_rel, &base, &tip),
-        collision: (fk, gk),
-        height,
-        fixed_pose,
-        grasp,
-        how,
-        ee,
-        axis,
-        axis_source: &pull.source,
-        depth,
-        lift,
-        clearance: &clearance,
-        easy,
-        hard,
-    });
-    Ok(Draft {
-        task_toml: toml,
-        files,
-        notes,
-    })
+    Ok((tool, grasp, how, hard))
 }
 
 /// The direction the grasped part slides out of the fixed part in at the goal (the assembly
