@@ -403,6 +403,17 @@ struct FixedBuild {
     aabbs: Vec<Aabb>,
 }
 
+/// The arm as [`Cell::add_bodies`] builds it: its bodies, their multibody link ids, the
+/// joints' assembly ids, the multibody, and the joints' axes and limits (see [`CellModel`]).
+struct ArmBuild {
+    links: Vec<RigidBodyHandle>,
+    link_ids: Vec<usize>,
+    dof_ids: Vec<usize>,
+    mb: MultibodyIndex,
+    axes: Vec<DVec3>,
+    limits: Vec<Option<[f64; 2]>>,
+}
+
 impl Cell {
     /// Build the cell of one trial: the arm of `robot` at configuration `q0` (rad) with the
     /// grasped part welded to its tip at the TRUE grasp of `trial`, the fixed part static at its
@@ -424,21 +435,55 @@ impl Cell {
         let substeps = Cell::check_inputs(spec, robot, trial, q0, cfg)?;
         let n = robot.joints.len();
         let params = Cell::integration_parameters(spec, cfg);
-        // The trial's joint friction, fractions of each joint's torque scale, in N m.
-        let scale = super::perturb::arm_torque_scale(robot, cfg);
-        let in_torque =
-            |fracs: &[f64]| -> Vec<f64> { fracs.iter().zip(&scale).map(|(f, s)| f * s).collect() };
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let mut multibody_joints = MultibodyJointSet::new();
-        let links = Cell::add_arm(
+        let (arm, part, fx) = Cell::add_bodies(
+            spec,
             robot,
+            (fixed, grasped),
+            trial,
+            q0,
             cfg,
-            Cell::arm_groups(cfg),
-            &mut bodies,
-            &mut colliders,
+            (&mut bodies, &mut colliders, &mut multibody_joints),
         )?;
-        let (axes, limits) = Cell::add_joints(robot, &links, &mut multibody_joints)?;
+        let mut cell = Cell {
+            model: std::sync::Arc::new(Cell::model(
+                (spec, robot, trial, cfg),
+                (params, substeps),
+                arm,
+                part,
+                fx,
+            )),
+            state: Cell::physics_state(cfg, bodies, colliders, multibody_joints),
+            scratch: Cell::step_buffers(n),
+        };
+        if cfg.ccd {
+            cell.enable_link_ccd();
+        }
+        cell.check_start_overlap()?;
+        cell.read_joints();
+        Ok(cell)
+    }
+
+    /// The arm (its links, joints and multibody at `q0`), the grasped part on its tip, the
+    /// fixed part and the table, added to rapier's sets.
+    fn add_bodies(
+        spec: &TaskSpec,
+        robot: &RobotModel,
+        (fixed, grasped): (&PartGeometry, &PartGeometry),
+        trial: &TrialGeometry,
+        q0: &[f64],
+        cfg: &SimConfig,
+        (bodies, colliders, multibody_joints): (
+            &mut RigidBodySet,
+            &mut ColliderSet,
+            &mut MultibodyJointSet,
+        ),
+    ) -> Result<(ArmBuild, GraspedBuild, FixedBuild), SimError> {
+        let n = robot.joints.len();
+        let links = Cell::add_arm(robot, cfg, Cell::arm_groups(cfg), bodies, colliders)?;
+        let (axes, limits) = Cell::add_joints(robot, &links, multibody_joints)?;
         let axis_fixed = v3(&Vector3::from(spec.goal.axis));
         let part = Cell::add_grasped(
             spec,
@@ -447,112 +492,151 @@ impl Cell {
             trial,
             cfg,
             (links[n], axis_fixed),
-            (&mut bodies, &mut colliders),
+            (bodies, colliders),
         )?;
-        let fx = Cell::add_fixed(fixed, trial, cfg, axis_fixed, &mut bodies, &mut colliders)?;
-        Cell::add_table(spec, cfg, &mut bodies, &mut colliders);
+        let fx = Cell::add_fixed(fixed, trial, cfg, axis_fixed, bodies, colliders)?;
+        Cell::add_table(spec, cfg, bodies, colliders);
         let (link_ids, mb, dof_ids) = Cell::assemble_multibody(
             robot,
             trial,
             q0,
             cfg,
             &links,
-            (&mut bodies, &colliders, &mut multibody_joints),
+            (bodies, colliders, multibody_joints),
         )?;
+        let arm = ArmBuild {
+            links,
+            link_ids,
+            dof_ids,
+            mb,
+            axes,
+            limits,
+        };
+        Ok((arm, part, fx))
+    }
 
+    /// The [`CellModel`] of the built `arm`, `part` and `fx`: the goal in the world at the
+    /// trial's true fixed pose, and the trial's joint friction in N m (fractions of each
+    /// joint's torque scale).
+    fn model(
+        (spec, robot, trial, cfg): (&TaskSpec, &RobotModel, &TrialGeometry, &SimConfig),
+        (params, substeps): (IntegrationParameters, usize),
+        arm: ArmBuild,
+        part: GraspedBuild,
+        fx: FixedBuild,
+    ) -> CellModel {
+        let scale = super::perturb::arm_torque_scale(robot, cfg);
+        let in_torque =
+            |fracs: &[f64]| -> Vec<f64> { fracs.iter().zip(&scale).map(|(f, s)| f * s).collect() };
         let spec_goal = trial.goal_true(spec);
         let ee_points = spec.ee_points();
         let goal_points = ee_points.map(|p| (spec_goal * Point3::from(p)).coords);
         let axis_local = Vector3::from(spec.goal.axis);
         let goal_axis = trial.fixed_true.rotation * axis_local.normalize();
-
-        let mut cell = Cell {
-            model: std::sync::Arc::new(CellModel {
-                params,
-                gravity: if cfg.gravity {
-                    DVec3::new(0.0, 0.0, -9.81)
-                } else {
-                    DVec3::ZERO
-                },
-                links,
-                link_ids,
-                dof_ids,
-                mb,
-                axes,
-                effort: robot.joints.iter().map(|j| j.effort).collect(),
-                joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
-                part_colliders: part.colliders,
-                part_in_body_nominal: part.in_body_nominal,
-                part_in_body_true: part.in_body_true,
-                ee_points,
-                goal_points,
-                goal_origin: spec_goal.translation.vector,
-                goal_axis,
-                depth: spec.goal.depth,
-                success_mm: spec.success_mm,
-                grasped_pieces: part.pieces,
-                fixed_pieces: fx.pieces,
-                fixed_pose: fx.pose,
-                fixed_aabbs: fx.aabbs,
-                gravity_compensation: cfg.gravity_compensation,
-                substeps,
-                dt: spec.horizon.dt,
-                physics_dt: spec.horizon.physics_dt,
-                limits,
-                part_mass: part.mass,
-                part_com_in_body: if part.mass > 0.0 {
-                    part.moment / part.mass
-                } else {
-                    DVec3::ZERO
-                },
-                payload_mass_error: trial.payload_mass_error,
-                joint_friction: in_torque(&trial.joint_friction),
-                joint_stiction: in_torque(&trial.joint_stiction),
-            }),
-            state: PhysicsState {
-                islands: IslandManager::new(),
-                broad_phase: DefaultBroadPhase::default(),
-                narrow_phase: if cfg.separation_cache {
-                    NarrowPhase::with_query_dispatcher(super::SeparationCache)
-                } else {
-                    NarrowPhase::new()
-                },
-                bodies,
-                colliders,
-                impulse_joints: ImpulseJointSet::new(),
-                multibody_joints,
-                ccd: CCDSolver::new(),
-                soft: SoftBodySet::default(),
-                steps_done: 0,
-                prev_points: None,
-                track_penetration: false,
-                max_penetration: 0.0,
+        CellModel {
+            params,
+            gravity: if cfg.gravity {
+                DVec3::new(0.0, 0.0, -9.81)
+            } else {
+                DVec3::ZERO
             },
-            scratch: StepBuffers {
-                pipeline: Pipeline(PhysicsPipeline::new()),
-                q: vec![0.0; n],
-                qd: vec![0.0; n],
-                tau: vec![0.0; n],
-                tau_cmd: vec![0.0; n],
-                inner_cmd: vec![0.0; n],
-                jac: vec![0.0; 6 * n],
+            links: arm.links,
+            link_ids: arm.link_ids,
+            dof_ids: arm.dof_ids,
+            mb: arm.mb,
+            axes: arm.axes,
+            effort: robot.joints.iter().map(|j| j.effort).collect(),
+            joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+            part_colliders: part.colliders,
+            part_in_body_nominal: part.in_body_nominal,
+            part_in_body_true: part.in_body_true,
+            ee_points,
+            goal_points,
+            goal_origin: spec_goal.translation.vector,
+            goal_axis,
+            depth: spec.goal.depth,
+            success_mm: spec.success_mm,
+            grasped_pieces: part.pieces,
+            fixed_pieces: fx.pieces,
+            fixed_pose: fx.pose,
+            fixed_aabbs: fx.aabbs,
+            gravity_compensation: cfg.gravity_compensation,
+            substeps,
+            dt: spec.horizon.dt,
+            physics_dt: spec.horizon.physics_dt,
+            limits: arm.limits,
+            part_mass: part.mass,
+            part_com_in_body: if part.mass > 0.0 {
+                part.moment / part.mass
+            } else {
+                DVec3::ZERO
             },
-        };
-        if cfg.ccd {
-            for &h in &cell.model.links[1..] {
-                cell.state.bodies[h].enable_ccd(true);
-            }
+            payload_mass_error: trial.payload_mass_error,
+            joint_friction: in_torque(&trial.joint_friction),
+            joint_stiction: in_torque(&trial.joint_stiction),
         }
-        let (depth, gi, fi) = cell.penetration();
+    }
+
+    /// A fresh physics state over the built sets: nothing stepped yet, and the separation
+    /// cache in the narrow phase when `cfg` asks for it.
+    fn physics_state(
+        cfg: &SimConfig,
+        bodies: RigidBodySet,
+        colliders: ColliderSet,
+        multibody_joints: MultibodyJointSet,
+    ) -> PhysicsState {
+        PhysicsState {
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::default(),
+            narrow_phase: if cfg.separation_cache {
+                NarrowPhase::with_query_dispatcher(super::SeparationCache)
+            } else {
+                NarrowPhase::new()
+            },
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            ccd: CCDSolver::new(),
+            soft: SoftBodySet::default(),
+            steps_done: 0,
+            prev_points: None,
+            track_penetration: false,
+            max_penetration: 0.0,
+        }
+    }
+
+    /// The physics loop's buffers for an arm of `n` joints.
+    fn step_buffers(n: usize) -> StepBuffers {
+        StepBuffers {
+            pipeline: Pipeline(PhysicsPipeline::new()),
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            tau: vec![0.0; n],
+            tau_cmd: vec![0.0; n],
+            inner_cmd: vec![0.0; n],
+            jac: vec![0.0; 6 * n],
+        }
+    }
+
+    /// Continuous collision detection on every moving body of the arm.
+    fn enable_link_ccd(&mut self) {
+        for &h in &self.model.links[1..] {
+            self.state.bodies[h].enable_ccd(true);
+        }
+    }
+
+    /// Refuse a start where the parts overlap by more than [`START_OVERLAP_TOLERANCE`].
+    fn check_start_overlap(&self) -> Result<(), SimError> {
+        let (depth, gi, fi) = self.penetration();
         if depth > START_OVERLAP_TOLERANCE {
             return Err(SimError::StartOverlap {
-                grasped_piece: cell.model.grasped_pieces[gi].name.clone(),
-                fixed_piece: cell.model.fixed_pieces[fi].name.clone(),
+                grasped_piece: self.model.grasped_pieces[gi].name.clone(),
+                fixed_piece: self.model.fixed_pieces[fi].name.clone(),
                 depth_mm: depth * 1e3,
             });
         }
-        cell.read_joints();
-        Ok(cell)
+        Ok(())
     }
 
     /// Refuse inputs the cell cannot be built from: the configuration, `q0`, the trial's cell
