@@ -734,9 +734,15 @@ fn taught_path(
         null_space_gain: 0.0,
         ..cfg.ik.clone()
     };
+    let inputs = TaughtInputs {
+        req,
+        spec,
+        cfg,
+        taught_opts: &taught_opts,
+    };
     let taught = taught_goal(
         world,
-        (req, spec, cfg, &taught_opts),
+        inputs,
         (&chosen.cand, chosen.length, &chosen.line, goal_est),
         &mut rng,
         s,
@@ -744,14 +750,7 @@ fn taught_path(
     let mut offset_path =
         offset_toward_taught(full, insertion_start, taught.line.as_ref(), &taught.dq);
     let ins_off = offset_path.len() - (full.len() - insertion_start);
-    let search = taught_entry_search(
-        assets,
-        world,
-        (req, spec, cfg, &taught_opts),
-        &taught,
-        chosen.length,
-        &mut rng,
-    );
+    let search = taught_entry_search(assets, world, inputs, &taught, chosen.length, &mut rng);
     let search_at = search.as_ref().map(|e| {
         let last = offset_path.len() - 1;
         (last - e.line_index, last - e.resume_index)
@@ -769,25 +768,30 @@ fn taught_path(
     })
 }
 
+/// What the taught goal's steps read: the request, the task, the planner's settings, and the
+/// IK options of the taught goal (the planner's, without null-space motion).
+#[derive(Clone, Copy)]
+struct TaughtInputs<'a> {
+    req: &'a PlanRequest,
+    spec: &'a crate::task::TaskSpec,
+    cfg: &'a PlanConfig,
+    taught_opts: &'a IkOptions,
+}
+
 /// The entry search along the taught goal's insertion line (of `length` m), when the arm can
 /// follow that line, [`PlanConfig::search_sigmas`] asks for one and the goal has a capture
 /// radius.
 fn taught_entry_search(
     assets: &TaskAssets,
     world: &CollisionWorld,
-    (req, spec, cfg, taught_opts): (
-        &PlanRequest,
-        &crate::task::TaskSpec,
-        &PlanConfig,
-        &IkOptions,
-    ),
+    inputs: TaughtInputs<'_>,
     taught: &Taught,
     length: f64,
     rng: &mut crate::seed::Rng,
 ) -> Option<EntrySearchPoints> {
     match &taught.line {
-        Some(l) if cfg.search_sigmas > 0.0 => {
-            let capture = assets.capture_radius(&spec.goal);
+        Some(l) if inputs.cfg.search_sigmas > 0.0 => {
+            let capture = assets.capture_radius(&inputs.spec.goal);
             let on_line = LineFrame {
                 line: l,
                 part_taught: &taught.part_taught,
@@ -796,9 +800,9 @@ fn taught_entry_search(
             };
             capture.and_then(|c| {
                 entry_search(
-                    (world.robot(), taught_opts),
-                    (&req.noise, spec.goal.depth),
-                    cfg,
+                    (world.robot(), inputs.taught_opts),
+                    (&inputs.req.noise, inputs.spec.goal.depth),
+                    inputs.cfg,
                     &on_line,
                     (c, world.grasp()),
                     rng,
@@ -860,16 +864,17 @@ struct Taught {
 /// estimated goal's configuration (`line[0]`) with `taught_opts`.
 fn taught_goal(
     world: &CollisionWorld,
-    (req, spec, cfg, taught_opts): (
-        &PlanRequest,
-        &crate::task::TaskSpec,
-        &PlanConfig,
-        &IkOptions,
-    ),
+    inputs: TaughtInputs<'_>,
     (cand, length, line, goal_est): (&crate::cad::Candidate, f64, &[Vec<f64>], &Isometry3<f64>),
     rng: &mut crate::seed::Rng,
     s: &mut WorldScratch,
 ) -> Result<Taught, PlanError> {
+    let TaughtInputs {
+        req,
+        spec,
+        cfg,
+        taught_opts,
+    } = inputs;
     let robot = world.robot();
     let grasp = *world.grasp();
     let (q_goal, q_retreat) = (&line[0], &line[line.len() - 1]);
