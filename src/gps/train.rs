@@ -465,7 +465,8 @@ fn perturbed_executions(
 /// omega = 25 rad/s (about 4 Hz of bandwidth), a stiff but ordinary figure for a position-
 /// controlled arm's trajectory controller (chosen, not taken from a PR2 configuration); at
 /// 1 kHz it is far inside the discrete stability limit, where the 20 Hz warm start is limited
-/// to about 7 rad/s (`docs/decisions.md`, "A joint servo under the learned torques").
+/// to about 7 rad/s (`docs/decisions.md`, "A joint servo under the learned torques
+/// (`[gps.init] servo_omega`)").
 pub const MP_PD_OMEGA: f64 = 25.0;
 
 /// The `mp-pd` baseline: one noise-free rollout of the plan tracked by a 1 kHz joint PD
